@@ -1,0 +1,2 @@
+"""femdem package."""
+__version__ = "0.1.0"
