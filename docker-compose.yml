@@ -1,0 +1,62 @@
+# femdem on one host: Redis (append-only, noeviction), the API with the macro driver and the broker,
+# and a scalable pool of stateless DEM workers:
+#   docker compose up --build --scale rve-worker=4
+# The API listens on http://127.0.0.1:8000 (dashboard at /ui); workers connect to the broker at api:5555.
+
+services:
+  redis:
+    image: redis:7.2
+    command: ["redis-server", "--appendonly", "yes", "--appendfsync", "everysec",
+              "--maxmemory-policy", "noeviction", "--save", ""]
+    volumes:
+      - redis-data:/data
+    healthcheck:
+      test: ["CMD", "redis-cli", "ping"]
+      interval: 5s
+      timeout: 3s
+      retries: 10
+    restart: unless-stopped
+
+  api:
+    build:
+      context: .
+      dockerfile: deploy/Dockerfile.api
+    image: femdem/api:0.1.0
+    command: ["femdem", "serve", "--host", "0.0.0.0", "--port", "8000", "--workers", "0",
+              "--store", "redis://redis:6379/0", "--broker", "tcp://0.0.0.0:5555", "--data", "/data"]
+    environment:
+      FEMDEM_API_TOKEN: ${FEMDEM_API_TOKEN:-}
+    ports:
+      - "127.0.0.1:8000:8000"
+    volumes:
+      - api-data:/data
+    depends_on:
+      redis:
+        condition: service_healthy
+    healthcheck:
+      test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/readyz', timeout=2)"]
+      interval: 5s
+      timeout: 3s
+      retries: 20
+    restart: unless-stopped
+
+  rve-worker:
+    build:
+      context: .
+      dockerfile: deploy/Dockerfile.worker
+    image: femdem/rve-worker:0.1.0
+    command: ["femdem", "worker", "--broker", "tcp://api:5555", "--store", "redis://redis:6379/0"]
+    depends_on:
+      api:
+        condition: service_healthy
+    stop_grace_period: 30s      # SIGTERM: the worker finishes or hands back its current job
+    healthcheck:
+      test: ["CMD", "python", "-c", "import os, time, sys; sys.exit(time.time() - os.path.getmtime('/tmp/femdem-worker.alive') > 15)"]
+      interval: 10s
+      timeout: 3s
+      retries: 3
+    restart: unless-stopped
+
+volumes:
+  redis-data:
+  api-data:

@@ -1,0 +1,155 @@
+"""Boundary conditions: prescribed displacement programs, rollers, fixed faces, pressure on faces.
+
+Pseudo-time t is dimensionless; a :class:`Program` maps t to a load factor, piecewise linear.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .mesh import Mesh
+
+__all__ = [
+    "Program",
+    "DisplacementBC",
+    "Pressure",
+    "fixed",
+    "roller",
+    "DirichletPartition",
+]
+
+
+@dataclass(frozen=True)
+class Program:
+    """Piecewise-linear load factor λ(t) through the points (times[i], factors[i]).
+
+    Constant beyond the last time. The default is the ramp λ(t) = t on [0, 1].
+    """
+
+    times: Sequence[float] = (0.0, 1.0)
+    factors: Sequence[float] = (0.0, 1.0)
+
+    def __post_init__(self):
+        if len(self.times) != len(self.factors) or np.any(np.diff(self.times) <= 0):
+            raise ValueError("Program needs increasing times and as many factors")
+
+    def __call__(self, t: float) -> float:
+        return float(np.interp(t, self.times, self.factors))
+
+    @property
+    def breakpoints(self) -> np.ndarray:
+        return np.asarray(self.times, dtype=float)
+
+
+@dataclass
+class DisplacementBC:
+    """Prescribed displacement of one component on a node set.
+
+    Parameters
+    ----------
+    nodes : str or array of int
+        Node-set name of the mesh, or node indices.
+    component : int
+        0 (x) or 1 (y).
+    value : float or callable
+        A float ū in m, applied as ū · program(t); or ``value(t, X) -> (n,)`` displacements in m for
+        the reference coordinates X (n, 2) of the nodes (e.g. a rigid rotation, a linear field).
+    program : Program
+        Load-factor program (only used with a float value).
+    """
+
+    nodes: str | np.ndarray
+    component: int
+    value: float | Callable[[float, np.ndarray], np.ndarray] = 0.0
+    program: Program = field(default_factory=Program)
+
+    def values(self, t: float, X: np.ndarray) -> np.ndarray:
+        if callable(self.value):
+            return np.broadcast_to(np.asarray(self.value(t, X), dtype=float), (X.shape[0],))
+        return np.full(X.shape[0], float(self.value) * self.program(t))
+
+
+@dataclass
+class Pressure:
+    """Pressure p·program(t) in Pa on boundary edges (positive p pushes into the body).
+
+    Parameters
+    ----------
+    edges : str or array of int, shape (n_edges, 2 or 3)
+        Edge-set name or edges in element edge order.
+    p : float
+        Pa.
+    follower : bool
+        False: dead load on the reference faces (f = −p ∫ N n₀ dS); True: follower load on the
+        current faces (f = −p ∫ N n da), with its (non-symmetric) load stiffness in K.
+    """
+
+    edges: str | np.ndarray
+    p: float
+    program: Program = field(default_factory=Program)
+    follower: bool = False
+
+
+def fixed(nodes: str | np.ndarray) -> list[DisplacementBC]:
+    """A fully fixed ("frictional") face: u_x = u_y = 0."""
+    return [DisplacementBC(nodes, 0, 0.0), DisplacementBC(nodes, 1, 0.0)]
+
+
+def roller(nodes: str | np.ndarray, component: int) -> list[DisplacementBC]:
+    """A symmetry roller ("smooth" face): the normal component ``component`` is zero."""
+    return [DisplacementBC(nodes, component, 0.0)]
+
+
+def resolve_nodes(mesh: Mesh, nodes) -> np.ndarray:
+    if isinstance(nodes, str):
+        if nodes not in mesh.node_sets:
+            raise KeyError(f"node set {nodes!r} not in mesh (have {sorted(mesh.node_sets)})")
+        return np.asarray(mesh.node_sets[nodes], dtype=np.int64)
+    return np.asarray(nodes, dtype=np.int64)
+
+
+def resolve_edges(mesh: Mesh, edges) -> np.ndarray:
+    if isinstance(edges, str):
+        if edges not in mesh.edge_sets:
+            raise KeyError(f"edge set {edges!r} not in mesh (have {sorted(mesh.edge_sets)})")
+        return np.asarray(mesh.edge_sets[edges], dtype=np.int64)
+    return np.asarray(edges, dtype=np.int64)
+
+
+class DirichletPartition:
+    """Split the dofs into prescribed and free ones and evaluate the prescribed values at t.
+
+    A dof prescribed twice takes the value of the last condition.
+    """
+
+    def __init__(self, mesh: Mesh, bcs: Sequence[DisplacementBC]):
+        self.mesh = mesh
+        self._items = []
+        dofs = []
+        for bc in bcs:
+            nodes = resolve_nodes(mesh, bc.nodes)
+            if bc.component not in (0, 1):
+                raise ValueError("component must be 0 or 1")
+            d = 2 * nodes + bc.component
+            self._items.append((bc, nodes, d))
+            dofs.append(d)
+        n_dof = 2 * mesh.n_nodes
+        all_d = np.concatenate(dofs) if dofs else np.zeros(0, dtype=np.int64)
+        self.prescribed = np.unique(all_d)
+        mask = np.ones(n_dof, dtype=bool)
+        mask[self.prescribed] = False
+        self.free = np.flatnonzero(mask)
+        self.n_dof = n_dof
+
+    def values(self, t: float) -> np.ndarray:
+        """Full-length vector with the prescribed displacements at t in the prescribed dofs."""
+        u = np.zeros(self.n_dof)
+        for bc, nodes, d in self._items:
+            u[d] = bc.values(t, self.mesh.points[nodes])
+        return u
+
+    def breakpoints(self) -> np.ndarray:
+        pts = [bc.program.breakpoints for bc, _, _ in self._items if not callable(bc.value)]
+        return np.unique(np.concatenate(pts)) if pts else np.zeros(0)

@@ -1,0 +1,149 @@
+"""The discrete system of one problem: FE operators, Dirichlet partition, loads and timers."""
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+
+import numpy as np
+import scipy.sparse.linalg as spla
+
+from .assembly import Assembler
+from .boundary import DirichletPartition, DisplacementBC, Pressure
+from .element_quad import element_by_name
+from .kinematics import GaussGeometry, deformation_gradient
+from .loads import PressureLoads, _R
+from .mesh import Mesh
+from .quadrature import gauss_line, gauss_square
+
+__all__ = ["DiscreteSystem", "Timer"]
+
+
+class Timer:
+    """Accumulates wall time (s) per category: ``with timer("assembly"): ...``."""
+
+    def __init__(self):
+        self.seconds = defaultdict(float)
+        self._key = None
+
+    def __call__(self, key: str):
+        self._key = key
+        return self
+
+    def __enter__(self):
+        self._t0 = time.perf_counter()
+        return self
+
+    def __exit__(self, *exc):
+        self.seconds[self._key] += time.perf_counter() - self._t0
+        return False
+
+    def snapshot(self) -> dict:
+        return dict(self.seconds)
+
+
+class DiscreteSystem:
+    """FE operators of a problem, built once (geometry, CSR pattern, free/prescribed block maps).
+
+    Parameters
+    ----------
+    mesh : Mesh
+    bcs : list of DisplacementBC
+    pressures : list of Pressure
+    quadrature_order : int, optional
+        Gauss points per direction (2 → 2×2, 3 → 3×3); default 2.
+    thickness : float
+        Out-of-plane thickness, m (plane strain: forces in N per ``thickness``).
+    """
+
+    def __init__(self, mesh: Mesh, bcs: list[DisplacementBC], pressures: list[Pressure] = (),
+                 quadrature_order: int | None = None, thickness: float = 1.0):
+        self.mesh = mesh
+        element, _ = element_by_name(mesh.cell_type)
+        self.quadrature = gauss_square(quadrature_order or element.default_order)
+        self.geometry = GaussGeometry.build(mesh, self.quadrature, thickness)
+        self.assembler = Assembler(mesh.cells, mesh.n_nodes, self.geometry)
+        self.partition = DirichletPartition(mesh, bcs)
+        self.loads = PressureLoads(mesh, list(pressures), thickness)
+        self.thickness = thickness
+        self.timer = Timer()
+        self._block_maps()
+        self._boundary_operator()
+
+    # ---- blocks of the CSR pattern -------------------------------------------------------------
+    def _block_maps(self):
+        asm, n = self.assembler, self.assembler.n_dof
+        rows = np.repeat(np.arange(n), np.diff(asm.indptr))
+        cols = asm.indices
+        loc = -np.ones(n, dtype=np.int64)
+        f, p = self.partition.free, self.partition.prescribed
+        loc[f] = np.arange(f.size)
+        is_free = loc >= 0
+        locp = -np.ones(n, dtype=np.int64)
+        locp[p] = np.arange(p.size)
+        self._ff = np.flatnonzero(is_free[rows] & is_free[cols])
+        self._fp = np.flatnonzero(is_free[rows] & ~is_free[cols])
+        self._ff_rc = (loc[rows[self._ff]], loc[cols[self._ff]])
+        self._fp_rc = (loc[rows[self._fp]], locp[cols[self._fp]])
+
+    def blocks(self, data: np.ndarray):
+        """K_ff (CSC) and K_fp (CSR) from full CSR data."""
+        import scipy.sparse as sp
+
+        nf, npr = self.partition.free.size, self.partition.prescribed.size
+        Kff = sp.csc_matrix((data[self._ff], self._ff_rc), shape=(nf, nf))
+        Kfp = sp.csr_matrix((data[self._fp], self._fp_rc), shape=(nf, npr))
+        return Kff, Kfp
+
+    # ---- operators -----------------------------------------------------------------------------
+    def F(self, u: np.ndarray) -> np.ndarray:
+        """Deformation gradients at all Gauss points, flattened to (n_el·n_q, 2, 2)."""
+        with self.timer("fe_kinematics"):
+            return deformation_gradient(self.geometry, self.assembler.gather(u)).reshape(-1, 2, 2)
+
+    def internal_force(self, P_flat: np.ndarray) -> np.ndarray:
+        with self.timer("fe_assembly"):
+            return self.assembler.internal_force(P_flat.reshape(self.geometry.dV.shape + (2, 2)))
+
+    def external_force(self, u: np.ndarray, t: float) -> np.ndarray:
+        with self.timer("fe_assembly"):
+            return self.loads.force(u, t)
+
+    def stiffness_data(self, A_flat: np.ndarray, t: float) -> np.ndarray:
+        """CSR data of K = K_material+geometric (+ follower load stiffness) at t."""
+        with self.timer("fe_assembly"):
+            asm = self.assembler
+            data = asm.csr_data(asm.element_stiffness(A_flat.reshape(self.geometry.dV.shape + (2, 2, 2, 2))))
+            extra = self.loads.stiffness_entries(t)
+            if extra is not None:
+                r, c, v = extra
+                data += np.bincount(asm.positions(r, c), weights=v, minlength=data.size)
+            return data
+
+    def factorize(self, data: np.ndarray):
+        """Sparse LU of K_ff and the K_fp block; returns (solve, Kfp)."""
+        with self.timer("fe_solve"):
+            Kff, Kfp = self.blocks(data)
+            lu = spla.splu(Kff, permc_spec="COLAMD")
+            return lu, Kfp
+
+    def solve(self, lu, rhs: np.ndarray) -> np.ndarray:
+        with self.timer("fe_solve"):
+            return lu.solve(rhs)
+
+    # ---- boundary average of the displacement gradient -----------------------------------------
+    def _boundary_operator(self):
+        _, line = element_by_name(self.mesh.cell_type)
+        q = gauss_line(3)
+        edges = self.mesh.boundary_edges()
+        X = self.mesh.points[edges]
+        tang = np.einsum("qb,ebj->eqj", line.gradient(q.points), X)
+        nds = np.einsum("ij,eqj->eqi", _R, tang) * q.weights[None, :, None]  # N_J dS per point
+        self._bnd = (edges, line.shape(q.points), nds)
+        self.volume = float(self.geometry.dV.sum()) / self.thickness
+
+    def boundary_average_F(self, u: np.ndarray) -> np.ndarray:
+        r"""F̄ = I + (1/V₀) ∮ u ⊗ N dS from the boundary displacements, shape (2, 2)."""
+        edges, N, nds = self._bnd
+        ue = u.reshape(-1, 2)[edges]  # (e, b, i)
+        uq = np.einsum("qb,ebi->eqi", N, ue)
+        return np.eye(2) + np.einsum("eqi,eqJ->iJ", uq, nds) / self.volume

@@ -1,0 +1,78 @@
+"""History-dependent analytic material: St. Venant–Kirchhoff with isotropic scalar damage.
+
+Used to test trial/commit: the damage driving variable κ only grows in a *committed* step.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .base import MaterialResponse, MaterialState, identity_F
+
+__all__ = ["DamageStVenantKirchhoff"]
+
+_I = np.eye(2)
+
+
+class DamageStVenantKirchhoff:
+    r"""St. Venant–Kirchhoff material with scalar damage (plane strain, exact tangent).
+
+    .. math::
+        E = \tfrac12(F^TF - I),\quad \eta = \sqrt{E:E},\quad \kappa = \max(\kappa_{n}, \eta),
+
+        d(\kappa) = 1 - \frac{\kappa_0}{\kappa} \exp\!\Big(-\frac{\kappa-\kappa_0}{\kappa_f}\Big)
+        \ (\kappa > \kappa_0),\ 0\ \text{otherwise},
+
+        S = (1-d)\,(\lambda\,\mathrm{tr}E\,I + 2\mu E),\quad P = F S,
+
+        A = (1-d)\,A^{\mathrm{SVK}} - d'(\kappa)\, (F S^0) \otimes \frac{F E}{\eta}\quad
+        \text{(the last term only while loading, } \eta > \kappa_n).
+
+    State fields: ``kappa`` (n,), the committed maximum of η (initially κ_0).
+    Under monotonic homogeneous loading to E₁ and unloading to E₂: P = (1 − d(η(E₁))) F S⁰(E₂).
+    The tangent is non-symmetric while damage grows.
+    """
+
+    def __init__(self, lmbda: float, mu: float, kappa0: float, kappa_f: float):
+        self.lmbda, self.mu = float(lmbda), float(mu)
+        self.kappa0, self.kappa_f = float(kappa0), float(kappa_f)
+
+    def initial_state(self, n_points: int) -> MaterialState:
+        return MaterialState(identity_F(n_points), {"kappa": np.full(n_points, self.kappa0)})
+
+    def commit(self, trial_state: MaterialState) -> MaterialState:
+        return trial_state
+
+    def damage(self, kappa: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """d(κ) and d'(κ), arrays of shape (n,)."""
+        k0, kf = self.kappa0, self.kappa_f
+        k = np.maximum(kappa, k0)
+        ex = np.exp(-(k - k0) / kf)
+        d = np.where(kappa > k0, 1 - k0 / k * ex, 0.0)
+        dd = np.where(kappa > k0, k0 / k**2 * ex + k0 / (k * kf) * ex, 0.0)
+        return d, dd
+
+    def evaluate(self, F: np.ndarray, state: MaterialState, *, tangent: bool = True) -> MaterialResponse:
+        lm, mu = self.lmbda, self.mu
+        C = np.einsum("nkI,nkJ->nIJ", F, F)
+        E = 0.5 * (C - _I)
+        trE = E[:, 0, 0] + E[:, 1, 1]
+        S0 = lm * trE[:, None, None] * _I + 2 * mu * E
+        eta = np.sqrt(np.einsum("nIJ,nIJ->n", E, E))
+        kappa_n = np.asarray(state.fields["kappa"], dtype=float)
+        loading = eta > kappa_n
+        kappa = np.where(loading, eta, kappa_n)
+        d, dd = self.damage(kappa)
+        P = (1 - d)[:, None, None] * (F @ S0)
+        A = None
+        if tangent:
+            A0 = (
+                np.einsum("ik,nJL->niJkL", _I, S0)
+                + lm * np.einsum("niJ,nkL->niJkL", F, F)
+                + mu * np.einsum("niL,nkJ->niJkL", F, F)
+                + mu * np.einsum("nkM,niM,JL->niJkL", F, F, _I)
+            )
+            A = (1 - d)[:, None, None, None, None] * A0
+            g = np.where(loading, dd / np.where(eta > 0, eta, 1.0), 0.0)
+            A -= g[:, None, None, None, None] * np.einsum("niJ,nkL->niJkL", F @ S0, F @ E)
+        trial = MaterialState(F.copy(), {"kappa": kappa})
+        return MaterialResponse(P, A, trial, {"converged": np.ones(F.shape[0], dtype=bool), "damage": d})

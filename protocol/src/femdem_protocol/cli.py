@@ -1,0 +1,176 @@
+"""The ``femdem`` command line.
+
+The command lives in the protocol package because every image has it: the worker image carries
+only ``femdem-protocol`` and ``femdem-rve``, the driver image all three. Each sub-command imports
+its implementation lazily and says which package is missing if it is not installed.
+
+Exit status: 0 success, 1 run failure, 2 bad input (invalid scene, bad option).
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+from rich.console import Console
+
+from .scene import SceneError, json_schema, load_scene
+
+__all__ = ["app", "main"]
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, help="femdem: two-scale FEM×DEM for concrete and granular materials.")
+bench_app = typer.Typer(no_args_is_help=True, help="Benchmarks (results under bench/results/, summarised in docs/).")
+reproduce_app = typer.Typer(no_args_is_help=True, help="Regenerate the paper's studies.")
+app.add_typer(bench_app, name="bench")
+app.add_typer(reproduce_app, name="reproduce")
+
+err = Console(stderr=True)
+out = Console()
+
+
+def _impl(module: str, package: str):
+    """Import ``module`` or exit 2 naming the distribution that provides it."""
+    try:
+        return importlib.import_module(module)
+    except ModuleNotFoundError as exc:
+        if exc.name and module.startswith(exc.name):
+            err.print(f"[red]error:[/] this command needs the '{package}' package, which is not installed "
+                      f"(pip install ./{'macro' if package == 'femdem-macro' else 'rve-worker'})")
+            raise typer.Exit(2) from None
+        raise
+
+
+def _load(scene: Path):
+    try:
+        return load_scene(scene)
+    except SceneError as exc:
+        for e in exc.errors:
+            err.print(f"[red]invalid scene[/] {exc.source}: {e}", highlight=False, soft_wrap=True)
+        raise typer.Exit(2) from None
+
+
+@app.command()
+def validate(scenes: Annotated[list[Path], typer.Argument(help="Scene files (TOML).")]) -> None:
+    """Validate scene files; exit 2 if any is invalid, naming each failing field."""
+    bad = 0
+    for path in scenes:
+        try:
+            s = load_scene(path)
+            out.print(f"[green]ok[/] {path} ({s.kind}, '{s.name}')", highlight=False, soft_wrap=True)
+        except SceneError as exc:
+            bad += 1
+            for e in exc.errors:
+                err.print(f"[red]invalid scene[/] {exc.source}: {e}", highlight=False, soft_wrap=True)
+    if bad:
+        raise typer.Exit(2)
+
+
+@app.command()
+def schema(output: Annotated[Optional[Path], typer.Option("--out", help="Write to this file instead of stdout.")] = None) -> None:
+    """Print (or write) the JSON Schema of scene files."""
+    import json
+
+    text = json.dumps(json_schema(), indent=2, ensure_ascii=False) + "\n"
+    if output is None:
+        sys.stdout.write(text)
+    else:
+        tmp = output.with_suffix(output.suffix + ".tmp")
+        tmp.write_text(text, encoding="utf-8")
+        tmp.replace(output)
+        out.print(f"wrote {output}")
+
+
+@app.command()
+def run(
+    scene: Annotated[Path, typer.Argument(help="Scene file (TOML).")],
+    out_dir: Annotated[Optional[Path], typer.Option("--out", help="Results folder (default: a new folder under out/).")] = None,
+    workers: Annotated[int, typer.Option(help="Local worker processes (0 = in-process; default = cores).")] = -1,
+    store: Annotated[str, typer.Option(help="Snapshot store URL: local:PATH or redis://HOST:PORT/DB.")] = "",
+    broker: Annotated[str, typer.Option(help="Broker URL to bind (default: a free loopback port).")] = "",
+) -> None:
+    """Run a scene on the embedded default (local worker processes and a local snapshot store)."""
+    s = _load(scene)
+    mod = _impl("femdem_macro.run", "femdem-macro")
+    raise typer.Exit(mod.run_cli(s, scene, out_dir=out_dir, workers=workers, store=store, broker=broker))
+
+
+@app.command()
+def worker(
+    broker: Annotated[str, typer.Option(help="Broker URL, e.g. tcp://HOST:5555.")] = "tcp://127.0.0.1:5555",
+    store: Annotated[str, typer.Option(help="Snapshot store URL: local:PATH or redis://HOST:PORT/DB.")] = "local:out/store",
+) -> None:
+    """Run one stateless DEM worker that serves RVE jobs from a broker."""
+    mod = _impl("femdem_rve.worker", "femdem-rve")
+    raise typer.Exit(mod.main(broker=broker, store=store))
+
+
+@app.command()
+def serve(
+    host: Annotated[str, typer.Option(help="Address to bind.")] = "127.0.0.1",
+    port: Annotated[int, typer.Option(help="HTTP port.")] = 8000,
+    data: Annotated[Path, typer.Option(help="Folder where runs are persisted.")] = Path("out/api"),
+    workers: Annotated[int, typer.Option(help="Local worker processes to start (0 = none; workers connect).")] = -1,
+    store: Annotated[str, typer.Option(help="Snapshot store URL.")] = "",
+    broker: Annotated[str, typer.Option(help="Broker URL to bind for workers.")] = "tcp://127.0.0.1:5555",
+) -> None:
+    """Serve the REST API and dashboard (the API process hosts the macro driver and the broker)."""
+    mod = _impl("femdem_macro.api.serve", "femdem-macro")
+    raise typer.Exit(mod.serve(host=host, port=port, data=data, workers=workers, store=store, broker=broker))
+
+
+@app.command()
+def plot(results: Annotated[Path, typer.Argument(help="A run's results folder.")]) -> None:
+    """Draw the standard figures of a run (PNG and PDF) into its folder."""
+    mod = _impl("femdem_macro.plots", "femdem-macro")
+    raise typer.Exit(mod.plot_cli(results))
+
+
+def _bench(name: str, quick: bool, module: str, package: str) -> None:
+    mod = _impl(module, package)
+    raise typer.Exit(mod.bench_cli(name, quick=quick))
+
+
+@bench_app.command("dem")
+def bench_dem(quick: Annotated[bool, typer.Option(help="Reduced version.")] = False) -> None:
+    """DEM engine speed: particle-steps per second, contacts per particle, snapshot size."""
+    _bench("dem", quick, "femdem_rve.bench", "femdem-rve")
+
+
+@bench_app.command("service")
+def bench_service(quick: Annotated[bool, typer.Option(help="Reduced version.")] = False) -> None:
+    """Service overhead, broker throughput and worker speed-up."""
+    _bench("service", quick, "femdem_macro.bench", "femdem-macro")
+
+
+@bench_app.command("accuracy")
+def bench_accuracy(quick: Annotated[bool, typer.Option(help="Reduced version.")] = False) -> None:
+    """Accuracy against cost of every knob, with a Pareto plot."""
+    _bench("accuracy", quick, "femdem_macro.bench", "femdem-macro")
+
+
+@bench_app.command("hard")
+def bench_hard(quick: Annotated[bool, typer.Option(help="Reduced version.")] = False) -> None:
+    """The hard numerical cases at full size."""
+    _bench("hard", quick, "femdem_macro.bench", "femdem-macro")
+
+
+@reproduce_app.command("biaxial")
+def reproduce_biaxial(quick: Annotated[bool, typer.Option(help="Reduced version (the test suite runs it).")] = False) -> None:
+    """The paper's biaxial test: two-scale (smooth, frictional) against pure DEM (Fig. 2)."""
+    mod = _impl("femdem_macro.reproduce", "femdem-macro")
+    raise typer.Exit(mod.reproduce_cli("biaxial", quick=quick))
+
+
+@reproduce_app.command("concrete")
+def reproduce_concrete(quick: Annotated[bool, typer.Option(help="Reduced version (the test suite runs it).")] = False) -> None:
+    """The paper's concrete specimens: compression, tension, grading and loading-rate studies (Figs. 4-7)."""
+    mod = _impl("femdem_macro.reproduce", "femdem-macro")
+    raise typer.Exit(mod.reproduce_cli("concrete", quick=quick))
+
+
+def main() -> None:
+    """Console entry point."""
+    app()

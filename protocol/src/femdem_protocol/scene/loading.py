@@ -1,0 +1,40 @@
+"""Loading path of a pure-DEM scene (``kind = "dem"``): one RVE driven by a prescribed path.
+
+Strains are engineering measures of the cell's deformation gradient; axial compression is given
+as a positive shortening strain. Stresses in Pa, positive = compressive for confining pressures.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal, Union
+
+from pydantic import Field
+
+from .fields import SceneModel, interval
+
+__all__ = ["BiaxialLoading", "StrainPathLoading", "DemLoading"]
+
+
+class BiaxialLoading(SceneModel):
+    """Mixed control: axial strain at a constant rate, lateral stress held by a servo, shear zero."""
+
+    type: Literal["biaxial"] = "biaxial"
+    axial_strain: interval(0, 0.5, lo_open=True, description="Final axial (vertical) shortening strain [-].") = 0.12
+    lateral_stress: interval(0, None, lo_open=True, description="Confining stress σ0 held on the lateral faces [Pa]; "
+                             "defaults to material.preparation.p0.") | None = None
+    strain_per_step: interval(0, 1e-3, lo_open=True, description="Axial strain per DEM step [-].") = 2.0e-6
+    servo_tolerance: interval(0, 0.5, lo_open=True, description="Relative tolerance on the lateral stress [-].") = 0.01
+    record_every: interval(0, 0.1, lo_open=True, description="Axial strain between recorded points [-].") = 1.0e-3
+
+
+class StrainPathLoading(SceneModel):
+    """A sequence of cell deformation gradients reached in equal increments, each relaxed to equilibrium."""
+
+    type: Literal["strain-path"] = "strain-path"
+    F: list[tuple[float, float, float, float]] = Field(
+        ..., description="Targets [F11, F12, F21, F22] of the cell deformation gradient [-], in order."
+    )
+    increments: int = Field(10, ge=1, description="Increments between consecutive targets [-].")
+
+
+DemLoading = Annotated[Union[BiaxialLoading, StrainPathLoading], Field(discriminator="type")]

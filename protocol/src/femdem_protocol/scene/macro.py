@@ -1,0 +1,141 @@
+"""Macro problem of a two-scale scene: mesh, element, boundary conditions, loads, load program.
+
+Lengths in m, pressures in Pa (positive = compressive, acting against the outward normal).
+Faces of a structured rectangle are named ``left``, ``right``, ``bottom``, ``top``; a mesh file's
+faces are its physical-group names.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal, Union
+
+from pydantic import Field, model_validator
+
+from .fields import PositiveInt, SceneModel, interval
+
+__all__ = [
+    "RectangleMesh",
+    "FileMesh",
+    "Displacement",
+    "Pressure",
+    "Program",
+    "AnalyticMaterial",
+    "RveRef",
+    "MacroProblem",
+]
+
+
+class RectangleMesh(SceneModel):
+    """Structured mesh of the rectangle [x0, x0+width] × [y0, y0+height], optionally notched at the bottom."""
+
+    type: Literal["rectangle"] = "rectangle"
+    width: interval(0, None, lo_open=True, description="Width [m].") = 0.05
+    height: interval(0, None, lo_open=True, description="Height [m].") = 0.1
+    origin: tuple[float, float] = Field((0.0, 0.0), description="Lower-left corner (x0, y0) [m].")
+    nx: PositiveInt = Field(2, description="Elements along x [-].")
+    ny: PositiveInt = Field(2, description="Elements along y [-].")
+    notch_depth: interval(0, None, description="Depth of a centred bottom notch [m]; 0 = none.") = 0.0
+    notch_width: interval(0, None, description="Width of the bottom notch [m].") = 0.0
+
+    @model_validator(mode="after")
+    def _notch(self) -> "RectangleMesh":
+        if self.notch_depth >= self.height:
+            raise ValueError(f"notch_depth: must be below height ({self.height:g} m), got {self.notch_depth:g}")
+        if self.notch_width >= self.width:
+            raise ValueError(f"notch_width: must be below width ({self.width:g} m), got {self.notch_width:g}")
+        return self
+
+
+class FileMesh(SceneModel):
+    """Mesh read through meshio (e.g. Gmsh .msh) with quad or quad8 cells."""
+
+    type: Literal["file"] = "file"
+    path: str = Field(..., description="Mesh file; relative paths are relative to the scene file.")
+
+
+class Displacement(SceneModel):
+    """Prescribed displacement on a face; a component left out is free."""
+
+    face: str = Field(..., description="Face name (left, right, bottom, top, or a physical group).")
+    ux: float | None = Field(None, description="Prescribed x displacement [m]; omitted = free.")
+    uy: float | None = Field(None, description="Prescribed y displacement [m]; omitted = free.")
+    ramp: bool = Field(True, description="Scale the values by the load program (false: held constant).")
+
+    @model_validator(mode="after")
+    def _some(self) -> "Displacement":
+        if self.ux is None and self.uy is None:
+            raise ValueError("ux: give ux, uy or both")
+        return self
+
+
+class Pressure(SceneModel):
+    """Normal pressure on a face (positive compressive)."""
+
+    face: str = Field(..., description="Face name.")
+    pressure: float = Field(..., description="Pressure [Pa], positive = compressive.")
+    ramp: bool = Field(False, description="Scale by the load program (false: held constant from the start).")
+    follower: bool = Field(False, description="Follow the deformed face (true) or act on the reference face (dead load).")
+
+
+class Program(SceneModel):
+    """Piecewise-linear load factor against pseudo-time t ∈ [0, t_end]."""
+
+    points: list[tuple[float, float]] = Field(
+        [(0.0, 0.0), (1.0, 1.0)], description="[[t, factor], ...], t strictly increasing from 0 [-]."
+    )
+
+    @model_validator(mode="after")
+    def _increasing(self) -> "Program":
+        ts = [p[0] for p in self.points]
+        if len(ts) < 2 or ts[0] != 0.0 or any(b <= a for a, b in zip(ts, ts[1:])):
+            raise ValueError("points: needs at least two points, t starting at 0 and strictly increasing")
+        return self
+
+
+class AnalyticMaterial(SceneModel):
+    """An analytic hyperelastic material instead of RVEs (verification of the macro solver without DEM)."""
+
+    model: Literal["neo-hookean", "saint-venant-kirchhoff"]
+    E: interval(0, None, lo_open=True, description="Young's modulus [Pa].") = 1.0e7
+    nu: interval(-1, 0.5, lo_open=True, hi_open=True, description="Poisson's ratio [-].") = 0.3
+
+
+class RveRef(SceneModel):
+    """Every Gauss point is a DEM RVE of the scene's ``material``."""
+
+    model: Literal["rve"] = "rve"
+    seeds: Literal["same", "per-gauss-point"] = Field(
+        "same",
+        description="'same': every Gauss point starts from one prepared snapshot; 'per-gauss-point': "
+        "each from its own seed (material.seed + index).",
+    )
+
+
+MacroMaterial = Annotated[Union[RveRef, AnalyticMaterial], Field(discriminator="model")]
+
+
+class MacroProblem(SceneModel):
+    """The macroscopic boundary-value problem (plane strain, total Lagrangian)."""
+
+    mesh: Annotated[Union[RectangleMesh, FileMesh], Field(discriminator="type")] = RectangleMesh()
+    element: Literal["Q4", "Q8"] = Field("Q8", description="Q4 bilinear or Q8 serendipity quadrilateral.")
+    quadrature: Literal["2x2", "3x3"] = Field("2x2", description="Gauss rule per element.")
+    material: MacroMaterial = RveRef()
+    displacements: list[Displacement] = Field(default_factory=list, description="Dirichlet conditions.")
+    pressures: list[Pressure] = Field(default_factory=list, description="Pressure loads.")
+    program: Program = Program()
+
+    @model_validator(mode="after")
+    def _bcs(self) -> "MacroProblem":
+        if not self.displacements:
+            raise ValueError("displacements: at least one face must be supported")
+        if self.element == "Q4" and self.quadrature == "3x3":
+            raise ValueError("quadrature: Q4 uses '2x2'")
+        if isinstance(self.mesh, RectangleMesh):
+            names = {"left", "right", "bottom", "top"}
+            for i, bc in enumerate([*self.displacements, *self.pressures]):
+                if bc.face not in names:
+                    kind = "displacements" if i < len(self.displacements) else "pressures"
+                    j = i if i < len(self.displacements) else i - len(self.displacements)
+                    raise ValueError(f"{kind}.{j}.face: must be one of {sorted(names)}, got '{bc.face}'")
+        return self

@@ -1,0 +1,130 @@
+"""RVE material section of a scene: grains, sieve curve, preparation, contact law, damping.
+
+All quantities in SI units: lengths in m, stresses and moduli in Pa, density in kg/m³,
+angles in degrees (named ``*_deg``). Forces are per metre of thickness (plane problems).
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from .fields import PositiveInt, SceneModel, interval
+
+__all__ = ["Sieve", "Preparation", "Contact", "Damping", "RveMaterial"]
+
+
+class Sieve(SceneModel):
+    """Grading (sieve) curve: mass fraction passing as a function of diameter."""
+
+    curve: Literal["fuller", "uniform", "table"] = Field(
+        "fuller",
+        description="'fuller': passing = ((d-d_min)/(d_max-d_min))**exponent by mass; 'uniform': diameters "
+        "uniform in [d_min, d_max]; 'table': piecewise-linear through 'points'.",
+    )
+    exponent: interval(0, 5, lo_open=True, description="Exponent of the Fuller curve [-].") = 0.5
+    points: list[tuple[float, float]] | None = Field(
+        None,
+        description="For curve='table': [[d (m), mass fraction passing (0..1)], ...], d increasing from d_min "
+        "(passing 0) to d_max (passing 1).",
+    )
+
+    @model_validator(mode="after")
+    def _table(self) -> "Sieve":
+        if self.curve == "table":
+            if not self.points or len(self.points) < 2:
+                raise ValueError("points: curve='table' needs at least two [d, passing] points")
+            ds = [p[0] for p in self.points]
+            fs = [p[1] for p in self.points]
+            if any(b <= a for a, b in zip(ds, ds[1:])):
+                raise ValueError("points: diameters must increase strictly")
+            if any(b < a for a, b in zip(fs, fs[1:])) or fs[0] != 0.0 or fs[-1] != 1.0:
+                raise ValueError("points: passing fractions must rise from 0 to 1")
+        elif self.points is not None:
+            raise ValueError(f"points: only used with curve='table', got curve='{self.curve}'")
+        return self
+
+
+class Preparation(SceneModel):
+    """Preparation of the RVE: random placement, then isotropic compaction under kinematic control."""
+
+    method: Literal["isotropic-compaction"] = "isotropic-compaction"
+    p0: interval(0, None, lo_open=True, description="Target mean stress of the isotropic compaction [Pa].") = 1.0e5
+    tolerance: interval(0, 0.5, lo_open=True, description="Relative tolerance on p0 [-].") = 0.01
+    solid_fraction_initial: interval(
+        0.05, 0.8, description="Area fraction of discs at random placement, before compaction [-]."
+    ) = 0.6
+    strain_rate: interval(
+        0, 1e-2, lo_open=True, description="Compaction strain per DEM step while the cell shrinks [-]."
+    ) = 1.0e-5
+    packing_file: str | None = Field(
+        None,
+        description="CSV packing (columns x, y, r in m; periodic cell vectors in a header) to start from "
+        "instead of generating one; relative paths are relative to the scene file.",
+    )
+
+
+class Contact(SceneModel):
+    """Linear contact law with Mohr-Coulomb friction, cohesive bonds and rolling resistance (paper §2.1)."""
+
+    stiffness: Literal["modulus", "constant"] = Field(
+        "modulus",
+        description="'modulus': k_n = E·2R1R2/(R1+R2) (YADE); 'constant': k_n given directly (LAMMPS).",
+    )
+    E: interval(0, None, lo_open=True, description="Contact modulus E [Pa] (stiffness='modulus').") = 1.0e9
+    kn: interval(0, None, lo_open=True, description="Normal stiffness per metre thickness [N/m²] (stiffness='constant').") | None = None
+    ks_kn: interval(0, 10, description="Ratio k_s/k_n of tangential to normal stiffness [-].") = 0.2
+    friction_deg: interval(0, 90, hi_open=True, description="Inter-particle friction angle μ [deg].") = 30.0
+    cohesion: interval(0, None, description="Bond cohesion c [Pa]; bond shear strength F_s,max = c·2·min(R1,R2)·1 m.") = 0.0
+    tensile_strength: interval(0, None, description="Bond tensile resistance [Pa]; F_n,min = t·2·min(R1,R2)·1 m.") = 0.0
+    rolling_stiffness: interval(0, None, description="Rolling stiffness factor β: k_r = β·k_s·R_eff² [-].") = 0.0
+    rolling_limit: interval(0, None, description="Rolling limit η: |M| ≤ η·R_eff·F_n [-].") = 0.0
+
+    @model_validator(mode="after")
+    def _kn(self) -> "Contact":
+        if self.stiffness == "constant" and self.kn is None:
+            raise ValueError("kn: required when stiffness='constant'")
+        if self.stiffness == "modulus" and self.kn is not None:
+            raise ValueError("kn: only used when stiffness='constant' (stiffness='modulus' uses E)")
+        return self
+
+
+class Damping(SceneModel):
+    """Damping for quasi-static equilibrium: normal viscous (fraction of critical) and local non-viscous."""
+
+    viscous_ratio: interval(0, 1, description="Normal viscous damping as a fraction of critical ζ [-].") = 1.0
+    local: interval(0, 1, hi_open=True, description="Local (Cundall) non-viscous damping coefficient α [-].") = 0.0
+
+
+class RveMaterial(SceneModel):
+    """The meso-scale material: a periodic assembly of polydisperse discs."""
+
+    n_grains: PositiveInt | None = Field(400, description="Number of discs in the RVE [-].")
+    cell_size: interval(0, None, lo_open=True, description="Side of the square RVE cell [m]; alternative to n_grains.") | None = None
+    d_min: interval(0, None, lo_open=True, description="Smallest disc diameter [m].") = 0.5e-3
+    d_max: interval(0, None, lo_open=True, description="Largest disc diameter [m].") = 16.0e-3
+    sieve: Sieve = Sieve()
+    density: interval(0, None, lo_open=True, description="Grain density [kg/m³].") = 2600.0
+    mass_model: Literal["disc", "sphere"] = Field(
+        "disc",
+        description="'disc': m = ρπr², I = mr²/2 per metre thickness; 'sphere': m = 4/3ρπr³, I = 2/5 mr² "
+        "(the 2D modes of YADE and LAMMPS).",
+    )
+    seed: int = Field(1, ge=0, description="Seed of the packing generator [-].")
+    preparation: Preparation = Preparation()
+    contact: Contact = Contact()
+    damping: Damping = Damping()
+
+    @model_validator(mode="after")
+    def _sizes(self) -> "RveMaterial":
+        if self.d_min > self.d_max:
+            raise ValueError(f"d_min: must not exceed d_max ({self.d_max:g} m), got {self.d_min:g}")
+        given = {"n_grains": self.n_grains, "cell_size": self.cell_size}
+        if "cell_size" in self.model_fields_set and "n_grains" in self.model_fields_set and None not in given.values():
+            raise ValueError("cell_size: give either n_grains or cell_size, not both")
+        if self.n_grains is None and self.cell_size is None:
+            raise ValueError("n_grains: give n_grains or cell_size")
+        if self.n_grains is not None and self.n_grains < 2 and "cell_size" not in self.model_fields_set:
+            raise ValueError(f"n_grains: an RVE needs at least 2 grains, got {self.n_grains}")
+        return self

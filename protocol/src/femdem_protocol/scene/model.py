@@ -1,0 +1,92 @@
+"""The scene: everything a run needs, and nothing else.
+
+A scene is either ``kind = "dem"`` (one RVE driven along a prescribed loading path, the paper's
+"pure DEM" test) or ``kind = "two-scale"`` (a macro FE problem whose Gauss points are RVEs).
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal, Union
+
+from pydantic import Field, TypeAdapter, model_validator
+
+from .fields import SceneModel
+from .loading import DemLoading
+from .macro import MacroProblem
+from .material import RveMaterial
+from .output import Output
+from .physics import Physics
+from .solver import Solver
+
+__all__ = ["SCHEMA_VERSION", "DemScene", "TwoScaleScene", "Scene", "scene_adapter"]
+
+SCHEMA_VERSION = 1
+
+
+def _check_physics(material: RveMaterial, physics: Physics) -> None:
+    """Refuse parameters of an effect that is switched off, and an effect on without its parameters."""
+    c = material.contact
+    set_c = c.model_fields_set
+    if physics.bonds:
+        if c.cohesion == 0.0 and c.tensile_strength == 0.0:
+            raise ValueError("material.contact.cohesion: physics.bonds is on, so give cohesion or tensile_strength > 0")
+    else:
+        for name in ("cohesion", "tensile_strength"):
+            if getattr(c, name) != 0.0:
+                raise ValueError(f"material.contact.{name}: is {getattr(c, name):g} Pa but physics.bonds is off")
+    if physics.contact_moments:
+        if c.rolling_stiffness == 0.0:
+            raise ValueError("material.contact.rolling_stiffness: physics.contact_moments is on, so it must be > 0")
+    elif "rolling_stiffness" in set_c or "rolling_limit" in set_c:
+        raise ValueError("material.contact.rolling_stiffness: given but physics.contact_moments is off")
+    d = material.damping
+    if physics.local_damping:
+        if d.local == 0.0:
+            raise ValueError("material.damping.local: physics.local_damping is on, so it must be > 0")
+    elif d.local != 0.0:
+        raise ValueError(f"material.damping.local: is {d.local:g} but physics.local_damping is off")
+    if not physics.viscous_damping and "viscous_ratio" in d.model_fields_set:
+        raise ValueError("material.damping.viscous_ratio: given but physics.viscous_damping is off")
+
+
+class _SceneBase(SceneModel):
+    schema_version: Literal[1] = Field(SCHEMA_VERSION, description="Version of this scene schema.")
+    name: str = Field("scene", min_length=1, max_length=120, description="Short name of the run.")
+    description: str = Field("", max_length=4000, description="Free text recorded with the results.")
+    material: RveMaterial = RveMaterial()
+    physics: Physics = Physics()
+    solver: Solver = Solver()
+    output: Output = Output()
+
+
+class DemScene(_SceneBase):
+    """One RVE driven along a prescribed loading path."""
+
+    kind: Literal["dem"]
+    loading: DemLoading = Field(..., description="Loading path of the RVE.")
+
+    @model_validator(mode="after")
+    def _physics(self) -> "DemScene":
+        _check_physics(self.material, self.physics)
+        return self
+
+
+class TwoScaleScene(_SceneBase):
+    """A macro FE problem whose Gauss points are RVEs (or an analytic material, for verification)."""
+
+    kind: Literal["two-scale"]
+    macro: MacroProblem = Field(..., description="The macroscopic boundary-value problem.")
+
+    @model_validator(mode="after")
+    def _physics(self) -> "TwoScaleScene":
+        _check_physics(self.material, self.physics)
+        if self.macro.material.model != "rve" and self.solver.macro.tangent == "contact-network":
+            raise ValueError("solver.macro.tangent: 'contact-network' needs macro.material.model = 'rve'")
+        if self.macro.material.model == "rve" and self.solver.macro.tangent == "exact":
+            raise ValueError("solver.macro.tangent: 'exact' is for analytic materials; RVEs use "
+                             "'forward', 'central' or 'contact-network'")
+        return self
+
+
+Scene = Annotated[Union[DemScene, TwoScaleScene], Field(discriminator="kind")]
+scene_adapter: TypeAdapter = TypeAdapter(Scene)

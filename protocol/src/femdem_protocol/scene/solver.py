@@ -1,0 +1,69 @@
+"""Solver settings: DEM time stepping and relaxation; macro Newton-Raphson, stepping and tangent."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from .fields import PositiveInt, SceneModel, interval
+
+__all__ = ["DemSolver", "MacroSolver", "Solver"]
+
+
+class DemSolver(SceneModel):
+    """Explicit DEM integration and the relaxation to quasi-static equilibrium after each increment."""
+
+    dt_safety: interval(0, 1, lo_open=True, description="Time step as a fraction of the critical step [-].") = 0.5
+    strain_per_step: interval(0, 1e-2, lo_open=True,
+                              description="Largest strain applied per DEM step while an increment is applied [-].") = 1.0e-5
+    min_substeps: PositiveInt = Field(10, description="Fewest DEM steps over which an increment is applied [-].")
+    relaxation: Literal["tolerance", "fixed"] = Field(
+        "tolerance",
+        description="'tolerance': relax until the unbalanced-force ratio and stress change are below tolerance; "
+        "'fixed': exactly fixed_steps DEM steps (so perturbed tangent runs stop at the same step).",
+    )
+    fixed_steps: PositiveInt = Field(100, description="DEM steps per increment when relaxation='fixed' [-].")
+    unbalanced_tol: interval(0, 1, lo_open=True, description="Unbalanced-force ratio tolerance [-].") = 1.0e-3
+    stress_tol: interval(0, 1, lo_open=True, description="Relative stress-change tolerance between checks [-].") = 1.0e-3
+    max_steps: PositiveInt = Field(50_000, description="Cap on DEM steps per increment [-].")
+
+
+class MacroSolver(SceneModel):
+    """Newton-Raphson with adaptive stepping and the choice of material tangent."""
+
+    initial_increment: interval(0, 1, lo_open=True, description="First load-factor increment Δλ [-].") = 0.02
+    min_increment: interval(0, 1, lo_open=True, description="Smallest increment before the run stops [-].") = 1.0e-4
+    max_increment: interval(0, 1, lo_open=True, description="Largest increment [-].") = 0.05
+    growth: interval(1, 4, description="Increment growth factor after an easy step [-].") = 1.5
+    cut: interval(0, 1, lo_open=True, hi_open=True, description="Increment cut factor after a failed step [-].") = 0.5
+    norm: Literal["residual", "energy", "displacement"] = Field(
+        "residual", description="Convergence measure: ‖R‖/‖R_ref‖, energy |du·R|/|du0·R0|, or ‖du‖/‖u‖."
+    )
+    tolerance: interval(0, 1, lo_open=True, description="Newton tolerance on the chosen norm [-].") = 1.0e-6
+    max_iterations: PositiveInt = Field(12, description="Newton iterations before the step is cut [-].")
+    line_search: bool = Field(False, description="Backtracking line search on the residual.")
+    modified_newton: bool = Field(False, description="Reuse the step's first tangent (modified Newton).")
+    tangent: Literal["forward", "central", "contact-network", "exact"] = Field(
+        "forward",
+        description="'forward': paper eq. 6 (1+4 RVE runs in 2D); 'central': 1+8 runs; 'contact-network': "
+        "affine estimate from the RVE contacts (1 run); 'exact': analytic materials only.",
+    )
+    epsilon: interval(0, 0.1, lo_open=True, description="Perturbation ε of the numerical tangent [-].") = 2.0e-5
+
+    @model_validator(mode="after")
+    def _increments(self) -> "MacroSolver":
+        if self.min_increment > self.initial_increment:
+            raise ValueError(f"min_increment: must not exceed initial_increment ({self.initial_increment:g}), "
+                             f"got {self.min_increment:g}")
+        if self.initial_increment > self.max_increment:
+            raise ValueError(f"initial_increment: must not exceed max_increment ({self.max_increment:g}), "
+                             f"got {self.initial_increment:g}")
+        return self
+
+
+class Solver(SceneModel):
+    """All solver settings of a run."""
+
+    dem: DemSolver = DemSolver()
+    macro: MacroSolver = MacroSolver()

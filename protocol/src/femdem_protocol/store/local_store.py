@@ -1,0 +1,185 @@
+"""Embedded snapshot store in a local directory, shareable by several processes on one host.
+
+Layout under ``root``::
+
+    objects/<percent-encoded key>   one file per snapshot, created atomically
+    index.sqlite                    committed pointers, steps and run metadata (SQLite, WAL mode)
+
+A snapshot is written to a temporary file, fsync-ed and then *hard-linked* to its final name:
+``link`` fails if the name exists, so two processes racing on one key can never overwrite each other
+and a reader never sees a half-written file. A commit is one SQLite ``BEGIN IMMEDIATE`` transaction
+(``synchronous=FULL``), after an fsync of the objects directory so the linked snapshots are durable.
+Expiry (``ttl_s``) is not implemented locally: trial snapshots are removed by
+:meth:`collect_trials` / :meth:`delete_run`.
+"""
+from __future__ import annotations
+
+import fnmatch
+import os
+import sqlite3
+import threading
+import uuid
+from collections.abc import Mapping
+from pathlib import Path
+from urllib.parse import quote, unquote
+
+from .. import keys as K
+from .base import Committed, CommitError, ImmutableKeyError, SnapshotNotFound, SnapshotStore
+
+__all__ = ["LocalStore"]
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS committed (run TEXT NOT NULL, gp INTEGER NOT NULL, key TEXT NOT NULL,
+                                      PRIMARY KEY (run, gp));
+CREATE TABLE IF NOT EXISTS runs (run TEXT PRIMARY KEY, step INTEGER NOT NULL DEFAULT -1, meta BLOB);
+"""
+
+
+class LocalStore(SnapshotStore):
+    """Directory + SQLite snapshot store (the default; no server needed).
+
+    Parameters
+    ----------
+    root : directory of the store (created if missing).
+    fsync : fsync every snapshot before it becomes visible (disable only for throw-away benchmarks).
+    """
+
+    def __init__(self, root: str | os.PathLike, *, fsync: bool = True) -> None:
+        self.root = Path(root)
+        self.objects = self.root / "objects"
+        self.objects.mkdir(parents=True, exist_ok=True)
+        self.fsync = fsync
+        self.url = f"local:{self.root}"
+        self._lock = threading.Lock()
+        self._db = sqlite3.connect(self.root / "index.sqlite", timeout=30.0, isolation_level=None,
+                                   check_same_thread=False)
+        self._db.execute("PRAGMA journal_mode=WAL")
+        self._db.execute("PRAGMA synchronous=FULL")
+        self._db.executescript(_SCHEMA)
+
+    # --- snapshots -------------------------------------------------------------------------------
+
+    def _path(self, key: str) -> Path:
+        if not isinstance(key, str) or not key:
+            raise ValueError(f"store key must be a non-empty str, got {key!r}")
+        return self.objects / quote(key, safe="")
+
+    def put(self, key: str, data: bytes, *, ttl_s: float | None = None) -> None:
+        path = self._path(key)
+        if path.exists():
+            self._check_same(key, path, data)
+            return
+        tmp = self.objects / f".tmp-{uuid.uuid4().hex}"
+        try:
+            with open(tmp, "wb") as fh:
+                fh.write(data)
+                if self.fsync:
+                    fh.flush()
+                    os.fsync(fh.fileno())
+            try:
+                os.link(tmp, path)
+            except FileExistsError:
+                self._check_same(key, path, data)
+        finally:
+            tmp.unlink(missing_ok=True)
+
+    def _check_same(self, key: str, path: Path, data: bytes) -> None:
+        if path.read_bytes() != bytes(data):
+            raise ImmutableKeyError(f"snapshot key {key!r} already holds different bytes; "
+                                    "snapshot keys are immutable")
+
+    def get(self, key: str) -> bytes:
+        try:
+            return self._path(key).read_bytes()
+        except FileNotFoundError:
+            raise SnapshotNotFound(f"no snapshot under key {key!r} in {self.url}") from None
+
+    def exists(self, key: str) -> bool:
+        return self._path(key).exists()
+
+    def delete(self, keys: list[str]) -> int:
+        n = 0
+        for key in keys:
+            try:
+                self._path(key).unlink()
+                n += 1
+            except FileNotFoundError:
+                pass
+        return n
+
+    def keys(self, pattern: str) -> list[str]:
+        names = (unquote(e.name) for e in os.scandir(self.objects) if not e.name.startswith(".tmp-"))
+        return sorted(k for k in names if fnmatch.fnmatchcase(k, pattern))
+
+    # --- pointers --------------------------------------------------------------------------------
+
+    def _fsync_objects_dir(self) -> None:
+        if not self.fsync:
+            return
+        fd = os.open(self.objects, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+    def commit(self, run: str, pointers: Mapping[int, str], step: int) -> None:
+        K.validate_run(run)
+        missing = [k for k in pointers.values() if not self.exists(k)]
+        if missing:
+            raise CommitError(f"run {run!r} step {step}: refusing to commit missing snapshots "
+                              f"{missing[:5]}{' ...' if len(missing) > 5 else ''}")
+        self._fsync_objects_dir()
+        with self._lock:
+            db = self._db
+            db.execute("BEGIN IMMEDIATE")
+            try:
+                row = db.execute("SELECT step FROM runs WHERE run = ?", (run,)).fetchone()
+                if row is not None and step < row[0]:
+                    raise CommitError(f"run {run!r}: step {step} is older than the committed step {row[0]}")
+                db.executemany("INSERT OR REPLACE INTO committed (run, gp, key) VALUES (?, ?, ?)",
+                               [(run, int(g), k) for g, k in pointers.items()])
+                db.execute("INSERT INTO runs (run, step) VALUES (?, ?) "
+                           "ON CONFLICT(run) DO UPDATE SET step = excluded.step", (run, int(step)))
+                db.execute("COMMIT")
+            except BaseException:
+                db.execute("ROLLBACK")
+                raise
+
+    def get_committed(self, run: str) -> Committed:
+        with self._lock:
+            db = self._db
+            db.execute("BEGIN")  # one read snapshot for step and pointers
+            try:
+                row = db.execute("SELECT step FROM runs WHERE run = ?", (run,)).fetchone()
+                rows = db.execute("SELECT gp, key FROM committed WHERE run = ?", (run,)).fetchall()
+            finally:
+                db.execute("COMMIT")
+        return Committed(step=row[0] if row else -1, pointers={int(g): k for g, k in rows})
+
+    def runs(self) -> list[str]:
+        with self._lock:
+            return [r for (r,) in self._db.execute("SELECT DISTINCT run FROM committed ORDER BY run")]
+
+    def set_meta(self, run: str, meta: bytes) -> None:
+        K.validate_run(run)
+        with self._lock:
+            self._db.execute("INSERT INTO runs (run, meta) VALUES (?, ?) "
+                             "ON CONFLICT(run) DO UPDATE SET meta = excluded.meta", (run, bytes(meta)))
+
+    def get_meta(self, run: str) -> bytes | None:
+        with self._lock:
+            row = self._db.execute("SELECT meta FROM runs WHERE run = ?", (run,)).fetchone()
+        return None if row is None or row[0] is None else bytes(row[0])
+
+    def delete_run(self, run: str) -> int:
+        n = self.delete(self.keys(K.run_prefix(run) + "*"))
+        with self._lock:
+            self._db.execute("BEGIN IMMEDIATE")
+            self._db.execute("DELETE FROM committed WHERE run = ?", (run,))
+            self._db.execute("DELETE FROM runs WHERE run = ?", (run,))
+            self._db.execute("COMMIT")
+        return n
+
+    def close(self) -> None:
+        with self._lock:
+            self._db.close()

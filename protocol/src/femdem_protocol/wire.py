@@ -1,0 +1,263 @@
+"""Encoding of protocol messages as ZeroMQ multipart frames (no pickle).
+
+Frame 0 is a msgpack map, the header::
+
+    {"op": "job", "v": [1, 0], "id": "<request id>",
+     "f": {<scalar, map and list fields>},
+     "a": {<array field>: ["<f8", [2, 2], <frame index>]},
+     "b": {<bytes field>: <frame index>}}
+
+followed by one raw little-endian float64 frame per array field and one frame per bytes field, in
+field order. :func:`decode` validates everything at the edge and raises :class:`ProtocolError`
+(or its subclass :class:`VersionMismatch`) with a message naming the offending field.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Sequence
+
+import msgpack
+import numpy as np
+
+from .messages import MESSAGE_TYPES, PROTOCOL_VERSION, Message
+
+__all__ = [
+    "ProtocolError",
+    "VersionMismatch",
+    "MAX_MESSAGE_BYTES",
+    "MAX_HEADER_BYTES",
+    "encode",
+    "decode",
+    "peek_header",
+    "frames_nbytes",
+]
+
+#: default limit on the total size of one message (all frames) [bytes]
+MAX_MESSAGE_BYTES = 64 * 1024 * 1024
+#: limit on the header frame [bytes]
+MAX_HEADER_BYTES = 1024 * 1024
+_DTYPE = "<f8"
+_MAX_NDIM = 4
+
+
+class ProtocolError(ValueError):
+    """A message could not be decoded. ``code`` is the :class:`~femdem_protocol.messages.Error` code;
+    ``request_id`` the id of the message when the header could be read."""
+
+    def __init__(self, message: str, code: str = "malformed", request_id: str = "") -> None:
+        super().__init__(message)
+        self.code = code
+        self.request_id = request_id
+
+
+class VersionMismatch(ProtocolError):
+    """The peer speaks a different major protocol version."""
+
+    def __init__(self, message: str, request_id: str = "") -> None:
+        super().__init__(message, code="version", request_id=request_id)
+
+
+# --- per-class field specs, derived once from the dataclass annotations -----------------------------
+
+_KIND_OF = {"str": "str", "int": "int", "float": "float", "bool": "bool", "dict": "map",
+            "list": "list", "np.ndarray": "array", "bytes": "bytes"}
+
+
+def _spec_of(cls: type[Message]) -> list[tuple[str, str, bool, bool]]:
+    """``[(name, kind, optional, required)]`` for every field except ``id``."""
+    spec = []
+    for f in dataclasses.fields(cls):
+        if f.name == "id":
+            continue
+        ann = str(f.type).replace(" ", "")
+        parts = ann.split("|")
+        optional = "None" in parts
+        base = next(p for p in parts if p != "None").split("[")[0]
+        required = f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+        spec.append((f.name, _KIND_OF[base], optional, required))
+    return spec
+
+
+_SPECS = {op: _spec_of(cls) for op, cls in MESSAGE_TYPES.items()}
+
+
+def _check_scalar(op: str, name: str, kind: str, value: Any) -> Any:
+    if kind == "str":
+        ok = isinstance(value, str)
+    elif kind == "int":
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif kind == "float":
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+        if ok:
+            value = float(value)
+    elif kind == "bool":
+        ok = isinstance(value, bool)
+    elif kind == "map":
+        ok = isinstance(value, dict)
+    else:  # list
+        ok = isinstance(value, list)
+    if not ok:
+        raise ProtocolError(f"{op}: field {name!r} must be {kind}, got {type(value).__name__}")
+    return value
+
+
+# --- encode -------------------------------------------------------------------------------------------
+
+def encode(msg: Message) -> list[Any]:
+    """Encode ``msg`` as a list of frames (bytes / buffers) for ``socket.send_multipart``.
+
+    Arrays are sent as C-contiguous little-endian float64 buffers without a copy when they already
+    are; bytes fields are passed through unchanged.
+    """
+    op = msg.op
+    fields: dict[str, Any] = {}
+    arrays: dict[str, list] = {}
+    blobs: dict[str, int] = {}
+    extra: list[Any] = []
+    for name, kind, _optional, _required in _SPECS[op]:
+        value = getattr(msg, name)
+        if kind == "array":
+            if value is None:
+                continue
+            a = np.ascontiguousarray(value, dtype=_DTYPE)
+            arrays[name] = [_DTYPE, list(a.shape), len(extra) + 1]
+            extra.append(memoryview(a).cast("B") if a.size else b"")
+        elif kind == "bytes":
+            if value is None:
+                continue
+            blobs[name] = len(extra) + 1
+            extra.append(value)
+        else:
+            fields[name] = value
+    header = {"op": op, "v": list(PROTOCOL_VERSION), "id": msg.id, "f": fields}
+    if arrays:
+        header["a"] = arrays
+    if blobs:
+        header["b"] = blobs
+    return [msgpack.packb(header, use_bin_type=True), *extra]
+
+
+# --- decode -------------------------------------------------------------------------------------------
+
+def _buf(frame: Any) -> memoryview:
+    """A read-only byte view of a frame (bytes, zmq.Frame or buffer) without copying."""
+    if hasattr(frame, "buffer"):
+        frame = frame.buffer
+    mv = memoryview(frame)
+    return mv if mv.format == "B" and mv.ndim == 1 else mv.cast("B")
+
+
+def frames_nbytes(frames: Sequence[Any]) -> int:
+    """Total number of bytes of a multipart message."""
+    return sum(_buf(f).nbytes for f in frames)
+
+
+def peek_header(frames: Sequence[Any], max_bytes: int = MAX_MESSAGE_BYTES) -> dict[str, Any]:
+    """Read and validate only the envelope of a message (op, version, id, frame count and size).
+
+    Returns the header map. Raises :class:`ProtocolError` / :class:`VersionMismatch`.
+    """
+    if not frames:
+        raise ProtocolError("empty message: no header frame")
+    total = frames_nbytes(frames)
+    if total > max_bytes:
+        raise ProtocolError(f"message of {total} bytes exceeds the limit of {max_bytes} bytes",
+                            code="oversized")
+    head = _buf(frames[0])
+    if head.nbytes > MAX_HEADER_BYTES:
+        raise ProtocolError(f"header of {head.nbytes} bytes exceeds {MAX_HEADER_BYTES}", code="oversized")
+    try:
+        header = msgpack.unpackb(head, raw=False, use_list=True, strict_map_key=True)
+    except Exception as exc:  # msgpack raises several unrelated types
+        raise ProtocolError(f"header frame is not valid msgpack: {exc}") from None
+    if not isinstance(header, dict):
+        raise ProtocolError(f"header must be a map, got {type(header).__name__}")
+    rid = header.get("id", "")
+    if not isinstance(rid, str):
+        raise ProtocolError(f"header field 'id' must be str, got {type(rid).__name__}")
+    version = header.get("v")
+    if (not isinstance(version, list) or len(version) != 2
+            or not all(isinstance(x, int) and not isinstance(x, bool) for x in version)):
+        raise ProtocolError(f"header field 'v' must be [major, minor], got {version!r}", request_id=rid)
+    if version[0] != PROTOCOL_VERSION[0]:
+        raise VersionMismatch(
+            f"protocol major version {version[0]} is not supported (this side speaks "
+            f"{PROTOCOL_VERSION[0]}.{PROTOCOL_VERSION[1]})", request_id=rid)
+    op = header.get("op")
+    if not isinstance(op, str):
+        raise ProtocolError("header field 'op' missing or not a str", request_id=rid)
+    if op not in MESSAGE_TYPES:
+        raise ProtocolError(f"unknown op {op!r}", code="unknown_op", request_id=rid)
+    return header
+
+
+def _array(op: str, name: str, desc: Any, frames: Sequence[Any]) -> np.ndarray:
+    if not (isinstance(desc, list) and len(desc) == 3):
+        raise ProtocolError(f"{op}: array {name!r} descriptor must be [dtype, shape, frame]")
+    dtype, shape, index = desc
+    if dtype != _DTYPE:
+        raise ProtocolError(f"{op}: array {name!r} dtype must be {_DTYPE!r}, got {dtype!r}")
+    if (not isinstance(shape, list) or len(shape) > _MAX_NDIM
+            or not all(isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in shape)):
+        raise ProtocolError(f"{op}: array {name!r} shape {shape!r} is not a list of <= {_MAX_NDIM} ints >= 0")
+    if not isinstance(index, int) or not 1 <= index < len(frames):
+        raise ProtocolError(f"{op}: array {name!r} refers to frame {index!r} but the message has "
+                            f"{len(frames)} frames (truncated?)")
+    buf = _buf(frames[index])
+    expected = 8 * math.prod(shape)
+    if buf.nbytes != expected:
+        raise ProtocolError(f"{op}: array {name!r} of shape {tuple(shape)} needs {expected} bytes, "
+                            f"frame {index} has {buf.nbytes}")
+    return np.frombuffer(buf, dtype=_DTYPE).reshape(shape)
+
+
+def decode(frames: Sequence[Any], max_bytes: int = MAX_MESSAGE_BYTES) -> Message:
+    """Decode and validate a multipart message into its :class:`Message` subclass.
+
+    Unknown header fields are ignored (a newer minor version may add them); a missing required
+    field, a wrong type, a missing/truncated frame, a wrong array byte length, an oversized message,
+    an unknown op or a different major version raise :class:`ProtocolError`.
+    """
+    header = peek_header(frames, max_bytes)
+    op, rid = header["op"], header["id"]
+    fields = header.get("f", {})
+    arrays = header.get("a", {})
+    blobs = header.get("b", {})
+    for what, m in (("f", fields), ("a", arrays), ("b", blobs)):
+        if not isinstance(m, dict):
+            raise ProtocolError(f"{op}: header field {what!r} must be a map", request_id=rid)
+    used = 1 + len(arrays) + len(blobs)
+    if used != len(frames):
+        raise ProtocolError(f"{op}: header describes {used} frames, message has {len(frames)}",
+                            request_id=rid)
+    kwargs: dict[str, Any] = {"id": rid}
+    try:
+        for name, kind, optional, required in _SPECS[op]:
+            if kind == "array":
+                src = arrays
+            elif kind == "bytes":
+                src = blobs
+            else:
+                src = fields
+            if name not in src:
+                if required:
+                    raise ProtocolError(f"{op}: missing field {name!r}")
+                continue
+            value = src[name]
+            if kind == "array":
+                kwargs[name] = _array(op, name, value, frames)
+            elif kind == "bytes":
+                if not isinstance(value, int) or not 1 <= value < len(frames):
+                    raise ProtocolError(f"{op}: bytes field {name!r} refers to missing frame {value!r}")
+                kwargs[name] = bytes(_buf(frames[value]))
+            elif value is None:
+                if not optional:
+                    raise ProtocolError(f"{op}: field {name!r} must not be null")
+                kwargs[name] = None
+            else:
+                kwargs[name] = _check_scalar(op, name, kind, value)
+    except ProtocolError as exc:
+        exc.request_id = rid
+        raise
+    return MESSAGE_TYPES[op](**kwargs)

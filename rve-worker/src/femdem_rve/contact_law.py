@@ -1,0 +1,180 @@
+"""Contact law kernel: linear spring, Mohr-Coulomb slider, optional bond, rolling and dashpot.
+
+Contact ``c`` joins discs ``i = pi[c]`` and ``j = pj[c]`` (i < j) through the periodic
+image ``img[c]`` of ``j``: branch vector ``l = h (s_j + img - s_i)`` [m], distance
+``d = |l|``, normal ``n = l / d`` (from i to j), tangent ``t = (-n_y, n_x)``,
+overlap ``delta = R_i + R_j - d`` [m].
+
+Force exerted by ``i`` on ``j`` (per metre thickness) is ``f = F_n n + F_s t`` with
+``F_n`` compression positive:
+
+* ``F_n = kn delta`` (+ ``- c_n v_n`` when viscous, ``v_n = n . v_rel``),
+* ``F_s <- F_s - ks (t . du_rel)``, incremental, stored as a scalar in the rotating
+  contact frame; lever arms ``a_i = d R_i / (R_i + R_j)``, ``a_j = d R_j / (R_i + R_j)``
+  (``a_i + a_j = d``: exact angular momentum balance and objectivity),
+* Mohr-Coulomb ``|F_s| <= max(0, [F_s,max] + kn delta tan mu)``; bonded contacts add
+  ``F_s,max`` and resist tension down to ``kn delta >= -F_n,min``; exceeding either
+  breaks the bond for good; an unbonded contact carries no tension and is dropped
+  (history reset) when ``delta <= 0``,
+* rolling: ``M <- M - kr (omega_j - omega_i) dt``, ``|M| <= eta R_eff kn delta``.
+
+Disc ``j`` receives ``+f`` and torque ``-a_j F_s + M``, disc ``i`` ``-f`` and
+``-a_i F_s - M``.  Spin ``omega`` is relative to the cell spin ``W`` (skew part of L).
+
+Effects off are passed as ``None`` (``bonded``, ``mr``, ``zeta``): numba compiles a
+separate specialisation where the ``is None`` branches are pruned, so an effect that
+is off costs nothing in the hot loop.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = ["contact_forces"]
+
+
+@njit(cache=True, nogil=True)
+def contact_forces(s, u, omega, radius, mass, h, ldt, wdt, dt,
+                   pi, pj, img, m, fs, fn,
+                   kn_const, e_mod, ks_kn, tan_mu,
+                   bonded, coh_pa, ten_pa,
+                   mr, kr_beta, kr_const, eta,
+                   zeta,
+                   f, torque, out):
+    """Compute all contact forces; update contact history in place.
+
+    Parameters
+    ----------
+    s, u : (n, 2) reduced positions [-] and fluctuating velocities [m/s].
+    omega : (n,) spin relative to the cell spin [rad/s]; radius, mass (n,) [m], [kg/m].
+    h : (2, 2) cell [m]; ldt : (2, 2) ``L dt`` of this step; wdt : ``W dt`` [rad].
+    pi, pj : (cap,) int32; img : (cap, 2) int32; m : number of contacts in use.
+    fs, fn : (cap,) tangential / total normal force [N/m], updated.
+    kn_const : > 0 selects a constant kn [N/m/m], else ``kn = E 2 Ri Rj/(Ri+Rj)``.
+    bonded : (cap,) uint8 or None; mr : (cap,) rolling moment [N m/m] or None;
+    zeta : damping ratio or None.
+    f, torque : (n, 2), (n,) output body force [N/m] and torque [N m/m] (accumulated).
+    out : (8,) output ``[s_xx, s_xy, s_yx, s_yy]`` sums of ``f (x) l`` [N m/m],
+        ``sum |f_c|``, active contacts, broken bonds, max kn.
+    """
+    h00 = h[0, 0]; h01 = h[0, 1]; h10 = h[1, 0]; h11 = h[1, 1]
+    l00 = ldt[0, 0]; l01 = ldt[0, 1]; l10 = ldt[1, 0]; l11 = ldt[1, 1]
+    sxx = 0.0; sxy = 0.0; syx = 0.0; syy = 0.0
+    fsum = 0.0
+    nact = 0
+    broken = 0
+    for c in range(m):
+        i = pi[c]
+        j = pj[c]
+        dsx = s[j, 0] - s[i, 0] + img[c, 0]
+        dsy = s[j, 1] - s[i, 1] + img[c, 1]
+        lx = h00 * dsx + h01 * dsy
+        ly = h10 * dsx + h11 * dsy
+        ri = radius[i]
+        rj = radius[j]
+        rsum = ri + rj
+        d2 = lx * lx + ly * ly
+        is_bonded = False
+        if bonded is not None:
+            is_bonded = bonded[c] != 0
+        if d2 >= rsum * rsum and not is_bonded:
+            fs[c] = 0.0
+            fn[c] = 0.0
+            if mr is not None:
+                mr[c] = 0.0
+            continue
+        d = np.sqrt(d2)
+        nx = lx / d
+        ny = ly / d
+        tx = -ny
+        ty = nx
+        delta = rsum - d
+        if kn_const > 0.0:
+            kn = kn_const
+        else:
+            kn = e_mod * 2.0 * ri * rj / rsum
+        fn_el = kn * delta
+        if bonded is not None:
+            if is_bonded:
+                if fn_el < -ten_pa * 2.0 * min(ri, rj):
+                    bonded[c] = 0
+                    is_bonded = False
+                    broken += 1
+                    if delta <= 0.0:
+                        fs[c] = 0.0
+                        fn[c] = 0.0
+                        if mr is not None:
+                            mr[c] = 0.0
+                        continue
+        ai = d * ri / rsum
+        aj = d * rj / rsum
+        dux = (u[j, 0] - u[i, 0]) * dt + l00 * lx + l01 * ly
+        duy = (u[j, 1] - u[i, 1]) * dt + l10 * lx + l11 * ly
+        dun = dux * nx + duy * ny
+        dut = dux * tx + duy * ty - wdt * d - (omega[i] * ai + omega[j] * aj) * dt
+        ks = ks_kn * kn
+        fsc = fs[c] - ks * dut
+        fnt = fn_el
+        if zeta is not None:
+            meff = mass[i] * mass[j] / (mass[i] + mass[j])
+            fnt = fn_el - 2.0 * zeta * np.sqrt(meff * kn) * (dun / dt)
+        fsmax = fn_el * tan_mu
+        if bonded is not None:
+            if is_bonded:
+                fsmax += coh_pa * 2.0 * min(ri, rj)
+        if fsmax < 0.0:
+            fsmax = 0.0
+        if abs(fsc) > fsmax:
+            if bonded is not None:
+                if is_bonded:
+                    bonded[c] = 0
+                    is_bonded = False
+                    broken += 1
+                    fsmax = max(fn_el * tan_mu, 0.0)
+                    if delta <= 0.0:
+                        fs[c] = 0.0
+                        fn[c] = 0.0
+                        if mr is not None:
+                            mr[c] = 0.0
+                        continue
+            fsc = fsmax if fsc > 0.0 else -fsmax
+        fs[c] = fsc
+        fn[c] = fnt
+        fx = fnt * nx + fsc * tx
+        fy = fnt * ny + fsc * ty
+        f[j, 0] += fx
+        f[j, 1] += fy
+        f[i, 0] -= fx
+        f[i, 1] -= fy
+        ti = -ai * fsc
+        tj = -aj * fsc
+        if mr is not None:
+            reff = ri * rj / rsum
+            if kr_const > 0.0:
+                kr = kr_const
+            else:
+                kr = kr_beta * ks * reff * reff
+            mc = mr[c] - kr * (omega[j] - omega[i]) * dt
+            mmax = eta * reff * max(fn_el, 0.0)
+            if abs(mc) > mmax:
+                mc = mmax if mc > 0.0 else -mmax
+            mr[c] = mc
+            tj += mc
+            ti -= mc
+        torque[i] += ti
+        torque[j] += tj
+        sxx += fx * lx
+        sxy += fx * ly
+        syx += fy * lx
+        syy += fy * ly
+        fsum += np.sqrt(fx * fx + fy * fy)
+        nact += 1
+        if kn > out[7]:
+            out[7] = kn
+    out[0] = sxx
+    out[1] = sxy
+    out[2] = syx
+    out[3] = syy
+    out[4] = fsum
+    out[5] = nact
+    out[6] += broken
