@@ -20,8 +20,8 @@ class Sieve(SceneModel):
 
     curve: Literal["fuller", "uniform", "table"] = Field(
         "fuller",
-        description="'fuller': passing = ((d-d_min)/(d_max-d_min))**exponent by mass; 'uniform': diameters "
-        "uniform in [d_min, d_max]; 'table': piecewise-linear through 'points'.",
+        description="'fuller': mass passing = (d^a - d_min^a)/(d_max^a - d_min^a), a = exponent; 'uniform': "
+        "diameters uniform in [d_min, d_max] by number; 'table': piecewise-linear through 'points'.",
     )
     exponent: interval(0, 5, lo_open=True, description="Exponent of the Fuller curve [-].") = 0.5
     points: list[tuple[float, float]] | None = Field(

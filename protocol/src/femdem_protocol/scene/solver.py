@@ -17,7 +17,11 @@ class DemSolver(SceneModel):
     dt_safety: interval(0, 1, lo_open=True, description="Time step as a fraction of the critical step [-].") = 0.5
     strain_per_step: interval(0, 1e-2, lo_open=True,
                               description="Largest strain applied per DEM step while an increment is applied [-].") = 1.0e-5
-    min_substeps: PositiveInt = Field(10, description="Fewest DEM steps over which an increment is applied [-].")
+    substeps: PositiveInt | None = Field(
+        None, description="DEM steps over which an increment ΔF is applied [-]; omitted: from strain_per_step."
+    )
+    strain_rate: interval(0, None, lo_open=True,
+                          description="Physical loading rate in the dynamic mode (physics.dynamic) [1/s].") = 1.0
     relaxation: Literal["tolerance", "fixed"] = Field(
         "tolerance",
         description="'tolerance': relax until the unbalanced-force ratio and stress change are below tolerance; "

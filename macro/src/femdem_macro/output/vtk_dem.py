@@ -1,0 +1,67 @@
+"""DEM assemblies as VTU: discs as points (radius, velocity, rotation) and contacts as lines.
+
+A contact across a periodic boundary is drawn from disc i to the periodic image of disc j, which
+is added as an extra point, so that force chains look continuous at the cell boundary.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import meshio
+import numpy as np
+
+from .vtk_macro import _write
+
+__all__ = ["write_discs_vtu", "write_contacts_vtu"]
+
+
+def _xyz(x: np.ndarray) -> np.ndarray:
+    x = np.asarray(x, dtype=float)
+    return np.column_stack([x, np.zeros(len(x))])
+
+
+def write_discs_vtu(path: Path, x: np.ndarray, r: np.ndarray, v: np.ndarray | None = None,
+                    theta: np.ndarray | None = None, omega: np.ndarray | None = None) -> Path:
+    """Discs as vertices. x (n, 2) [m], r (n,) [m], v (n, 2) [m/s], theta (n,) [rad], omega (n,) [rad/s].
+
+    In ParaView, a Glyph filter with a 2D circle source scaled by ``radius`` draws the discs.
+    """
+    n = len(r)
+    data = {"radius": np.asarray(r, dtype=float), "diameter": 2.0 * np.asarray(r, dtype=float)}
+    if v is not None:
+        data["velocity"] = _xyz(v)
+    if theta is not None:
+        data["rotation"] = np.asarray(theta, dtype=float)
+    if omega is not None:
+        data["angular_velocity"] = np.asarray(omega, dtype=float)
+    mesh = meshio.Mesh(_xyz(x), [("vertex", np.arange(n).reshape(-1, 1))], point_data=data)
+    return _write(mesh, path)
+
+
+def write_contacts_vtu(path: Path, x: np.ndarray, pairs: np.ndarray, branch: np.ndarray,
+                       fn: np.ndarray, bonded: np.ndarray | None = None, fs: np.ndarray | None = None) -> Path:
+    """Contacts as line cells.
+
+    Parameters
+    ----------
+    x : (n, 2) disc centres [m]
+    pairs : (m, 2) disc indices (i, j)
+    branch : (m, 2) branch vectors from centre i to the (image of) centre j [m]
+    fn : (m,) normal force per metre thickness [N/m], positive compressive
+    bonded : (m,) bool or None, whether the contact's cohesive bond is intact
+    fs : (m,) tangential force [N/m] or None
+    """
+    x = np.asarray(x, dtype=float)
+    pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    m = len(pairs)
+    ends = x[pairs[:, 0]] + np.asarray(branch, dtype=float).reshape(-1, 2)
+    pts = np.vstack([_xyz(x), _xyz(ends)])
+    lines = np.column_stack([pairs[:, 0], len(x) + np.arange(m)])
+    cell_data = {"normal_force": [np.asarray(fn, dtype=float)], "abs_normal_force": [np.abs(np.asarray(fn, dtype=float))]}
+    if bonded is not None:
+        cell_data["bond_intact"] = [np.asarray(bonded, dtype=np.int8).astype(float)]
+    if fs is not None:
+        cell_data["tangential_force"] = [np.asarray(fs, dtype=float)]
+    mesh = meshio.Mesh(pts, [("line", lines)] if m else [("line", np.zeros((0, 2), dtype=np.int64))], cell_data=cell_data)
+    return _write(mesh, path)

@@ -1,0 +1,64 @@
+"""``femdem run SCENE``: run a scene on the embedded default with a progress bar and a summary."""
+
+from __future__ import annotations
+
+import os
+import threading
+from pathlib import Path
+
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+from .run_record import new_run_dir
+from .runner import RunCancelled, execute
+
+__all__ = ["run_cli"]
+
+
+def run_cli(scene, scene_path: Path, *, out_dir: Path | None, workers: int, store: str, broker: str) -> int:
+    """Run with a rich progress bar; print the summary line and where the figures and ParaView files are."""
+    con = Console(stderr=True)
+    if out_dir is None:
+        out_dir = new_run_dir(scene.name)
+    else:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    if workers < 0:
+        workers = os.cpu_count() or 1
+    cancel = threading.Event()
+    progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.percentage:>5.1f}%"),
+                        TextColumn("{task.fields[info]}"), TimeElapsedColumn(), console=con, transient=False)
+    task = progress.add_task(scene.name, total=1.0, info="starting")
+
+    def on_event(ev: dict) -> None:
+        if ev["type"] == "step":
+            info = (f"step {ev['step']}  ε1 = {100 * ev['axial_strain']:.2f} %  "
+                    f"σ1−σ3 = {ev['deviatoric_stress'] / 1e3:.1f} kPa  Newton {ev['newton_iterations']}")
+            progress.update(task, completed=min(1.0, ev["load_factor"]), info=info)
+        elif ev["type"] == "log":
+            progress.console.print(f"  {ev['message']}", highlight=False)
+
+    con.print(f"femdem: running [bold]{scene_path}[/] ({scene.kind}) into {out_dir} "
+              f"with {workers} local worker{'s' if workers != 1 else ''}", highlight=False)
+    try:
+        with progress:
+            summary = execute(scene, out_dir, on_event=on_event, cancel=cancel, workers=workers, store_url=store,
+                              broker_url=broker, scene_path=scene_path)
+    except KeyboardInterrupt:
+        con.print("[yellow]interrupted[/]")
+        return 130
+    except RunCancelled:
+        return 1
+    except Exception as exc:  # noqa: BLE001 - reported to the user with the manifest path
+        con.print(f"[red]run failed:[/] {type(exc).__name__}: {exc}\n  manifest: {out_dir / 'manifest.json'}")
+        return 1
+    stop = summary.get("stop") or {}
+    state = "completed" if summary.get("completed", True) else f"stopped: {stop.get('reason', '?')}"
+    con.print(f"[bold]{state}[/]: {summary.get('steps', '-')} steps, wall time {summary['wall_time_s']:.1f} s, "
+              f"core-seconds {summary.get('core_seconds', 0.0):.1f}", highlight=False)
+    print(f"results:  {out_dir / 'results.json'}")
+    for p in summary.get("figures", []):
+        if p.endswith(".png"):
+            print(f"figure:   {p}")
+    for p in summary.get("paraview", []):
+        print(f"paraview: {p}")
+    return 0 if summary.get("completed", True) else 1

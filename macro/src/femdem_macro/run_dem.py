@@ -1,0 +1,176 @@
+"""A pure-DEM scene: one RVE driven along a loading path (the paper's "pure DEM" element test)."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from femdem_protocol.scene import DemScene
+from femdem_protocol.scene.loading import BiaxialLoading
+
+from .output import PvdSeries, write_contacts_vtu, write_discs_vtu
+from .run_record import write_json_atomic
+from .runner import RunCancelled, stress_measures
+
+__all__ = ["run_dem_scene", "write_rve_vtk", "biaxial_curve"]
+
+
+def write_rve_vtk(state, folder: Path, tag: str) -> tuple[Path, Path]:
+    """Discs and contact network of an RVE state as two VTU files ``discs-TAG.vtu``, ``contacts-TAG.vtu``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    x = (state.h @ state.s.T).T
+    v = state.u
+    discs = write_discs_vtu(folder / f"discs-{tag}.vtu", x, state.radius, v, state.theta, state.omega)
+    pi, pj = np.asarray(state.pi), np.asarray(state.pj)
+    d = state.s[pj] + np.asarray(state.img, dtype=float) - state.s[pi]
+    branch = (state.h @ d.T).T
+    bonded = None if state.bonded is None else np.asarray(state.bonded).astype(bool)
+    contacts = write_contacts_vtu(folder / f"contacts-{tag}.vtu", x, np.column_stack([pi, pj]), branch,
+                                  np.asarray(state.fn), bonded, np.asarray(state.fs))
+    return discs, contacts
+
+
+def biaxial_curve(rec: dict[str, np.ndarray]) -> dict[str, list[float]]:
+    """Curve of a servo biaxial run (compression positive): ε1 = 1 − F_yy, ε_v = 1 − det F, σ1 − σ3, p, q/p."""
+    out: dict[str, list[float]] = {k: [] for k in ("axial_strain", "volumetric_strain", "deviatoric_stress",
+                                                    "mean_stress", "stress_ratio", "lateral_stress")}
+    for ea, ev, sa, sl, ss in zip(rec["strain_axial"], rec["volumetric_strain"], rec["sigma_axial"],
+                                  rec["sigma_lateral"], rec["sigma_shear"]):
+        q, p = stress_measures(np.array([[sl, ss], [ss, sa]]))
+        out["axial_strain"].append(float(1.0 - math.exp(ea)))      # -(F_yy - 1), as the macro curve
+        out["volumetric_strain"].append(float(1.0 - math.exp(ev)))  # 1 - det F
+        out["deviatoric_stress"].append(q)
+        out["mean_stress"].append(p)
+        out["stress_ratio"].append(q / p if p > 0 else None)
+        out["lateral_stress"].append(float(-sl))
+    return out
+
+
+def _biaxial(scene: DemScene, loading: BiaxialLoading, state, params, out_dir: Path, on_event, cancel,
+             vtk_series) -> dict[str, Any]:
+    from femdem_rve.engine import time_step
+    from femdem_rve.mixed import run_mixed
+
+    sigma0 = loading.lateral_stress or scene.material.preparation.p0
+    dt = time_step(state, params)
+    rate = -loading.strain_per_step / dt
+    record_every = max(1, int(round(loading.record_every / loading.strain_per_step)))
+    segments = max(1, int(math.ceil(loading.axial_strain / 0.005)))
+    merged: dict[str, list] = {}
+    lateral_err = 0.0
+    t0 = time.perf_counter()
+    dem_steps = 0
+    for k in range(1, segments + 1):
+        target = math.log(1.0 - loading.axial_strain * k / segments)  # log strain, compression < 0
+        rec = run_mixed(state, params, rate, sigma0, target, record_every)
+        first = 0 if k == 1 else 1
+        for key, val in rec.items():
+            if isinstance(val, np.ndarray):
+                merged.setdefault(key, []).extend(np.asarray(val)[first:].tolist())
+        if k > 1 or segments == 1:
+            lateral_err = max(lateral_err, float(rec.get("lateral_error_max", 0.0)))
+        dem_steps = int(state.step)
+        curve = biaxial_curve({key: np.asarray(v) for key, v in merged.items()})
+        if vtk_series is not None:
+            d, c = write_rve_vtk(state, out_dir / "paraview", f"{k:04d}")
+            vtk_series[0].add(-target, d)
+            vtk_series[1].add(-target, c)
+        if on_event:
+            on_event({"type": "step", "step": k, "load_factor": k / segments, "t": k / segments,
+                      "axial_strain": curve["axial_strain"][-1], "deviatoric_stress": curve["deviatoric_stress"][-1],
+                      "volumetric_strain": curve["volumetric_strain"][-1], "newton_iterations": 0,
+                      "dt": 1.0 / segments, "wall_time_s": time.perf_counter() - t0,
+                      "cost": {"dem_s": time.perf_counter() - t0, "transport_s": 0.0, "store_s": 0.0,
+                               "fe_s": 0.0, "idle_s": 0.0}})
+        if cancel.is_set():
+            raise RunCancelled(f"cancelled at axial strain {curve['axial_strain'][-1]:.4f}")
+    curve = biaxial_curve({key: np.asarray(v) for key, v in merged.items()})
+    i_peak = int(np.argmax(curve["deviatoric_stress"]))
+    return {"curve": curve, "lateral_stress_error_max": lateral_err, "dem_steps": dem_steps, "dt": dt,
+            "peak_deviatoric_stress": curve["deviatoric_stress"][i_peak],
+            "axial_strain_at_peak": curve["axial_strain"][i_peak], "sigma0": sigma0}
+
+
+def _strain_path(scene: DemScene, state, params, out_dir: Path, on_event, cancel, vtk_series) -> dict[str, Any]:
+    from femdem_rve.job import run_increment
+
+    curve: dict[str, list] = {k: [] for k in ("axial_strain", "volumetric_strain", "deviatoric_stress",
+                                               "mean_stress", "stress_ratio")}
+    F_hist, P_hist, conv = [], [], []
+    F_prev = np.eye(2)
+    k = 0
+    n_total = len(scene.loading.F) * scene.loading.increments
+    t0 = time.perf_counter()
+    for target in scene.loading.F:
+        F_t = np.asarray(target, dtype=float).reshape(2, 2)
+        start = F_prev.copy()
+        for i in range(1, scene.loading.increments + 1):
+            F_new = start + (F_t - start) * i / scene.loading.increments
+            state, res = run_increment(state, F_new - F_prev, params)
+            F_prev = F_new
+            k += 1
+            q, p = stress_measures(res.sigma)
+            curve["axial_strain"].append(float(-(F_new[1, 1] - 1.0)))
+            curve["volumetric_strain"].append(float(1.0 - np.linalg.det(F_new)))
+            curve["deviatoric_stress"].append(q)
+            curve["mean_stress"].append(p)
+            curve["stress_ratio"].append(q / p if p > 0 else None)
+            F_hist.append(F_new.tolist())
+            P_hist.append(res.P.tolist())
+            conv.append(bool(res.converged))
+            if on_event:
+                on_event({"type": "step", "step": k, "load_factor": k / n_total, "t": k / n_total,
+                          "axial_strain": curve["axial_strain"][-1], "deviatoric_stress": q,
+                          "volumetric_strain": curve["volumetric_strain"][-1], "newton_iterations": 0,
+                          "dt": 1.0 / n_total, "wall_time_s": time.perf_counter() - t0, "cost": {}})
+            if cancel.is_set():
+                raise RunCancelled(f"cancelled after increment {k}")
+    if vtk_series is not None:
+        d, c = write_rve_vtk(state, out_dir / "paraview", "final")
+        vtk_series[0].add(1.0, d)
+        vtk_series[1].add(1.0, c)
+    return {"curve": curve, "F": F_hist, "P": P_hist, "converged": conv, "dem_steps": int(state.step)}
+
+
+def run_dem_scene(scene: DemScene, out_dir: Path, *, on_event: Callable | None, cancel: threading.Event,
+                  base_dir: Path) -> dict[str, Any]:
+    """Prepare the RVE and drive it along the scene's loading path; returns the summary."""
+    from femdem_rve.from_scene import params_from_scene, prepare_from_scene
+    from femdem_rve.snapshot import encode
+
+    params = params_from_scene(scene)
+    if on_event:
+        on_event({"type": "log", "message": f"preparing the RVE ({scene.material.n_grains} grains)"})
+    t0 = time.perf_counter()
+    state, provenance = prepare_from_scene(scene, base_dir=base_dir)
+    t_prep = time.perf_counter() - t0
+    (out_dir / "rve-initial.snapshot").write_bytes(encode(state))
+    series = None
+    if scene.output.vtk:
+        series = (PvdSeries(out_dir / "paraview" / "discs.pvd"), PvdSeries(out_dir / "paraview" / "contacts.pvd"))
+        d, c = write_rve_vtk(state, out_dir / "paraview", "0000")
+        series[0].add(0.0, d)
+        series[1].add(0.0, c)
+    if isinstance(scene.loading, BiaxialLoading):
+        out = _biaxial(scene, scene.loading, state, params, out_dir, on_event, cancel, series)
+    else:
+        out = _strain_path(scene, state, params, out_dir, on_event, cancel, series)
+    wall = time.perf_counter() - t0
+    summary = {"kind": "dem", "name": scene.name, "completed": True, "preparation": provenance,
+               "preparation_s": t_prep, "dem_steps": out.get("dem_steps"), "core_seconds": wall,
+               **{k: v for k, v in out.items() if k not in ("curve", "F", "P", "converged")}}
+    doc = {"format": "femdem-results/1", "kind": "dem", "name": scene.name, "curve": out["curve"],
+           "steps": [], "summary": summary, **{k: out[k] for k in ("F", "P", "converged") if k in out}}
+    write_json_atomic(out_dir / "results.json", doc)
+    if scene.output.figures:
+        from .plots import plot_results
+
+        summary["figures"] = [str(p) for p in plot_results(doc, out_dir / "figures")]
+    if series is not None:
+        summary["paraview"] = [str(series[0].path), str(series[1].path)]
+    return summary

@@ -1,0 +1,179 @@
+"""A two-scale scene: the macro FE problem, its Gauss-point material, outputs per converged step."""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from femdem_protocol.scene import TwoScaleScene
+
+from .fe import Problem, run
+from .fe.results import FE_KEYS
+from .output import PvdSeries, write_gauss_vtu, write_macro_vtu
+from .run_record import write_json_atomic
+from .runner import RunCancelled, stress_measures
+from .scene_problem import analytic_material, build_conditions, build_mesh, newton_settings, stepping_settings
+
+__all__ = ["run_two_scale_scene", "curve_point"]
+
+
+def curve_point(sigma: np.ndarray, F_bar: np.ndarray) -> dict[str, float]:
+    """One point of the macro curve (compression positive) from σ̄ and F̄."""
+    q, p = stress_measures(sigma)
+    return {"axial_strain": float(-(F_bar[1, 1] - 1.0)), "volumetric_strain": float(1.0 - np.linalg.det(F_bar)),
+            "deviatoric_stress": q, "mean_stress": p, "stress_ratio": q / p if p > 0 else None}
+
+
+class _StepWriter:
+    """Writes VTU/PVD per converged step and collects the JSON step records."""
+
+    def __init__(self, out_dir: Path, mesh, system, every: int, vtk: bool):
+        self.out_dir, self.mesh, self.system = out_dir, mesh, system
+        self.every, self.vtk = every, vtk
+        self.vtk_dir = out_dir / "paraview"
+        if vtk:
+            self.vtk_dir.mkdir(exist_ok=True)
+            self.macro_series = PvdSeries(self.vtk_dir / "macro.pvd")
+            self.gauss_series = PvdSeries(self.vtk_dir / "gauss.pvd")
+        self.gp_per_cell = system.quadrature.points.shape[0]
+
+    def write(self, step: int, t: float, u: np.ndarray, gauss: dict[str, np.ndarray]) -> None:
+        if not self.vtk or step % self.every:
+            return
+        F = gauss["F"]
+        J = np.linalg.det(F)
+        fields = {"F": F, "P": gauss["P"], "sigma": gauss["sigma"], "volumetric_strain": J - 1.0}
+        if "indicator" in gauss:
+            fields["acoustic_indicator"] = gauss["indicator"]
+            fields["acoustic_angle_deg"] = np.degrees(gauss["theta"])
+        if "broken_bond_fraction" in gauss:
+            fields["broken_bond_fraction"] = gauss["broken_bond_fraction"]
+        m = write_macro_vtu(self.vtk_dir / f"macro-{step:05d}.vtu", self.mesh.points, self.mesh.cells, u, fields,
+                            self.gp_per_cell)
+        g = write_gauss_vtu(self.vtk_dir / f"gauss-{step:05d}.vtu", self.system.geometry.X.reshape(-1, 2), fields)
+        self.macro_series.add(t, m)
+        self.gauss_series.add(t, g)
+
+
+def _material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int, store_url: str, broker_url: str,
+              base_dir: Path, resume: bool, on_event):
+    if scene.macro.material.model != "rve":
+        return analytic_material(scene), None
+    from .rve_setup import rve_material
+
+    return rve_material(scene, out_dir, n_gp, workers=workers, store_url=store_url, broker_url=broker_url,
+                        base_dir=base_dir, resume=resume, on_event=on_event)
+
+
+def run_two_scale_scene(scene: TwoScaleScene, out_dir: Path, *, on_event: Callable | None, cancel: threading.Event,
+                        resume: bool, workers: int, store_url: str, broker_url: str, base_dir: Path) -> dict[str, Any]:
+    """Run a two-scale (or analytic-material verification) scene; returns the summary."""
+    mesh = build_mesh(scene, base_dir)
+    bcs, loads = build_conditions(scene, mesh)
+    order = 3 if scene.macro.quadrature == "3x3" else 2
+    probe = Problem(mesh, None, bcs, loads, quadrature_order=order)  # type: ignore[arg-type]
+    system = probe.system()
+    n_gp = system.geometry.n_points
+    material, service = _material(scene, out_dir, n_gp, workers=workers, store_url=store_url, broker_url=broker_url,
+                                  base_dir=base_dir, resume=resume, on_event=on_event)
+    problem = Problem(mesh, material, bcs, loads, quadrature_order=order, newton=newton_settings(scene),
+                      stepping=stepping_settings(scene), acoustic=scene.output.acoustic_tensor, axial_direction=1)
+    writer = _StepWriter(out_dir, mesh, system, scene.output.every, scene.output.vtk)
+    steps: list[dict[str, Any]] = []
+    sigma0 = np.zeros((2, 2))
+    curve: dict[str, list[float]] = {k: [] for k in ("load_factor", "axial_strain", "volumetric_strain",
+                                                      "deviatoric_stress", "mean_stress", "stress_ratio")}
+    t_start = time.perf_counter()
+    state = {"t": 0.0, "wall": t_start, "counters": dict(getattr(material, "counters", {}) or {})}
+    t_end = problem.stepping.t_end
+
+    def add_point(t: float, sigma: np.ndarray, F_bar: np.ndarray) -> dict[str, float]:
+        pt = curve_point(sigma, F_bar)
+        curve["load_factor"].append(float(t))
+        for k, v in pt.items():
+            curve[k].append(v)
+        return pt
+
+    def on_step(rec) -> None:
+        now = time.perf_counter()
+        counters = dict(getattr(material, "counters", {}) or {})
+        prev = state["counters"]
+        delta = {k: counters.get(k, 0) - prev.get(k, 0) for k in counters}
+        fe_s = float(sum(rec.timings.get(k, 0.0) for k in FE_KEYS))
+        wall = now - state["wall"]
+        n_w = max(1, getattr(service, "n_workers", 1) or 1)
+        dem_s = float(delta.get("dem_s", 0.0)) / n_w
+        store_s = float(delta.get("store_s", 0.0)) / n_w
+        transport_s = float(delta.get("transport_s", 0.0))
+        idle_s = max(0.0, wall - fe_s - dem_s - store_s - transport_s)
+        pt = add_point(rec.t, rec.sigma_avg, rec.F_bar)
+        g = rec.gauss
+        entry: dict[str, Any] = {
+            "step": rec.step, "t": rec.t, "increment": rec.t - state["t"],
+            "newton_iterations": rec.newton["iterations"], "residuals": rec.newton["residuals"],
+            "cuts": rec.newton.get("cuts", 0), "wall_time_s": wall,
+            "cost": {"dem_s": dem_s, "transport_s": transport_s, "store_s": store_s, "fe_s": fe_s, "idle_s": idle_s},
+            "rve_jobs": int(delta.get("rve_jobs", 0)), "dem_steps": int(delta.get("dem_steps", 0)),
+            **pt,
+            "loss_of_ellipticity": bool(rec.loss_of_ellipticity),
+            "gauss": {k: np.asarray(g[k]).tolist() for k in ("P", "sigma", "F") if k in g},
+        }
+        if "indicator" in g:
+            ind = np.asarray(g["indicator"], dtype=float)
+            k_min = int(np.argmin(ind))
+            entry.update(acoustic_indicator=ind.tolist(), acoustic_angle_deg=np.degrees(g["theta"]).tolist(),
+                         acoustic_min=float(ind[k_min]), acoustic_min_gauss_point=k_min)
+            if rec.loss_of_ellipticity:
+                msg = (f"loss of ellipticity at step {rec.step}, Gauss point {k_min}, "
+                       f"angle {np.degrees(g['theta'][k_min]):.1f}°")
+                entry["message"] = msg
+                if on_event:
+                    on_event({"type": "log", "message": msg})
+        steps.append(entry)
+        writer.write(rec.step, rec.t, rec.u, g)
+        state.update(t=rec.t, wall=now, counters=counters)
+        if on_event:
+            on_event({"type": "step", "step": rec.step, "load_factor": rec.t / t_end, "t": rec.t,
+                      "axial_strain": pt["axial_strain"], "deviatoric_stress": pt["deviatoric_stress"],
+                      "volumetric_strain": pt["volumetric_strain"], "newton_iterations": rec.newton["iterations"],
+                      "dt": entry["increment"], "wall_time_s": now - t_start, "cost": entry["cost"]})
+        if cancel.is_set():
+            raise RunCancelled(f"cancelled after step {rec.step}")
+
+    try:
+        sigma0 = np.asarray(getattr(material, "initial_sigma", sigma0), dtype=float)
+        add_point(0.0, sigma0, np.eye(2))
+        results = run(problem, system=system, on_step=on_step)
+    finally:
+        if service is not None:
+            service.close()
+    summary = {
+        "kind": "two-scale", "name": scene.name, "completed": bool(results.stop.get("completed", False)),
+        "stop": results.stop, "steps": len(steps),
+        "newton_iterations": int(sum(s["newton_iterations"] for s in steps)),
+        "fe_s": results.fe_seconds(), "material_s": results.material_seconds(),
+        "fe_fraction": results.fe_seconds() / max(1e-12, time.perf_counter() - t_start),
+        "rve_jobs": int(getattr(material, "counters", {}).get("rve_jobs", 0)),
+        "dem_steps": int(getattr(material, "counters", {}).get("dem_steps", 0)),
+        "core_seconds": float(getattr(material, "counters", {}).get("dem_s", 0.0)),
+        "workers": getattr(service, "n_workers", 0),
+    }
+    gp = system.geometry.X.reshape(-1, 2)
+    results_doc = {
+        "format": "femdem-results/1", "kind": "two-scale", "name": scene.name, "curve": curve, "steps": steps,
+        "mesh": {"nodes": mesh.points.tolist(), "cells": mesh.cells.tolist(), "element": scene.macro.element,
+                 "gauss_points": gp.tolist()},
+        "stop": results.stop, "timings": results.timings, "summary": summary,
+    }
+    write_json_atomic(out_dir / "results.json", results_doc)
+    if scene.output.figures:
+        from .plots import plot_results
+
+        summary["figures"] = [str(p) for p in plot_results(results_doc, out_dir / "figures")]
+    if scene.output.vtk:
+        summary["paraview"] = [str(out_dir / "paraview" / "macro.pvd"), str(out_dir / "paraview" / "gauss.pvd")]
+    return summary

@@ -1,0 +1,62 @@
+"""Backends that run batches of RVE jobs for :class:`~femdem_macro.materials.rve.RveMaterial`.
+
+``InProcessBackend`` runs them one after another in this process (``--workers 0``: debugging,
+tests, and the reference the distributed service must reproduce bit for bit).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from femdem_protocol.store import SnapshotStore
+
+from .materials.rve import RveReply, RveRequest
+
+__all__ = ["InProcessBackend"]
+
+
+class InProcessBackend:
+    """Run RVE jobs sequentially in this process against a snapshot store.
+
+    Parameters
+    ----------
+    store : SnapshotStore
+    params : femdem_rve.params.DemParams
+    run : str
+        Run id (the store's namespace).
+    """
+
+    n_workers = 1
+
+    def __init__(self, store: SnapshotStore, params, run: str):
+        from femdem_rve.job import run_job
+
+        self.store, self.params, self.run_id = store, params, run
+        self._run_job = run_job
+
+    def run(self, requests: list[RveRequest]) -> list[RveReply]:
+        out = []
+        cache: dict[str, bytes] = {}
+        for req in requests:
+            t0 = time.perf_counter()
+            blob = cache.get(req.in_key)
+            if blob is None:
+                blob = cache[req.in_key] = self.store.get(req.in_key)
+            t1 = time.perf_counter()
+            P, new, info = self._run_job(blob, req.dF, self.params, tangent=req.tangent)
+            t2 = time.perf_counter()
+            if req.out_key is not None:
+                self.store.put(req.out_key, new)
+            info["store_s"] = (t1 - t0) + (time.perf_counter() - t2)
+            tangent = np.asarray(info.pop("tangent")) if "tangent" in info else None
+            out.append(RveReply(np.asarray(P), req.out_key, bool(info.get("converged", True)), tangent, info))
+        return out
+
+    def commit(self, step: int, keys: dict[int, str]) -> None:
+        self.store.commit(self.run_id, keys, step)
+        self.store.collect_trials(self.run_id, step)
+
+    def close(self) -> None:
+        self.store.close()

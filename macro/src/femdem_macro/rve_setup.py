@@ -1,0 +1,83 @@
+"""Set up the RVE material of a two-scale run: prepare (or resume) the Gauss points' RVEs in the
+snapshot store, choose the backend (in-process or the worker service), build the material."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+
+from femdem_protocol.keys import snapshot_key, trial_tag
+from femdem_protocol.scene import TwoScaleScene
+from femdem_protocol.store import open_store
+
+from .materials.rve import RveMaterial
+
+__all__ = ["rve_material", "run_id_of"]
+
+
+def run_id_of(out_dir: Path) -> str:
+    """A store-safe run id from the results folder's name."""
+    return re.sub(r"[^A-Za-z0-9_.-]", "_", Path(out_dir).resolve().name)[:128] or "run"
+
+
+def _prepare(scene: TwoScaleScene, store, run: str, n_gp: int, base_dir: Path, on_event):
+    from femdem_rve.from_scene import prepare_from_scene
+    from femdem_rve.snapshot import encode
+
+    same = scene.macro.material.seeds == "same"
+    n_rve = 1 if same else n_gp
+    keys, sigmas, provenance = [], [], []
+    for g in range(n_rve):
+        if on_event:
+            on_event({"type": "log", "message": f"preparing RVE {g + 1}/{n_rve} "
+                                                f"({scene.material.n_grains} grains, p0 = {scene.material.preparation.p0:g} Pa)"})
+        state, prov = prepare_from_scene(scene, seed_offset=0 if same else g, base_dir=base_dir)
+        key = snapshot_key(run, g, 0, "init")
+        store.put(key, encode(state))
+        keys.append(key)
+        sigmas.append(np.asarray(state.sigma))
+        provenance.append(prov)
+    if same:
+        keys = keys * n_gp
+        sigmas = sigmas * n_gp
+    store.commit(run, dict(enumerate(keys)), 0)
+    return keys, np.mean(sigmas, axis=0), provenance
+
+
+def rve_material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int, store_url: str, broker_url: str,
+                 base_dir: Path, resume: bool, on_event):
+    """(RveMaterial, backend) for the scene; the backend is closed by the caller."""
+    from femdem_rve.from_scene import params_from_scene
+
+    run = run_id_of(out_dir)
+    url = store_url or f"local:{Path(out_dir) / 'store'}"
+    store = open_store(url)
+    params = params_from_scene(scene)
+    first_step = 1
+    if resume:
+        committed = store.get_committed(run)
+        keys = [committed.pointers[g] for g in range(n_gp)]
+        first_step = committed.step + 1
+        from femdem_rve.snapshot import decode
+
+        sigma0 = np.mean([decode(store.get(k)).sigma for k in keys[:1]], axis=0)
+        provenance = [{"resumed_from_step": committed.step}]
+    else:
+        keys, sigma0, provenance = _prepare(scene, store, run, n_gp, base_dir, on_event)
+    if workers == 0:
+        from .rve_backends import InProcessBackend
+
+        backend = InProcessBackend(store, params, run)
+    else:
+        from .service.rve_service import ServiceBackend
+
+        backend = ServiceBackend(store, url, params, run, workers=workers, broker_url=broker_url)
+    s = scene.solver.macro
+    tangent = s.tangent if s.tangent in ("forward", "central", "contact-network") else "forward"
+    material = RveMaterial(backend, keys, tangent=tangent, epsilon=s.epsilon,
+                           key_of=lambda g, step, it: snapshot_key(run, g, step, trial_tag(it)), first_step=first_step)
+    material.initial_sigma = sigma0
+    material.provenance = provenance
+    return material, backend
