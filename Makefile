@@ -17,10 +17,17 @@ venv: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/femdem run scenes/demo-two-scale.toml
 
-test: $(STAMP)
+# The browser test drives Debian's chromium with playwright-core (no browser download).
+BROWSER_STAMP := tests/browser/node_modules/.installed
+$(BROWSER_STAMP): tests/browser/package.json tests/browser/package-lock.json
+	@if command -v npm >/dev/null 2>&1; then \
+	  (cd tests/browser && npm ci --no-audit --no-fund --loglevel=error) && touch $(BROWSER_STAMP); \
+	else echo "npm not found: the browser test will be skipped"; fi
+
+test: $(STAMP) $(BROWSER_STAMP)
 	$(BIN)/python -m pytest -q tests
 
-test-all: $(STAMP)
+test-all: $(STAMP) $(BROWSER_STAMP)
 	$(BIN)/python -m pytest -q tests -m "slow or not slow"
 
 clean:

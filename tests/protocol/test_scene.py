@@ -153,3 +153,20 @@ def test_example_scenes_parse_as_toml_without_unused_tables() -> None:
     for path in SCENES:
         data = tomllib.loads(path.read_text())
         parse_scene(data, str(path))
+
+
+@pytest.mark.parametrize("path", SCENES, ids=[p.name for p in SCENES])
+def test_resolved_scene_validates_again(path: Path) -> None:
+    from femdem_protocol.scene import scene_to_dict
+
+    scene = load_scene(path)
+    again = parse_scene(scene_to_dict(scene))
+    assert again == scene
+
+
+def test_cell_size_instead_of_count() -> None:
+    s = parse_scene(with_(DEM, "material.cell_size", 0.2))
+    assert s.material.n_grains is None and s.material.cell_size == 0.2
+    with pytest.raises(SceneError) as info:
+        parse_scene(with_(with_(DEM, "material.cell_size", 0.2), "material.n_grains", 100))
+    assert str(info.value.errors[0]) == "material.cell_size: give either n_grains or cell_size, not both"

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from femdem_protocol.keys import snapshot_key, trial_tag
+from femdem_protocol.keys import snapshot_key
 from femdem_protocol.scene import TwoScaleScene
 from femdem_protocol.store import open_store
 
@@ -77,7 +77,7 @@ def rve_material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int
     s = scene.solver.macro
     tangent = s.tangent if s.tangent in ("forward", "central", "contact-network") else "forward"
     material = RveMaterial(backend, keys, tangent=tangent, epsilon=s.epsilon,
-                           key_of=lambda g, step, it: snapshot_key(run, g, step, trial_tag(it)), first_step=first_step)
+                           key_of=lambda g, step, digest: snapshot_key(run, g, step, f"trial.{digest}"), first_step=first_step)
     material.initial_sigma = sigma0
     material.provenance = provenance
     return material, backend

@@ -13,11 +13,11 @@ __all__ = ["Assembler"]
 
 
 class Assembler:
-    """Assemble f_int and K for one mesh; the sparsity pattern is computed once.
+    r"""Assemble f_int and K for one mesh; the sparsity pattern is computed once.
 
     .. math::
-        f^{int}_{ai} = \\sum_q P_{iJ}\\, \\partial N_a/\\partial X_J\\, dV_q, \\qquad
-        K_{aibk} = \\sum_q \\partial N_a/\\partial X_J\\, A_{iJkL}\\, \\partial N_b/\\partial X_L\\, dV_q.
+        f^{int}_{ai} = \sum_q P_{iJ}\, \partial N_a/\partial X_J\, dV_q, \qquad
+        K_{aibk} = \sum_q \partial N_a/\partial X_J\, A_{iJkL}\, \partial N_b/\partial X_L\, dV_q.
 
     Parameters
     ----------
@@ -38,8 +38,14 @@ class Assembler:
         self.indices = (self._keys % self.n_dof).astype(np.int32)
         row_of = self._keys // self.n_dof
         self.indptr = np.searchsorted(row_of, np.arange(self.n_dof + 1)).astype(np.int32)
-        # precomputed B-operator for the stiffness: G[e,q,a,J] dV
-        self._dNdV = geometry.dNdX * geometry.dV[..., None, None]
+        # cached B-operator: B[e, q, (i,J), (b,k)] = δ_ik ∂N_b/∂X_J, and B^T dV
+        G = geometry.dNdX  # (e, q, b, J)
+        n_q = G.shape[1]
+        B = np.zeros((n_el, n_q, 2, 2, n_en, 2))
+        for i in range(2):
+            B[:, :, i, :, :, i] = np.swapaxes(G, 2, 3)
+        self._B = B.reshape(n_el, n_q, 4, 2 * n_en)
+        self._BtdV = np.ascontiguousarray(np.swapaxes(self._B, 2, 3) * geometry.dV[..., None, None])
 
     def gather(self, u: np.ndarray) -> np.ndarray:
         """Element nodal displacements (n_el, n_en, 2) from the global vector u (n_dof,)."""
@@ -47,15 +53,14 @@ class Assembler:
 
     def internal_force(self, P: np.ndarray) -> np.ndarray:
         """Global f_int (n_dof,) from P (n_el, n_q, 2, 2), N."""
-        fe = np.einsum("eqiJ,eqaJ->eai", P, self._dNdV)
+        n_el, n_q = P.shape[:2]
+        fe = np.matmul(self._BtdV, P.reshape(n_el, n_q, 4, 1)).sum(axis=1)  # (e, 2·n_en, 1)
         return np.bincount(self.el_dofs.ravel(), weights=fe.ravel(), minlength=self.n_dof)
 
     def element_stiffness(self, A: np.ndarray) -> np.ndarray:
         """Element matrices (n_el, n_en·2, n_en·2) from A (n_el, n_q, 2, 2, 2, 2), N/m."""
-        GA = np.einsum("eqaJ,eqiJkL->eqaikL", self._dNdV, A)
-        Ke = np.einsum("eqaikL,eqbL->eaibk", GA, self.geometry.dNdX)
-        n_el, n_en = self.cells.shape
-        return Ke.reshape(n_el, 2 * n_en, 2 * n_en)
+        n_el, n_q = A.shape[:2]
+        return np.matmul(np.matmul(self._BtdV, A.reshape(n_el, n_q, 4, 4)), self._B).sum(axis=1)
 
     def csr_data(self, Ke: np.ndarray) -> np.ndarray:
         """Sum element matrices into the data array of the cached CSR pattern."""

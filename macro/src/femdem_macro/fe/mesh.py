@@ -234,19 +234,32 @@ def read_mesh(path: str) -> Mesh:
     mesh = Mesh(pts, cells, _MESHIO_TYPES[types.pop()])
     boundary = mesh.boundary_edges()
     bkey = {tuple(sorted(e[:2])): e for e in boundary}
-    for name, per_block in getattr(m, "cell_sets_dict", {}).items():
-        nodes, edges = [], []
-        for ctype, idx in per_block.items():
-            data = [b.data for b in m.cells if b.type == ctype]
-            if not data or ctype not in ("line", "line3"):
-                continue
-            lines = old_to_new[np.vstack(data)[idx]]
-            nodes.append(lines.ravel())
-            for ln in lines:
-                e = bkey.get(tuple(sorted(ln[:2])))
-                if e is not None:
-                    edges.append(e)
-        if nodes:
-            mesh.node_sets[name] = np.unique(np.concatenate(nodes))
-            mesh.edge_sets[name] = np.array(edges, dtype=np.int64).reshape(-1, boundary.shape[1])
+    for name, lines in _named_line_cells(m).items():
+        lines = old_to_new[lines]
+        if np.any(lines < 0):
+            continue  # a line group on nodes not used by the quads
+        edges = [bkey[k] for k in (tuple(sorted(ln[:2])) for ln in lines) if k in bkey]
+        mesh.node_sets[name] = np.unique(lines)
+        mesh.edge_sets[name] = np.array(edges, dtype=np.int64).reshape(-1, boundary.shape[1])
     return mesh
+
+
+def _named_line_cells(m) -> dict:
+    """Named groups of line/line3 cells: Gmsh physical groups (field_data + gmsh:physical), or
+    meshio cell sets."""
+    out: dict = {}
+    phys = m.cell_data.get("gmsh:physical")
+    if phys is not None:
+        for name, (tag, dim) in ((k, v[:2]) for k, v in m.field_data.items()):
+            if int(dim) != 1:
+                continue
+            parts = [b.data[np.asarray(t) == tag] for b, t in zip(m.cells, phys) if b.type in ("line", "line3")]
+            parts = [p for p in parts if p.size]
+            if parts:
+                out[name] = np.vstack(parts)
+    for name, per_type in getattr(m, "cell_sets_dict", {}).items():
+        parts = [np.vstack([b.data for b in m.cells if b.type == ct])[idx]
+                 for ct, idx in per_type.items() if ct in ("line", "line3") and len(idx)]
+        if parts and name not in out:
+            out[name] = np.vstack(parts)
+    return out

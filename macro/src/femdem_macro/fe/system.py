@@ -2,9 +2,12 @@
 from __future__ import annotations
 
 import time
+import warnings
 from collections import defaultdict
 
 import numpy as np
+import scipy.sparse as sp
+import scipy.linalg as sla
 import scipy.sparse.linalg as spla
 
 from .assembly import Assembler
@@ -41,6 +44,13 @@ class Timer:
         return dict(self.seconds)
 
 
+def _check_pivots(diag_u: np.ndarray, ratio: float = 1e-13) -> None:
+    """Raise RuntimeError for a (numerically) singular K_ff: min |U_ii| < ratio · max |U_ii|."""
+    d = np.abs(diag_u)
+    if d.size and (not np.all(np.isfinite(d)) or d.min() <= ratio * d.max()):
+        raise RuntimeError(f"singular K_ff (pivot ratio {d.min() / max(d.max(), 1e-300):.1e})")
+
+
 class DiscreteSystem:
     """FE operators of a problem, built once (geometry, CSR pattern, free/prescribed block maps).
 
@@ -66,6 +76,7 @@ class DiscreteSystem:
         self.loads = PressureLoads(mesh, list(pressures), thickness)
         self.thickness = thickness
         self.timer = Timer()
+        self.dense_limit = 150  # free dofs up to which a dense LU is used (faster for tiny meshes)
         self._block_maps()
         self._boundary_operator()
 
@@ -80,18 +91,21 @@ class DiscreteSystem:
         is_free = loc >= 0
         locp = -np.ones(n, dtype=np.int64)
         locp[p] = np.arange(p.size)
+        # the selected entries keep the row-major order of the full CSR data, and the free/prescribed
+        # renumbering is monotonic, so the blocks' CSR structure is fixed: cache indices and indptr
+        nf = f.size
         self._ff = np.flatnonzero(is_free[rows] & is_free[cols])
         self._fp = np.flatnonzero(is_free[rows] & ~is_free[cols])
-        self._ff_rc = (loc[rows[self._ff]], loc[cols[self._ff]])
-        self._fp_rc = (loc[rows[self._fp]], locp[cols[self._fp]])
+        self._ff_struct = (loc[cols[self._ff]].astype(np.int32),
+                           np.searchsorted(loc[rows[self._ff]], np.arange(nf + 1)).astype(np.int32))
+        self._fp_struct = (locp[cols[self._fp]].astype(np.int32),
+                           np.searchsorted(loc[rows[self._fp]], np.arange(nf + 1)).astype(np.int32))
 
     def blocks(self, data: np.ndarray):
-        """K_ff (CSC) and K_fp (CSR) from full CSR data."""
-        import scipy.sparse as sp
-
+        """K_ff and K_fp (CSR, cached structure) from the full CSR data."""
         nf, npr = self.partition.free.size, self.partition.prescribed.size
-        Kff = sp.csc_matrix((data[self._ff], self._ff_rc), shape=(nf, nf))
-        Kfp = sp.csr_matrix((data[self._fp], self._fp_rc), shape=(nf, npr))
+        Kff = sp.csr_matrix((data[self._ff], *self._ff_struct), shape=(nf, nf))
+        Kfp = sp.csr_matrix((data[self._fp], *self._fp_struct), shape=(nf, npr))
         return Kff, Kfp
 
     # ---- operators -----------------------------------------------------------------------------
@@ -120,15 +134,32 @@ class DiscreteSystem:
             return data
 
     def factorize(self, data: np.ndarray):
-        """Sparse LU of K_ff and the K_fp block; returns (solve, Kfp)."""
+        """LU of K_ff and the K_fp block; returns (factor, Kfp).
+
+        Dense LAPACK LU up to ``dense_limit`` free dofs, SuperLU beyond. The CSR arrays of K_ff
+        are the CSC arrays of K_ffᵀ: SuperLU factorises K_ffᵀ without a
+        format conversion and :meth:`solve` uses ``trans="T"``.
+        """
         with self.timer("fe_solve"):
             Kff, Kfp = self.blocks(data)
-            lu = spla.splu(Kff, permc_spec="COLAMD")
-            return lu, Kfp
+            if Kff.shape[0] <= self.dense_limit:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", sla.LinAlgWarning)
+                    fac = sla.lu_factor(Kff.toarray(), check_finite=False)
+                _check_pivots(np.diag(fac[0]))
+                return ("dense", fac), Kfp
+            KffT = sp.csc_matrix((Kff.data, Kff.indices, Kff.indptr), shape=Kff.shape)
+            lu = spla.splu(KffT, permc_spec="COLAMD")
+            _check_pivots(lu.U.diagonal())
+            return ("sparse", lu), Kfp
 
     def solve(self, lu, rhs: np.ndarray) -> np.ndarray:
+        """du_f = K_ff⁻¹ rhs."""
         with self.timer("fe_solve"):
-            return lu.solve(rhs)
+            kind, fac = lu
+            if kind == "dense":
+                return sla.lu_solve(fac, rhs, check_finite=False)
+            return fac.solve(rhs, trans="T")
 
     # ---- boundary average of the displacement gradient -----------------------------------------
     def _boundary_operator(self):

@@ -1,4 +1,4 @@
-"""Numerical tangent A = ∂P/∂F of a black-box material by finite differences, in ONE batch call.
+r"""Numerical tangent A = ∂P/∂F of a black-box material by finite differences, in ONE batch call.
 
 The paper's eq. (6) (forward difference, ε = 2e-5):
 

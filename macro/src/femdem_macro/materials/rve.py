@@ -17,6 +17,7 @@ is promoted to committed by :meth:`RveMaterial.commit`, i.e. only when the macro
 
 from __future__ import annotations
 
+import hashlib
 import time
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -59,6 +60,13 @@ class RveBackend(Protocol):
     def commit(self, step: int, keys: dict[int, str]) -> None: ...
 
 
+def _digest(in_key: str, dF: np.ndarray) -> str:
+    """16 hex digits of SHA-256 over the input key and the exact bytes of ΔF."""
+    h = hashlib.sha256(in_key.encode())
+    h.update(np.ascontiguousarray(dF, dtype="<f8").tobytes())
+    return h.hexdigest()[:16]
+
+
 class RveMaterial:
     """Macro material whose constitutive answer is a DEM RVE per Gauss point.
 
@@ -70,8 +78,11 @@ class RveMaterial:
     tangent : {"forward", "central", "contact-network"}
     epsilon : float
         Perturbation ε of the numerical tangent [-] (paper: 2e-5).
-    key_of : callable (gp, step, iteration) -> str
-        Name of the trial snapshot of a base run (see :mod:`femdem_protocol.keys`).
+    key_of : callable (gp, step, digest) -> str
+        Name of the trial snapshot of a base run (see :mod:`femdem_protocol.keys`). ``digest`` is a
+        hash of the job's input (committed key and ΔF), so trial keys are content-addressed: the same
+        job always writes the same key with the same bytes (the DEM is deterministic), which makes
+        retries, re-dispatch and a resumed run idempotent, and different jobs never collide.
     """
 
     def __init__(self, backend: RveBackend, initial_keys: list[str], tangent: str = "forward",
@@ -80,7 +91,7 @@ class RveMaterial:
             raise ValueError(f"tangent must be 'forward', 'central' or 'contact-network', got {tangent!r}")
         self.backend, self.tangent, self.epsilon = backend, tangent, float(epsilon)
         self.initial_keys = list(initial_keys)
-        self.key_of = key_of or (lambda gp, step, it: f"trial:{gp}:{step}:{it}")
+        self.key_of = key_of or (lambda gp, step, digest: f"trial:{gp}:{step}:{digest}")
         self.step = first_step          # step being solved (committed step + 1)
         self.iteration = 0              # evaluations within the current step
         self.counters = {"rve_jobs": 0, "dem_steps": 0, "dem_s": 0.0, "store_s": 0.0, "transport_s": 0.0,
@@ -105,11 +116,10 @@ class RveMaterial:
         n = F.shape[0]
         dF = F - state.F
         keys = state.fields["key"]
-        it = self.iteration
         self.iteration += 1
         eps = self.epsilon
         D = perturbation_directions()
-        reqs = [RveRequest(g, str(keys[g]), dF[g].copy(), self.key_of(g, self.step, it),
+        reqs = [RveRequest(g, str(keys[g]), dF[g].copy(), self.key_of(g, self.step, _digest(str(keys[g]), dF[g])),
                            tangent and self.tangent == "contact-network") for g in range(n)]
         signs: list[float] = []
         if tangent and self.tangent in ("forward", "central"):

@@ -100,7 +100,8 @@ class Damping(SceneModel):
 class RveMaterial(SceneModel):
     """The meso-scale material: a periodic assembly of polydisperse discs."""
 
-    n_grains: PositiveInt | None = Field(400, description="Number of discs in the RVE [-].")
+    n_grains: PositiveInt | None = Field(None, description="Number of discs in the RVE [-]; 400 (the paper's) "
+                                         "unless cell_size is given.")
     cell_size: interval(0, None, lo_open=True, description="Side of the square RVE cell [m]; alternative to n_grains.") | None = None
     d_min: interval(0, None, lo_open=True, description="Smallest disc diameter [m].") = 0.5e-3
     d_max: interval(0, None, lo_open=True, description="Largest disc diameter [m].") = 16.0e-3
@@ -116,15 +117,21 @@ class RveMaterial(SceneModel):
     contact: Contact = Contact()
     damping: Damping = Damping()
 
+    @model_validator(mode="before")
+    @classmethod
+    def _default_count(cls, data):
+        if isinstance(data, dict) and data.get("n_grains") is None and data.get("cell_size") is None:
+            data = {**data, "n_grains": 400}
+        return data
+
     @model_validator(mode="after")
     def _sizes(self) -> "RveMaterial":
         if self.d_min > self.d_max:
             raise ValueError(f"d_min: must not exceed d_max ({self.d_max:g} m), got {self.d_min:g}")
-        given = {"n_grains": self.n_grains, "cell_size": self.cell_size}
-        if "cell_size" in self.model_fields_set and "n_grains" in self.model_fields_set and None not in given.values():
+        if self.n_grains is not None and self.cell_size is not None:
             raise ValueError("cell_size: give either n_grains or cell_size, not both")
-        if self.n_grains is None and self.cell_size is None:
-            raise ValueError("n_grains: give n_grains or cell_size")
-        if self.n_grains is not None and self.n_grains < 2 and "cell_size" not in self.model_fields_set:
+        if self.n_grains is not None and self.n_grains < 2:
             raise ValueError(f"n_grains: an RVE needs at least 2 grains, got {self.n_grains}")
+        if self.cell_size is not None and self.cell_size < 2.2 * self.d_max:
+            raise ValueError(f"cell_size: must be at least 2.2 d_max ({2.2 * self.d_max:g} m), got {self.cell_size:g}")
         return self

@@ -26,7 +26,6 @@ SCHEMA_VERSION = 1
 def _check_physics(material: RveMaterial, physics: Physics) -> None:
     """Refuse parameters of an effect that is switched off, and an effect on without its parameters."""
     c = material.contact
-    set_c = c.model_fields_set
     if physics.bonds:
         if c.cohesion == 0.0 and c.tensile_strength == 0.0:
             raise ValueError("material.contact.cohesion: physics.bonds is on, so give cohesion or tensile_strength > 0")
@@ -37,16 +36,19 @@ def _check_physics(material: RveMaterial, physics: Physics) -> None:
     if physics.contact_moments:
         if c.rolling_stiffness == 0.0:
             raise ValueError("material.contact.rolling_stiffness: physics.contact_moments is on, so it must be > 0")
-    elif "rolling_stiffness" in set_c or "rolling_limit" in set_c:
-        raise ValueError("material.contact.rolling_stiffness: given but physics.contact_moments is off")
+    else:
+        for name in ("rolling_stiffness", "rolling_limit"):
+            if getattr(c, name) != 0.0:
+                raise ValueError(f"material.contact.{name}: is {getattr(c, name):g} but physics.contact_moments is off")
     d = material.damping
     if physics.local_damping:
         if d.local == 0.0:
             raise ValueError("material.damping.local: physics.local_damping is on, so it must be > 0")
     elif d.local != 0.0:
         raise ValueError(f"material.damping.local: is {d.local:g} but physics.local_damping is off")
-    if not physics.viscous_damping and "viscous_ratio" in d.model_fields_set:
-        raise ValueError("material.damping.viscous_ratio: given but physics.viscous_damping is off")
+    default_ratio = type(d).model_fields["viscous_ratio"].default
+    if not physics.viscous_damping and d.viscous_ratio != default_ratio:
+        raise ValueError(f"material.damping.viscous_ratio: is {d.viscous_ratio:g} but physics.viscous_damping is off")
 
 
 class _SceneBase(SceneModel):

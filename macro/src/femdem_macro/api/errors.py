@@ -1,0 +1,60 @@
+"""Exception handlers: every refusal is ``{"detail": ...}`` naming what was wrong."""
+
+from __future__ import annotations
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from femdem_protocol.scene import SceneError
+
+from .run_manager import StateConflict
+from .run_store import IdempotencyConflict, RunNotFound
+from .scene_input import UnsupportedMediaType
+
+__all__ = ["install_error_handlers", "field_errors"]
+
+
+def field_errors(exc: SceneError) -> list[dict[str, str]]:
+    """``[{"loc": "material.contact.friction_deg", "msg": "must be in [0, 90), got 95"}, ...]``."""
+    return [{"loc": e.path or "body", "msg": e.message} for e in exc.errors]
+
+
+def _loc(parts: tuple | list) -> str:
+    return ".".join(str(p) for p in parts)
+
+
+async def _scene_error(_: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, SceneError)
+    return JSONResponse({"detail": field_errors(exc)}, status_code=422)
+
+
+async def _validation_error(_: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, RequestValidationError)
+    detail = [{"loc": _loc(e.get("loc", ())), "msg": e.get("msg", "")} for e in exc.errors()]
+    return JSONResponse({"detail": detail}, status_code=422)
+
+
+async def _not_found(_: Request, exc: Exception) -> JSONResponse:
+    return JSONResponse({"detail": f"no run with id {exc.args[0]!r}"}, status_code=404)
+
+
+async def _conflict(_: Request, exc: Exception) -> JSONResponse:
+    return JSONResponse({"detail": str(exc)}, status_code=409)
+
+
+async def _idempotency(_: Request, exc: Exception) -> JSONResponse:
+    return JSONResponse({"detail": [{"loc": "header.Idempotency-Key", "msg": str(exc)}]}, status_code=422)
+
+
+async def _media_type(_: Request, exc: Exception) -> JSONResponse:
+    return JSONResponse({"detail": str(exc)}, status_code=415)
+
+
+def install_error_handlers(app: FastAPI) -> None:
+    """Register the handlers on ``app``."""
+    app.add_exception_handler(SceneError, _scene_error)
+    app.add_exception_handler(RequestValidationError, _validation_error)
+    app.add_exception_handler(RunNotFound, _not_found)
+    app.add_exception_handler(StateConflict, _conflict)
+    app.add_exception_handler(IdempotencyConflict, _idempotency)
+    app.add_exception_handler(UnsupportedMediaType, _media_type)

@@ -1,0 +1,128 @@
+"""Views of stored runs: the public run model, the stress–strain curve and the Gauss-point fields."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+from typing import Any
+
+from .run_store import COST_KEYS, RunRecord
+from .schemas import CostBreakdown, CurvePoint, RunPublic, RunState
+
+__all__ = ["run_public", "curve_points", "CURVE_COLUMNS", "curve_csv", "read_results", "ResultsUnavailable",
+           "gauss_fields", "gauss_fields_csv"]
+
+CURVE_COLUMNS = ("step", "load_factor", "axial_strain", "deviatoric_stress", "volumetric_strain",
+                 "newton_iterations", "dt", "wall_time_s")
+
+
+def _progress(run: RunRecord) -> float:
+    if run.state is RunState.COMPLETED:
+        return 1.0
+    step = run.last_step or {}
+    value = step.get("progress", step.get("load_factor"))
+    try:
+        return min(max(float(value), 0.0), 1.0)
+    except (TypeError, ValueError):
+        return 0.0
+
+
+def run_public(run: RunRecord) -> RunPublic:
+    """The public view of one stored run (the latest step gives step, λ, iterations and progress)."""
+    step = run.last_step or {}
+    return RunPublic(
+        id=run.id, name=run.name, state=run.state, scene_hash=run.scene_hash,
+        created_at=run.created_at, started_at=run.started_at, finished_at=run.finished_at,
+        step=step.get("step"), load_factor=step.get("load_factor"), progress=_progress(run),
+        newton_iterations=step.get("newton_iterations"), axial_strain=step.get("axial_strain"),
+        deviatoric_stress=step.get("deviatoric_stress"), wall_time_s=step.get("wall_time_s"),
+        cost=CostBreakdown(**{k: run.cost.get(k, 0.0) for k in COST_KEYS}),
+        last_event_id=run.last_event_seq, attempts=run.attempts, error=run.error, summary=run.summary,
+    )
+
+
+def curve_points(step_events: Iterable[dict[str, Any]]) -> list[CurvePoint]:
+    """The converged steps in order; a resumed run that redoes steps replaces the older ones.
+
+    A step event with step number ``k`` drops every earlier point with a step number ≥ ``k``.
+    """
+    points: list[CurvePoint] = []
+    for event in step_events:
+        point = CurvePoint(**{k: event.get(k) for k in CURVE_COLUMNS})
+        while points and points[-1].step >= point.step:
+            points.pop()
+        points.append(point)
+    return points
+
+
+def curve_csv(points: list[CurvePoint]) -> Iterator[str]:
+    """The curve as CSV lines (header first; stress in Pa)."""
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow([c if c != "deviatoric_stress" else "deviatoric_stress_Pa" for c in CURVE_COLUMNS])
+    yield buf.getvalue()
+    for p in points:
+        buf.seek(0)
+        buf.truncate()
+        writer.writerow(["" if getattr(p, c) is None else getattr(p, c) for c in CURVE_COLUMNS])
+        yield buf.getvalue()
+
+
+class ResultsUnavailable(LookupError):
+    """The run has no readable ``results.json`` (yet), or not the requested step."""
+
+
+def read_results(out_dir: Path) -> dict[str, Any]:
+    """Read ``out_dir/results.json`` (read on every request, never cached)."""
+    path = out_dir / "results.json"
+    try:
+        with open(path, encoding="utf-8") as fh:
+            data = json.load(fh)
+    except FileNotFoundError:
+        raise ResultsUnavailable("the run has written no results.json (yet)") from None
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ResultsUnavailable(f"results.json cannot be read now: {exc}") from None
+    if not isinstance(data, dict) or not isinstance(data.get("steps"), list):
+        raise ResultsUnavailable("results.json has no 'steps' list")
+    return data
+
+
+def gauss_fields(out_dir: Path, step: int) -> dict[str, Any]:
+    """The Gauss-point fields of converged step ``step``: ``{name: nested list (n_gp, ...)}``."""
+    for record in read_results(out_dir)["steps"]:
+        if isinstance(record, dict) and record.get("step") == step:
+            fields = record.get("gauss")
+            if not isinstance(fields, dict):
+                raise ResultsUnavailable(f"step {step} has no Gauss-point fields")
+            return fields
+    raise ResultsUnavailable(f"results.json has no step {step}")
+
+
+def _flatten(value: Any, prefix: str) -> dict[str, Any]:
+    if isinstance(value, list):
+        out: dict[str, Any] = {}
+        for i, v in enumerate(value):
+            out.update(_flatten(v, f"{prefix}_{i}"))
+        return out
+    return {prefix: value}
+
+
+def gauss_fields_csv(fields: dict[str, Any]) -> Iterator[str]:
+    """One CSV row per Gauss point; tensor components become columns ``P_0_1`` etc."""
+    names = [k for k, v in fields.items() if isinstance(v, list)]
+    n_gp = min((len(fields[k]) for k in names), default=0)
+    rows = []
+    for g in range(n_gp):
+        row: dict[str, Any] = {"gauss_point": g}
+        for name in names:
+            row.update(_flatten(fields[name][g], name))
+        rows.append(row)
+    columns = list(rows[0]) if rows else ["gauss_point"]
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=columns, lineterminator="\n", extrasaction="ignore")
+    writer.writeheader()
+    writer.writerows(rows)
+    yield buf.getvalue()

@@ -1,0 +1,162 @@
+"""Public models of the API: the ``RunCreate / RunPublic / RunsPublic`` family and its neighbours."""
+
+from __future__ import annotations
+
+from enum import StrEnum
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field
+
+__all__ = [
+    "RunState",
+    "TERMINAL_STATES",
+    "RunCreate",
+    "CostBreakdown",
+    "RunPublic",
+    "RunsPublic",
+    "CurvePoint",
+    "CurvePublic",
+    "FieldErrorPublic",
+    "WorkerPublic",
+    "WorkersPublic",
+    "ExampleScene",
+    "ExampleScenesPublic",
+    "StatsPublic",
+]
+
+
+class RunState(StrEnum):
+    """Life cycle of a run held by the API.
+
+    ``queued`` → ``running`` → ``completed`` | ``failed`` | ``cancelled``; a run that was running
+    when the API process died becomes ``interrupted`` at the next start and may be resumed.
+    """
+
+    QUEUED = "queued"
+    RUNNING = "running"
+    COMPLETED = "completed"
+    FAILED = "failed"
+    CANCELLED = "cancelled"
+    INTERRUPTED = "interrupted"
+
+
+TERMINAL_STATES = frozenset({RunState.COMPLETED, RunState.FAILED, RunState.CANCELLED})
+
+
+class RunCreate(BaseModel):
+    """What a new run is made of: the validated scene as submitted, its hash and the idempotency key."""
+
+    model_config = ConfigDict(frozen=True)
+
+    scene: dict[str, Any] = Field(description="The scene as submitted (validated), JSON.")
+    scene_hash: str = Field(description="SHA-256 of the resolved scene's canonical JSON.")
+    name: str = Field("", description="The scene's name.")
+    idempotency_key: str | None = Field(None, description="Client-chosen key: the same key gives the same run.")
+
+
+class CostBreakdown(BaseModel):
+    """Wall time of a run by category, summed over its converged steps, s."""
+
+    dem_s: float = 0.0
+    transport_s: float = 0.0
+    store_s: float = 0.0
+    fe_s: float = 0.0
+    idle_s: float = 0.0
+
+
+class RunPublic(BaseModel):
+    """One run as the API reports it."""
+
+    id: str
+    name: str
+    state: RunState
+    scene_hash: str
+    created_at: str = Field(description="UTC, ISO 8601.")
+    started_at: str | None = None
+    finished_at: str | None = None
+    step: int | None = Field(None, description="Last converged step.")
+    load_factor: float | None = Field(None, description="Load factor λ of the last converged step.")
+    progress: float = Field(0.0, ge=0.0, le=1.0, description="Fraction of the loading done.")
+    newton_iterations: int | None = Field(None, description="Newton iterations of the last converged step.")
+    axial_strain: float | None = None
+    deviatoric_stress: float | None = Field(None, description="q of the last converged step, Pa.")
+    cost: CostBreakdown = Field(default_factory=CostBreakdown)
+    wall_time_s: float | None = Field(None, description="Executor's wall time at the last step, s.")
+    last_event_id: int = Field(0, description="Sequence number of the run's latest event.")
+    attempts: int = Field(0, description="How many times the run was started (1 + resumes).")
+    error: str | None = None
+    summary: dict[str, Any] | None = Field(None, description="What the executor returned when it finished.")
+
+
+class RunsPublic(BaseModel):
+    """A page of runs, newest first."""
+
+    data: list[RunPublic]
+    count: int
+
+
+class CurvePoint(BaseModel):
+    """One converged step of the macroscopic response."""
+
+    step: int
+    load_factor: float | None = None
+    axial_strain: float | None = None
+    deviatoric_stress: float | None = Field(None, description="Pa.")
+    volumetric_strain: float | None = None
+    newton_iterations: int | None = None
+    dt: float | None = Field(None, description="Load-factor increment Δλ of the step.")
+    wall_time_s: float | None = None
+
+
+class CurvePublic(BaseModel):
+    """The stress–strain history of a run."""
+
+    run_id: str
+    points: list[CurvePoint]
+
+
+class FieldErrorPublic(BaseModel):
+    """One reason a request was refused: the dotted field and the message."""
+
+    loc: str
+    msg: str
+
+
+class WorkerPublic(BaseModel):
+    """One RVE worker known to the broker (extra keys the registry gives are passed through)."""
+
+    model_config = ConfigDict(extra="allow")
+
+    name: str
+
+
+class WorkersPublic(BaseModel):
+    """The registered workers."""
+
+    data: list[WorkerPublic]
+    count: int
+
+
+class ExampleScene(BaseModel):
+    """One example scene file of the repository."""
+
+    name: str = Field(description="File stem, e.g. 'elastic-plate-neo-hookean'.")
+    kind: str | None = None
+    toml: str = Field(description="The file's text.")
+
+
+class ExampleScenesPublic(BaseModel):
+    """The example scenes."""
+
+    data: list[ExampleScene]
+    count: int
+
+
+class StatsPublic(BaseModel):
+    """A small summary for the dashboard: runs by state, workers and job throughput."""
+
+    runs_by_state: dict[str, int]
+    workers: int
+    queue_depth: float | None = None
+    jobs_total: float | None = Field(None, description="RVE jobs finished since the broker started.")
+    jobs_per_s: float | None = Field(None, description="Job throughput since the previous stats request, 1/s.")

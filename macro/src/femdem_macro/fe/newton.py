@@ -1,0 +1,214 @@
+"""One load step by Newton–Raphson with trial states (committed only by the caller on success)."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..materials.base import Material, MaterialResponse, MaterialState
+from .system import DiscreteSystem
+
+__all__ = ["NewtonSettings", "StepOutcome", "newton_step", "evaluate_material"]
+
+
+@dataclass
+class NewtonSettings:
+    """Newton–Raphson settings.
+
+    Attributes
+    ----------
+    criteria : tuple of {"residual", "energy", "displacement"}
+        All listed must hold: ‖R_f‖ ≤ max(rtol·‖f_ref‖, atol) with f_ref = max(‖f_int‖, ‖f_ext‖)
+        over all dofs (so reactions count); |du·R| ≤ etol·|du₁·R₀|; ‖du‖ ≤ utol·‖u‖.
+    rtol, atol : float
+        Relative and absolute (N) residual tolerances.
+    etol, utol : float
+        Energy and displacement tolerances.
+    max_iter : int
+    divergence_factor : float
+        The step fails if ‖R_f‖ exceeds this times the smallest residual of the step.
+    line_search : bool
+        Backtracking on ‖R_f‖ (trial points evaluated without tangent).
+    modified : bool
+        Modified Newton: reuse the tangent of the last converged state; material evaluated without
+        tangent, except every ``refresh`` iterations when ``refresh > 0``.
+    """
+
+    criteria: tuple = ("residual",)
+    rtol: float = 1e-8
+    atol: float = 1e-10
+    etol: float = 1e-16
+    utol: float = 1e-10
+    max_iter: int = 25
+    divergence_factor: float = 1e3
+    line_search: bool = False
+    line_search_max: int = 6
+    modified: bool = False
+    refresh: int = 0
+
+
+@dataclass
+class StepOutcome:
+    """Result of one attempted step (converged or not)."""
+
+    converged: bool
+    reason: str
+    iterations: int
+    residuals: list = field(default_factory=list)
+    energies: list = field(default_factory=list)
+    du_norms: list = field(default_factory=list)
+    u: np.ndarray | None = None
+    response: MaterialResponse | None = None
+    A_last: np.ndarray | None = None
+    material_calls: int = 0
+    material_diagnostics: dict = field(default_factory=dict)
+
+
+def evaluate_material(system: DiscreteSystem, material: Material, F, state: MaterialState, tangent: bool):
+    """Call the material once for all Gauss points (timed as "material")."""
+    with system.timer("material"):
+        return material.evaluate(F, state, tangent=tangent)
+
+
+def _residual(system, resp, u, t):
+    fi = system.internal_force(resp.P)
+    fe = system.external_force(u, t)
+    R = fi - fe
+    ref = max(np.linalg.norm(fi), np.linalg.norm(fe))
+    return R, ref
+
+
+def _check_F(F):
+    J = F[:, 0, 0] * F[:, 1, 1] - F[:, 0, 1] * F[:, 1, 0]
+    if np.any(J <= 0):
+        return f"inverted element: det F <= 0 at {int(np.sum(J <= 0))} Gauss points"
+    return None
+
+
+def _safe_evaluate(system, material, F, state, tangent):
+    """(response, None) or (None, reason): det F ≤ 0 is caught before the material is called,
+    and a material raising ArithmeticError/ValueError marks the attempt as failed."""
+    msg = _check_F(F)
+    if msg:
+        return None, msg
+    try:
+        resp = evaluate_material(system, material, F, state, tangent)
+    except (ArithmeticError, ValueError) as exc:
+        return None, f"material error: {exc}"
+    return resp, _check_response(system, resp, F)
+
+
+def _check_response(system, resp, F):
+    bad = ~resp.converged
+    if np.any(bad):
+        return f"material not converged at {int(bad.sum())} of {bad.size} Gauss points"
+    if not np.all(np.isfinite(resp.P)):
+        return "material returned non-finite stress"
+    return None
+
+
+def newton_step(system: DiscreteSystem, material: Material, u_c: np.ndarray, state_c: MaterialState,
+                A_c: np.ndarray, P_c: np.ndarray, t_new: float, settings: NewtonSettings) -> StepOutcome:
+    """Solve the step to pseudo-time ``t_new`` from the committed (u_c, state_c).
+
+    The predictor uses the tangent A_c at the committed state and the prescribed-displacement
+    increment (K_ff du_f = −R_f − K_fp Δu_p); then Newton iterations with the tangent of each iterate
+    (or A_c for modified Newton). The committed state is not changed here.
+    """
+    part = system.partition
+    f, p = part.free, part.prescribed
+    out = StepOutcome(False, "", 0)
+    u = u_c.copy()
+    up = part.values(t_new)[p]
+    # --- predictor ---
+    try:
+        data = system.stiffness_data(A_c, t_new)
+        lu, Kfp = system.factorize(data)
+    except (RuntimeError, ValueError) as exc:
+        out.reason = f"singular tangent at step start: {exc}"
+        return out
+    fi = system.internal_force(P_c)
+    R = fi - system.external_force(u, t_new)
+    rhs = -R[f] - Kfp @ (up - u[p])
+    du = system.solve(lu, rhs)
+    u[p] = up
+    u[f] += du
+    e_ref = abs(du @ rhs)
+    A_use = A_c
+    r_min = np.inf
+    for k in range(1, settings.max_iter + 1):
+        out.iterations = k
+        need_tangent = not settings.modified or (settings.refresh > 0 and k % settings.refresh == 0)
+        F = system.F(u)
+        resp, msg = _safe_evaluate(system, material, F, state_c, need_tangent)
+        _accumulate(out, resp)
+        if msg:
+            out.reason = msg
+            return out
+        R, ref = _residual(system, resp, u, t_new)
+        rn = float(np.linalg.norm(R[f]))
+        energy = float(abs(du @ rhs))
+        dun = float(np.linalg.norm(du))
+        out.residuals.append(rn)
+        out.energies.append(energy)
+        out.du_norms.append(dun)
+        ok = {
+            "residual": rn <= max(settings.rtol * ref, settings.atol),
+            "energy": energy <= settings.etol * max(e_ref, 1e-300) or energy == 0.0,
+            "displacement": dun <= settings.utol * max(np.linalg.norm(u), 1e-300),
+        }
+        if all(ok[c] for c in settings.criteria):
+            out.converged, out.reason, out.u, out.response = True, "converged", u, resp
+            out.A_last = resp.A if resp.A is not None else A_use
+            return out
+        if not np.isfinite(rn) or rn > settings.divergence_factor * max(r_min, settings.atol):
+            out.reason = f"diverged: residual {rn:.3e} > {settings.divergence_factor:g} x {r_min:.3e}"
+            return out
+        r_min = min(r_min, rn)
+        if resp.A is not None:
+            A_use = resp.A
+            try:
+                lu, _ = system.factorize(system.stiffness_data(A_use, t_new))
+            except RuntimeError as exc:
+                out.reason = f"singular tangent: {exc}"
+                return out
+        elif resp.A is None and not settings.modified:
+            raise ValueError("material returned A=None although the tangent was requested")
+        rhs = -R[f]
+        du = system.solve(lu, rhs)
+        if settings.line_search:
+            du = _line_search(system, material, u, du, state_c, t_new, rn, settings, out)
+            if du is None:
+                out.reason = "line search failed"
+                return out
+        u = u.copy()
+        u[f] += du
+    out.reason = f"no convergence in {settings.max_iter} iterations"
+    return out
+
+
+def _accumulate(out: StepOutcome, resp) -> None:
+    """Count material calls and sum the scalar numeric diagnostics (e.g. "wall_time") of a step."""
+    out.material_calls += 1
+    if resp is None:
+        return
+    for k, v in resp.diagnostics.items():
+        if np.ndim(v) == 0 and isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool):
+            out.material_diagnostics[k] = out.material_diagnostics.get(k, 0.0) + float(v)
+
+
+def _line_search(system, material, u, du, state_c, t, r0, settings, out):
+    """Halve s until ‖R_f(u + s du)‖ < (1 − 1e-4 s) r0; returns s·du (or None)."""
+    f = system.partition.free
+    s = 1.0
+    for _ in range(settings.line_search_max):
+        v = u.copy()
+        v[f] += s * du
+        resp, msg = _safe_evaluate(system, material, system.F(v), state_c, False)
+        _accumulate(out, resp)
+        if msg is None:
+            R, _ = _residual(system, resp, v, t)
+            if np.linalg.norm(R[f]) < (1 - 1e-4 * s) * r0:
+                return s * du
+        s *= 0.5
+    return None

@@ -1,0 +1,156 @@
+"""A macro boundary-value problem and the driver that runs it step by step."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..materials.base import Material
+from .acoustic import acoustic_minimum
+from .mesh import Mesh
+from .newton import NewtonSettings, evaluate_material, newton_step
+from .results import FE_KEYS, Results, StepRecord
+from .stepping import SteppingSettings, load_steps
+from .system import DiscreteSystem
+
+__all__ = ["Problem", "run"]
+
+
+@dataclass
+class Problem:
+    """Quasi-static, total-Lagrangian, plane-strain problem (SI units).
+
+    Parameters
+    ----------
+    mesh : Mesh
+    material : Material
+        Evaluated once per Newton iteration for all Gauss points.
+    bcs : list of DisplacementBC
+    pressures : list of Pressure
+    quadrature_order : int, optional
+        2 (2×2, default) or 3 (3×3).
+    thickness : float
+        m.
+    newton : NewtonSettings
+    stepping : SteppingSettings
+    acoustic : bool
+        Compute the acoustic tensor minimum at every Gauss point of every converged step.
+    axial_direction : int
+        Direction (0 or 1) of ε_axial.
+    store_gauss : bool
+        Keep per-Gauss-point P, σ, F in every step record.
+    """
+
+    mesh: Mesh
+    material: Material
+    bcs: list = field(default_factory=list)
+    pressures: list = field(default_factory=list)
+    quadrature_order: int | None = None
+    thickness: float = 1.0
+    newton: NewtonSettings = field(default_factory=NewtonSettings)
+    stepping: SteppingSettings = field(default_factory=SteppingSettings)
+    acoustic: bool = False
+    axial_direction: int = 1
+    store_gauss: bool = True
+
+    def system(self) -> DiscreteSystem:
+        return DiscreteSystem(self.mesh, list(self.bcs), list(self.pressures), self.quadrature_order, self.thickness)
+
+
+def _cauchy(P, F):
+    J = F[:, 0, 0] * F[:, 1, 1] - F[:, 0, 1] * F[:, 1, 0]
+    return P @ np.swapaxes(F, 1, 2) / J[:, None, None], J
+
+
+def run(problem: Problem, system: DiscreteSystem | None = None, on_step=None) -> Results:
+    """Run the loading program; returns :class:`Results` (also when the run stops early).
+
+    ``on_step(record)`` is called after every converged step (e.g. to write output).
+    """
+    sys_ = system or problem.system()
+    mat = problem.material
+    n_gp = sys_.geometry.n_points
+    dV = sys_.geometry.dV.ravel()
+    state = mat.initial_state(n_gp)
+    u = np.zeros(sys_.assembler.n_dof)
+    F0 = sys_.F(u)
+    r0 = evaluate_material(sys_, mat, F0, state, True)
+    if r0.A is None:
+        raise ValueError("the material must return A at the initial state")
+    if not np.all(r0.converged):
+        raise ValueError(f"material not converged at F = I at {int(np.sum(~r0.converged))} Gauss points")
+    P_c, A_c = r0.P, r0.A
+    results = Results()
+    det0 = None
+    if problem.acoustic:
+        with sys_.timer("fe_acoustic"):
+            det0, th0 = acoustic_minimum(A_c)
+        results.reference = {"det_q_min": det0, "theta": th0}
+    node_sets = {k: np.asarray(v) for k, v in problem.mesh.node_sets.items()}
+    gen = load_steps(problem.stepping, sys_.partition.breakpoints())
+    t_old, t_new = next(gen)
+    cuts, last_times = 0, sys_.timer.snapshot()
+    while True:
+        out = newton_step(sys_, mat, u, state, A_c, P_c, t_new, problem.newton)
+        if out.converged:
+            resp = out.response
+            state = mat.commit(resp.state)
+            u, P_c, A_c = out.u, resp.P, out.A_last
+            rec = _record(problem, sys_, len(results.steps) + 1, t_new, u, resp, A_c, det0, dV, node_sets, out, cuts)
+            now = sys_.timer.snapshot()
+            rec.timings = {k: now.get(k, 0.0) - last_times.get(k, 0.0) for k in now}
+            last_times = now
+            results.steps.append(rec)
+            cuts = 0
+            if on_step is not None:
+                on_step(rec)
+        else:
+            cuts += 1
+        try:
+            t_old, t_new = gen.send(out)
+        except StopIteration as stop:
+            results.stop = stop.value.to_dict()
+            break
+    results.timings = sys_.timer.snapshot()
+    results.timings["fe_total"] = float(sum(results.timings.get(k, 0.0) for k in FE_KEYS))
+    return results
+
+
+def _record(problem, sys_, step, t, u, resp, A, det0, dV, node_sets, out, cuts) -> StepRecord:
+    F = sys_.F(u)
+    P = resp.P
+    sigma, J = _cauchy(P, F)
+    R = sys_.internal_force(P) - sys_.external_force(u, t)
+    R2, u2 = R.reshape(-1, 2), u.reshape(-1, 2)
+    reactions = {k: R2[v].sum(axis=0) for k, v in node_sets.items()}
+    disp = {k: u2[v].mean(axis=0) if v.size else np.zeros(2) for k, v in node_sets.items()}
+    Fb = sys_.boundary_average_F(u)
+    a = problem.axial_direction
+    gauss = {}
+    if problem.store_gauss:
+        gauss.update(P=P, sigma=sigma, F=F)
+    lost = False
+    if problem.acoustic:
+        with sys_.timer("fe_acoustic"):
+            dmin, th = acoustic_minimum(A)
+        lost_pts = dmin <= 0
+        lost = bool(np.any(lost_pts))
+        gauss.update(det_q_min=dmin, theta=th, indicator=dmin / det0, elliptic_lost=lost_pts)
+    return StepRecord(
+        step=step,
+        t=float(t),
+        reactions=reactions,
+        displacements=disp,
+        P_avg=np.einsum("nij,n->ij", P, dV) / dV.sum(),
+        sigma_avg=np.einsum("nij,n->ij", sigma, J * dV) / (J * dV).sum(),
+        F_bar=Fb,
+        eps_axial=float(Fb[a, a] - 1.0),
+        eps_vol=float(np.linalg.det(Fb) - 1.0),
+        gauss=gauss,
+        newton={"iterations": out.iterations, "residuals": out.residuals, "energies": out.energies,
+                "du_norms": out.du_norms, "cuts": cuts, "material_calls": out.material_calls,
+                "material_diagnostics": out.material_diagnostics},
+        timings={},
+        u=u2.copy(),
+        loss_of_ellipticity=lost,
+    )

@@ -1,0 +1,18 @@
+"""RVE job service of the macro driver: broker, driver client and a local worker pool.
+
+* :class:`~femdem_macro.service.broker.Broker` (ROUTER/ROUTER, embedded thread or standalone)
+* :class:`~femdem_macro.service.client.BrokerClient` (``map(jobs) -> results``)
+* :class:`~femdem_macro.service.local_pool.LocalPool` (N ``python -m femdem_rve.worker`` processes)
+* :class:`~femdem_macro.service.rve_backend.ServiceRveBackend` (the RVE material's backend)
+* :mod:`~femdem_macro.service.broker_state` (the pure state machine)
+"""
+from __future__ import annotations
+
+from .broker import Broker
+from .broker_state import BrokerConfig
+from .client import BrokerClient, BrokerUnavailable, JobsFailed
+from .local_pool import LocalPool
+from .rve_backend import ServiceRveBackend
+
+__all__ = ["Broker", "BrokerConfig", "BrokerClient", "BrokerUnavailable", "JobsFailed", "LocalPool",
+           "ServiceRveBackend"]

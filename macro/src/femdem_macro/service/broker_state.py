@@ -1,0 +1,460 @@
+"""The broker's logic as a pure state machine: ``handle(state, event) -> (state, actions)``.
+
+No sockets, no clock: every event carries ``now`` [s] and every effect is returned as an action, so
+the logic is unit-tested without a network (the pattern of dask's ``worker_state_machine``). The
+socket loop in :mod:`femdem_macro.service.broker` turns messages into events and executes actions.
+Job payloads are opaque frames here; the loop decodes and validates them.
+
+Reliability rules (after the ZeroMQ guide's Paranoid Pirate / Majordomo patterns):
+
+* credit-based flow control: a worker announces ``capacity`` (jobs in flight) and ``threads``
+  (computed at once, in arrival order); jobs go round-robin to workers with free credit;
+* a worker silent for ``heartbeat_s * liveness`` is dead: its jobs are re-dispatched. The oldest
+  ``threads`` of its jobs were running and count as a *loss*; the prefetched rest go back unpenalised;
+* a job attempt longer than its ``timeout_s`` counts as a loss and is re-dispatched (the worker is
+  told to cancel it);
+* a job lost ``max_attempts`` times is failed (``poison`` / ``timeout``) instead of killing workers
+  forever;
+* a result is accepted only from the worker the job is currently assigned to, for the current
+  attempt: a late answer from a worker declared dead is dropped (``duplicates_dropped``);
+* a worker's ``Disconnect`` hands jobs back: they are re-dispatched at once, unpenalised.
+"""
+from __future__ import annotations
+
+from collections import Counter, OrderedDict, deque
+from dataclasses import dataclass, field
+from typing import Any, Union
+
+from femdem_protocol.messages import Cancel, Disconnect, Failure, Heartbeat, Message
+from femdem_protocol.status import JobStatus
+
+__all__ = [
+    "BrokerConfig",
+    "JobRecord",
+    "WorkerRecord",
+    "BrokerState",
+    "ClientSubmit",
+    "ClientCancel",
+    "WorkerReady",
+    "WorkerSeen",
+    "WorkerResult",
+    "WorkerDisconnect",
+    "PeerUnreachable",
+    "Tick",
+    "Event",
+    "SendJob",
+    "SendToClient",
+    "SendToWorker",
+    "Action",
+    "handle",
+]
+
+
+@dataclass(frozen=True)
+class BrokerConfig:
+    """Broker tuning. ``heartbeat_s`` [s]; a peer is dead after ``liveness`` silent intervals."""
+
+    heartbeat_s: float = 1.0
+    liveness: int = 3
+    max_attempts: int = 3
+
+    @property
+    def expiry_s(self) -> float:
+        """Silence after which a worker is declared dead [s]."""
+        return self.heartbeat_s * self.liveness
+
+
+@dataclass
+class JobRecord:
+    """A job known to the broker (queued or in flight)."""
+
+    job_id: str
+    client: bytes
+    frames: list[Any]
+    run: str = ""
+    timeout_s: float = 60.0
+    attempt: int = -1          # index of the current dispatch (-1: never dispatched)
+    losses: int = 0            # attempts lost to a dead worker, a timeout or a retryable failure
+    status: JobStatus = JobStatus.QUEUED
+    worker: bytes | None = None
+    deadline: float = float("inf")
+
+
+@dataclass
+class WorkerRecord:
+    """A registered worker: ``inflight`` keeps the dispatch order (oldest first)."""
+
+    wid: bytes
+    name: str = ""
+    capacity: int = 1
+    threads: int = 1
+    inflight: "OrderedDict[str, None]" = field(default_factory=OrderedDict)
+    expires: float = 0.0
+    last_sent: float = 0.0
+    draining: bool = False
+    congested: bool = False    # its send queue was full; cleared by its next message
+    queued_for_dispatch: bool = False
+
+    @property
+    def free(self) -> int:
+        """Free credits."""
+        return 0 if self.draining or self.congested else self.capacity - len(self.inflight)
+
+
+@dataclass
+class BrokerState:
+    """All broker state; ``stats`` counts events worth monitoring."""
+
+    config: BrokerConfig = field(default_factory=BrokerConfig)
+    jobs: dict[str, JobRecord] = field(default_factory=dict)
+    pending: deque = field(default_factory=deque)
+    workers: dict[bytes, WorkerRecord] = field(default_factory=dict)
+    available: deque = field(default_factory=deque)
+    stats: Counter = field(default_factory=Counter)
+
+
+# --- events ---------------------------------------------------------------------------------------
+
+@dataclass(slots=True)
+class ClientSubmit:
+    now: float
+    client: bytes
+    job_id: str
+    frames: list[Any]
+    run: str = ""
+    timeout_s: float = 60.0
+
+
+@dataclass(slots=True)
+class ClientCancel:
+    now: float
+    client: bytes
+    run: str = ""
+    jobs: tuple[str, ...] = ()
+
+
+@dataclass(slots=True)
+class WorkerReady:
+    now: float
+    wid: bytes
+    name: str = ""
+    capacity: int = 1
+    threads: int = 1
+
+
+@dataclass(slots=True)
+class WorkerSeen:
+    """Any other message (heartbeat, error) from a worker: it is alive."""
+
+    now: float
+    wid: bytes
+
+
+@dataclass(slots=True)
+class WorkerResult:
+    """A Result (``ok``) or Failure from a worker; ``frames`` are forwarded to the client."""
+
+    now: float
+    wid: bytes
+    job_id: str
+    attempt: int
+    frames: list[Any]
+    ok: bool = True
+    retryable: bool = False
+    error: str = ""
+
+
+@dataclass(slots=True)
+class WorkerDisconnect:
+    now: float
+    wid: bytes
+    handback: tuple[str, ...] = ()
+    final: bool = True
+
+
+@dataclass(slots=True)
+class PeerUnreachable:
+    """A send to ``peer`` failed: ``gone`` (EHOSTUNREACH: disconnected) or its queue is full;
+    ``job_id`` if it was a job dispatch."""
+
+    now: float
+    peer: bytes
+    is_worker: bool
+    job_id: str | None = None
+    gone: bool = True
+
+
+@dataclass(slots=True)
+class Tick:
+    now: float
+
+
+Event = Union[ClientSubmit, ClientCancel, WorkerReady, WorkerSeen, WorkerResult, WorkerDisconnect,
+              PeerUnreachable, Tick]
+
+
+# --- actions --------------------------------------------------------------------------------------
+
+@dataclass(slots=True)
+class SendJob:
+    """Dispatch the job's frames to a worker, with the header's ``attempt`` set to ``attempt``."""
+
+    wid: bytes
+    job_id: str
+    attempt: int
+    frames: list[Any]
+
+
+@dataclass(slots=True)
+class SendToClient:
+    """Send ``frames`` (already encoded) or ``message`` to a client."""
+
+    client: bytes
+    frames: list[Any] | None = None
+    message: Message | None = None
+
+
+@dataclass(slots=True)
+class SendToWorker:
+    wid: bytes
+    message: Message
+
+
+Action = Union[SendJob, SendToClient, SendToWorker]
+
+
+# --- transitions ----------------------------------------------------------------------------------
+
+def handle(state: BrokerState, event: Event) -> tuple[BrokerState, list[Action]]:
+    """Apply ``event`` to ``state`` (updated in place and returned) and return the actions."""
+    actions: list[Action] = []
+    _HANDLERS[type(event)](state, event, actions)
+    _dispatch(state, event.now, actions)
+    return state, actions
+
+
+def _make_available(state: BrokerState, w: WorkerRecord) -> None:
+    if w.free > 0 and not w.queued_for_dispatch:
+        w.queued_for_dispatch = True
+        state.available.append(w.wid)
+
+
+def _finish(state: BrokerState, job: JobRecord, status: JobStatus) -> None:
+    """Remove a job from the broker (done, failed or cancelled) and free its worker credit."""
+    job.status = status
+    state.jobs.pop(job.job_id, None)
+    if job.worker is not None:
+        w = state.workers.get(job.worker)
+        if w is not None:
+            w.inflight.pop(job.job_id, None)
+            _make_available(state, w)
+        job.worker = None
+
+
+def _fail(state: BrokerState, job: JobRecord, code: str, error: str, actions: list[Action],
+          status: JobStatus = JobStatus.FAILED) -> None:
+    _finish(state, job, status)
+    state.stats[f"failed_{code}"] += 1
+    actions.append(SendToClient(job.client, message=Failure(
+        id=job.job_id, code=code, error=error, retryable=False, attempts=job.attempt + 1)))
+
+
+def _requeue(state: BrokerState, job: JobRecord, *, lost: bool, code: str, why: str,
+             actions: list[Action]) -> None:
+    """Take ``job`` off its worker and queue it again (front); fail it after max_attempts losses."""
+    if job.worker is not None:
+        w = state.workers.get(job.worker)
+        if w is not None:
+            w.inflight.pop(job.job_id, None)
+            _make_available(state, w)
+        job.worker = None
+    if lost:
+        job.losses += 1
+        if job.losses >= state.config.max_attempts:
+            _fail(state, job, code, f"job {job.job_id} lost {job.losses} times (last: {why}); "
+                  f"giving up after max_attempts={state.config.max_attempts}", actions)
+            return
+    job.status = JobStatus.QUEUED
+    job.deadline = float("inf")
+    state.pending.appendleft(job.job_id)
+    state.stats["redispatched"] += 1
+
+
+def _dispatch(state: BrokerState, now: float, actions: list[Action]) -> None:
+    while state.pending and state.available:
+        wid = state.available.popleft()
+        w = state.workers.get(wid)
+        if w is None:
+            continue
+        w.queued_for_dispatch = False
+        if w.free <= 0:
+            continue
+        job = None
+        while state.pending:
+            candidate = state.jobs.get(state.pending.popleft())
+            if candidate is not None and candidate.status is JobStatus.QUEUED:
+                job = candidate
+                break
+        if job is None:
+            _make_available(state, w)
+            break
+        job.attempt += 1
+        job.status = JobStatus.RUNNING
+        job.worker = wid
+        job.deadline = now + job.timeout_s
+        w.inflight[job.job_id] = None
+        w.last_sent = now
+        actions.append(SendJob(wid, job.job_id, job.attempt, job.frames))
+        state.stats["dispatched"] += 1
+        _make_available(state, w)
+
+
+def _on_submit(state: BrokerState, ev: ClientSubmit, actions: list[Action]) -> None:
+    from femdem_protocol.messages import Error
+
+    if ev.job_id in state.jobs:
+        actions.append(SendToClient(ev.client, message=Error(
+            id=ev.job_id, code="duplicate", message=f"job id {ev.job_id!r} is already queued")))
+        return
+    state.jobs[ev.job_id] = JobRecord(ev.job_id, ev.client, ev.frames, run=ev.run,
+                                      timeout_s=ev.timeout_s)
+    state.pending.append(ev.job_id)
+    state.stats["submitted"] += 1
+
+
+def _on_cancel(state: BrokerState, ev: ClientCancel, actions: list[Action]) -> None:
+    wanted = set(ev.jobs)
+    doomed = [j for j in state.jobs.values() if j.job_id in wanted or (ev.run and j.run == ev.run)]
+    per_worker: dict[bytes, list[str]] = {}
+    for job in doomed:
+        if job.worker is not None:
+            per_worker.setdefault(job.worker, []).append(job.job_id)
+        _fail(state, job, "cancelled", f"job {job.job_id} cancelled", actions, JobStatus.CANCELLED)
+    for wid, ids in per_worker.items():
+        actions.append(SendToWorker(wid, Cancel(jobs=ids)))
+
+
+def _on_ready(state: BrokerState, ev: WorkerReady, actions: list[Action]) -> None:
+    old = state.workers.get(ev.wid)
+    if old is not None:  # re-registration: the worker dropped whatever it had
+        _lose_worker(state, old, "worker re-registered", actions, penalise=False)
+    w = WorkerRecord(ev.wid, ev.name, capacity=max(1, ev.capacity), threads=max(1, ev.threads),
+                     expires=ev.now + state.config.expiry_s, last_sent=ev.now)
+    state.workers[ev.wid] = w
+    state.stats["workers_registered"] += 1
+    _make_available(state, w)
+
+
+def _touch(state: BrokerState, wid: bytes, now: float, actions: list[Action]) -> WorkerRecord | None:
+    w = state.workers.get(wid)
+    if w is None:
+        state.stats["unknown_worker_messages"] += 1
+        actions.append(SendToWorker(wid, Disconnect(reason="unknown worker: register again",
+                                                    final=True)))
+        return None
+    w.expires = now + state.config.expiry_s
+    if w.congested:
+        w.congested = False
+        _make_available(state, w)
+    return w
+
+
+def _on_seen(state: BrokerState, ev: WorkerSeen, actions: list[Action]) -> None:
+    _touch(state, ev.wid, ev.now, actions)
+
+
+def _on_result(state: BrokerState, ev: WorkerResult, actions: list[Action]) -> None:
+    w = _touch(state, ev.wid, ev.now, actions)
+    job = state.jobs.get(ev.job_id)
+    if w is None or job is None or job.worker != ev.wid or job.attempt != ev.attempt:
+        state.stats["duplicates_dropped"] += 1
+        return
+    if ev.ok:
+        _finish(state, job, JobStatus.DONE)
+        state.stats["done"] += 1
+        actions.append(SendToClient(job.client, frames=ev.frames))
+    elif ev.retryable:
+        _requeue(state, job, lost=True, code="error", why=ev.error or "retryable failure",
+                 actions=actions)
+    else:
+        _finish(state, job, JobStatus.FAILED)
+        state.stats["failed_error"] += 1
+        actions.append(SendToClient(job.client, frames=ev.frames))
+
+
+def _lose_worker(state: BrokerState, w: WorkerRecord, why: str, actions: list[Action],
+                 *, penalise: bool) -> None:
+    """Remove worker ``w``; its oldest ``threads`` jobs were running (lost), the rest prefetched."""
+    state.workers.pop(w.wid, None)
+    ids = list(w.inflight)
+    running = set(ids[: w.threads]) if penalise else set()
+    for job_id in reversed(ids):  # appendleft in reverse keeps the original order at the front
+        job = state.jobs.get(job_id)
+        if job is not None:
+            _requeue(state, job, lost=job_id in running, code="poison", why=f"{why} ({w.name})",
+                     actions=actions)
+    w.inflight.clear()
+
+
+def _on_disconnect(state: BrokerState, ev: WorkerDisconnect, actions: list[Action]) -> None:
+    w = state.workers.get(ev.wid)
+    if w is None:
+        return
+    w.expires = ev.now + state.config.expiry_s
+    for job_id in ev.handback:
+        job = state.jobs.get(job_id)
+        if job is not None and job.worker == ev.wid:
+            _requeue(state, job, lost=False, code="error", why="handed back", actions=actions)
+            state.stats["handed_back"] += 1
+    if ev.final:
+        _lose_worker(state, w, "worker disconnected", actions, penalise=True)
+        state.stats["workers_disconnected"] += 1
+    else:
+        w.draining = True
+
+
+def _on_unreachable(state: BrokerState, ev: PeerUnreachable, actions: list[Action]) -> None:
+    state.stats["send_failures"] += 1
+    if not ev.is_worker:
+        return  # the client is gone: its results are dropped
+    w = state.workers.get(ev.peer)
+    if w is None:
+        return
+    if ev.gone:  # disconnected: as good as dead, its running jobs are lost
+        state.stats["workers_lost"] += 1
+        _lose_worker(state, w, "worker unreachable", actions, penalise=True)
+    elif ev.job_id is not None and ev.job_id in state.jobs:  # queue full: try again later
+        w.congested = True
+        _requeue(state, state.jobs[ev.job_id], lost=False, code="error", why="send queue full",
+                 actions=actions)
+
+
+def _on_tick(state: BrokerState, ev: Tick, actions: list[Action]) -> None:
+    now = ev.now
+    for w in [w for w in state.workers.values() if w.expires < now]:
+        state.stats["workers_expired"] += 1
+        _lose_worker(state, w, "worker missed its heartbeats", actions, penalise=True)
+    for w in list(state.workers.values()):
+        overdue = [j for j in (state.jobs.get(i) for i in w.inflight) if j is not None and j.deadline < now]
+        if overdue:
+            actions.append(SendToWorker(w.wid, Cancel(jobs=[j.job_id for j in overdue])))
+            w.last_sent = now
+        for job in overdue:
+            state.stats["timeouts"] += 1
+            _requeue(state, job, lost=True, code="timeout",
+                     why=f"attempt exceeded timeout_s={job.timeout_s}", actions=actions)
+        if now - w.last_sent >= state.config.heartbeat_s:
+            w.last_sent = now
+            actions.append(SendToWorker(w.wid, Heartbeat()))
+
+
+_HANDLERS = {
+    ClientSubmit: _on_submit,
+    ClientCancel: _on_cancel,
+    WorkerReady: _on_ready,
+    WorkerSeen: _on_seen,
+    WorkerResult: _on_result,
+    WorkerDisconnect: _on_disconnect,
+    PeerUnreachable: _on_unreachable,
+    Tick: _on_tick,
+}

@@ -1,0 +1,180 @@
+"""Driver-side client of the RVE broker: scatter the jobs of one Newton iteration, gather results.
+
+Usage::
+
+    with BrokerClient(broker.frontend_url) as client:
+        results = client.map([Job(kind="dem", run=run, gp=g, step=s, snapshot_key=k,
+                                  trial_key=t, dF=dF, params=p) for ...])
+
+``map`` returns the :class:`~femdem_protocol.messages.Result` of every job in job order, or raises
+:class:`JobsFailed` listing the failed jobs (index, id, code, error). Jobs are pipelined with at most
+``window`` unanswered at a time; the broker is pinged while waiting and a silent broker raises
+:class:`BrokerUnavailable`. A client is used from one thread; :meth:`cancel` may be called from any
+thread (it uses its own socket).
+"""
+from __future__ import annotations
+
+import dataclasses
+import time
+import uuid
+from collections.abc import Sequence
+
+import zmq
+
+from femdem_protocol.messages import Cancel, Error, Failure, Heartbeat, Job, Result
+from femdem_protocol.wire import ProtocolError, decode, decode_many, encode, encode_many
+
+__all__ = ["BrokerClient", "JobsFailed", "BrokerUnavailable"]
+
+
+class BrokerUnavailable(RuntimeError):
+    """The broker did not answer for ``broker_timeout_s``."""
+
+
+class JobsFailed(RuntimeError):
+    """Some jobs of a :meth:`BrokerClient.map` failed.
+
+    Attributes
+    ----------
+    failures : ``{job index: Failure}``
+    results : list with the :class:`Result` of each successful job and ``None`` for failed ones
+    """
+
+    def __init__(self, failures: dict[int, Failure], results: list[Result | None]) -> None:
+        self.failures = failures
+        self.results = results
+        lines = [f"  job {i} ({f.id}): {f.code}: {f.error}" for i, f in sorted(failures.items())[:20]]
+        more = f"\n  ... and {len(failures) - 20} more" if len(failures) > 20 else ""
+        super().__init__(f"{len(failures)} of {len(results)} jobs failed:\n" + "\n".join(lines) + more)
+
+
+class BrokerClient:
+    """DEALER client of the broker frontend.
+
+    Parameters
+    ----------
+    url : broker frontend endpoint (``Broker.frontend_url``, ``tcp://HOST:PORT``).
+    window : maximum number of unanswered jobs in flight from this client.
+    batch : jobs per multipart message sent to the broker.
+    heartbeat_s : ping interval while waiting [s]; ``broker_timeout_s``: silence that is fatal [s].
+    """
+
+    def __init__(self, url: str, *, name: str | None = None, window: int = 4096, batch: int = 64,
+                 heartbeat_s: float = 1.0, broker_timeout_s: float = 10.0,
+                 context: zmq.Context | None = None) -> None:
+        self.url = url
+        self.name = name or f"drv-{uuid.uuid4().hex[:8]}"
+        self.window = window
+        self.batch = max(1, batch)
+        self.heartbeat_s = heartbeat_s
+        self.broker_timeout_s = broker_timeout_s
+        self._ctx = context or zmq.Context.instance()
+        self._seq = 0
+        self.sock = self._ctx.socket(zmq.DEALER)
+        self.sock.setsockopt(zmq.LINGER, 0)
+        self.sock.setsockopt(zmq.SNDHWM, 100_000)
+        self.sock.setsockopt(zmq.RCVHWM, 100_000)
+        self.sock.setsockopt(zmq.IDENTITY, self.name.encode())
+        self.sock.connect(url)
+
+    def close(self) -> None:
+        """Close the socket."""
+        self.sock.close(0)
+
+    def __enter__(self) -> "BrokerClient":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def new_id(self) -> str:
+        """A fresh job id ``<client name>:<seq>``."""
+        self._seq += 1
+        return f"{self.name}:{self._seq}"
+
+    def ping(self, timeout_s: float = 2.0) -> bool:
+        """True if the broker answers a heartbeat within ``timeout_s``."""
+        rid = self.new_id()
+        self.sock.send_multipart(encode(Heartbeat(id=rid)))
+        deadline = time.monotonic() + timeout_s
+        while (left := deadline - time.monotonic()) > 0:
+            if self.sock.poll(left * 1000):
+                try:
+                    msg = decode(self.sock.recv_multipart(copy=False))
+                except ProtocolError:
+                    continue
+                if isinstance(msg, Heartbeat) and msg.id == rid:
+                    return True
+        return False
+
+    def map(self, jobs: Sequence[Job], *, timeout_s: float | None = None,
+            raise_on_failure: bool = True) -> list[Result | Failure]:
+        """Run ``jobs`` through the broker and return their results in job order.
+
+        Jobs without an ``id`` get one. ``timeout_s`` bounds the whole call (default: no bound
+        beyond the per-job timeouts enforced by the broker). Raises :class:`JobsFailed` if any job
+        failed (unless ``raise_on_failure=False``: then failures are returned in place),
+        :class:`BrokerUnavailable` if the broker stops answering, TimeoutError on ``timeout_s``.
+        """
+        jobs = [j if j.id else dataclasses.replace(j, id=self.new_id()) for j in jobs]
+        index = {j.id: i for i, j in enumerate(jobs)}
+        if len(index) != len(jobs):
+            raise ValueError("job ids in one map() call must be unique")
+        out: list[Result | Failure | None] = [None] * len(jobs)
+        failures: dict[int, Failure] = {}
+        remaining = len(jobs)
+        next_send = 0
+        start = last_heard = last_ping = time.monotonic()
+        deadline = start + timeout_s if timeout_s is not None else float("inf")
+        while remaining:
+            room = min(len(jobs) - next_send, self.window - (next_send - (len(jobs) - remaining)))
+            while room > 0:  # batches of up to `batch` jobs per multipart message
+                k = min(room, self.batch)
+                self.sock.send_multipart(encode_many(jobs[next_send:next_send + k]))
+                next_send += k
+                room -= k
+            now = time.monotonic()
+            if now > deadline:
+                raise TimeoutError(f"map: {remaining} of {len(jobs)} jobs unanswered after {timeout_s} s")
+            if now - last_heard > self.broker_timeout_s:
+                raise BrokerUnavailable(f"broker at {self.url} silent for {self.broker_timeout_s} s "
+                                        f"({remaining} of {len(jobs)} jobs unanswered)")
+            if now - last_ping > self.heartbeat_s:
+                self.sock.send_multipart(encode(Heartbeat(id=f"{self.name}:ping")))
+                last_ping = now
+            if not self.sock.poll(min(self.heartbeat_s, max(deadline - now, 0.0)) * 1000):
+                continue
+            for _ in range(1024):
+                try:
+                    frames = self.sock.recv_multipart(zmq.NOBLOCK)
+                except zmq.Again:
+                    break
+                last_heard = time.monotonic()
+                for msg, _ in decode_many(frames):
+                    if isinstance(msg, ProtocolError):
+                        raise msg
+                    i = index.get(msg.id)
+                    if isinstance(msg, Heartbeat) or i is None or out[i] is not None:
+                        continue  # ping answers, and late answers of an earlier call
+                    if isinstance(msg, Result):
+                        out[i] = msg
+                    elif isinstance(msg, Failure):
+                        out[i] = failures[i] = msg
+                    elif isinstance(msg, Error):
+                        out[i] = failures[i] = Failure(id=msg.id, code=msg.code, error=msg.message)
+                    else:
+                        continue
+                    remaining -= 1
+        if failures and raise_on_failure:
+            raise JobsFailed(failures, [None if i in failures else r for i, r in enumerate(out)])
+        return out  # type: ignore[return-value]
+
+    def cancel(self, run: str = "", jobs: Sequence[str] = ()) -> None:
+        """Cancel the outstanding jobs of ``run`` and/or the given job ids (any client's)."""
+        sock = self._ctx.socket(zmq.DEALER)
+        sock.setsockopt(zmq.LINGER, 2000)
+        try:
+            sock.connect(self.url)
+            sock.send_multipart(encode(Cancel(id=self.new_id(), run=run, jobs=list(jobs))))
+        finally:
+            sock.close()
