@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import threading
 import time
 from pathlib import Path
@@ -11,7 +12,7 @@ import numpy as np
 
 from femdem_protocol.scene import TwoScaleScene
 
-from .fe import Problem, run
+from .fe import Checkpoint, Problem, run
 from .fe.results import FE_KEYS
 from .output import PvdSeries, write_gauss_vtu, write_macro_vtu
 from .run_record import write_json_atomic
@@ -31,14 +32,14 @@ def curve_point(sigma: np.ndarray, F_bar: np.ndarray) -> dict[str, float]:
 class _StepWriter:
     """Writes VTU/PVD per converged step and collects the JSON step records."""
 
-    def __init__(self, out_dir: Path, mesh, system, every: int, vtk: bool):
+    def __init__(self, out_dir: Path, mesh, system, every: int, vtk: bool, resume: bool = False):
         self.out_dir, self.mesh, self.system = out_dir, mesh, system
         self.every, self.vtk = every, vtk
         self.vtk_dir = out_dir / "paraview"
         if vtk:
             self.vtk_dir.mkdir(exist_ok=True)
-            self.macro_series = PvdSeries(self.vtk_dir / "macro.pvd")
-            self.gauss_series = PvdSeries(self.vtk_dir / "gauss.pvd")
+            self.macro_series = PvdSeries(self.vtk_dir / "macro.pvd", resume=resume)
+            self.gauss_series = PvdSeries(self.vtk_dir / "gauss.pvd", resume=resume)
         self.gp_per_cell = system.quadrature.points.shape[0]
 
     def write(self, step: int, t: float, u: np.ndarray, gauss: dict[str, np.ndarray]) -> None:
@@ -60,13 +61,17 @@ class _StepWriter:
 
 
 def _material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int, store_url: str, broker_url: str,
-              base_dir: Path, resume: bool, on_event):
+              base_dir: Path, restart: Checkpoint | None, on_event):
     if scene.macro.material.model != "rve":
         return analytic_material(scene), None
     from .rve_setup import rve_material
 
     return rve_material(scene, out_dir, n_gp, workers=workers, store_url=store_url, broker_url=broker_url,
-                        base_dir=base_dir, resume=resume, on_event=on_event)
+                        base_dir=base_dir, restart=restart, on_event=on_event)
+
+
+CHECKPOINT = "checkpoint.npz"
+PROGRESS = "progress.json"
 
 
 def run_two_scale_scene(scene: TwoScaleScene, out_dir: Path, *, on_event: Callable | None, cancel: threading.Event,
@@ -78,17 +83,25 @@ def run_two_scale_scene(scene: TwoScaleScene, out_dir: Path, *, on_event: Callab
     probe = Problem(mesh, None, bcs, loads, quadrature_order=order)  # type: ignore[arg-type]
     system = probe.system()
     n_gp = system.geometry.n_points
+    restart = None
+    if resume and (out_dir / CHECKPOINT).exists():
+        restart = Checkpoint.load(out_dir / CHECKPOINT)
+        progress = json.loads((out_dir / PROGRESS).read_text())
     material, service = _material(scene, out_dir, n_gp, workers=workers, store_url=store_url, broker_url=broker_url,
-                                  base_dir=base_dir, resume=resume, on_event=on_event)
+                                  base_dir=base_dir, restart=restart, on_event=on_event)
     problem = Problem(mesh, material, bcs, loads, quadrature_order=order, newton=newton_settings(scene),
                       stepping=stepping_settings(scene), acoustic=scene.output.acoustic_tensor, axial_direction=1)
-    writer = _StepWriter(out_dir, mesh, system, scene.output.every, scene.output.vtk)
+    writer = _StepWriter(out_dir, mesh, system, scene.output.every, scene.output.vtk, resume=restart is not None)
     steps: list[dict[str, Any]] = []
     sigma0 = np.zeros((2, 2))
     curve: dict[str, list[float]] = {k: [] for k in ("load_factor", "axial_strain", "volumetric_strain",
                                                       "deviatoric_stress", "mean_stress", "stress_ratio")}
+    if restart is not None:
+        steps = [s for s in progress["steps"] if s["step"] <= restart.step]
+        curve = {k: v[: restart.step + 1] for k, v in progress["curve"].items()}
     t_start = time.perf_counter()
-    state = {"t": 0.0, "wall": t_start, "counters": dict(getattr(material, "counters", {}) or {})}
+    state = {"t": restart.t if restart else 0.0, "wall": t_start,
+             "counters": dict(getattr(material, "counters", {}) or {})}
     t_end = problem.stepping.t_end
 
     def add_point(t: float, sigma: np.ndarray, F_bar: np.ndarray) -> dict[str, float]:
@@ -141,19 +154,24 @@ def run_two_scale_scene(scene: TwoScaleScene, out_dir: Path, *, on_event: Callab
                       "axial_strain": pt["axial_strain"], "deviatoric_stress": pt["deviatoric_stress"],
                       "volumetric_strain": pt["volumetric_strain"], "newton_iterations": rec.newton["iterations"],
                       "dt": entry["increment"], "wall_time_s": now - t_start, "cost": entry["cost"]})
-        if cancel.is_set():
-            raise RunCancelled(f"cancelled after step {rec.step}")
+
+    def on_checkpoint(ckpt: Checkpoint) -> None:
+        ckpt.save(out_dir / CHECKPOINT)
+        write_json_atomic(out_dir / PROGRESS, {"steps": steps, "curve": curve})
+        if cancel.is_set():  # stop once the step is committed and checkpointed, so a resume continues after it
+            raise RunCancelled(f"cancelled after step {ckpt.step}")
 
     try:
-        sigma0 = np.asarray(getattr(material, "initial_sigma", sigma0), dtype=float)
-        add_point(0.0, sigma0, np.eye(2))
-        results = run(problem, system=system, on_step=on_step)
+        if restart is None:
+            sigma0 = np.asarray(getattr(material, "initial_sigma", sigma0), dtype=float)
+            add_point(0.0, sigma0, np.eye(2))
+        results = run(problem, system=system, on_step=on_step, restart=restart, on_checkpoint=on_checkpoint)
     finally:
         if service is not None:
             service.close()
     summary = {
         "kind": "two-scale", "name": scene.name, "completed": bool(results.stop.get("completed", False)),
-        "stop": results.stop, "steps": len(steps),
+        "stop": results.stop, "steps": len(steps), "resumed_from_step": restart.step if restart else None,
         "newton_iterations": int(sum(s["newton_iterations"] for s in steps)),
         "fe_s": results.fe_seconds(), "material_s": results.material_seconds(),
         "fe_fraction": results.fe_seconds() / max(1e-12, time.perf_counter() - t_start),

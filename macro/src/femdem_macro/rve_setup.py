@@ -47,8 +47,12 @@ def _prepare(scene: TwoScaleScene, store, run: str, n_gp: int, base_dir: Path, o
 
 
 def rve_material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int, store_url: str, broker_url: str,
-                 base_dir: Path, resume: bool, on_event):
-    """(RveMaterial, backend) for the scene; the backend is closed by the caller."""
+                 base_dir: Path, restart=None, on_event=None):
+    """(RveMaterial, backend) for the scene; the backend is closed by the caller.
+
+    With ``restart`` (a :class:`~femdem_macro.fe.Checkpoint`), the Gauss points continue from the
+    checkpoint's committed snapshot keys, which must still be in the store.
+    """
     from femdem_rve.from_scene import params_from_scene
 
     run = run_id_of(out_dir)
@@ -56,14 +60,15 @@ def rve_material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int
     store = open_store(url)
     params = params_from_scene(scene)
     first_step = 1
-    if resume:
-        committed = store.get_committed(run)
-        keys = [committed.pointers[g] for g in range(n_gp)]
-        first_step = committed.step + 1
-        from femdem_rve.snapshot import decode
-
-        sigma0 = np.mean([decode(store.get(k)).sigma for k in keys[:1]], axis=0)
-        provenance = [{"resumed_from_step": committed.step}]
+    if restart is not None:
+        keys = [str(k) for k in restart.state.fields["key"]]
+        missing = [k for k in keys if not store.exists(k)]
+        if missing:
+            raise RuntimeError(f"cannot resume: {len(missing)} committed snapshots are missing from {url}, "
+                               f"e.g. {missing[0]}")
+        first_step = restart.step + 1
+        sigma0 = np.zeros((2, 2))
+        provenance = [{"resumed_from_step": restart.step}]
     else:
         keys, sigma0, provenance = _prepare(scene, store, run, n_gp, base_dir, on_event)
     if workers == 0:

@@ -7,6 +7,7 @@ from .kinematics import GaussGeometry, deformation_gradient
 from .loads import PressureLoads
 from .mesh import Mesh, quad4_to_quad8, quarter_annulus, read_mesh, rectangle
 from .newton import NewtonSettings, StepOutcome, newton_step
+from .checkpoint import Checkpoint
 from .problem import Problem, run
 from .quadrature import Quadrature, gauss_line, gauss_square
 from .results import Results, StepRecord
@@ -23,7 +24,7 @@ __all__ = [
     "PressureLoads",
     "Mesh", "quad4_to_quad8", "quarter_annulus", "read_mesh", "rectangle",
     "NewtonSettings", "StepOutcome", "newton_step",
-    "Problem", "run",
+    "Checkpoint", "Problem", "run",
     "Quadrature", "gauss_line", "gauss_square",
     "Results", "StepRecord",
     "biaxial_quarter", "three_point_bending",

@@ -7,6 +7,7 @@ import numpy as np
 
 from ..materials.base import Material
 from .acoustic import acoustic_minimum
+from .checkpoint import Checkpoint
 from .mesh import Mesh
 from .newton import NewtonSettings, evaluate_material, newton_step
 from .results import FE_KEYS, Results, StepRecord
@@ -62,32 +63,44 @@ def _cauchy(P, F):
     return P @ np.swapaxes(F, 1, 2) / J[:, None, None], J
 
 
-def run(problem: Problem, system: DiscreteSystem | None = None, on_step=None) -> Results:
+def run(problem: Problem, system: DiscreteSystem | None = None, on_step=None, *,
+        restart: Checkpoint | None = None, on_checkpoint=None) -> Results:
     """Run the loading program; returns :class:`Results` (also when the run stops early).
 
-    ``on_step(record)`` is called after every converged step (e.g. to write output).
+    ``on_step(record)`` is called after every converged step (e.g. to write output);
+    ``on_checkpoint(checkpoint)`` after it, once the next step size is known. ``restart`` continues
+    from a :class:`Checkpoint` and gives bit for bit the steps an uninterrupted run would give
+    (for a deterministic material); step numbers continue from the checkpoint's.
     """
     sys_ = system or problem.system()
     mat = problem.material
     n_gp = sys_.geometry.n_points
     dV = sys_.geometry.dV.ravel()
-    state = mat.initial_state(n_gp)
-    u = np.zeros(sys_.assembler.n_dof)
-    F0 = sys_.F(u)
-    r0 = evaluate_material(sys_, mat, F0, state, True)
-    if r0.A is None:
-        raise ValueError("the material must return A at the initial state")
-    if not np.all(r0.converged):
-        raise ValueError(f"material not converged at F = I at {int(np.sum(~r0.converged))} Gauss points")
-    P_c, A_c = r0.P, r0.A
     results = Results()
     det0 = None
-    if problem.acoustic:
-        with sys_.timer("fe_acoustic"):
-            det0, th0 = acoustic_minimum(A_c)
-        results.reference = {"det_q_min": det0, "theta": th0}
+    if restart is None:
+        state = mat.initial_state(n_gp)
+        u = np.zeros(sys_.assembler.n_dof)
+        F0 = sys_.F(u)
+        r0 = evaluate_material(sys_, mat, F0, state, True)
+        if r0.A is None:
+            raise ValueError("the material must return A at the initial state")
+        if not np.all(r0.converged):
+            raise ValueError(f"material not converged at F = I at {int(np.sum(~r0.converged))} Gauss points")
+        P_c, A_c = r0.P, r0.A
+        if problem.acoustic:
+            with sys_.timer("fe_acoustic"):
+                det0, th0 = acoustic_minimum(A_c)
+            results.reference = {"det_q_min": det0, "theta": th0}
+        start, step0 = None, 0
+    else:
+        state, u, P_c, A_c = restart.state, restart.u.copy(), restart.P, restart.A
+        results.reference = dict(restart.reference)
+        det0 = results.reference.get("det_q_min")
+        start, step0 = (restart.t, restart.dt), restart.step
     node_sets = {k: np.asarray(v) for k, v in problem.mesh.node_sets.items()}
-    gen = load_steps(problem.stepping, sys_.partition.breakpoints())
+    monitor: dict = {}
+    gen = load_steps(problem.stepping, sys_.partition.breakpoints(), start=start, monitor=monitor)
     t_old, t_new = next(gen)
     cuts, last_times = 0, sys_.timer.snapshot()
     while True:
@@ -96,7 +109,8 @@ def run(problem: Problem, system: DiscreteSystem | None = None, on_step=None) ->
             resp = out.response
             state = mat.commit(resp.state)
             u, P_c, A_c = out.u, resp.P, out.A_last
-            rec = _record(problem, sys_, len(results.steps) + 1, t_new, u, resp, A_c, det0, dV, node_sets, out, cuts)
+            rec = _record(problem, sys_, step0 + len(results.steps) + 1, t_new, u, resp, A_c, det0, dV, node_sets,
+                          out, cuts)
             now = sys_.timer.snapshot()
             rec.timings = {k: now.get(k, 0.0) - last_times.get(k, 0.0) for k in now}
             last_times = now
@@ -110,6 +124,13 @@ def run(problem: Problem, system: DiscreteSystem | None = None, on_step=None) ->
             t_old, t_new = gen.send(out)
         except StopIteration as stop:
             results.stop = stop.value.to_dict()
+            stopped = True
+        else:
+            stopped = False
+        if out.converged and on_checkpoint is not None:
+            on_checkpoint(Checkpoint(step0 + len(results.steps), monitor["t"], monitor["dt"], u, P_c, A_c, state,
+                                     results.reference))
+        if stopped:
             break
     results.timings = sys_.timer.snapshot()
     results.timings["fe_total"] = float(sum(results.timings.get(k, 0.0) for k in FE_KEYS))

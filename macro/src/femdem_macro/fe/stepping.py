@@ -65,12 +65,19 @@ class StopReport:
         }
 
 
-def load_steps(settings: SteppingSettings, breakpoints=()):
-    """Generator of (t_old, t_new); steps end exactly on ``breakpoints`` (kinks of the programs)."""
+def load_steps(settings: SteppingSettings, breakpoints=(), start: tuple[float, float] | None = None,
+               monitor: dict | None = None):
+    """Generator of (t_old, t_new); steps end exactly on ``breakpoints`` (kinks of the programs).
+
+    ``start = (t, dt)`` continues a run from pseudo-time t with step dt (a restart); ``monitor``,
+    if given, is updated with the current ``t`` and next ``dt`` after every outcome.
+    """
     s = settings
     marks = np.unique(np.concatenate([np.asarray(breakpoints, dtype=float), [s.t_end]]))
     marks = marks[(marks > 0) & (marks <= s.t_end)]
     t, dt, n_ok, attempts = 0.0, min(s.dt, s.dt_max), 0, 0
+    if start is not None:
+        t, dt = float(start[0]), float(start[1])
     failures = []
     tiny = 1e-12 * max(s.t_end, 1.0)
     while t < s.t_end - tiny:
@@ -89,9 +96,11 @@ def load_steps(settings: SteppingSettings, breakpoints=()):
         else:
             failures.append((t, t_new, outcome.reason, list(outcome.residuals)))
             dt = (t_new - t) * s.cut
-            if dt < s.dt_min:
-                return StopReport(False, float(t), f"step below dt_min={s.dt_min:g} at t={t:.6g}: {outcome.reason}",
-                                  failed_step=n_ok + 1, attempts=failures)
+        if monitor is not None:
+            monitor.update(t=t, dt=dt)
+        if not outcome.converged and dt < s.dt_min:
+            return StopReport(False, float(t), f"step below dt_min={s.dt_min:g} at t={t:.6g}: {outcome.reason}",
+                              failed_step=n_ok + 1, attempts=failures)
         if attempts >= s.max_steps:
             return StopReport(False, float(t), f"max_steps={s.max_steps} reached", failed_step=n_ok + 1,
                               attempts=failures)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
@@ -18,13 +19,18 @@ class PvdSeries:
         The ``.pvd`` file; the VTU files are referenced relative to its folder.
     """
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, resume: bool = False):
         self.path = Path(path)
         self.entries: list[tuple[float, str]] = []
+        if resume and self.path.exists():
+            for t, f in re.findall(r'timestep="([^"]+)"[^>]*file="([^"]+)"', self.path.read_text(encoding="utf-8")):
+                self.entries.append((float(t), f))
 
     def add(self, time: float, vtu: Path) -> None:
-        """Register ``vtu`` at pseudo-time ``time`` and rewrite the ``.pvd`` file."""
+        """Register ``vtu`` at pseudo-time ``time`` and rewrite the ``.pvd`` file (a later entry for
+        the same file, e.g. after a resumed run, replaces the earlier one)."""
         rel = os.path.relpath(Path(vtu), self.path.parent)
+        self.entries = [e for e in self.entries if e[1] != rel]
         self.entries.append((float(time), rel))
         lines = ['<?xml version="1.0"?>',
                  '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">',

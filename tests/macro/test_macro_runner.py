@@ -1,0 +1,59 @@
+"""The runner on an analytic-material scene: outputs, manifest, cancel and bit-exact resume."""
+from __future__ import annotations
+
+import json
+import threading
+from pathlib import Path
+
+import meshio
+import pytest
+
+from femdem_protocol.scene import load_scene
+from femdem_macro.runner import RunCancelled, execute
+
+ROOT = Path(__file__).resolve().parents[2]
+SCENE = ROOT / "scenes" / "elastic-plate-neo-hookean.toml"
+
+
+def test_run_writes_results_manifest_paraview_and_figures(tmp_path):
+    scene = load_scene(SCENE)
+    events = []
+    summary = execute(scene, tmp_path, on_event=events.append, workers=0, scene_path=SCENE)
+    assert summary["completed"]
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    assert manifest["status"] == "completed" and manifest["scene_hash"] and manifest["scene_text"]
+    assert manifest["versions"]["packages"]["numpy"]
+    results = json.loads((tmp_path / "results.json").read_text())
+    assert len(results["curve"]["axial_strain"]) == len(results["steps"]) + 1
+    # the top moves down by 0.02 m of 0.1 m: 20 % axial strain, exactly (prescribed)
+    assert results["curve"]["axial_strain"][-1] == pytest.approx(0.2, abs=1e-12)
+    pvd = (tmp_path / "paraview" / "macro.pvd").read_text()
+    assert pvd.count("<DataSet") == len(results["steps"])
+    m = meshio.read(tmp_path / "paraview" / f"macro-{len(results['steps']):05d}.vtu")
+    assert {"F", "P", "sigma", "volumetric_strain", "acoustic_indicator"} <= set(m.cell_data)
+    assert "displacement" in m.point_data
+    assert (tmp_path / "figures" / "curve-stress-strain.png").stat().st_size > 1000
+    assert [e["step"] for e in events if e["type"] == "step"] == [s["step"] for s in results["steps"]]
+
+
+def test_cancel_then_resume_is_bit_exact(tmp_path):
+    scene = load_scene(SCENE)
+    full = tmp_path / "full"
+    execute(scene, full, workers=0)
+    part = tmp_path / "part"
+    cancel = threading.Event()
+
+    def stop_at_3(ev):
+        if ev["type"] == "step" and ev["step"] == 3:
+            cancel.set()
+
+    with pytest.raises(RunCancelled):
+        execute(scene, part, on_event=stop_at_3, cancel=cancel, workers=0)
+    assert json.loads((part / "manifest.json").read_text())["status"] == "cancelled"
+    summary = execute(scene, part, workers=0, resume=True)
+    assert summary["resumed_from_step"] == 3
+    a = json.loads((full / "results.json").read_text())
+    b = json.loads((part / "results.json").read_text())
+    assert a["curve"] == b["curve"]
+    assert [s["gauss"] for s in a["steps"]] == [s["gauss"] for s in b["steps"]]
+    assert [s["residuals"] for s in a["steps"]] == [s["residuals"] for s in b["steps"]]
