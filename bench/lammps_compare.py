@@ -18,13 +18,13 @@ import shutil
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 from dem_bench import BASE, _packing, bench_row  # noqa: E402
+from femdem_rve.bench import SHEAR_PER_STEP  # noqa: E402
 
 from femdem_rve.engine import time_step  # noqa: E402
 
@@ -72,7 +72,7 @@ neigh_modify delay 0 every 1 check yes
 timestep {dt:.17g}
 fix 1 all nve/sphere
 fix 2 all enforce2d
-fix 3 all deform 1 xy erate {1e-6 / dt:.17g} remap v
+fix 3 all deform 1 xy erate {SHEAR_PER_STEP / dt:.17g} remap v
 thermo 0
 run 100
 run {steps}

@@ -116,12 +116,17 @@ class Result(Message):
 
 @dataclass(frozen=True, slots=True, eq=False)
 class Failure(Message):
-    """The job ``id`` failed: ``code`` (``error``, ``timeout``, ``poison``, ``cancelled``, ...)."""
+    """The job ``id`` failed: ``code`` (``error``, ``timeout``, ``poison``, ``cancelled``, ...).
+
+    ``attempt`` is the attempt that failed (sent by a worker); ``attempts`` the number of attempts
+    made in total (sent by the broker when it gives up); ``retryable`` asks the broker to retry.
+    """
 
     op: ClassVar[str] = "failure"
     code: str = "error"
     error: str = ""
     retryable: bool = False
+    attempt: int = 0
     attempts: int = 0
     worker: str = ""
 

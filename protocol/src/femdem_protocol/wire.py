@@ -10,6 +10,11 @@ Frame 0 is a msgpack map, the header::
 followed by one raw little-endian float64 frame per array field and one frame per bytes field, in
 field order. :func:`decode` validates everything at the edge and raises :class:`ProtocolError`
 (or its subclass :class:`VersionMismatch`) with a message naming the offending field.
+
+Batching: several messages may travel in one multipart message, simply concatenated
+(:func:`encode_many` / :func:`decode_many`). Every header says how many frames its message has
+(``1 + len(a) + len(b)``) and frame indices are relative to the message's own header, so a single
+message is a batch of one and the golden encoding of a message does not depend on batching.
 """
 from __future__ import annotations
 
@@ -29,6 +34,8 @@ __all__ = [
     "MAX_HEADER_BYTES",
     "encode",
     "decode",
+    "encode_many",
+    "decode_many",
     "peek_header",
     "frames_nbytes",
 ]
@@ -80,26 +87,12 @@ def _spec_of(cls: type[Message]) -> list[tuple[str, str, bool, bool]]:
 
 
 _SPECS = {op: _spec_of(cls) for op, cls in MESSAGE_TYPES.items()}
-
-
-def _check_scalar(op: str, name: str, kind: str, value: Any) -> Any:
-    if kind == "str":
-        ok = isinstance(value, str)
-    elif kind == "int":
-        ok = isinstance(value, int) and not isinstance(value, bool)
-    elif kind == "float":
-        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
-        if ok:
-            value = float(value)
-    elif kind == "bool":
-        ok = isinstance(value, bool)
-    elif kind == "map":
-        ok = isinstance(value, dict)
-    else:  # list
-        ok = isinstance(value, list)
-    if not ok:
-        raise ProtocolError(f"{op}: field {name!r} must be {kind}, got {type(value).__name__}")
-    return value
+#: per op: (scalar/map/list specs, array specs, bytes specs)
+_SPLIT = {op: ([x for x in spec if x[1] not in ("array", "bytes")], [x for x in spec if x[1] == "array"],
+               [x for x in spec if x[1] == "bytes"]) for op, spec in _SPECS.items()}
+#: accepted Python types per scalar kind (bool is not an int here, an int is a valid float)
+_SCALAR_TYPES = {"str": (str,), "int": (int,), "float": (float, int), "bool": (bool,),
+                 "map": (dict,), "list": (list,)}
 
 
 # --- encode -------------------------------------------------------------------------------------------
@@ -150,7 +143,7 @@ def _buf(frame: Any) -> memoryview:
 
 def frames_nbytes(frames: Sequence[Any]) -> int:
     """Total number of bytes of a multipart message."""
-    return sum(_buf(f).nbytes for f in frames)
+    return sum(len(f) if type(f) is bytes else _buf(f).nbytes for f in frames)
 
 
 def peek_header(frames: Sequence[Any], max_bytes: int = MAX_MESSAGE_BYTES) -> dict[str, Any]:
@@ -164,9 +157,9 @@ def peek_header(frames: Sequence[Any], max_bytes: int = MAX_MESSAGE_BYTES) -> di
     if total > max_bytes:
         raise ProtocolError(f"message of {total} bytes exceeds the limit of {max_bytes} bytes",
                             code="oversized")
-    head = _buf(frames[0])
-    if head.nbytes > MAX_HEADER_BYTES:
-        raise ProtocolError(f"header of {head.nbytes} bytes exceeds {MAX_HEADER_BYTES}", code="oversized")
+    head = frames[0] if type(frames[0]) is bytes else _buf(frames[0])
+    if len(head) > MAX_HEADER_BYTES:
+        raise ProtocolError(f"header of {len(head)} bytes exceeds {MAX_HEADER_BYTES}", code="oversized")
     try:
         header = msgpack.unpackb(head, raw=False, use_list=True, strict_map_key=True)
     except Exception as exc:  # msgpack raises several unrelated types
@@ -177,8 +170,8 @@ def peek_header(frames: Sequence[Any], max_bytes: int = MAX_MESSAGE_BYTES) -> di
     if not isinstance(rid, str):
         raise ProtocolError(f"header field 'id' must be str, got {type(rid).__name__}")
     version = header.get("v")
-    if (not isinstance(version, list) or len(version) != 2
-            or not all(isinstance(x, int) and not isinstance(x, bool) for x in version)):
+    if (type(version) is not list or len(version) != 2
+            or type(version[0]) is not int or type(version[1]) is not int):
         raise ProtocolError(f"header field 'v' must be [major, minor], got {version!r}", request_id=rid)
     if version[0] != PROTOCOL_VERSION[0]:
         raise VersionMismatch(
@@ -212,6 +205,53 @@ def _array(op: str, name: str, desc: Any, frames: Sequence[Any]) -> np.ndarray:
     return np.frombuffer(buf, dtype=_DTYPE).reshape(shape)
 
 
+def _n_frames(header: dict[str, Any]) -> int:
+    arrays, blobs = header.get("a", {}), header.get("b", {})
+    if not isinstance(arrays, dict) or not isinstance(blobs, dict):
+        raise ProtocolError(f"{header['op']}: header fields 'a' and 'b' must be maps",
+                            request_id=header["id"])
+    return 1 + len(arrays) + len(blobs)
+
+
+def encode_many(msgs: Sequence[Message]) -> list[Any]:
+    """Frames of several messages in one multipart message (concatenated encodings)."""
+    frames: list[Any] = []
+    for msg in msgs:
+        frames += encode(msg)
+    return frames
+
+
+def decode_many(frames: Sequence[Any], max_bytes: int = MAX_MESSAGE_BYTES
+                ) -> list[tuple[Message | ProtocolError, list[Any]]]:
+    """Split a (possibly batched) multipart message and decode every message in it.
+
+    Returns ``[(message or ProtocolError, its frames)]``. A message that fails validation gives a
+    :class:`ProtocolError` in its place; if its header cannot be read the boundaries of the rest
+    are unknown and decoding stops there (that error is the last item).
+    """
+    out: list[tuple[Message | ProtocolError, list[Any]]] = []
+    pos, n = 0, len(frames)
+    if n == 0:
+        return [(ProtocolError("empty message: no header frame"), [])]
+    while pos < n:
+        try:
+            header = peek_header(frames[pos:pos + 1], max_bytes)
+            count = _n_frames(header)
+        except ProtocolError as exc:
+            out.append((exc, list(frames[pos:])))
+            return out
+        part = list(frames[pos:pos + count])
+        try:
+            if count > 1 and frames_nbytes(part) > max_bytes:
+                raise ProtocolError(f"message of {frames_nbytes(part)} bytes exceeds the limit of "
+                                    f"{max_bytes} bytes", code="oversized", request_id=header["id"])
+            out.append((_decode_body(header, part), part))
+        except ProtocolError as exc:
+            out.append((exc, part))
+        pos += count
+    return out
+
+
 def decode(frames: Sequence[Any], max_bytes: int = MAX_MESSAGE_BYTES) -> Message:
     """Decode and validate a multipart message into its :class:`Message` subclass.
 
@@ -219,44 +259,55 @@ def decode(frames: Sequence[Any], max_bytes: int = MAX_MESSAGE_BYTES) -> Message
     field, a wrong type, a missing/truncated frame, a wrong array byte length, an oversized message,
     an unknown op or a different major version raise :class:`ProtocolError`.
     """
-    header = peek_header(frames, max_bytes)
+    return _decode_body(peek_header(frames, max_bytes), frames)
+
+
+def _decode_body(header: dict[str, Any], frames: Sequence[Any]) -> Message:
+    """Decode a message whose envelope ``header`` was already checked by :func:`peek_header`."""
     op, rid = header["op"], header["id"]
     fields = header.get("f", {})
     arrays = header.get("a", {})
     blobs = header.get("b", {})
     for what, m in (("f", fields), ("a", arrays), ("b", blobs)):
-        if not isinstance(m, dict):
+        if type(m) is not dict:
             raise ProtocolError(f"{op}: header field {what!r} must be a map", request_id=rid)
     used = 1 + len(arrays) + len(blobs)
     if used != len(frames):
         raise ProtocolError(f"{op}: header describes {used} frames, message has {len(frames)}",
                             request_id=rid)
     kwargs: dict[str, Any] = {"id": rid}
+    scalars, array_specs, blob_specs = _SPLIT[op]
+    for name, kind, optional, required in scalars:
+        if name not in fields:
+            if required:
+                raise ProtocolError(f"{op}: missing field {name!r}", request_id=rid)
+            continue
+        value = fields[name]
+        t = type(value)
+        if t in _SCALAR_TYPES[kind]:
+            kwargs[name] = float(value) if kind == "float" else value
+        elif value is None and optional:
+            kwargs[name] = None
+        elif value is None:
+            raise ProtocolError(f"{op}: field {name!r} must not be null", request_id=rid)
+        else:
+            raise ProtocolError(f"{op}: field {name!r} must be {kind}, got {t.__name__}",
+                                request_id=rid)
     try:
-        for name, kind, optional, required in _SPECS[op]:
-            if kind == "array":
-                src = arrays
-            elif kind == "bytes":
-                src = blobs
-            else:
-                src = fields
-            if name not in src:
-                if required:
-                    raise ProtocolError(f"{op}: missing field {name!r}")
-                continue
-            value = src[name]
-            if kind == "array":
-                kwargs[name] = _array(op, name, value, frames)
-            elif kind == "bytes":
-                if not isinstance(value, int) or not 1 <= value < len(frames):
-                    raise ProtocolError(f"{op}: bytes field {name!r} refers to missing frame {value!r}")
-                kwargs[name] = bytes(_buf(frames[value]))
-            elif value is None:
-                if not optional:
-                    raise ProtocolError(f"{op}: field {name!r} must not be null")
-                kwargs[name] = None
-            else:
-                kwargs[name] = _check_scalar(op, name, kind, value)
+        for name, _kind, _optional, required in array_specs:
+            if name in arrays:
+                kwargs[name] = _array(op, name, arrays[name], frames)
+            elif required:
+                raise ProtocolError(f"{op}: missing field {name!r}")
+        for name, _kind, _optional, required in blob_specs:
+            if name in blobs:
+                index = blobs[name]
+                if type(index) is not int or not 1 <= index < len(frames):
+                    raise ProtocolError(f"{op}: bytes field {name!r} refers to missing frame {index!r}")
+                f = frames[index]
+                kwargs[name] = f if type(f) is bytes else bytes(_buf(f))
+            elif required:
+                raise ProtocolError(f"{op}: missing field {name!r}")
     except ProtocolError as exc:
         exc.request_id = rid
         raise

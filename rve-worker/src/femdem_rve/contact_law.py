@@ -19,7 +19,9 @@ Force exerted by ``i`` on ``j`` (per metre thickness) is ``f = F_n n + F_s t`` w
 * rolling: ``M <- M - kr (omega_j - omega_i) dt``, ``|M| <= eta R_eff kn delta``.
 
 Disc ``j`` receives ``+f`` and torque ``-a_j F_s + M``, disc ``i`` ``-f`` and
-``-a_i F_s - M``.  Spin ``omega`` is relative to the cell spin ``W`` (skew part of L).
+``-a_i F_s - M``.  Spin ``omega`` is relative to the rotation of the cell; the
+integrator passes a rotation-free ``L dt`` and ``W dt = 0`` (kept as an argument for
+schemes that carry the spin in ``L``).
 
 Effects off are passed as ``None`` (``bonded``, ``mr``, ``zeta``): numba compiles a
 separate specialisation where the ``is None`` branches are pruned, so an effect that
@@ -33,14 +35,14 @@ from numba import njit
 __all__ = ["contact_forces"]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def contact_forces(s, u, omega, radius, mass, h, ldt, wdt, dt,
                    pi, pj, img, m, fs, fn,
                    kn_const, e_mod, ks_kn, tan_mu,
                    bonded, coh_pa, ten_pa,
                    mr, kr_beta, kr_const, eta,
                    zeta,
-                   f, torque, out):
+                   f, torque, out, want_fsum):
     """Compute all contact forces; update contact history in place.
 
     Parameters
@@ -55,7 +57,7 @@ def contact_forces(s, u, omega, radius, mass, h, ldt, wdt, dt,
     zeta : damping ratio or None.
     f, torque : (n, 2), (n,) output body force [N/m] and torque [N m/m] (accumulated).
     out : (8,) output ``[s_xx, s_xy, s_yx, s_yy]`` sums of ``f (x) l`` [N m/m],
-        ``sum |f_c|``, active contacts, broken bonds, max kn.
+        ``sum |f_c|`` (only when ``want_fsum``), active contacts, broken bonds, (unused).
     """
     h00 = h[0, 0]; h01 = h[0, 1]; h10 = h[1, 0]; h11 = h[1, 1]
     l00 = ldt[0, 0]; l01 = ldt[0, 1]; l10 = ldt[1, 0]; l11 = ldt[1, 1]
@@ -84,15 +86,17 @@ def contact_forces(s, u, omega, radius, mass, h, ldt, wdt, dt,
                 mr[c] = 0.0
             continue
         d = np.sqrt(d2)
-        nx = lx / d
-        ny = ly / d
+        inv_d = 1.0 / d
+        inv_rs = 1.0 / rsum
+        nx = lx * inv_d
+        ny = ly * inv_d
         tx = -ny
         ty = nx
         delta = rsum - d
         if kn_const > 0.0:
             kn = kn_const
         else:
-            kn = e_mod * 2.0 * ri * rj / rsum
+            kn = e_mod * 2.0 * ri * rj * inv_rs
         fn_el = kn * delta
         if bonded is not None:
             if is_bonded:
@@ -106,8 +110,8 @@ def contact_forces(s, u, omega, radius, mass, h, ldt, wdt, dt,
                         if mr is not None:
                             mr[c] = 0.0
                         continue
-        ai = d * ri / rsum
-        aj = d * rj / rsum
+        ai = d * ri * inv_rs
+        aj = d * rj * inv_rs
         dux = (u[j, 0] - u[i, 0]) * dt + l00 * lx + l01 * ly
         duy = (u[j, 1] - u[i, 1]) * dt + l10 * lx + l11 * ly
         dun = dux * nx + duy * ny
@@ -149,7 +153,7 @@ def contact_forces(s, u, omega, radius, mass, h, ldt, wdt, dt,
         ti = -ai * fsc
         tj = -aj * fsc
         if mr is not None:
-            reff = ri * rj / rsum
+            reff = ri * rj * inv_rs
             if kr_const > 0.0:
                 kr = kr_const
             else:
@@ -167,10 +171,9 @@ def contact_forces(s, u, omega, radius, mass, h, ldt, wdt, dt,
         sxy += fx * ly
         syx += fy * lx
         syy += fy * ly
-        fsum += np.sqrt(fx * fx + fy * fy)
+        if want_fsum:
+            fsum += np.sqrt(fx * fx + fy * fy)
         nact += 1
-        if kn > out[7]:
-            out[7] = kn
     out[0] = sxx
     out[1] = sxy
     out[2] = syx

@@ -1,118 +1,127 @@
-"""From a validated scene (``femdem_protocol.scene``) to the DEM engine's inputs.
+"""Map a validated scene (femdem_protocol.scene) onto DEM parameters and a prepared RVE.
 
-One place maps the scene's names onto :class:`DemParams` and :func:`prepare_rve`, so the
-worker, the driver and the tests agree on what a scene means.
+``params_from_scene(scene) -> DemParams`` and ``prepare_from_scene(scene, seed_offset,
+base_dir) -> (RveState, provenance)`` are what the macro driver and the DEM-only runner
+call; ``params_from_dict`` rebuilds parameters from the plain dict a worker job carries.
 """
-
 from __future__ import annotations
 
+import dataclasses
 import hashlib
+import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .packing import prepare_rve
+from .packing_io import read_packing_csv
 from .params import DemParams
+from .sieve import fuller_curve, sample_diameters
+from .state import RveState
 
-__all__ = ["params_from_scene", "params_to_dict", "params_from_dict", "sieve_from_scene", "prepare_from_scene"]
-
-
-def params_from_scene(scene) -> DemParams:
-    """The DEM parameters of a scene (material contact law, damping, physics switches, DEM solver)."""
-    m, ph, d = scene.material, scene.physics, scene.solver.dem
-    c = m.contact
-    return DemParams(
-        E=c.E,
-        kn=c.kn if c.stiffness == "constant" else None,
-        ks_kn=c.ks_kn,
-        friction_deg=c.friction_deg,
-        cohesion_Pa=c.cohesion,
-        tensile_Pa=c.tensile_strength,
-        rolling_beta=c.rolling_stiffness,
-        rolling_eta=c.rolling_limit,
-        density=m.density,
-        mass_model=m.mass_model,
-        viscous_zeta=m.damping.viscous_ratio,
-        local_alpha=m.damping.local,
-        dt_safety=d.dt_safety,
-        bonds=ph.bonds,
-        moments=ph.contact_moments,
-        viscous=ph.viscous_damping,
-        local_damping=ph.local_damping,
-        dynamic=ph.dynamic,
-        tol_unbalanced=d.unbalanced_tol,
-        tol_stress=d.stress_tol,
-        max_steps=d.max_steps,
-        fixed_steps=d.fixed_steps if d.relaxation == "fixed" else None,
-        substeps=d.substeps,
-        strain_per_step=d.strain_per_step,
-        strain_rate=d.strain_rate,
-    )
-
-
-def params_to_dict(p: DemParams) -> dict[str, Any]:
-    """Plain dict (msgpack-able) of the parameters, for a job header."""
-    import dataclasses
-
-    return dataclasses.asdict(p)
+__all__ = ["params_from_scene", "params_from_dict", "params_to_dict", "prepare_from_scene",
+           "sieve_from_scene"]
 
 
 def params_from_dict(d: dict[str, Any]) -> DemParams:
-    """Inverse of :func:`params_to_dict`; unknown keys are refused with their names."""
-    import dataclasses
-
+    """``DemParams(**d)``, refusing unknown keys (ValueError naming them)."""
     names = {f.name for f in dataclasses.fields(DemParams)}
     unknown = sorted(set(d) - names)
     if unknown:
-        raise ValueError(f"params: unknown keys {unknown}")
+        raise ValueError(f"unknown DemParams fields: {unknown}")
     return DemParams(**d)
 
 
-def sieve_from_scene(scene):
-    """The sieve argument of :func:`prepare_rve`: None (Fuller 0.5), 'uniform', or (k, 2) points."""
-    sv = scene.material.sieve
-    m = scene.material
-    if sv.curve == "uniform":
+def params_to_dict(p: DemParams) -> dict[str, Any]:
+    """Plain dict of the fields (JSON/msgpack-able), inverse of :func:`params_from_dict`."""
+    return dataclasses.asdict(p)
+
+
+def params_from_scene(scene) -> DemParams:
+    """DemParams of a DemScene or TwoScaleScene (material, physics, solver.dem)."""
+    mat = scene.material
+    c = mat.contact
+    dem = scene.solver.dem
+    ph = scene.physics
+    return DemParams(
+        E=float(c.E), kn=float(c.kn) if c.stiffness == "constant" else None,
+        ks_kn=float(c.ks_kn), friction_deg=float(c.friction_deg),
+        cohesion_Pa=float(c.cohesion), tensile_Pa=float(c.tensile_strength),
+        rolling_beta=float(c.rolling_stiffness), rolling_eta=float(c.rolling_limit),
+        density=float(mat.density), mass_model=str(mat.mass_model),
+        viscous_zeta=float(mat.damping.viscous_ratio), local_alpha=float(mat.damping.local),
+        dt_safety=float(dem.dt_safety),
+        bonds=bool(ph.bonds), moments=bool(ph.contact_moments), viscous=bool(ph.viscous_damping),
+        local_damping=bool(ph.local_damping), dynamic=bool(ph.dynamic),
+        tol_unbalanced=float(dem.unbalanced_tol), tol_stress=float(dem.stress_tol),
+        max_steps=int(dem.max_steps),
+        fixed_steps=int(dem.fixed_steps) if dem.relaxation == "fixed" else None,
+        substeps=int(dem.substeps) if dem.substeps is not None else None,
+        strain_per_step=float(dem.strain_per_step), strain_rate=float(dem.strain_rate),
+    )
+
+
+def sieve_from_scene(mat):
+    """Sieve argument of :func:`femdem_rve.sieve.sample_diameters` for the scene's curve."""
+    s = mat.sieve
+    if s.curve == "uniform":
         return "uniform"
-    if sv.curve == "table":
-        return np.asarray(sv.points, dtype=float)
-    d = np.geomspace(m.d_min, m.d_max, 65)
-    a = sv.exponent
-    return np.column_stack([d, (d ** a - m.d_min ** a) / (m.d_max ** a - m.d_min ** a)])
+    if s.curve == "table":
+        return [tuple(p) for p in s.points]
+    return fuller_curve(mat.d_min, mat.d_max, exponent=float(s.exponent), n=65)
 
 
-def _n_grains(scene) -> int:
-    m = scene.material
-    if m.n_grains is not None:
-        return int(m.n_grains)
-    # cell_size given: estimate the count from the mean disc area of the sieve curve at the packing fraction
-    rng = np.random.default_rng(m.seed)
-    from .sieve import sample_diameters
-
-    d = sample_diameters(4000, m.d_min, m.d_max, sieve_from_scene(scene), rng,
-                         mass_exponent=3.0 if m.mass_model == "sphere" else 2.0)
-    mean_area = float(np.mean(np.pi * (0.5 * d) ** 2))
-    return max(2, int(round(m.preparation.solid_fraction_initial * m.cell_size ** 2 / mean_area)))
+def _grains_for_cell(mat, sieve, seed: int, final_fraction: float = 0.82) -> int:
+    """Disc count whose area fills a square cell of side ``cell_size`` at the (assumed)
+    final solid fraction, from the mean disc area of a 20 000-sample of the sieve curve."""
+    rng = np.random.default_rng(seed + 7_919)
+    q = 3.0 if mat.mass_model == "sphere" else 2.0
+    d = sample_diameters(20_000, mat.d_min, mat.d_max, sieve, rng, mass_exponent=q)
+    mean_area = float(np.mean(np.pi * d ** 2 / 4.0))
+    return max(2, int(round(final_fraction * mat.cell_size ** 2 / mean_area)))
 
 
-def prepare_from_scene(scene, seed_offset: int = 0, base_dir: Path = Path(".")):
-    """Prepare the scene's RVE (or read its packing file); returns (RveState, provenance dict)."""
-    m = scene.material
+def prepare_from_scene(scene, seed_offset: int = 0, base_dir: Path | None = None
+                       ) -> tuple[RveState, dict[str, Any]]:
+    """Prepare the scene's RVE (seed ``material.seed + seed_offset``).
+
+    Returns the state and a provenance dict (seed, grains, p0 reached, steps, wall time).
+    ``material.cell_size`` is honoured approximately: the disc count is chosen so that the
+    discs fill the cell at a solid fraction of 0.82.  ``preparation.packing_file`` (CSV,
+    see :mod:`femdem_rve.packing_io`; relative to ``base_dir``) replaces the random
+    placement; the file's packing is then compacted to p0 as usual.
+    """
+    mat = scene.material
+    prep = mat.preparation
     params = params_from_scene(scene)
-    prep = m.preparation
+    seed = int(mat.seed) + int(seed_offset)
+    sieve = sieve_from_scene(mat)
+    initial = None
+    source = "generated"
+    packing_sha256 = None
     if prep.packing_file is not None:
-        from .packing_file import read_packing
-
         path = Path(prep.packing_file)
-        if not path.is_absolute():
-            path = base_dir / path
-        state = read_packing(path, params, p0=prep.p0, tol_p=prep.tolerance)
-        digest = hashlib.sha256(path.read_bytes()).hexdigest()
-        return state, {"packing_file": str(path), "packing_sha256": digest}
-    seed = int(m.seed) + int(seed_offset)
-    state = prepare_rve(_n_grains(scene), m.d_min, m.d_max, sieve_from_scene(scene), prep.solid_fraction_initial,
-                        prep.p0, seed, params, tol_p=prep.tolerance, compaction_strain_per_step=prep.strain_rate)
-    return state, {"seed": seed, "n_grains": int(state.n) if hasattr(state, "n") else len(state.radius),
-                   "prep_converged": bool(state.extra.get("prep_converged", False)),
-                   "prep_steps": int(state.extra.get("prep_steps", 0))}
+        if not path.is_absolute() and base_dir is not None:
+            path = Path(base_dir) / path
+        initial = read_packing_csv(path)
+        n = int(initial[2].shape[0])
+        source = str(path)
+        packing_sha256 = hashlib.sha256(path.read_bytes()).hexdigest()
+    else:
+        n = int(mat.n_grains) if mat.n_grains is not None else _grains_for_cell(mat, sieve, seed)
+    t0 = time.perf_counter()
+    state = prepare_rve(n, float(mat.d_min), float(mat.d_max), sieve,
+                        float(prep.solid_fraction_initial), float(prep.p0), seed, params,
+                        tol_p=float(prep.tolerance),
+                        compaction_strain_per_step=float(prep.strain_rate), initial=initial,
+                        friction_deg=float(prep.friction_deg))
+    p_reached = float(-0.5 * np.trace(state.sigma))
+    area = abs(float(np.linalg.det(state.h)))
+    prov = dict(seed=seed, n_grains=n, packing=source, packing_sha256=packing_sha256, p0_target=float(prep.p0), p0_reached=p_reached,
+                converged=bool(state.extra.get("prep_converged", False)),
+                steps=int(state.extra.get("prep_steps", 0)), wall_s=time.perf_counter() - t0,
+                solid_fraction=float(np.sum(np.pi * state.radius ** 2)) / area,
+                cell_size=float(np.sqrt(area)), n_contacts=int(np.sum(state.fn > 0)),
+                params_digest=params.digest())
+    return state, prov

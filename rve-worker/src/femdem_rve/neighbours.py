@@ -43,12 +43,12 @@ def choose_r_cut(radius: np.ndarray) -> float:
     return float(max(min(2.0 * np.median(r), r[-1]), q))
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _key(i, j, k0, k1, n):
     return ((np.int64(i) * n + j) * _KB + (k0 + _KO)) * _KB + (k1 + _KO)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def decode_keys(keys, n):
     """Split keys (m,) int64 into ``pi, pj`` (m,) int32 and ``img`` (m, 2) int32."""
     m = keys.shape[0]
@@ -68,7 +68,7 @@ def decode_keys(keys, n):
     return pi, pj, img
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _push(buf, cnt, val):
     if cnt >= buf.shape[0]:
         nb = np.empty(2 * buf.shape[0] + 16, np.int64)
@@ -78,7 +78,7 @@ def _push(buf, cnt, val):
     return buf
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _close(s, h, radius, skin, i, j, k0, k1):
     dx = s[j, 0] - s[i, 0] + k0
     dy = s[j, 1] - s[i, 1] + k1
@@ -88,7 +88,7 @@ def _close(s, h, radius, skin, i, j, k0, k1):
     return lx * lx + ly * ly < c * c
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def candidate_keys(s, h, radius, r_cut, skin):
     """Sorted candidate keys (m,) int64 for wrapped reduced positions ``s`` (n, 2) in [0,1)."""
     n = s.shape[0]
@@ -169,7 +169,7 @@ def candidate_keys(s, h, radius, r_cut, skin):
     return keys
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _image_pairs(s, h, radius, skin, hh0, hh1, i, j, n, buf, cnt):
     cut = radius[i] + radius[j] + skin
     ds0 = s[j, 0] - s[i, 0]
@@ -190,7 +190,7 @@ def _image_pairs(s, h, radius, skin, hh0, hh1, i, j, n, buf, cnt):
     return cnt, buf
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def brute_force_keys(s, h, radius, skin):
     """Reference O(N^2) candidate keys (sorted), same criterion as :func:`candidate_keys`."""
     n = s.shape[0]
@@ -203,7 +203,7 @@ def brute_force_keys(s, h, radius, skin):
     return np.sort(buf[:cnt])
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def rebuild(s, h, radius, r_cut, skin, pi, pj, img, m, fs, fn, bonded, mr, s_build):
     """Rebuild the Verlet list in place, carrying contact history over by key.
 

@@ -88,7 +88,7 @@ class DemParams:
     strain_per_step: float = 1e-5
     strain_rate: float = 1.0
     check_every: int = 100
-    skin_factor: float = 0.4
+    skin_factor: float = 0.3
 
     def __post_init__(self) -> None:
         if self.mass_model not in ("disc", "sphere"):

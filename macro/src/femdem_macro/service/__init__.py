@@ -3,7 +3,9 @@
 * :class:`~femdem_macro.service.broker.Broker` (ROUTER/ROUTER, embedded thread or standalone)
 * :class:`~femdem_macro.service.client.BrokerClient` (``map(jobs) -> results``)
 * :class:`~femdem_macro.service.local_pool.LocalPool` (N ``python -m femdem_rve.worker`` processes)
-* :class:`~femdem_macro.service.rve_backend.ServiceRveBackend` (the RVE material's backend)
+* :class:`~femdem_macro.service.embedded.EmbeddedService` (all of it for a single-host run)
+* :class:`~femdem_macro.service.rve_backend.ServiceRveBackend` (the RVE material's backend) and
+  :class:`~femdem_macro.service.rve_service.ServiceBackend` (the same on an embedded service)
 * :mod:`~femdem_macro.service.broker_state` (the pure state machine)
 """
 from __future__ import annotations
@@ -11,8 +13,10 @@ from __future__ import annotations
 from .broker import Broker
 from .broker_state import BrokerConfig
 from .client import BrokerClient, BrokerUnavailable, JobsFailed
+from .embedded import EmbeddedService
 from .local_pool import LocalPool
 from .rve_backend import ServiceRveBackend
+from .rve_service import ServiceBackend
 
-__all__ = ["Broker", "BrokerConfig", "BrokerClient", "BrokerUnavailable", "JobsFailed", "LocalPool",
-           "ServiceRveBackend"]
+__all__ = ["Broker", "BrokerConfig", "BrokerClient", "BrokerUnavailable", "EmbeddedService",
+           "JobsFailed", "LocalPool", "ServiceBackend", "ServiceRveBackend"]

@@ -25,7 +25,8 @@ import zmq
 from femdem_protocol.messages import Cancel, Disconnect, Error, Failure, Heartbeat, Job, Ready, Result
 from femdem_protocol.wire import MAX_MESSAGE_BYTES, ProtocolError, decode_many, encode
 
-from .broker_state import (BrokerConfig, BrokerState, ClientCancel, ClientSubmit, PeerUnreachable,
+from .broker_state import (BrokerConfig, BrokerState, ClientCancel, ClientSeen, ClientSubmit,
+                           PeerUnreachable,
                            SendJob, SendToClient, SendToWorker, Tick, WorkerDisconnect, WorkerReady,
                            WorkerResult, WorkerSeen, handle)
 
@@ -63,7 +64,11 @@ class Broker:
         self.max_message_bytes = max_message_bytes
         self._ctx = context or zmq.Context.instance()
         self.frontend = self._bind(frontend)
-        self.backend = self._bind(backend)
+        try:
+            self.backend = self._bind(backend)
+        except zmq.ZMQError:
+            self.frontend.close(0)
+            raise
         self.frontend_url = self.frontend.getsockopt_string(zmq.LAST_ENDPOINT)
         self.backend_url = self.backend.getsockopt_string(zmq.LAST_ENDPOINT)
         self._stop = threading.Event()
@@ -201,6 +206,7 @@ class Broker:
         elif isinstance(msg, Cancel):
             self._apply(ClientCancel(now, client, run=msg.run, jobs=tuple(msg.jobs)))
         elif isinstance(msg, Heartbeat):
+            self._apply(ClientSeen(now, client))
             self._queue(self.frontend, client, encode(Heartbeat(id=msg.id)))
         else:
             self._reply_error(self.frontend, client, ProtocolError(
@@ -298,9 +304,10 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--heartbeat-s", type=float, default=1.0)
     p.add_argument("--liveness", type=int, default=3)
     p.add_argument("--max-attempts", type=int, default=3)
+    p.add_argument("--client-timeout-s", type=float, default=30.0)
     a = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    broker = Broker(a.frontend, a.backend, BrokerConfig(a.heartbeat_s, a.liveness, a.max_attempts))
+    broker = Broker(a.frontend, a.backend, BrokerConfig(a.heartbeat_s, a.liveness, a.max_attempts, a.client_timeout_s))
     log.info("broker: clients at %s, workers at %s", broker.frontend_url, broker.backend_url)
     try:
         broker.run()

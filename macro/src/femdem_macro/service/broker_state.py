@@ -15,9 +15,15 @@ Reliability rules (after the ZeroMQ guide's Paranoid Pirate / Majordomo patterns
   told to cancel it);
 * a job lost ``max_attempts`` times is failed (``poison`` / ``timeout``) instead of killing workers
   forever;
+* every job that was on a worker when it died (or that timed out) becomes a *suspect* and is
+  re-run alone on an otherwise idle worker, so that the next death is blamed on the right job even
+  if the dead worker's last results never left it (a poison job prefetched behind an innocent one
+  costs at most one extra worker);
 * a result is accepted only from the worker the job is currently assigned to, for the current
   attempt: a late answer from a worker declared dead is dropped (``duplicates_dropped``);
-* a worker's ``Disconnect`` hands jobs back: they are re-dispatched at once, unpenalised.
+* a worker's ``Disconnect`` hands jobs back: they are re-dispatched at once, unpenalised;
+* a client silent for ``client_timeout_s`` (it pings while it waits in ``map``) is gone: its
+  outstanding jobs are cancelled so that they do not occupy the workers.
 """
 from __future__ import annotations
 
@@ -35,6 +41,7 @@ __all__ = [
     "BrokerState",
     "ClientSubmit",
     "ClientCancel",
+    "ClientSeen",
     "WorkerReady",
     "WorkerSeen",
     "WorkerResult",
@@ -57,6 +64,7 @@ class BrokerConfig:
     heartbeat_s: float = 1.0
     liveness: int = 3
     max_attempts: int = 3
+    client_timeout_s: float = 30.0
 
     @property
     def expiry_s(self) -> float:
@@ -75,6 +83,7 @@ class JobRecord:
     timeout_s: float = 60.0
     attempt: int = -1          # index of the current dispatch (-1: never dispatched)
     losses: int = 0            # attempts lost to a dead worker, a timeout or a retryable failure
+    suspect: bool = False      # was on a dying worker / timed out: runs alone from now on
     status: JobStatus = JobStatus.QUEUED
     worker: bytes | None = None
     deadline: float = float("inf")
@@ -93,12 +102,15 @@ class WorkerRecord:
     last_sent: float = 0.0
     draining: bool = False
     congested: bool = False    # its send queue was full; cleared by its next message
+    exclusive: bool = False    # runs a suspect job alone
     queued_for_dispatch: bool = False
 
     @property
     def free(self) -> int:
         """Free credits."""
-        return 0 if self.draining or self.congested else self.capacity - len(self.inflight)
+        if self.draining or self.congested or self.exclusive:
+            return 0
+        return self.capacity - len(self.inflight)
 
 
 @dataclass
@@ -108,8 +120,10 @@ class BrokerState:
     config: BrokerConfig = field(default_factory=BrokerConfig)
     jobs: dict[str, JobRecord] = field(default_factory=dict)
     pending: deque = field(default_factory=deque)
+    suspects: deque = field(default_factory=deque)
     workers: dict[bytes, WorkerRecord] = field(default_factory=dict)
     available: deque = field(default_factory=deque)
+    clients: dict[bytes, float] = field(default_factory=dict)  # client -> last heard [s]
     stats: Counter = field(default_factory=Counter)
 
 
@@ -131,6 +145,14 @@ class ClientCancel:
     client: bytes
     run: str = ""
     jobs: tuple[str, ...] = ()
+
+
+@dataclass(slots=True)
+class ClientSeen:
+    """A ping (or any other message) from a client: it is alive."""
+
+    now: float
+    client: bytes
 
 
 @dataclass(slots=True)
@@ -189,7 +211,7 @@ class Tick:
     now: float
 
 
-Event = Union[ClientSubmit, ClientCancel, WorkerReady, WorkerSeen, WorkerResult, WorkerDisconnect,
+Event = Union[ClientSubmit, ClientCancel, ClientSeen, WorkerReady, WorkerSeen, WorkerResult, WorkerDisconnect,
               PeerUnreachable, Tick]
 
 
@@ -239,16 +261,23 @@ def _make_available(state: BrokerState, w: WorkerRecord) -> None:
         state.available.append(w.wid)
 
 
-def _finish(state: BrokerState, job: JobRecord, status: JobStatus) -> None:
-    """Remove a job from the broker (done, failed or cancelled) and free its worker credit."""
-    job.status = status
-    state.jobs.pop(job.job_id, None)
+def _release(state: BrokerState, job: JobRecord) -> None:
+    """Take ``job`` off its worker and give the worker its credit back."""
     if job.worker is not None:
         w = state.workers.get(job.worker)
         if w is not None:
             w.inflight.pop(job.job_id, None)
+            if not w.inflight:
+                w.exclusive = False
             _make_available(state, w)
         job.worker = None
+
+
+def _finish(state: BrokerState, job: JobRecord, status: JobStatus) -> None:
+    """Remove a job from the broker (done, failed or cancelled) and free its worker credit."""
+    job.status = status
+    state.jobs.pop(job.job_id, None)
+    _release(state, job)
 
 
 def _fail(state: BrokerState, job: JobRecord, code: str, error: str, actions: list[Action],
@@ -260,14 +289,11 @@ def _fail(state: BrokerState, job: JobRecord, code: str, error: str, actions: li
 
 
 def _requeue(state: BrokerState, job: JobRecord, *, lost: bool, code: str, why: str,
-             actions: list[Action]) -> None:
-    """Take ``job`` off its worker and queue it again (front); fail it after max_attempts losses."""
-    if job.worker is not None:
-        w = state.workers.get(job.worker)
-        if w is not None:
-            w.inflight.pop(job.job_id, None)
-            _make_available(state, w)
-        job.worker = None
+             actions: list[Action], suspect: bool = False) -> None:
+    """Take ``job`` off its worker and queue it again (front; suspects to their own queue); fail
+    it after max_attempts losses."""
+    _release(state, job)
+    job.suspect = job.suspect or suspect
     if lost:
         job.losses += 1
         if job.losses >= state.config.max_attempts:
@@ -276,11 +302,45 @@ def _requeue(state: BrokerState, job: JobRecord, *, lost: bool, code: str, why: 
             return
     job.status = JobStatus.QUEUED
     job.deadline = float("inf")
-    state.pending.appendleft(job.job_id)
+    if job.suspect:
+        state.suspects.append(job.job_id)
+    else:
+        state.pending.appendleft(job.job_id)
     state.stats["redispatched"] += 1
 
 
+def _assign(state: BrokerState, w: WorkerRecord, job: JobRecord, now: float,
+            actions: list[Action]) -> None:
+    job.attempt += 1
+    job.status = JobStatus.RUNNING
+    job.worker = w.wid
+    job.deadline = now + job.timeout_s
+    w.inflight[job.job_id] = None
+    w.last_sent = now
+    actions.append(SendJob(w.wid, job.job_id, job.attempt, job.frames))
+    state.stats["dispatched"] += 1
+
+
+def _dispatch_suspects(state: BrokerState, now: float, actions: list[Action]) -> None:
+    """Each suspect job goes alone to an idle worker, which gets nothing else meanwhile."""
+    while state.suspects:
+        job = state.jobs.get(state.suspects[0])
+        if job is None or job.status is not JobStatus.QUEUED:
+            state.suspects.popleft()
+            continue
+        idle = next((w for w in state.workers.values()
+                     if not w.inflight and not (w.draining or w.congested or w.exclusive)), None)
+        if idle is None:
+            return
+        state.suspects.popleft()
+        _assign(state, idle, job, now, actions)
+        idle.exclusive = True
+        state.stats["dispatched_alone"] += 1
+
+
 def _dispatch(state: BrokerState, now: float, actions: list[Action]) -> None:
+    if state.suspects:
+        _dispatch_suspects(state, now, actions)
     while state.pending and state.available:
         wid = state.available.popleft()
         w = state.workers.get(wid)
@@ -298,20 +358,14 @@ def _dispatch(state: BrokerState, now: float, actions: list[Action]) -> None:
         if job is None:
             _make_available(state, w)
             break
-        job.attempt += 1
-        job.status = JobStatus.RUNNING
-        job.worker = wid
-        job.deadline = now + job.timeout_s
-        w.inflight[job.job_id] = None
-        w.last_sent = now
-        actions.append(SendJob(wid, job.job_id, job.attempt, job.frames))
-        state.stats["dispatched"] += 1
+        _assign(state, w, job, now, actions)
         _make_available(state, w)
 
 
 def _on_submit(state: BrokerState, ev: ClientSubmit, actions: list[Action]) -> None:
     from femdem_protocol.messages import Error
 
+    state.clients[ev.client] = ev.now
     if ev.job_id in state.jobs:
         actions.append(SendToClient(ev.client, message=Error(
             id=ev.job_id, code="duplicate", message=f"job id {ev.job_id!r} is already queued")))
@@ -322,9 +376,18 @@ def _on_submit(state: BrokerState, ev: ClientSubmit, actions: list[Action]) -> N
     state.stats["submitted"] += 1
 
 
+def _on_client_seen(state: BrokerState, ev: ClientSeen, actions: list[Action]) -> None:
+    if ev.client in state.clients:
+        state.clients[ev.client] = ev.now
+
+
 def _on_cancel(state: BrokerState, ev: ClientCancel, actions: list[Action]) -> None:
     wanted = set(ev.jobs)
     doomed = [j for j in state.jobs.values() if j.job_id in wanted or (ev.run and j.run == ev.run)]
+    _cancel_jobs(state, doomed, actions)
+
+
+def _cancel_jobs(state: BrokerState, doomed: list[JobRecord], actions: list[Action]) -> None:
     per_worker: dict[bytes, list[str]] = {}
     for job in doomed:
         if job.worker is not None:
@@ -388,11 +451,13 @@ def _lose_worker(state: BrokerState, w: WorkerRecord, why: str, actions: list[Ac
     state.workers.pop(w.wid, None)
     ids = list(w.inflight)
     running = set(ids[: w.threads]) if penalise else set()
-    for job_id in reversed(ids):  # appendleft in reverse keeps the original order at the front
+    # suspects queue in order (append); unpenalised jobs go back to the front of pending
+    # (appendleft), in reverse so that they keep their order
+    for job_id in (ids if penalise else reversed(ids)):
         job = state.jobs.get(job_id)
         if job is not None:
             _requeue(state, job, lost=job_id in running, code="poison", why=f"{why} ({w.name})",
-                     actions=actions)
+                     actions=actions, suspect=penalise)
     w.inflight.clear()
 
 
@@ -406,8 +471,8 @@ def _on_disconnect(state: BrokerState, ev: WorkerDisconnect, actions: list[Actio
         if job is not None and job.worker == ev.wid:
             _requeue(state, job, lost=False, code="error", why="handed back", actions=actions)
             state.stats["handed_back"] += 1
-    if ev.final:
-        _lose_worker(state, w, "worker disconnected", actions, penalise=True)
+    if ev.final:  # a graceful goodbye: anything it still held is re-run without blame
+        _lose_worker(state, w, "worker disconnected", actions, penalise=False)
         state.stats["workers_disconnected"] += 1
     else:
         w.draining = True
@@ -431,6 +496,14 @@ def _on_unreachable(state: BrokerState, ev: PeerUnreachable, actions: list[Actio
 
 def _on_tick(state: BrokerState, ev: Tick, actions: list[Action]) -> None:
     now = ev.now
+    gone = {c for c, seen in state.clients.items() if now - seen > state.config.client_timeout_s}
+    if gone:
+        for c in gone:
+            del state.clients[c]
+        doomed = [j for j in state.jobs.values() if j.client in gone]
+        state.stats["clients_expired"] += len(gone)
+        state.stats["cancelled_for_lost_client"] += len(doomed)
+        _cancel_jobs(state, doomed, actions)
     for w in [w for w in state.workers.values() if w.expires < now]:
         state.stats["workers_expired"] += 1
         _lose_worker(state, w, "worker missed its heartbeats", actions, penalise=True)
@@ -442,7 +515,7 @@ def _on_tick(state: BrokerState, ev: Tick, actions: list[Action]) -> None:
         for job in overdue:
             state.stats["timeouts"] += 1
             _requeue(state, job, lost=True, code="timeout",
-                     why=f"attempt exceeded timeout_s={job.timeout_s}", actions=actions)
+                     why=f"attempt exceeded timeout_s={job.timeout_s}", actions=actions, suspect=True)
         if now - w.last_sent >= state.config.heartbeat_s:
             w.last_sent = now
             actions.append(SendToWorker(w.wid, Heartbeat()))
@@ -451,6 +524,7 @@ def _on_tick(state: BrokerState, ev: Tick, actions: list[Action]) -> None:
 _HANDLERS = {
     ClientSubmit: _on_submit,
     ClientCancel: _on_cancel,
+    ClientSeen: _on_client_seen,
     WorkerReady: _on_ready,
     WorkerSeen: _on_seen,
     WorkerResult: _on_result,

@@ -58,6 +58,11 @@ class Preparation(SceneModel):
     strain_rate: interval(
         0, 1e-2, lo_open=True, description="Compaction strain per DEM step while the cell shrinks [-]."
     ) = 1.0e-5
+    friction_deg: interval(
+        0, 90, hi_open=True,
+        description="Inter-particle friction angle during compaction [deg]: 0 gives the densest packing, the "
+        "contact's friction angle a loose one (the usual way to control the initial density).",
+    ) = 0.0
     packing_file: str | None = Field(
         None,
         description="CSV packing (columns x, y, r in m; periodic cell vectors in a header) to start from "

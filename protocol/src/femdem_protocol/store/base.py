@@ -107,6 +107,14 @@ class SnapshotStore(abc.ABC):
 
     # --- generic helpers built on the primitives --------------------------------------------------
 
+    def delete_prefix(self, prefix: str) -> int:
+        """Delete every snapshot key starting with ``prefix``; return how many existed."""
+        if not prefix:
+            raise ValueError("delete_prefix: refusing an empty prefix (it would delete everything)")
+        escaped = "".join(f"[{c}]" if c in "*?[" else c for c in prefix)
+        doomed = self.keys(escaped + "*")
+        return self.delete(doomed) if doomed else 0
+
     def collect_trials(self, run: str, step: int) -> int:
         """Delete the trial snapshots of ``step`` (all Gauss points) that are not committed, once
         ``step`` is committed. Returns the number deleted."""

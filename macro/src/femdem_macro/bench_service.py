@@ -1,0 +1,359 @@
+"""Service benchmark: broker throughput with no-op jobs, per-job overhead with a 50 kB snapshot,
+and (once the DEM job kind is usable) the DEM-time fraction and the 2-worker speed-up.
+
+Writes ``bench/results/service-<YYYY-MM-DD>.json``. Run::
+
+    .venv/bin/python bench/service_bench.py [--quick]
+
+Numbers depend on the machine load: the load average at the start is recorded with the results.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import os
+import shutil
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from femdem_macro.service import Broker, BrokerClient, LocalPool
+from femdem_protocol import keys as K
+from femdem_protocol.messages import Job, Result
+from femdem_protocol.store import open_store
+from femdem_protocol.wire import decode, encode
+
+__all__ = ["run_service_bench"]
+
+ROOT = Path("bench")  # results go to bench/results under the working directory (the repository)
+SNAPSHOT_BYTES = 50_000
+WORKER_ARGS = ["--no-warmup", "--prefetch", "64"]
+
+
+def _cpu_s(pid: int) -> float:
+    """User + system CPU time of process ``pid`` [s] (Linux /proc)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _throughput(n_workers: int, n_jobs: int, repeats: int, standalone: bool,
+                cpu: dict | None = None) -> list[float]:
+    """jobs/s of ``repeats`` maps of ``n_jobs`` no-op jobs through a broker and ``n_workers``.
+
+    With a standalone broker, ``cpu`` receives the CPU time per job [s] of broker, workers, client.
+    """
+    broker_proc = None
+    if standalone:
+        ports = []
+        for _ in range(2):
+            with socket.socket() as s:
+                s.bind(("127.0.0.1", 0))
+                ports.append(s.getsockname()[1])
+        front, back = (f"tcp://127.0.0.1:{p}" for p in ports)
+        broker_proc = subprocess.Popen([sys.executable, "-m", "femdem_macro.service", "--frontend",
+                                        front, "--backend", back], stderr=subprocess.DEVNULL)
+        broker = None
+    else:
+        broker = Broker().start()
+        front, back = broker.frontend_url, broker.backend_url
+    rates = []
+    try:
+        with LocalPool(n_workers, back, None, worker_args=WORKER_ARGS) as pool, \
+                BrokerClient(front) as client:
+            _wait_workers(client, broker, n_workers)
+            for _ in range(repeats):
+                jobs = [Job(kind="noop") for _ in range(n_jobs)]
+                if broker_proc is not None:
+                    c0 = (_cpu_s(broker_proc.pid), sum(_cpu_s(p) for p in pool.pids()), time.process_time())
+                t0 = time.perf_counter()
+                client.map(jobs)
+                rates.append(n_jobs / (time.perf_counter() - t0))
+                if broker_proc is not None and cpu is not None:
+                    c1 = (_cpu_s(broker_proc.pid), sum(_cpu_s(p) for p in pool.pids()), time.process_time())
+                    for name, a, b in zip(("broker", "workers", "client"), c0, c1):
+                        cpu.setdefault(name, []).append((b - a) / n_jobs)
+    finally:
+        if broker is not None:
+            broker.stop()
+        if broker_proc is not None:
+            broker_proc.terminate()
+            broker_proc.wait(10)
+    return rates
+
+
+def _wait_workers(client: BrokerClient, broker: Broker | None, n: int, timeout_s: float = 60.0) -> None:
+    if broker is not None:
+        broker.wait_for_workers(n, timeout_s)
+        return
+    deadline = time.monotonic() + timeout_s  # standalone broker: wait until n workers answered
+    seen: set[str] = set()
+    while len(seen) < n:
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"only {len(seen)} of {n} workers answered")
+        for r in client.map([Job(kind="noop", params={"sleep_s": 0.05}) for _ in range(2 * n)]):
+            seen.add(r.worker)
+
+
+def _codec_s(repeats: int = 2000) -> float:
+    """Encode + decode of one job and one result (the wire work per job, one side) [s]."""
+    job = Job(id="b:1", kind="dem", run="r", gp=1, step=1, snapshot_key="k" * 40, trial_key="t" * 40,
+              params={"dt": 1e-6, "n": 10}, dF=np.eye(2) * 1e-3)
+    res = Result(id="b:1", P=np.eye(2), trial_key="t" * 40, info={"steps": 100})
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        decode(encode(job))
+        decode(encode(res))
+    return (time.perf_counter() - t0) / repeats
+
+
+def _store_io_s(url: str, repeats: int) -> float:
+    """get + put of a 50 kB snapshot (put of a new key, as a worker does) [s], median."""
+    store = open_store(url)
+    blob = os.urandom(SNAPSHOT_BYTES)
+    store.put("femdem:bench:gp:0:step:0:init", blob)
+    times = []
+    for i in range(repeats):
+        t0 = time.perf_counter()
+        data = store.get("femdem:bench:gp:0:step:0:init")
+        store.put(f"femdem:bench:gp:0:step:1:it{i}.base", data)
+        times.append(time.perf_counter() - t0)
+    store.delete_run("bench")
+    store.close()
+    return statistics.median(times)
+
+
+def _job_latency_s(store_url: str, n_jobs: int) -> tuple[float, float]:
+    """Median round trip of one job (client -> broker -> worker: store get + put of 50 kB ->
+    broker -> client), jobs sent one at a time, and the median store time in the worker [s]."""
+    store = open_store(store_url)
+    store.put(K.snapshot_key("lat", 0, 0, "init"), os.urandom(SNAPSHOT_BYTES))
+    times, store_times = [], []
+    with Broker() as broker, LocalPool(1, broker.backend_url, store_url, worker_args=WORKER_ARGS):
+        broker.wait_for_workers(1, 60)
+        with BrokerClient(broker.frontend_url) as client:
+            for i in range(n_jobs + 5):
+                job = Job(kind="noop", run="lat", gp=0, step=1, snapshot_key=K.snapshot_key("lat", 0, 0, "init"),
+                          trial_key=K.snapshot_key("lat", 0, 1, f"it{i}.base"), dF=np.eye(2))
+                t0 = time.perf_counter()
+                (r,) = client.map([job])
+                if i >= 5:  # the first jobs warm up connections and caches
+                    times.append(time.perf_counter() - t0)
+                    store_times.append(r.info["store_s"])
+    store.delete_run("lat")
+    store.close()
+    return statistics.median(times), statistics.median(store_times)
+
+
+class _Redis:
+    """A throw-away redis-server with AOF (appendfsync always is set by the store on 7.0)."""
+
+    def __init__(self) -> None:
+        self.dir = tempfile.mkdtemp(prefix="femdem-bench-redis-")
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            self.port = s.getsockname()[1]
+        self.url = f"redis://127.0.0.1:{self.port}/0"
+        self.proc = subprocess.Popen(["redis-server", "--port", str(self.port), "--bind", "127.0.0.1",
+                                      "--save", "", "--appendonly", "yes", "--dir", self.dir],
+                                     stdout=subprocess.DEVNULL)
+        import redis
+
+        for _ in range(200):
+            try:
+                redis.Redis(port=self.port).ping()
+                return
+            except redis.ConnectionError:
+                time.sleep(0.02)
+
+    def close(self) -> None:
+        self.proc.kill()
+        self.proc.wait()
+        shutil.rmtree(self.dir, ignore_errors=True)
+
+
+_BUSY = ("import time\nt=time.perf_counter(); c=time.process_time(); x=0\n"
+         "for i in range(5_000_000): x+=i\nprint(time.process_time()-c, time.perf_counter()-t)")
+
+
+def _free_cores(n: int = 2) -> float:
+    """How many cores ``n`` CPU-bound processes actually get right now (sum CPU / wall), to read
+    the speed-up against: on a host shared with other jobs it can be well below ``n``."""
+    procs = [subprocess.Popen([sys.executable, "-c", _BUSY], stdout=subprocess.PIPE, text=True)
+             for _ in range(n)]
+    outs = [tuple(map(float, p.communicate()[0].split())) for p in procs]
+    return sum(c for c, _ in outs) / max(w for _, w in outs)
+
+
+def _dem_status() -> str | None:
+    """None if the ``dem`` job kind can run here, else the reason it cannot."""
+    try:
+        from femdem_rve.worker.kinds import _dem_api
+
+        _dem_api()
+        return None
+    except Exception as exc:  # JobKindUnavailable, ImportError
+        return str(exc)
+
+
+def _dem_rve(n_grains: int):
+    """(params dict, snapshot bytes) of an RVE prepared with the demo scene's material."""
+    from femdem_protocol.scene.loader import load_scene
+    from femdem_rve.from_scene import (params_from_scene, params_to_dict, prepare_from_scene)
+    from femdem_rve.snapshot import encode as encode_rve
+
+    scene = load_scene(ROOT.parent / "scenes" / "demo-two-scale.toml")
+    scene = scene.model_copy(update={"material": scene.material.model_copy(update={"n_grains": n_grains})})
+    state, _ = prepare_from_scene(scene)
+    return params_to_dict(params_from_scene(scene)), encode_rve(state)
+
+
+def _dem_service(n_grains: int, n_gp: int, repeats: int) -> dict:
+    """One Newton iteration's jobs (per Gauss point 1 base + 4 perturbed ``dem`` jobs) through the
+    service with 1 and 2 workers: wall time, DEM time, overhead fraction and speed-up."""
+    params, snapshot = _dem_rve(n_grains)
+    tmp = tempfile.mkdtemp(prefix="femdem-bench-dem-")
+    url = f"local:{tmp}"
+    store = open_store(url)
+    for g in range(n_gp):
+        store.put(K.snapshot_key("dem", g, 0, "init"), snapshot)
+    dF = np.array([[-2e-4, 5e-5], [5e-5, 1e-4]])
+    eps = 2e-5
+    out: dict = {"n_grains": n_grains, "snapshot_bytes": len(snapshot), "gauss_points": n_gp,
+                 "jobs_per_iteration": 5 * n_gp}
+    walls = {}
+    out["load_average_before"] = os.getloadavg()
+    out["free_cores_before"] = _free_cores()
+    for n_workers in (1, 2):
+        with Broker() as broker, LocalPool(n_workers, broker.backend_url, url,
+                                           worker_args=["--prefetch", "1"]):
+            broker.wait_for_workers(n_workers, 300)
+            with BrokerClient(broker.frontend_url) as client:
+                best, all_walls = None, []
+                for it in range(repeats + 1):  # iteration 0 warms caches
+                    jobs = []
+                    for g in range(n_gp):
+                        key = K.snapshot_key("dem", g, 0, "init")
+                        jobs.append(Job(kind="dem", run="dem", gp=g, step=1, snapshot_key=key,
+                                        trial_key=K.snapshot_key("dem", g, 1, K.trial_tag(it + 10 * n_workers)),
+                                        params=params, dF=dF))
+                        for m in range(4):
+                            d = dF.copy()
+                            d[m // 2, m % 2] += eps
+                            jobs.append(Job(kind="dem", run="dem", gp=g, step=1, snapshot_key=key,
+                                            params=params, dF=d))
+                    t0 = time.perf_counter()
+                    results = client.map(jobs)
+                    wall = time.perf_counter() - t0
+                    dem = sum(r.info["dem_s"] for r in results)
+                    if it > 0:
+                        all_walls.append(wall)
+                    if it > 0 and (best is None or wall < best[0]):
+                        best = (wall, dem, statistics.median(r.info["dem_s"] for r in results))
+        walls[n_workers] = best
+        out[f"walls_s_{n_workers}_worker{'s' if n_workers > 1 else ''}"] = all_walls
+        out[f"wall_s_{n_workers}_worker{'s' if n_workers > 1 else ''}"] = best[0]
+    wall1, dem1, med = walls[1]
+    out["dem_s_per_job_median"] = med
+    out["overhead_fraction"] = (wall1 - dem1) / wall1
+    out["speedup_2_workers"] = wall1 / walls[2][0]
+    store.close()
+    shutil.rmtree(tmp, ignore_errors=True)
+    return out
+
+
+def run_service_bench(quick: bool = False, out_dir: str | os.PathLike | None = None) -> dict:
+    """Run the service benchmark and write ``service-<date>.json`` into ``out_dir``.
+
+    Returns the result dictionary (see the module docstring).
+    """
+    out_dir = Path(out_dir or ROOT / "results")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    n_jobs, repeats, n_lat = (5000, 2, 50) if quick else (20000, 3, 300)
+    load0 = os.getloadavg()
+    throughput = {}
+    cpu: dict[str, list[float]] = {}
+    for standalone in (False, True):
+        mode = "standalone_broker_process" if standalone else "embedded_broker_thread"
+        throughput[mode] = {}
+        for n_workers in (1, 2):
+            rates = _throughput(n_workers, n_jobs, repeats, standalone, cpu if n_workers == 1 else None)
+            throughput[mode][f"{n_workers}_worker{'s' if n_workers > 1 else ''}"] = {
+                "best": max(rates), "median": statistics.median(rates), "runs": rates}
+    best = max((v["best"], m, k) for m, d in throughput.items() for k, v in d.items())
+
+    tmp = tempfile.mkdtemp(prefix="femdem-bench-store-")
+    local_url = f"local:{tmp}"
+    overhead = {"codec_job_and_result_s": _codec_s(),
+                "store_get_put_50kB_local_s": _store_io_s(local_url, 20 if quick else 100)}
+    per_job, in_worker = _job_latency_s(local_url, n_lat)
+    overhead["store_in_worker_local_s"] = in_worker
+    overhead["transport_and_dispatch_s"] = per_job - in_worker
+    if shutil.which("redis-server"):
+        rs = _Redis()
+        try:
+            overhead["store_get_put_50kB_redis_s"] = _store_io_s(rs.url, 20 if quick else 100)
+            rt, in_worker = _job_latency_s(rs.url, n_lat)
+            overhead["per_job_round_trip_redis_s"] = rt
+            overhead["store_in_worker_redis_s"] = in_worker
+        finally:
+            rs.close()
+    shutil.rmtree(tmp, ignore_errors=True)
+
+    dem_reason = _dem_status()
+    dem_runs = []
+    if dem_reason is None:
+        for n_grains in ((100,) if quick else (100, 400)):
+            dem_runs.append(_dem_service(n_grains, 4 if quick else 16, 1 if quick else 5))
+    main_dem = dem_runs[-1] if dem_runs else None
+    result = {
+        "date": _dt.date.today().isoformat(),
+        "quick": quick,
+        "cpu_count": os.cpu_count(),
+        "load_average_at_start": load0,
+        "broker_jobs_per_s": best[0],
+        "broker_jobs_per_s_config": f"{best[1]}, {best[2]}",
+        "broker_goal_jobs_per_s": 10_000,
+        "throughput": throughput,
+        "cpu_s_per_job_1_worker": {k: statistics.median(v) for k, v in cpu.items()},
+        "broker_cpu_bound_jobs_per_s": 1.0 / statistics.median(cpu["broker"]) if cpu.get("broker") else None,
+        "throughput_setup": (f"{n_jobs} no-op jobs per map, client window 4096 / batch 64, worker "
+                             "credits 65 (1 thread + prefetch 64), all processes on this host"),
+        "per_job_overhead_s": per_job,
+        "per_job_overhead_setup": ("median round trip of one job sent alone: client -> broker -> "
+                                   "worker (local store get + fsync-ed put of 50 kB) -> broker -> client"),
+        "overhead_breakdown": overhead,
+        "overhead_fraction": main_dem["overhead_fraction"] if main_dem else None,
+        "speedup_2_workers": main_dem["speedup_2_workers"] if main_dem else None,
+        "dem": dem_runs,
+        "dem_setup": ("one Newton iteration: per Gauss point 1 base (stores its trial) + 4 perturbed "
+                      "dem jobs of the demo scene's material, local store; overhead_fraction = "
+                      "(wall - sum of DEM time) / wall with 1 worker, speedup_2_workers = wall(1) / "
+                      "wall(2), best of the repeats; the headline values are those of the largest RVE; "
+                      "other jobs on this shared host make speedup_2_workers vary between runs: "
+                      "free_cores_before says how many cores two busy processes got just before"),
+        "notes": [("the dem job kind is not available: " + dem_reason) if dem_reason else
+                  "dem job kind measured end to end",
+                  "broker_jobs_per_s is wall-clock on a shared 2-core host where client, broker and "
+                  "workers compete for the cores (see load_average_at_start); "
+                  "broker_cpu_bound_jobs_per_s = 1 / (broker CPU time per job) is the rate one "
+                  "free core would sustain, not a measured rate."],
+    }
+    path = out_dir / f"service-{result['date']}.json"
+    path.write_text(json.dumps(result, indent=1) + "\n")
+    return result
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Command line: ``python bench/service_bench.py [--quick] [--out DIR]``."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--quick", action="store_true")
+    p.add_argument("--out", default=None)
+    a = p.parse_args(argv)
+    print(json.dumps(run_service_bench(a.quick, a.out), indent=1))

@@ -1,0 +1,77 @@
+"""The embedded default: broker thread + N local worker processes + a client, in one call.
+
+Usage::
+
+    with EmbeddedService(n_workers=2, store_url="local:out/store") as svc:
+        results = svc.client.map(jobs)
+        svc.store.commit(run, pointers, step)
+
+The broker's frontend is ``inproc://`` (the client lives in the same process), its backend a
+loopback TCP port (or ``backend``), to which the worker processes connect; remote workers may join
+too when ``backend`` binds a public interface (``tcp://0.0.0.0:5556``).
+"""
+from __future__ import annotations
+
+import os
+import uuid
+from collections.abc import Sequence
+
+from femdem_protocol.store import SnapshotStore, open_store
+
+from .broker import Broker
+from .broker_state import BrokerConfig
+from .client import BrokerClient
+from .local_pool import LocalPool
+
+__all__ = ["EmbeddedService"]
+
+
+class EmbeddedService:
+    """Broker, worker pool, client and store for a single-host run.
+
+    Parameters
+    ----------
+    n_workers : local worker processes (default: the number of cores).
+    store_url : snapshot store shared with the workers.
+    backend : endpoint the workers connect to.
+    config : broker configuration.
+    worker_args : extra ``python -m femdem_rve.worker`` arguments.
+    ready_timeout_s : how long to wait for the workers to warm up and register [s].
+    """
+
+    def __init__(self, n_workers: int | None = None, store_url: str = "local:out/store", *,
+                 backend: str = "tcp://127.0.0.1:*", config: BrokerConfig | None = None,
+                 worker_args: Sequence[str] = (), ready_timeout_s: float = 300.0) -> None:
+        self.n_workers = n_workers if n_workers is not None else (os.cpu_count() or 1)
+        self.store_url = store_url
+        self.backend = backend
+        self.config = config
+        self.worker_args = list(worker_args)
+        self.ready_timeout_s = ready_timeout_s
+        self.broker: Broker | None = None
+        self.pool: LocalPool | None = None
+        self.client: BrokerClient | None = None
+        self.store: SnapshotStore | None = None
+
+    def __enter__(self) -> "EmbeddedService":
+        self.store = open_store(self.store_url)
+        self.broker = Broker(f"inproc://femdem-broker-{uuid.uuid4().hex}", self.backend, self.config).start()
+        try:
+            self.pool = LocalPool(self.n_workers, self.broker.backend_url, self.store_url,
+                                  worker_args=self.worker_args, respawn=True).start()
+            self.broker.wait_for_workers(self.n_workers, self.ready_timeout_s)
+            self.client = BrokerClient(self.broker.frontend_url)
+        except BaseException:
+            self.__exit__(None, None, None)
+            raise
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.client is not None:
+            self.client.close()
+        if self.pool is not None:
+            self.pool.stop()
+        if self.broker is not None:
+            self.broker.stop()
+        if self.store is not None:
+            self.store.close()

@@ -1,0 +1,76 @@
+"""``ServiceBackend``: the RVE backend of ``femdem run --workers N`` (embedded service).
+
+Starts a broker in this process, N local worker processes (``python -m femdem_rve.worker``) that
+share the run's snapshot store, and routes every batch of RVE requests through
+:class:`~femdem_macro.service.rve_backend.ServiceRveBackend`. With ``broker_url`` bound on a public
+interface (``tcp://0.0.0.0:5556``) workers on other hosts can join (``femdem worker --broker
+tcp://THIS_HOST:5556 --store redis://...``; the store must then be shared, i.e. Redis).
+"""
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import numpy as np
+
+from femdem_protocol.store import SnapshotStore
+
+from .embedded import EmbeddedService
+from .rve_backend import ServiceRveBackend
+
+__all__ = ["ServiceBackend"]
+
+
+def _params_dict(params: Any) -> dict[str, Any]:
+    if isinstance(params, dict):
+        return dict(params)
+    from femdem_rve.from_scene import params_to_dict
+
+    return params_to_dict(params)
+
+
+class ServiceBackend:
+    """RVE backend on the embedded worker service.
+
+    Parameters
+    ----------
+    store : the run's snapshot store (used for commits).
+    store_url : URL of the same store, passed to the workers.
+    params : DemParams (or its plain dict).
+    run : run id.
+    workers : local worker processes (``<= 0``: one per core).
+    broker_url : backend endpoint to bind for the workers (default: a free loopback port).
+    """
+
+    def __init__(self, store: SnapshotStore, store_url: str, params: Any, run: str, *, workers: int = -1,
+                 broker_url: str = "", worker_args: tuple[str, ...] = (), timeout_s: float = 600.0,
+                 ready_timeout_s: float = 600.0) -> None:
+        self.n_workers = workers if workers > 0 else (os.cpu_count() or 1)
+        self.store = store
+        self._service = EmbeddedService(self.n_workers, store_url, backend=broker_url or "tcp://127.0.0.1:*",
+                                        worker_args=worker_args, ready_timeout_s=ready_timeout_s).__enter__()
+        self._backend = ServiceRveBackend(self._service.client, store, run, _params_dict(params),
+                                          timeout_s=timeout_s)
+
+    @property
+    def broker(self):
+        """The running :class:`~femdem_macro.service.broker.Broker` (for metrics)."""
+        return self._service.broker
+
+    def run(self, requests: list) -> list:
+        """Run a batch of RVE requests on the workers (in order)."""
+        replies = self._backend.run(requests)
+        for r in replies:
+            r.info.pop("tangent", None)  # already in r.tangent
+            if r.tangent is not None:
+                r.tangent = np.asarray(r.tangent)
+        return replies
+
+    def commit(self, step: int, keys: dict[int, str]) -> None:
+        """Commit the Gauss points' trial keys of ``step`` atomically."""
+        self._backend.commit(step, keys)
+
+    def close(self) -> None:
+        """Stop the workers and the broker, close the store."""
+        self._service.__exit__(None, None, None)
+        self.store.close()

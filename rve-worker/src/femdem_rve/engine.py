@@ -1,0 +1,157 @@
+"""Orchestration of the numba step loop: buffers, overflow regrowth, effect arguments.
+
+This is the only place that maps a :class:`~femdem_rve.params.DemParams` onto kernel
+arguments; an effect that is off is passed as ``None`` (pruned at compile time).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .integrate import STOP_FIXED, critical_dt, run_loop
+from .state import RveState
+
+__all__ = ["StepOutcome", "run_steps", "check_dt", "time_step"]
+
+
+class StepOutcome(dict):
+    """Result of :func:`run_steps`: keys steps, converged, unbalanced, rebuilds, broken,
+    n_active, rec, regrowths (buffer overflows handled)."""
+
+
+def time_step(state: RveState, params) -> float:
+    """``dt = dt_safety dt_crit`` or the explicit ``params.dt`` after :func:`check_dt`."""
+    dtc = critical_dt(state.radius, state.mass, state.inertia, params)
+    dt = params.dt if params.dt is not None else params.dt_safety * dtc
+    check_dt(dt, dtc)
+    return float(dt)
+
+
+def check_dt(dt: float, dt_crit: float) -> None:
+    """Refuse a time step over the stability limit (ValueError naming ``dt``)."""
+    if not (dt > 0.0) or dt > dt_crit:
+        raise ValueError(f"time step dt={dt:.6g} s exceeds the critical step dt_crit="
+                         f"{dt_crit:.6g} s (dt_crit = min sqrt(m/kn)); reduce params.dt "
+                         "or params.dt_safety")
+
+
+def _ensure_history(state: RveState, params) -> None:
+    m = state.m
+    if params.bonds and state.bonded is None:
+        state.bonded = np.zeros(m, np.uint8)
+    if params.moments and state.mr is None:
+        state.mr = np.zeros(m)
+
+
+def run_steps(state: RveState, params, *, n_total: int, stop_mode: int = STOP_FIXED,
+              h_path: np.ndarray | None = None, servo: dict | None = None,
+              record_every: int = 0, n_records: int = 0,
+              capacity: int | None = None) -> StepOutcome:
+    """Advance ``state`` in place by up to ``n_total`` DEM steps (one numba call per
+    buffer overflow, none per step).
+
+    Parameters
+    ----------
+    h_path : (n_load, 2, 2) cell after each loading sub-step, or None.
+    servo : dict with ``l_presc`` (2,2) [1/s], ``mask`` (2,2), ``target`` (2,2) [Pa],
+        ``scale`` [Pa], ``rate_max`` [1/s], ``tol`` [-] or None.
+    capacity : initial contact-buffer capacity (default ``max(1.5 m + 64, 4 n)``); a
+        rebuild that does not fit returns an overflow signal, the buffers are grown by
+        1.5x and the loop resumes at the same step, so the result does not depend on it.
+    """
+    _ensure_history(state, params)
+    dt = time_step(state, params)
+    state.dt = dt
+    if state.skin <= 0.0:
+        raise ValueError("state.skin must be > 0")
+    if h_path is None:
+        h_path = np.empty((0, 2, 2))
+    h_path = np.ascontiguousarray(h_path, dtype=np.float64)
+    if servo is None:
+        sv = 0
+        l_presc = np.zeros((2, 2)); mask = np.zeros((2, 2)); target = np.zeros((2, 2))
+        scale = 1.0; rate_max = 0.0; tol_servo = 0.0
+    else:
+        sv = 1
+        l_presc = np.asarray(servo["l_presc"], float); mask = np.asarray(servo["mask"], float)
+        target = np.asarray(servo["target"], float); scale = float(servo["scale"])
+        rate_max = float(servo["rate_max"]); tol_servo = float(servo.get("tol", 0.0))
+    rec = np.zeros((n_records, 9)) if record_every > 0 and n_records > 0 else None
+    rec_every = max(int(record_every), 1)
+
+    cap = max(int(1.5 * state.m) + 64, 4 * state.n) if capacity is None else max(int(capacity), state.m)
+    regrowths = 0
+    buf = _Buffers(state, cap, params)
+    counters = np.zeros(8, np.int64)
+    counters[7] = state.m
+    stats = np.zeros(10)
+    stats[1:5] = state.sigma.reshape(4)
+    kn_const = float(params.kn) if params.kn is not None else 0.0
+    kr_const = float(params.kr) if params.kr is not None else 0.0
+    tan_mu = math.tan(math.radians(params.friction_deg))
+    r_max = float(state.radius.max())
+    bonded_arg = buf.bonded if params.bonds else None
+    mr_arg = buf.mr if params.moments else None
+    zeta = float(params.viscous_zeta) if params.viscous else None
+    alpha = float(params.local_alpha) if params.local_damping else None
+    while True:
+        status = run_loop(state.s, state.u, state.theta, state.omega, state.radius, state.mass,
+                          state.inertia, state.h, state.f, state.torque,
+                          buf.pi, buf.pj, buf.img, buf.fs, buf.fn, bonded_arg, mr_arg,
+                          state.s_build, state.h_build,
+                          kn_const, float(params.E), float(params.ks_kn), tan_mu,
+                          float(params.cohesion_Pa), float(params.tensile_Pa),
+                          float(params.rolling_beta), kr_const, float(params.rolling_eta),
+                          zeta, alpha, dt, float(state.r_cut), float(state.skin), r_max,
+                          h_path, sv, l_presc, mask, target, scale, rate_max,
+                          int(n_total), int(stop_mode), int(params.check_every),
+                          float(params.tol_unbalanced), float(params.tol_stress), tol_servo,
+                          rec, rec_every, counters, stats)
+        if status == 0:
+            break
+        buf.grow(int(counters[6] * 1.5) + 64, int(counters[7]))
+        regrowths += 1
+        bonded_arg = buf.bonded if params.bonds else None
+        mr_arg = buf.mr if params.moments else None
+    m = int(counters[7])
+    steps = int(counters[0])
+    state.pi = buf.pi[:m].copy(); state.pj = buf.pj[:m].copy(); state.img = buf.img[:m].copy()
+    state.fs = buf.fs[:m].copy(); state.fn = buf.fn[:m].copy()
+    state.bonded = buf.bonded[:m].copy() if params.bonds else None
+    state.mr = buf.mr[:m].copy() if params.moments else None
+    state.sigma = stats[1:5].reshape(2, 2).copy()
+    state.step += steps
+    state.time += steps * dt
+    state.broken_bonds += int(counters[5])
+    return StepOutcome(steps=steps, converged=bool(counters[4]), unbalanced=float(stats[0]),
+                       rebuilds=int(counters[1]), broken=int(counters[5]),
+                       n_active=int(stats[5]), rec=None if rec is None else rec[:counters[3]],
+                       regrowths=regrowths)
+
+
+class _Buffers:
+    """Fixed-capacity contact buffers (grown on overflow, first ``m`` entries kept)."""
+
+    def __init__(self, state: RveState, cap: int, params) -> None:
+        m = state.m
+        self.pi = np.zeros(cap, np.int32); self.pi[:m] = state.pi
+        self.pj = np.zeros(cap, np.int32); self.pj[:m] = state.pj
+        self.img = np.zeros((cap, 2), np.int32); self.img[:m] = state.img
+        self.fs = np.zeros(cap); self.fs[:m] = state.fs
+        self.fn = np.zeros(cap); self.fn[:m] = state.fn
+        self.bonded = None
+        self.mr = None
+        if params.bonds:
+            self.bonded = np.zeros(cap, np.uint8); self.bonded[:m] = state.bonded
+        if params.moments:
+            self.mr = np.zeros(cap); self.mr[:m] = state.mr
+
+    def grow(self, cap: int, m: int) -> None:
+        for name in ("pi", "pj", "img", "fs", "fn", "bonded", "mr"):
+            a = getattr(self, name)
+            if a is None:
+                continue
+            b = np.zeros((cap,) + a.shape[1:], a.dtype)
+            b[:m] = a[:m]
+            setattr(self, name, b)

@@ -1,0 +1,286 @@
+"""Explicit time stepping (leapfrog) entirely inside numba, with cell control.
+
+One DEM step (kick-drift, symplectic leapfrog; velocities live at half steps)::
+
+    u     += (f - alpha |f| sign(u)) / m  dt        # local damping only when on
+    omega += (T - alpha |T| sign(omega)) / I  dt
+    h_new  = h_path[k]   |   h + L h dt (servo)   |   h
+    G      = h_new h^-1 = R(phi) U                  # polar split of the increment
+    L dt   = R (U - I) U^-1 R^T                     # rotation-free affine increment
+    u     <- R(phi) u                               # u co-rotates with the cell
+    s     += h_new^-1 u dt                          # homothetic: s fixed under h change
+    (Verlet list rebuilt when needed), forces at the new configuration.
+
+``u`` is the fluctuation of the velocity about the affine field ``L x`` and ``omega``
+the spin relative to the rotation of the cell (quasi-static convention, as YADE's
+homothetic cell; the fictitious ``-L u`` term of SLLOD is neglected).  The rotation
+``R`` of each cell increment moves no contact (the contact frames and ``u`` co-rotate),
+so a superposed rigid rotation is exactly objective.
+
+Critical time step (THE convention): ``dt_crit = min_i sqrt(m_i / kn_i,max)`` with
+``kn_i,max`` the normal stiffness of disc ``i`` against the largest disc, also bounded
+by the rotational modes ``sqrt(I_i / (ks_i,max R_i^2))`` and, with moments,
+``sqrt(I_i / kr_i,max)``; with the normal dashpot (ratio ``zeta``) it is multiplied by
+``sqrt(1 + zeta^2) - zeta`` (stability limit of the explicit damped oscillator,
+0.414 at critical damping).  ``dt = dt_safety dt_crit``; a larger ``dt`` is refused.
+
+Determinism: every kernel is ``@njit(cache=True, nogil=True, error_model="numpy")``
+(no fastmath, no parallel reductions; ``error_model="numpy"`` only drops the
+zero-division checks, results are IEEE), sums run in the fixed, sorted contact order,
+so the same snapshot and dF give bitwise identical results in every process.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .cell import cell_area, stretch_bounds
+from .contact_law import contact_forces
+from .neighbours import rebuild
+
+__all__ = ["critical_dt", "run_loop", "STOP_FIXED", "STOP_RELAX", "STOP_SERVO"]
+
+STOP_FIXED = 0
+STOP_RELAX = 1
+STOP_SERVO = 2
+
+
+def critical_dt(radius: np.ndarray, mass: np.ndarray, inertia: np.ndarray, params) -> float:
+    """Critical time step [s] of the leapfrog scheme (see module docstring)."""
+    rmax = float(radius.max())
+    if params.kn is not None:
+        kn = np.full_like(radius, params.kn)
+    else:
+        kn = params.E * 2.0 * radius * rmax / (radius + rmax)
+    dt2 = mass / kn
+    ks = params.ks_kn * kn
+    if ks.max() > 0.0:
+        dt2 = np.minimum(dt2, inertia / (ks * radius * radius))
+    if params.moments:
+        reff = radius * rmax / (radius + rmax)
+        kr = np.full_like(radius, params.kr) if params.kr is not None else \
+            params.rolling_beta * ks * reff * reff
+        if kr.max() > 0.0:
+            dt2 = np.minimum(dt2, np.where(kr > 0, inertia / np.where(kr > 0, kr, 1.0), np.inf))
+    dtc = float(np.sqrt(dt2.min()))
+    if params.viscous and params.viscous_zeta > 0.0:
+        z = float(params.viscous_zeta)
+        dtc *= np.sqrt(1.0 + z * z) - z
+    return dtc
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _inv2(a):
+    det = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
+    r = np.empty((2, 2))
+    r[0, 0] = a[1, 1] / det
+    r[0, 1] = -a[0, 1] / det
+    r[1, 0] = -a[1, 0] / det
+    r[1, 1] = a[0, 0] / det
+    return r
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _mm2(a, b):
+    """2x2 matrix product without BLAS (numba's ``@`` calls BLAS even for 2x2)."""
+    r = np.empty((2, 2))
+    r[0, 0] = a[0, 0] * b[0, 0] + a[0, 1] * b[1, 0]
+    r[0, 1] = a[0, 0] * b[0, 1] + a[0, 1] * b[1, 1]
+    r[1, 0] = a[1, 0] * b[0, 0] + a[1, 1] * b[1, 0]
+    r[1, 1] = a[1, 0] * b[0, 1] + a[1, 1] * b[1, 1]
+    return r
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _unbalanced(f, nact, fsum):
+    n = f.shape[0]
+    if nact == 0 or fsum == 0.0:
+        return 1.0
+    acc = 0.0
+    for i in range(n):
+        acc += np.sqrt(f[i, 0] * f[i, 0] + f[i, 1] * f[i, 1])
+    return (acc / n) / (fsum / nact)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def run_loop(s, u, theta, omega, radius, mass, inertia, h, f, torque,
+             pi, pj, img, fs, fn, bonded, mr, s_build, h_build,
+             kn_const, e_mod, ks_kn, tan_mu, coh_pa, ten_pa, kr_beta, kr_const, eta,
+             zeta, alpha,
+             dt, r_cut, skin, r_max,
+             h_path, servo, l_presc, ctrl_mask, sig_target, servo_scale, rate_max,
+             n_total, stop_mode, check_every, tol_unb, tol_stress, tol_servo,
+             rec, record_every, counters, stats):
+    """Run DEM steps until ``n_total`` or a stopping test; all state updated in place.
+
+    Parameters (beyond the state arrays, see :mod:`femdem_rve.state`)
+    ----------
+    h_path : (n_load, 2, 2) cell after each loading sub-step (steps ``k < n_load``).
+    servo : 1 to drive the cell by ``l_presc`` (2, 2) [1/s] plus a servo on the
+        components where ``ctrl_mask`` (2, 2) is 1:
+        ``D_ab = rate_max clip((sig_target_ab - sigma_ab) / servo_scale, -1, 1)``
+        (the xy pair is driven symmetrically).  Used after the loading path.
+    n_total : step cap; stop_mode 0 runs exactly n_total steps, 1 stops when
+        ``unbalanced < tol_unb`` and ``max|d sigma| <= tol_stress max|sigma|`` between
+        two checks (after the loading path), 2 when the controlled stress is within
+        ``tol_servo max|sig_target|`` and ``unbalanced < tol_unb``.
+    rec : (R, 9) or None, every ``record_every`` steps ``[k, h00, h01, h10, h11,
+        s_xx, s_xy, s_yx, s_yy]``.
+    counters : int64 (8,) ``[step, rebuilds, resume, n_rec, converged, broken, need, m]``.
+    stats : float64 (10,) ``[unbalanced, s_xx, s_xy, s_yx, s_yy, n_active, (L dt) scratch x4]``
+        (sigma entries on entry are the stress of the current configuration).
+
+    Returns
+    -------
+    0 when done, 1 on contact-buffer overflow (``counters[6]`` = needed size; grow
+    the buffers and call again: the run resumes at the same step).
+    """
+    n = s.shape[0]
+    n_load = h_path.shape[0]
+    out = np.zeros(8)
+    out[6] = 0.0
+    ldt = np.zeros((2, 2))
+    sig = np.empty((2, 2))
+    sig[0, 0] = stats[1]; sig[0, 1] = stats[2]; sig[1, 0] = stats[3]; sig[1, 1] = stats[4]
+    sig_prev = sig.copy()
+    k = counters[0]
+    m = counters[7]
+    while k < n_total:
+        if counters[2] == 0:
+            if k < n_load:
+                hn = h_path[k].copy()
+            elif servo == 1:
+                lv = l_presc.copy()
+                for a in range(2):
+                    if ctrl_mask[a, a] != 0.0:
+                        lv[a, a] = rate_max * min(max((sig_target[a, a] - sig[a, a]) / servo_scale, -1.0), 1.0)
+                if ctrl_mask[0, 1] != 0.0:
+                    dxy = 0.5 * (sig[0, 1] + sig[1, 0])
+                    lv[0, 1] = rate_max * min(max((sig_target[0, 1] - dxy) / servo_scale, -1.0), 1.0)
+                    lv[1, 0] = lv[0, 1]
+                hn = h + _mm2(lv, h) * dt
+            else:
+                hn = h.copy()
+            hinv = _inv2(hn)
+            g = _mm2(hn, _inv2(h))
+            ang = np.arctan2(g[1, 0] - g[0, 1], g[0, 0] + g[1, 1])
+            ca = np.cos(ang)
+            sa = np.sin(ang)
+            rot = ang != 0.0
+            if not rot:
+                ldt = _mm2(hn - h, hinv)
+            else:
+                # rotation-free part of the increment, G = R U:  R (U - I) U^-1 R^T
+                rm = np.array([[ca, -sa], [sa, ca]])
+                um = _mm2(rm.T.copy(), g)
+                ldt = _mm2(_mm2(rm, _mm2(um - np.eye(2), _inv2(um))), rm.T.copy())
+            h[:, :] = hn
+            h00 = hn[0, 0]; h01 = hn[0, 1]; h10 = hn[1, 0]; h11 = hn[1, 1]
+            i00 = hinv[0, 0]; i01 = hinv[0, 1]; i10 = hinv[1, 0]; i11 = hinv[1, 1]
+            dmax = 0.0
+            # one fused pass: kick, (co-rotation), drift, displacement since the last build
+            for i in range(n):
+                fx = f[i, 0]
+                fy = f[i, 1]
+                tq = torque[i]
+                if alpha is not None:
+                    fx -= alpha * abs(fx) * np.sign(u[i, 0])
+                    fy -= alpha * abs(fy) * np.sign(u[i, 1])
+                    tq -= alpha * abs(tq) * np.sign(omega[i])
+                ux = u[i, 0] + fx / mass[i] * dt
+                uy = u[i, 1] + fy / mass[i] * dt
+                omega[i] += tq / inertia[i] * dt
+                theta[i] += omega[i] * dt
+                f[i, 0] = 0.0
+                f[i, 1] = 0.0
+                torque[i] = 0.0
+                if rot:
+                    # objective update: the fluctuating velocity co-rotates with the cell
+                    vx = ca * ux - sa * uy
+                    uy = sa * ux + ca * uy
+                    ux = vx
+                u[i, 0] = ux
+                u[i, 1] = uy
+                s[i, 0] += (i00 * ux + i01 * uy) * dt
+                s[i, 1] += (i10 * ux + i11 * uy) * dt
+                dx = s[i, 0] - s_build[i, 0]
+                dy = s[i, 1] - s_build[i, 1]
+                ex = h00 * dx + h01 * dy
+                ey = h10 * dx + h11 * dy
+                d2 = ex * ex + ey * ey
+                if d2 > dmax:
+                    dmax = d2
+            lam_min, lam_max = stretch_bounds(_mm2(hn, _inv2(h_build)))
+            shrink = max(1.0 - lam_min, 0.0) * (2.0 * r_max + skin)
+            do_rebuild = 2.0 * np.sqrt(dmax) + shrink > skin
+        else:
+            ldt[0, 0] = stats[6]; ldt[0, 1] = stats[7]; ldt[1, 0] = stats[8]; ldt[1, 1] = stats[9]
+            do_rebuild = True
+            counters[2] = 0
+        if do_rebuild:
+            mn = rebuild(s, h, radius, r_cut, skin, pi, pj, img, m, fs, fn, bonded, mr, s_build)
+            if mn < 0:
+                counters[0] = k
+                counters[2] = 1
+                counters[6] = -mn
+                counters[7] = m
+                counters[5] += np.int64(out[6])
+                stats[6] = ldt[0, 0]; stats[7] = ldt[0, 1]; stats[8] = ldt[1, 0]; stats[9] = ldt[1, 1]
+                return 1
+            m = mn
+            h_build[:, :] = h
+            counters[1] += 1
+        wdt = 0.0  # spin of the cell is removed from ldt by the polar split
+        out[7] = 0.0
+        k1 = k + 1
+        want = k1 == n_total or (stop_mode != 0 and k1 >= n_load
+                                 and (k1 - n_load) % check_every == 0)
+        contact_forces(s, u, omega, radius, mass, h, ldt, wdt, dt,
+                       pi, pj, img, m, fs, fn, kn_const, e_mod, ks_kn, tan_mu,
+                       bonded, coh_pa, ten_pa, mr, kr_beta, kr_const, eta, zeta,
+                       f, torque, out, want)
+        area = cell_area(h)
+        sig[0, 0] = -out[0] / area
+        sig[0, 1] = -out[1] / area
+        sig[1, 0] = -out[2] / area
+        sig[1, 1] = -out[3] / area
+        k += 1
+        if rec is not None:
+            if k % record_every == 0 and counters[3] < rec.shape[0]:
+                r = counters[3]
+                rec[r, 0] = k
+                rec[r, 1] = h[0, 0]; rec[r, 2] = h[0, 1]; rec[r, 3] = h[1, 0]; rec[r, 4] = h[1, 1]
+                rec[r, 5] = sig[0, 0]; rec[r, 6] = sig[0, 1]; rec[r, 7] = sig[1, 0]; rec[r, 8] = sig[1, 1]
+                counters[3] += 1
+        if stop_mode != 0 and k >= n_load and (k - n_load) % check_every == 0:
+            unb = _unbalanced(f, out[5], out[4])
+            stats[0] = unb
+            if stop_mode == 1:
+                smax = 0.0
+                dmax = 0.0
+                for a in range(2):
+                    for b in range(2):
+                        smax = max(smax, abs(sig[a, b]))
+                        dmax = max(dmax, abs(sig[a, b] - sig_prev[a, b]))
+                sig_prev[:, :] = sig
+                if unb < tol_unb and dmax <= tol_stress * smax:
+                    counters[4] = 1
+                    break
+            else:
+                tmax = 0.0
+                emax = 0.0
+                for a in range(2):
+                    for b in range(2):
+                        tmax = max(tmax, abs(sig_target[a, b]))
+                        if ctrl_mask[a, b] != 0.0:
+                            emax = max(emax, abs(sig[a, b] - sig_target[a, b]))
+                if unb < tol_unb and emax <= tol_servo * tmax:
+                    counters[4] = 1
+                    break
+    stats[0] = _unbalanced(f, out[5], out[4])
+    stats[1] = sig[0, 0]; stats[2] = sig[0, 1]; stats[3] = sig[1, 0]; stats[4] = sig[1, 1]
+    stats[5] = out[5]
+    counters[0] = k
+    counters[5] += np.int64(out[6])
+    counters[7] = m
+    return 0

@@ -1,0 +1,123 @@
+"""One macro increment on an RVE: apply dF along a path, then relax (or fixed steps).
+
+``run_increment`` is the constitutive call of the two-scale scheme
+(``F_new = F_old + dF``, F relative to ``h0``); ``run_job`` is its bytes-in/bytes-out
+wrapper for the distributed worker.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .cell import polar_path
+from .engine import run_steps, time_step
+from .integrate import STOP_FIXED, STOP_RELAX
+from .snapshot import decode, encode
+from .state import RveState
+from .stress import piola, skew
+from .tangent import contact_network_tangent
+
+__all__ = ["IncrementResult", "run_increment", "run_job", "load_substeps"]
+
+
+@dataclass
+class IncrementResult:
+    """Outcome of one increment.
+
+    P, sigma, sigma_skew : (2, 2) [Pa], tension positive; converged : relaxation test met
+    (True for 'fixed' runs); steps : DEM steps used (loading + relaxation); unbalanced :
+    final unbalanced-force ratio; time_s : wall time; n_contacts : active contacts;
+    broken_bonds : bonds broken in this increment; tangent : (2, 2, 2, 2) or None.
+    """
+
+    P: np.ndarray
+    sigma: np.ndarray
+    sigma_skew: np.ndarray
+    converged: bool
+    steps: int
+    unbalanced: float
+    time_s: float
+    n_contacts: int
+    broken_bonds: int
+    load_steps: int = 0
+    tangent: np.ndarray | None = None
+
+
+def load_substeps(dF: np.ndarray, dt: float, params) -> int:
+    """Loading sub-steps: ``params.substeps``, or ``ceil(max|dF| / strain_per_step)``,
+    or in the dynamic mode ``ceil(max|dF| / (strain_rate dt))`` (physical rate)."""
+    if params.substeps is not None:
+        return max(1, int(params.substeps))
+    amp = float(np.max(np.abs(dF)))
+    per = params.strain_rate * dt if params.dynamic else params.strain_per_step
+    return max(1, int(math.ceil(amp / per - 1e-12)))
+
+
+def run_increment(state: RveState, dF, params, *, mode: str | None = None,
+                  tangent: bool = False) -> tuple[RveState, IncrementResult]:
+    """Apply ``F_new = F_old + dF`` then relax; the input state is not modified.
+
+    Parameters
+    ----------
+    dF : (2, 2) increment of the deformation gradient (relative to ``h0``).
+    mode : 'relax' (stop when unbalanced < tol_unbalanced and the stress change between
+        checks < tol_stress, at most ``max_steps``), 'fixed' (exactly
+        ``params.fixed_steps`` steps after loading, no stopping test) or None: 'fixed'
+        when ``params.fixed_steps`` is set or ``params.dynamic`` is on, else 'relax'.
+    tangent : also return the contact-network tangent of the final state.
+
+    Notes
+    -----
+    For perturbation tangents (base run and runs with ``dF + eps E_kL``) use
+    ``mode='fixed'`` and set ``params.substeps``: otherwise the number of loading
+    sub-steps ``ceil(max|dF| / strain_per_step)`` may differ by one between them.
+    """
+    t0 = time.perf_counter()
+    dF = np.asarray(dF, dtype=np.float64).reshape(2, 2)
+    if mode is None:
+        mode = "fixed" if (params.fixed_steps is not None or params.dynamic) else "relax"
+    if mode not in ("relax", "fixed"):
+        raise ValueError(f"mode must be 'relax' or 'fixed', got {mode!r}")
+    new = state.copy()
+    dt = time_step(new, params)
+    f_old = new.F
+    f_new = f_old + dF
+    n_load = load_substeps(dF, dt, params) if np.any(dF != 0.0) else 0
+    h_path = polar_path(f_old, f_new, new.h0, n_load) if n_load else np.empty((0, 2, 2))
+    if mode == "fixed":
+        n_total = n_load + int(params.fixed_steps or 0)
+        out = run_steps(new, params, n_total=n_total, stop_mode=STOP_FIXED, h_path=h_path)
+        converged = True
+    else:
+        out = run_steps(new, params, n_total=n_load + int(params.max_steps),
+                        stop_mode=STOP_RELAX, h_path=h_path)
+        converged = out["converged"]
+    new.params_digest = params.digest()
+    sigma = new.sigma.copy()
+    F = new.F
+    res = IncrementResult(P=piola(sigma, F), sigma=sigma, sigma_skew=skew(sigma),
+                          converged=bool(converged), steps=out["steps"],
+                          unbalanced=out["unbalanced"], time_s=time.perf_counter() - t0,
+                          n_contacts=out["n_active"], broken_bonds=out["broken"],
+                          load_steps=n_load)
+    if tangent:
+        res.tangent = contact_network_tangent(new, params)
+    return new, res
+
+
+def run_job(snapshot: bytes, dF, params, *, mode: str | None = None,
+            tangent: bool = False) -> tuple[np.ndarray, bytes, dict]:
+    """Bytes-in/bytes-out wrapper: ``(P, new_snapshot, info)``; info holds the other
+    :class:`IncrementResult` fields (tangent as a nested list when asked)."""
+    state = decode(snapshot)
+    new, res = run_increment(state, dF, params, mode=mode, tangent=tangent)
+    info = dict(sigma=res.sigma.tolist(), sigma_skew=res.sigma_skew.tolist(),
+                converged=res.converged, steps=res.steps, unbalanced=res.unbalanced,
+                time_s=res.time_s, n_contacts=res.n_contacts, broken_bonds=res.broken_bonds,
+                load_steps=res.load_steps)
+    if res.tangent is not None:
+        info["tangent"] = res.tangent.tolist()
+    return res.P, encode(new), info

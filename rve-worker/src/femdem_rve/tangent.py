@@ -1,0 +1,91 @@
+"""Contact-network (affine) tangent ``A = dP/dF`` of the RVE, a 2x2x2x2 array.
+
+Under an affine perturbation every branch vector follows ``l = F L0`` with the
+pulled-back branch ``L0 = F^-1 l``; since ``A = J A0`` the Love-Weber stress gives
+``P = J sigma F^-T = -(1/A0) sum_c f_c (x) L0_c`` and therefore::
+
+    A_iJkL = dP_iJ / dF_kL = -(1/A0) sum_c [ K_ik L0_L
+                                  - kt t_i (t_k L0_L + l_k (F^-1 t)_L) / 2 ] L0_J
+    K = -kn n(x)n + (F_n / d) t(x)t - (F_s / d) n(x)t
+
+(normal spring, then the rotation of the contact frame: the stress/geometric term),
+with ``F_n = kn delta`` the elastic normal force and ``F_s`` the stored tangential
+force.  The tangential spring sees the rate of deformation only,
+``dF_s = -kt t . sym(dF F^-1) l`` (discs spin with the cell: objective), ``kt = ks`` for
+sticking contacts.  For a contact at its Coulomb limit (``slip=True``) ``kt = 0`` and
+``dF_s = -sign(F_s) tan(mu) kn (n . dl)`` instead.  Viscous and rolling terms do not
+enter (quasi-static).
+For an isotropic packing of equal discs with no prestress this is the Voigt estimate
+``K = Z phi kn / (2 pi)``, ``G = Z phi (kn + ks) / (4 pi)``.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .state import RveState
+
+__all__ = ["contact_network_tangent"]
+
+
+@njit(cache=True, nogil=True)
+def _tangent(s, h, finv, a0, pi, pj, img, fs, radius, kn_const, e_mod, ks_kn, tan_mu,
+             bonded_mask, slip):
+    a = np.zeros((2, 2, 2, 2))
+    for c in range(pi.shape[0]):
+        i = pi[c]; j = pj[c]
+        dx = s[j, 0] - s[i, 0] + img[c, 0]
+        dy = s[j, 1] - s[i, 1] + img[c, 1]
+        l = np.empty(2)
+        l[0] = h[0, 0] * dx + h[0, 1] * dy
+        l[1] = h[1, 0] * dx + h[1, 1] * dy
+        ri = radius[i]; rj = radius[j]
+        d = np.sqrt(l[0] * l[0] + l[1] * l[1])
+        if d >= ri + rj and bonded_mask[c] == 0:
+            continue
+        n = l / d
+        t = np.empty(2)
+        t[0] = -n[1]; t[1] = n[0]
+        kn = kn_const if kn_const > 0.0 else e_mod * 2.0 * ri * rj * (1.0 / (ri + rj))
+        ks = ks_kn * kn
+        fn_el = kn * (ri + rj - d)
+        fsc = fs[c]
+        k = np.empty((2, 2))
+        sliding = False
+        if slip and bonded_mask[c] == 0:
+            lim = max(fn_el * tan_mu, 0.0)
+            sliding = lim > 0.0 and abs(fsc) >= lim * (1.0 - 1e-9)
+        for p in range(2):
+            for q in range(2):
+                v = -kn * n[p] * n[q] + (fn_el / d) * t[p] * t[q] - (fsc / d) * n[p] * t[q]
+                if sliding:
+                    sg = 1.0 if fsc > 0.0 else -1.0
+                    v += -sg * tan_mu * kn * t[p] * n[q]
+                k[p, q] = v
+        l0 = finv @ l
+        t0 = finv @ t
+        kt = 0.0 if sliding else ks
+        for ii in range(2):
+            for jj in range(2):
+                for kk in range(2):
+                    for ll in range(2):
+                        a[ii, jj, kk, ll] -= k[ii, kk] * l0[jj] * l0[ll] / a0
+                        # tangential spring sees only the rate of deformation D:
+                        # dF_s = -ks t . sym(dF F^-1) l
+                        a[ii, jj, kk, ll] += 0.5 * kt * t[ii] * l0[jj] * (
+                            t[kk] * l0[ll] + l[kk] * t0[ll]) / a0
+    return a
+
+
+def contact_network_tangent(state: RveState, params, slip: bool = True) -> np.ndarray:
+    """Affine tangent ``A[i, J, k, L] = dP_iJ/dF_kL`` (2, 2, 2, 2) [Pa] of ``state``."""
+    F = state.F
+    a0 = abs(np.linalg.det(state.h0))
+    bonded = state.bonded if (params.bonds and state.bonded is not None) else \
+        np.zeros(state.m, np.uint8)
+    kn_const = float(params.kn) if params.kn is not None else 0.0
+    return _tangent(state.s, state.h, np.linalg.inv(F), a0, state.pi, state.pj, state.img,
+                    state.fs, state.radius, kn_const, float(params.E), float(params.ks_kn),
+                    math.tan(math.radians(params.friction_deg)), bonded, bool(slip))

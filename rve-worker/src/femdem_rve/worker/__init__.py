@@ -1,0 +1,63 @@
+"""Stateless RVE worker: connects to the broker, runs jobs, writes trial snapshots to the store.
+
+Entry point :func:`main` (``python -m femdem_rve.worker --broker tcp://HOST:PORT --store URL``,
+and ``femdem worker`` of the CLI).
+"""
+from __future__ import annotations
+
+import logging
+import signal
+from collections.abc import Sequence
+
+from .kinds import EXTRA_KINDS_ENV, JobContext, PRODUCTION_KINDS, load_kinds
+from .worker import Worker
+
+__all__ = ["main", "Worker", "JobContext", "PRODUCTION_KINDS", "EXTRA_KINDS_ENV", "load_kinds", "warm_up"]
+
+log = logging.getLogger(__name__)
+
+
+def warm_up() -> None:
+    """Compile the DEM kernels before the worker announces itself (``femdem_rve.warmup()`` if the
+    DEM package provides it; a no-op otherwise)."""
+    import femdem_rve
+
+    fn = getattr(femdem_rve, "warmup", None)
+    if callable(fn):
+        log.info("warming up the DEM kernels")
+        fn()
+
+
+def main(broker: str, store: str | None, *, threads: int = 1, prefetch: int = 1,
+         name: str | None = None, heartbeat_s: float = 1.0, liveness: int = 3,
+         grace_s: float = 30.0, extra_kinds: Sequence[str] = (), warmup: bool = True,
+         trial_ttl_s: float | None = 24 * 3600.0) -> int:
+    """Run one worker until SIGTERM/SIGINT, then hand back unstarted jobs and finish running ones.
+
+    Parameters
+    ----------
+    broker : broker backend endpoint (``tcp://HOST:PORT``).
+    store : snapshot store URL (``redis://HOST:PORT/0`` or ``local:/path``), or None.
+    threads, prefetch : compute threads and extra queued jobs (credits = threads + prefetch).
+    heartbeat_s, liveness : heartbeat interval [s] and missed intervals before reconnecting.
+    grace_s : time a stop waits for the running jobs [s].
+    extra_kinds : test-only job-kind modules (see :mod:`femdem_rve.worker.kinds`).
+    trial_ttl_s : expiry of trial snapshots in stores that support it (Redis) [s]; None: never.
+
+    Returns the process exit code (0 after a graceful stop).
+    """
+    if warmup:
+        warm_up()
+    worker = Worker(broker, store, name=name, threads=threads, prefetch=prefetch,
+                    heartbeat_s=heartbeat_s, liveness=liveness, grace_s=grace_s,
+                    extra_kinds=extra_kinds, trial_ttl_s=trial_ttl_s)
+
+    def _stop(signum: int, _frame: object) -> None:
+        log.info("signal %d: stopping after the running job", signum)
+        worker.request_stop()
+
+    signal.signal(signal.SIGTERM, _stop)
+    signal.signal(signal.SIGINT, _stop)
+    log.info("worker %s: broker %s, store %s, kinds %s", worker.name, broker, store, sorted(worker.kinds))
+    worker.run()
+    return 0

@@ -1,0 +1,35 @@
+"""``python -m femdem_rve.worker --broker tcp://HOST:PORT --store URL``."""
+from __future__ import annotations
+
+import argparse
+import logging
+
+from . import main
+
+
+def cli(argv: list[str] | None = None) -> None:
+    """Parse the command line and run :func:`femdem_rve.worker.main`."""
+    p = argparse.ArgumentParser(prog="python -m femdem_rve.worker", description="femdem RVE worker")
+    p.add_argument("--broker", required=True, help="broker backend endpoint, tcp://HOST:PORT")
+    p.add_argument("--store", default=None, help="redis://HOST:PORT/0 or local:/path")
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--prefetch", type=int, default=1)
+    p.add_argument("--name", default=None)
+    p.add_argument("--heartbeat-s", type=float, default=1.0)
+    p.add_argument("--liveness", type=int, default=3)
+    p.add_argument("--grace-s", type=float, default=30.0)
+    p.add_argument("--extra-kinds", action="append", default=[], help="test-only job-kind module")
+    p.add_argument("--trial-ttl-s", type=float, default=24 * 3600.0,
+                   help="expiry of trial snapshots in Redis [s]; 0: never")
+    p.add_argument("--no-warmup", action="store_true")
+    p.add_argument("--log-level", default="WARNING")
+    a = p.parse_args(argv)
+    logging.basicConfig(level=a.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    raise SystemExit(main(a.broker, a.store, threads=a.threads, prefetch=a.prefetch, name=a.name,
+         heartbeat_s=a.heartbeat_s, liveness=a.liveness, grace_s=a.grace_s,
+         extra_kinds=a.extra_kinds, warmup=not a.no_warmup,
+                    trial_ttl_s=a.trial_ttl_s or None))
+
+
+if __name__ == "__main__":
+    cli()

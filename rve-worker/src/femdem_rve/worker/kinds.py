@@ -1,0 +1,206 @@
+"""Registry of job kinds a worker can run.
+
+A job kind is a function ``fn(job: Job, ctx: JobContext) -> Result`` (raise to fail the job; raise
+:class:`RetryableJobError` to ask the broker for another attempt). The production registry holds:
+
+* ``noop``: benchmark / test job. Sleeps ``params["sleep_s"]`` [s] (``time.sleep``, releases the
+  GIL), reads the snapshot at ``snapshot_key`` if given, writes it (or ``job.data``) to the trial key
+  if given, and returns ``P = dF`` (echo; zeros without ``dF``), ``info["store_s"]`` (time spent in
+  the store [s]) and ``data`` echoed when ``params["echo"]`` is true.
+* ``dem``: one RVE increment: ``femdem_rve.job.run_job(snapshot, dF, params_from_dict(params),
+  mode=params["_mode"], tangent=params["_tangent"])`` on the snapshot at ``snapshot_key``.
+  ``params`` is the plain dict of :class:`femdem_rve.params.DemParams` fields plus the reserved
+  job options ``_tangent`` (bool) and ``_mode`` (str or None), removed before the conversion.
+  The new snapshot is written to ``keys.attempt_key(trial_key, attempt)`` unless ``trial_key`` is
+  None (perturbed tangent runs); ``P`` (2x2, Pa) and ``info`` (run_job's diagnostics plus
+  ``dem_s`` and ``store_s`` [s]) are returned. A non-finite P fails the job.
+
+Test-only kinds (e.g. one that kills the worker process) are never part of this registry: a test
+passes module paths (``pkg.mod`` or ``/path/file.py``) whose ``KINDS`` mapping is merged in, via
+``Worker(extra_kinds=...)``, ``--extra-kinds`` or the environment variable
+``FEMDEM_WORKER_EXTRA_KINDS`` (comma separated).
+"""
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import math
+import os
+import time
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from femdem_protocol.keys import attempt_key
+from femdem_protocol.messages import Job, Result
+from femdem_protocol.store import SnapshotStore
+
+__all__ = [
+    "JobContext",
+    "JobFn",
+    "RetryableJobError",
+    "JobKindUnavailable",
+    "run_noop",
+    "run_dem",
+    "PRODUCTION_KINDS",
+    "EXTRA_KINDS_ENV",
+    "load_kinds",
+    "plain",
+]
+
+EXTRA_KINDS_ENV = "FEMDEM_WORKER_EXTRA_KINDS"
+
+
+class RetryableJobError(RuntimeError):
+    """A transient failure (e.g. the store is unreachable): the broker may retry elsewhere."""
+
+
+class JobKindUnavailable(RuntimeError):
+    """The job kind cannot run on this worker (e.g. the DEM package is not installed)."""
+
+
+@dataclass(frozen=True)
+class JobContext:
+    """What a job kind may use: the snapshot store, the worker name and the trial-key TTL [s]."""
+
+    store: SnapshotStore | None
+    worker: str = ""
+    trial_ttl_s: float | None = 24 * 3600.0
+
+
+JobFn = Callable[[Job, JobContext], Result]
+
+
+def plain(obj: Any) -> Any:
+    """Convert ``obj`` to msgpack-able plain Python (numpy scalars/arrays -> numbers/lists)."""
+    if isinstance(obj, dict):
+        return {str(k): plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [plain(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if obj is None or isinstance(obj, (str, int, float, bool, bytes)):
+        return obj
+    return str(obj)
+
+
+def _need_store(ctx: JobContext, job: Job) -> SnapshotStore:
+    if ctx.store is None:
+        raise JobKindUnavailable(f"job {job.id} ({job.kind}) needs a snapshot store; worker has none")
+    return ctx.store
+
+
+def _store_call(fn: Callable, *args: Any, **kw: Any) -> Any:
+    """Run a store call; connection-type errors become :class:`RetryableJobError`."""
+    try:
+        return fn(*args, **kw)
+    except (ConnectionError, TimeoutError, OSError) as exc:
+        raise RetryableJobError(f"store unavailable: {type(exc).__name__}: {exc}") from exc
+    except Exception as exc:
+        if type(exc).__module__.startswith("redis") and "Connection" in type(exc).__name__:
+            raise RetryableJobError(f"store unavailable: {exc}") from exc
+        raise
+
+
+def run_noop(job: Job, ctx: JobContext) -> Result:
+    """Echo job for tests and benchmarks (see the module docstring)."""
+    sleep_s = float(job.params.get("sleep_s", 0.0))
+    if sleep_s > 0:
+        time.sleep(sleep_s)
+    data = job.data
+    t0 = time.perf_counter()
+    if job.snapshot_key is not None:
+        data = _store_call(_need_store(ctx, job).get, job.snapshot_key)
+    written = None
+    if job.trial_key is not None:
+        written = attempt_key(job.trial_key, job.attempt)
+        _store_call(_need_store(ctx, job).put, written, data or b"", ttl_s=ctx.trial_ttl_s)
+    info = {"sleep_s": sleep_s, "store_s": time.perf_counter() - t0}
+    P = job.dF if job.dF is not None else np.zeros((2, 2))
+    return Result(id=job.id, P=P, trial_key=written, info=info, worker=ctx.worker,
+                  attempt=job.attempt, data=job.data if job.params.get("echo") else None)
+
+
+def _dem_api() -> tuple[Callable, Callable]:
+    """``(run_job, params_from_dict)`` of the DEM package, imported lazily."""
+    try:
+        from femdem_rve.job import run_job
+    except ImportError as exc:
+        raise JobKindUnavailable(f"job kind 'dem' needs femdem_rve.job.run_job: {exc}") from exc
+    for module in ("femdem_rve.params", "femdem_rve.from_scene", "femdem_rve.job"):
+        try:
+            fn = getattr(importlib.import_module(module), "params_from_dict")
+            return run_job, fn
+        except (ImportError, AttributeError):
+            continue
+    raise JobKindUnavailable("job kind 'dem' needs femdem_rve.{params,from_scene}.params_from_dict")
+
+
+def run_dem(job: Job, ctx: JobContext) -> Result:
+    """One DEM increment of the RVE of ``job`` (see the module docstring)."""
+    if job.dF is None or job.dF.shape != (2, 2):
+        raise ValueError(f"dem job {job.id}: field 'dF' must be a (2, 2) array")
+    if job.snapshot_key is None:
+        raise ValueError(f"dem job {job.id}: field 'snapshot_key' is required")
+    run_job, params_from_dict = _dem_api()
+    store = _need_store(ctx, job)
+    options = dict(job.params)
+    tangent = bool(options.pop("_tangent", False))
+    mode = options.pop("_mode", None)
+    t0 = time.perf_counter()
+    snapshot = _store_call(store.get, job.snapshot_key)
+    store_s = time.perf_counter() - t0
+    params = params_from_dict(options)
+    t0 = time.perf_counter()
+    P, new_snapshot, info = run_job(snapshot, np.array(job.dF, dtype=np.float64), params,
+                                    mode=mode, tangent=tangent)
+    dem_s = time.perf_counter() - t0
+    P = np.asarray(P, dtype=np.float64)
+    if P.shape != (2, 2) or not all(math.isfinite(x) for x in P.ravel()):
+        raise ValueError(f"dem job {job.id}: run_job returned a non-finite or mis-shaped P {P.tolist()}")
+    written = None
+    if job.trial_key is not None:  # perturbed (tangent) runs return P only
+        written = attempt_key(job.trial_key, job.attempt)
+        t0 = time.perf_counter()
+        _store_call(store.put, written, bytes(new_snapshot), ttl_s=ctx.trial_ttl_s)
+        store_s += time.perf_counter() - t0
+    info = plain(dict(info or {}))
+    info.setdefault("time_s", dem_s)
+    info["dem_s"] = dem_s
+    info["store_s"] = store_s
+    return Result(id=job.id, P=P, trial_key=written, info=info, worker=ctx.worker, attempt=job.attempt)
+
+
+PRODUCTION_KINDS: Mapping[str, JobFn] = {"noop": run_noop, "dem": run_dem}
+
+
+def _import_kinds(spec: str) -> Mapping[str, JobFn]:
+    if spec.endswith(".py") or os.sep in spec:
+        path = Path(spec)
+        mod_spec = importlib.util.spec_from_file_location(f"femdem_extra_kinds_{path.stem}", path)
+        if mod_spec is None or mod_spec.loader is None:
+            raise ImportError(f"cannot load job kinds from {spec!r}")
+        module = importlib.util.module_from_spec(mod_spec)
+        mod_spec.loader.exec_module(module)
+    else:
+        module = importlib.import_module(spec)
+    kinds = getattr(module, "KINDS", None)
+    if not isinstance(kinds, Mapping):
+        raise ImportError(f"job-kind module {spec!r} has no KINDS mapping")
+    return kinds
+
+
+def load_kinds(extra: Iterable[str] = (), *, use_env: bool = True) -> dict[str, JobFn]:
+    """The production kinds plus the ``KINDS`` of every extra module (and of the env variable)."""
+    specs = list(extra)
+    if use_env and os.environ.get(EXTRA_KINDS_ENV):
+        specs += [s for s in os.environ[EXTRA_KINDS_ENV].split(",") if s.strip()]
+    kinds = dict(PRODUCTION_KINDS)
+    for spec in specs:
+        kinds.update(_import_kinds(spec.strip()))
+    return kinds

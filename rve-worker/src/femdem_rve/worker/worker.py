@@ -1,0 +1,315 @@
+"""The stateless RVE worker: a DEALER socket loop in one thread, job computation in others.
+
+The socket thread answers heartbeats, forwards results and watches the broker's liveness while the
+compute threads run jobs (a DEM kernel compiled with numba ``nogil=True`` or ``time.sleep`` in
+``noop`` releases the GIL), so a worker busy in a long job never looks dead. After the ZeroMQ
+guide's Paranoid Pirate worker: if the broker is silent for ``heartbeat_s * liveness`` the worker
+reconnects with a fresh identity (exponential backoff) and drops the jobs it had not started.
+
+Stop (:meth:`Worker.request_stop`, SIGTERM in :func:`femdem_rve.worker.main`): unstarted jobs are
+handed back at once (``Disconnect(final=False, handback=...)``), running ones are finished within
+``grace_s`` and answered, then a final ``Disconnect`` is sent. Snapshots are only ever written by the
+store's atomic ``put``, so an interrupted job never leaves a half-written snapshot.
+"""
+from __future__ import annotations
+
+import logging
+import os
+import queue
+import socket
+import threading
+import time
+import uuid
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import zmq
+
+from femdem_protocol.messages import (Cancel, Disconnect, Error, Failure, Heartbeat, Job, Message,
+                                      Ready)
+from femdem_protocol.store import SnapshotStore, open_store
+from femdem_protocol.wire import MAX_MESSAGE_BYTES, ProtocolError, decode_many, encode
+
+from .kinds import JobContext, JobFn, JobKindUnavailable, RetryableJobError, load_kinds
+
+__all__ = ["Worker"]
+
+log = logging.getLogger(__name__)
+
+
+def _is_instant(job: Job) -> bool:
+    """A ``noop`` job without sleep and store I/O (broker benchmarks) runs inline in the socket
+    thread: handing it to a compute thread would only measure the thread switch."""
+    return (job.kind == "noop" and not job.params.get("sleep_s") and job.snapshot_key is None
+            and job.trial_key is None)
+
+
+class Worker:
+    """One worker process' service loop.
+
+    Parameters
+    ----------
+    broker : broker backend endpoint, e.g. ``tcp://HOST:PORT``.
+    store : store URL (``local:/path``, ``redis://HOST:PORT/0``), an open store, or ``None``.
+    threads : compute threads (jobs computed at once).
+    prefetch : extra jobs queued beyond ``threads`` (credits = threads + prefetch).
+    heartbeat_s, liveness : heartbeat interval [s]; the broker is dead after ``liveness`` silences.
+    kinds : job-kind registry (default: production kinds + ``extra_kinds`` + env variable).
+    grace_s : how long a stop waits for running jobs [s].
+    """
+
+    def __init__(self, broker: str, store: str | SnapshotStore | None = None, *,
+                 name: str | None = None, threads: int = 1, prefetch: int = 1,
+                 heartbeat_s: float = 1.0, liveness: int = 3,
+                 kinds: Mapping[str, JobFn] | None = None, extra_kinds: Sequence[str] = (),
+                 grace_s: float = 30.0, reconnect_max_s: float = 5.0,
+                 trial_ttl_s: float | None = 24 * 3600.0,
+                 max_message_bytes: int = MAX_MESSAGE_BYTES, context: zmq.Context | None = None) -> None:
+        self.broker = broker
+        self.store = open_store(store) if isinstance(store, str) else store
+        self.name = name or f"{socket.gethostname()}-{os.getpid()}-{uuid.uuid4().hex[:4]}"
+        self.threads = max(1, threads)
+        self.capacity = self.threads + max(0, prefetch)
+        self.heartbeat_s = heartbeat_s
+        self.liveness = liveness
+        self.kinds = dict(kinds) if kinds is not None else load_kinds(extra_kinds)
+        self.grace_s = grace_s
+        self.reconnect_max_s = reconnect_max_s
+        self.max_message_bytes = max_message_bytes
+        self.ctx_job = JobContext(store=self.store, worker=self.name, trial_ttl_s=trial_ttl_s)
+        self._zctx = context or zmq.Context.instance()
+        self._queue: queue.Queue[tuple[int, Job] | None] = queue.Queue()
+        self._lock = threading.Lock()
+        self._running: set[str] = set()
+        self._outstanding = 0  # jobs queued or running (under _lock)
+        self._cancelled: set[str] = set()
+        self._generation = 0
+        self._stop = threading.Event()
+        self._connections = 0
+        self.sock: zmq.Socket | None = None
+        self.stats = {"jobs_done": 0, "jobs_failed": 0, "reconnects": 0, "rejected_messages": 0}
+
+    # --- control ---------------------------------------------------------------------------------
+
+    def request_stop(self) -> None:
+        """Ask the loop to stop gracefully (safe from a signal handler)."""
+        self._stop.set()
+
+    # --- compute threads -------------------------------------------------------------------------
+
+    def _compute(self, endpoint: str) -> None:
+        out = self._zctx.socket(zmq.PAIR)
+        out.setsockopt(zmq.LINGER, 1000)
+        out.connect(endpoint)
+        try:
+            while True:
+                item = self._queue.get()
+                if item is None:
+                    return
+                generation, job = item
+                with self._lock:
+                    if generation != self._generation or job.id in self._cancelled:
+                        self._cancelled.discard(job.id)
+                        self._outstanding -= 1
+                        continue
+                    self._running.add(job.id)
+                try:
+                    out.send_multipart(encode(self._execute(job)))
+                    # wait until the socket thread has passed the result on: a crash in the next
+                    # job must not take this finished result down with it (the broker counts the
+                    # oldest unanswered job of a dead worker as the one that killed it)
+                    if out.poll(10_000):
+                        out.recv()
+                finally:
+                    with self._lock:
+                        self._running.discard(job.id)
+                        self._outstanding -= 1
+        finally:
+            out.close()
+
+    def _execute(self, job: Job) -> Message:
+        try:
+            result = self.kinds[job.kind](job, self.ctx_job)
+            self.stats["jobs_done"] += 1
+            return result
+        except Exception as exc:  # every job error becomes a Failure, the worker keeps serving
+            self.stats["jobs_failed"] += 1
+            code = ("retryable" if isinstance(exc, RetryableJobError)
+                    else "unavailable" if isinstance(exc, JobKindUnavailable) else "error")
+            log.warning("job %s (%s) failed: %s: %s", job.id, job.kind, type(exc).__name__, exc)
+            return Failure(id=job.id, code=code, error=f"{type(exc).__name__}: {exc}",
+                           retryable=isinstance(exc, RetryableJobError), attempt=job.attempt,
+                           worker=self.name)
+
+    # --- socket loop -----------------------------------------------------------------------------
+
+    def _connect(self) -> None:
+        if self.sock is not None:
+            self._poller.unregister(self.sock)
+            self.sock.close(0)
+        self._connections += 1
+        with self._lock:
+            self._generation += 1  # jobs queued for an earlier connection are dropped
+        self.sock = self._zctx.socket(zmq.DEALER)
+        self.sock.setsockopt(zmq.LINGER, 0)
+        self.sock.setsockopt(zmq.IDENTITY, f"{self.name}/{self._connections}".encode())
+        self.sock.setsockopt(zmq.SNDHWM, 100_000)
+        self.sock.setsockopt(zmq.RCVHWM, 100_000)
+        self.sock.connect(self.broker)
+        self._poller.register(self.sock, zmq.POLLIN)
+        self._out = []
+        self._send_ready()
+        self._flush()
+        self._last_recv = time.monotonic()
+
+    def _send_ready(self) -> None:
+        self._send(Ready(worker=self.name, capacity=self.capacity, threads=self.threads,
+                         kinds=sorted(self.kinds), host=socket.gethostname(), pid=os.getpid()))
+
+    def _send(self, msg: Message | None = None, frames: list[Any] | None = None) -> None:
+        """Queue a message for the broker; :meth:`_flush` sends the batch once per loop turn."""
+        self._out.extend(frames if frames is not None else encode(msg))
+
+    def _flush(self) -> None:
+        if self._out and self.sock is not None:
+            self.sock.send_multipart(self._out)
+            self._last_send = time.monotonic()
+        self._out = []
+
+    def run(self) -> None:
+        """Serve until stopped; returns after the final Disconnect."""
+        self._poller = zmq.Poller()
+        pairs = []
+        workers = []
+        for i in range(self.threads):
+            endpoint = f"inproc://femdem-worker-{uuid.uuid4().hex}-{i}"
+            pair = self._zctx.socket(zmq.PAIR)
+            pair.setsockopt(zmq.LINGER, 0)
+            pair.bind(endpoint)
+            self._poller.register(pair, zmq.POLLIN)
+            pairs.append(pair)
+            t = threading.Thread(target=self._compute, args=(endpoint,), name=f"compute-{i}", daemon=True)
+            t.start()
+            workers.append(t)
+        self._last_send = 0.0
+        self._out: list[Any] = []
+        self._connect()
+        backoff = self.heartbeat_s
+        draining_since: float | None = None
+        try:
+            while True:
+                events = dict(self._poller.poll(self.heartbeat_s / 2 * 1000))
+                if self.sock in events:
+                    self._drain_broker()
+                    backoff = self.heartbeat_s
+                forwarded = []
+                for pair in pairs:
+                    if pair in events:
+                        while True:
+                            try:
+                                frames = pair.recv_multipart(zmq.NOBLOCK)
+                            except zmq.Again:
+                                break
+                            self._send(frames=frames)
+                            forwarded.append(pair)
+                self._flush()
+                for pair in forwarded:
+                    pair.send(b"")  # ack: the result is on its way, the thread may go on
+                now = time.monotonic()
+                if self._stop.is_set():
+                    if draining_since is None:
+                        draining_since = now
+                        self._send(Disconnect(reason="worker stopping", handback=self._take_queued(),
+                                              final=False))
+                    with self._lock:
+                        running = sorted(self._running)
+                        idle = self._outstanding == 0
+                    if idle or now - draining_since > self.grace_s:
+                        if not idle:  # flush results that arrived meanwhile, hand back the rest
+                            log.warning("grace %.1f s over: handing back %s", self.grace_s, running)
+                        self._send(Disconnect(reason="worker stopped", handback=running, final=True))
+                        self._flush()
+                        return
+                if now - self._last_send >= self.heartbeat_s:
+                    self._send(Heartbeat())
+                self._flush()
+                if now - self._last_recv > self.heartbeat_s * self.liveness and draining_since is None:
+                    log.warning("broker %s silent for %.1f s: reconnecting in %.1f s", self.broker,
+                                now - self._last_recv, backoff)
+                    self.stats["reconnects"] += 1
+                    self._take_queued()
+                    time.sleep(backoff)
+                    backoff = min(2 * backoff, self.reconnect_max_s)
+                    self._connect()
+        finally:
+            for _ in workers:
+                self._queue.put(None)
+            if self.sock is not None:
+                self.sock.setsockopt(zmq.LINGER, 2000)
+                self.sock.close()
+                self.sock = None
+            for pair in pairs:
+                pair.close(0)
+
+    def _take_queued(self) -> list[str]:
+        """Remove unstarted jobs from the queue and return their ids."""
+        ids = []
+        while True:
+            try:
+                item = self._queue.get_nowait()
+            except queue.Empty:
+                return ids
+            if item is None:
+                self._queue.put(None)
+                return ids
+            with self._lock:
+                self._outstanding -= 1
+            ids.append(item[1].id)
+
+    def _drain_broker(self) -> None:
+        assert self.sock is not None
+        while True:
+            try:
+                frames = self.sock.recv_multipart(zmq.NOBLOCK)
+            except zmq.Again:
+                return
+            self._last_recv = time.monotonic()
+            for msg, _ in decode_many(frames, self.max_message_bytes):
+                if isinstance(msg, ProtocolError):
+                    self.stats["rejected_messages"] += 1
+                    log.warning("rejected message from broker: %s", msg)
+                    self._send(Error(id=msg.request_id, code=msg.code, message=str(msg)))
+                else:
+                    self._on_message(msg)
+
+    def _on_message(self, msg: Message) -> None:
+        if isinstance(msg, Job):
+            if self._stop.is_set():
+                self._send(Disconnect(reason="worker stopping", handback=[msg.id], final=False))
+            elif msg.kind not in self.kinds:
+                self._send(Failure(id=msg.id, code="unknown_kind", attempt=msg.attempt, worker=self.name,
+                                   error=f"job kind {msg.kind!r} is not registered on worker "
+                                         f"{self.name} (known: {sorted(self.kinds)})"))
+            elif _is_instant(msg):
+                self._send(self._execute(msg))  # no I/O, no sleep: answer from the socket thread
+            else:
+                with self._lock:
+                    generation = self._generation
+                    self._outstanding += 1
+                self._queue.put((generation, msg))
+        elif isinstance(msg, Cancel):
+            with self._lock:
+                self._cancelled.update(j for j in msg.jobs if j not in self._running)
+        elif isinstance(msg, Disconnect):
+            log.info("broker asks to re-register: %s", msg.reason)
+            with self._lock:
+                self._generation += 1
+            self._take_queued()
+            self._send_ready()
+        elif isinstance(msg, Heartbeat):
+            pass
+        elif isinstance(msg, Error):
+            log.warning("broker reports error %s: %s", msg.code, msg.message)
+        else:
+            self._send(Error(id=msg.id, code="unexpected",
+                             message=f"op {msg.op!r} is not accepted by a worker"))

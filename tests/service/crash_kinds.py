@@ -1,0 +1,10 @@
+"""Test-only job kinds, loaded by workers through FEMDEM_WORKER_EXTRA_KINDS (never in production)."""
+import os
+
+
+def crash(job, ctx):
+    """Kill the worker process at once, like a segfaulting kernel would."""
+    os._exit(17)
+
+
+KINDS = {"crash": crash}

@@ -1,0 +1,129 @@
+"""The ``dem`` job kind against the real DEM engine, and the service as the RVE material's backend."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from femdem_macro.service import Broker, BrokerClient, BrokerConfig, LocalPool, ServiceRveBackend
+from femdem_protocol import keys as K
+from femdem_protocol.messages import Job
+from femdem_protocol.store import open_store
+from femdem_rve.worker import kinds
+
+
+def _tiny_rve():
+    from femdem_rve.packing import make_state
+    from femdem_rve.params import DemParams
+    from femdem_rve.snapshot import encode
+
+    p = DemParams(kn=1e6, E=1.0, max_steps=10, fixed_steps=5)
+    r = np.array([1e-3, 1e-3, 1.2e-3])
+    s = np.array([[0.2, 0.2], [0.2 + 2.0e-3 / 0.02, 0.2], [0.6, 0.6]])
+    return p, encode(make_state(r, s, np.eye(2) * 0.02, p))
+
+
+@pytest.fixture
+def dem_api(monkeypatch):
+    """The real run_job; params_from_dict from the DEM package, or ``DemParams(**d)`` until it exists."""
+    pytest.importorskip("femdem_rve.job")
+    from femdem_rve.job import run_job
+    from femdem_rve.params import DemParams
+
+    try:
+        kinds._dem_api()
+    except kinds.JobKindUnavailable:
+        monkeypatch.setattr(kinds, "_dem_api", lambda: (run_job, lambda d: DemParams(**d)))
+
+
+def test_dem_kind_runs_the_engine_and_writes_the_trial(dem_api, tmp_path):
+    params, snapshot = _tiny_rve()
+    store = open_store(f"local:{tmp_path / 's'}")
+    store.put(K.snapshot_key("r", 0, 0, "init"), snapshot)
+    job = Job(id="j", kind="dem", run="r", gp=0, step=1, snapshot_key=K.snapshot_key("r", 0, 0, "init"),
+              trial_key=K.snapshot_key("r", 0, 1, "it0.base"), dF=np.eye(2) * 1e-6,
+              params={**dataclasses.asdict(params), "_mode": "fixed"})
+    res = kinds.run_dem(job, kinds.JobContext(store=store, worker="t"))
+    assert res.P.shape == (2, 2) and np.isfinite(res.P).all()
+    assert res.trial_key == job.trial_key and store.exists(res.trial_key)
+    assert res.info["store_s"] >= 0 and res.info["dem_s"] > 0
+    from femdem_rve.snapshot import decode
+
+    decode(store.get(res.trial_key))  # a valid snapshot
+    perturbed = dataclasses.replace(job, id="p", trial_key=None)
+    assert kinds.run_dem(perturbed, kinds.JobContext(store=store)).trial_key is None
+    garbage = dataclasses.replace(job, id="g", snapshot_key="femdem:r:gp:0:step:0:bad")
+    store.put(garbage.snapshot_key, b"\x00" * 64)
+    with pytest.raises(Exception):
+        kinds.run_dem(garbage, kinds.JobContext(store=store))
+
+
+def test_service_backend_runs_requests_and_commits(tmp_path):
+    from femdem_macro.materials.rve import RveRequest
+
+    url = f"local:{tmp_path / 's'}"
+    store = open_store(url)
+    for g in range(3):
+        store.put(K.snapshot_key("run", g, 0, "init"), b"rve-%d" % g)
+    with Broker(config=BrokerConfig(heartbeat_s=0.2)) as broker, \
+            LocalPool(2, broker.backend_url, url, worker_args=["--no-warmup", "--heartbeat-s", "0.2"]):
+        broker.wait_for_workers(2)
+        with BrokerClient(broker.frontend_url) as client:
+            backend = ServiceRveBackend(client, store, "run", params={}, kind="noop")
+            reqs = [RveRequest(g, K.snapshot_key("run", g, 0, "init"), np.eye(2) * g,
+                               K.snapshot_key("run", g, 1, "it0.base")) for g in range(3)]
+            reqs += [RveRequest(g, K.snapshot_key("run", g, 0, "init"), np.eye(2), None) for g in range(3)]
+            replies = backend.run(reqs)
+            assert [r.P[0, 0] for r in replies] == [0, 1, 2, 1, 1, 1]
+            assert [r.out_key for r in replies[3:]] == [None] * 3
+            store.put(K.snapshot_key("run", 0, 1, "it1.base"), b"older iteration")
+            backend.commit(1, {g: r.out_key for g, r in enumerate(replies[:3])})
+    c = store.get_committed("run")
+    assert c.step == 1 and store.get(c.pointers[2]) == b"rve-2"
+    assert not store.exists(K.snapshot_key("run", 0, 1, "it1.base"))  # trials collected
+
+
+def test_service_backend_reproduces_the_in_process_backend_bit_for_bit(tmp_path):
+    pytest.importorskip("femdem_rve.from_scene")
+    from pathlib import Path
+
+    from femdem_macro.materials.rve import RveRequest
+    from femdem_macro.rve_backends import InProcessBackend
+    from femdem_macro.service import ServiceBackend
+    from femdem_protocol.scene.loader import load_scene
+    from femdem_rve.from_scene import params_from_scene, prepare_from_scene
+    from femdem_rve.snapshot import encode
+
+    scene = load_scene(Path(__file__).parents[2] / "scenes" / "demo-two-scale.toml")
+    state, _ = prepare_from_scene(scene)
+    params = params_from_scene(scene)
+    dF = np.array([[-1e-4, 2e-5], [2e-5, 5e-5]])
+
+    def requests(tag):
+        reqs = [RveRequest(g, K.snapshot_key("r", g, 0, "init"), dF * (g + 1),
+                           K.snapshot_key("r", g, 1, tag)) for g in range(2)]
+        return reqs + [RveRequest(g, K.snapshot_key("r", g, 0, "init"), dF + 2e-5 * np.eye(2), None)
+                       for g in range(2)]
+
+    replies = {}
+    for name in ("local", "service"):
+        url = f"local:{tmp_path / name}"
+        store = open_store(url)
+        for g in range(2):
+            store.put(K.snapshot_key("r", g, 0, "init"), encode(state))
+        if name == "local":
+            backend = InProcessBackend(store, params, "r")
+        else:
+            backend = ServiceBackend(store, url, params, "r", workers=2,
+                                     worker_args=("--no-warmup", "--heartbeat-s", "0.5"))
+        try:
+            replies[name] = backend.run(requests("it0.base"))
+            backend.commit(1, {g: r.out_key for g, r in enumerate(replies[name][:2])})
+            assert store.get_committed("r").step == 1
+            replies[name + "_snap"] = [store.get(r.out_key) for r in replies[name][:2]]
+        finally:
+            backend.close()
+    for a, b in zip(replies["local"], replies["service"]):
+        assert np.array_equal(a.P, b.P) and a.out_key == b.out_key and a.converged == b.converged
+    assert replies["local_snap"] == replies["service_snap"]
