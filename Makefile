@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-all venv clean bench
+.PHONY: demo test test-all venv clean bench warmup
 
 $(STAMP): protocol/pyproject.toml rve-worker/pyproject.toml macro/pyproject.toml requirements-dev.txt
 	$(PY) -m venv $(VENV)
@@ -14,7 +14,7 @@ $(STAMP): protocol/pyproject.toml rve-worker/pyproject.toml macro/pyproject.toml
 
 venv: $(STAMP)
 
-demo: $(STAMP)
+demo: $(STAMP) warmup
 	$(BIN)/femdem run scenes/demo-two-scale.toml
 
 # The browser test drives Debian's chromium with playwright-core (no browser download).
@@ -24,10 +24,16 @@ $(BROWSER_STAMP): tests/browser/package.json tests/browser/package-lock.json
 	  (cd tests/browser && npm ci --no-audit --no-fund --loglevel=error) && touch $(BROWSER_STAMP); \
 	else echo "npm not found: the browser test will be skipped"; fi
 
-test: $(STAMP) $(BROWSER_STAMP)
+# Compile (or load from numba's cache) every DEM kernel variant once, so that tests which start
+# worker processes do not each wait for the compiler: about 90 s the first time, 1-2 s after.
+warmup: $(STAMP)
+	@echo "femdem: compiling the DEM kernels (cached after the first run)"
+	@$(BIN)/python -c "import femdem_rve; femdem_rve.warmup()"
+
+test: $(STAMP) $(BROWSER_STAMP) warmup
 	$(BIN)/python -m pytest -q tests
 
-test-all: $(STAMP) $(BROWSER_STAMP)
+test-all: $(STAMP) $(BROWSER_STAMP) warmup
 	$(BIN)/python -m pytest -q tests -m "slow or not slow"
 
 clean:
