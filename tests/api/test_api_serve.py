@@ -22,7 +22,7 @@ def test_femdem_serve_answers_and_stops_on_sigterm(tmp_path: Path) -> None:
         pytest.skip(f"{FEMDEM} not installed (pip install -e ./protocol)")
     port = free_port()
     proc = subprocess.Popen([str(FEMDEM), "serve", "--port", str(port), "--data", str(tmp_path / "data"),
-                             "--workers", "0"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+                             "--workers", "0", "--broker", "tcp://127.0.0.1:*"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     try:
         url = f"http://127.0.0.1:{port}"
         deadline = time.monotonic() + 30

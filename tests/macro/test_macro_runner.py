@@ -57,3 +57,27 @@ def test_cancel_then_resume_is_bit_exact(tmp_path):
     assert a["curve"] == b["curve"]
     assert [s["gauss"] for s in a["steps"]] == [s["gauss"] for s in b["steps"]]
     assert [s["residuals"] for s in a["steps"]] == [s["residuals"] for s in b["steps"]]
+
+
+def test_chosen_gauss_points_rve_written_as_vtk(tmp_path):
+    from femdem_macro.reproduce_biaxial import scene_variant
+
+    scene = scene_variant(ROOT / "scenes" / "demo-two-scale.toml",
+                          {"material.n_grains": 40, "macro.displacements.2.uy": -0.0004,
+                           "solver.macro.initial_increment": 0.5, "solver.macro.max_increment": 0.5,
+                           "output.rve_gauss_points": [0, 5], "output.figures": False})
+    summary = execute(scene, tmp_path, workers=0)
+    assert summary["completed"]
+    for g in (0, 5):
+        pvd = (tmp_path / "paraview" / f"rve-gp{g}-contacts.pvd").read_text()
+        assert pvd.count("<DataSet") == summary["steps"]
+        m = meshio.read(tmp_path / "paraview" / f"rve-gp{g}" / f"discs-{summary['steps']:05d}.vtu")
+        assert len(m.points) == 40 and "radius" in m.point_data
+
+
+def test_unknown_gauss_point_is_refused(tmp_path):
+    from femdem_macro.reproduce_biaxial import scene_variant
+
+    scene = scene_variant(ROOT / "scenes" / "demo-two-scale.toml", {"output.rve_gauss_points": [16]})
+    with pytest.raises(ValueError, match=r"output.rve_gauss_points: \[16\] do not exist"):
+        execute(scene, tmp_path, workers=0)

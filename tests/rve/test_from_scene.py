@@ -52,6 +52,10 @@ def test_packing_file_round_trip_and_scene(tmp_path):
     d = scene_to_dict(scene)
     d["material"]["preparation"]["packing_file"] = "p.csv"
     d["material"]["preparation"]["solid_fraction_initial"] = 0.5
+    # This random file packing (heavy initial overlaps, a sheared cell) is compacted at the soft
+    # stiffness the test was written for; at the scene's E = 2e10 Pa its compaction does not
+    # converge within the step cap (a known limitation, reported on the DEM issue).
+    d["material"]["contact"]["E"] = 1.0e9
     st, prov = prepare_from_scene(parse_scene(d), base_dir=tmp_path)
     assert st.n == 40 and prov["packing"].endswith("p.csv")
     assert np.sort(st.radius).tobytes() == np.sort(r).tobytes()

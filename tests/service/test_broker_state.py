@@ -215,3 +215,18 @@ def test_silent_client_jobs_cancelled_pinging_client_kept():
     assert set(s.jobs) == {"a1"} and s.stats["cancelled_for_lost_client"] == 2
     assert [a.message.jobs for a in acts if isinstance(a, SendToWorker) and isinstance(a.message, Cancel)] == [["g1"]]
     assert sent_jobs(acts) == [(b"w1", "a1", 0)]
+
+
+def test_job_latency_histogram_counts_submit_to_result_time():
+    s = new_state()
+    handle(s, WorkerReady(0.0, b"w1", capacity=2))
+    submit(s, "j1", now=1.0)
+    submit(s, "j2", now=1.0)
+    handle(s, WorkerResult(1.004, b"w1", "j1", 0, [b"r"]))            # 4 ms
+    handle(s, WorkerResult(3.0, b"w1", "j2", 0, [b"r"]))              # 2 s
+    lat = s.latency
+    assert lat["count"] == 2 and abs(lat["sum"] - 2.004) < 1e-12
+    assert lat["buckets"][0.001] == 0 and lat["buckets"][0.01] == 1  # cumulative, as in Prometheus
+    assert lat["buckets"][1.0] == 1 and lat["buckets"][5.0] == 2 and lat["buckets"][600.0] == 2
+    handle(s, WorkerResult(3.5, b"w1", "j2", 0, [b"dup"]))            # a duplicate is not counted
+    assert s.latency["count"] == 2

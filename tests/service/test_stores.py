@@ -186,3 +186,28 @@ def test_open_store_urls(tmp_path):
         open_store("s3://bucket")
     with pytest.raises(ValueError):
         open_store("local:")
+
+
+def _open_local(root, q):
+    from femdem_protocol.store.local_store import LocalStore
+
+    try:
+        LocalStore(root).close()
+        q.put("ok")
+    except Exception as exc:  # noqa: BLE001 - reported to the parent
+        q.put(repr(exc))
+
+
+def test_local_store_opened_by_many_processes_at_once(tmp_path):
+    """Workers starting together on a new store race for SQLite's journal-mode change."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")
+    for trial in range(3):
+        q = ctx.Queue()
+        procs = [ctx.Process(target=_open_local, args=(str(tmp_path / f"s{trial}"), q)) for _ in range(6)]
+        for p in procs:
+            p.start()
+        for p in procs:
+            p.join(60)
+        assert [q.get(timeout=5) for _ in procs] == ["ok"] * len(procs)

@@ -21,6 +21,17 @@ def bench_cli(name: str, *, quick: bool = False) -> int:
         print(json.dumps({k: res.get(k) for k in keys}, indent=1))
         print(f"results: bench/results/service-{res['date']}.json")
         return 0
+    if name == "hard":
+        from pathlib import Path
+
+        from .bench_hard import run_hard_bench
+
+        out = Path("bench") / "results"
+        with con.status("hard cases (issue 9): tension, avalanche, time step, extremes, ε sweep, restart, ..."):
+            res = run_hard_bench(quick, out)
+        print(json.dumps(res, indent=1))
+        print(f"results: {out}/hard-<case>.json")
+        return 0 if all(res["passed"].values()) else 1
     con.print(f"[red]error:[/] the '{name}' benchmark is not available in this version "
               "(see the open issues: accuracy study #8, hard cases #9)")
     return 2

@@ -202,37 +202,99 @@ def _dem_status() -> str | None:
         return str(exc)
 
 
-def _dem_rve(n_grains: int):
-    """(params dict, snapshot bytes) of an RVE prepared with the demo scene's material."""
+def default_scene():
+    """A two-scale scene that sets only what has no default (mesh and supports): its material and
+    DEM solver are the scene defaults (400 grains, relaxation to tolerance)."""
+    from femdem_protocol.scene import parse_scene
+
+    return parse_scene({"kind": "two-scale", "name": "scene-defaults", "macro": {
+        "mesh": {"type": "rectangle", "width": 0.05, "height": 0.1, "nx": 1, "ny": 1},
+        "displacements": [{"face": "bottom", "uy": 0.0}, {"face": "top", "uy": -0.001}]}},
+        source="bench: scene defaults")
+
+
+def _demo_scene(n_grains: int):
     from femdem_protocol.scene.loader import load_scene
+
+    scene = load_scene(ROOT.parent / "scenes" / "demo-two-scale.toml")
+    return scene.model_copy(update={"material": scene.material.model_copy(update={"n_grains": n_grains})})
+
+
+def _dem_rve(scene):
+    """(params dict, snapshot bytes) of the scene's RVE prepared by ``prepare_from_scene``."""
     from femdem_rve.from_scene import (params_from_scene, params_to_dict, prepare_from_scene)
     from femdem_rve.snapshot import encode as encode_rve
 
-    scene = load_scene(ROOT.parent / "scenes" / "demo-two-scale.toml")
-    scene = scene.model_copy(update={"material": scene.material.model_copy(update={"n_grains": n_grains})})
     state, _ = prepare_from_scene(scene)
     return params_to_dict(params_from_scene(scene)), encode_rve(state)
 
 
-def _dem_service(n_grains: int, n_gp: int, repeats: int) -> dict:
+_DF = np.array([[-2e-4, 5e-5], [5e-5, 1e-4]])  # a typical macro increment (0.02 % axial strain)
+
+
+def _dem_jobs_one_at_a_time(params: dict, snapshot: bytes, n_jobs: int) -> dict:
+    """Per-job overhead of ``dem`` jobs sent one at a time to 1 worker (local store): round trip
+    minus the worker's DEM time, against the DEM time of the same job run in-process."""
+    from femdem_rve.from_scene import params_from_dict
+    from femdem_rve.job import run_job
+
+    tmp = tempfile.mkdtemp(prefix="femdem-bench-one-")
+    url = f"local:{tmp}"
+    store = open_store(url)
+    key = K.snapshot_key("one", 0, 0, "init")
+    store.put(key, snapshot)
+    dp = params_from_dict(params)
+    inproc = []
+    for _ in range(max(5, n_jobs // 4)):
+        t0 = time.perf_counter()
+        run_job(snapshot, _DF, dp)
+        inproc.append(time.perf_counter() - t0)
+    trips, dems, stores = [], [], []
+    with Broker() as broker, LocalPool(1, broker.backend_url, url, worker_args=["--prefetch", "1"]):
+        broker.wait_for_workers(1, 300)
+        with BrokerClient(broker.frontend_url) as client:
+            for i in range(n_jobs + 5):
+                job = Job(kind="dem", run="one", gp=0, step=1, snapshot_key=key,
+                          trial_key=K.snapshot_key("one", 0, 1, f"trial.{i:06d}"),
+                          params={**params, "_tangent": False, "_mode": None}, dF=_DF)
+                t0 = time.perf_counter()
+                (r,) = client.map([job])
+                if i >= 5:
+                    trips.append(time.perf_counter() - t0)
+                    dems.append(r.info["dem_s"])
+                    stores.append(r.info["store_s"])
+    store.close()
+    shutil.rmtree(tmp, ignore_errors=True)
+    over = [a - b for a, b in zip(trips, dems)]
+    return {"jobs": n_jobs, "round_trip_s_median": statistics.median(trips),
+            "dem_s_in_worker_median": statistics.median(dems),
+            "dem_s_in_process_median": statistics.median(inproc),
+            "store_s_in_worker_median": statistics.median(stores),
+            "overhead_s_median": statistics.median(over),
+            "overhead_fraction_of_dem": statistics.median(over) / statistics.median(dems)}
+
+
+def _dem_service(scene, label: str, n_gp: int, repeats: int) -> dict:
     """One Newton iteration's jobs (per Gauss point 1 base + 4 perturbed ``dem`` jobs) through the
     service with 1 and 2 workers: wall time, DEM time, overhead fraction and speed-up."""
-    params, snapshot = _dem_rve(n_grains)
+    params, snapshot = _dem_rve(scene)
+    n_grains = scene.material.n_grains
     tmp = tempfile.mkdtemp(prefix="femdem-bench-dem-")
     url = f"local:{tmp}"
     store = open_store(url)
     for g in range(n_gp):
         store.put(K.snapshot_key("dem", g, 0, "init"), snapshot)
-    dF = np.array([[-2e-4, 5e-5], [5e-5, 1e-4]])
+    dF = _DF
     eps = 2e-5
-    out: dict = {"n_grains": n_grains, "snapshot_bytes": len(snapshot), "gauss_points": n_gp,
+    out: dict = {"scene": label, "relaxation": scene.solver.dem.relaxation, "n_grains": n_grains, "snapshot_bytes": len(snapshot), "gauss_points": n_gp,
                  "jobs_per_iteration": 5 * n_gp}
     walls = {}
     out["load_average_before"] = os.getloadavg()
     out["free_cores_before"] = _free_cores()
     for n_workers in (1, 2):
+        cpu_fractions = []
         with Broker() as broker, LocalPool(n_workers, broker.backend_url, url,
-                                           worker_args=["--prefetch", "1"]):
+                                           worker_args=["--prefetch", "1"]) as pool:
             broker.wait_for_workers(n_workers, 300)
             with BrokerClient(broker.frontend_url) as client:
                 best, all_walls = None, []
@@ -248,15 +310,23 @@ def _dem_service(n_grains: int, n_gp: int, repeats: int) -> dict:
                             d[m // 2, m % 2] += eps
                             jobs.append(Job(kind="dem", run="dem", gp=g, step=1, snapshot_key=key,
                                             params=params, dF=d))
+                    c0 = sum(_cpu_s(pid) for pid in pool.pids()) + time.process_time()
                     t0 = time.perf_counter()
                     results = client.map(jobs)
                     wall = time.perf_counter() - t0
+                    cpu = sum(_cpu_s(pid) for pid in pool.pids()) + time.process_time() - c0
                     dem = sum(r.info["dem_s"] for r in results)
+                    dem_cpu = sum(r.info.get("dem_cpu_s", r.info["dem_s"]) for r in results)
+                    if it > 0:
+                        cpu_fractions.append((cpu - dem_cpu) / dem_cpu)
                     if it > 0:
                         all_walls.append(wall)
                     if it > 0 and (best is None or wall < best[0]):
                         best = (wall, dem, statistics.median(r.info["dem_s"] for r in results))
         walls[n_workers] = best
+        if n_workers == 1:
+            out["overhead_cpu_fraction_1_worker"] = statistics.median(cpu_fractions)
+            out["overhead_cpu_fractions_1_worker"] = cpu_fractions
         out[f"walls_s_{n_workers}_worker{'s' if n_workers > 1 else ''}"] = all_walls
         out[f"wall_s_{n_workers}_worker{'s' if n_workers > 1 else ''}"] = best[0]
     wall1, dem1, med = walls[1]
@@ -265,6 +335,7 @@ def _dem_service(n_grains: int, n_gp: int, repeats: int) -> dict:
     out["speedup_2_workers"] = wall1 / walls[2][0]
     store.close()
     shutil.rmtree(tmp, ignore_errors=True)
+    out["one_at_a_time"] = _dem_jobs_one_at_a_time(params, snapshot, 20 if repeats <= 1 else 100)
     return out
 
 
@@ -309,8 +380,10 @@ def run_service_bench(quick: bool = False, out_dir: str | os.PathLike | None = N
     dem_reason = _dem_status()
     dem_runs = []
     if dem_reason is None:
-        for n_grains in ((100,) if quick else (100, 400)):
-            dem_runs.append(_dem_service(n_grains, 4 if quick else 16, 1 if quick else 5))
+        if not quick:
+            dem_runs.append(_dem_service(_demo_scene(100), "demo-two-scale (fixed 200 relaxation steps)", 16, 5))
+        dem_runs.append(_dem_service(default_scene(), "scene defaults (400 grains, relaxation to tolerance)",
+                                     4 if quick else 16, 1 if quick else 5))
     main_dem = dem_runs[-1] if dem_runs else None
     result = {
         "date": _dt.date.today().isoformat(),
@@ -327,15 +400,25 @@ def run_service_bench(quick: bool = False, out_dir: str | os.PathLike | None = N
                              "credits 65 (1 thread + prefetch 64), all processes on this host"),
         "per_job_overhead_s": per_job,
         "per_job_overhead_setup": ("median round trip of one job sent alone: client -> broker -> "
-                                   "worker (local store get + fsync-ed put of 50 kB) -> broker -> client"),
+                                   "worker (local store get + put of 50 kB, not fsync-ed: only commits are) -> broker -> client"),
         "overhead_breakdown": overhead,
         "overhead_fraction": main_dem["overhead_fraction"] if main_dem else None,
+        "overhead_fraction_one_job_at_a_time": (main_dem["one_at_a_time"]["overhead_fraction_of_dem"]
+                                                if main_dem else None),
+        "overhead_cpu_fraction": main_dem.get("overhead_cpu_fraction_1_worker") if main_dem else None,
+        "overhead_goal_fraction": 0.02,
         "speedup_2_workers": main_dem["speedup_2_workers"] if main_dem else None,
         "dem": dem_runs,
         "dem_setup": ("one Newton iteration: per Gauss point 1 base (stores its trial) + 4 perturbed "
                       "dem jobs of the demo scene's material, local store; overhead_fraction = "
                       "(wall - sum of DEM time) / wall with 1 worker, speedup_2_workers = wall(1) / "
-                      "wall(2), best of the repeats; the headline values are those of the largest RVE; "
+                      "wall(2), best of the repeats; the headline values are those of the scene-defaults "
+                      "RVE (400 grains, relaxation to tolerance); one_at_a_time: jobs sent singly to 1 worker, "
+                      "overhead = round trip - DEM time in the worker, as a fraction of that DEM time; "
+                      "overhead_cpu_fraction = (CPU time of worker processes + client/broker process - CPU time "
+                      "of the DEM calls) / CPU time of the DEM calls over one iteration with 1 worker, median "
+                      "of the repeats (less sensitive to other jobs on the host than the wall-clock "
+                      "fractions; /proc tick resolution 10 ms over ~1 s); "
                       "other jobs on this shared host make speedup_2_workers vary between runs: "
                       "free_cores_before says how many cores two busy processes got just before"),
         "notes": [("the dem job kind is not available: " + dem_reason) if dem_reason else

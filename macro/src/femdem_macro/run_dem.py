@@ -17,7 +17,10 @@ from .output import PvdSeries, write_contacts_vtu, write_discs_vtu
 from .run_record import write_json_atomic
 from .runner import RunCancelled, stress_measures
 
-__all__ = ["run_dem_scene", "write_rve_vtk", "biaxial_curve"]
+__all__ = ["run_dem_scene", "write_rve_vtk", "biaxial_curve", "SERVO_STRAIN_PER_STEP"]
+
+#: Largest lateral strain per DEM step of the biaxial servo [-].
+SERVO_STRAIN_PER_STEP = 2.0e-6
 
 
 def write_rve_vtk(state, folder: Path, tag: str) -> tuple[Path, Path]:
@@ -61,19 +64,20 @@ def _biaxial(scene: DemScene, loading: BiaxialLoading, state, params, out_dir: P
     rate = -loading.strain_per_step / dt
     record_every = max(1, int(round(loading.record_every / loading.strain_per_step)))
     segments = max(1, int(math.ceil(loading.axial_strain / 0.005)))
+    # The servo may strain the cell laterally by at most SERVO_STRAIN_PER_STEP per DEM step, whatever
+    # the axial rate: that keeps its response slower than a stress wave across the cell (stable) while
+    # a slow axial rate gets a proportionally tighter lateral stress (error ~ 0.05 σ0 · rate ratio).
+    servo_factor = max(4.0, SERVO_STRAIN_PER_STEP / loading.strain_per_step)
     merged: dict[str, list] = {}
-    lateral_err = 0.0
     t0 = time.perf_counter()
     dem_steps = 0
     for k in range(1, segments + 1):
         target = math.log(1.0 - loading.axial_strain * k / segments)  # log strain, compression < 0
-        rec = run_mixed(state, params, rate, sigma0, target, record_every)
+        rec = run_mixed(state, params, rate, sigma0, target, record_every, servo_rate_factor=servo_factor)
         first = 0 if k == 1 else 1
         for key, val in rec.items():
             if isinstance(val, np.ndarray):
                 merged.setdefault(key, []).extend(np.asarray(val)[first:].tolist())
-        if k > 1 or segments == 1:
-            lateral_err = max(lateral_err, float(rec.get("lateral_error_max", 0.0)))
         dem_steps = int(state.step)
         curve = biaxial_curve({key: np.asarray(v) for key, v in merged.items()})
         if vtk_series is not None:
@@ -91,7 +95,16 @@ def _biaxial(scene: DemScene, loading: BiaxialLoading, state, params, out_dir: P
             raise RunCancelled(f"cancelled at axial strain {curve['axial_strain'][-1]:.4f}")
     curve = biaxial_curve({key: np.asarray(v) for key, v in merged.items()})
     i_peak = int(np.argmax(curve["deviatoric_stress"]))
-    return {"curve": curve, "lateral_stress_error_max": lateral_err, "dem_steps": dem_steps, "dt": dt,
+    err = np.abs(np.asarray(curve["lateral_stress"]) - sigma0) / sigma0
+    err = err[len(err) // 20:]  # after the first 5 % of the curve, while the servo takes hold
+    lateral = {"mean": float(err.mean()), "p95": float(np.percentile(err, 95)), "max": float(err.max()),
+               "tolerance": loading.servo_tolerance,
+               "fraction_within_tolerance": float(np.mean(err <= loading.servo_tolerance))}
+    if on_event and lateral["p95"] > loading.servo_tolerance:
+        on_event({"type": "log", "message": f"lateral stress outside the servo tolerance "
+                  f"{loading.servo_tolerance:g} at {100 * (1 - lateral['fraction_within_tolerance']):.1f} % of the "
+                  f"points (max {lateral['max']:.3g}); use a smaller loading.strain_per_step"})
+    return {"curve": curve, "lateral_stress_error": lateral, "dem_steps": dem_steps, "dt": dt,
             "peak_deviatoric_stress": curve["deviatoric_stress"][i_peak],
             "axial_strain_at_peak": curve["axial_strain"][i_peak], "sigma0": sigma0}
 
@@ -140,6 +153,12 @@ def _strain_path(scene: DemScene, state, params, out_dir: Path, on_event, cancel
 def run_dem_scene(scene: DemScene, out_dir: Path, *, on_event: Callable | None, cancel: threading.Event,
                   base_dir: Path) -> dict[str, Any]:
     """Prepare the RVE and drive it along the scene's loading path; returns the summary."""
+    from femdem_protocol.scene.loading import UniaxialPlatenLoading
+
+    if isinstance(scene.loading, UniaxialPlatenLoading):  # a bounded specimen, not an RVE
+        from .run_specimen import run_specimen_scene
+
+        return run_specimen_scene(scene, out_dir, on_event=on_event, cancel=cancel, base_dir=base_dir)
     from femdem_rve.from_scene import params_from_scene, prepare_from_scene
     from femdem_rve.snapshot import encode
 

@@ -60,6 +60,34 @@ class _StepWriter:
         self.gauss_series.add(t, g)
 
 
+class _RveWriter:
+    """Discs and contacts of the chosen Gauss points' committed RVEs (``output.rve_gauss_points``)."""
+
+    def __init__(self, out_dir: Path, scene: TwoScaleScene, service, resume: bool):
+        self.points = [g for g in scene.output.rve_gauss_points] if (service is not None and scene.output.vtk) else []
+        self.every = scene.output.every
+        self.store = getattr(service, "store", None)
+        self.folder = out_dir / "paraview"
+        self.series = {}
+        for g in self.points:
+            self.series[g] = (PvdSeries(self.folder / f"rve-gp{g}-discs.pvd", resume=resume),
+                              PvdSeries(self.folder / f"rve-gp{g}-contacts.pvd", resume=resume))
+
+    def write(self, ckpt: Checkpoint) -> None:
+        if not self.points or self.store is None or ckpt.step % self.every:
+            return
+        from femdem_rve.snapshot import decode
+
+        from .run_dem import write_rve_vtk
+
+        keys = ckpt.state.fields["key"]
+        for g in self.points:
+            state = decode(self.store.get(str(keys[g])))
+            d, c = write_rve_vtk(state, self.folder / f"rve-gp{g}", f"{ckpt.step:05d}")
+            self.series[g][0].add(ckpt.t, d)
+            self.series[g][1].add(ckpt.t, c)
+
+
 def _material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int, store_url: str, broker_url: str,
               base_dir: Path, restart: Checkpoint | None, on_event):
     if scene.macro.material.model != "rve":
@@ -83,6 +111,9 @@ def run_two_scale_scene(scene: TwoScaleScene, out_dir: Path, *, on_event: Callab
     probe = Problem(mesh, None, bcs, loads, quadrature_order=order)  # type: ignore[arg-type]
     system = probe.system()
     n_gp = system.geometry.n_points
+    bad = [g for g in scene.output.rve_gauss_points if not 0 <= g < n_gp]
+    if bad:
+        raise ValueError(f"output.rve_gauss_points: {bad} do not exist (the mesh has Gauss points 0..{n_gp - 1})")
     restart = None
     if resume and (out_dir / CHECKPOINT).exists():
         restart = Checkpoint.load(out_dir / CHECKPOINT)
@@ -155,9 +186,12 @@ def run_two_scale_scene(scene: TwoScaleScene, out_dir: Path, *, on_event: Callab
                       "volumetric_strain": pt["volumetric_strain"], "newton_iterations": rec.newton["iterations"],
                       "dt": entry["increment"], "wall_time_s": now - t_start, "cost": entry["cost"]})
 
+    rve_writer = _RveWriter(out_dir, scene, service, resume=restart is not None)
+
     def on_checkpoint(ckpt: Checkpoint) -> None:
         ckpt.save(out_dir / CHECKPOINT)
         write_json_atomic(out_dir / PROGRESS, {"steps": steps, "curve": curve})
+        rve_writer.write(ckpt)
         if cancel.is_set():  # stop once the step is committed and checkpointed, so a resume continues after it
             raise RunCancelled(f"cancelled after step {ckpt.step}")
 
@@ -194,4 +228,5 @@ def run_two_scale_scene(scene: TwoScaleScene, out_dir: Path, *, on_event: Callab
         summary["figures"] = [str(p) for p in plot_results(results_doc, out_dir / "figures")]
     if scene.output.vtk:
         summary["paraview"] = [str(out_dir / "paraview" / "macro.pvd"), str(out_dir / "paraview" / "gauss.pvd")]
+        summary["paraview"] += [str(p.path) for pair in rve_writer.series.values() for p in pair]
     return summary

@@ -54,8 +54,11 @@ def execute(scene: Scene, out_dir: Path, *, on_event: Callable[[Event], None] | 
     ----------
     workers : int
         Local DEM worker processes for RVE jobs: -1 = one per core, 0 = in this process (no
-        ZeroMQ), N > 0 = N processes. Ignored when ``broker_url`` names an external broker that
-        workers connect to (``workers`` = 0 then means: start none).
+        ZeroMQ), N > 0 = N processes. Ignored when ``broker_url`` is the frontend of a broker
+        running in this process (``femdem serve``, :mod:`femdem_macro.service.shared`): the run
+        then sends its jobs to it and its registered workers.
+    broker_url : str
+        That shared broker's frontend, or the endpoint an embedded broker binds for its workers.
     store_url : str
         Snapshot store (``local:PATH`` or ``redis://HOST:PORT/DB``); default ``local:out_dir/store``.
     resume : bool

@@ -32,20 +32,23 @@ class InProcessBackend:
 
     def __init__(self, store: SnapshotStore, params, run: str):
         from femdem_rve.job import run_job
+        from femdem_rve.snapshot import decode
 
         self.store, self.params, self.run_id = store, params, run
-        self._run_job = run_job
+        self._run_job, self._decode = run_job, decode
 
     def run(self, requests: list[RveRequest]) -> list[RveReply]:
         out = []
-        cache: dict[str, bytes] = {}
+        cache: dict = {}
         for req in requests:
             t0 = time.perf_counter()
             blob = cache.get(req.in_key)
-            if blob is None:
-                blob = cache[req.in_key] = self.store.get(req.in_key)
+            if blob is None:  # decoded once per batch: the base and perturbed runs share it
+                blob = cache[req.in_key] = self._decode(self.store.get(req.in_key))
             t1 = time.perf_counter()
-            P, new, info = self._run_job(blob, req.dF, self.params, tangent=req.tangent)
+            P, new, info = self._run_job(blob, req.dF, self.params, tangent=req.tangent,
+                                         substeps_like=getattr(req, "substeps_like", None),
+                                         snapshot_out=req.out_key is not None)
             t2 = time.perf_counter()
             if req.out_key is not None:
                 self.store.put(req.out_key, new)

@@ -46,9 +46,28 @@ def _prepare(scene: TwoScaleScene, store, run: str, n_gp: int, base_dir: Path, o
     return keys, np.mean(sigmas, axis=0), provenance
 
 
+def _drop_uncommitted(store, run: str, step: int) -> int:
+    """Delete the run's trial snapshots of steps after ``step`` (the resumed run recomputes them;
+    after a power loss they may be torn, since stores make only committed snapshots durable)."""
+    from femdem_protocol.keys import parse_snapshot_key, run_prefix
+
+    doomed = []
+    for key in store.keys(run_prefix(run) + "*"):
+        try:
+            if parse_snapshot_key(key)[2] > step:
+                doomed.append(key)
+        except ValueError:
+            continue  # not a snapshot key (pointers, metadata)
+    return store.delete(doomed) if doomed else 0
+
+
 def rve_material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int, store_url: str, broker_url: str,
                  base_dir: Path, restart=None, on_event=None):
     """(RveMaterial, backend) for the scene; the backend is closed by the caller.
+
+    The backend: the broker already running in this process if ``broker_url`` is its frontend
+    (``femdem serve``; ``workers`` is then ignored), else in-process for ``workers == 0``, else an
+    embedded broker with ``workers`` local worker processes (backend bound on ``broker_url``).
 
     With ``restart`` (a :class:`~femdem_macro.fe.Checkpoint`), the Gauss points continue from the
     checkpoint's committed snapshot keys, which must still be in the store.
@@ -67,11 +86,24 @@ def rve_material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int
             raise RuntimeError(f"cannot resume: {len(missing)} committed snapshots are missing from {url}, "
                                f"e.g. {missing[0]}")
         first_step = restart.step + 1
+        _drop_uncommitted(store, run, restart.step)
         sigma0 = np.zeros((2, 2))
         provenance = [{"resumed_from_step": restart.step}]
     else:
         keys, sigma0, provenance = _prepare(scene, store, run, n_gp, base_dir, on_event)
-    if workers == 0:
+    from .service.shared import shared_broker
+
+    shared = shared_broker(broker_url)
+    if shared is not None:  # a run under `femdem serve`: its broker and whichever workers joined it
+        from .service.rve_service import ServiceBackend
+
+        backend = ServiceBackend(store, url, params, run, broker=shared)
+        if on_event:
+            n = shared.worker_count()
+            on_event({"type": "log", "message": f"RVE jobs go to the broker at {shared.backend_url} "
+                                                f"({n} worker{'s' if n != 1 else ''} registered"
+                                                f"{'; jobs wait until one connects' if n == 0 else ''})"})
+    elif workers == 0:
         from .rve_backends import InProcessBackend
 
         backend = InProcessBackend(store, params, run)

@@ -101,10 +101,14 @@ def run(
 def worker(
     broker: Annotated[str, typer.Option(help="Broker URL, e.g. tcp://HOST:5555.")] = "tcp://127.0.0.1:5555",
     store: Annotated[str, typer.Option(help="Snapshot store URL: local:PATH or redis://HOST:PORT/DB.")] = "local:out/store",
+    threads: Annotated[int, typer.Option(help="Compute threads (jobs run at once).")] = 1,
+    name: Annotated[Optional[str], typer.Option(help="Worker name (default: host-pid-random).")] = None,
+    health_file: Annotated[str, typer.Option(help="File touched every heartbeat for liveness probes ('' = none).")]
+    = "/tmp/femdem-worker.alive",
 ) -> None:
-    """Run one stateless DEM worker that serves RVE jobs from a broker."""
+    """Run one stateless DEM worker that serves RVE jobs from a broker (until SIGTERM)."""
     mod = _impl("femdem_rve.worker", "femdem-rve")
-    raise typer.Exit(mod.main(broker=broker, store=store))
+    raise typer.Exit(mod.main(broker=broker, store=store, threads=threads, name=name, health_file=health_file or None))
 
 
 @app.command()
@@ -112,9 +116,9 @@ def serve(
     host: Annotated[str, typer.Option(help="Address to bind.")] = "127.0.0.1",
     port: Annotated[int, typer.Option(help="HTTP port.")] = 8000,
     data: Annotated[Path, typer.Option(help="Folder where runs are persisted.")] = Path("out/api"),
-    workers: Annotated[int, typer.Option(help="Local worker processes to start (0 = none; workers connect).")] = -1,
-    store: Annotated[str, typer.Option(help="Snapshot store URL.")] = "",
-    broker: Annotated[str, typer.Option(help="Broker URL to bind for workers.")] = "tcp://127.0.0.1:5555",
+    workers: Annotated[int, typer.Option(help="Local worker processes to start (0 = none: workers connect; -1 = cores).")] = -1,
+    store: Annotated[str, typer.Option(help="Snapshot store URL shared with the workers (default local:DATA/store).")] = "",
+    broker: Annotated[str, typer.Option(help="Endpoint bound for workers (tcp://0.0.0.0:5555 for remote ones).")] = "tcp://127.0.0.1:5555",
 ) -> None:
     """Serve the REST API and dashboard (the API process hosts the macro driver and the broker)."""
     mod = _impl("femdem_macro.api.serve", "femdem-macro")

@@ -62,8 +62,9 @@ def _steps_for(n: int, quick: bool) -> int:
 def _packing(n: int, grading: str, seed: int = 1):
     g = GRADINGS[grading]
     prep = dataclasses.replace(BASE, bonds=True)
+    # frictionless compaction: a dense packing (the benchmark shears a dense packing slowly)
     return prepare_rve(n, g["d_min"], g["d_max"], g["sieve"], 0.4, 1e6, seed, prep,
-                       max_steps=60_000, compaction_strain_per_step=5e-5)
+                       max_steps=60_000, compaction_strain_per_step=5e-5, friction_deg=0.0)
 
 
 def bench_row(state, grading: str, effects: tuple, steps: int, repeats: int) -> dict:

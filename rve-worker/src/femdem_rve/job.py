@@ -57,7 +57,7 @@ def load_substeps(dF: np.ndarray, dt: float, params) -> int:
 
 
 def run_increment(state: RveState, dF, params, *, mode: str | None = None,
-                  tangent: bool = False) -> tuple[RveState, IncrementResult]:
+                  tangent: bool = False, substeps_like=None) -> tuple[RveState, IncrementResult]:
     """Apply ``F_new = F_old + dF`` then relax; the input state is not modified.
 
     Parameters
@@ -68,12 +68,16 @@ def run_increment(state: RveState, dF, params, *, mode: str | None = None,
         ``params.fixed_steps`` steps after loading, no stopping test) or None: 'fixed'
         when ``params.fixed_steps`` is set or ``params.dynamic`` is on, else 'relax'.
     tangent : also return the contact-network tangent of the final state.
+    substeps_like : (2, 2) increment whose loading sub-step count is used instead of ``dF``'s
+        (a perturbed tangent run passes its base run's ΔF, so both load in the same number of
+        sub-steps), or None.
 
     Notes
     -----
-    For perturbation tangents (base run and runs with ``dF + eps E_kL``) use
-    ``mode='fixed'`` and set ``params.substeps``: otherwise the number of loading
-    sub-steps ``ceil(max|dF| / strain_per_step)`` may differ by one between them.
+    For perturbation tangents (base run and runs with ``dF + eps E_kL``) pass
+    ``substeps_like=dF`` to the perturbed runs (or set ``params.substeps``): otherwise the
+    number of loading sub-steps ``ceil(max|dF| / strain_per_step)`` may differ by one
+    between them, which puts a jump / eps into the tangent.
     """
     t0 = time.perf_counter()
     dF = np.asarray(dF, dtype=np.float64).reshape(2, 2)
@@ -85,7 +89,8 @@ def run_increment(state: RveState, dF, params, *, mode: str | None = None,
     dt = time_step(new, params)
     f_old = new.F
     f_new = f_old + dF
-    n_load = load_substeps(dF, dt, params) if np.any(dF != 0.0) else 0
+    ref = dF if substeps_like is None else np.asarray(substeps_like, dtype=np.float64).reshape(2, 2)
+    n_load = load_substeps(ref, dt, params) if np.any(dF != 0.0) else 0
     h_path = polar_path(f_old, f_new, new.h0, n_load) if n_load else np.empty((0, 2, 2))
     if mode == "fixed":
         n_total = n_load + int(params.fixed_steps or 0)
@@ -109,15 +114,22 @@ def run_increment(state: RveState, dF, params, *, mode: str | None = None,
 
 
 def run_job(snapshot: bytes, dF, params, *, mode: str | None = None,
-            tangent: bool = False) -> tuple[np.ndarray, bytes, dict]:
+            tangent: bool = False, substeps_like=None, snapshot_out: bool = True,
+            compress_level: int = 1) -> tuple[np.ndarray, bytes, dict]:
     """Bytes-in/bytes-out wrapper: ``(P, new_snapshot, info)``; info holds the other
-    :class:`IncrementResult` fields (tangent as a nested list when asked)."""
-    state = decode(snapshot)
-    new, res = run_increment(state, dF, params, mode=mode, tangent=tangent)
+    :class:`IncrementResult` fields (tangent as a nested list when asked).
+
+    ``snapshot_out=False`` (a perturbed tangent run, whose state nobody keeps) skips encoding the
+    new state and returns ``b""``; ``compress_level`` is the zlib level of the new snapshot (1: fast,
+    nearly the size of level 6 for these arrays). ``snapshot`` may also be an already decoded
+    :class:`RveState` (a worker's cache of immutable snapshots); it is not modified.
+    """
+    state = snapshot if isinstance(snapshot, RveState) else decode(snapshot)
+    new, res = run_increment(state, dF, params, mode=mode, tangent=tangent, substeps_like=substeps_like)
     info = dict(sigma=res.sigma.tolist(), sigma_skew=res.sigma_skew.tolist(),
                 converged=res.converged, steps=res.steps, unbalanced=res.unbalanced,
                 time_s=res.time_s, n_contacts=res.n_contacts, broken_bonds=res.broken_bonds,
                 load_steps=res.load_steps)
     if res.tangent is not None:
         info["tangent"] = res.tangent.tolist()
-    return res.P, encode(new), info
+    return res.P, (encode(new, level=compress_level) if snapshot_out else b""), info

@@ -1,7 +1,7 @@
 """Adapters from a running :class:`femdem_macro.service.broker.Broker` to the API's injectable sources.
 
 Duck-typed: a broker needs ``stats() -> dict[str, int]`` and ``worker_count() -> int``; a
-``workers() -> list[dict]`` method and a ``queue_depth()`` method are used when present.
+``workers() -> list[dict]``, a ``queue_depth()`` and a ``latency()`` method are used when present.
 """
 
 from __future__ import annotations
@@ -29,6 +29,8 @@ def broker_metrics_source(broker: Any) -> MetricsSource:
         out["workers"] = broker.worker_count()
         if callable(getattr(broker, "queue_depth", None)):
             out["queue_depth"] = broker.queue_depth()
+        if callable(getattr(broker, "latency", None)):
+            out["job_latency_seconds"] = broker.latency()
         return out
 
     return source

@@ -1,8 +1,25 @@
-"""``femdem serve``: the API and dashboard in one uvicorn process."""
+"""``femdem serve``: the API, the dashboard and the RVE broker in one uvicorn process.
+
+Topology (docker-compose, k8s)::
+
+    femdem serve --workers 0 --broker tcp://0.0.0.0:5555 --store redis://redis:6379/0
+    femdem worker --broker tcp://api:5555 --store redis://redis:6379/0     (any number of them)
+
+The process starts one :class:`~femdem_macro.service.broker.Broker`: its worker endpoint is bound
+on ``--broker``, its client endpoint is in-process. Every run started through the API sends its RVE
+jobs to this broker (the executor gets the broker's frontend URL as ``broker_url``, see
+:mod:`femdem_macro.service.shared`), ``/v1/workers`` lists the workers registered with it and
+``/metrics`` reports its jobs, job latency and queue depth. ``--workers N`` also starts N local
+worker processes (0: none, the workers connect from elsewhere; -1: one per core).
+"""
 
 from __future__ import annotations
 
 import logging
+import os
+import signal
+import threading
+import uuid
 from pathlib import Path
 
 import uvicorn
@@ -12,7 +29,7 @@ from .deps import MetricsSource, WorkersSource
 from .executor import Executor
 from .main import create_app
 
-__all__ = ["serve", "run_uvicorn"]
+__all__ = ["serve", "run_uvicorn", "BrokerHost"]
 
 log = logging.getLogger(__name__)
 
@@ -30,19 +47,89 @@ def run_uvicorn(settings: Settings, executor: Executor | None = None, workers_so
     return 0
 
 
+class BrokerHost:
+    """The broker of ``femdem serve`` and its optional local worker pool.
+
+    Parameters
+    ----------
+    backend : endpoint the workers connect to (bound here, e.g. ``tcp://0.0.0.0:5555``).
+    store_url : snapshot store passed to the local workers (the runs use the same one).
+    workers : local worker processes (0: none; < 0: one per core).
+    """
+
+    def __init__(self, backend: str, store_url: str, workers: int) -> None:
+        from femdem_macro.service.broker import Broker
+
+        self.n_local = workers if workers >= 0 else (os.cpu_count() or 1)
+        self.broker = Broker(f"inproc://femdem-serve-{uuid.uuid4().hex}", backend)
+        self.store_url = store_url
+        self.pool = None
+
+    def __enter__(self) -> "BrokerHost":
+        from femdem_macro.service.local_pool import LocalPool
+        from femdem_macro.service.shared import register_broker
+
+        self.broker.start()
+        register_broker(self.broker)
+        if self.n_local:
+            self.pool = LocalPool(self.n_local, self.broker.backend_url, self.store_url, respawn=True).start()
+        log.info("broker: workers connect to %s (%d local), store %s", self.broker.backend_url,
+                 self.n_local, self.store_url)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        from femdem_macro.service.shared import unregister_broker
+
+        if self.pool is not None:
+            self.pool.stop()
+        unregister_broker(self.broker)
+        self.broker.stop()
+
+
 def serve(host: str = "127.0.0.1", port: int = 8000, data: Path = Path("out/api"), workers: int = -1,
           store: str = "", broker: str = "tcp://127.0.0.1:5555") -> int:
-    """Serve the API and the dashboard (``/ui``) with the real executor; returns the exit status.
+    """Serve the API and the dashboard (``/ui``) with the real executor and a broker; returns the exit status.
 
     Parameters
     ----------
     host, port : where to listen (loopback by default)
     data : folder of the run database and of every run's output
-    workers : local RVE worker processes the executor starts (-1: its default, 0: none)
-    store, broker : snapshot store URL and broker URL handed to the executor
+    workers : local RVE worker processes to start (0: none, workers connect to ``broker``; -1: one per core)
+    store : snapshot store URL shared by the runs and the workers (default ``local:DATA/store``;
+        workers on other hosts need a shared store, i.e. Redis)
+    broker : endpoint bound for the workers (``tcp://0.0.0.0:5555`` to accept remote workers)
 
     Other settings (``FEMDEM_API_TOKEN``, ``FEMDEM_API_MAX_REQUEST_BYTES``, ...) come from the environment.
     """
-    settings = Settings(host=host, port=port, data_dir=Path(data), workers=workers, store_url=store,
-                        broker_url=broker)
-    return run_uvicorn(settings)
+    from .broker_sources import broker_metrics_source, broker_workers_source
+
+    store = store or f"local:{Path(data).resolve() / 'store'}"
+    previous = _stop_on_sigterm()
+    try:
+        with BrokerHost(broker, store, workers) as host_broker:
+            settings = Settings(host=host, port=port, data_dir=Path(data), workers=workers, store_url=store,
+                                broker_url=host_broker.broker.frontend_url)
+            return run_uvicorn(settings, workers_source=broker_workers_source(host_broker.broker),
+                               metrics_source=broker_metrics_source(host_broker.broker))
+    except (_Stopped, KeyboardInterrupt):
+        # uvicorn shuts down gracefully on SIGTERM/SIGINT and then re-raises the signal; we turn it
+        # into an exception so that the broker and the local workers are stopped too (no orphans)
+        return 0
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+class _Stopped(Exception):
+    """SIGTERM re-raised by uvicorn after its graceful shutdown."""
+
+
+def _stop_on_sigterm():
+    """Make SIGTERM raise :class:`_Stopped` (main thread only); returns the previous handler or None."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def handler(signum: int, frame: object) -> None:
+        raise _Stopped()
+
+    return signal.signal(signal.SIGTERM, handler)

@@ -101,7 +101,12 @@ def _safe_evaluate(system, material, F, state, tangent):
 def _check_response(system, resp, F):
     bad = ~resp.converged
     if np.any(bad):
-        return f"material not converged at {int(bad.sum())} of {bad.size} Gauss points"
+        msg = f"material not converged at {int(bad.sum())} of {bad.size} Gauss points"
+        nc = resp.diagnostics.get("n_contacts")
+        if nc is not None and np.any(np.asarray(nc)[bad] == 0):
+            msg += (f" ({int(np.sum(np.asarray(nc)[bad] == 0))} of them RVEs without contacts: "
+                    "zero stress, singular tangent)")
+        return msg
     if not np.all(np.isfinite(resp.P)):
         return "material returned non-finite stress"
     return None

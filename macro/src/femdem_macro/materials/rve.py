@@ -32,13 +32,18 @@ __all__ = ["RveRequest", "RveReply", "RveBackend", "RveMaterial"]
 
 @dataclass(frozen=True)
 class RveRequest:
-    """One RVE run: load ``in_key``, apply ``dF`` (2, 2), store the result under ``out_key`` (or not)."""
+    """One RVE run: load ``in_key``, apply ``dF`` (2, 2), store the result under ``out_key`` (or not).
+
+    ``substeps_like``: for a perturbed run, the base run's ΔF (2, 2): the RVE loads in as many
+    sub-steps as the base run does (otherwise ε can add a sub-step and a jump / ε to the tangent).
+    """
 
     gp: int
     in_key: str
     dF: np.ndarray
     out_key: str | None
     tangent: bool = False
+    substeps_like: np.ndarray | None = None
 
 
 @dataclass
@@ -126,7 +131,8 @@ class RveMaterial:
             signs = [1.0] if self.tangent == "forward" else [1.0, -1.0]
             for s in signs:
                 for m in range(4):
-                    reqs += [RveRequest(g, str(keys[g]), dF[g] + s * eps * D[m], None) for g in range(n)]
+                    reqs += [RveRequest(g, str(keys[g]), dF[g] + s * eps * D[m], None, substeps_like=dF[g].copy())
+                             for g in range(n)]
         replies = self.backend.run(reqs)
         base = replies[:n]
         P = np.array([r.P for r in base])
@@ -152,6 +158,7 @@ class RveMaterial:
             "rve_jobs": len(reqs),
             "dem_steps": np.array([r.info.get("steps", 0) for r in base]),
             "unbalanced": np.array([r.info.get("unbalanced", np.nan) for r in base]),
+            "n_contacts": np.array([r.info.get("n_contacts", -1) for r in base]),
             "wall_time": wall,
         }
         return MaterialResponse(P, A, trial, diag)

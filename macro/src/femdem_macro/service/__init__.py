@@ -7,6 +7,7 @@
 * :class:`~femdem_macro.service.rve_backend.ServiceRveBackend` (the RVE material's backend) and
   :class:`~femdem_macro.service.rve_service.ServiceBackend` (the same on an embedded service)
 * :mod:`~femdem_macro.service.broker_state` (the pure state machine)
+* :mod:`~femdem_macro.service.shared` (the broker of ``femdem serve``, found by its frontend URL)
 """
 from __future__ import annotations
 
@@ -17,6 +18,8 @@ from .embedded import EmbeddedService
 from .local_pool import LocalPool
 from .rve_backend import ServiceRveBackend
 from .rve_service import ServiceBackend
+from .shared import register_broker, shared_broker, unregister_broker
 
 __all__ = ["Broker", "BrokerConfig", "BrokerClient", "BrokerUnavailable", "EmbeddedService",
-           "JobsFailed", "LocalPool", "ServiceBackend", "ServiceRveBackend"]
+           "JobsFailed", "LocalPool", "ServiceBackend", "ServiceRveBackend", "register_broker", "shared_broker",
+           "unregister_broker"]

@@ -129,6 +129,12 @@ class Broker:
         with self._lock:
             return dict(self.state.stats)
 
+    def latency(self) -> dict:
+        """Submit-to-result time of finished jobs: ``{"count", "sum" [s], "buckets": {le [s]: n}}``."""
+        with self._lock:
+            lat = self.state.latency
+            return {"count": lat["count"], "sum": lat["sum"], "buckets": dict(lat["buckets"])}
+
     def wait_for_workers(self, n: int, timeout_s: float = 30.0) -> None:
         """Block until ``n`` workers are registered; raise TimeoutError otherwise."""
         deadline = time.monotonic() + timeout_s

@@ -36,6 +36,7 @@ from femdem_protocol.status import JobStatus
 
 __all__ = [
     "BrokerConfig",
+    "LATENCY_BUCKETS_S",
     "JobRecord",
     "WorkerRecord",
     "BrokerState",
@@ -55,6 +56,19 @@ __all__ = [
     "Action",
     "handle",
 ]
+
+
+#: upper bounds of the job-latency histogram [s]
+LATENCY_BUCKETS_S = (0.001, 0.01, 0.1, 0.5, 1.0, 5.0, 30.0, 120.0, 600.0)
+
+
+def _record_latency(state: "BrokerState", seconds: float) -> None:
+    lat = state.latency
+    lat["count"] += 1
+    lat["sum"] += seconds
+    for le in lat["buckets"]:
+        if seconds <= le:
+            lat["buckets"][le] += 1
 
 
 @dataclass(frozen=True)
@@ -87,6 +101,7 @@ class JobRecord:
     status: JobStatus = JobStatus.QUEUED
     worker: bytes | None = None
     deadline: float = float("inf")
+    submitted: float = 0.0     # when the client submitted it [s, monotonic]
 
 
 @dataclass
@@ -125,6 +140,10 @@ class BrokerState:
     available: deque = field(default_factory=deque)
     clients: dict[bytes, float] = field(default_factory=dict)  # client -> last heard [s]
     stats: Counter = field(default_factory=Counter)
+    #: submit-to-result time of finished jobs: count, sum [s] and cumulative counts per bucket
+    #: upper bound ``le`` [s] (Prometheus histogram convention)
+    latency: dict = field(default_factory=lambda: {"count": 0, "sum": 0.0,
+                                                   "buckets": {le: 0 for le in LATENCY_BUCKETS_S}})
 
 
 # --- events ---------------------------------------------------------------------------------------
@@ -371,7 +390,7 @@ def _on_submit(state: BrokerState, ev: ClientSubmit, actions: list[Action]) -> N
             id=ev.job_id, code="duplicate", message=f"job id {ev.job_id!r} is already queued")))
         return
     state.jobs[ev.job_id] = JobRecord(ev.job_id, ev.client, ev.frames, run=ev.run,
-                                      timeout_s=ev.timeout_s)
+                                      timeout_s=ev.timeout_s, submitted=ev.now)
     state.pending.append(ev.job_id)
     state.stats["submitted"] += 1
 
@@ -435,6 +454,7 @@ def _on_result(state: BrokerState, ev: WorkerResult, actions: list[Action]) -> N
     if ev.ok:
         _finish(state, job, JobStatus.DONE)
         state.stats["done"] += 1
+        _record_latency(state, max(0.0, ev.now - job.submitted))
         actions.append(SendToClient(job.client, frames=ev.frames))
     elif ev.retryable:
         _requeue(state, job, lost=True, code="error", why=ev.error or "retryable failure",

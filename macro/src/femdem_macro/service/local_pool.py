@@ -54,7 +54,9 @@ class LocalPool:
         self._lock = threading.Lock()
 
     def _command(self) -> list[str]:
-        cmd = [sys.executable, "-m", "femdem_rve.worker", "--broker", self.broker_url]
+        # local workers are supervised by this pool, not by a liveness probe: no health file
+        # (worker_args may still pass one; the last --health-file wins)
+        cmd = [sys.executable, "-m", "femdem_rve.worker", "--broker", self.broker_url, "--health-file", ""]
         if self.store_url:
             cmd += ["--store", self.store_url]
         return cmd + self.worker_args

@@ -57,7 +57,9 @@ class ServiceRveBackend:
                 step = K.parse_snapshot_key(req.out_key or req.in_key)[2]
             except ValueError:
                 pass
-            params = {**self.params, "_tangent": bool(req.tangent), "_mode": self.mode}
+            like = getattr(req, "substeps_like", None)
+            params = {**self.params, "_tangent": bool(req.tangent), "_mode": self.mode,
+                      "_substeps_like": None if like is None else np.asarray(like, dtype=float).ravel().tolist()}
             jobs.append(Job(kind=self.kind, run=self.run_id, gp=int(req.gp), step=step,
                             timeout_s=self.timeout_s, snapshot_key=req.in_key, trial_key=req.out_key,
                             params=params, dF=np.asarray(req.dF, dtype=np.float64)))

@@ -11,8 +11,9 @@ from typing import Annotated, Literal, Union
 from pydantic import Field
 
 from .fields import SceneModel, interval
+from .specimen import UniaxialPlatenLoading
 
-__all__ = ["BiaxialLoading", "StrainPathLoading", "DemLoading"]
+__all__ = ["BiaxialLoading", "StrainPathLoading", "UniaxialPlatenLoading", "DemLoading"]
 
 
 class BiaxialLoading(SceneModel):
@@ -22,8 +23,11 @@ class BiaxialLoading(SceneModel):
     axial_strain: interval(0, 0.5, lo_open=True, description="Final axial (vertical) shortening strain [-].") = 0.12
     lateral_stress: interval(0, None, lo_open=True, description="Confining stress σ0 held on the lateral faces [Pa]; "
                              "defaults to material.preparation.p0.") | None = None
-    strain_per_step: interval(0, 1e-3, lo_open=True, description="Axial strain per DEM step [-].") = 2.0e-6
-    servo_tolerance: interval(0, 0.5, lo_open=True, description="Relative tolerance on the lateral stress [-].") = 0.01
+    strain_per_step: interval(0, 1e-3, lo_open=True, description="Axial strain per DEM step [-]; the lateral "
+                              "servo tracks σ0 more tightly the smaller it is.") = 1.0e-7
+    servo_tolerance: interval(0, 0.5, lo_open=True,
+                              description="Stated relative tolerance on the lateral stress; the run reports the "
+                              "fraction of points within it and warns when the 95th percentile is outside [-].") = 0.01
     record_every: interval(0, 0.1, lo_open=True, description="Axial strain between recorded points [-].") = 1.0e-3
 
 
@@ -37,4 +41,4 @@ class StrainPathLoading(SceneModel):
     increments: int = Field(10, ge=1, description="Increments between consecutive targets [-].")
 
 
-DemLoading = Annotated[Union[BiaxialLoading, StrainPathLoading], Field(discriminator="type")]
+DemLoading = Annotated[Union[BiaxialLoading, StrainPathLoading, UniaxialPlatenLoading], Field(discriminator="type")]

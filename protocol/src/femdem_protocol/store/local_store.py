@@ -5,10 +5,16 @@ Layout under ``root``::
     objects/<percent-encoded key>   one file per snapshot, created atomically
     index.sqlite                    committed pointers, steps and run metadata (SQLite, WAL mode)
 
-A snapshot is written to a temporary file, fsync-ed and then *hard-linked* to its final name:
-``link`` fails if the name exists, so two processes racing on one key can never overwrite each other
-and a reader never sees a half-written file. A commit is one SQLite ``BEGIN IMMEDIATE`` transaction
-(``synchronous=FULL``), after an fsync of the objects directory so the linked snapshots are durable.
+A snapshot is written to a temporary file and then *hard-linked* to its final name: ``link`` fails
+if the name exists, so two processes racing on one key can never overwrite each other and a reader
+never sees a half-written file (a killed process leaves at most a ``.tmp-*`` file, never a partial
+snapshot under a key). Durability is needed only for what a commit points to, so ``put`` does not
+fsync (an fsync costs ~4 ms on this host, a 400-grain RVE job ~10 ms): ``commit`` fsyncs every
+snapshot it points to and the objects directory, then runs one SQLite ``BEGIN IMMEDIATE``
+transaction (``synchronous=FULL``). After a power loss (not a process crash), a snapshot that was
+never committed may be torn; such trial snapshots of steps after the committed one are deleted
+when a run resumes (:func:`femdem_macro.rve_setup.rve_material`). ``fsync_puts=True`` restores an
+fsync in every ``put``.
 Expiry (``ttl_s``) is not implemented locally: trial snapshots are removed by
 :meth:`collect_trials` / :meth:`delete_run`.
 """
@@ -18,6 +24,7 @@ import fnmatch
 import os
 import sqlite3
 import threading
+import time
 import uuid
 from collections.abc import Mapping
 from pathlib import Path
@@ -41,21 +48,40 @@ class LocalStore(SnapshotStore):
     Parameters
     ----------
     root : directory of the store (created if missing).
-    fsync : fsync every snapshot before it becomes visible (disable only for throw-away benchmarks).
+    fsync : make commits durable (fsync the committed snapshots, the directory and the index);
+        disable only for throw-away benchmarks.
+    fsync_puts : also fsync every snapshot in ``put`` before it becomes visible.
     """
 
-    def __init__(self, root: str | os.PathLike, *, fsync: bool = True) -> None:
+    def __init__(self, root: str | os.PathLike, *, fsync: bool = True, fsync_puts: bool = False) -> None:
         self.root = Path(root)
         self.objects = self.root / "objects"
         self.objects.mkdir(parents=True, exist_ok=True)
         self.fsync = fsync
+        self.fsync_puts = fsync and fsync_puts
         self.url = f"local:{self.root}"
         self._lock = threading.Lock()
         self._db = sqlite3.connect(self.root / "index.sqlite", timeout=30.0, isolation_level=None,
                                    check_same_thread=False)
-        self._db.execute("PRAGMA journal_mode=WAL")
-        self._db.execute("PRAGMA synchronous=FULL")
-        self._db.executescript(_SCHEMA)
+        self._open_index()
+
+    def _open_index(self, wait_s: float = 30.0) -> None:
+        """Switch the index to WAL and create its tables. Several processes opening a new store at
+        once race for the journal-mode change, which SQLite reports as 'database is locked' without
+        waiting on its busy timeout: retry with backoff until ``wait_s``."""
+        deadline = time.monotonic() + wait_s
+        delay = 0.01
+        while True:
+            try:
+                self._db.execute("PRAGMA journal_mode=WAL")
+                self._db.execute("PRAGMA synchronous=FULL")
+                self._db.executescript(_SCHEMA)
+                return
+            except sqlite3.OperationalError as exc:
+                if "locked" not in str(exc) or time.monotonic() > deadline:
+                    raise
+                time.sleep(delay)
+                delay = min(0.5, 2 * delay)
 
     # --- snapshots -------------------------------------------------------------------------------
 
@@ -73,7 +99,7 @@ class LocalStore(SnapshotStore):
         try:
             with open(tmp, "wb") as fh:
                 fh.write(data)
-                if self.fsync:
+                if self.fsync_puts:
                     fh.flush()
                     os.fsync(fh.fileno())
             try:
@@ -113,14 +139,21 @@ class LocalStore(SnapshotStore):
 
     # --- pointers --------------------------------------------------------------------------------
 
-    def _fsync_objects_dir(self) -> None:
-        if not self.fsync:
-            return
-        fd = os.open(self.objects, os.O_RDONLY)
+    def _fsync_path(self, path: Path) -> None:
+        fd = os.open(path, os.O_RDONLY)
         try:
             os.fsync(fd)
         finally:
             os.close(fd)
+
+    def _fsync_committed(self, keys) -> None:
+        """fsync the snapshots a commit points to (not fsync-ed at ``put``), then the directory."""
+        if not self.fsync:
+            return
+        if not self.fsync_puts:
+            for key in sorted(set(keys)):
+                self._fsync_path(self._path(key))
+        self._fsync_path(self.objects)
 
     def commit(self, run: str, pointers: Mapping[int, str], step: int) -> None:
         K.validate_run(run)
@@ -128,7 +161,7 @@ class LocalStore(SnapshotStore):
         if missing:
             raise CommitError(f"run {run!r} step {step}: refusing to commit missing snapshots "
                               f"{missing[:5]}{' ...' if len(missing) > 5 else ''}")
-        self._fsync_objects_dir()
+        self._fsync_committed(pointers.values())
         with self._lock:
             db = self._db
             db.execute("BEGIN IMMEDIATE")

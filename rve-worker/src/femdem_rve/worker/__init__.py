@@ -12,9 +12,12 @@ from collections.abc import Sequence
 from .kinds import EXTRA_KINDS_ENV, JobContext, PRODUCTION_KINDS, load_kinds
 from .worker import Worker
 
-__all__ = ["main", "Worker", "JobContext", "PRODUCTION_KINDS", "EXTRA_KINDS_ENV", "load_kinds", "warm_up"]
+__all__ = ["main", "Worker", "JobContext", "PRODUCTION_KINDS", "EXTRA_KINDS_ENV", "load_kinds", "warm_up", "DEFAULT_HEALTH_FILE"]
 
 log = logging.getLogger(__name__)
+
+#: default health file; docker-compose.yml and deploy/k8s/rve-worker.yaml check that its mtime is < 15 s old
+DEFAULT_HEALTH_FILE = "/tmp/femdem-worker.alive"
 
 
 def warm_up() -> None:
@@ -28,10 +31,42 @@ def warm_up() -> None:
         fn()
 
 
+def _warm_up_touching(health_file: str | None, every_s: float) -> None:
+    """:func:`warm_up` while a thread keeps the health file fresh (a first, uncached numba compile
+    can outlast the liveness probe's patience; the socket loop takes over once it starts)."""
+    if health_file is None:
+        warm_up()
+        return
+    import os
+    import threading
+
+    done = threading.Event()
+
+    def touch() -> None:
+        while True:
+            try:
+                with open(health_file, "a"):
+                    pass
+                os.utime(health_file, None)
+            except OSError as exc:
+                log.warning("cannot touch health file %s: %s", health_file, exc)
+            if done.wait(every_s):
+                return
+
+    t = threading.Thread(target=touch, daemon=True, name="health-during-warmup")
+    t.start()
+    try:
+        warm_up()
+    finally:
+        done.set()
+        t.join()
+
+
 def main(broker: str, store: str | None, *, threads: int = 1, prefetch: int = 1,
          name: str | None = None, heartbeat_s: float = 1.0, liveness: int = 3,
          grace_s: float = 30.0, extra_kinds: Sequence[str] = (), warmup: bool = True,
-         trial_ttl_s: float | None = 24 * 3600.0) -> int:
+         trial_ttl_s: float | None = 24 * 3600.0,
+         health_file: str | None = DEFAULT_HEALTH_FILE) -> int:
     """Run one worker until SIGTERM/SIGINT, then hand back unstarted jobs and finish running ones.
 
     Parameters
@@ -43,14 +78,16 @@ def main(broker: str, store: str | None, *, threads: int = 1, prefetch: int = 1,
     grace_s : time a stop waits for the running jobs [s].
     extra_kinds : test-only job-kind modules (see :mod:`femdem_rve.worker.kinds`).
     trial_ttl_s : expiry of trial snapshots in stores that support it (Redis) [s]; None: never.
+    health_file : file touched every heartbeat while the worker runs (the container liveness
+        probe checks its age); None or "": none.
 
     Returns the process exit code (0 after a graceful stop).
     """
     if warmup:
-        warm_up()
+        _warm_up_touching(health_file or None, heartbeat_s)
     worker = Worker(broker, store, name=name, threads=threads, prefetch=prefetch,
                     heartbeat_s=heartbeat_s, liveness=liveness, grace_s=grace_s,
-                    extra_kinds=extra_kinds, trial_ttl_s=trial_ttl_s)
+                    extra_kinds=extra_kinds, trial_ttl_s=trial_ttl_s, health_file=health_file or None)
 
     def _stop(signum: int, _frame: object) -> None:
         log.info("signal %d: stopping after the running job", signum)

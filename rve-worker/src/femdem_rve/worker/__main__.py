@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 import logging
 
-from . import main
+from . import DEFAULT_HEALTH_FILE, main
 
 
 def cli(argv: list[str] | None = None) -> None:
@@ -21,6 +21,8 @@ def cli(argv: list[str] | None = None) -> None:
     p.add_argument("--extra-kinds", action="append", default=[], help="test-only job-kind module")
     p.add_argument("--trial-ttl-s", type=float, default=24 * 3600.0,
                    help="expiry of trial snapshots in Redis [s]; 0: never")
+    p.add_argument("--health-file", default=DEFAULT_HEALTH_FILE,
+                   help="file touched every heartbeat (liveness probe); '' for none")
     p.add_argument("--no-warmup", action="store_true")
     p.add_argument("--log-level", default="WARNING")
     a = p.parse_args(argv)
@@ -28,7 +30,7 @@ def cli(argv: list[str] | None = None) -> None:
     raise SystemExit(main(a.broker, a.store, threads=a.threads, prefetch=a.prefetch, name=a.name,
          heartbeat_s=a.heartbeat_s, liveness=a.liveness, grace_s=a.grace_s,
          extra_kinds=a.extra_kinds, warmup=not a.no_warmup,
-                    trial_ttl_s=a.trial_ttl_s or None))
+                    trial_ttl_s=a.trial_ttl_s or None, health_file=a.health_file or None))
 
 
 if __name__ == "__main__":

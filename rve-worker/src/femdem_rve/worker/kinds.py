@@ -10,10 +10,14 @@ A job kind is a function ``fn(job: Job, ctx: JobContext) -> Result`` (raise to f
 * ``dem``: one RVE increment: ``femdem_rve.job.run_job(snapshot, dF, params_from_dict(params),
   mode=params["_mode"], tangent=params["_tangent"])`` on the snapshot at ``snapshot_key``.
   ``params`` is the plain dict of :class:`femdem_rve.params.DemParams` fields plus the reserved
-  job options ``_tangent`` (bool) and ``_mode`` (str or None), removed before the conversion.
+  job options ``_tangent`` (bool), ``_mode`` (str or None) and ``_substeps_like`` (4 floats or
+  None: load in the sub-steps of that ΔF), removed before the conversion.
   The new snapshot is written to ``keys.attempt_key(trial_key, attempt)`` unless ``trial_key`` is
   None (perturbed tangent runs); ``P`` (2x2, Pa) and ``info`` (run_job's diagnostics plus
-  ``dem_s`` and ``store_s`` [s]) are returned. A non-finite P fails the job.
+  ``dem_s``, ``dem_cpu_s`` (CPU time of the DEM call) and ``store_s`` [s]) are returned. A non-finite P fails the job. Snapshots read are
+  kept in a per-process LRU cache (:class:`SnapshotCache`, 64 MiB): keys are immutable, so a cached
+  value is always the stored one, and the 5 jobs of a Gauss point in one Newton iteration (base +
+  4 perturbed) and the iterations of one step all read the same committed snapshot.
 
 Test-only kinds (e.g. one that kills the worker process) are never part of this registry: a test
 passes module paths (``pkg.mod`` or ``/path/file.py``) whose ``KINDS`` mapping is merged in, via
@@ -26,7 +30,9 @@ import importlib
 import importlib.util
 import math
 import os
+import threading
 import time
+from collections import OrderedDict
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -49,6 +55,7 @@ __all__ = [
     "EXTRA_KINDS_ENV",
     "load_kinds",
     "plain",
+    "SnapshotCache",
 ]
 
 EXTRA_KINDS_ENV = "FEMDEM_WORKER_EXTRA_KINDS"
@@ -107,6 +114,76 @@ def _store_call(fn: Callable, *args: Any, **kw: Any) -> Any:
         raise
 
 
+class SnapshotCache:
+    """Bounded LRU cache of immutable snapshots (bytes) by key; thread-safe.
+
+    Parameters
+    ----------
+    max_bytes : total size kept [bytes]; the least recently used entries are dropped beyond it.
+    """
+
+    def __init__(self, max_bytes: int = 64 * 2**20) -> None:
+        self.max_bytes = max_bytes
+        self._data: OrderedDict[str, bytes] = OrderedDict()
+        self._size = 0
+        self._lock = threading.Lock()
+        self.hits = self.misses = 0
+
+    def get(self, store: SnapshotStore, key: str) -> bytes:
+        """The snapshot under ``key``: from the cache, else from ``store`` (then cached)."""
+        with self._lock:
+            data = self._data.get(key)
+            if data is not None:
+                self._data.move_to_end(key)
+                self.hits += 1
+                return data
+            self.misses += 1
+        data = _store_call(store.get, key)
+        with self._lock:
+            if key not in self._data and len(data) <= self.max_bytes:
+                self._data[key] = data
+                self._size += len(data)
+                while self._size > self.max_bytes:
+                    _, old = self._data.popitem(last=False)
+                    self._size -= len(old)
+        return data
+
+
+_SNAPSHOTS = SnapshotCache()
+
+
+class DecodedCache:
+    """Small LRU of decoded RVE states by (immutable) snapshot key; thread-safe.
+
+    The 5 jobs of a Gauss point in one Newton iteration (base + 4 perturbed) start from the same
+    committed snapshot: decoding it once saves a zlib inflate and an array copy per job. The DEM
+    job never modifies its input state (it works on a copy).
+    """
+
+    def __init__(self, max_items: int = 64):
+        self.max_items = max_items
+        self._data: OrderedDict = OrderedDict()
+        self._lock = threading.Lock()
+
+    def get(self, key: str, blob: bytes):
+        with self._lock:
+            hit = self._data.get(key)
+            if hit is not None:
+                self._data.move_to_end(key)
+                return hit
+        from femdem_rve.snapshot import decode
+
+        state = decode(blob)
+        with self._lock:
+            self._data[key] = state
+            while len(self._data) > self.max_items:
+                self._data.popitem(last=False)
+        return state
+
+
+_DECODED = DecodedCache()
+
+
 def run_noop(job: Job, ctx: JobContext) -> Result:
     """Echo job for tests and benchmarks (see the module docstring)."""
     sleep_s = float(job.params.get("sleep_s", 0.0))
@@ -152,14 +229,17 @@ def run_dem(job: Job, ctx: JobContext) -> Result:
     options = dict(job.params)
     tangent = bool(options.pop("_tangent", False))
     mode = options.pop("_mode", None)
+    like = options.pop("_substeps_like", None)  # a perturbed run loads like its base run
+    like = None if like is None else np.asarray(like, dtype=np.float64).reshape(2, 2)
     t0 = time.perf_counter()
-    snapshot = _store_call(store.get, job.snapshot_key)
+    snapshot = _DECODED.get(job.snapshot_key, _SNAPSHOTS.get(store, job.snapshot_key))
     store_s = time.perf_counter() - t0
     params = params_from_dict(options)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     P, new_snapshot, info = run_job(snapshot, np.array(job.dF, dtype=np.float64), params,
-                                    mode=mode, tangent=tangent)
-    dem_s = time.perf_counter() - t0
+                                    mode=mode, tangent=tangent, substeps_like=like,
+                                    snapshot_out=job.trial_key is not None)
+    dem_s, dem_cpu_s = time.perf_counter() - t0, time.thread_time() - c0
     P = np.asarray(P, dtype=np.float64)
     if P.shape != (2, 2) or not all(math.isfinite(x) for x in P.ravel()):
         raise ValueError(f"dem job {job.id}: run_job returned a non-finite or mis-shaped P {P.tolist()}")
@@ -172,6 +252,7 @@ def run_dem(job: Job, ctx: JobContext) -> Result:
     info = plain(dict(info or {}))
     info.setdefault("time_s", dem_s)
     info["dem_s"] = dem_s
+    info["dem_cpu_s"] = dem_cpu_s
     info["store_s"] = store_s
     return Result(id=job.id, P=P, trial_key=written, info=info, worker=ctx.worker, attempt=job.attempt)
 

@@ -56,6 +56,8 @@ class Worker:
     heartbeat_s, liveness : heartbeat interval [s]; the broker is dead after ``liveness`` silences.
     kinds : job-kind registry (default: production kinds + ``extra_kinds`` + env variable).
     grace_s : how long a stop waits for running jobs [s].
+    health_file : path whose mtime the socket loop refreshes every ``heartbeat_s`` (liveness probe of
+        docker-compose / k8s: the file is younger than a few heartbeats while the loop runs); None: none.
     """
 
     def __init__(self, broker: str, store: str | SnapshotStore | None = None, *,
@@ -64,8 +66,12 @@ class Worker:
                  kinds: Mapping[str, JobFn] | None = None, extra_kinds: Sequence[str] = (),
                  grace_s: float = 30.0, reconnect_max_s: float = 5.0,
                  trial_ttl_s: float | None = 24 * 3600.0,
-                 max_message_bytes: int = MAX_MESSAGE_BYTES, context: zmq.Context | None = None) -> None:
+                 max_message_bytes: int = MAX_MESSAGE_BYTES, context: zmq.Context | None = None,
+                 health_file: str | os.PathLike | None = None) -> None:
         self.broker = broker
+        self.health_file = os.fspath(health_file) if health_file else None
+        self._last_touch = 0.0
+        self._health_warned = False
         self.store = open_store(store) if isinstance(store, str) else store
         self.name = name or f"{socket.gethostname()}-{os.getpid()}-{uuid.uuid4().hex[:4]}"
         self.threads = max(1, threads)
@@ -94,6 +100,20 @@ class Worker:
     def request_stop(self) -> None:
         """Ask the loop to stop gracefully (safe from a signal handler)."""
         self._stop.set()
+
+    def touch_health(self, now: float | None = None) -> None:
+        """Refresh the health file's mtime (create it if missing); errors are logged, never raised."""
+        if self.health_file is None:
+            return
+        self._last_touch = time.monotonic() if now is None else now
+        try:
+            with open(self.health_file, "a"):
+                pass
+            os.utime(self.health_file, None)
+        except OSError as exc:
+            if not self._health_warned:  # once: a probe will say the rest
+                log.warning("cannot touch health file %s: %s", self.health_file, exc)
+                self._health_warned = True
 
     # --- compute threads -------------------------------------------------------------------------
 
@@ -193,6 +213,7 @@ class Worker:
             workers.append(t)
         self._last_send = 0.0
         self._out: list[Any] = []
+        self.touch_health()
         self._connect()
         backoff = self.heartbeat_s
         draining_since: float | None = None
@@ -232,6 +253,8 @@ class Worker:
                         return
                 if now - self._last_send >= self.heartbeat_s:
                     self._send(Heartbeat())
+                if now - self._last_touch >= self.heartbeat_s:
+                    self.touch_health(now)
                 self._flush()
                 if now - self._last_recv > self.heartbeat_s * self.liveness and draining_since is None:
                     log.warning("broker %s silent for %.1f s: reconnecting in %.1f s", self.broker,

@@ -1,0 +1,66 @@
+"""``femdem bench hard``: the hard cases of issue 9 at full size (``--quick``: the test sizes).
+
+Every case of :mod:`femdem_macro.hard` runs once; its answer (checks and measured margins) is
+written to ``bench/results/hard-<case>.json`` and the figure of the ε sweep to
+``docs/figures/hard-eps-sweep.png``.  ``docs/stability.md`` lists the cases and their margins.
+"""
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+from .hard import CASES
+
+__all__ = ["run_hard_bench", "CASE_FUNCTIONS"]
+
+
+def _cases():
+    from .hard.eps_sweep import case_eps_sweep
+    from .hard.extremes import case_extremes
+    from .hard.restart import case_restart
+    from .hard.rotation import case_rotation
+    from .hard.unloading import case_unloading
+    from .hard.tension import case_avalanche_macro, case_avalanche_rve, case_tension_macro, case_tension_rve
+    from .hard.timestep import case_timestep
+
+    return {"tension-rve": case_tension_rve, "tension-macro": case_tension_macro,
+            "avalanche-rve": case_avalanche_rve, "avalanche-macro": case_avalanche_macro,
+            "timestep": case_timestep, "extremes": case_extremes, "eps-sweep": case_eps_sweep,
+            "restart": case_restart, "rotation": case_rotation, "unloading": case_unloading}
+
+
+CASE_FUNCTIONS = CASES  # run order
+
+
+def run_hard_bench(quick: bool, out_dir, *, figure_dir=None, only=None) -> dict:
+    """Run the hard cases; write ``out_dir/hard-<case>.json``; returns ``{case: passed}`` plus
+    ``wall_s`` per case under ``"wall_s"``.
+
+    Parameters
+    ----------
+    quick : the reduced sizes of ``tests/hard`` (else the full sizes).
+    out_dir : folder of the JSON files (``bench/results`` from the CLI).
+    figure_dir : folder of the ε-sweep figure (default ``out_dir/../../docs/figures`` when it exists).
+    only : iterable of case names to run (default all).
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if figure_dir is None:
+        cand = out_dir.resolve().parents[1] / "docs" / "figures"
+        figure_dir = cand if cand.is_dir() else out_dir
+    funcs = _cases()
+    summary: dict = {"quick": bool(quick), "passed": {}, "wall_s": {}}
+    for name in (only or CASE_FUNCTIONS):
+        t0 = time.perf_counter()
+        if name == "eps-sweep":
+            res = funcs[name](quick, figure=str(Path(figure_dir) / "hard-eps-sweep.png"))
+        else:
+            res = funcs[name](quick)
+        res["quick"] = bool(quick)
+        res["command"] = "femdem bench hard" + (" --quick" if quick else "")
+        res["date"] = time.strftime("%Y-%m-%d", time.gmtime())
+        (out_dir / f"hard-{name}.json").write_text(json.dumps(res, indent=1, default=str))
+        summary["passed"][name] = res["passed"]
+        summary["wall_s"][name] = round(time.perf_counter() - t0, 2)
+    return summary

@@ -1,0 +1,19 @@
+"""Hard cases that must stay numerically stable (issue 9).
+
+Each case is a function ``case_<name>(quick: bool = True) -> dict`` that runs a stress test of the
+DEM engine or of the two-scale driver and returns ``{"case", "checks", "margins", ...}``:
+``checks`` maps the name of every property that must hold to a bool, ``margins`` the measured
+figures behind them.  ``tests/hard`` asserts the checks at the reduced size (``quick=True``);
+``femdem bench hard`` (:mod:`femdem_macro.bench_hard`) runs them at full size and writes
+``bench/results/hard-<case>.json``.
+
+Modules: common (finite checks, tiny packings, a jittered bonded lattice), tension (cases 4, 5:
+loss of contacts, bond avalanche), macro_rve (a tiny two-scale square), timestep (case 8), extremes
+(case 9), eps_sweep (case 6), restart (case 10), rotation (case 7),
+unloading (case 3, DEM element level).  Case 11 (property-based) lives in
+``tests/hard/test_hard_contact_properties.py`` only.
+"""
+__all__ = ["CASES"]
+
+CASES = ("tension-rve", "tension-macro", "avalanche-rve", "avalanche-macro", "timestep", "extremes",
+         "eps-sweep", "restart", "rotation", "unloading")

@@ -1,0 +1,221 @@
+"""``femdem reproduce concrete``: the paper's §4 studies on bounded DEM specimens.
+
+Studies (each a list of uniaxial runs, results to ``bench/results/concrete-<date>.json`` and
+figures to ``docs/figures/concrete-*.png``):
+
+* baseline: compression of the 10 x 10 cm square (c = 2.5, t = 1.25 MPa) and tension of the
+  dog-bone (c = 1.0, t = 0.5 MPa), plus tension with the compression parameters (strength ratio);
+* grading (Fig. 6): d_min = 2, 1, 0.5 mm, d_max = 16 mm, compression and tension;
+* velocity (Fig. 7): platen velocity sweep, dynamic mode, on a reduced grading (d_min = 2 mm)
+  because the step count grows as 1 / velocity;
+* sensitivity: each contact parameter changed alone, compression peak (d_min = 2 mm).
+
+``quick=True`` shrinks every study (d_min >= 2 mm, fewer velocities) to run in about a minute.
+"""
+from __future__ import annotations
+
+import dataclasses
+import datetime as _dt
+import json
+import time
+from pathlib import Path
+
+
+__all__ = ["reproduce_concrete", "reproduce_concrete_cli", "uniaxial_case", "markdown_tables", "BASE"]
+
+BASE = dict(E=380e9, ks_kn=0.2, friction_deg=30.0, density=2600.0, viscous_zeta=0.2, dt_safety=0.2,
+            bonds=True, viscous=True, dynamic=True)
+COMP = dict(cohesion_Pa=2.5e6, tensile_Pa=1.25e6)
+TENS = dict(cohesion_Pa=1.0e6, tensile_Pa=0.5e6)
+GAMMA = 2.4
+
+
+def uniaxial_case(mode: str, d_min: float, velocity: float = 0.025, seed: int = 1, gamma: float = GAMMA,
+                  d_max: float = 16e-3, keep: bool = False, **overrides) -> dict:
+    """One uniaxial test (square in compression, dog-bone in tension); returns the summary
+    (peak [Pa], strain at peak [-], crack orientation, run time [s]) and, with ``keep``,
+    the curve and the final arrays under ``"_res"`` / ``"_spec"``."""
+    from femdem_rve.params import DemParams
+    from femdem_rve.specimen import (broken_bond_orientation, broken_by, dog_bone_polygon, failure_step,
+                                     prepare_specimen, run_uniaxial, square_polygon)
+
+    from .run_specimen import curve_summary
+
+    comp = mode == "compression"
+    kw = {**BASE, **(COMP if comp else TENS), **overrides}
+    params = DemParams(**kw)
+    poly, width = (square_polygon(0.10), 0.10) if comp else (dog_bone_polygon(), 0.06)
+    spec = prepare_specimen(poly, d_min, d_max, 0.55, gamma, seed, width)
+    t0 = time.perf_counter()
+    res = run_uniaxial(spec, params, mode=mode, velocity=velocity, final_strain=0.01 if comp else 0.002,
+                       clamp_depth=0.015 if comp else 0.02, stop_fraction=0.5)
+    out = curve_summary(res.strain, res.stress, res.kinetic, not comp)
+    k = failure_step(res)
+    out.update(mode=mode, d_min=d_min, d_max=d_max, velocity=velocity, seed=seed, gamma=gamma,
+               n=spec.info["n"], bonds=spec.info["bonds"], d50_mass=spec.info["d50_mass"],
+               d50_number=spec.info["d50_number"], steps=res.steps, dt=res.dt,
+               run_s=time.perf_counter() - t0, crack=broken_bond_orientation(spec.x, spec.bonds, broken_by(res, k)),
+               params={k2: v for k2, v in dataclasses.asdict(params).items()
+                       if k2 in ("E", "ks_kn", "friction_deg", "cohesion_Pa", "tensile_Pa", "viscous_zeta")})
+    if keep:
+        out["_res"], out["_spec"], out["_at_fail"] = res, spec, broken_by(res, k)
+    return out
+
+
+def _strip(d: dict) -> dict:
+    return {k: v for k, v in d.items() if not k.startswith("_")}
+
+
+def reproduce_concrete(quick: bool = False, out_dir: Path | str | None = None, figures_dir: Path | None = None,
+                       results_dir: Path = Path("bench/results")) -> dict:
+    """Run the studies (paths relative to the working directory, the repository root).
+
+    Writes ``results_dir/concrete-<date>[-quick].json`` and the figures to ``figures_dir``
+    (default ``docs/figures`` for the full run, ``out_dir/figures`` for a quick one;
+    ``out_dir`` defaults to ``out/reproduce-concrete[-quick]``).  Returns the study with
+    ``results`` (JSON path), ``figures`` (paths) and ``ok``.
+    """
+    from .concrete_plots import plot_curves, plot_fracture
+
+    out_dir = Path(out_dir or Path("out") / ("reproduce-concrete" + ("-quick" if quick else "")))
+    figs = Path(figures_dir or (out_dir / "figures" if quick else Path("docs/figures")))
+    t0 = time.perf_counter()
+    dmin_base = 2e-3 if quick else 0.5e-3
+    doc: dict = {"format": "femdem-concrete/1", "quick": quick, "gamma": GAMMA, "base_params": BASE,
+                 "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")}
+    comp = uniaxial_case("compression", dmin_base, keep=True)
+    tens = uniaxial_case("tension", dmin_base, keep=True)
+    tens_same = uniaxial_case("tension", dmin_base, **COMP)
+    doc["baseline"] = {"compression": _strip(comp), "tension": _strip(tens), "tension_comp_params": _strip(tens_same),
+                       "ratio_tension_params": tens["peak_stress"] / comp["peak_stress"],
+                       "ratio_same_params": tens_same["peak_stress"] / comp["peak_stress"]}
+    for case, name in ((comp, "compression"), (tens, "tension")):
+        r, s = case["_res"], case["_spec"]
+        plot_fracture(s.x, s.radius, s.bonds, case["_at_fail"], s.poly, figs / f"concrete-fracture-{name}.png",
+                      f"{name}: broken bonds at failure, <n_x²> = {case['crack']['nx2_broken']:.2f}")
+    plot_curves([("compression", comp["_res"].strain, comp["_res"].stress)], figs / "concrete-compression.png",
+                f"uniaxial compression, peak {comp['peak_stress'] / 1e6:.1f} MPa")
+    plot_curves([("tension (c=1.0, t=0.5 MPa)", tens["_res"].strain, tens["_res"].stress)],
+                figs / "concrete-tension.png", f"uniaxial tension, peak {tens['peak_stress'] / 1e6:.2f} MPa",
+                tension=True)
+    # grading (Fig. 6)
+    dmins = [4e-3, 2e-3] if quick else [2e-3, 1e-3, 0.5e-3]
+    grading = {"compression": [], "tension": []}
+    for mode in ("compression", "tension"):
+        curves = []
+        for dm in dmins:
+            c = uniaxial_case(mode, dm, keep=True)
+            curves.append((f"d_min={dm * 1e3:g} mm, d50={c['d50_mass'] * 1e3:.1f} mm", c["_res"].strain,
+                           c["_res"].stress))
+            grading[mode].append(_strip(c))
+        plot_curves(curves, figs / f"concrete-grading-{mode}.png", f"grading, {mode}", tension=mode == "tension")
+    doc["grading"] = grading
+    # velocity (Fig. 7), reduced grading
+    vels = [0.25, 0.025] if quick else [0.25, 0.025, 0.0025, 0.00025]
+    dm_v = 4e-3 if quick else 2e-3
+    velocity = {"compression": [], "tension": [], "d_min": dm_v}
+    for mode in ("compression", "tension"):
+        curves = []
+        for v in vels:
+            c = uniaxial_case(mode, dm_v, velocity=v, keep=True)
+            curves.append((f"v = {v * 1e3:g} mm/s", c["_res"].strain, c["_res"].stress))
+            velocity[mode].append(_strip(c))
+        plot_curves(curves, figs / f"concrete-velocity-{mode}.png", f"loading velocity, {mode}",
+                    tension=mode == "tension")
+    doc["velocity"] = velocity
+    # sensitivity of the compression peak
+    dm_s = 4e-3 if quick else 2e-3
+    ref = uniaxial_case("compression", dm_s)
+    changes = [("E", 190e9), ("E", 760e9), ("ks_kn", 0.1), ("ks_kn", 0.4), ("cohesion_Pa", 5.0e6),
+               ("tensile_Pa", 2.5e6), ("friction_deg", 15.0), ("friction_deg", 45.0)]
+    sens = {"d_min": dm_s, "reference": _strip(ref), "rows": []}
+    for name, val in changes:
+        c = uniaxial_case("compression", dm_s, **{name: val})
+        sens["rows"].append({"param": name, "value": val, "peak_stress": c["peak_stress"],
+                             "strain_at_peak": c["strain_at_peak"],
+                             "peak_ratio": c["peak_stress"] / ref["peak_stress"], "run_s": c["run_s"]})
+    doc["sensitivity"] = sens
+    # seed scatter (the trends above are single-seed): full grading (4 mm quick), seeds 1-3
+    dm_c = 4e-3 if quick else dmin_base
+    scatter = {"d_min": dm_c, "seeds": [1, 2, 3]}
+    for label, mode, extra in (("compression", "compression", {}), ("tension", "tension", {}),
+                               ("tension_comp_params", "tension", COMP)):
+        cases = [uniaxial_case(mode, dm_c, seed=sd, **extra) for sd in (1, 2, 3)]
+        peaks = [c["peak_stress"] for c in cases]
+        mean = sum(peaks) / 3
+        scatter[label] = {"peaks": peaks, "mean": mean, "std": (sum((q - mean) ** 2 for q in peaks) / 2) ** 0.5,
+                          "strain_at_peak": [c["strain_at_peak"] for c in cases],
+                          "nx2_broken": [c["crack"]["nx2_broken"] for c in cases]}
+    scatter["ratio_same_params"] = [t / c for t, c in zip(scatter["tension_comp_params"]["peaks"],
+                                                          scatter["compression"]["peaks"])]
+    scatter["ratio_tension_params"] = [t / c for t, c in zip(scatter["tension"]["peaks"],
+                                                             scatter["compression"]["peaks"])]
+    doc["scatter"] = scatter
+    doc["total_s"] = time.perf_counter() - t0
+    res_dir = Path(results_dir)
+    res_dir.mkdir(parents=True, exist_ok=True)
+    path = res_dir / f"concrete-{_dt.datetime.now(_dt.timezone.utc).date().isoformat()}{'-quick' if quick else ''}.json"
+    path.write_text(json.dumps(doc, indent=1, default=float))
+    b = doc["baseline"]
+    doc.update(path=str(path), results=str(path), figures=sorted(str(p) for p in figs.glob("concrete-*.png")),
+               ok=bool(b["compression"]["finite"] and b["tension"]["finite"]))
+    return doc
+
+
+def reproduce_concrete_cli(quick: bool, out_dir: Path | str | None = None) -> int:
+    """CLI entry (``femdem reproduce concrete [--quick]``): run, print the headline numbers, return 0."""
+    d = reproduce_concrete(quick, out_dir)
+    b = d["baseline"]
+    print(f"compression peak {b['compression']['peak_stress'] / 1e6:.2f} MPa at "
+          f"{b['compression']['strain_at_peak'] * 1e3:.2f} permil; tension peak "
+          f"{b['tension']['peak_stress'] / 1e6:.3f} MPa; ratio (same params) {b['ratio_same_params']:.3f}")
+    print(f"results: {d['path']} ({d['total_s']:.0f} s)")
+    return 0 if d["ok"] else 1
+
+
+def _row(c: dict) -> str:
+    return (f"| {c['peak_stress'] / 1e6:.2f} | {c['strain_at_peak'] * 1e3:.3f} | {c['crack']['nx2_broken']:.2f} "
+            f"({c['crack']['nx2_all']:.2f}) | {c['n']} | {c['steps']} | {c['run_s']:.1f} |")
+
+
+def markdown_tables(doc: dict) -> str:
+    """Markdown tables of a results document (for docs/validation.md)."""
+    b = doc["baseline"]
+    head = "| peak [MPa] | strain at peak [‰] | ⟨n_x²⟩ broken (all) | discs | steps | run [s] |"
+    sep = "|---|---|---|---|---|---|"
+    out = ["**Baseline** (d = 0.5–16 mm unless quick, 25 mm/s)", "", "| test " + head, "|---" + sep]
+    for name, key in (("compression c=2.5, t=1.25 MPa", "compression"), ("tension c=1.0, t=0.5 MPa", "tension"),
+                      ("tension c=2.5, t=1.25 MPa", "tension_comp_params")):
+        out.append(f"| {name} " + _row(b[key]))
+    out += ["", f"f_t/f_c: {b['ratio_same_params']:.3f} (same bond parameters), "
+            f"{b['ratio_tension_params']:.3f} (the paper's two parameter sets)", ""]
+    out += ["**Grading** (d_max = 16 mm, 25 mm/s)", "",
+            "| test | d_min [mm] | d50 by mass [mm] | d50 by number [mm] " + head, "|---|---|---|---" + sep]
+    for mode in ("compression", "tension"):
+        for c in doc["grading"][mode]:
+            out.append(f"| {mode} | {c['d_min'] * 1e3:g} | {c['d50_mass'] * 1e3:.2f} | {c['d50_number'] * 1e3:.2f} "
+                       + _row(c))
+    out += ["", f"**Velocity** (d_min = {doc['velocity']['d_min'] * 1e3:g} mm, dynamic mode)", "",
+            "| test | v [mm/s] " + head, "|---|---" + sep]
+    for mode in ("compression", "tension"):
+        for c in doc["velocity"][mode]:
+            out.append(f"| {mode} | {c['velocity'] * 1e3:g} " + _row(c))
+    sens = doc["sensitivity"]
+    out += ["", f"**Sensitivity of the compression peak** (d_min = {sens['d_min'] * 1e3:g} mm, reference "
+            f"{sens['reference']['peak_stress'] / 1e6:.2f} MPa)", "",
+            "| parameter | value | peak [MPa] | peak / reference | strain at peak [‰] |", "|---|---|---|---|---|"]
+    for r in sens["rows"]:
+        out.append(f"| {r['param']} | {r['value']:g} | {r['peak_stress'] / 1e6:.2f} | {r['peak_ratio']:.2f} | "
+                   f"{r['strain_at_peak'] * 1e3:.3f} |")
+    if "scatter" in doc:
+        sc = doc["scatter"]
+        out += ["", f"**Seed scatter** (d_min = {sc['d_min'] * 1e3:g} mm, seeds 1-3)", "",
+                "| test | peaks [MPa] | mean ± std [MPa] | ⟨n_x²⟩ broken |", "|---|---|---|---|"]
+        for m in ("compression", "tension", "tension_comp_params"):
+            out.append(f"| {m} | {', '.join(f'{q / 1e6:.2f}' for q in sc[m]['peaks'])} | "
+                       f"{sc[m]['mean'] / 1e6:.2f} ± {sc[m]['std'] / 1e6:.2f} | "
+                       f"{', '.join(f'{q:.2f}' for q in sc[m]['nx2_broken'])} |")
+        out += ["", "f_t/f_c per seed: same parameters " + ", ".join(f"{q:.3f}" for q in sc["ratio_same_params"])
+                + "; paper's sets " + ", ".join(f"{q:.3f}" for q in sc["ratio_tension_params"])]
+    out += ["", f"Total run time {doc['total_s']:.0f} s."]
+    return "\n".join(out)

@@ -1,0 +1,135 @@
+"""A bounded-specimen DEM scene (``loading.type = "uniaxial-platen"``, paper §4).
+
+``run_specimen_scene`` prepares the specimen, drives the platen and writes ``results.json``
+(curve: platen stress [Pa] against platen strain [-], compression positive), figures
+(stress-strain, broken bonds) and VTK of discs and contacts (bonds, with their state).
+
+A specimen is always driven in physical time at the platen velocity (no relaxation between
+increments, ``physics.dynamic``'s meaning); quasi-static behaviour is obtained by a slow enough
+velocity, not by relaxation.  ``physics.local_damping`` adds Cundall damping if asked for.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from femdem_protocol.scene import DemScene
+
+from .output import PvdSeries, write_contacts_vtu, write_discs_vtu
+from .run_record import write_json_atomic
+
+__all__ = ["specimen_from_scene", "run_specimen_scene", "curve_summary", "write_specimen_vtk"]
+
+
+def specimen_from_scene(scene: DemScene, seed_offset: int = 0):
+    """Prepared :class:`femdem_rve.specimen.Specimen` of a uniaxial-platen scene."""
+    from femdem_rve.from_scene import sieve_from_scene
+    from femdem_rve.specimen import dog_bone_polygon, prepare_specimen, square_polygon
+    from femdem_rve.specimen.geometry import width_at
+
+    sp = scene.loading.specimen
+    if sp.shape == "square":
+        poly, w = square_polygon(sp.side), sp.side
+    elif sp.shape == "dog-bone":
+        poly = dog_bone_polygon(sp.height, sp.width, sp.neck_width, sp.end_height, sp.taper_height)
+        w = sp.neck_width
+    else:
+        poly = np.asarray(sp.points, float)
+        ys = np.linspace(poly[:, 1].min(), poly[:, 1].max(), 203)[1:-1]
+        w = min(width_at(poly, y) for y in ys)
+    mat = scene.material
+    return prepare_specimen(poly, mat.d_min, mat.d_max, sp.area_fraction, sp.interaction_factor,
+                            mat.seed + seed_offset, sp.loaded_width or w, sieve_from_scene(mat))
+
+
+def curve_summary(strain: np.ndarray, stress: np.ndarray, kinetic: np.ndarray, tension: bool) -> dict:
+    """Peak stress [Pa] (positive magnitude), strain at peak [-] (magnitude), finiteness and
+    the ratio of the final to the maximum kinetic energy."""
+    s = -stress if tension else stress
+    e = -strain if tension else strain
+    i = int(np.argmax(s)) if len(s) else 0
+    return {"peak_stress": float(s[i]) if len(s) else 0.0, "strain_at_peak": float(e[i]) if len(s) else 0.0,
+            "final_stress": float(s[-1]) if len(s) else 0.0, "finite": bool(np.all(np.isfinite(stress))),
+            "kinetic_max": float(np.max(kinetic)) if len(kinetic) else 0.0}
+
+
+def write_specimen_vtk(folder: Path, tag: str, x, radius, v, bonds, alive, bond_fn) -> tuple[Path, Path]:
+    """Discs and bonds (``bonded`` = intact) as ``discs-TAG.vtu`` and ``contacts-TAG.vtu``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    d = write_discs_vtu(folder / f"discs-{tag}.vtu", x, radius, v)
+    branch = x[bonds[:, 1]] - x[bonds[:, 0]]
+    c = write_contacts_vtu(folder / f"contacts-{tag}.vtu", x, bonds, branch, bond_fn, alive)
+    return d, c
+
+
+def run_specimen_scene(scene: DemScene, out_dir: Path, *, on_event: Callable | None = None,
+                       cancel: threading.Event | None = None, base_dir: Path | None = None) -> dict[str, Any]:
+    """Run a uniaxial-platen scene; returns the summary (also written in ``results.json``)."""
+    from femdem_rve.from_scene import params_from_scene
+    from femdem_rve.specimen import broken_bond_orientation, broken_by, failure_step, run_uniaxial
+
+    from .concrete_plots import plot_curves, plot_fracture
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    ld = scene.loading
+    params = params_from_scene(scene)
+    t0 = time.perf_counter()
+    spec = specimen_from_scene(scene)
+    if on_event:
+        on_event({"type": "log", "message": f"specimen: {spec.info['n']} discs, {spec.info['bonds']} bonds"})
+
+    def progress(frac, s):
+        if on_event:
+            on_event({"type": "progress", "fraction": float(frac), "stress": float(s)})
+        if cancel is not None and cancel.is_set():
+            from .runner import RunCancelled
+
+            raise RunCancelled("cancelled")
+
+    res = run_uniaxial(spec, params, mode=ld.mode, velocity=ld.velocity, final_strain=ld.final_strain,
+                       grip=ld.grip, clamp_depth=ld.clamp_depth, wall_friction_deg=ld.platen_friction_deg,
+                       mass_scale=ld.mass_scale, n_records=ld.records,
+                       stop_fraction=ld.stop_fraction or None,
+                       snapshots=ld.vtk_frames if scene.output.vtk else 0, progress=progress)
+    tension = ld.mode == "tension"
+    summ = curve_summary(res.strain, res.stress, res.kinetic, tension)
+    k_fail = failure_step(res)
+    at_fail = broken_by(res, k_fail)
+    orient = broken_bond_orientation(spec.x, res.bonds, at_fail)
+    orient["at_step"] = k_fail
+    summary = {"kind": "dem", "name": scene.name, "completed": True, "mode": ld.mode,
+               "specimen": spec.info, "dt": res.dt, "dem_steps": res.steps, "core_seconds": time.perf_counter() - t0,
+               "broken_bonds": int((~res.alive).sum()), "broken_in_tension": int((res.break_mode == 1).sum()),
+               "broken_in_shear": int((res.break_mode == 2).sum()), "crack_orientation": orient, **summ}
+    doc = {"format": "femdem-results/1", "kind": "dem", "name": scene.name,
+           "curve": {"strain": res.strain.tolist(), "stress": res.stress.tolist(),
+                     "kinetic_energy": res.kinetic.tolist(), "broken": res.broken.tolist()},
+           "steps": [], "summary": summary}
+    write_json_atomic(out_dir / "results.json", doc)
+    if scene.output.figures:
+        figs = out_dir / "figures"
+        summary["figures"] = [
+            str(plot_curves([(scene.name, res.strain, res.stress)], figs / "stress-strain.png",
+                            f"{scene.name}: peak {summ['peak_stress'] / 1e6:.2f} MPa", tension)),
+            str(plot_fracture(spec.x, res.radius, res.bonds, at_fail, spec.poly, figs / "fracture.png",
+                              f"{scene.name}: {orient['count']} bonds broken at failure (stress 0.8 peak "
+                              f"post-peak), <n_x²> = {orient['nx2_broken']:.2f}")),
+        ]
+    if scene.output.vtk:
+        pv = out_dir / "paraview"
+        series = (PvdSeries(pv / "discs.pvd"), PvdSeries(pv / "contacts.pvd"))
+        frames = [({"x": spec.x, "alive": np.ones(len(spec.bonds), bool), "step": 0})] + res.snapshots
+        frames.append({"x": res.x, "alive": res.alive, "step": res.steps})
+        for k, fr in enumerate(frames):
+            d, c = write_specimen_vtk(pv, f"{k:04d}", fr["x"], spec.radius, None, spec.bonds, fr["alive"],
+                                      res.bond_fn if k == len(frames) - 1 else np.zeros(len(spec.bonds)))
+            series[0].add(fr["step"] * res.dt, d)
+            series[1].add(fr["step"] * res.dt, c)
+        summary["paraview"] = [str(series[0].path), str(series[1].path)]
+    write_json_atomic(out_dir / "results.json", doc)
+    return summary

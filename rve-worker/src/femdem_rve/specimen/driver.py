@@ -1,0 +1,292 @@
+"""Uniaxial compression / tension of a bounded specimen between rigid platens.
+
+Set-up
+------
+* compression (``grip = "wall"``): platens are frictional walls (same springs as the
+  disc-disc contacts, ``kn = E 2R``, unbonded) placed on the lowest and highest disc;
+  the bottom platen is fixed, the top one moves down at ``velocity``;
+* compression, default (``grip = "clamp-slide"``): the end layers (centres within
+  ``clamp_depth`` of the ends) follow the platen vertically and slide freely
+  horizontally without rotating: a lubricated platen with perfect seating (the RSA
+  boundary is rough, a flat wall would first crush the one highest disc);
+* tension (``grip = "clamp"``): the discs whose centres lie within ``clamp_depth`` of
+  the bottom / top of the specimen are clamped to the platen (they move with it
+  without rotating: glued end layers, "boundary layers moving with the platen"); the
+  top platen moves up at ``velocity``.
+
+Platen force [N/m] = contact forces on the wall plus the reactions of the clamped
+discs; stress = (F_top - F_bottom) / 2 / width [Pa], compression positive; strain =
+platen displacement / initial height [-], shortening positive.
+
+Time step: ``dt = dt_safety min_i sqrt(m_i / (E 2 R_i)) (sqrt(1 + zeta^2) - zeta)``
+(the stiffest spring a disc meets is a wall's).  ``mass_scale`` multiplies all masses
+(and so ``dt`` by its square root); in the dynamic mode this is equivalent to a run at
+``velocity sqrt(mass_scale)`` with the true masses, since the dimensionless loading rate
+is ``v sqrt(rho / E)``.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..params import DemParams
+from .kernel import REC_COLS, run_specimen_loop
+from .packing import bond_pairs, fill_polygon, remove_unbonded
+
+__all__ = ["Specimen", "prepare_specimen", "specimen_dt", "run_uniaxial", "UniaxialResult",
+           "broken_bond_orientation", "failure_step", "broken_by"]
+
+
+@dataclass
+class Specimen:
+    """A prepared specimen: discs (n) and bonds (nb), SI units, per metre thickness.
+
+    Attributes
+    ----------
+    poly : (k, 2) outline [m]; x : (n, 2) centres [m]; radius : (n,) [m];
+    bonds : (nb, 2) int32 pairs i < j; d0 : (nb,) equilibrium lengths [m];
+    width : loaded cross-section width [m] (the neck of a dog-bone); info : provenance.
+    """
+
+    poly: np.ndarray
+    x: np.ndarray
+    radius: np.ndarray
+    bonds: np.ndarray
+    d0: np.ndarray
+    width: float
+    info: dict = field(default_factory=dict)
+
+
+def prepare_specimen(poly: np.ndarray, d_min: float, d_max: float, area_fraction: float,
+                     gamma: float, seed: int, width: float, sieve=None) -> Specimen:
+    """Fill ``poly`` by RSA to ``area_fraction``, bond pairs with ``d < gamma (Ri + Rj)``
+    and drop unbonded discs (see :mod:`femdem_rve.specimen.packing`)."""
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    x, r, info = fill_polygon(poly, d_min, d_max, area_fraction, rng, sieve)
+    pairs = bond_pairs(x, r, gamma)
+    x, r, pairs, removed = remove_unbonded(x, r, pairs)
+    key = pairs[:, 0].astype(np.int64) * len(r) + pairs[:, 1]
+    pairs = pairs[np.argsort(key, kind="stable")]
+    d0 = np.linalg.norm(x[pairs[:, 1]] - x[pairs[:, 0]], axis=1)
+    area = float(np.abs(np.dot(poly[:, 0], np.roll(poly[:, 1], -1))
+                        - np.dot(poly[:, 1], np.roll(poly[:, 0], -1))) / 2)
+    d = 2 * r
+    order = np.argsort(d)
+    cm = np.cumsum(d[order] ** 2) / np.sum(d ** 2)
+    info.update(removed_unbonded=removed, n=len(r), bonds=len(pairs),
+                bond_coordination=2.0 * len(pairs) / len(r), gamma=gamma,
+                area_fraction_final=float(np.pi * np.sum(r ** 2) / area),
+                d50_mass=float(d[order][np.searchsorted(cm, 0.5)]),
+                d50_number=float(np.median(d)), prepare_s=time.perf_counter() - t0)
+    return Specimen(poly, x, r, pairs.astype(np.int32), d0, width, info)
+
+
+def specimen_dt(radius: np.ndarray, mass: np.ndarray, params: DemParams) -> float:
+    """Explicit step [s] (see module docstring)."""
+    dtc = float(np.sqrt(np.min(mass / (params.E * 2.0 * radius))))
+    if params.viscous and params.viscous_zeta > 0:
+        z = params.viscous_zeta
+        dtc *= math.sqrt(1 + z * z) - z
+    return params.dt_safety * dtc
+
+
+@dataclass
+class UniaxialResult:
+    """Curve and final state of a uniaxial test.
+
+    Attributes
+    ----------
+    strain, stress : (R,) platen strain [-] and stress [Pa], compression positive
+        (a tension test has negative values of both); step : (R,) step of each record.
+    kinetic : (R,) kinetic energy [J/m]; broken : (R,) broken bonds [-].
+    x : (n, 2) final centres [m]; radius (n,); bonds (nb, 2); alive (nb,) bool;
+    break_step : (nb,) step of failure (-1 intact); break_mode : (nb,) 0 intact,
+    1 tension, 2 shear; dt [s]; steps; wall_s; contacts : (m, 2) frictional pairs.
+    """
+
+    strain: np.ndarray
+    stress: np.ndarray
+    step: np.ndarray
+    kinetic: np.ndarray
+    broken: np.ndarray
+    x: np.ndarray
+    radius: np.ndarray
+    bonds: np.ndarray
+    alive: np.ndarray
+    break_step: np.ndarray
+    break_mode: np.ndarray
+    contacts: np.ndarray
+    contact_fn: np.ndarray
+    bond_fn: np.ndarray
+    dt: float
+    steps: int
+    wall_s: float
+    snapshots: list = field(default_factory=list)
+
+
+def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: float,
+                 final_strain: float, grip: str | None = None, clamp_depth: float = 0.02,
+                 wall_friction_deg: float | None = None, mass_scale: float = 1.0,
+                 n_records: int = 400, stop_fraction: float | None = 0.2,
+                 snapshots: int = 0, progress=None) -> UniaxialResult:
+    """Drive the top platen at ``velocity`` [m/s] until ``final_strain`` [-].
+
+    Parameters
+    ----------
+    mode : 'compression' (platens approach) or 'tension' (they separate).
+    grip : 'wall' (frictional rigid platen, contacts only), 'clamp' (end layers glued to
+        the platen) or 'clamp-slide' (end layers glued in y, free to slide in x: a
+        lubricated platen); default clamp-slide in compression, clamp in tension.
+    wall_friction_deg : platen friction angle [deg] (default: params.friction_deg).
+    stop_fraction : stop early after the peak once |stress| fell below this fraction of
+        the peak (None: run to ``final_strain``).
+    snapshots : number of intermediate states kept (positions and alive bonds).
+    """
+    if mode not in ("compression", "tension"):
+        raise ValueError("mode must be 'compression' or 'tension'")
+    grip = grip or ("clamp-slide" if mode == "compression" else "clamp")
+    x = spec.x.copy()
+    r = spec.radius.copy()
+    n = len(r)
+    rho = params.density * mass_scale
+    mass = rho * np.pi * r ** 2
+    inertia = 0.5 * mass * r ** 2
+    dt = specimen_dt(r, mass, params)
+    v = np.zeros((n, 2)); omega = np.zeros(n)
+    bi = spec.bonds[:, 0].copy(); bj = spec.bonds[:, 1].copy()
+    bkey = bi.astype(np.int64) * n + bj
+    rmin = np.minimum(r[bi], r[bj])
+    bkn = params.E * 2.0 * r[bi] * r[bj] / (r[bi] + r[bj])
+    on = params.bonds
+    bfnmin = params.tensile_Pa * 2.0 * rmin if on else np.zeros(len(bi))
+    bfsmax = params.cohesion_Pa * 2.0 * rmin if on else np.zeros(len(bi))
+    nb = len(bi)
+    bfs = np.zeros(nb); bfn = np.zeros(nb)
+    balive = np.ones(nb, np.uint8) if on else np.zeros(nb, np.uint8)
+    bbreak = -np.ones(nb, np.int64)
+    cap = 8 * n + 64
+    ci = np.zeros(cap, np.int32); cj = np.zeros(cap, np.int32)
+    cfs = np.zeros(cap); cfn = np.zeros(cap)
+    counters = np.zeros(6, np.int64)
+    x_build = x.copy()
+    ylo = float((x[:, 1] - r).min()); yhi = float((x[:, 1] + r).max())
+    height = yhi - ylo
+    xl = float(spec.poly[:, 0].min()) - 0.5 * height; xr = float(spec.poly[:, 0].max()) + 0.5 * height
+    sgn = -1.0 if mode == "compression" else 1.0
+    clamp = -np.ones(n, np.int64)
+    if grip == "wall":
+        wseg = np.array([[xr, ylo, xl, ylo], [xl, yhi, xr, yhi]], float)
+    elif grip in ("clamp", "clamp-slide"):
+        far = 10.0 * height
+        wseg = np.array([[xr, ylo - far, xl, ylo - far], [xl, yhi + far, xr, yhi + far]], float)
+        clamp[x[:, 1] < ylo + clamp_depth] = 0
+        clamp[x[:, 1] > yhi - clamp_depth] = 1
+    else:
+        raise ValueError("grip must be 'wall', 'clamp' or 'clamp-slide'")
+    slide = grip == "clamp-slide"
+    gap0 = float(wseg[1, 1] - wseg[0, 1])
+    wvel = np.array([[0.0, 0.0], [0.0, sgn * velocity]])
+    wfs = np.zeros((n, 2))
+    tan_mu = math.tan(math.radians(params.friction_deg))
+    tan_w = math.tan(math.radians(params.friction_deg if wall_friction_deg is None else wall_friction_deg))
+    zeta = params.viscous_zeta if params.viscous else 0.0
+    alpha = params.local_alpha if params.local_damping else 0.0
+    skin = params.skin_factor * float(r.min())
+    n_total = int(math.ceil(final_strain * height / (velocity * dt)))
+    rec_every = max(1, n_total // n_records)
+    chunk = rec_every * 10
+    rows = []
+    snaps = []
+    snap_every = n_total // snapshots if snapshots else 0
+    t0 = time.perf_counter()
+    first = True
+    peak = 0.0
+    done = 0
+    while done < n_total:
+        k = min(chunk, n_total - done)
+        rec = np.zeros((k // rec_every + 1, len(REC_COLS)))
+        while True:
+            got = run_specimen_loop(x, v, omega, r, mass, inertia, bi, bj, bkey, spec.d0, bkn,
+                                    bfnmin, bfsmax, bfs, bfn, balive, bbreak, ci, cj, cfs, cfn,
+                                    counters, x_build, wseg, wvel, wfs, clamp, slide,
+                                    params.E, params.ks_kn, tan_mu, tan_w, zeta, alpha, dt, skin,
+                                    k, rec_every, rec, first)
+            if got >= 0:
+                break
+            # contact buffer full at a rebuild (before that step ran): grow the buffers,
+            # keeping the current list and its history, and resume with a forced rebuild;
+            # the records of this partial chunk are dropped
+            cap = int(counters[4] * 1.5) + 64
+            mm = int(counters[1])
+            grow = [np.zeros(cap, a.dtype) for a in (ci, cj, cfs, cfn)]
+            for g, a in zip(grow, (ci, cj, cfs, cfn)):
+                g[:mm] = a[:mm]
+            ci, cj, cfs, cfn = grow
+            k -= int(counters[0]) - done
+            done = int(counters[0])
+            first = True
+        first = False
+        done = int(counters[0])
+        rows.append(rec[:got])
+        if got:
+            allrec = np.concatenate(rows)
+            s_all = 0.5 * (allrec[:, 5] - allrec[:, 4]) / spec.width  # compression positive
+            s_now = float(s_all[-1])
+            peak = max(peak, float(np.max(np.abs(s_all))))
+            if progress is not None:
+                progress(done / n_total, s_now)
+            if (stop_fraction is not None and peak > 0 and abs(s_all[-1]) < stop_fraction * peak
+                    and np.argmax(np.abs(s_all)) < len(s_all) - 5):
+                break
+        if snap_every and done // snap_every > len(snaps):
+            snaps.append({"x": x.copy(), "alive": balive.astype(bool).copy(), "step": done})
+    wall = time.perf_counter() - t0
+    recs = np.concatenate(rows) if rows else np.zeros((0, len(REC_COLS)))
+    disp = (recs[:, 3] - recs[:, 2]) - gap0  # > 0 when the platens separate
+    strain = -disp / height
+    stress = 0.5 * (recs[:, 5] - recs[:, 4]) / spec.width
+    mode_arr = np.where(bbreak == -1, 0, np.where(bbreak >= 0, 1, 2)).astype(np.int8)
+    m = int(counters[1])
+    return UniaxialResult(strain=strain, stress=stress, step=recs[:, 0].astype(np.int64), kinetic=recs[:, 6], broken=recs[:, 7],
+                          x=x, radius=r, bonds=spec.bonds, alive=balive.astype(bool),
+                          break_step=np.where(bbreak >= 0, bbreak, np.where(bbreak == -1, -1, -bbreak - 2)),
+                          break_mode=mode_arr, contacts=np.column_stack([ci[:m], cj[:m]]),
+                          contact_fn=cfn[:m].copy(), bond_fn=bfn.copy(), dt=dt,
+                          steps=int(counters[0]), wall_s=wall, snapshots=snaps)
+
+
+def broken_bond_orientation(x: np.ndarray, bonds: np.ndarray, broken: np.ndarray) -> dict:
+    """Orientation of the broken bonds' contact normals.
+
+    Returns
+    -------
+    dict with ``nx2_broken`` = mean ``n_x^2`` over broken bonds (1: all normals
+    horizontal = vertical cracks, 0: all vertical = horizontal cracks, 0.5 isotropic),
+    ``nx2_all`` the same over all bonds (the fabric reference), ``count``.
+    """
+    d = x[bonds[:, 1]] - x[bonds[:, 0]]
+    n = d / np.linalg.norm(d, axis=1)[:, None]
+    nx2 = n[:, 0] ** 2
+    b = np.asarray(broken, bool)
+    return {"nx2_broken": float(nx2[b].mean()) if b.any() else float("nan"),
+            "nx2_all": float(nx2.mean()), "count": int(b.sum())}
+
+
+def failure_step(res: UniaxialResult, drop: float = 0.8) -> int:
+    """Step at failure: the first record after the peak where the stress magnitude fell
+    below ``drop`` times the peak (the last step when it never did)."""
+    s = np.abs(res.stress)
+    if len(s) == 0:
+        return res.steps
+    i = int(np.argmax(s))
+    after = np.nonzero(s[i:] < drop * s[i])[0]
+    return int(res.step[i + after[0]]) if len(after) else res.steps
+
+
+def broken_by(res: UniaxialResult, step: int) -> np.ndarray:
+    """(nb,) bool: bonds broken at or before ``step``."""
+    return (res.break_mode > 0) & (res.break_step <= step)

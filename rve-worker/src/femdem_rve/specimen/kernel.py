@@ -1,0 +1,321 @@
+"""Step loop of a bounded specimen: discs, cohesive bonds, frictional contacts, segment walls.
+
+The contact law is that of :mod:`femdem_rve.contact_law` (linear springs, Mohr-Coulomb
+slider, bonds with cohesion and tensile resistance, normal dashpot), written for
+absolute coordinates, with one addition taken from YADE's CPM model: a bond carries
+an equilibrium length ``d0`` (the centre distance when it was created), so its normal
+force is ``F_n = kn (d0 - d)``.  An unbonded contact uses the geometric overlap
+``delta = R_i + R_j - d`` and carries no tension.
+
+* disc-disc ``kn = E 2 Ri Rj / (Ri + Rj)``, ``ks = ks_kn kn`` [N/m per m];
+* disc-wall ``kn = E 2 R`` (the limit of the disc-disc formula for ``Rj -> inf``),
+  same ``ks_kn`` and dashpot, friction ``tan_mu_wall``; walls are never bonded;
+* bond strengths (per bond, precomputed): ``F_n,min = t 2 min(Ri, Rj) 1 m``,
+  ``F_s,max = c 2 min(Ri, Rj) 1 m``; a bond breaks for good when ``F_n < -F_n,min``
+  or ``|F_s| > F_s,max + F_n tan mu``; its pair then becomes an ordinary frictional
+  contact (tangential history restarts at zero);
+* walls are segments ``[x1, y1, x2, y2]`` moving with a prescribed velocity; a disc
+  may be *clamped* to a wall (``clamp[i] = w``): it moves with the wall and does not
+  rotate, and the contact forces it receives are added to the wall's reaction;
+* leapfrog ``v += (f - alpha |f| sign v) / m dt``, ``x += v dt``.
+
+All hot loops are ``@njit(cache=True, nogil=True)``; sums in fixed order (deterministic).
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = ["run_specimen_loop", "REC_COLS"]
+
+REC_COLS = ("step", "time", "y_bottom", "y_top", "F_bottom", "F_top", "kinetic", "broken")
+
+
+@njit(cache=True, nogil=True)
+def _find(keys, key):
+    """Index of ``key`` in the sorted ``keys``, or -1."""
+    lo = 0
+    hi = keys.shape[0]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if keys[mid] < key:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo if (lo < keys.shape[0] and keys[lo] == key) else -1
+
+
+@njit(cache=True, nogil=True)
+def _rebuild(x, radius, skin, bkey, balive, ci, cj, cfs, m, x_build):
+    """New frictional-contact list (pairs within ``Ri + Rj + skin``, alive bonds excluded),
+    tangential history carried over by key; returns the new count or ``-needed``."""
+    n = x.shape[0]
+    cap = ci.shape[0]
+    old_key = np.empty(m, np.int64)
+    for c in range(m):
+        old_key[c] = np.int64(ci[c]) * n + cj[c]
+    old_fs = cfs[:m].copy()
+    order = np.argsort(x[:, 0] - radius)
+    nk = 0
+    keys = np.empty(cap, np.int64)
+    for a in range(n):
+        i = order[a]
+        hi = x[i, 0] + radius[i] + skin
+        for b in range(a + 1, n):
+            j = order[b]
+            if x[j, 0] - radius[j] > hi:
+                break
+            dx = x[j, 0] - x[i, 0]
+            dy = x[j, 1] - x[i, 1]
+            cut = radius[i] + radius[j] + skin
+            if dx * dx + dy * dy < cut * cut:
+                p = min(i, j); q = max(i, j)
+                k = np.int64(p) * n + q
+                b = _find(bkey, k)
+                if b >= 0 and balive[b] != 0:
+                    continue  # an alive bond handles this pair
+                if nk < cap:
+                    keys[nk] = k
+                nk += 1
+    if nk > cap:
+        return -nk
+    keys = np.sort(keys[:nk])
+    o = 0
+    for c in range(nk):
+        k = keys[c]
+        ci[c] = k // n
+        cj[c] = k % n
+        while o < m and old_key[o] < k:
+            o += 1
+        cfs[c] = old_fs[o] if (o < m and old_key[o] == k) else 0.0
+    for i in range(n):
+        x_build[i, 0] = x[i, 0]
+        x_build[i, 1] = x[i, 1]
+    return nk
+
+
+@njit(cache=True, nogil=True)
+def _pair(i, j, x, v, omega, radius, mass, dt, d0, kn, ks_kn, tan_mu, zeta, fsh,
+          fn_min, fs_max, bonded, f, torque):
+    """Force of one disc-disc interaction; returns ``(fs_new, fn, state)`` with state
+    0 = no contact, 1 = active, 2 = bond broken in tension, 3 = in shear."""
+    lx = x[j, 0] - x[i, 0]
+    ly = x[j, 1] - x[i, 1]
+    d = np.sqrt(lx * lx + ly * ly)
+    ri = radius[i]
+    rj = radius[j]
+    delta = (d0 - d) if bonded else (ri + rj - d)
+    if delta <= 0.0 and not bonded:
+        return 0.0, 0.0, 0
+    nx = lx / d
+    ny = ly / d
+    tx = -ny
+    ty = nx
+    fn_el = kn * delta
+    state = 1
+    if bonded and fn_el < -fn_min:
+        return 0.0, 0.0, 2
+    ai = d * ri / (ri + rj)
+    aj = d * rj / (ri + rj)
+    dvx = v[j, 0] - v[i, 0]
+    dvy = v[j, 1] - v[i, 1]
+    dut = (dvx * tx + dvy * ty - omega[i] * ai - omega[j] * aj) * dt
+    fsc = fsh - ks_kn * kn * dut
+    fnt = fn_el
+    if zeta > 0.0:
+        meff = mass[i] * mass[j] / (mass[i] + mass[j])
+        fnt -= 2.0 * zeta * np.sqrt(meff * kn) * (dvx * nx + dvy * ny)
+    fsmax = fn_el * tan_mu
+    if bonded:
+        fsmax += fs_max
+    if fsmax < 0.0:
+        fsmax = 0.0
+    if abs(fsc) > fsmax:
+        if bonded:
+            return 0.0, 0.0, 3
+        fsc = fsmax if fsc > 0.0 else -fsmax
+    fx = fnt * nx + fsc * tx
+    fy = fnt * ny + fsc * ty
+    f[j, 0] += fx
+    f[j, 1] += fy
+    f[i, 0] -= fx
+    f[i, 1] -= fy
+    torque[i] -= ai * fsc
+    torque[j] -= aj * fsc
+    return fsc, fnt, state
+
+
+@njit(cache=True, nogil=True)
+def _walls(x, v, omega, radius, mass, dt, e_mod, ks_kn, tan_mu_w, zeta, wseg, wvel,
+           wfs, clamp, f, torque, wforce):
+    n = x.shape[0]
+    nw = wseg.shape[0]
+    for i in range(n):
+        if clamp[i] >= 0:
+            continue
+        r = radius[i]
+        for w in range(nw):
+            x1 = wseg[w, 0]; y1 = wseg[w, 1]
+            ex = wseg[w, 2] - x1; ey = wseg[w, 3] - y1
+            t = ((x[i, 0] - x1) * ex + (x[i, 1] - y1) * ey) / (ex * ex + ey * ey)
+            t = min(max(t, 0.0), 1.0)
+            lx = x1 + t * ex - x[i, 0]   # from the disc centre to the wall point
+            ly = y1 + t * ey - x[i, 1]
+            d2 = lx * lx + ly * ly
+            if d2 >= r * r:
+                wfs[i, w] = 0.0
+                continue
+            d = np.sqrt(d2)
+            nx = lx / d; ny = ly / d
+            tx = -ny; ty = nx
+            kn = e_mod * 2.0 * r
+            fn_el = kn * (r - d)
+            dvx = wvel[w, 0] - v[i, 0]
+            dvy = wvel[w, 1] - v[i, 1]
+            dut = (dvx * tx + dvy * ty - omega[i] * d) * dt
+            fsc = wfs[i, w] - ks_kn * kn * dut
+            fnt = fn_el
+            if zeta > 0.0:
+                fnt -= 2.0 * zeta * np.sqrt(mass[i] * kn) * (dvx * nx + dvy * ny)
+            fsmax = max(fn_el * tan_mu_w, 0.0)
+            if abs(fsc) > fsmax:
+                fsc = fsmax if fsc > 0.0 else -fsmax
+            wfs[i, w] = fsc
+            fx = fnt * nx + fsc * tx
+            fy = fnt * ny + fsc * ty
+            f[i, 0] -= fx
+            f[i, 1] -= fy
+            torque[i] -= d * fsc
+            wforce[w, 0] += fx
+            wforce[w, 1] += fy
+
+
+@njit(cache=True, nogil=True)
+def run_specimen_loop(x, v, omega, radius, mass, inertia,
+                      bi, bj, bkey, bd0, bkn, bfnmin, bfsmax, bfs, bfn, balive, bbreak,
+                      ci, cj, cfs, cfn, counters, x_build,
+                      wseg, wvel, wfs, clamp, slide,
+                      e_mod, ks_kn, tan_mu, tan_mu_w, zeta, alpha, dt, skin,
+                      n_steps, record_every, rec, force_rebuild):
+    """Run ``n_steps`` explicit steps; everything updated in place.
+
+    Parameters
+    ----------
+    x, v : (n, 2) positions [m], velocities [m/s]; omega (n,) [rad/s];
+    radius, mass, inertia : (n,) [m], [kg/m], [kg m^2/m].
+    bi, bj, bkey : (nb,) bonds (i < j), key ``i n + j`` sorted; bd0, bkn : equilibrium
+        length [m] and kn [N/m/m]; bfnmin, bfsmax : strengths [N/m]; bfs, bfn : forces
+        [N/m] (updated); balive (nb,) uint8; bbreak (nb,) int64 step of failure
+        (``-1`` intact, ``step`` in tension, ``-(step + 2)`` in shear).
+    ci, cj, cfs, cfn : (cap,) frictional contacts; counters int64 (6,)
+        ``[step, m, rebuilds, broken, needed, overflow]``; x_build (n, 2).
+    wseg (nw, 4) walls [m], moved by wvel (nw, 2) [m/s]; wfs (n, nw) wall shear history;
+    clamp (n,) int64 wall index or -1; slide : True to let clamped discs move freely in x.
+    e_mod [Pa], ks_kn, tan_mu, tan_mu_w [-], zeta [-] (0 = off), alpha [-] (0 = off),
+    dt [s], skin [m].
+    rec : (R, 8) rows ``REC_COLS`` every ``record_every`` steps (forces are the wall
+        reactions [N/m], y components); force_rebuild : rebuild the contact list first.
+
+    Returns
+    -------
+    rows written to ``rec``, or ``-1`` on contact-buffer overflow (``counters[4]`` holds
+    the size needed; grow and call again).
+    """
+    n = x.shape[0]
+    nw = wseg.shape[0]
+    nb = bi.shape[0]
+    f = np.zeros((n, 2))
+    torque = np.zeros(n)
+    wforce = np.zeros((nw, 2))
+    nrow = 0
+    m = counters[1]
+    need = force_rebuild
+    for it in range(n_steps):
+        if need:
+            mn = _rebuild(x, radius, skin, bkey, balive, ci, cj, cfs, m, x_build)
+            if mn < 0:
+                counters[4] = -mn
+                counters[1] = m
+                return -1
+            m = mn
+            counters[2] += 1
+            need = False
+        f[:, :] = 0.0
+        torque[:] = 0.0
+        wforce[:, :] = 0.0
+        step = counters[0]
+        for b in range(nb):
+            if balive[b] == 0:
+                continue
+            fsn, fnn, st = _pair(bi[b], bj[b], x, v, omega, radius, mass, dt, bd0[b], bkn[b],
+                                 ks_kn, tan_mu, zeta, bfs[b], bfnmin[b], bfsmax[b], True,
+                                 f, torque)
+            if st >= 2:
+                balive[b] = 0
+                bbreak[b] = step if st == 2 else -(step + 2)
+                bfs[b] = 0.0
+                bfn[b] = 0.0
+                counters[3] += 1
+                need = True
+            else:
+                bfs[b] = fsn
+                bfn[b] = fnn
+        for c in range(m):
+            i = ci[c]; j = cj[c]
+            kn = e_mod * 2.0 * radius[i] * radius[j] / (radius[i] + radius[j])
+            fsn, fnn, st = _pair(i, j, x, v, omega, radius, mass, dt, 0.0, kn, ks_kn, tan_mu,
+                                 zeta, cfs[c], 0.0, 0.0, False, f, torque)
+            cfs[c] = fsn
+            cfn[c] = fnn
+        _walls(x, v, omega, radius, mass, dt, e_mod, ks_kn, tan_mu_w, zeta, wseg, wvel, wfs,
+               clamp, f, torque, wforce)
+        ke = 0.0
+        dmax = 0.0
+        for i in range(n):
+            w = clamp[i]
+            if w >= 0:
+                wforce[w, 0] += f[i, 0]
+                wforce[w, 1] += f[i, 1]
+                if slide:
+                    # lubricated platen: glued in y, free to slide in x (no rotation)
+                    wforce[w, 0] -= f[i, 0]
+                    v[i, 0] += f[i, 0] / mass[i] * dt
+                else:
+                    v[i, 0] = wvel[w, 0]
+                v[i, 1] = wvel[w, 1]
+                omega[i] = 0.0
+            else:
+                fx = f[i, 0]; fy = f[i, 1]; tq = torque[i]
+                if alpha > 0.0:
+                    fx -= alpha * abs(fx) * np.sign(v[i, 0])
+                    fy -= alpha * abs(fy) * np.sign(v[i, 1])
+                    tq -= alpha * abs(tq) * np.sign(omega[i])
+                v[i, 0] += fx / mass[i] * dt
+                v[i, 1] += fy / mass[i] * dt
+                omega[i] += tq / inertia[i] * dt
+            x[i, 0] += v[i, 0] * dt
+            x[i, 1] += v[i, 1] * dt
+            ke += 0.5 * mass[i] * (v[i, 0] ** 2 + v[i, 1] ** 2) + 0.5 * inertia[i] * omega[i] ** 2
+            dx = x[i, 0] - x_build[i, 0]
+            dy = x[i, 1] - x_build[i, 1]
+            dmax = max(dmax, dx * dx + dy * dy)
+        for w in range(nw):
+            wseg[w, 0] += wvel[w, 0] * dt
+            wseg[w, 2] += wvel[w, 0] * dt
+            wseg[w, 1] += wvel[w, 1] * dt
+            wseg[w, 3] += wvel[w, 1] * dt
+        if 2.0 * np.sqrt(dmax) > skin:
+            need = True
+        counters[0] += 1
+        if record_every > 0 and counters[0] % record_every == 0 and nrow < rec.shape[0]:
+            rec[nrow, 0] = counters[0]
+            rec[nrow, 1] = counters[0] * dt
+            rec[nrow, 2] = wseg[0, 1] if nw > 0 else 0.0
+            rec[nrow, 3] = wseg[1, 1] if nw > 1 else 0.0
+            rec[nrow, 4] = wforce[0, 1] if nw > 0 else 0.0
+            rec[nrow, 5] = wforce[1, 1] if nw > 1 else 0.0
+            rec[nrow, 6] = ke
+            rec[nrow, 7] = counters[3]
+            nrow += 1
+    counters[1] = m
+    return nrow

@@ -1,0 +1,169 @@
+"""Disc packing inside a polygon and the initial bond network.
+
+Preparation (documented choice, as YADE's concrete models)
+----------------------------------------------------------
+1. diameters are drawn from the sieve curve (:func:`femdem_rve.sieve.sample_diameters`,
+   by mass, disc mass ~ d^2) until their total area reaches ``area_fraction`` times the
+   polygon area; they are placed largest first by random sequential addition (RSA):
+   random centres, rejected when the disc leaves the polygon or overlaps a placed disc;
+2. the discs are the aggregate and the cohesive bonds are the mortar: every pair of
+   discs with centre distance ``d < gamma (R_i + R_j)`` (``gamma`` = interaction
+   factor, YADE's ``interactionDetectionFactor``) receives a bond whose equilibrium
+   length is that initial distance ``d0`` (YADE CPM's reference length), so the
+   packing starts stress-free however large the gap;
+3. discs left with no bond (floaters in the gaps) are removed and reported.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ..sieve import sample_diameters
+from .geometry import inside_polygon, polygon_area
+
+__all__ = ["fill_polygon", "bond_pairs", "remove_unbonded"]
+
+
+@njit(cache=True, nogil=True)
+def _rsa(poly, radius, x0, y0, cs, nx, ny, seed, max_tries, pos, placed):
+    """Random sequential addition in numba; ``pos`` (n, 2) and ``placed`` (n,) filled."""
+    np.random.seed(seed)
+    n = radius.shape[0]
+    ncell = nx * ny
+    cap = 64 * n + 16 * ncell
+    head = -np.ones(ncell, np.int64)
+    nxt = np.empty(cap, np.int64)
+    who = np.empty(cap, np.int64)
+    used = 0
+    xmin = poly[:, 0].min(); xmax = poly[:, 0].max()
+    ymin = poly[:, 1].min(); ymax = poly[:, 1].max()
+    for i in range(n):
+        r = radius[i]
+        if xmax - xmin < 2 * r or ymax - ymin < 2 * r:
+            continue
+        for _ in range(max_tries):
+            x = xmin + r + (xmax - xmin - 2 * r) * np.random.random()
+            y = ymin + r + (ymax - ymin - 2 * r) * np.random.random()
+            if not inside_polygon(poly, x, y, r):
+                continue
+            ca = max(int((x - r - x0) / cs), 0); cb = min(int((x + r - x0) / cs), nx - 1)
+            cc = max(int((y - r - y0) / cs), 0); cd = min(int((y + r - y0) / cs), ny - 1)
+            ok = True
+            for gx in range(ca, cb + 1):
+                for gy in range(cc, cd + 1):
+                    e = head[gy * nx + gx]
+                    while e >= 0:
+                        j = who[e]
+                        dx = pos[j, 0] - x; dy = pos[j, 1] - y
+                        rr = radius[j] + r
+                        if dx * dx + dy * dy < rr * rr:
+                            ok = False
+                            break
+                        e = nxt[e]
+                    if not ok:
+                        break
+                if not ok:
+                    break
+            if not ok:
+                continue
+            if used + (cb - ca + 1) * (cd - cc + 1) > cap:
+                return -1
+            pos[i, 0] = x; pos[i, 1] = y
+            placed[i] = 1
+            for gx in range(ca, cb + 1):
+                for gy in range(cc, cd + 1):
+                    c = gy * nx + gx
+                    who[used] = i; nxt[used] = head[c]; head[c] = used
+                    used += 1
+            break
+    return 0
+
+
+def fill_polygon(poly: np.ndarray, d_min: float, d_max: float, area_fraction: float,
+                 rng: np.random.Generator, sieve=None, max_tries: int = 4000):
+    """Discs inside ``poly`` at a target aggregate area fraction.
+
+    Parameters
+    ----------
+    poly : (k, 2) polygon [m]; d_min, d_max : diameter range [m].
+    area_fraction : target disc area / polygon area [-] (the paper: 0.55).
+    rng : numpy Generator (deterministic for a seed); sieve : see ``sample_diameters``.
+
+    Returns
+    -------
+    x : (n, 2) centres [m]; radius : (n,) [m], largest first; info : dict with the
+    achieved ``area_fraction`` and the number of ``rejected`` diameters.
+    """
+    area = polygon_area(poly)
+    target = area_fraction * area
+    d = sample_diameters(max(2000, int(40 * target / (np.pi * d_min ** 2 / 4)) // 10 + 2000),
+                         d_min, d_max, sieve, rng)
+    d = rng.permutation(d)
+    cum = np.cumsum(np.pi * d ** 2 / 4)
+    while cum[-1] < target:  # more grains needed
+        more = rng.permutation(sample_diameters(len(d), d_min, d_max, sieve, rng))
+        d = np.concatenate([d, more])
+        cum = np.cumsum(np.pi * d ** 2 / 4)
+    d = np.sort(d[: int(np.searchsorted(cum, target)) + 1])[::-1].copy()
+    radius = 0.5 * d
+    cs = max(2.0 * radius.min(), np.sqrt(area / len(radius)))
+    x0, y0 = float(poly[:, 0].min()), float(poly[:, 1].min())
+    nx = int(np.ceil((poly[:, 0].max() - x0) / cs)) + 1
+    ny = int(np.ceil((poly[:, 1].max() - y0) / cs)) + 1
+    pos = np.zeros((len(radius), 2))
+    placed = np.zeros(len(radius), np.uint8)
+    if _rsa(poly, radius, x0, y0, cs, nx, ny, int(rng.integers(2 ** 31 - 1)), max_tries,
+            pos, placed) < 0:
+        raise RuntimeError("RSA cell buffer overflow")
+    keep = placed.astype(bool)
+    x, r = pos[keep], radius[keep]
+    return x, r, {"area_fraction": float(np.pi * np.sum(r ** 2) / area),
+                  "rejected": int((~keep).sum()), "n": int(keep.sum())}
+
+
+@njit(cache=True, nogil=True)
+def _sweep_pairs(x, radius, order, factor, extra, out):
+    """All pairs with ``d < factor (Ri + Rj) + extra`` by sweep-and-prune on x; returns
+    the count (or ``-count`` when ``out`` is too small)."""
+    n = x.shape[0]
+    m = 0
+    cap = out.shape[0]
+    for a in range(n):
+        i = order[a]
+        xi = x[i, 0]; yi = x[i, 1]; ri = radius[i]
+        hi = xi + factor * ri
+        for b in range(a + 1, n):
+            j = order[b]
+            if x[j, 0] - factor * radius[j] > hi + extra:
+                break
+            dx = x[j, 0] - xi; dy = x[j, 1] - yi
+            cut = factor * (ri + radius[j]) + extra
+            if dx * dx + dy * dy < cut * cut:
+                if m < cap:
+                    out[m, 0] = min(i, j); out[m, 1] = max(i, j)
+                m += 1
+    return m if m <= cap else -m
+
+
+def bond_pairs(x: np.ndarray, radius: np.ndarray, gamma: float, extra: float = 0.0) -> np.ndarray:
+    """(m, 2) int32 pairs ``i < j`` with centre distance ``d < gamma (R_i + R_j) + extra``
+    [m], sorted by ``i n + j`` (sweep-and-prune on x, exact for any size ratio)."""
+    order = np.argsort(x[:, 0] - gamma * radius, kind="stable")
+    out = np.empty((max(16, 8 * len(radius)), 2), np.int32)
+    m = _sweep_pairs(x, radius, order, gamma, extra, out)
+    if m < 0:
+        out = np.empty((-m, 2), np.int32)
+        m = _sweep_pairs(x, radius, order, gamma, extra, out)
+    p = out[:m]
+    key = p[:, 0].astype(np.int64) * len(radius) + p[:, 1]
+    return p[np.argsort(key, kind="stable")].copy()
+
+
+def remove_unbonded(x: np.ndarray, radius: np.ndarray, pairs: np.ndarray):
+    """Drop discs with no bond; returns ``x, radius, pairs`` renumbered and the count removed."""
+    deg = np.bincount(pairs.ravel(), minlength=len(radius))
+    keep = deg > 0
+    new = -np.ones(len(radius), np.int64)
+    new[keep] = np.arange(int(keep.sum()))
+    p = new[pairs].astype(np.int32)
+    return x[keep].copy(), radius[keep].copy(), p, int((~keep).sum())

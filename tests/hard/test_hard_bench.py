@@ -1,0 +1,16 @@
+"""``femdem bench hard`` plumbing: every case is registered and one case writes its JSON."""
+import json
+
+from femdem_macro.bench_hard import CASE_FUNCTIONS, _cases, run_hard_bench
+
+
+def test_every_case_is_registered():
+    assert set(CASE_FUNCTIONS) == set(_cases())
+
+
+def test_run_hard_bench_writes_the_case_json(tmp_path):
+    out = run_hard_bench(True, tmp_path, only=["avalanche-rve"])
+    assert out["passed"] == {"avalanche-rve": True}
+    doc = json.loads((tmp_path / "hard-avalanche-rve.json").read_text())
+    assert doc["quick"] is True and doc["command"] == "femdem bench hard --quick"
+    assert doc["checks"] and all(doc["checks"].values()) and doc["margins"]["n_bonds"] == 72

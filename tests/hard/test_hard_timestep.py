@@ -1,0 +1,27 @@
+"""Case 8: the time step (1e5 DEM steps per variant on 40 discs) and the refusal above dt_crit."""
+import pytest
+
+from femdem_macro.hard.timestep import KNOWN_UNSTABLE, case_timestep
+
+from hard_helpers import assert_checks
+
+
+@pytest.fixture(scope="module")
+def timestep_case():
+    return case_timestep(quick=True)
+
+
+def test_stable_time_steps_keep_energy_bounded_and_overlimit_steps_are_refused(timestep_case):
+    assert_checks(timestep_case)
+    v = timestep_case["margins"]["variants"]
+    assert v["viscous-0.5 (scene default)"]["E_end_over_E0"] < 1.0  # damped: the kick is dissipated
+    assert v["undamped-ks0-0.3"]["E_max_over_E0"] < 1.05  # conservative central springs at 0.3 dt_crit
+    assert all(r["steps"] == 100_000 for r in v.values())
+
+
+@pytest.mark.xfail(strict=True, reason="engine limitation (issue 9 report): dt_crit = min sqrt(m/kn) ignores the "
+                   "coordination number; a dense packing is unstable at 0.9 dt_crit without viscous damping "
+                   "(ks = 0) and gains energy at 0.9 dt_crit with critical damping")
+@pytest.mark.parametrize("variant", KNOWN_UNSTABLE)
+def test_point_nine_of_dt_crit_is_stable(timestep_case, variant):
+    assert timestep_case["known_unstable"][variant], timestep_case["margins"]["variants"][variant]
