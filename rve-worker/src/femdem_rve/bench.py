@@ -44,6 +44,10 @@ GRADINGS = {
 EFFECT_SETS = {
     (): dict(viscous=False),
     ("viscous",): dict(viscous=True),
+    # each optional effect alone (on top of plain friction), so the table gives each one's cost
+    ("bonds",): dict(viscous=False, bonds=True, cohesion_Pa=2.5e6, tensile_Pa=1.25e6),
+    ("moments",): dict(viscous=False, moments=True, rolling_beta=0.5, rolling_eta=0.5),
+    ("local_damping",): dict(viscous=False, local_damping=True, local_alpha=0.05),
     ("bonds", "moments", "viscous", "local_damping"): dict(
         bonds=True, moments=True, viscous=True, local_damping=True, cohesion_Pa=2.5e6,
         tensile_Pa=1.25e6, rolling_beta=0.5, rolling_eta=0.5, local_alpha=0.05),
