@@ -108,7 +108,15 @@ def worker(
 ) -> None:
     """Run one stateless DEM worker that serves RVE jobs from a broker (until SIGTERM)."""
     mod = _impl("femdem_rve.worker", "femdem-rve")
-    raise typer.Exit(mod.main(broker=broker, store=store, threads=threads, name=name, health_file=health_file or None))
+    try:
+        code = mod.main(broker=broker, store=store, threads=threads, name=name, health_file=health_file or None)
+    except Exception as exc:  # noqa: BLE001 - start-up failures (store, broker URL) get one clear line
+        ours = type(exc).__module__.split(".")[0] in ("redis", "zmq", "femdem_protocol")
+        if not (ours or isinstance(exc, (OSError, ValueError, RuntimeError))):
+            raise
+        err.print(f"[red]error:[/] the worker cannot start: {type(exc).__name__}: {exc}", highlight=False)
+        raise typer.Exit(1) from None
+    raise typer.Exit(code)
 
 
 @app.command()
