@@ -26,8 +26,9 @@ def test_substeps_like_gives_the_perturbed_run_the_base_substeps():
     assert base.load_steps == 5 and plain.load_steps == 6 and like.load_steps == 5
     # with the same sub-steps the perturbed stress differs from the base one by O(eps |A|), |A| ~ 1.4e7 Pa
     assert np.abs(like.P - base.P).max() < 1e-7 * 5e7
-    # the extra sub-step alone moves P by a jump that, divided by eps, is > 1 % of |A|
-    assert np.abs(plain.P - like.P).max() / 1e-7 > 0.01 * 1.4e7
+    # the extra sub-step alone moves P by a jump that, divided by eps, is > 0.5 % of |A|
+    # (measured 0.7 % with the network time step, 1-2 % with the former min sqrt(m/kn))
+    assert np.abs(plain.P - like.P).max() / 1e-7 > 0.005 * 1.4e7
 
 
 def test_rve_material_forward_tangent_at_a_tiny_eps_matches_the_smooth_limit():

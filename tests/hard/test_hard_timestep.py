@@ -1,7 +1,7 @@
 """Case 8: the time step (1e5 DEM steps per variant on 40 discs) and the refusal above dt_crit."""
 import pytest
 
-from femdem_macro.hard.timestep import KNOWN_UNSTABLE, case_timestep
+from femdem_macro.hard.timestep import case_timestep
 
 from hard_helpers import assert_checks
 
@@ -19,9 +19,8 @@ def test_stable_time_steps_keep_energy_bounded_and_overlimit_steps_are_refused(t
     assert all(r["steps"] == 100_000 for r in v.values())
 
 
-@pytest.mark.xfail(strict=True, reason="engine limitation (issue 9 report): dt_crit = min sqrt(m/kn) ignores the "
-                   "coordination number; a dense packing is unstable at 0.9 dt_crit without viscous damping "
-                   "(ks = 0) and gains energy at 0.9 dt_crit with critical damping")
-@pytest.mark.parametrize("variant", KNOWN_UNSTABLE)
-def test_point_nine_of_dt_crit_is_stable(timestep_case, variant):
-    assert timestep_case["known_unstable"][variant], timestep_case["margins"]["variants"][variant]
+def test_point_nine_of_dt_crit_is_stable_on_a_dense_packing(timestep_case):
+    v = timestep_case["margins"]["variants"]
+    for name in ("viscous-0.9", "undamped-ks0.5-0.9", "undamped-ks0-0.9"):
+        assert v[name]["stable"] and v[name]["dt_over_dt_crit"] == pytest.approx(0.9), (name, v[name])
+    assert not timestep_case["known_unstable"]

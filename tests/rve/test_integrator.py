@@ -5,16 +5,16 @@ import numpy as np
 import pytest
 
 from femdem_rve.engine import run_steps
-from femdem_rve.integrate import critical_dt
+from femdem_rve.integrate import critical_dt, critical_dt_state
 from femdem_rve.job import run_increment
-from femdem_rve.packing import make_state, prepare_rve
+from femdem_rve.packing import build_contacts, make_state, prepare_rve
 from femdem_rve.params import DemParams
 
 
 def test_dt_over_limit_is_refused(packed, params_elastic):
     with pytest.raises(ValueError, match="dt_safety"):
         DemParams(dt_safety=1.2)
-    dtc = critical_dt(packed.radius, packed.mass, packed.inertia, params_elastic)
+    dtc = critical_dt_state(packed, params_elastic)
     bad = dataclasses.replace(params_elastic, dt=1.01 * dtc)
     with pytest.raises(ValueError, match="params.dt"):
         run_increment(packed, np.zeros((2, 2)), bad, mode="fixed")
@@ -22,15 +22,68 @@ def test_dt_over_limit_is_refused(packed, params_elastic):
     run_increment(packed, np.zeros((2, 2)), ok, mode="fixed")
 
 
-def test_critical_dt_formula():
-    p = DemParams(kn=2e6, ks_kn=0.0, viscous=False)
-    r = np.array([1e-3, 2e-3])
-    m = 2600 * np.pi * r ** 2
-    assert critical_dt(r, m, 0.5 * m * r ** 2, p) == pytest.approx(np.sqrt(m[0] / 2e6), rel=1e-14)
-    # with critical damping the explicit limit is (sqrt(2) - 1) times smaller
-    pv = DemParams(kn=2e6, ks_kn=0.0, viscous=True, viscous_zeta=1.0)
-    assert critical_dt(r, m, 0.5 * m * r ** 2, pv) == pytest.approx(
-        (np.sqrt(2) - 1) * np.sqrt(m[0] / 2e6), rel=1e-14)
+def _touching_pair(p, r=1e-3, overlap=1e-5):
+    st = make_state(np.array([r, r]), np.array([[0.5, 0.5], [0.5 + (2 * r - overlap) / 0.1, 0.5]]),
+                    np.eye(2) * 0.1, p)
+    build_contacts(st)
+    return st
+
+
+@pytest.mark.parametrize("zeta", [0.0, 0.5, 1.0])
+def test_critical_dt_of_a_pair_is_the_exact_damped_oscillator_limit(zeta):
+    # two equal discs, one central spring (ks = 0): the bound is exact, omega^2 = 2 kn / m and
+    # the dashpot rate 2 zeta omega; leapfrog limit dt omega = 2 (sqrt(1 + zeta^2) - zeta)
+    kn = 2e6
+    p = DemParams(kn=kn, ks_kn=0.0, viscous=zeta > 0, viscous_zeta=max(zeta, 1e-9),
+                  local_damping=True, local_alpha=1e-9)  # local damping: not a conservative assembly
+    st = _touching_pair(p)
+    omega = np.sqrt(2 * kn / st.mass[0])
+    exact = 2 * (np.sqrt(1 + zeta ** 2) - zeta) / omega
+    assert critical_dt_state(st, p) == pytest.approx(exact, rel=1e-8)
+
+
+def test_undamped_assembly_resolves_a_collision_by_ten_steps():
+    p = DemParams(kn=2e6, ks_kn=0.0, viscous=False, local_damping=False)
+    st = _touching_pair(p)
+    t_coll = np.pi * np.sqrt(0.5 * st.mass[0] / 2e6)  # half period of the pair oscillation
+    assert critical_dt_state(st, p) == pytest.approx(t_coll / 10, rel=1e-12)
+
+
+def _scaled_stiffness(st, p):
+    """M^-1/2 K M^-1/2 of the touching contacts (normal, tangential with spin), assembled densely."""
+    n = st.n
+    K = np.zeros((3 * n, 3 * n))
+    x = st.s @ st.h.T
+    for c in range(st.m):
+        i, j = st.pi[c], st.pj[c]
+        l = (st.s[j] - st.s[i] + st.img[c]) @ st.h.T
+        d = np.linalg.norm(l)
+        ri, rj = st.radius[i], st.radius[j]
+        if d >= ri + rj:
+            continue
+        nv = l / d
+        t = np.array([-nv[1], nv[0]])
+        kn = p.kn if p.kn is not None else p.E * 2 * ri * rj / (ri + rj)
+        idx = [3 * i, 3 * i + 1, 3 * i + 2, 3 * j, 3 * j + 1, 3 * j + 2]
+        b = np.r_[-nv, 0.0, nv, 0.0]
+        g = np.r_[-t, -ri, t, -rj]
+        K[np.ix_(idx, idx)] += kn * np.outer(b, b) + p.ks_kn * kn * np.outer(g, g)
+    del x
+    mdiag = np.repeat(st.mass, 3)
+    mdiag[2::3] = st.inertia
+    s = 1 / np.sqrt(mdiag)
+    return s[:, None] * K * s[None, :]
+
+
+def test_critical_dt_bounds_the_largest_eigenfrequency_of_a_dense_packing(packed, params_elastic):
+    # independent computation: dense eigenvalues of the network's stiffness; the bound must be
+    # below 2 / omega_max and (Gershgorin on Z ~ 4) not absurdly so
+    p = dataclasses.replace(params_elastic, viscous=False, local_damping=True, local_alpha=1e-9)
+    omega_max = np.sqrt(np.linalg.eigvalsh(_scaled_stiffness(packed, p)).max())
+    dtc = critical_dt_state(packed, p)
+    assert 0.3 * 2 / omega_max < dtc <= 2 / omega_max
+    # without contacts the floor (each disc against the largest once) is larger, never smaller
+    assert critical_dt(packed.radius, packed.mass, packed.inertia, p) >= dtc
 
 
 def test_linear_and_angular_momentum_conserved_undamped(packed, params_elastic):

@@ -15,7 +15,8 @@ def test_biaxial_servo_holds_lateral_stress(packed, params_elastic):
     p0 = -0.5 * np.trace(st.sigma)
     curve = run_mixed(st, params_elastic, axial_strain_rate=-2.0, sigma_lateral=p0,
                       final_strain=-0.01, record_every=200)
-    assert curve["strain_axial"][-1] == pytest.approx(-0.01, abs=2e-4)
+    # the last record lies at most record_every steps before the end
+    assert curve["strain_axial"][-1] == pytest.approx(-0.01, abs=200 * 2.0 * curve["dt"] + 1e-6)
     assert curve["lateral_error_max"] < 0.05           # stated servo tolerance: 5 %
     assert np.max(np.abs(curve["sigma_shear"][5:])) < 0.05 * p0
     # axial compression: deviator grows from 0

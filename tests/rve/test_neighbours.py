@@ -101,7 +101,7 @@ def test_history_survives_rebuild_and_wrap():
     from femdem_rve.engine import run_steps
 
     def run(skin_factor):
-        p = DemParams(kn=1e6, ks_kn=0.5, friction_deg=80.0, viscous=False, dt_safety=0.1,
+        p = DemParams(kn=1e6, ks_kn=0.5, friction_deg=80.0, viscous=False, dt=9e-6,
                       skin_factor=skin_factor, bonds=True, cohesion_Pa=1e12, tensile_Pa=1e12)
         side = 0.05
         s = np.array([[0.99, 0.5], [0.99 + 1.9e-3 / side, 0.5]]) % 1.0

@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-from .integrate import STOP_FIXED, critical_dt, run_loop
+from .integrate import STOP_FIXED, critical_dt_state, run_loop
 from .state import RveState
 
 __all__ = ["StepOutcome", "run_steps", "check_dt", "time_step"]
@@ -20,9 +20,10 @@ class StepOutcome(dict):
     n_active, rec, regrowths (buffer overflows handled)."""
 
 
-def time_step(state: RveState, params) -> float:
-    """``dt = dt_safety dt_crit`` or the explicit ``params.dt`` after :func:`check_dt`."""
-    dtc = critical_dt(state.radius, state.mass, state.inertia, params)
+def time_step(state: RveState, params, z_floor: float = 1.0) -> float:
+    """``dt = dt_safety dt_crit`` or the explicit ``params.dt`` after :func:`check_dt`
+    (``z_floor``: see :func:`~femdem_rve.integrate.critical_dt_state`)."""
+    dtc = critical_dt_state(state, params, z_floor)
     dt = params.dt if params.dt is not None else params.dt_safety * dtc
     check_dt(dt, dtc)
     return float(dt)
@@ -32,7 +33,7 @@ def check_dt(dt: float, dt_crit: float) -> None:
     """Refuse a time step over the stability limit (ValueError naming ``dt``)."""
     if not (dt > 0.0) or dt > dt_crit:
         raise ValueError(f"time step dt={dt:.6g} s exceeds the critical step dt_crit="
-                         f"{dt_crit:.6g} s (dt_crit = min sqrt(m/kn)); reduce params.dt "
+                         f"{dt_crit:.6g} s (Gershgorin bound of the contact network); reduce params.dt "
                          "or params.dt_safety")
 
 
@@ -47,9 +48,10 @@ def _ensure_history(state: RveState, params) -> None:
 def run_steps(state: RveState, params, *, n_total: int, stop_mode: int = STOP_FIXED,
               h_path: np.ndarray | None = None, servo: dict | None = None,
               record_every: int = 0, n_records: int = 0,
-              capacity: int | None = None) -> StepOutcome:
+              capacity: int | None = None, z_floor: float = 1.0) -> StepOutcome:
     """Advance ``state`` in place by up to ``n_total`` DEM steps (one numba call per
-    buffer overflow, none per step).
+    buffer overflow, none per step).  The time step is set once, from the contact network at
+    the start (:func:`time_step`; ``z_floor`` for calls that densify the packing).
 
     Parameters
     ----------
@@ -61,7 +63,7 @@ def run_steps(state: RveState, params, *, n_total: int, stop_mode: int = STOP_FI
         1.5x and the loop resumes at the same step, so the result does not depend on it.
     """
     _ensure_history(state, params)
-    dt = time_step(state, params)
+    dt = time_step(state, params, z_floor)
     state.dt = dt
     if state.skin <= 0.0:
         raise ValueError("state.skin must be > 0")

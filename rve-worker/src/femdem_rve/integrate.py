@@ -17,12 +17,32 @@ homothetic cell; the fictitious ``-L u`` term of SLLOD is neglected).  The rotat
 ``R`` of each cell increment moves no contact (the contact frames and ``u`` co-rotate),
 so a superposed rigid rotation is exactly objective.
 
-Critical time step (THE convention): ``dt_crit = min_i sqrt(m_i / kn_i,max)`` with
-``kn_i,max`` the normal stiffness of disc ``i`` against the largest disc, also bounded
-by the rotational modes ``sqrt(I_i / (ks_i,max R_i^2))`` and, with moments,
-``sqrt(I_i / kr_i,max)``; with the normal dashpot (ratio ``zeta``) it is multiplied by
-``sqrt(1 + zeta^2) - zeta`` (stability limit of the explicit damped oscillator,
-0.414 at critical damping).  ``dt = dt_safety dt_crit``; a larger ``dt`` is refused.
+Critical time step (THE convention): the stability limit of the leapfrog scheme for the
+linearised contact network of the current configuration, bounded from above by Gershgorin's
+theorem (block rows of 3 degrees of freedom per disc, ``u_x, u_y, theta``, scaled by
+``M^-1/2``): with, per contact ``c = (i, j)``, ``a_i = 1/m_i`` (normal direction),
+``b_i = 1/m_i + R_i^2/I_i`` (tangential direction incl. the spin) and ``k_n, k_s, k_r, c_n``::
+
+    omega_max^2 <= max_i sum_c [k_n (a_i + sqrt(a_i a_j)) + k_s (b_i + sqrt(b_i b_j))
+                                + k_r (1/I_i + 1/sqrt(I_i I_j))]
+    gamma_max   <= max_i sum_c c_n (a_i + sqrt(a_i a_j))       (normal dashpot, c_n = 2 zeta sqrt(m_eff k_n))
+    dt_crit      = 2 / (sqrt(omega_max^2 + gamma_max^2 / 4) + gamma_max / 2)
+
+the last line is the exact limit of the explicit damped oscillator in this scheme
+(``dt omega <= 2 (sqrt(1 + zeta^2) - zeta)``, the damping force taking the half-step
+velocity).  Without friction and bonds the tangential spring never acts (``k_s`` = 0 here).
+The contacts counted are those that touch or are bonded; a disc with fewer
+contacts is counted as touching the largest disc once at least, so a loose or isolated
+state still gets a finite step.  Unlike ``min sqrt(m/k)`` the bound shrinks with the coordination
+number (a dense packing of equal discs: ``omega^2 ~ 2 Z k / m``), so ``0.9 dt_crit`` is
+stable on dense packings (issue 9, case 8).  Without any damping (no dashpot, no local
+damping) the assembly is conservative and a second limit applies: a binary collision must
+span ``COLLISION_STEPS`` = 10 steps, ``dt <= pi sqrt(m_eff / k_n) / 10`` for the stiffest pair
+(each disc against the largest and against its equal), because the leapfrog energy error at
+each contact onset accumulates in an agitated undamped assembly (measured: a kicked
+frictionless packing blows up at 0.5-0.9 of the linear bound, standard MD practice).  Contacts that form during a run are not in the
+bound: ``dt_safety`` < 1 covers them.  ``dt = dt_safety dt_crit``; a larger ``dt`` is
+refused.
 
 Determinism: every kernel is ``@njit(cache=True, nogil=True, error_model="numpy")``
 (no fastmath, no parallel reductions; ``error_model="numpy"`` only drops the
@@ -38,35 +58,124 @@ from .cell import cell_area, stretch_bounds
 from .contact_law import contact_forces
 from .neighbours import rebuild
 
-__all__ = ["critical_dt", "run_loop", "STOP_FIXED", "STOP_RELAX", "STOP_SERVO"]
+__all__ = ["critical_dt", "critical_dt_state", "run_loop", "STOP_FIXED", "STOP_RELAX", "STOP_SERVO"]
 
 STOP_FIXED = 0
 STOP_RELAX = 1
 STOP_SERVO = 2
+PREP_Z_FLOOR = 4.0  # contacts per disc assumed while a packing is compacted (2D jamming: Z ~ 4)
+COLLISION_STEPS = 10.0  # steps per binary collision in a conservative (undamped) assembly
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _pair_rows(i, j, radius, mass, inertia, kn_const, e_mod, ks_kn, kr_beta, kr_const, moments, zeta):
+    """Gershgorin row contributions (stiffness to ``i``, to ``j``; damping to ``i``, to ``j``)
+    of one contact (see the module docstring)."""
+    ri = radius[i]
+    rj = radius[j]
+    kn = kn_const if kn_const > 0.0 else e_mod * 2.0 * ri * rj / (ri + rj)
+    ks = ks_kn * kn
+    kr = 0.0
+    if moments:
+        reff = ri * rj / (ri + rj)
+        kr = kr_const if kr_const > 0.0 else kr_beta * ks * reff * reff
+    ai = 1.0 / mass[i]
+    aj = 1.0 / mass[j]
+    bi = ai + ri * ri / inertia[i]
+    bj = aj + rj * rj / inertia[j]
+    ii = 1.0 / inertia[i]
+    ij = 1.0 / inertia[j]
+    off = kn * np.sqrt(ai * aj) + ks * np.sqrt(bi * bj) + kr * np.sqrt(ii * ij)
+    ci = 0.0
+    cj = 0.0
+    if zeta > 0.0:
+        cn = 2.0 * zeta * np.sqrt(mass[i] * mass[j] / (mass[i] + mass[j]) * kn)
+        ci = cn * (ai + np.sqrt(ai * aj))
+        cj = cn * (aj + np.sqrt(ai * aj))
+    return kn * ai + ks * bi + kr * ii + off, kn * aj + ks * bj + kr * ij + off, ci, cj
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _dt_crit_kernel(radius, mass, inertia, s, h, pi, pj, img, m, bonded, use_network, z_floor,
+                    kn_const, e_mod, ks_kn, kr_beta, kr_const, moments, zeta, conservative):
+    n = radius.shape[0]
+    big = 0
+    for k in range(n):
+        if radius[k] > radius[big]:
+            big = k
+    krow = np.zeros(n)
+    crow = np.zeros(n)
+    if use_network:
+        for c in range(m):
+            i = pi[c]
+            j = pj[c]
+            dsx = s[j, 0] - s[i, 0] + img[c, 0]
+            dsy = s[j, 1] - s[i, 1] + img[c, 1]
+            lx = h[0, 0] * dsx + h[0, 1] * dsy
+            ly = h[1, 0] * dsx + h[1, 1] * dsy
+            rs = radius[i] + radius[j]
+            touch = lx * lx + ly * ly < rs * rs
+            if bonded.shape[0] > 0 and bonded[c] != 0:
+                touch = True
+            if touch:
+                k_i, k_j, c_i, c_j = _pair_rows(i, j, radius, mass, inertia, kn_const, e_mod, ks_kn,
+                                                kr_beta, kr_const, moments, zeta)
+                krow[i] += k_i
+                krow[j] += k_j
+                crow[i] += c_i
+                crow[j] += c_j
+    w2 = 0.0
+    g = 0.0
+    t_coll = np.inf
+    for k in range(n):  # floor: every disc touches the largest disc z_floor times
+        k_f, _, c_f, _ = _pair_rows(k, big, radius, mass, inertia, kn_const, e_mod, ks_kn,
+                                    kr_beta, kr_const, moments, zeta)
+        w2 = max(w2, max(krow[k], z_floor * k_f))
+        g = max(g, max(crow[k], z_floor * c_f))
+        if conservative:  # collision time of k against the largest disc and against its equal
+            rb = radius[big]
+            rk = radius[k]
+            kn_b = kn_const if kn_const > 0.0 else e_mod * 2.0 * rk * rb / (rk + rb)
+            kn_k = kn_const if kn_const > 0.0 else e_mod * rk
+            t_coll = min(t_coll, np.pi * np.sqrt(mass[k] * mass[big] / (mass[k] + mass[big]) / kn_b))
+            t_coll = min(t_coll, np.pi * np.sqrt(0.5 * mass[k] / kn_k))
+    dt_lin = 2.0 / (np.sqrt(w2 + 0.25 * g * g) + 0.5 * g)
+    return min(dt_lin, t_coll / COLLISION_STEPS)
+
+
+def _law_args(params):
+    zeta = float(params.viscous_zeta) if params.viscous else 0.0
+    conservative = zeta <= 0.0 and not (params.local_damping and params.local_alpha > 0.0)
+    # without friction and bonds the tangential force is always clipped to 0: no tangential spring
+    ks_kn = 0.0 if (params.friction_deg == 0.0 and not params.bonds) else float(params.ks_kn)
+    return (float(params.kn) if params.kn is not None else 0.0, float(params.E), ks_kn,
+            float(params.rolling_beta), float(params.kr) if params.kr is not None else 0.0,
+            bool(params.moments), zeta, conservative)
+
+
+_NO_BONDS = np.zeros(0, np.uint8)
+_NO_S = np.zeros((0, 2))
+_NO_I = np.zeros(0, np.int32)
+_NO_IMG = np.zeros((0, 2), np.int32)
 
 
 def critical_dt(radius: np.ndarray, mass: np.ndarray, inertia: np.ndarray, params) -> float:
-    """Critical time step [s] of the leapfrog scheme (see module docstring)."""
-    rmax = float(radius.max())
-    if params.kn is not None:
-        kn = np.full_like(radius, params.kn)
-    else:
-        kn = params.E * 2.0 * radius * rmax / (radius + rmax)
-    dt2 = mass / kn
-    ks = params.ks_kn * kn
-    if ks.max() > 0.0:
-        dt2 = np.minimum(dt2, inertia / (ks * radius * radius))
-    if params.moments:
-        reff = radius * rmax / (radius + rmax)
-        kr = np.full_like(radius, params.kr) if params.kr is not None else \
-            params.rolling_beta * ks * reff * reff
-        if kr.max() > 0.0:
-            dt2 = np.minimum(dt2, np.where(kr > 0, inertia / np.where(kr > 0, kr, 1.0), np.inf))
-    dtc = float(np.sqrt(dt2.min()))
-    if params.viscous and params.viscous_zeta > 0.0:
-        z = float(params.viscous_zeta)
-        dtc *= np.sqrt(1.0 + z * z) - z
-    return dtc
+    """Critical time step [s] of discs that each touch the largest disc once (the floor of
+    :func:`critical_dt_state`, for a state without contacts; see the module docstring)."""
+    return float(_dt_crit_kernel(np.ascontiguousarray(radius, np.float64), np.ascontiguousarray(mass, np.float64),
+                                 np.ascontiguousarray(inertia, np.float64), _NO_S, np.eye(2), _NO_I, _NO_I,
+                                 _NO_IMG, 0, _NO_BONDS, False, 1.0, *_law_args(params)))
+
+
+def critical_dt_state(state, params, z_floor: float = 1.0) -> float:
+    """Critical time step [s] of the contact network of ``state`` (touching or bonded contacts,
+    Gershgorin bound; see the module docstring).  ``z_floor``: every disc is counted as touching
+    the largest disc at least ``z_floor`` times (1; :func:`~femdem_rve.packing.prepare_rve`
+    uses :data:`PREP_Z_FLOOR` because one compaction call turns a gas into a dense packing)."""
+    bonded = state.bonded if state.bonded is not None else _NO_BONDS
+    return float(_dt_crit_kernel(state.radius, state.mass, state.inertia, state.s, np.ascontiguousarray(state.h),
+                                 state.pi, state.pj, state.img, int(state.m), bonded, True, float(z_floor),
+                                 *_law_args(params)))
 
 
 @njit(cache=True, nogil=True, error_model="numpy")

@@ -15,7 +15,7 @@ import numpy as np
 from numba import njit
 
 from .engine import run_steps, time_step
-from .integrate import STOP_SERVO
+from .integrate import PREP_Z_FLOOR, STOP_SERVO
 from .neighbours import choose_r_cut, rebuild
 from .sieve import sample_diameters
 from .state import RveState
@@ -172,7 +172,7 @@ def prepare_rve(n_grains: int, d_min: float, d_max: float, sieve, solid_fraction
     target = -p0 * np.eye(2)
     servo = dict(l_presc=np.zeros((2, 2)), mask=np.ones((2, 2)), target=target, scale=0.5 * p0,
                  rate_max=0.0, tol=tol_p)
-    rate = compaction_strain_per_step / time_step(state, prep)
+    rate = compaction_strain_per_step / time_step(state, prep, PREP_Z_FLOOR)
     # phase 1: fast shrink until every stress component is within 50 % of the target
     # (no equilibrium test); then the servo at 1/10 and, if needed, 1/100 of the rate
     # until within tol_p with unbalanced < tol_unbalanced
@@ -185,7 +185,7 @@ def prepare_rve(n_grains: int, d_min: float, d_max: float, sieve, solid_fraction
         servo["tol"] = tol
         # the fast phase drives the diagonal only; the shear servo joins when slow
         servo["mask"] = np.eye(2) if factor == 1.0 else np.ones((2, 2))
-        out = run_steps(state, pp, n_total=max_steps, stop_mode=STOP_SERVO, servo=servo)
+        out = run_steps(state, pp, n_total=max_steps, stop_mode=STOP_SERVO, servo=servo, z_floor=PREP_Z_FLOOR)
         steps += out["steps"]
         converged = bool(out["converged"])
         if converged and pp is prep:

@@ -30,7 +30,8 @@ def base_params(**kw):
     """Constant-stiffness, critically damped DEM parameters (kn = 1e7 N/m/m, fast to relax)."""
     from femdem_rve.params import DemParams
 
-    p = DemParams(kn=1e7, ks_kn=0.5, friction_deg=30.0, dt_safety=0.3, tol_unbalanced=1e-3,
+    # dt_safety 0.6 of the network bound ~ 0.3 sqrt(m / kn) on these dense packings
+    p = DemParams(kn=1e7, ks_kn=0.5, friction_deg=30.0, dt_safety=0.6, tol_unbalanced=1e-3,
                   tol_stress=1e-5, strain_per_step=2e-5, max_steps=20_000)
     return dataclasses.replace(p, **kw)
 

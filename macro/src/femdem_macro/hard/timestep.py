@@ -4,8 +4,9 @@
   ``dt = dt_safety dt_crit`` with and without viscous damping (friction 89°: little sliding):
   no NaN, and the total energy (kinetic + elastic springs) stays bounded: it may not exceed its
   start by more than 2 % with damping, 25 % without (undamped frictionless packings gain energy
-  slowly through contact onsets even at 0.3 dt_crit; a blow-up multiplies it by 1e6 or more).
-  Measured: 0.9 dt_crit is NOT stable (see :data:`KNOWN_UNSTABLE`);
+  slowly through contact onsets; a blow-up multiplies it by 1e6 or more). ``dt_crit`` is the
+  Gershgorin bound of the contact network (``femdem_rve.integrate``), with the collision limit
+  of an undamped assembly: every variant, 0.9 dt_crit included, must hold;
 * above dt_crit the run is refused before any step: the scene schema refuses ``dt_safety > 1``
   (a SceneError naming the field), DemParams refuses it (ValueError), and the engine refuses an
   explicit ``params.dt > dt_crit`` (ValueError from ``check_dt``) without touching the state.
@@ -69,9 +70,9 @@ def _refusals() -> dict:
     p = base_params(viscous=False)
     st = tiny_packing(20, p)
     before = st.s.copy()
-    from femdem_rve.integrate import critical_dt
+    from femdem_rve.integrate import critical_dt_state
 
-    dtc = critical_dt(st.radius, st.mass, st.inertia, p)
+    dtc = critical_dt_state(st, p)
     try:
         time_step(st, dataclasses.replace(p, dt=1.01 * dtc))
         out["engine"] = None
@@ -95,13 +96,14 @@ VARIANTS = {  # name: (viscous, ks_kn, dt_safety, energy bound E_max / E_0)
     "undamped-ks0-0.3": (False, 0.0, 0.3, 1.25),
     "undamped-ks0-0.9": (False, 0.0, 0.9, 1.10),
 }
-KNOWN_UNSTABLE = ("viscous-0.9", "undamped-ks0-0.9")
-# stable on the 50- and 100-disc packings, energy x 39 on the 40-disc one: reported, not asserted
-REPORTED_ONLY = ("undamped-ks0.5-0.9",)
+# Before the network bound (dt_crit = min sqrt(m/kn)), "viscous-0.9" and "undamped-ks0-0.9" blew
+# up; none is known unstable now.
+KNOWN_UNSTABLE: tuple[str, ...] = ()
+REPORTED_ONLY: tuple[str, ...] = ()
 
 
 def _run_variant(st0, viscous, ks_kn, dt_safety, total):
-    from femdem_rve.integrate import critical_dt
+    from femdem_rve.integrate import critical_dt_state
     from femdem_rve.job import run_increment
 
     p = base_params(dt_safety=dt_safety, viscous=viscous, local_damping=False, friction_deg=89.0, ks_kn=ks_kn)
@@ -114,23 +116,26 @@ def _run_variant(st0, viscous, ks_kn, dt_safety, total):
     chunk = total // 20
     pc = dataclasses.replace(p, fixed_steps=chunk)
     e, s = [energy(st, p)["total"]], st
+    ratios, dtcs = [], []
     with np.errstate(all="ignore"):
         for _ in range(total // chunk):
+            dtc = critical_dt_state(s, p)  # each call takes the step of its start network
             s, r = run_increment(s, np.zeros((2, 2)), pc, mode="fixed")
+            ratios.append(s.dt / dtc)
+            dtcs.append(dtc)
             e.append(energy(s, p)["total"])
     e = np.array(e)
-    dtc = critical_dt(st.radius, st.mass, st.inertia, p)
+    ratios = np.array(ratios)
     return {"finite": all_finite([e, s.u, s.s, s.omega, r.sigma]), "E_max_over_E0": float(np.max(e) / e[0]),
-            "E_end_over_E0": float(e[-1] / e[0]), "steps": int(s.step), "dt_over_dt_crit": s.dt / dtc}
+            "E_end_over_E0": float(e[-1] / e[0]), "steps": int(s.step),
+            "dt_over_dt_crit": float(ratios[np.argmax(np.abs(ratios - dt_safety))]),
+            "dt_crit_range_s": [float(min(dtcs)), float(max(dtcs))]}
 
 
 def case_timestep(quick: bool = True) -> dict:
     """Case 8: 1e5 steps (full: 3e5) on 40 discs (full: 100) per variant of :data:`VARIANTS`.
 
-    ``checks`` hold the variants expected stable; the variants of :data:`KNOWN_UNSTABLE` (a
-    measured engine limitation: ``dt_crit = min sqrt(m/kn)`` ignores the coordination number,
-    the leapfrog limit of a packing is about 2 / sqrt(2 Z kn / m)) are reported under
-    ``known_unstable`` and asserted by an xfail test.
+    ``checks`` hold every variant (all must be stable, 0.9 dt_crit included).
     """
     n, total = (40, 100_000) if quick else (100, 300_000)
     t0 = time.perf_counter()
