@@ -6,6 +6,7 @@ import time
 from pathlib import Path
 
 from fastapi.testclient import TestClient
+from ready_helpers import wait_ready
 
 __all__ = ["ROOT", "PLATE", "wait_for_state"]
 
@@ -56,26 +57,15 @@ class ApiProcess:
         import subprocess
         import sys
 
-        import httpx
-
         cmd = [sys.executable, str(Path(__file__).with_name("api_test_server.py")), "--port", str(self.port),
                "--data", str(self.data), "--steps", str(self.steps), "--delay", str(self.delay_s)]
         if self.token:
             cmd += ["--token", self.token]
         self.log = open(self.log_path, "ab")
         self.proc = subprocess.Popen(cmd, stdout=self.log, stderr=subprocess.STDOUT)
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if self.proc.poll() is not None:
-                raise RuntimeError(f"API process exited with {self.proc.returncode}: {self.log_path.read_text()[-2000:]}")
-            try:
-                if httpx.get(self.url + "/readyz", timeout=1.0).status_code == 200:
-                    return self
-            except httpx.HTTPError:
-                pass
-            time.sleep(0.1)
-        self.stop()
-        raise RuntimeError(f"API process not ready within {timeout_s} s: {self.log_path.read_text()[-2000:]}")
+        wait_ready(self.url, self.proc, timeout_s=timeout_s, what="API process", log_path=self.log_path,
+                   on_timeout=self.stop)
+        return self
 
     def kill(self) -> None:
         """SIGKILL: no shutdown handler runs."""

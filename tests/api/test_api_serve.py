@@ -6,12 +6,12 @@ import importlib.util
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import httpx
 import pytest
 from api_test_helpers import PLATE, free_port, wait_for_state
+from ready_helpers import wait_ready
 
 FEMDEM = Path(sys.executable).with_name("femdem")
 
@@ -25,16 +25,11 @@ def test_femdem_serve_answers_and_stops_on_sigterm(tmp_path: Path) -> None:
                              "--workers", "0", "--broker", "tcp://127.0.0.1:*"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     try:
         url = f"http://127.0.0.1:{port}"
-        deadline = time.monotonic() + 30
-        while True:
-            try:
-                if httpx.get(url + "/readyz", timeout=1).status_code == 200:
-                    break
-            except httpx.HTTPError:
-                pass
-            assert proc.poll() is None, proc.stdout.read().decode()[-2000:]
-            assert time.monotonic() < deadline, "femdem serve did not become ready"
-            time.sleep(0.1)
+        try:
+            wait_ready(url, proc, timeout_s=30, what="femdem serve")
+        except RuntimeError as exc:
+            out = proc.stdout.read().decode()[-2000:] if proc.poll() is not None else ""
+            raise AssertionError(f"{exc}\n{out}") from exc
         assert httpx.get(url + "/healthz").json() == {"status": "ok"}
         assert httpx.get(url + "/ui").status_code == 200
         assert (tmp_path / "data" / "runs.sqlite3").exists()

@@ -1,16 +1,48 @@
-"""``femdem reproduce concrete --quick`` end to end (reduced gradings, about 20 s)."""
+"""``femdem reproduce concrete --quick`` end to end through the CLI with its output piped (reduced
+gradings, about 20 s on a free core): the study, and the progress summary line of a non-terminal."""
 import json
+import re
+import resource
+import subprocess
+import sys
 
-from femdem_macro.reproduce_concrete import markdown_tables, reproduce_concrete
+from femdem_macro.reproduce_concrete import case_count, markdown_tables
+
+SUMMARY = re.compile(r"femdem reproduce concrete --quick completed: (\d+) steps \((\d+)/(\d+) specimens\), "
+                     r"wall time ([\d.]+) s, core-seconds ([\d.]+)")
+
+
+def _children_cpu_s() -> float:
+    c = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return c.ru_utime + c.ru_stime
 
 
 def test_reproduce_concrete_quick(tmp_path):
-    d = reproduce_concrete(quick=True, out_dir=tmp_path / "out", figures_dir=tmp_path / "fig",
-                           results_dir=tmp_path / "res")
-    assert d["ok"]
-    saved = json.loads(open(d["results"]).read())
+    cpu0 = _children_cpu_s()
+    p = subprocess.run([sys.executable, "-c", "from femdem_protocol.cli import main; main()", "reproduce", "concrete",
+                        "--quick"], cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    child_cpu = _children_cpu_s() - cpu0
+    assert p.returncode == 0, p.stderr[-3000:]
+    results = re.search(r"^results: (.+)$", p.stdout, re.M).group(1)
+    saved = json.loads((tmp_path / results).read_text())
     assert {"baseline", "grading", "velocity", "sensitivity", "scatter"} <= set(saved)
-    assert len(d["figures"]) == 8
+    assert len(re.findall(r"^figures: ", p.stdout, re.M)) == 8
     assert "Sensitivity" in markdown_tables(saved)
     b = saved["baseline"]
-    assert b["compression"]["peak_stress"] > 10 * b["tension"]["peak_stress"] > 0
+    assert 6 < b["compression"]["peak_stress"] / b["tension"]["peak_stress"] < 14  # the paper's two sets
+
+    # the summary line: one unwrapped line on stderr, no bar redrawn into the pipe
+    lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
+    assert sum(bool(SUMMARY.fullmatch(ln)) for ln in lines) == 1, p.stderr[-3000:]
+    assert not any("━" in ln for ln in lines), "no progress bar drawn into a pipe"
+    steps, done, total, wall, core = SUMMARY.search(p.stderr).groups()
+    cases = ([b["compression"], b["tension"], b["tension_comp_params"]] + saved["grading"]["compression"]
+             + saved["grading"]["tension"] + saved["velocity"]["compression"] + saved["velocity"]["tension"])
+    n_sens = 1 + len(saved["sensitivity"]["rows"])
+    n_scatter = sum(len(saved["scatter"][k]["peaks"]) for k in ("compression", "tension", "tension_comp_params"))
+    assert int(done) == int(total) == case_count(True) == len(cases) + n_sens + n_scatter
+    assert int(steps) >= sum(c["steps"] for c in cases) + saved["sensitivity"]["reference"]["steps"] > 0
+    # wall time: within the study's own measurement and the process's; core-seconds: at most the CPU
+    # time the kernel charged the child process (which also imported Python and numba before the bar)
+    assert saved["total_s"] <= float(wall) + 0.1
+    assert 0.3 * child_cpu <= float(core) <= child_cpu + 0.1, (core, child_cpu)

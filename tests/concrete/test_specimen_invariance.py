@@ -12,7 +12,7 @@ P = DemParams(E=380e9, ks_kn=0.2, friction_deg=30.0, cohesion_Pa=2.5e6, tensile_
 
 @pytest.fixture(scope="module")
 def spec():
-    return prepare_specimen(square_polygon(0.04), 2e-3, 8e-3, 0.55, 2.4, 5, 0.04)
+    return prepare_specimen(square_polygon(0.04), 2e-3, 8e-3, 0.55, 1.05, 5, 0.04)
 
 
 def test_deterministic(spec):

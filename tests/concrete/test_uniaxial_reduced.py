@@ -1,5 +1,6 @@
-"""Uniaxial tests on reduced gradings (full specimen outlines, d_min = 2-4 mm): strength of the
-order of the paper's, tension/compression ratio, crack orientation, bounded post-peak."""
+"""Uniaxial tests on reduced gradings (full specimen outlines, dense packing, d_min = 2-4 mm):
+strength of the order of the paper's (with the calibrated stress scale), tension/compression
+ratio, crack orientation, bounded post-peak."""
 import tomllib
 from pathlib import Path
 
@@ -14,6 +15,11 @@ ROOT = Path(__file__).parents[2]
 @pytest.fixture(scope="module")
 def comp():
     return uniaxial_case("compression", 2e-3, keep=True)
+
+
+@pytest.fixture(scope="module")
+def tens():
+    return uniaxial_case("tension", 2e-3, keep=True)
 
 
 @pytest.fixture(scope="module")
@@ -32,10 +38,13 @@ def test_compressive_strength_of_the_papers_order(comp):
     assert 5e-4 < comp["strain_at_peak"] < 1e-2
 
 
-def test_tension_compression_ratio(comp, tens_same):
-    """Same bond parameters in both tests: f_t / f_c in [1/13, 1/6] (concrete: about 1/8 - 1/12)."""
-    ratio = tens_same["peak_stress"] / comp["peak_stress"]
-    assert 1 / 13 < ratio < 1 / 6
+def test_tension_compression_ratio(comp, tens, tens_same):
+    """The paper's two parameter sets (tension c = 1.0, t = 0.5 MPa): f_t / f_c in [1/14, 1/7]
+    (concrete: about 1/8 - 1/12); the same set in both tests makes tension relatively stronger
+    (the ratio scales with the bond strengths, about 2.5 times)."""
+    ratio = tens["peak_stress"] / comp["peak_stress"]
+    assert 1 / 14 < ratio < 1 / 7
+    assert 2.0 < tens_same["peak_stress"] / tens["peak_stress"] < 3.0
 
 
 def test_crack_orientation(comp, tens_same):

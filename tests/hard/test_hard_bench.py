@@ -9,7 +9,11 @@ def test_every_case_is_registered():
 
 
 def test_run_hard_bench_writes_the_case_json(tmp_path):
-    out = run_hard_bench(True, tmp_path, only=["avalanche-rve"])
+    from femdem_protocol.progress import command_progress
+
+    with command_progress("femdem bench hard", 1) as bar:  # what `femdem bench hard` wraps it in
+        out = run_hard_bench(True, tmp_path, only=["avalanche-rve"])
+    assert bar.done == 1
     assert out["passed"] == {"avalanche-rve": True}
     doc = json.loads((tmp_path / "hard-avalanche-rve.json").read_text())
     assert doc["quick"] is True and doc["command"] == "femdem bench hard --quick"

@@ -29,7 +29,7 @@ def test_run_job_bytes_round_trip(packed, params_elastic):
     d = np.array([[-1e-4, 0.0], [0.0, 5e-5]])
     P, snap, info = run_job(encode(packed), d, params_elastic, tangent=True)
     new, res = run_increment(packed, d, params_elastic, tangent=True)
-    assert P.tobytes() == res.P.tobytes() and snap == encode(new, level=1)  # run_job's fast zlib level
+    assert P.tobytes() == res.P.tobytes() and snap == encode(new, compress=False)  # run_job: uncompressed
     assert info["converged"] and np.asarray(info["tangent"]).shape == (2, 2, 2, 2)
     np.testing.assert_allclose(decode(snap).F, np.eye(2) + d, rtol=0, atol=1e-15)
     # a perturbed tangent run keeps no state: same P, no snapshot encoded

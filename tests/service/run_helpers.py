@@ -11,6 +11,7 @@ import tomllib
 from pathlib import Path
 
 from femdem_protocol.scene import parse_scene
+from ready_helpers import wait_ready
 
 ROOT = Path(__file__).resolve().parents[2]
 DEMO = ROOT / "scenes" / "demo-two-scale.toml"
@@ -114,26 +115,14 @@ class ServeProcess:
         return f"tcp://127.0.0.1:{self.broker_port}"
 
     def start(self, timeout_s: float = 60.0) -> "ServeProcess":
-        import httpx
-
         cmd = [sys.executable, "-c", "from femdem_protocol.cli import main; main()", "serve",
                "--port", str(self.port), "--data", str(self.data), "--workers", str(self.workers),
                "--broker", self.broker_url, "--store", self.store_url]
         self.proc = subprocess.Popen(cmd, stdout=open(self.log_path, "ab"), stderr=subprocess.STDOUT,
                                      stdin=subprocess.DEVNULL)
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if self.proc.poll() is not None:
-                raise RuntimeError(f"femdem serve exited with {self.proc.returncode}: "
-                                   f"{self.log_path.read_text()[-3000:]}")
-            try:
-                if httpx.get(self.url + "/readyz", timeout=1.0).status_code == 200:
-                    return self
-            except httpx.HTTPError:
-                pass
-            time.sleep(0.1)
-        self.kill()
-        raise RuntimeError(f"femdem serve not ready within {timeout_s} s: {self.log_path.read_text()[-3000:]}")
+        wait_ready(self.url, self.proc, timeout_s=timeout_s, what="femdem serve", log_path=self.log_path,
+                   on_timeout=self.kill)
+        return self
 
     def kill(self) -> None:
         """SIGKILL (no shutdown handler runs)."""

@@ -127,3 +127,30 @@ def test_service_backend_reproduces_the_in_process_backend_bit_for_bit(tmp_path)
     for a, b in zip(replies["local"], replies["service"]):
         assert np.array_equal(a.P, b.P) and a.out_key == b.out_key and a.converged == b.converged
     assert replies["local_snap"] == replies["service_snap"]
+
+
+def test_dem_kind_result_carries_bond_counts_over_the_wire(dem_api, tmp_path):
+    """A periodic chain of two bonded discs (1.9 mm apart, radii 1 mm, cell 3.8 mm wide) stretched
+    20 %: both bonds break in tension. The Result's info map (optional keys, protocol 1.0 unchanged)
+    carries bonds_initial = 2 and bonds_intact = 0 through encode/decode; no keys without bonds."""
+    from femdem_protocol.wire import decode, encode
+    from femdem_rve.packing import make_state
+    from femdem_rve.params import DemParams
+    from femdem_rve.snapshot import encode as encode_rve
+
+    p = DemParams(kn=1e6, E=1.0, max_steps=10, fixed_steps=5, substeps=50, bonds=True, cohesion_Pa=1.0,
+                  tensile_Pa=1.0)
+    st = make_state(np.array([1e-3, 1e-3]), np.array([[0.25, 0.5], [0.75, 0.5]]), np.diag([3.8e-3, 0.02]), p)
+    assert st.m == 2  # the direct pair and the pair across the periodic boundary
+    st.bonded = np.ones(st.m, np.uint8)
+    store = open_store(f"local:{tmp_path / 's'}")
+    key = K.snapshot_key("r", 0, 0, "init")
+    store.put(key, encode_rve(st))
+    job = Job(id="b", kind="dem", run="r", gp=0, step=1, snapshot_key=key, dF=np.diag([0.2, 0.0]),
+              params={**dataclasses.asdict(p), "_mode": "fixed"})
+    res = decode(encode(kinds.run_dem(job, kinds.JobContext(store=store, worker="t"))))
+    assert (res.info["bonds_initial"], res.info["bonds_intact"], res.info["broken_bonds"]) == (2, 0, 2)
+    store.put(K.snapshot_key("r", 1, 0, "init"), _tiny_rve()[1])
+    plain_job = dataclasses.replace(job, id="n", snapshot_key=K.snapshot_key("r", 1, 0, "init"),
+                                    params={**dataclasses.asdict(_tiny_rve()[0]), "_mode": "fixed"})
+    assert "bonds_initial" not in kinds.run_dem(plain_job, kinds.JobContext(store=store)).info

@@ -10,6 +10,7 @@ import json
 import time
 from pathlib import Path
 
+from femdem_protocol import progress
 from .hard import CASES
 
 __all__ = ["run_hard_bench", "CASE_FUNCTIONS"]
@@ -53,6 +54,9 @@ def run_hard_bench(quick: bool, out_dir, *, figure_dir=None, only=None) -> dict:
     summary: dict = {"quick": bool(quick), "passed": {}, "wall_s": {}}
     for name in (only or CASE_FUNCTIONS):
         t0 = time.perf_counter()
+        bar = progress.current()
+        if bar is not None:
+            bar.set_info(name)
         if name == "eps-sweep":
             res = funcs[name](quick, figure=str(Path(figure_dir) / "hard-eps-sweep.png"))
         else:
@@ -63,4 +67,6 @@ def run_hard_bench(quick: bool, out_dir, *, figure_dir=None, only=None) -> dict:
         (out_dir / f"hard-{name}.json").write_text(json.dumps(res, indent=1, default=str))
         summary["passed"][name] = res["passed"]
         summary["wall_s"][name] = round(time.perf_counter() - t0, 2)
+        progress.log(f"  {name}: {'passed' if res['passed'] else 'FAILED'} ({summary['wall_s'][name]:.1f} s)")
+        progress.advance(info=name)
     return summary

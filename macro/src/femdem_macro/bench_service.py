@@ -1,5 +1,6 @@
 """Service benchmark: broker throughput with no-op jobs, per-job overhead with a 50 kB snapshot,
-and (once the DEM job kind is usable) the DEM-time fraction and the 2-worker speed-up.
+the overhead of ``dem`` jobs as a fraction of their DEM time with its split per stage
+(:func:`stage_ledger`), and the 2-worker speed-up.
 
 Writes ``bench/results/service-<YYYY-MM-DD>.json``. Run::
 
@@ -24,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from femdem_protocol import progress
 from femdem_macro.service import Broker, BrokerClient, LocalPool
 from femdem_protocol import keys as K
 from femdem_protocol.messages import Job, Result
@@ -232,11 +234,73 @@ def _dem_rve(scene):
 _DF = np.array([[-2e-4, 5e-5], [5e-5, 1e-4]])  # a typical macro increment (0.02 % axial strain)
 
 
+def _dem(r: Result) -> float:
+    """DEM compute time of a job [s]: ``run_increment`` alone (``info["time_s"]``), without the
+    snapshot decoding/encoding, store I/O and parameter handling around it in the worker."""
+    return float(r.info["time_s"])
+
+
+def _iteration_jobs(params: dict, key_of, trial_of, n_gp: int, trace: bool) -> list[Job]:
+    """One Newton iteration: per Gauss point a base job (stores its trial) and 4 perturbed jobs
+    loaded in the base job's sub-steps (``_substeps_like``), as the RVE material sends them."""
+    eps = 2e-5
+    extra = {"_trace": True} if trace else {}
+    jobs = []
+    for g in range(n_gp):
+        jobs.append(Job(kind="dem", run="dem", gp=g, step=1, snapshot_key=key_of(g), trial_key=trial_of(g),
+                        params={**params, **extra}, dF=_DF))
+        for m in range(4):
+            d = _DF.copy()
+            d[m // 2, m % 2] += eps
+            jobs.append(Job(kind="dem", run="dem", gp=g, step=1, snapshot_key=key_of(g),
+                            params={**params, **extra, "_substeps_like": _DF.ravel().tolist()}, dF=d))
+    return jobs
+
+
+#: the worker-side stages of :func:`stage_ledger`, in job order
+STAGES = ("head", "gap", "pre", "encode", "store", "post", "tail")
+
+
+def stage_ledger(t_start: float, t_end: float, results: list[Result]) -> dict:
+    """Split the wall time of one ``map`` through ONE single-threaded worker into DEM and overhead.
+
+    ``results`` carry ``info["trace"]`` (``_trace`` jobs; ``time.perf_counter`` stamps, one clock
+    for all processes of a host) and are sorted here by the time the worker dequeued them. The
+    stages add up exactly: ``t_end - t_start = dem + head + gap + pre + encode + store + post + tail``
+    with (all [s], summed over the jobs)
+
+    * head: ``map`` called -> the worker starts the first job (client encoding, broker, transport);
+    * gap: a job done -> the next one dequeued (result encoding and hand-off to the socket thread,
+      waiting for the GIL or for the next job);
+    * pre: dequeued -> DEM starts (kind dispatch, snapshot from the cache or store + decode, params);
+    * dem: ``run_increment`` (the DEM compute);
+    * encode: DEM done -> new snapshot encoded (base jobs; info dict for all);
+    * store: snapshot ``put`` and info conversion;
+    * post: the Result built;
+    * tail: the last job done -> ``map`` returns (its result through broker and client).
+    """
+    tr = sorted((r.info["trace"] for r in results), key=lambda t: t["dequeued"])
+    out = dict.fromkeys(("dem", *STAGES), 0.0)
+    out["head"] = tr[0]["dequeued"] - t_start
+    out["tail"] = t_end - tr[-1]["done"]
+    for prev, t in zip([None, *tr[:-1]], tr):
+        if prev is not None:
+            out["gap"] += t["dequeued"] - prev["done"]
+        out["pre"] += t["loaded"] - t["dequeued"]
+        out["dem"] += t["dem_end"] - t["loaded"]
+        out["encode"] += t["encoded"] - t["dem_end"]
+        out["store"] += t["stored"] - t["encoded"]
+        out["post"] += t["done"] - t["stored"]
+    out["wall"] = t_end - t_start
+    return out
+
+
 def _dem_jobs_one_at_a_time(params: dict, snapshot: bytes, n_jobs: int) -> dict:
     """Per-job overhead of ``dem`` jobs sent one at a time to 1 worker (local store): round trip
-    minus the worker's DEM time, against the DEM time of the same job run in-process."""
+    minus the worker's DEM time (``run_increment``), against the DEM time of the same job in-process."""
     from femdem_rve.from_scene import params_from_dict
-    from femdem_rve.job import run_job
+    from femdem_rve.job import run_increment
+    from femdem_rve.snapshot import decode as decode_rve
 
     tmp = tempfile.mkdtemp(prefix="femdem-bench-one-")
     url = f"local:{tmp}"
@@ -244,11 +308,8 @@ def _dem_jobs_one_at_a_time(params: dict, snapshot: bytes, n_jobs: int) -> dict:
     key = K.snapshot_key("one", 0, 0, "init")
     store.put(key, snapshot)
     dp = params_from_dict(params)
-    inproc = []
-    for _ in range(max(5, n_jobs // 4)):
-        t0 = time.perf_counter()
-        run_job(snapshot, _DF, dp)
-        inproc.append(time.perf_counter() - t0)
+    state = decode_rve(snapshot)
+    inproc = [run_increment(state, _DF, dp)[1].time_s for _ in range(max(5, n_jobs // 4))]
     trips, dems, stores = [], [], []
     with Broker() as broker, LocalPool(1, broker.backend_url, url, worker_args=["--prefetch", "1"]):
         broker.wait_for_workers(1, 300)
@@ -261,7 +322,7 @@ def _dem_jobs_one_at_a_time(params: dict, snapshot: bytes, n_jobs: int) -> dict:
                 (r,) = client.map([job])
                 if i >= 5:
                     trips.append(time.perf_counter() - t0)
-                    dems.append(r.info["dem_s"])
+                    dems.append(_dem(r))
                     stores.append(r.info["store_s"])
     store.close()
     shutil.rmtree(tmp, ignore_errors=True)
@@ -276,7 +337,8 @@ def _dem_jobs_one_at_a_time(params: dict, snapshot: bytes, n_jobs: int) -> dict:
 
 def _dem_service(scene, label: str, n_gp: int, repeats: int) -> dict:
     """One Newton iteration's jobs (per Gauss point 1 base + 4 perturbed ``dem`` jobs) through the
-    service with 1 and 2 workers: wall time, DEM time, overhead fraction and speed-up."""
+    service with 1 and 2 workers: wall time, DEM time, overhead fraction, its stage ledger and the
+    speed-up (see ``dem_setup`` in :func:`run_service_bench`)."""
     params, snapshot = _dem_rve(scene)
     n_grains = scene.material.n_grains
     tmp = tempfile.mkdtemp(prefix="femdem-bench-dem-")
@@ -284,58 +346,58 @@ def _dem_service(scene, label: str, n_gp: int, repeats: int) -> dict:
     store = open_store(url)
     for g in range(n_gp):
         store.put(K.snapshot_key("dem", g, 0, "init"), snapshot)
-    dF = _DF
-    eps = 2e-5
-    out: dict = {"scene": label, "relaxation": scene.solver.dem.relaxation, "n_grains": n_grains, "snapshot_bytes": len(snapshot), "gauss_points": n_gp,
-                 "jobs_per_iteration": 5 * n_gp}
-    walls = {}
+    n_jobs = 5 * n_gp
+    out: dict = {"scene": label, "relaxation": scene.solver.dem.relaxation, "n_grains": n_grains,
+                 "snapshot_bytes": len(snapshot), "gauss_points": n_gp, "jobs_per_iteration": n_jobs,
+                 "repeats": repeats}
+    walls: dict[int, list[float]] = {}
     out["load_average_before"] = os.getloadavg()
     out["free_cores_before"] = _free_cores()
+    fractions, per_job, ledgers, cpu_fractions, dem_medians = [], [], [], [], []
     for n_workers in (1, 2):
-        cpu_fractions = []
+        walls[n_workers] = []
         with Broker() as broker, LocalPool(n_workers, broker.backend_url, url,
                                            worker_args=["--prefetch", "1"]) as pool:
             broker.wait_for_workers(n_workers, 300)
             with BrokerClient(broker.frontend_url) as client:
-                best, all_walls = None, []
                 for it in range(repeats + 1):  # iteration 0 warms caches
-                    jobs = []
-                    for g in range(n_gp):
-                        key = K.snapshot_key("dem", g, 0, "init")
-                        jobs.append(Job(kind="dem", run="dem", gp=g, step=1, snapshot_key=key,
-                                        trial_key=K.snapshot_key("dem", g, 1, K.trial_tag(it + 10 * n_workers)),
-                                        params=params, dF=dF))
-                        for m in range(4):
-                            d = dF.copy()
-                            d[m // 2, m % 2] += eps
-                            jobs.append(Job(kind="dem", run="dem", gp=g, step=1, snapshot_key=key,
-                                            params=params, dF=d))
+                    tag = K.trial_tag(it + 100 * n_workers)
+                    jobs = _iteration_jobs(params, lambda g: K.snapshot_key("dem", g, 0, "init"),
+                                           lambda g: K.snapshot_key("dem", g, 1, tag), n_gp, trace=True)
                     c0 = sum(_cpu_s(pid) for pid in pool.pids()) + time.process_time()
                     t0 = time.perf_counter()
                     results = client.map(jobs)
-                    wall = time.perf_counter() - t0
+                    t1 = time.perf_counter()
                     cpu = sum(_cpu_s(pid) for pid in pool.pids()) + time.process_time() - c0
-                    dem = sum(r.info["dem_s"] for r in results)
-                    dem_cpu = sum(r.info.get("dem_cpu_s", r.info["dem_s"]) for r in results)
-                    if it > 0:
+                    if it == 0:
+                        continue
+                    walls[n_workers].append(t1 - t0)
+                    if n_workers == 1:
+                        dem = sum(_dem(r) for r in results)
+                        dem_cpu = sum(r.info["dem_cpu_s"] for r in results)
+                        fractions.append((t1 - t0 - dem) / dem)
+                        per_job.append((t1 - t0 - dem) / n_jobs)
                         cpu_fractions.append((cpu - dem_cpu) / dem_cpu)
-                    if it > 0:
-                        all_walls.append(wall)
-                    if it > 0 and (best is None or wall < best[0]):
-                        best = (wall, dem, statistics.median(r.info["dem_s"] for r in results))
-        walls[n_workers] = best
-        if n_workers == 1:
-            out["overhead_cpu_fraction_1_worker"] = statistics.median(cpu_fractions)
-            out["overhead_cpu_fractions_1_worker"] = cpu_fractions
-        out[f"walls_s_{n_workers}_worker{'s' if n_workers > 1 else ''}"] = all_walls
-        out[f"wall_s_{n_workers}_worker{'s' if n_workers > 1 else ''}"] = best[0]
-    wall1, dem1, med = walls[1]
-    out["dem_s_per_job_median"] = med
-    out["overhead_fraction"] = (wall1 - dem1) / wall1
-    out["speedup_2_workers"] = wall1 / walls[2][0]
+                        ledgers.append(stage_ledger(t0, t1, results))
+                        dem_medians.append(statistics.median(_dem(r) for r in results))
     store.close()
     shutil.rmtree(tmp, ignore_errors=True)
-    out["one_at_a_time"] = _dem_jobs_one_at_a_time(params, snapshot, 20 if repeats <= 1 else 100)
+    med = statistics.median
+    out["dem_s_per_job_median"] = med(dem_medians)
+    out["overhead_fraction"] = med(fractions)
+    out["overhead_fractions"] = fractions
+    out["per_job_overhead_s"] = med(per_job)
+    out["overhead_cpu_fraction_1_worker"] = med(cpu_fractions)
+    out["overhead_cpu_fractions_1_worker"] = cpu_fractions
+    out["stages_s_per_job_1_worker"] = {k: med(L[k] for L in ledgers) / n_jobs for k in ("dem", *STAGES)}
+    out["stages_fraction_of_dem_1_worker"] = {k: med(L[k] / L["dem"] for L in ledgers) for k in STAGES}
+    for n_workers, w in walls.items():
+        sfx = f"{n_workers}_worker{'s' if n_workers > 1 else ''}"
+        out[f"walls_s_{sfx}"] = w
+        out[f"wall_s_{sfx}"] = med(w)
+    out["speedup_2_workers"] = med(walls[1]) / med(walls[2])
+    out["speedup_2_workers_best"] = min(walls[1]) / min(walls[2])
+    out["one_at_a_time"] = _dem_jobs_one_at_a_time(params, snapshot, 20 if repeats <= 3 else 100)
     return out
 
 
@@ -347,6 +409,9 @@ def run_service_bench(quick: bool = False, out_dir: str | os.PathLike | None = N
     out_dir = Path(out_dir or ROOT / "results")
     out_dir.mkdir(parents=True, exist_ok=True)
     n_jobs, repeats, n_lat = (5000, 2, 50) if quick else (20000, 3, 300)
+    bar = progress.current()  # phases: 4 throughput configurations, the overheads, the DEM runs
+    if bar is not None:
+        bar.set_total(4 + 1 + (1 if quick else 2))
     load0 = os.getloadavg()
     throughput = {}
     cpu: dict[str, list[float]] = {}
@@ -357,6 +422,7 @@ def run_service_bench(quick: bool = False, out_dir: str | os.PathLike | None = N
             rates = _throughput(n_workers, n_jobs, repeats, standalone, cpu if n_workers == 1 else None)
             throughput[mode][f"{n_workers}_worker{'s' if n_workers > 1 else ''}"] = {
                 "best": max(rates), "median": statistics.median(rates), "runs": rates}
+            progress.advance(info=f"throughput {mode}, {n_workers} worker(s)")
     best = max((v["best"], m, k) for m, d in throughput.items() for k, v in d.items())
 
     tmp = tempfile.mkdtemp(prefix="femdem-bench-store-")
@@ -376,14 +442,19 @@ def run_service_bench(quick: bool = False, out_dir: str | os.PathLike | None = N
         finally:
             rs.close()
     shutil.rmtree(tmp, ignore_errors=True)
+    progress.advance(info="codec, store and per-job overheads")
 
     dem_reason = _dem_status()
     dem_runs = []
     if dem_reason is None:
         if not quick:
             dem_runs.append(_dem_service(_demo_scene(100), "demo-two-scale (fixed 200 relaxation steps)", 16, 5))
+            progress.advance(info="DEM jobs, demo scene")
         dem_runs.append(_dem_service(default_scene(), "scene defaults (400 grains, relaxation to tolerance)",
-                                     4 if quick else 16, 1 if quick else 5))
+                                     4 if quick else 16, 5))
+        progress.advance(info="DEM jobs, scene defaults")
+    else:
+        progress.advance(1 if quick else 2, info=f"DEM skipped: {dem_reason}")
     main_dem = dem_runs[-1] if dem_runs else None
     result = {
         "date": _dt.date.today().isoformat(),
@@ -403,6 +474,9 @@ def run_service_bench(quick: bool = False, out_dir: str | os.PathLike | None = N
                                    "worker (local store get + put of 50 kB, not fsync-ed: only commits are) -> broker -> client"),
         "overhead_breakdown": overhead,
         "overhead_fraction": main_dem["overhead_fraction"] if main_dem else None,
+        "per_job_overhead_dem_s": main_dem["per_job_overhead_s"] if main_dem else None,
+        "dem_s_per_job": main_dem["dem_s_per_job_median"] if main_dem else None,
+        "overhead_stages_s_per_job": main_dem["stages_s_per_job_1_worker"] if main_dem else None,
         "overhead_fraction_one_job_at_a_time": (main_dem["one_at_a_time"]["overhead_fraction_of_dem"]
                                                 if main_dem else None),
         "overhead_cpu_fraction": main_dem.get("overhead_cpu_fraction_1_worker") if main_dem else None,
@@ -410,17 +484,26 @@ def run_service_bench(quick: bool = False, out_dir: str | os.PathLike | None = N
         "speedup_2_workers": main_dem["speedup_2_workers"] if main_dem else None,
         "dem": dem_runs,
         "dem_setup": ("one Newton iteration: per Gauss point 1 base (stores its trial) + 4 perturbed "
-                      "dem jobs of the demo scene's material, local store; overhead_fraction = "
-                      "(wall - sum of DEM time) / wall with 1 worker, speedup_2_workers = wall(1) / "
-                      "wall(2), best of the repeats; the headline values are those of the scene-defaults "
-                      "RVE (400 grains, relaxation to tolerance); one_at_a_time: jobs sent singly to 1 worker, "
-                      "overhead = round trip - DEM time in the worker, as a fraction of that DEM time; "
-                      "overhead_cpu_fraction = (CPU time of worker processes + client/broker process - CPU time "
-                      "of the DEM calls) / CPU time of the DEM calls over one iteration with 1 worker, median "
-                      "of the repeats (less sensitive to other jobs on the host than the wall-clock "
-                      "fractions; /proc tick resolution 10 ms over ~1 s); "
-                      "other jobs on this shared host make speedup_2_workers vary between runs: "
-                      "free_cores_before says how many cores two busy processes got just before"),
+                      "dem jobs (loaded in the base job's sub-steps), one map() call, local store, "
+                      "worker --prefetch 1; iteration 0 warms caches, then `repeats` iterations. "
+                      "DEM time of a job = run_increment alone (info time_s): snapshot decode/encode, "
+                      "store I/O, parameters, messages and hand-offs are overhead. overhead_fraction = "
+                      "median over the iterations of (wall - sum of DEM time) / (sum of DEM time) with "
+                      "1 worker (= per-job overhead / DEM time per job); per_job_overhead_s = (wall - "
+                      "sum DEM) / jobs; stages_s_per_job_1_worker splits that wall time exactly "
+                      "(bench_service.stage_ledger: head = map() call to first job started, gap = job "
+                      "done to next dequeued, pre = dequeued to DEM start, encode = snapshot encoding, "
+                      "store = put, post = Result built, tail = last job done to map() return), from "
+                      "perf_counter stamps of _trace jobs (one clock for the processes of this host), "
+                      "medians over the iterations per job; speedup_2_workers = median wall(1) / "
+                      "median wall(2) (best: min / min); the headline values are those of the "
+                      "scene-defaults RVE (400 grains, relaxation to tolerance); one_at_a_time: jobs "
+                      "sent singly to 1 worker, overhead = round trip - DEM time in the worker, as a "
+                      "fraction of that DEM time; overhead_cpu_fraction = (CPU time of worker processes "
+                      "+ client/broker process - CPU time of the DEM calls) / CPU time of the DEM calls "
+                      "over one iteration with 1 worker, median of the repeats (/proc tick resolution "
+                      "10 ms); other jobs on this shared host make the wall-clock values vary between "
+                      "runs: free_cores_before says how many cores two busy processes got just before"),
         "notes": [("the dem job kind is not available: " + dem_reason) if dem_reason else
                   "dem job kind measured end to end",
                   "broker_jobs_per_s is wall-clock on a shared 2-core host where client, broker and "

@@ -1,8 +1,9 @@
 """The standard figures of a run, drawn with matplotlib into PNG and PDF.
 
 Reads a results folder's ``results.json`` (written by the runner) and draws: stress–strain,
-volumetric strain, Newton iterations and step size per step, the time breakdown, and the
-acoustic-tensor indicator over the mesh. ``femdem plot RESULTS`` calls :func:`plot_cli`.
+volumetric strain, Newton iterations and step size per step, the time breakdown, the
+acoustic-tensor indicator over the mesh and, for cohesive scenes, the broken-bond fraction over the
+mesh and against the step. ``femdem plot RESULTS`` calls :func:`plot_cli`.
 
 Sign convention in the figures: compression positive (soil-mechanics habit), strains in %.
 """
@@ -17,6 +18,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.ticker  # noqa: E402
 import numpy as np  # noqa: E402
 
 __all__ = ["plot_results", "plot_comparison", "plot_cli"]
@@ -90,28 +92,32 @@ def _steps_figures(steps: list[dict[str, Any]], out_dir: Path) -> list[Path]:
     return paths
 
 
+def _mesh_scatter(fig, ax, mesh: dict[str, Any], values: np.ndarray, label: str, **kw) -> None:
+    """The mesh's element outlines and its Gauss points coloured by ``values`` (one per point)."""
+    gp = np.asarray(mesh["gauss_points"], dtype=float)
+    nodes = np.asarray(mesh["nodes"], dtype=float)
+    for c in np.asarray(mesh["cells"], dtype=int):
+        corner = nodes[c[:4]]
+        ax.fill(corner[:, 0], corner[:, 1], fill=False, edgecolor="0.6", lw=0.8)
+    sc = ax.scatter(gp[:, 0], gp[:, 1], c=values, s=max(8.0, min(60.0, 1500.0 / len(gp))), edgecolor="k", **kw)
+    fig.colorbar(sc, ax=ax, label=label)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+
+
 def _acoustic_figure(results: dict[str, Any], out_dir: Path) -> list[Path]:
     mesh = results.get("mesh")
     steps = results.get("steps") or []
     last = next((s for s in reversed(steps) if s.get("acoustic_indicator") is not None), None)
     if not mesh or last is None:
         return []
-    gp = np.asarray(mesh["gauss_points"], dtype=float)
     ind = np.asarray(last["acoustic_indicator"], dtype=float)
-    nodes = np.asarray(mesh["nodes"], dtype=float)
-    cells = np.asarray(mesh["cells"], dtype=int)
     fig, axes = plt.subplots(1, 2, figsize=(9, 4))
     ax = axes[0]
-    for c in cells:
-        corner = nodes[c[:4]]
-        ax.fill(corner[:, 0], corner[:, 1], fill=False, edgecolor="0.6", lw=0.8)
     lim = max(1e-12, float(np.nanmax(np.abs(ind))))
-    sc = ax.scatter(gp[:, 0], gp[:, 1], c=ind, cmap="coolwarm_r", vmin=-lim, vmax=lim, s=max(8.0, min(60.0, 1500.0 / len(gp))), edgecolor="k")
-    fig.colorbar(sc, ax=ax, label="min det Q / det Q₀ [-]")
-    ax.set_aspect("equal")
+    _mesh_scatter(fig, ax, mesh, ind, "min det Q / det Q₀ [-]", cmap="coolwarm_r", vmin=-lim, vmax=lim)
     ax.set_title(f"acoustic indicator, step {last['step']}")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
     ax = axes[1]
     ks = [s["step"] for s in steps if s.get("acoustic_indicator") is not None]
     mins = [float(np.min(s["acoustic_indicator"])) for s in steps if s.get("acoustic_indicator") is not None]
@@ -124,6 +130,34 @@ def _acoustic_figure(results: dict[str, Any], out_dir: Path) -> list[Path]:
     return _save(fig, out_dir, "acoustic")
 
 
+def _bonds_figure(results: dict[str, Any], out_dir: Path) -> list[Path]:
+    """Cohesive scenes: the broken-bond fraction over the mesh at the last step, and its mean and
+    maximum over the Gauss points against the macro step (0 at step 0, the prepared RVEs)."""
+    mesh = results.get("mesh")
+    steps = [s for s in results.get("steps") or [] if s.get("broken_bond_fraction") is not None]
+    if not mesh or not steps:
+        return []
+    last = steps[-1]
+    frac = np.asarray(last["broken_bond_fraction"], dtype=float)
+    fig, axes = plt.subplots(1, 2, figsize=(9, 4))
+    _mesh_scatter(fig, axes[0], mesh, 100.0 * frac, "broken bonds [%]", cmap="viridis", vmin=0.0,
+                  vmax=max(1e-9, 100.0 * float(frac.max())))
+    axes[0].set_title(f"broken-bond fraction, step {last['step']}")
+    ax = axes[1]
+    k = [0] + [s["step"] for s in steps]
+    fr = [np.asarray(s["broken_bond_fraction"], dtype=float) for s in steps]
+    ax.plot(k, [0.0] + [100.0 * float(f.mean()) for f in fr], marker=".", label="mean")
+    ax.plot(k, [0.0] + [100.0 * float(f.max()) for f in fr], marker=".", label="max")
+    ax.set_xlabel("macro step")
+    ax.set_ylabel("broken bonds [%] of the prepared RVE's")
+    ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
+    ax.set_title("bond breakage over the Gauss points")
+    ax.legend(fontsize=8)
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    return _save(fig, out_dir, "broken-bonds")
+
+
 def plot_results(results: dict[str, Any], out_dir: Path) -> list[Path]:
     """Draw every standard figure for one run's ``results`` into ``out_dir``; returns the files."""
     out_dir = Path(out_dir)
@@ -134,6 +168,7 @@ def plot_results(results: dict[str, Any], out_dir: Path) -> list[Path]:
         paths += plot_comparison({results.get("name", "run"): curve}, out_dir, stem="curve")
     paths += _steps_figures(results.get("steps") or [], out_dir)
     paths += _acoustic_figure(results, out_dir)
+    paths += _bonds_figure(results, out_dir)
     return paths
 
 

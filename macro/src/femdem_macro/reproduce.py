@@ -4,27 +4,44 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from femdem_protocol.progress import command_progress
+
 __all__ = ["reproduce_cli"]
 
 
 def reproduce_cli(name: str, *, quick: bool = False) -> int:
-    """Run study ``name`` and print where its results and figures are; exit status for the CLI."""
+    """Run study ``name`` under a progress bar and print where its results and figures are, then the
+    summary line (steps, wall time, core-seconds); exit status for the CLI."""
+    title = f"femdem reproduce {name}{' --quick' if quick else ''}"
     if name == "biaxial":
-        from .reproduce_biaxial import reproduce_biaxial
+        from .reproduce_biaxial import CASES, reproduce_biaxial
 
-        res = reproduce_biaxial(quick=quick)
+        with command_progress(title, len(CASES) + 1, unit="runs") as bar:  # the cases and the speed case
+            res = reproduce_biaxial(quick=quick)  # advances the bar per run (reused runs count too)
+            runs = res.get("runs") or {}
+            if bar.done < len(runs):  # runs taken from earlier folders
+                bar.advance(len(runs) - bar.done)
+            bar.set_total(len(runs))
+            _print_paths(res)
     elif name == "concrete":
         try:
-            from .reproduce_concrete import reproduce_concrete
+            from .reproduce_concrete import case_count, reproduce_concrete
         except ModuleNotFoundError as exc:
             if exc.name and exc.name.endswith("reproduce_concrete"):
                 print("error: the concrete study is not available in this version (issue #7)")
                 return 2
             raise
-        res = reproduce_concrete(quick=quick, out_dir=Path("out") / ("reproduce-concrete" + ("-quick" if quick else "")))
+        with command_progress(title, case_count(quick), unit="specimens"):
+            res = reproduce_concrete(quick=quick,
+                                     out_dir=Path("out") / ("reproduce-concrete" + ("-quick" if quick else "")))
+            _print_paths(res)
     else:
         print(f"error: unknown study '{name}'")
         return 2
+    return 0 if res.get("ok", True) else 1
+
+
+def _print_paths(res: dict) -> None:
     for key in ("results", "figures", "doc"):
         val = res.get(key)
         if isinstance(val, list):
@@ -32,4 +49,3 @@ def reproduce_cli(name: str, *, quick: bool = False) -> int:
                 print(f"{key}: {v}")
         elif val:
             print(f"{key}: {val}")
-    return 0 if res.get("ok", True) else 1

@@ -1,23 +1,38 @@
 """The paper's biaxial compression test (§3, Fig. 2): pure DEM against two-scale, smooth and
-frictional platen, plus the speed case at the settings common in the field (Guo & Zhao's FEMxDEM).
+frictional platen, plus the runs at the settings common in the field (Guo & Zhao's FEMxDEM).
 
 ``reproduce_biaxial(quick)`` runs the scenes in ``scenes/`` (``--quick``: reduced RVEs and strain,
 what the test suite runs), compares the curves and writes
 
-* ``bench/results/biaxial-<date>[-quick].json``: curves, measured differences, time per step;
-* ``docs/figures/biaxial-stress-strain.png`` and ``-volumetric.png`` (full run; quick runs write
-  their figures into the output folder only).
+* ``bench/results/biaxial-<date>[-quick].json``: curves, measured differences, per step Newton
+  iterations, step size, cut attempts with their reasons, acoustic minimum, time breakdown;
+* ``docs/figures/biaxial-q.png`` (σ1 − σ3 against ε1, paper Fig. 2a) and
+  ``docs/figures/biaxial-volumetric.png`` (ε_v against ε1, Fig. 2b), three curves each (full run;
+  quick runs write their figures into the output folder only).
+
+Cases (labels of ``runs`` and ``curves``):
+
+* ``pure DEM``, ``two-scale smooth``, ``two-scale frictional``: the paper's three curves. The
+  two-scale ones use the paper's perturbation tangent (ε = 2e-5, eq. 6).
+* ``smooth, FEMxDEM settings`` (and in the quick version also ``frictional, FEMxDEM settings``):
+  1e-3 axial strain per macro step, 100 DEM steps per RVE call, contact-network tangent, Newton
+  tolerance 1e-2 on ‖du‖/‖u‖; its median wall time per step is the speed figure. The quick
+  version runs these through the peak (the forward-tangent quick runs stop before it).
+* full only, ``cost: + perturbation tangent`` and ``cost: + relaxation``: a few steps at FEMxDEM's
+  settings with one ingredient of the paper's settings added, for the per-step cost of each.
 
 Measures (compression positive): q = σ1 − σ3 against ε1, ε_v against ε1. "smooth ≡ DEM" is the
 largest |q_two-scale − q_DEM| over the common strain range divided by the DEM peak; "frictional"
 is compared to "smooth" by peak value, strain at peak and the strain at which dilatancy starts
-(the maximum of ε_v).
+(the maximum of ε_v). "Continuous" means no step whose |Δq| exceeds 1.5 × the initial loading
+modulus × Δε1 (the steepest slope a curve without a jump can have: the response only softens).
 """
 
 from __future__ import annotations
 
 import datetime as _dt
 import json
+import os
 import time
 import tomllib
 from pathlib import Path
@@ -25,28 +40,29 @@ from typing import Any
 
 import numpy as np
 
+from femdem_protocol import progress
 from femdem_protocol.scene import parse_scene
 
 from .run_record import write_json_atomic
 from .runner import execute
 
-__all__ = ["reproduce_biaxial", "scene_variant", "compare_curves"]
+__all__ = ["reproduce_biaxial", "scene_variant", "compare_curves", "continuity", "plot_biaxial"]
 
 SCENES = Path("scenes")
 CASES = {"pure DEM": "biaxial-dem.toml", "two-scale smooth": "biaxial-two-scale-smooth.toml",
          "two-scale frictional": "biaxial-two-scale-frictional.toml"}
 
 # The reduced version: 100-grain RVEs of a narrower grading (a 0.5-16 mm RVE needs ~400 grains
-# to be at least 2.2 d_max wide), 1.4 % axial strain for the two-scale cases (before the peak,
-# where Newton needs many cut steps: the full run goes through it), shorter relaxation.
+# to be at least 2.2 d_max wide), shorter relaxation; the forward-tangent two-scale cases to 1.4 %
+# axial strain (before the peak), the FEMxDEM-settings pair through it to 3 %.
 QUICK = {
     "material.n_grains": 100, "material.d_min": 2.0e-3, "material.d_max": 8.0e-3,
     "output.vtk": False,
 }
-QUICK_DEM = {"loading.axial_strain": 0.02, "loading.strain_per_step": 1.0e-7}
+QUICK_DEM = {"loading.axial_strain": 0.03, "loading.strain_per_step": 1.0e-7}
 QUICK_TWO = {"solver.dem.fixed_steps": 1000, "macro.displacements.2.uy": -0.0014,
-             "solver.macro.initial_increment": 1.0 / 7, "solver.macro.max_increment": 1.0 / 7,
-             "solver.macro.tolerance": 1e-2, "solver.macro.max_iterations": 8}
+             "solver.macro.initial_increment": 1.0 / 7, "solver.macro.max_increment": 1.0 / 7}
+QUICK_PEAK_STRAIN = 0.03
 
 # Guo & Zhao's FEMxDEM settings: 1e-3 axial strain per step, a fixed 100 DEM steps per RVE call
 # (ΔF applied over 100 sub-steps, then 1 more step), the contact-network tangent, Newton tolerance
@@ -54,8 +70,15 @@ QUICK_TWO = {"solver.dem.fixed_steps": 1000, "macro.displacements.2.uy": -0.0014
 FEMXDEM = {"solver.dem.relaxation": "fixed", "solver.dem.substeps": 100, "solver.dem.fixed_steps": 1,
            "solver.macro.tangent": "contact-network",
            "solver.macro.norm": "displacement", "solver.macro.tolerance": 1e-2,
+           "solver.macro.min_increment": 1e-4,
            "output.vtk": False, "output.acoustic_tensor": False}
 FEMXDEM_STRAIN_PER_STEP = 1e-3
+# one ingredient of the paper's settings added to FEMxDEM's, for its cost per step (full run only)
+COST_STEPS = 5
+COST_VARIANTS = {
+    "cost: + perturbation tangent": {"solver.macro.tangent": "forward", "solver.macro.tangent_update": "step"},
+    "cost: + relaxation": {"solver.dem.fixed_steps": 2000},
+}
 
 
 def _set(data: dict, dotted: str, value: Any) -> None:
@@ -98,7 +121,25 @@ def compare_curves(ref: dict[str, list], other: dict[str, list]) -> dict[str, fl
     return {"max_dq_over_peak": float(dq.max() / peak) if dq.size else float("nan"),
             "max_dq_over_peak_prepeak": float(dq[pre].max() / peak) if np.any(pre) else float("nan"),
             "rms_dq_over_peak": float(np.sqrt(np.mean(dq ** 2)) / peak) if dq.size else float("nan"),
-            "max_dev_abs": float(dv.max()) if dv.size else float("nan"), "points": int(m.sum())}
+            "max_dev_abs": float(dv.max()) if dv.size else float("nan"), "points": int(m.sum()),
+            "strain_range": [float(e_o[m].min()), float(e_o[m].max())] if m.any() else None}
+
+
+def continuity(curve: dict[str, list], n_initial: int = 3, factor: float = 1.5) -> dict[str, float]:
+    """Jump test of a load curve: the largest |Δq| / (E0 Δε1) over the steps, E0 the largest slope
+    of the first ``n_initial`` steps (the loading modulus; a softening response never exceeds it);
+    ``continuous`` when it is at most ``factor``."""
+    e = np.asarray(curve["axial_strain"], dtype=float)
+    q = np.asarray(curve["deviatoric_stress"], dtype=float)
+    de, dq = np.diff(e), np.diff(q)
+    ok = de > 0
+    if ok.sum() < n_initial + 1:
+        return {"max_jump_ratio": float("nan"), "continuous": False, "E0": float("nan")}
+    E0 = float(np.max(np.abs(dq[ok][:n_initial]) / de[ok][:n_initial]))
+    ratio = np.abs(dq[ok]) / (E0 * de[ok])
+    k = int(np.argmax(ratio))
+    return {"max_jump_ratio": float(ratio[k]), "at_axial_strain": float(e[1:][ok][k]), "E0": E0,
+            "continuous": bool(ratio[k] <= factor)}
 
 
 def _features(c: dict[str, list]) -> dict[str, float]:
@@ -107,53 +148,265 @@ def _features(c: dict[str, list]) -> dict[str, float]:
     j = int(np.argmax(v))
     return {"peak_q": float(q[i]), "strain_at_peak": float(e[i]), "max_contraction": float(v[j]),
             "strain_at_max_contraction": float(e[j]), "final_volumetric_strain": float(v[-1]),
+            "final_axial_strain": float(e[-1]),
             "softening": float((q[i] - q[-1]) / q[i]) if q[i] > 0 else 0.0}
 
 
-def reproduce_biaxial(quick: bool = False, out_root: Path | None = None, workers: int = -1,
-                      figures_dir: Path | None = None, results_dir: Path = Path("bench/results")) -> dict[str, Any]:
-    """Run the three cases and the speed case; returns the study (also written as JSON)."""
+def _load() -> dict[str, Any]:
+    try:
+        la = os.getloadavg()
+        return {"loadavg_1_5_15": [round(x, 2) for x in la], "cpus": os.cpu_count()}
+    except OSError:
+        return {}
+
+
+def _run(label: str, scene, out: Path, workers: int, scene_path: Path, reuse: bool = False) -> tuple[dict, dict]:
+    """Run one case (``reuse``: take a completed earlier run of the same scene from ``out``); returns
+    (record for the study, its curve)."""
+    log: list[str] = []
+    done = out / "results.json"
+    if reuse and done.exists() and (out / "manifest.json").exists():
+        from femdem_protocol.scene import scene_hash
+
+        old = json.loads(done.read_text())
+        man = json.loads((out / "manifest.json").read_text())
+        same = man.get("scene_hash") == scene_hash(scene)
+        if (same or reuse == "partial") and (old.get("summary", {}).get("completed", True) or reuse == "partial"):
+            wall = (man.get("summary") or {}).get("wall_time_s") or old["summary"].get("wall_time_s")
+            rec, curve = _record(scene, out, old, old["summary"], float(wall or float("nan")), {}, {}, [], reused=True)
+            rec["scene_as_run"] = "same" if same else "differs (resumed with other settings: see docs)"
+            return rec, curve
+    if reuse == "partial" and not done.exists() and (out / "progress.json").exists():
+        # a run stopped before its end (e.g. by a deadline): its converged steps so far
+        prog = json.loads((out / "progress.json").read_text())
+        steps = prog["steps"]
+        first = next((s for s in steps if s.get("loss_of_ellipticity")), None)
+        summary = {"completed": False, "stop": {"completed": False, "reason": "stopped before the end (partial run)",
+                                                "t": steps[-1]["t"] if steps else 0.0},
+                   "core_seconds": None, "workers": 2, "fe_fraction": None,
+                   "loss_of_ellipticity": None if first is None else {
+                       "step": first["step"], "gauss_point": first["acoustic_min_gauss_point"],
+                       "angle_deg": first["acoustic_angle_deg"][first["acoustic_min_gauss_point"]],
+                       "axial_strain": first["axial_strain"], "acoustic_min": first["acoustic_min"],
+                       "message": first.get("message")},
+                   "loss_of_ellipticity_steps": [s["step"] for s in steps if s.get("loss_of_ellipticity")]}
+        wall = float(sum(s["wall_time_s"] for s in steps))
+        return _record(scene, out, {"curve": prog["curve"], "steps": steps}, summary, wall, {}, {}, [], reused=True)
+
+    bar = progress.current()
+
+    def on_event(ev: dict) -> None:
+        if ev.get("type") == "log":
+            log.append(str(ev.get("message")))
+        if bar is not None:
+            bar.on_event(ev)
+
+    load0 = _load()
+    t0 = time.perf_counter()
+    summary = execute(scene, out, workers=0 if scene.kind == "dem" else workers, scene_path=scene_path,
+                      on_event=on_event)
+    wall = time.perf_counter() - t0
+    res = json.loads((out / "results.json").read_text())
+    progress.advance(info=label)
+    return _record(scene, out, res, summary, wall, load0, _load(), log)
+
+
+def _record(scene, out: Path, res: dict, summary: dict, wall: float, load0: dict, load1: dict, log: list,
+            reused: bool = False) -> tuple[dict, dict]:
+    steps = res.get("steps") or []
+    if reused:  # the log of a reused run: the messages its steps carry
+        log = [s["message"] for s in steps if s.get("message")]
+    rec: dict[str, Any] = {"out": str(out), "wall_time_s": wall, "core_seconds": summary.get("core_seconds"),
+                           "load_before": load0, "load_after": load1, "reused": reused,
+                           "completed": summary.get("completed", True), "stop": summary.get("stop"),
+                           "features": _features(res["curve"]), "continuity": continuity(res["curve"]),
+                           "log": log}
+    if scene.kind == "two-scale":
+        per_step = [s["wall_time_s"] for s in steps]
+        rec.update({
+            "macro_steps": len(steps), "workers": summary.get("workers"),
+            "newton_iterations": [s["newton_iterations"] for s in steps],
+            "cuts": [s.get("cuts", 0) for s in steps],
+            "failed_attempts": {s["step"]: s["failed_attempts"] for s in steps if s.get("failed_attempts")},
+            "step_size": [s["increment"] for s in steps],
+            "axial_strain": [s["axial_strain"] for s in steps],
+            "wall_time_per_step_s": per_step,
+            "wall_time_per_step_s_median": float(np.median(per_step)) if per_step else None,
+            "rve_jobs_per_step": [s.get("rve_jobs") for s in steps],
+            "acoustic_min": [s.get("acoustic_min") for s in steps],
+            "loss_of_ellipticity": summary.get("loss_of_ellipticity"),
+            "loss_of_ellipticity_steps": summary.get("loss_of_ellipticity_steps"),
+            "cost_per_step": [s.get("cost") for s in steps],
+            "cost_total": {k: float(sum((s.get("cost") or {}).get(k, 0.0) for s in steps))
+                           for k in ("dem_s", "transport_s", "store_s", "fe_s", "idle_s")},
+            "fe_fraction": summary.get("fe_fraction"),
+            "max_newton_iterations": max((s["newton_iterations"] for s in steps), default=0),
+            "total_cuts": int(sum(s.get("cuts", 0) for s in steps)),
+        })
+    else:
+        rec["macro_steps"] = 0
+    return rec, res["curve"]
+
+
+def _cost_model(runs: dict[str, Any], job_ms: dict[str, float] | None) -> dict[str, Any] | None:
+    """CPU-seconds per macro step of each setting from the jobs the runs made (median per step) and
+    the measured CPU price of a job; divided by 2 it is the wall time 2 idle workers would need."""
+    if not job_ms or "smooth, FEMxDEM settings" not in runs or "two-scale smooth" not in runs:
+        return None
+    n_femx = float(np.median(runs["smooth, FEMxDEM settings"]["rve_jobs_per_step"]))
+    its = n_femx / 16.0
+    femx = n_femx * job_ms["femxdem_base"] / 1e3
+    # the paper's tangent on FEMxDEM's settings: +64 perturbed runs in the first iteration of a step
+    pert = femx + 64 * job_ms["femxdem_perturbed"] / 1e3
+    relax = n_femx * job_ms["femxdem_relaxed_base"] / 1e3
+    n_paper = float(np.median(runs["two-scale smooth"]["rve_jobs_per_step"]))
+    paper = (16 * job_ms["paper_base"] + (n_paper - 16) * job_ms["paper_perturbed"]) / 1e3
+    return {"newton_iterations_femxdem_median": its, "jobs_per_step": {"femxdem": n_femx, "paper": n_paper},
+            "cpu_s_per_step": {"FEMxDEM settings": femx, "+ perturbation tangent (once per step)": pert,
+                               "+ relaxation (2000 fixed DEM steps)": relax,
+                               "paper settings (smooth run, per step)": paper},
+            "ideal_wall_s_per_step_2_workers": {"FEMxDEM settings": femx / 2, "paper settings": paper / 2}}
+
+
+def _femxdem_over(total_strain: float, extra: dict[str, Any] | None = None) -> dict[str, Any]:
+    over = dict(FEMXDEM, **(extra or {}))
+    over["macro.displacements.2.uy"] = -0.1 * total_strain  # the quarter is 0.1 m high
+    over["solver.macro.initial_increment"] = over["solver.macro.max_increment"] = FEMXDEM_STRAIN_PER_STEP / total_strain
+    return over
+
+
+def job_cpu_costs(snapshot: bytes, repeats: int = 5) -> dict[str, float]:
+    """CPU time [ms] of one RVE job of each kind on ``snapshot`` (median of ``repeats``; process
+    time, so a busy machine does not inflate it): the per-job prices of the cost comparison."""
+    from femdem_rve.from_scene import params_from_scene
+    from femdem_rve.job import run_job
+    from femdem_rve.snapshot import decode
+
+    state = decode(snapshot)
+    smooth = SCENES / CASES["two-scale smooth"]
+    p_femx = params_from_scene(scene_variant(smooth, dict(FEMXDEM)))
+    p_relax = params_from_scene(scene_variant(smooth, dict(FEMXDEM, **COST_VARIANTS["cost: + relaxation"])))
+    p_paper = params_from_scene(scene_variant(smooth, {}))
+    d_femx = np.diag([4e-4, -1e-3])   # one FEMxDEM step of 1e-3 axial strain
+    d_paper = np.diag([8e-4, -2e-3])  # one paper step of 2e-3
+
+    def med(fn, k):
+        fn()
+        ts = []
+        for _ in range(k):
+            t0 = time.process_time()
+            fn()
+            ts.append(time.process_time() - t0)
+        return 1e3 * float(np.median(ts))
+
+    return {
+        "femxdem_base": med(lambda: run_job(state, d_femx, p_femx, tangent=True), 6 * repeats),
+        "femxdem_perturbed": med(lambda: run_job(state, d_femx, p_femx, substeps_like=d_femx, snapshot_out=False),
+                                 6 * repeats),
+        "femxdem_relaxed_base": med(lambda: run_job(state, d_femx, p_relax, tangent=True), repeats),
+        "paper_base": med(lambda: run_job(state, d_paper, p_paper, tangent=True), repeats),
+        "paper_perturbed": med(lambda: run_job(state, d_paper, p_paper, substeps_like=d_paper, snapshot_out=False),
+                               repeats),
+    }
+
+
+def _initial_snapshot(out: Path) -> bytes | None:
+    """The prepared RVE of a two-scale run folder (its store's step-0 snapshot of Gauss point 0)."""
+    from femdem_protocol.keys import snapshot_key
+    from femdem_protocol.store import open_store
+
+    from .rve_setup import run_id_of
+
+    if not (out / "store").exists():
+        return None
+    store = open_store(f"local:{out / 'store'}")
+    try:
+        key = snapshot_key(run_id_of(out), 0, 0, "init")
+        return store.get(key) if store.exists(key) else None
+    finally:
+        store.close()
+
+
+def plot_biaxial(curves: dict[str, dict], fig_dir: Path, stem: str = "biaxial") -> list[Path]:
+    """The paper's Fig. 2: (a) ``<stem>-q.png`` σ1 − σ3 and (b) ``<stem>-volumetric.png`` ε_v against ε1."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    style = {"pure DEM": dict(color="k", lw=1.6), "two-scale smooth": dict(color="tab:blue", marker=".", ms=4),
+             "two-scale frictional": dict(color="tab:red", marker=".", ms=4)}
+    paths = []
+    for key, ylabel, scale, name, title in (
+            ("deviatoric_stress", "deviatoric stress σ₁ − σ₃ [kPa]", 1e-3, "q", "(a) stress–strain"),
+            ("volumetric_strain", "volumetric strain ε_v [%] (contraction > 0)", 100.0, "volumetric", "(b) volume change")):
+        fig, ax = plt.subplots(figsize=(5.5, 4))
+        for label, c in curves.items():
+            ax.plot(100.0 * np.asarray(c["axial_strain"], dtype=float), scale * np.asarray(c[key], dtype=float),
+                    label=label, **style.get(label, {}))
+        ax.set_xlabel("axial strain ε₁ [%]")
+        ax.set_ylabel(ylabel)
+        ax.set_title(title)
+        ax.grid(True, alpha=0.3)
+        ax.legend()
+        p = fig_dir / f"{stem}-{name}.png"
+        fig.savefig(p, dpi=150, bbox_inches="tight")
+        plt.close(fig)
+        paths.append(p)
+    return paths
+
+
+def reproduce_biaxial(quick: bool = False, out_root: Path | None = None, workers: int = 2,
+                      figures_dir: Path | None = None, results_dir: Path = Path("bench/results"),
+                      reuse: bool = False, only: tuple[str, ...] | None = None,
+                      cost_variants: bool = True) -> dict[str, Any] | None:
+    """Run the three cases, the FEMxDEM-settings runs and (full) the cost variants; returns the
+    study (also written as JSON).
+
+    ``reuse``: a case whose folder holds a completed run of the same scene is read, not rerun (so
+    the cases can be run by separate processes and then assembled); ``reuse="partial"`` also takes
+    a run stopped before its end from its ``progress.json`` (reported as not completed). ``only``: run just these
+    labels and return None (no study). ``cost_variants``: also run the cost variants (full only).
+    """
     tag = "quick" if quick else "full"
     out_root = Path(out_root or Path("out") / f"reproduce-biaxial-{tag}")
     out_root.mkdir(parents=True, exist_ok=True)
     runs: dict[str, Any] = {}
     curves: dict[str, dict] = {}
+    t_study = time.perf_counter()
     for label, fname in CASES.items():
         over = dict(QUICK, **QUICK_DEM, **QUICK_TWO) if quick else {}
         scene = scene_variant(SCENES / fname, over)
-        out = out_root / fname.removesuffix(".toml")
-        t0 = time.perf_counter()
-        summary = execute(scene, out, workers=0 if scene.kind == "dem" else workers, scene_path=SCENES / fname)
-        wall = time.perf_counter() - t0
-        res = json.loads((out / "results.json").read_text())
-        curves[label] = res["curve"]
-        steps = res.get("steps") or []
-        runs[label] = {"out": str(out), "wall_time_s": wall, "core_seconds": summary.get("core_seconds"),
-                       "completed": summary.get("completed", True), "stop": summary.get("stop"),
-                       "macro_steps": len(steps), "features": _features(res["curve"]),
-                       "newton_iterations": [s["newton_iterations"] for s in steps],
-                       "step_size": [s["increment"] for s in steps],
-                       "wall_time_per_step_s": [s["wall_time_s"] for s in steps],
-                       "acoustic_min": [s.get("acoustic_min") for s in steps],
-                       "cost_total": {k: float(sum((s.get("cost") or {}).get(k, 0.0) for s in steps))
-                                      for k in ("dem_s", "transport_s", "store_s", "fe_s", "idle_s")},
-                       "fe_fraction": summary.get("fe_fraction")}
-    # the speed case: FEMxDEM's settings on the smooth test
-    over = dict(FEMXDEM, **(dict(QUICK, **{"macro.displacements.2.uy": -0.0014}) if quick else {}))
-    total = 0.014 if quick else 0.12
-    over["solver.macro.initial_increment"] = over["solver.macro.max_increment"] = FEMXDEM_STRAIN_PER_STEP / total
-    speed_scene = scene_variant(SCENES / CASES["two-scale smooth"], over, name="biaxial-two-scale-femxdem-settings")
-    out = out_root / "speed-femxdem-settings"
-    summary = execute(speed_scene, out, workers=workers)
-    res = json.loads((out / "results.json").read_text())
-    per_step = [s["wall_time_s"] for s in res["steps"]]
-    runs["speed (FEMxDEM settings)"] = {"out": str(out), "macro_steps": len(per_step),
-                                        "wall_time_per_step_s_median": float(np.median(per_step)) if per_step else None,
-                                        "newton_iterations": [s["newton_iterations"] for s in res["steps"]],
-                                        "workers": summary.get("workers"), "fe_fraction": summary.get("fe_fraction")}
-    curves["two-scale smooth, FEMxDEM settings"] = res["curve"]
+        if only is not None and label not in only:
+            continue
+        runs[label], curves[label] = _run(label, scene, out_root / fname.removesuffix(".toml"), workers,
+                                          SCENES / fname, reuse)
+    # FEMxDEM's settings: the speed figure (and, quick, the pair that goes through the peak)
+    femx = [("smooth, FEMxDEM settings", "two-scale smooth")]
+    if quick:
+        femx.append(("frictional, FEMxDEM settings", "two-scale frictional"))
+    total = QUICK_PEAK_STRAIN if quick else 0.12
+    for label, case in femx:
+        over = _femxdem_over(total, QUICK if quick else None)
+        scene = scene_variant(SCENES / CASES[case], over, name=f"biaxial-{label.split(',')[0]}-femxdem-settings")
+        if only is not None and label not in only:
+            continue
+        runs[label], curves[label] = _run(label, scene, out_root / scene.name, workers, SCENES / CASES[case], reuse)
+    if not quick and cost_variants:
+        for label, extra in COST_VARIANTS.items():
+            over = _femxdem_over(COST_STEPS * FEMXDEM_STRAIN_PER_STEP, extra)
+            name = "biaxial-cost-" + label.split("+ ")[1].replace(" ", "-")
+            scene = scene_variant(SCENES / CASES["two-scale smooth"], over, name=name)
+            if only is not None and label not in only:
+                continue
+            runs[label], curves[label] = _run(label, scene, out_root / name, workers, SCENES / CASES["two-scale smooth"],
+                                              reuse)
 
+    if only is not None:
+        return None
     smooth_vs_dem = compare_curves(curves["pure DEM"], curves["two-scale smooth"])
+    femx_vs_dem = compare_curves(curves["pure DEM"], curves["smooth, FEMxDEM settings"])
     fs, ff = runs["two-scale smooth"]["features"], runs["two-scale frictional"]["features"]
     checks = {
         "smooth_matches_dem_1pct": smooth_vs_dem["max_dq_over_peak"] < 0.01,
@@ -161,15 +414,42 @@ def reproduce_biaxial(quick: bool = False, out_root: Path | None = None, workers
         "frictional_earlier_peak": ff["strain_at_peak"] <= fs["strain_at_peak"],
         "frictional_delayed_dilatancy": ff["strain_at_max_contraction"] >= fs["strain_at_max_contraction"],
     }
+    two = [k for k, r in runs.items() if r.get("macro_steps")]
+    checks["all_runs_completed"] = all(runs[k]["completed"] for k in runs)
+    checks["newton_iterations_below_10"] = all(runs[k]["max_newton_iterations"] < 10 for k in two)
+    checks["curves_continuous"] = all(runs[k]["continuity"]["continuous"] for k in two if not k.startswith("cost"))
+    pairs = {"two-scale": ("two-scale smooth", "two-scale frictional")}
+    if quick:
+        pairs["FEMxDEM settings"] = ("smooth, FEMxDEM settings", "frictional, FEMxDEM settings")
+    frictional_vs_smooth = {}
+    for name, (a, b) in pairs.items():
+        fa, fb = runs[a]["features"], runs[b]["features"]
+        frictional_vs_smooth[name] = {
+            "peak_ratio": fb["peak_q"] / fa["peak_q"], "strain_at_peak": [fa["strain_at_peak"], fb["strain_at_peak"]],
+            "strain_at_max_contraction": [fa["strain_at_max_contraction"], fb["strain_at_max_contraction"]],
+            "peak_inside_run": [fa["strain_at_peak"] < fa["final_axial_strain"],
+                                fb["strain_at_peak"] < fb["final_axial_strain"]]}
+    speed = runs["smooth, FEMxDEM settings"]
+    job_ms = None
+    if not quick:
+        snap = _initial_snapshot(Path(runs["two-scale smooth"]["out"]))
+        job_ms = job_cpu_costs(snap) if snap else None
+    cost = {k: {"wall_time_per_step_s_median": runs[k]["wall_time_per_step_s_median"],
+                "newton_iterations": runs[k]["newton_iterations"],
+                "rve_jobs_per_step": runs[k]["rve_jobs_per_step"]}
+            for k in ["smooth, FEMxDEM settings", "two-scale smooth", *COST_VARIANTS] if k in runs}
     date = _dt.date.today().isoformat()
-    study = {"date": date, "quick": quick, "runs": runs, "curves": curves, "smooth_vs_dem": smooth_vs_dem,
+    study = {"date": date, "quick": quick, "command": "femdem reproduce biaxial" + (" --quick" if quick else ""),
+             "workers": workers, "wall_time_s": time.perf_counter() - t_study, "load_at_end": _load(),
+             "runs": runs, "curves": curves, "smooth_vs_dem": smooth_vs_dem,
+             "femxdem_settings_vs_dem": femx_vs_dem, "frictional_vs_smooth": frictional_vs_smooth,
+             "speed_femxdem_settings_s_per_step": speed["wall_time_per_step_s_median"], "cost_per_step": cost,
+             "job_cpu_ms": job_ms, "cost_model": _cost_model(runs, job_ms),
              "checks": checks}
     results_dir.mkdir(parents=True, exist_ok=True)
     path = results_dir / f"biaxial-{date}{'-quick' if quick else ''}.json"
     write_json_atomic(path, study)
-    from .plots import plot_comparison
-
     fig_dir = figures_dir or (out_root / "figures" if quick else Path("docs/figures"))
-    figs = plot_comparison({k: v for k, v in curves.items() if "FEMxDEM" not in k}, fig_dir, stem="biaxial")
-    study.update(results=str(path), figures=[str(p) for p in figs if p.suffix == ".png"])
+    figs = plot_biaxial({k: curves[k] for k in CASES}, fig_dir)
+    study.update(results=str(path), figures=[str(p) for p in figs])
     return study

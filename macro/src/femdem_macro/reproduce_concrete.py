@@ -5,9 +5,11 @@ figures to ``docs/figures/concrete-*.png``):
 
 * baseline: compression of the 10 x 10 cm square (c = 2.5, t = 1.25 MPa) and tension of the
   dog-bone (c = 1.0, t = 0.5 MPa), plus tension with the compression parameters (strength ratio);
+  dense packing, bonds on its contacts (gamma = 1.05), stresses x STRESS_SCALE (the calibration);
 * grading (Fig. 6): d_min = 2, 1, 0.5 mm, d_max = 16 mm, compression and tension;
-* velocity (Fig. 7): platen velocity sweep, dynamic mode, on a reduced grading (d_min = 2 mm)
-  because the step count grows as 1 / velocity;
+* velocity (Fig. 7): platen velocity sweep, dynamic mode, on a reduced grading (d_min = 4 mm)
+  because the step count grows as 1 / velocity, with the inertial number of each run;
+* interaction factor (full run only): gamma = 1 ... 1.8 on the dense packing, unscaled stresses;
 * sensitivity: each contact parameter changed alone, compression peak (d_min = 2 mm).
 
 ``quick=True`` shrinks every study (d_min >= 2 mm, fewer velocities) to run in about a minute.
@@ -20,46 +22,89 @@ import json
 import time
 from pathlib import Path
 
+from femdem_protocol import progress
 
-__all__ = ["reproduce_concrete", "reproduce_concrete_cli", "uniaxial_case", "markdown_tables", "BASE"]
+__all__ = ["reproduce_concrete", "reproduce_concrete_cli", "uniaxial_case", "case_count", "markdown_tables", "BASE"]
 
 BASE = dict(E=380e9, ks_kn=0.2, friction_deg=30.0, density=2600.0, viscous_zeta=0.2, dt_safety=0.2,
             bonds=True, viscous=True, dynamic=True)
 COMP = dict(cohesion_Pa=2.5e6, tensile_Pa=1.25e6)
 TENS = dict(cohesion_Pa=1.0e6, tensile_Pa=0.5e6)
-GAMMA = 2.4
+GAMMA = 1.05         # bonds on the contacts of the dense packing (and gaps below 5 % of R1 + R2)
+STRESS_SCALE = 7.2   # calibrated: compressive strength about 15 MPa (see docs/validation.md)
+_SPECIMENS: dict = {}
+
+
+def _specimen(comp: bool, d_min: float, d_max: float, gamma: float, seed: int):
+    """Prepared specimen, cached in-process (the dense compaction is the costly part)."""
+    from femdem_rve.specimen import dog_bone_polygon, prepare_specimen, square_polygon
+
+    key = (comp, d_min, d_max, gamma, seed)
+    if key not in _SPECIMENS:
+        poly, width = (square_polygon(0.10), 0.10) if comp else (dog_bone_polygon(), 0.06)
+        _SPECIMENS[key] = prepare_specimen(poly, d_min, d_max, 0.55, gamma, seed, width)
+    return _SPECIMENS[key]
 
 
 def uniaxial_case(mode: str, d_min: float, velocity: float = 0.025, seed: int = 1, gamma: float = GAMMA,
-                  d_max: float = 16e-3, keep: bool = False, **overrides) -> dict:
+                  d_max: float = 16e-3, keep: bool = False, stress_scale: float = STRESS_SCALE,
+                  **overrides) -> dict:
     """One uniaxial test (square in compression, dog-bone in tension); returns the summary
-    (peak [Pa], strain at peak [-], crack orientation, run time [s]) and, with ``keep``,
-    the curve and the final arrays under ``"_res"`` / ``"_spec"``."""
+    (peak [Pa], strain at peak [-], crack orientation, run time [s], the inertial number
+    ``I = (v / H) d50 sqrt(rho / peak)`` [-] and the wave transits before the peak
+    ``strain_at_peak sqrt(E_sec / rho) / v`` [-]) and, with ``keep``, the curve and the final
+    arrays under ``"_res"`` / ``"_spec"``."""
+    import math
+
     from femdem_rve.params import DemParams
-    from femdem_rve.specimen import (broken_bond_orientation, broken_by, dog_bone_polygon, failure_step,
-                                     prepare_specimen, run_uniaxial, square_polygon)
+    from femdem_rve.specimen import broken_bond_orientation, broken_by, failure_step, run_uniaxial
 
     from .run_specimen import curve_summary
 
     comp = mode == "compression"
     kw = {**BASE, **(COMP if comp else TENS), **overrides}
     params = DemParams(**kw)
-    poly, width = (square_polygon(0.10), 0.10) if comp else (dog_bone_polygon(), 0.06)
-    spec = prepare_specimen(poly, d_min, d_max, 0.55, gamma, seed, width)
+    spec = _specimen(comp, d_min, d_max, gamma, seed)
     t0 = time.perf_counter()
     res = run_uniaxial(spec, params, mode=mode, velocity=velocity, final_strain=0.01 if comp else 0.002,
-                       clamp_depth=0.015 if comp else 0.02, stop_fraction=0.5)
+                       clamp_depth=0.015 if comp else 0.02, stop_fraction=0.5, stress_scale=stress_scale)
     out = curve_summary(res.strain, res.stress, res.kinetic, not comp)
     k = failure_step(res)
+    height = 0.10 if comp else 0.15
+    rho = params.density * stress_scale
+    pk, ep = max(out["peak_stress"], 1e-30), max(out["strain_at_peak"], 1e-30)
     out.update(mode=mode, d_min=d_min, d_max=d_max, velocity=velocity, seed=seed, gamma=gamma,
-               n=spec.info["n"], bonds=spec.info["bonds"], d50_mass=spec.info["d50_mass"],
-               d50_number=spec.info["d50_number"], steps=res.steps, dt=res.dt,
+               stress_scale=stress_scale, n=spec.info["n"], bonds=spec.info["bonds"],
+               d50_mass=spec.info["d50_mass"], d50_number=spec.info["d50_number"],
+               specimen={k2: spec.info.get(k2) for k2 in ("area_fraction_final", "bond_coordination", "growth",
+                                                       "rattlers", "removed_unbonded", "d_min_final",
+                                                       "d_max_final", "prepare_s", "compaction_steps")},
+               inertial_number=velocity / height * spec.info["d50_mass"] * math.sqrt(rho / pk),
+               transits_to_peak=ep * math.sqrt(pk / ep / rho) / velocity,
+               steps=res.steps, dt=res.dt,
                run_s=time.perf_counter() - t0, crack=broken_bond_orientation(spec.x, spec.bonds, broken_by(res, k)),
                params={k2: v for k2, v in dataclasses.asdict(params).items()
                        if k2 in ("E", "ks_kn", "friction_deg", "cohesion_Pa", "tensile_Pa", "viscous_zeta")})
     if keep:
         out["_res"], out["_spec"], out["_at_fail"] = res, spec, broken_by(res, k)
+    progress.advance(info=f"{mode}, d_min = {d_min * 1e3:g} mm, v = {velocity:g} m/s, seed {seed}", steps=res.steps)
     return out
+
+
+# platen velocities [m/s]: the paper's range is 0.0025-25 mm/s; slower than 0.25 mm/s (compression) and
+# 0.025 mm/s (tension) is not affordable (steps ~ 1 / v), see docs/validation.md for the rate argument
+VELOCITIES = {"compression": [0.25, 0.025, 0.0025, 0.00025], "tension": [0.25, 0.025, 0.0025, 0.00025, 0.000025]}
+VELOCITIES_QUICK = {"compression": [0.25, 0.025], "tension": [0.25, 0.025]}
+GAMMAS = [1.0, 1.05, 1.2, 1.5, 1.8]
+
+
+def case_count(quick: bool) -> int:
+    """Uniaxial runs of :func:`reproduce_concrete`: baseline 3, grading 2·len(d_min), velocity
+    len(v_compression) + len(v_tension), sensitivity 1 + 8, seed scatter 3·3, and (full run only)
+    the interaction-factor study 3·len(GAMMAS) (the progress bar's total)."""
+    vel = VELOCITIES_QUICK if quick else VELOCITIES
+    return (3 + 2 * (2 if quick else 3) + len(vel["compression"]) + len(vel["tension"]) + 9 + 9
+            + (0 if quick else 3 * len(GAMMAS)))
 
 
 def _strip(d: dict) -> dict:
@@ -81,7 +126,8 @@ def reproduce_concrete(quick: bool = False, out_dir: Path | str | None = None, f
     figs = Path(figures_dir or (out_dir / "figures" if quick else Path("docs/figures")))
     t0 = time.perf_counter()
     dmin_base = 2e-3 if quick else 0.5e-3
-    doc: dict = {"format": "femdem-concrete/1", "quick": quick, "gamma": GAMMA, "base_params": BASE,
+    doc: dict = {"format": "femdem-concrete/1", "quick": quick, "gamma": GAMMA, "stress_scale": STRESS_SCALE,
+                 "packing": "dense", "base_params": BASE,
                  "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")}
     comp = uniaxial_case("compression", dmin_base, keep=True)
     tens = uniaxial_case("tension", dmin_base, keep=True)
@@ -111,12 +157,12 @@ def reproduce_concrete(quick: bool = False, out_dir: Path | str | None = None, f
         plot_curves(curves, figs / f"concrete-grading-{mode}.png", f"grading, {mode}", tension=mode == "tension")
     doc["grading"] = grading
     # velocity (Fig. 7), reduced grading
-    vels = [0.25, 0.025] if quick else [0.25, 0.025, 0.0025, 0.00025]
-    dm_v = 4e-3 if quick else 2e-3
+    vels_by_mode = VELOCITIES_QUICK if quick else VELOCITIES
+    dm_v = 4e-3   # the step count grows as 1 / v: the coarse grading makes 0.25 (0.025) mm/s affordable
     velocity = {"compression": [], "tension": [], "d_min": dm_v}
     for mode in ("compression", "tension"):
         curves = []
-        for v in vels:
+        for v in vels_by_mode[mode]:
             c = uniaxial_case(mode, dm_v, velocity=v, keep=True)
             curves.append((f"v = {v * 1e3:g} mm/s", c["_res"].strain, c["_res"].stress))
             velocity[mode].append(_strip(c))
@@ -151,6 +197,21 @@ def reproduce_concrete(quick: bool = False, out_dir: Path | str | None = None, f
     scatter["ratio_tension_params"] = [t / c for t, c in zip(scatter["tension"]["peaks"],
                                                              scatter["compression"]["peaks"])]
     doc["scatter"] = scatter
+    # interaction factor on the dense packing, unscaled stresses (full run only): what gamma would
+    # have to be to reach the paper's strength with its bond values, and what it does to the ratio
+    if not quick:
+        rows = []
+        for g in GAMMAS:
+            c = uniaxial_case("compression", 2e-3, gamma=g, stress_scale=1.0)
+            t = uniaxial_case("tension", 2e-3, gamma=g, stress_scale=1.0)
+            ts = uniaxial_case("tension", 2e-3, gamma=g, stress_scale=1.0, **COMP)
+            rows.append({"gamma": g, "bond_coordination_compression": 2 * c["bonds"] / c["n"],
+                         "compression": c["peak_stress"], "strain_at_peak": c["strain_at_peak"],
+                         "tension": t["peak_stress"], "tension_comp_params": ts["peak_stress"],
+                         "ratio_tension_params": t["peak_stress"] / c["peak_stress"],
+                         "ratio_same_params": ts["peak_stress"] / c["peak_stress"],
+                         "nx2_compression": c["crack"]["nx2_broken"], "nx2_tension": t["crack"]["nx2_broken"]})
+        doc["gamma_study"] = {"d_min": 2e-3, "stress_scale": 1.0, "rows": rows}
     doc["total_s"] = time.perf_counter() - t0
     res_dir = Path(results_dir)
     res_dir.mkdir(parents=True, exist_ok=True)
@@ -183,7 +244,14 @@ def markdown_tables(doc: dict) -> str:
     b = doc["baseline"]
     head = "| peak [MPa] | strain at peak [‰] | ⟨n_x²⟩ broken (all) | discs | steps | run [s] |"
     sep = "|---|---|---|---|---|---|"
-    out = ["**Baseline** (d = 0.5–16 mm unless quick, 25 mm/s)", "", "| test " + head, "|---" + sep]
+    lam = doc.get("stress_scale", 1.0)
+    sp = b["compression"].get("specimen") or {}
+    out = [f"**Baseline** (d = 0.5–16 mm unless quick, 25 mm/s; {doc.get('packing', 'rsa')} packing, "
+           f"γ = {doc['gamma']:g}, stress scale {lam:g}"
+           + (f"; compression specimen: disc area {sp['area_fraction_final']:.3f}, bond coordination "
+              f"{sp['bond_coordination']:.2f}, final d {sp['d_min_final'] * 1e3:.2f}–{sp['d_max_final'] * 1e3:.1f} mm, "
+              f"prepared in {sp['prepare_s']:.0f} s" if sp.get("d_min_final") else "") + ")",
+           "", "| test " + head, "|---" + sep]
     for name, key in (("compression c=2.5, t=1.25 MPa", "compression"), ("tension c=1.0, t=0.5 MPa", "tension"),
                       ("tension c=2.5, t=1.25 MPa", "tension_comp_params")):
         out.append(f"| {name} " + _row(b[key]))
@@ -195,11 +263,14 @@ def markdown_tables(doc: dict) -> str:
         for c in doc["grading"][mode]:
             out.append(f"| {mode} | {c['d_min'] * 1e3:g} | {c['d50_mass'] * 1e3:.2f} | {c['d50_number'] * 1e3:.2f} "
                        + _row(c))
-    out += ["", f"**Velocity** (d_min = {doc['velocity']['d_min'] * 1e3:g} mm, dynamic mode)", "",
-            "| test | v [mm/s] " + head, "|---|---" + sep]
+    out += ["", f"**Velocity** (d_min = {doc['velocity']['d_min'] * 1e3:g} mm, dynamic mode; I = inertial "
+            "number (v/H)·d50·√(ρ/peak), transits = strain at peak·√(E_sec/ρ)/v: elastic-wave transits of the "
+            "height before the peak)", "",
+            "| test | v [mm/s] | I | transits " + head, "|---|---|---|---" + sep]
     for mode in ("compression", "tension"):
         for c in doc["velocity"][mode]:
-            out.append(f"| {mode} | {c['velocity'] * 1e3:g} " + _row(c))
+            out.append(f"| {mode} | {c['velocity'] * 1e3:g} | {c.get('inertial_number', float('nan')):.1e} | "
+                       f"{c.get('transits_to_peak', float('nan')):.0f} " + _row(c))
     sens = doc["sensitivity"]
     out += ["", f"**Sensitivity of the compression peak** (d_min = {sens['d_min'] * 1e3:g} mm, reference "
             f"{sens['reference']['peak_stress'] / 1e6:.2f} MPa)", "",
@@ -217,5 +288,16 @@ def markdown_tables(doc: dict) -> str:
                        f"{', '.join(f'{q:.2f}' for q in sc[m]['nx2_broken'])} |")
         out += ["", "f_t/f_c per seed: same parameters " + ", ".join(f"{q:.3f}" for q in sc["ratio_same_params"])
                 + "; paper's sets " + ", ".join(f"{q:.3f}" for q in sc["ratio_tension_params"])]
+    if "gamma_study" in doc:
+        gs = doc["gamma_study"]
+        out += ["", f"**Interaction factor γ** (dense packing, d_min = {gs['d_min'] * 1e3:g} mm, unscaled stresses: "
+                "the paper's E, c, t as they are)", "",
+                "| γ | bond coordination | f_c [MPa] | strain at peak [‰] | f_t c=1.0 [MPa] | f_t c=2.5 [MPa] | "
+                "f_t/f_c paper's sets | f_t/f_c same | ⟨n_x²⟩ comp. / tens. |", "|---|---|---|---|---|---|---|---|---|"]
+        for r in gs["rows"]:
+            out.append(f"| {r['gamma']:g} | {r['bond_coordination_compression']:.2f} | {r['compression'] / 1e6:.2f} | "
+                       f"{r['strain_at_peak'] * 1e3:.2f} | {r['tension'] / 1e6:.3f} | "
+                       f"{r['tension_comp_params'] / 1e6:.3f} | {r['ratio_tension_params']:.3f} | "
+                       f"{r['ratio_same_params']:.3f} | {r['nx2_compression']:.2f} / {r['nx2_tension']:.2f} |")
     out += ["", f"Total run time {doc['total_s']:.0f} s."]
     return "\n".join(out)

@@ -26,7 +26,8 @@ def run_cli(scene, scene_path: Path, *, out_dir: Path | None, workers: int, stor
         workers = os.cpu_count() or 1
     cancel = threading.Event()
     progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.percentage:>5.1f}%"),
-                        TextColumn("{task.fields[info]}"), TimeElapsedColumn(), console=con, transient=False)
+                        TextColumn("{task.fields[info]}"), TimeElapsedColumn(), console=con, transient=False,
+                        disable=not con.is_terminal)  # no bar into a pipe or a CI log: the summary line says it
     task = progress.add_task(scene.name, total=1.0, info="starting")
 
     def on_event(ev: dict) -> None:
@@ -35,10 +36,10 @@ def run_cli(scene, scene_path: Path, *, out_dir: Path | None, workers: int, stor
                     f"σ1−σ3 = {ev['deviatoric_stress'] / 1e3:.1f} kPa  Newton {ev['newton_iterations']}")
             progress.update(task, completed=min(1.0, ev["load_factor"]), info=info)
         elif ev["type"] == "log":
-            progress.console.print(f"  {ev['message']}", highlight=False)
+            progress.console.print(f"  {ev['message']}", highlight=False, soft_wrap=True)
 
     con.print(f"femdem: running [bold]{scene_path}[/] ({scene.kind}) into {out_dir} "
-              f"with {workers} local worker{'s' if workers != 1 else ''}", highlight=False)
+              f"with {workers} local worker{'s' if workers != 1 else ''}", highlight=False, soft_wrap=True)
     try:
         with progress:
             summary = execute(scene, out_dir, on_event=on_event, cancel=cancel, workers=workers, store_url=store,
@@ -54,7 +55,7 @@ def run_cli(scene, scene_path: Path, *, out_dir: Path | None, workers: int, stor
     stop = summary.get("stop") or {}
     state = "completed" if summary.get("completed", True) else f"stopped: {stop.get('reason', '?')}"
     con.print(f"[bold]{state}[/]: {summary.get('steps', '-')} steps, wall time {summary['wall_time_s']:.1f} s, "
-              f"core-seconds {summary.get('core_seconds', 0.0):.1f}", highlight=False)
+              f"core-seconds {summary.get('core_seconds', 0.0):.1f}", highlight=False, soft_wrap=True)
     print(f"results:  {out_dir / 'results.json'}")
     for p in summary.get("figures", []):
         if p.endswith(".png"):

@@ -69,7 +69,7 @@ def _biaxial(scene: DemScene, loading: BiaxialLoading, state, params, out_dir: P
     # a slow axial rate gets a proportionally tighter lateral stress (error ~ 0.05 σ0 · rate ratio).
     servo_factor = max(4.0, SERVO_STRAIN_PER_STEP / loading.strain_per_step)
     merged: dict[str, list] = {}
-    t0 = time.perf_counter()
+    t0 = t_seg = time.perf_counter()
     dem_steps = 0
     for k in range(1, segments + 1):
         target = math.log(1.0 - loading.axial_strain * k / segments)  # log strain, compression < 0
@@ -89,8 +89,10 @@ def _biaxial(scene: DemScene, loading: BiaxialLoading, state, params, out_dir: P
                       "axial_strain": curve["axial_strain"][-1], "deviatoric_stress": curve["deviatoric_stress"][-1],
                       "volumetric_strain": curve["volumetric_strain"][-1], "newton_iterations": 0,
                       "dt": 1.0 / segments, "wall_time_s": time.perf_counter() - t0,
-                      "cost": {"dem_s": time.perf_counter() - t0, "transport_s": 0.0, "store_s": 0.0,
+                      # this segment's own time (the API and the runner sum the steps' costs)
+                      "cost": {"dem_s": time.perf_counter() - t_seg, "transport_s": 0.0, "store_s": 0.0,
                                "fe_s": 0.0, "idle_s": 0.0}})
+        t_seg = time.perf_counter()
         if cancel.is_set():
             raise RunCancelled(f"cancelled at axial strain {curve['axial_strain'][-1]:.4f}")
     curve = biaxial_curve({key: np.asarray(v) for key, v in merged.items()})
@@ -118,7 +120,7 @@ def _strain_path(scene: DemScene, state, params, out_dir: Path, on_event, cancel
     F_prev = np.eye(2)
     k = 0
     n_total = len(scene.loading.F) * scene.loading.increments
-    t0 = time.perf_counter()
+    t0 = t_inc = time.perf_counter()
     for target in scene.loading.F:
         F_t = np.asarray(target, dtype=float).reshape(2, 2)
         start = F_prev.copy()
@@ -140,7 +142,10 @@ def _strain_path(scene: DemScene, state, params, out_dir: Path, on_event, cancel
                 on_event({"type": "step", "step": k, "load_factor": k / n_total, "t": k / n_total,
                           "axial_strain": curve["axial_strain"][-1], "deviatoric_stress": q,
                           "volumetric_strain": curve["volumetric_strain"][-1], "newton_iterations": 0,
-                          "dt": 1.0 / n_total, "wall_time_s": time.perf_counter() - t0, "cost": {}})
+                          "dt": 1.0 / n_total, "wall_time_s": time.perf_counter() - t0,
+                          "cost": {"dem_s": time.perf_counter() - t_inc, "transport_s": 0.0, "store_s": 0.0,
+                                   "fe_s": 0.0, "idle_s": 0.0}})
+            t_inc = time.perf_counter()
             if cancel.is_set():
                 raise RunCancelled(f"cancelled after increment {k}")
     if vtk_series is not None:

@@ -43,7 +43,7 @@ def specimen_from_scene(scene: DemScene, seed_offset: int = 0):
         w = min(width_at(poly, y) for y in ys)
     mat = scene.material
     return prepare_specimen(poly, mat.d_min, mat.d_max, sp.area_fraction, sp.interaction_factor,
-                            mat.seed + seed_offset, sp.loaded_width or w, sieve_from_scene(mat))
+                            mat.seed + seed_offset, sp.loaded_width or w, sieve_from_scene(mat), packing=sp.packing)
 
 
 def curve_summary(strain: np.ndarray, stress: np.ndarray, kinetic: np.ndarray, tension: bool) -> dict:
@@ -95,7 +95,8 @@ def run_specimen_scene(scene: DemScene, out_dir: Path, *, on_event: Callable | N
                        grip=ld.grip, clamp_depth=ld.clamp_depth, wall_friction_deg=ld.platen_friction_deg,
                        mass_scale=ld.mass_scale, n_records=ld.records,
                        stop_fraction=ld.stop_fraction or None,
-                       snapshots=ld.vtk_frames if scene.output.vtk else 0, progress=progress)
+                       snapshots=ld.vtk_frames if scene.output.vtk else 0, progress=progress,
+                       stress_scale=ld.stress_scale)
     tension = ld.mode == "tension"
     summ = curve_summary(res.strain, res.stress, res.kinetic, tension)
     k_fail = failure_step(res)
@@ -103,7 +104,8 @@ def run_specimen_scene(scene: DemScene, out_dir: Path, *, on_event: Callable | N
     orient = broken_bond_orientation(spec.x, res.bonds, at_fail)
     orient["at_step"] = k_fail
     summary = {"kind": "dem", "name": scene.name, "completed": True, "mode": ld.mode,
-               "specimen": spec.info, "dt": res.dt, "dem_steps": res.steps, "core_seconds": time.perf_counter() - t0,
+               "specimen": spec.info, "stress_scale": ld.stress_scale, "dt": res.dt, "dem_steps": res.steps,
+               "core_seconds": time.perf_counter() - t0,
                "broken_bonds": int((~res.alive).sum()), "broken_in_tension": int((res.break_mode == 1).sum()),
                "broken_in_shear": int((res.break_mode == 2).sum()), "crack_orientation": orient, **summ}
     doc = {"format": "femdem-results/1", "kind": "dem", "name": scene.name,

@@ -53,6 +53,7 @@ class _StepWriter:
             fields["acoustic_angle_deg"] = np.degrees(gauss["theta"])
         if "broken_bond_fraction" in gauss:
             fields["broken_bond_fraction"] = gauss["broken_bond_fraction"]
+            fields["bonds_intact"] = gauss["bonds_intact"]
         m = write_macro_vtu(self.vtk_dir / f"macro-{step:05d}.vtu", self.mesh.points, self.mesh.cells, u, fields,
                             self.gp_per_cell)
         g = write_gauss_vtu(self.vtk_dir / f"gauss-{step:05d}.vtu", self.system.geometry.X.reshape(-1, 2), fields)
@@ -96,6 +97,16 @@ def _material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int, s
 
     return rve_material(scene, out_dir, n_gp, workers=workers, store_url=store_url, broker_url=broker_url,
                         base_dir=base_dir, restart=restart, on_event=on_event)
+
+
+def _first_loss(steps: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """Step, Gauss point, angle [°], axial strain and message of the first step that lost ellipticity."""
+    for s in steps:
+        if s.get("loss_of_ellipticity"):
+            g = int(s["acoustic_min_gauss_point"])
+            return {"step": s["step"], "gauss_point": g, "angle_deg": float(s["acoustic_angle_deg"][g]),
+                    "axial_strain": s["axial_strain"], "acoustic_min": s["acoustic_min"], "message": s.get("message")}
+    return None
 
 
 CHECKPOINT = "checkpoint.npz"
@@ -159,13 +170,21 @@ def run_two_scale_scene(scene: TwoScaleScene, out_dir: Path, *, on_event: Callab
         entry: dict[str, Any] = {
             "step": rec.step, "t": rec.t, "increment": rec.t - state["t"],
             "newton_iterations": rec.newton["iterations"], "residuals": rec.newton["residuals"],
-            "cuts": rec.newton.get("cuts", 0), "wall_time_s": wall,
+            "du_norms": rec.newton.get("du_norms", []), "material_calls": rec.newton.get("material_calls"),
+            "fallback_at": rec.newton.get("fallback_at"),
+            "cuts": rec.newton.get("cuts", 0), "failed_attempts": rec.newton.get("failed_attempts", []),
+            "wall_time_s": wall,
             "cost": {"dem_s": dem_s, "transport_s": transport_s, "store_s": store_s, "fe_s": fe_s, "idle_s": idle_s},
             "rve_jobs": int(delta.get("rve_jobs", 0)), "dem_steps": int(delta.get("dem_steps", 0)),
+            "dem_cpu_s": float(delta.get("dem_cpu_s", 0.0)),  # summed over the workers
             **pt,
             "loss_of_ellipticity": bool(rec.loss_of_ellipticity),
             "gauss": {k: np.asarray(g[k]).tolist() for k in ("P", "sigma", "F") if k in g},
         }
+        if "broken_bond_fraction" in g:
+            entry.update(broken_bond_fraction=np.asarray(g["broken_bond_fraction"], dtype=float).tolist(),
+                         bonds_initial=np.asarray(g["bonds_initial"]).tolist(),
+                         bonds_intact=np.asarray(g["bonds_intact"]).tolist())
         if "indicator" in g:
             ind = np.asarray(g["indicator"], dtype=float)
             k_min = int(np.argmin(ind))
@@ -213,6 +232,9 @@ def run_two_scale_scene(scene: TwoScaleScene, out_dir: Path, *, on_event: Callab
         "dem_steps": int(getattr(material, "counters", {}).get("dem_steps", 0)),
         "core_seconds": float(getattr(material, "counters", {}).get("dem_s", 0.0)),
         "workers": getattr(service, "n_workers", 0),
+        # the first step whose tangent lost ellipticity (None: never, or acoustic check off)
+        "loss_of_ellipticity": _first_loss(steps),
+        "loss_of_ellipticity_steps": [s["step"] for s in steps if s.get("loss_of_ellipticity")],
     }
     gp = system.geometry.X.reshape(-1, 2)
     results_doc = {

@@ -45,6 +45,19 @@ def _emit(on_event: Callable[[Event], None] | None, event: Event) -> None:
         on_event(event)
 
 
+COST_KEYS = ("dem_s", "transport_s", "store_s", "fe_s", "idle_s")
+
+
+def _cost_totals(on_event: Callable[[Event], None] | None, totals: dict[str, float]) -> Callable[[Event], None]:
+    """``on_event`` that also adds each step event's ``cost`` (seconds of that step) to ``totals``."""
+    def forward(event: Event) -> None:
+        if event.get("type") == "step":
+            for k in COST_KEYS:
+                totals[k] += float((event.get("cost") or {}).get(k, 0.0) or 0.0)
+        _emit(on_event, event)
+    return forward
+
+
 def execute(scene: Scene, out_dir: Path, *, on_event: Callable[[Event], None] | None = None,
             cancel: threading.Event | None = None, resume: bool = False, workers: int = -1,
             store_url: str = "", broker_url: str = "", scene_path: Path | None = None) -> dict[str, Any]:
@@ -78,6 +91,8 @@ def execute(scene: Scene, out_dir: Path, *, on_event: Callable[[Event], None] | 
     base_dir = scene_path.parent if scene_path is not None else Path(".")
     t0 = time.perf_counter()
     cpu0 = time.process_time()
+    cost = dict.fromkeys(COST_KEYS, 0.0)
+    on_event = _cost_totals(on_event, cost)
     _emit(on_event, {"type": "state", "state": "running"})
     try:
         if scene.kind == "dem":
@@ -99,6 +114,7 @@ def execute(scene: Scene, out_dir: Path, *, on_event: Callable[[Event], None] | 
         _emit(on_event, {"type": "state", "state": "failed", "reason": str(exc)})
         raise
     summary["wall_time_s"] = time.perf_counter() - t0
+    summary["cost"] = cost  # the steps' breakdown summed: DEM, transport, store, FE, idle [s]
     summary.setdefault("core_seconds", summary.get("core_seconds", 0.0) + (time.process_time() - cpu0))
     record.finish("completed" if summary.get("completed", True) else "stopped", summary=summary)
     write_json_atomic(out_dir / "summary.json", summary)

@@ -114,7 +114,8 @@ def rve_material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int
     s = scene.solver.macro
     tangent = s.tangent if s.tangent in ("forward", "central", "contact-network") else "forward"
     material = RveMaterial(backend, keys, tangent=tangent, epsilon=s.epsilon,
-                           key_of=lambda g, step, digest: snapshot_key(run, g, step, f"trial.{digest}"), first_step=first_step)
+                           key_of=lambda g, step, digest: snapshot_key(run, g, step, f"trial.{digest}"), first_step=first_step,
+                           network_tangent=s.fallback_tangent and tangent in ("forward", "central"))
     material.initial_sigma = sigma0
     material.provenance = provenance
     return material, backend

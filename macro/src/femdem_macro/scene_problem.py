@@ -69,8 +69,10 @@ def newton_settings(scene: TwoScaleScene) -> NewtonSettings:
     s = scene.solver.macro
     kw = {"residual": {"criteria": ("residual",), "rtol": s.tolerance},
           "energy": {"criteria": ("energy",), "etol": s.tolerance},
-          "displacement": {"criteria": ("displacement",), "utol": s.tolerance}}[s.norm]
-    return NewtonSettings(max_iter=s.max_iterations, line_search=s.line_search, modified=s.modified_newton, **kw)
+          "displacement": {"criteria": ("displacement",), "utol": s.tolerance},
+          "increment": {"criteria": ("increment",), "itol": s.tolerance}}[s.norm]
+    return NewtonSettings(max_iter=s.max_iterations, line_search=s.line_search, modified=s.modified_newton,
+                          tangent_update=s.tangent_update, fallback=s.fallback_tangent, **kw)
 
 
 def stepping_settings(scene: TwoScaleScene) -> SteppingSettings:
@@ -78,7 +80,8 @@ def stepping_settings(scene: TwoScaleScene) -> SteppingSettings:
     s = scene.solver.macro
     t_end = scene.macro.program.points[-1][0]
     return SteppingSettings(t_end=t_end, dt=s.initial_increment * t_end, dt_min=s.min_increment * t_end,
-                            dt_max=s.max_increment * t_end, grow=s.growth, cut=s.cut)
+                            dt_max=s.max_increment * t_end, grow=s.growth, cut=s.cut,
+                            easy_iterations=s.easy_iterations)
 
 
 def analytic_material(scene: TwoScaleScene):

@@ -29,6 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
+from femdem_protocol import progress
+
 from .cell import polar_path
 from .engine import run_steps
 from .packing import prepare_rve
@@ -121,10 +123,15 @@ def run_dem_bench(quick: bool = False, out_dir: str | os.PathLike | None = None,
                 row = bench_row(state, grading, effects, _steps_for(n, quick), repeats)
                 row["prep_s"] = prep_s
                 rows.append(row)
-                print(f"N={n:5d} {grading:9s} {'+'.join(effects) or 'friction':40s} "
-                      f"{row['particle_steps_per_s']:.3e} particle-steps/s "
-                      f"({row['us_per_step']:.1f} us/step, {row['contacts_per_particle']:.2f} "
-                      f"contacts/particle, snapshot {row['snapshot_bytes']} B)", flush=True)
+                line = (f"N={n:5d} {grading:9s} {'+'.join(effects) or 'friction':40s} "
+                        f"{row['particle_steps_per_s']:.3e} particle-steps/s "
+                        f"({row['us_per_step']:.1f} us/step, {row['contacts_per_particle']:.2f} "
+                        f"contacts/particle, snapshot {row['snapshot_bytes']} B)")
+                if progress.current() is not None:
+                    progress.log(line)
+                    progress.advance(info=f"N={n} {grading}", steps=_steps_for(n, quick) * repeats)
+                else:
+                    print(line, flush=True)
     meta = dict(machine=platform.processor() or platform.machine(), python=sys.version.split()[0],
                 date=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
                 quick=quick, threads=1, repeats=repeats, loadavg_before=list(load_before),
@@ -147,5 +154,9 @@ def bench_cli(name: str = "dem", quick: bool = False) -> int:
     """Entry point of ``femdem bench dem``: runs :func:`run_dem_bench`, prints the path."""
     if name != "dem":
         raise ValueError(f"femdem_rve.bench only runs the 'dem' benchmark, got {name!r}")
-    print(run_dem_bench(quick))
+    sizes = 2 if quick else 3
+    with progress.command_progress("femdem bench dem" + (" --quick" if quick else ""),
+                                   total=sizes * len(GRADINGS) * len(EFFECT_SETS), unit="rows"):
+        path = run_dem_bench(quick)
+    print(f"results: {path}")
     return 0

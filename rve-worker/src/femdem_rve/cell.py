@@ -89,12 +89,12 @@ def polar_path(f_old: np.ndarray, f_new: np.ndarray, h0: np.ndarray, n: int) -> 
     if np.linalg.det(g) <= 0.0:
         raise ValueError("dF gives det(F_new F_old^-1) <= 0: the cell would invert")
     angle, u = _polar(g)
-    out = np.empty((n, 2, 2))
-    eye = np.eye(2)
-    for k in range(1, n + 1):
-        t = k / n
-        c, s = np.cos(t * angle), np.sin(t * angle)
-        r = np.array([[c, -s], [s, c]])
-        out[k - 1] = r @ ((1.0 - t) * eye + t * u) @ f_old @ h0
+    # all sub-steps at once (a Python loop cost ~30 µs per sub-step, i.e. 3 ms for 100)
+    t = np.arange(1, n + 1, dtype=np.float64) / n
+    c, s = np.cos(t * angle), np.sin(t * angle)
+    r = np.empty((n, 2, 2))
+    r[:, 0, 0], r[:, 0, 1], r[:, 1, 0], r[:, 1, 1] = c, -s, s, c
+    m = (1.0 - t)[:, None, None] * np.eye(2) + t[:, None, None] * u
+    out = np.matmul(np.matmul(np.matmul(r, m), f_old), h0)
     out[n - 1] = f_new @ h0
     return out

@@ -23,6 +23,10 @@ Disc ``j`` receives ``+f`` and torque ``-a_j F_s + M``, disc ``i`` ``-f`` and
 integrator passes a rotation-free ``L dt`` and ``W dt = 0`` (kept as an argument for
 schemes that carry the spin in ``L``).
 
+The law of one pair is :func:`pair_force` (pure, also called by the bounded specimens'
+kernel); :func:`contact_forces` is the cell loop around it (periodic branch vector,
+history arrays, rolling resistance, stress sums).
+
 Effects off are passed as ``None`` (``bonded``, ``mr``, ``zeta``): numba compiles a
 separate specialisation where the ``is None`` branches are pruned, so an effect that
 is off costs nothing in the hot loop.
@@ -32,7 +36,79 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["contact_forces"]
+__all__ = ["contact_forces", "pair_force"]
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def pair_force(lx, ly, ri, rj, d_eq, kn, ks_kn, tan_mu, dux, duy, wdt, dt, omega_i, omega_j,
+               fs_old, is_bonded, fn_min, fs_max, zeta, mass_i, mass_j):
+    """The contact law for one disc pair (no array access: shared by the periodic cell and
+    the bounded specimens, :mod:`femdem_rve.specimen.kernel`).
+
+    Parameters
+    ----------
+    lx, ly : branch vector from i to j [m] (``d = |l| > 0``); ri, rj : radii [m].
+    d_eq : distance of zero normal force [m]: ``ri + rj`` (geometric overlap), or a
+        bond's equilibrium length (specimens); ``delta = d_eq - d``.
+    kn [N/m/m], ks_kn, tan_mu [-]; dux, duy : displacement of j relative to i over the
+        step [m], rotations excluded; wdt : ``W dt`` [rad]; dt [s]; omega_i, omega_j
+        [rad/s]; fs_old : tangential force of the previous step [N/m].
+    is_bonded : intact bond; fn_min, fs_max : its tensile and cohesive strength [N/m]
+        (used only when bonded).
+    zeta : dashpot ratio or None (branch pruned); mass_i, mass_j [kg/m].
+
+    Returns
+    -------
+    ``(active, broken, fx, fy, fs, fn, fn_el, ai, aj)``: ``active`` False when the pair
+    exerts no force this step (a bond that broke with ``delta <= 0``: reset the history);
+    ``broken`` 0, 1 (tension) or 2 (shear) when the bond broke this step; ``(fx, fy)``
+    force on j [N/m] (``-f`` on i); ``fs`` the new tangential force, ``fn`` the total
+    normal force (dashpot included), ``fn_el = kn delta``; ``ai, aj`` the lever arms [m]
+    (torques ``-ai fs`` on i and ``-aj fs`` on j).
+    """
+    d = np.sqrt(lx * lx + ly * ly)
+    inv_d = 1.0 / d
+    inv_rs = 1.0 / (ri + rj)
+    nx = lx * inv_d
+    ny = ly * inv_d
+    tx = -ny
+    ty = nx
+    delta = d_eq - d
+    fn_el = kn * delta
+    bond = is_bonded
+    brk = 0
+    if bond:
+        if fn_el < -fn_min:
+            bond = False
+            brk = 1
+            if delta <= 0.0:
+                return False, brk, 0.0, 0.0, 0.0, 0.0, fn_el, 0.0, 0.0
+    ai = d * ri * inv_rs
+    aj = d * rj * inv_rs
+    dun = dux * nx + duy * ny
+    dut = dux * tx + duy * ty - wdt * d - (omega_i * ai + omega_j * aj) * dt
+    ks = ks_kn * kn
+    fsc = fs_old - ks * dut
+    fnt = fn_el
+    if zeta is not None:
+        meff = mass_i * mass_j / (mass_i + mass_j)
+        fnt = fn_el - 2.0 * zeta * np.sqrt(meff * kn) * (dun / dt)
+    fsmax = fn_el * tan_mu
+    if bond:
+        fsmax += fs_max
+    if fsmax < 0.0:
+        fsmax = 0.0
+    if abs(fsc) > fsmax:
+        if bond:
+            bond = False
+            brk = 2
+            fsmax = max(fn_el * tan_mu, 0.0)
+            if delta <= 0.0:
+                return False, brk, 0.0, 0.0, 0.0, 0.0, fn_el, ai, aj
+        fsc = fsmax if fsc > 0.0 else -fsmax
+    fx = fnt * nx + fsc * tx
+    fy = fnt * ny + fsc * ty
+    return True, brk, fx, fy, fsc, fnt, fn_el, ai, aj
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -85,67 +161,32 @@ def contact_forces(s, u, omega, radius, mass, h, ldt, wdt, dt,
             if mr is not None:
                 mr[c] = 0.0
             continue
-        d = np.sqrt(d2)
-        inv_d = 1.0 / d
-        inv_rs = 1.0 / rsum
-        nx = lx * inv_d
-        ny = ly * inv_d
-        tx = -ny
-        ty = nx
-        delta = rsum - d
         if kn_const > 0.0:
             kn = kn_const
         else:
-            kn = e_mod * 2.0 * ri * rj * inv_rs
-        fn_el = kn * delta
-        if bonded is not None:
-            if is_bonded:
-                if fn_el < -ten_pa * 2.0 * min(ri, rj):
-                    bonded[c] = 0
-                    is_bonded = False
-                    broken += 1
-                    if delta <= 0.0:
-                        fs[c] = 0.0
-                        fn[c] = 0.0
-                        if mr is not None:
-                            mr[c] = 0.0
-                        continue
-        ai = d * ri * inv_rs
-        aj = d * rj * inv_rs
+            kn = e_mod * 2.0 * ri * rj * (1.0 / rsum)
+        fn_min = 0.0
+        fs_max = 0.0
+        if is_bonded:
+            fn_min = ten_pa * 2.0 * min(ri, rj)
+            fs_max = coh_pa * 2.0 * min(ri, rj)
         dux = (u[j, 0] - u[i, 0]) * dt + l00 * lx + l01 * ly
         duy = (u[j, 1] - u[i, 1]) * dt + l10 * lx + l11 * ly
-        dun = dux * nx + duy * ny
-        dut = dux * tx + duy * ty - wdt * d - (omega[i] * ai + omega[j] * aj) * dt
-        ks = ks_kn * kn
-        fsc = fs[c] - ks * dut
-        fnt = fn_el
-        if zeta is not None:
-            meff = mass[i] * mass[j] / (mass[i] + mass[j])
-            fnt = fn_el - 2.0 * zeta * np.sqrt(meff * kn) * (dun / dt)
-        fsmax = fn_el * tan_mu
+        act, brk, fx, fy, fsc, fnt, fn_el, ai, aj = pair_force(
+            lx, ly, ri, rj, rsum, kn, ks_kn, tan_mu, dux, duy, wdt, dt, omega[i], omega[j],
+            fs[c], is_bonded, fn_min, fs_max, zeta, mass[i], mass[j])
         if bonded is not None:
-            if is_bonded:
-                fsmax += coh_pa * 2.0 * min(ri, rj)
-        if fsmax < 0.0:
-            fsmax = 0.0
-        if abs(fsc) > fsmax:
-            if bonded is not None:
-                if is_bonded:
-                    bonded[c] = 0
-                    is_bonded = False
-                    broken += 1
-                    fsmax = max(fn_el * tan_mu, 0.0)
-                    if delta <= 0.0:
-                        fs[c] = 0.0
-                        fn[c] = 0.0
-                        if mr is not None:
-                            mr[c] = 0.0
-                        continue
-            fsc = fsmax if fsc > 0.0 else -fsmax
+            if brk != 0:
+                bonded[c] = 0
+                broken += 1
+        if not act:
+            fs[c] = 0.0
+            fn[c] = 0.0
+            if mr is not None:
+                mr[c] = 0.0
+            continue
         fs[c] = fsc
         fn[c] = fnt
-        fx = fnt * nx + fsc * tx
-        fy = fnt * ny + fsc * ty
         f[j, 0] += fx
         f[j, 1] += fy
         f[i, 0] -= fx
@@ -153,11 +194,11 @@ def contact_forces(s, u, omega, radius, mass, h, ldt, wdt, dt,
         ti = -ai * fsc
         tj = -aj * fsc
         if mr is not None:
-            reff = ri * rj * inv_rs
+            reff = ri * rj * (1.0 / rsum)
             if kr_const > 0.0:
                 kr = kr_const
             else:
-                kr = kr_beta * ks * reff * reff
+                kr = kr_beta * (ks_kn * kn) * reff * reff
             mc = mr[c] - kr * (omega[j] - omega[i]) * dt
             mmax = eta * reff * max(fn_el, 0.0)
             if abs(mc) > mmax:

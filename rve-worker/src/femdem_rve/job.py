@@ -31,6 +31,9 @@ class IncrementResult:
     (True for 'fixed' runs); steps : DEM steps used (loading + relaxation); unbalanced :
     final unbalanced-force ratio; time_s : wall time; n_contacts : active contacts;
     broken_bonds : bonds broken in this increment; tangent : (2, 2, 2, 2) or None.
+    bonds_initial, bonds_intact : bonds of the prepared RVE and bonds still intact after this
+    increment (None when bonds are off); ``1 - bonds_intact / bonds_initial`` is the broken-bond
+    fraction of the Gauss point.
     """
 
     P: np.ndarray
@@ -44,6 +47,8 @@ class IncrementResult:
     broken_bonds: int
     load_steps: int = 0
     tangent: np.ndarray | None = None
+    bonds_initial: int | None = None
+    bonds_intact: int | None = None
 
 
 def load_substeps(dF: np.ndarray, dt: float, params) -> int:
@@ -108,6 +113,11 @@ def run_increment(state: RveState, dF, params, *, mode: str | None = None,
                           unbalanced=out["unbalanced"], time_s=time.perf_counter() - t0,
                           n_contacts=out["n_active"], broken_bonds=out["broken"],
                           load_steps=n_load)
+    if new.bonded is not None:
+        # bonded pairs survive every Verlet rebuild and a broken bond never forms again, so the
+        # intact ones plus all broken since preparation are the prepared RVE's bonds
+        res.bonds_intact = int(np.count_nonzero(new.bonded))
+        res.bonds_initial = res.bonds_intact + int(new.broken_bonds)
     if tangent:
         res.tangent = contact_network_tangent(new, params)
     return new, res
@@ -115,13 +125,16 @@ def run_increment(state: RveState, dF, params, *, mode: str | None = None,
 
 def run_job(snapshot: bytes, dF, params, *, mode: str | None = None,
             tangent: bool = False, substeps_like=None, snapshot_out: bool = True,
-            compress_level: int = 1) -> tuple[np.ndarray, bytes, dict]:
+            compress_level: int = 0) -> tuple[np.ndarray, bytes, dict]:
     """Bytes-in/bytes-out wrapper: ``(P, new_snapshot, info)``; info holds the other
     :class:`IncrementResult` fields (tangent as a nested list when asked).
 
     ``snapshot_out=False`` (a perturbed tangent run, whose state nobody keeps) skips encoding the
-    new state and returns ``b""``; ``compress_level`` is the zlib level of the new snapshot (1: fast,
-    nearly the size of level 6 for these arrays). ``snapshot`` may also be an already decoded
+    new state and returns ``b""``; ``compress_level`` is the zlib level of the new snapshot (0, the
+    default that the service worker and the in-process backend write: not compressed; the float64
+    arrays barely compress, 65 kB at level 1 instead of 83 kB for 400 grains, and level 1 costs
+    ~2 ms, a fifth of a default 400-grain job).
+    ``snapshot`` may also be an already decoded
     :class:`RveState` (a worker's cache of immutable snapshots); it is not modified.
     """
     state = snapshot if isinstance(snapshot, RveState) else decode(snapshot)
@@ -130,6 +143,9 @@ def run_job(snapshot: bytes, dF, params, *, mode: str | None = None,
                 converged=res.converged, steps=res.steps, unbalanced=res.unbalanced,
                 time_s=res.time_s, n_contacts=res.n_contacts, broken_bonds=res.broken_bonds,
                 load_steps=res.load_steps)
+    if res.bonds_initial is not None:
+        info.update(bonds_initial=res.bonds_initial, bonds_intact=res.bonds_intact)
     if res.tangent is not None:
         info["tangent"] = res.tangent.tolist()
-    return res.P, (encode(new, level=compress_level) if snapshot_out else b""), info
+    blob = encode(new, compress=compress_level > 0, level=compress_level) if snapshot_out else b""
+    return res.P, blob, info

@@ -105,6 +105,10 @@ class DemParams:
         return tuple(e for e in EFFECTS if getattr(self, e))
 
     def digest(self) -> str:
-        """SHA-256 (hex, 16 chars) of the parameters, stored in snapshots."""
-        blob = json.dumps(dataclasses.asdict(self), sort_keys=True).encode()
-        return hashlib.sha256(blob).hexdigest()[:16]
+        """SHA-256 (hex, 16 chars) of the parameters, stored in snapshots (computed once: frozen)."""
+        cached = self.__dict__.get("_digest")
+        if cached is None:
+            blob = json.dumps(dataclasses.asdict(self), sort_keys=True).encode()
+            cached = hashlib.sha256(blob).hexdigest()[:16]
+            object.__setattr__(self, "_digest", cached)
+        return cached

@@ -17,13 +17,16 @@ class NewtonSettings:
 
     Attributes
     ----------
-    criteria : tuple of {"residual", "energy", "displacement"}
+    criteria : tuple of {"residual", "energy", "displacement", "increment"}
         All listed must hold: ‖R_f‖ ≤ max(rtol·‖f_ref‖, atol) with f_ref = max(‖f_int‖, ‖f_ext‖)
-        over all dofs (so reactions count); |du·R| ≤ etol·|du₁·R₀|; ‖du‖ ≤ utol·‖u‖.
+        over all dofs (so reactions count); |du·R| ≤ etol·|du₁·R₀|; ‖du‖ ≤ utol·‖u‖ (FEMxDEM's:
+        relative to the total displacement, so it loosens as the run goes on); ‖du‖ ≤ itol·‖u − u_c‖
+        (relative to the step's displacement increment, prescribed part included: the last
+        correction is at most the fraction itol of what the step moved, at any stage of the run).
     rtol, atol : float
         Relative and absolute (N) residual tolerances.
-    etol, utol : float
-        Energy and displacement tolerances.
+    etol, utol, itol : float
+        Energy, displacement and increment tolerances.
     max_iter : int
     divergence_factor : float
         The step fails if ‖R_f‖ exceeds this times the smallest residual of the step.
@@ -32,6 +35,27 @@ class NewtonSettings:
     modified : bool
         Modified Newton: reuse the tangent of the last converged state; material evaluated without
         tangent, except every ``refresh`` iterations when ``refresh > 0``.
+    tangent_update : {"iteration", "step"}
+        When ``modified`` is off: "iteration" (full Newton) asks the material for its tangent at
+        every iterate; "step" only at the first iterate of each step attempt (the predicted state)
+        and keeps it for the rest of the attempt. With a perturbation tangent (1 + 4 RVE runs per
+        point for the tangent, 1 without) the later iterations cost a fifth; convergence becomes
+        linear with the rate ‖I − A₁⁻¹A‖, small since the tangent changes little within a step.
+    fallback : bool
+        When an iteration reduces ‖R_f‖ by less than the factor ``stagnation`` and the material's
+        response carries ``diagnostics["A_network"]`` (the RVE's contact-network tangent, a stiffer,
+        affine estimate), iterate on with that matrix for the rest of the attempt. Near and after
+        the peak the perturbation tangent can be too soft or indefinite in some mode (loss of
+        ellipticity), so the iteration oscillates there instead of converging; a stiffer iteration
+        matrix converges monotonically (the "stiff tangent" safeguard of softening analyses). The
+        tangent kept for the next step's predictor is still the material's own (perturbation) one.
+        On the fallback matrix the corrections are relaxed by Aitken's factor (ω_k = −ω_{k−1}
+        d_{k−1}·(d_k − d_{k−1}) / ‖d_k − d_{k−1}‖², clipped to [0.5, 4]; the iteration with a
+        stiffer matrix converges linearly, Aitken extrapolates along its slow mode at no extra
+        material call). ``newton_step(..., start_on_fallback=True)`` (the driver passes it when the
+        previous step needed the fallback or its tangent lost ellipticity) uses it from the first
+        correction on. That hand-over is not in a :class:`Checkpoint`: a resumed run with the
+        fallback on starts its first step without it (not bit-identical to an uninterrupted run).
     """
 
     criteria: tuple = ("residual",)
@@ -39,12 +63,20 @@ class NewtonSettings:
     atol: float = 1e-10
     etol: float = 1e-16
     utol: float = 1e-10
+    itol: float = 1e-2
     max_iter: int = 25
     divergence_factor: float = 1e3
     line_search: bool = False
     line_search_max: int = 6
     modified: bool = False
     refresh: int = 0
+    tangent_update: str = "iteration"
+    fallback: bool = False
+    stagnation: float = 0.5
+
+    def __post_init__(self) -> None:
+        if self.tangent_update not in ("iteration", "step"):
+            raise ValueError(f"tangent_update must be 'iteration' or 'step', got {self.tangent_update!r}")
 
 
 @dataclass
@@ -62,6 +94,7 @@ class StepOutcome:
     A_last: np.ndarray | None = None
     material_calls: int = 0
     material_diagnostics: dict = field(default_factory=dict)
+    fallback_at: int | None = None   # iteration after which the fallback matrix was used
 
 
 def evaluate_material(system: DiscreteSystem, material: Material, F, state: MaterialState, tangent: bool):
@@ -113,12 +146,15 @@ def _check_response(system, resp, F):
 
 
 def newton_step(system: DiscreteSystem, material: Material, u_c: np.ndarray, state_c: MaterialState,
-                A_c: np.ndarray, P_c: np.ndarray, t_new: float, settings: NewtonSettings) -> StepOutcome:
+                A_c: np.ndarray, P_c: np.ndarray, t_new: float, settings: NewtonSettings,
+                start_on_fallback: bool = False, A_predictor: np.ndarray | None = None) -> StepOutcome:
     """Solve the step to pseudo-time ``t_new`` from the committed (u_c, state_c).
 
     The predictor uses the tangent A_c at the committed state and the prescribed-displacement
     increment (K_ff du_f = −R_f − K_fp Δu_p); then Newton iterations with the tangent of each iterate
-    (or A_c for modified Newton). The committed state is not changed here.
+    (or A_c for modified Newton). The committed state is not changed here. ``A_predictor``, if
+    given, replaces A_c in the predictor only (the driver passes the committed state's fallback
+    matrix when the step starts on the fallback: an indefinite A_c gives a wild predictor).
     """
     part = system.partition
     f, p = part.free, part.prescribed
@@ -127,7 +163,7 @@ def newton_step(system: DiscreteSystem, material: Material, u_c: np.ndarray, sta
     up = part.values(t_new)[p]
     # --- predictor ---
     try:
-        data = system.stiffness_data(A_c, t_new)
+        data = system.stiffness_data(A_c if A_predictor is None else A_predictor, t_new)
         lu, Kfp = system.factorize(data)
     except (RuntimeError, ValueError) as exc:
         out.reason = f"singular tangent at step start: {exc}"
@@ -141,9 +177,15 @@ def newton_step(system: DiscreteSystem, material: Material, u_c: np.ndarray, sta
     e_ref = abs(du @ rhs)
     A_use = A_c
     r_min = np.inf
+    r_prev = np.inf
+    on_fallback = False
+    omega, d_prev = 1.0, None  # Aitken relaxation on the fallback matrix
     for k in range(1, settings.max_iter + 1):
         out.iterations = k
-        need_tangent = not settings.modified or (settings.refresh > 0 and k % settings.refresh == 0)
+        if settings.modified:
+            need_tangent = settings.refresh > 0 and k % settings.refresh == 0
+        else:
+            need_tangent = k == 1 or settings.tangent_update == "iteration"
         F = system.F(u)
         resp, msg = _safe_evaluate(system, material, F, state_c, need_tangent)
         _accumulate(out, resp)
@@ -161,6 +203,7 @@ def newton_step(system: DiscreteSystem, material: Material, u_c: np.ndarray, sta
             "residual": rn <= max(settings.rtol * ref, settings.atol),
             "energy": energy <= settings.etol * max(e_ref, 1e-300) or energy == 0.0,
             "displacement": dun <= settings.utol * max(np.linalg.norm(u), 1e-300),
+            "increment": dun <= settings.itol * max(float(np.linalg.norm(u - u_c)), 1e-300),
         }
         if all(ok[c] for c in settings.criteria):
             out.converged, out.reason, out.u, out.response = True, "converged", u, resp
@@ -170,17 +213,38 @@ def newton_step(system: DiscreteSystem, material: Material, u_c: np.ndarray, sta
             out.reason = f"diverged: residual {rn:.3e} > {settings.divergence_factor:g} x {r_min:.3e}"
             return out
         r_min = min(r_min, rn)
+        stalled = (k >= 2 and rn > settings.stagnation * r_prev) or (k == 1 and start_on_fallback)
+        r_prev = rn
+        A_net = resp.diagnostics.get("A_network") if settings.fallback else None
         if resp.A is not None:
-            A_use = resp.A
+            A_use = resp.A  # the material's own tangent: kept for the record and the next predictor
+        if A_net is not None and (on_fallback or stalled):
+            if not on_fallback:
+                out.fallback_at = k
+            on_fallback = True
+            try:
+                lu, _ = system.factorize(system.stiffness_data(np.asarray(A_net), t_new))
+            except RuntimeError as exc:
+                out.reason = f"singular fallback tangent: {exc}"
+                return out
+        elif resp.A is not None:
             try:
                 lu, _ = system.factorize(system.stiffness_data(A_use, t_new))
             except RuntimeError as exc:
                 out.reason = f"singular tangent: {exc}"
                 return out
-        elif resp.A is None and not settings.modified:
+        elif need_tangent:
             raise ValueError("material returned A=None although the tangent was requested")
         rhs = -R[f]
         du = system.solve(lu, rhs)
+        if on_fallback:
+            if d_prev is not None:
+                dd = du - d_prev
+                den = float(dd @ dd)
+                if den > 0.0:
+                    omega = float(np.clip(-omega * float(d_prev @ dd) / den, 0.5, 4.0))
+            d_prev = du.copy()
+            du = omega * du
         if settings.line_search:
             du = _line_search(system, material, u, du, state_c, t_new, rn, settings, out)
             if du is None:

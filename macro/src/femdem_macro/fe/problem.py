@@ -103,14 +103,25 @@ def run(problem: Problem, system: DiscreteSystem | None = None, on_step=None, *,
     gen = load_steps(problem.stepping, sys_.partition.breakpoints(), start=start, monitor=monitor)
     t_old, t_new = next(gen)
     cuts, last_times = 0, sys_.timer.snapshot()
+    failed: list[dict] = []  # the attempts cut before the next converged step, with their reasons
+    sticky = False  # the last converged step needed the fallback matrix: start the next one on it
+    A_fb = None     # ... and its fallback matrix, for the predictor
     while True:
-        out = newton_step(sys_, mat, u, state, A_c, P_c, t_new, problem.newton)
+        out = newton_step(sys_, mat, u, state, A_c, P_c, t_new, problem.newton, start_on_fallback=sticky,
+                          A_predictor=A_fb if sticky else None)
         if out.converged:
             resp = out.response
             state = mat.commit(resp.state)
             u, P_c, A_c = out.u, resp.P, out.A_last
             rec = _record(problem, sys_, step0 + len(results.steps) + 1, t_new, u, resp, A_c, det0, dV, node_sets,
                           out, cuts)
+            rec.newton["failed_attempts"] = failed
+            failed = []
+            # a step that needed the fallback, or whose tangent lost ellipticity (its corrections are
+            # then unreliable: the linearised problem is not elliptic), hands the fallback on
+            sticky = out.fallback_at is not None or (problem.newton.fallback and rec.loss_of_ellipticity)
+            A_fb = resp.diagnostics.get("A_network") if sticky else None
+            sticky = sticky and A_fb is not None
             now = sys_.timer.snapshot()
             rec.timings = {k: now.get(k, 0.0) - last_times.get(k, 0.0) for k in now}
             last_times = now
@@ -120,6 +131,9 @@ def run(problem: Problem, system: DiscreteSystem | None = None, on_step=None, *,
                 on_step(rec)
         else:
             cuts += 1
+            failed.append({"t_old": float(t_old), "t_new": float(t_new), "reason": out.reason,
+                           "iterations": out.iterations, "residuals": [float(r) for r in out.residuals],
+                           "fallback_at": out.fallback_at})
         try:
             t_old, t_new = gen.send(out)
         except StopIteration as stop:
@@ -150,6 +164,7 @@ def _record(problem, sys_, step, t, u, resp, A, det0, dV, node_sets, out, cuts) 
     gauss = {}
     if problem.store_gauss:
         gauss.update(P=P, sigma=sigma, F=F)
+        gauss.update(resp.diagnostics.get("gauss_fields") or {})  # per-point material fields (bonds)
     lost = False
     if problem.acoustic:
         with sys_.timer("fe_acoustic"):
@@ -170,6 +185,7 @@ def _record(problem, sys_, step, t, u, resp, A, det0, dV, node_sets, out, cuts) 
         gauss=gauss,
         newton={"iterations": out.iterations, "residuals": out.residuals, "energies": out.energies,
                 "du_norms": out.du_norms, "cuts": cuts, "material_calls": out.material_calls,
+                "fallback_at": out.fallback_at,
                 "material_diagnostics": out.material_diagnostics},
         timings={},
         u=u2.copy(),

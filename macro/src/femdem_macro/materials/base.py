@@ -67,7 +67,8 @@ class MaterialResponse:
         Trial state (to be committed if the step converges).
     diagnostics : dict
         ``"converged"``: bool array (n,) — False marks a point whose evaluation failed (the solver then
-        cuts the step); optional timings such as ``"wall_time"`` (s) and anything else.
+        cuts the step); optional timings such as ``"wall_time"`` (s); ``"gauss_fields"``: name → (n, ...)
+        per-point fields the step records and output carry (e.g. the RVE's bond counts); anything else.
     """
 
     P: np.ndarray

@@ -91,16 +91,19 @@ class RveMaterial:
     """
 
     def __init__(self, backend: RveBackend, initial_keys: list[str], tangent: str = "forward",
-                 epsilon: float = 2e-5, key_of=None, first_step: int = 1):
+                 epsilon: float = 2e-5, key_of=None, first_step: int = 1, network_tangent: bool = False):
         if tangent not in ("forward", "central", "contact-network"):
             raise ValueError(f"tangent must be 'forward', 'central' or 'contact-network', got {tangent!r}")
         self.backend, self.tangent, self.epsilon = backend, tangent, float(epsilon)
+        # also return the contact-network tangent of every base run (diagnostics["A_network"]), for
+        # Newton's fallback iteration matrix (NewtonSettings.fallback); costs no extra RVE run
+        self.network_tangent = bool(network_tangent)
         self.initial_keys = list(initial_keys)
         self.key_of = key_of or (lambda gp, step, digest: f"trial:{gp}:{step}:{digest}")
         self.step = first_step          # step being solved (committed step + 1)
         self.iteration = 0              # evaluations within the current step
         self.counters = {"rve_jobs": 0, "dem_steps": 0, "dem_s": 0.0, "store_s": 0.0, "transport_s": 0.0,
-                         "material_wall_s": 0.0}
+                         "material_wall_s": 0.0, "dem_cpu_s": 0.0}
 
     # -- Material interface -------------------------------------------------------------------
     def initial_state(self, n_points: int) -> MaterialState:
@@ -124,8 +127,9 @@ class RveMaterial:
         self.iteration += 1
         eps = self.epsilon
         D = perturbation_directions()
+        net = (tangent and self.tangent == "contact-network") or self.network_tangent
         reqs = [RveRequest(g, str(keys[g]), dF[g].copy(), self.key_of(g, self.step, _digest(str(keys[g]), dF[g])),
-                           tangent and self.tangent == "contact-network") for g in range(n)]
+                           net) for g in range(n)]
         signs: list[float] = []
         if tangent and self.tangent in ("forward", "central"):
             signs = [1.0] if self.tangent == "forward" else [1.0, -1.0]
@@ -152,6 +156,8 @@ class RveMaterial:
         c["dem_steps"] += int(sum(r.info.get("steps", 0) for r in replies))
         c["dem_s"] += float(sum(r.info.get("time_s", 0.0) for r in replies))
         c["store_s"] += float(sum(r.info.get("store_s", 0.0) for r in replies))
+        # CPU time of the DEM calls (the workers report it; not inflated by a busy machine)
+        c["dem_cpu_s"] += float(sum(r.info.get("dem_cpu_s", 0.0) for r in replies))
         c["material_wall_s"] += wall
         diag = {
             "converged": conv,
@@ -161,4 +167,21 @@ class RveMaterial:
             "n_contacts": np.array([r.info.get("n_contacts", -1) for r in base]),
             "wall_time": wall,
         }
+        if self.network_tangent and all(r.tangent is not None for r in base):
+            diag["A_network"] = np.array([r.tangent for r in base])
+        bonds = _bond_fields(base)
+        if bonds:
+            diag["gauss_fields"] = bonds
         return MaterialResponse(P, A, trial, diag)
+
+
+def _bond_fields(base: list[RveReply]) -> dict[str, np.ndarray]:
+    """Per Gauss point ``bonds_initial``, ``bonds_intact`` (n,) and ``broken_bond_fraction``
+    = 1 − intact / initial (0 where the RVE had no bonds), from the base runs' diagnostics;
+    empty when bonds are off (the replies carry no counts)."""
+    if not base or any("bonds_initial" not in r.info for r in base):
+        return {}
+    initial = np.array([int(r.info["bonds_initial"]) for r in base])
+    intact = np.array([int(r.info["bonds_intact"]) for r in base])
+    frac = np.where(initial > 0, 1.0 - intact / np.maximum(initial, 1), 0.0)
+    return {"bonds_initial": initial, "bonds_intact": intact, "broken_bond_fraction": frac}

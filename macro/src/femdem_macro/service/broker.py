@@ -160,7 +160,7 @@ class Broker:
                 if self.backend in ready:
                     self._drain(self.backend, self._on_worker_message)
                 if self.frontend in ready:
-                    self._drain(self.frontend, self._on_client_message)
+                    self._drain(self.frontend, self._on_client_message, flush_each=True)
                 if self._deferred:
                     self._flush_deferred()
                 now = time.monotonic()
@@ -172,7 +172,12 @@ class Broker:
             self.frontend.close(0)
             self.backend.close(0)
 
-    def _drain(self, sock: zmq.Socket, on_message) -> None:
+    def _drain(self, sock: zmq.Socket, on_message, flush_each: bool = False) -> None:
+        """Handle up to ``_BATCH`` waiting messages of ``sock``, then send what they produced.
+
+        ``flush_each``: send after every message (the frontend: a client's batch of jobs is
+        dispatched before the next batch is decoded, so the first job of a ``map`` starts at once).
+        """
         for _ in range(_BATCH):
             try:
                 msg = sock.recv_multipart(zmq.NOBLOCK)
@@ -186,6 +191,8 @@ class Broker:
                     self._reply_error(sock, peer, item)
                 else:
                     on_message(peer, item, frames)
+            if flush_each:
+                self._flush()
         self._flush()
 
     def _apply(self, event) -> None:

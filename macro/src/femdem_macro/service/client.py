@@ -26,6 +26,8 @@ from femdem_protocol.wire import ProtocolError, decode, decode_many, encode, enc
 
 __all__ = ["BrokerClient", "JobsFailed", "BrokerUnavailable"]
 
+_FIRST_BATCH = 4  # jobs in the first message of a map() call
+
 
 class BrokerUnavailable(RuntimeError):
     """The broker did not answer for ``broker_timeout_s``."""
@@ -128,8 +130,9 @@ class BrokerClient:
         deadline = start + timeout_s if timeout_s is not None else float("inf")
         while remaining:
             room = min(len(jobs) - next_send, self.window - (next_send - (len(jobs) - remaining)))
-            while room > 0:  # batches of up to `batch` jobs per multipart message
-                k = min(room, self.batch)
+            while room > 0:  # batches of up to `batch` jobs per multipart message; the first is
+                # small, so that the broker dispatches the first jobs while the rest are encoded
+                k = min(room, self.batch if next_send else min(self.batch, _FIRST_BATCH))
                 self.sock.send_multipart(encode_many(jobs[next_send:next_send + k]))
                 next_send += k
                 room -= k

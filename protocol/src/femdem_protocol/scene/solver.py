@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import Field, model_validator
 
 from .fields import PositiveInt, SceneModel, interval
+from .presets import PRESETS
 
 __all__ = ["DemSolver", "MacroSolver", "Solver"]
 
@@ -41,13 +42,29 @@ class MacroSolver(SceneModel):
     max_increment: interval(0, 1, lo_open=True, description="Largest increment [-].") = 0.05
     growth: interval(1, 4, description="Increment growth factor after an easy step [-].") = 1.5
     cut: interval(0, 1, lo_open=True, hi_open=True, description="Increment cut factor after a failed step [-].") = 0.5
-    norm: Literal["residual", "energy", "displacement"] = Field(
-        "residual", description="Convergence measure: ‖R‖/‖R_ref‖, energy |du·R|/|du0·R0|, or ‖du‖/‖u‖."
+    easy_iterations: PositiveInt = Field(
+        4, description="A step converged in at most this many Newton iterations lets the increment grow [-]."
+    )
+    norm: Literal["residual", "energy", "displacement", "increment"] = Field(
+        "residual", description="Convergence measure: ‖R‖/‖R_ref‖, energy |du·R|/|du0·R0|, ‖du‖/‖u‖ (FEMxDEM's, "
+        "u the total displacement), or ‖du‖/‖Δu‖ (Δu the step's displacement increment)."
     )
     tolerance: interval(0, 1, lo_open=True, description="Newton tolerance on the chosen norm [-].") = 1.0e-6
     max_iterations: PositiveInt = Field(12, description="Newton iterations before the step is cut [-].")
     line_search: bool = Field(False, description="Backtracking line search on the residual.")
     modified_newton: bool = Field(False, description="Reuse the step's first tangent (modified Newton).")
+    tangent_update: Literal["iteration", "step"] = Field(
+        "iteration",
+        description="'iteration': the material tangent at every Newton iterate (full Newton); 'step': only at "
+        "the first iterate of each step attempt, kept for the rest of it (with a perturbation tangent the "
+        "later iterations need 1 RVE run per point instead of 5).",
+    )
+    fallback_tangent: bool = Field(
+        False,
+        description="RVE material with a perturbation tangent: when a Newton iteration reduces the residual by "
+        "less than half, iterate on with the RVEs' contact-network tangent (stiffer; returned by the base runs "
+        "at no extra RVE run) for the rest of the step attempt.",
+    )
     tangent: Literal["forward", "central", "contact-network", "exact"] = Field(
         "forward",
         description="'forward': paper eq. 6 (1+4 RVE runs in 2D); 'central': 1+8 runs; 'contact-network': "
@@ -69,5 +86,26 @@ class MacroSolver(SceneModel):
 class Solver(SceneModel):
     """All solver settings of a run."""
 
+    preset: Literal["fast", "default", "accurate"] | None = Field(
+        None,
+        description="Named accuracy level (see docs/accuracy.md): fills solver.dem and solver.macro fields "
+        "(relaxation, strain per step, dt safety, tangent, Newton tolerance); a field given explicitly "
+        "overrides it; omitted: every field at its own default.",
+    )
     dem: DemSolver = DemSolver()
     macro: MacroSolver = MacroSolver()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _apply_preset(cls, data: Any) -> Any:
+        """Fill the preset's values under the explicit ones (an unknown name is left to the field's check)."""
+        if not isinstance(data, dict) or data.get("preset") not in PRESETS:
+            return data
+        out = dict(data)
+        for section, values in PRESETS[data["preset"]].items():
+            given = out.get(section, {})
+            if isinstance(given, SceneModel):
+                given = given.model_dump(exclude_unset=True)
+            if isinstance(given, dict):
+                out[section] = {**values, **given}
+        return out

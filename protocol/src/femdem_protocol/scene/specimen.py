@@ -38,7 +38,15 @@ class Specimen(SceneModel):
     )
     loaded_width: interval(0, None, lo_open=True, description="Cross-section width used for the stress [m]; "
                            "default: side (square), neck_width (dog-bone), the narrowest width (polygon).") | None = None
-    area_fraction: interval(0.05, 0.8, description="Target aggregate (disc) area fraction [-].") = 0.55
+    packing: Literal["dense", "rsa"] = Field(
+        "dense",
+        description="'dense': discs placed by random sequential addition at area_fraction with diameters scaled "
+        "down, then grown by a common factor to jamming (frictionless DEM inside the outline), so the final "
+        "diameters span about d_min-d_max and the discs touch; 'rsa': random sequential addition only (loose, "
+        "no contacts; needs a large interaction_factor).",
+    )
+    area_fraction: interval(0.05, 0.8, description="Disc area fraction of the random sequential addition [-] "
+                            "(the final fraction for packing='rsa'; the starting one for 'dense').") = 0.55
     interaction_factor: interval(1, 3, description="Pairs with centre distance < factor·(R1+R2) are bonded at "
                                  "preparation, with that distance as the bond's equilibrium length [-] "
                                  "(YADE's interactionDetectionFactor).") = 1.5
@@ -75,6 +83,9 @@ class UniaxialPlatenLoading(SceneModel):
     clamp_depth: interval(0, None, lo_open=True, description="Depth of the clamped end layers [m].") = 0.015
     platen_friction_deg: interval(0, 90, hi_open=True, description="Friction angle of a 'wall' platen [deg]; "
                                   "default: the contact's friction angle.") | None = None
+    stress_scale: interval(0, None, lo_open=True, description="Common factor on the contact modulus, the bond "
+                           "strengths and the density [-]: the motion is unchanged and every stress is multiplied "
+                           "by it (a units convention for the bond forces, see docs/validation.md).") = 1.0
     mass_scale: interval(1, None, description="Factor on all masses [-] (time step × √factor); in the dynamic "
                          "mode equivalent to velocity × √factor with true masses.") = 1.0
     stop_fraction: interval(0, 1, description="Stop after the peak once the stress fell below this fraction of "

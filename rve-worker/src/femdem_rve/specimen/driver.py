@@ -26,6 +26,7 @@ is ``v sqrt(rho / E)``.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -34,10 +35,11 @@ import numpy as np
 
 from ..params import DemParams
 from .kernel import REC_COLS, run_specimen_loop
-from .packing import bond_pairs, fill_polygon, remove_unbonded
+from .geometry import polygon_area
+from .packing import bond_pairs, compact_in_polygon, fill_polygon, remove_unbonded
 
-__all__ = ["Specimen", "prepare_specimen", "specimen_dt", "run_uniaxial", "UniaxialResult",
-           "broken_bond_orientation", "failure_step", "broken_by"]
+__all__ = ["Specimen", "prepare_specimen", "specimen_dt", "scale_stresses", "jamming_fraction_estimate",
+           "run_uniaxial", "UniaxialResult", "broken_bond_orientation", "failure_step", "broken_by"]
 
 
 @dataclass
@@ -61,12 +63,35 @@ class Specimen:
 
 
 def prepare_specimen(poly: np.ndarray, d_min: float, d_max: float, area_fraction: float,
-                     gamma: float, seed: int, width: float, sieve=None) -> Specimen:
-    """Fill ``poly`` by RSA to ``area_fraction``, bond pairs with ``d < gamma (Ri + Rj)``
-    and drop unbonded discs (see :mod:`femdem_rve.specimen.packing`)."""
+                     gamma: float, seed: int, width: float, sieve=None, packing: str = "dense",
+                     dense_fraction: float | None = None) -> Specimen:
+    """Fill ``poly`` with discs, bond pairs with ``d < gamma (Ri + Rj)`` and drop unbonded discs
+    (see :mod:`femdem_rve.specimen.packing`).
+
+    packing : ``"rsa"``: random sequential addition to ``area_fraction`` (loose, no contacts);
+        ``"dense"``: diameters drawn for ``dense_fraction`` of the area, scaled down by
+        ``sqrt(area_fraction / dense_fraction)``, placed by RSA at ``area_fraction``, then grown
+        by a common factor to jamming (:func:`compact_in_polygon`), so that the final diameters
+        span about ``d_min`` to ``d_max`` and the bonds sit on (near-)contacts.
+    dense_fraction : expected jamming fraction [-]; default :func:`jamming_fraction_estimate`
+        (a wrong guess only shifts the final diameters by ``sqrt(actual / guess)``).
+    """
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
-    x, r, info = fill_polygon(poly, d_min, d_max, area_fraction, rng, sieve)
+    if packing == "dense":
+        kappa = math.sqrt(area_fraction / (dense_fraction or jamming_fraction_estimate(d_min, d_max)))
+        sv = sieve
+        if sieve is not None and not isinstance(sieve, str):
+            sv = [(kappa * dd, pp) for dd, pp in sieve]
+        x, r, info = fill_polygon(poly, kappa * d_min, kappa * d_max, area_fraction, rng, sv)
+        x, r, cinfo = compact_in_polygon(poly, x, r)
+        info.update(packing="dense", rsa_area_fraction=info.pop("area_fraction"), **cinfo,
+                    jammed_area_fraction=float(np.pi * np.sum(r ** 2) / polygon_area(poly)))
+    elif packing == "rsa":
+        x, r, info = fill_polygon(poly, d_min, d_max, area_fraction, rng, sieve)
+        info["packing"] = "rsa"
+    else:
+        raise ValueError(f"packing: must be 'dense' or 'rsa', got {packing!r}")
     pairs = bond_pairs(x, r, gamma)
     x, r, pairs, removed = remove_unbonded(x, r, pairs)
     key = pairs[:, 0].astype(np.int64) * len(r) + pairs[:, 1]
@@ -81,8 +106,27 @@ def prepare_specimen(poly: np.ndarray, d_min: float, d_max: float, area_fraction
                 bond_coordination=2.0 * len(pairs) / len(r), gamma=gamma,
                 area_fraction_final=float(np.pi * np.sum(r ** 2) / area),
                 d50_mass=float(d[order][np.searchsorted(cm, 0.5)]),
-                d50_number=float(np.median(d)), prepare_s=time.perf_counter() - t0)
+                d50_number=float(np.median(d)), d_min_final=float(d.min()), d_max_final=float(d.max()),
+                prepare_s=time.perf_counter() - t0)
     return Specimen(poly, x, r, pairs.astype(np.int32), d0, width, info)
+
+
+def jamming_fraction_estimate(d_min: float, d_max: float) -> float:
+    """Area fraction [-] at which our frictionless Fuller-graded discs jam in a specimen outline,
+    interpolated in ``log2(d_max / d_min)`` between our measurements (0.836 at 2-16 mm, 0.891 at
+    0.5-16 mm, 10 x 10 cm square), clipped to [0.82, 0.90]."""
+    return float(min(0.90, max(0.82, 0.836 + 0.0275 * math.log2(d_max / d_min / 8.0))))
+
+
+def scale_stresses(params: DemParams, factor: float) -> DemParams:
+    """``params`` with the contact modulus, the bond strengths and the density multiplied by
+    ``factor``: forces and masses scale alike, so the motion (and ``dt``) is unchanged and
+    every stress is ``factor`` times the unscaled one (exact similarity of the model)."""
+    if factor == 1.0:
+        return params
+    return dataclasses.replace(params, E=params.E * factor, cohesion_Pa=params.cohesion_Pa * factor,
+                               tensile_Pa=params.tensile_Pa * factor, density=params.density * factor,
+                               kn=None if params.kn is None else params.kn * factor)
 
 
 def specimen_dt(radius: np.ndarray, mass: np.ndarray, params: DemParams) -> float:
@@ -132,7 +176,7 @@ def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: floa
                  final_strain: float, grip: str | None = None, clamp_depth: float = 0.02,
                  wall_friction_deg: float | None = None, mass_scale: float = 1.0,
                  n_records: int = 400, stop_fraction: float | None = 0.2,
-                 snapshots: int = 0, progress=None) -> UniaxialResult:
+                 snapshots: int = 0, progress=None, stress_scale: float = 1.0) -> UniaxialResult:
     """Drive the top platen at ``velocity`` [m/s] until ``final_strain`` [-].
 
     Parameters
@@ -145,7 +189,9 @@ def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: floa
     stop_fraction : stop early after the peak once |stress| fell below this fraction of
         the peak (None: run to ``final_strain``).
     snapshots : number of intermediate states kept (positions and alive bonds).
+    stress_scale : factor on E, the bond strengths and the density (:func:`scale_stresses`).
     """
+    params = scale_stresses(params, stress_scale)
     if mode not in ("compression", "tension"):
         raise ValueError("mode must be 'compression' or 'tension'")
     grip = grip or ("clamp-slide" if mode == "compression" else "clamp")

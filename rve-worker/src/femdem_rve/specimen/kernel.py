@@ -1,11 +1,13 @@
 """Step loop of a bounded specimen: discs, cohesive bonds, frictional contacts, segment walls.
 
-The contact law is that of :mod:`femdem_rve.contact_law` (linear springs, Mohr-Coulomb
-slider, bonds with cohesion and tensile resistance, normal dashpot), written for
-absolute coordinates, with one addition taken from YADE's CPM model: a bond carries
-an equilibrium length ``d0`` (the centre distance when it was created), so its normal
-force is ``F_n = kn (d0 - d)``.  An unbonded contact uses the geometric overlap
-``delta = R_i + R_j - d`` and carries no tension.
+The disc-disc law is the periodic cell's, called pair by pair:
+:func:`femdem_rve.contact_law.pair_force` (linear springs, Mohr-Coulomb slider, bonds with
+cohesion and tensile resistance, normal dashpot), in absolute coordinates, with the bond's
+equilibrium length ``d0`` passed as the distance of zero force (YADE CPM's reference
+length; the centre distance when the bond was created), so a bond's normal force is
+``F_n = kn (d0 - d)``.  An unbonded contact uses the geometric overlap
+``delta = R_i + R_j - d`` and carries no tension.  The disc-wall contact (below) is the
+same law on a disc-segment geometry.
 
 * disc-disc ``kn = E 2 Ri Rj / (Ri + Rj)``, ``ks = ks_kn kn`` [N/m per m];
 * disc-wall ``kn = E 2 R`` (the limit of the disc-disc formula for ``Rj -> inf``),
@@ -25,6 +27,8 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
+
+from ..contact_law import pair_force
 
 __all__ = ["run_specimen_loop", "REC_COLS"]
 
@@ -97,52 +101,34 @@ def _rebuild(x, radius, skin, bkey, balive, ci, cj, cfs, m, x_build):
 @njit(cache=True, nogil=True)
 def _pair(i, j, x, v, omega, radius, mass, dt, d0, kn, ks_kn, tan_mu, zeta, fsh,
           fn_min, fs_max, bonded, f, torque):
-    """Force of one disc-disc interaction; returns ``(fs_new, fn, state)`` with state
-    0 = no contact, 1 = active, 2 = bond broken in tension, 3 = in shear."""
+    """Force of one disc-disc interaction by :func:`femdem_rve.contact_law.pair_force`
+    (absolute coordinates: branch ``x_j - x_i``, relative displacement ``(v_j - v_i) dt``);
+    returns ``(fs_new, fn, state)`` with state 0 = no contact, 1 = active, 2 = bond broken
+    in tension, 3 = in shear (a bond broken in shear with ``d < d0`` still acts this step
+    as a frictional contact, as in the periodic cell)."""
     lx = x[j, 0] - x[i, 0]
     ly = x[j, 1] - x[i, 1]
-    d = np.sqrt(lx * lx + ly * ly)
     ri = radius[i]
     rj = radius[j]
-    delta = (d0 - d) if bonded else (ri + rj - d)
-    if delta <= 0.0 and not bonded:
-        return 0.0, 0.0, 0
-    nx = lx / d
-    ny = ly / d
-    tx = -ny
-    ty = nx
-    fn_el = kn * delta
-    state = 1
-    if bonded and fn_el < -fn_min:
-        return 0.0, 0.0, 2
-    ai = d * ri / (ri + rj)
-    aj = d * rj / (ri + rj)
-    dvx = v[j, 0] - v[i, 0]
-    dvy = v[j, 1] - v[i, 1]
-    dut = (dvx * tx + dvy * ty - omega[i] * ai - omega[j] * aj) * dt
-    fsc = fsh - ks_kn * kn * dut
-    fnt = fn_el
-    if zeta > 0.0:
-        meff = mass[i] * mass[j] / (mass[i] + mass[j])
-        fnt -= 2.0 * zeta * np.sqrt(meff * kn) * (dvx * nx + dvy * ny)
-    fsmax = fn_el * tan_mu
     if bonded:
-        fsmax += fs_max
-    if fsmax < 0.0:
-        fsmax = 0.0
-    if abs(fsc) > fsmax:
-        if bonded:
-            return 0.0, 0.0, 3
-        fsc = fsmax if fsc > 0.0 else -fsmax
-    fx = fnt * nx + fsc * tx
-    fy = fnt * ny + fsc * ty
+        d_eq = d0
+    else:
+        d_eq = ri + rj
+        if lx * lx + ly * ly >= d_eq * d_eq:
+            return 0.0, 0.0, 0
+    act, brk, fx, fy, fsc, fnt, fn_el, ai, aj = pair_force(
+        lx, ly, ri, rj, d_eq, kn, ks_kn, tan_mu, (v[j, 0] - v[i, 0]) * dt,
+        (v[j, 1] - v[i, 1]) * dt, 0.0, dt, omega[i], omega[j], fsh, bonded, fn_min, fs_max,
+        zeta, mass[i], mass[j])
+    if not act:
+        return 0.0, 0.0, 1 + brk if brk else 0
     f[j, 0] += fx
     f[j, 1] += fy
     f[i, 0] -= fx
     f[i, 1] -= fy
     torque[i] -= ai * fsc
     torque[j] -= aj * fsc
-    return fsc, fnt, state
+    return fsc, fnt, 1 + brk
 
 
 @njit(cache=True, nogil=True)

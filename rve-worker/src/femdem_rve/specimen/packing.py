@@ -1,17 +1,22 @@
 """Disc packing inside a polygon and the initial bond network.
 
-Preparation (documented choice, as YADE's concrete models)
-----------------------------------------------------------
+Preparation (documented choice)
+-------------------------------
 1. diameters are drawn from the sieve curve (:func:`femdem_rve.sieve.sample_diameters`,
    by mass, disc mass ~ d^2) until their total area reaches ``area_fraction`` times the
    polygon area; they are placed largest first by random sequential addition (RSA):
-   random centres, rejected when the disc leaves the polygon or overlaps a placed disc;
-2. the discs are the aggregate and the cohesive bonds are the mortar: every pair of
+   random centres, rejected when the disc leaves the polygon or overlaps a placed disc
+   (:func:`fill_polygon`); RSA stops near 0.55 and creates no contacts;
+2. dense packing (:func:`compact_in_polygon`, ``packing="dense"`` of
+   :func:`femdem_rve.specimen.prepare_specimen`): the RSA discs, drawn with diameters scaled
+   down, grow by a common factor inside the outline's walls (frictionless DEM, damped) until
+   they jam (about 0.84 of the area for 2-16 mm, 0.89 for 0.5-16 mm);
+3. the discs are the aggregate and the cohesive bonds are the mortar: every pair of
    discs with centre distance ``d < gamma (R_i + R_j)`` (``gamma`` = interaction
-   factor, YADE's ``interactionDetectionFactor``) receives a bond whose equilibrium
-   length is that initial distance ``d0`` (YADE CPM's reference length), so the
-   packing starts stress-free however large the gap;
-3. discs left with no bond (floaters in the gaps) are removed and reported.
+   factor, YADE's ``interactionDetectionFactor``; ``gamma`` = 1 bonds exactly the contacts of
+   the dense packing) receives a bond whose equilibrium length is that distance ``d0``
+   (YADE CPM's reference length), so the packing starts stress-free;
+4. discs left with no bond (rattlers, floaters in the gaps) are removed and reported.
 """
 from __future__ import annotations
 
@@ -21,7 +26,7 @@ from numba import njit
 from ..sieve import sample_diameters
 from .geometry import inside_polygon, polygon_area
 
-__all__ = ["fill_polygon", "bond_pairs", "remove_unbonded"]
+__all__ = ["fill_polygon", "compact_in_polygon", "bond_pairs", "remove_unbonded"]
 
 
 @njit(cache=True, nogil=True)
@@ -167,3 +172,105 @@ def remove_unbonded(x: np.ndarray, radius: np.ndarray, pairs: np.ndarray):
     new[keep] = np.arange(int(keep.sum()))
     p = new[pairs].astype(np.int32)
     return x[keep].copy(), radius[keep].copy(), p, int((~keep).sum())
+
+
+def _overlap_stats(x: np.ndarray, radius: np.ndarray) -> tuple[float, float, float, int]:
+    """Of the touching disc pairs: the overlap per disc ``sum_c delta_c / (Ri + Rj) / n`` [-]
+    (small until the packing jams, then ``~ Z/2`` times the mean overlap), the mean relative
+    overlap ``delta / (Ri + Rj)`` [-], the mean coordination [-] and the number of discs with
+    fewer than two contacts (rattlers)."""
+    p = bond_pairs(x, radius, 1.0)
+    if len(p) == 0:
+        return 0.0, 0.0, 0.0, len(radius)
+    ri, rj = radius[p[:, 0]], radius[p[:, 1]]
+    d = np.linalg.norm(x[p[:, 1]] - x[p[:, 0]], axis=1)
+    rel = (ri + rj - d) / (ri + rj)
+    deg = np.bincount(p.ravel(), minlength=len(radius))
+    return float(np.sum(rel) / len(radius)), float(np.mean(rel)), 2.0 * len(p) / len(radius), int((deg < 2).sum())
+
+
+def compact_in_polygon(poly: np.ndarray, x: np.ndarray, radius: np.ndarray, *, E: float = 1e9,
+                       density: float = 2600.0, overlap_target: float = 1e-3,
+                       growth_per_step: float = 2e-5, chunk: int = 50, relax_steps: int = 2000,
+                       max_steps: int = 400_000) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Dense packing by radius growth: frictionless discs inside the outline's walls grow by a
+    common factor until jammed.
+
+    Every ``chunk`` steps all radii are multiplied by ``1 + growth_per_step chunk`` (masses
+    follow, the growth slows down linearly as the overlap per disc approaches its target);
+    growth stops when the overlap per disc ``sum_c delta_c / (Ri + Rj) / n`` reaches
+    ``overlap_target`` and the assembly relaxes ``relax_steps`` steps; when a quarter of the
+    target survives, the packing has jammed (with ``Z ~ 4`` contacts per disc the mean overlap
+    is about half the overlap per disc); otherwise the overlap was a dynamic transient and the
+    growth resumes four times slower.  The discs move under the specimen kernel
+    (:func:`femdem_rve.specimen.kernel.run_specimen_loop`: the same contact law, friction 0,
+    no bonds, walls = the polygon's edges, Cundall damping 0.7, dashpot 0.5 of critical);
+    ``E`` only sets the overlaps of the compacted state (the bonds later start at the
+    compacted distances, stress-free).
+
+    Returns
+    -------
+    x : (n, 2) [m]; radius : (n,) [m] (grown); info : dict with ``growth`` (final / initial
+    radius [-]), ``compaction_steps``, ``overlap_per_disc`` and ``mean_overlap`` [-],
+    ``contact_coordination`` [-], ``phases`` (growth phases; each next one 4 times slower),
+    ``rattlers`` (discs with < 2 contacts).
+    """
+    from .kernel import REC_COLS, run_specimen_loop
+
+    x = np.ascontiguousarray(x, dtype=float).copy()
+    r = np.asarray(radius, float).copy()
+    n = len(r)
+    k = len(poly)
+    wseg = np.array([[poly[a, 0], poly[a, 1], poly[(a + 1) % k, 0], poly[(a + 1) % k, 1]] for a in range(k)])
+    wvel = np.zeros((k, 2))
+    wfs = np.zeros((n, k))
+    clamp = -np.ones(n, np.int64)
+    v = np.zeros((n, 2)); omega = np.zeros(n)
+    e_i = np.zeros(0, np.int32); e_k = np.zeros(0, np.int64); e_f = np.zeros(0)
+    balive = np.zeros(0, np.uint8)
+    cap = 8 * n + 64
+    ci = np.zeros(cap, np.int32); cj = np.zeros(cap, np.int32); cfs = np.zeros(cap); cfn = np.zeros(cap)
+    counters = np.zeros(6, np.int64)
+    x_build = x.copy()
+    rec = np.zeros((1, len(REC_COLS)))
+    r0 = r.copy()
+    steps = 0
+    growing = True
+    relaxed = 0
+    ratio = 0.0
+    g = growth_per_step
+    phases = 0
+    while steps < max_steps:
+        if growing:
+            r *= 1.0 + g * chunk * max(0.05, 1.0 - ratio)
+        mass = density * np.pi * r ** 2
+        inertia = 0.5 * mass * r ** 2
+        dt = 0.2 * float(np.sqrt(np.min(mass / (E * 2.0 * r))))
+        skin = 0.5 * float(r.min())
+        while True:
+            got = run_specimen_loop(x, v, omega, r, mass, inertia, e_i, e_i, e_k, e_f, e_f, e_f, e_f, e_f, e_f,
+                                    balive, e_k, ci, cj, cfs, cfn, counters, x_build, wseg, wvel, wfs, clamp,
+                                    False, E, 0.2, 0.0, 0.0, 0.5, 0.7, dt, skin, chunk, 0, rec, True)
+            if got >= 0:
+                break
+            cap = int(counters[4] * 1.5) + 64
+            ci = np.zeros(cap, np.int32); cj = np.zeros(cap, np.int32); cfs = np.zeros(cap); cfn = np.zeros(cap)
+            counters[1] = 0
+        steps += chunk
+        ratio = _overlap_stats(x, r)[0] / overlap_target
+        if growing:
+            if ratio >= 1.0:
+                growing = False
+                relaxed = 0
+        else:
+            relaxed += chunk
+            if relaxed >= relax_steps:
+                phases += 1
+                if ratio >= 0.25:
+                    break   # the overlaps survived relaxation: jammed
+                growing = True  # a transient (dynamic) overlap: grow on, four times slower
+                g *= 0.25
+    od, ov, z, ratt = _overlap_stats(x, r)
+    return x, r, {"growth": float(r[0] / r0[0]), "compaction_steps": steps, "overlap_per_disc": od,
+                  "mean_overlap": ov,
+                  "contact_coordination": z, "rattlers": ratt, "jammed": not growing, "phases": phases}

@@ -5,6 +5,7 @@ and ``femdem worker`` of the CLI).
 """
 from __future__ import annotations
 
+import gc
 import logging
 import signal
 from collections.abc import Sequence
@@ -66,7 +67,7 @@ def main(broker: str, store: str | None, *, threads: int = 1, prefetch: int = 1,
          name: str | None = None, heartbeat_s: float = 1.0, liveness: int = 3,
          grace_s: float = 30.0, extra_kinds: Sequence[str] = (), warmup: bool = True,
          trial_ttl_s: float | None = 24 * 3600.0,
-         health_file: str | None = DEFAULT_HEALTH_FILE) -> int:
+         health_file: str | None = DEFAULT_HEALTH_FILE, result_delay_s: float = 0.005) -> int:
     """Run one worker until SIGTERM/SIGINT, then hand back unstarted jobs and finish running ones.
 
     Parameters
@@ -80,6 +81,8 @@ def main(broker: str, store: str | None, *, threads: int = 1, prefetch: int = 1,
     trial_ttl_s : expiry of trial snapshots in stores that support it (Redis) [s]; None: never.
     health_file : file touched every heartbeat while the worker runs (the container liveness
         probe checks its age); None or "": none.
+    result_delay_s : longest wait of a finished job's result while more jobs are queued [s] (see
+        :class:`Worker`); 0: every result is sent at once.
 
     Returns the process exit code (0 after a graceful stop).
     """
@@ -87,7 +90,8 @@ def main(broker: str, store: str | None, *, threads: int = 1, prefetch: int = 1,
         _warm_up_touching(health_file or None, heartbeat_s)
     worker = Worker(broker, store, name=name, threads=threads, prefetch=prefetch,
                     heartbeat_s=heartbeat_s, liveness=liveness, grace_s=grace_s,
-                    extra_kinds=extra_kinds, trial_ttl_s=trial_ttl_s, health_file=health_file or None)
+                    extra_kinds=extra_kinds, trial_ttl_s=trial_ttl_s, health_file=health_file or None,
+                    result_delay_s=result_delay_s)
 
     def _stop(signum: int, _frame: object) -> None:
         log.info("signal %d: stopping after the running job", signum)
@@ -96,5 +100,8 @@ def main(broker: str, store: str | None, *, threads: int = 1, prefetch: int = 1,
     signal.signal(signal.SIGTERM, _stop)
     signal.signal(signal.SIGINT, _stop)
     log.info("worker %s: broker %s, store %s, kinds %s", worker.name, broker, store, sorted(worker.kinds))
+    # the objects that exist now (modules, compiled numba kernels: ~400 000) leave the collector's
+    # reach: a full collection over them takes 0.2-2 s on this host and would stall a job now and then
+    gc.freeze()
     worker.run()
     return 0

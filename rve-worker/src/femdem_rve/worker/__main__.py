@@ -23,6 +23,8 @@ def cli(argv: list[str] | None = None) -> None:
                    help="expiry of trial snapshots in Redis [s]; 0: never")
     p.add_argument("--health-file", default=DEFAULT_HEALTH_FILE,
                    help="file touched every heartbeat (liveness probe); '' for none")
+    p.add_argument("--result-delay-s", type=float, default=0.005,
+                   help="longest wait of a result while more jobs are queued [s]; 0: send at once")
     p.add_argument("--no-warmup", action="store_true")
     p.add_argument("--log-level", default="WARNING")
     a = p.parse_args(argv)
@@ -30,7 +32,8 @@ def cli(argv: list[str] | None = None) -> None:
     raise SystemExit(main(a.broker, a.store, threads=a.threads, prefetch=a.prefetch, name=a.name,
          heartbeat_s=a.heartbeat_s, liveness=a.liveness, grace_s=a.grace_s,
          extra_kinds=a.extra_kinds, warmup=not a.no_warmup,
-                    trial_ttl_s=a.trial_ttl_s or None, health_file=a.health_file or None))
+                    trial_ttl_s=a.trial_ttl_s or None, health_file=a.health_file or None,
+                    result_delay_s=a.result_delay_s))
 
 
 if __name__ == "__main__":

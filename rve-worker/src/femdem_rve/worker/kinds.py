@@ -17,7 +17,12 @@ A job kind is a function ``fn(job: Job, ctx: JobContext) -> Result`` (raise to f
   ``dem_s``, ``dem_cpu_s`` (CPU time of the DEM call) and ``store_s`` [s]) are returned. A non-finite P fails the job. Snapshots read are
   kept in a per-process LRU cache (:class:`SnapshotCache`, 64 MiB): keys are immutable, so a cached
   value is always the stored one, and the 5 jobs of a Gauss point in one Newton iteration (base +
-  4 perturbed) and the iterations of one step all read the same committed snapshot.
+  4 perturbed) and the iterations of one step all read the same committed snapshot. The new
+  snapshot is written uncompressed (``run_job``'s default) and the ``DemParams`` object is reused
+  for equal ``params`` (:class:`ParamsCache`). ``params["_trace"] = True`` (benchmarks) adds
+  ``info["trace"]``: ``time.perf_counter()`` stamps [s] of the stages (recv, dequeued, start,
+  loaded, dem_end, encoded, stored, done; prev_sent: when the worker last handed a result to its
+  socket thread), comparable between processes of one host.
 
 Test-only kinds (e.g. one that kills the worker process) are never part of this registry: a test
 passes module paths (``pkg.mod`` or ``/path/file.py``) whose ``KINDS`` mapping is merged in, via
@@ -56,6 +61,7 @@ __all__ = [
     "load_kinds",
     "plain",
     "SnapshotCache",
+    "ParamsCache",
 ]
 
 EXTRA_KINDS_ENV = "FEMDEM_WORKER_EXTRA_KINDS"
@@ -114,6 +120,11 @@ def _store_call(fn: Callable, *args: Any, **kw: Any) -> Any:
         raise
 
 
+def store_identity(store: SnapshotStore) -> str:
+    """What tells stores apart in the worker's caches: the store's URL (or its object id)."""
+    return getattr(store, "url", "") or f"object:{id(store)}"
+
+
 class SnapshotCache:
     """Bounded LRU cache of immutable snapshots (bytes) by key; thread-safe.
 
@@ -130,18 +141,22 @@ class SnapshotCache:
         self.hits = self.misses = 0
 
     def get(self, store: SnapshotStore, key: str) -> bytes:
-        """The snapshot under ``key``: from the cache, else from ``store`` (then cached)."""
+        """The snapshot under ``key``: from the cache, else from ``store`` (then cached).
+
+        Entries are per store (its ``url``): keys are immutable within one store, not across stores.
+        """
+        ck = (store_identity(store), key)
         with self._lock:
-            data = self._data.get(key)
+            data = self._data.get(ck)
             if data is not None:
-                self._data.move_to_end(key)
+                self._data.move_to_end(ck)
                 self.hits += 1
                 return data
             self.misses += 1
         data = _store_call(store.get, key)
         with self._lock:
-            if key not in self._data and len(data) <= self.max_bytes:
-                self._data[key] = data
+            if ck not in self._data and len(data) <= self.max_bytes:
+                self._data[ck] = data
                 self._size += len(data)
                 while self._size > self.max_bytes:
                     _, old = self._data.popitem(last=False)
@@ -152,8 +167,30 @@ class SnapshotCache:
 _SNAPSHOTS = SnapshotCache()
 
 
-class DecodedCache:
-    """Small LRU of decoded RVE states by (immutable) snapshot key; thread-safe.
+class _CountLru:
+    """Thread-safe LRU of at most ``max_items`` values: :meth:`_lookup` and :meth:`_insert`."""
+
+    def __init__(self, max_items: int):
+        self.max_items = max_items
+        self._data: OrderedDict = OrderedDict()
+        self._lock = threading.Lock()
+
+    def _lookup(self, key):
+        with self._lock:
+            hit = self._data.get(key)
+            if hit is not None:
+                self._data.move_to_end(key)
+            return hit
+
+    def _insert(self, key, value) -> None:
+        with self._lock:
+            self._data[key] = value
+            while len(self._data) > self.max_items:
+                self._data.popitem(last=False)
+
+
+class DecodedCache(_CountLru):
+    """Small LRU of decoded RVE states by (store, immutable snapshot key); thread-safe.
 
     The 5 jobs of a Gauss point in one Newton iteration (base + 4 perturbed) start from the same
     committed snapshot: decoding it once saves a zlib inflate and an array copy per job. The DEM
@@ -161,27 +198,50 @@ class DecodedCache:
     """
 
     def __init__(self, max_items: int = 64):
-        self.max_items = max_items
-        self._data: OrderedDict = OrderedDict()
-        self._lock = threading.Lock()
+        super().__init__(max_items)
 
-    def get(self, key: str, blob: bytes):
-        with self._lock:
-            hit = self._data.get(key)
-            if hit is not None:
-                self._data.move_to_end(key)
-                return hit
+    def get(self, key, blob: bytes):
+        hit = self._lookup(key)
+        if hit is not None:
+            return hit
         from femdem_rve.snapshot import decode
 
         state = decode(blob)
-        with self._lock:
-            self._data[key] = state
-            while len(self._data) > self.max_items:
-                self._data.popitem(last=False)
+        self._insert(key, state)
         return state
 
 
 _DECODED = DecodedCache()
+
+class ParamsCache(_CountLru):
+    """Small LRU of DEM parameter objects by the plain dict they were built from; thread-safe.
+
+    Every job of a run carries the same parameters: building a ``DemParams`` and its digest (which
+    the new snapshot records) costs ~0.1 ms per job, 1-2 % of a default job. The key keeps each
+    value's type, so ``1``, ``1.0`` and ``True`` stay distinct; the cached object is frozen.
+    """
+
+    def __init__(self, max_items: int = 16):
+        super().__init__(max_items)
+
+    def get(self, options: Mapping[str, Any], build: Callable[[dict], Any]):
+        try:
+            key = tuple(sorted((k, type(v).__name__, v) for k, v in options.items()))
+            hash(key)
+        except TypeError:  # an unhashable value (a list): no caching
+            return build(dict(options))
+        hit = self._lookup(key)
+        if hit is not None:
+            return hit
+        params = build(dict(options))
+        digest = getattr(params, "digest", None)
+        if callable(digest):
+            digest()  # computed once, kept by the frozen object
+        self._insert(key, params)
+        return params
+
+
+_PARAMS = ParamsCache()
 
 
 def run_noop(job: Job, ctx: JobContext) -> Result:
@@ -231,15 +291,19 @@ def run_dem(job: Job, ctx: JobContext) -> Result:
     mode = options.pop("_mode", None)
     like = options.pop("_substeps_like", None)  # a perturbed run loads like its base run
     like = None if like is None else np.asarray(like, dtype=np.float64).reshape(2, 2)
+    trace = {"start": time.perf_counter()} if options.pop("_trace", False) else None
     t0 = time.perf_counter()
-    snapshot = _DECODED.get(job.snapshot_key, _SNAPSHOTS.get(store, job.snapshot_key))
+    snapshot = _DECODED.get((store_identity(store), job.snapshot_key),
+                            _SNAPSHOTS.get(store, job.snapshot_key))
     store_s = time.perf_counter() - t0
-    params = params_from_dict(options)
+    params = _PARAMS.get(options, params_from_dict)
     t0, c0 = time.perf_counter(), time.thread_time()
     P, new_snapshot, info = run_job(snapshot, np.array(job.dF, dtype=np.float64), params,
                                     mode=mode, tangent=tangent, substeps_like=like,
                                     snapshot_out=job.trial_key is not None)
     dem_s, dem_cpu_s = time.perf_counter() - t0, time.thread_time() - c0
+    if trace is not None:
+        trace.update(loaded=t0, dem_end=t0 + float(info["time_s"]), encoded=t0 + dem_s)
     P = np.asarray(P, dtype=np.float64)
     if P.shape != (2, 2) or not all(math.isfinite(x) for x in P.ravel()):
         raise ValueError(f"dem job {job.id}: run_job returned a non-finite or mis-shaped P {P.tolist()}")
@@ -250,6 +314,9 @@ def run_dem(job: Job, ctx: JobContext) -> Result:
         _store_call(store.put, written, bytes(new_snapshot), ttl_s=ctx.trial_ttl_s)
         store_s += time.perf_counter() - t0
     info = plain(dict(info or {}))
+    if trace is not None:
+        trace["stored"] = time.perf_counter()
+        info["trace"] = trace
     info.setdefault("time_s", dem_s)
     info["dem_s"] = dem_s
     info["dem_cpu_s"] = dem_cpu_s

@@ -20,6 +20,7 @@ import socket
 import threading
 import time
 import uuid
+from collections import deque
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -58,6 +59,13 @@ class Worker:
     grace_s : how long a stop waits for running jobs [s].
     health_file : path whose mtime the socket loop refreshes every ``heartbeat_s`` (liveness probe of
         docker-compose / k8s: the file is younger than a few heartbeats while the loop runs); None: none.
+    result_delay_s : while jobs are queued behind a finished one, its result waits for the socket
+        loop's next turn rather than waking it at once: waking it makes the compute thread wait for
+        the GIL before its next job can start (~0.05 ms on an idle host, 1-2 ms on this loaded one).
+        While busy the loop turns every third of the last job's duration, at most every
+        ``result_delay_s`` [s] and at least every 0.5 ms, so a result waits less than a third of the
+        job behind it and prefetched work never runs dry. The result of the last queued job is
+        sent at once. 0: every result at once (and the loop turns only for messages and heartbeats).
     """
 
     def __init__(self, broker: str, store: str | SnapshotStore | None = None, *,
@@ -67,7 +75,7 @@ class Worker:
                  grace_s: float = 30.0, reconnect_max_s: float = 5.0,
                  trial_ttl_s: float | None = 24 * 3600.0,
                  max_message_bytes: int = MAX_MESSAGE_BYTES, context: zmq.Context | None = None,
-                 health_file: str | os.PathLike | None = None) -> None:
+                 health_file: str | os.PathLike | None = None, result_delay_s: float = 0.005) -> None:
         self.broker = broker
         self.health_file = os.fspath(health_file) if health_file else None
         self._last_touch = 0.0
@@ -88,7 +96,13 @@ class Worker:
         self._lock = threading.Lock()
         self._running: set[str] = set()
         self._outstanding = 0  # jobs queued or running (under _lock)
+        self._results_sent = self._results_forwarded = 0  # compute -> socket thread (under _lock)
         self._cancelled: set[str] = set()
+        self._trace_recv: dict[str, float] = {}  # job id -> receive time of a traced job
+        self._t_sent = 0.0  # when a compute thread last handed a result to the socket thread
+        self.result_delay_s = max(0.0, result_delay_s)
+        self._turn_s = self.result_delay_s  # socket loop turn while busy [s] (set by the compute threads)
+        self._pending: deque[list[Any]] = deque()  # results left for the socket thread's next turn
         self._generation = 0
         self._stop = threading.Event()
         self._connections = 0
@@ -133,24 +147,42 @@ class Worker:
                         self._outstanding -= 1
                         continue
                     self._running.add(job.id)
+                sent = False
+                t_job = time.perf_counter()
                 try:
-                    out.send_multipart(encode(self._execute(job)))
-                    # wait until the socket thread has passed the result on: a crash in the next
-                    # job must not take this finished result down with it (the broker counts the
-                    # oldest unanswered job of a dead worker as the one that killed it)
-                    if out.poll(10_000):
-                        out.recv()
+                    frames = encode(self._execute(job))
+                    # the socket loop's turn while busy: a third of a job, at most result_delay_s
+                    self._turn_s = min(self.result_delay_s, max(0.0005, (time.perf_counter() - t_job) / 3))
+                    if self.result_delay_s > 0 and not self._queue.empty():
+                        # more work is queued here: leave the result for the socket thread's next
+                        # turn (<= result_delay_s) instead of waking it now, which would make this
+                        # thread wait for the GIL before its next job can start
+                        self._pending.append(frames)
+                    else:
+                        out.send_multipart(frames)  # the socket thread forwards it at once
+                    sent = True
+                    self._t_sent = time.perf_counter()
+                    # no wait for the socket thread to pass the result on. If the next job kills
+                    # the process before the result left, the broker blames the oldest unanswered
+                    # job and re-runs both alone as suspects, so the blame is corrected
+                    # (broker_state, "suspect").
                 finally:
                     with self._lock:
                         self._running.discard(job.id)
                         self._outstanding -= 1
+                        self._results_sent += sent
         finally:
             out.close()
 
     def _execute(self, job: Job) -> Message:
         try:
+            t_start = time.perf_counter()
             result = self.kinds[job.kind](job, self.ctx_job)
             self.stats["jobs_done"] += 1
+            if job.params.get("_trace") and isinstance(result.info, dict):
+                trace = result.info.setdefault("trace", {})  # perf_counter stamps [s] (bench)
+                trace.update(recv=self._trace_recv.pop(job.id, t_start), dequeued=t_start,
+                             done=time.perf_counter(), prev_sent=self._t_sent)
             return result
         except Exception as exc:  # every job error becomes a Failure, the worker keeps serving
             self.stats["jobs_failed"] += 1
@@ -219,23 +251,18 @@ class Worker:
         draining_since: float | None = None
         try:
             while True:
-                events = dict(self._poller.poll(self.heartbeat_s / 2 * 1000))
+                with self._lock:
+                    busy = self.result_delay_s > 0 and (self._outstanding > 0 or bool(self._pending))
+                timeout_s = min(self.heartbeat_s / 2, self._turn_s) if busy else self.heartbeat_s / 2
+                events = dict(self._poller.poll(timeout_s * 1000))
+                self._forward_results(None)
                 if self.sock in events:
                     self._drain_broker()
                     backoff = self.heartbeat_s
-                forwarded = []
                 for pair in pairs:
                     if pair in events:
-                        while True:
-                            try:
-                                frames = pair.recv_multipart(zmq.NOBLOCK)
-                            except zmq.Again:
-                                break
-                            self._send(frames=frames)
-                            forwarded.append(pair)
+                        self._forward_results(pair)
                 self._flush()
-                for pair in forwarded:
-                    pair.send(b"")  # ack: the result is on its way, the thread may go on
                 now = time.monotonic()
                 if self._stop.is_set():
                     if draining_since is None:
@@ -245,6 +272,12 @@ class Worker:
                     with self._lock:
                         running = sorted(self._running)
                         idle = self._outstanding == 0
+                    if idle:  # a result sent just before the last job ended may still be in its pipe
+                        self._forward_results(None)
+                        for pair in pairs:
+                            self._forward_results(pair)
+                        with self._lock:
+                            idle = self._results_forwarded == self._results_sent
                     if idle or now - draining_since > self.grace_s:
                         if not idle:  # flush results that arrived meanwhile, hand back the rest
                             log.warning("grace %.1f s over: handing back %s", self.grace_s, running)
@@ -273,6 +306,24 @@ class Worker:
                 self.sock = None
             for pair in pairs:
                 pair.close(0)
+
+    def _forward_results(self, pair: zmq.Socket | None) -> None:
+        """Queue every result waiting on a compute thread's pipe (``pair``) or, with ``None``, left
+        by the compute threads in ``_pending``, for the broker."""
+        if pair is None:
+            while self._pending:
+                self._send(frames=self._pending.popleft())
+                with self._lock:
+                    self._results_forwarded += 1
+            return
+        while True:
+            try:
+                frames = pair.recv_multipart(zmq.NOBLOCK)
+            except zmq.Again:
+                return
+            self._send(frames=frames)
+            with self._lock:
+                self._results_forwarded += 1
 
     def _take_queued(self) -> list[str]:
         """Remove unstarted jobs from the queue and return their ids."""
@@ -316,6 +367,8 @@ class Worker:
             elif _is_instant(msg):
                 self._send(self._execute(msg))  # no I/O, no sleep: answer from the socket thread
             else:
+                if msg.params.get("_trace"):
+                    self._trace_recv[msg.id] = time.perf_counter()
                 with self._lock:
                     generation = self._generation
                     self._outstanding += 1

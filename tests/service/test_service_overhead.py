@@ -1,0 +1,136 @@
+"""What the service benchmark's overhead figures rest on: the per-stage trace of ``dem`` jobs, the
+worker's per-store snapshot cache and its cache of DEM parameter objects, the results of a worker
+stopped right after its last job (no hand-off wait in the compute thread any more)."""
+from __future__ import annotations
+
+import dataclasses
+import signal
+
+import numpy as np
+import pytest
+
+from femdem_macro.bench_service import STAGES, stage_ledger
+from femdem_macro.service import Broker, BrokerClient, BrokerConfig, LocalPool
+from femdem_protocol import keys as K
+from femdem_protocol.messages import Job
+from femdem_protocol.store import open_store
+from femdem_rve.worker import kinds
+
+WORKER_ARGS = ["--no-warmup", "--heartbeat-s", "0.5", "--prefetch", "1"]
+
+
+def _tiny_rve():
+    """Three discs in a 20 mm cell, two of them touching: (params, snapshot bytes)."""
+    from femdem_rve.packing import make_state
+    from femdem_rve.params import DemParams
+    from femdem_rve.snapshot import encode
+
+    p = DemParams(kn=1e6, E=1.0, max_steps=10, fixed_steps=5)
+    r = np.array([1e-3, 1e-3, 1.2e-3])
+    s = np.array([[0.2, 0.2], [0.2 + 2.0e-3 / 0.02, 0.2], [0.6, 0.6]])
+    return p, encode(make_state(r, s, np.eye(2) * 0.02, p))
+
+
+def test_stage_ledger_adds_up_to_the_wall_time_of_a_traced_map(tmp_path):
+    """Traced dem jobs through a broker and ONE worker: the ledger's stages are non-negative and sum
+    to the measured wall time of the map (to float rounding, 1e-9 s), its DEM part is the sum of the
+    jobs' run_increment times, and the base jobs' trial snapshots are stored uncompressed (flag bit
+    0 of the snapshot header clear) and decode to states that ran the increment."""
+    import struct
+
+    from femdem_rve.snapshot import decode
+
+    params, snapshot = _tiny_rve()
+    url = f"local:{tmp_path / 's'}"
+    store = open_store(url)
+    key = K.snapshot_key("t", 0, 0, "init")
+    store.put(key, snapshot)
+    plain = {**dataclasses.asdict(params), "_mode": "fixed", "_trace": True}
+    jobs = [Job(kind="dem", run="t", gp=0, step=1, snapshot_key=key, params=plain,
+                trial_key=K.snapshot_key("t", 0, 1, f"it{i}.base") if i % 3 == 0 else None,
+                dF=np.eye(2) * 1e-6 * (i + 1)) for i in range(7)]
+    with Broker(config=BrokerConfig(heartbeat_s=0.5)) as broker, \
+            LocalPool(1, broker.backend_url, url, worker_args=WORKER_ARGS):
+        broker.wait_for_workers(1, 120)
+        with BrokerClient(broker.frontend_url) as client:
+            client.map(jobs[:1])  # warm the worker's caches
+            import time
+
+            t0 = time.perf_counter()
+            results = client.map(jobs)
+            t1 = time.perf_counter()
+    ledger = stage_ledger(t0, t1, results)
+    assert all(ledger[k] >= 0.0 for k in STAGES), ledger
+    assert abs(sum(ledger[k] for k in ("dem", *STAGES)) - (t1 - t0)) < 1e-9
+    assert ledger["dem"] == pytest.approx(sum(r.info["time_s"] for r in results), rel=0, abs=1e-9)
+    stamps = ("recv", "dequeued", "start", "loaded", "dem_end", "encoded", "stored", "done")
+    for r in results:
+        tr = r.info["trace"]
+        assert [tr[a] <= tr[b] for a, b in zip(stamps[1:], stamps[2:])] == [True] * 6, tr
+        assert tr["recv"] <= tr["dequeued"]
+    for r in results[::3]:
+        blob = store.get(r.trial_key)
+        assert struct.unpack_from("<4sHHI", blob)[2] & 1 == 0  # not zlib-compressed
+        assert decode(blob).step == decode(snapshot).step + r.info["steps"]
+    store.close()
+
+
+def test_snapshot_cache_keeps_stores_apart(tmp_path):
+    """Keys are immutable within a store only: the same key in two stores gives each store's bytes."""
+    a, b = open_store(f"local:{tmp_path / 'a'}"), open_store(f"local:{tmp_path / 'b'}")
+    key = "femdem:r:gp:0:step:0:init"
+    a.put(key, b"A" * 10)
+    b.put(key, b"B" * 10)
+    cache = kinds.SnapshotCache()
+    assert cache.get(a, key) == b"A" * 10 and cache.get(b, key) == b"B" * 10
+    assert cache.get(a, key) == b"A" * 10 and (cache.hits, cache.misses) == (1, 2)
+    a.close()
+    b.close()
+
+
+def test_params_cache_reuses_equal_parameters_and_keeps_types_apart():
+    from femdem_rve.from_scene import params_from_dict
+    from femdem_rve.params import DemParams
+
+    d = dataclasses.asdict(DemParams(kn=1e6, max_steps=10))
+    cache = kinds.ParamsCache(max_items=2)
+    p1 = cache.get(d, params_from_dict)
+    assert cache.get(dict(d), params_from_dict) is p1 and p1 == DemParams(**d)
+    assert p1.__dict__.get("_digest") == p1.digest()  # computed once, when cached
+    as_float = cache.get({**d, "max_steps": 10.0}, params_from_dict)  # 10 == 10.0, other type
+    assert as_float is not p1 and as_float.max_steps == 10.0 and isinstance(as_float.max_steps, float)
+    cache.get({**d, "kn": 2e6}, params_from_dict)  # evicts p1 (max_items=2)
+    assert cache.get(d, params_from_dict) is not p1
+    with pytest.raises(ValueError, match="unknown DemParams fields"):
+        cache.get({**d, "bogus": 1}, params_from_dict)
+
+
+def test_worker_stopped_during_its_job_delivers_the_result(tmp_path):
+    """SIGTERM while the only worker runs a job: its result still reaches the client (the compute
+    thread no longer waits for the socket thread to forward it, so the stop waits until every result
+    handed to the socket thread has been forwarded); a lost result would leave the job without a
+    worker and the map would time out."""
+    import threading
+    import time
+
+    with Broker(config=BrokerConfig(heartbeat_s=0.5)) as broker, \
+            LocalPool(1, broker.backend_url, None, worker_args=[*WORKER_ARGS[:-1], "0"]) as pool:
+        broker.wait_for_workers(1, 120)
+        name = broker.workers()[0]["name"]
+        out: dict = {}
+
+        def run() -> None:
+            with BrokerClient(broker.frontend_url) as client:
+                out["results"] = client.map([Job(kind="noop", params={"sleep_s": 0.4}, dF=np.eye(2) * 3)],
+                                            timeout_s=10)
+
+        t = threading.Thread(target=run)
+        t.start()
+        deadline = time.monotonic() + 10
+        while not any(w["in_flight"] for w in broker.workers()) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        pool.kill(0, signal.SIGTERM)
+        t.join(15)
+        assert pool.processes[0].wait(10) == 0  # a graceful stop
+    (r,) = out["results"]
+    assert r.P[0, 0] == 3.0 and r.worker == name
