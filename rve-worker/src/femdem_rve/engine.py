@@ -48,10 +48,12 @@ def _ensure_history(state: RveState, params) -> None:
 def run_steps(state: RveState, params, *, n_total: int, stop_mode: int = STOP_FIXED,
               h_path: np.ndarray | None = None, servo: dict | None = None,
               record_every: int = 0, n_records: int = 0,
-              capacity: int | None = None, z_floor: float = 1.0) -> StepOutcome:
+              capacity: int | None = None, z_floor: float = 1.0,
+              dt: float | None = None) -> StepOutcome:
     """Advance ``state`` in place by up to ``n_total`` DEM steps (one numba call per
     buffer overflow, none per step).  The time step is set once, from the contact network at
-    the start (:func:`time_step`; ``z_floor`` for calls that densify the packing).
+    the start (:func:`time_step`; ``z_floor`` for calls that densify the packing), or ``dt``
+    when the caller has just computed it with :func:`time_step` for this same state.
 
     Parameters
     ----------
@@ -63,7 +65,8 @@ def run_steps(state: RveState, params, *, n_total: int, stop_mode: int = STOP_FI
         1.5x and the loop resumes at the same step, so the result does not depend on it.
     """
     _ensure_history(state, params)
-    dt = time_step(state, params, z_floor)
+    if dt is None:
+        dt = time_step(state, params, z_floor)
     state.dt = dt
     if state.skin <= 0.0:
         raise ValueError("state.skin must be > 0")

@@ -99,11 +99,11 @@ def run_increment(state: RveState, dF, params, *, mode: str | None = None,
     h_path = polar_path(f_old, f_new, new.h0, n_load) if n_load else np.empty((0, 2, 2))
     if mode == "fixed":
         n_total = n_load + int(params.fixed_steps or 0)
-        out = run_steps(new, params, n_total=n_total, stop_mode=STOP_FIXED, h_path=h_path)
+        out = run_steps(new, params, n_total=n_total, stop_mode=STOP_FIXED, h_path=h_path, dt=dt)
         converged = True
     else:
         out = run_steps(new, params, n_total=n_load + int(params.max_steps),
-                        stop_mode=STOP_RELAX, h_path=h_path)
+                        stop_mode=STOP_RELAX, h_path=h_path, dt=dt)
         converged = out["converged"]
     new.params_digest = params.digest()
     sigma = new.sigma.copy()

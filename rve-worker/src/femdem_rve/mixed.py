@@ -83,7 +83,7 @@ def run_mixed(state: RveState, params, axial_strain_rate: float, sigma_lateral: 
                  rate_max=rate_max, tol=0.0)
     n_rec = n // max(record_every, 1) + 1
     out = run_steps(state, params, n_total=n, stop_mode=STOP_FIXED, servo=servo,
-                    record_every=record_every, n_records=n_rec)
+                    record_every=record_every, n_records=n_rec, dt=dt)
     rec = out["rec"]
     h = rec[:, 1:5].reshape(-1, 2, 2)
     F = h @ np.linalg.inv(state.h0)
