@@ -21,6 +21,11 @@ def _run(api: ServeProcess, run_id: str) -> dict:
     return httpx.get(f"{api.url}/v1/runs/{run_id}", timeout=10).json()
 
 
+def _wait_workers(api, n: int, timeout_s: float, what: str) -> None:
+    """Wait until ``api``'s broker lists ``n`` workers (``GET /v1/workers``)."""
+    wait_until(lambda: len(httpx.get(api.url + "/v1/workers", timeout=5).json()["data"]) == n, timeout_s, what)
+
+
 def test_serve_workers0_external_workers_sigkill_and_resume(reference, tmp_path) -> None:
     data, store = tmp_path / "data", f"local:{tmp_path / 'store'}"
     api = ServeProcess(data, store, workers=0).start()
@@ -28,8 +33,7 @@ def test_serve_workers0_external_workers_sigkill_and_resume(reference, tmp_path)
                             log=tmp_path / f"worker-{i}.log") for i in range(2)]
     second = None
     try:
-        wait_until(lambda: len(httpx.get(api.url + "/v1/workers", timeout=5).json()["data"]) == 2, 120,
-                   "two workers registered with the API's broker")
+        _wait_workers(api, 2, 120, "two workers registered with the API's broker")
         r = httpx.post(api.url + "/v1/runs", json=small_scene_dict(), timeout=10)
         assert r.status_code == 202, r.text
         run_id = r.json()["id"]
@@ -42,8 +46,7 @@ def test_serve_workers0_external_workers_sigkill_and_resume(reference, tmp_path)
         second = ServeProcess(data, store, workers=0, port=api.port, broker_port=api.broker_port).start()
         run = _run(second, run_id)
         assert run["state"] == "interrupted", run
-        wait_until(lambda: len(httpx.get(second.url + "/v1/workers", timeout=5).json()["data"]) == 2, 60,
-                   "the workers re-registered with the restarted broker")
+        _wait_workers(second, 2, 60, "the workers re-registered with the restarted broker")
         r = httpx.post(f"{second.url}/v1/runs/{run_id}/resume", timeout=10)
         assert r.status_code == 202, r.text
         done = wait_until(lambda: (lambda j: j if j["state"] in ("completed", "failed") else None)(
@@ -63,8 +66,7 @@ def test_serve_with_local_workers_runs_a_scene(reference, tmp_path) -> None:
     data = tmp_path / "data"
     api = ServeProcess(data, "", workers=2).start()
     try:
-        wait_until(lambda: len(httpx.get(api.url + "/v1/workers", timeout=5).json()["data"]) == 2, 120,
-                   "the two local workers")
+        _wait_workers(api, 2, 120, "the two local workers")
         r = httpx.post(api.url + "/v1/runs", json=small_scene_dict(), timeout=10)
         assert r.status_code == 202, r.text
         run_id = r.json()["id"]
