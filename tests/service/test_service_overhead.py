@@ -118,17 +118,22 @@ def test_worker_stopped_during_its_job_delivers_the_result(tmp_path):
         broker.wait_for_workers(1, 120)
         name = broker.workers()[0]["name"]
         out: dict = {}
+        started = tmp_path / "started"
 
         def run() -> None:
             with BrokerClient(broker.frontend_url) as client:
-                out["results"] = client.map([Job(kind="noop", params={"sleep_s": 0.4}, dF=np.eye(2) * 3)],
-                                            timeout_s=10)
+                job = Job(kind="noop", params={"sleep_s": 1.0, "started_file": str(started)}, dF=np.eye(2) * 3)
+                out["results"] = client.map([job], timeout_s=10)
 
         t = threading.Thread(target=run)
         t.start()
+        # wait until the job runs in the worker (in flight at the broker is not enough: a job still in
+        # the socket or the worker's queue is correctly handed back by the stop, and with no other
+        # worker the map would then time out)
         deadline = time.monotonic() + 10
-        while not any(w["in_flight"] for w in broker.workers()) and time.monotonic() < deadline:
-            time.sleep(0.01)
+        while not started.exists() and time.monotonic() < deadline:
+            time.sleep(0.005)
+        assert started.exists(), "the job never started"
         pool.kill(0, signal.SIGTERM)
         t.join(15)
         assert pool.processes[0].wait(10) == 0  # a graceful stop

@@ -3,8 +3,8 @@
 A job kind is a function ``fn(job: Job, ctx: JobContext) -> Result`` (raise to fail the job; raise
 :class:`RetryableJobError` to ask the broker for another attempt). The production registry holds:
 
-* ``noop``: benchmark / test job. Sleeps ``params["sleep_s"]`` [s] (``time.sleep``, releases the
-  GIL), reads the snapshot at ``snapshot_key`` if given, writes it (or ``job.data``) to the trial key
+* ``noop``: benchmark / test job. Creates the file ``params["started_file"]`` if given (a test
+  knows the job is running), sleeps ``params["sleep_s"]`` [s] (``time.sleep``, releases the GIL), reads the snapshot at ``snapshot_key`` if given, writes it (or ``job.data``) to the trial key
   if given, and returns ``P = dF`` (echo; zeros without ``dF``), ``info["store_s"]`` (time spent in
   the store [s]) and ``data`` echoed when ``params["echo"]`` is true.
 * ``dem``: one RVE increment: ``femdem_rve.job.run_job(snapshot, dF, params_from_dict(params),
@@ -247,6 +247,10 @@ _PARAMS = ParamsCache()
 def run_noop(job: Job, ctx: JobContext) -> Result:
     """Echo job for tests and benchmarks (see the module docstring)."""
     sleep_s = float(job.params.get("sleep_s", 0.0))
+    started_file = job.params.get("started_file")
+    if started_file:  # tests: tells another process that the job has started (before the sleep)
+        with open(str(started_file), "a"):
+            pass
     if sleep_s > 0:
         time.sleep(sleep_s)
     data = job.data
