@@ -17,7 +17,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+from femdem_protocol.plain import json_default
 
 __all__ = ["software_versions", "new_run_dir", "write_json_atomic", "RunRecord"]
 
@@ -73,22 +73,12 @@ def new_run_dir(name: str, base: Path = Path("out")) -> Path:
     raise RuntimeError(f"cannot create a new run folder under {base}")
 
 
-def _default(obj: Any) -> Any:
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, Path):
-        return str(obj)
-    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
-
-
 def write_json_atomic(path: Path, obj: Any) -> None:
     """Write ``obj`` as JSON to ``path`` via a temporary file and an atomic rename."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     with open(tmp, "w", encoding="utf-8") as fh:
-        json.dump(obj, fh, indent=1, default=_default, allow_nan=False)
+        json.dump(obj, fh, indent=1, default=json_default, allow_nan=False)
         fh.flush()
         os.fsync(fh.fileno())
     os.replace(tmp, path)

@@ -20,6 +20,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from femdem_protocol.plain import json_default
+
 from .schemas import RunCreate, RunState
 
 __all__ = ["RunRecord", "StoredEvent", "RunStore", "IdempotencyConflict", "RunNotFound", "COST_KEYS"]
@@ -122,16 +124,7 @@ def _finite(obj: Any) -> Any:
 
 
 def _dumps(obj: Any) -> str:
-    return json.dumps(_finite(obj), separators=(",", ":"), default=_plain, allow_nan=False)
-
-
-def _plain(obj: Any) -> Any:
-    """JSON fallback for numpy scalars/arrays and paths the executor may put into events."""
-    if hasattr(obj, "tolist"):
-        return obj.tolist()
-    if isinstance(obj, Path):
-        return str(obj)
-    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+    return json.dumps(_finite(obj), separators=(",", ":"), default=json_default, allow_nan=False)
 
 
 def _record(row: sqlite3.Row) -> RunRecord:

@@ -6,21 +6,11 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from femdem_protocol.plain import to_plain
+
 __all__ = ["StepRecord", "Results", "FE_KEYS"]
 
 FE_KEYS = ("fe_kinematics", "fe_assembly", "fe_solve", "fe_acoustic")
-
-
-def _plain(x):
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, (np.floating, np.integer, np.bool_)):
-        return x.item()
-    if isinstance(x, dict):
-        return {k: _plain(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_plain(v) for v in x]
-    return x
 
 
 @dataclass
@@ -70,7 +60,7 @@ class StepRecord:
     loss_of_ellipticity: bool = False
 
     def to_dict(self) -> dict:
-        return _plain(asdict(self))
+        return to_plain(asdict(self))
 
 
 @dataclass
@@ -106,10 +96,10 @@ class Results:
 
     def to_dict(self) -> dict:
         return {
-            "steps": [s.to_dict() if isinstance(s, StepRecord) else _plain(s) for s in self.steps],
-            "stop": _plain(self.stop),
-            "timings": _plain(self.timings),
-            "reference": _plain(self.reference),
+            "steps": [s.to_dict() if isinstance(s, StepRecord) else to_plain(s) for s in self.steps],
+            "stop": to_plain(self.stop),
+            "timings": to_plain(self.timings),
+            "reference": to_plain(self.reference),
             "fe_seconds": self.fe_seconds(),
             "material_seconds": self.material_seconds(),
         }

@@ -7,6 +7,8 @@ from typing import Any
 
 import numpy as np
 
+from femdem_protocol.plain import to_plain
+
 __all__ = ["all_finite", "base_params", "tiny_packing", "bonded_lattice", "result"]
 
 
@@ -82,16 +84,6 @@ def result(case: str, checks: dict[str, bool], margins: dict[str, Any], **extra)
     """The uniform answer of a case (JSON-able; ``passed`` = all checks hold)."""
     checks = {k: bool(v) for k, v in checks.items()}
     return {"case": case, "passed": all(checks.values()), "checks": checks,
-            "margins": _jsonable(margins), **_jsonable(extra)}
+            "margins": to_plain(margins), **to_plain(extra)}
 
 
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    return obj
