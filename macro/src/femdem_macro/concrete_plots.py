@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_curves", "plot_fracture"]
+__all__ = ["plot_curves", "plot_fracture", "plot_strength_velocity"]
 
 
 def _plt():
@@ -66,6 +66,35 @@ def plot_fracture(x: np.ndarray, radius: np.ndarray, bonds: np.ndarray, broken: 
     ax.set_xlabel("x [mm]")
     ax.set_ylabel("y [mm]")
     ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
+
+
+def plot_strength_velocity(rows: dict[str, list[tuple[float, float]]], path: Path) -> Path:
+    """Peak stress against platen velocity (paper Fig. 7), one marker line per mode.
+
+    ``rows`` = {mode: [(velocity [m/s], peak stress [Pa]), ...]}; drawn in mm/s and MPa on a
+    logarithmic velocity axis, each mode normalised by its slowest run on a second panel."""
+    plt = _plt()
+    fig, (ax, axr) = plt.subplots(1, 2, figsize=(9, 3.8))
+    for mode, pts in rows.items():
+        pts = sorted(pts)
+        v = np.array([p[0] for p in pts]) * 1e3
+        s = np.array([p[1] for p in pts]) / 1e6
+        ax.semilogx(v, s, "o-", label=mode)
+        axr.semilogx(v, s / s[0], "o-", label=mode)
+    ax.set_xlabel("platen velocity [mm/s]")
+    ax.set_ylabel("strength [MPa]")
+    ax.set_title("strength against velocity")
+    axr.set_xlabel("platen velocity [mm/s]")
+    axr.set_ylabel("strength / strength at the slowest velocity [-]")
+    axr.set_title("relative to the slowest run")
+    for a in (ax, axr):
+        a.grid(alpha=0.3, which="both")
+        a.legend(fontsize=8)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=130)

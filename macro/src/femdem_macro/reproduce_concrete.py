@@ -91,8 +91,9 @@ def uniaxial_case(mode: str, d_min: float, velocity: float = 0.025, seed: int = 
     return out
 
 
-# platen velocities [m/s]: the paper's range is 0.0025-25 mm/s; slower than 0.25 mm/s (compression) and
-# 0.025 mm/s (tension) is not affordable (steps ~ 1 / v), see docs/validation.md for the rate argument
+# platen velocities [m/s]: the paper's range is 0.0025-25 mm/s. The study stops at 0.25 mm/s
+# (compression) and 0.025 mm/s (tension): the step count grows as 1 / v, and the slower runs (10-105 M
+# steps, up to 40 min each) are bench/concrete_slow_velocity.py's, merged by its `figure` command
 VELOCITIES = {"compression": [0.25, 0.025, 0.0025, 0.00025], "tension": [0.25, 0.025, 0.0025, 0.00025, 0.000025]}
 VELOCITIES_QUICK = {"compression": [0.25, 0.025], "tension": [0.25, 0.025]}
 GAMMAS = [1.0, 1.05, 1.2, 1.5, 1.8]
