@@ -84,9 +84,9 @@ def _dem_case(size: str) -> Case:
         # the same physical loading rate (so the same inertial number) integrated with another step
         return {"solver.dem.dt_safety": v, "loading.strain_per_step": s * v / dt0}
 
-    # full study: the reference has 800 grains (a 1600-grain reference at the finest loading rate
-    # costs about 3x more than fits the study's time on a shared 2-core machine)
-    ref_n = 800 if full else sizes[-1]
+    # the reference: the largest RVE at the finest loading rate and time step (full study: 1600
+    # grains, ~125 core-seconds)
+    ref_n = sizes[-1]
     ref = {"material.n_grains": ref_n, **dt_over(min(dts), min(sps))} if not tiny else \
         {"loading.strain_per_step": 1.0e-7}
     # cheap sweeps first, the large RVEs last: a study stopped by its time limit keeps the most
