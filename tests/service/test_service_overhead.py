@@ -139,3 +139,100 @@ def test_worker_stopped_during_its_job_delivers_the_result(tmp_path):
         assert pool.processes[0].wait(10) == 0  # a graceful stop
     (r,) = out["results"]
     assert r.P[0, 0] == 3.0 and r.worker == name
+
+
+class _SlowStore:
+    """A local store whose ``put`` takes ``delay_s`` longer (and records when each one returned), or
+    fails with ``fail`` (an exception instance); everything else is the local store's."""
+
+    def __init__(self, inner, delay_s: float = 0.0, fail: Exception | None = None):
+        self.inner, self.delay_s, self.fail = inner, delay_s, fail
+        self.url = inner.url + "#slow"
+        self.put_done: dict[str, float] = {}
+
+    def put(self, key, data, *, ttl_s=None):
+        import time
+
+        if self.fail is not None:
+            raise self.fail
+        time.sleep(self.delay_s)
+        self.inner.put(key, data, ttl_s=ttl_s)
+        self.put_done[key] = time.perf_counter()
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+
+def _serve(worker):
+    import threading
+
+    t = threading.Thread(target=worker.run, daemon=True)
+    t.start()
+    return t
+
+
+def test_write_behind_completion_equals_the_direct_one(tmp_path):
+    """The writer thread's completion of a base job gives the direct call's P, info and snapshot
+    bytes (same encoder, same put), and a perturbed job is never deferred."""
+    from femdem_rve.worker.kinds import Deferred
+
+    params, snapshot = _tiny_rve()
+    store = open_store(f"local:{tmp_path / 's'}")
+    key = K.snapshot_key("t", 0, 0, "init")
+    store.put(key, snapshot)
+    base = Job(id="b", kind="dem", run="t", gp=0, step=1, snapshot_key=key, dF=np.eye(2) * 2e-6,
+               trial_key=K.snapshot_key("t", 0, 1, "direct"),
+               params={**dataclasses.asdict(params), "_mode": "fixed"})
+    direct = kinds.run_dem(base, kinds.JobContext(store=store))
+    later = kinds.run_dem(dataclasses.replace(base, trial_key=K.snapshot_key("t", 0, 1, "behind")),
+                          kinds.JobContext(store=store, write_behind=True))
+    assert isinstance(later, Deferred) and not store.exists(K.snapshot_key("t", 0, 1, "behind"))
+    res = later.complete()
+    assert res.P.tobytes() == direct.P.tobytes()
+    assert store.get(res.trial_key) == store.get(direct.trial_key)
+    same = ("sigma", "steps", "unbalanced", "n_contacts", "converged")
+    assert {k: res.info[k] for k in same} == {k: direct.info[k] for k in same}
+    pert = dataclasses.replace(base, id="p", trial_key=None)
+    assert not isinstance(kinds.run_dem(pert, kinds.JobContext(store=store, write_behind=True)), Deferred)
+    store.close()
+
+
+def test_write_behind_result_leaves_only_after_its_snapshot_is_stored(tmp_path):
+    """A worker whose store takes 0.3 s per put: each base job's result reaches the client after
+    its put returned (the write-behind thread sends it only then), the perturbed job computed
+    meanwhile is answered too; a put that fails turns the result into a Failure naming the error."""
+    import time
+
+    from femdem_rve.worker import Worker
+
+    params, snapshot = _tiny_rve()
+    inner = open_store(f"local:{tmp_path / 's'}")
+    key = K.snapshot_key("t", 0, 0, "init")
+    inner.put(key, snapshot)
+    plain = {**dataclasses.asdict(params), "_mode": "fixed"}
+    for fail in (None, ValueError("disk on fire")):
+        store = _SlowStore(inner, delay_s=0.3, fail=fail)
+        with Broker(config=BrokerConfig(heartbeat_s=0.5)) as broker:
+            worker = Worker(broker.backend_url, store, heartbeat_s=0.5, prefetch=1, write_behind=True)
+            thread = _serve(worker)
+            broker.wait_for_workers(1, 60)
+            tag = "fail" if fail else "ok"
+            jobs = [Job(kind="dem", run="t", gp=0, step=1, snapshot_key=key, params=plain,
+                        trial_key=K.snapshot_key("t", 0, 1, f"{tag}{i}") if i != 1 else None,
+                        dF=np.eye(2) * 1e-6 * (i + 1)) for i in range(3)]
+            with BrokerClient(broker.frontend_url) as client:
+                got = {}
+                for job in jobs:  # one job per map: its answer's arrival time is the map's return
+                    (r,) = client.map([job], timeout_s=30, raise_on_failure=False)
+                    got[job.trial_key] = (r, time.perf_counter())
+            worker.request_stop()
+            thread.join(10)
+        for trial, (r, t_back) in got.items():
+            if trial is None:
+                assert r.op == "result" and r.trial_key is None
+            elif fail is None:
+                assert r.op == "result" and inner.exists(r.trial_key)
+                assert store.put_done[r.trial_key] < t_back
+            else:
+                assert r.op == "failure" and "disk on fire" in r.error and not inner.exists(trial)
+    inner.close()

@@ -278,6 +278,10 @@ def stage_ledger(t_start: float, t_end: float, results: list[Result]) -> dict:
     * store: snapshot ``put`` and info conversion;
     * post: the Result built;
     * tail: the last job done -> ``map`` returns (its result through broker and client).
+
+    With the worker's writer thread (``--write-behind``) a base job's snapshot is encoded and stored
+    after "done", beside the next job: ``write_behind`` sums those writes (not part of the wall
+    time split; a write still running when the last job ends shows in ``tail``).
     """
     tr = sorted((r.info["trace"] for r in results), key=lambda t: t["dequeued"])
     out = dict.fromkeys(("dem", *STAGES), 0.0)
@@ -291,6 +295,7 @@ def stage_ledger(t_start: float, t_end: float, results: list[Result]) -> dict:
         out["encode"] += t["encoded"] - t["dem_end"]
         out["store"] += t["stored"] - t["encoded"]
         out["post"] += t["done"] - t["stored"]
+    out["write_behind"] = sum(t["write_end"] - t["write_start"] for t in tr if "write_end" in t)
     out["wall"] = t_end - t_start
     return out
 
@@ -335,10 +340,91 @@ def _dem_jobs_one_at_a_time(params: dict, snapshot: bytes, n_jobs: int) -> dict:
             "overhead_fraction_of_dem": statistics.median(over) / statistics.median(dems)}
 
 
-def _dem_service(scene, label: str, n_gp: int, repeats: int) -> dict:
+#: worker variants of :func:`ab_overhead` in the benchmark: the writer thread (``--write-behind``)
+#: against the trial snapshot written in the compute thread (the default)
+AB_VARIANTS = {"write_behind": ["--prefetch", "1", "--write-behind"], "sync_put": ["--prefetch", "1"]}
+
+
+def ab_overhead(params: dict, snapshot: bytes, n_gp: int, rounds: int,
+                variants: dict[str, list[str] | dict] | None = None) -> dict:
+    """overhead_fraction of variants (name -> worker command-line arguments, or a map with
+    ``worker_args``, ``client`` (:class:`BrokerClient` keyword arguments), ``env`` (the workers'
+    extra environment) and ``client_cls`` (instead of :class:`BrokerClient`)) measured in
+    one run: one broker and ONE worker per variant, all started at once; per round each variant
+    maps one traced Newton iteration (:func:`_iteration_jobs`, ``n_gp`` Gauss points), the order
+    alternating between rounds, so both see the same machine load. Returns per variant the median
+    fraction, the per-round fractions and the stage fractions (medians), plus ``ratio`` = median
+    over the rounds of fraction(first variant) / fraction(second variant)."""
+    variants = dict(variants or AB_VARIANTS)
+    names = list(variants)
+    tmp = tempfile.mkdtemp(prefix="femdem-bench-ab-")
+    url = f"local:{tmp}"
+    store = open_store(url)
+    for g in range(n_gp):
+        store.put(K.snapshot_key("dem", g, 0, "init"), snapshot)
+    fr: dict[str, list[float]] = {n: [] for n in names}
+    led: dict[str, list[dict]] = {n: [] for n in names}
+    walls: dict[str, list[float]] = {n: [] for n in names}
+    dems: dict[str, list[float]] = {n: [] for n in names}
+    stack = []
+    try:
+        clients = {}
+        for n in names:
+            broker = Broker().start()
+            stack.append(broker)
+            spec = variants[n] if isinstance(variants[n], dict) else {"worker_args": variants[n]}
+            pool = LocalPool(1, broker.backend_url, url, worker_args=spec.get("worker_args", []),
+                             env=spec.get("env")).start()
+            stack.append(pool)
+            broker.wait_for_workers(1, 300)
+            clients[n] = spec.get("client_cls", BrokerClient)(broker.frontend_url, **spec.get("client", {}))
+            stack.append(clients[n])
+        for it in range(rounds + 1):  # round 0 warms caches
+            order = names if it % 2 == 0 else names[::-1]
+            for v, n in enumerate(order):
+                tag = K.trial_tag(1000 * (names.index(n) + 1) + it)
+                jobs = _iteration_jobs(params, lambda g: K.snapshot_key("dem", g, 0, "init"),
+                                       lambda g: K.snapshot_key("dem", g, 1, tag), n_gp, trace=True)
+                t0 = time.perf_counter()
+                results = clients[n].map(jobs)
+                t1 = time.perf_counter()
+                if it == 0:
+                    continue
+                dem = sum(_dem(r) for r in results)
+                fr[n].append((t1 - t0 - dem) / dem)
+                led[n].append(stage_ledger(t0, t1, results))
+                walls[n].append(t1 - t0)
+                dems[n].append(dem)
+    finally:
+        for obj in reversed(stack):
+            (obj.stop if isinstance(obj, (Broker, LocalPool)) else obj.close)()
+        store.close()
+        shutil.rmtree(tmp, ignore_errors=True)
+    med = statistics.median
+    out: dict = {"variants": {n: v if isinstance(v, list) else
+                              {k: x for k, x in v.items() if k != "client_cls"} for n, v in variants.items()},
+                 "rounds": rounds, "jobs_per_iteration": 5 * n_gp}
+    for n in names:
+        out[n] = {"overhead_fraction": med(fr[n]), "overhead_fractions": fr[n],
+                  "wall_s_median": med(walls[n]), "dem_s_median": med(dems[n]),
+                  "stages_fraction_of_dem": {k: med(L[k] / L["dem"] for L in led[n])
+                                             for k in (*STAGES, "write_behind")}}
+    if len(names) >= 2:
+        a, b = names[:2]
+        out["ratio"] = med(x / y for x, y in zip(fr[a], fr[b]))
+        out["ratio_of"] = f"{a} / {b}"
+        # the same jobs: wall and DEM time compared directly (a cost moved into the DEM call,
+        # e.g. a GIL wait, would show in dem_ratio)
+        out["wall_ratio"] = med(x / y for x, y in zip(walls[a], walls[b]))
+        out["dem_ratio"] = med(x / y for x, y in zip(dems[a], dems[b]))
+    return out
+
+
+def _dem_service(scene, label: str, n_gp: int, repeats: int, ab_rounds: int = 0) -> dict:
     """One Newton iteration's jobs (per Gauss point 1 base + 4 perturbed ``dem`` jobs) through the
     service with 1 and 2 workers: wall time, DEM time, overhead fraction, its stage ledger and the
-    speed-up (see ``dem_setup`` in :func:`run_service_bench`)."""
+    speed-up (see ``dem_setup`` in :func:`run_service_bench`); ``ab_rounds`` > 0: also
+    :func:`ab_overhead` of the write-behind worker against the synchronous put."""
     params, snapshot = _dem_rve(scene)
     n_grains = scene.material.n_grains
     tmp = tempfile.mkdtemp(prefix="femdem-bench-dem-")
@@ -398,6 +484,8 @@ def _dem_service(scene, label: str, n_gp: int, repeats: int) -> dict:
     out["speedup_2_workers"] = med(walls[1]) / med(walls[2])
     out["speedup_2_workers_best"] = min(walls[1]) / min(walls[2])
     out["one_at_a_time"] = _dem_jobs_one_at_a_time(params, snapshot, 20 if repeats <= 3 else 100)
+    if ab_rounds > 0:
+        out["ab_write_behind"] = ab_overhead(params, snapshot, n_gp, ab_rounds)
     return out
 
 
@@ -451,7 +539,7 @@ def run_service_bench(quick: bool = False, out_dir: str | os.PathLike | None = N
             dem_runs.append(_dem_service(_demo_scene(100), "demo-two-scale (fixed 200 relaxation steps)", 16, 5))
             progress.advance(info="DEM jobs, demo scene")
         dem_runs.append(_dem_service(default_scene(), "scene defaults (400 grains, relaxation to tolerance)",
-                                     4 if quick else 16, 5))
+                                     4 if quick else 16, 5, ab_rounds=10))
         progress.advance(info="DEM jobs, scene defaults")
     else:
         progress.advance(1 if quick else 2, info=f"DEM skipped: {dem_reason}")
@@ -480,6 +568,10 @@ def run_service_bench(quick: bool = False, out_dir: str | os.PathLike | None = N
         "overhead_fraction_one_job_at_a_time": (main_dem["one_at_a_time"]["overhead_fraction_of_dem"]
                                                 if main_dem else None),
         "overhead_cpu_fraction": main_dem.get("overhead_cpu_fraction_1_worker") if main_dem else None,
+        "overhead_fraction_write_behind_over_sync_put": (main_dem["ab_write_behind"]["ratio"]
+                                                         if main_dem and "ab_write_behind" in main_dem else None),
+        "wall_write_behind_over_sync_put": (main_dem["ab_write_behind"]["wall_ratio"]
+                                            if main_dem and "ab_write_behind" in main_dem else None),
         "overhead_goal_fraction": 0.02,
         "speedup_2_workers": main_dem["speedup_2_workers"] if main_dem else None,
         "dem": dem_runs,
@@ -503,7 +595,11 @@ def run_service_bench(quick: bool = False, out_dir: str | os.PathLike | None = N
                       "+ client/broker process - CPU time of the DEM calls) / CPU time of the DEM calls "
                       "over one iteration with 1 worker, median of the repeats (/proc tick resolution "
                       "10 ms); other jobs on this shared host make the wall-clock values vary between "
-                      "runs: free_cores_before says how many cores two busy processes got just before"),
+                      "runs: free_cores_before says how many cores two busy processes got just before; "
+                      "ab_write_behind (ab_overhead): the same iteration alternately through a worker "
+                      "with --write-behind and one without (the default), one broker + 1 worker "
+                      "each, ratio / wall_ratio / dem_ratio = medians over the rounds of the two "
+                      "overhead fractions / walls / DEM times"),
         "notes": [("the dem job kind is not available: " + dem_reason) if dem_reason else
                   "dem job kind measured end to end",
                   "broker_jobs_per_s is wall-clock on a shared 2-core host where client, broker and "

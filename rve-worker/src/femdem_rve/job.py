@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
@@ -124,13 +126,16 @@ def run_increment(state: RveState, dF, params, *, mode: str | None = None,
 
 
 def run_job(snapshot: bytes, dF, params, *, mode: str | None = None,
-            tangent: bool = False, substeps_like=None, snapshot_out: bool = True,
-            compress_level: int = 0) -> tuple[np.ndarray, bytes, dict]:
+            tangent: bool = False, substeps_like=None, snapshot_out: bool | str = True,
+            compress_level: int = 0) -> tuple[np.ndarray, bytes | Callable[[], bytes], dict]:
     """Bytes-in/bytes-out wrapper: ``(P, new_snapshot, info)``; info holds the other
-    :class:`IncrementResult` fields (tangent as a nested list when asked).
+    :class:`IncrementResult` fields as plain Python values (tangent as a nested list when asked).
 
     ``snapshot_out=False`` (a perturbed tangent run, whose state nobody keeps) skips encoding the
-    new state and returns ``b""``; ``compress_level`` is the zlib level of the new snapshot (0, the
+    new state and returns ``b""``; ``snapshot_out="deferred"`` returns instead of the bytes a
+    function of no arguments that encodes the new state and returns them (the same bytes; a
+    service worker encodes and stores the snapshot in its writer thread, off the DEM thread's
+    path); ``compress_level`` is the zlib level of the new snapshot (0, the
     default that the service worker and the in-process backend write: not compressed; the float64
     arrays barely compress, 65 kB at level 1 instead of 83 kB for 400 grains, and level 1 costs
     ~2 ms, a fifth of a default 400-grain job).
@@ -140,12 +145,19 @@ def run_job(snapshot: bytes, dF, params, *, mode: str | None = None,
     state = snapshot if isinstance(snapshot, RveState) else decode(snapshot)
     new, res = run_increment(state, dF, params, mode=mode, tangent=tangent, substeps_like=substeps_like)
     info = dict(sigma=res.sigma.tolist(), sigma_skew=res.sigma_skew.tolist(),
-                converged=res.converged, steps=res.steps, unbalanced=res.unbalanced,
-                time_s=res.time_s, n_contacts=res.n_contacts, broken_bonds=res.broken_bonds,
-                load_steps=res.load_steps)
+                converged=bool(res.converged), steps=int(res.steps), unbalanced=float(res.unbalanced),
+                time_s=float(res.time_s), n_contacts=int(res.n_contacts),
+                broken_bonds=int(res.broken_bonds), load_steps=int(res.load_steps))
     if res.bonds_initial is not None:
-        info.update(bonds_initial=res.bonds_initial, bonds_intact=res.bonds_intact)
+        info.update(bonds_initial=int(res.bonds_initial), bonds_intact=int(res.bonds_intact))
     if res.tangent is not None:
         info["tangent"] = res.tangent.tolist()
-    blob = encode(new, compress=compress_level > 0, level=compress_level) if snapshot_out else b""
+    if not snapshot_out:
+        blob = b""
+    elif snapshot_out == "deferred":
+        blob = partial(encode, new, compress=compress_level > 0, level=compress_level)
+    elif snapshot_out is True:
+        blob = encode(new, compress=compress_level > 0, level=compress_level)
+    else:
+        raise ValueError(f"run_job: snapshot_out must be True, False or 'deferred', got {snapshot_out!r}")
     return res.P, blob, info

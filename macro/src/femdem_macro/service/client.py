@@ -27,6 +27,24 @@ from femdem_protocol.wire import ProtocolError, decode, decode_many, encode, enc
 __all__ = ["BrokerClient", "JobsFailed", "BrokerUnavailable"]
 
 _FIRST_BATCH = 4  # jobs in the first message of a map() call
+_FIRST_YIELD_S = 2e-4  # pause after it, for a broker thread in this process to dispatch them [s]
+
+
+_FIELDS: dict[type, tuple[str, ...]] = {}
+
+
+def _with_id(job: Job, job_id: str) -> Job:
+    """``dataclasses.replace(job, id=job_id)`` without the generic machinery (~1 us, not ~9 us:
+    the messages are plain frozen dataclasses without ``__post_init__``)."""
+    cls = type(job)
+    names = _FIELDS.get(cls)
+    if names is None:
+        names = _FIELDS[cls] = tuple(f.name for f in dataclasses.fields(cls))
+    new = object.__new__(cls)
+    for name in names:
+        object.__setattr__(new, name, getattr(job, name))
+    object.__setattr__(new, "id", job_id)
+    return new
 
 
 class BrokerUnavailable(RuntimeError):
@@ -59,15 +77,24 @@ class BrokerClient:
     window : maximum number of unanswered jobs in flight from this client.
     batch : jobs per multipart message sent to the broker.
     heartbeat_s : ping interval while waiting [s]; ``broker_timeout_s``: silence that is fatal [s].
+    first_batch : jobs in the first message of a :meth:`map` call (small, so that the broker and a
+        worker start on the first job while the rest are still being encoded and decoded).
+    first_yield_s : after that first message, the client sleeps this long [s] before it encodes
+        the rest: a broker embedded in this process (a thread) needs the GIL to dispatch the first
+        jobs, and would otherwise wait until the rest are encoded (~6 us per job). The rest are
+        needed only when the first job is done. 0: no pause.
     """
 
     def __init__(self, url: str, *, name: str | None = None, window: int = 4096, batch: int = 64,
                  heartbeat_s: float = 1.0, broker_timeout_s: float = 10.0,
-                 context: zmq.Context | None = None) -> None:
+                 context: zmq.Context | None = None, first_batch: int = _FIRST_BATCH,
+                 first_yield_s: float = _FIRST_YIELD_S) -> None:
         self.url = url
         self.name = name or f"drv-{uuid.uuid4().hex[:8]}"
         self.window = window
         self.batch = max(1, batch)
+        self.first_batch = max(1, first_batch)
+        self.first_yield_s = max(0.0, first_yield_s)
         self.heartbeat_s = heartbeat_s
         self.broker_timeout_s = broker_timeout_s
         self._ctx = context or zmq.Context.instance()
@@ -118,8 +145,8 @@ class BrokerClient:
         failed (unless ``raise_on_failure=False``: then failures are returned in place),
         :class:`BrokerUnavailable` if the broker stops answering, TimeoutError on ``timeout_s``.
         """
-        jobs = [j if j.id else dataclasses.replace(j, id=self.new_id()) for j in jobs]
-        index = {j.id: i for i, j in enumerate(jobs)}
+        ids = [j.id or self.new_id() for j in jobs]  # the Job copies are made batch by batch
+        index = {job_id: i for i, job_id in enumerate(ids)}
         if len(index) != len(jobs):
             raise ValueError("job ids in one map() call must be unique")
         out: list[Result | Failure | None] = [None] * len(jobs)
@@ -132,8 +159,12 @@ class BrokerClient:
             room = min(len(jobs) - next_send, self.window - (next_send - (len(jobs) - remaining)))
             while room > 0:  # batches of up to `batch` jobs per multipart message; the first is
                 # small, so that the broker dispatches the first jobs while the rest are encoded
-                k = min(room, self.batch if next_send else min(self.batch, _FIRST_BATCH))
-                self.sock.send_multipart(encode_many(jobs[next_send:next_send + k]))
+                k = min(room, self.batch if next_send else min(self.batch, self.first_batch))
+                self.sock.send_multipart(encode_many(
+                    [j if j.id else _with_id(j, ids[i]) for i, j in
+                     enumerate(jobs[next_send:next_send + k], next_send)]))
+                if next_send == 0 and k < room and self.first_yield_s > 0:
+                    time.sleep(self.first_yield_s)
                 next_send += k
                 room -= k
             now = time.monotonic()

@@ -67,7 +67,8 @@ def main(broker: str, store: str | None, *, threads: int = 1, prefetch: int = 1,
          name: str | None = None, heartbeat_s: float = 1.0, liveness: int = 3,
          grace_s: float = 30.0, extra_kinds: Sequence[str] = (), warmup: bool = True,
          trial_ttl_s: float | None = 24 * 3600.0,
-         health_file: str | None = DEFAULT_HEALTH_FILE, result_delay_s: float = 0.005) -> int:
+         health_file: str | None = DEFAULT_HEALTH_FILE, result_delay_s: float = 0.005,
+         write_behind: bool = False) -> int:
     """Run one worker until SIGTERM/SIGINT, then hand back unstarted jobs and finish running ones.
 
     Parameters
@@ -83,6 +84,8 @@ def main(broker: str, store: str | None, *, threads: int = 1, prefetch: int = 1,
         probe checks its age); None or "": none.
     result_delay_s : longest wait of a finished job's result while more jobs are queued [s] (see
         :class:`Worker`); 0: every result is sent at once.
+    write_behind : trial snapshots written by a writer thread, each result sent after its write
+        (:class:`Worker`); False (default): by the compute thread before it sends the result.
 
     Returns the process exit code (0 after a graceful stop).
     """
@@ -91,7 +94,7 @@ def main(broker: str, store: str | None, *, threads: int = 1, prefetch: int = 1,
     worker = Worker(broker, store, name=name, threads=threads, prefetch=prefetch,
                     heartbeat_s=heartbeat_s, liveness=liveness, grace_s=grace_s,
                     extra_kinds=extra_kinds, trial_ttl_s=trial_ttl_s, health_file=health_file or None,
-                    result_delay_s=result_delay_s)
+                    result_delay_s=result_delay_s, write_behind=write_behind)
 
     def _stop(signum: int, _frame: object) -> None:
         log.info("signal %d: stopping after the running job", signum)

@@ -25,6 +25,9 @@ def cli(argv: list[str] | None = None) -> None:
                    help="file touched every heartbeat (liveness probe); '' for none")
     p.add_argument("--result-delay-s", type=float, default=0.005,
                    help="longest wait of a result while more jobs are queued [s]; 0: send at once")
+    p.add_argument("--write-behind", action="store_true",
+                   help="write trial snapshots in a writer thread, beside the next job (default: "
+                        "in the compute thread; helps only where a core is free)")
     p.add_argument("--no-warmup", action="store_true")
     p.add_argument("--log-level", default="WARNING")
     a = p.parse_args(argv)
@@ -33,7 +36,7 @@ def cli(argv: list[str] | None = None) -> None:
          heartbeat_s=a.heartbeat_s, liveness=a.liveness, grace_s=a.grace_s,
          extra_kinds=a.extra_kinds, warmup=not a.no_warmup,
                     trial_ttl_s=a.trial_ttl_s or None, health_file=a.health_file or None,
-                    result_delay_s=a.result_delay_s))
+                    result_delay_s=a.result_delay_s, write_behind=a.write_behind))
 
 
 if __name__ == "__main__":

@@ -1,7 +1,8 @@
 """Registry of job kinds a worker can run.
 
 A job kind is a function ``fn(job: Job, ctx: JobContext) -> Result`` (raise to fail the job; raise
-:class:`RetryableJobError` to ask the broker for another attempt). The production registry holds:
+:class:`RetryableJobError` to ask the broker for another attempt; with ``ctx.write_behind`` it may
+return a :class:`Deferred` instead). The production registry holds:
 
 * ``noop``: benchmark / test job. Creates the file ``params["started_file"]`` if given (a test
   knows the job is running), sleeps ``params["sleep_s"]`` [s] (``time.sleep``, releases the GIL), reads the snapshot at ``snapshot_key`` if given, writes it (or ``job.data``) to the trial key
@@ -22,7 +23,11 @@ A job kind is a function ``fn(job: Job, ctx: JobContext) -> Result`` (raise to f
   for equal ``params`` (:class:`ParamsCache`). ``params["_trace"] = True`` (benchmarks) adds
   ``info["trace"]``: ``time.perf_counter()`` stamps [s] of the stages (recv, dequeued, start,
   loaded, dem_end, encoded, stored, done; prev_sent: when the worker last handed a result to its
-  socket thread), comparable between processes of one host.
+  socket thread; write_start, write_end: the completion in the writer thread), comparable
+  between processes of one host. In a service worker (``JobContext.write_behind``) a job with a
+  ``trial_key`` returns a :class:`Deferred` right after the DEM call: the worker's writer thread
+  checks P, encodes and stores the snapshot and builds the Result, which is sent only after the
+  ``put`` returned, while the compute thread starts the next job.
 
 Test-only kinds (e.g. one that kills the worker process) are never part of this registry: a test
 passes module paths (``pkg.mod`` or ``/path/file.py``) whose ``KINDS`` mapping is merged in, via
@@ -40,6 +45,7 @@ import time
 from collections import OrderedDict
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -62,6 +68,7 @@ __all__ = [
     "plain",
     "SnapshotCache",
     "ParamsCache",
+    "Deferred",
 ]
 
 EXTRA_KINDS_ENV = "FEMDEM_WORKER_EXTRA_KINDS"
@@ -77,27 +84,55 @@ class JobKindUnavailable(RuntimeError):
 
 @dataclass(frozen=True)
 class JobContext:
-    """What a job kind may use: the snapshot store, the worker name and the trial-key TTL [s]."""
+    """What a job kind may use: the snapshot store, the worker name and the trial-key TTL [s].
+
+    ``write_behind``: a kind may return a :class:`Deferred` instead of a :class:`Result` (the
+    service worker completes it in its writer thread, beside the next job, and sends the result
+    only then); False (a direct call): kinds return the finished :class:`Result`.
+    """
 
     store: SnapshotStore | None
     worker: str = ""
     trial_ttl_s: float | None = 24 * 3600.0
+    write_behind: bool = False
+    #: called by a kind right before its compute call (the numba kernel, which releases the GIL):
+    #: the worker then wakes its writer thread for the previous job, so that the wake-up does not
+    #: compete for the GIL with this job's start (None: nothing to call)
+    before_compute: Callable[[], None] | None = None
 
 
-JobFn = Callable[[Job, JobContext], Result]
+@dataclass
+class Deferred:
+    """A computed job whose :class:`Result` is still to be completed: ``complete()`` does the rest
+    (the checks of the outcome, the encoding and ``put`` of the trial snapshot, the result) and
+    returns the result, which may be sent only then (the driver may commit the key it names); it
+    raises as the kind itself would. ``trace``: the job's dict of trace stamps (``_trace`` jobs),
+    which the caller may extend before ``complete()``; None: not traced."""
+
+    complete: Callable[[], Result]
+    trace: dict | None = None
+
+
+JobFn = Callable[[Job, JobContext], "Result | Deferred"]
+
+_SCALARS = frozenset((str, int, float, bool, bytes, type(None)))
 
 
 def plain(obj: Any) -> Any:
     """Convert ``obj`` to msgpack-able plain Python (numpy scalars/arrays -> numbers/lists)."""
+    t = type(obj)
+    if t in _SCALARS:
+        return obj
     if isinstance(obj, dict):
-        return {str(k): plain(v) for k, v in obj.items()}
+        return {k if type(k) is str else str(k): v if type(v) in _SCALARS else plain(v)
+                for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [plain(v) for v in obj]
+        return [v if type(v) in _SCALARS else plain(v) for v in obj]
     if isinstance(obj, np.ndarray):
         return obj.tolist()
     if isinstance(obj, np.generic):
         return obj.item()
-    if obj is None or isinstance(obj, (str, int, float, bool, bytes)):
+    if isinstance(obj, (str, int, float, bool, bytes)):  # subclasses
         return obj
     return str(obj)
 
@@ -200,6 +235,10 @@ class DecodedCache(_CountLru):
     def __init__(self, max_items: int = 64):
         super().__init__(max_items)
 
+    def cached(self, key):
+        """The decoded state under ``key`` if cached, else None."""
+        return self._lookup(key)
+
     def get(self, key, blob: bytes):
         hit = self._lookup(key)
         if hit is not None:
@@ -218,27 +257,36 @@ class ParamsCache(_CountLru):
 
     Every job of a run carries the same parameters: building a ``DemParams`` and its digest (which
     the new snapshot records) costs ~0.1 ms per job, 1-2 % of a default job. The key keeps each
-    value's type, so ``1``, ``1.0`` and ``True`` stay distinct; the cached object is frozen.
+    value's type, so ``1``, ``1.0`` and ``True`` stay distinct; the cached object is frozen. The
+    last hit is checked first by a dict comparison plus the values' types in key order (C-level,
+    a few us instead of building the sorted key: the jobs of a run all carry the same dict).
     """
 
     def __init__(self, max_items: int = 16):
         super().__init__(max_items)
+        self._last: tuple[dict, tuple, Any] | None = None
 
     def get(self, options: Mapping[str, Any], build: Callable[[dict], Any]):
+        last = self._last
+        if last is not None and options == last[0]:
+            types = tuple(map(type, options.values()))
+            if types == last[1] and tuple(options) == tuple(last[0]):
+                return last[2]
         try:
             key = tuple(sorted((k, type(v).__name__, v) for k, v in options.items()))
             hash(key)
         except TypeError:  # an unhashable value (a list): no caching
             return build(dict(options))
         hit = self._lookup(key)
-        if hit is not None:
-            return hit
-        params = build(dict(options))
-        digest = getattr(params, "digest", None)
-        if callable(digest):
-            digest()  # computed once, kept by the frozen object
-        self._insert(key, params)
-        return params
+        if hit is None:
+            hit = build(dict(options))
+            digest = getattr(hit, "digest", None)
+            if callable(digest):
+                digest()  # computed once, kept by the frozen object
+            self._insert(key, hit)
+        snapshot = dict(options)  # a copy: the caller may change its dict later
+        self._last = (snapshot, tuple(map(type, snapshot.values())), hit)
+        return hit
 
 
 _PARAMS = ParamsCache()
@@ -267,8 +315,18 @@ def run_noop(job: Job, ctx: JobContext) -> Result:
                   attempt=job.attempt, data=job.data if job.params.get("echo") else None)
 
 
+_DEM_API: tuple[Callable, Callable] | None = None
+
+
 def _dem_api() -> tuple[Callable, Callable]:
-    """``(run_job, params_from_dict)`` of the DEM package, imported lazily."""
+    """``(run_job, params_from_dict)`` of the DEM package, imported lazily (once)."""
+    global _DEM_API
+    if _DEM_API is None:
+        _DEM_API = _find_dem_api()
+    return _DEM_API
+
+
+def _find_dem_api() -> tuple[Callable, Callable]:
     try:
         from femdem_rve.job import run_job
     except ImportError as exc:
@@ -282,8 +340,11 @@ def _dem_api() -> tuple[Callable, Callable]:
     raise JobKindUnavailable("job kind 'dem' needs femdem_rve.{params,from_scene}.params_from_dict")
 
 
-def run_dem(job: Job, ctx: JobContext) -> Result:
-    """One DEM increment of the RVE of ``job`` (see the module docstring)."""
+def run_dem(job: Job, ctx: JobContext) -> Result | Deferred:
+    """One DEM increment of the RVE of ``job`` (see the module docstring). With
+    ``ctx.write_behind`` a job that stores a trial snapshot runs its DEM call here and returns a
+    :class:`Deferred`: its ``complete()`` checks P, encodes and stores the snapshot and builds the
+    result."""
     if job.dF is None or job.dF.shape != (2, 2):
         raise ValueError(f"dem job {job.id}: field 'dF' must be a (2, 2) array")
     if job.snapshot_key is None:
@@ -297,29 +358,58 @@ def run_dem(job: Job, ctx: JobContext) -> Result:
     like = None if like is None else np.asarray(like, dtype=np.float64).reshape(2, 2)
     trace = {"start": time.perf_counter()} if options.pop("_trace", False) else None
     t0 = time.perf_counter()
-    snapshot = _DECODED.get((store_identity(store), job.snapshot_key),
-                            _SNAPSHOTS.get(store, job.snapshot_key))
+    ck = (store_identity(store), job.snapshot_key)
+    snapshot = _DECODED.cached(ck)
+    if snapshot is None:  # the raw bytes only when the decoded state is not cached
+        snapshot = _DECODED.get(ck, _SNAPSHOTS.get(store, job.snapshot_key))
     store_s = time.perf_counter() - t0
     params = _PARAMS.get(options, params_from_dict)
+    # only a job that stores a snapshot is completed behind: the put is worth the writer thread's
+    # wake-up; for a perturbed job (~20 us of checks and result) the wake-up of a second thread
+    # cost more than it saved on this loaded 2-core host (gap +45 us per job in A/B runs)
+    deferred = ctx.write_behind and job.trial_key is not None
+    snapshot_out = job.trial_key is not None and ("deferred" if deferred else True)
+    dF = np.array(job.dF, dtype=np.float64)
+    if ctx.before_compute is not None:
+        ctx.before_compute()
     t0, c0 = time.perf_counter(), time.thread_time()
-    P, new_snapshot, info = run_job(snapshot, np.array(job.dF, dtype=np.float64), params,
+    P, new_snapshot, info = run_job(snapshot, dF, params,
                                     mode=mode, tangent=tangent, substeps_like=like,
-                                    snapshot_out=job.trial_key is not None)
+                                    snapshot_out=snapshot_out)
     dem_s, dem_cpu_s = time.perf_counter() - t0, time.thread_time() - c0
     if trace is not None:
         trace.update(loaded=t0, dem_end=t0 + float(info["time_s"]), encoded=t0 + dem_s)
+    finish = partial(_finish_dem, job, ctx, store, P, new_snapshot, info,
+                     (dem_s, dem_cpu_s, store_s), trace, deferred)
+    if deferred:
+        if trace is not None:
+            trace["stored"] = time.perf_counter()  # nothing is stored in this thread
+        return Deferred(finish, trace)
+    return finish()
+
+
+def _finish_dem(job: Job, ctx: JobContext, store: SnapshotStore, P, new_snapshot, info: dict,
+                times: tuple[float, float, float], trace: dict | None, deferred: bool) -> Result:
+    """The rest of :func:`run_dem` after the DEM call: check P, store the trial snapshot
+    (``new_snapshot``: bytes, or a function returning them), build the Result."""
+    t_start = time.perf_counter()
+    dem_s, dem_cpu_s, store_s = times
     P = np.asarray(P, dtype=np.float64)
-    if P.shape != (2, 2) or not all(math.isfinite(x) for x in P.ravel()):
+    if P.shape != (2, 2) or not all(map(math.isfinite, P.ravel().tolist())):
         raise ValueError(f"dem job {job.id}: run_job returned a non-finite or mis-shaped P {P.tolist()}")
     written = None
     if job.trial_key is not None:  # perturbed (tangent) runs return P only
         written = attempt_key(job.trial_key, job.attempt)
         t0 = time.perf_counter()
-        _store_call(store.put, written, bytes(new_snapshot), ttl_s=ctx.trial_ttl_s)
+        blob = new_snapshot() if callable(new_snapshot) else bytes(new_snapshot)
+        _store_call(store.put, written, blob, ttl_s=ctx.trial_ttl_s)
         store_s += time.perf_counter() - t0
-    info = plain(dict(info or {}))
+    info = plain(info) if type(info) is dict else plain(dict(info or {}))
     if trace is not None:
-        trace["stored"] = time.perf_counter()
+        if deferred:
+            trace.update(write_start=t_start, write_end=time.perf_counter())
+        else:
+            trace["stored"] = time.perf_counter()
         info["trace"] = trace
     info.setdefault("time_s", dem_s)
     info["dem_s"] = dem_s

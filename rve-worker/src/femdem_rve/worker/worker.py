@@ -6,10 +6,21 @@ compute threads run jobs (a DEM kernel compiled with numba ``nogil=True`` or ``t
 guide's Paranoid Pirate worker: if the broker is silent for ``heartbeat_s * liveness`` the worker
 reconnects with a fresh identity (exponential backoff) and drops the jobs it had not started.
 
+Write-behind (``write_behind=True``; off by default): a compute thread runs a ``dem`` job's DEM call
+and hands the rest (:class:`~femdem_rve.worker.kinds.Deferred`: the check of P, the encoding and
+``put`` of the trial snapshot, the result) to the writer thread, which passes the result on to the
+socket thread only after the ``put`` returned, while the compute thread starts its next job. A
+result therefore never leaves the worker before its snapshot is in the store (the driver may commit
+the key it names at once); a failed write or check turns the result into a ``Failure``. It helps
+only where a core is free for the writer: on a host whose cores are all busy (e.g. one worker per
+core) the write then takes the DEM thread's core time, and in A/B runs on this loaded 2-core host
+the map's wall time was 2-7 % longer with it (docs/performance.md), so it is not the default.
+
 Stop (:meth:`Worker.request_stop`, SIGTERM in :func:`femdem_rve.worker.main`): unstarted jobs are
-handed back at once (``Disconnect(final=False, handback=...)``), running ones are finished within
-``grace_s`` and answered, then a final ``Disconnect`` is sent. Snapshots are only ever written by the
-store's atomic ``put``, so an interrupted job never leaves a half-written snapshot.
+handed back at once (``Disconnect(final=False, handback=...)``), running ones (including those
+whose snapshot is being written) are finished within ``grace_s`` and answered, then a final
+``Disconnect`` is sent. Snapshots are only ever written by the store's atomic ``put``, so an
+interrupted job never leaves a half-written snapshot.
 """
 from __future__ import annotations
 
@@ -31,7 +42,8 @@ from femdem_protocol.messages import (Cancel, Disconnect, Error, Failure, Heartb
 from femdem_protocol.store import SnapshotStore, open_store
 from femdem_protocol.wire import MAX_MESSAGE_BYTES, ProtocolError, decode_many, encode
 
-from .kinds import JobContext, JobFn, JobKindUnavailable, RetryableJobError, load_kinds
+from .kinds import (Deferred, JobContext, JobFn, JobKindUnavailable, RetryableJobError,
+                    load_kinds)
 
 __all__ = ["Worker"]
 
@@ -66,6 +78,9 @@ class Worker:
         ``result_delay_s`` [s] and at least every 0.5 ms, so a result waits less than a third of the
         job behind it and prefetched work never runs dry. The result of the last queued job is
         sent at once. 0: every result at once (and the loop turns only for messages and heartbeats).
+    write_behind : complete ``dem`` jobs (checks, trial-snapshot write, result) in a writer thread,
+        the result sent after the write (see the module docstring); False (default): in the
+        compute thread.
     """
 
     def __init__(self, broker: str, store: str | SnapshotStore | None = None, *,
@@ -75,7 +90,8 @@ class Worker:
                  grace_s: float = 30.0, reconnect_max_s: float = 5.0,
                  trial_ttl_s: float | None = 24 * 3600.0,
                  max_message_bytes: int = MAX_MESSAGE_BYTES, context: zmq.Context | None = None,
-                 health_file: str | os.PathLike | None = None, result_delay_s: float = 0.005) -> None:
+                 health_file: str | os.PathLike | None = None, result_delay_s: float = 0.005,
+                 write_behind: bool = False) -> None:
         self.broker = broker
         self.health_file = os.fspath(health_file) if health_file else None
         self._last_touch = 0.0
@@ -90,9 +106,14 @@ class Worker:
         self.grace_s = grace_s
         self.reconnect_max_s = reconnect_max_s
         self.max_message_bytes = max_message_bytes
-        self.ctx_job = JobContext(store=self.store, worker=self.name, trial_ttl_s=trial_ttl_s)
+        self.write_behind = bool(write_behind)
+        self.ctx_job = JobContext(store=self.store, worker=self.name, trial_ttl_s=trial_ttl_s,
+                                  write_behind=self.write_behind, before_compute=self._release_writes)
+        self._tls = threading.local()  # per compute thread: .held, completions not yet handed on
         self._zctx = context or zmq.Context.instance()
         self._queue: queue.Queue[tuple[int, Job] | None] = queue.Queue()
+        # finished jobs whose snapshot the writer thread stores before their result goes out
+        self._writes: queue.Queue[tuple[Job, Deferred] | None] = queue.Queue()
         self._lock = threading.Lock()
         self._running: set[str] = set()
         self._outstanding = 0  # jobs queued or running (under _lock)
@@ -102,7 +123,7 @@ class Worker:
         self._t_sent = 0.0  # when a compute thread last handed a result to the socket thread
         self.result_delay_s = max(0.0, result_delay_s)
         self._turn_s = self.result_delay_s  # socket loop turn while busy [s] (set by the compute threads)
-        self._pending: deque[list[Any]] = deque()  # results left for the socket thread's next turn
+        self._pending: deque[Message] = deque()  # results left for the socket thread's next turn
         self._generation = 0
         self._stop = threading.Event()
         self._connections = 0
@@ -135,10 +156,16 @@ class Worker:
         out = self._zctx.socket(zmq.PAIR)
         out.setsockopt(zmq.LINGER, 1000)
         out.connect(endpoint)
+        self._tls.held = held = deque()
         try:
             while True:
-                item = self._queue.get()
+                try:
+                    item = self._queue.get_nowait()
+                except queue.Empty:
+                    self._release_writes()  # nothing to start: the writer may run at once
+                    item = self._queue.get()
                 if item is None:
+                    self._release_writes()
                     return
                 generation, job = item
                 with self._lock:
@@ -147,51 +174,110 @@ class Worker:
                         self._outstanding -= 1
                         continue
                     self._running.add(job.id)
-                sent = False
+                to_writer = sent = False
                 t_job = time.perf_counter()
                 try:
-                    frames = encode(self._execute(job))
+                    msg = self._execute(job)
                     # the socket loop's turn while busy: a third of a job, at most result_delay_s
                     self._turn_s = min(self.result_delay_s, max(0.0005, (time.perf_counter() - t_job) / 3))
-                    if self.result_delay_s > 0 and not self._queue.empty():
-                        # more work is queued here: leave the result for the socket thread's next
-                        # turn (<= result_delay_s) instead of waking it now, which would make this
-                        # thread wait for the GIL before its next job can start
-                        self._pending.append(frames)
+                    if isinstance(msg, Deferred):
+                        # the writer thread stores the snapshot, then sends the result and ends the
+                        # job's bookkeeping; this thread goes on with the next job meanwhile. With
+                        # a next job queued, the writer is woken only when that job's DEM call
+                        # starts (JobContext.before_compute): woken now, it would compete for the
+                        # GIL (and, on a busy host, for this core) with the next job's start
+                        held.append((job, msg))
+                        to_writer = True
+                        if self._queue.empty():
+                            self._release_writes()
                     else:
-                        out.send_multipart(frames)  # the socket thread forwards it at once
-                    sent = True
-                    self._t_sent = time.perf_counter()
-                    # no wait for the socket thread to pass the result on. If the next job kills
-                    # the process before the result left, the broker blames the oldest unanswered
-                    # job and re-runs both alone as suspects, so the blame is corrected
-                    # (broker_state, "suspect").
+                        self._hand_over(out, msg)
+                        sent = True
                 finally:
-                    with self._lock:
-                        self._running.discard(job.id)
-                        self._outstanding -= 1
-                        self._results_sent += sent
+                    if not to_writer:
+                        self._finish(job, sent)
+                        self._release_writes()  # a job that never reached its compute call
+        finally:
+            self._release_writes()
+            out.close()
+
+    def _release_writes(self) -> None:
+        """Hand this compute thread's held completions to the writer thread."""
+        held = getattr(self._tls, "held", None)
+        while held:
+            self._writes.put(held.popleft())
+
+    def _hand_over(self, out: zmq.Socket, msg: Message) -> None:
+        """Give a result to the socket thread (see ``result_delay_s``)."""
+        if self.result_delay_s > 0 and not self._queue.empty():
+            # more work is queued here: leave the result for the socket thread's next turn
+            # (<= result_delay_s) instead of waking it now, which would make the compute thread
+            # wait for the GIL before its next job can start; the socket thread encodes it then,
+            # while this thread computes
+            self._pending.append(msg)
+        else:
+            out.send_multipart(encode(msg))  # the socket thread forwards it at once
+        self._t_sent = time.perf_counter()
+        # no wait for the socket thread to pass the result on. If the next job kills the process
+        # before the result left, the broker blames the oldest unanswered job and re-runs both
+        # alone as suspects, so the blame is corrected (broker_state, "suspect").
+
+    def _finish(self, job: Job, sent: bool) -> None:
+        with self._lock:
+            self._running.discard(job.id)
+            self._outstanding -= 1
+            self._results_sent += sent
+
+    def _writer(self, endpoint: str) -> None:
+        """Writer thread: complete each :class:`Deferred` job (its snapshot stored), send its result."""
+        out = self._zctx.socket(zmq.PAIR)
+        out.setsockopt(zmq.LINGER, 1000)
+        out.connect(endpoint)
+        try:
+            while True:
+                item = self._writes.get()
+                if item is None:
+                    return
+                job, pending = item
+                sent = False
+                try:
+                    try:
+                        msg: Message = pending.complete()
+                    except Exception as exc:  # a failed check or write: no result, a Failure
+                        self.stats["jobs_done"] -= 1
+                        msg = self._failure(job, exc)
+                    self._hand_over(out, msg)
+                    sent = True
+                finally:
+                    self._finish(job, sent)
         finally:
             out.close()
 
-    def _execute(self, job: Job) -> Message:
+    def _execute(self, job: Job) -> Message | Deferred:
         try:
             t_start = time.perf_counter()
             result = self.kinds[job.kind](job, self.ctx_job)
             self.stats["jobs_done"] += 1
-            if job.params.get("_trace") and isinstance(result.info, dict):
-                trace = result.info.setdefault("trace", {})  # perf_counter stamps [s] (bench)
-                trace.update(recv=self._trace_recv.pop(job.id, t_start), dequeued=t_start,
-                             done=time.perf_counter(), prev_sent=self._t_sent)
+            if job.params.get("_trace"):  # perf_counter stamps [s] (bench)
+                if isinstance(result, Deferred):
+                    trace = result.trace
+                else:
+                    trace = result.info.setdefault("trace", {}) if isinstance(result.info, dict) else None
+                if trace is not None:
+                    trace.update(recv=self._trace_recv.pop(job.id, t_start), dequeued=t_start,
+                                 done=time.perf_counter(), prev_sent=self._t_sent)
             return result
         except Exception as exc:  # every job error becomes a Failure, the worker keeps serving
-            self.stats["jobs_failed"] += 1
-            code = ("retryable" if isinstance(exc, RetryableJobError)
-                    else "unavailable" if isinstance(exc, JobKindUnavailable) else "error")
-            log.warning("job %s (%s) failed: %s: %s", job.id, job.kind, type(exc).__name__, exc)
-            return Failure(id=job.id, code=code, error=f"{type(exc).__name__}: {exc}",
-                           retryable=isinstance(exc, RetryableJobError), attempt=job.attempt,
-                           worker=self.name)
+            return self._failure(job, exc)
+
+    def _failure(self, job: Job, exc: Exception) -> Failure:
+        self.stats["jobs_failed"] += 1
+        code = ("retryable" if isinstance(exc, RetryableJobError)
+                else "unavailable" if isinstance(exc, JobKindUnavailable) else "error")
+        log.warning("job %s (%s) failed: %s: %s", job.id, job.kind, type(exc).__name__, exc)
+        return Failure(id=job.id, code=code, error=f"{type(exc).__name__}: {exc}",
+                       retryable=isinstance(exc, RetryableJobError), attempt=job.attempt,
+                       worker=self.name)
 
     # --- socket loop -----------------------------------------------------------------------------
 
@@ -243,6 +329,15 @@ class Worker:
             t = threading.Thread(target=self._compute, args=(endpoint,), name=f"compute-{i}", daemon=True)
             t.start()
             workers.append(t)
+        if self.write_behind:
+            endpoint = f"inproc://femdem-worker-{uuid.uuid4().hex}-writer"
+            pair = self._zctx.socket(zmq.PAIR)
+            pair.setsockopt(zmq.LINGER, 0)
+            pair.bind(endpoint)
+            self._poller.register(pair, zmq.POLLIN)
+            pairs.append(pair)
+            writer = threading.Thread(target=self._writer, args=(endpoint,), name="writer", daemon=True)
+            writer.start()
         self._last_send = 0.0
         self._out: list[Any] = []
         self.touch_health()
@@ -300,6 +395,7 @@ class Worker:
         finally:
             for _ in workers:
                 self._queue.put(None)
+            self._writes.put(None)
             if self.sock is not None:
                 self.sock.setsockopt(zmq.LINGER, 2000)
                 self.sock.close()
@@ -312,7 +408,7 @@ class Worker:
         by the compute threads in ``_pending``, for the broker."""
         if pair is None:
             while self._pending:
-                self._send(frames=self._pending.popleft())
+                self._send(self._pending.popleft())
                 with self._lock:
                     self._results_forwarded += 1
             return
