@@ -1,8 +1,10 @@
 """The paper's biaxial test, reduced (``femdem reproduce biaxial --quick``): what must hold.
 
 Runs pure DEM (to 3 % axial strain: through its peak), two-scale smooth and frictional with the
-paper's perturbation tangent (to 1.4 %, before the peak) and the FEMxDEM-settings pair (contact-
-network tangent, 1e-3 per step, to 3 %: through the peak) on 100-grain RVEs with 2 local workers.
+paper's perturbation tangent (to 1.4 %, before the peak; RVEs loaded at 1e-6 strain per DEM step)
+and the FEMxDEM-settings pair (contact-network tangent, 1e-3 per step, to 3 %: through the peak) on
+100-grain RVEs with 2 local workers; and a second pure DEM reference with the shear strain held at
+zero (``loading.shear = "strain"``) instead of the shear stress.
 """
 from __future__ import annotations
 
@@ -50,23 +52,37 @@ def test_every_case_completes_without_nan(study):
             assert np.all(np.isfinite(np.asarray(c[key], dtype=float))), (label, key)
 
 
-@pytest.mark.xfail(strict=True, reason="measured 5.3 % (quick) / 7.9 % (full) below the DEM curve before the "
-                   "peak: the two-scale RVE is strained ~15-35x faster per DEM step than the DEM test, and the "
-                   "symmetry conditions make the smooth case inhomogeneous (docs/validation.md)")
-def test_smooth_two_scale_matches_pure_dem_before_the_peak(study):
-    # the issue's criterion: the smooth case's curve is the RVE's own curve, within 1.5 % of the DEM peak
-    d = study["smooth_vs_dem"]
-    assert d["max_dq_over_peak_prepeak"] < 0.015, d
-
-
-def test_smooth_two_scale_follows_pure_dem_within_ten_percent(study):
-    # what holds now: same hardening curve within 10 % of the DEM peak, two-scale below DEM
+def test_smooth_two_scale_matches_pure_dem_within_one_percent(study):
+    # the issue's criterion: every Gauss point of the smooth case sees the same F, so its curve is the
+    # RVE's own: max |q_two-scale - q_DEM| under 1 % of the DEM peak over the common strain range (the
+    # quick runs stop at 1.4 %, before the peak). Measured 0.17 % (0.10-0.22 % with 200-1000 relaxation
+    # steps); 5.3 % when ΔF was applied at 1e-5 strain per DEM step (docs/validation.md).
     d = study["smooth_vs_dem"]
     assert d["points"] >= 6
-    assert d["max_dq_over_peak_prepeak"] < 0.10, d
-    dem, two = study["curves"]["pure DEM"], study["curves"]["two-scale smooth"]
-    e, q = np.asarray(two["axial_strain"][1:]), np.asarray(two["deviatoric_stress"][1:])
-    assert np.all(q < np.interp(e, dem["axial_strain"], dem["deviatoric_stress"]))
+    assert d["strain_range"][1] > 0.013, d
+    assert d["max_dq_over_peak"] < 0.01, d
+
+
+def test_smooth_two_scale_matches_the_zero_shear_strain_dem_test(study):
+    # the reference with the smooth case's own boundary conditions: the quarter's symmetry forbids
+    # homogeneous shear, the DEM test with loading.shear = "strain" holds F_xy = F_yx = 0 instead of
+    # σ_xy = 0. Measured 0.55 % of its peak (0.2-1.4 %); the two DEM curves differ by up to 0.53 %
+    # of the peak in that range (-0.12 … +0.53 %), about the RVE's noise at 100 grains (0.1-0.7 %),
+    # so the issue's 1 % is the bound for both; at full size they part near the peak (docs/validation.md).
+    d = study["smooth_vs_dem"]["zero_shear_strain"]
+    assert study["runs"]["pure DEM, zero shear strain"]["completed"]
+    assert d["points"] >= 6 and d["strain_range"][1] > 0.013, d
+    assert d["max_dq_over_peak"] < 0.01, d
+    assert study["checks"]["smooth_matches_dem_zero_shear_strain_1pct"]
+
+
+def test_smooth_two_scale_volume_change_follows_pure_dem(study):
+    # Fig. 2b: the smooth case's ε_v(ε1) within 10 % of the DEM test's maximum contraction (measured
+    # 0.13e-3 against 3.7e-3, i.e. 3.5 %; 0.61e-3 = 16 % at 1e-5 strain per DEM step)
+    d = study["smooth_vs_dem"]
+    contraction = max(study["curves"]["pure DEM"]["volumetric_strain"])
+    assert contraction > 0
+    assert d["max_dev_abs"] < 0.10 * contraction, (d, contraction)
 
 
 def test_hardening_and_contractancy_then_dilatancy(study):
@@ -91,8 +107,10 @@ def test_both_platens_go_through_the_peak_and_frictional_is_heterogeneous(study)
     assert np.ptp(F_last[:, 0, 0]) > 1e-4
 
 
-@pytest.mark.xfail(strict=True, reason="100-grain RVEs, FEMxDEM settings: the frictional peak is 3 % higher and "
-                   "later than the smooth one (measured); the full run checks the paper's claim (docs/validation.md)")
+@pytest.mark.xfail(strict=True, reason="100-grain RVEs, FEMxDEM settings: the frictional peak is 2.7 % higher and "
+                   "later (2.79 % against 2.10 %) than the smooth one (measured); the forward-tangent pair through "
+                   "the peak (experiment, to 3 %) has it 0.8 % lower but later (2.52 % against 2.13 %): inside the "
+                   "100-grain RVE's noise; the full run checks the paper's claim (docs/validation.md)")
 def test_frictional_platen_gives_a_lower_peak(study):
     fs, ff = (study["runs"][k]["features"] for k in ("smooth, FEMxDEM settings", "frictional, FEMxDEM settings"))
     assert ff["peak_q"] < fs["peak_q"], (ff, fs)

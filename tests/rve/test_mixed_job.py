@@ -25,6 +25,27 @@ def test_biaxial_servo_holds_lateral_stress(packed, params_elastic):
     assert np.all(np.diff(curve["strain_axial"]) < 0)
 
 
+def test_biaxial_servo_shear_strain_control(packed, params_elastic):
+    """shear = "strain": L_xy = L_yx = 0, so F stays diagonal (to rounding of F = h h0^-1: the
+    prepared cell is not a rectangle) while σ_xx is held; the default shear = "stress" lets the cell shear."""
+    p0 = -0.5 * np.trace(packed.sigma)
+    curves = {}
+    for mode in ("strain", "stress"):
+        st = packed.copy()
+        curves[mode] = run_mixed(st, params_elastic, axial_strain_rate=-2.0, sigma_lateral=p0,
+                                 final_strain=-0.01, record_every=200, shear=mode)
+        curves[mode]["F"] = st.F
+    c = curves["strain"]
+    assert np.max(np.abs(c["shear_strain"])) < 1e-14
+    assert abs(c["F"][0, 1]) < 1e-14 and abs(c["F"][1, 0]) < 1e-14
+    assert c["lateral_error_max"] < 0.05                  # the same stated servo tolerance as above
+    assert np.max(np.abs(curves["stress"]["sigma_shear"][5:])) < 0.05 * p0
+    # the shear-stress servo does strain the cell: the control is not a no-op
+    assert np.max(np.abs(curves["stress"]["shear_strain"])) > 1e-6
+    with pytest.raises(ValueError, match="shear"):
+        run_mixed(packed.copy(), params_elastic, -2.0, p0, -0.01, shear="none")
+
+
 def test_run_job_bytes_round_trip(packed, params_elastic):
     d = np.array([[-1e-4, 0.0], [0.0, 5e-5]])
     P, snap, info = run_job(encode(packed), d, params_elastic, tangent=True)

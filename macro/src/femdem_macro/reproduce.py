@@ -16,7 +16,7 @@ def reproduce_cli(name: str, *, quick: bool = False) -> int:
     if name == "biaxial":
         from .reproduce_biaxial import CASES, reproduce_biaxial
 
-        with command_progress(title, len(CASES) + 1, unit="runs") as bar:  # the cases and the speed case
+        with command_progress(title, len(CASES) + 2, unit="runs") as bar:  # the cases, the 2nd DEM reference, the speed case
             res = reproduce_biaxial(quick=quick)  # advances the bar per run (reused runs count too)
             runs = res.get("runs") or {}
             if bar.done < len(runs):  # runs taken from earlier folders

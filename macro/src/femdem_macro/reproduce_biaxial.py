@@ -14,6 +14,8 @@ Cases (labels of ``runs`` and ``curves``):
 
 * ``pure DEM``, ``two-scale smooth``, ``two-scale frictional``: the paper's three curves. The
   two-scale ones use the paper's perturbation tangent (ε = 2e-5, eq. 6).
+* ``pure DEM, zero shear strain``: the pure DEM scene with ``loading.shear = "strain"`` (F_xy =
+  F_yx = 0 instead of σ_xy = 0), the shear condition the quarter's symmetry imposes on the smooth case.
 * ``smooth, FEMxDEM settings`` (and in the quick version also ``frictional, FEMxDEM settings``):
   1e-3 axial strain per macro step, 100 DEM steps per RVE call, contact-network tangent, Newton
   tolerance 1e-2 on ‖du‖/‖u‖; its median wall time per step is the speed figure. The quick
@@ -22,7 +24,8 @@ Cases (labels of ``runs`` and ``curves``):
   settings with one ingredient of the paper's settings added, for the per-step cost of each.
 
 Measures (compression positive): q = σ1 − σ3 against ε1, ε_v against ε1. "smooth ≡ DEM" is the
-largest |q_two-scale − q_DEM| over the common strain range divided by the DEM peak; "frictional"
+largest |q_two-scale − q_DEM| over the common strain range divided by the DEM peak (``smooth_vs_dem``;
+against the zero-shear-strain DEM curve in its ``zero_shear_strain`` entry); "frictional"
 is compared to "smooth" by peak value, strain at peak and the strain at which dilatancy starts
 (the maximum of ε_v). "Continuous" means no step whose |Δq| exceeds 1.5 × the initial loading
 modulus × Δε1 (the steepest slope a curve without a jump can have: the response only softens).
@@ -51,16 +54,25 @@ __all__ = ["reproduce_biaxial", "scene_variant", "compare_curves", "continuity",
 SCENES = Path("scenes")
 CASES = {"pure DEM": "biaxial-dem.toml", "two-scale smooth": "biaxial-two-scale-smooth.toml",
          "two-scale frictional": "biaxial-two-scale-frictional.toml"}
+# The second DEM reference: the pure DEM scene with the shear *strain* held at zero instead of the
+# shear stress (``loading.shear = "strain"``), the boundary conditions the quarter's symmetry
+# imposes on the smooth case (which cannot shear homogeneously).
+DEM_ZERO_SHEAR_STRAIN = "pure DEM, zero shear strain"
 
 # The reduced version: 100-grain RVEs of a narrower grading (a 0.5-16 mm RVE needs ~400 grains
-# to be at least 2.2 d_max wide), shorter relaxation; the forward-tangent two-scale cases to 1.4 %
-# axial strain (before the peak), the FEMxDEM-settings pair through it to 3 %.
+# to be at least 2.2 d_max wide); the forward-tangent two-scale cases to 1.4 % axial strain (before
+# the peak), the FEMxDEM-settings pair through it to 3 %. The DEM curve is recorded every 0.025 %
+# (recording does not change the trajectory): the smooth-vs-DEM difference interpolates it, and at
+# the default 0.1 % (with every 0.5 % point missing at the run's segment ends) the chord alone is
+# off by ~0.5 % of the peak. The two-scale RVEs are loaded as in the scenes: ΔF at 1e-6 strain per
+# DEM step, then 500 fixed steps (at 1e-5 per step the smooth curve lay 5.3 % of the peak below the
+# DEM one: docs/validation.md).
 QUICK = {
     "material.n_grains": 100, "material.d_min": 2.0e-3, "material.d_max": 8.0e-3,
     "output.vtk": False,
 }
-QUICK_DEM = {"loading.axial_strain": 0.03, "loading.strain_per_step": 1.0e-7}
-QUICK_TWO = {"solver.dem.fixed_steps": 1000, "macro.displacements.2.uy": -0.0014,
+QUICK_DEM = {"loading.axial_strain": 0.03, "loading.strain_per_step": 1.0e-7, "loading.record_every": 2.5e-4}
+QUICK_TWO = {"solver.dem.strain_per_step": 1.0e-6, "solver.dem.fixed_steps": 500, "macro.displacements.2.uy": -0.0014,
              "solver.macro.initial_increment": 1.0 / 7, "solver.macro.max_increment": 1.0 / 7}
 QUICK_PEAK_STRAIN = 0.03
 
@@ -328,14 +340,16 @@ def _initial_snapshot(out: Path) -> bytes | None:
 
 
 def plot_biaxial(curves: dict[str, dict], fig_dir: Path, stem: str = "biaxial") -> list[Path]:
-    """The paper's Fig. 2: (a) ``<stem>-q.png`` σ1 − σ3 and (b) ``<stem>-volumetric.png`` ε_v against ε1."""
+    """The paper's Fig. 2: (a) ``<stem>-q.png`` σ1 − σ3 and (b) ``<stem>-volumetric.png`` ε_v against ε1
+    (with the zero-shear-strain DEM curve dashed, when given)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig_dir.mkdir(parents=True, exist_ok=True)
-    style = {"pure DEM": dict(color="k", lw=1.6), "two-scale smooth": dict(color="tab:blue", marker=".", ms=4),
+    style = {"pure DEM": dict(color="k", lw=1.6), DEM_ZERO_SHEAR_STRAIN: dict(color="0.5", lw=1.2, ls="--"),
+             "two-scale smooth": dict(color="tab:blue", marker=".", ms=4),
              "two-scale frictional": dict(color="tab:red", marker=".", ms=4)}
     paths = []
     for key, ylabel, scale, name, title in (
@@ -382,6 +396,12 @@ def reproduce_biaxial(quick: bool = False, out_root: Path | None = None, workers
             continue
         runs[label], curves[label] = _run(label, scene, out_root / fname.removesuffix(".toml"), workers,
                                           SCENES / fname, reuse)
+    over = dict(QUICK, **QUICK_DEM) if quick else {}
+    scene = scene_variant(SCENES / CASES["pure DEM"], {**over, "loading.shear": "strain"},
+                          name="biaxial-dem-zero-shear-strain")
+    if only is None or DEM_ZERO_SHEAR_STRAIN in only:
+        runs[DEM_ZERO_SHEAR_STRAIN], curves[DEM_ZERO_SHEAR_STRAIN] = _run(
+            DEM_ZERO_SHEAR_STRAIN, scene, out_root / scene.name, workers, SCENES / CASES["pure DEM"], reuse)
     # FEMxDEM's settings: the speed figure (and, quick, the pair that goes through the peak)
     femx = [("smooth, FEMxDEM settings", "two-scale smooth")]
     if quick:
@@ -406,10 +426,13 @@ def reproduce_biaxial(quick: bool = False, out_root: Path | None = None, workers
     if only is not None:
         return None
     smooth_vs_dem = compare_curves(curves["pure DEM"], curves["two-scale smooth"])
+    smooth_vs_dem["zero_shear_strain"] = compare_curves(curves[DEM_ZERO_SHEAR_STRAIN], curves["two-scale smooth"])
+    dem_shear_strain_vs_stress = compare_curves(curves["pure DEM"], curves[DEM_ZERO_SHEAR_STRAIN])
     femx_vs_dem = compare_curves(curves["pure DEM"], curves["smooth, FEMxDEM settings"])
     fs, ff = runs["two-scale smooth"]["features"], runs["two-scale frictional"]["features"]
     checks = {
         "smooth_matches_dem_1pct": smooth_vs_dem["max_dq_over_peak"] < 0.01,
+        "smooth_matches_dem_zero_shear_strain_1pct": smooth_vs_dem["zero_shear_strain"]["max_dq_over_peak"] < 0.01,
         "frictional_lower_peak": ff["peak_q"] < fs["peak_q"],
         "frictional_earlier_peak": ff["strain_at_peak"] <= fs["strain_at_peak"],
         "frictional_delayed_dilatancy": ff["strain_at_max_contraction"] >= fs["strain_at_max_contraction"],
@@ -442,6 +465,7 @@ def reproduce_biaxial(quick: bool = False, out_root: Path | None = None, workers
     study = {"date": date, "quick": quick, "command": "femdem reproduce biaxial" + (" --quick" if quick else ""),
              "workers": workers, "wall_time_s": time.perf_counter() - t_study, "load_at_end": _load(),
              "runs": runs, "curves": curves, "smooth_vs_dem": smooth_vs_dem,
+             "dem_zero_shear_strain_vs_dem": dem_shear_strain_vs_stress,
              "femxdem_settings_vs_dem": femx_vs_dem, "frictional_vs_smooth": frictional_vs_smooth,
              "speed_femxdem_settings_s_per_step": speed["wall_time_per_step_s_median"], "cost_per_step": cost,
              "job_cpu_ms": job_ms, "cost_model": _cost_model(runs, job_ms),
@@ -450,6 +474,6 @@ def reproduce_biaxial(quick: bool = False, out_root: Path | None = None, workers
     path = results_dir / f"biaxial-{date}{'-quick' if quick else ''}.json"
     write_json_atomic(path, study)
     fig_dir = figures_dir or (out_root / "figures" if quick else Path("docs/figures"))
-    figs = plot_biaxial({k: curves[k] for k in CASES}, fig_dir)
+    figs = plot_biaxial({k: curves[k] for k in (*CASES, DEM_ZERO_SHEAR_STRAIN)}, fig_dir)
     study.update(results=str(path), figures=[str(p) for p in figs])
     return study

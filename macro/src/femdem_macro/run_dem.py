@@ -73,7 +73,8 @@ def _biaxial(scene: DemScene, loading: BiaxialLoading, state, params, out_dir: P
     dem_steps = 0
     for k in range(1, segments + 1):
         target = math.log(1.0 - loading.axial_strain * k / segments)  # log strain, compression < 0
-        rec = run_mixed(state, params, rate, sigma0, target, record_every, servo_rate_factor=servo_factor)
+        rec = run_mixed(state, params, rate, sigma0, target, record_every, servo_rate_factor=servo_factor,
+                        shear=loading.shear)
         first = 0 if k == 1 else 1
         for key, val in rec.items():
             if isinstance(val, np.ndarray):
@@ -106,7 +107,11 @@ def _biaxial(scene: DemScene, loading: BiaxialLoading, state, params, out_dir: P
         on_event({"type": "log", "message": f"lateral stress outside the servo tolerance "
                   f"{loading.servo_tolerance:g} at {100 * (1 - lateral['fraction_within_tolerance']):.1f} % of the "
                   f"points (max {lateral['max']:.3g}); use a smaller loading.strain_per_step"})
-    return {"curve": curve, "lateral_stress_error": lateral, "dem_steps": dem_steps, "dt": dt,
+    # what the shear control held at zero, and what it left free: |σ_xy| / σ0 and |F_xy + F_yx| / 2 [-]
+    shear = {"control": loading.shear,
+             "stress_max_over_sigma0": float(np.max(np.abs(merged["sigma_shear"]))) / sigma0,
+             "strain_max": float(np.max(np.abs(merged["shear_strain"])))}
+    return {"curve": curve, "lateral_stress_error": lateral, "shear": shear, "dem_steps": dem_steps, "dt": dt,
             "peak_deviatoric_stress": curve["deviatoric_stress"][i_peak],
             "axial_strain_at_peak": curve["axial_strain"][i_peak], "sigma0": sigma0}
 

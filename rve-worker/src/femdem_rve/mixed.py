@@ -2,7 +2,10 @@
 
 The axial rate ``L_yy = axial_strain_rate`` [1/s] is prescribed; ``sigma_xx`` is held
 at ``-sigma_lateral`` (a confining pressure, tension positive) and the shear stress at
-zero by a servo on ``L_xx`` and the symmetric ``L_xy = L_yx``::
+zero by a servo on ``L_xx`` and the symmetric ``L_xy = L_yx`` (``shear = "stress"``, the
+default), or the shear strain at zero (``shear = "strain"``: ``L_xy = L_yx = 0``, the servo on
+``L_xx`` only: ``F_new = (I + L dt) F`` with a diagonal ``L``, so a diagonal ``F`` stays
+exactly diagonal)::
 
     L_ab = rate_max clip((sigma_target_ab - sigma_ab) / (servo_frac sigma_lateral), -1, 1)
 
@@ -47,7 +50,7 @@ def servo_modulus_time(state: RveState, params) -> float:
 
 def run_mixed(state: RveState, params, axial_strain_rate: float, sigma_lateral: float,
               final_strain: float, record_every: int = 100, *, servo_frac: float = 0.05,
-              servo_rate_factor: float = 4.0, kappa: float | None = None) -> dict:
+              servo_rate_factor: float = 4.0, kappa: float | None = None, shear: str = "stress") -> dict:
     """Run a servo-controlled biaxial test in place on ``state`` up to ``final_strain``.
 
     Parameters
@@ -58,22 +61,26 @@ def run_mixed(state: RveState, params, axial_strain_rate: float, sigma_lateral: 
     record_every : DEM steps between two recorded points.
     kappa : servo gain factor (see module docstring); None uses the plain scale
         ``servo_frac sigma_lateral``.  servo_rate_factor : ``rate_max / |rate|``.
+    shear : ``"stress"`` (servo holds ``sigma_xy = 0``) or ``"strain"`` (``L_xy = L_yx = 0``).
 
     Returns
     -------
     dict of (R,) arrays ``step, strain_axial, sigma_axial (sigma_yy), sigma_lateral
-    (sigma_xx), sigma_shear, volumetric_strain`` [-, Pa] and ``lateral_error_max``: the
-    largest ``|sigma_xx + sigma_lateral| / sigma_lateral`` after the first 5 % of the curve.
+    (sigma_xx), sigma_shear`` [Pa], ``volumetric_strain, shear_strain`` (``(F_xy + F_yx) / 2``)
+    [-] and ``lateral_error_max``: the largest ``|sigma_xx + sigma_lateral| / sigma_lateral``
+    after the first 5 % of the curve.
     """
     if axial_strain_rate == 0.0 or final_strain / axial_strain_rate <= 0.0:
         raise ValueError("final_strain and axial_strain_rate must be nonzero, same sign")
+    if shear not in ("stress", "strain"):
+        raise ValueError(f"shear must be 'stress' or 'strain', got {shear!r}")
     dt = time_step(state, params)
     eps0 = math.log(state.F[1, 1])
     n = int(math.ceil((final_strain - eps0) / (axial_strain_rate * dt)))
     n = max(n, 1)
     l_presc = np.zeros((2, 2))
     l_presc[1, 1] = axial_strain_rate
-    mask = np.array([[1.0, 1.0], [1.0, 0.0]])
+    mask = np.array([[1.0, 1.0], [1.0, 0.0]]) if shear == "stress" else np.array([[1.0, 0.0], [0.0, 0.0]])
     target = np.array([[-sigma_lateral, 0.0], [0.0, 0.0]])
     rate_max = servo_rate_factor * abs(axial_strain_rate)
     scale = servo_frac * sigma_lateral
@@ -94,4 +101,5 @@ def run_mixed(state: RveState, params, axial_strain_rate: float, sigma_lateral: 
     err = float(np.max(np.abs(sxx[k0:] + sigma_lateral)) / sigma_lateral) if len(sxx) > k0 else float("nan")
     return dict(step=rec[:, 0].astype(np.int64), strain_axial=eps_a, sigma_axial=rec[:, 8],
                 sigma_lateral=sxx, sigma_shear=0.5 * (rec[:, 6] + rec[:, 7]),
-                volumetric_strain=eps_v, lateral_error_max=err, steps=out["steps"], dt=dt)
+                volumetric_strain=eps_v, shear_strain=0.5 * (F[:, 0, 1] + F[:, 1, 0]), lateral_error_max=err,
+                steps=out["steps"], dt=dt)

@@ -17,7 +17,13 @@ __all__ = ["BiaxialLoading", "StrainPathLoading", "UniaxialPlatenLoading", "DemL
 
 
 class BiaxialLoading(SceneModel):
-    """Mixed control: axial strain at a constant rate, lateral stress held by a servo, shear zero."""
+    """Mixed control: axial strain at a constant rate, lateral stress held by a servo, shear zero.
+
+    ``shear`` chooses which shear measure is held at zero: the shear *stress* (``"stress"``, a servo
+    on the symmetric shear rate, the free element test) or the shear *strain* (``"strain"``,
+    F_xy = F_yx = 0, the servo on σ_xx only: what the symmetry conditions of a quarter specimen
+    impose on a homogeneous two-scale run).
+    """
 
     type: Literal["biaxial"] = "biaxial"
     axial_strain: interval(0, 0.5, lo_open=True, description="Final axial (vertical) shortening strain [-].") = 0.12
@@ -29,6 +35,9 @@ class BiaxialLoading(SceneModel):
                               description="Stated relative tolerance on the lateral stress; the run reports the "
                               "fraction of points within it and warns when the 95th percentile is outside [-].") = 0.01
     record_every: interval(0, 0.1, lo_open=True, description="Axial strain between recorded points [-].") = 1.0e-3
+    shear: Literal["stress", "strain"] = Field(
+        "stress", description="Shear held at zero: \"stress\" (σ_xy = 0 by a servo on the shear rate) or "
+        "\"strain\" (F_xy = F_yx = 0, the servo on σ_xx only, as a quarter specimen's symmetry conditions).")
 
 
 class StrainPathLoading(SceneModel):
