@@ -72,7 +72,8 @@ def newton_settings(scene: TwoScaleScene) -> NewtonSettings:
           "displacement": {"criteria": ("displacement",), "utol": s.tolerance},
           "increment": {"criteria": ("increment",), "itol": s.tolerance}}[s.norm]
     return NewtonSettings(max_iter=s.max_iterations, line_search=s.line_search, modified=s.modified_newton,
-                          tangent_update=s.tangent_update, fallback=s.fallback_tangent, **kw)
+                          tangent_update=s.tangent_update, fallback=s.fallback_tangent, secant=s.secant,
+                          max_dF=s.max_trial_strain, **kw)
 
 
 def stepping_settings(scene: TwoScaleScene) -> SteppingSettings:

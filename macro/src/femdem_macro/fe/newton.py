@@ -56,6 +56,30 @@ class NewtonSettings:
         previous step needed the fallback or its tangent lost ellipticity) uses it from the first
         correction on. That hand-over is not in a :class:`Checkpoint`: a resumed run with the
         fallback on starts its first step without it (not bit-identical to an uninterrupted run).
+    secant : bool
+        Broyden's ("good") rank-one secant updates of the iteration matrix within a step attempt:
+        after each correction s with residual change y = R_f,k+1 − R_f,k the matrix J becomes
+        J + (y − J s) sᵀ / (sᵀ s), applied through the Woodbury identity on the factorised base
+        matrix (one extra solve per update, no material call). Off by default. With it on, the
+        base matrix is the material's tangent whenever the material returns one (every iterate in
+        full Newton: then no update is ever applied) or the fallback matrix, factorised once where
+        the iteration stalls (not at every iterate); the update history restarts with each new
+        base and after ``secant_max`` updates. Aitken's relaxation is not used. Past the peak of a
+        softening test the discrete problem has an unstable mode: a fixed stiffer matrix diverges
+        slowly in it, and the tangent of the step start is off in it once contacts slide; the
+        updates correct the matrix in the directions the iteration has explored.
+    secant_max : int
+        Updates kept before the history restarts.
+    max_dF : float or None
+        Trust region on the deformation: a correction (predictor included) that would move the
+        deformation gradient of any Gauss point further than this from the committed state's
+        (max |F − F_c| over the components) is halved until it fits, before the material is
+        called (``StepOutcome.trust_cuts`` counts them); if even the prescribed part does not fit,
+        the attempt fails ("trial ΔF too large"). Off by default. Past the peak the tangent is
+        near-singular in the softening mode and the predictor turns the residual left at the
+        tolerance into a large move along it (ΔF of 0.02–0.04 for a 0.002 % step, growing as the
+        step is cut); the RVEs' loading sub-steps are set from |ΔF| and the strain per DEM step,
+        so such a trial runs for minutes.
     """
 
     criteria: tuple = ("residual",)
@@ -73,6 +97,9 @@ class NewtonSettings:
     tangent_update: str = "iteration"
     fallback: bool = False
     stagnation: float = 0.5
+    secant: bool = False
+    secant_max: int = 20
+    max_dF: float | None = None
 
     def __post_init__(self) -> None:
         if self.tangent_update not in ("iteration", "step"):
@@ -95,6 +122,7 @@ class StepOutcome:
     material_calls: int = 0
     material_diagnostics: dict = field(default_factory=dict)
     fallback_at: int | None = None   # iteration after which the fallback matrix was used
+    trust_cuts: int = 0              # corrections shortened to fit max_dF
 
 
 def evaluate_material(system: DiscreteSystem, material: Material, F, state: MaterialState, tangent: bool):
@@ -173,6 +201,11 @@ def newton_step(system: DiscreteSystem, material: Material, u_c: np.ndarray, sta
     rhs = -R[f] - Kfp @ (up - u[p])
     du = system.solve(lu, rhs)
     u[p] = up
+    if settings.max_dF is not None:
+        du, msg = _trust(system, u, du, state_c.F, settings.max_dF, out)
+        if msg:
+            out.reason = msg
+            return out
     u[f] += du
     e_ref = abs(du @ rhs)
     A_use = A_c
@@ -180,6 +213,8 @@ def newton_step(system: DiscreteSystem, material: Material, u_c: np.ndarray, sta
     r_prev = np.inf
     on_fallback = False
     omega, d_prev = 1.0, None  # Aitken relaxation on the fallback matrix
+    broyden = _Broyden(system, lu) if settings.secant else None
+    R_prev_f = s_prev = None  # the last secant pair (residual, correction)
     for k in range(1, settings.max_iter + 1):
         out.iterations = k
         if settings.modified:
@@ -218,6 +253,45 @@ def newton_step(system: DiscreteSystem, material: Material, u_c: np.ndarray, sta
         A_net = resp.diagnostics.get("A_network") if settings.fallback else None
         if resp.A is not None:
             A_use = resp.A  # the material's own tangent: kept for the record and the next predictor
+        if broyden is not None:
+            switch = A_net is not None and stalled and not on_fallback
+            if switch:
+                out.fallback_at, on_fallback = k, True
+                try:
+                    lu, _ = system.factorize(system.stiffness_data(np.asarray(A_net), t_new))
+                except RuntimeError as exc:
+                    out.reason = f"singular fallback tangent: {exc}"
+                    return out
+                broyden = _Broyden(system, lu)
+            elif resp.A is not None and not on_fallback:
+                try:
+                    lu, _ = system.factorize(system.stiffness_data(A_use, t_new))
+                except RuntimeError as exc:
+                    out.reason = f"singular tangent: {exc}"
+                    return out
+                broyden = _Broyden(system, lu)
+            elif R_prev_f is not None:
+                broyden.update(s_prev, R[f] - R_prev_f)
+            rhs = -R[f]
+            du = broyden.solve(rhs)
+            if settings.line_search:
+                du = _line_search(system, material, u, du, state_c, t_new, rn, settings, out)
+                if du is None:
+                    out.reason = "line search failed"
+                    return out
+            if settings.max_dF is not None:
+                du, msg = _trust(system, u, du, state_c.F, settings.max_dF, out)
+                if msg:
+                    out.reason = msg
+                    return out
+            if len(broyden.z) >= settings.secant_max:
+                broyden = _Broyden(system, broyden.lu)
+                R_prev_f = None
+            else:
+                R_prev_f, s_prev = R[f].copy(), du.copy()
+            u = u.copy()
+            u[f] += du
+            continue
         if A_net is not None and (on_fallback or stalled):
             if not on_fallback:
                 out.fallback_at = k
@@ -250,10 +324,61 @@ def newton_step(system: DiscreteSystem, material: Material, u_c: np.ndarray, sta
             if du is None:
                 out.reason = "line search failed"
                 return out
+        if settings.max_dF is not None:
+            du, msg = _trust(system, u, du, state_c.F, settings.max_dF, out)
+            if msg:
+                out.reason = msg
+                return out
         u = u.copy()
         u[f] += du
     out.reason = f"no convergence in {settings.max_iter} iterations"
     return out
+
+
+def _trust(system, u, du, F_c, max_dF, out):
+    """Halve the free correction ``du`` until max |F(u + du) − F_c| ≤ max_dF (a trust region on
+    the deformation handed to the material; no material call). Returns (du, None) or (None, reason)."""
+    f = system.partition.free
+    v = u.copy()
+    base = float(np.abs(system.F(v) - F_c).max())
+    if base > max_dF:
+        return None, f"trial ΔF too large: max |F - F_c| = {base:.3g} > max_dF = {max_dF:g} for the prescribed part alone"
+    for k in range(40):
+        v[f] = u[f] + du
+        if float(np.abs(system.F(v) - F_c).max()) <= max_dF:
+            out.trust_cuts += bool(k)
+            return du, None
+        du = 0.5 * du
+    return None, f"trial ΔF too large: no correction fits max_dF = {max_dF:g} (iterate on the trust-region boundary)"
+
+
+class _Broyden:
+    """J = K₀ + Σ uᵢ sᵢᵀ (good Broyden) on the factorised K₀; solves by the Woodbury identity."""
+
+    def __init__(self, system, lu):
+        self.system, self.lu = system, lu
+        self.z: list[np.ndarray] = []   # K₀⁻¹ uᵢ
+        self.v: list[np.ndarray] = []   # sᵢ
+        self.last = None                # (rhs, d) of the last solve: J d = rhs
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        x = self.system.solve(self.lu, rhs)
+        if self.z:
+            Z, V = np.column_stack(self.z), np.column_stack(self.v)
+            x = x - Z @ np.linalg.solve(np.eye(len(self.z)) + V.T @ Z, V.T @ x)
+        self.last = (rhs.copy(), x.copy())
+        return x
+
+    def update(self, s: np.ndarray, y: np.ndarray) -> None:
+        """Secant condition J₊ s = y for the correction s = α d of the last solve (so J s = α rhs)."""
+        rhs, d = self.last
+        dd, ss = float(d @ d), float(s @ s)
+        if dd <= 0.0 or ss <= 0.0:
+            return
+        u = (y - (float(s @ d) / dd) * rhs) / ss
+        if np.all(np.isfinite(u)):
+            self.z.append(self.system.solve(self.lu, u))
+            self.v.append(s.copy())
 
 
 def _accumulate(out: StepOutcome, resp) -> None:

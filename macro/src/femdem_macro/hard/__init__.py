@@ -10,10 +10,11 @@ figures behind them.  ``tests/hard`` asserts the checks at the reduced size (``q
 Modules: common (finite checks, tiny packings, a jittered bonded lattice), tension (cases 4, 5:
 loss of contacts, bond avalanche), macro_rve (a tiny two-scale square), timestep (case 8), extremes
 (case 9), eps_sweep (case 6), restart (case 10), rotation (case 7),
-unloading (case 3, DEM element level).  Case 11 (property-based) lives in
+unloading (case 3, DEM element level), through_peak (case 1: the smooth biaxial two-scale test
+through the peak to 10 % axial strain).  Case 11 (property-based) lives in
 ``tests/hard/test_hard_contact_properties.py`` only.
 """
 __all__ = ["CASES"]
 
 CASES = ("tension-rve", "tension-macro", "avalanche-rve", "avalanche-macro", "timestep", "extremes",
-         "eps-sweep", "restart", "rotation", "unloading")
+         "eps-sweep", "restart", "rotation", "unloading", "through-peak")

@@ -65,6 +65,16 @@ class MacroSolver(SceneModel):
         "less than half, iterate on with the RVEs' contact-network tangent (stiffer; returned by the base runs "
         "at no extra RVE run) for the rest of the step attempt.",
     )
+    secant: bool = Field(
+        False,
+        description="Broyden secant (rank-one) updates of the Newton iteration matrix within a step attempt, "
+        "from the residuals already computed (no extra material call): the step's tangent, or the "
+        "contact-network fallback once the iteration stalls, is corrected in the modes where it is off "
+        "(e.g. the softening mode past the peak).",
+    )
+    max_trial_strain: interval(0, None, lo_open=True, description="Largest max |F − F_c| of a Newton iterate at any Gauss "
+                               "point, F_c the committed state's [-]: a larger one fails the attempt before the "
+                               "material is called (the step is cut); omitted: no limit.") | None = None
     tangent: Literal["forward", "central", "contact-network", "exact"] = Field(
         "forward",
         description="'forward': paper eq. 6 (1+4 RVE runs in 2D); 'central': 1+8 runs; 'contact-network': "
