@@ -34,3 +34,20 @@ def test_json_default_round_trips_and_refuses_unknown_types():
                                                                 "out": "out"}
     with pytest.raises(TypeError, match="not JSON serialisable: object"):
         json.dumps({"o": object()}, default=json_default)
+
+
+def test_unknown_mode_is_validated():
+    with pytest.raises(ValueError, match="unknown"):
+        to_plain({}, unknown="drop")
+
+
+def test_worker_info_conversion_is_the_shared_one():
+    from femdem_rve.worker.kinds import plain
+
+    class Thing:
+        def __str__(self) -> str:
+            return "thing"
+
+    info = {"dem_s": np.float64(0.5), "n": np.int32(3), "P": np.eye(2), "x": Thing(), "k": (1, 2.0)}
+    assert plain(info) == to_plain(info, unknown="str") == {"dem_s": 0.5, "n": 3, "P": [[1.0, 0.0], [0.0, 1.0]],
+                                                            "x": "thing", "k": [1, 2.0]}

@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from femdem_protocol.scene import parse_scene, scene_hash
+from femdem_protocol.scene.dotted import set_dotted
 
 from .accuracy.analysis import analyse_case
 from .accuracy.plan import DELETE, Case, Setting, study_plan
@@ -39,27 +40,13 @@ SCENES = Path("scenes")
 MEASUREMENT = "accuracy-run.json"
 
 
-def _set(data: dict, dotted: str, value: Any) -> None:
-    node: Any = data
-    *head, last = dotted.split(".")
-    for key in head:
-        node = node[int(key)] if isinstance(node, list) else node.setdefault(key, {})
-    if value is DELETE:
-        if isinstance(node, dict):
-            node.pop(last, None)
-    elif isinstance(node, list):
-        node[int(last)] = value
-    else:
-        node[last] = value
-
-
 def scene_with(path: Path, *layers: dict[str, Any], name: str | None = None):
     """The scene at ``path`` with the dotted-key overrides of ``layers`` applied in order (a value
     :data:`~femdem_macro.accuracy.plan.DELETE` removes the key), validated like any scene."""
     data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
     for layer in layers:
         for k, v in layer.items():
-            _set(data, k, v)
+            set_dotted(data, k, v, delete_marker=DELETE)
     if name:
         data["name"] = name
     return parse_scene(data, str(path))

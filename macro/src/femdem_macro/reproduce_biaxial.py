@@ -45,6 +45,7 @@ import numpy as np
 
 from femdem_protocol import progress
 from femdem_protocol.scene import parse_scene
+from femdem_protocol.scene.dotted import set_dotted
 
 from .run_record import write_json_atomic
 from .runner import execute
@@ -93,17 +94,6 @@ COST_VARIANTS = {
 }
 
 
-def _set(data: dict, dotted: str, value: Any) -> None:
-    node: Any = data
-    *head, last = dotted.split(".")
-    for key in head:
-        node = node[int(key)] if isinstance(node, list) else node.setdefault(key, {})
-    if isinstance(node, list):
-        node[int(last)] = value
-    else:
-        node[last] = value
-
-
 def scene_variant(path: Path, overrides: dict[str, Any], name: str | None = None):
     """The scene at ``path`` with dotted-key ``overrides`` (validated like any scene)."""
     data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
@@ -112,7 +102,7 @@ def scene_variant(path: Path, overrides: dict[str, Any], name: str | None = None
             continue
         if (k.startswith("macro.") or k.startswith("solver.macro")) and data.get("kind") != "two-scale":
             continue
-        _set(data, k, v)
+        set_dotted(data, k, v)
     if name:
         data["name"] = name
     return parse_scene(data, str(path))

@@ -274,16 +274,10 @@ def newton_step(system: DiscreteSystem, material: Material, u_c: np.ndarray, sta
                 broyden.update(s_prev, R[f] - R_prev_f)
             rhs = -R[f]
             du = broyden.solve(rhs)
-            if settings.line_search:
-                du = _line_search(system, material, u, du, state_c, t_new, rn, settings, out)
-                if du is None:
-                    out.reason = "line search failed"
-                    return out
-            if settings.max_dF is not None:
-                du, msg = _trust(system, u, du, state_c.F, settings.max_dF, out)
-                if msg:
-                    out.reason = msg
-                    return out
+            du, msg = _limit(system, material, u, du, state_c, t_new, rn, settings, out)
+            if msg:
+                out.reason = msg
+                return out
             if len(broyden.z) >= settings.secant_max:
                 broyden = _Broyden(system, broyden.lu)
                 R_prev_f = None
@@ -319,20 +313,26 @@ def newton_step(system: DiscreteSystem, material: Material, u_c: np.ndarray, sta
                     omega = float(np.clip(-omega * float(d_prev @ dd) / den, 0.5, 4.0))
             d_prev = du.copy()
             du = omega * du
-        if settings.line_search:
-            du = _line_search(system, material, u, du, state_c, t_new, rn, settings, out)
-            if du is None:
-                out.reason = "line search failed"
-                return out
-        if settings.max_dF is not None:
-            du, msg = _trust(system, u, du, state_c.F, settings.max_dF, out)
-            if msg:
-                out.reason = msg
-                return out
+        du, msg = _limit(system, material, u, du, state_c, t_new, rn, settings, out)
+        if msg:
+            out.reason = msg
+            return out
         u = u.copy()
         u[f] += du
     out.reason = f"no convergence in {settings.max_iter} iterations"
     return out
+
+
+def _limit(system, material, u, du, state_c, t_new, rn, settings, out):
+    """The correction ``du`` after the optional line search and trust region: (du, None), or
+    (None, reason) when either fails."""
+    if settings.line_search:
+        du = _line_search(system, material, u, du, state_c, t_new, rn, settings, out)
+        if du is None:
+            return None, "line search failed"
+    if settings.max_dF is not None:
+        return _trust(system, u, du, state_c.F, settings.max_dF, out)
+    return du, None
 
 
 def _trust(system, u, du, F_c, max_dF, out):

@@ -42,6 +42,8 @@ from pathlib import Path
 
 import numpy as np
 
+from femdem_protocol.scene.dotted import set_dotted
+
 from .common import all_finite, result
 
 __all__ = ["SETTINGS", "TOLERANCE", "scene_dict", "case_through_peak", "residual_check"]
@@ -75,27 +77,17 @@ MAX_DROP = 0.25
 PEAK_WINDOW = (0.005, 0.01)  # axial strain before / after the peak counted as "through the peak"
 
 
-def _set(d: dict, dotted: str, value) -> None:
-    *head, last = dotted.split(".")
-    for k in head:
-        d = d[int(k)] if isinstance(d, list) else d.setdefault(k, {})
-    if isinstance(d, list):
-        d[int(last)] = value
-    else:
-        d[last] = value
-
-
 def scene_dict(quick: bool = True, overrides: dict | None = None) -> dict:
     """The smooth biaxial scene with :data:`SETTINGS` (and, ``quick``, the reduced size) applied."""
     root = Path(__file__).resolve().parents[4]
     d = tomllib.loads((root / "scenes" / "biaxial-two-scale-smooth.toml").read_text(encoding="utf-8"))
     d["name"] = "hard-through-peak" + ("-quick" if quick else "")
     for k, v in {**SETTINGS, **(QUICK if quick else {})}.items():
-        _set(d, k, v)
+        set_dotted(d, k, v)
     if quick:
-        _set(d, "macro.displacements.2.uy", -QUICK_STRAIN * d["macro"]["mesh"]["height"])
+        set_dotted(d, "macro.displacements.2.uy", -QUICK_STRAIN * d["macro"]["mesh"]["height"])
     for k, v in (overrides or {}).items():
-        _set(d, k, v)
+        set_dotted(d, k, v)
     # the same axial strain per step whatever the end strain (the increments are fractions of it)
     total = -d["macro"]["displacements"][2]["uy"] / d["macro"]["mesh"]["height"]
     sm = d["solver"]["macro"]

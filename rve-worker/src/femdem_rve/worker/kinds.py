@@ -53,6 +53,7 @@ import numpy as np
 
 from femdem_protocol.keys import attempt_key
 from femdem_protocol.messages import Job, Result
+from femdem_protocol.plain import to_plain
 from femdem_protocol.store import SnapshotStore
 
 __all__ = [
@@ -115,26 +116,10 @@ class Deferred:
 
 JobFn = Callable[[Job, JobContext], "Result | Deferred"]
 
-_SCALARS = frozenset((str, int, float, bool, bytes, type(None)))
-
-
 def plain(obj: Any) -> Any:
-    """Convert ``obj`` to msgpack-able plain Python (numpy scalars/arrays -> numbers/lists)."""
-    t = type(obj)
-    if t in _SCALARS:
-        return obj
-    if isinstance(obj, dict):
-        return {k if type(k) is str else str(k): v if type(v) in _SCALARS else plain(v)
-                for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [v if type(v) in _SCALARS else plain(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, (str, int, float, bool, bytes)):  # subclasses
-        return obj
-    return str(obj)
+    """Convert ``obj`` to msgpack-able plain Python (numpy scalars/arrays -> numbers/lists, other
+    objects -> ``str``); :func:`femdem_protocol.plain.to_plain`."""
+    return to_plain(obj, unknown="str")
 
 
 def _need_store(ctx: JobContext, job: Job) -> SnapshotStore:

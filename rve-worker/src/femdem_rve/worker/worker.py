@@ -320,24 +320,12 @@ class Worker:
         pairs = []
         workers = []
         for i in range(self.threads):
-            endpoint = f"inproc://femdem-worker-{uuid.uuid4().hex}-{i}"
-            pair = self._zctx.socket(zmq.PAIR)
-            pair.setsockopt(zmq.LINGER, 0)
-            pair.bind(endpoint)
-            self._poller.register(pair, zmq.POLLIN)
+            pair, t = self._start_thread(self._compute, f"compute-{i}")
             pairs.append(pair)
-            t = threading.Thread(target=self._compute, args=(endpoint,), name=f"compute-{i}", daemon=True)
-            t.start()
             workers.append(t)
         if self.write_behind:
-            endpoint = f"inproc://femdem-worker-{uuid.uuid4().hex}-writer"
-            pair = self._zctx.socket(zmq.PAIR)
-            pair.setsockopt(zmq.LINGER, 0)
-            pair.bind(endpoint)
-            self._poller.register(pair, zmq.POLLIN)
+            pair, _ = self._start_thread(self._writer, "writer")
             pairs.append(pair)
-            writer = threading.Thread(target=self._writer, args=(endpoint,), name="writer", daemon=True)
-            writer.start()
         self._last_send = 0.0
         self._out: list[Any] = []
         self.touch_health()
@@ -402,6 +390,18 @@ class Worker:
                 self.sock = None
             for pair in pairs:
                 pair.close(0)
+
+    def _start_thread(self, target, name: str) -> tuple[zmq.Socket, threading.Thread]:
+        """A daemon thread running ``target(endpoint)`` and the PAIR socket (registered with the
+        poller) on which the socket loop receives what it sends."""
+        endpoint = f"inproc://femdem-worker-{uuid.uuid4().hex}-{name}"
+        pair = self._zctx.socket(zmq.PAIR)
+        pair.setsockopt(zmq.LINGER, 0)
+        pair.bind(endpoint)
+        self._poller.register(pair, zmq.POLLIN)
+        t = threading.Thread(target=target, args=(endpoint,), name=name, daemon=True)
+        t.start()
+        return pair, t
 
     def _forward_results(self, pair: zmq.Socket | None) -> None:
         """Queue every result waiting on a compute thread's pipe (``pair``) or, with ``None``, left
