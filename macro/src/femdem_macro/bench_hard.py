@@ -22,6 +22,7 @@ def _cases():
     from .hard.restart import case_restart
     from .hard.rotation import case_rotation
     from .hard.unloading import case_unloading
+    from .hard.unloading_macro import case_unloading_macro
     from .hard.tension import case_avalanche_macro, case_avalanche_rve, case_tension_macro, case_tension_rve
     from .hard.through_peak import case_through_peak
     from .hard.timestep import case_timestep
@@ -30,7 +31,7 @@ def _cases():
             "avalanche-rve": case_avalanche_rve, "avalanche-macro": case_avalanche_macro,
             "timestep": case_timestep, "extremes": case_extremes, "eps-sweep": case_eps_sweep,
             "restart": case_restart, "rotation": case_rotation, "unloading": case_unloading,
-            "through-peak": case_through_peak}
+            "through-peak": case_through_peak, "unloading-macro": case_unloading_macro}
 
 
 CASE_FUNCTIONS = CASES  # run order

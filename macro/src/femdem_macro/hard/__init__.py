@@ -11,10 +11,12 @@ Modules: common (finite checks, tiny packings, a jittered bonded lattice), tensi
 loss of contacts, bond avalanche), macro_rve (a tiny two-scale square), timestep (case 8), extremes
 (case 9), eps_sweep (case 6), restart (case 10), rotation (case 7),
 unloading (case 3, DEM element level), through_peak (case 1: the smooth biaxial two-scale test
-through the peak to 10 % axial strain).  Case 11 (property-based) lives in
+through the peak to 10 % axial strain), unloading_macro (case 3, two-scale: the smooth biaxial test
+loaded to 1 %, unloaded to 0.5 %, reloaded to 1.5 % axial strain).  Case 11 (property-based) lives in
 ``tests/hard/test_hard_contact_properties.py`` only.
 """
 __all__ = ["CASES"]
 
 CASES = ("tension-rve", "tension-macro", "avalanche-rve", "avalanche-macro", "timestep", "extremes",
-         "eps-sweep", "restart", "rotation", "unloading", "through-peak")
+         "eps-sweep", "restart", "rotation", "unloading", "through-peak",
+         "unloading-macro")
