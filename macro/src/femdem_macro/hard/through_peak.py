@@ -46,7 +46,7 @@ from femdem_protocol.scene.dotted import set_dotted
 
 from .common import all_finite, result
 
-__all__ = ["SETTINGS", "TOLERANCE", "scene_dict", "case_through_peak", "residual_check"]
+__all__ = ["SETTINGS", "TOLERANCE", "scene_dict", "case_through_peak", "residual_check", "run_two_scale_case"]
 
 TOLERANCE = 5.0e-3  # ‖R_f‖ / max(‖f_int‖, ‖f_ext‖): the biaxial scenes' own
 # Solver settings of the case (over the scene's): the paper's forward-difference tangent (ε = 2e-5)
@@ -125,6 +125,36 @@ def _stats(x) -> dict:
         if x.size else {"median": None, "max": None, "mean": None, "n": 0}
 
 
+def run_two_scale_case(scene, out_dir=None, *, prefix: str, **execute_kw) -> dict:
+    """Run ``scene`` with :func:`femdem_macro.runner.execute` (in ``out_dir``, else a temporary
+    folder) and the checks every two-scale hard case makes: nothing non-finite (curve, Gauss-point
+    P, residuals), every step's residual (recomputed by :func:`residual_check`) within the scene's
+    tolerance, every cut attempt with its reason. Returns ``summary, steps, curve, wall_s,
+    failed`` (the cut attempts), ``residuals``, ``ratio`` (residual / force scale per step) and
+    ``checks``."""
+    from ..runner import execute
+
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix=prefix) as tmp:
+        out = Path(out_dir) if out_dir is not None else Path(tmp) / "run"
+        summary = execute(scene, out, **execute_kw)
+        doc = json.loads((out / "results.json").read_text())
+    wall = time.perf_counter() - t0
+    steps, curve = doc["steps"], doc["curve"]
+    tol = float(scene.solver.macro.tolerance)
+    failed = [a for s in steps for a in (s.get("failed_attempts") or [])]
+    res = residual_check(scene, steps)
+    ratio = np.array([r["residual_N"] / r["scale_N"] for r in res])
+    checks = {
+        "no_nan_inf": all_finite([curve, [s["gauss"]["P"] for s in steps], [s["residuals"] for s in steps]]),
+        f"every_step_residual_below_{tol:g}": bool(ratio.size) and bool(np.all(ratio <= tol * (1 + 1e-9))),
+        "cut_attempts_have_reasons": all(len(s.get("failed_attempts") or []) == s.get("cuts", 0) for s in steps)
+        and all(a.get("reason") for a in failed),
+    }
+    return {"summary": summary, "steps": steps, "curve": curve, "wall_s": wall, "failed": failed,
+            "residuals": res, "ratio": ratio, "checks": checks}
+
+
 def case_through_peak(quick: bool = True, overrides: dict | None = None, out_dir=None, workers: int = 0,
                       resume: bool = False) -> dict:
     """Run the case (reduced when ``quick``); ``overrides`` (dotted scene keys) change settings,
@@ -134,16 +164,12 @@ def case_through_peak(quick: bool = True, overrides: dict | None = None, out_dir
     from femdem_protocol.scene import parse_scene
 
     from ..reproduce_biaxial import continuity
-    from ..runner import execute
 
     scene = parse_scene(scene_dict(quick, overrides), source="hard through-peak")
-    t0 = time.perf_counter()
-    with tempfile.TemporaryDirectory(prefix="femdem-hard-peak-") as tmp:
-        out = Path(out_dir) if out_dir is not None else Path(tmp) / "run"
-        summary = execute(scene, out, workers=workers, resume=resume)
-        doc = json.loads((out / "results.json").read_text())
-    wall = time.perf_counter() - t0
-    steps, curve = doc["steps"], doc["curve"]
+    run = run_two_scale_case(scene, out_dir, prefix="femdem-hard-peak-", workers=workers, resume=resume)
+    summary, steps, curve, wall, failed, res = (run[k] for k in ("summary", "steps", "curve", "wall_s",
+                                                                "failed", "residuals"))
+    ratio = run["ratio"]
     tol = float(scene.solver.macro.tolerance)
     e = np.asarray(curve["axial_strain"], dtype=float)
     q = np.asarray(curve["deviatoric_stress"], dtype=float)
@@ -154,13 +180,10 @@ def case_through_peak(quick: bool = True, overrides: dict | None = None, out_dir
     its = np.array([s["newton_iterations"] for s in steps])
     e_steps = np.array([s["axial_strain"] for s in steps])
     window = (e_steps >= e_pk - PEAK_WINDOW[0]) & (e_steps <= e_pk + PEAK_WINDOW[1])
-    failed = [a for s in steps for a in (s.get("failed_attempts") or [])]
     cut_its = [a["iterations"] for a in failed]
     # every iteration of a step, its cut attempts included
     its_all = np.array([s["newton_iterations"] + sum(a["iterations"] for a in (s.get("failed_attempts") or []))
                         for s in steps])
-    res = residual_check(scene, steps)
-    ratio = np.array([r["residual_N"] / r["scale_N"] for r in res])
     rec_err = max((abs(r["residual_N"] - r["recorded_N"]) / r["scale_N"] for r in res), default=np.nan)
     cont_steps = continuity(curve)  # per converged step: cut steps resolve the RVE's slip drops
     grid = np.append(np.arange(0.0, e_end, GRID), e_end) if e.size else np.zeros(0)
@@ -174,15 +197,12 @@ def case_through_peak(quick: bool = True, overrides: dict | None = None, out_dir
     q_after = q[i_pk:]
     checks = {
         "completed_to_target_strain": bool(summary.get("completed")) and e_end >= target * (1 - 1e-6),
-        "no_nan_inf": all_finite([curve, [s["gauss"]["P"] for s in steps], [s["residuals"] for s in steps]]),
-        f"every_step_residual_below_{tol:g}": bool(ratio.size) and bool(np.all(ratio <= tol * (1 + 1e-9))),
+        **run["checks"],
         "recorded_residuals_reproduced": bool(rec_err < 1e-6),
         "peak_inside_and_softening": 0 < i_pk < len(q) - 1 and float(q[-1]) < 0.95 * q_pk,
         "load_curve_continuous": bool(cont["continuous"]),
         f"largest_step_drop_below_{MAX_DROP:g}_of_peak": bool(q_after.size > 1)
         and float(np.max(-np.diff(q_after))) <= MAX_DROP * q_pk,
-        "cut_attempts_have_reasons": all(len(s.get("failed_attempts") or []) == s.get("cuts", 0) for s in steps)
-        and all(a.get("reason") for a in failed),
     }
     first_loe = (summary.get("loss_of_ellipticity") or {})
     margins = {

@@ -26,22 +26,10 @@ Newton iterations of the steps next to each kink (the last step before it, the f
 """
 from __future__ import annotations
 
-import json
-import tempfile
-import time
-from pathlib import Path
-
 import numpy as np
 
-from .common import all_finite, result
-from .through_peak import (
-    QUICK,
-    SETTINGS,
-    STEP_STRAIN,
-    TOLERANCE,
-    residual_check,
-    scene_dict,
-)
+from .common import result
+from .through_peak import QUICK, SETTINGS, STEP_STRAIN, TOLERANCE, run_two_scale_case, scene_dict
 
 __all__ = ["STRAINS", "case_unloading_macro", "program_points", "unloading_scene_dict"]
 
@@ -87,18 +75,11 @@ def case_unloading_macro(quick: bool = True, out_dir=None) -> dict:
     """Run the case (reduced when ``quick``); ``out_dir`` keeps the run folder (default: temporary)."""
     from femdem_protocol.scene import parse_scene
 
-    from ..runner import execute
-
     scene = parse_scene(unloading_scene_dict(quick), source="hard unloading-macro")
     pts = program_points()
-    t0 = time.perf_counter()
-    with tempfile.TemporaryDirectory(prefix="femdem-hard-unload-") as tmp:
-        out = Path(out_dir) if out_dir is not None else Path(tmp) / "run"
-        summary = execute(scene, out, workers=0)
-        doc = json.loads((out / "results.json").read_text())
-    wall = time.perf_counter() - t0
-    steps, curve = doc["steps"], doc["curve"]
-    tol = float(scene.solver.macro.tolerance)
+    run = run_two_scale_case(scene, out_dir, prefix="femdem-hard-unload-", workers=0)
+    summary, steps, curve, wall, failed, ratio = (run[k] for k in ("summary", "steps", "curve", "wall_s",
+                                                                  "failed", "ratio"))
     # the steps' own t, ε1, q, with the state before the first step in front (q from the curve when
     # it holds that point, else NaN: the loading fit skips it)
     qc = np.asarray(curve["deviatoric_stress"], dtype=float)
@@ -123,9 +104,6 @@ def case_unloading_macro(quick: bool = True, out_dir=None) -> dict:
     rel = np.arange(i_unl, len(e))
     q_pass = float(np.interp(e_rev, e[rel], q[rel])) if rel.size >= 2 and e[rel].max() >= e_rev else float("nan")
     drift = (q_pass - q_rev) / q_rev
-    res = residual_check(scene, steps)
-    ratio = np.array([r["residual_N"] / r["scale_N"] for r in res])
-    failed = [a for s in steps for a in (s.get("failed_attempts") or [])]
     target = STRAINS[2]
 
     def near(i):  # iterations of the step ending at index i and of the one after it
@@ -136,10 +114,7 @@ def case_unloading_macro(quick: bool = True, out_dir=None) -> dict:
     checks = {
         "completed_program": bool(summary.get("completed")) and abs(float(ts[-1]) - t_end) < tiny
         and float(e[-1]) >= target * (1 - 1e-6),
-        "no_nan_inf": all_finite([curve, [s["gauss"]["P"] for s in steps], [s["residuals"] for s in steps]]),
-        f"every_step_residual_below_{tol:g}": bool(ratio.size) and bool(np.all(ratio <= tol * (1 + 1e-9))),
-        "cut_attempts_have_reasons": all(len(s.get("failed_attempts") or []) == s.get("cuts", 0) for s in steps)
-        and all(a.get("reason") for a in failed),
+        **run["checks"],
         "steps_land_on_program_kinks": all(landed.values()),
         f"unloading_stiffer_than_loading ({STIFFER:g}x)": bool(k_load > 0 and k_unload > STIFFER * k_load),
         f"reload_returns_within_{DRIFT:g}_of_reversal_q": bool(abs(drift) < DRIFT),
