@@ -91,6 +91,8 @@ def main(argv=None) -> int:
     ap.add_argument("velocity", type=float, help="platen velocity [m/s]")
     ap.add_argument("--out", type=Path, default=RESULTS)
     a = ap.parse_args(argv)
+    if not a.velocity > 0:  # before the specimen is prepared (minutes)
+        ap.error(f"velocity: must be > 0 m/s, got {a.velocity!r}")
     path = run(a.mode, a.velocity, a.out)
     print(f"wrote {path}")
     return 0
