@@ -211,3 +211,22 @@ def test_local_store_opened_by_many_processes_at_once(tmp_path):
         for p in procs:
             p.join(60)
         assert [q.get(timeout=5) for _ in procs] == ["ok"] * len(procs)
+
+
+def test_local_put_publishes_without_replacing_with_and_without_renameat2(tmp_path, monkeypatch):
+    """The atomic publish of LocalStore.put: renameat2(RENAME_NOREPLACE), and the link + unlink
+    fallback (a file system without it): both refuse different bytes under an existing key,
+    accept the same bytes again and leave no temporary file behind."""
+    from femdem_protocol.store import local_store as L
+
+    for fallback in (False, True):
+        if fallback:
+            monkeypatch.setattr(L, "_RENAMEAT2", None)
+        store = L.LocalStore(tmp_path / f"s{int(fallback)}")
+        store.put("femdem:r:gp:0:step:1:a", b"one")
+        store.put("femdem:r:gp:0:step:1:a", b"one")  # a retried job: same bytes, accepted
+        with pytest.raises(ImmutableKeyError):
+            store.put("femdem:r:gp:0:step:1:a", b"two")
+        assert store.get("femdem:r:gp:0:step:1:a") == b"one"
+        assert [p.name for p in store.objects.iterdir() if p.name.startswith(".tmp-")] == []
+        store.close()

@@ -5,10 +5,12 @@ Layout under ``root``::
     objects/<percent-encoded key>   one file per snapshot, created atomically
     index.sqlite                    committed pointers, steps and run metadata (SQLite, WAL mode)
 
-A snapshot is written to a temporary file and then *hard-linked* to its final name: ``link`` fails
-if the name exists, so two processes racing on one key can never overwrite each other and a reader
-never sees a half-written file (a killed process leaves at most a ``.tmp-*`` file, never a partial
-snapshot under a key). Durability is needed only for what a commit points to, so ``put`` does not
+A snapshot is written to a temporary file and then moved to its final name by
+``renameat2(RENAME_NOREPLACE)`` (Linux; a hard link + unlink where the file system or the C library
+lacks it): both fail if the name exists, so two processes racing on one key can never overwrite each
+other and a reader never sees a half-written file (a killed process leaves at most a ``.tmp-*`` file,
+never a partial snapshot under a key). The rename is one metadata operation where link + unlink
+are two (a ``put`` of a 40 kB trial snapshot right after a DEM call: 0.22 ms -> 0.12 ms here). Durability is needed only for what a commit points to, so ``put`` does not
 fsync (an fsync costs ~4 ms on this host, a 400-grain RVE job ~10 ms): ``commit`` fsyncs every
 snapshot it points to and the objects directory, then runs one SQLite ``BEGIN IMMEDIATE``
 transaction (``synchronous=FULL``). After a power loss (not a process crash), a snapshot that was
@@ -20,7 +22,10 @@ Expiry (``ttl_s``) is not implemented locally: trial snapshots are removed by
 """
 from __future__ import annotations
 
+import ctypes
+import errno
 import fnmatch
+import itertools
 import os
 import sqlite3
 import threading
@@ -42,6 +47,48 @@ CREATE TABLE IF NOT EXISTS runs (run TEXT PRIMARY KEY, step INTEGER NOT NULL DEF
 """
 
 
+_AT_FDCWD = -100
+_RENAME_NOREPLACE = 1
+
+
+def _find_renameat2():
+    try:
+        fn = ctypes.CDLL(None, use_errno=True).renameat2
+    except (OSError, AttributeError):  # no such symbol (glibc < 2.28, musl, not Linux)
+        return None
+    fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    fn.restype = ctypes.c_int
+    return fn
+
+
+_RENAMEAT2 = _find_renameat2()
+
+
+def _publish_noreplace(tmp: Path, path: Path) -> bool:
+    """Give the complete file ``tmp`` the name ``path`` unless ``path`` exists, atomically.
+
+    Returns True if ``tmp`` now is ``path`` (``tmp`` is gone), False if ``path`` already existed
+    (``tmp`` is left for the caller to remove). ``renameat2(RENAME_NOREPLACE)`` where the C
+    library and the file system have it, else ``link`` (fails on an existing name) + ``unlink``.
+    """
+    global _RENAMEAT2
+    if _RENAMEAT2 is not None:
+        if _RENAMEAT2(_AT_FDCWD, os.fsencode(tmp), _AT_FDCWD, os.fsencode(path), _RENAME_NOREPLACE) == 0:
+            return True
+        err = ctypes.get_errno()
+        if err == errno.EEXIST:
+            return False
+        if err not in (errno.EINVAL, errno.ENOSYS, errno.EOPNOTSUPP):
+            raise OSError(err, os.strerror(err), str(path))
+        _RENAMEAT2 = None  # the file system cannot: link + unlink from now on
+    try:
+        os.link(tmp, path)
+    except FileExistsError:
+        return False
+    tmp.unlink()
+    return True
+
+
 class LocalStore(SnapshotStore):
     """Directory + SQLite snapshot store (the default; no server needed).
 
@@ -60,6 +107,11 @@ class LocalStore(SnapshotStore):
         self.fsync = fsync
         self.fsync_puts = fsync and fsync_puts
         self.url = f"local:{self.root}"
+        # temporary names: a random prefix per store object, the process id (a forked copy of the
+        # object) and a counter; a uuid4 per put cost ~30 us of os.urandom right after a DEM call.
+        # The file is opened with O_EXCL ("xb"), so a name clash fails instead of sharing a file.
+        self._tmp_prefix = f".tmp-{uuid.uuid4().hex}-"
+        self._tmp_count = itertools.count()
         self._lock = threading.Lock()
         self._db = sqlite3.connect(self.root / "index.sqlite", timeout=30.0, isolation_level=None,
                                    check_same_thread=False)
@@ -92,22 +144,21 @@ class LocalStore(SnapshotStore):
 
     def put(self, key: str, data: bytes, *, ttl_s: float | None = None) -> None:
         path = self._path(key)
-        if path.exists():
-            self._check_same(key, path, data)
-            return
-        tmp = self.objects / f".tmp-{uuid.uuid4().hex}"
+        tmp = self.objects / f"{self._tmp_prefix}{os.getpid()}-{next(self._tmp_count)}"
+        fh = open(tmp, "xb")  # before the try: a clash must not remove the other writer's file
+        published = False
         try:
-            with open(tmp, "wb") as fh:
+            with fh:
                 fh.write(data)
                 if self.fsync_puts:
                     fh.flush()
                     os.fsync(fh.fileno())
-            try:
-                os.link(tmp, path)
-            except FileExistsError:
+            published = _publish_noreplace(tmp, path)
+            if not published:  # the key exists (a retried job): same bytes or an error
                 self._check_same(key, path, data)
         finally:
-            tmp.unlink(missing_ok=True)
+            if not published:
+                tmp.unlink(missing_ok=True)
 
     def _check_same(self, key: str, path: Path, data: bytes) -> None:
         if path.read_bytes() != bytes(data):
