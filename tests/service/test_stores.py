@@ -230,3 +230,45 @@ def test_local_put_publishes_without_replacing_with_and_without_renameat2(tmp_pa
         assert store.get("femdem:r:gp:0:step:1:a") == b"one"
         assert [p.name for p in store.objects.iterdir() if p.name.startswith(".tmp-")] == []
         store.close()
+
+
+def test_local_commit_fsyncs_every_snapshot_and_a_failed_fsync_commits_nothing(tmp_path, monkeypatch):
+    """LocalStore.commit fsyncs the snapshots it points to concurrently: every one of them (and
+    the directory) is fsync-ed before the pointers move, and one failing fsync fails the commit
+    and leaves the committed step and pointers as they were."""
+    from femdem_protocol.store import local_store as L
+
+    store = L.LocalStore(tmp_path / "s")
+    keys = {g: K.snapshot_key("run1", g, 1, "it0.base") for g in range(16)}
+    for k in keys.values():
+        store.put(k, k.encode())
+    synced: list[str] = []
+    lock = threading.Lock()
+    real = L.LocalStore._fsync_path
+
+    def recording(self, path):
+        real(self, path)
+        with lock:
+            synced.append(Path(path).name)
+
+    monkeypatch.setattr(L.LocalStore, "_fsync_path", recording)
+    store.commit("run1", keys, 1)
+    assert sorted(synced) == sorted([store._path(k).name for k in keys.values()] + [store.objects.name])
+    assert store.get_committed("run1").pointers == keys
+
+    keys2 = {g: K.snapshot_key("run1", g, 2, "it0.base") for g in range(16)}
+    for k in keys2.values():
+        store.put(k, k.encode())
+    bad = store._path(keys2[7]).name
+
+    def failing(self, path):
+        if Path(path).name == bad:
+            raise OSError(5, "Input/output error", str(path))
+        real(self, path)
+
+    monkeypatch.setattr(L.LocalStore, "_fsync_path", failing)
+    with pytest.raises(OSError):
+        store.commit("run1", keys2, 2)
+    committed = store.get_committed("run1")
+    assert (committed.step, committed.pointers) == (1, keys)
+    store.close()

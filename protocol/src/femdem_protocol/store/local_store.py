@@ -12,7 +12,7 @@ other and a reader never sees a half-written file (a killed process leaves at mo
 never a partial snapshot under a key). The rename is one metadata operation where link + unlink
 are two (a ``put`` of a 40 kB trial snapshot right after a DEM call: 0.22 ms -> 0.12 ms here). Durability is needed only for what a commit points to, so ``put`` does not
 fsync (an fsync costs ~4 ms on this host, a 400-grain RVE job ~10 ms): ``commit`` fsyncs every
-snapshot it points to and the objects directory, then runs one SQLite ``BEGIN IMMEDIATE``
+snapshot it points to (concurrently, from a thread pool) and the objects directory, then runs one SQLite ``BEGIN IMMEDIATE``
 transaction (``synchronous=FULL``). After a power loss (not a process crash), a snapshot that was
 never committed may be torn; such trial snapshots of steps after the committed one are deleted
 when a run resumes (:func:`femdem_macro.rve_setup.rve_material`). ``fsync_puts=True`` restores an
@@ -32,6 +32,7 @@ import threading
 import time
 import uuid
 from collections.abc import Mapping
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from urllib.parse import quote, unquote
 
@@ -113,6 +114,8 @@ class LocalStore(SnapshotStore):
         self._tmp_prefix = f".tmp-{uuid.uuid4().hex}-"
         self._tmp_count = itertools.count()
         self._lock = threading.Lock()
+        self._pool: ThreadPoolExecutor | None = None  # fsync threads of commits
+        self._pool_pid = 0
         self._db = sqlite3.connect(self.root / "index.sqlite", timeout=30.0, isolation_level=None,
                                    check_same_thread=False)
         self._open_index()
@@ -198,13 +201,28 @@ class LocalStore(SnapshotStore):
             os.close(fd)
 
     def _fsync_committed(self, keys) -> None:
-        """fsync the snapshots a commit points to (not fsync-ed at ``put``), then the directory."""
+        """fsync the snapshots a commit points to (not fsync-ed at ``put``), then the directory.
+
+        The files are fsync-ed concurrently, from a small thread pool: the file system then
+        flushes them in one or two journal commits instead of one per file (16 snapshots of 82 kB:
+        58.6 ms one after the other, 3.5 ms at once, medians of 6 on this host)."""
         if not self.fsync:
             return
         if not self.fsync_puts:
-            for key in sorted(set(keys)):
-                self._fsync_path(self._path(key))
+            paths = [self._path(key) for key in sorted(set(keys))]
+            if len(paths) > 1:
+                for _ in self._fsync_pool().map(self._fsync_path, paths):
+                    pass  # re-raises the first failed fsync
+            elif paths:
+                self._fsync_path(paths[0])
         self._fsync_path(self.objects)
+
+    def _fsync_pool(self) -> ThreadPoolExecutor:
+        """The store's fsync threads, created on first use (again in a forked child)."""
+        if self._pool is None or self._pool_pid != os.getpid():
+            self._pool = ThreadPoolExecutor(max_workers=16, thread_name_prefix="femdem-fsync")
+            self._pool_pid = os.getpid()
+        return self._pool
 
     def commit(self, run: str, pointers: Mapping[int, str], step: int) -> None:
         K.validate_run(run)
@@ -265,5 +283,8 @@ class LocalStore(SnapshotStore):
         return n
 
     def close(self) -> None:
+        if self._pool is not None and self._pool_pid == os.getpid():
+            self._pool.shutdown(wait=True)
+        self._pool = None
         with self._lock:
             self._db.close()
