@@ -215,11 +215,21 @@ def default_scene():
         source="bench: scene defaults")
 
 
-def _demo_scene(n_grains: int):
+def _scene_file(name: str):
     from femdem_protocol.scene.loader import load_scene
 
-    scene = load_scene(ROOT.parent / "scenes" / "demo-two-scale.toml")
+    return load_scene(ROOT.parent / "scenes" / name)
+
+
+def _demo_scene(n_grains: int):
+    scene = _scene_file("demo-two-scale.toml")
     return scene.model_copy(update={"material": scene.material.model_copy(update={"n_grains": n_grains})})
+
+
+#: the full benchmark's second DEM case: the RVE job of the biaxial two-scale scene
+SCENE_RVE_LABEL = ("biaxial-two-scale-smooth RVE (0.2 % axial step: 1e-6 strain per DEM step + 500 "
+                   "fixed steps)")
+_DF_BIAXIAL = np.array([[5e-4, 0.0], [0.0, -2e-3]])  # one 0.2 % step of the biaxial test
 
 
 def _dem_rve(scene):
@@ -240,20 +250,22 @@ def _dem(r: Result) -> float:
     return float(r.info["time_s"])
 
 
-def _iteration_jobs(params: dict, key_of, trial_of, n_gp: int, trace: bool) -> list[Job]:
+def _iteration_jobs(params: dict, key_of, trial_of, n_gp: int, trace: bool,
+                    dF: np.ndarray = _DF) -> list[Job]:
     """One Newton iteration: per Gauss point a base job (stores its trial) and 4 perturbed jobs
-    loaded in the base job's sub-steps (``_substeps_like``), as the RVE material sends them."""
+    loaded in the base job's sub-steps (``_substeps_like``), as the RVE material sends them;
+    ``dF`` is the base increment."""
     eps = 2e-5
     extra = {"_trace": True} if trace else {}
     jobs = []
     for g in range(n_gp):
         jobs.append(Job(kind="dem", run="dem", gp=g, step=1, snapshot_key=key_of(g), trial_key=trial_of(g),
-                        params={**params, **extra}, dF=_DF))
+                        params={**params, **extra}, dF=dF))
         for m in range(4):
-            d = _DF.copy()
+            d = dF.copy()
             d[m // 2, m % 2] += eps
             jobs.append(Job(kind="dem", run="dem", gp=g, step=1, snapshot_key=key_of(g),
-                            params={**params, **extra, "_substeps_like": _DF.ravel().tolist()}, dF=d))
+                            params={**params, **extra, "_substeps_like": dF.ravel().tolist()}, dF=d))
     return jobs
 
 
@@ -300,7 +312,7 @@ def stage_ledger(t_start: float, t_end: float, results: list[Result]) -> dict:
     return out
 
 
-def _dem_jobs_one_at_a_time(params: dict, snapshot: bytes, n_jobs: int) -> dict:
+def _dem_jobs_one_at_a_time(params: dict, snapshot: bytes, n_jobs: int, dF: np.ndarray = _DF) -> dict:
     """Per-job overhead of ``dem`` jobs sent one at a time to 1 worker (local store): round trip
     minus the worker's DEM time (``run_increment``), against the DEM time of the same job in-process."""
     from femdem_rve.from_scene import params_from_dict
@@ -314,7 +326,7 @@ def _dem_jobs_one_at_a_time(params: dict, snapshot: bytes, n_jobs: int) -> dict:
     store.put(key, snapshot)
     dp = params_from_dict(params)
     state = decode_rve(snapshot)
-    inproc = [run_increment(state, _DF, dp)[1].time_s for _ in range(max(5, n_jobs // 4))]
+    inproc = [run_increment(state, dF, dp)[1].time_s for _ in range(max(5, n_jobs // 4))]
     trips, dems, stores = [], [], []
     with Broker() as broker, LocalPool(1, broker.backend_url, url, worker_args=["--prefetch", "1"]):
         broker.wait_for_workers(1, 300)
@@ -322,7 +334,7 @@ def _dem_jobs_one_at_a_time(params: dict, snapshot: bytes, n_jobs: int) -> dict:
             for i in range(n_jobs + 5):
                 job = Job(kind="dem", run="one", gp=0, step=1, snapshot_key=key,
                           trial_key=K.snapshot_key("one", 0, 1, f"trial.{i:06d}"),
-                          params={**params, "_tangent": False, "_mode": None}, dF=_DF)
+                          params={**params, "_tangent": False, "_mode": None}, dF=dF)
                 t0 = time.perf_counter()
                 (r,) = client.map([job])
                 if i >= 5:
@@ -420,7 +432,8 @@ def ab_overhead(params: dict, snapshot: bytes, n_gp: int, rounds: int,
     return out
 
 
-def _dem_service(scene, label: str, n_gp: int, repeats: int, ab_rounds: int = 0) -> dict:
+def _dem_service(scene, label: str, n_gp: int, repeats: int, ab_rounds: int = 0,
+                 dF: np.ndarray = _DF) -> dict:
     """One Newton iteration's jobs (per Gauss point 1 base + 4 perturbed ``dem`` jobs) through the
     service with 1 and 2 workers: wall time, DEM time, overhead fraction, its stage ledger and the
     speed-up (see ``dem_setup`` in :func:`run_service_bench`); ``ab_rounds`` > 0: also
@@ -434,6 +447,7 @@ def _dem_service(scene, label: str, n_gp: int, repeats: int, ab_rounds: int = 0)
         store.put(K.snapshot_key("dem", g, 0, "init"), snapshot)
     n_jobs = 5 * n_gp
     out: dict = {"scene": label, "relaxation": scene.solver.dem.relaxation, "n_grains": n_grains,
+                 "dF": dF.tolist(),
                  "snapshot_bytes": len(snapshot), "gauss_points": n_gp, "jobs_per_iteration": n_jobs,
                  "repeats": repeats}
     walls: dict[int, list[float]] = {}
@@ -449,7 +463,8 @@ def _dem_service(scene, label: str, n_gp: int, repeats: int, ab_rounds: int = 0)
                 for it in range(repeats + 1):  # iteration 0 warms caches
                     tag = K.trial_tag(it + 100 * n_workers)
                     jobs = _iteration_jobs(params, lambda g: K.snapshot_key("dem", g, 0, "init"),
-                                           lambda g: K.snapshot_key("dem", g, 1, tag), n_gp, trace=True)
+                                           lambda g: K.snapshot_key("dem", g, 1, tag), n_gp, trace=True,
+                                           dF=dF)
                     c0 = sum(_cpu_s(pid) for pid in pool.pids()) + time.process_time()
                     t0 = time.perf_counter()
                     results = client.map(jobs)
@@ -483,7 +498,7 @@ def _dem_service(scene, label: str, n_gp: int, repeats: int, ab_rounds: int = 0)
         out[f"wall_s_{sfx}"] = med(w)
     out["speedup_2_workers"] = med(walls[1]) / med(walls[2])
     out["speedup_2_workers_best"] = min(walls[1]) / min(walls[2])
-    out["one_at_a_time"] = _dem_jobs_one_at_a_time(params, snapshot, 20 if repeats <= 3 else 100)
+    out["one_at_a_time"] = _dem_jobs_one_at_a_time(params, snapshot, 20 if repeats <= 3 else 100, dF)
     if ab_rounds > 0:
         out["ab_write_behind"] = ab_overhead(params, snapshot, n_gp, ab_rounds)
     return out
@@ -499,7 +514,7 @@ def run_service_bench(quick: bool = False, out_dir: str | os.PathLike | None = N
     n_jobs, repeats, n_lat = (5000, 2, 50) if quick else (20000, 3, 300)
     bar = progress.current()  # phases: 4 throughput configurations, the overheads, the DEM runs
     if bar is not None:
-        bar.set_total(4 + 1 + (1 if quick else 2))
+        bar.set_total(4 + 1 + (1 if quick else 3))
     load0 = os.getloadavg()
     throughput = {}
     cpu: dict[str, list[float]] = {}
@@ -538,12 +553,18 @@ def run_service_bench(quick: bool = False, out_dir: str | os.PathLike | None = N
         if not quick:
             dem_runs.append(_dem_service(_demo_scene(100), "demo-two-scale (fixed 200 relaxation steps)", 16, 5))
             progress.advance(info="DEM jobs, demo scene")
-        dem_runs.append(_dem_service(default_scene(), "scene defaults (400 grains, relaxation to tolerance)",
-                                     4 if quick else 16, 5, ab_rounds=10))
+        main_dem = _dem_service(default_scene(), "scene defaults (400 grains, relaxation to tolerance)",
+                                4 if quick else 16, 5, ab_rounds=10)
+        dem_runs.append(main_dem)
         progress.advance(info="DEM jobs, scene defaults")
+        if not quick:  # what the overhead is on the RVE job of a production scene
+            dem_runs.append(_dem_service(_scene_file("biaxial-two-scale-smooth.toml"), SCENE_RVE_LABEL,
+                                         16, 3, dF=_DF_BIAXIAL))
+            progress.advance(info="DEM jobs, biaxial scene")
     else:
-        progress.advance(1 if quick else 2, info=f"DEM skipped: {dem_reason}")
-    main_dem = dem_runs[-1] if dem_runs else None
+        main_dem = None
+        progress.advance(1 if quick else 3, info=f"DEM skipped: {dem_reason}")
+    scene_rve = next((r for r in dem_runs if r["scene"] == SCENE_RVE_LABEL), None)
     result = {
         "date": _dt.date.today().isoformat(),
         "quick": quick,
@@ -573,6 +594,8 @@ def run_service_bench(quick: bool = False, out_dir: str | os.PathLike | None = N
         "wall_write_behind_over_sync_put": (main_dem["ab_write_behind"]["wall_ratio"]
                                             if main_dem and "ab_write_behind" in main_dem else None),
         "overhead_goal_fraction": 0.02,
+        "scene_rve_overhead_fraction": scene_rve["overhead_fraction"] if scene_rve else None,
+        "scene_rve_dem_s_per_job": scene_rve["dem_s_per_job_median"] if scene_rve else None,
         "speedup_2_workers": main_dem["speedup_2_workers"] if main_dem else None,
         "dem": dem_runs,
         "dem_setup": ("one Newton iteration: per Gauss point 1 base (stores its trial) + 4 perturbed "
@@ -589,7 +612,9 @@ def run_service_bench(quick: bool = False, out_dir: str | os.PathLike | None = N
                       "perf_counter stamps of _trace jobs (one clock for the processes of this host), "
                       "medians over the iterations per job; speedup_2_workers = median wall(1) / "
                       "median wall(2) (best: min / min); the headline values are those of the "
-                      "scene-defaults RVE (400 grains, relaxation to tolerance); one_at_a_time: jobs "
+                      "scene-defaults RVE (400 grains, relaxation to tolerance); scene_rve_*: the "
+                      "same for the RVE job of scenes/biaxial-two-scale-smooth.toml (full run only); "
+                      "one_at_a_time: jobs "
                       "sent singly to 1 worker, overhead = round trip - DEM time in the worker, as a "
                       "fraction of that DEM time; overhead_cpu_fraction = (CPU time of worker processes "
                       "+ client/broker process - CPU time of the DEM calls) / CPU time of the DEM calls "
