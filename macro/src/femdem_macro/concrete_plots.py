@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_curves", "plot_fracture", "plot_strength_velocity"]
+__all__ = ["plot_curves", "plot_fracture", "plot_strength_velocity", "plot_softening"]
 
 
 def _plt():
@@ -95,6 +95,32 @@ def plot_strength_velocity(rows: dict[str, list[tuple[float, float]]], path: Pat
     for a in (ax, axr):
         a.grid(alpha=0.3, which="both")
         a.legend(fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
+
+
+def plot_softening(curves: dict[str, list[tuple[str, np.ndarray, np.ndarray]]], path: Path, title: str) -> Path:
+    """Two panels, compression and tension: ``curves[mode]`` = [(label, strain (R,) [-], stress (R,) [Pa])]
+    (tension drawn positive), dotted lines at 0.9 and 0.3 of the first curve's peak."""
+    plt = _plt()
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    for ax, mode in zip(axes, ("compression", "tension")):
+        s = -1.0 if mode == "tension" else 1.0
+        for label, e, sig in curves.get(mode, []):
+            ax.plot(s * np.asarray(e) * 1e3, s * np.asarray(sig) / 1e6, label=label, lw=1.2)
+        if curves.get(mode):
+            pk = float(np.max(np.abs(curves[mode][0][2]))) / 1e6
+            for q in (0.9, 0.3):
+                ax.axhline(q * pk, color="0.6", lw=0.6, ls=":")
+        ax.set_xlabel(("tensile" if s < 0 else "compressive") + " strain [‰]")
+        ax.set_ylabel(("tensile" if s < 0 else "compressive") + " stress [MPa]")
+        ax.set_title(mode)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(title)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=130)

@@ -10,7 +10,9 @@ figures to ``docs/figures/concrete-*.png``):
 * velocity (Fig. 7): platen velocity sweep, dynamic mode, on a reduced grading (d_min = 4 mm)
   because the step count grows as 1 / velocity, with the inertial number of each run;
 * interaction factor (full run only): gamma = 1 ... 1.8 on the dense packing, unscaled stresses;
-* sensitivity: each contact parameter changed alone, compression peak (d_min = 2 mm).
+* sensitivity: each contact parameter changed alone, compression peak (d_min = 2 mm);
+* bond softening (full run only): quasi-static (2.5 mm/s) compression and tension, brittle bonds and
+  softening ratios :data:`femdem_macro.concrete_softening.RATIOS` (d_min = 4 mm), post-peak branch.
 
 ``quick=True`` shrinks every study (d_min >= 2 mm, fewer velocities) to run in about a minute.
 """
@@ -48,12 +50,14 @@ def _specimen(comp: bool, d_min: float, d_max: float, gamma: float, seed: int):
 
 def uniaxial_case(mode: str, d_min: float, velocity: float = 0.025, seed: int = 1, gamma: float = GAMMA,
                   d_max: float = 16e-3, keep: bool = False, stress_scale: float = STRESS_SCALE,
-                  **overrides) -> dict:
+                  softening: float | None = None, stop_fraction: float = 0.5, **overrides) -> dict:
     """One uniaxial test (square in compression, dog-bone in tension); returns the summary
     (peak [Pa], strain at peak [-], crack orientation, run time [s], the inertial number
     ``I = (v / H) d50 sqrt(rho / peak)`` [-] and the wave transits before the peak
     ``strain_at_peak sqrt(E_sec / rho) / v`` [-]) and, with ``keep``, the curve and the final
-    arrays under ``"_res"`` / ``"_spec"``."""
+    arrays under ``"_res"`` / ``"_spec"``.  ``softening``: bond softening ratio (None: brittle bonds,
+    :func:`femdem_rve.specimen.run_uniaxial`); ``stop_fraction``: stop once the stress fell below this
+    fraction of the peak after it."""
     import math
 
     from femdem_rve.params import DemParams
@@ -67,13 +71,14 @@ def uniaxial_case(mode: str, d_min: float, velocity: float = 0.025, seed: int = 
     spec = _specimen(comp, d_min, d_max, gamma, seed)
     t0 = time.perf_counter()
     res = run_uniaxial(spec, params, mode=mode, velocity=velocity, final_strain=0.01 if comp else 0.002,
-                       clamp_depth=0.015 if comp else 0.02, stop_fraction=0.5, stress_scale=stress_scale)
+                       clamp_depth=0.015 if comp else 0.02, stop_fraction=stop_fraction, stress_scale=stress_scale,
+                       softening=softening)
     out = curve_summary(res.strain, res.stress, res.kinetic, not comp)
     k = failure_step(res)
     height = 0.10 if comp else 0.15
     rho = params.density * stress_scale
     pk, ep = max(out["peak_stress"], 1e-30), max(out["strain_at_peak"], 1e-30)
-    out.update(mode=mode, d_min=d_min, d_max=d_max, velocity=velocity, seed=seed, gamma=gamma,
+    out.update(mode=mode, d_min=d_min, d_max=d_max, velocity=velocity, seed=seed, gamma=gamma, softening=softening,
                stress_scale=stress_scale, n=spec.info["n"], bonds=spec.info["bonds"],
                d50_mass=spec.info["d50_mass"], d50_number=spec.info["d50_number"],
                specimen={k2: spec.info.get(k2) for k2 in ("area_fraction_final", "bond_coordination", "growth",
@@ -102,10 +107,13 @@ GAMMAS = [1.0, 1.05, 1.2, 1.5, 1.8]
 def case_count(quick: bool) -> int:
     """Uniaxial runs of :func:`reproduce_concrete`: baseline 3, grading 2·len(d_min), velocity
     len(v_compression) + len(v_tension), sensitivity 1 + 8, seed scatter 3·3, and (full run only)
-    the interaction-factor study 3·len(GAMMAS) (the progress bar's total)."""
+    the interaction-factor study 3·len(GAMMAS) and the softening study 2·len(RATIOS) (the progress
+    bar's total)."""
+    from .concrete_softening import RATIOS
+
     vel = VELOCITIES_QUICK if quick else VELOCITIES
     return (3 + 2 * (2 if quick else 3) + len(vel["compression"]) + len(vel["tension"]) + 9 + 9
-            + (0 if quick else 3 * len(GAMMAS)))
+            + (0 if quick else 3 * len(GAMMAS) + 2 * len(RATIOS)))
 
 
 def _strip(d: dict) -> dict:
@@ -213,6 +221,9 @@ def reproduce_concrete(quick: bool = False, out_dir: Path | str | None = None, f
                          "ratio_same_params": ts["peak_stress"] / c["peak_stress"],
                          "nx2_compression": c["crack"]["nx2_broken"], "nx2_tension": t["crack"]["nx2_broken"]})
         doc["gamma_study"] = {"d_min": 2e-3, "stress_scale": 1.0, "rows": rows}
+        from .concrete_softening import softening_study
+
+        doc["softening"] = softening_study(figure=figs / "concrete-softening.png")
     doc["total_s"] = time.perf_counter() - t0
     res_dir = Path(results_dir)
     res_dir.mkdir(parents=True, exist_ok=True)
@@ -300,5 +311,11 @@ def markdown_tables(doc: dict) -> str:
                        f"{r['strain_at_peak'] * 1e3:.2f} | {r['tension'] / 1e6:.3f} | "
                        f"{r['tension_comp_params'] / 1e6:.3f} | {r['ratio_tension_params']:.3f} | "
                        f"{r['ratio_same_params']:.3f} | {r['nx2_compression']:.2f} / {r['nx2_tension']:.2f} |")
+    if "softening" in doc:
+        from .concrete_softening import markdown_table
+
+        so = doc["softening"]
+        out += ["", f"**Bond softening** (d_min = {so['d_min'] * 1e3:g} mm, {so['velocity'] * 1e3:g} mm/s, run to 0.1 "
+                "of the peak)", "", markdown_table(so)]
     out += ["", f"Total run time {doc['total_s']:.0f} s."]
     return "\n".join(out)

@@ -96,7 +96,7 @@ def run_specimen_scene(scene: DemScene, out_dir: Path, *, on_event: Callable | N
                        mass_scale=ld.mass_scale, n_records=ld.records,
                        stop_fraction=ld.stop_fraction or None,
                        snapshots=ld.vtk_frames if scene.output.vtk else 0, progress=progress,
-                       stress_scale=ld.stress_scale)
+                       stress_scale=ld.stress_scale, softening=scene.material.contact.softening_ratio)
     tension = ld.mode == "tension"
     summ = curve_summary(res.strain, res.stress, res.kinetic, tension)
     k_fail = failure_step(res)
@@ -104,10 +104,13 @@ def run_specimen_scene(scene: DemScene, out_dir: Path, *, on_event: Callable | N
     orient = broken_bond_orientation(spec.x, res.bonds, at_fail)
     orient["at_step"] = k_fail
     summary = {"kind": "dem", "name": scene.name, "completed": True, "mode": ld.mode,
-               "specimen": spec.info, "stress_scale": ld.stress_scale, "dt": res.dt, "dem_steps": res.steps,
+               "specimen": spec.info, "stress_scale": ld.stress_scale,
+               "softening_ratio": scene.material.contact.softening_ratio, "dt": res.dt, "dem_steps": res.steps,
                "core_seconds": time.perf_counter() - t0,
                "broken_bonds": int((~res.alive).sum()), "broken_in_tension": int((res.break_mode == 1).sum()),
                "broken_in_shear": int((res.break_mode == 2).sum()), "crack_orientation": orient, **summ}
+    if res.bond_kappa is not None:
+        summary["damaged_intact_bonds"] = int(((res.bond_kappa > 1.0) & res.alive).sum())
     doc = {"format": "femdem-results/1", "kind": "dem", "name": scene.name,
            "curve": {"strain": res.strain.tolist(), "stress": res.stress.tolist(),
                      "kinetic_energy": res.kinetic.tolist(), "broken": res.broken.tolist()},

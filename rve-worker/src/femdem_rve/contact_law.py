@@ -25,7 +25,9 @@ schemes that carry the spin in ``L``).
 
 The law of one pair is :func:`pair_force` (pure, also called by the bounded specimens'
 kernel); :func:`contact_forces` is the cell loop around it (periodic branch vector,
-history arrays, rolling resistance, stress sums).
+history arrays, rolling resistance, stress sums).  A bond with linear softening
+(:func:`softening_bond`) is an option of the specimens only: the periodic cell passes
+``soft = None``.
 
 Effects off are passed as ``None`` (``bonded``, ``mr``, ``zeta``): numba compiles a
 separate specialisation where the ``is None`` branches are pruned, so an effect that
@@ -36,12 +38,100 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["contact_forces", "pair_force"]
+__all__ = ["contact_forces", "pair_force", "softening_bond", "bond_integrity"]
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def bond_integrity(kappa, soft):
+    """Integrity ``1 - D`` [-] of a softening bond with damage history ``kappa`` and softening
+    ratio ``soft = r``: 1 for ``kappa <= 1`` (elastic), ``(1 - (kappa - 1) / r) / kappa`` on the
+    softening branch (secant to the linear envelope), 0 from ``kappa >= 1 + r`` (removed)."""
+    if kappa <= 1.0:
+        return 1.0
+    w = (1.0 - (kappa - 1.0) / soft) / kappa
+    return w if w > 0.0 else 0.0
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def softening_bond(d, nx, ny, ri, rj, delta, kn, ks_kn, tan_mu, dux, duy, wdt, dt, omega_i,
+                   omega_j, fs_old, fn_min, fs_max, zeta, mass_i, mass_j, soft, kappa):
+    """An intact bond with linear softening (a cohesive law with a finite softening length);
+    the part of :func:`pair_force` that replaces the brittle bond when ``soft`` is given.
+
+    Undamaged (effective) forces: ``F_n0 = kn delta`` (``delta = d_eq - d``, compression
+    positive), ``F_s0 <- F_s0 - ks dut`` (incremental, as the brittle bond).  Their use of the
+    bond's strength is ``f = max(-F_n0 / F_n,min, |F_s0| / (F_s,max + max(F_n0, -F_n,min) tan mu))``
+    (the brittle bond's two failure criteria, so the elastic limit ``f = 1`` is the brittle
+    bond's strength); the damage history ``kappa`` is the largest ``f`` above 1 reached so far
+    (irreversible; 0 while the bond has never reached its strength).
+    Integrity ``w = 1 - D`` (:func:`bond_integrity`) follows from the linear envelope: on
+    monotonic loading the force falls linearly from the strength at ``f = 1`` to zero at
+    ``f = 1 + r``; in pure tension ``F = F_n,min (1 - (u - u0) / w_c)`` with the opening
+    ``u = -delta``, ``u0 = F_n,min / kn`` and the softening length ``w_c = r u0`` [m], so the
+    work to full separation is ``F_n,min u0 (1 + r) / 2`` [J/m] (per metre thickness); in
+    shear likewise with ``u0 = (F_s,max + F_n0 tan mu) / ks``.  Forces carried:
+    ``F_n = F_n0`` in compression (a closed crack transmits compression undamaged),
+    ``w F_n0`` in tension, ``F_s = w F_s0`` (unloading and reloading are elastic along the
+    secant ``w k``, at reduced stiffness and strength); the normal dashpot acts undamaged.
+    The bond is removed when ``kappa >= 1 + r``: ``broken`` is 1 when the tensile term of
+    ``f`` dominates, else 2; the pair then acts as an unbonded frictional contact (inactive
+    when ``delta <= 0``), as after a brittle failure.  ``fs_old`` is the carried (damaged)
+    force ``w(kappa) F_s0``.  Returns :func:`pair_force`'s tuple.
+    """
+    inv_rs = 1.0 / (ri + rj)
+    tx = -ny
+    ty = nx
+    ai = d * ri * inv_rs
+    aj = d * rj * inv_rs
+    dun = dux * nx + duy * ny
+    dut = dux * tx + duy * ty - wdt * d - (omega_i * ai + omega_j * aj) * dt
+    ks = ks_kn * kn
+    fs0 = fs_old
+    if kappa > 1.0:
+        w_old = bond_integrity(kappa, soft)
+        fs0 = fs_old / w_old if w_old > 0.0 else 0.0
+    fs0 -= ks * dut
+    fn0 = kn * delta
+    # utilisations, evaluated only where they exceed the history (no division on the elastic path)
+    kref = max(kappa, 1.0)
+    ut = 0.0
+    if fn0 < -kref * fn_min:
+        ut = -fn0 / fn_min if fn_min > 0.0 else np.inf
+    us = 0.0
+    den = fs_max + max(fn0, -fn_min) * tan_mu
+    if abs(fs0) > kref * den:
+        us = abs(fs0) / den if den > 0.0 else np.inf
+    k_new = max(kappa, ut, us)
+    if k_new >= 1.0 + soft:
+        brk = 1 if ut >= us else 2
+        if delta <= 0.0:
+            return False, brk, 0.0, 0.0, 0.0, 0.0, fn0, ai, aj, k_new
+        fsmax = max(fn0 * tan_mu, 0.0)
+        fsc = fs0
+        if abs(fsc) > fsmax:
+            fsc = fsmax if fsc > 0.0 else -fsmax
+        fnt = fn0
+        brk_state = brk
+    elif k_new > 1.0:
+        w = bond_integrity(k_new, soft)
+        fnt = fn0 if fn0 >= 0.0 else w * fn0
+        fsc = w * fs0
+        brk_state = 0
+    else:
+        fnt = fn0
+        fsc = fs0
+        brk_state = 0
+    if zeta is not None:
+        meff = mass_i * mass_j / (mass_i + mass_j)
+        fnt = fnt - 2.0 * zeta * np.sqrt(meff * kn) * (dun / dt)
+    fx = fnt * nx + fsc * tx
+    fy = fnt * ny + fsc * ty
+    return True, brk_state, fx, fy, fsc, fnt, fn0, ai, aj, k_new
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def pair_force(lx, ly, ri, rj, d_eq, kn, ks_kn, tan_mu, dux, duy, wdt, dt, omega_i, omega_j,
-               fs_old, is_bonded, fn_min, fs_max, zeta, mass_i, mass_j):
+               fs_old, is_bonded, fn_min, fs_max, zeta, mass_i, mass_j, soft, kappa):
     """The contact law for one disc pair (no array access: shared by the periodic cell and
     the bounded specimens, :mod:`femdem_rve.specimen.kernel`).
 
@@ -56,15 +146,19 @@ def pair_force(lx, ly, ri, rj, d_eq, kn, ks_kn, tan_mu, dux, duy, wdt, dt, omega
     is_bonded : intact bond; fn_min, fs_max : its tensile and cohesive strength [N/m]
         (used only when bonded).
     zeta : dashpot ratio or None (branch pruned); mass_i, mass_j [kg/m].
+    soft : softening ratio ``r = w_c / u_0`` [-] of a bonded pair, or None (the brittle
+        bond; branch pruned); kappa : the bond's damage history (see
+        :func:`softening_bond`; 0 for a fresh bond, passed through unchanged when ``soft``
+        is None or the pair is not bonded).
 
     Returns
     -------
-    ``(active, broken, fx, fy, fs, fn, fn_el, ai, aj)``: ``active`` False when the pair
+    ``(active, broken, fx, fy, fs, fn, fn_el, ai, aj, kappa)``: ``active`` False when the pair
     exerts no force this step (a bond that broke with ``delta <= 0``: reset the history);
     ``broken`` 0, 1 (tension) or 2 (shear) when the bond broke this step; ``(fx, fy)``
     force on j [N/m] (``-f`` on i); ``fs`` the new tangential force, ``fn`` the total
     normal force (dashpot included), ``fn_el = kn delta``; ``ai, aj`` the lever arms [m]
-    (torques ``-ai fs`` on i and ``-aj fs`` on j).
+    (torques ``-ai fs`` on i and ``-aj fs`` on j); ``kappa`` the new damage history.
     """
     d = np.sqrt(lx * lx + ly * ly)
     inv_d = 1.0 / d
@@ -77,12 +171,17 @@ def pair_force(lx, ly, ri, rj, d_eq, kn, ks_kn, tan_mu, dux, duy, wdt, dt, omega
     fn_el = kn * delta
     bond = is_bonded
     brk = 0
+    if soft is not None:
+        if bond:
+            return softening_bond(d, nx, ny, ri, rj, delta, kn, ks_kn, tan_mu, dux, duy, wdt, dt,
+                                  omega_i, omega_j, fs_old, fn_min, fs_max, zeta, mass_i, mass_j,
+                                  soft, kappa)
     if bond:
         if fn_el < -fn_min:
             bond = False
             brk = 1
             if delta <= 0.0:
-                return False, brk, 0.0, 0.0, 0.0, 0.0, fn_el, 0.0, 0.0
+                return False, brk, 0.0, 0.0, 0.0, 0.0, fn_el, 0.0, 0.0, kappa
     ai = d * ri * inv_rs
     aj = d * rj * inv_rs
     dun = dux * nx + duy * ny
@@ -104,11 +203,11 @@ def pair_force(lx, ly, ri, rj, d_eq, kn, ks_kn, tan_mu, dux, duy, wdt, dt, omega
             brk = 2
             fsmax = max(fn_el * tan_mu, 0.0)
             if delta <= 0.0:
-                return False, brk, 0.0, 0.0, 0.0, 0.0, fn_el, ai, aj
+                return False, brk, 0.0, 0.0, 0.0, 0.0, fn_el, ai, aj, kappa
         fsc = fsmax if fsc > 0.0 else -fsmax
     fx = fnt * nx + fsc * tx
     fy = fnt * ny + fsc * ty
-    return True, brk, fx, fy, fsc, fnt, fn_el, ai, aj
+    return True, brk, fx, fy, fsc, fnt, fn_el, ai, aj, kappa
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -172,9 +271,9 @@ def contact_forces(s, u, omega, radius, mass, h, ldt, wdt, dt,
             fs_max = coh_pa * 2.0 * min(ri, rj)
         dux = (u[j, 0] - u[i, 0]) * dt + l00 * lx + l01 * ly
         duy = (u[j, 1] - u[i, 1]) * dt + l10 * lx + l11 * ly
-        act, brk, fx, fy, fsc, fnt, fn_el, ai, aj = pair_force(
+        act, brk, fx, fy, fsc, fnt, fn_el, ai, aj, _ = pair_force(
             lx, ly, ri, rj, rsum, kn, ks_kn, tan_mu, dux, duy, wdt, dt, omega[i], omega[j],
-            fs[c], is_bonded, fn_min, fs_max, zeta, mass[i], mass[j])
+            fs[c], is_bonded, fn_min, fs_max, zeta, mass[i], mass[j], None, 0.0)
         if bonded is not None:
             if brk != 0:
                 bonded[c] = 0

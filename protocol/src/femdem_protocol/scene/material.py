@@ -83,6 +83,14 @@ class Contact(SceneModel):
     friction_deg: interval(0, 90, hi_open=True, description="Inter-particle friction angle μ [deg].") = 30.0
     cohesion: interval(0, None, description="Bond cohesion c [Pa]; bond shear strength F_s,max = c·2·min(R1,R2)·1 m.") = 0.0
     tensile_strength: interval(0, None, description="Bond tensile resistance [Pa]; F_n,min = t·2·min(R1,R2)·1 m.") = 0.0
+    softening_ratio: interval(
+        0, None, lo_open=True,
+        description="Optional bond softening (default off: brittle bonds, the paper's): past its strength a "
+        "bond's force falls linearly to zero over softening_ratio × its elastic limit displacement "
+        "(w_c = r·F_n,min/k_n in tension, r·F_s,max/k_s in shear), damaged bonds unload elastically at reduced "
+        "stiffness and strength (irreversible), and a fully softened bond is removed; work of separation per "
+        "bond F_n,min²(1 + r)/(2 k_n) [J/m]. Bounded specimens only (loading.type = 'uniaxial-platen') [-].",
+    ) | None = None
     rolling_stiffness: interval(0, None, description="Rolling stiffness factor β: k_r = β·k_s·R_eff² [-].") = 0.0
     rolling_limit: interval(0, None, description="Rolling limit η: |M| ≤ η·R_eff·F_n [-].") = 0.0
 

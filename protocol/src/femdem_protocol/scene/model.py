@@ -30,6 +30,8 @@ def _check_physics(material: RveMaterial, physics: Physics) -> None:
         if c.cohesion == 0.0 and c.tensile_strength == 0.0:
             raise ValueError("material.contact.cohesion: physics.bonds is on, so give cohesion or tensile_strength > 0")
     else:
+        if c.softening_ratio is not None:
+            raise ValueError(f"material.contact.softening_ratio: is {c.softening_ratio:g} but physics.bonds is off")
         for name in ("cohesion", "tensile_strength"):
             if getattr(c, name) != 0.0:
                 raise ValueError(f"material.contact.{name}: is {getattr(c, name):g} Pa but physics.bonds is off")
@@ -70,6 +72,9 @@ class DemScene(_SceneBase):
     @model_validator(mode="after")
     def _physics(self) -> "DemScene":
         _check_physics(self.material, self.physics)
+        if self.material.contact.softening_ratio is not None and self.loading.type != "uniaxial-platen":
+            raise ValueError("material.contact.softening_ratio: bond softening is implemented for bounded specimens "
+                             "(loading.type = 'uniaxial-platen') only, not for the periodic RVE")
         return self
 
 
@@ -82,6 +87,9 @@ class TwoScaleScene(_SceneBase):
     @model_validator(mode="after")
     def _physics(self) -> "TwoScaleScene":
         _check_physics(self.material, self.physics)
+        if self.material.contact.softening_ratio is not None:
+            raise ValueError("material.contact.softening_ratio: bond softening is implemented for bounded specimens "
+                             "(kind = 'dem', loading.type = 'uniaxial-platen') only, not for the periodic RVEs")
         if self.macro.material.model != "rve" and self.solver.macro.tangent == "contact-network":
             raise ValueError("solver.macro.tangent: 'contact-network' needs macro.material.model = 'rve'")
         if self.macro.material.model == "rve" and self.solver.macro.tangent == "exact":

@@ -150,6 +150,8 @@ class UniaxialResult:
     x : (n, 2) final centres [m]; radius (n,); bonds (nb, 2); alive (nb,) bool;
     break_step : (nb,) step of failure (-1 intact); break_mode : (nb,) 0 intact,
     1 tension, 2 shear; dt [s]; steps; wall_s; contacts : (m, 2) frictional pairs.
+    bond_kappa : (nb,) damage history of softening bonds [-] (``kappa <= 1`` undamaged,
+    integrity ``femdem_rve.contact_law.bond_integrity``), None for brittle bonds.
     """
 
     strain: np.ndarray
@@ -170,13 +172,15 @@ class UniaxialResult:
     steps: int
     wall_s: float
     snapshots: list = field(default_factory=list)
+    bond_kappa: np.ndarray | None = None
 
 
 def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: float,
                  final_strain: float, grip: str | None = None, clamp_depth: float = 0.02,
                  wall_friction_deg: float | None = None, mass_scale: float = 1.0,
                  n_records: int = 400, stop_fraction: float | None = 0.2,
-                 snapshots: int = 0, progress=None, stress_scale: float = 1.0) -> UniaxialResult:
+                 snapshots: int = 0, progress=None, stress_scale: float = 1.0,
+                 softening: float | None = None) -> UniaxialResult:
     """Drive the top platen at ``velocity`` [m/s] until ``final_strain`` [-].
 
     Parameters
@@ -190,10 +194,16 @@ def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: floa
         the peak (None: run to ``final_strain``).
     snapshots : number of intermediate states kept (positions and alive bonds).
     stress_scale : factor on E, the bond strengths and the density (:func:`scale_stresses`).
+    softening : bond softening ratio ``r = w_c / u0`` [-] (> 0): past its strength a bond
+        softens linearly over ``r`` times its elastic limit displacement and is removed when
+        fully softened (:func:`femdem_rve.contact_law.softening_bond`); None: brittle bonds.
+        A ratio (not a length) keeps the ``stress_scale`` similarity exact.
     """
     params = scale_stresses(params, stress_scale)
     if mode not in ("compression", "tension"):
         raise ValueError("mode must be 'compression' or 'tension'")
+    if softening is not None and not (math.isfinite(softening) and softening > 0.0):
+        raise ValueError(f"softening: must be a finite ratio > 0 (or None for brittle bonds), got {softening!r}")
     grip = grip or ("clamp-slide" if mode == "compression" else "clamp")
     x = spec.x.copy()
     r = spec.radius.copy()
@@ -214,6 +224,8 @@ def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: floa
     bfs = np.zeros(nb); bfn = np.zeros(nb)
     balive = np.ones(nb, np.uint8) if on else np.zeros(nb, np.uint8)
     bbreak = -np.ones(nb, np.int64)
+    bkappa = np.zeros(nb)
+    soft = None if softening is None else float(softening)
     cap = 8 * n + 64
     ci = np.zeros(cap, np.int32); cj = np.zeros(cap, np.int32)
     cfs = np.zeros(cap); cfn = np.zeros(cap)
@@ -257,7 +269,8 @@ def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: floa
         rec = np.zeros((k // rec_every + 1, len(REC_COLS)))
         while True:
             got = run_specimen_loop(x, v, omega, r, mass, inertia, bi, bj, bkey, spec.d0, bkn,
-                                    bfnmin, bfsmax, bfs, bfn, balive, bbreak, ci, cj, cfs, cfn,
+                                    bfnmin, bfsmax, bfs, bfn, balive, bbreak, bkappa, soft,
+                                    ci, cj, cfs, cfn,
                                     counters, x_build, wseg, wvel, wfs, clamp, slide,
                                     params.E, params.ks_kn, tan_mu, tan_w, zeta, alpha, dt, skin,
                                     k, rec_every, rec, first)
@@ -289,7 +302,8 @@ def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: floa
                     and np.argmax(np.abs(s_all)) < len(s_all) - 5):
                 break
         if snap_every and done // snap_every > len(snaps):
-            snaps.append({"x": x.copy(), "alive": balive.astype(bool).copy(), "step": done})
+            snaps.append({"x": x.copy(), "alive": balive.astype(bool).copy(), "step": done,
+                          **({"kappa": bkappa.copy()} if soft is not None else {})})
     wall = time.perf_counter() - t0
     recs = np.concatenate(rows) if rows else np.zeros((0, len(REC_COLS)))
     disp = (recs[:, 3] - recs[:, 2]) - gap0  # > 0 when the platens separate
@@ -302,7 +316,8 @@ def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: floa
                           break_step=np.where(bbreak >= 0, bbreak, np.where(bbreak == -1, -1, -bbreak - 2)),
                           break_mode=mode_arr, contacts=np.column_stack([ci[:m], cj[:m]]),
                           contact_fn=cfn[:m].copy(), bond_fn=bfn.copy(), dt=dt,
-                          steps=int(counters[0]), wall_s=wall, snapshots=snaps)
+                          steps=int(counters[0]), wall_s=wall, snapshots=snaps,
+                          bond_kappa=bkappa if soft is not None else None)
 
 
 def broken_bond_orientation(x: np.ndarray, bonds: np.ndarray, broken: np.ndarray) -> dict:

@@ -16,12 +16,19 @@ same law on a disc-segment geometry.
   ``F_s,max = c 2 min(Ri, Rj) 1 m``; a bond breaks for good when ``F_n < -F_n,min``
   or ``|F_s| > F_s,max + F_n tan mu``; its pair then becomes an ordinary frictional
   contact (tangential history restarts at zero);
+* optional bond softening (``soft = r``, :func:`femdem_rve.contact_law.softening_bond`):
+  past its strength a bond softens linearly over ``r`` times its elastic limit
+  displacement, damaged (history ``bkappa``), and is removed when fully softened;
+  ``soft = None`` compiles the brittle specialisation (the branch is pruned);
 * walls are segments ``[x1, y1, x2, y2]`` moving with a prescribed velocity; a disc
   may be *clamped* to a wall (``clamp[i] = w``): it moves with the wall and does not
   rotate, and the contact forces it receives are added to the wall's reaction;
 * leapfrog ``v += (f - alpha |f| sign v) / m dt``, ``x += v dt``.
 
 All hot loops are ``@njit(cache=True, nogil=True)``; sums in fixed order (deterministic).
+Numba's cache is keyed on this file's own content: a change in
+:mod:`femdem_rve.contact_law` alone leaves the cached loop with the old pair law compiled
+in, so change this file too (or delete its ``__pycache__``) when the pair law changes.
 """
 from __future__ import annotations
 
@@ -98,14 +105,15 @@ def _rebuild(x, radius, skin, bkey, balive, ci, cj, cfs, m, x_build):
     return nk
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _pair(i, j, x, v, omega, radius, mass, dt, d0, kn, ks_kn, tan_mu, zeta, fsh,
-          fn_min, fs_max, bonded, f, torque):
+          fn_min, fs_max, bonded, f, torque, soft, kappa):
     """Force of one disc-disc interaction by :func:`femdem_rve.contact_law.pair_force`
     (absolute coordinates: branch ``x_j - x_i``, relative displacement ``(v_j - v_i) dt``);
-    returns ``(fs_new, fn, state)`` with state 0 = no contact, 1 = active, 2 = bond broken
-    in tension, 3 = in shear (a bond broken in shear with ``d < d0`` still acts this step
-    as a frictional contact, as in the periodic cell)."""
+    returns ``(fs_new, fn, state, kappa)`` with state 0 = no contact, 1 = active, 2 = bond
+    broken in tension, 3 = in shear (a bond broken in shear with ``d < d0`` still acts this
+    step as a frictional contact, as in the periodic cell), ``kappa`` the bond's new damage
+    history (``soft``, ``kappa``: see :func:`femdem_rve.contact_law.pair_force`)."""
     lx = x[j, 0] - x[i, 0]
     ly = x[j, 1] - x[i, 1]
     ri = radius[i]
@@ -115,20 +123,20 @@ def _pair(i, j, x, v, omega, radius, mass, dt, d0, kn, ks_kn, tan_mu, zeta, fsh,
     else:
         d_eq = ri + rj
         if lx * lx + ly * ly >= d_eq * d_eq:
-            return 0.0, 0.0, 0
-    act, brk, fx, fy, fsc, fnt, fn_el, ai, aj = pair_force(
+            return 0.0, 0.0, 0, kappa
+    act, brk, fx, fy, fsc, fnt, fn_el, ai, aj, kap = pair_force(
         lx, ly, ri, rj, d_eq, kn, ks_kn, tan_mu, (v[j, 0] - v[i, 0]) * dt,
         (v[j, 1] - v[i, 1]) * dt, 0.0, dt, omega[i], omega[j], fsh, bonded, fn_min, fs_max,
-        zeta, mass[i], mass[j])
+        zeta, mass[i], mass[j], soft, kappa)
     if not act:
-        return 0.0, 0.0, 1 + brk if brk else 0
+        return 0.0, 0.0, 1 + brk if brk else 0, kap
     f[j, 0] += fx
     f[j, 1] += fy
     f[i, 0] -= fx
     f[i, 1] -= fy
     torque[i] -= ai * fsc
     torque[j] -= aj * fsc
-    return fsc, fnt, 1 + brk
+    return fsc, fnt, 1 + brk, kap
 
 
 @njit(cache=True, nogil=True)
@@ -179,7 +187,7 @@ def _walls(x, v, omega, radius, mass, dt, e_mod, ks_kn, tan_mu_w, zeta, wseg, wv
 @njit(cache=True, nogil=True)
 def run_specimen_loop(x, v, omega, radius, mass, inertia,
                       bi, bj, bkey, bd0, bkn, bfnmin, bfsmax, bfs, bfn, balive, bbreak,
-                      ci, cj, cfs, cfn, counters, x_build,
+                      bkappa, soft, ci, cj, cfs, cfn, counters, x_build,
                       wseg, wvel, wfs, clamp, slide,
                       e_mod, ks_kn, tan_mu, tan_mu_w, zeta, alpha, dt, skin,
                       n_steps, record_every, rec, force_rebuild):
@@ -193,6 +201,8 @@ def run_specimen_loop(x, v, omega, radius, mass, inertia,
         length [m] and kn [N/m/m]; bfnmin, bfsmax : strengths [N/m]; bfs, bfn : forces
         [N/m] (updated); balive (nb,) uint8; bbreak (nb,) int64 step of failure
         (``-1`` intact, ``step`` in tension, ``-(step + 2)`` in shear).
+    bkappa : (nb,) damage history of softening bonds [-] (updated; read only when ``soft``
+        is not None); soft : softening ratio ``w_c / u0`` [-] or None (brittle bonds).
     ci, cj, cfs, cfn : (cap,) frictional contacts; counters int64 (6,)
         ``[step, m, rebuilds, broken, needed, overflow]``; x_build (n, 2).
     wseg (nw, 4) walls [m], moved by wvel (nw, 2) [m/s]; wfs (n, nw) wall shear history;
@@ -233,9 +243,14 @@ def run_specimen_loop(x, v, omega, radius, mass, inertia,
         for b in range(nb):
             if balive[b] == 0:
                 continue
-            fsn, fnn, st = _pair(bi[b], bj[b], x, v, omega, radius, mass, dt, bd0[b], bkn[b],
-                                 ks_kn, tan_mu, zeta, bfs[b], bfnmin[b], bfsmax[b], True,
-                                 f, torque)
+            kap = 0.0
+            if soft is not None:
+                kap = bkappa[b]
+            fsn, fnn, st, kap = _pair(bi[b], bj[b], x, v, omega, radius, mass, dt, bd0[b], bkn[b],
+                                      ks_kn, tan_mu, zeta, bfs[b], bfnmin[b], bfsmax[b], True,
+                                      f, torque, soft, kap)
+            if soft is not None:
+                bkappa[b] = kap
             if st >= 2:
                 balive[b] = 0
                 bbreak[b] = step if st == 2 else -(step + 2)
@@ -249,8 +264,8 @@ def run_specimen_loop(x, v, omega, radius, mass, inertia,
         for c in range(m):
             i = ci[c]; j = cj[c]
             kn = e_mod * 2.0 * radius[i] * radius[j] / (radius[i] + radius[j])
-            fsn, fnn, st = _pair(i, j, x, v, omega, radius, mass, dt, 0.0, kn, ks_kn, tan_mu,
-                                 zeta, cfs[c], 0.0, 0.0, False, f, torque)
+            fsn, fnn, st, _ = _pair(i, j, x, v, omega, radius, mass, dt, 0.0, kn, ks_kn, tan_mu,
+                                    zeta, cfs[c], 0.0, 0.0, False, f, torque, None, 0.0)
             cfs[c] = fsn
             cfn[c] = fnn
         _walls(x, v, omega, radius, mass, dt, e_mod, ks_kn, tan_mu_w, zeta, wseg, wvel, wfs,

@@ -249,7 +249,8 @@ def compact_in_polygon(poly: np.ndarray, x: np.ndarray, radius: np.ndarray, *, E
         skin = 0.5 * float(r.min())
         while True:
             got = run_specimen_loop(x, v, omega, r, mass, inertia, e_i, e_i, e_k, e_f, e_f, e_f, e_f, e_f, e_f,
-                                    balive, e_k, ci, cj, cfs, cfn, counters, x_build, wseg, wvel, wfs, clamp,
+                                    balive, e_k, e_f, None, ci, cj, cfs, cfn, counters, x_build, wseg, wvel,
+                                    wfs, clamp,
                                     False, E, 0.2, 0.0, 0.0, 0.5, 0.7, dt, skin, chunk, 0, rec, True)
             if got >= 0:
                 break
