@@ -32,6 +32,10 @@ history arrays, rolling resistance, stress sums).  A bond with linear softening
 Effects off are passed as ``None`` (``bonded``, ``mr``, ``zeta``): numba compiles a
 separate specialisation where the ``is None`` branches are pruned, so an effect that
 is off costs nothing in the hot loop.
+
+Numba caches each kernel by its own file: after a change here, the cached callers
+(``integrate.py``, ``specimen/kernel.py``) keep the old law compiled in until their files
+change too or their ``__pycache__`` is removed (a fresh checkout compiles everything).
 """
 from __future__ import annotations
 
