@@ -3,8 +3,10 @@
 Runs pure DEM (to 3 % axial strain: through its peak), two-scale smooth and frictional with the
 paper's perturbation tangent (to 1.4 %, before the peak; RVEs loaded at 1e-6 strain per DEM step)
 and the FEMxDEM-settings pair (contact-network tangent, 1e-3 per step, to 3 %: through the peak) on
-100-grain RVEs with 2 local workers; and a second pure DEM reference with the shear strain held at
-zero (``loading.shear = "strain"``) instead of the shear stress.
+100-grain RVEs with 2 local workers; a second pure DEM reference with the shear strain held at
+zero (``loading.shear = "strain"``) instead of the shear stress; and the platens pair through the
+peak on the scenes' 400-disc RVEs (ΔF at 3e-6 strain per DEM step, 200 fixed steps, tolerance 1 %;
+smooth to 2.8 %, frictional to 2.4 %), where the paper's frictional-vs-smooth difference is resolved.
 """
 from __future__ import annotations
 
@@ -16,10 +18,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from femdem_macro.reproduce_biaxial import compare_curves, continuity, reproduce_biaxial
+from femdem_macro.reproduce_biaxial import (PLATEN_MARGINS, compare_curves, compare_platens, continuity,
+                                            platen_checks, reproduce_biaxial)
 
 ROOT = Path(__file__).resolve().parents[2]
-TWO_SCALE = ("two-scale smooth", "two-scale frictional", "smooth, FEMxDEM settings", "frictional, FEMxDEM settings")
+TWO_SCALE = ("two-scale smooth", "two-scale frictional", "smooth, FEMxDEM settings", "frictional, FEMxDEM settings",
+             "smooth, 400 grains", "frictional, 400 grains")
 LOSS = re.compile(r"^loss of ellipticity at step (\d+), Gauss point (\d+), angle (-?[0-9.]+)°$")
 
 
@@ -107,13 +111,24 @@ def test_both_platens_go_through_the_peak_and_frictional_is_heterogeneous(study)
     assert np.ptp(F_last[:, 0, 0]) > 1e-4
 
 
-@pytest.mark.xfail(strict=True, reason="100-grain RVEs, FEMxDEM settings: the frictional peak is 2.7 % higher and "
-                   "later (2.79 % against 2.10 %) than the smooth one (measured); the forward-tangent pair through "
-                   "the peak (experiment, to 3 %) has it 0.8 % lower but later (2.52 % against 2.13 %): inside the "
-                   "100-grain RVE's noise; the full run checks the paper's claim (docs/validation.md)")
-def test_frictional_platen_gives_a_lower_peak(study):
-    fs, ff = (study["runs"][k]["features"] for k in ("smooth, FEMxDEM settings", "frictional, FEMxDEM settings"))
-    assert ff["peak_q"] < fs["peak_q"], (ff, fs)
+def test_frictional_platen_gives_a_lower_earlier_peak_and_delayed_dilatancy(study):
+    # the paper (§3, Fig. 2): "the lower and earlier peak stress and delayed dilatancy" with the
+    # frictional platen. At 100 (or 200) grains of 2-8 mm the difference is inside the RVE's noise
+    # (FEMxDEM pair: the frictional peak 2.7 % higher and later); on the scenes' 400-disc RVEs it is
+    # resolved. Margins (PLATEN_MARGINS): peak ratio ≤ 0.97, the frictional peak inside its run and at
+    # least one 0.2 % step before the smooth one, dilatancy lag (mean ε_v,frictional − ε_v,smooth from
+    # the smooth maximum contraction to the frictional peak) ≥ 5 % of the smooth maximum contraction.
+    # Measured: 196.2 kPa at 2.10 % against 211.1 kPa at 2.40 % (ratio 0.929, 0.30 % earlier), lag
+    # 20 % (6.4e-4 of 3.15e-3). Robustness (workers = 0, same RVEs unless said): 0.25 % steps 0.906,
+    # 0.31 % earlier, lag 18 %; seed 2 (smooth to 3.4 %) 0.924, 0.60 %, 20 %; ΔF at 2e-6 per DEM step
+    # 0.900, 0.55 %, 18 %; contact-network tangent 0.900, 0.51 %, 21 % (docs/validation.md).
+    d = study["frictional_vs_smooth"]["400 grains"]
+    assert all(d["peak_inside_run"]), d
+    assert d["peak_ratio"] <= PLATEN_MARGINS["peak_ratio"], d
+    assert d["strain_at_peak"][1] <= d["strain_at_peak"][0] - PLATEN_MARGINS["earlier_by"], d
+    assert d["dilatancy_lag_rel"] >= PLATEN_MARGINS["dilatancy_lag_rel"], d
+    assert all(study["checks"][k] for k in ("frictional_lower_peak", "frictional_earlier_peak",
+                                             "frictional_delayed_dilatancy")), study["checks"]
 
 
 def test_newton_iterations_bounded_and_curves_continuous(study):
@@ -163,7 +178,8 @@ def test_loss_of_ellipticity_is_reported_never_silent(study):
 
 def test_study_written_with_figures(study):
     assert Path(study["results"]).exists()
-    assert [Path(p).name for p in study["figures"]] == ["biaxial-q.png", "biaxial-volumetric.png"]
+    assert [Path(p).name for p in study["figures"]] == ["biaxial-q.png", "biaxial-volumetric.png",
+                                                        "biaxial-platens-q.png", "biaxial-platens-volumetric.png"]
     assert all(Path(p).stat().st_size > 1000 for p in study["figures"])
     assert study["speed_femxdem_settings_s_per_step"] > 0
 
@@ -182,3 +198,34 @@ def test_continuity_flags_a_jump_and_passes_a_softening_curve():
     q2[30:] += 5e4                                           # a jump of half the peak over one step
     d = continuity({"axial_strain": e, "deviatoric_stress": q2})
     assert not d["continuous"] and abs(d["at_axial_strain"] - e[30]) < 1e-12
+
+
+def _platen_curve(peak, e_peak, e_dilate):
+    """A synthetic biaxial curve [Pa, -]: q rising to ``peak`` at ``e_peak`` then softening; ε_v
+    contracting to 3e-3 at ``e_dilate``, then dilating at slope 0.5."""
+    e = np.linspace(0.0, 0.03, 301)
+    q = peak * np.where(e <= e_peak, np.sin(0.5 * np.pi * e / e_peak), 1.0 - 5.0 * (e - e_peak))
+    v = np.where(e <= e_dilate, 3e-3 * (1.0 - (1.0 - e / e_dilate) ** 2), 3e-3 - 0.5 * (e - e_dilate))
+    return {"axial_strain": e, "deviatoric_stress": q, "volumetric_strain": v}
+
+
+def test_compare_platens_on_synthetic_curves():
+    smooth = _platen_curve(2.1e5, 0.024, 0.012)
+    late = _platen_curve(1.9e5, 0.020, 0.014)          # lower, earlier peak; dilates 0.2 % later
+    d = compare_platens(smooth, late)
+    assert abs(d["peak_ratio"] - 1.9 / 2.1) < 1e-12 and np.allclose(d["strain_at_peak"], [0.024, 0.020], atol=1e-15)
+    assert np.allclose(d["dilatancy_window"], [0.012, 0.020], atol=1e-15) and all(d["peak_inside_run"])
+    # the lag from the closed form: over [0.012, 0.014] smooth 3e-3 − 0.5 (e − 0.012), frictional
+    # 3e-3 (1 − (1 − e/0.014)²); over [0.014, 0.020] the constant 0.5 × 0.002 = 1e-3 (mean over the window)
+    x = np.linspace(0.012, 0.014, 20001)
+    part = np.trapezoid(3e-3 * (1 - (1 - x / 0.014) ** 2) - (3e-3 - 0.5 * (x - 0.012)), x)
+    exact = (part + 1e-3 * 0.006) / 0.008
+    assert abs(d["dilatancy_lag"] - exact) < 2e-6, (d["dilatancy_lag"], exact)
+    assert abs(d["strain_back_to_initial_volume"][0] - 0.018) < 1e-9
+    assert platen_checks(d) == {"frictional_lower_peak": True, "frictional_earlier_peak": True,
+                                "frictional_delayed_dilatancy": True}
+    # the same curves the other way round: the claim fails on every count
+    assert not any(platen_checks(compare_platens(late, smooth)).values())
+    # a frictional run stopped while q still rises has no peak: not "earlier"
+    rising = {k: np.asarray(v)[:150] for k, v in late.items()}
+    assert not platen_checks(compare_platens(smooth, rising))["frictional_earlier_peak"]

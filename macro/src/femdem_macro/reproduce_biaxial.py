@@ -8,7 +8,8 @@ what the test suite runs), compares the curves and writes
   iterations, step size, cut attempts with their reasons, acoustic minimum, time breakdown;
 * ``docs/figures/biaxial-q.png`` (σ1 − σ3 against ε1, paper Fig. 2a) and
   ``docs/figures/biaxial-volumetric.png`` (ε_v against ε1, Fig. 2b), three curves each (full run;
-  quick runs write their figures into the output folder only).
+  quick runs write their figures into the output folder only, and ``biaxial-platens-q.png`` /
+  ``-volumetric.png`` of the platens pair).
 
 Cases (labels of ``runs`` and ``curves``):
 
@@ -20,15 +21,21 @@ Cases (labels of ``runs`` and ``curves``):
   1e-3 axial strain per macro step, 100 DEM steps per RVE call, contact-network tangent, Newton
   tolerance 1e-2 on ‖du‖/‖u‖; its median wall time per step is the speed figure. The quick
   version runs these through the peak (the forward-tangent quick runs stop before it).
+* quick only, ``smooth, 400 grains`` and ``frictional, 400 grains``: the platens pair through the
+  peak on the scenes' 400-disc RVEs (``PLATENS``; the 100-grain RVEs do not resolve the
+  frictional-vs-smooth difference), for the paper's claim.
 * full only, ``cost: + perturbation tangent`` and ``cost: + relaxation``: a few steps at FEMxDEM's
   settings with one ingredient of the paper's settings added, for the per-step cost of each.
 
 Measures (compression positive): q = σ1 − σ3 against ε1, ε_v against ε1. "smooth ≡ DEM" is the
 largest |q_two-scale − q_DEM| over the common strain range divided by the DEM peak (``smooth_vs_dem``;
 against the zero-shear-strain DEM curve in its ``zero_shear_strain`` entry); "frictional"
-is compared to "smooth" by peak value, strain at peak and the strain at which dilatancy starts
-(the maximum of ε_v). "Continuous" means no step whose |Δq| exceeds 1.5 × the initial loading
-modulus × Δε1 (the steepest slope a curve without a jump can have: the response only softens).
+is compared to "smooth" (``compare_platens``) by peak value, strain at peak and the delayed
+dilatancy: the mean of ε_v,frictional − ε_v,smooth from the smooth case's maximum contraction to
+the frictional peak (> 0: the frictional specimen is less dilated), over the smooth case's maximum
+contraction; ``platen_checks`` applies the paper's claim with ``PLATEN_MARGINS``. "Continuous"
+means no step whose |Δq| exceeds 1.5 × the initial loading modulus × Δε1 (the steepest slope a
+curve without a jump can have: the response only softens).
 """
 
 from __future__ import annotations
@@ -50,7 +57,8 @@ from femdem_protocol.scene.dotted import set_dotted
 from .run_record import write_json_atomic
 from .runner import execute
 
-__all__ = ["reproduce_biaxial", "scene_variant", "compare_curves", "continuity", "plot_biaxial"]
+__all__ = ["reproduce_biaxial", "scene_variant", "compare_curves", "compare_platens", "platen_checks", "continuity",
+           "plot_biaxial"]
 
 SCENES = Path("scenes")
 CASES = {"pure DEM": "biaxial-dem.toml", "two-scale smooth": "biaxial-two-scale-smooth.toml",
@@ -76,6 +84,20 @@ QUICK_DEM = {"loading.axial_strain": 0.03, "loading.strain_per_step": 1.0e-7, "l
 QUICK_TWO = {"solver.dem.strain_per_step": 1.0e-6, "solver.dem.fixed_steps": 500, "macro.displacements.2.uy": -0.0014,
              "solver.macro.initial_increment": 1.0 / 7, "solver.macro.max_increment": 1.0 / 7}
 QUICK_PEAK_STRAIN = 0.03
+# The quick version's platens pair (the paper's frictional-vs-smooth claim): at 100 or 200 grains of
+# 2-8 mm the frictional peak is neither lower nor earlier (inside the RVE's noise), at the scenes'
+# 400 discs of 0.5-16 mm it is, as at full size (docs/validation.md). So this pair runs the scenes'
+# RVEs with a cheaper loading, ΔF at 3e-6 strain per DEM step and 200 fixed steps, and a Newton
+# tolerance of 1 % (at 0.5 % the frictional run stops at its peak), in 0.2 % steps through each
+# case's peak: the smooth case to 2.8 %, the frictional one to 2.4 %.
+PLATENS = {"smooth, 400 grains": "two-scale smooth", "frictional, 400 grains": "two-scale frictional"}
+QUICK_PLATENS = {"solver.dem.strain_per_step": 3.0e-6, "solver.dem.fixed_steps": 200,
+                 "solver.macro.tolerance": 1.0e-2, "output.vtk": False}
+QUICK_PLATENS_STRAIN = {"two-scale smooth": 0.028, "two-scale frictional": 0.024}
+# The claim with its margins (``platen_checks``): frictional peak at most 97 % of the smooth one,
+# at least one 0.2 % step earlier, and a dilatancy lag of at least 5 % of the smooth case's maximum
+# contraction (``compare_platens``).
+PLATEN_MARGINS = {"peak_ratio": 0.97, "earlier_by": 2.0e-3, "dilatancy_lag_rel": 0.05}
 
 # Guo & Zhao's FEMxDEM settings: 1e-3 axial strain per step, a fixed 100 DEM steps per RVE call
 # (ΔF applied over 100 sub-steps, then 1 more step), the contact-network tangent, Newton tolerance
@@ -142,6 +164,62 @@ def continuity(curve: dict[str, list], n_initial: int = 3, factor: float = 1.5) 
     k = int(np.argmax(ratio))
     return {"max_jump_ratio": float(ratio[k]), "at_axial_strain": float(e[1:][ok][k]), "E0": E0,
             "continuous": bool(ratio[k] <= factor)}
+
+
+def compare_platens(smooth: dict[str, list], frictional: dict[str, list], n: int = 201) -> dict[str, Any]:
+    """The frictional platen's curve against the smooth one's (the paper: "lower and earlier peak
+    stress and delayed dilatancy").
+
+    ``peak_ratio`` = q_peak,frictional / q_peak,smooth; ``strain_at_peak`` [smooth, frictional];
+    ``peak_inside_run``: the curve falls after its maximum (the run went through the peak).
+    Delayed dilatancy, ``dilatancy_lag``: the mean of ε_v,frictional − ε_v,smooth (contraction
+    positive: > 0 means the frictional specimen is less dilated) over the axial strains from the
+    smooth case's maximum contraction (where it starts to dilate) to the frictional peak, on ``n``
+    equally spaced strains (linear interpolation); ``dilatancy_lag_rel`` is it over the smooth case's
+    maximum contraction. Also reported, not used by the checks: the least difference over that
+    range, each case's maximum contraction and its strain, and the strain at which ε_v comes back
+    to zero (the initial volume; None if it does not within the run)."""
+    (e_s, q_s, v_s), (e_f, q_f, v_f) = ([np.asarray(c[k], dtype=float) for k in
+                                         ("axial_strain", "deviatoric_stress", "volumetric_strain")]
+                                        for c in (smooth, frictional))
+
+    def back_to_zero(e, v):
+        j = int(np.argmax(v))
+        k = np.nonzero((v[j:-1] >= 0.0) & (v[j + 1:] < 0.0))[0]
+        if not k.size:
+            return None
+        i = j + int(k[0])
+        return float(e[i] + (e[i + 1] - e[i]) * v[i] / (v[i] - v[i + 1]))
+
+    i_s, i_f = int(np.argmax(q_s)), int(np.argmax(q_f))
+    j_s, j_f = int(np.argmax(v_s)), int(np.argmax(v_f))
+    a, b = float(e_s[j_s]), float(e_f[i_f])
+    lag = lag_min = float("nan")
+    if b > a:
+        grid = np.linspace(a, b, n)
+        d = np.interp(grid, e_f, v_f) - np.interp(grid, e_s, v_s)
+        lag, lag_min = float(np.mean(d)), float(d.min())
+    return {"peak_q": [float(q_s[i_s]), float(q_f[i_f])], "peak_ratio": float(q_f[i_f] / q_s[i_s]),
+            "strain_at_peak": [float(e_s[i_s]), float(e_f[i_f])],
+            "peak_inside_run": [bool(i_s < len(e_s) - 1), bool(i_f < len(e_f) - 1)],
+            "max_contraction": [float(v_s[j_s]), float(v_f[j_f])],
+            "strain_at_max_contraction": [a, float(e_f[j_f])],
+            "strain_back_to_initial_volume": [back_to_zero(e_s, v_s), back_to_zero(e_f, v_f)],
+            "dilatancy_window": [a, b], "dilatancy_lag": lag,
+            "dilatancy_lag_rel": lag / float(v_s[j_s]) if v_s[j_s] > 0 else float("nan"),
+            "dilatancy_lag_min": lag_min}
+
+
+def platen_checks(cmp: dict[str, Any], margins: dict[str, float] = PLATEN_MARGINS) -> dict[str, bool]:
+    """The paper's claim on :func:`compare_platens`'s result, with ``margins``: a lower peak
+    (ratio ≤ ``peak_ratio``), earlier (the frictional run went through its peak, at least
+    ``earlier_by`` of axial strain before the smooth maximum: a smooth run stopped while still
+    rising only puts its peak later), and delayed dilatancy (``dilatancy_lag_rel`` at least
+    ``dilatancy_lag_rel``; NaN, an empty window, fails)."""
+    e_s, e_f = cmp["strain_at_peak"]
+    return {"frictional_lower_peak": bool(cmp["peak_ratio"] <= margins["peak_ratio"]),
+            "frictional_earlier_peak": bool(cmp["peak_inside_run"][1] and e_f <= e_s - margins["earlier_by"]),
+            "frictional_delayed_dilatancy": bool(cmp["dilatancy_lag_rel"] >= margins["dilatancy_lag_rel"])}
 
 
 def _features(c: dict[str, list]) -> dict[str, float]:
@@ -403,6 +481,16 @@ def reproduce_biaxial(quick: bool = False, out_root: Path | None = None, workers
         if only is not None and label not in only:
             continue
         runs[label], curves[label] = _run(label, scene, out_root / scene.name, workers, SCENES / CASES[case], reuse)
+    if quick:  # the platens pair through the peak at the scenes' RVEs (the paper's frictional-vs-smooth claim)
+        for label, case in PLATENS.items():
+            total = QUICK_PLATENS_STRAIN[case]
+            over = dict(QUICK_PLATENS, **{"macro.displacements.2.uy": -0.1 * total,  # the quarter is 0.1 m high
+                                          "solver.macro.initial_increment": 2e-3 / total,
+                                          "solver.macro.max_increment": 2e-3 / total})
+            scene = scene_variant(SCENES / CASES[case], over, name=f"biaxial-{label.split(',')[0]}-400-grains")
+            if only is not None and label not in only:
+                continue
+            runs[label], curves[label] = _run(label, scene, out_root / scene.name, workers, SCENES / CASES[case], reuse)
     if not quick and cost_variants:
         for label, extra in COST_VARIANTS.items():
             over = _femxdem_over(COST_STEPS * FEMXDEM_STRAIN_PER_STEP, extra)
@@ -419,14 +507,13 @@ def reproduce_biaxial(quick: bool = False, out_root: Path | None = None, workers
     smooth_vs_dem["zero_shear_strain"] = compare_curves(curves[DEM_ZERO_SHEAR_STRAIN], curves["two-scale smooth"])
     dem_shear_strain_vs_stress = compare_curves(curves["pure DEM"], curves[DEM_ZERO_SHEAR_STRAIN])
     femx_vs_dem = compare_curves(curves["pure DEM"], curves["smooth, FEMxDEM settings"])
-    fs, ff = runs["two-scale smooth"]["features"], runs["two-scale frictional"]["features"]
     checks = {
         "smooth_matches_dem_1pct": smooth_vs_dem["max_dq_over_peak"] < 0.01,
         "smooth_matches_dem_zero_shear_strain_1pct": smooth_vs_dem["zero_shear_strain"]["max_dq_over_peak"] < 0.01,
-        "frictional_lower_peak": ff["peak_q"] < fs["peak_q"],
-        "frictional_earlier_peak": ff["strain_at_peak"] <= fs["strain_at_peak"],
-        "frictional_delayed_dilatancy": ff["strain_at_max_contraction"] >= fs["strain_at_max_contraction"],
     }
+    # the paper's frictional-vs-smooth claim: on the platens pair (quick), on the two-scale pair (full)
+    platens = tuple(PLATENS) if quick else ("two-scale smooth", "two-scale frictional")
+    checks.update(platen_checks(compare_platens(curves[platens[0]], curves[platens[1]])))
     two = [k for k, r in runs.items() if r.get("macro_steps")]
     checks["all_runs_completed"] = all(runs[k]["completed"] for k in runs)
     checks["newton_iterations_below_10"] = all(runs[k]["max_newton_iterations"] < 10 for k in two)
@@ -434,14 +521,8 @@ def reproduce_biaxial(quick: bool = False, out_root: Path | None = None, workers
     pairs = {"two-scale": ("two-scale smooth", "two-scale frictional")}
     if quick:
         pairs["FEMxDEM settings"] = ("smooth, FEMxDEM settings", "frictional, FEMxDEM settings")
-    frictional_vs_smooth = {}
-    for name, (a, b) in pairs.items():
-        fa, fb = runs[a]["features"], runs[b]["features"]
-        frictional_vs_smooth[name] = {
-            "peak_ratio": fb["peak_q"] / fa["peak_q"], "strain_at_peak": [fa["strain_at_peak"], fb["strain_at_peak"]],
-            "strain_at_max_contraction": [fa["strain_at_max_contraction"], fb["strain_at_max_contraction"]],
-            "peak_inside_run": [fa["strain_at_peak"] < fa["final_axial_strain"],
-                                fb["strain_at_peak"] < fb["final_axial_strain"]]}
+        pairs["400 grains"] = tuple(PLATENS)
+    frictional_vs_smooth = {name: compare_platens(curves[a], curves[b]) for name, (a, b) in pairs.items()}
     speed = runs["smooth, FEMxDEM settings"]
     job_ms = None
     if not quick:
@@ -465,5 +546,7 @@ def reproduce_biaxial(quick: bool = False, out_root: Path | None = None, workers
     write_json_atomic(path, study)
     fig_dir = figures_dir or (out_root / "figures" if quick else Path("docs/figures"))
     figs = plot_biaxial({k: curves[k] for k in (*CASES, DEM_ZERO_SHEAR_STRAIN)}, fig_dir)
+    if quick:
+        figs += plot_biaxial({k: curves[k] for k in PLATENS}, fig_dir, stem="biaxial-platens")
     study.update(results=str(path), figures=[str(p) for p in figs])
     return study
