@@ -12,7 +12,9 @@ figures to ``docs/figures/concrete-*.png``):
 * interaction factor (full run only): gamma = 1 ... 1.8 on the dense packing, unscaled stresses;
 * sensitivity: each contact parameter changed alone, compression peak (d_min = 2 mm);
 * bond softening (full run only): quasi-static (2.5 mm/s) compression and tension, brittle bonds and
-  softening ratios :data:`femdem_macro.concrete_softening.RATIOS` (d_min = 4 mm), post-peak branch.
+  softening ratios :data:`femdem_macro.concrete_softening.RATIOS` (d_min = 4 mm), post-peak branch;
+* contact moments (full run only): the same with rolling resistance (β, η) in
+  :data:`femdem_macro.concrete_softening.MOMENTS` (d_min = 4 mm).
 
 ``quick=True`` shrinks every study (d_min >= 2 mm, fewer velocities) to run in about a minute.
 """
@@ -107,13 +109,13 @@ GAMMAS = [1.0, 1.05, 1.2, 1.5, 1.8]
 def case_count(quick: bool) -> int:
     """Uniaxial runs of :func:`reproduce_concrete`: baseline 3, grading 2·len(d_min), velocity
     len(v_compression) + len(v_tension), sensitivity 1 + 8, seed scatter 3·3, and (full run only)
-    the interaction-factor study 3·len(GAMMAS) and the softening study 2·len(RATIOS) (the progress
-    bar's total)."""
-    from .concrete_softening import RATIOS
+    the interaction-factor study 3·len(GAMMAS), the softening study 2·len(RATIOS) and the contact-moment
+    study 2·len(MOMENTS) (the progress bar's total)."""
+    from .concrete_softening import MOMENTS, RATIOS
 
     vel = VELOCITIES_QUICK if quick else VELOCITIES
     return (3 + 2 * (2 if quick else 3) + len(vel["compression"]) + len(vel["tension"]) + 9 + 9
-            + (0 if quick else 3 * len(GAMMAS) + 2 * len(RATIOS)))
+            + (0 if quick else 3 * len(GAMMAS) + 2 * len(RATIOS) + 2 * len(MOMENTS)))
 
 
 def _strip(d: dict) -> dict:
@@ -221,9 +223,10 @@ def reproduce_concrete(quick: bool = False, out_dir: Path | str | None = None, f
                          "ratio_same_params": ts["peak_stress"] / c["peak_stress"],
                          "nx2_compression": c["crack"]["nx2_broken"], "nx2_tension": t["crack"]["nx2_broken"]})
         doc["gamma_study"] = {"d_min": 2e-3, "stress_scale": 1.0, "rows": rows}
-        from .concrete_softening import softening_study
+        from .concrete_softening import moments_study, softening_study
 
         doc["softening"] = softening_study(figure=figs / "concrete-softening.png")
+        doc["moments"] = moments_study(figure=figs / "concrete-moments.png")
     doc["total_s"] = time.perf_counter() - t0
     res_dir = Path(results_dir)
     res_dir.mkdir(parents=True, exist_ok=True)
@@ -317,5 +320,11 @@ def markdown_tables(doc: dict) -> str:
         so = doc["softening"]
         out += ["", f"**Bond softening** (d_min = {so['d_min'] * 1e3:g} mm, {so['velocity'] * 1e3:g} mm/s, run to 0.1 "
                 "of the peak)", "", markdown_table(so)]
+    if "moments" in doc:
+        from .concrete_softening import markdown_table
+
+        mo = doc["moments"]
+        out += ["", f"**Contact moments** (d_min = {mo['d_min'] * 1e3:g} mm, {mo['velocity'] * 1e3:g} mm/s, brittle "
+                "bonds, run to 0.1 of the peak)", "", markdown_table(mo)]
     out += ["", f"Total run time {doc['total_s']:.0f} s."]
     return "\n".join(out)

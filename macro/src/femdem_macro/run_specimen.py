@@ -7,6 +7,8 @@
 A specimen is always driven in physical time at the platen velocity (no relaxation between
 increments, ``physics.dynamic``'s meaning); quasi-static behaviour is obtained by a slow enough
 velocity, not by relaxation.  ``physics.local_damping`` adds Cundall damping if asked for.
+``physics.contact_moments`` (``material.contact.rolling_stiffness`` β, ``rolling_limit`` η) adds the
+periodic cell's rolling resistance to the bonds and contacts (off in the concrete scenes).
 """
 from __future__ import annotations
 
@@ -105,7 +107,10 @@ def run_specimen_scene(scene: DemScene, out_dir: Path, *, on_event: Callable | N
     orient["at_step"] = k_fail
     summary = {"kind": "dem", "name": scene.name, "completed": True, "mode": ld.mode,
                "specimen": spec.info, "stress_scale": ld.stress_scale,
-               "softening_ratio": scene.material.contact.softening_ratio, "dt": res.dt, "dem_steps": res.steps,
+               "softening_ratio": scene.material.contact.softening_ratio,
+               "contact_moments": ({"rolling_stiffness": params.rolling_beta, "rolling_limit": params.rolling_eta}
+                                   if params.moments else None),
+               "dt": res.dt, "dem_steps": res.steps,
                "core_seconds": time.perf_counter() - t0,
                "broken_bonds": int((~res.alive).sum()), "broken_in_tension": int((res.break_mode == 1).sum()),
                "broken_in_shear": int((res.break_mode == 2).sum()), "crack_orientation": orient, **summ}

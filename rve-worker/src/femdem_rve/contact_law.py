@@ -24,8 +24,8 @@ integrator passes a rotation-free ``L dt`` and ``W dt = 0`` (kept as an argument
 schemes that carry the spin in ``L``).
 
 The law of one pair is :func:`pair_force` (pure, also called by the bounded specimens'
-kernel); :func:`contact_forces` is the cell loop around it (periodic branch vector,
-history arrays, rolling resistance, stress sums).  A bond with linear softening
+kernel), its rolling resistance :func:`rolling_moment` (likewise shared); :func:`contact_forces`
+is the cell loop around them (periodic branch vector, history arrays, stress sums).  A bond with linear softening
 (:func:`softening_bond`) is an option of the specimens only: the periodic cell passes
 ``soft = None``.
 
@@ -42,7 +42,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["contact_forces", "pair_force", "softening_bond", "bond_integrity"]
+__all__ = ["contact_forces", "pair_force", "rolling_moment", "softening_bond", "bond_integrity"]
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -215,6 +215,28 @@ def pair_force(lx, ly, ri, rj, d_eq, kn, ks_kn, tan_mu, dux, duy, wdt, dt, omega
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
+def rolling_moment(m_old, ri, rj, kn, ks_kn, kr_beta, kr_const, eta, omega_i, omega_j, dt, fn_el):
+    """Rolling resistance (contact moment) of one pair, shared by the periodic cell and the bounded
+    specimens: the new moment ``M`` [N m/m] exerted by i on j (``+M`` on j, ``-M`` on i).
+
+    ``M <- m_old - kr (omega_j - omega_i) dt``, then ``|M| <= eta R_eff max(fn_el, 0)``, with
+    ``R_eff = ri rj / (ri + rj)`` [m] and ``kr = kr_const`` [N m/rad/m] when > 0, else
+    ``kr = kr_beta ks_kn kn R_eff^2``; ``kn`` [N/m/m], ``fn_el = kn delta`` [N/m] (compression
+    positive: a pair in tension carries no moment), ``omega`` [rad/s], ``dt`` [s].
+    """
+    reff = ri * rj * (1.0 / (ri + rj))
+    if kr_const > 0.0:
+        kr = kr_const
+    else:
+        kr = kr_beta * (ks_kn * kn) * reff * reff
+    mc = m_old - kr * (omega_j - omega_i) * dt
+    mmax = eta * reff * max(fn_el, 0.0)
+    if abs(mc) > mmax:
+        mc = mmax if mc > 0.0 else -mmax
+    return mc
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def contact_forces(s, u, omega, radius, mass, h, ldt, wdt, dt,
                    pi, pj, img, m, fs, fn,
                    kn_const, e_mod, ks_kn, tan_mu,
@@ -297,15 +319,8 @@ def contact_forces(s, u, omega, radius, mass, h, ldt, wdt, dt,
         ti = -ai * fsc
         tj = -aj * fsc
         if mr is not None:
-            reff = ri * rj * (1.0 / rsum)
-            if kr_const > 0.0:
-                kr = kr_const
-            else:
-                kr = kr_beta * (ks_kn * kn) * reff * reff
-            mc = mr[c] - kr * (omega[j] - omega[i]) * dt
-            mmax = eta * reff * max(fn_el, 0.0)
-            if abs(mc) > mmax:
-                mc = mmax if mc > 0.0 else -mmax
+            mc = rolling_moment(mr[c], ri, rj, kn, ks_kn, kr_beta, kr_const, eta, omega[i], omega[j], dt,
+                                fn_el)
             mr[c] = mc
             tj += mc
             ti -= mc

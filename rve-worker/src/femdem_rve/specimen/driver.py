@@ -119,14 +119,16 @@ def jamming_fraction_estimate(d_min: float, d_max: float) -> float:
 
 
 def scale_stresses(params: DemParams, factor: float) -> DemParams:
-    """``params`` with the contact modulus, the bond strengths and the density multiplied by
-    ``factor``: forces and masses scale alike, so the motion (and ``dt``) is unchanged and
-    every stress is ``factor`` times the unscaled one (exact similarity of the model)."""
+    """``params`` with the contact modulus, the bond strengths and the density (and a constant
+    ``kn`` or rolling stiffness ``kr``) multiplied by ``factor``: forces and masses scale alike, so
+    the motion (and ``dt``) is unchanged and every stress is ``factor`` times the unscaled one
+    (exact similarity of the model)."""
     if factor == 1.0:
         return params
     return dataclasses.replace(params, E=params.E * factor, cohesion_Pa=params.cohesion_Pa * factor,
                                tensile_Pa=params.tensile_Pa * factor, density=params.density * factor,
-                               kn=None if params.kn is None else params.kn * factor)
+                               kn=None if params.kn is None else params.kn * factor,
+                               kr=None if params.kr is None else params.kr * factor)
 
 
 def specimen_dt(radius: np.ndarray, mass: np.ndarray, params: DemParams) -> float:
@@ -152,6 +154,8 @@ class UniaxialResult:
     1 tension, 2 shear; dt [s]; steps; wall_s; contacts : (m, 2) frictional pairs.
     bond_kappa : (nb,) damage history of softening bonds [-] (``kappa <= 1`` undamaged,
     integrity ``femdem_rve.contact_law.bond_integrity``), None for brittle bonds.
+    bond_moment, contact_moment : (nb,), (m,) rolling moments [N m/m] of the bonds and the
+    frictional contacts (``params.moments``), None without contact moments.
     """
 
     strain: np.ndarray
@@ -173,6 +177,8 @@ class UniaxialResult:
     wall_s: float
     snapshots: list = field(default_factory=list)
     bond_kappa: np.ndarray | None = None
+    bond_moment: np.ndarray | None = None
+    contact_moment: np.ndarray | None = None
 
 
 def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: float,
@@ -198,6 +204,11 @@ def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: floa
         softens linearly over ``r`` times its elastic limit displacement and is removed when
         fully softened (:func:`femdem_rve.contact_law.softening_bond`); None: brittle bonds.
         A ratio (not a length) keeps the ``stress_scale`` similarity exact.
+
+    Contact moments (rolling resistance) follow ``params.moments`` with ``params.rolling_beta``,
+    ``params.kr`` and ``params.rolling_eta`` (the periodic cell's law,
+    :func:`femdem_rve.contact_law.rolling_moment`, on bonds and frictional contacts); off
+    (the default) compiles the moment-free kernel.
     """
     params = scale_stresses(params, stress_scale)
     if mode not in ("compression", "tension"):
@@ -226,9 +237,17 @@ def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: floa
     bbreak = -np.ones(nb, np.int64)
     bkappa = np.zeros(nb)
     soft = None if softening is None else float(softening)
+    roll = None
+    if params.moments:
+        kr = 0.0 if params.kr is None else float(params.kr)
+        for name, val in (("rolling_beta", params.rolling_beta), ("kr", kr), ("rolling_eta", params.rolling_eta)):
+            if not (math.isfinite(val) and val >= 0.0):
+                raise ValueError(f"{name}: must be finite and >= 0 with contact moments, got {val!r}")
+        roll = (float(params.rolling_beta), kr, float(params.rolling_eta))
+    bmr = np.zeros(nb)
     cap = 8 * n + 64
     ci = np.zeros(cap, np.int32); cj = np.zeros(cap, np.int32)
-    cfs = np.zeros(cap); cfn = np.zeros(cap)
+    cfs = np.zeros(cap); cfn = np.zeros(cap); cmr = np.zeros(cap)
     counters = np.zeros(6, np.int64)
     x_build = x.copy()
     ylo = float((x[:, 1] - r).min()); yhi = float((x[:, 1] + r).max())
@@ -269,8 +288,8 @@ def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: floa
         rec = np.zeros((k // rec_every + 1, len(REC_COLS)))
         while True:
             got = run_specimen_loop(x, v, omega, r, mass, inertia, bi, bj, bkey, spec.d0, bkn,
-                                    bfnmin, bfsmax, bfs, bfn, balive, bbreak, bkappa, soft,
-                                    ci, cj, cfs, cfn,
+                                    bfnmin, bfsmax, bfs, bfn, balive, bbreak, bkappa, soft, bmr, roll,
+                                    ci, cj, cfs, cfn, cmr,
                                     counters, x_build, wseg, wvel, wfs, clamp, slide,
                                     params.E, params.ks_kn, tan_mu, tan_w, zeta, alpha, dt, skin,
                                     k, rec_every, rec, first)
@@ -281,10 +300,10 @@ def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: floa
             # the records of this partial chunk are dropped
             cap = int(counters[4] * 1.5) + 64
             mm = int(counters[1])
-            grow = [np.zeros(cap, a.dtype) for a in (ci, cj, cfs, cfn)]
-            for g, a in zip(grow, (ci, cj, cfs, cfn)):
+            grow = [np.zeros(cap, a.dtype) for a in (ci, cj, cfs, cfn, cmr)]
+            for g, a in zip(grow, (ci, cj, cfs, cfn, cmr)):
                 g[:mm] = a[:mm]
-            ci, cj, cfs, cfn = grow
+            ci, cj, cfs, cfn, cmr = grow
             k -= int(counters[0]) - done
             done = int(counters[0])
             first = True
@@ -303,7 +322,8 @@ def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: floa
                 break
         if snap_every and done // snap_every > len(snaps):
             snaps.append({"x": x.copy(), "alive": balive.astype(bool).copy(), "step": done,
-                          **({"kappa": bkappa.copy()} if soft is not None else {})})
+                          **({"kappa": bkappa.copy()} if soft is not None else {}),
+                          **({"moment": bmr.copy()} if roll is not None else {})})
     wall = time.perf_counter() - t0
     recs = np.concatenate(rows) if rows else np.zeros((0, len(REC_COLS)))
     disp = (recs[:, 3] - recs[:, 2]) - gap0  # > 0 when the platens separate
@@ -317,7 +337,9 @@ def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: floa
                           break_mode=mode_arr, contacts=np.column_stack([ci[:m], cj[:m]]),
                           contact_fn=cfn[:m].copy(), bond_fn=bfn.copy(), dt=dt,
                           steps=int(counters[0]), wall_s=wall, snapshots=snaps,
-                          bond_kappa=bkappa if soft is not None else None)
+                          bond_kappa=bkappa if soft is not None else None,
+                          bond_moment=bmr if roll is not None else None,
+                          contact_moment=cmr[:m].copy() if roll is not None else None)
 
 
 def broken_bond_orientation(x: np.ndarray, bonds: np.ndarray, broken: np.ndarray) -> dict:

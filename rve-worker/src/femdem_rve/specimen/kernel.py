@@ -16,6 +16,12 @@ same law on a disc-segment geometry.
   ``F_s,max = c 2 min(Ri, Rj) 1 m``; a bond breaks for good when ``F_n < -F_n,min``
   or ``|F_s| > F_s,max + F_n tan mu``; its pair then becomes an ordinary frictional
   contact (tangential history restarts at zero);
+* optional rolling resistance (contact moments, ``roll = (beta, kr, eta)``): the periodic
+  cell's law, :func:`femdem_rve.contact_law.rolling_moment` (``M <- M - kr (omega_j - omega_i)
+  dt``, ``|M| <= eta R_eff F_n,el``), on bonds and frictional contacts (not on walls); the
+  moment is history per bond (``bmr``) and per contact (``cmr``, carried over rebuilds like
+  the shear force), reset when a bond breaks or a contact opens; ``roll = None`` compiles the
+  moment-free specialisation;
 * optional bond softening (``soft = r``, :func:`femdem_rve.contact_law.softening_bond`):
   past its strength a bond softens linearly over ``r`` times its elastic limit
   displacement, damaged (history ``bkappa``), and is removed when fully softened;
@@ -35,7 +41,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..contact_law import pair_force
+from ..contact_law import pair_force, rolling_moment
 
 __all__ = ["run_specimen_loop", "REC_COLS"]
 
@@ -57,15 +63,17 @@ def _find(keys, key):
 
 
 @njit(cache=True, nogil=True)
-def _rebuild(x, radius, skin, bkey, balive, ci, cj, cfs, m, x_build):
+def _rebuild(x, radius, skin, bkey, balive, ci, cj, cfs, cmr, m, x_build):
     """New frictional-contact list (pairs within ``Ri + Rj + skin``, alive bonds excluded),
-    tangential history carried over by key; returns the new count or ``-needed``."""
+    tangential force and rolling moment history carried over by key; returns the new count or
+    ``-needed``."""
     n = x.shape[0]
     cap = ci.shape[0]
     old_key = np.empty(m, np.int64)
     for c in range(m):
         old_key[c] = np.int64(ci[c]) * n + cj[c]
     old_fs = cfs[:m].copy()
+    old_mr = cmr[:m].copy()
     order = np.argsort(x[:, 0] - radius)
     nk = 0
     keys = np.empty(cap, np.int64)
@@ -98,7 +106,9 @@ def _rebuild(x, radius, skin, bkey, balive, ci, cj, cfs, m, x_build):
         cj[c] = k % n
         while o < m and old_key[o] < k:
             o += 1
-        cfs[c] = old_fs[o] if (o < m and old_key[o] == k) else 0.0
+        same = o < m and old_key[o] == k
+        cfs[c] = old_fs[o] if same else 0.0
+        cmr[c] = old_mr[o] if same else 0.0
     for i in range(n):
         x_build[i, 0] = x[i, 0]
         x_build[i, 1] = x[i, 1]
@@ -107,13 +117,15 @@ def _rebuild(x, radius, skin, bkey, balive, ci, cj, cfs, m, x_build):
 
 @njit(cache=True, nogil=True, inline="always")
 def _pair(i, j, x, v, omega, radius, mass, dt, d0, kn, ks_kn, tan_mu, zeta, fsh,
-          fn_min, fs_max, bonded, f, torque, soft, kappa):
+          fn_min, fs_max, bonded, f, torque, soft, kappa, roll, mr):
     """Force of one disc-disc interaction by :func:`femdem_rve.contact_law.pair_force`
     (absolute coordinates: branch ``x_j - x_i``, relative displacement ``(v_j - v_i) dt``);
-    returns ``(fs_new, fn, state, kappa)`` with state 0 = no contact, 1 = active, 2 = bond
+    returns ``(fs_new, fn, state, kappa, m_new)`` with state 0 = no contact, 1 = active, 2 = bond
     broken in tension, 3 = in shear (a bond broken in shear with ``d < d0`` still acts this
     step as a frictional contact, as in the periodic cell), ``kappa`` the bond's new damage
-    history (``soft``, ``kappa``: see :func:`femdem_rve.contact_law.pair_force`)."""
+    history (``soft``, ``kappa``: see :func:`femdem_rve.contact_law.pair_force`), ``m_new`` the
+    rolling moment [N m/m] (:func:`femdem_rve.contact_law.rolling_moment` with ``roll = (beta,
+    kr, eta)`` and the previous moment ``mr``; 0 when ``roll`` is None or the pair is inactive)."""
     lx = x[j, 0] - x[i, 0]
     ly = x[j, 1] - x[i, 1]
     ri = radius[i]
@@ -123,20 +135,25 @@ def _pair(i, j, x, v, omega, radius, mass, dt, d0, kn, ks_kn, tan_mu, zeta, fsh,
     else:
         d_eq = ri + rj
         if lx * lx + ly * ly >= d_eq * d_eq:
-            return 0.0, 0.0, 0, kappa
+            return 0.0, 0.0, 0, kappa, 0.0
     act, brk, fx, fy, fsc, fnt, fn_el, ai, aj, kap = pair_force(
         lx, ly, ri, rj, d_eq, kn, ks_kn, tan_mu, (v[j, 0] - v[i, 0]) * dt,
         (v[j, 1] - v[i, 1]) * dt, 0.0, dt, omega[i], omega[j], fsh, bonded, fn_min, fs_max,
         zeta, mass[i], mass[j], soft, kappa)
     if not act:
-        return 0.0, 0.0, 1 + brk if brk else 0, kap
+        return 0.0, 0.0, 1 + brk if brk else 0, kap, 0.0
     f[j, 0] += fx
     f[j, 1] += fy
     f[i, 0] -= fx
     f[i, 1] -= fy
     torque[i] -= ai * fsc
     torque[j] -= aj * fsc
-    return fsc, fnt, 1 + brk, kap
+    mc = 0.0
+    if roll is not None:
+        mc = rolling_moment(mr, ri, rj, kn, ks_kn, roll[0], roll[1], roll[2], omega[i], omega[j], dt, fn_el)
+        torque[j] += mc
+        torque[i] -= mc
+    return fsc, fnt, 1 + brk, kap, mc
 
 
 @njit(cache=True, nogil=True)
@@ -187,7 +204,7 @@ def _walls(x, v, omega, radius, mass, dt, e_mod, ks_kn, tan_mu_w, zeta, wseg, wv
 @njit(cache=True, nogil=True)
 def run_specimen_loop(x, v, omega, radius, mass, inertia,
                       bi, bj, bkey, bd0, bkn, bfnmin, bfsmax, bfs, bfn, balive, bbreak,
-                      bkappa, soft, ci, cj, cfs, cfn, counters, x_build,
+                      bkappa, soft, bmr, roll, ci, cj, cfs, cfn, cmr, counters, x_build,
                       wseg, wvel, wfs, clamp, slide,
                       e_mod, ks_kn, tan_mu, tan_mu_w, zeta, alpha, dt, skin,
                       n_steps, record_every, rec, force_rebuild):
@@ -203,7 +220,10 @@ def run_specimen_loop(x, v, omega, radius, mass, inertia,
         (``-1`` intact, ``step`` in tension, ``-(step + 2)`` in shear).
     bkappa : (nb,) damage history of softening bonds [-] (updated; read only when ``soft``
         is not None); soft : softening ratio ``w_c / u0`` [-] or None (brittle bonds).
-    ci, cj, cfs, cfn : (cap,) frictional contacts; counters int64 (6,)
+    bmr : (nb,) rolling moments of the bonds [N m/m] (updated; used only when ``roll`` is not
+        None); roll : ``(rolling_beta [-], kr [N m/rad/m] (0: from beta), rolling_eta [-])``
+        or None (no contact moments).
+    ci, cj, cfs, cfn, cmr : (cap,) frictional contacts (cmr: their rolling moments); counters int64 (6,)
         ``[step, m, rebuilds, broken, needed, overflow]``; x_build (n, 2).
     wseg (nw, 4) walls [m], moved by wvel (nw, 2) [m/s]; wfs (n, nw) wall shear history;
     clamp (n,) int64 wall index or -1; slide : True to let clamped discs move freely in x.
@@ -228,7 +248,7 @@ def run_specimen_loop(x, v, omega, radius, mass, inertia,
     need = force_rebuild
     for it in range(n_steps):
         if need:
-            mn = _rebuild(x, radius, skin, bkey, balive, ci, cj, cfs, m, x_build)
+            mn = _rebuild(x, radius, skin, bkey, balive, ci, cj, cfs, cmr, m, x_build)
             if mn < 0:
                 counters[4] = -mn
                 counters[1] = m
@@ -246,9 +266,9 @@ def run_specimen_loop(x, v, omega, radius, mass, inertia,
             kap = 0.0
             if soft is not None:
                 kap = bkappa[b]
-            fsn, fnn, st, kap = _pair(bi[b], bj[b], x, v, omega, radius, mass, dt, bd0[b], bkn[b],
-                                      ks_kn, tan_mu, zeta, bfs[b], bfnmin[b], bfsmax[b], True,
-                                      f, torque, soft, kap)
+            fsn, fnn, st, kap, mc = _pair(bi[b], bj[b], x, v, omega, radius, mass, dt, bd0[b], bkn[b],
+                                          ks_kn, tan_mu, zeta, bfs[b], bfnmin[b], bfsmax[b], True,
+                                          f, torque, soft, kap, roll, bmr[b])
             if soft is not None:
                 bkappa[b] = kap
             if st >= 2:
@@ -256,18 +276,24 @@ def run_specimen_loop(x, v, omega, radius, mass, inertia,
                 bbreak[b] = step if st == 2 else -(step + 2)
                 bfs[b] = 0.0
                 bfn[b] = 0.0
+                if roll is not None:
+                    bmr[b] = 0.0
                 counters[3] += 1
                 need = True
             else:
                 bfs[b] = fsn
                 bfn[b] = fnn
+                if roll is not None:
+                    bmr[b] = mc
         for c in range(m):
             i = ci[c]; j = cj[c]
             kn = e_mod * 2.0 * radius[i] * radius[j] / (radius[i] + radius[j])
-            fsn, fnn, st, _ = _pair(i, j, x, v, omega, radius, mass, dt, 0.0, kn, ks_kn, tan_mu,
-                                    zeta, cfs[c], 0.0, 0.0, False, f, torque, None, 0.0)
+            fsn, fnn, st, _, mc = _pair(i, j, x, v, omega, radius, mass, dt, 0.0, kn, ks_kn, tan_mu,
+                                        zeta, cfs[c], 0.0, 0.0, False, f, torque, None, 0.0, roll, cmr[c])
             cfs[c] = fsn
             cfn[c] = fnn
+            if roll is not None:
+                cmr[c] = mc
         _walls(x, v, omega, radius, mass, dt, e_mod, ks_kn, tan_mu_w, zeta, wseg, wvel, wfs,
                clamp, f, torque, wforce)
         ke = 0.0

@@ -230,6 +230,7 @@ def compact_in_polygon(poly: np.ndarray, x: np.ndarray, radius: np.ndarray, *, E
     balive = np.zeros(0, np.uint8)
     cap = 8 * n + 64
     ci = np.zeros(cap, np.int32); cj = np.zeros(cap, np.int32); cfs = np.zeros(cap); cfn = np.zeros(cap)
+    cmr = np.zeros(cap)
     counters = np.zeros(6, np.int64)
     x_build = x.copy()
     rec = np.zeros((1, len(REC_COLS)))
@@ -249,13 +250,14 @@ def compact_in_polygon(poly: np.ndarray, x: np.ndarray, radius: np.ndarray, *, E
         skin = 0.5 * float(r.min())
         while True:
             got = run_specimen_loop(x, v, omega, r, mass, inertia, e_i, e_i, e_k, e_f, e_f, e_f, e_f, e_f, e_f,
-                                    balive, e_k, e_f, None, ci, cj, cfs, cfn, counters, x_build, wseg, wvel,
-                                    wfs, clamp,
+                                    balive, e_k, e_f, None, e_f, None, ci, cj, cfs, cfn, cmr, counters, x_build,
+                                    wseg, wvel, wfs, clamp,
                                     False, E, 0.2, 0.0, 0.0, 0.5, 0.7, dt, skin, chunk, 0, rec, True)
             if got >= 0:
                 break
             cap = int(counters[4] * 1.5) + 64
             ci = np.zeros(cap, np.int32); cj = np.zeros(cap, np.int32); cfs = np.zeros(cap); cfn = np.zeros(cap)
+            cmr = np.zeros(cap)
             counters[1] = 0
         steps += chunk
         ratio = _overlap_stats(x, r)[0] / overlap_target
