@@ -12,12 +12,20 @@ Contact moments (``physics.contact_moments``, ``material.contact.rolling_stiffne
 ``rolling_limit`` η: the periodic cell's rolling law, :func:`femdem_rve.contact_law.rolling_moment`) are
 measured the same way by :func:`moments_study` (``--moments β:η,...``; ``none`` = without moments).
 
+Lateral strain control (:func:`lateral_study`, ``--lateral``): the compression test with the top platen
+driven by a servo on the specimen's lateral strain (``run_uniaxial(control="lateral")``, the laboratory's
+circumferential-strain control of a brittle post-peak) against the velocity-controlled one, same specimen.
+
 Regenerate (figure ``docs/figures/concrete-softening.png``, results
 ``bench/results/concrete-softening-<d_min in mm>mm-<date>.json``; with ``--moments``
 ``docs/figures/concrete-moments.png`` and ``bench/results/concrete-moments-<d_min>mm-<date>.json``)::
 
     .venv/bin/python -m femdem_macro.concrete_softening [--d-min 0.004] [--ratios none,1,3,10,30]
     .venv/bin/python -m femdem_macro.concrete_softening --moments none,0.5:0.5,1:1 [--d-min 0.004]
+    .venv/bin/python -m femdem_macro.concrete_softening --lateral --ratios none,10 [--d-min 0.004]
+
+(``--lateral``: figure ``docs/figures/concrete-lateral-control.png``, results
+``bench/results/concrete-lateral-<d_min>mm-<date>.json``)
 
 (the softening study is also part of the full ``femdem reproduce concrete``).
 """
@@ -31,12 +39,18 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["RATIOS", "MOMENTS", "SIZE", "curve_energetics", "main", "markdown_table", "moments_study",
-           "post_peak_branch", "softening_study", "variant_study"]
+__all__ = ["RATIOS", "MOMENTS", "SIZE", "LATERAL", "curve_energetics", "lateral_case", "lateral_study",
+           "lateral_table", "main", "markdown_table", "moments_study", "post_peak_branch", "softening_study",
+           "variant_study"]
 
 RATIOS = (None, 1.0, 3.0, 10.0, 30.0)
 MOMENTS = (None, (1.0, 0.2), (0.5, 0.5), (1.0, 0.5), (2.0, 0.5), (0.5, 1.0), (1.0, 1.0), (2.0, 1.0))  # (β, η); None: off
 SIZE = {"compression": (0.10, 0.10), "tension": (0.06, 0.15)}   # loaded width, height [m]
+# servo of the lateral-control runs: target lateral strain rate [1/s] (platen about 1.1 mm/s before the
+# peak at d_min = 4 mm), error at which the forward speed saturates [-], forward / backward speed limits
+# [m/s], steps between servo updates, final target lateral strain [-]
+LATERAL = dict(lateral_rate=5e-3, lateral_tolerance=1e-4, velocity=2.5e-3, retract_velocity=0.25,
+               servo_every=20, final_strain=5e-3)
 
 
 def post_peak_branch(strain: np.ndarray, stress: np.ndarray, hi: float = 0.9, lo: float = 0.3) -> dict:
@@ -138,6 +152,116 @@ def moments_study(d_min: float = 4e-3, velocity: float = 2.5e-3, moments=MOMENTS
     return out
 
 
+def lateral_case(d_min: float = 4e-3, softening: float | None = None, seed: int = 1, n_records: int = 4000,
+                 **servo) -> dict:
+    """Compression of ``femdem reproduce concrete``'s square specimen under lateral strain control
+    (:data:`LATERAL`, overridden by ``servo``; brittle bonds or ``softening``), run to 0.1 of the peak.
+    Returns the peak [Pa], strain at peak [-], :func:`curve_energetics`, ``snap_back`` = (axial strain at
+    the peak - the smallest one after it) [-], ``tracking`` = the largest |lateral strain - target| before
+    the peak [-], ``lateral_at_peak`` [-], ``steps``, ``run_s`` [s] (wall) and, under ``"_res"``, the result."""
+    from femdem_rve.params import DemParams
+    from femdem_rve.specimen import run_uniaxial
+
+    from .reproduce_concrete import BASE, COMP, GAMMA, STRESS_SCALE, _specimen
+
+    kw = {**LATERAL, **servo}
+    spec = _specimen(True, d_min, 16e-3, GAMMA, seed)
+    t0 = time.perf_counter()
+    res = run_uniaxial(spec, DemParams(**BASE, **COMP), mode="compression", clamp_depth=0.015, stop_fraction=0.1,
+                       stress_scale=STRESS_SCALE, softening=softening, control="lateral", n_records=n_records, **kw)
+    run_s = time.perf_counter() - t0
+    i = int(np.argmax(res.stress))
+    target = kw["lateral_rate"] * res.step * res.dt
+    out = {"d_min": d_min, "softening": softening, "servo": kw, "peak_stress": float(res.stress[i]),
+           "strain_at_peak": float(res.strain[i]), "lateral_at_peak": float(res.lateral_strain[i]),
+           "snap_back": float(res.strain[i] - np.min(res.strain[i:])),
+           "tracking": float(np.max(np.abs(res.lateral_strain[:i + 1] - target[:i + 1]))),
+           "steps": res.steps, "run_s": run_s, **curve_energetics(res, "compression")}
+    out["_res"] = res
+    return out
+
+
+def lateral_study(d_min: float = 4e-3, ratios=(None,), seed: int = 1, figure: Path | None = None, **servo) -> dict:
+    """For each bond law in ``ratios`` (None = brittle): the velocity-controlled compression at
+    ``LATERAL["velocity"]`` (:func:`femdem_macro.reproduce_concrete.uniaxial_case`, 0.1 of the peak) and the
+    lateral-controlled one (:func:`lateral_case`); ``{"cases": [{"softening", "velocity": {...}, "lateral":
+    {...}}], ...}``; the figure (stress against axial and against lateral strain) when ``figure`` is given."""
+    from .reproduce_concrete import _strip, uniaxial_case
+
+    t0 = time.perf_counter()
+    out: dict = {"d_min": d_min, "seed": seed, "servo": {**LATERAL, **servo}, "cases": []}
+    curves = []
+    for r in ratios:
+        vel = uniaxial_case("compression", d_min, velocity=out["servo"]["velocity"], seed=seed, keep=True,
+                            stop_fraction=0.1, softening=r)
+        vel.update(curve_energetics(vel["_res"], "compression"))
+        lat = lateral_case(d_min, r, seed, **servo)
+        for q in (vel, lat):
+            q.update(_after_peak(q["_res"]))
+        name = "brittle" if r is None else f"r = {r:g}"
+        curves.append((name, vel["_res"], lat["_res"]))
+        out["cases"].append({"softening": r, "velocity": _strip(vel), "lateral": _strip(lat)})
+    out["total_s"] = time.perf_counter() - t0
+    if figure is not None:
+        out["figure"] = str(_plot_lateral(curves, Path(figure), f"lateral strain control, d_min = {d_min * 1e3:g} mm"))
+    return out
+
+
+def _after_peak(res) -> dict:
+    """Record-density-free measures of the post-peak: ``branch_steps`` = steps from the peak to the first
+    record below 0.3 of it (to the end when never), ``min_after_peak`` = the smallest stress after the
+    peak / peak [-]."""
+    i = int(np.argmax(res.stress))
+    pk = res.stress[i]
+    below = np.nonzero(res.stress[i:] < 0.3 * pk)[0]
+    end = i + int(below[0]) if len(below) else len(res.stress) - 1
+    return {"branch_steps": int(res.step[end] - res.step[i]), "min_after_peak": float(np.min(res.stress[i:]) / pk)}
+
+
+def _plot_lateral(curves, path: Path, title: str) -> Path:
+    """Stress against axial strain (left) and against the lateral strain of the lateral runs (right)."""
+    from .concrete_plots import _plt
+
+    plt = _plt()
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
+    for k, (name, rv, rl) in enumerate(curves):
+        col = f"C{k}"
+        a.plot(rv.strain * 1e3, rv.stress / 1e6, color=col, ls=":", lw=1.0, label=f"{name}, platen velocity")
+        a.plot(rl.strain * 1e3, rl.stress / 1e6, color=col, lw=1.2, label=f"{name}, lateral control")
+        b.plot(rl.lateral_strain * 1e3, rl.stress / 1e6, color=col, lw=1.2, label=f"{name}, lateral control")
+    a.set_xlabel("axial strain (platen) [‰]")
+    b.set_xlabel("lateral strain (edge bands) [‰]")
+    b.set_xlim(0, min(6.0, b.get_xlim()[1]))
+    for ax in (a, b):
+        ax.set_ylabel("compressive stress [MPa]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(title)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
+
+
+def lateral_table(study: dict) -> str:
+    """Markdown table of :func:`lateral_study`'s result (for docs/validation.md)."""
+    rows = ["| bonds | control | peak [MPa] | strain at peak [‰] | records 0.9→0.3 peak | rebound / peak | "
+            "snap-back [‰] | steps peak→0.3 peak | min σ after peak / peak | E_kin,max / W_platen | steps | run [s] |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for c in study["cases"]:
+        name = "brittle" if c["softening"] is None else f"r = {c['softening']:g}"
+        for ctl in ("velocity", "lateral"):
+            q = c[ctl]
+            sb = f"{q['snap_back'] * 1e3:.3f}" if "snap_back" in q else "–"
+            rows.append(f"| {name} | {ctl} | {q['peak_stress'] / 1e6:.2f} | {q['strain_at_peak'] * 1e3:.3f} | "
+                        f"{q['branch']['records']} | {q['branch']['rebound']:.3f} | {sb} | "
+                        f"{q['branch_steps']}{'' if q['branch']['reached_lo'] else ' (not reached)'} | "
+                        f"{q['min_after_peak']:.3f} | "
+                        f"{q['kinetic_max'] / q['platen_work']:.3f} | {q['steps']} | {q['run_s']:.1f} |")
+    return "\n".join(rows)
+
+
 def markdown_table(study: dict) -> str:
     """Markdown table of :func:`softening_study`'s result (for docs/validation.md)."""
     rows = ["| test | variant | peak [MPa] | strain at peak [‰] | records 0.9→0.3 peak | strain span [‰] | "
@@ -181,6 +305,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="contact-moment study instead: comma-separated β:η pairs, 'none' = without moments, "
                     "'default' = MOMENTS")
     ap.add_argument("--softening", type=float, default=None, help="bond softening ratio of the moment study")
+    ap.add_argument("--lateral", action="store_true",
+                    help="lateral strain control study instead (compression, the bond laws of --ratios, default brittle)")
     ap.add_argument("--figure", type=Path, default=None,
                     help="figure (default docs/figures/concrete-{softening,moments}[-r<r>][-<d_min>mm][-v<v>mmps].png)")
     ap.add_argument("--seed", type=int, default=1, help="specimen seed (default 1)")
@@ -192,6 +318,21 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--velocity: must be > 0, got {a.velocity}")
     if a.softening is not None and not a.softening > 0:
         ap.error(f"--softening: must be > 0, got {a.softening}")
+    if a.lateral:
+        try:
+            ratios = [None if q.strip().lower() == "none" else float(q) for q in
+                      ("none" if a.ratios == ap.get_default("ratios") else a.ratios).split(",")]
+        except ValueError:
+            ap.error(f"--ratios: comma-separated numbers or 'none', got {a.ratios!r}")
+        sfx = ("" if a.d_min == 4e-3 else f"-{a.d_min * 1e3:g}mm") + ("" if a.seed == 1 else f"-seed{a.seed}")
+        study = lateral_study(a.d_min, ratios, a.seed, a.figure or Path(f"docs/figures/concrete-lateral-control{sfx}.png"))
+        a.results_dir.mkdir(parents=True, exist_ok=True)
+        day = _dt.datetime.now(_dt.UTC).date().isoformat()
+        path = a.results_dir / f"concrete-lateral-{a.d_min * 1e3:g}mm{'' if a.seed == 1 else f'-seed{a.seed}'}-{day}.json"
+        path.write_text(json.dumps(study, indent=1, default=float))
+        print(lateral_table(study))
+        print(f"results: {path} ({study['total_s']:.0f} s); figure: {study.get('figure')}")
+        return 0
     kind = "softening" if a.moments is None else "moments"
     suffix = ("" if a.d_min == 4e-3 else f"-{a.d_min * 1e3:g}mm") + ("" if a.velocity == 2.5e-3 else
                                                                     f"-v{a.velocity * 1e3:g}mmps")

@@ -9,6 +9,8 @@ increments, ``physics.dynamic``'s meaning); quasi-static behaviour is obtained b
 velocity, not by relaxation.  ``physics.local_damping`` adds Cundall damping if asked for.
 ``physics.contact_moments`` (``material.contact.rolling_stiffness`` β, ``rolling_limit`` η) adds the
 periodic cell's rolling resistance to the bonds and contacts (off in the concrete scenes).
+``loading.control = "lateral"`` drives the platen by a servo on the lateral strain instead
+(``femdem_rve.specimen.run_uniaxial``; the curve then also holds the lateral strain and platen speed).
 """
 from __future__ import annotations
 
@@ -98,7 +100,10 @@ def run_specimen_scene(scene: DemScene, out_dir: Path, *, on_event: Callable | N
                        mass_scale=ld.mass_scale, n_records=ld.records,
                        stop_fraction=ld.stop_fraction or None,
                        snapshots=ld.vtk_frames if scene.output.vtk else 0, progress=progress,
-                       stress_scale=ld.stress_scale, softening=scene.material.contact.softening_ratio)
+                       stress_scale=ld.stress_scale, softening=scene.material.contact.softening_ratio,
+                       **({} if ld.control == "velocity" else
+                          dict(control="lateral", lateral_rate=ld.lateral_rate, lateral_band=ld.lateral_band,
+                               lateral_tolerance=ld.lateral_tolerance, retract_velocity=ld.retract_velocity)))
     tension = ld.mode == "tension"
     summ = curve_summary(res.strain, res.stress, res.kinetic, tension)
     k_fail = failure_step(res)
@@ -110,7 +115,7 @@ def run_specimen_scene(scene: DemScene, out_dir: Path, *, on_event: Callable | N
                "softening_ratio": scene.material.contact.softening_ratio,
                "contact_moments": ({"rolling_stiffness": params.rolling_beta, "rolling_limit": params.rolling_eta}
                                    if params.moments else None),
-               "dt": res.dt, "dem_steps": res.steps,
+               "control": ld.control, "dt": res.dt, "dem_steps": res.steps,
                "core_seconds": time.perf_counter() - t0,
                "broken_bonds": int((~res.alive).sum()), "broken_in_tension": int((res.break_mode == 1).sum()),
                "broken_in_shear": int((res.break_mode == 2).sum()), "crack_orientation": orient, **summ}
@@ -118,7 +123,10 @@ def run_specimen_scene(scene: DemScene, out_dir: Path, *, on_event: Callable | N
         summary["damaged_intact_bonds"] = int(((res.bond_kappa > 1.0) & res.alive).sum())
     doc = {"format": "femdem-results/1", "kind": "dem", "name": scene.name,
            "curve": {"strain": res.strain.tolist(), "stress": res.stress.tolist(),
-                     "kinetic_energy": res.kinetic.tolist(), "broken": res.broken.tolist()},
+                     "kinetic_energy": res.kinetic.tolist(), "broken": res.broken.tolist(),
+                     **({} if res.lateral_strain is None else
+                        {"lateral_strain": res.lateral_strain.tolist(),
+                         "platen_velocity": res.platen_velocity.tolist()})},
            "steps": [], "summary": summary}
     write_json_atomic(out_dir / "results.json", doc)
     if scene.output.figures:

@@ -92,3 +92,24 @@ class UniaxialPlatenLoading(SceneModel):
                             "it [-]; 0 runs to final_strain.") = 0.2
     records: int = Field(400, ge=10, description="Points recorded on the curve [-].")
     vtk_frames: int = Field(5, ge=0, description="Intermediate VTK frames written [-].")
+    control: Literal["velocity", "lateral"] = Field(
+        "velocity", description="'velocity': the top platen at 'velocity'; 'lateral' (compression only): a servo "
+        "sets the platen speed so that the specimen's lateral strain (mean x of the free discs within "
+        "lateral_band of each lateral edge) grows at lateral_rate, the speed clipped to [-retract_velocity, "
+        "velocity]; the run lasts until the target lateral strain reaches final_strain.")
+    lateral_rate: interval(0, None, lo_open=True, description="Target lateral strain rate of control = "
+                           "'lateral' [1/s].") | None = None
+    lateral_tolerance: interval(0, None, lo_open=True, description="Lateral strain error at which the servo's "
+                                "forward speed saturates at 'velocity' [-].") = 1e-4
+    lateral_band: interval(0, None, lo_open=True, description="Depth of the lateral gauge bands [m].") = 0.02
+    retract_velocity: interval(0, None, lo_open=True, description="Largest backward platen speed of the servo "
+                               "[m/s]; default: velocity.") | None = None
+
+    @model_validator(mode="after")
+    def _lateral_control(self):
+        if self.control == "lateral":
+            if self.mode != "compression":
+                raise ValueError("control: 'lateral' is implemented for mode = 'compression' only")
+            if self.lateral_rate is None:
+                raise ValueError("lateral_rate: required with control = 'lateral'")
+        return self

@@ -14,6 +14,9 @@ Set-up
   without rotating: glued end layers, "boundary layers moving with the platen"); the
   top platen moves up at ``velocity``.
 
+Optional lateral strain control (``control = "lateral"``, compression): the top platen's speed is
+set every few steps by a servo on the specimen's lateral strain (:func:`run_uniaxial`).
+
 Platen force [N/m] = contact forces on the wall plus the reactions of the clamped
 discs; stress = (F_top - F_bottom) / 2 / width [Pa], compression positive; strain =
 platen displacement / initial height [-], shortening positive.
@@ -38,7 +41,7 @@ from .kernel import REC_COLS, run_specimen_loop
 from .geometry import polygon_area
 from .packing import bond_pairs, compact_in_polygon, fill_polygon, remove_unbonded
 
-__all__ = ["Specimen", "prepare_specimen", "specimen_dt", "scale_stresses", "jamming_fraction_estimate",
+__all__ = ["Specimen", "prepare_specimen", "lateral_gauge", "specimen_dt", "scale_stresses", "jamming_fraction_estimate",
            "run_uniaxial", "UniaxialResult", "broken_bond_orientation", "failure_step", "broken_by"]
 
 
@@ -179,6 +182,24 @@ class UniaxialResult:
     bond_kappa: np.ndarray | None = None
     bond_moment: np.ndarray | None = None
     contact_moment: np.ndarray | None = None
+    lateral_strain: np.ndarray | None = None
+    platen_velocity: np.ndarray | None = None
+
+
+def lateral_gauge(x0: np.ndarray, clamp: np.ndarray, band: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """Lateral gauge of a compression specimen from the initial centres ``x0`` (n, 2) [m]: the free
+    (``clamp == -1``) discs whose centres lie within ``band`` [m] of the leftmost / rightmost centre.
+    Returns the left and right index arrays and the gauge length [m] = the distance between the two
+    bands' mean x.  The lateral strain is ``(mean_x(right) - mean_x(left)) / gauge - 1`` (expansion
+    positive): a mean over a band, not an extreme disc, so one disc spalled off moves it by only
+    its share."""
+    free = clamp < 0
+    left = np.nonzero(free & (x0[:, 0] < x0[:, 0].min() + band))[0]
+    right = np.nonzero(free & (x0[:, 0] > x0[:, 0].max() - band))[0]
+    if len(left) == 0 or len(right) == 0:
+        raise ValueError(f"lateral_band: no free disc within {band!r} m of a lateral edge")
+    gauge = float(x0[right, 0].mean() - x0[left, 0].mean())
+    return left, right, gauge
 
 
 def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: float,
@@ -186,8 +207,12 @@ def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: floa
                  wall_friction_deg: float | None = None, mass_scale: float = 1.0,
                  n_records: int = 400, stop_fraction: float | None = 0.2,
                  snapshots: int = 0, progress=None, stress_scale: float = 1.0,
-                 softening: float | None = None) -> UniaxialResult:
-    """Drive the top platen at ``velocity`` [m/s] until ``final_strain`` [-].
+                 softening: float | None = None, control: str = "velocity",
+                 lateral_rate: float | None = None, lateral_band: float = 0.02,
+                 lateral_tolerance: float = 1e-4, retract_velocity: float | None = None,
+                 servo_every: int = 20) -> UniaxialResult:
+    """Drive the top platen at ``velocity`` [m/s] until ``final_strain`` [-], or (``control =
+    "lateral"``) by a servo on the lateral strain.
 
     Parameters
     ----------
@@ -205,6 +230,20 @@ def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: floa
         fully softened (:func:`femdem_rve.contact_law.softening_bond`); None: brittle bonds.
         A ratio (not a length) keeps the ``stress_scale`` similarity exact.
 
+    control : ``"velocity"`` (the platen at ``velocity``, the default) or ``"lateral"``
+        (compression only; the laboratory's circumferential / lateral strain control of a
+        brittle post-peak): every ``servo_every`` steps the top platen's speed is set to
+        ``clip(velocity (lateral_rate t - eps_l) / lateral_tolerance, -retract_velocity, velocity)``
+        (compression positive: the platen moves back when the specimen expanded ahead of the
+        target), with ``eps_l`` the lateral strain of :func:`lateral_gauge` (bands ``lateral_band``
+        [m] deep);
+        the run lasts until the target ``lateral_rate t`` [-] reaches ``final_strain``.  The
+        platen may slow down or move back: the curve may snap back (the axial strain decreases).
+    lateral_rate : target lateral strain rate [1/s] (> 0) of ``control = "lateral"``.
+    lateral_tolerance : lateral strain error [-] at which the servo saturates at ``velocity``.
+    retract_velocity : largest backward platen speed [m/s] of the servo (default ``velocity``).
+    servo_every : steps between servo updates (kernel calls) [-].
+
     Contact moments (rolling resistance) follow ``params.moments`` with ``params.rolling_beta``,
     ``params.kr`` and ``params.rolling_eta`` (the periodic cell's law,
     :func:`femdem_rve.contact_law.rolling_moment`, on bonds and frictional contacts); off
@@ -215,6 +254,19 @@ def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: floa
         raise ValueError("mode must be 'compression' or 'tension'")
     if softening is not None and not (math.isfinite(softening) and softening > 0.0):
         raise ValueError(f"softening: must be a finite ratio > 0 (or None for brittle bonds), got {softening!r}")
+    if control not in ("velocity", "lateral"):
+        raise ValueError(f"control: must be 'velocity' or 'lateral', got {control!r}")
+    lateral = control == "lateral"
+    if lateral:
+        if mode != "compression":
+            raise ValueError("control: 'lateral' is implemented for mode='compression' only")
+        retract_velocity = velocity if retract_velocity is None else retract_velocity
+        for name, val in (("lateral_rate", lateral_rate), ("lateral_band", lateral_band),
+                          ("lateral_tolerance", lateral_tolerance), ("retract_velocity", retract_velocity)):
+            if val is None or not (math.isfinite(val) and val > 0.0):
+                raise ValueError(f"{name}: must be a finite number > 0 with control='lateral', got {val!r}")
+        if int(servo_every) < 1:
+            raise ValueError(f"servo_every: must be >= 1, got {servo_every!r}")
     grip = grip or ("clamp-slide" if mode == "compression" else "clamp")
     x = spec.x.copy()
     r = spec.radius.copy()
@@ -273,9 +325,19 @@ def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: floa
     zeta = params.viscous_zeta if params.viscous else 0.0
     alpha = params.local_alpha if params.local_damping else 0.0
     skin = params.skin_factor * float(r.min())
-    n_total = int(math.ceil(final_strain * height / (velocity * dt)))
-    rec_every = max(1, n_total // n_records)
-    chunk = rec_every * 10
+    if lateral:
+        # servo update between kernel calls of servo_every steps; records on servo steps
+        gl, gr, gauge = lateral_gauge(x, clamp, lateral_band)
+        ke_ = int(servo_every)
+        n_total = int(math.ceil(final_strain / (lateral_rate * dt)))
+        rec_every = ke_ * max(1, n_total // n_records // ke_)
+        chunk = ke_
+        wvel[1, 1] = 0.0
+        servo_log = {}   # step -> (lateral strain, platen speed)
+    else:
+        n_total = int(math.ceil(final_strain * height / (velocity * dt)))
+        rec_every = max(1, n_total // n_records)
+        chunk = rec_every * 10
     rows = []
     snaps = []
     snap_every = n_total // snapshots if snapshots else 0
@@ -309,7 +371,14 @@ def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: floa
             first = True
         first = False
         done = int(counters[0])
-        rows.append(rec[:got])
+        if got:
+            rows.append(rec[:got])
+        if lateral:
+            eps_l = float(x[gr, 0].mean() - x[gl, 0].mean()) / gauge - 1.0
+            if done % rec_every == 0:
+                servo_log[done] = (eps_l, sgn * float(wvel[1, 1]))
+            err = (lateral_rate * done * dt - eps_l) / lateral_tolerance
+            wvel[1, 1] = sgn * min(velocity, max(-retract_velocity, velocity * err))
         if got:
             allrec = np.concatenate(rows)
             s_all = 0.5 * (allrec[:, 5] - allrec[:, 4]) / spec.width  # compression positive
@@ -339,7 +408,15 @@ def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: floa
                           steps=int(counters[0]), wall_s=wall, snapshots=snaps,
                           bond_kappa=bkappa if soft is not None else None,
                           bond_moment=bmr if roll is not None else None,
-                          contact_moment=cmr[:m].copy() if roll is not None else None)
+                          contact_moment=cmr[:m].copy() if roll is not None else None,
+                          **(_servo_columns(servo_log, recs[:, 0]) if lateral else {}))
+
+
+def _servo_columns(log: dict, steps: np.ndarray) -> dict:
+    """``lateral_strain`` and ``platen_velocity`` columns at the record ``steps`` from the servo
+    log (step -> (strain, speed) after that step, before the next servo update)."""
+    got = np.array([log.get(int(k), (np.nan, np.nan)) for k in steps], float).reshape(-1, 2)
+    return {"lateral_strain": got[:, 0], "platen_velocity": got[:, 1]}
 
 
 def broken_bond_orientation(x: np.ndarray, bonds: np.ndarray, broken: np.ndarray) -> dict:

@@ -1,0 +1,102 @@
+"""Lateral strain control of the compression test (``run_uniaxial(control="lateral")``): the gauge's
+closed form, the refused inputs, and on the reduced specimen (d_min = 4 mm, brittle bonds) the servo's
+tracking before the peak, the peak against the velocity-controlled run, and the platen moving back after
+it.  (A descending branch is *not* obtained with brittle bonds: the failure releases the stored energy
+within about two wave transits whatever the platen does, see docs/validation.md, "Lateral strain
+control".)"""
+import numpy as np
+import pytest
+from femdem_macro.concrete_softening import LATERAL, lateral_case
+from femdem_macro.reproduce_concrete import BASE, COMP, GAMMA, _specimen, uniaxial_case
+from femdem_rve.params import DemParams
+from femdem_rve.specimen import run_uniaxial
+from femdem_rve.specimen.driver import lateral_gauge
+
+
+def test_lateral_gauge_closed_form():
+    """A uniform lateral stretch ``x -> xc + (1 + e)(x - xc)`` gives the lateral strain e (to 1e-12);
+    clamped discs are not in the bands; an empty band is refused naming ``lateral_band``."""
+    rng = np.random.default_rng(3)
+    x0 = rng.uniform(0.0, 0.1, (300, 2))
+    clamp = -np.ones(300, np.int64)
+    clamp[x0[:, 1] > 0.09] = 1
+    left, right, gauge = lateral_gauge(x0, clamp, 0.02)
+    assert np.all(clamp[left] < 0) and np.all(clamp[right] < 0)
+    assert np.all(x0[left, 0] < x0[:, 0].min() + 0.02) and np.all(x0[right, 0] > x0[:, 0].max() - 0.02)
+    for e in (1e-4, 3e-3, -2e-3):
+        x = x0.copy()
+        x[:, 0] = 0.05 + (1 + e) * (x0[:, 0] - 0.05)
+        eps = (x[right, 0].mean() - x[left, 0].mean()) / gauge - 1.0
+        assert eps == pytest.approx(e, abs=1e-12)
+    with pytest.raises(ValueError, match="lateral_band"):
+        lateral_gauge(x0, np.zeros(300, np.int64), 0.02)
+
+
+@pytest.mark.parametrize("kw,field", [({"control": "strain"}, "control"),
+                                      ({"control": "lateral"}, "lateral_rate"),
+                                      ({"control": "lateral", "lateral_rate": 1e-3, "lateral_tolerance": 0.0},
+                                       "lateral_tolerance"),
+                                      ({"control": "lateral", "lateral_rate": 1e-3, "retract_velocity": -1.0},
+                                       "retract_velocity"),
+                                      ({"control": "lateral", "lateral_rate": 1e-3, "mode": "tension"}, "control")])
+def test_bad_lateral_input_is_refused(kw, field):
+    spec = _specimen(True, 4e-3, 16e-3, GAMMA, 1)
+    args = {"mode": "compression", "velocity": 2.5e-3, "final_strain": 1e-3, **kw}
+    with pytest.raises(ValueError, match=field):
+        run_uniaxial(spec, DemParams(**BASE, **COMP), **args)
+
+
+@pytest.fixture(scope="module")
+def runs():
+    lat = lateral_case(4e-3, None, n_records=2000)
+    vel = uniaxial_case("compression", 4e-3, velocity=LATERAL["velocity"], keep=True, stop_fraction=0.1)
+    return lat, vel
+
+
+def test_servo_tracks_lateral_strain_before_the_peak(runs):
+    """Before the peak the lateral strain follows ``lateral_rate t``: at 90 % of the records within the
+    servo tolerance (a proportional servo lags by ``tolerance v / v_max``; local cracking events make the
+    lateral strain jump ahead for a while, up to 3 tolerances at d_min = 4 mm), and the platen speed
+    stays within its limits; the peak is within 5 % of the velocity-controlled one (the
+    servo drives the platen at about 1.1 mm/s before the peak, the velocity run at 2.5 mm/s: both
+    quasi-static)."""
+    lat, vel = runs
+    res = lat["_res"]
+    i = int(np.argmax(res.stress))
+    tol = LATERAL["lateral_tolerance"]
+    assert res.lateral_strain[i] > 10 * tol     # the peak is far from the start
+    err = res.lateral_strain[:i] - LATERAL["lateral_rate"] * res.step[:i] * res.dt
+    assert np.percentile(np.abs(err), 90) < tol
+    assert -tol < np.median(err) < 0.0          # lags behind the target
+    v = res.platen_velocity
+    assert np.all(np.isfinite(v)) and np.all(v <= LATERAL["velocity"] + 1e-15)
+    assert np.all(v >= -LATERAL["retract_velocity"] - 1e-15)
+    assert 0.1 * LATERAL["velocity"] < np.median(v[:i]) < LATERAL["velocity"]
+    assert lat["peak_stress"] == pytest.approx(vel["peak_stress"], rel=0.05)
+    assert lat["finite_all"]
+
+
+def test_platen_moves_back_after_the_peak(runs):
+    """At failure the lateral strain runs ahead of the target: the servo retracts the platen (speed < 0)
+    and the axial strain decreases after the peak (a snap-back of the recorded curve)."""
+    res = runs[0]["_res"]
+    i = int(np.argmax(res.stress))
+    assert np.min(res.platen_velocity[i:]) < -0.1 * LATERAL["retract_velocity"]
+    assert runs[0]["snap_back"] > 0.1 * runs[0]["strain_at_peak"]
+
+
+def test_lateral_scene_fields():
+    """The lateral scene validates with control = 'lateral'; the default is velocity control; lateral
+    control without a rate or in tension is refused naming the field."""
+    from pathlib import Path
+
+    from femdem_protocol.scene import load_scene
+    from femdem_protocol.scene.specimen import UniaxialPlatenLoading
+
+    root = Path(__file__).parents[2] / "scenes"
+    assert load_scene(root / "concrete-compression-lateral.toml").loading.control == "lateral"
+    assert load_scene(root / "concrete-compression.toml").loading.control == "velocity"
+    with pytest.raises(ValueError, match="lateral_rate"):
+        UniaxialPlatenLoading(control="lateral")
+    with pytest.raises(ValueError, match="control"):
+        UniaxialPlatenLoading(control="lateral", lateral_rate=1e-3, mode="tension")
