@@ -17,6 +17,18 @@ def _plt():
     return plt
 
 
+def save_figure(fig, path: Path, title: str | None = None) -> Path:
+    """Lay out ``fig`` (with ``title`` as its super-title if given), write it to ``path`` (PNG,
+    130 dpi; the folder is created) and close it; returns ``path``."""
+    if title is not None:
+        fig.suptitle(title)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=130)
+    _plt().close(fig)
+    return path
+
+
 def plot_curves(curves: list[tuple[str, np.ndarray, np.ndarray]], path: Path, title: str,
                 tension: bool = False) -> Path:
     """Stress-strain diagram; ``curves`` = [(label, strain (R,) [-], stress (R,) [Pa])];
@@ -31,11 +43,7 @@ def plot_curves(curves: list[tuple[str, np.ndarray, np.ndarray]], path: Path, ti
     ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def plot_fracture(x: np.ndarray, radius: np.ndarray, bonds: np.ndarray, broken: np.ndarray,
@@ -66,11 +74,7 @@ def plot_fracture(x: np.ndarray, radius: np.ndarray, bonds: np.ndarray, broken: 
     ax.set_xlabel("x [mm]")
     ax.set_ylabel("y [mm]")
     ax.set_title(title, fontsize=9)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def plot_strength_velocity(rows: dict[str, list[tuple[float, float]]], path: Path) -> Path:
@@ -95,11 +99,7 @@ def plot_strength_velocity(rows: dict[str, list[tuple[float, float]]], path: Pat
     for a in (ax, axr):
         a.grid(alpha=0.3, which="both")
         a.legend(fontsize=8)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def plot_softening(curves: dict[str, list[tuple[str, np.ndarray, np.ndarray]]], path: Path, title: str) -> Path:
@@ -120,9 +120,4 @@ def plot_softening(curves: dict[str, list[tuple[str, np.ndarray, np.ndarray]]], 
         ax.set_title(mode)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-    fig.suptitle(title)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, title)

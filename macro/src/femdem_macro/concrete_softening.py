@@ -220,7 +220,7 @@ def _after_peak(res) -> dict:
 
 def _plot_lateral(curves, path: Path, title: str) -> Path:
     """Stress against axial strain (left) and against the lateral strain of the lateral runs (right)."""
-    from .concrete_plots import _plt
+    from .concrete_plots import _plt, save_figure
 
     plt = _plt()
     fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
@@ -236,12 +236,7 @@ def _plot_lateral(curves, path: Path, title: str) -> Path:
         ax.set_ylabel("compressive stress [MPa]")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-    fig.suptitle(title)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, title)
 
 
 def lateral_table(study: dict) -> str:
