@@ -312,6 +312,8 @@ def _record(scene, out: Path, res: dict, summary: dict, wall: float, load0: dict
             "axial_strain": [s["axial_strain"] for s in steps],
             "wall_time_per_step_s": per_step,
             "wall_time_per_step_s_median": float(np.median(per_step)) if per_step else None,
+            # of each step's wall, the wait for the durability work of earlier steps (run_two_scale)
+            "write_wait_per_step_s": [s.get("write_wait_s") for s in steps],
             "rve_jobs_per_step": [s.get("rve_jobs") for s in steps],
             "acoustic_min": [s.get("acoustic_min") for s in steps],
             "loss_of_ellipticity": summary.get("loss_of_ellipticity"),

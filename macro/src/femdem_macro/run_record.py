@@ -19,7 +19,7 @@ from typing import Any
 
 from femdem_protocol.plain import json_default
 
-__all__ = ["software_versions", "new_run_dir", "write_json_atomic", "RunRecord"]
+__all__ = ["software_versions", "new_run_dir", "write_json_atomic", "write_bytes_atomic", "RunRecord"]
 
 _PACKAGES = ("femdem-protocol", "femdem-rve", "femdem-macro", "numpy", "numba", "llvmlite", "scipy", "pydantic",
              "pyzmq", "msgpack", "redis", "meshio", "fastapi")
@@ -79,6 +79,17 @@ def write_json_atomic(path: Path, obj: Any) -> None:
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     with open(tmp, "w", encoding="utf-8") as fh:
         json.dump(obj, fh, indent=1, default=json_default, allow_nan=False)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def write_bytes_atomic(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` via a temporary file (fsync-ed) and an atomic rename."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with open(tmp, "wb") as fh:
+        fh.write(data)
         fh.flush()
         os.fsync(fh.fileno())
     os.replace(tmp, path)

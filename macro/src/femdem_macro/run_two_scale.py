@@ -1,4 +1,10 @@
-"""A two-scale scene: the macro FE problem, its Gauss-point material, outputs per converged step."""
+"""A two-scale scene: the macro FE problem, its Gauss-point material, outputs per converged step.
+
+What makes a converged step durable (the RVE commit, ``progress.json``, ``checkpoint.npz``) and
+its ``step`` event run in order on a :class:`~femdem_macro.write_behind.WriteBehind` thread while
+the next step's RVE jobs run; a step event therefore names a committed and checkpointed step, and
+a cancel stops the run after the step whose records were written last.
+"""
 
 from __future__ import annotations
 
@@ -10,14 +16,16 @@ from typing import Any, Callable
 
 import numpy as np
 
+from femdem_protocol.plain import json_default
 from femdem_protocol.scene import TwoScaleScene
 
 from .fe import Checkpoint, Problem, run
 from .fe.results import FE_KEYS
 from .output import PvdSeries, write_gauss_vtu, write_macro_vtu
-from .run_record import write_json_atomic
+from .run_record import write_bytes_atomic, write_json_atomic
 from .runner import RunCancelled, stress_measures
 from .scene_problem import analytic_material, build_conditions, build_mesh, newton_settings, stepping_settings
+from .write_behind import WriteBehind
 
 __all__ = ["run_two_scale_scene", "curve_point"]
 
@@ -90,13 +98,13 @@ class _RveWriter:
 
 
 def _material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int, store_url: str, broker_url: str,
-              base_dir: Path, restart: Checkpoint | None, on_event):
+              base_dir: Path, restart: Checkpoint | None, on_event, writer: WriteBehind):
     if scene.macro.material.model != "rve":
         return analytic_material(scene), None
     from .rve_setup import rve_material
 
     return rve_material(scene, out_dir, n_gp, workers=workers, store_url=store_url, broker_url=broker_url,
-                        base_dir=base_dir, restart=restart, on_event=on_event)
+                        base_dir=base_dir, restart=restart, on_event=on_event, writer=writer)
 
 
 def _first_loss(steps: list[dict[str, Any]]) -> dict[str, Any] | None:
@@ -111,6 +119,30 @@ def _first_loss(steps: list[dict[str, Any]]) -> dict[str, Any] | None:
 
 CHECKPOINT = "checkpoint.npz"
 PROGRESS = "progress.json"
+
+
+def _json(obj: Any) -> str:
+    """Compact JSON of ``obj`` (the C encoder; numpy values via ``json_default``, no NaN)."""
+    return json.dumps(obj, default=json_default, allow_nan=False)
+
+
+def _write_records(out_dir: Path, step: int, steps_json: tuple[str, ...], curve_json: str, checkpoint: bytes,
+                   events: tuple[dict, ...], on_event: Callable | None, cancel: threading.Event) -> None:
+    """The records of converged step ``step``, once its commit is durable (a task of the run's
+    :class:`~femdem_macro.write_behind.WriteBehind`): ``progress.json`` (``{"steps": [...],
+    "curve": {...}}`` from the steps' and the curve's JSON texts), then ``checkpoint.npz``, each
+    atomically (a checkpoint never runs ahead of the step records a resume takes from
+    ``progress.json``), then the step's ``events`` to ``on_event``: a step event names a committed
+    and checkpointed step. A cancel set by then (e.g. by that event's handler) stops the run after
+    this step: raising stops the queue, so the next step is neither committed nor checkpointed."""
+    text = '{"steps": [' + ", ".join(steps_json) + '], "curve": ' + curve_json + "}"
+    write_bytes_atomic(out_dir / PROGRESS, text.encode())
+    write_bytes_atomic(out_dir / CHECKPOINT, checkpoint)
+    if on_event is not None:
+        for ev in events:
+            on_event(ev)
+    if cancel.is_set():
+        raise RunCancelled(f"cancelled after step {step}")
 
 
 def run_two_scale_scene(scene: TwoScaleScene, out_dir: Path, *, on_event: Callable | None, cancel: threading.Event,
@@ -129,8 +161,15 @@ def run_two_scale_scene(scene: TwoScaleScene, out_dir: Path, *, on_event: Callab
     if resume and (out_dir / CHECKPOINT).exists():
         restart = Checkpoint.load(out_dir / CHECKPOINT)
         progress = json.loads((out_dir / PROGRESS).read_text())
-    material, service = _material(scene, out_dir, n_gp, workers=workers, store_url=store_url, broker_url=broker_url,
-                                  base_dir=base_dir, restart=restart, on_event=on_event)
+    # the steps' commits, progress.json and checkpoint.npz, in order, beside the next step's jobs
+    durable = WriteBehind(max_pending=6)  # up to 3 steps' commits and records in flight
+    try:
+        material, service = _material(scene, out_dir, n_gp, workers=workers, store_url=store_url,
+                                      broker_url=broker_url, base_dir=base_dir, restart=restart, on_event=on_event,
+                                      writer=durable)
+    except BaseException:
+        durable.close()
+        raise
     problem = Problem(mesh, material, bcs, loads, quadrature_order=order, newton=newton_settings(scene),
                       stepping=stepping_settings(scene), acoustic=scene.output.acoustic_tensor, axial_direction=1)
     writer = _StepWriter(out_dir, mesh, system, scene.output.every, scene.output.vtk, resume=restart is not None)
@@ -141,8 +180,9 @@ def run_two_scale_scene(scene: TwoScaleScene, out_dir: Path, *, on_event: Callab
     if restart is not None:
         steps = [s for s in progress["steps"] if s["step"] <= restart.step]
         curve = {k: v[: restart.step + 1] for k, v in progress["curve"].items()}
+    steps_json = [_json(s) for s in steps]  # each step's record encoded once, for progress.json
     t_start = time.perf_counter()
-    state = {"t": restart.t if restart else 0.0, "wall": t_start,
+    state = {"t": restart.t if restart else 0.0, "wall": t_start, "write_wait": 0.0,
              "counters": dict(getattr(material, "counters", {}) or {})}
     t_end = problem.stepping.t_end
 
@@ -174,6 +214,8 @@ def run_two_scale_scene(scene: TwoScaleScene, out_dir: Path, *, on_event: Callab
             "fallback_at": rec.newton.get("fallback_at"),
             "cuts": rec.newton.get("cuts", 0), "failed_attempts": rec.newton.get("failed_attempts", []),
             "wall_time_s": wall,
+            # of which waiting for the durability work of earlier steps (WriteBehind's bound) [s]
+            "write_wait_s": durable.wait_s - state["write_wait"],
             "cost": {"dem_s": dem_s, "transport_s": transport_s, "store_s": store_s, "fe_s": fe_s, "idle_s": idle_s},
             "rve_jobs": int(delta.get("rve_jobs", 0)), "dem_steps": int(delta.get("dem_steps", 0)),
             "dem_cpu_s": float(delta.get("dem_cpu_s", 0.0)),  # summed over the workers
@@ -198,20 +240,27 @@ def run_two_scale_scene(scene: TwoScaleScene, out_dir: Path, *, on_event: Callab
                     on_event({"type": "log", "message": msg})
         steps.append(entry)
         writer.write(rec.step, rec.t, rec.u, g)
-        state.update(t=rec.t, wall=now, counters=counters)
-        if on_event:
-            on_event({"type": "step", "step": rec.step, "load_factor": rec.t / t_end, "t": rec.t,
-                      "axial_strain": pt["axial_strain"], "deviatoric_stress": pt["deviatoric_stress"],
-                      "volumetric_strain": pt["volumetric_strain"], "newton_iterations": rec.newton["iterations"],
-                      "dt": entry["increment"], "wall_time_s": now - t_start, "cost": entry["cost"]})
+        state.update(t=rec.t, wall=now, counters=counters, write_wait=durable.wait_s)
+        if on_event:  # sent once the step is durable (on_checkpoint): a step event names a committed step
+            step_events.append({"type": "step", "step": rec.step, "load_factor": rec.t / t_end, "t": rec.t,
+                                "axial_strain": pt["axial_strain"], "deviatoric_stress": pt["deviatoric_stress"],
+                                "volumetric_strain": pt["volumetric_strain"],
+                                "newton_iterations": rec.newton["iterations"], "dt": entry["increment"],
+                                "wall_time_s": now - t_start, "cost": entry["cost"]})
 
     rve_writer = _RveWriter(out_dir, scene, service, resume=restart is not None)
+    step_events: list[dict[str, Any]] = []
 
     def on_checkpoint(ckpt: Checkpoint) -> None:
-        ckpt.save(out_dir / CHECKPOINT)
-        write_json_atomic(out_dir / PROGRESS, {"steps": steps, "curve": curve})
+        # encoded here (the lists grow on this thread), written in the background after the commit
+        steps_json.extend(_json(s) for s in steps[len(steps_json):])
+        events = tuple(step_events)
+        step_events.clear()
+        durable.submit(_write_records, out_dir, ckpt.step, tuple(steps_json), _json(curve), ckpt.to_bytes(), events,
+                       on_event, cancel)
         rve_writer.write(ckpt)
         if cancel.is_set():  # stop once the step is committed and checkpointed, so a resume continues after it
+            durable.flush()  # raises the RunCancelled of _write_records if it saw the cancel first
             raise RunCancelled(f"cancelled after step {ckpt.step}")
 
     try:
@@ -219,7 +268,9 @@ def run_two_scale_scene(scene: TwoScaleScene, out_dir: Path, *, on_event: Callab
             sigma0 = np.asarray(getattr(material, "initial_sigma", sigma0), dtype=float)
             add_point(0.0, sigma0, np.eye(2))
         results = run(problem, system=system, on_step=on_step, restart=restart, on_checkpoint=on_checkpoint)
+        durable.flush()  # the last step committed and checkpointed (raises a failed write)
     finally:
+        durable.close()  # after an error too: the queued writes of the converged steps finish
         if service is not None:
             service.close()
     summary = {
@@ -232,6 +283,10 @@ def run_two_scale_scene(scene: TwoScaleScene, out_dir: Path, *, on_event: Callab
         "dem_steps": int(getattr(material, "counters", {}).get("dem_steps", 0)),
         "core_seconds": float(getattr(material, "counters", {}).get("dem_s", 0.0)),
         "workers": getattr(service, "n_workers", 0),
+        # the commits and records written beside the steps: their wall and CPU time, and how long
+        # the driver waited for them (the bound on pending writes, the final flush) [s]
+        "write_behind": {"tasks": durable.tasks, "busy_s": durable.busy_s, "cpu_s": durable.cpu_s,
+                         "wait_s": durable.wait_s},
         # the first step whose tangent lost ellipticity (None: never, or acoustic check off)
         "loss_of_ellipticity": _first_loss(steps),
         "loss_of_ellipticity_steps": [s["step"] for s in steps if s.get("loss_of_ellipticity")],

@@ -2,6 +2,8 @@
 
 ``InProcessBackend`` runs them one after another in this process (``--workers 0``: debugging,
 tests, and the reference the distributed service must reproduce bit for bit).
+``WriteBehindCommit`` wraps a backend so that its commits run in the background, in order with
+the run's other durability writes (:mod:`femdem_macro.write_behind`).
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ from femdem_protocol.store import SnapshotStore
 
 from .materials.rve import RveReply, RveRequest
 
-__all__ = ["InProcessBackend"]
+__all__ = ["InProcessBackend", "WriteBehindCommit"]
 
 
 class InProcessBackend:
@@ -63,3 +65,25 @@ class InProcessBackend:
 
     def close(self) -> None:
         self.store.close()
+
+
+class WriteBehindCommit:
+    """An RVE backend whose ``commit`` runs on a :class:`~femdem_macro.write_behind.WriteBehind`
+    (in order with the run's other durability writes, beside the next step's jobs).
+
+    The next step's jobs read the committed trial snapshots, which exist as soon as the jobs that
+    wrote them answered; the commit makes them durable and the pointers atomic. Everything else
+    (``run``, ``store``, ``n_workers``, ``broker``, ``close``) is the wrapped backend's.
+    """
+
+    def __init__(self, backend, writer):
+        self.backend, self.writer = backend, writer
+
+    def run(self, requests: list[RveRequest]) -> list[RveReply]:
+        return self.backend.run(requests)
+
+    def commit(self, step: int, keys: dict[int, str]) -> None:
+        self.writer.submit(self.backend.commit, step, dict(keys))
+
+    def __getattr__(self, name: str):
+        return getattr(self.backend, name)

@@ -62,7 +62,7 @@ def _drop_uncommitted(store, run: str, step: int) -> int:
 
 
 def rve_material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int, store_url: str, broker_url: str,
-                 base_dir: Path, restart=None, on_event=None):
+                 base_dir: Path, restart=None, on_event=None, writer=None):
     """(RveMaterial, backend) for the scene; the backend is closed by the caller.
 
     The backend: the broker already running in this process if ``broker_url`` is its frontend
@@ -71,6 +71,10 @@ def rve_material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int
 
     With ``restart`` (a :class:`~femdem_macro.fe.Checkpoint`), the Gauss points continue from the
     checkpoint's committed snapshot keys, which must still be in the store.
+
+    With ``writer`` (a :class:`~femdem_macro.write_behind.WriteBehind`), the steps' commits run on
+    it (:class:`~femdem_macro.rve_backends.WriteBehindCommit`); the caller flushes it before it
+    closes the backend.
     """
     from femdem_rve.from_scene import params_from_scene
 
@@ -111,6 +115,10 @@ def rve_material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int
         from .service.rve_service import ServiceBackend
 
         backend = ServiceBackend(store, url, params, run, workers=workers, broker_url=broker_url)
+    if writer is not None:
+        from .rve_backends import WriteBehindCommit
+
+        backend = WriteBehindCommit(backend, writer)
     s = scene.solver.macro
     tangent = s.tangent if s.tangent in ("forward", "central", "contact-network") else "forward"
     material = RveMaterial(backend, keys, tangent=tangent, epsilon=s.epsilon,

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import io
 import json
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -35,7 +34,12 @@ class Checkpoint:
 
     def save(self, path: Path) -> None:
         """Write atomically (temporary file, fsync, rename)."""
-        path = Path(path)
+        from ..run_record import write_bytes_atomic
+
+        write_bytes_atomic(Path(path), self.to_bytes())
+
+    def to_bytes(self) -> bytes:
+        """The ``.npz`` file's bytes (what :meth:`save` writes, :meth:`load` reads)."""
         arrays = {"u": self.u, "P": self.P, "A": self.A, "F": self.state.F,
                   "scalars": np.array([self.step, self.t, self.dt], dtype=float)}
         meta = {"fields": {}, "reference": {}}
@@ -49,12 +53,7 @@ class Checkpoint:
             arrays[f"ref_{k}"] = np.asarray(v)
         buf = io.BytesIO()
         np.savez(buf, meta=np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8), **arrays)
-        tmp = path.with_name(f".{path.name}.tmp")
-        with open(tmp, "wb") as fh:
-            fh.write(buf.getvalue())
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
+        return buf.getvalue()
 
     @classmethod
     def load(cls, path: Path) -> "Checkpoint":
