@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from femdem_protocol.keys import snapshot_key
+from femdem_protocol.keys import run_prefix, snapshot_key
 from femdem_protocol.scene import TwoScaleScene
 from femdem_protocol.store import open_store
 
@@ -61,6 +61,23 @@ def _drop_uncommitted(store, run: str, step: int) -> int:
     return store.delete(doomed) if doomed else 0
 
 
+def _discard_earlier_run(store, run: str, url: str, *, own_store: bool, on_event) -> None:
+    """A fresh (not resumed) run into a results folder whose run id the store already holds (an
+    earlier run in the same folder): in the folder's own store (``<out>/store``, which belongs to
+    the results being overwritten) the earlier run's snapshots and pointers are deleted; in a store
+    given by URL, which other runs share, nothing is deleted and the run is refused."""
+    committed = store.get_committed(run)
+    if committed.step < 0 and not store.keys(run_prefix(run) + "gp:*"):
+        return
+    if not own_store:
+        raise RuntimeError(f"store {url} already holds run {run!r} (committed step {committed.step}): resume "
+                           "it, delete it, or write the new run to another results folder")
+    n = store.delete_run(run)
+    if on_event:
+        on_event({"type": "log", "message": f"fresh run: deleted the earlier run's {n} snapshots "
+                                            f"(committed step {committed.step}) from {url}"})
+
+
 def rve_material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int, store_url: str, broker_url: str,
                  base_dir: Path, restart=None, on_event=None, writer=None):
     """(RveMaterial, backend) for the scene; the backend is closed by the caller.
@@ -94,6 +111,7 @@ def rve_material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int
         sigma0 = np.zeros((2, 2))
         provenance = [{"resumed_from_step": restart.step}]
     else:
+        _discard_earlier_run(store, run, url, own_store=not store_url, on_event=on_event)
         keys, sigma0, provenance = _prepare(scene, store, run, n_gp, base_dir, on_event)
     from .service.shared import shared_broker
 
