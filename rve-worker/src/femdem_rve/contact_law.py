@@ -57,8 +57,8 @@ def bond_integrity(kappa, soft):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def softening_bond(d, nx, ny, ri, rj, delta, kn, ks_kn, tan_mu, dux, duy, wdt, dt, omega_i,
-                   omega_j, fs_old, fn_min, fs_max, zeta, mass_i, mass_j, soft, kappa):
+def softening_bond(nx, ny, tx, ty, ai, aj, dun, dut, delta, kn, ks, tan_mu, dt, fs_old, fn_min,
+                   fs_max, zeta, mass_i, mass_j, soft, kappa):
     """An intact bond with linear softening (a cohesive law with a finite softening length);
     the part of :func:`pair_force` that replaces the brittle bond when ``soft`` is given.
 
@@ -80,16 +80,10 @@ def softening_bond(d, nx, ny, ri, rj, delta, kn, ks_kn, tan_mu, dux, duy, wdt, d
     The bond is removed when ``kappa >= 1 + r``: ``broken`` is 1 when the tensile term of
     ``f`` dominates, else 2; the pair then acts as an unbonded frictional contact (inactive
     when ``delta <= 0``), as after a brittle failure.  ``fs_old`` is the carried (damaged)
-    force ``w(kappa) F_s0``.  Returns :func:`pair_force`'s tuple.
+    force ``w(kappa) F_s0``.  The pair's kinematics (normal ``n``, tangent ``t``, lever arms
+    ``ai, aj``, relative normal and tangential displacements ``dun, dut``) and ``ks`` come from
+    :func:`pair_force`.  Returns :func:`pair_force`'s tuple.
     """
-    inv_rs = 1.0 / (ri + rj)
-    tx = -ny
-    ty = nx
-    ai = d * ri * inv_rs
-    aj = d * rj * inv_rs
-    dun = dux * nx + duy * ny
-    dut = dux * tx + duy * ty - wdt * d - (omega_i * ai + omega_j * aj) * dt
-    ks = ks_kn * kn
     fs0 = fs_old
     if kappa > 1.0:
         w_old = bond_integrity(kappa, soft)
@@ -175,22 +169,21 @@ def pair_force(lx, ly, ri, rj, d_eq, kn, ks_kn, tan_mu, dux, duy, wdt, dt, omega
     fn_el = kn * delta
     bond = is_bonded
     brk = 0
+    ai = d * ri * inv_rs
+    aj = d * rj * inv_rs
+    dun = dux * nx + duy * ny
+    dut = dux * tx + duy * ty - wdt * d - (omega_i * ai + omega_j * aj) * dt
+    ks = ks_kn * kn
     if soft is not None:
         if bond:
-            return softening_bond(d, nx, ny, ri, rj, delta, kn, ks_kn, tan_mu, dux, duy, wdt, dt,
-                                  omega_i, omega_j, fs_old, fn_min, fs_max, zeta, mass_i, mass_j,
-                                  soft, kappa)
+            return softening_bond(nx, ny, tx, ty, ai, aj, dun, dut, delta, kn, ks, tan_mu, dt, fs_old,
+                                  fn_min, fs_max, zeta, mass_i, mass_j, soft, kappa)
     if bond:
         if fn_el < -fn_min:
             bond = False
             brk = 1
             if delta <= 0.0:
                 return False, brk, 0.0, 0.0, 0.0, 0.0, fn_el, 0.0, 0.0, kappa
-    ai = d * ri * inv_rs
-    aj = d * rj * inv_rs
-    dun = dux * nx + duy * ny
-    dut = dux * tx + duy * ty - wdt * d - (omega_i * ai + omega_j * aj) * dt
-    ks = ks_kn * kn
     fsc = fs_old - ks * dut
     fnt = fn_el
     if zeta is not None:
