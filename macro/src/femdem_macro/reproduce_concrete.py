@@ -314,17 +314,12 @@ def markdown_tables(doc: dict) -> str:
                        f"{r['strain_at_peak'] * 1e3:.2f} | {r['tension'] / 1e6:.3f} | "
                        f"{r['tension_comp_params'] / 1e6:.3f} | {r['ratio_tension_params']:.3f} | "
                        f"{r['ratio_same_params']:.3f} | {r['nx2_compression']:.2f} / {r['nx2_tension']:.2f} |")
-    if "softening" in doc:
-        from .concrete_softening import markdown_table
+    for key, title, bonds in (("softening", "Bond softening", ""), ("moments", "Contact moments", "brittle bonds, ")):
+        if key in doc:
+            from .concrete_softening import markdown_table
 
-        so = doc["softening"]
-        out += ["", f"**Bond softening** (d_min = {so['d_min'] * 1e3:g} mm, {so['velocity'] * 1e3:g} mm/s, run to 0.1 "
-                "of the peak)", "", markdown_table(so)]
-    if "moments" in doc:
-        from .concrete_softening import markdown_table
-
-        mo = doc["moments"]
-        out += ["", f"**Contact moments** (d_min = {mo['d_min'] * 1e3:g} mm, {mo['velocity'] * 1e3:g} mm/s, brittle "
-                "bonds, run to 0.1 of the peak)", "", markdown_table(mo)]
+            st = doc[key]
+            out += ["", f"**{title}** (d_min = {st['d_min'] * 1e3:g} mm, {st['velocity'] * 1e3:g} mm/s, {bonds}run "
+                    "to 0.1 of the peak)", "", markdown_table(st)]
     out += ["", f"Total run time {doc['total_s']:.0f} s."]
     return "\n".join(out)

@@ -101,9 +101,8 @@ def run_specimen_scene(scene: DemScene, out_dir: Path, *, on_event: Callable | N
                        stop_fraction=ld.stop_fraction or None,
                        snapshots=ld.vtk_frames if scene.output.vtk else 0, progress=progress,
                        stress_scale=ld.stress_scale, softening=scene.material.contact.softening_ratio,
-                       **({} if ld.control == "velocity" else
-                          dict(control="lateral", lateral_rate=ld.lateral_rate, lateral_band=ld.lateral_band,
-                               lateral_tolerance=ld.lateral_tolerance, retract_velocity=ld.retract_velocity)))
+                       control=ld.control, lateral_rate=ld.lateral_rate, lateral_band=ld.lateral_band,
+                       lateral_tolerance=ld.lateral_tolerance, retract_velocity=ld.retract_velocity)
     tension = ld.mode == "tension"
     summ = curve_summary(res.strain, res.stress, res.kinetic, tension)
     k_fail = failure_step(res)
