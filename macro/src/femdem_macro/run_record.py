@@ -74,14 +74,9 @@ def new_run_dir(name: str, base: Path = Path("out")) -> Path:
 
 
 def write_json_atomic(path: Path, obj: Any) -> None:
-    """Write ``obj`` as JSON to ``path`` via a temporary file and an atomic rename."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "w", encoding="utf-8") as fh:
-        json.dump(obj, fh, indent=1, default=json_default, allow_nan=False)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    """Write ``obj`` as JSON to ``path`` via a temporary file and an atomic rename
+    (:func:`write_bytes_atomic`; encoded first, so a value JSON cannot hold writes nothing)."""
+    write_bytes_atomic(path, json.dumps(obj, indent=1, default=json_default, allow_nan=False).encode("utf-8"))
 
 
 def write_bytes_atomic(path: Path, data: bytes) -> None:
