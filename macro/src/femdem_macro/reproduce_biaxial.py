@@ -191,22 +191,21 @@ def compare_platens(smooth: dict[str, list], frictional: dict[str, list], n: int
         i = j + int(k[0])
         return float(e[i] + (e[i + 1] - e[i]) * v[i] / (v[i] - v[i + 1]))
 
-    i_s, i_f = int(np.argmax(q_s)), int(np.argmax(q_f))
-    j_s, j_f = int(np.argmax(v_s)), int(np.argmax(v_f))
-    a, b = float(e_s[j_s]), float(e_f[i_f])
+    fs, ff = _features(smooth), _features(frictional)
+    a, b = fs["strain_at_max_contraction"], ff["strain_at_peak"]
     lag = lag_min = float("nan")
     if b > a:
         grid = np.linspace(a, b, n)
         d = np.interp(grid, e_f, v_f) - np.interp(grid, e_s, v_s)
         lag, lag_min = float(np.mean(d)), float(d.min())
-    return {"peak_q": [float(q_s[i_s]), float(q_f[i_f])], "peak_ratio": float(q_f[i_f] / q_s[i_s]),
-            "strain_at_peak": [float(e_s[i_s]), float(e_f[i_f])],
-            "peak_inside_run": [bool(i_s < len(e_s) - 1), bool(i_f < len(e_f) - 1)],
-            "max_contraction": [float(v_s[j_s]), float(v_f[j_f])],
-            "strain_at_max_contraction": [a, float(e_f[j_f])],
+    return {"peak_q": [fs["peak_q"], ff["peak_q"]], "peak_ratio": ff["peak_q"] / fs["peak_q"],
+            "strain_at_peak": [fs["strain_at_peak"], b],
+            "peak_inside_run": [bool(int(np.argmax(q)) < len(q) - 1) for q in (q_s, q_f)],
+            "max_contraction": [fs["max_contraction"], ff["max_contraction"]],
+            "strain_at_max_contraction": [a, ff["strain_at_max_contraction"]],
             "strain_back_to_initial_volume": [back_to_zero(e_s, v_s), back_to_zero(e_f, v_f)],
             "dilatancy_window": [a, b], "dilatancy_lag": lag,
-            "dilatancy_lag_rel": lag / float(v_s[j_s]) if v_s[j_s] > 0 else float("nan"),
+            "dilatancy_lag_rel": lag / fs["max_contraction"] if fs["max_contraction"] > 0 else float("nan"),
             "dilatancy_lag_min": lag_min}
 
 
@@ -513,18 +512,17 @@ def reproduce_biaxial(quick: bool = False, out_root: Path | None = None, workers
         "smooth_matches_dem_1pct": smooth_vs_dem["max_dq_over_peak"] < 0.01,
         "smooth_matches_dem_zero_shear_strain_1pct": smooth_vs_dem["zero_shear_strain"]["max_dq_over_peak"] < 0.01,
     }
-    # the paper's frictional-vs-smooth claim: on the platens pair (quick), on the two-scale pair (full)
-    platens = tuple(PLATENS) if quick else ("two-scale smooth", "two-scale frictional")
-    checks.update(platen_checks(compare_platens(curves[platens[0]], curves[platens[1]])))
-    two = [k for k, r in runs.items() if r.get("macro_steps")]
-    checks["all_runs_completed"] = all(runs[k]["completed"] for k in runs)
-    checks["newton_iterations_below_10"] = all(runs[k]["max_newton_iterations"] < 10 for k in two)
-    checks["curves_continuous"] = all(runs[k]["continuity"]["continuous"] for k in two if not k.startswith("cost"))
     pairs = {"two-scale": ("two-scale smooth", "two-scale frictional")}
     if quick:
         pairs["FEMxDEM settings"] = ("smooth, FEMxDEM settings", "frictional, FEMxDEM settings")
         pairs["400 grains"] = tuple(PLATENS)
     frictional_vs_smooth = {name: compare_platens(curves[a], curves[b]) for name, (a, b) in pairs.items()}
+    # the paper's frictional-vs-smooth claim: on the platens pair (quick), on the two-scale pair (full)
+    checks.update(platen_checks(frictional_vs_smooth["400 grains" if quick else "two-scale"]))
+    two = [k for k, r in runs.items() if r.get("macro_steps")]
+    checks["all_runs_completed"] = all(runs[k]["completed"] for k in runs)
+    checks["newton_iterations_below_10"] = all(runs[k]["max_newton_iterations"] < 10 for k in two)
+    checks["curves_continuous"] = all(runs[k]["continuity"]["continuous"] for k in two if not k.startswith("cost"))
     speed = runs["smooth, FEMxDEM settings"]
     job_ms = None
     if not quick:
