@@ -26,7 +26,16 @@ def _wait_workers(api, n: int, timeout_s: float, what: str) -> None:
     wait_until(lambda: len(httpx.get(api.url + "/v1/workers", timeout=5).json()["data"]) == n, timeout_s, what)
 
 
-def test_serve_workers0_external_workers_sigkill_and_resume(reference, tmp_path) -> None:
+def test_serve_workers0_external_workers_sigkill_and_resume(tmp_path) -> None:
+    from femdem_macro.runner import execute
+    from femdem_protocol.scene import parse_scene
+
+    # 5 steps, so that the kill after the first one lands mid-run (with one dem-gp job per Gauss
+    # point a step of the 2-step scene took less than the test's polling and metrics requests)
+    scene = small_scene_dict()
+    scene["solver"]["macro"].update(initial_increment=0.2, max_increment=0.2)
+    reference = tmp_path / "reference"
+    assert execute(parse_scene(scene, source="test"), reference, workers=0)["steps"] == 5
     data, store = tmp_path / "data", f"local:{tmp_path / 'store'}"
     api = ServeProcess(data, store, workers=0).start()
     workers = [start_worker(api.broker_url, store, "--health-file", str(tmp_path / f"w{i}.alive"),
@@ -34,7 +43,7 @@ def test_serve_workers0_external_workers_sigkill_and_resume(reference, tmp_path)
     second = None
     try:
         _wait_workers(api, 2, 120, "two workers registered with the API's broker")
-        r = httpx.post(api.url + "/v1/runs", json=small_scene_dict(), timeout=10)
+        r = httpx.post(api.url + "/v1/runs", json=scene, timeout=10)
         assert r.status_code == 202, r.text
         run_id = r.json()["id"]
         wait_until(lambda: (_run(api, run_id)["step"] or 0) >= 1, 120, "the first converged step")

@@ -49,6 +49,10 @@ def test_stage_ledger_adds_up_to_the_wall_time_of_a_traced_map(tmp_path):
     jobs = [Job(kind="dem", run="t", gp=0, step=1, snapshot_key=key, params=plain,
                 trial_key=K.snapshot_key("t", 0, 1, f"it{i}.base") if i % 3 == 0 else None,
                 dF=np.eye(2) * 1e-6 * (i + 1)) for i in range(7)]
+    # a Gauss point's runs in one job: its DEM part is the sum of its runs' times
+    jobs.append(Job(kind="dem-gp", run="t", gp=0, step=1, snapshot_key=key, params=plain,
+                    trial_key=K.snapshot_key("t", 0, 1, "gp.base"),
+                    dF=np.array([np.eye(2) * 1e-6, np.eye(2) * 2e-6, np.eye(2) * 3e-6])))
     with Broker(config=BrokerConfig(heartbeat_s=0.5)) as broker, \
             LocalPool(1, broker.backend_url, url, worker_args=WORKER_ARGS):
         broker.wait_for_workers(1, 120)
@@ -62,13 +66,15 @@ def test_stage_ledger_adds_up_to_the_wall_time_of_a_traced_map(tmp_path):
     ledger = stage_ledger(t0, t1, results)
     assert all(ledger[k] >= 0.0 for k in STAGES), ledger
     assert abs(sum(ledger[k] for k in ("dem", *STAGES)) - (t1 - t0)) < 1e-9
-    assert ledger["dem"] == pytest.approx(sum(r.info["time_s"] for r in results), rel=0, abs=1e-9)
+    assert len(results[-1].info["runs"]) == 2
+    run_times = [r.info["time_s"] for r in results] + [x["time_s"] for x in results[-1].info["runs"]]
+    assert ledger["dem"] == pytest.approx(sum(run_times), rel=0, abs=1e-9)
     stamps = ("recv", "dequeued", "start", "loaded", "dem_end", "encoded", "stored", "done")
     for r in results:
         tr = r.info["trace"]
         assert [tr[a] <= tr[b] for a, b in zip(stamps[1:], stamps[2:])] == [True] * 6, tr
         assert tr["recv"] <= tr["dequeued"]
-    for r in results[::3]:
+    for r in results[:7:3] + results[-1:]:
         blob = store.get(r.trial_key)
         assert struct.unpack_from("<4sHHI", blob)[2] & 1 == 0  # not zlib-compressed
         assert decode(blob).step == decode(snapshot).step + r.info["steps"]

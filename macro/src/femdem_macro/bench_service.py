@@ -245,28 +245,35 @@ _DF = np.array([[-2e-4, 5e-5], [5e-5, 1e-4]])  # a typical macro increment (0.02
 
 
 def _dem(r: Result) -> float:
-    """DEM compute time of a job [s]: ``run_increment`` alone (``info["time_s"]``), without the
-    snapshot decoding/encoding, store I/O and parameter handling around it in the worker."""
-    return float(r.info["time_s"])
+    """DEM compute time of a job [s]: ``run_increment`` alone (``info["time_s"]``; a ``dem-gp`` job:
+    summed over its runs), without the snapshot decoding/encoding, store I/O and parameter handling
+    around it in the worker."""
+    return sum(_run_times(r))
+
+
+def _run_times(r: Result) -> list[float]:
+    """DEM compute time [s] of every RVE run of a job (one, or a ``dem-gp`` job's k)."""
+    return [float(r.info["time_s"])] + [float(x["time_s"]) for x in r.info.get("runs", ())]
 
 
 def _iteration_jobs(params: dict, key_of, trial_of, n_gp: int, trace: bool,
-                    dF: np.ndarray = _DF) -> list[Job]:
-    """One Newton iteration: per Gauss point a base job (stores its trial) and 4 perturbed jobs
-    loaded in the base job's sub-steps (``_substeps_like``), as the RVE material sends them;
-    ``dF`` is the base increment."""
+                    dF: np.ndarray = _DF, n_workers: int | None = None) -> list[Job]:
+    """One Newton iteration's jobs as the service backend sends them: the RVE material's requests
+    (per Gauss point a base run that stores its trial and 4 runs perturbed by ε = 2e-5, loaded in the
+    base run's sub-steps), grouped by :func:`~femdem_macro.service.rve_backend.group_requests` for
+    ``n_workers`` workers (None: one ``dem-gp`` job per point; 0: never grouped, 5 ``dem`` jobs per
+    point, as before the ``dem-gp`` kind); ``dF`` is the base increment."""
+    from femdem_macro.materials.numerical_tangent import perturbation_directions
+    from femdem_macro.materials.rve import RveRequest
+    from femdem_macro.service.rve_backend import group_requests, requests_to_jobs
+
     eps = 2e-5
-    extra = {"_trace": True} if trace else {}
-    jobs = []
-    for g in range(n_gp):
-        jobs.append(Job(kind="dem", run="dem", gp=g, step=1, snapshot_key=key_of(g), trial_key=trial_of(g),
-                        params={**params, **extra}, dF=dF))
-        for m in range(4):
-            d = dF.copy()
-            d[m // 2, m % 2] += eps
-            jobs.append(Job(kind="dem", run="dem", gp=g, step=1, snapshot_key=key_of(g),
-                            params={**params, **extra, "_substeps_like": dF.ravel().tolist()}, dF=d))
-    return jobs
+    D = perturbation_directions()
+    reqs = [RveRequest(g, key_of(g), dF.copy(), trial_of(g)) for g in range(n_gp)]
+    reqs += [RveRequest(g, key_of(g), dF + eps * D[m], None, substeps_like=dF.copy())
+             for m in range(4) for g in range(n_gp)]
+    groups = [[i] for i in range(len(reqs))] if n_workers == 0 else group_requests(reqs, n_workers)
+    return requests_to_jobs(reqs, groups, run="dem", params={**params, **({"_trace": True} if trace else {})})
 
 
 #: the worker-side stages of :func:`stage_ledger`, in job order
@@ -352,16 +359,18 @@ def _dem_jobs_one_at_a_time(params: dict, snapshot: bytes, n_jobs: int, dF: np.n
             "overhead_fraction_of_dem": statistics.median(over) / statistics.median(dems)}
 
 
-#: worker variants of :func:`ab_overhead` in the benchmark: the writer thread (``--write-behind``)
-#: against the trial snapshot written in the compute thread (the default)
-AB_VARIANTS = {"write_behind": ["--prefetch", "1", "--write-behind"], "sync_put": ["--prefetch", "1"]}
+#: variants of :func:`ab_overhead` in the benchmark: a Gauss point's 5 runs as one ``dem-gp`` job
+#: (the default) against 5 separate ``dem`` jobs (``n_workers`` 0: never grouped), same worker
+AB_VARIANTS = {"gp_jobs": {"worker_args": ["--prefetch", "1"]},
+               "separate_jobs": {"worker_args": ["--prefetch", "1"], "n_workers": 0}}
 
 
 def ab_overhead(params: dict, snapshot: bytes, n_gp: int, rounds: int,
                 variants: dict[str, list[str] | dict] | None = None) -> dict:
     """overhead_fraction of variants (name -> worker command-line arguments, or a map with
     ``worker_args``, ``client`` (:class:`BrokerClient` keyword arguments), ``env`` (the workers'
-    extra environment) and ``client_cls`` (instead of :class:`BrokerClient`)) measured in
+    extra environment), ``client_cls`` (instead of :class:`BrokerClient`) and ``n_workers`` (how
+    :func:`_iteration_jobs` groups the runs; default None: ``dem-gp`` jobs)) measured in
     one run: one broker and ONE worker per variant, all started at once; per round each variant
     maps one traced Newton iteration (:func:`_iteration_jobs`, ``n_gp`` Gauss points), the order
     alternating between rounds, so both see the same machine load. Returns per variant the median
@@ -395,8 +404,10 @@ def ab_overhead(params: dict, snapshot: bytes, n_gp: int, rounds: int,
             order = names if it % 2 == 0 else names[::-1]
             for v, n in enumerate(order):
                 tag = K.trial_tag(1000 * (names.index(n) + 1) + it)
+                spec = variants[n] if isinstance(variants[n], dict) else {}
                 jobs = _iteration_jobs(params, lambda g: K.snapshot_key("dem", g, 0, "init"),
-                                       lambda g: K.snapshot_key("dem", g, 1, tag), n_gp, trace=True)
+                                       lambda g: K.snapshot_key("dem", g, 1, tag), n_gp, trace=True,
+                                       n_workers=spec.get("n_workers"))
                 t0 = time.perf_counter()
                 results = clients[n].map(jobs)
                 t1 = time.perf_counter()
@@ -437,7 +448,7 @@ def _dem_service(scene, label: str, n_gp: int, repeats: int, ab_rounds: int = 0,
     """One Newton iteration's jobs (per Gauss point 1 base + 4 perturbed ``dem`` jobs) through the
     service with 1 and 2 workers: wall time, DEM time, overhead fraction, its stage ledger and the
     speed-up (see ``dem_setup`` in :func:`run_service_bench`); ``ab_rounds`` > 0: also
-    :func:`ab_overhead` of the write-behind worker against the synchronous put."""
+    :func:`ab_overhead` of ``dem-gp`` jobs against 5 separate ``dem`` jobs per Gauss point."""
     params, snapshot = _dem_rve(scene)
     n_grains = scene.material.n_grains
     tmp = tempfile.mkdtemp(prefix="femdem-bench-dem-")
@@ -445,11 +456,11 @@ def _dem_service(scene, label: str, n_gp: int, repeats: int, ab_rounds: int = 0,
     store = open_store(url)
     for g in range(n_gp):
         store.put(K.snapshot_key("dem", g, 0, "init"), snapshot)
-    n_jobs = 5 * n_gp
+    n_jobs = 5 * n_gp  # RVE runs per iteration; "per job" below = per RVE run
     out: dict = {"scene": label, "relaxation": scene.solver.dem.relaxation, "n_grains": n_grains,
                  "dF": dF.tolist(),
                  "snapshot_bytes": len(snapshot), "gauss_points": n_gp, "jobs_per_iteration": n_jobs,
-                 "repeats": repeats}
+                 "messages_per_iteration": {}, "repeats": repeats}
     walls: dict[int, list[float]] = {}
     out["load_average_before"] = os.getloadavg()
     out["free_cores_before"] = _free_cores()
@@ -464,7 +475,8 @@ def _dem_service(scene, label: str, n_gp: int, repeats: int, ab_rounds: int = 0,
                     tag = K.trial_tag(it + 100 * n_workers)
                     jobs = _iteration_jobs(params, lambda g: K.snapshot_key("dem", g, 0, "init"),
                                            lambda g: K.snapshot_key("dem", g, 1, tag), n_gp, trace=True,
-                                           dF=dF)
+                                           dF=dF, n_workers=n_workers)
+                    out["messages_per_iteration"][n_workers] = len(jobs)
                     c0 = sum(_cpu_s(pid) for pid in pool.pids()) + time.process_time()
                     t0 = time.perf_counter()
                     results = client.map(jobs)
@@ -480,7 +492,7 @@ def _dem_service(scene, label: str, n_gp: int, repeats: int, ab_rounds: int = 0,
                         per_job.append((t1 - t0 - dem) / n_jobs)
                         cpu_fractions.append((cpu - dem_cpu) / dem_cpu)
                         ledgers.append(stage_ledger(t0, t1, results))
-                        dem_medians.append(statistics.median(_dem(r) for r in results))
+                        dem_medians.append(statistics.median(t for r in results for t in _run_times(r)))
     store.close()
     shutil.rmtree(tmp, ignore_errors=True)
     med = statistics.median
@@ -500,7 +512,7 @@ def _dem_service(scene, label: str, n_gp: int, repeats: int, ab_rounds: int = 0,
     out["speedup_2_workers_best"] = min(walls[1]) / min(walls[2])
     out["one_at_a_time"] = _dem_jobs_one_at_a_time(params, snapshot, 20 if repeats <= 3 else 100, dF)
     if ab_rounds > 0:
-        out["ab_write_behind"] = ab_overhead(params, snapshot, n_gp, ab_rounds)
+        out["ab_gp_jobs"] = ab_overhead(params, snapshot, n_gp, ab_rounds)
     return out
 
 
@@ -589,40 +601,47 @@ def run_service_bench(quick: bool = False, out_dir: str | os.PathLike | None = N
         "overhead_fraction_one_job_at_a_time": (main_dem["one_at_a_time"]["overhead_fraction_of_dem"]
                                                 if main_dem else None),
         "overhead_cpu_fraction": main_dem.get("overhead_cpu_fraction_1_worker") if main_dem else None,
-        "overhead_fraction_write_behind_over_sync_put": (main_dem["ab_write_behind"]["ratio"]
-                                                         if main_dem and "ab_write_behind" in main_dem else None),
-        "wall_write_behind_over_sync_put": (main_dem["ab_write_behind"]["wall_ratio"]
-                                            if main_dem and "ab_write_behind" in main_dem else None),
+        "overhead_fraction_gp_jobs_over_separate_jobs": (main_dem["ab_gp_jobs"]["ratio"]
+                                                         if main_dem and "ab_gp_jobs" in main_dem else None),
+        "wall_gp_jobs_over_separate_jobs": (main_dem["ab_gp_jobs"]["wall_ratio"]
+                                            if main_dem and "ab_gp_jobs" in main_dem else None),
+        "overhead_fraction_separate_jobs": (main_dem["ab_gp_jobs"]["separate_jobs"]["overhead_fraction"]
+                                            if main_dem and "ab_gp_jobs" in main_dem else None),
         "overhead_goal_fraction": 0.02,
         "scene_rve_overhead_fraction": scene_rve["overhead_fraction"] if scene_rve else None,
         "scene_rve_dem_s_per_job": scene_rve["dem_s_per_job_median"] if scene_rve else None,
         "speedup_2_workers": main_dem["speedup_2_workers"] if main_dem else None,
         "dem": dem_runs,
-        "dem_setup": ("one Newton iteration: per Gauss point 1 base (stores its trial) + 4 perturbed "
-                      "dem jobs (loaded in the base job's sub-steps), one map() call, local store, "
+        "dem_setup": ("one Newton iteration as the service backend sends it: per Gauss point 1 base "
+                      "run (stores its trial) + 4 perturbed runs (loaded in the base run's sub-steps), "
+                      "grouped into one dem-gp job per Gauss point (group_requests: at least 2 Gauss "
+                      "points per worker; messages_per_iteration), one map() call, local store, "
                       "worker --prefetch 1; iteration 0 warms caches, then `repeats` iterations. "
-                      "DEM time of a job = run_increment alone (info time_s): snapshot decode/encode, "
-                      "store I/O, parameters, messages and hand-offs are overhead. overhead_fraction = "
-                      "median over the iterations of (wall - sum of DEM time) / (sum of DEM time) with "
-                      "1 worker (= per-job overhead / DEM time per job); per_job_overhead_s = (wall - "
-                      "sum DEM) / jobs; stages_s_per_job_1_worker splits that wall time exactly "
+                      "DEM time = run_increment alone (info time_s, summed over a dem-gp job's runs): "
+                      "snapshot decode/encode, store I/O, parameters, messages and hand-offs are "
+                      "overhead. overhead_fraction = median over the iterations of (wall - sum of DEM "
+                      "time) / (sum of DEM time) with 1 worker (= per-run overhead / DEM time per RVE "
+                      "run); jobs_per_iteration and 'per job' count RVE runs (5 per Gauss point); "
+                      "per_job_overhead_s = (wall - sum DEM) / runs; stages_s_per_job_1_worker splits "
+                      "that wall time exactly "
                       "(bench_service.stage_ledger: head = map() call to first job started, gap = job "
-                      "done to next dequeued, pre = dequeued to DEM start, encode = snapshot encoding, "
+                      "done to next dequeued, pre = dequeued to DEM start, encode = snapshot encoding "
+                      "and, in a dem-gp job, the handling between its runs, "
                       "store = put, post = Result built, tail = last job done to map() return), from "
                       "perf_counter stamps of _trace jobs (one clock for the processes of this host), "
-                      "medians over the iterations per job; speedup_2_workers = median wall(1) / "
+                      "medians over the iterations per run; speedup_2_workers = median wall(1) / "
                       "median wall(2) (best: min / min); the headline values are those of the "
                       "scene-defaults RVE (400 grains, relaxation to tolerance); scene_rve_*: the "
                       "same for the RVE job of scenes/biaxial-two-scale-smooth.toml (full run only); "
-                      "one_at_a_time: jobs "
-                      "sent singly to 1 worker, overhead = round trip - DEM time in the worker, as a "
+                      "one_at_a_time: single dem jobs "
+                      "sent one at a time to 1 worker, overhead = round trip - DEM time in the worker, as a "
                       "fraction of that DEM time; overhead_cpu_fraction = (CPU time of worker processes "
                       "+ client/broker process - CPU time of the DEM calls) / CPU time of the DEM calls "
                       "over one iteration with 1 worker, median of the repeats (/proc tick resolution "
                       "10 ms); other jobs on this shared host make the wall-clock values vary between "
                       "runs: free_cores_before says how many cores two busy processes got just before; "
-                      "ab_write_behind (ab_overhead): the same iteration alternately through a worker "
-                      "with --write-behind and one without (the default), one broker + 1 worker "
+                      "ab_gp_jobs (ab_overhead): the same iteration alternately as dem-gp jobs and as "
+                      "5 separate dem jobs per Gauss point, one broker + 1 worker "
                       "each, ratio / wall_ratio / dem_ratio = medians over the rounds of the two "
                       "overhead fractions / walls / DEM times"),
         "notes": [("the dem job kind is not available: " + dem_reason) if dem_reason else

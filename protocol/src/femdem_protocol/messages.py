@@ -23,6 +23,7 @@ import numpy as np
 
 __all__ = [
     "PROTOCOL_VERSION",
+    "DEM_GP_MAX_RUNS",
     "Message",
     "Job",
     "Result",
@@ -38,6 +39,9 @@ __all__ = [
 #: (major, minor). A receiver refuses a different major version with an explicit :class:`Error`;
 #: a newer minor version may add optional fields, which older receivers ignore.
 PROTOCOL_VERSION: tuple[int, int] = (1, 0)
+
+#: most DEM runs in one ``dem-gp`` job: 1 base + 8 perturbed (the central-difference tangent)
+DEM_GP_MAX_RUNS: int = 9
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -79,7 +83,9 @@ class Job(Message):
     snapshot_key : store key of the committed input snapshot (``None``: no input snapshot).
     trial_key : store key the trial snapshot is written to (``None``: do not store the output).
     params : kind-specific parameters as a plain map (for ``dem``: the DemParams fields).
-    dF : deformation-gradient increment, shape (2, 2), dimensionless.
+    dF : deformation-gradient increment, shape (2, 2), dimensionless; for ``dem-gp`` (a Gauss
+        point's base run and its perturbed runs in one job) a stack (k, 2, 2), base first,
+        ``k <= DEM_GP_MAX_RUNS``.
     data : optional inline payload (used by ``noop`` echo jobs).
     """
 
@@ -101,7 +107,8 @@ class Job(Message):
 class Result(Message):
     """Successful answer to the :class:`Job` with the same ``id``.
 
-    ``P`` is the first Piola-Kirchhoff stress, shape (2, 2) [Pa]; ``trial_key`` the key actually
+    ``P`` is the first Piola-Kirchhoff stress, shape (2, 2) [Pa] (a ``dem-gp`` job: (k, 2, 2), one
+    per run of its ``dF`` stack, and ``info["runs"]`` the perturbed runs' diagnostics); ``trial_key`` the key actually
     written (with an attempt suffix after a retry); ``info`` diagnostics (steps, time, ...).
     """
 

@@ -61,7 +61,8 @@ class ServiceBackend:
             self._service = EmbeddedService(self.n_workers, store_url, backend=broker_url or "tcp://127.0.0.1:*",
                                             worker_args=worker_args, ready_timeout_s=ready_timeout_s).__enter__()
             self._client = self._service.client
-        self._backend = ServiceRveBackend(self._client, store, run, _params_dict(params), timeout_s=timeout_s)
+        self._backend = ServiceRveBackend(self._client, store, run, _params_dict(params), timeout_s=timeout_s,
+                                          n_workers=self.n_workers)
 
     @property
     def broker(self) -> Broker:

@@ -28,6 +28,14 @@ return a :class:`Deferred` instead). The production registry holds:
   ``trial_key`` returns a :class:`Deferred` right after the DEM call: the worker's writer thread
   checks P, encodes and stores the snapshot and builds the Result, which is sent only after the
   ``put`` returned, while the compute thread starts the next job.
+* ``dem-gp``: all DEM runs of one Gauss point in one Newton iteration, one job instead of 1 + 4
+  (or 1 + 8) ``dem`` jobs: ``dF`` is (k, 2, 2), ``k <= DEM_GP_MAX_RUNS``; ``dF[0]`` is the base
+  increment (its snapshot to ``trial_key``, ``_tangent`` and ``_substeps_like`` apply to it),
+  ``dF[1:]`` the perturbed ones, each loaded in ``dF[0]``'s sub-steps and storing nothing, all
+  from the same decoded snapshot. ``P`` is (k, 2, 2) in the same order, ``info`` is the base run's
+  with ``info["runs"]``: the other runs' diagnostics (``converged``, ``steps``, ``time_s``, ...).
+  The results are those of the separate ``dem`` jobs, bit for bit (the DEM is deterministic); the
+  messages, dispatches, cache look-ups and result hand-offs of the perturbed jobs are saved.
 
 Test-only kinds (e.g. one that kills the worker process) are never part of this registry: a test
 passes module paths (``pkg.mod`` or ``/path/file.py``) whose ``KINDS`` mapping is merged in, via
@@ -52,7 +60,7 @@ from typing import Any
 import numpy as np
 
 from femdem_protocol.keys import attempt_key
-from femdem_protocol.messages import Job, Result
+from femdem_protocol.messages import DEM_GP_MAX_RUNS, Job, Result
 from femdem_protocol.plain import to_plain
 from femdem_protocol.store import SnapshotStore
 
@@ -63,6 +71,7 @@ __all__ = [
     "JobKindUnavailable",
     "run_noop",
     "run_dem",
+    "run_dem_gp",
     "PRODUCTION_KINDS",
     "EXTRA_KINDS_ENV",
     "load_kinds",
@@ -332,8 +341,29 @@ def run_dem(job: Job, ctx: JobContext) -> Result | Deferred:
     result."""
     if job.dF is None or job.dF.shape != (2, 2):
         raise ValueError(f"dem job {job.id}: field 'dF' must be a (2, 2) array")
+    return _run_dem_stack(job, ctx, job.dF[None])
+
+
+def run_dem_gp(job: Job, ctx: JobContext) -> Result | Deferred:
+    """A Gauss point's DEM runs of one Newton iteration in one job (see the module docstring):
+    ``dF[0]`` the base increment (its snapshot goes to ``trial_key``), ``dF[1:]`` the perturbed
+    increments, loaded in the base run's sub-steps, storing nothing; ``P`` is (k, 2, 2) in the
+    same order."""
+    dF = job.dF
+    if dF is None or dF.ndim != 3 or dF.shape[1:] != (2, 2) or not 1 <= dF.shape[0] <= DEM_GP_MAX_RUNS:
+        shape = None if dF is None else tuple(dF.shape)
+        raise ValueError(f"dem-gp job {job.id}: field 'dF' must be a (k, 2, 2) array with "
+                         f"1 <= k <= {DEM_GP_MAX_RUNS}, got shape {shape}")
+    return _run_dem_stack(job, ctx, dF)
+
+
+def _run_dem_stack(job: Job, ctx: JobContext, dFs: np.ndarray) -> Result | Deferred:
+    """Run ``dFs[0]`` (the base: snapshot to the trial key, ``_tangent``, ``_substeps_like``) and
+    then every ``dFs[1:]`` (perturbed: loaded in ``dFs[0]``'s sub-steps, no snapshot) on the job's
+    snapshot. ``dem`` jobs are a stack of one (P (2, 2), the base run's info); ``dem-gp`` jobs
+    return P (k, 2, 2) and the perturbed runs' info in ``info["runs"]``."""
     if job.snapshot_key is None:
-        raise ValueError(f"dem job {job.id}: field 'snapshot_key' is required")
+        raise ValueError(f"{job.kind} job {job.id}: field 'snapshot_key' is required")
     run_job, params_from_dict = _dem_api()
     store = _need_store(ctx, job)
     options = dict(job.params)
@@ -354,16 +384,27 @@ def run_dem(job: Job, ctx: JobContext) -> Result | Deferred:
     # cost more than it saved on this loaded 2-core host (gap +45 us per job in A/B runs)
     deferred = ctx.write_behind and job.trial_key is not None
     snapshot_out = job.trial_key is not None and ("deferred" if deferred else True)
-    dF = np.array(job.dF, dtype=np.float64)
+    dFs = np.array(dFs, dtype=np.float64)
+    base = dFs[0]
     if ctx.before_compute is not None:
         ctx.before_compute()
     t0, c0 = time.perf_counter(), time.thread_time()
-    P, new_snapshot, info = run_job(snapshot, dF, params,
+    P, new_snapshot, info = run_job(snapshot, base, params,
                                     mode=mode, tangent=tangent, substeps_like=like,
                                     snapshot_out=snapshot_out)
+    dem = float(info["time_s"])
+    if len(dFs) > 1 or job.kind != "dem":
+        Ps, runs = [P], []
+        for d in dFs[1:]:
+            Pk, _, run_info = run_job(snapshot, d, params, mode=mode, substeps_like=base, snapshot_out=False)
+            Ps.append(Pk)
+            runs.append(run_info)
+            dem += float(run_info["time_s"])
+        P = np.array(Ps)
+        info["runs"] = runs
     dem_s, dem_cpu_s = time.perf_counter() - t0, time.thread_time() - c0
-    if trace is not None:
-        trace.update(loaded=t0, dem_end=t0 + float(info["time_s"]), encoded=t0 + dem_s)
+    if trace is not None:  # "dem" = the DEM calls alone; the rest of the loop counts as "encode"
+        trace.update(loaded=t0, dem_end=t0 + dem, encoded=t0 + dem_s)
     finish = partial(_finish_dem, job, ctx, store, P, new_snapshot, info,
                      (dem_s, dem_cpu_s, store_s), trace, deferred)
     if deferred:
@@ -380,8 +421,9 @@ def _finish_dem(job: Job, ctx: JobContext, store: SnapshotStore, P, new_snapshot
     t_start = time.perf_counter()
     dem_s, dem_cpu_s, store_s = times
     P = np.asarray(P, dtype=np.float64)
-    if P.shape != (2, 2) or not all(map(math.isfinite, P.ravel().tolist())):
-        raise ValueError(f"dem job {job.id}: run_job returned a non-finite or mis-shaped P {P.tolist()}")
+    shape = (2, 2) if job.kind == "dem" else (len(job.dF), 2, 2)
+    if P.shape != shape or not all(map(math.isfinite, P.ravel().tolist())):
+        raise ValueError(f"{job.kind} job {job.id}: run_job returned a non-finite or mis-shaped P {P.tolist()}")
     written = None
     if job.trial_key is not None:  # perturbed (tangent) runs return P only
         written = attempt_key(job.trial_key, job.attempt)
@@ -403,7 +445,7 @@ def _finish_dem(job: Job, ctx: JobContext, store: SnapshotStore, P, new_snapshot
     return Result(id=job.id, P=P, trial_key=written, info=info, worker=ctx.worker, attempt=job.attempt)
 
 
-PRODUCTION_KINDS: Mapping[str, JobFn] = {"noop": run_noop, "dem": run_dem}
+PRODUCTION_KINDS: Mapping[str, JobFn] = {"noop": run_noop, "dem": run_dem, "dem-gp": run_dem_gp}
 
 
 def _import_kinds(spec: str) -> Mapping[str, JobFn]:
