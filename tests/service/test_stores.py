@@ -222,7 +222,7 @@ def test_local_put_publishes_without_replacing_with_and_without_renameat2(tmp_pa
     for fallback in (False, True):
         if fallback:
             monkeypatch.setattr(L, "_RENAMEAT2", None)
-        store = L.LocalStore(tmp_path / f"s{int(fallback)}")
+        store = L.LocalStore(tmp_path / f"s{int(fallback)}", arena_bytes=0)  # puts write files
         store.put("femdem:r:gp:0:step:1:a", b"one")
         store.put("femdem:r:gp:0:step:1:a", b"one")  # a retried job: same bytes, accepted
         with pytest.raises(ImmutableKeyError):

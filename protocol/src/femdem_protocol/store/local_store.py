@@ -19,6 +19,20 @@ when a run resumes (:func:`femdem_macro.rve_setup.rve_material`). ``fsync_puts=T
 fsync in every ``put``.
 Expiry (``ttl_s``) is not implemented locally: trial snapshots are removed by
 :meth:`collect_trials` / :meth:`delete_run`.
+
+Trial arenas (``arena_bytes``, default 64 MiB; 0 turns them off): ``put`` copies a snapshot into
+this process's arena ``arenas/<random>.arena``, a ring in a shared, reused memory mapping (see
+:mod:`.arena`), instead of creating a file (82 kB after 5 ms of cache-evicting numpy work,
+medians of 120 on this 2-core host shared with other jobs: 0.11-0.15 ms instead of 0.41-0.55
+ms); a snapshot that does not fit (larger than the ring, ring or slot table full of live
+entries) becomes a file as before. ``get``/``exists`` look at the file first, then the arenas of
+every process; ``keys``/``delete`` include live arena entries; ``commit`` first writes every
+snapshot it points to that lives only in an arena to its file (materializes it: about one file
+put per committed key, ~+5 ms for 16 keys of 82 kB), fsyncs as above, then drops the arena
+copies. So committed snapshots are always files, and the arenas hold only trial snapshots,
+which, like the files of uncommitted trials, need no durability. A put checks the file and every
+arena for the key under one store-wide lock (``arenas/lock``), so keys stay immutable across
+processes.
 """
 from __future__ import annotations
 
@@ -37,6 +51,8 @@ from pathlib import Path
 from urllib.parse import quote, unquote
 
 from .. import keys as K
+from . import arena as A
+from .arena import DEFAULT_ARENA_BYTES, DEFAULT_SLOTS, ArenaSet, key_hash
 from .base import Committed, CommitError, ImmutableKeyError, SnapshotNotFound, SnapshotStore
 
 __all__ = ["LocalStore"]
@@ -90,6 +106,16 @@ def _publish_noreplace(tmp: Path, path: Path) -> bool:
     return True
 
 
+# quote(key, safe="") of an ASCII key as one str.translate (quote loops over the bytes in Python:
+# ~90 us right after a DEM call, with cold caches)
+_QUOTE = {c: f"%{c:02X}" for c in range(128)
+          if not (chr(c).isalnum() or chr(c) in "_.-~")}
+
+
+def _quote(key: str) -> str:
+    return key.translate(_QUOTE) if key.isascii() else quote(key, safe="")
+
+
 class LocalStore(SnapshotStore):
     """Directory + SQLite snapshot store (the default; no server needed).
 
@@ -98,10 +124,15 @@ class LocalStore(SnapshotStore):
     root : directory of the store (created if missing).
     fsync : make commits durable (fsync the committed snapshots, the directory and the index);
         disable only for throw-away benchmarks.
-    fsync_puts : also fsync every snapshot in ``put`` before it becomes visible.
+    fsync_puts : also fsync every snapshot in ``put`` before it becomes visible (puts then write
+        files, not the arena).
+    arena_bytes : size (bytes) of this process's trial arena ring; 0: no arena, every put writes
+        a file (the store still reads the arenas of other processes).
+    arena_slots : entries of the arena's slot table (most snapshots live at once in the arena).
     """
 
-    def __init__(self, root: str | os.PathLike, *, fsync: bool = True, fsync_puts: bool = False) -> None:
+    def __init__(self, root: str | os.PathLike, *, fsync: bool = True, fsync_puts: bool = False,
+                 arena_bytes: int = DEFAULT_ARENA_BYTES, arena_slots: int = DEFAULT_SLOTS) -> None:
         self.root = Path(root)
         self.objects = self.root / "objects"
         self.objects.mkdir(parents=True, exist_ok=True)
@@ -119,6 +150,7 @@ class LocalStore(SnapshotStore):
         self._db = sqlite3.connect(self.root / "index.sqlite", timeout=30.0, isolation_level=None,
                                    check_same_thread=False)
         self._open_index()
+        self._arenas = ArenaSet(self.root, 0 if self.fsync_puts else arena_bytes, arena_slots)
 
     def _open_index(self, wait_s: float = 30.0) -> None:
         """Switch the index to WAL and create its tables. Several processes opening a new store at
@@ -143,10 +175,40 @@ class LocalStore(SnapshotStore):
     def _path(self, key: str) -> Path:
         if not isinstance(key, str) or not key:
             raise ValueError(f"store key must be a non-empty str, got {key!r}")
-        return self.objects / quote(key, safe="")
+        return self.objects / _quote(key)
 
     def put(self, key: str, data: bytes, *, ttl_s: float | None = None) -> None:
-        path = self._path(key)
+        if not isinstance(key, str) or not key:
+            raise ValueError(f"store key must be a non-empty str, got {key!r}")
+        kb = key.encode()
+        hb = key_hash(kb)
+        arenas = self._arenas
+        arenas.acquire()  # the key is checked and published under the store-wide lock
+        try:
+            r = arenas.try_put(kb, hb, data)
+            if r == A.PUT or r == A.SAME:
+                return
+            if r == A.MAYBE_FILE:  # slow path: a file of the key may exist
+                path = self._path(key)
+                if os.path.exists(path):
+                    self._check_same(key, path, data)
+                    return
+                got = arenas.find(key, kb, hb)
+                if got is not None:
+                    r = A.SAME if got[3] == bytes(data) else A.DIFFERENT
+                elif arenas.put_new(kb, hb, data):
+                    return
+            if r == A.DIFFERENT:
+                raise ImmutableKeyError(f"snapshot key {key!r} already holds different bytes; "
+                                        "snapshot keys are immutable")
+            if r != A.SAME:  # no room in the arena, or no arena
+                arenas.note_file(hb)
+                self._put_file(key, self._path(key), data)
+        finally:
+            arenas.release()
+
+    def _put_file(self, key: str, path: Path, data: bytes) -> None:
+        """Write ``data`` to the file of ``key`` (tmp + atomic no-replace publish)."""
         tmp = self.objects / f"{self._tmp_prefix}{os.getpid()}-{next(self._tmp_count)}"
         fh = open(tmp, "xb")  # before the try: a clash must not remove the other writer's file
         published = False
@@ -169,26 +231,40 @@ class LocalStore(SnapshotStore):
                                     "snapshot keys are immutable")
 
     def get(self, key: str) -> bytes:
+        path = self._path(key)
         try:
-            return self._path(key).read_bytes()
+            return path.read_bytes()
+        except FileNotFoundError:
+            pass
+        data = self._arenas.get(key)
+        if data is not None:
+            return data
+        try:  # a commit may have materialized it and dropped the arena copy meanwhile
+            return path.read_bytes()
         except FileNotFoundError:
             raise SnapshotNotFound(f"no snapshot under key {key!r} in {self.url}") from None
 
     def exists(self, key: str) -> bool:
-        return self._path(key).exists()
+        path = self._path(key)
+        return os.path.exists(path) or self._arenas.find(key) is not None or os.path.exists(path)
 
     def delete(self, keys: list[str]) -> int:
         n = 0
-        for key in keys:
-            try:
-                self._path(key).unlink()
-                n += 1
-            except FileNotFoundError:
-                pass
+        with self._arenas.locked():
+            in_arena = self._arenas.kill(keys)
+            for key in keys:
+                try:
+                    self._path(key).unlink()
+                    n += 1
+                except FileNotFoundError:
+                    if key in in_arena:
+                        n += 1
+                in_arena.discard(key)
         return n
 
     def keys(self, pattern: str) -> list[str]:
-        names = (unquote(e.name) for e in os.scandir(self.objects) if not e.name.startswith(".tmp-"))
+        names = {unquote(e.name) for e in os.scandir(self.objects) if not e.name.startswith(".tmp-")}
+        names |= self._arenas.keys()
         return sorted(k for k in names if fnmatch.fnmatchcase(k, pattern))
 
     # --- pointers --------------------------------------------------------------------------------
@@ -200,21 +276,38 @@ class LocalStore(SnapshotStore):
         finally:
             os.close(fd)
 
+    def _materialize(self, key: str) -> bool:
+        """Write the file of ``key`` if it lives only in an arena; True if it did."""
+        path = self._path(key)
+        if os.path.exists(path):
+            return False
+        data = self._arenas.get(key)
+        if data is not None:
+            self._put_file(key, path, data)
+            return True
+        if not os.path.exists(path):
+            raise CommitError(f"refusing to commit missing snapshot {key!r} (deleted meanwhile)")
+        return False
+
     def _fsync_committed(self, keys) -> None:
-        """fsync the snapshots a commit points to (not fsync-ed at ``put``), then the directory.
+        """Materialize the snapshots a commit points to that live only in an arena as files
+        (one after the other: from threads, the GIL makes it slower), then fsync the snapshots
+        (not fsync-ed at ``put``) and the directory.
 
         The files are fsync-ed concurrently, from a small thread pool: the file system then
         flushes them in one or two journal commits instead of one per file (16 snapshots of 82 kB:
         58.6 ms one after the other, 3.5 ms at once, medians of 6 on this host)."""
+        keys = sorted(set(keys))
+        self._arenas.note_files(keys)  # files about to appear
+        made = {key for key in keys if self._materialize(key)}
         if not self.fsync:
             return
-        if not self.fsync_puts:
-            paths = [self._path(key) for key in sorted(set(keys))]
-            if len(paths) > 1:
-                for _ in self._fsync_pool().map(self._fsync_path, paths):
-                    pass  # re-raises the first failed fsync
-            elif paths:
-                self._fsync_path(paths[0])
+        paths = [self._path(key) for key in keys if key in made or not self.fsync_puts]
+        if len(paths) > 1:
+            for _ in self._fsync_pool().map(self._fsync_path, paths):
+                pass  # re-raises the first failed fsync
+        elif paths:
+            self._fsync_path(paths[0])
         self._fsync_path(self.objects)
 
     def _fsync_pool(self) -> ThreadPoolExecutor:
@@ -246,6 +339,8 @@ class LocalStore(SnapshotStore):
             except BaseException:
                 db.execute("ROLLBACK")
                 raise
+        with self._arenas.locked():  # the committed snapshots are files now: drop arena copies
+            self._arenas.kill(pointers.values())
 
     def get_committed(self, run: str) -> Committed:
         with self._lock:
@@ -283,6 +378,7 @@ class LocalStore(SnapshotStore):
         return n
 
     def close(self) -> None:
+        self._arenas.close()
         if self._pool is not None and self._pool_pid == os.getpid():
             self._pool.shutdown(wait=True)
         self._pool = None
