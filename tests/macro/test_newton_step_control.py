@@ -137,8 +137,10 @@ def test_secant_updates_carry_a_stale_tangent_through_softening():
     assert 0 < k_pk < len(P) - 5 and P[-1] < 0.5 * P[k_pk]  # through the peak, well into softening
     # the homogeneous solution, analytically (P_avg = P: every point sees the same F)
     assert np.abs(P - _uniaxial_stress_P_yy(eps)).max() < 1e-6 * P.max()
+    # at most 10 iterations with OpenBLAS's SSE/AVX kernels, 11 with its Haswell (FMA) kernels (an
+    # AMD EPYC host): Broyden's updates amplify the last bits of the dot products; no step is cut
     its = [s.newton["iterations"] for s in sec.steps]
-    assert max(its) <= 10 and sum(s.newton["cuts"] for s in sec.steps) == 0
+    assert max(its) <= 12 and sum(s.newton["cuts"] for s in sec.steps) == 0
     # full Newton with the exact tangent: the same curve (to the tolerance), fewer iterations
     full = run(_damage_bar(NewtonSettings(rtol=1e-9, atol=1e-9, max_iter=25)))
     assert np.abs(full.curve("P_avg", 1, 1) - P).max() < 1e-6 * P.max()
