@@ -12,6 +12,7 @@ from femdem_protocol.keys import run_prefix, snapshot_key
 from femdem_protocol.scene import TwoScaleScene
 from femdem_protocol.store import open_store
 
+from .materials.mirror_pair import MIRROR_PREFIX, MirrorPair, mirror_F
 from .materials.rve import RveMaterial
 
 __all__ = ["rve_material", "run_id_of"]
@@ -92,16 +93,30 @@ def rve_material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int
     With ``writer`` (a :class:`~femdem_macro.write_behind.WriteBehind`), the steps' commits run on
     it (:class:`~femdem_macro.rve_backends.WriteBehindCommit`); the caller flushes it before it
     closes the backend.
+
+    With ``macro.material.mirror_pair``, the material is a
+    :class:`~femdem_macro.materials.mirror_pair.MirrorPair` around an RVE material of 2 ``n_gp``
+    points (Gauss point g and its mirror copy n_gp + g start from the same prepared snapshot), so
+    both members' runs go to the backend in one batch.
     """
     from femdem_rve.from_scene import params_from_scene
 
     run = run_id_of(out_dir)
+    mirror = bool(getattr(scene.macro.material, "mirror_pair", False))
     url = store_url or f"local:{Path(out_dir) / 'store'}"
     store = open_store(url)
     params = params_from_scene(scene)
     first_step = 1
     if restart is not None:
         keys = [str(k) for k in restart.state.fields["key"]]
+        if mirror:
+            if MIRROR_PREFIX + "key" not in restart.state.fields:
+                raise RuntimeError("cannot resume: macro.material.mirror_pair is on but the checkpoint has no "
+                                   "mirror copies' snapshot keys (it was written with mirror_pair off)")
+            keys += [str(k) for k in restart.state.fields[MIRROR_PREFIX + "key"]]
+        elif MIRROR_PREFIX + "key" in restart.state.fields:
+            raise RuntimeError("cannot resume: the checkpoint was written with macro.material.mirror_pair on "
+                               "but the scene has it off")
         missing = [k for k in keys if not store.exists(k)]
         if missing:
             raise RuntimeError(f"cannot resume: {len(missing)} committed snapshots are missing from {url}, "
@@ -113,6 +128,9 @@ def rve_material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int
     else:
         _discard_earlier_run(store, run, url, own_store=not store_url, on_event=on_event)
         keys, sigma0, provenance = _prepare(scene, store, run, n_gp, base_dir, on_event)
+        if mirror:  # the mirror copies start from the originals' snapshots; σ0 of the pair: M σ0 M averaged in
+            keys = list(keys) + list(keys)
+            sigma0 = 0.5 * (sigma0 + mirror_F(sigma0))
     from .service.shared import shared_broker
 
     shared = shared_broker(broker_url)
@@ -142,6 +160,8 @@ def rve_material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int
     material = RveMaterial(backend, keys, tangent=tangent, epsilon=s.epsilon,
                            key_of=lambda g, step, digest: snapshot_key(run, g, step, f"trial.{digest}"), first_step=first_step,
                            network_tangent=s.fallback_tangent and tangent in ("forward", "central"))
+    if mirror:
+        material = MirrorPair(material)
     material.initial_sigma = sigma0
     material.provenance = provenance
     return material, backend

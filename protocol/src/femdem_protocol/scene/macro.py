@@ -99,6 +99,14 @@ class AnalyticMaterial(SceneModel):
     E: interval(0, None, lo_open=True, description="Young's modulus [Pa].") = 1.0e7
     nu: interval(-1, 0.5, lo_open=True, hi_open=True, description="Poisson's ratio [-].") = 0.3
 
+    @model_validator(mode="before")
+    @classmethod
+    def _no_mirror_pair(cls, data):
+        if isinstance(data, dict) and "mirror_pair" in data:
+            raise ValueError("mirror_pair: pairs DEM RVEs with their mirror images (model = 'rve'); an analytic "
+                             "material is isotropic, its pair is itself")
+        return data
+
 
 class RveRef(SceneModel):
     """Every Gauss point is a DEM RVE of the scene's ``material``."""
@@ -108,6 +116,13 @@ class RveRef(SceneModel):
         "same",
         description="'same': every Gauss point starts from one prepared snapshot; 'per-gauss-point': "
         "each from its own seed (material.seed + index).",
+    )
+    mirror_pair: bool = Field(
+        False,
+        description="Make every Gauss point's material its RVE together with the RVE's mirror image about the "
+        "x axis (M = diag(1, -1)) under the same F, stresses and tangents averaged (a Voigt pair: "
+        "P = [P_A(F) + M P_A(MFM) M] / 2): orthotropic about x and y by construction, as symmetry "
+        "conditions on a quarter model presume; twice the RVE runs. false: one RVE per Gauss point.",
     )
 
 
