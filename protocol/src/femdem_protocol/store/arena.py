@@ -38,6 +38,7 @@ import fcntl
 import hashlib
 import mmap
 import os
+import platform
 import threading
 import uuid
 import weakref
@@ -49,7 +50,9 @@ from urllib.parse import unquote
 
 __all__ = ["ArenaSet", "DEFAULT_ARENA_BYTES"]
 
-DEFAULT_ARENA_BYTES = 64 << 20  #: ring size of a process's arena (sparse: pages fault once, then are reused)
+#: ring size of a process's arena (sparse: pages fault once, then are reused); 0 (every put a file)
+#: off x86-64, whose store ordering the lock-free read relies on
+DEFAULT_ARENA_BYTES = 64 << 20 if platform.machine().lower() in ("x86_64", "amd64") else 0
 DEFAULT_SLOTS = 1024
 
 _MAGIC = int.from_bytes(b"FDMARENA", "little")
