@@ -38,3 +38,16 @@ def affine_bcs(nodes, H_of_t, c=None):
 def convergence_rates(residuals):
     r = np.asarray(residuals, dtype=float)
     return np.log(r[2:] / r[1:-1]) / np.log(r[1:-1] / r[:-2])
+
+
+def fd_tangent(material, F, state, h=1e-6):
+    """Central difference of P, independent of the materials' own tangents."""
+    A = np.zeros(F.shape + (2, 2))
+    for k in range(2):
+        for L in range(2):
+            E = np.zeros((2, 2))
+            E[k, L] = h
+            Pp = material.evaluate(F + E, state, tangent=False).P
+            Pm = material.evaluate(F - E, state, tangent=False).P
+            A[..., k, L] = (Pp - Pm) / (2 * h)
+    return A

@@ -11,23 +11,12 @@ from femdem_macro.materials import (
     StVenantKirchhoff,
 )
 
-from macro_helpers import LAMBDA, MU
+from macro_helpers import LAMBDA, MU, fd_tangent
 
 RNG = np.random.default_rng(7)
 F_BATCH = np.eye(2) + 0.25 * RNG.uniform(-1, 1, (20, 2, 2))
 
 
-def fd_tangent(material, F, state, h=1e-6):
-    """Central difference of P, independent of NumericalTangent."""
-    A = np.zeros(F.shape + (2, 2))
-    for k in range(2):
-        for L in range(2):
-            E = np.zeros((2, 2))
-            E[k, L] = h
-            Pp = material.evaluate(F + E, state, tangent=False).P
-            Pm = material.evaluate(F - E, state, tangent=False).P
-            A[..., k, L] = (Pp - Pm) / (2 * h)
-    return A
 
 
 MATERIALS = [

@@ -11,7 +11,7 @@ from femdem_macro.materials.base import MaterialResponse, MaterialState, identit
 from femdem_macro.materials.mirror_pair import MIRROR, MirrorPair, mirror_F, mirror_tangent
 from femdem_macro.materials.rve import RveMaterial, RveReply
 
-from macro_helpers import LAMBDA, MU
+from macro_helpers import LAMBDA, MU, fd_tangent
 
 RNG = np.random.default_rng(11)
 F_BATCH = np.eye(2) + 0.2 * RNG.uniform(-1, 1, (12, 2, 2))
@@ -49,16 +49,6 @@ class RotatedOrthotropicSVK:
         return MaterialResponse(P, A, MaterialState(F.copy()), {"converged": np.ones(len(F), bool)})
 
 
-def fd_tangent(material, F, state, h=1e-6):
-    """Central difference of P (independent of the materials' tangents)."""
-    A = np.zeros(F.shape + (2, 2))
-    for k in range(2):
-        for L in range(2):
-            E = np.zeros((2, 2))
-            E[k, L] = h
-            A[..., k, L] = (material.evaluate(F + E, state, tangent=False).P
-                            - material.evaluate(F - E, state, tangent=False).P) / (2 * h)
-    return A
 
 
 def test_mirror_of_the_mirror_is_identity():
