@@ -341,7 +341,7 @@ def run_dem(job: Job, ctx: JobContext) -> Result | Deferred:
     result."""
     if job.dF is None or job.dF.shape != (2, 2):
         raise ValueError(f"dem job {job.id}: field 'dF' must be a (2, 2) array")
-    return _run_dem_stack(job, ctx, job.dF[None])
+    return _run_dem_stack(job, ctx, job.dF[None], stacked=False)
 
 
 def run_dem_gp(job: Job, ctx: JobContext) -> Result | Deferred:
@@ -354,14 +354,14 @@ def run_dem_gp(job: Job, ctx: JobContext) -> Result | Deferred:
         shape = None if dF is None else tuple(dF.shape)
         raise ValueError(f"dem-gp job {job.id}: field 'dF' must be a (k, 2, 2) array with "
                          f"1 <= k <= {DEM_GP_MAX_RUNS}, got shape {shape}")
-    return _run_dem_stack(job, ctx, dF)
+    return _run_dem_stack(job, ctx, dF, stacked=True)
 
 
-def _run_dem_stack(job: Job, ctx: JobContext, dFs: np.ndarray) -> Result | Deferred:
+def _run_dem_stack(job: Job, ctx: JobContext, dFs: np.ndarray, *, stacked: bool) -> Result | Deferred:
     """Run ``dFs[0]`` (the base: snapshot to the trial key, ``_tangent``, ``_substeps_like``) and
     then every ``dFs[1:]`` (perturbed: loaded in ``dFs[0]``'s sub-steps, no snapshot) on the job's
-    snapshot. ``dem`` jobs are a stack of one (P (2, 2), the base run's info); ``dem-gp`` jobs
-    return P (k, 2, 2) and the perturbed runs' info in ``info["runs"]``."""
+    snapshot. ``stacked=False`` (``dem`` jobs, a stack of one): P (2, 2) and the base run's info;
+    ``stacked=True`` (``dem-gp``): P (k, 2, 2) and the perturbed runs' info in ``info["runs"]``."""
     if job.snapshot_key is None:
         raise ValueError(f"{job.kind} job {job.id}: field 'snapshot_key' is required")
     run_job, params_from_dict = _dem_api()
@@ -393,7 +393,7 @@ def _run_dem_stack(job: Job, ctx: JobContext, dFs: np.ndarray) -> Result | Defer
                                     mode=mode, tangent=tangent, substeps_like=like,
                                     snapshot_out=snapshot_out)
     dem = float(info["time_s"])
-    if len(dFs) > 1 or job.kind != "dem":
+    if stacked:
         Ps, runs = [P], []
         for d in dFs[1:]:
             Pk, _, run_info = run_job(snapshot, d, params, mode=mode, substeps_like=base, snapshot_out=False)
@@ -406,7 +406,7 @@ def _run_dem_stack(job: Job, ctx: JobContext, dFs: np.ndarray) -> Result | Defer
     if trace is not None:  # "dem" = the DEM calls alone; the rest of the loop counts as "encode"
         trace.update(loaded=t0, dem_end=t0 + dem, encoded=t0 + dem_s)
     finish = partial(_finish_dem, job, ctx, store, P, new_snapshot, info,
-                     (dem_s, dem_cpu_s, store_s), trace, deferred)
+                     (dem_s, dem_cpu_s, store_s), trace, deferred, (len(dFs), 2, 2) if stacked else (2, 2))
     if deferred:
         if trace is not None:
             trace["stored"] = time.perf_counter()  # nothing is stored in this thread
@@ -415,13 +415,13 @@ def _run_dem_stack(job: Job, ctx: JobContext, dFs: np.ndarray) -> Result | Defer
 
 
 def _finish_dem(job: Job, ctx: JobContext, store: SnapshotStore, P, new_snapshot, info: dict,
-                times: tuple[float, float, float], trace: dict | None, deferred: bool) -> Result:
-    """The rest of :func:`run_dem` after the DEM call: check P, store the trial snapshot
-    (``new_snapshot``: bytes, or a function returning them), build the Result."""
+                times: tuple[float, float, float], trace: dict | None, deferred: bool,
+                shape: tuple[int, ...] = (2, 2)) -> Result:
+    """The rest of :func:`run_dem` after the DEM call: check P (finite, of ``shape``), store the
+    trial snapshot (``new_snapshot``: bytes, or a function returning them), build the Result."""
     t_start = time.perf_counter()
     dem_s, dem_cpu_s, store_s = times
     P = np.asarray(P, dtype=np.float64)
-    shape = (2, 2) if job.kind == "dem" else (len(job.dF), 2, 2)
     if P.shape != shape or not all(map(math.isfinite, P.ravel().tolist())):
         raise ValueError(f"{job.kind} job {job.id}: run_job returned a non-finite or mis-shaped P {P.tolist()}")
     written = None
