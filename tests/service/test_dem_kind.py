@@ -244,12 +244,13 @@ def test_service_backend_with_dem_gp_jobs_reproduces_the_in_process_backend_bit_
     from femdem_macro.service import ServiceBackend
     from femdem_macro.service.rve_backend import group_requests
 
+    from femdem_macro.materials.rve import iteration_requests
+
     params, _, snapshot = _demo_rve()
-    dF = [np.array([[-1e-4, 2e-5], [2e-5, 5e-5]]) * (g + 1) for g in range(3)]
-    reqs = [_req(g, K.snapshot_key("r", g, 0, "init"), dF[g], K.snapshot_key("r", g, 1, "it0.base"))
-            for g in range(3)]
-    reqs += [_req(g, K.snapshot_key("r", g, 0, "init"), dF[g] + 2e-5 * (np.arange(4) == m).reshape(2, 2),
-                  like=dF[g]) for m in range(4) for g in range(3)]
+    dF = np.array([np.array([[-1e-4, 2e-5], [2e-5, 5e-5]]) * (g + 1) for g in range(3)])
+    reqs = iteration_requests([K.snapshot_key("r", g, 0, "init") for g in range(3)], dF,
+                              [K.snapshot_key("r", g, 1, "it0.base") for g in range(3)])
+    assert len(reqs) == 15 and all(r.substeps_like is not None for r in reqs[3:])
     assert len(group_requests(reqs, 1)) == 3
     replies = {}
     for name in ("local", "service"):

@@ -263,17 +263,12 @@ def _iteration_jobs(params: dict, key_of, trial_of, n_gp: int, trace: bool,
     base run's sub-steps), grouped by :func:`~femdem_macro.service.rve_backend.group_requests` for
     ``n_workers`` workers (None: one ``dem-gp`` job per point; 0: never grouped, 5 ``dem`` jobs per
     point, as before the ``dem-gp`` kind); ``dF`` is the base increment."""
-    from femdem_macro.materials.numerical_tangent import perturbation_directions
-    from femdem_macro.materials.rve import RveRequest
+    from femdem_macro.materials.rve import iteration_requests
     from femdem_macro.service.rve_backend import group_requests, requests_to_jobs
 
-    eps = 2e-5
-    D = perturbation_directions()
-    reqs = [RveRequest(g, key_of(g), dF.copy(), trial_of(g)) for g in range(n_gp)]
-    reqs += [RveRequest(g, key_of(g), dF + eps * D[m], None, substeps_like=dF.copy())
-             for m in range(4) for g in range(n_gp)]
-    groups = [[i] for i in range(len(reqs))] if n_workers == 0 else group_requests(reqs, n_workers)
-    return requests_to_jobs(reqs, groups, run="dem", params={**params, **({"_trace": True} if trace else {})})
+    reqs = iteration_requests([key_of(g) for g in range(n_gp)], np.broadcast_to(dF, (n_gp, 2, 2)),
+                              [trial_of(g) for g in range(n_gp)], signs=(1.0,), epsilon=2e-5)
+    return requests_to_jobs(reqs, group_requests(reqs, n_workers), run="dem", params={**params, **({"_trace": True} if trace else {})})
 
 
 #: the worker-side stages of :func:`stage_ledger`, in job order
@@ -445,7 +440,8 @@ def ab_overhead(params: dict, snapshot: bytes, n_gp: int, rounds: int,
 
 def _dem_service(scene, label: str, n_gp: int, repeats: int, ab_rounds: int = 0,
                  dF: np.ndarray = _DF) -> dict:
-    """One Newton iteration's jobs (per Gauss point 1 base + 4 perturbed ``dem`` jobs) through the
+    """One Newton iteration's jobs (per Gauss point 1 base + 4 perturbed runs, as
+    :func:`_iteration_jobs` groups them for the number of workers) through the
     service with 1 and 2 workers: wall time, DEM time, overhead fraction, its stage ledger and the
     speed-up (see ``dem_setup`` in :func:`run_service_bench`); ``ab_rounds`` > 0: also
     :func:`ab_overhead` of ``dem-gp`` jobs against 5 separate ``dem`` jobs per Gauss point."""

@@ -26,6 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from .base import MaterialResponse, MaterialState
+from .rve import broken_bond_fraction
 
 __all__ = ["MIRROR", "MirrorPair", "mirror_F", "mirror_tangent", "MIRROR_PREFIX"]
 
@@ -83,8 +84,7 @@ def _merge_gauss_fields(g: dict, n: int) -> dict:
         a = np.asarray(v)
         out[k] = a[:n] + a[n:] if k in ("bonds_initial", "bonds_intact") else 0.5 * (a[:n] + a[n:])
     if "bonds_initial" in out and "bonds_intact" in out:
-        ini, intact = out["bonds_initial"], out["bonds_intact"]
-        out["broken_bond_fraction"] = np.where(ini > 0, 1.0 - intact / np.maximum(ini, 1), 0.0)
+        out["broken_bond_fraction"] = broken_bond_fraction(out["bonds_initial"], out["bonds_intact"])
     return out
 
 

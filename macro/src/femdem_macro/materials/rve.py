@@ -27,7 +27,7 @@ import numpy as np
 from .base import MaterialResponse, MaterialState
 from .numerical_tangent import perturbation_directions
 
-__all__ = ["RveRequest", "RveReply", "RveBackend", "RveMaterial"]
+__all__ = ["RveRequest", "RveReply", "RveBackend", "RveMaterial", "iteration_requests", "broken_bond_fraction"]
 
 
 @dataclass(frozen=True)
@@ -63,6 +63,23 @@ class RveBackend(Protocol):
     def run(self, requests: list[RveRequest]) -> list[RveReply]: ...
 
     def commit(self, step: int, keys: dict[int, str]) -> None: ...
+
+
+def iteration_requests(in_keys: list[str], dF: np.ndarray, out_keys: list[str], *, signs=(1.0,),
+                       epsilon: float = 2e-5, network_tangent: bool = False) -> list[RveRequest]:
+    """The RVE runs of one Newton iteration, in the order :meth:`RveMaterial.evaluate` reads them:
+    per Gauss point g a base run of ``dF[g]`` from ``in_keys[g]`` storing ``out_keys[g]`` (with the
+    contact-network tangent if ``network_tangent``), then for each sign s and each perturbation
+    direction m (:func:`~.numerical_tangent.perturbation_directions`) the run of ``dF[g] + s ε D_m``,
+    loaded in the base run's sub-steps and storing nothing (``signs`` ``()``: no perturbed runs)."""
+    D = perturbation_directions()
+    n = len(in_keys)
+    reqs = [RveRequest(g, in_keys[g], dF[g].copy(), out_keys[g], network_tangent) for g in range(n)]
+    for s in signs:
+        for m in range(4):
+            reqs += [RveRequest(g, in_keys[g], dF[g] + s * epsilon * D[m], None, substeps_like=dF[g].copy())
+                     for g in range(n)]
+    return reqs
 
 
 def _digest(in_key: str, dF: np.ndarray) -> str:
@@ -126,17 +143,13 @@ class RveMaterial:
         keys = state.fields["key"]
         self.iteration += 1
         eps = self.epsilon
-        D = perturbation_directions()
         net = (tangent and self.tangent == "contact-network") or self.network_tangent
-        reqs = [RveRequest(g, str(keys[g]), dF[g].copy(), self.key_of(g, self.step, _digest(str(keys[g]), dF[g])),
-                           net) for g in range(n)]
         signs: list[float] = []
         if tangent and self.tangent in ("forward", "central"):
             signs = [1.0] if self.tangent == "forward" else [1.0, -1.0]
-            for s in signs:
-                for m in range(4):
-                    reqs += [RveRequest(g, str(keys[g]), dF[g] + s * eps * D[m], None, substeps_like=dF[g].copy())
-                             for g in range(n)]
+        in_keys = [str(k) for k in keys]
+        out_keys = [self.key_of(g, self.step, _digest(in_keys[g], dF[g])) for g in range(n)]
+        reqs = iteration_requests(in_keys, dF, out_keys, signs=signs, epsilon=eps, network_tangent=net)
         replies = self.backend.run(reqs)
         base = replies[:n]
         P = np.array([r.P for r in base])
@@ -183,5 +196,10 @@ def _bond_fields(base: list[RveReply]) -> dict[str, np.ndarray]:
         return {}
     initial = np.array([int(r.info["bonds_initial"]) for r in base])
     intact = np.array([int(r.info["bonds_intact"]) for r in base])
-    frac = np.where(initial > 0, 1.0 - intact / np.maximum(initial, 1), 0.0)
-    return {"bonds_initial": initial, "bonds_intact": intact, "broken_bond_fraction": frac}
+    return {"bonds_initial": initial, "bonds_intact": intact,
+            "broken_bond_fraction": broken_bond_fraction(initial, intact)}
+
+
+def broken_bond_fraction(initial: np.ndarray, intact: np.ndarray) -> np.ndarray:
+    """1 − intact / initial per Gauss point [-] (0 where the RVE had no bonds)."""
+    return np.where(initial > 0, 1.0 - intact / np.maximum(initial, 1), 0.0)

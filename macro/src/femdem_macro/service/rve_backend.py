@@ -36,9 +36,11 @@ def group_requests(requests: list, n_workers: int | None,
     A perturbed request joins the base request of the same Gauss point and ``in_key`` whose ΔF
     it names as ``substeps_like`` (bitwise), if that base stores its trial snapshot; everything else
     is a singleton. Groups are formed only when the number of base runs is at least
-    ``min_points_per_worker * n_workers`` (``n_workers=None``: always), and hold at most
+    ``min_points_per_worker * n_workers`` (``n_workers=None``: always; 0: never), and hold at most
     ``DEM_GP_MAX_RUNS`` (9) runs. Every index appears exactly once, bases in request order.
     """
+    if n_workers == 0:
+        return [[i] for i in range(len(requests))]
     bases: dict[tuple, list[int]] = {}
     for i, r in enumerate(requests):
         if r.out_key is not None and getattr(r, "substeps_like", None) is None:
@@ -133,10 +135,7 @@ class ServiceRveBackend:
 
     def run(self, requests: list) -> list:
         """Run the requests (in order); raise :class:`~femdem_macro.service.client.JobsFailed`."""
-        if self.kind == "dem" and self.n_workers != 0:
-            groups = group_requests(requests, self.n_workers)
-        else:
-            groups = [[i] for i in range(len(requests))]
+        groups = group_requests(requests, self.n_workers if self.kind == "dem" else 0)
         jobs = requests_to_jobs(requests, groups, run=self.run_id, params=self.params, kind=self.kind,
                                 timeout_s=self.timeout_s, mode=self.mode)
         t0 = time.perf_counter()
