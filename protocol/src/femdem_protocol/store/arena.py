@@ -479,17 +479,24 @@ class ArenaSet:
         got = self.find(key)
         return None if got is None else got[3]
 
+    def _create_own(self) -> Arena | None:
+        """Create this process's arena on its first put (under :meth:`locked`); None if it writes
+        none (``ring_bytes`` 0, or closed)."""
+        if self.ring_bytes == 0 or self.closed:
+            return None
+        own = self.own = Arena.create(self.dir, self.ring_bytes, self.n_slots)
+        self.known[own.path.name] = own
+        self._bump()
+        return own
+
     def put_new(self, kb: bytes, hb: bytes, data) -> bool:
         """Put the key ``kb`` (checked absent by the caller, under :meth:`locked`) into this
         process's arena; False if it does not fit (the caller writes a file instead)."""
-        if self.ring_bytes == 0 or self.closed:
+        own = self.own or self._create_own()
+        if own is None:
             return False
-        if self.own is None:
-            self.own = Arena.create(self.dir, self.ring_bytes, self.n_slots)
-            self.known[self.own.path.name] = self.own
-            self._bump()
         self._count(hb, +1)  # before the entry is visible
-        if self.own.put(kb, hb, data):
+        if own.put(kb, hb, data):
             return True
         self._count(hb, -1)
         return False
@@ -509,13 +516,9 @@ class ArenaSet:
             got = self.find("", kb, hb)
             if got is not None:
                 return SAME if got[3] == data else DIFFERENT
-        own = self.own
+        own = self.own or self._create_own()
         if own is None:
-            if self.ring_bytes == 0 or self.closed:
-                return NO_ROOM
-            own = self.own = Arena.create(self.dir, self.ring_bytes, self.n_slots)
-            self.known[own.path.name] = own
-            self._bump()
+            return NO_ROOM
         c = counts[b]
         if c != 0xFFFF:
             counts[b] = c + 1  # before the entry is visible
