@@ -154,12 +154,8 @@ def damping_case(mode: str, alpha: float, velocity: float, d_min: float = 4e-3, 
     preparation excluded), the measures of :func:`femdem_macro.concrete_softening.curve_energetics`,
     ``_after_peak``, :func:`failure_energetics`, :func:`first_drop` and ``at_peak_strain``
     (:func:`stress_at_strain_multiples`); ``"_res"`` holds the result."""
-    from femdem_rve.params import DemParams
-    from femdem_rve.specimen import broken_bond_orientation, broken_by, failure_step, run_uniaxial
-
     from .concrete_softening import SIZE, _after_peak, curve_energetics
-    from .reproduce_concrete import BASE, COMP, GAMMA, STRESS_SCALE, TENS, _specimen
-    from .run_specimen import curve_summary
+    from .reproduce_concrete import BASE, GAMMA, STRESS_SCALE, _specimen, uniaxial_case
 
     if not (np.isfinite(alpha) and 0.0 <= alpha < 1.0):
         raise ValueError(f"alpha: local damping coefficient must be in [0, 1), got {alpha!r}")
@@ -167,21 +163,20 @@ def damping_case(mode: str, alpha: float, velocity: float, d_min: float = 4e-3, 
         raise ValueError(f"velocity: must be > 0 m/s, got {velocity!r}")
     comp = mode == "compression"
     kw = {"local_damping": True, "local_alpha": float(alpha)} if alpha > 0 else {}
-    params = DemParams(**{**BASE, **(COMP if comp else TENS), **kw})
     spec = _specimen(comp, d_min, 16e-3, GAMMA, seed)   # prepared (and cached) outside the timing
     t0 = time.process_time()
-    res = run_uniaxial(spec, params, mode=mode, velocity=velocity, final_strain=0.01 if comp else 0.002,
-                       clamp_depth=0.015 if comp else 0.02, stop_fraction=stop_fraction, stress_scale=STRESS_SCALE,
-                       n_records=n_records)
-    c = curve_summary(res.strain, res.stress, res.kinetic, not comp)
+    case = uniaxial_case(mode, d_min, velocity=velocity, seed=seed, keep=True, stop_fraction=stop_fraction,
+                         n_records=n_records, **kw)
+    res = case["_res"]
+    c = {k: case[k] for k in ("peak_stress", "strain_at_peak", "final_stress", "finite", "kinetic_max")
+         if k in case}
     c["cpu_s"] = time.process_time() - t0
     c.update(mode=mode, alpha=float(alpha), velocity=velocity, d_min=d_min, seed=seed, n=spec.info["n"],
-             bonds=spec.info["bonds"], steps=res.steps, dt=res.dt,
-             crack=broken_bond_orientation(spec.x, spec.bonds, broken_by(res, failure_step(res))))
+             bonds=spec.info["bonds"], steps=res.steps, dt=res.dt, crack=case["crack"])
     c.update(curve_energetics(res, mode))
     c.update(_after_peak(res))
     c.update(failure_energetics(res, mode))
-    c.update(first_drop(res, SIZE[mode][1], params.density * STRESS_SCALE))
+    c.update(first_drop(res, SIZE[mode][1], BASE["density"] * STRESS_SCALE))
     i1 = first_peak(res.stress)
     c["first_peak_stress"] = float(abs(res.stress[i1]))
     c["first_peak_strain"] = float(abs(res.strain[i1]))

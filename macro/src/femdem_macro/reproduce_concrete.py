@@ -52,14 +52,16 @@ def _specimen(comp: bool, d_min: float, d_max: float, gamma: float, seed: int):
 
 def uniaxial_case(mode: str, d_min: float, velocity: float = 0.025, seed: int = 1, gamma: float = GAMMA,
                   d_max: float = 16e-3, keep: bool = False, stress_scale: float = STRESS_SCALE,
-                  softening: float | None = None, stop_fraction: float = 0.5, **overrides) -> dict:
+                  softening: float | None = None, stop_fraction: float | None = 0.5, n_records: int | None = None,
+                  **overrides) -> dict:
     """One uniaxial test (square in compression, dog-bone in tension); returns the summary
     (peak [Pa], strain at peak [-], crack orientation, run time [s], the inertial number
     ``I = (v / H) d50 sqrt(rho / peak)`` [-] and the wave transits before the peak
     ``strain_at_peak sqrt(E_sec / rho) / v`` [-]) and, with ``keep``, the curve and the final
     arrays under ``"_res"`` / ``"_spec"``.  ``softening``: bond softening ratio (None: brittle bonds,
     :func:`femdem_rve.specimen.run_uniaxial`); ``stop_fraction``: stop once the stress fell below this
-    fraction of the peak after it."""
+    fraction of the peak after it (None: run to the final strain); ``n_records``: curve records (None:
+    ``run_uniaxial``'s default); ``overrides``: DemParams fields."""
     import math
 
     from femdem_rve.params import DemParams
@@ -74,7 +76,7 @@ def uniaxial_case(mode: str, d_min: float, velocity: float = 0.025, seed: int = 
     t0 = time.perf_counter()
     res = run_uniaxial(spec, params, mode=mode, velocity=velocity, final_strain=0.01 if comp else 0.002,
                        clamp_depth=0.015 if comp else 0.02, stop_fraction=stop_fraction, stress_scale=stress_scale,
-                       softening=softening)
+                       softening=softening, **({} if n_records is None else {"n_records": n_records}))
     out = curve_summary(res.strain, res.stress, res.kinetic, not comp)
     k = failure_step(res)
     height = 0.10 if comp else 0.15
@@ -147,7 +149,7 @@ def reproduce_concrete(quick: bool = False, out_dir: Path | str | None = None, f
                        "ratio_tension_params": tens["peak_stress"] / comp["peak_stress"],
                        "ratio_same_params": tens_same["peak_stress"] / comp["peak_stress"]}
     for case, name in ((comp, "compression"), (tens, "tension")):
-        r, s = case["_res"], case["_spec"]
+        s = case["_spec"]
         plot_fracture(s.x, s.radius, s.bonds, case["_at_fail"], s.poly, figs / f"concrete-fracture-{name}.png",
                       f"{name}: broken bonds at failure, <n_x²> = {case['crack']['nx2_broken']:.2f}")
     plot_curves([("compression", comp["_res"].strain, comp["_res"].stress)], figs / "concrete-compression.png",
