@@ -193,6 +193,9 @@ def test_scene_field_default_off_and_refused_for_analytic_material():
 
     assert _demo({}).macro.material.mirror_pair is False
     assert _demo({"macro.material.model": "rve", "macro.material.mirror_pair": True}).macro.material.mirror_pair
+    # a material table without `model` is the RVE's (the default), not a missing-discriminator error
+    m = _demo({"macro.material.mirror_pair": True}).macro.material
+    assert m.model == "rve" and m.mirror_pair
     with pytest.raises(SceneError, match=r"macro\.material\.mirror_pair: pairs DEM RVEs"):
         _demo({"macro.material.model": "saint-venant-kirchhoff", "macro.material.mirror_pair": True,
                "solver.macro.tangent": "exact"})

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Annotated, Literal, Union
 
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from .fields import PositiveInt, SceneModel, interval
 
@@ -138,6 +138,13 @@ class MacroProblem(SceneModel):
     material: MacroMaterial = RveRef()
     displacements: list[Displacement] = Field(default_factory=list, description="Dirichlet conditions.")
     pressures: list[Pressure] = Field(default_factory=list, description="Pressure loads.")
+
+    @field_validator("material", mode="before")
+    @classmethod
+    def _rve_by_default(cls, v):
+        """A material table without ``model`` is the RVE's (its default), e.g. ``[macro.material]
+        mirror_pair = true``: not an error about a missing discriminator."""
+        return {**v, "model": "rve"} if isinstance(v, dict) and "model" not in v else v
     program: Program = Program()
 
     @model_validator(mode="after")
