@@ -19,7 +19,6 @@ message is a batch of one and the golden encoding of a message does not depend o
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Any, Sequence
 
 import msgpack
@@ -37,6 +36,9 @@ __all__ = [
     "encode_many",
     "decode_many",
     "peek_header",
+    "split_many",
+    "build",
+    "field",
     "frames_nbytes",
 ]
 
@@ -45,6 +47,7 @@ MAX_MESSAGE_BYTES = 64 * 1024 * 1024
 #: limit on the header frame [bytes]
 MAX_HEADER_BYTES = 1024 * 1024
 _DTYPE = "<f8"
+_MAJOR = PROTOCOL_VERSION[0]
 _MAX_NDIM = 4
 
 
@@ -91,6 +94,17 @@ _SPECS = {op: _spec_of(cls) for op, cls in MESSAGE_TYPES.items()}
 _SPLIT = {op: ([x for x in spec if x[1] not in ("array", "bytes")], [x for x in spec if x[1] == "array"],
                [x for x in spec if x[1] == "bytes"]) for op, spec in _SPECS.items()}
 #: accepted Python types per scalar kind (bool is not an int here, an int is a valid float)
+
+
+def _default_of(cls: type[Message], name: str) -> Any:
+    f = next(f for f in dataclasses.fields(cls) if f.name == name)
+    return f.default_factory if f.default_factory is not dataclasses.MISSING else (lambda: f.default)
+
+
+#: per op and scalar field: (kind, optional, required, default factory), for :func:`field`
+_SCALAR_BY_NAME = {op: {name: (kind, optional, required, _default_of(MESSAGE_TYPES[op], name))
+                        for name, kind, optional, required in spec[0]}
+                   for op, spec in _SPLIT.items()}
 _SCALAR_TYPES = {"str": (str,), "int": (int,), "float": (float, int), "bool": (bool,),
                  "map": (dict,), "list": (list,)}
 
@@ -157,60 +171,141 @@ def peek_header(frames: Sequence[Any], max_bytes: int = MAX_MESSAGE_BYTES) -> di
     if total > max_bytes:
         raise ProtocolError(f"message of {total} bytes exceeds the limit of {max_bytes} bytes",
                             code="oversized")
-    head = frames[0] if type(frames[0]) is bytes else _buf(frames[0])
+    return _envelope(frames[0])
+
+
+def _envelope(head: Any) -> dict[str, Any]:
+    """The header map of header frame ``head`` with its envelope checked (size, msgpack map, id,
+    version, op)."""
+    if type(head) is not bytes:
+        head = _buf(head)
     if len(head) > MAX_HEADER_BYTES:
         raise ProtocolError(f"header of {len(head)} bytes exceeds {MAX_HEADER_BYTES}", code="oversized")
     try:
         header = msgpack.unpackb(head, raw=False, use_list=True, strict_map_key=True)
     except Exception as exc:  # msgpack raises several unrelated types
         raise ProtocolError(f"header frame is not valid msgpack: {exc}") from None
-    if not isinstance(header, dict):
+    if type(header) is not dict:
         raise ProtocolError(f"header must be a map, got {type(header).__name__}")
     rid = header.get("id", "")
-    if not isinstance(rid, str):
+    if type(rid) is not str:
         raise ProtocolError(f"header field 'id' must be str, got {type(rid).__name__}")
     version = header.get("v")
     if (type(version) is not list or len(version) != 2
             or type(version[0]) is not int or type(version[1]) is not int):
         raise ProtocolError(f"header field 'v' must be [major, minor], got {version!r}", request_id=rid)
-    if version[0] != PROTOCOL_VERSION[0]:
+    if version[0] != _MAJOR:
         raise VersionMismatch(
             f"protocol major version {version[0]} is not supported (this side speaks "
             f"{PROTOCOL_VERSION[0]}.{PROTOCOL_VERSION[1]})", request_id=rid)
     op = header.get("op")
-    if not isinstance(op, str):
-        raise ProtocolError("header field 'op' missing or not a str", request_id=rid)
     if op not in MESSAGE_TYPES:
+        if type(op) is not str:
+            raise ProtocolError("header field 'op' missing or not a str", request_id=rid)
         raise ProtocolError(f"unknown op {op!r}", code="unknown_op", request_id=rid)
     return header
 
 
-def _array(op: str, name: str, desc: Any, frames: Sequence[Any]) -> np.ndarray:
-    if not (isinstance(desc, list) and len(desc) == 3):
+def _check_array(op: str, name: str, desc: Any, frames: Sequence[Any]) -> None:
+    """Raise unless ``desc`` is a valid ``[dtype, shape, frame]`` whose frame has the right length."""
+    if not (type(desc) is list and len(desc) == 3):
         raise ProtocolError(f"{op}: array {name!r} descriptor must be [dtype, shape, frame]")
     dtype, shape, index = desc
     if dtype != _DTYPE:
         raise ProtocolError(f"{op}: array {name!r} dtype must be {_DTYPE!r}, got {dtype!r}")
-    if (not isinstance(shape, list) or len(shape) > _MAX_NDIM
-            or not all(isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in shape)):
+    if type(shape) is not list or len(shape) > _MAX_NDIM:
         raise ProtocolError(f"{op}: array {name!r} shape {shape!r} is not a list of <= {_MAX_NDIM} ints >= 0")
-    if not isinstance(index, int) or not 1 <= index < len(frames):
+    expected = 8
+    for n in shape:
+        if type(n) is not int or n < 0:
+            raise ProtocolError(f"{op}: array {name!r} shape {shape!r} is not a list of <= {_MAX_NDIM} "
+                                f"ints >= 0")
+        expected *= n
+    if type(index) is not int or not 1 <= index < len(frames):
         raise ProtocolError(f"{op}: array {name!r} refers to frame {index!r} but the message has "
                             f"{len(frames)} frames (truncated?)")
-    buf = _buf(frames[index])
-    expected = 8 * math.prod(shape)
-    if buf.nbytes != expected:
+    frame = frames[index]
+    nbytes = len(frame) if type(frame) is bytes else _buf(frame).nbytes
+    if nbytes != expected:
         raise ProtocolError(f"{op}: array {name!r} of shape {tuple(shape)} needs {expected} bytes, "
-                            f"frame {index} has {buf.nbytes}")
-    return np.frombuffer(buf, dtype=_DTYPE).reshape(shape)
+                            f"frame {index} has {nbytes}")
 
 
 def _n_frames(header: dict[str, Any]) -> int:
-    arrays, blobs = header.get("a", {}), header.get("b", {})
-    if not isinstance(arrays, dict) or not isinstance(blobs, dict):
-        raise ProtocolError(f"{header['op']}: header fields 'a' and 'b' must be maps",
-                            request_id=header["id"])
-    return 1 + len(arrays) + len(blobs)
+    """Frames of the message of ``header``: 1 + its arrays + its bytes fields."""
+    n = 1
+    for what in ("a", "b"):
+        m = header.get(what)
+        if m is not None:
+            if type(m) is not dict:
+                raise ProtocolError(f"{header['op']}: header field {what!r} must be a map",
+                                    request_id=header["id"])
+            n += len(m)
+    return n
+
+
+def _check_frames(header: dict[str, Any], frames: Sequence[Any]) -> None:
+    """Check the frame structure of a message whose envelope passed :func:`_envelope`: the maps
+    ``f``, ``a``, ``b``, the frame count, every array descriptor and byte length, every bytes index."""
+    op, rid = header["op"], header["id"]
+    fields = header.get("f")
+    if fields is not None and type(fields) is not dict:
+        raise ProtocolError(f"{op}: header field 'f' must be a map", request_id=rid)
+    used = _n_frames(header)
+    if used != len(frames):
+        raise ProtocolError(f"{op}: header describes {used} frames, message has {len(frames)}",
+                            request_id=rid)
+    if used == 1:
+        return
+    try:
+        for name, desc in header.get("a", {}).items():
+            _check_array(op, name, desc, frames)
+        for name, index in header.get("b", {}).items():
+            if type(index) is not int or not 1 <= index < len(frames):
+                raise ProtocolError(f"{op}: bytes field {name!r} refers to missing frame {index!r}")
+    except ProtocolError as exc:
+        exc.request_id = rid
+        raise
+
+
+def split_many(frames: Sequence[Any], max_bytes: int = MAX_MESSAGE_BYTES
+               ) -> list[tuple[dict[str, Any] | ProtocolError, list[Any]]]:
+    """Split a (possibly batched) multipart message and check the envelope and the frame structure
+    of every message in it (version, op, id, frame count, array lengths, bytes indices, size),
+    without decoding the fields: what a router needs to forward a message it does not interpret.
+
+    Returns ``[(header or ProtocolError, its frames)]``; :func:`build` turns a header and its
+    frames into the message, :func:`field` reads one validated field. If a header cannot be read
+    the boundaries of the rest are unknown and splitting stops there (that error is the last item).
+    """
+    out: list[tuple[dict[str, Any] | ProtocolError, list[Any]]] = []
+    frames = frames if type(frames) is list else list(frames)
+    pos, n = 0, len(frames)
+    if n == 0:
+        return [(ProtocolError("empty message: no header frame"), [])]
+    while pos < n:
+        try:
+            head = frames[pos]
+            size = len(head) if type(head) is bytes else _buf(head).nbytes
+            if size > max_bytes:
+                raise ProtocolError(f"message of {size} bytes exceeds the limit of {max_bytes} bytes",
+                                    code="oversized")
+            header = _envelope(head)
+            count = _n_frames(header)
+        except ProtocolError as exc:
+            out.append((exc, frames[pos:]))
+            return out
+        part = frames[pos:pos + count]
+        try:
+            if count > 1 and frames_nbytes(part) > max_bytes:
+                raise ProtocolError(f"message of {frames_nbytes(part)} bytes exceeds the limit of "
+                                    f"{max_bytes} bytes", code="oversized", request_id=header["id"])
+            _check_frames(header, part)
+            out.append((header, part))
+        except ProtocolError as exc:
+            out.append((exc, part))
+        pos += count
+    return out
 
 
 def encode_many(msgs: Sequence[Message]) -> list[Any]:
@@ -230,25 +325,14 @@ def decode_many(frames: Sequence[Any], max_bytes: int = MAX_MESSAGE_BYTES
     are unknown and decoding stops there (that error is the last item).
     """
     out: list[tuple[Message | ProtocolError, list[Any]]] = []
-    pos, n = 0, len(frames)
-    if n == 0:
-        return [(ProtocolError("empty message: no header frame"), [])]
-    while pos < n:
-        try:
-            header = peek_header(frames[pos:pos + 1], max_bytes)
-            count = _n_frames(header)
-        except ProtocolError as exc:
-            out.append((exc, list(frames[pos:])))
-            return out
-        part = list(frames[pos:pos + count])
-        try:
-            if count > 1 and frames_nbytes(part) > max_bytes:
-                raise ProtocolError(f"message of {frames_nbytes(part)} bytes exceeds the limit of "
-                                    f"{max_bytes} bytes", code="oversized", request_id=header["id"])
-            out.append((_decode_body(header, part), part))
-        except ProtocolError as exc:
-            out.append((exc, part))
-        pos += count
+    for header, part in split_many(frames, max_bytes):
+        if type(header) is dict:
+            try:
+                out.append((build(header, part), part))
+            except ProtocolError as exc:
+                out.append((exc, part))
+        else:
+            out.append((header, part))
     return out
 
 
@@ -259,56 +343,59 @@ def decode(frames: Sequence[Any], max_bytes: int = MAX_MESSAGE_BYTES) -> Message
     field, a wrong type, a missing/truncated frame, a wrong array byte length, an oversized message,
     an unknown op or a different major version raise :class:`ProtocolError`.
     """
-    return _decode_body(peek_header(frames, max_bytes), frames)
+    header = peek_header(frames, max_bytes)
+    _check_frames(header, frames)
+    return build(header, frames)
 
 
-def _decode_body(header: dict[str, Any], frames: Sequence[Any]) -> Message:
-    """Decode a message whose envelope ``header`` was already checked by :func:`peek_header`."""
+def _scalar(op: str, rid: str, name: str, kind: str, optional: bool, value: Any) -> Any:
+    """``value`` of scalar field ``name`` checked against its ``kind``."""
+    t = type(value)
+    if t in _SCALAR_TYPES[kind]:
+        return float(value) if kind == "float" else value
+    if value is None and optional:
+        return None
+    if value is None:
+        raise ProtocolError(f"{op}: field {name!r} must not be null", request_id=rid)
+    raise ProtocolError(f"{op}: field {name!r} must be {kind}, got {t.__name__}", request_id=rid)
+
+
+def field(header: dict[str, Any], name: str) -> Any:
+    """The validated value of scalar field ``name`` of a header from :func:`split_many` (its
+    default when absent). Raises :class:`ProtocolError` naming the field."""
+    op, rid = header["op"], header["id"]
+    kind, optional, required, default = _SCALAR_BY_NAME[op][name]
+    fields = header.get("f", {})
+    if name not in fields:
+        if required:
+            raise ProtocolError(f"{op}: missing field {name!r}", request_id=rid)
+        return default()
+    return _scalar(op, rid, name, kind, optional, fields[name])
+
+
+def build(header: dict[str, Any], frames: Sequence[Any]) -> Message:
+    """The message of a header and frames that passed :func:`split_many` (fields type-checked)."""
     op, rid = header["op"], header["id"]
     fields = header.get("f", {})
-    arrays = header.get("a", {})
-    blobs = header.get("b", {})
-    for what, m in (("f", fields), ("a", arrays), ("b", blobs)):
-        if type(m) is not dict:
-            raise ProtocolError(f"{op}: header field {what!r} must be a map", request_id=rid)
-    used = 1 + len(arrays) + len(blobs)
-    if used != len(frames):
-        raise ProtocolError(f"{op}: header describes {used} frames, message has {len(frames)}",
-                            request_id=rid)
     kwargs: dict[str, Any] = {"id": rid}
     scalars, array_specs, blob_specs = _SPLIT[op]
     for name, kind, optional, required in scalars:
-        if name not in fields:
-            if required:
-                raise ProtocolError(f"{op}: missing field {name!r}", request_id=rid)
-            continue
-        value = fields[name]
-        t = type(value)
-        if t in _SCALAR_TYPES[kind]:
-            kwargs[name] = float(value) if kind == "float" else value
-        elif value is None and optional:
-            kwargs[name] = None
-        elif value is None:
-            raise ProtocolError(f"{op}: field {name!r} must not be null", request_id=rid)
-        else:
-            raise ProtocolError(f"{op}: field {name!r} must be {kind}, got {t.__name__}",
-                                request_id=rid)
-    try:
-        for name, _kind, _optional, required in array_specs:
-            if name in arrays:
-                kwargs[name] = _array(op, name, arrays[name], frames)
-            elif required:
-                raise ProtocolError(f"{op}: missing field {name!r}")
-        for name, _kind, _optional, required in blob_specs:
-            if name in blobs:
-                index = blobs[name]
-                if type(index) is not int or not 1 <= index < len(frames):
-                    raise ProtocolError(f"{op}: bytes field {name!r} refers to missing frame {index!r}")
-                f = frames[index]
-                kwargs[name] = f if type(f) is bytes else bytes(_buf(f))
-            elif required:
-                raise ProtocolError(f"{op}: missing field {name!r}")
-    except ProtocolError as exc:
-        exc.request_id = rid
-        raise
+        if name in fields:
+            kwargs[name] = _scalar(op, rid, name, kind, optional, fields[name])
+        elif required:
+            raise ProtocolError(f"{op}: missing field {name!r}", request_id=rid)
+    arrays = header.get("a")
+    blobs = header.get("b")
+    for name, _kind, _optional, required in array_specs:
+        if arrays and name in arrays:
+            _dtype, shape, index = arrays[name]
+            kwargs[name] = np.frombuffer(_buf(frames[index]), dtype=_DTYPE).reshape(shape)
+        elif required:
+            raise ProtocolError(f"{op}: missing field {name!r}", request_id=rid)
+    for name, _kind, _optional, required in blob_specs:
+        if blobs and name in blobs:
+            f = frames[blobs[name]]
+            kwargs[name] = f if type(f) is bytes else bytes(_buf(f))
+        elif required:
+            raise ProtocolError(f"{op}: missing field {name!r}", request_id=rid)
     return MESSAGE_TYPES[op](**kwargs)
