@@ -4,8 +4,8 @@ from __future__ import annotations
 from femdem_macro.service.broker_state import (BrokerConfig, BrokerState, ClientCancel, ClientSeen,
                                                ClientSubmit,
                                                PeerUnreachable, SendJob, SendToClient, SendToWorker,
-                                               Tick, WorkerDisconnect, WorkerReady, WorkerResult,
-                                               WorkerSeen, handle)
+                                               Tick, WorkerDisconnect, WorkerReady, WorkerRejected,
+                                               WorkerResult, WorkerSeen, handle)
 from femdem_protocol.messages import Cancel, Disconnect, Failure, Heartbeat
 
 CFG = BrokerConfig(heartbeat_s=1.0, liveness=3, max_attempts=3)
@@ -36,6 +36,24 @@ def test_queue_until_worker_then_dispatch_with_credits():
     assert [a.frames for a in acts if isinstance(a, SendToClient)] == [[b"result"]]
     assert sent_jobs(acts) == [(b"w1", "j3", 0)]
     assert s.stats["done"] == 1
+
+
+def test_worker_rejecting_a_job_fails_it_at_once_and_frees_its_credit():
+    s = new_state()
+    submit(s, "j1")
+    submit(s, "j2")
+    _, acts = handle(s, WorkerReady(0.0, b"w1", capacity=1))
+    assert sent_jobs(acts) == [(b"w1", "j1", 0)]
+    _, acts = handle(s, WorkerRejected(0.1, b"w1", "j1", "malformed", "job: field 'gp' must be int"))
+    (f,) = failures(acts)
+    assert f.id == "j1" and f.code == "malformed" and "'gp'" in f.error and not f.retryable
+    assert sent_jobs(acts) == [(b"w1", "j2", 0)]  # not retried; the credit went to the next job
+    assert s.stats["failed_malformed"] == 1
+    # an error about anything else (unknown id, a job on another worker) only proves liveness
+    _, acts = handle(s, WorkerRejected(5.0, b"w1", "nope", "malformed", "heartbeat unreadable"))
+    assert acts == [] and "j2" in s.jobs
+    _, acts = handle(s, Tick(6.5))  # 1.5 s after the error: w1 is not declared dead (liveness 3 s)
+    assert b"w1" in s.workers and "j2" in s.jobs
 
 
 def test_round_robin_between_workers():

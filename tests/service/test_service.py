@@ -14,7 +14,7 @@ import zmq
 
 from femdem_macro.service import Broker, BrokerClient, BrokerConfig, JobsFailed, LocalPool
 from femdem_protocol import keys as K
-from femdem_protocol.messages import Error, Heartbeat, Job, Ready, Result
+from femdem_protocol.messages import Error, Failure, Heartbeat, Job, Ready, Result
 from femdem_protocol.store import open_store
 from femdem_protocol.wire import decode, encode
 from femdem_rve.worker import Worker
@@ -126,6 +126,49 @@ def test_bad_messages_to_broker_get_error_replies(broker):
         client.close()
         fake_worker.close()
     assert broker.stats()["rejected_messages"] >= 14
+
+
+def test_job_with_a_malformed_field_fails_naming_it_and_the_worker_keeps_serving(broker):
+    # the broker routes on the envelope and the fields it needs; the worker checks the rest
+    with LocalPool(1, broker.backend_url, None, worker_args=WORKER_ARGS), \
+            BrokerClient(broker.frontend_url) as client:
+        broker.wait_for_workers(1)
+        t0 = time.monotonic()
+        bad, good = client.map([Job(kind="noop", gp="x"), Job(kind="noop", dF=np.eye(2) * 2)],
+                               raise_on_failure=False)
+        assert time.monotonic() - t0 < 5.0  # failed at once, not after retries or timeouts
+        assert isinstance(bad, Failure) and bad.code == "malformed" and "'gp'" in bad.error, bad
+        assert isinstance(good, Result) and good.P[0, 0] == 2.0
+        assert client.map([Job(kind="noop", dF=np.eye(2))])[0].P[1, 1] == 1.0
+    assert broker.stats()["failed_malformed"] == 1
+
+
+def test_malformed_result_fails_its_job_at_the_client(broker):
+    ctx = zmq.Context.instance()
+    fake = _raw(ctx, broker.backend_url)
+    try:
+        fake.send_multipart(encode(Ready(worker="liar", capacity=1)))
+        broker.wait_for_workers(1)
+
+        def answer():  # answers the one job with a result whose 'info' is not a map
+            while fake.poll(5000):
+                msg = decode(fake.recv_multipart())
+                if isinstance(msg, Job):
+                    frames = encode(Result(id=msg.id, P=np.eye(2)))
+                    h = msgpack.unpackb(frames[0])
+                    h["f"]["info"] = "not a map"
+                    fake.send_multipart([msgpack.packb(h), *frames[1:]])
+                    return
+
+        t = threading.Thread(target=answer)
+        t.start()
+        with BrokerClient(broker.frontend_url) as client:
+            (r,) = client.map([Job(kind="noop")], raise_on_failure=False, timeout_s=10)
+        t.join(5)
+        assert isinstance(r, Failure) and r.code == "malformed", r
+        assert "malformed answer" in r.error and "'info'" in r.error
+    finally:
+        fake.close()
 
 
 def test_bad_messages_to_worker_get_error_replies():

@@ -6,9 +6,14 @@ clients (DEALER), the *backend* for workers (DEALER). Run it embedded in the dri
 (``python -m femdem_macro.service --frontend tcp://*:5555 --backend tcp://*:5556``).
 
 Messages to one peer produced in one loop turn are sent as one batched multipart message
-(:func:`~femdem_protocol.wire.encode_many`). Every incoming message is decoded and validated at the edge; a malformed, truncated, oversized or
-wrong-version message gets an explicit :class:`~femdem_protocol.messages.Error` reply and the loop
-keeps serving.
+(:func:`~femdem_protocol.wire.encode_many`). Every incoming message is checked at the edge
+(:func:`~femdem_protocol.wire.split_many`: its envelope, version, op, frame count, array lengths
+and size); a malformed, truncated, oversized or wrong-version message gets an explicit
+:class:`~femdem_protocol.messages.Error` reply and the loop keeps serving. Like a Majordomo broker,
+of a job or a result it decodes only the fields it routes on (``run``, ``timeout_s``,
+``attempt``, ...; each type-checked); the receiver decodes the rest: a worker answers a job with a
+malformed field with an ``Error`` naming it, which fails that job (it would fail anywhere), and a
+client turns a malformed result into a failure of its job.
 """
 from __future__ import annotations
 
@@ -22,13 +27,13 @@ from typing import Any
 import msgpack
 import zmq
 
-from femdem_protocol.messages import Cancel, Disconnect, Error, Failure, Heartbeat, Job, Ready, Result
-from femdem_protocol.wire import MAX_MESSAGE_BYTES, ProtocolError, decode_many, encode
+from femdem_protocol.messages import Cancel, Disconnect, Error, Heartbeat, Ready
+from femdem_protocol.wire import MAX_MESSAGE_BYTES, ProtocolError, build, encode, field, split_many
 
 from .broker_state import (BrokerConfig, BrokerState, ClientCancel, ClientSeen, ClientSubmit,
                            PeerUnreachable,
                            SendJob, SendToClient, SendToWorker, Tick, WorkerDisconnect, WorkerReady,
-                           WorkerResult, WorkerSeen, handle)
+                           WorkerRejected, WorkerResult, WorkerSeen, handle)
 
 __all__ = ["Broker", "main"]
 
@@ -186,11 +191,14 @@ class Broker:
             if len(msg) < 2:
                 continue
             peer = msg[0]
-            for item, frames in decode_many(msg[1:], self.max_message_bytes):
-                if isinstance(item, ProtocolError):
-                    self._reply_error(sock, peer, item)
+            for header, frames in split_many(msg[1:], self.max_message_bytes):
+                if type(header) is dict:
+                    try:
+                        on_message(peer, header, frames)
+                    except ProtocolError as exc:
+                        self._reply_error(sock, peer, exc)
                 else:
-                    on_message(peer, item, frames)
+                    self._reply_error(sock, peer, header)
             if flush_each:
                 self._flush()
         self._flush()
@@ -209,40 +217,52 @@ class Broker:
             self.state.stats["rejected_messages"] += 1
         self._queue(sock, peer, encode(Error(id=exc.request_id, code=exc.code, message=str(exc))))
 
-    def _on_client_message(self, client: bytes, msg, frames: list[Any]) -> None:
+    def _on_client_message(self, client: bytes, header: dict, frames: list[Any]) -> None:
+        """``header`` passed :func:`split_many`; a job is forwarded with only its routing fields
+        decoded (a :class:`ProtocolError` raised here is answered with an Error by the caller)."""
         now = time.monotonic()
-        if isinstance(msg, Job):
-            if not msg.id:
-                self._reply_error(self.frontend, client, ProtocolError("job: empty 'id'"))
-                return
-            self._apply(ClientSubmit(now, client, msg.id, frames, run=msg.run, timeout_s=msg.timeout_s))
-        elif isinstance(msg, Cancel):
+        op = header["op"]
+        if op == "job":
+            if not header["id"]:
+                raise ProtocolError("job: empty 'id'")
+            self._apply(ClientSubmit(now, client, header["id"], frames, run=field(header, "run"),
+                                     timeout_s=field(header, "timeout_s")))
+            return
+        msg = build(header, frames)
+        if isinstance(msg, Cancel):
             self._apply(ClientCancel(now, client, run=msg.run, jobs=tuple(msg.jobs)))
         elif isinstance(msg, Heartbeat):
             self._apply(ClientSeen(now, client))
             self._queue(self.frontend, client, encode(Heartbeat(id=msg.id)))
         else:
-            self._reply_error(self.frontend, client, ProtocolError(
-                f"op {msg.op!r} is not accepted from a client", code="unexpected", request_id=msg.id))
+            raise ProtocolError(f"op {msg.op!r} is not accepted from a client", code="unexpected",
+                                request_id=msg.id)
 
-    def _on_worker_message(self, wid: bytes, msg, frames: list[Any]) -> None:
+    def _on_worker_message(self, wid: bytes, header: dict, frames: list[Any]) -> None:
+        """As :meth:`_on_client_message`, for a worker: results and failures are forwarded with
+        only ``attempt`` (and a failure's ``retryable`` and ``error``) decoded."""
         now = time.monotonic()
-        if isinstance(msg, Result):
-            self._apply(WorkerResult(now, wid, msg.id, msg.attempt, frames))
-        elif isinstance(msg, Failure):
-            self._apply(WorkerResult(now, wid, msg.id, msg.attempt, frames, ok=False,
-                                     retryable=msg.retryable, error=msg.error))
-        elif isinstance(msg, Ready):
+        op = header["op"]
+        if op == "result":
+            self._apply(WorkerResult(now, wid, header["id"], field(header, "attempt"), frames))
+            return
+        if op == "failure":
+            self._apply(WorkerResult(now, wid, header["id"], field(header, "attempt"), frames, ok=False,
+                                     retryable=field(header, "retryable"), error=field(header, "error")))
+            return
+        msg = build(header, frames)
+        if isinstance(msg, Ready):
             self._apply(WorkerReady(now, wid, msg.worker, msg.capacity, msg.threads))
         elif isinstance(msg, Disconnect):
             self._apply(WorkerDisconnect(now, wid, tuple(msg.handback), msg.final))
-        elif isinstance(msg, (Heartbeat, Error)):
-            if isinstance(msg, Error):
-                log.warning("worker %r reports error %s: %s", wid, msg.code, msg.message)
+        elif isinstance(msg, Error):
+            log.warning("worker %r reports error %s: %s", wid, msg.code, msg.message)
+            self._apply(WorkerRejected(now, wid, msg.id, msg.code, msg.message))
+        elif isinstance(msg, Heartbeat):
             self._apply(WorkerSeen(now, wid))
         else:
-            self._reply_error(self.backend, wid, ProtocolError(
-                f"op {msg.op!r} is not accepted from a worker", code="unexpected", request_id=msg.id))
+            raise ProtocolError(f"op {msg.op!r} is not accepted from a worker", code="unexpected",
+                                request_id=msg.id)
 
     # --- outgoing: batched per peer, flushed once per loop turn -----------------------------------
 

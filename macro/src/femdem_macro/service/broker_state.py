@@ -46,6 +46,7 @@ __all__ = [
     "WorkerReady",
     "WorkerSeen",
     "WorkerResult",
+    "WorkerRejected",
     "WorkerDisconnect",
     "PeerUnreachable",
     "Tick",
@@ -206,6 +207,19 @@ class WorkerResult:
 
 
 @dataclass(slots=True)
+class WorkerRejected:
+    """A worker answered with an ``Error`` (``code``, ``message``): it could not accept the message
+    ``job_id`` (e.g. a field of a job is malformed). A job it holds fails with that reason, without
+    a retry: a message malformed for one worker is malformed for all."""
+
+    now: float
+    wid: bytes
+    job_id: str
+    code: str
+    message: str
+
+
+@dataclass(slots=True)
 class WorkerDisconnect:
     now: float
     wid: bytes
@@ -230,8 +244,8 @@ class Tick:
     now: float
 
 
-Event = Union[ClientSubmit, ClientCancel, ClientSeen, WorkerReady, WorkerSeen, WorkerResult, WorkerDisconnect,
-              PeerUnreachable, Tick]
+Event = Union[ClientSubmit, ClientCancel, ClientSeen, WorkerReady, WorkerSeen, WorkerResult, WorkerRejected,
+              WorkerDisconnect, PeerUnreachable, Tick]
 
 
 # --- actions --------------------------------------------------------------------------------------
@@ -465,6 +479,15 @@ def _on_result(state: BrokerState, ev: WorkerResult, actions: list[Action]) -> N
         actions.append(SendToClient(job.client, frames=ev.frames))
 
 
+def _on_rejected(state: BrokerState, ev: WorkerRejected, actions: list[Action]) -> None:
+    w = _touch(state, ev.wid, ev.now, actions)
+    job = state.jobs.get(ev.job_id) if ev.job_id else None
+    if w is None or job is None or job.worker != ev.wid:
+        return  # an error about something else (a heartbeat it could not read, ...): it is alive
+    _fail(state, job, ev.code, f"worker {w.name or ev.wid!r} rejected job {job.job_id}: {ev.message}",
+          actions)
+
+
 def _lose_worker(state: BrokerState, w: WorkerRecord, why: str, actions: list[Action],
                  *, penalise: bool) -> None:
     """Remove worker ``w``; its oldest ``threads`` jobs were running (lost), the rest prefetched."""
@@ -548,6 +571,7 @@ _HANDLERS = {
     WorkerReady: _on_ready,
     WorkerSeen: _on_seen,
     WorkerResult: _on_result,
+    WorkerRejected: _on_rejected,
     WorkerDisconnect: _on_disconnect,
     PeerUnreachable: _on_unreachable,
     Tick: _on_tick,

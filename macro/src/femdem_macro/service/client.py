@@ -185,8 +185,11 @@ class BrokerClient:
                     break
                 last_heard = time.monotonic()
                 for msg, _ in decode_many(frames):
-                    if isinstance(msg, ProtocolError):
-                        raise msg
+                    if isinstance(msg, ProtocolError):  # the broker checked only the envelope:
+                        i = index.get(msg.request_id)   # a malformed result fails its job
+                        if i is None:
+                            raise msg
+                        msg = Error(id=msg.request_id, code=msg.code, message=f"malformed answer: {msg}")
                     i = index.get(msg.id)
                     if isinstance(msg, Heartbeat) or i is None or out[i] is not None:
                         continue  # ping answers, and late answers of an earlier call
