@@ -1,6 +1,5 @@
 """Closed forms of the bounded-specimen engine: a disc pressed by a platen, a bonded pair
 pulled apart, force balance and geometry."""
-import math
 
 import numpy as np
 import pytest

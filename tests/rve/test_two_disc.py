@@ -60,7 +60,7 @@ def _call(s, h, radius, u, omega, fs, fn, kn, ks_kn, mu_deg, dt, bonded=None, co
 
 
 def test_tangential_slip_starts_exactly_at_coulomb_limit():
-    kn, ks_kn, mu, coh = 1e6, 0.5, 25.0, 0.0
+    kn, ks_kn, mu = 1e6, 0.5, 25.0
     s, h, r = _single_contact(1e-5)
     fs = np.zeros(1); fn = np.zeros(1)
     u = np.array([[0.0, 0.0], [0.0, 1e-1]])     # j slides along +t = +y

@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 import pytest
-from run_helpers import assert_same_results, small_scene, start_worker, stop_process, wait_until
+from run_helpers import assert_same_results, small_scene, start_worker, wait_until
 
 from femdem_macro.api.serve import BrokerHost
 from femdem_macro.rve_setup import run_id_of
