@@ -3,6 +3,8 @@ poison jobs, busy heartbeats, timeouts, cancel and SIGTERM hand-back."""
 from __future__ import annotations
 
 import signal
+import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -349,6 +351,33 @@ def test_femdem_worker_command_serves_and_stops_on_sigterm(broker, tmp_path):
     finally:
         if proc.poll() is None:
             proc.kill()
+
+
+def _alive(pid):
+    """True while process ``pid`` exists and is not a zombie (Linux /proc)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+    return state != "Z"
+
+
+def test_local_workers_stop_when_their_driver_dies():
+    """A driver killed with SIGKILL cannot stop its LocalPool: its workers notice that their parent
+    is gone (--parent-pid) and stop by themselves instead of reconnecting forever."""
+    code = ("import time; from femdem_macro.service import Broker, LocalPool; b = Broker().start(); "
+            f"p = LocalPool(2, b.backend_url, None, worker_args={WORKER_ARGS!r}).start(); "
+            "b.wait_for_workers(2, 30); print(*p.pids(), flush=True); time.sleep(120)")
+    driver = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    try:
+        pids = [int(x) for x in driver.stdout.readline().split()]
+        assert len(pids) == 2 and all(_alive(p) for p in pids)
+        driver.kill()
+        driver.wait(10)
+        wait_until(lambda: not any(_alive(p) for p in pids), timeout_s=15.0, what="orphaned workers to stop")
+    finally:
+        driver.kill()
+        driver.stdout.close()
 
 
 def test_ipc_endpoints_embedded_mode(tmp_path):

@@ -56,7 +56,10 @@ class LocalPool:
     def _command(self) -> list[str]:
         # local workers are supervised by this pool, not by a liveness probe: no health file
         # (worker_args may still pass one; the last --health-file wins)
-        cmd = [sys.executable, "-m", "femdem_rve.worker", "--broker", self.broker_url, "--health-file", ""]
+        # --parent-pid: a worker stops by itself if this process dies without stopping it (SIGKILL,
+        # a SIGTERM without a handler), instead of reconnecting to a broker that is gone forever
+        cmd = [sys.executable, "-m", "femdem_rve.worker", "--broker", self.broker_url, "--health-file", "",
+               "--parent-pid", str(os.getpid())]
         if self.store_url:
             cmd += ["--store", self.store_url]
         return cmd + self.worker_args

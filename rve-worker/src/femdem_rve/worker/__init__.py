@@ -7,7 +7,9 @@ from __future__ import annotations
 
 import gc
 import logging
+import os
 import signal
+import threading
 from collections.abc import Sequence
 
 from .kinds import EXTRA_KINDS_ENV, JobContext, PRODUCTION_KINDS, load_kinds
@@ -63,12 +65,21 @@ def _warm_up_touching(health_file: str | None, every_s: float) -> None:
         t.join()
 
 
+def _watch_parent(worker: Worker, parent_pid: int, period_s: float) -> None:
+    """Request a graceful stop of ``worker`` once ``parent_pid`` is no longer our parent."""
+    while os.getppid() == parent_pid:
+        if worker.wait_stopped(period_s):
+            return
+    log.warning("parent process %d is gone: stopping after the running job", parent_pid)
+    worker.request_stop()
+
+
 def main(broker: str, store: str | None, *, threads: int = 1, prefetch: int = 1,
          name: str | None = None, heartbeat_s: float = 1.0, liveness: int = 3,
          grace_s: float = 30.0, extra_kinds: Sequence[str] = (), warmup: bool = True,
          trial_ttl_s: float | None = 24 * 3600.0,
          health_file: str | None = DEFAULT_HEALTH_FILE, result_delay_s: float = 0.005,
-         write_behind: bool = False) -> int:
+         write_behind: bool = False, parent_pid: int | None = None) -> int:
     """Run one worker until SIGTERM/SIGINT, then hand back unstarted jobs and finish running ones.
 
     Parameters
@@ -86,6 +97,9 @@ def main(broker: str, store: str | None, *, threads: int = 1, prefetch: int = 1,
         :class:`Worker`); 0: every result is sent at once.
     write_behind : trial snapshots written by a writer thread, each result sent after its write
         (:class:`Worker`); False (default): by the compute thread before it sends the result.
+    parent_pid : stop as on SIGTERM once the worker's parent process is no longer this pid (it
+        died; checked every ``heartbeat_s``): local workers of a killed driver do not live on,
+        reconnecting to its broker forever. None: no watch.
 
     Returns the process exit code (0 after a graceful stop).
     """
@@ -102,6 +116,9 @@ def main(broker: str, store: str | None, *, threads: int = 1, prefetch: int = 1,
 
     signal.signal(signal.SIGTERM, _stop)
     signal.signal(signal.SIGINT, _stop)
+    if parent_pid is not None:
+        threading.Thread(target=_watch_parent, args=(worker, parent_pid, heartbeat_s), daemon=True,
+                         name="parent-watch").start()
     log.info("worker %s: broker %s, store %s, kinds %s", worker.name, broker, store, sorted(worker.kinds))
     # the objects that exist now (modules, compiled numba kernels: ~400 000) leave the collector's
     # reach: a full collection over them takes 0.2-2 s on this host and would stall a job now and then

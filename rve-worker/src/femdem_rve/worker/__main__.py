@@ -28,6 +28,9 @@ def cli(argv: list[str] | None = None) -> None:
     p.add_argument("--write-behind", action="store_true",
                    help="write trial snapshots in a writer thread, beside the next job (default: "
                         "in the compute thread; helps only where a core is free)")
+    p.add_argument("--parent-pid", type=int, default=None,
+                   help="stop (gracefully) when this process is no longer the worker's parent: local "
+                        "workers of a driver that died without stopping them do not outlive it")
     p.add_argument("--no-warmup", action="store_true")
     p.add_argument("--log-level", default="WARNING")
     a = p.parse_args(argv)
@@ -36,7 +39,7 @@ def cli(argv: list[str] | None = None) -> None:
          heartbeat_s=a.heartbeat_s, liveness=a.liveness, grace_s=a.grace_s,
          extra_kinds=a.extra_kinds, warmup=not a.no_warmup,
                     trial_ttl_s=a.trial_ttl_s or None, health_file=a.health_file or None,
-                    result_delay_s=a.result_delay_s, write_behind=a.write_behind))
+                    result_delay_s=a.result_delay_s, write_behind=a.write_behind, parent_pid=a.parent_pid))
 
 
 if __name__ == "__main__":

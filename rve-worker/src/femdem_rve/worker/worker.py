@@ -136,6 +136,10 @@ class Worker:
         """Ask the loop to stop gracefully (safe from a signal handler)."""
         self._stop.set()
 
+    def wait_stopped(self, timeout_s: float) -> bool:
+        """Wait up to ``timeout_s`` for a stop request; True if one was made."""
+        return self._stop.wait(timeout_s)
+
     def touch_health(self, now: float | None = None) -> None:
         """Refresh the health file's mtime (create it if missing); errors are logged, never raised."""
         if self.health_file is None:
