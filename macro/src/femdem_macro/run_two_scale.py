@@ -285,6 +285,8 @@ def run_two_scale_scene(scene: TwoScaleScene, out_dir: Path, *, on_event: Callab
         "workers": getattr(service, "n_workers", 0),
         # each Gauss point an RVE and its mirror image (macro.material.mirror_pair; rve_jobs counts both)
         "mirror_pair": bool(getattr(scene.macro.material, "mirror_pair", False)),
+        # Gauss points of one history evaluated once (macro.material.share_histories)
+        "share_histories": bool(getattr(scene.macro.material, "share_histories", False)),
         # the commits and records written beside the steps: their wall and CPU time, and how long
         # the driver waited for them (the bound on pending writes, the final flush) [s]
         "write_behind": {"tasks": durable.tasks, "busy_s": durable.busy_s, "cpu_s": durable.cpu_s,

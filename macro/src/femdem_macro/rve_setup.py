@@ -13,6 +13,7 @@ from femdem_protocol.scene import TwoScaleScene
 from femdem_protocol.store import open_store
 
 from .materials.mirror_pair import MIRROR_PREFIX, MirrorPair, mirror_F
+from .materials.shared_history import SharedHistory
 from .materials.rve import RveMaterial
 
 __all__ = ["rve_material", "run_id_of"]
@@ -97,7 +98,10 @@ def rve_material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int
     With ``macro.material.mirror_pair``, the material is a
     :class:`~femdem_macro.materials.mirror_pair.MirrorPair` around an RVE material of 2 ``n_gp``
     points (Gauss point g and its mirror copy n_gp + g start from the same prepared snapshot), so
-    both members' runs go to the backend in one batch.
+    both members' runs go to the backend in one batch. With ``macro.material.share_histories`` a
+    :class:`~femdem_macro.materials.shared_history.SharedHistory` around it evaluates Gauss points
+    of one history once (the trial keys are then named after the representatives' positions in the
+    evaluated batch; they are content-addressed, so the names cannot collide).
     """
     from femdem_rve.from_scene import params_from_scene
 
@@ -162,6 +166,8 @@ def rve_material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int
                            network_tangent=s.fallback_tangent and tangent in ("forward", "central"))
     if mirror:
         material = MirrorPair(material)
+    if getattr(scene.macro.material, "share_histories", False):
+        material = SharedHistory(material, scene.macro.material.share_tolerance)
     material.initial_sigma = sigma0
     material.provenance = provenance
     return material, backend
