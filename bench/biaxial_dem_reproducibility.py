@@ -17,7 +17,10 @@ Run from the repository root (the runs go to ``--out``, reused when present; abo
 
     .venv/bin/python bench/biaxial_dem_reproducibility.py --strain 0.05
 
-Writes ``bench/results/biaxial-dem-reproducibility.json``.
+Writes ``bench/results/biaxial-dem-reproducibility.json``. ``--compare RUN/results.json`` also
+measures a two-scale curve against the envelope (min, max at each strain) of a family's five runs
+(the reference and its four perturbations; ``--family strain`` for the shear-strain-0 family, the
+mirror pair's): how far, in % of the family reference's peak, it lies outside the envelope.
 """
 from __future__ import annotations
 
@@ -62,12 +65,38 @@ def run_variant(name: str, over: dict, root: Path, strain: float) -> tuple[str, 
     return name, json.loads((out / "results.json").read_text())["curve"], time.perf_counter() - t0
 
 
+def envelope_distance(family: list[dict], curve: dict) -> dict:
+    """How far ``curve`` lies outside the envelope of the ``family`` curves (family[0] the reference),
+    at ``curve``'s strains within the family's common range, relative to the reference's peak."""
+    e0 = min(float(np.max(c["axial_strain"])) for c in family)
+    e = np.asarray(curve["axial_strain"], dtype=float)
+    q = np.asarray(curve["deviatoric_stress"], dtype=float)
+    m = (e > 0) & (e <= e0)
+    e, q = e[m], q[m]
+    Q = np.array([np.interp(e, c["axial_strain"], c["deviatoric_stress"]) for c in family])
+    lo, hi = Q.min(axis=0), Q.max(axis=0)
+    peak = float(np.max(family[0]["deviatoric_stress"]))
+    out = np.maximum(lo - q, 0.0) + np.maximum(q - hi, 0.0)
+    pre = e <= float(np.asarray(family[0]["axial_strain"])[int(np.argmax(family[0]["deviatoric_stress"]))])
+    worst = int(np.argmax(out)) if out.size else 0
+    return {"points": int(e.size), "inside": int((out == 0).sum()),
+            "max_outside_over_peak": float(out.max() / peak) if out.size else float("nan"),
+            "max_outside_over_peak_prepeak": float(out[pre].max() / peak) if pre.any() else float("nan"),
+            "worst_at_strain": float(e[worst]) if out.size else None,
+            "envelope_width_over_peak_max": float((hi - lo).max() / peak) if out.size else float("nan"),
+            "strain_range": [float(e.min()), float(e.max())] if e.size else None}
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--strain", type=float, default=0.05, help="final axial strain [-]")
     ap.add_argument("--out", type=Path, default=Path("out/biaxial-dem-reproducibility"))
     ap.add_argument("--jobs", type=int, default=2, help="runs in parallel")
     ap.add_argument("--result", type=Path, default=Path("bench/results/biaxial-dem-reproducibility.json"))
+    ap.add_argument("--compare", type=Path, action="append", default=[],
+                    help="a two-scale run's results.json to measure against the envelope (repeatable)")
+    ap.add_argument("--family", choices=("stress", "strain"), default="strain",
+                    help="the envelope: the shear-stress-0 (scene) or the shear-strain-0 runs")
     a = ap.parse_args(argv)
     with ProcessPoolExecutor(a.jobs) as ex:
         done = list(ex.map(run_variant, VARIANTS, [o for o, _ in VARIANTS.values()], [a.out] * len(VARIANTS),
@@ -99,6 +128,18 @@ def main(argv: list[str] | None = None) -> dict:
               f"{100 * cmp['max_dq_over_peak_prepeak']:.2f} %), peak {qc.max() / 1e3:.1f} kPa at "
               f"{100 * cmp['peak_strain']:.2f} %, first > 1 % at "
               f"{'-' if not parted.size else f'{100 * parted.min():.2f} %'}")
+    if a.compare:
+        prefix = "" if a.family == "stress" else "shear=strain, "
+        ref_name = "reference" if a.family == "stress" else "shear=strain"
+        family = [curves[ref_name], *(curves[prefix + k] for k in _PERTURB)]
+        report["compared"] = {}
+        for path in a.compare:
+            d = envelope_distance(family, json.loads(path.read_text())["curve"])
+            report["compared"][str(path)] = {"family": a.family, **d}
+            print(f"{path}: outside the {a.family} family's envelope by at most "
+                  f"{100 * d['max_outside_over_peak']:.2f} % of its peak ({100 * d['max_outside_over_peak_prepeak']:.2f} % "
+                  f"before the peak; worst at {100 * d['worst_at_strain']:.2f} %), {d['inside']} of {d['points']} "
+                  f"points inside; envelope up to {100 * d['envelope_width_over_peak_max']:.1f} % wide")
     a.result.parent.mkdir(parents=True, exist_ok=True)
     a.result.write_text(json.dumps(report, indent=1))
     print(f"results: {a.result}")
