@@ -13,27 +13,11 @@ from femdem_macro.materials.rve import RveMaterial
 from femdem_macro.materials.shared_history import SharedHistory, history_groups
 
 from macro_helpers import LAMBDA, MU
+from test_macro_newton import CallCounter
 from test_mirror_pair import FakeRveBackend, RotatedOrthotropicSVK
 
 F0 = np.eye(2) + np.array([[-0.004, 0.0], [0.0, 0.002]])
 F1 = np.eye(2) + np.array([[0.003, 0.001], [0.0, -0.005]])
-
-
-class Counting:
-    """A material that records how many points each evaluate call had."""
-
-    def __init__(self, inner):
-        self.inner, self.calls = inner, []
-
-    def initial_state(self, n):
-        return self.inner.initial_state(n)
-
-    def commit(self, trial):
-        return self.inner.commit(trial)
-
-    def evaluate(self, F, state, *, tangent=True):
-        self.calls.append(F.shape[0])
-        return self.inner.evaluate(F, state, tangent=tangent)
 
 
 def damage():
@@ -57,14 +41,14 @@ def test_shared_points_get_the_representatives_answer_others_their_own():
     distinct points' P and tangent bitwise those of the unshared material, the group's its first
     point's; diagnostics per point; over a committed step the group keeps sharing, and a member
     that departs by 1e-6 is evaluated from the shared committed state (its exact history)."""
-    inner = Counting(damage())
+    inner = CallCounter(damage())
     mat = SharedHistory(inner)
     ref = damage()
     F = np.array([F0, F0 + 1e-14, F0 - 1e-14, F1, 1.5 * F1 - 0.5 * np.eye(2), F0 + 1e-7])
     st = mat.initial_state(6)
     r = mat.evaluate(F, st)
     u = ref.evaluate(F, ref.initial_state(6))
-    assert inner.calls == [4] and r.diagnostics["shared_groups"] == 4
+    assert [n for n, _ in inner.calls] == [4] and r.diagnostics["shared_groups"] == 4
     assert np.array_equal(r.P[3:], u.P[3:]) and np.array_equal(r.A[3:], u.A[3:])
     assert np.array_equal(r.P[1], r.P[0]) and np.array_equal(r.P[2], r.P[0]) and np.array_equal(r.P[0], u.P[0])
     assert np.abs(r.P[:3] - u.P[:3]).max() <= 1e-10 * np.abs(u.P).max()  # the sharing error: O(tol)
@@ -74,19 +58,19 @@ def test_shared_points_get_the_representatives_answer_others_their_own():
     # step 2: points 0 and 1 stay together, point 2 departs by 1e-6
     F2 = np.array([F1, F1 + 1e-14, F1 + 1e-6, F1, F1, F1])
     r2 = mat.evaluate(F2, st)
-    assert inner.calls[-1] == 5 and r2.diagnostics["shared_groups"] == 5   # {0, 1}, 2, 3, 4, 5
+    assert inner.calls[-1][0] == 5 and r2.diagnostics["shared_groups"] == 5   # {0, 1}, 2, 3, 4, 5
     alone = ref.evaluate(F2[2:3], st.take(np.array([2])))
     assert np.array_equal(r2.P[2], alone.P[0])
     assert not np.array_equal(r2.P[2], r2.P[0])
 
 
 def test_unshared_batch_is_passed_through_unchanged():
-    inner = Counting(damage())
+    inner = CallCounter(damage())
     mat = SharedHistory(inner)
     F = np.array([F0, F1, F0 + 1e-6])
     r = mat.evaluate(F, mat.initial_state(3))
     u = damage().evaluate(F, damage().initial_state(3))
-    assert inner.calls == [3] and np.array_equal(r.P, u.P) and np.array_equal(r.A, u.A)
+    assert [n for n, _ in inner.calls] == [3] and np.array_equal(r.P, u.P) and np.array_equal(r.A, u.A)
 
 
 def test_around_an_rve_material_fewer_runs_and_one_committed_key_per_group():
