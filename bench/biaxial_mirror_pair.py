@@ -10,6 +10,7 @@ repository root, reusing ``bench/biaxial_smooth_vs_dem.py`` (its run folders, it
     nice -n 19 .venv/bin/python bench/biaxial_mirror_pair.py full --strain 0.04
     nice -n 19 .venv/bin/python bench/biaxial_mirror_pair.py quick --strain 0.04
     nice -n 19 .venv/bin/python bench/biaxial_mirror_pair.py full --strain 0.04 --resume tol1e-2
+    nice -n 19 .venv/bin/python bench/biaxial_mirror_pair.py full --strain 0.05 --share
 
 Prints max |q_two-scale − q_DEM| / q_peak,DEM over the whole common range and up to the DEM peak
 (against both DEM references), the spread (max − min) over the Gauss points of F_yy and of F_xy,
@@ -67,6 +68,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=Path("out/biaxial-smooth-vs-dem"))
     ap.add_argument("--json", type=Path, help="write the numbers here")
     ap.add_argument("--report-only", action="store_true", help="no run: report the run's progress.json so far")
+    ap.add_argument("--share", action="store_true",
+                    help="macro.material.share_histories: points (and mirror copies) of one history share one RVE run")
     ap.add_argument("--resume", choices=sorted(RESUME), help="resume a run stopped before --strain with these "
                     "Newton settings (bench/biaxial_smooth_vs_dem.py's: tol1e-2, secant)")
     a = ap.parse_args(argv)
@@ -76,7 +79,9 @@ def main(argv: list[str] | None = None) -> int:
             "shear stress 0": dem_reference(root, quick, False, a.strain)}
     for name, ref in refs.items():
         print(f"DEM reference, {name}: {_peak(ref)}")
-    tag = f"mirror-pair-to{a.strain:g}"
+    tag = f"mirror-pair{'-shared' if a.share else ''}-to{a.strain:g}"
+    over = {"macro.material.model": "rve", "macro.material.mirror_pair": True,
+            **({"macro.material.share_histories": True} if a.share else {})}
     wall_file = root / tag / "wall_seconds.json"
     t0 = time.perf_counter()
     ran = not (root / tag / "results.json").exists()
@@ -84,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
         res, cpu = json.loads((root / tag / "progress.json").read_text()), float("nan")
         res["summary"] = {"stop": {"reason": "(report of progress.json: run not finished)"}}
     else:
-        res, cpu = smooth_run(root, quick, {"macro.material.model": "rve", "macro.material.mirror_pair": True},
+        res, cpu = smooth_run(root, quick, over,
                               tag, a.strain)
         if ran:
             wall_file.write_text(json.dumps(time.perf_counter() - t0))
@@ -95,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{tag}: stopped at {100 * res['curve']['axial_strain'][-1]:.2f} % ({cpu:.1f} CPU-s): "
               f"{((res.get('summary') or {}).get('stop') or {}).get('reason')}; resumed with {RESUME[a.resume]}")
         t0 = time.perf_counter()
-        res, cpu = smooth_resume(root, quick, {"macro.material.model": "rve", "macro.material.mirror_pair": True},
+        res, cpu = smooth_resume(root, quick, over,
                                  tag, a.strain, a.resume, a.report_only)
         tag = f"resumed-{a.resume}/{tag}"
         wall_file = root / tag / "wall_seconds_resumed.json"

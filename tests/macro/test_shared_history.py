@@ -24,16 +24,20 @@ def damage():
     return DamageStVenantKirchhoff(LAMBDA, MU, kappa0=1e-3, kappa_f=5e-3)
 
 
-def test_groups_need_a_bitwise_equal_committed_state_and_close_trial_F():
-    st = MaterialState(np.repeat(np.eye(2)[None], 5, axis=0), {"key": np.array(["a", "a", "a", "b", "a"], dtype=object)})
-    F = np.repeat(F0[None], 5, axis=0)
+def test_groups_need_equal_internal_variables_and_close_committed_and_trial_F():
+    st = MaterialState(np.repeat(np.eye(2)[None], 6, axis=0),
+                       {"key": np.array(["a", "a", "a", "b", "a", "a"], dtype=object),
+                        "kappa": np.array([0.0, 0.0, 0.0, 0.0, 0.0, -0.0])})
+    F = np.repeat(F0[None], 6, axis=0)
     F[1, 0, 0] += 1e-13   # within 1e-12: shares with 0
     F[2, 1, 1] += 1e-11   # beyond: its own
-    # point 3 has another key; point 4 equals point 0 but its committed F differs in the last bit
-    st.F[4, 0, 1] = np.nextafter(0.0, 1.0)
-    assert history_groups(F, st, 1e-12).tolist() == [0, 0, 2, 3, 4]
-    assert history_groups(F, st, 1e-10).tolist() == [0, 0, 0, 3, 4]
-    assert history_groups(F, st, 0.0).tolist() == [0, 1, 2, 3, 4]
+    # point 3 has another key; point 4's committed F differs by 1e-8; point 5's kappa is -0.0
+    # (a mirror image's zero), which is the same internal variable as 0.0
+    st.F[4, 0, 1] = 1e-8
+    assert history_groups(F, st, 1e-12).tolist() == [0, 0, 2, 3, 4, 0]
+    assert history_groups(F, st, 1e-10).tolist() == [0, 0, 0, 3, 4, 0]
+    assert history_groups(F, st, 1e-7).tolist() == [0, 0, 0, 3, 0, 0]
+    assert history_groups(F, st, 0.0).tolist() == [0, 1, 2, 3, 4, 0]
 
 
 def test_shared_points_get_the_representatives_answer_others_their_own():
@@ -109,8 +113,9 @@ def _demo(over):
 def test_two_scale_run_of_a_homogeneous_scene_evaluates_one_rve_per_call(tmp_path):
     """The demo scene on one Q8 element with mirror-pair RVEs (orthotropic, so the quarter's
     symmetry conditions admit the homogeneous solution): with share_histories its 4 Gauss points
-    are one group in every call (a quarter of the RVE runs), their F agree to round-off to the end,
-    and the curve is that of the unshared run to within the RVE's noise (1 % of the largest q)."""
+    and their mirror copies (F diagonal: M F M = F) are one group in every call (an eighth of the
+    RVE runs), their F agree to round-off to the end, and the curve is that of the unshared run to
+    within the RVE's noise (1 % of the largest q)."""
     from femdem_macro.runner import execute
 
     assert _demo({}).macro.material.share_histories is False
@@ -121,7 +126,7 @@ def test_two_scale_run_of_a_homogeneous_scene_evaluates_one_rve_per_call(tmp_pat
     res = json.loads((tmp_path / "shared" / "results.json").read_text())
     ref = json.loads((tmp_path / "plain" / "results.json").read_text())
     calls = sum(s["material_calls"] for s in res["steps"])
-    assert shared["rve_jobs"] == 2 * (calls + 1)  # one pair per call (the run's first evaluation too)
+    assert shared["rve_jobs"] == calls + 1  # one RVE run per call (the run's first evaluation too)
     assert plain["rve_jobs"] == 2 * 4 * (sum(s["material_calls"] for s in ref["steps"]) + 1)
     for s in res["steps"]:
         F = np.asarray(s["gauss"]["F"])

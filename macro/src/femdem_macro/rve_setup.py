@@ -99,7 +99,8 @@ def rve_material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int
     :class:`~femdem_macro.materials.mirror_pair.MirrorPair` around an RVE material of 2 ``n_gp``
     points (Gauss point g and its mirror copy n_gp + g start from the same prepared snapshot), so
     both members' runs go to the backend in one batch. With ``macro.material.share_histories`` a
-    :class:`~femdem_macro.materials.shared_history.SharedHistory` around it evaluates Gauss points
+    :class:`~femdem_macro.materials.shared_history.SharedHistory` around the RVE material (inside
+    the pair: a point and its mirror copy are one history while F is diagonal) evaluates points
     of one history once (the trial keys are then named after the representatives' positions in the
     evaluated batch; they are content-addressed, so the names cannot collide).
     """
@@ -164,10 +165,12 @@ def rve_material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int
     material = RveMaterial(backend, keys, tangent=tangent, epsilon=s.epsilon,
                            key_of=lambda g, step, digest: snapshot_key(run, g, step, f"trial.{digest}"), first_step=first_step,
                            network_tangent=s.fallback_tangent and tangent in ("forward", "central"))
+    if getattr(scene.macro.material, "share_histories", False):
+        # inside the pair: a Gauss point and its mirror copy share too while F is diagonal to within
+        # the tolerance (M F M = F), which keeps the pair's odd components (P_xy, ...) exactly zero
+        material = SharedHistory(material, scene.macro.material.share_tolerance)
     if mirror:
         material = MirrorPair(material)
-    if getattr(scene.macro.material, "share_histories", False):
-        material = SharedHistory(material, scene.macro.material.share_tolerance)
     material.initial_sigma = sigma0
     material.provenance = provenance
     return material, backend

@@ -1,13 +1,13 @@
 r"""Gauss points with one deformation history share one evaluation of the material.
 
 A history material's answer depends only on the committed state and the trial F. When several
-Gauss points hold the same committed state (bitwise: the same F, the same snapshot keys) and trial
+Gauss points hold the same internal variables (bitwise: the same snapshot keys), committed and trial
 deformation gradients that agree to within ``tol`` (max over the components of \|F_a − F_b\|,
 dimensionless; default 10⁻⁹), :class:`SharedHistory` evaluates the inner material once, at the first of them
 (its *representative*), and gives every member of the group the representative's P, tangent and
-trial state, including its F. The members' committed states then stay bitwise equal, so a group
-lasts as long as the macro solution keeps its points within ``tol`` of each other, and splits for
-good (each point from the shared committed state, which is its exact history up to then) as soon
+trial state (its snapshot keys). The members' internal variables then stay bitwise equal, so a
+group lasts as long as the macro solution keeps its points within ``tol`` of each other, and splits
+for good (each point from the shared committed snapshot, which is its history up to then) as soon
 as it does not.
 
 Why: in a homogeneous test (the smooth biaxial quarter, an element test) every Gauss point sees the
@@ -33,25 +33,31 @@ __all__ = ["SharedHistory", "history_groups"]
 
 
 def _signature(state: MaterialState, i: int) -> tuple:
-    """Bitwise identity of point ``i``'s committed state (F and every field)."""
-    sig = [np.ascontiguousarray(state.F[i], dtype=float).tobytes()]
+    """Bitwise identity of point ``i``'s internal variables (every state field; −0.0 counts as 0.0)."""
+    sig = []
     for k in sorted(state.fields):
         a = np.asarray(state.fields[k])
-        sig.append((k, str(a[i]) if a.dtype == object else np.ascontiguousarray(a[i]).tobytes()))
+        if a.dtype == object:
+            sig.append((k, str(a[i])))
+        else:
+            v = a[i] + 0.0 if a.dtype.kind == "f" else a[i]
+            sig.append((k, np.ascontiguousarray(v).tobytes()))
     return tuple(sig)
 
 
 def history_groups(F: np.ndarray, state: MaterialState, tol: float) -> np.ndarray:
-    """Index of each point's representative (n,): the first point with a bitwise equal committed
-    state whose trial F is within ``tol`` of its own (max absolute component difference); a point
-    without one is its own representative."""
+    """Index of each point's representative (n,): the first point with bitwise equal internal
+    variables (state fields, e.g. the snapshot key) whose committed F and trial F are both within
+    ``tol`` of its own (max absolute component difference); a point without one is its own
+    representative."""
     n = F.shape[0]
+    Fc = np.asarray(state.F, dtype=float)
     rep = np.arange(n)
     reps_by_sig: dict[tuple, list[int]] = {}
     for i in range(n):
         candidates = reps_by_sig.setdefault(_signature(state, i), [])
         for r in candidates:
-            if float(np.max(np.abs(F[i] - F[r]))) <= tol:
+            if float(np.max(np.abs(F[i] - F[r]))) <= tol and float(np.max(np.abs(Fc[i] - Fc[r]))) <= tol:
                 rep[i] = r
                 break
         else:
