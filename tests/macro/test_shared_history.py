@@ -92,6 +92,30 @@ def test_around_an_rve_material_fewer_runs_and_one_committed_key_per_group():
     assert mat.counters["rve_jobs"] == 10
 
 
+def test_inside_a_mirror_pair_a_point_and_its_mirror_copy_share_while_F_is_diagonal():
+    """With F_xy = 1e-17 (FE round-off), the pair's members (F and M F M) are one history: one
+    evaluation for all points and members, and the pair's shear components exactly 0; unshared,
+    they are not (the two members see different F)."""
+    from femdem_macro.materials.mirror_pair import MirrorPair
+
+    n = 3
+    F = np.repeat(F0[None], n, axis=0)
+    F[:, 0, 1] = 1e-17
+    F[1, 1, 1] += 1e-16
+    backend = FakeRveBackend(RotatedOrthotropicSVK())
+    shared = MirrorPair(SharedHistory(RveMaterial(backend, ["init"] * (2 * n), tangent="forward", epsilon=1e-7)))
+    r = shared.evaluate(F, shared.initial_state(n))
+    assert backend.batches == [5]  # one group of 2n inner points: 1 base + 4 perturbed runs
+    assert np.all(r.P[:, 0, 1] == 0.0) and np.all(r.P[:, 1, 0] == 0.0)
+    odd = [(0, 0, 0, 1), (0, 0, 1, 0), (0, 1, 0, 0), (1, 0, 0, 0), (1, 1, 0, 1), (1, 1, 1, 0), (0, 1, 1, 1), (1, 0, 1, 1)]
+    assert all(np.all(r.A[(slice(None), *ix)] == 0.0) for ix in odd)
+    plain = MirrorPair(RveMaterial(FakeRveBackend(RotatedOrthotropicSVK()), ["init"] * (2 * n), tangent="forward",
+                                   epsilon=1e-7))
+    rp = plain.evaluate(F, plain.initial_state(n))
+    assert np.any(rp.P[:, 0, 1] != 0.0)
+    assert np.abs(rp.P - r.P).max() <= 1e-9 * np.abs(r.P).max()
+
+
 def test_tolerance_is_validated():
     with pytest.raises(ValueError, match="tol"):
         SharedHistory(damage(), tol=-1.0)
