@@ -155,9 +155,14 @@ def _buf(frame: Any) -> memoryview:
     return mv if mv.format == "B" and mv.ndim == 1 else mv.cast("B")
 
 
+def _nbytes(frame: Any) -> int:
+    """Byte length of one frame."""
+    return len(frame) if type(frame) is bytes else _buf(frame).nbytes
+
+
 def frames_nbytes(frames: Sequence[Any]) -> int:
     """Total number of bytes of a multipart message."""
-    return sum(len(f) if type(f) is bytes else _buf(f).nbytes for f in frames)
+    return sum(_nbytes(f) for f in frames)
 
 
 def peek_header(frames: Sequence[Any], max_bytes: int = MAX_MESSAGE_BYTES) -> dict[str, Any]:
@@ -167,11 +172,15 @@ def peek_header(frames: Sequence[Any], max_bytes: int = MAX_MESSAGE_BYTES) -> di
     """
     if not frames:
         raise ProtocolError("empty message: no header frame")
-    total = frames_nbytes(frames)
-    if total > max_bytes:
-        raise ProtocolError(f"message of {total} bytes exceeds the limit of {max_bytes} bytes",
-                            code="oversized")
+    _check_size(frames_nbytes(frames), max_bytes)
     return _envelope(frames[0])
+
+
+def _check_size(nbytes: int, max_bytes: int, request_id: str = "") -> None:
+    """Raise ``oversized`` if a message of ``nbytes`` exceeds ``max_bytes``."""
+    if nbytes > max_bytes:
+        raise ProtocolError(f"message of {nbytes} bytes exceeds the limit of {max_bytes} bytes",
+                            code="oversized", request_id=request_id)
 
 
 def _envelope(head: Any) -> dict[str, Any]:
@@ -224,8 +233,7 @@ def _check_array(op: str, name: str, desc: Any, frames: Sequence[Any]) -> None:
     if type(index) is not int or not 1 <= index < len(frames):
         raise ProtocolError(f"{op}: array {name!r} refers to frame {index!r} but the message has "
                             f"{len(frames)} frames (truncated?)")
-    frame = frames[index]
-    nbytes = len(frame) if type(frame) is bytes else _buf(frame).nbytes
+    nbytes = _nbytes(frames[index])
     if nbytes != expected:
         raise ProtocolError(f"{op}: array {name!r} of shape {tuple(shape)} needs {expected} bytes, "
                             f"frame {index} has {nbytes}")
@@ -285,11 +293,8 @@ def split_many(frames: Sequence[Any], max_bytes: int = MAX_MESSAGE_BYTES
         return [(ProtocolError("empty message: no header frame"), [])]
     while pos < n:
         try:
-            head = frames[pos]
-            size = len(head) if type(head) is bytes else _buf(head).nbytes
-            if size > max_bytes:
-                raise ProtocolError(f"message of {size} bytes exceeds the limit of {max_bytes} bytes",
-                                    code="oversized")
+            head = frames[pos]  # peek_header of one frame, without its list and sum (hot path)
+            _check_size(_nbytes(head), max_bytes)
             header = _envelope(head)
             count = _n_frames(header)
         except ProtocolError as exc:
@@ -297,9 +302,8 @@ def split_many(frames: Sequence[Any], max_bytes: int = MAX_MESSAGE_BYTES
             return out
         part = frames[pos:pos + count]
         try:
-            if count > 1 and frames_nbytes(part) > max_bytes:
-                raise ProtocolError(f"message of {frames_nbytes(part)} bytes exceeds the limit of "
-                                    f"{max_bytes} bytes", code="oversized", request_id=header["id"])
+            if count > 1:
+                _check_size(frames_nbytes(part), max_bytes, header["id"])
             _check_frames(header, part)
             out.append((header, part))
         except ProtocolError as exc:
