@@ -86,9 +86,10 @@ class SharedHistory:
         an analytic one). Any attribute the wrapper lacks (``counters``, ``step``, ...) is the
         inner material's.
     tol : float
-        Largest max-component difference of two trial F that still share [-] (default 1e-9: far
-        below any physical difference (the tangent's ε is 2e-5), above the FE round-off of a
-        homogeneous field: 4e-12 measured on the 2 × 2 Q8 biaxial quarter after one step).
+        Largest max-component difference of the committed and of the trial F of two points that
+        still share [-] (default 1e-9: far below any physical difference (the tangent's ε is 2e-5),
+        far above the FE round-off of a homogeneous field: ≤ 1e-15 on the 2 × 2 Q8 biaxial quarter
+        to 5 % axial strain).
 
     ``diagnostics["shared_groups"]`` of an evaluation is the number of inner evaluations (groups).
     """

@@ -126,14 +126,14 @@ class RveRef(SceneModel):
     )
     share_histories: bool = Field(
         False,
-        description="Gauss points with the same committed state (bitwise) and trial deformation gradients within "
-        "share_tolerance of each other share one RVE evaluation (femdem_macro.materials.shared_history): a "
+        description="Gauss points with the same snapshot (bitwise equal internal variables) and committed and trial "
+        "deformation gradients within share_tolerance of each other share one RVE evaluation (femdem_macro.materials.shared_history): a "
         "homogeneous problem stays on its homogeneous branch instead of letting the chaotic RVE amplify the FE "
         "round-off into a localized mode, at one RVE run per group instead of per point; points that differ by "
         "more are evaluated one by one. false: every Gauss point is evaluated.",
     )
-    share_tolerance: interval(0, 1e-6, description="Largest max-component difference of the trial F of two "
-                              "Gauss points that share an evaluation (share_histories) [-].") = 1e-9
+    share_tolerance: interval(0, 1e-6, description="Largest max-component difference of the committed and of "
+                              "the trial F of two Gauss points that share an evaluation (share_histories) [-].") = 1e-9
 
 
 MacroMaterial = Annotated[Union[RveRef, AnalyticMaterial], Field(discriminator="model")]
