@@ -25,7 +25,9 @@ def test_reproduce_concrete_quick(tmp_path):
     assert p.returncode == 0, p.stderr[-3000:]
     results = re.search(r"^results: (.+)$", p.stdout, re.M).group(1)
     saved = json.loads((tmp_path / results).read_text())
-    assert {"baseline", "grading", "velocity", "sensitivity", "scatter"} <= set(saved)
+    assert {"baseline", "grading", "velocity", "sensitivity", "scatter", "versions"} <= set(saved)
+    # the study records what its last bits depend on (femdem_macro.run_record.floating_point)
+    assert len(saved["versions"]["floating_point"]["libm_fingerprint"]) == 16
     assert len(re.findall(r"^figures: ", p.stdout, re.M)) == 8
     assert "Sensitivity" in markdown_tables(saved)
     b = saved["baseline"]

@@ -32,7 +32,7 @@ from femdem_protocol.scene.dotted import set_dotted
 
 from .accuracy.analysis import analyse_case
 from .accuracy.plan import DELETE, Case, Setting, study_plan
-from .run_record import write_json_atomic
+from .run_record import write_json_atomic, write_study_json
 
 __all__ = ["run_accuracy_bench", "scene_with", "measure"]
 
@@ -260,7 +260,7 @@ def run_accuracy_bench(size: str | None = None, *, quick: bool | None = None, ou
             cj["runs"].append(entry)
             analyse_case(cj)
             study["wall_s"] = time.perf_counter() - t_start
-            write_json_atomic(path, study)
+            write_study_json(path, study)
         analyse_case(cj)
     study.update(ok=not study["not_run"], partial=bool(study["not_run"]), load_after=os.getloadavg(), wall_s=time.perf_counter() - t_start)
     from .accuracy.figure import plot_pareto
@@ -271,5 +271,5 @@ def run_accuracy_bench(size: str | None = None, *, quick: bool | None = None, ou
     doc = Path("docs/accuracy.md") if docs else out_root / "accuracy.md"
     study["results"] = str(path)
     study["doc"] = str(write_report(study, doc))
-    write_json_atomic(path, study)
+    write_study_json(path, study)
     return study

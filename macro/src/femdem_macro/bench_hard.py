@@ -6,12 +6,12 @@ written to ``bench/results/hard-<case>.json`` and the figure of the ε sweep to
 """
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
 from femdem_protocol import progress
 from .hard import CASES
+from .run_record import write_study_json
 
 __all__ = ["run_hard_bench", "CASE_FUNCTIONS"]
 
@@ -67,7 +67,7 @@ def run_hard_bench(quick: bool, out_dir, *, figure_dir=None, only=None) -> dict:
         res["quick"] = bool(quick)
         res["command"] = "femdem bench hard" + (" --quick" if quick else "")
         res["date"] = time.strftime("%Y-%m-%d", time.gmtime())
-        (out_dir / f"hard-{name}.json").write_text(json.dumps(res, indent=1, default=str))
+        write_study_json(out_dir / f"hard-{name}.json", res, default=str)
         summary["passed"][name] = res["passed"]
         summary["wall_s"][name] = round(time.perf_counter() - t0, 2)
         progress.log(f"  {name}: {'passed' if res['passed'] else 'FAILED'} ({summary['wall_s'][name]:.1f} s)")

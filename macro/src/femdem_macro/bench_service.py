@@ -32,6 +32,8 @@ from femdem_protocol.messages import Job, Result
 from femdem_protocol.store import open_store
 from femdem_protocol.wire import decode, encode
 
+from .run_record import write_study_json
+
 __all__ = ["run_service_bench"]
 
 ROOT = Path("bench")  # results go to bench/results under the working directory (the repository)
@@ -648,7 +650,7 @@ def run_service_bench(quick: bool = False, out_dir: str | os.PathLike | None = N
                   "free core would sustain, not a measured rate."],
     }
     path = out_dir / f"service-{result['date']}.json"
-    path.write_text(json.dumps(result, indent=1) + "\n")
+    write_study_json(path, result)
     return result
 
 

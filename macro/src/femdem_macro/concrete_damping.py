@@ -45,6 +45,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .run_record import write_study_json
+
 __all__ = ["ALPHAS", "VELOCITIES", "damping_case", "damping_study", "failure_energetics", "main",
            "first_drop", "first_peak", "markdown_table", "scene_case", "stress_at_strain_multiples"]
 
@@ -337,7 +339,7 @@ def main(argv: list[str] | None = None) -> int:
     study["total_s"] = time.perf_counter() - t0
     study["command"] = "python -m femdem_macro.concrete_damping " + " ".join(argv if argv is not None else __import__("sys").argv[1:])
     path = a.results_dir / f"concrete-damping-{tag}-{day}.json"
-    path.write_text(json.dumps(study, indent=1, default=float))
+    write_study_json(path, study)
     print(markdown_table(study))
     print(f"results: {path} ({study['total_s']:.0f} s)")
     return 0

@@ -33,11 +33,12 @@ from __future__ import annotations
 
 import argparse
 import datetime as _dt
-import json
 import time
 from pathlib import Path
 
 import numpy as np
+
+from .run_record import write_study_json
 
 __all__ = ["RATIOS", "MOMENTS", "SIZE", "LATERAL", "curve_energetics", "lateral_case", "lateral_study",
            "lateral_table", "main", "markdown_table", "moments_study", "post_peak_branch", "softening_study",
@@ -324,7 +325,7 @@ def main(argv: list[str] | None = None) -> int:
         a.results_dir.mkdir(parents=True, exist_ok=True)
         day = _dt.datetime.now(_dt.UTC).date().isoformat()
         path = a.results_dir / f"concrete-lateral-{a.d_min * 1e3:g}mm{'' if a.seed == 1 else f'-seed{a.seed}'}-{day}.json"
-        path.write_text(json.dumps(study, indent=1, default=float))
+        write_study_json(path, study)
         print(lateral_table(study))
         print(f"results: {path} ({study['total_s']:.0f} s); figure: {study.get('figure')}")
         return 0
@@ -350,7 +351,7 @@ def main(argv: list[str] | None = None) -> int:
     day = _dt.datetime.now(_dt.UTC).date().isoformat()
     vel = ("" if a.velocity == 2.5e-3 else f"-v{a.velocity * 1e3:g}mmps") + ("" if a.seed == 1 else f"-seed{a.seed}")
     path = a.results_dir / f"concrete-{kind}{soft}-{a.d_min * 1e3:g}mm{vel}-{day}.json"
-    path.write_text(json.dumps(study, indent=1, default=float))
+    write_study_json(path, study)
     print(markdown_table(study))
     print(f"results: {path} ({study['total_s']:.0f} s); figure: {study.get('figure')}")
     return 0

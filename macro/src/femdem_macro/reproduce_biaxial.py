@@ -54,7 +54,7 @@ from femdem_protocol import progress
 from femdem_protocol.scene import parse_scene
 from femdem_protocol.scene.dotted import set_dotted
 
-from .run_record import write_json_atomic
+from .run_record import write_study_json
 from .runner import execute
 
 __all__ = ["reproduce_biaxial", "scene_variant", "compare_curves", "compare_platens", "platen_checks", "continuity",
@@ -543,7 +543,7 @@ def reproduce_biaxial(quick: bool = False, out_root: Path | None = None, workers
              "checks": checks}
     results_dir.mkdir(parents=True, exist_ok=True)
     path = results_dir / f"biaxial-{date}{'-quick' if quick else ''}.json"
-    write_json_atomic(path, study)
+    write_study_json(path, study)
     fig_dir = figures_dir or (out_root / "figures" if quick else Path("docs/figures"))
     figs = plot_biaxial({k: curves[k] for k in (*CASES, DEM_ZERO_SHEAR_STRAIN)}, fig_dir)
     if quick:

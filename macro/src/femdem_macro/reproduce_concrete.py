@@ -22,11 +22,12 @@ from __future__ import annotations
 
 import dataclasses
 import datetime as _dt
-import json
 import time
 from pathlib import Path
 
 from femdem_protocol import progress
+
+from .run_record import write_study_json
 
 __all__ = ["reproduce_concrete", "reproduce_concrete_cli", "uniaxial_case", "case_count", "markdown_tables", "BASE"]
 
@@ -233,7 +234,7 @@ def reproduce_concrete(quick: bool = False, out_dir: Path | str | None = None, f
     res_dir = Path(results_dir)
     res_dir.mkdir(parents=True, exist_ok=True)
     path = res_dir / f"concrete-{_dt.datetime.now(_dt.timezone.utc).date().isoformat()}{'-quick' if quick else ''}.json"
-    path.write_text(json.dumps(doc, indent=1, default=float))
+    write_study_json(path, doc)
     b = doc["baseline"]
     doc.update(path=str(path), results=str(path), figures=sorted(str(p) for p in figs.glob("concrete-*.png")),
                ok=bool(b["compression"]["finite"] and b["tension"]["finite"]))

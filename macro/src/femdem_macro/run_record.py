@@ -8,7 +8,9 @@ written to a temporary name and renamed, so a crash never leaves a half-written 
 from __future__ import annotations
 
 import datetime as _dt
+import hashlib
 import json
+import math
 import os
 import platform
 import subprocess
@@ -19,7 +21,8 @@ from typing import Any
 
 from femdem_protocol.plain import json_default
 
-__all__ = ["software_versions", "new_run_dir", "write_json_atomic", "write_bytes_atomic", "RunRecord"]
+__all__ = ["floating_point", "software_versions", "new_run_dir", "write_json_atomic", "write_study_json", "write_bytes_atomic",
+           "RunRecord"]
 
 _PACKAGES = ("femdem-protocol", "femdem-rve", "femdem-macro", "numpy", "numba", "llvmlite", "scipy", "pydantic",
              "pyzmq", "msgpack", "redis", "meshio", "fastapi")
@@ -37,8 +40,67 @@ def _git_commit(where: Path) -> str | None:
     return r.stdout.strip() + ("-dirty" if dirty else "")
 
 
+# environment variables that change which floating-point code paths run (and so a run's last bits)
+_FP_ENV = ("GLIBC_TUNABLES", "NPY_DISABLE_CPU_FEATURES", "NPY_ENABLE_CPU_FEATURES", "NUMBA_CPU_NAME",
+           "NUMBA_CPU_FEATURES", "OPENBLAS_CORETYPE", "OMP_NUM_THREADS")
+
+
+def _cpu() -> tuple[str, set[str]]:
+    """CPU model name and feature flags (Linux ``/proc/cpuinfo``; elsewhere the platform's name, no flags)."""
+    model, flags = "", set()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as fh:
+            for line in fh:
+                key, _, value = line.partition(":")
+                key = key.strip()
+                if key == "model name" and not model:
+                    model = value.strip()
+                elif key in ("flags", "Features") and not flags:
+                    flags = set(value.split())
+                if model and flags:
+                    break
+    except OSError:
+        pass
+    return model or platform.processor() or platform.machine(), flags
+
+
+def libm_fingerprint() -> str:
+    """Hash [hex, 16 digits] of the C library's exp, log, sin, cos, pow and atan2 (as Python's ``math``,
+    numpy's float64 loops and numba's kernels call them) on a fixed grid of 4000 arguments.
+
+    glibc picks these functions' implementation by the CPU (an FMA variant on CPUs with FMA), and the
+    variants differ in the last bit for a few arguments in 10^4; a chaotic DEM turns such a bit into
+    another packing. Equal fingerprints (and versions) are needed for two hosts to compute the same
+    runs bitwise; they are not proven to be enough (docs/validation.md)."""
+    h = hashlib.sha256()
+    for i in range(4000):
+        v = 0.1 + 0.0137 * i
+        h.update(float.hex(math.exp(v % 700.0)).encode())
+        for y in (math.log(v), math.sin(v), math.cos(v), v ** 0.37, math.atan2(v, 1.3)):
+            h.update(float.hex(y).encode())
+    return h.hexdigest()[:16]
+
+
+def floating_point() -> dict[str, Any]:
+    """What sets a run's last bits besides the software versions: the CPU (model, whether it has FMA,
+    AVX2, AVX-512), the C library, numpy's SIMD paths in use, :func:`libm_fingerprint` and the
+    environment variables that switch code paths (:data:`_FP_ENV`, those set)."""
+    model, flags = _cpu()
+    libc = " ".join(x for x in platform.libc_ver() if x) or None
+    try:
+        from numpy._core._multiarray_umath import __cpu_baseline__, __cpu_dispatch__, __cpu_features__
+        simd = list(__cpu_baseline__) + [k for k in __cpu_dispatch__ if __cpu_features__.get(k)]
+    except ImportError:   # numpy < 2
+        simd = None
+    return {"cpu": model, "fma": "fma" in flags if flags else None, "avx2": "avx2" in flags if flags else None,
+            "avx512f": "avx512f" in flags if flags else None, "libc": libc, "numpy_simd": simd,
+            "libm_fingerprint": libm_fingerprint(),
+            "env": {k: os.environ[k] for k in _FP_ENV if k in os.environ}}
+
+
 def software_versions() -> dict[str, Any]:
-    """Versions of Python, the platform, femdem's packages and its numerical dependencies."""
+    """Versions of Python, the platform, femdem's packages and its numerical dependencies, and the
+    floating-point environment (:func:`floating_point`)."""
     pkgs: dict[str, str | None] = {}
     for name in _PACKAGES:
         try:
@@ -52,6 +114,7 @@ def software_versions() -> dict[str, Any]:
         "cpu_count": os.cpu_count(),
         "packages": pkgs,
         "git_commit": _git_commit(Path(__file__).resolve().parent),
+        "floating_point": floating_point(),
     }
 
 
@@ -77,6 +140,18 @@ def write_json_atomic(path: Path, obj: Any) -> None:
     """Write ``obj`` as JSON to ``path`` via a temporary file and an atomic rename
     (:func:`write_bytes_atomic`; encoded first, so a value JSON cannot hold writes nothing)."""
     write_bytes_atomic(path, json.dumps(obj, indent=1, default=json_default, allow_nan=False).encode("utf-8"))
+
+
+def write_study_json(path: Path, doc: dict[str, Any], default=json_default) -> Path:
+    """Write a study's or benchmark's results ``doc`` to ``path`` atomically, adding ``versions``
+    (:func:`software_versions`, with the floating-point environment) unless it holds them.  NaN is
+    allowed (undefined metrics of a study, e.g. no post-peak branch); ``default`` as for
+    :func:`json.dumps`. Returns ``path``."""
+    if "versions" not in doc:
+        doc["versions"] = software_versions()
+    path = Path(path)
+    write_bytes_atomic(path, json.dumps(doc, indent=1, default=default).encode("utf-8"))
+    return path
 
 
 def write_bytes_atomic(path: Path, data: bytes) -> None:
