@@ -41,7 +41,10 @@ def test_reproduce_concrete_quick(tmp_path):
     cases = ([b["compression"], b["tension"], b["tension_comp_params"]] + saved["grading"]["compression"]
              + saved["grading"]["tension"] + saved["velocity"]["compression"] + saved["velocity"]["tension"])
     n_sens = 1 + len(saved["sensitivity"]["rows"])
-    n_scatter = sum(len(saved["scatter"][k]["peaks"]) for k in ("compression", "tension", "tension_comp_params"))
+    ens = saved["scatter"]
+    n_scatter = sum(len(row[k]["peaks"]) for row in ens["rows"] for k in ("compression", "tension", "tension_comp_params"))
+    assert n_scatter == 3 * len(ens["seeds"]) * len(ens["rows"]) > 0
+    assert "Seed ensemble" in markdown_tables(saved) and "seed ensemble (d_min = " in p.stdout
     assert int(done) == int(total) == case_count(True) == len(cases) + n_sens + n_scatter
     assert int(steps) >= sum(c["steps"] for c in cases) + saved["sensitivity"]["reference"]["steps"] > 0
     # wall time: within the study's own measurement and the process's; core-seconds: at most the CPU

@@ -25,7 +25,7 @@ def reproduce_cli(name: str, *, quick: bool = False) -> int:
             _print_paths(res)
     elif name == "concrete":
         try:
-            from .reproduce_concrete import case_count, reproduce_concrete
+            from .reproduce_concrete import case_count, headline, reproduce_concrete
         except ModuleNotFoundError as exc:
             if exc.name and exc.name.endswith("reproduce_concrete"):
                 print("error: the concrete study is not available in this version (issue #7)")
@@ -34,6 +34,7 @@ def reproduce_cli(name: str, *, quick: bool = False) -> int:
         with command_progress(title, case_count(quick), unit="specimens"):
             res = reproduce_concrete(quick=quick,
                                      out_dir=Path("out") / ("reproduce-concrete" + ("-quick" if quick else "")))
+            print(headline(res))
             _print_paths(res)
     else:
         print(f"error: unknown study '{name}'")

@@ -29,7 +29,7 @@ from femdem_protocol import progress
 
 from .run_record import write_study_json
 
-__all__ = ["reproduce_concrete", "reproduce_concrete_cli", "uniaxial_case", "case_count", "markdown_tables", "BASE"]
+__all__ = ["reproduce_concrete", "headline", "uniaxial_case", "case_count", "markdown_tables", "BASE"]
 
 BASE = dict(E=380e9, ks_kn=0.2, friction_deg=30.0, density=2600.0, viscous_zeta=0.2, dt_safety=0.2,
             bonds=True, viscous=True, dynamic=True)
@@ -107,17 +107,22 @@ def uniaxial_case(mode: str, d_min: float, velocity: float = 0.025, seed: int = 
 VELOCITIES = {"compression": [0.25, 0.025, 0.0025, 0.00025], "tension": [0.25, 0.025, 0.0025, 0.00025, 0.000025]}
 VELOCITIES_QUICK = {"compression": [0.25, 0.025], "tension": [0.25, 0.025]}
 GAMMAS = [1.0, 1.05, 1.2, 1.5, 1.8]
+ENSEMBLE_SEEDS = tuple(range(1, 9))       # seed ensemble of the full run, every grading of the study
+ENSEMBLE_SEEDS_QUICK = (1, 2, 3)
+ENSEMBLE_D_MIN_QUICK = (4e-3,)
 
 
 def case_count(quick: bool) -> int:
     """Uniaxial runs of :func:`reproduce_concrete`: baseline 3, grading 2·len(d_min), velocity
-    len(v_compression) + len(v_tension), sensitivity 1 + 8, seed scatter 3·3, and (full run only)
+    len(v_compression) + len(v_tension), sensitivity 1 + 8, seed ensemble 3·len(seeds)·len(d_min) (3·3·1
+    quick, 3·8·3 full), and (full run only)
     the interaction-factor study 3·len(GAMMAS), the softening study 2·len(RATIOS) and the contact-moment
     study 2·len(MOMENTS) (the progress bar's total)."""
     from .concrete_softening import MOMENTS, RATIOS
 
     vel = VELOCITIES_QUICK if quick else VELOCITIES
-    return (3 + 2 * (2 if quick else 3) + len(vel["compression"]) + len(vel["tension"]) + 9 + 9
+    n_ens = 3 * (len(ENSEMBLE_SEEDS_QUICK) * len(ENSEMBLE_D_MIN_QUICK) if quick else len(ENSEMBLE_SEEDS) * 3)
+    return (3 + 2 * (2 if quick else 3) + len(vel["compression"]) + len(vel["tension"]) + 9 + n_ens
             + (0 if quick else 3 * len(GAMMAS) + 2 * len(RATIOS) + 2 * len(MOMENTS)))
 
 
@@ -195,22 +200,12 @@ def reproduce_concrete(quick: bool = False, out_dir: Path | str | None = None, f
                              "strain_at_peak": c["strain_at_peak"],
                              "peak_ratio": c["peak_stress"] / ref["peak_stress"], "run_s": c["run_s"]})
     doc["sensitivity"] = sens
-    # seed scatter (the trends above are single-seed): full grading (4 mm quick), seeds 1-3
-    dm_c = 4e-3 if quick else dmin_base
-    scatter = {"d_min": dm_c, "seeds": [1, 2, 3]}
-    for label, mode, extra in (("compression", "compression", {}), ("tension", "tension", {}),
-                               ("tension_comp_params", "tension", COMP)):
-        cases = [uniaxial_case(mode, dm_c, seed=sd, **extra) for sd in (1, 2, 3)]
-        peaks = [c["peak_stress"] for c in cases]
-        mean = sum(peaks) / 3
-        scatter[label] = {"peaks": peaks, "mean": mean, "std": (sum((q - mean) ** 2 for q in peaks) / 2) ** 0.5,
-                          "strain_at_peak": [c["strain_at_peak"] for c in cases],
-                          "nx2_broken": [c["crack"]["nx2_broken"] for c in cases]}
-    scatter["ratio_same_params"] = [t / c for t, c in zip(scatter["tension_comp_params"]["peaks"],
-                                                          scatter["compression"]["peaks"])]
-    scatter["ratio_tension_params"] = [t / c for t, c in zip(scatter["tension"]["peaks"],
-                                                             scatter["compression"]["peaks"])]
-    doc["scatter"] = scatter
+    # seed ensemble (the trends above are single-seed, one realization each): every grading (4 mm quick)
+    # over seeds 1-8 (1-3 quick) at the baseline velocity; the issue's criteria are judged on its means
+    from .concrete_ensemble import seed_ensemble
+
+    doc["scatter"] = seed_ensemble(ENSEMBLE_D_MIN_QUICK if quick else dmins, ENSEMBLE_SEEDS_QUICK if quick
+                                   else ENSEMBLE_SEEDS)
     # interaction factor on the dense packing, unscaled stresses (full run only): what gamma would
     # have to be to reach the paper's strength with its bond values, and what it does to the ratio
     if not quick:
@@ -237,24 +232,65 @@ def reproduce_concrete(quick: bool = False, out_dir: Path | str | None = None, f
     write_study_json(path, doc)
     b = doc["baseline"]
     doc.update(path=str(path), results=str(path), figures=sorted(str(p) for p in figs.glob("concrete-*.png")),
-               ok=bool(b["compression"]["finite"] and b["tension"]["finite"]))
+               ok=bool(b["compression"]["finite"] and b["tension"]["finite"]
+                       and all(row[k]["finite"] for row in doc["scatter"]["rows"] for k in ("compression", "tension"))))
     return doc
 
 
-def reproduce_concrete_cli(quick: bool, out_dir: Path | str | None = None) -> int:
-    """CLI entry (``femdem reproduce concrete [--quick]``): run, print the headline numbers, return 0."""
-    d = reproduce_concrete(quick, out_dir)
-    b = d["baseline"]
-    print(f"compression peak {b['compression']['peak_stress'] / 1e6:.2f} MPa at "
-          f"{b['compression']['strain_at_peak'] * 1e3:.2f} permil; tension peak "
-          f"{b['tension']['peak_stress'] / 1e6:.3f} MPa; ratio (same params) {b['ratio_same_params']:.3f}")
-    print(f"results: {d['path']} ({d['total_s']:.0f} s)")
-    return 0 if d["ok"] else 1
+def headline(doc: dict) -> str:
+    """The study's headline numbers (printed by ``femdem reproduce concrete``): the baseline peaks and the
+    seed ensemble's compressive strength and f_t/f_c at its finest grading."""
+    b = doc["baseline"]
+    ens = doc["scatter"]
+    r = min(ens["rows"], key=lambda row: row["d_min"])
+    rt = r["ratio_tension_params"]
+    return (f"baseline (seed 1): compression peak {b['compression']['peak_stress'] / 1e6:.2f} MPa at "
+            f"{b['compression']['strain_at_peak'] * 1e3:.2f} permil, tension peak {b['tension']['peak_stress'] / 1e6:.3f} MPa\n"
+            f"seed ensemble (d_min = {r['d_min'] * 1e3:g} mm, {len(ens['seeds'])} seeds): compression peak "
+            f"{r['compression']['peak']['mean'] / 1e6:.2f} ± {r['compression']['peak']['std'] / 1e6:.2f} MPa, "
+            f"f_t/f_c (paper's sets) {rt['value']:.3f} ± {rt['sem']:.3f} (1/{1 / rt['value']:.1f})")
 
 
 def _row(c: dict) -> str:
     return (f"| {c['peak_stress'] / 1e6:.2f} | {c['strain_at_peak'] * 1e3:.3f} | {c['crack']['nx2_broken']:.2f} "
             f"({c['crack']['nx2_all']:.2f}) | {c['n']} | {c['steps']} | {c['run_s']:.1f} |")
+
+
+def _ensemble_table(sc: dict) -> list[str]:
+    """Markdown lines of the seed ensemble (:func:`femdem_macro.concrete_ensemble.seed_ensemble`; the
+    three-seed ``scatter`` of results files before 2026-12-19 as it was)."""
+    if "rows" not in sc:
+        out = [f"**Seed scatter** (d_min = {sc['d_min'] * 1e3:g} mm, seeds 1-3)", "",
+               "| test | peaks [MPa] | mean ± std [MPa] | ⟨n_x²⟩ broken |", "|---|---|---|---|"]
+        for m in ("compression", "tension", "tension_comp_params"):
+            out.append(f"| {m} | {', '.join(f'{q / 1e6:.2f}' for q in sc[m]['peaks'])} | "
+                       f"{sc[m]['mean'] / 1e6:.2f} ± {sc[m]['std'] / 1e6:.2f} | "
+                       f"{', '.join(f'{q:.2f}' for q in sc[m]['nx2_broken'])} |")
+        return out + ["", "f_t/f_c per seed: same parameters " + ", ".join(f"{q:.3f}" for q in sc["ratio_same_params"])
+                      + "; paper's sets " + ", ".join(f"{q:.3f}" for q in sc["ratio_tension_params"])]
+    seeds = sc["seeds"]
+    out = [f"**Seed ensemble** (seeds {seeds[0]}–{seeds[-1]}, {sc['velocity'] * 1e3:g} mm/s; mean ± sample std, "
+           "(min–max); f_t/f_c = ratio of the means ± its standard error)", "",
+           "| d_min [mm] | d50 by mass [mm] | f_c [MPa] | strain at peak [‰] | f_t c=1.0 [MPa] | f_t c=2.5 [MPa] | "
+           "f_t/f_c paper's sets | f_t/f_c same | ⟨n_x²⟩ broken comp. / tens. | post-peak < 0.5 peak |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
+
+    def ms(st: dict, scale: float = 1e-6, f: str = ".2f") -> str:
+        return (f"{st['mean'] * scale:{f}} ± {st['std'] * scale:{f}} ({st['min'] * scale:{f}}–"
+                f"{st['max'] * scale:{f}})")
+
+    for r in sc["rows"]:
+        c, t, ts = r["compression"], r["tension"], r["tension_comp_params"]
+        reached = sum(q < 0.5 for k in (c, t) for q in k["final_over_peak"])
+        out.append(f"| {r['d_min'] * 1e3:g} | {c['d50_mass']['mean'] * 1e3:.2f} | {ms(c['peak'])} | "
+                   f"{c['strain_at_peak']['mean'] * 1e3:.2f} ± {c['strain_at_peak']['std'] * 1e3:.2f} | "
+                   f"{ms(t['peak'])} | {ms(ts['peak'])} | "
+                   f"{r['ratio_tension_params']['value']:.3f} ± {r['ratio_tension_params']['sem']:.3f} | "
+                   f"{r['ratio_same_params']['value']:.3f} ± {r['ratio_same_params']['sem']:.3f} | "
+                   f"{c['nx2_broken']['mean']:.2f} / {t['nx2_broken']['mean']:.2f} | "
+                   f"{reached}/{len(c['final_over_peak']) + len(t['final_over_peak'])}"
+                   + ("" if c["finite"] and t["finite"] else ", NOT FINITE") + " |")
+    return out
 
 
 def markdown_tables(doc: dict) -> str:
@@ -297,15 +333,7 @@ def markdown_tables(doc: dict) -> str:
         out.append(f"| {r['param']} | {r['value']:g} | {r['peak_stress'] / 1e6:.2f} | {r['peak_ratio']:.2f} | "
                    f"{r['strain_at_peak'] * 1e3:.3f} |")
     if "scatter" in doc:
-        sc = doc["scatter"]
-        out += ["", f"**Seed scatter** (d_min = {sc['d_min'] * 1e3:g} mm, seeds 1-3)", "",
-                "| test | peaks [MPa] | mean ± std [MPa] | ⟨n_x²⟩ broken |", "|---|---|---|---|"]
-        for m in ("compression", "tension", "tension_comp_params"):
-            out.append(f"| {m} | {', '.join(f'{q / 1e6:.2f}' for q in sc[m]['peaks'])} | "
-                       f"{sc[m]['mean'] / 1e6:.2f} ± {sc[m]['std'] / 1e6:.2f} | "
-                       f"{', '.join(f'{q:.2f}' for q in sc[m]['nx2_broken'])} |")
-        out += ["", "f_t/f_c per seed: same parameters " + ", ".join(f"{q:.3f}" for q in sc["ratio_same_params"])
-                + "; paper's sets " + ", ".join(f"{q:.3f}" for q in sc["ratio_tension_params"])]
+        out += ["", *_ensemble_table(doc["scatter"])]
     if "gamma_study" in doc:
         gs = doc["gamma_study"]
         out += ["", f"**Interaction factor γ** (dense packing, d_min = {gs['d_min'] * 1e3:g} mm, unscaled stresses: "

@@ -1,0 +1,78 @@
+"""Seed ensembles of the concrete specimens: the strength statistics behind ``femdem reproduce concrete``.
+
+A 10 cm specimen holds only a few 16 mm aggregates across, so one packing is one realization of the
+material: its strength scatters by about 10 % from seed to seed, and a host with other last bits (docs/
+validation.md, "One source of the host differences") draws other realizations from the same seeds.
+The criteria of the concrete issue (strength of about 15 MPa, f_t/f_c between 1/12 and 1/8, the grading
+trend) are therefore judged on ensemble means over seeds, with their standard errors, not on one run.
+
+Pure statistics (:func:`sample_summary`, :func:`ratio_of_means`) apart from the runs
+(:func:`seed_ensemble`, which calls :func:`femdem_macro.reproduce_concrete.uniaxial_case`). Stresses in
+Pa, strains and ratios dimensionless.
+"""
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+__all__ = ["LABELS", "ratio_of_means", "sample_summary", "seed_ensemble"]
+
+# (label, test, bond parameters): the paper's compression set (c = 2.5, t = 1.25 MPa), its tension set
+# (c = 1.0, t = 0.5 MPa) and the tension test with the compression set
+LABELS = (("compression", "compression", "comp"), ("tension", "tension", "tens"),
+          ("tension_comp_params", "tension", "comp"))
+
+
+def sample_summary(values: Sequence[float]) -> dict:
+    """``n``, ``mean``, sample standard deviation ``std`` (n - 1; 0 for one value), standard error of
+    the mean ``sem`` = std / sqrt(n), ``min`` and ``max`` of ``values`` (same unit as the values)."""
+    v = [float(x) for x in values]
+    n = len(v)
+    if n == 0:
+        raise ValueError("values: need at least one value")
+    mean = math.fsum(v) / n
+    std = math.sqrt(math.fsum((x - mean) ** 2 for x in v) / (n - 1)) if n > 1 else 0.0
+    return {"n": n, "mean": mean, "std": std, "sem": std / math.sqrt(n), "min": min(v), "max": max(v)}
+
+
+def ratio_of_means(num: Sequence[float], den: Sequence[float]) -> dict:
+    """The ratio of the means ``value`` = mean(num) / mean(den) of two independent samples and its
+    standard error by the delta method, ``sem`` = value·sqrt((sem_num / mean_num)² + (sem_den / mean_den)²)
+    [-]; also the ratios of paired entries ``per_seed`` (num[i] / den[i])."""
+    a, b = sample_summary(num), sample_summary(den)
+    if b["mean"] == 0.0:
+        raise ValueError("den: the mean is zero")
+    r = a["mean"] / b["mean"]
+    rel = math.hypot(a["sem"] / a["mean"] if a["mean"] else 0.0, b["sem"] / b["mean"])
+    return {"value": r, "sem": abs(r) * rel, "per_seed": [x / y for x, y in zip(num, den)]}
+
+
+def seed_ensemble(d_mins: Sequence[float], seeds: Sequence[int], velocity: float = 0.025) -> dict:
+    """Compression and tension (:data:`LABELS`) for every grading ``d_min`` [m] (d_max = 16 mm) and seed,
+    at ``velocity`` [m/s], as the baseline of ``femdem reproduce concrete`` (run to half the peak after
+    it). Returns ``{"velocity", "seeds", "rows": [per d_min: {"d_min", "<label>": {"peaks" [Pa],
+    "peak", "strain_at_peak", "nx2_broken", "d50_mass" (:func:`sample_summary` of each), "final_over_peak"
+    (the last record over the peak: below 0.5 once the run reached its post-peak stop), "finite"},
+    "ratio_tension_params", "ratio_same_params" (:func:`ratio_of_means` of the tension over the
+    compression peaks)}]}``."""
+    from .reproduce_concrete import COMP, TENS, uniaxial_case
+
+    if not d_mins or not seeds:
+        raise ValueError("d_mins and seeds: need at least one each")
+    sets = {"comp": COMP, "tens": TENS}
+    rows = []
+    for dm in d_mins:
+        row: dict = {"d_min": float(dm)}
+        for label, mode, params in LABELS:
+            cases = [uniaxial_case(mode, dm, velocity=velocity, seed=int(s), **sets[params]) for s in seeds]
+            peaks = [c["peak_stress"] for c in cases]
+            row[label] = {"peaks": peaks, "peak": sample_summary(peaks),
+                          "strain_at_peak": sample_summary([c["strain_at_peak"] for c in cases]),
+                          "nx2_broken": sample_summary([c["crack"]["nx2_broken"] for c in cases]),
+                          "d50_mass": sample_summary([c["d50_mass"] for c in cases]),
+                          "final_over_peak": [c["final_stress"] / c["peak_stress"] for c in cases],
+                          "finite": all(c["finite"] for c in cases)}
+        row["ratio_tension_params"] = ratio_of_means(row["tension"]["peaks"], row["compression"]["peaks"])
+        row["ratio_same_params"] = ratio_of_means(row["tension_comp_params"]["peaks"], row["compression"]["peaks"])
+        rows.append(row)
+    return {"velocity": float(velocity), "seeds": [int(s) for s in seeds], "rows": rows}
