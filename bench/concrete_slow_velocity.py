@@ -1,9 +1,9 @@
 """The slow end of the concrete loading-velocity study (paper Fig. 7), run on demand.
 
-`femdem reproduce concrete` sweeps the platen velocity down to 0.25 mm/s (compression) and
-0.025 mm/s (tension); the paper's slowest velocities take 10-100 M DEM steps (the step count grows
-as 1 / v), so they are run here, one process per case, and merged into the velocity table of
-docs/validation.md by hand. Same specimen and parameters as the study's velocity sweep
+`femdem reproduce concrete` sweeps the platen velocity over the paper's whole range, down to
+0.0025 mm/s, in one process. This script runs one velocity on its own (one process per case, e.g.
+to time a slow run or to try a velocity outside the sweep) and merges such runs with a study's
+sweep into the strength-against-velocity figure. Same specimen and parameters as the study's velocity sweep
 (`femdem_macro.reproduce_concrete.uniaxial_case`, d_min = 4 mm, dynamic mode, stop after the
 stress fell to half of the peak).
 

@@ -39,3 +39,48 @@ def test_ratio_of_means_against_numpy_and_monte_carlo():
     assert c["value"] == 0.25 and c["sem"] == 0.0
     with pytest.raises(ValueError, match="den"):
         ratio_of_means([1.0], [0.0, 0.0])
+
+
+def test_parse_seeds():
+    from femdem_macro.concrete_ensemble import parse_seeds
+
+    assert parse_seeds("1-8") == list(range(1, 9))
+    assert parse_seeds("1-3,7") == [1, 2, 3, 7]
+    assert parse_seeds("5") == [5]
+    for bad in ("", "a", "3-1", "-2", "1,,2"):
+        with pytest.raises(ValueError, match="seeds:"):
+            parse_seeds(bad)
+
+
+@pytest.mark.parametrize("args, field", [(["--velocity", "0"], "velocity:"), (["--velocity", "nan"], "velocity:"),
+                                         (["--d-min", "0.02"], "d-min:"), (["--d-min", "x"], "d-min:"),
+                                         (["--seeds", "4-2"], "seeds:")])
+def test_cli_bad_input_names_the_field(tmp_path, capsys, args, field):
+    from femdem_macro.concrete_ensemble import main
+
+    out = tmp_path / "ens.json"
+    with pytest.raises(SystemExit) as exc:
+        main(["--out", str(out), *args])
+    assert exc.value.code == 2 and field in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_cli_runs_the_ensemble_and_records_it(tmp_path, capsys):
+    """Two seeds of the coarse grading at 25 mm/s: the file holds the same peaks as independent
+    single runs of the same cases (the runs are deterministic bitwise), its inputs and versions."""
+    import json
+
+    from femdem_macro.concrete_ensemble import main
+    from femdem_macro.reproduce_concrete import COMP, TENS, uniaxial_case
+
+    out = tmp_path / "ens.json"
+    assert main(["--d-min", "4e-3", "--seeds", "2,3", "--velocity", "0.025", "--out", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["seeds"] == [2, 3] and doc["velocity"] == 0.025 and "floating_point" in doc["versions"]
+    assert "--seeds 2,3" in doc["command"]
+    row = doc["rows"][0]
+    assert row["d_min"] == 4e-3
+    assert row["tension"]["peaks"][1] == uniaxial_case("tension", 4e-3, velocity=0.025, seed=3, **TENS)["peak_stress"]
+    assert row["compression"]["peaks"][0] == uniaxial_case("compression", 4e-3, velocity=0.025, seed=2, **COMP)["peak_stress"]
+    printed = capsys.readouterr().out
+    assert "Seed ensemble" in printed and f"wrote {out}" in printed

@@ -28,7 +28,11 @@ def test_reproduce_concrete_quick(tmp_path):
     assert {"baseline", "grading", "velocity", "sensitivity", "scatter", "versions"} <= set(saved)
     # the study records what its last bits depend on (femdem_macro.run_record.floating_point)
     assert len(saved["versions"]["floating_point"]["libm_fingerprint"]) == 16
-    assert len(re.findall(r"^figures: ", p.stdout, re.M)) == 8
+    figures = re.findall(r"^figures: (.+)$", p.stdout, re.M)
+    assert len(figures) == 9
+    # strength against velocity drawn from the study's own sweep (no merge with bench runs)
+    sv = [f for f in figures if f.endswith("concrete-strength-velocity.png")]
+    assert len(sv) == 1 and (tmp_path / sv[0]).stat().st_size > 10_000
     assert "Sensitivity" in markdown_tables(saved)
     b = saved["baseline"]
     assert 6 < b["compression"]["peak_stress"] / b["tension"]["peak_stress"] < 14  # the paper's two sets

@@ -12,10 +12,14 @@ Pa, strains and ratios dimensionless.
 """
 from __future__ import annotations
 
+import argparse
 import math
+import sys
+import time
+from pathlib import Path
 from typing import Sequence
 
-__all__ = ["LABELS", "ratio_of_means", "sample_summary", "seed_ensemble"]
+__all__ = ["LABELS", "main", "parse_seeds", "ratio_of_means", "sample_summary", "seed_ensemble"]
 
 # (label, test, bond parameters): the paper's compression set (c = 2.5, t = 1.25 MPa), its tension set
 # (c = 1.0, t = 0.5 MPa) and the tension test with the compression set
@@ -76,3 +80,60 @@ def seed_ensemble(d_mins: Sequence[float], seeds: Sequence[int], velocity: float
         row["ratio_same_params"] = ratio_of_means(row["tension_comp_params"]["peaks"], row["compression"]["peaks"])
         rows.append(row)
     return {"velocity": float(velocity), "seeds": [int(s) for s in seeds], "rows": rows}
+
+
+def parse_seeds(text: str) -> list[int]:
+    """Seeds from ``"1-8"`` (a range, both ends included), ``"1,3,5"`` or a mix (``"1-3,7"``)."""
+    seeds: list[int] = []
+    try:
+        for part in text.split(","):
+            lo, _, hi = part.strip().partition("-")
+            a, b = int(lo), int(hi) if hi else int(lo)
+            if b < a:
+                raise ValueError
+            seeds.extend(range(a, b + 1))
+    except ValueError:
+        raise ValueError(f"seeds: expected e.g. '1-8' or '1,3,5' (non-negative integers), got {text!r}") from None
+    if not seeds or min(seeds) < 0:
+        raise ValueError(f"seeds: expected non-negative integers, got {text!r}")
+    return seeds
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m femdem_macro.concrete_ensemble``: one seed ensemble at a chosen velocity and gradings
+    (e.g. the quasi-static side of the strength ratio: ``--velocity 2.5e-3``), written as a results file
+    (inputs, seeds, software versions) and printed as the validation page's table."""
+    from .reproduce_concrete import _ensemble_table
+    from .run_record import write_study_json
+
+    ap = argparse.ArgumentParser(prog="python -m femdem_macro.concrete_ensemble", description=main.__doc__)
+    ap.add_argument("--d-min", default="0.5e-3", help="smallest aggregate diameter(s) [m], comma-separated "
+                    "(d_max = 16 mm); default 0.5e-3")
+    ap.add_argument("--seeds", default="1-8", help="seeds, e.g. 1-8 or 1,3,5; default 1-8")
+    ap.add_argument("--velocity", type=float, default=0.025, help="platen velocity [m/s]; default 0.025")
+    ap.add_argument("--out", type=Path, required=True, help="results JSON to write")
+    a = ap.parse_args(argv)
+    try:  # all input checked before the first specimen is prepared (minutes)
+        seeds = parse_seeds(a.seeds)
+        try:
+            d_mins = [float(x) for x in a.d_min.split(",")]
+        except ValueError:
+            raise ValueError(f"d-min: expected diameters in m, e.g. 0.5e-3,1e-3, got {a.d_min!r}") from None
+        if not all(0 < d < 16e-3 for d in d_mins):
+            raise ValueError(f"d-min: every diameter must be in (0, 0.016) m (d_max = 16 mm), got {a.d_min!r}")
+        if not (a.velocity > 0 and math.isfinite(a.velocity)):
+            raise ValueError(f"velocity: must be a finite speed > 0 m/s, got {a.velocity!r}")
+    except ValueError as exc:
+        ap.error(str(exc))
+    t0 = time.perf_counter()
+    doc = seed_ensemble(d_mins, seeds, velocity=a.velocity)
+    doc["wall_s"] = time.perf_counter() - t0
+    doc["command"] = " ".join(["python -m femdem_macro.concrete_ensemble", *(argv if argv is not None else sys.argv[1:])])
+    write_study_json(a.out, doc)
+    print("\n".join(_ensemble_table(doc)))
+    print(f"wrote {a.out} ({doc['wall_s']:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

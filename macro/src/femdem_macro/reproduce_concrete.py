@@ -7,8 +7,11 @@ figures to ``docs/figures/concrete-*.png``):
   dog-bone (c = 1.0, t = 0.5 MPa), plus tension with the compression parameters (strength ratio);
   dense packing, bonds on its contacts (gamma = 1.05), stresses x STRESS_SCALE (the calibration);
 * grading (Fig. 6): d_min = 2, 1, 0.5 mm, d_max = 16 mm, compression and tension;
-* velocity (Fig. 7): platen velocity sweep, dynamic mode, on a reduced grading (d_min = 4 mm)
-  because the step count grows as 1 / velocity, with the inertial number of each run;
+* velocity (Fig. 7): platen velocity 250 mm/s down to 0.0025 mm/s (the paper's 0.0025-25 mm/s and one
+  decade above), compression and tension, dynamic mode, on a reduced grading (d_min = 4 mm) because
+  the step count grows as 1 / velocity, with the inertial number of each run;
+* seed ensemble: every grading over seeds 1-8 at 25 mm/s (:mod:`femdem_macro.concrete_ensemble`); the
+  issue's criteria (strength, f_t/f_c) are judged on its means;
 * interaction factor (full run only): gamma = 1 ... 1.8 on the dense packing, unscaled stresses;
 * sensitivity: each contact parameter changed alone, compression peak (d_min = 2 mm);
 * bond softening (full run only): quasi-static (2.5 mm/s) compression and tension, brittle bonds and
@@ -101,10 +104,11 @@ def uniaxial_case(mode: str, d_min: float, velocity: float = 0.025, seed: int = 
     return out
 
 
-# platen velocities [m/s]: the paper's range is 0.0025-25 mm/s. The study stops at 0.25 mm/s
-# (compression) and 0.025 mm/s (tension): the step count grows as 1 / v, and the slower runs (10-105 M
-# steps, up to 40 min each) are bench/concrete_slow_velocity.py's, merged by its `figure` command
-VELOCITIES = {"compression": [0.25, 0.025, 0.0025, 0.00025], "tension": [0.25, 0.025, 0.0025, 0.00025, 0.000025]}
+# platen velocities [m/s]: the paper's range 0.0025-25 mm/s and one decade above. The step count grows
+# as 1 / v: the slowest compression run alone is about 160 M DEM steps (half an hour on a free core,
+# d_min = 4 mm); the quick version stops at 25 mm/s
+VELOCITIES = {"compression": [0.25, 0.025, 0.0025, 0.00025, 2.5e-5, 2.5e-6],
+              "tension": [0.25, 0.025, 0.0025, 0.00025, 2.5e-5, 2.5e-6]}
 VELOCITIES_QUICK = {"compression": [0.25, 0.025], "tension": [0.25, 0.025]}
 GAMMAS = [1.0, 1.05, 1.2, 1.5, 1.8]
 ENSEMBLE_SEEDS = tuple(range(1, 9))       # seed ensemble of the full run, every grading of the study
@@ -139,7 +143,7 @@ def reproduce_concrete(quick: bool = False, out_dir: Path | str | None = None, f
     ``out_dir`` defaults to ``out/reproduce-concrete[-quick]``).  Returns the study with
     ``results`` (JSON path), ``figures`` (paths) and ``ok``.
     """
-    from .concrete_plots import plot_curves, plot_fracture
+    from .concrete_plots import plot_curves, plot_fracture, plot_strength_velocity
 
     out_dir = Path(out_dir or Path("out") / ("reproduce-concrete" + ("-quick" if quick else "")))
     figs = Path(figures_dir or (out_dir / "figures" if quick else Path("docs/figures")))
@@ -188,6 +192,8 @@ def reproduce_concrete(quick: bool = False, out_dir: Path | str | None = None, f
         plot_curves(curves, figs / f"concrete-velocity-{mode}.png", f"loading velocity, {mode}",
                     tension=mode == "tension")
     doc["velocity"] = velocity
+    plot_strength_velocity({m: [(c["velocity"], c["peak_stress"]) for c in velocity[m]]
+                            for m in ("compression", "tension")}, figs / "concrete-strength-velocity.png")
     # sensitivity of the compression peak
     dm_s = 4e-3 if quick else 2e-3
     ref = uniaxial_case("compression", dm_s)
