@@ -80,6 +80,8 @@ def test_cli_runs_the_ensemble_and_records_it(tmp_path, capsys):
     assert "--seeds 2,3" in doc["command"]
     row = doc["rows"][0]
     assert row["d_min"] == 4e-3
+    assert row["compression"]["bond_coordination"]["n"] == 2 and 3 < row["compression"]["bond_coordination"]["mean"] < 6
+    assert 0.8 < row["tension"]["area_fraction"]["min"] <= row["tension"]["area_fraction"]["max"] < 0.95
     assert row["tension"]["peaks"][1] == uniaxial_case("tension", 4e-3, velocity=0.025, seed=3, **TENS)["peak_stress"]
     assert row["compression"]["peaks"][0] == uniaxial_case("compression", 4e-3, velocity=0.025, seed=2, **COMP)["peak_stress"]
     printed = capsys.readouterr().out

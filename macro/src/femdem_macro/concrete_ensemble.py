@@ -55,7 +55,8 @@ def seed_ensemble(d_mins: Sequence[float], seeds: Sequence[int], velocity: float
     """Compression and tension (:data:`LABELS`) for every grading ``d_min`` [m] (d_max = 16 mm) and seed,
     at ``velocity`` [m/s], as the baseline of ``femdem reproduce concrete`` (run to half the peak after
     it). Returns ``{"velocity", "seeds", "rows": [per d_min: {"d_min", "<label>": {"peaks" [Pa],
-    "peak", "strain_at_peak", "nx2_broken", "d50_mass" (:func:`sample_summary` of each), "final_over_peak"
+    "peak", "strain_at_peak", "nx2_broken", "d50_mass", "bond_coordination", "area_fraction" (the
+    specimens' bonds per disc and disc area fraction after preparation; :func:`sample_summary` of each), "final_over_peak"
     (the last record over the peak: below 0.5 once the run reached its post-peak stop), "finite"},
     "ratio_tension_params", "ratio_same_params" (:func:`ratio_of_means` of the tension over the
     compression peaks)}]}``."""
@@ -74,6 +75,8 @@ def seed_ensemble(d_mins: Sequence[float], seeds: Sequence[int], velocity: float
                           "strain_at_peak": sample_summary([c["strain_at_peak"] for c in cases]),
                           "nx2_broken": sample_summary([c["crack"]["nx2_broken"] for c in cases]),
                           "d50_mass": sample_summary([c["d50_mass"] for c in cases]),
+                          "bond_coordination": sample_summary([c["specimen"]["bond_coordination"] for c in cases]),
+                          "area_fraction": sample_summary([c["specimen"]["area_fraction_final"] for c in cases]),
                           "final_over_peak": [c["final_stress"] / c["peak_stress"] for c in cases],
                           "finite": all(c["finite"] for c in cases)}
         row["ratio_tension_params"] = ratio_of_means(row["tension"]["peaks"], row["compression"]["peaks"])
