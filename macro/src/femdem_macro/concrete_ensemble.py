@@ -106,6 +106,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """``python -m femdem_macro.concrete_ensemble``: one seed ensemble at a chosen velocity and gradings
     (e.g. the quasi-static side of the strength ratio: ``--velocity 2.5e-3``), written as a results file
     (inputs, seeds, software versions) and printed as the validation page's table."""
+    from .concrete_damping import _floats
     from .reproduce_concrete import _ensemble_table
     from .run_record import write_study_json
 
@@ -118,10 +119,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     a = ap.parse_args(argv)
     try:  # all input checked before the first specimen is prepared (minutes)
         seeds = parse_seeds(a.seeds)
-        try:
-            d_mins = [float(x) for x in a.d_min.split(",")]
-        except ValueError:
-            raise ValueError(f"d-min: expected diameters in m, e.g. 0.5e-3,1e-3, got {a.d_min!r}") from None
+        d_mins = _floats(a.d_min, "d-min")
         if not all(0 < d < 16e-3 for d in d_mins):
             raise ValueError(f"d-min: every diameter must be in (0, 0.016) m (d_max = 16 mm), got {a.d_min!r}")
         if not (a.velocity > 0 and math.isfinite(a.velocity)):

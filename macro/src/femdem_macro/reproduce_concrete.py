@@ -107,8 +107,8 @@ def uniaxial_case(mode: str, d_min: float, velocity: float = 0.025, seed: int = 
 # platen velocities [m/s]: the paper's range 0.0025-25 mm/s and one decade above. The step count grows
 # as 1 / v: the slowest compression run alone is about 160 M DEM steps (half an hour on a free core,
 # d_min = 4 mm); the quick version stops at 25 mm/s
-VELOCITIES = {"compression": [0.25, 0.025, 0.0025, 0.00025, 2.5e-5, 2.5e-6],
-              "tension": [0.25, 0.025, 0.0025, 0.00025, 2.5e-5, 2.5e-6]}
+_SWEEP = [0.25, 0.025, 0.0025, 0.00025, 2.5e-5, 2.5e-6]
+VELOCITIES = {"compression": _SWEEP, "tension": _SWEEP}
 VELOCITIES_QUICK = {"compression": [0.25, 0.025], "tension": [0.25, 0.025]}
 GAMMAS = [1.0, 1.05, 1.2, 1.5, 1.8]
 ENSEMBLE_SEEDS = tuple(range(1, 9))       # seed ensemble of the full run, every grading of the study
