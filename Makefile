@@ -17,23 +17,16 @@ venv: $(STAMP)
 demo: $(STAMP) warmup
 	$(BIN)/femdem run scenes/demo-two-scale.toml
 
-# The browser test drives Debian's chromium with playwright-core (no browser download).
-BROWSER_STAMP := tests/browser/node_modules/.installed
-$(BROWSER_STAMP): tests/browser/package.json tests/browser/package-lock.json
-	@if command -v npm >/dev/null 2>&1; then \
-	  (cd tests/browser && npm ci --no-audit --no-fund --loglevel=error) && touch $(BROWSER_STAMP); \
-	else echo "npm not found: the browser test will be skipped"; fi
-
 # Compile (or load from numba's cache) every DEM kernel variant once, so that tests which start
 # worker processes do not each wait for the compiler: about 90 s the first time, 1-2 s after.
 warmup: $(STAMP)
 	@echo "femdem: compiling the DEM kernels (cached after the first run)"
 	@$(BIN)/python -c "import femdem_rve; femdem_rve.warmup()"
 
-test: $(STAMP) $(BROWSER_STAMP) warmup
+test: $(STAMP) warmup
 	$(BIN)/python -m pytest -q tests
 
-test-all: $(STAMP) $(BROWSER_STAMP) warmup
+test-all: $(STAMP) warmup
 	$(BIN)/python -m pytest -q tests -m "slow or not slow"
 
 clean:
