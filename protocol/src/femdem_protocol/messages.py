@@ -34,6 +34,9 @@ __all__ = [
     "Disconnect",
     "Error",
     "MESSAGE_TYPES",
+    "POSITIVE_FINITE",
+    "AT_LEAST_0",
+    "AT_LEAST_1",
 ]
 
 #: (major, minor). A receiver refuses a different major version with an explicit :class:`Error`;
@@ -42,6 +45,13 @@ PROTOCOL_VERSION: tuple[int, int] = (1, 0)
 
 #: most DEM runs in one ``dem-gp`` job: 1 base + 8 perturbed (the central-difference tangent)
 DEM_GP_MAX_RUNS: int = 9
+
+
+#: field bounds, checked by :mod:`femdem_protocol.wire` when a message is decoded (every int field is
+#: also checked to be in the int64 range, every list[str] / dict[str, ...] field for str elements / keys)
+POSITIVE_FINITE = {"finite": True, "gt": 0.0}
+AT_LEAST_0 = {"ge": 0}
+AT_LEAST_1 = {"ge": 1}
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -94,8 +104,8 @@ class Job(Message):
     run: str = ""
     gp: int = -1
     step: int = -1
-    attempt: int = 0
-    timeout_s: float = 60.0
+    attempt: int = field(default=0, metadata=AT_LEAST_0)
+    timeout_s: float = field(default=60.0, metadata=POSITIVE_FINITE)
     snapshot_key: str | None = None
     trial_key: str | None = None
     params: dict[str, Any] = field(default_factory=dict)
@@ -144,8 +154,8 @@ class Ready(Message):
 
     op: ClassVar[str] = "ready"
     worker: str = ""
-    capacity: int = 1
-    threads: int = 1
+    capacity: int = field(default=1, metadata=AT_LEAST_1)
+    threads: int = field(default=1, metadata=AT_LEAST_1)
     kinds: list[str] = field(default_factory=list)
     host: str = ""
     pid: int = 0

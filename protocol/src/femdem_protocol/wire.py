@@ -9,7 +9,13 @@ Frame 0 is a msgpack map, the header::
 
 followed by one raw little-endian float64 frame per array field and one frame per bytes field, in
 field order. :func:`decode` validates everything at the edge and raises :class:`ProtocolError`
-(or its subclass :class:`VersionMismatch`) with a message naming the offending field.
+(or its subclass :class:`VersionMismatch`) with a message naming the offending field and its path
+(``ProtocolError.path``, e.g. ``f.handback[2]``). Every decode function is total: for any sequence of
+frames (any bytes, any msgpack structure, any frame count) it returns a message or raises
+:class:`ProtocolError`, never another exception (the property tested by
+``tests/service/test_wire_fuzz.py``). Field types come from the annotations of
+:mod:`femdem_protocol.messages` (list elements and map keys included) and value bounds from their
+``metadata`` (:data:`~femdem_protocol.messages.INT64`, ``finite``, ``gt``, ``ge``).
 
 Batching: several messages may travel in one multipart message, simply concatenated
 (:func:`encode_many` / :func:`decode_many`). Every header says how many frames its message has
@@ -19,6 +25,7 @@ message is a batch of one and the golden encoding of a message does not depend o
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any, Sequence
 
 import msgpack
@@ -28,6 +35,7 @@ from .messages import MESSAGE_TYPES, PROTOCOL_VERSION, Message
 
 __all__ = [
     "ProtocolError",
+    "WireError",
     "VersionMismatch",
     "MAX_MESSAGE_BYTES",
     "MAX_HEADER_BYTES",
@@ -53,12 +61,18 @@ _MAX_NDIM = 4
 
 class ProtocolError(ValueError):
     """A message could not be decoded. ``code`` is the :class:`~femdem_protocol.messages.Error` code;
-    ``request_id`` the id of the message when the header could be read."""
+    ``request_id`` the id of the message when the header could be read; ``path`` the offending part
+    (``"op"``, ``"f.capacity"``, ``"f.handback[1]"``, ``"a.dF"``, ``"frames"``; ``""`` if none)."""
 
-    def __init__(self, message: str, code: str = "malformed", request_id: str = "") -> None:
+    def __init__(self, message: str, code: str = "malformed", request_id: str = "", path: str = "") -> None:
         super().__init__(message)
         self.code = code
         self.request_id = request_id
+        self.path = path
+
+
+#: the one typed decode error (an alias: the protocol has always called it ProtocolError)
+WireError = ProtocolError
 
 
 class VersionMismatch(ProtocolError):
@@ -89,6 +103,22 @@ def _spec_of(cls: type[Message]) -> list[tuple[str, str, bool, bool]]:
     return spec
 
 
+def _item_kind(cls: type[Message], name: str) -> str | None:
+    """``"str"`` for a ``list[str]`` field (its elements) or a ``dict[str, ...]`` field (its keys)."""
+    f = next(f for f in dataclasses.fields(cls) if f.name == name)
+    ann = str(f.type).replace(" ", "")
+    for prefix in ("list[", "dict["):
+        if prefix in ann:
+            inner = ann.split(prefix, 1)[1].split(",")[0].rstrip("]")
+            return inner if inner in ("str", "int", "float") else None
+    return None
+
+
+def _bounds_of(cls: type[Message], name: str) -> dict[str, Any]:
+    f = next(f for f in dataclasses.fields(cls) if f.name == name)
+    return dict(f.metadata)
+
+
 _SPECS = {op: _spec_of(cls) for op, cls in MESSAGE_TYPES.items()}
 #: per op: (scalar/map/list specs, array specs, bytes specs)
 _SPLIT = {op: ([x for x in spec if x[1] not in ("array", "bytes")], [x for x in spec if x[1] == "array"],
@@ -107,6 +137,11 @@ _SCALAR_BY_NAME = {op: {name: (kind, optional, required, _default_of(MESSAGE_TYP
                    for op, spec in _SPLIT.items()}
 _SCALAR_TYPES = {"str": (str,), "int": (int,), "float": (float, int), "bool": (bool,),
                  "map": (dict,), "list": (list,)}
+#: per op and field: (element / key kind or None, bounds from the field's metadata)
+_CHECKS = {op: {name: (_item_kind(MESSAGE_TYPES[op], name), _bounds_of(MESSAGE_TYPES[op], name))
+                for name, _kind, _o, _r in spec[0]}
+           for op, spec in _SPLIT.items()}
+_INT64 = (-(2 ** 63), 2 ** 63 - 1)
 
 
 # --- encode -------------------------------------------------------------------------------------------
@@ -196,73 +231,70 @@ def _envelope(head: Any) -> dict[str, Any]:
         raise ProtocolError(f"header frame is not valid msgpack: {exc}") from None
     if type(header) is not dict:
         raise ProtocolError(f"header must be a map, got {type(header).__name__}")
-    rid = header.get("id", "")
+    rid = header.setdefault("id", "")  # absent: "" (so header["id"] is always a str after this)
     if type(rid) is not str:
-        raise ProtocolError(f"header field 'id' must be str, got {type(rid).__name__}")
+        raise ProtocolError(f"header field 'id' must be str, got {type(rid).__name__}", path="id")
     version = header.get("v")
     if (type(version) is not list or len(version) != 2
             or type(version[0]) is not int or type(version[1]) is not int):
-        raise ProtocolError(f"header field 'v' must be [major, minor], got {version!r}", request_id=rid)
+        raise ProtocolError(f"header field 'v' must be [major, minor], got {version!r:.80}", request_id=rid,
+                            path="v")
     if version[0] != _MAJOR:
         raise VersionMismatch(
             f"protocol major version {version[0]} is not supported (this side speaks "
             f"{PROTOCOL_VERSION[0]}.{PROTOCOL_VERSION[1]})", request_id=rid)
     op = header.get("op")
+    if type(op) is not str:  # checked before the lookup: a list or a map is not hashable
+        raise ProtocolError("header field 'op' missing or not a str", request_id=rid, path="op")
     if op not in MESSAGE_TYPES:
-        if type(op) is not str:
-            raise ProtocolError("header field 'op' missing or not a str", request_id=rid)
-        raise ProtocolError(f"unknown op {op!r}", code="unknown_op", request_id=rid)
+        raise ProtocolError(f"unknown op {op!r}", code="unknown_op", request_id=rid, path="op")
+    for what in ("f", "a", "b"):  # absent, or a map (nil is neither)
+        if what in header and type(header[what]) is not dict:
+            raise ProtocolError(f"{op}: header field {what!r} must be a map, got "
+                                f"{type(header[what]).__name__}", request_id=rid, path=what)
     return header
 
 
 def _check_array(op: str, name: str, desc: Any, frames: Sequence[Any]) -> None:
     """Raise unless ``desc`` is a valid ``[dtype, shape, frame]`` whose frame has the right length."""
+    path = f"a.{name}"
     if not (type(desc) is list and len(desc) == 3):
-        raise ProtocolError(f"{op}: array {name!r} descriptor must be [dtype, shape, frame]")
+        raise ProtocolError(f"{op}: array {name!r:.80} descriptor must be [dtype, shape, frame]", path=path)
     dtype, shape, index = desc
-    if dtype != _DTYPE:
-        raise ProtocolError(f"{op}: array {name!r} dtype must be {_DTYPE!r}, got {dtype!r}")
+    if type(dtype) is not str or dtype != _DTYPE:
+        raise ProtocolError(f"{op}: array {name!r:.80} dtype must be {_DTYPE!r}, got {dtype!r:.80}", path=path)
     if type(shape) is not list or len(shape) > _MAX_NDIM:
-        raise ProtocolError(f"{op}: array {name!r} shape {shape!r} is not a list of <= {_MAX_NDIM} ints >= 0")
+        raise ProtocolError(f"{op}: array {name!r:.80} shape {shape!r:.80} is not a list of <= {_MAX_NDIM} "
+                            f"ints >= 0", path=path)
     expected = 8
     for n in shape:
         if type(n) is not int or n < 0:
-            raise ProtocolError(f"{op}: array {name!r} shape {shape!r} is not a list of <= {_MAX_NDIM} "
-                                f"ints >= 0")
-        expected *= n
+            raise ProtocolError(f"{op}: array {name!r:.80} shape {shape!r:.80} is not a list of <= "
+                                f"{_MAX_NDIM} ints >= 0", path=path)
+        expected *= n  # a huge declared shape is a big int that no frame matches, never an allocation
     if type(index) is not int or not 1 <= index < len(frames):
-        raise ProtocolError(f"{op}: array {name!r} refers to frame {index!r} but the message has "
-                            f"{len(frames)} frames (truncated?)")
+        raise ProtocolError(f"{op}: array {name!r:.80} refers to frame {index!r:.80} but the message has "
+                            f"{len(frames)} frames (truncated?)", path=path)
     nbytes = _nbytes(frames[index])
     if nbytes != expected:
-        raise ProtocolError(f"{op}: array {name!r} of shape {tuple(shape)} needs {expected} bytes, "
-                            f"frame {index} has {nbytes}")
+        raise ProtocolError(f"{op}: array {name!r:.80} of shape {tuple(shape)} needs {expected} bytes, "
+                            f"frame {index} has {nbytes}", path=path)
 
 
 def _n_frames(header: dict[str, Any]) -> int:
-    """Frames of the message of ``header``: 1 + its arrays + its bytes fields."""
-    n = 1
-    for what in ("a", "b"):
-        m = header.get(what)
-        if m is not None:
-            if type(m) is not dict:
-                raise ProtocolError(f"{header['op']}: header field {what!r} must be a map",
-                                    request_id=header["id"])
-            n += len(m)
-    return n
+    """Frames of the message of ``header`` (its envelope checked: ``a`` and ``b`` absent or maps):
+    1 + its arrays + its bytes fields."""
+    return 1 + len(header.get("a", ())) + len(header.get("b", ()))
 
 
 def _check_frames(header: dict[str, Any], frames: Sequence[Any]) -> None:
     """Check the frame structure of a message whose envelope passed :func:`_envelope`: the maps
     ``f``, ``a``, ``b``, the frame count, every array descriptor and byte length, every bytes index."""
-    op, rid = header["op"], header["id"]
-    fields = header.get("f")
-    if fields is not None and type(fields) is not dict:
-        raise ProtocolError(f"{op}: header field 'f' must be a map", request_id=rid)
+    op, rid = header["op"], header.get("id", "")
     used = _n_frames(header)
     if used != len(frames):
         raise ProtocolError(f"{op}: header describes {used} frames, message has {len(frames)}",
-                            request_id=rid)
+                            request_id=rid, path="frames")
     if used == 1:
         return
     try:
@@ -270,7 +302,8 @@ def _check_frames(header: dict[str, Any], frames: Sequence[Any]) -> None:
             _check_array(op, name, desc, frames)
         for name, index in header.get("b", {}).items():
             if type(index) is not int or not 1 <= index < len(frames):
-                raise ProtocolError(f"{op}: bytes field {name!r} refers to missing frame {index!r}")
+                raise ProtocolError(f"{op}: bytes field {name!r:.80} refers to missing frame {index!r:.80}",
+                                    path=f"b.{name}")
     except ProtocolError as exc:
         exc.request_id = rid
         raise
@@ -353,33 +386,62 @@ def decode(frames: Sequence[Any], max_bytes: int = MAX_MESSAGE_BYTES) -> Message
 
 
 def _scalar(op: str, rid: str, name: str, kind: str, optional: bool, value: Any) -> Any:
-    """``value`` of scalar field ``name`` checked against its ``kind``."""
+    """``value`` of scalar field ``name`` checked against its ``kind``, the kind of its elements
+    (list) or keys (map) and the bounds in its metadata."""
     t = type(value)
     if t in _SCALAR_TYPES[kind]:
-        return float(value) if kind == "float" else value
+        item, bounds = _CHECKS[op][name]
+        if kind == "int":
+            lo, hi = _INT64
+            if not lo <= value <= hi:
+                raise ProtocolError(f"{op}: field {name!r} = {value} is outside the int64 range",
+                                    request_id=rid, path=f"f.{name}")
+        elif kind == "float":
+            value = float(value)  # msgpack ints are < 2**64: always a finite float
+        elif item is not None:
+            items = value if kind == "list" else value.keys()
+            what = "element" if kind == "list" else "key"
+            for k, x in enumerate(items):
+                if type(x) is not str:
+                    raise ProtocolError(f"{op}: field {name!r} {what} {k} must be str, got "
+                                        f"{type(x).__name__}", request_id=rid, path=f"f.{name}[{k}]")
+        if bounds:
+            _check_bounds(op, rid, name, value, bounds)
+        return value
     if value is None and optional:
         return None
     if value is None:
-        raise ProtocolError(f"{op}: field {name!r} must not be null", request_id=rid)
-    raise ProtocolError(f"{op}: field {name!r} must be {kind}, got {t.__name__}", request_id=rid)
+        raise ProtocolError(f"{op}: field {name!r} must not be null", request_id=rid, path=f"f.{name}")
+    raise ProtocolError(f"{op}: field {name!r} must be {kind}, got {t.__name__}", request_id=rid,
+                        path=f"f.{name}")
+
+
+def _check_bounds(op: str, rid: str, name: str, value: Any, bounds: dict[str, Any]) -> None:
+    """Raise unless ``value`` satisfies ``bounds`` (``finite``, ``gt``, ``ge``, ``le``)."""
+    bad = ((bounds.get("finite") and not math.isfinite(value)) or ("gt" in bounds and not value > bounds["gt"])
+           or ("ge" in bounds and not value >= bounds["ge"]) or ("le" in bounds and not value <= bounds["le"]))
+    if bad:
+        want = ", ".join(f"{k} {v}" if k != "finite" else "finite" for k, v in bounds.items())
+        raise ProtocolError(f"{op}: field {name!r} = {value!r} must be {want}", request_id=rid,
+                            path=f"f.{name}")
 
 
 def field(header: dict[str, Any], name: str) -> Any:
     """The validated value of scalar field ``name`` of a header from :func:`split_many` (its
     default when absent). Raises :class:`ProtocolError` naming the field."""
-    op, rid = header["op"], header["id"]
+    op, rid = header["op"], header.get("id", "")
     kind, optional, required, default = _SCALAR_BY_NAME[op][name]
     fields = header.get("f", {})
     if name not in fields:
         if required:
-            raise ProtocolError(f"{op}: missing field {name!r}", request_id=rid)
+            raise ProtocolError(f"{op}: missing field {name!r}", request_id=rid, path=f"f.{name}")
         return default()
     return _scalar(op, rid, name, kind, optional, fields[name])
 
 
 def build(header: dict[str, Any], frames: Sequence[Any]) -> Message:
     """The message of a header and frames that passed :func:`split_many` (fields type-checked)."""
-    op, rid = header["op"], header["id"]
+    op, rid = header["op"], header.get("id", "")
     fields = header.get("f", {})
     kwargs: dict[str, Any] = {"id": rid}
     scalars, array_specs, blob_specs = _SPLIT[op]
