@@ -1,4 +1,11 @@
-"""``femdem run SCENE``: run a scene on the embedded default with a progress bar and a summary."""
+"""``femdem run SCENE``: run a scene on the embedded default with a progress bar and a summary.
+
+Exit codes: 0 the loading program finished (``completed``); 1 the run failed (an error while
+running, the manifest says which); 2 invalid input (scene or option; nothing run); 3 the run
+stopped before the loading program ended (``stopped``: e.g. the step fell below the smallest
+increment at an inverted element; the reason is printed and in ``summary.json``, results up to
+the last converged step are written); 130 interrupted (Ctrl-C).
+"""
 
 from __future__ import annotations
 
@@ -12,7 +19,13 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from .run_record import new_run_dir
 from .runner import RunCancelled, execute
 
-__all__ = ["run_cli"]
+__all__ = ["run_cli", "EXIT_COMPLETED", "EXIT_FAILED", "EXIT_INPUT", "EXIT_STOPPED", "EXIT_INTERRUPTED"]
+
+EXIT_COMPLETED = 0
+EXIT_FAILED = 1
+EXIT_INPUT = 2
+EXIT_STOPPED = 3
+EXIT_INTERRUPTED = 130
 
 
 def run_cli(scene, scene_path: Path, *, out_dir: Path | None, workers: int, store: str, broker: str) -> int:
@@ -46,12 +59,12 @@ def run_cli(scene, scene_path: Path, *, out_dir: Path | None, workers: int, stor
                               broker_url=broker, scene_path=scene_path)
     except KeyboardInterrupt:
         con.print("[yellow]interrupted[/]")
-        return 130
+        return EXIT_INTERRUPTED
     except RunCancelled:
-        return 1
+        return EXIT_FAILED
     except Exception as exc:  # noqa: BLE001 - reported to the user with the manifest path
         con.print(f"[red]run failed:[/] {type(exc).__name__}: {exc}\n  manifest: {out_dir / 'manifest.json'}")
-        return 1
+        return EXIT_FAILED
     stop = summary.get("stop") or {}
     state = "completed" if summary.get("completed", True) else f"stopped: {stop.get('reason', '?')}"
     con.print(f"[bold]{state}[/]: {summary.get('steps', '-')} steps, wall time {summary['wall_time_s']:.1f} s, "
@@ -62,4 +75,4 @@ def run_cli(scene, scene_path: Path, *, out_dir: Path | None, workers: int, stor
             print(f"figure:   {p}")
     for p in summary.get("paraview", []):
         print(f"paraview: {p}")
-    return 0 if summary.get("completed", True) else 1
+    return EXIT_COMPLETED if summary.get("completed", True) else EXIT_STOPPED

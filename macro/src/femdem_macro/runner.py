@@ -116,7 +116,12 @@ def execute(scene: Scene, out_dir: Path, *, on_event: Callable[[Event], None] | 
     summary["wall_time_s"] = time.perf_counter() - t0
     summary["cost"] = cost  # the steps' breakdown summed: DEM, transport, store, FE, idle [s]
     summary.setdefault("core_seconds", summary.get("core_seconds", 0.0) + (time.process_time() - cpu0))
-    record.finish("completed" if summary.get("completed", True) else "stopped", summary=summary)
+    finished = summary.get("completed", True) is not False  # completed only when the program ended
+    record.finish("completed" if finished else "stopped", summary=summary)
     write_json_atomic(out_dir / "summary.json", summary)
-    _emit(on_event, {"type": "state", "state": "completed", "summary": summary})
+    if finished:
+        _emit(on_event, {"type": "state", "state": "completed", "summary": summary})
+    else:
+        stop = summary.get("stop") if isinstance(summary.get("stop"), dict) else {}
+        _emit(on_event, {"type": "state", "state": "stopped", "reason": stop.get("reason"), "summary": summary})
     return summary

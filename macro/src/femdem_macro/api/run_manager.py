@@ -17,6 +17,7 @@ from femdem_protocol.scene import parse_scene
 from .config import Settings
 from .executor import Executor
 from .run_store import RunRecord, RunStore
+from .run_views import summary_stop_reason
 from .schemas import RunState
 
 __all__ = ["RunManager", "StateConflict"]
@@ -152,7 +153,8 @@ class RunManager:
                 self._cancels.pop(run_id, None)
         if state is RunState.CANCELLED and self._shutting_down.is_set():
             state, error = RunState.INTERRUPTED, "the API process was stopped while the run was executing"
-        self.store.set_state(run_id, state, error=error, summary=summary)
+        reason = summary_stop_reason(summary) if state is RunState.STOPPED else None
+        self.store.set_state(run_id, state, error=error, summary=summary, reason=reason)
 
     def _call_executor(self, run: RunRecord, cancel: threading.Event,
                        resume: bool) -> tuple[RunState, str | None, dict[str, Any] | None]:
@@ -179,4 +181,9 @@ class RunManager:
             log.exception("run %s failed", run.id)
             return RunState.FAILED, f"{type(exc).__name__}: {exc}", None
         summary = summary if isinstance(summary, dict) else {"result": summary}
-        return (RunState.CANCELLED if cancel.is_set() else RunState.COMPLETED), None, summary
+        if cancel.is_set():
+            return RunState.CANCELLED, None, summary
+        # completed only when the loading program finished: a summary saying otherwise is a stop
+        finished = summary.get("completed", True) is not False
+        return (RunState.COMPLETED if finished else RunState.STOPPED), None, summary
+

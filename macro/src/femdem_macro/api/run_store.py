@@ -22,7 +22,7 @@ from typing import Any
 
 from femdem_protocol.plain import json_default
 
-from .schemas import RunCreate, RunState
+from .schemas import TERMINAL_STATES, RunCreate, RunState
 
 __all__ = ["RunRecord", "StoredEvent", "RunStore", "IdempotencyConflict", "RunNotFound", "COST_KEYS"]
 
@@ -262,12 +262,14 @@ class RunStore:
         return counts
 
     def set_state(self, run_id: str, state: RunState, *, expect: set[RunState] | None = None,
-                  error: str | None = None, summary: dict[str, Any] | None = None) -> bool:
+                  error: str | None = None, summary: dict[str, Any] | None = None,
+                  reason: str | None = None) -> bool:
         """Move a run to ``state`` and record a ``state`` event, atomically.
 
         With ``expect``, the move happens only from one of those states; returns whether it happened.
         Entering ``running`` stamps ``started_at`` (first time) and counts an attempt; a terminal
-        state stamps ``finished_at``.
+        state stamps ``finished_at``. ``reason`` (why a run ``stopped``) goes into the event; the
+        stored run keeps it in its summary.
         """
         with self._transaction() as cur:
             row = cur.execute("SELECT state FROM runs WHERE id = ?", (run_id,)).fetchone()
@@ -282,7 +284,7 @@ class RunStore:
                 sets += ["started_at = COALESCE(started_at, ?)", "attempts = attempts + 1",
                          "finished_at = NULL", "error = NULL"]
                 params.append(now)
-            if state in (RunState.COMPLETED, RunState.FAILED, RunState.CANCELLED):
+            if state in TERMINAL_STATES:
                 sets.append("finished_at = ?")
                 params.append(now)
             if error is not None:
@@ -295,6 +297,8 @@ class RunStore:
             event: dict[str, Any] = {"type": "state", "state": state.value}
             if error is not None:
                 event["error"] = error
+            if reason is not None:
+                event["reason"] = reason
             self._append(cur, run_id, event)
         return True
 

@@ -12,7 +12,7 @@ from typing import Any
 from .run_store import COST_KEYS, RunRecord
 from .schemas import CostBreakdown, CurvePoint, RunPublic, RunState
 
-__all__ = ["run_public", "curve_points", "CURVE_COLUMNS", "curve_csv", "read_results", "ResultsUnavailable",
+__all__ = ["run_public", "stop_reason", "summary_stop_reason", "curve_points", "CURVE_COLUMNS", "curve_csv", "read_results", "ResultsUnavailable",
            "gauss_fields", "gauss_fields_csv"]
 
 CURVE_COLUMNS = ("step", "load_factor", "axial_strain", "deviatoric_stress", "volumetric_strain",
@@ -40,8 +40,21 @@ def run_public(run: RunRecord) -> RunPublic:
         newton_iterations=step.get("newton_iterations"), axial_strain=step.get("axial_strain"),
         deviatoric_stress=step.get("deviatoric_stress"), wall_time_s=step.get("wall_time_s"),
         cost=CostBreakdown(**{k: run.cost.get(k, 0.0) for k in COST_KEYS}),
-        last_event_id=run.last_event_seq, attempts=run.attempts, error=run.error, summary=run.summary,
+        last_event_id=run.last_event_seq, attempts=run.attempts, error=run.error,
+        stop_reason=stop_reason(run), summary=run.summary,
     )
+
+
+def stop_reason(run: RunRecord) -> str | None:
+    """Why a ``stopped`` run ended early (None in any other state)."""
+    return summary_stop_reason(run.summary) if run.state is RunState.STOPPED else None
+
+
+def summary_stop_reason(summary: dict[str, Any] | None) -> str:
+    """The reason an executor's summary gives for a stop: its ``stop.reason``."""
+    stop = (summary or {}).get("stop")
+    reason = stop.get("reason") if isinstance(stop, dict) else None
+    return str(reason) if reason else "the run stopped before the loading program ended (no reason given)"
 
 
 def curve_points(step_events: Iterable[dict[str, Any]]) -> list[CurvePoint]:

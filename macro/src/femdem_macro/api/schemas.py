@@ -28,19 +28,24 @@ __all__ = [
 class RunState(StrEnum):
     """Life cycle of a run held by the API.
 
-    ``queued`` → ``running`` → ``completed`` | ``failed`` | ``cancelled``; a run that was running
-    when the API process died becomes ``interrupted`` at the next start and may be resumed.
+    ``queued`` → ``running`` → ``completed`` | ``stopped`` | ``failed`` | ``cancelled``:
+    ``completed`` only when the loading program finished; ``stopped`` when the run ended early on its
+    own (the step fell below the smallest increment, an inverted element, ...: the reason is in
+    ``stop_reason``, results up to the last converged step are kept); ``failed`` when the executor
+    raised. A run that was running when the API process died becomes ``interrupted`` at the next
+    start and may be resumed.
     """
 
     QUEUED = "queued"
     RUNNING = "running"
     COMPLETED = "completed"
+    STOPPED = "stopped"
     FAILED = "failed"
     CANCELLED = "cancelled"
     INTERRUPTED = "interrupted"
 
 
-TERMINAL_STATES = frozenset({RunState.COMPLETED, RunState.FAILED, RunState.CANCELLED})
+TERMINAL_STATES = frozenset({RunState.COMPLETED, RunState.STOPPED, RunState.FAILED, RunState.CANCELLED})
 
 
 class RunCreate(BaseModel):
@@ -84,7 +89,9 @@ class RunPublic(BaseModel):
     wall_time_s: float | None = Field(None, description="Executor's wall time at the last step, s.")
     last_event_id: int = Field(0, description="Sequence number of the run's latest event.")
     attempts: int = Field(0, description="How many times the run was started (1 + resumes).")
-    error: str | None = None
+    error: str | None = Field(None, description="Why the run failed (state 'failed' or 'interrupted').")
+    stop_reason: str | None = Field(None, description="Why the run stopped before the loading program ended "
+                                    "(state 'stopped'), e.g. 'step below dt_min=... : inverted element ...'.")
     summary: dict[str, Any] | None = Field(None, description="What the executor returned when it finished.")
 
 

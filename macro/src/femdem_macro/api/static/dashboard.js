@@ -2,7 +2,7 @@
 "use strict";
 
 const $ = sel => document.querySelector(sel);
-const TERMINAL = new Set(["completed", "failed", "cancelled"]);
+const TERMINAL = new Set(["completed", "stopped", "failed", "cancelled"]);
 const state = { runs: [], selected: null, source: null, points: [], lastEventId: 0 };
 
 function authHeaders(extra = {}) {
@@ -24,12 +24,17 @@ function runRow(run) {
   const pct = Math.round(100 * (run.progress || 0));
   tr.innerHTML = `
     <td><span class="run-name"></span><span class="run-id">${run.id}</span></td>
-    <td><span class="state ${run.state}">${run.state}</span></td>
+    <td><span class="state ${run.state}">${run.state}</span><span class="run-reason"></span></td>
     <td><span class="bar"><span style="width:${pct}%"></span></span> <span class="pct">${pct}%</span></td>
     <td>${run.step ?? "–"}</td><td>${fmtNum(run.load_factor)}</td><td>${run.newton_iterations ?? "–"}</td>
     <td class="actions"></td>`;
   tr.querySelector(".run-name").textContent = run.name || "(unnamed)";
-  if (run.error) tr.title = run.error;
+  // why a run stopped early or failed is shown in the row itself, not only in a tooltip
+  const reason = run.state === "stopped" ? run.stop_reason : run.error;
+  if (reason) {
+    tr.querySelector(".run-reason").textContent = reason;
+    tr.title = reason;
+  }
   const actions = tr.querySelector(".actions");
   if (run.state === "queued" || run.state === "running" || run.state === "interrupted") {
     actions.append(actionButton("Cancel", "cancel", run.id));
