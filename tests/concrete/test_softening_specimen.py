@@ -1,46 +1,131 @@
 """Bond softening on a reduced specimen (d_min = 4 mm, dense packing, stress scale 7.2) at the
 quasi-static platen velocity 2.5 mm/s (rate-converged, docs/validation.md), against the brittle
-bonds: a post-peak branch in tension instead of a snap-back.  A property of this specimen and seed,
-which is not the same on every host: the dense compaction's last bits differ between hosts and the
-specimen with them (183 discs where the study was made, 181 on an AMD EPYC znver1 host). There the
-tension branch needs r = 5 (r = 3: 4 records, r = 5: 31, peak +3.5 %), and the brittle compression
-collapse rebounds (its 0.9-0.3 "branch" counts the rebound), so compression is not tested here;
-at d_min = 2 mm compression stays a sudden collapse for r <= 30 (docs/validation.md, "Bond
-softening")."""
+bonds, in tension.
+
+The peak and the post-peak branch of one specimen are chaotic: the dense compaction's last bits
+differ between hosts and code paths, and the specimen and its crack with them (seed 1: soft/brittle
+peak ratio 1.13 on an AMD EPYC host, within 5 % where the study was set up; records on the branch
+from 0.9 to 0.3 of the peak 0-34 brittle, 1-52 with r = 5 over seeds 1-8).  So every check here is
+either a property of each realization or judged on a seed ensemble against a band set from the
+spread of a reference ensemble:
+
+    band = reference mean +- K std / sqrt(n),   K = 4,
+
+the 4-sigma band of the mean of ``n`` independent seeds (a new host gives a new realization of each
+seed; a mean of that ensemble leaves the band with probability below 1e-4 for a normal spread).
+Reference ensemble: seeds 1-8 of this test's own cases (mean, sample std over the 8 seeds), printed
+by ``.venv/bin/python tests/concrete/test_softening_specimen.py`` (measured on the plain code path of
+an AMD EPYC host; the -FMA libm and ``NUMBA_CPU_NAME=generic`` paths fall inside the bands).
+"""
+import math
+
 import numpy as np
 import pytest
+from femdem_macro.concrete_ensemble import sample_summary
 from femdem_macro.concrete_softening import curve_energetics
 from femdem_macro.reproduce_concrete import uniaxial_case
 
 V = 2.5e-3
-CASES = {("tension", None), ("tension", 5.0)}
+K = 4.0
+SEEDS = (1, 2, 3, 4, 5, 6)
+SEEDS_SLOW = (1, 2, 3, 4, 5, 6, 7, 8)
+# reference ensemble (seeds 1-8, r = 5 against brittle): mean, sample std
+REF_PEAK_RATIO = (1.140, 0.072)        # peak(r = 5) / peak(brittle), per seed
+REF_KINETIC_RATIO = (0.183, 0.112)     # (kinetic max / platen work)(r = 5) / the same (brittle), per seed
+REF_KINETIC_SOFT = (0.0333, 0.0193)    # kinetic max / platen work, r = 5
+REF_REBOUND_SOFT = (0.106, 0.080)      # largest rise on the branch above its running minimum / peak, r = 5
+# r = 20 (slow test): records between 0.9 and 0.3 of the peak, r = 20 minus brittle, per seed
+REF_RECORDS_GAIN_R20 = (32.1, 19.3)
+
+
+def _band(ref, n):
+    m, s = ref
+    return m - K * s / math.sqrt(n), m + K * s / math.sqrt(n)
+
+
+def _cases(seeds, ratios):
+    out = {}
+    for seed in seeds:
+        for r in ratios:
+            c = uniaxial_case("tension", 4e-3, velocity=V, seed=seed, keep=True, softening=r, stop_fraction=0.1)
+            c.update(curve_energetics(c["_res"], "tension"))
+            c["kinetic_share"] = c["kinetic_max"] / c["platen_work"]
+            out[seed, r] = c
+    return out
+
+
+def _check_realization(c, r):
+    """What every realization has: finite curves, a complete failure (the stress falls below 0.3 of
+    its peak before the final strain, 10 times the strain at the peak), kinetic energy below the
+    platen work that fed it, and with softening bonds strained past their elastic limit."""
+    assert c["finite_all"]
+    assert c["branch"]["reached_lo"]
+    assert 0.0 <= c["kinetic_share"] < 1.0
+    rs = c["_res"]
+    if r is None:
+        assert rs.bond_kappa is None
+    else:
+        assert rs.bond_kappa is not None and np.any(rs.bond_kappa > 1.0)
 
 
 @pytest.fixture(scope="module")
 def runs():
-    out = {}
-    for mode, r in sorted(CASES, key=str):
-        c = uniaxial_case(mode, 4e-3, velocity=V, keep=True, softening=r, stop_fraction=0.1)
-        c.update(curve_energetics(c["_res"], mode))
-        out[mode, r] = c
-    return out
+    return _cases(SEEDS, (None, 5.0))
 
 
-@pytest.mark.parametrize("mode,r,peak_tol", [("tension", 5.0, 0.05)])
-def test_softening_gives_a_post_peak_branch(runs, mode, r, peak_tol):
-    """Softening bonds: at least 15 records between 0.9 and 0.3 of the peak on the descending branch,
-    down to 0.3 of the peak, and 3 times as many as the brittle run's (at most 5 records: the stress
-    drops within a few); peak within
-    ``peak_tol`` of the brittle one; no NaN; the largest kinetic energy below a tenth of the platen work
-    and below half the brittle run's share (less stored energy released dynamically); the branch falls
-    overall (no rebound above its running minimum by more than 0.25 of the peak)."""
-    soft, brit = runs[mode, r], runs[mode, None]
-    rs = soft["_res"]
-    assert brit["branch"]["records"] <= 5
-    assert soft["branch"]["records"] >= max(15, 3 * brit["branch"]["records"]) and soft["branch"]["reached_lo"]
-    assert soft["peak_stress"] == pytest.approx(brit["peak_stress"], rel=peak_tol)
-    assert soft["finite_all"]
-    e_soft = soft["kinetic_max"] / soft["platen_work"]
-    assert e_soft < 0.1 and e_soft < 0.5 * brit["kinetic_max"] / brit["platen_work"]
-    assert soft["branch"]["rebound"] < 0.25
-    assert rs.bond_kappa is not None and np.any((rs.bond_kappa > 1.0) & rs.alive)
+def test_softening_raises_the_peak_and_releases_less_kinetic_energy(runs):
+    """r = 5 against brittle bonds on seeds 1-6 (each realization: :func:`_check_realization`).
+    Ensemble (bands K = 4 around the reference, n = 6): the mean per-seed peak ratio in
+    [1.022, 1.258] (a softening bond keeps carrying load past its strength: the peak rises by 14 %
+    +- 7 %, it is *not* within 5 % of the brittle one as seed 1 happened to be where the study was set
+    up); the mean per-seed ratio of the kinetic share (largest kinetic energy / platen work) below
+    0.366 and the soft share's mean below 0.065 (the old per-run limits 0.5 and 0.1, now on the mean:
+    less stored energy released dynamically); the branch's mean rebound below 0.25 of the peak (it falls
+    overall)."""
+    for (seed, r), c in runs.items():
+        _check_realization(c, r)
+    n = len(SEEDS)
+    ratio = sample_summary([runs[s, 5.0]["peak_stress"] / runs[s, None]["peak_stress"] for s in SEEDS])
+    lo, hi = _band(REF_PEAK_RATIO, n)
+    assert lo > 1.0 and lo <= ratio["mean"] <= hi, ratio
+    kin = sample_summary([runs[s, 5.0]["kinetic_share"] / runs[s, None]["kinetic_share"] for s in SEEDS])
+    assert _band(REF_KINETIC_RATIO, n)[1] < 0.5 and kin["mean"] <= _band(REF_KINETIC_RATIO, n)[1], kin
+    soft = sample_summary([runs[s, 5.0]["kinetic_share"] for s in SEEDS])
+    assert _band(REF_KINETIC_SOFT, n)[1] < 0.1 and soft["mean"] <= _band(REF_KINETIC_SOFT, n)[1], soft
+    reb = sample_summary([runs[s, 5.0]["branch"]["rebound"] for s in SEEDS])
+    assert reb["mean"] < 0.25, reb
+
+
+@pytest.mark.slow
+def test_strong_softening_gives_a_post_peak_branch():
+    """r = 20 against brittle bonds on seeds 1-8: a descending branch instead of a snap-back.  At r = 5
+    the gain in records between 0.9 and 0.3 of the peak is not resolved by the ensemble (paired gain
+    5.8 +- 4.4 records, standard error, seeds 1-8), at r = 20 it is: the mean paired gain inside its band
+    (K = 4, n = 8: at least 4.8 records, reference 32 +- 19) and the soft mean at least 15 records; the
+    largest kinetic energy of the soft runs below 0.05 of the platen work on average (reference 0.003)."""
+    runs = _cases(SEEDS_SLOW, (None, 20.0))
+    for (seed, r), c in runs.items():
+        _check_realization(c, r)
+    gain = sample_summary([runs[s, 20.0]["branch"]["records"] - runs[s, None]["branch"]["records"]
+                           for s in SEEDS_SLOW])
+    lo, hi = _band(REF_RECORDS_GAIN_R20, len(SEEDS_SLOW))
+    assert lo > 0 and lo <= gain["mean"] <= hi, gain
+    assert sample_summary([runs[s, 20.0]["branch"]["records"] for s in SEEDS_SLOW])["mean"] >= 15
+    assert sample_summary([runs[s, 20.0]["kinetic_share"] for s in SEEDS_SLOW])["mean"] < 0.05
+
+
+def reference(seeds=SEEDS_SLOW):
+    """The reference ensemble's (mean, sample std) of every quantity judged above."""
+    runs = _cases(seeds, (None, 5.0, 20.0))
+    per = {"peak_ratio": [runs[s, 5.0]["peak_stress"] / runs[s, None]["peak_stress"] for s in seeds],
+           "kinetic_ratio": [runs[s, 5.0]["kinetic_share"] / runs[s, None]["kinetic_share"] for s in seeds],
+           "kinetic_soft": [runs[s, 5.0]["kinetic_share"] for s in seeds],
+           "rebound_soft": [runs[s, 5.0]["branch"]["rebound"] for s in seeds],
+           "records_gain_r5": [runs[s, 5.0]["branch"]["records"] - runs[s, None]["branch"]["records"] for s in seeds],
+           "records_gain_r20": [runs[s, 20.0]["branch"]["records"] - runs[s, None]["branch"]["records"] for s in seeds]}
+    return {k: (sample_summary(v)["mean"], sample_summary(v)["std"], [round(x, 4) for x in v]) for k, v in per.items()}
+
+
+if __name__ == "__main__":
+    for name, (m, sd, values) in reference().items():
+        print(f"{name}: mean {m:.4g}, std {sd:.3g}, per seed {values}")
