@@ -49,7 +49,7 @@ def test_default_limit_is_one_mebibyte(client, plate_scene) -> None:
 def test_probes(client) -> None:
     assert client.get("/healthz").json() == {"status": "ok"}
     ready = client.get("/readyz")
-    assert ready.status_code == 200 and ready.json()["checks"] == {"database": True, "run_threads": True}
+    assert ready.status_code == 200 and ready.json()["checks"] == {"database": True, "run_threads": True, "broker": True}
 
 
 def test_metrics_in_prometheus_text(client, plate_scene) -> None:

@@ -143,6 +143,7 @@ def test_job_timeout_redispatch_then_fail():
         handle(s, WorkerSeen(t - 0.1, b"w1"))
         _, acts = handle(s, Tick(t))
         assert any(isinstance(a, SendToWorker) and isinstance(a.message, Cancel) for a in acts)
+        handle(s, WorkerReady(t, b"w1"))  # its lease expired: it was told to register again
     assert [f.code for f in failures(acts)] == ["timeout"]
     assert s.stats["timeouts"] == 3
 

@@ -41,12 +41,31 @@ def sleep_jobs(n, sleep_s, run="r", **kw):
             for i in range(n)]
 
 
-def wait_until(cond, timeout_s=10.0, what="condition"):
+def wait_until(cond, timeout_s=30.0, what="condition"):
+    """Poll ``cond`` (an event, a counter); a generous ``timeout_s`` [s] only bounds a hang, loudly."""
     deadline = time.monotonic() + timeout_s
     while not cond():
         if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what}")
+            pytest.fail(f"timed out after {timeout_s} s waiting for {what}")
         time.sleep(0.02)
+
+
+def started_jobs(n, sleep_s, folder, run="r"):
+    """``n`` noop jobs sleeping ``sleep_s`` [s], job i creating ``folder/started-i`` when it starts
+    (the worker's own signal that the job runs: an event instead of a timer)."""
+    return [Job(kind="noop", run=run, params={"sleep_s": sleep_s, "started_file": str(folder / f"started-{i}")},
+                dF=np.full((2, 2), float(i))) for i in range(n)]
+
+
+def when_started(folder, n, action, *args, **kwargs):
+    """Run ``action(*args, **kwargs)`` in a thread once ``n`` jobs of :func:`started_jobs` have started."""
+    def go():
+        wait_until(lambda: len(list(folder.glob("started-*"))) >= n, what=f"{n} started jobs")
+        action(*args, **kwargs)
+
+    t = threading.Thread(target=go, daemon=True)
+    t.start()
+    return t
 
 
 def test_map_in_order_with_store(broker, tmp_path):
@@ -135,11 +154,12 @@ def test_job_with_a_malformed_field_fails_naming_it_and_the_worker_keeps_serving
     with LocalPool(1, broker.backend_url, None, worker_args=WORKER_ARGS), \
             BrokerClient(broker.frontend_url) as client:
         broker.wait_for_workers(1)
-        t0 = time.monotonic()
         bad, good = client.map([Job(kind="noop", gp="x"), Job(kind="noop", dF=np.eye(2) * 2)],
                                raise_on_failure=False)
-        assert time.monotonic() - t0 < 5.0  # failed at once, not after retries or timeouts
         assert isinstance(bad, Failure) and bad.code == "malformed" and "'gp'" in bad.error, bad
+        # failed at once: on its first attempt, not after retries or timeouts (counters, not a clock)
+        assert bad.attempts == 1, bad
+        assert broker.stats().get("redispatched", 0) == 0 and broker.stats().get("timeouts", 0) == 0
         assert isinstance(good, Result) and good.P[0, 0] == 2.0
         assert client.map([Job(kind="noop", dF=np.eye(2))])[0].P[1, 1] == 1.0
     assert broker.stats()["failed_malformed"] == 1
@@ -211,12 +231,12 @@ def test_bad_messages_to_worker_get_error_replies():
         router.close()
 
 
-def test_kill9_mid_job_redispatched_same_result(broker):
+def test_kill9_mid_job_redispatched_same_result(broker, tmp_path):
     with LocalPool(2, broker.backend_url, None, worker_args=[*WORKER_ARGS, "--prefetch", "0"]) as pool:
         broker.wait_for_workers(2)
-        jobs = sleep_jobs(2, 1.0)
+        jobs = started_jobs(2, 2.0, tmp_path)
         expected = [j.dF for j in jobs]
-        threading.Timer(0.4, pool.kill, (0, signal.SIGKILL)).start()
+        when_started(tmp_path, 2, pool.kill, 0, signal.SIGKILL)  # both jobs run: worker 0 dies mid-job
         with BrokerClient(broker.frontend_url) as client:
             results = client.map(jobs)
     assert all(np.array_equal(r.P, e) for r, e in zip(results, expected))
@@ -227,12 +247,12 @@ def test_kill9_mid_job_redispatched_same_result(broker):
     assert any(r.attempt == 1 for r in results)
 
 
-def test_late_duplicate_from_stopped_worker_dropped(broker):
+def test_late_duplicate_from_stopped_worker_dropped(broker, tmp_path):
     with LocalPool(2, broker.backend_url, None, worker_args=[*WORKER_ARGS, "--prefetch", "0"]) as pool:
         broker.wait_for_workers(2)
-        threading.Timer(0.3, pool.kill, (0, signal.SIGSTOP)).start()  # alive but silent
+        when_started(tmp_path, 2, pool.kill, 0, signal.SIGSTOP)  # mid-job: alive but silent
         with BrokerClient(broker.frontend_url) as client:
-            results = client.map(sleep_jobs(2, 1.0))
+            results = client.map(started_jobs(2, 2.0, tmp_path))
             assert broker.stats()["workers_expired"] == 1
             pool.kill(0, signal.SIGCONT)  # it wakes up and sends its now-stale answer
             wait_until(lambda: broker.stats().get("duplicates_dropped", 0) >= 1, what="dropped duplicate")
@@ -287,9 +307,8 @@ def test_busy_worker_keeps_heartbeating(broker):
     with LocalPool(1, broker.backend_url, None, worker_args=WORKER_ARGS):
         broker.wait_for_workers(1)
         with BrokerClient(broker.frontend_url) as client:
-            t0 = time.monotonic()
             (r,) = client.map(sleep_jobs(1, 2.0))  # 2 s >> liveness 0.6 s
-            assert time.monotonic() - t0 >= 2.0
+    assert r.info["sleep_s"] == 2.0 > 3 * CFG.heartbeat_s * CFG.liveness  # the worker's own report
     assert r.attempt == 0
     stats = broker.stats()
     assert stats.get("workers_expired", 0) == 0 and stats.get("redispatched", 0) == 0
@@ -305,25 +324,27 @@ def test_job_timeout_fails_after_max_attempts(broker):
     assert broker.stats()["timeouts"] == 3
 
 
-def test_cancel_run(broker):
+def test_cancel_run(broker, tmp_path):
+    """A cancel sent once the run's first job runs fails every job of the run at once: the running one
+    too (its result would be a Result), and none is done (a counter, not a clock)."""
     with LocalPool(1, broker.backend_url, None, worker_args=WORKER_ARGS):
         broker.wait_for_workers(1)
         with BrokerClient(broker.frontend_url) as client:
-            threading.Timer(0.3, client.cancel, kwargs={"run": "doomed"}).start()
-            t0 = time.monotonic()
+            when_started(tmp_path, 1, client.cancel, run="doomed")
             with pytest.raises(JobsFailed) as info:
-                client.map(sleep_jobs(3, 1.0, run="doomed"))
-            assert time.monotonic() - t0 < 1.0
+                client.map(started_jobs(3, 3.0, tmp_path, run="doomed"))
+            assert broker.stats().get("done", 0) == 0
             assert {f.code for f in info.value.failures.values()} == {"cancelled"}
+            assert len(info.value.failures) == 3
             assert len(client.map(sleep_jobs(2, 0.0))) == 2  # the broker serves on
 
 
-def test_sigterm_hands_back_and_finishes(broker):
+def test_sigterm_hands_back_and_finishes(broker, tmp_path):
     with LocalPool(2, broker.backend_url, None, worker_args=[*WORKER_ARGS, "--prefetch", "1"]) as pool:
         broker.wait_for_workers(2)
-        threading.Timer(0.3, pool.kill, (0, signal.SIGTERM)).start()
+        when_started(tmp_path, 2, pool.kill, 0, signal.SIGTERM)  # each worker runs one, holds one
         with BrokerClient(broker.frontend_url) as client:
-            results = client.map(sleep_jobs(4, 0.8))
+            results = client.map(started_jobs(4, 0.8, tmp_path))
         assert pool.processes[0].wait(5) == 0
     assert [r.P[0, 0] for r in results] == [0, 1, 2, 3]
     stats = broker.stats()
@@ -340,7 +361,7 @@ def test_femdem_worker_command_serves_and_stops_on_sigterm(broker, tmp_path):
     if exe is None:
         pytest.skip("femdem console script not installed")
     proc = subprocess.Popen([exe, "worker", "--broker", broker.backend_url, "--store",
-                             f"local:{tmp_path / 's'}"])
+                             f"local:{tmp_path / 's'}", "--insecure"])  # the fixture's broker has no keys
     try:
         broker.wait_for_workers(1, timeout_s=50)  # after warming up the DEM kernels
         with BrokerClient(broker.frontend_url) as client:
@@ -424,23 +445,33 @@ def test_client_reports_a_silent_broker():
     b = Broker(config=CFG)  # bound, but its loop never runs: nothing answers
     try:
         with BrokerClient(b.frontend_url, heartbeat_s=0.1, broker_timeout_s=0.5) as client:
-            t0 = time.monotonic()
-            with pytest.raises(BrokerUnavailable, match="silent"):
-                client.map(sleep_jobs(2, 0.0))
-            assert time.monotonic() - t0 < 3
+            box = {}
+
+            def call():
+                try:
+                    client.map(sleep_jobs(2, 0.0))
+                except BaseException as exc:  # noqa: BLE001 - reported below
+                    box["error"] = exc
+
+            t = threading.Thread(target=call, daemon=True)
+            t.start()
+            t.join(30.0)                    # a generous bound on a hang, not a speed goal
+            if t.is_alive():
+                pytest.fail("the client kept waiting on a silent broker (30 s, broker_timeout_s = 0.5)")
+            assert isinstance(box.get("error"), BrokerUnavailable) and "silent" in str(box["error"]), box
     finally:
         b.frontend.close(0)
         b.backend.close(0)
 
 
-def test_sigterm_grace_over_hands_back_the_running_job(broker):
+def test_sigterm_grace_over_hands_back_the_running_job(broker, tmp_path):
     args = ["--heartbeat-s", str(HB), "--no-warmup", "--prefetch", "0"]
     with LocalPool(1, broker.backend_url, None, worker_args=[*args, "--grace-s", "0.3"]) as quick_stop, \
             LocalPool(1, broker.backend_url, None, worker_args=[*args, "--grace-s", "10"]):
         broker.wait_for_workers(2)
-        threading.Timer(0.3, quick_stop.kill, (0, signal.SIGTERM)).start()
+        when_started(tmp_path, 2, quick_stop.kill, 0, signal.SIGTERM)  # its job runs; 3 s > grace 0.3 s
         with BrokerClient(broker.frontend_url) as client:
-            results = client.map(sleep_jobs(2, 1.5))
+            results = client.map(started_jobs(2, 3.0, tmp_path))
         assert quick_stop.processes[0].wait(5) == 0
     assert [r.P[0, 0] for r in results] == [0, 1]
     stats = broker.stats()

@@ -105,11 +105,20 @@ def worker(
     name: Annotated[Optional[str], typer.Option(help="Worker name (default: host-pid-random).")] = None,
     health_file: Annotated[str, typer.Option(help="File touched every heartbeat for liveness probes ('' = none).")]
     = "/tmp/femdem-worker.alive",
+    keys: Annotated[Optional[str], typer.Option(help="CURVE key directory written by 'femdem keys' (default: $FEMDEM_KEYS_DIR).")] = None,
+    key_name: Annotated[Optional[str], typer.Option(help="This worker's keypair in --keys (default: client).")] = None,
+    insecure: Annotated[bool, typer.Option("--insecure", help="Connect without CURVE (only to a broker started with --insecure).")] = False,
 ) -> None:
     """Run one stateless DEM worker that serves RVE jobs from a broker (until SIGTERM)."""
+    from .curve import CurveKeyError
+
     mod = _impl("femdem_rve.worker", "femdem-rve")
     try:
-        code = mod.main(broker=broker, store=store, threads=threads, name=name, health_file=health_file or None)
+        code = mod.main(broker=broker, store=store, threads=threads, name=name, health_file=health_file or None,
+                        keys=keys, key_name=key_name, insecure=insecure)
+    except CurveKeyError as exc:
+        err.print(f"[red]error:[/] --keys: {exc}", highlight=False, soft_wrap=True)
+        raise typer.Exit(2) from None
     except Exception as exc:  # noqa: BLE001 - start-up failures (store, broker URL) get one clear line
         ours = type(exc).__module__.split(".")[0] in ("redis", "zmq", "femdem_protocol")
         if not (ours or isinstance(exc, (OSError, ValueError, RuntimeError))):
@@ -127,10 +136,46 @@ def serve(
     workers: Annotated[int, typer.Option(help="Local worker processes to start (0 = none: workers connect; -1 = cores).")] = -1,
     store: Annotated[str, typer.Option(help="Snapshot store URL shared with the workers (default local:DATA/store).")] = "",
     broker: Annotated[str, typer.Option(help="Endpoint bound for workers (tcp://0.0.0.0:5555 for remote ones).")] = "tcp://127.0.0.1:5555",
+    keys: Annotated[Optional[str], typer.Option(help="CURVE key directory of the worker port (default: $FEMDEM_KEYS_DIR; none: ephemeral keys for the local workers).")] = None,
+    insecure: Annotated[bool, typer.Option("--insecure", help="No CURVE authentication on the worker port (trusted networks only).")] = False,
 ) -> None:
     """Serve the REST API and dashboard (the API process hosts the macro driver and the broker)."""
+    from .curve import CurveKeyError
+
     mod = _impl("femdem_macro.api.serve", "femdem-macro")
-    raise typer.Exit(mod.serve(host=host, port=port, data=data, workers=workers, store=store, broker=broker))
+    try:
+        code = mod.serve(host=host, port=port, data=data, workers=workers, store=store, broker=broker, keys=keys,
+                         insecure=insecure)
+    except CurveKeyError as exc:
+        err.print(f"[red]error:[/] --keys: {exc}", highlight=False, soft_wrap=True)
+        raise typer.Exit(2) from None
+    raise typer.Exit(code)
+
+
+@app.command()
+def keys(
+    directory: Annotated[Path, typer.Option("--out", help="Directory to write the keys into (created if missing).")] = Path("keys"),
+    client: Annotated[Optional[list[str]], typer.Option("--client", help="Client keypair name (repeatable; default: client).")] = None,
+    force: Annotated[bool, typer.Option("--force", help="Replace existing keypairs (every peer then needs the new files).")] = False,
+) -> None:
+    """Generate CurveZMQ keys for the broker port: a server keypair and client keypairs (z85 certificates).
+
+    The broker reads server.key_secret and allows every client *.key in the directory; workers read
+    server.key and their own NAME.key_secret. Existing keypairs are kept unless --force.
+    """
+    from .curve import ENV_DIR, CurveKeyError, generate
+
+    try:
+        written = generate(directory, clients=client or ["client"], force=force)
+    except (CurveKeyError, OSError) as exc:
+        err.print(f"[red]error:[/] --out {directory}: {exc}", highlight=False, soft_wrap=True)
+        raise typer.Exit(2) from None
+    for path in written:
+        out.print(f"wrote {path}", highlight=False, soft_wrap=True)
+    if not written:
+        out.print(f"{directory}: the keys exist (--force replaces them)", highlight=False, soft_wrap=True)
+    out.print(f"pass them with --keys {directory} or {ENV_DIR}={directory} (femdem serve, femdem worker)",
+              highlight=False, soft_wrap=True)
 
 
 @app.command()

@@ -55,13 +55,26 @@ class BrokerHost:
     backend : endpoint the workers connect to (bound here, e.g. ``tcp://0.0.0.0:5555``).
     store_url : snapshot store passed to the local workers (the runs use the same one).
     workers : local worker processes (0: none; < 0: one per core).
+    keys, insecure : CURVE key directory of the worker port (default: the environment, see
+        :func:`femdem_protocol.curve.resolve`); without any, ephemeral keys that only the local
+        workers get (an error with ``workers=0``: nobody could connect); ``insecure``: none.
     """
 
-    def __init__(self, backend: str, store_url: str, workers: int) -> None:
-        from femdem_macro.service.broker import Broker
+    def __init__(self, backend: str, store_url: str, workers: int, *, keys: str | None = None,
+                 insecure: bool = False) -> None:
+        from femdem_macro.service.broker import Broker, BrokerConfig, limits_from_env
+        from femdem_protocol import curve as zcurve
 
         self.n_local = workers if workers >= 0 else (os.cpu_count() or 1)
-        self.broker = Broker(f"inproc://femdem-serve-{uuid.uuid4().hex}", backend)
+        self.curve, ephemeral = zcurve.resolve_broker(keys, insecure=insecure)
+        if ephemeral and self.n_local == 0:
+            raise zcurve.CurveKeyError(
+                "--workers 0 waits for remote workers, which need the broker's keys: create them with "
+                f"'femdem keys --out DIR', pass --keys DIR (or {zcurve.ENV_DIR}=DIR) here and to every "
+                "worker; --insecure turns authentication off")
+        limits = limits_from_env()
+        self.broker = Broker(f"inproc://femdem-serve-{uuid.uuid4().hex}", backend,
+                             BrokerConfig(max_capacity=limits.pop("max_capacity")), curve=self.curve, **limits)
         self.store_url = store_url
         self.pool = None
 
@@ -72,7 +85,8 @@ class BrokerHost:
         self.broker.start()
         register_broker(self.broker)
         if self.n_local:
-            self.pool = LocalPool(self.n_local, self.broker.backend_url, self.store_url, respawn=True).start()
+            self.pool = LocalPool(self.n_local, self.broker.backend_url, self.store_url, respawn=True,
+                                  curve=self.curve).start()
         log.info("broker: workers connect to %s (%d local), store %s", self.broker.backend_url,
                  self.n_local, self.store_url)
         return self
@@ -87,7 +101,8 @@ class BrokerHost:
 
 
 def serve(host: str = "127.0.0.1", port: int = 8000, data: Path = Path("out/api"), workers: int = -1,
-          store: str = "", broker: str = "tcp://127.0.0.1:5555") -> int:
+          store: str = "", broker: str = "tcp://127.0.0.1:5555", keys: str | None = None,
+          insecure: bool = False) -> int:
     """Serve the API and the dashboard (``/ui``) with the real executor and a broker; returns the exit status.
 
     Parameters
@@ -98,6 +113,7 @@ def serve(host: str = "127.0.0.1", port: int = 8000, data: Path = Path("out/api"
     store : snapshot store URL shared by the runs and the workers (default ``local:DATA/store``;
         workers on other hosts need a shared store, i.e. Redis)
     broker : endpoint bound for the workers (``tcp://0.0.0.0:5555`` to accept remote workers)
+    keys, insecure : CURVE keys of the worker port (see :class:`BrokerHost`)
 
     Other settings (``FEMDEM_API_TOKEN``, ``FEMDEM_API_MAX_REQUEST_BYTES``, ...) come from the environment.
     """
@@ -106,7 +122,7 @@ def serve(host: str = "127.0.0.1", port: int = 8000, data: Path = Path("out/api"
     store = store or f"local:{Path(data).resolve() / 'store'}"
     previous = _stop_on_sigterm()
     try:
-        with BrokerHost(broker, store, workers) as host_broker:
+        with BrokerHost(broker, store, workers, keys=keys, insecure=insecure) as host_broker:
             settings = Settings(host=host, port=port, data_dir=Path(data), workers=workers, store_url=store,
                                 broker_url=host_broker.broker.frontend_url)
             return run_uvicorn(settings, workers_source=broker_workers_source(host_broker.broker),

@@ -23,7 +23,16 @@ Reliability rules (after the ZeroMQ guide's Paranoid Pirate / Majordomo patterns
   attempt: a late answer from a worker declared dead is dropped (``duplicates_dropped``);
 * a worker's ``Disconnect`` hands jobs back: they are re-dispatched at once, unpenalised;
 * a client silent for ``client_timeout_s`` (it pings while it waits in ``map``) is gone: its
-  outstanding jobs are cancelled so that they do not occupy the workers.
+  outstanding jobs are cancelled so that they do not occupy the workers;
+* a worker's advertised ``capacity`` is clamped to ``max_capacity`` (and ``threads`` to its
+  capacity): a peer announcing ``capacity=100000`` gets no more jobs than a configured worker may hold
+  (``capacity_clamped``);
+* lease: a worker that holds jobs and answers none of them (no result, failure or rejection) for
+  longer than the longest ``timeout_s`` of the jobs it holds (it only heartbeats) loses the lease:
+  it is removed and told to register again (a real worker does at once), its oldest ``threads``
+  jobs count as lost (as timed out: re-run alone) and the rest go back unpenalised
+  (``leases_expired``). A hoarder therefore keeps no job longer than one timeout, and a job is
+  no longer stuck behind a hung job on the same worker.
 """
 from __future__ import annotations
 
@@ -80,6 +89,8 @@ class BrokerConfig:
     liveness: int = 3
     max_attempts: int = 3
     client_timeout_s: float = 30.0
+    #: most jobs in flight on one worker, whatever its Ready says (threads + prefetch of a big host)
+    max_capacity: int = 64
 
     @property
     def expiry_s(self) -> float:
@@ -120,6 +131,7 @@ class WorkerRecord:
     congested: bool = False    # its send queue was full; cleared by its next message
     exclusive: bool = False    # runs a suspect job alone
     queued_for_dispatch: bool = False
+    progress: float = 0.0      # last answer (result, failure, rejection) or first job since idle [s]
 
     @property
     def free(self) -> int:
@@ -348,6 +360,8 @@ def _assign(state: BrokerState, w: WorkerRecord, job: JobRecord, now: float,
     job.status = JobStatus.RUNNING
     job.worker = w.wid
     job.deadline = now + job.timeout_s
+    if not w.inflight:
+        w.progress = now  # the lease starts with its first job
     w.inflight[job.job_id] = None
     w.last_sent = now
     actions.append(SendJob(w.wid, job.job_id, job.attempt, job.frames))
@@ -434,7 +448,10 @@ def _on_ready(state: BrokerState, ev: WorkerReady, actions: list[Action]) -> Non
     old = state.workers.get(ev.wid)
     if old is not None:  # re-registration: the worker dropped whatever it had
         _lose_worker(state, old, "worker re-registered", actions, penalise=False)
-    w = WorkerRecord(ev.wid, ev.name, capacity=max(1, ev.capacity), threads=max(1, ev.threads),
+    capacity = min(max(1, ev.capacity), state.config.max_capacity)
+    if capacity != ev.capacity:
+        state.stats["capacity_clamped"] += 1
+    w = WorkerRecord(ev.wid, ev.name, capacity=capacity, threads=min(max(1, ev.threads), capacity),
                      expires=ev.now + state.config.expiry_s, last_sent=ev.now)
     state.workers[ev.wid] = w
     state.stats["workers_registered"] += 1
@@ -465,6 +482,7 @@ def _on_result(state: BrokerState, ev: WorkerResult, actions: list[Action]) -> N
     if w is None or job is None or job.worker != ev.wid or job.attempt != ev.attempt:
         state.stats["duplicates_dropped"] += 1
         return
+    w.progress = ev.now
     if ev.ok:
         _finish(state, job, JobStatus.DONE)
         state.stats["done"] += 1
@@ -484,6 +502,7 @@ def _on_rejected(state: BrokerState, ev: WorkerRejected, actions: list[Action]) 
     job = state.jobs.get(ev.job_id) if ev.job_id else None
     if w is None or job is None or job.worker != ev.wid:
         return  # an error about something else (a heartbeat it could not read, ...): it is alive
+    w.progress = ev.now
     _fail(state, job, ev.code, f"worker {w.name or ev.wid!r} rejected job {job.job_id}: {ev.message}",
           actions)
 
@@ -501,6 +520,28 @@ def _lose_worker(state: BrokerState, w: WorkerRecord, why: str, actions: list[Ac
         if job is not None:
             _requeue(state, job, lost=job_id in running, code="poison", why=f"{why} ({w.name})",
                      actions=actions, suspect=penalise)
+    w.inflight.clear()
+
+
+def _expire_lease(state: BrokerState, w: WorkerRecord, now: float, lease: float,
+                  actions: list[Action]) -> None:
+    """``w`` held jobs without answering any for longer than ``lease`` [s]: take them away (its
+    oldest ``threads`` count as lost, the rest go back unpenalised) and make it register again."""
+    state.stats["leases_expired"] += 1
+    held = list(w.inflight)
+    actions.append(SendToWorker(w.wid, Cancel(jobs=held)))
+    actions.append(SendToWorker(w.wid, Disconnect(
+        reason=f"lease expired: {len(held)} jobs held without an answer for {now - w.progress:.1f} s "
+               f"(> timeout_s {lease:g}); register again", final=True)))
+    state.workers.pop(w.wid, None)
+    running = set(held[: w.threads])
+    for job_id in reversed(held):  # appendleft in reverse: the jobs keep their order
+        job = state.jobs.get(job_id)
+        if job is not None:
+            lost = job_id in running  # as a timed-out attempt: counted, and re-run alone
+            state.stats["timeouts"] += lost
+            _requeue(state, job, lost=lost, code="timeout", suspect=lost, actions=actions,
+                     why=f"attempt exceeded timeout_s={job.timeout_s} (lease of {w.name or w.wid!r} expired)")
     w.inflight.clear()
 
 
@@ -550,6 +591,10 @@ def _on_tick(state: BrokerState, ev: Tick, actions: list[Action]) -> None:
     for w in [w for w in state.workers.values() if w.expires < now]:
         state.stats["workers_expired"] += 1
         _lose_worker(state, w, "worker missed its heartbeats", actions, penalise=True)
+    for w in [w for w in state.workers.values() if w.inflight]:
+        lease = max((j.timeout_s for j in (state.jobs.get(i) for i in w.inflight) if j is not None), default=0.0)
+        if lease and now - w.progress > lease:
+            _expire_lease(state, w, now, lease, actions)
     for w in list(state.workers.values()):
         overdue = [j for j in (state.jobs.get(i) for i in w.inflight) if j is not None and j.deadline < now]
         if overdue:

@@ -11,20 +11,31 @@ Usage::
 ``window`` unanswered at a time; the broker is pinged while waiting and a silent broker raises
 :class:`BrokerUnavailable`. A client is used from one thread; :meth:`cancel` may be called from any
 thread (it uses its own socket).
+
+Replies are decoded by the total decoder of :mod:`femdem_protocol.wire`: a malformed reply that
+names one of the call's jobs fails that job; any other malformed reply is counted
+(``stats["rejected_messages"]``), logged at most once a minute and dropped, never raised. The
+socket sets ``ZMQ_MAXMSGSIZE`` and, with ``curve`` keys on a TCP/IPC endpoint, is a CURVE client.
 """
 from __future__ import annotations
 
 import dataclasses
+import logging
 import time
 import uuid
 from collections.abc import Sequence
 
 import zmq
 
+from femdem_protocol import curve as zcurve
 from femdem_protocol.messages import Cancel, Error, Failure, Heartbeat, Job, Result
-from femdem_protocol.wire import ProtocolError, decode, decode_many, encode, encode_many
+from femdem_protocol.peer_log import PeerLog
+from femdem_protocol.wire import (MAX_HEADER_BYTES, MAX_MESSAGE_BYTES, ProtocolError, decode, decode_many,
+                                  encode, encode_many)
 
 __all__ = ["BrokerClient", "JobsFailed", "BrokerUnavailable"]
+
+log = logging.getLogger(__name__)
 
 _FIRST_BATCH = 4  # jobs in the first message of a map() call
 _FIRST_YIELD_S = 2e-4  # pause after it, for a broker thread in this process to dispatch them [s]
@@ -83,12 +94,17 @@ class BrokerClient:
         the rest: a broker embedded in this process (a thread) needs the GIL to dispatch the first
         jobs, and would otherwise wait until the rest are encoded (~6 us per job). The rest are
         needed only when the first job is done. 0: no pause.
+    curve : CURVE keys (client half) for a TCP/IPC broker started with keys; ignored for
+        ``inproc://`` (same process).
+    max_message_bytes : replies larger than this are dropped (the socket's ZMQ_MAXMSGSIZE is this
+        + 1 MiB).
     """
 
     def __init__(self, url: str, *, name: str | None = None, window: int = 4096, batch: int = 64,
                  heartbeat_s: float = 1.0, broker_timeout_s: float = 10.0,
                  context: zmq.Context | None = None, first_batch: int = _FIRST_BATCH,
-                 first_yield_s: float = _FIRST_YIELD_S) -> None:
+                 first_yield_s: float = _FIRST_YIELD_S, curve: zcurve.CurveKeys | None = None,
+                 max_message_bytes: int = MAX_MESSAGE_BYTES) -> None:
         self.url = url
         self.name = name or f"drv-{uuid.uuid4().hex[:8]}"
         self.window = window
@@ -104,7 +120,14 @@ class BrokerClient:
         self.sock.setsockopt(zmq.SNDHWM, 100_000)
         self.sock.setsockopt(zmq.RCVHWM, 100_000)
         self.sock.setsockopt(zmq.IDENTITY, self.name.encode())
+        self.max_message_bytes = max_message_bytes
+        self.sock.setsockopt(zmq.MAXMSGSIZE, max_message_bytes + MAX_HEADER_BYTES)
+        self.curve = curve if not url.startswith("inproc://") else None
+        if self.curve is not None:
+            zcurve.secure_client(self.sock, self.curve)
         self.sock.connect(url)
+        self.stats = {"rejected_messages": 0}
+        self._peer_log = PeerLog(log)
 
     def close(self) -> None:
         """Close the socket."""
@@ -129,8 +152,9 @@ class BrokerClient:
         while (left := deadline - time.monotonic()) > 0:
             if self.sock.poll(left * 1000):
                 try:
-                    msg = decode(self.sock.recv_multipart(copy=False))
-                except ProtocolError:
+                    msg = decode(self.sock.recv_multipart(copy=False), self.max_message_bytes)
+                except ProtocolError as exc:
+                    self._rejected(exc)
                     continue
                 if isinstance(msg, Heartbeat) and msg.id == rid:
                     return True
@@ -184,11 +208,12 @@ class BrokerClient:
                 except zmq.Again:
                     break
                 last_heard = time.monotonic()
-                for msg, _ in decode_many(frames):
+                for msg, _ in decode_many(frames, self.max_message_bytes):
                     if isinstance(msg, ProtocolError):  # the broker checked only the envelope:
                         i = index.get(msg.request_id)   # a malformed result fails its job
-                        if i is None:
-                            raise msg
+                        if i is None:  # about no job of this call: count, log, drop
+                            self._rejected(msg)
+                            continue
                         msg = Error(id=msg.request_id, code=msg.code, message=f"malformed answer: {msg}")
                     i = index.get(msg.id)
                     if isinstance(msg, Heartbeat) or i is None or out[i] is not None:
@@ -206,10 +231,16 @@ class BrokerClient:
             raise JobsFailed(failures, [None if i in failures else r for i, r in enumerate(out)])
         return out  # type: ignore[return-value]
 
+    def _rejected(self, exc: ProtocolError) -> None:
+        self.stats["rejected_messages"] += 1
+        self._peer_log.warn(self.url, "rejected reply from the broker at %s: %s", self.url, exc)
+
     def cancel(self, run: str = "", jobs: Sequence[str] = ()) -> None:
         """Cancel the outstanding jobs of ``run`` and/or the given job ids (any client's)."""
         sock = self._ctx.socket(zmq.DEALER)
         sock.setsockopt(zmq.LINGER, 2000)
+        if self.curve is not None:
+            zcurve.secure_client(sock, self.curve)
         try:
             sock.connect(self.url)
             sock.send_multipart(encode(Cancel(id=self.new_id(), run=run, jobs=list(jobs))))

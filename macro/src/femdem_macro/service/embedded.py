@@ -16,14 +16,21 @@ import os
 import uuid
 from collections.abc import Sequence
 
+from femdem_protocol import curve as zcurve
 from femdem_protocol.store import SnapshotStore, open_store
 
-from .broker import Broker
+from .broker import Broker, limits_from_env
 from .broker_state import BrokerConfig
 from .client import BrokerClient
 from .local_pool import LocalPool
 
 __all__ = ["EmbeddedService"]
+
+
+def _limits() -> dict:
+    limits = limits_from_env()
+    limits.pop("max_capacity")  # part of BrokerConfig
+    return limits
 
 
 class EmbeddedService:
@@ -37,17 +44,24 @@ class EmbeddedService:
     config : broker configuration.
     worker_args : extra ``python -m femdem_rve.worker`` arguments.
     ready_timeout_s : how long to wait for the workers to warm up and register [s].
+    curve : CURVE keys of the backend port; ``"auto"`` (default): the configured ones
+        (``FEMDEM_KEYS_DIR``, ...: remote workers holding them may join) or else fresh ephemeral keys
+        that only the local workers get; None (or ``FEMDEM_INSECURE=1`` with ``"auto"``): no
+        authentication.
     """
 
     def __init__(self, n_workers: int | None = None, store_url: str = "local:out/store", *,
                  backend: str = "tcp://127.0.0.1:*", config: BrokerConfig | None = None,
-                 worker_args: Sequence[str] = (), ready_timeout_s: float = 300.0) -> None:
+                 worker_args: Sequence[str] = (), ready_timeout_s: float = 300.0, curve="auto") -> None:
         self.n_workers = n_workers if n_workers is not None else (os.cpu_count() or 1)
         self.store_url = store_url
         self.backend = backend
         self.config = config
         self.worker_args = list(worker_args)
         self.ready_timeout_s = ready_timeout_s
+        if curve == "auto":
+            curve, _ = zcurve.resolve_broker()
+        self.curve = curve
         self.broker: Broker | None = None
         self.pool: LocalPool | None = None
         self.client: BrokerClient | None = None
@@ -55,10 +69,11 @@ class EmbeddedService:
 
     def __enter__(self) -> "EmbeddedService":
         self.store = open_store(self.store_url)
-        self.broker = Broker(f"inproc://femdem-broker-{uuid.uuid4().hex}", self.backend, self.config).start()
+        self.broker = Broker(f"inproc://femdem-broker-{uuid.uuid4().hex}", self.backend, self.config,
+                             curve=self.curve, **_limits()).start()
         try:
             self.pool = LocalPool(self.n_workers, self.broker.backend_url, self.store_url,
-                                  worker_args=self.worker_args, respawn=True).start()
+                                  worker_args=self.worker_args, respawn=True, curve=self.curve).start()
             self.broker.wait_for_workers(self.n_workers, self.ready_timeout_s)
             self.client = BrokerClient(self.broker.frontend_url)
         except BaseException:

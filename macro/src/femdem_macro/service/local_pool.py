@@ -34,16 +34,25 @@ class LocalPool:
     worker_args : extra command-line arguments for ``python -m femdem_rve.worker``.
     env : extra environment variables (e.g. ``FEMDEM_WORKER_EXTRA_KINDS`` in tests).
     respawn : restart workers that exit while the pool is open.
+    curve : CURVE keys of the broker (its client half is handed to the workers in their
+        environment, never on the command line); None: the workers connect with ``--insecure``.
     """
 
     def __init__(self, n: int, broker_url: str, store_url: str | None = None, *,
                  worker_args: Sequence[str] = (), env: Mapping[str, str] | None = None,
-                 respawn: bool = False, respawn_delay_s: float = 0.2, stop_timeout_s: float = 10.0) -> None:
+                 respawn: bool = False, respawn_delay_s: float = 0.2, stop_timeout_s: float = 10.0,
+                 curve=None) -> None:
+        from femdem_protocol import curve as zcurve
+
         self.n = n
         self.broker_url = broker_url
         self.store_url = store_url
         self.worker_args = list(worker_args)
-        self.env = {**os.environ, **(env or {})}
+        self.env = {k: v for k, v in {**os.environ, **(env or {})}.items()
+                    if not k.startswith("FEMDEM_CURVE_") and k not in (zcurve.ENV_DIR, zcurve.ENV_INSECURE)}
+        self.curve = curve
+        if curve is not None:
+            self.env.update(zcurve.to_env(curve))
         self.respawn = respawn
         self.respawn_delay_s = respawn_delay_s
         self.stop_timeout_s = stop_timeout_s
@@ -62,6 +71,8 @@ class LocalPool:
                "--parent-pid", str(os.getpid())]
         if self.store_url:
             cmd += ["--store", self.store_url]
+        if self.curve is None:
+            cmd.append("--insecure")
         return cmd + self.worker_args
 
     def _spawn(self) -> subprocess.Popen:

@@ -74,12 +74,27 @@ def _watch_parent(worker: Worker, parent_pid: int, period_s: float) -> None:
     worker.request_stop()
 
 
+def _keys(directory: str | None, name: str | None, insecure: bool):
+    """This worker's CURVE keys (see :func:`main`)."""
+    from femdem_protocol import curve
+
+    found = curve.resolve("client", directory=directory, insecure=insecure, name=name)
+    if found is None and not (insecure or curve.is_insecure_env()):
+        raise curve.CurveKeyError(
+            f"no CURVE keys: pass --keys DIR (written by 'femdem keys') or set {curve.ENV_DIR}=DIR; "
+            f"--insecure connects without authentication (only to a broker started with --insecure)")
+    if found is None:
+        log.warning("connecting to the broker without CURVE authentication (--insecure)")
+    return found
+
+
 def main(broker: str, store: str | None, *, threads: int = 1, prefetch: int = 1,
          name: str | None = None, heartbeat_s: float = 1.0, liveness: int = 3,
          grace_s: float = 30.0, extra_kinds: Sequence[str] = (), warmup: bool = True,
          trial_ttl_s: float | None = 24 * 3600.0,
          health_file: str | None = DEFAULT_HEALTH_FILE, result_delay_s: float = 0.005,
-         write_behind: bool = False, parent_pid: int | None = None) -> int:
+         write_behind: bool = False, parent_pid: int | None = None, keys: str | None = None,
+         key_name: str | None = None, insecure: bool = False) -> int:
     """Run one worker until SIGTERM/SIGINT, then hand back unstarted jobs and finish running ones.
 
     Parameters
@@ -100,6 +115,11 @@ def main(broker: str, store: str | None, *, threads: int = 1, prefetch: int = 1,
     parent_pid : stop as on SIGTERM once the worker's parent process is no longer this pid (it
         died; checked every ``heartbeat_s``): local workers of a killed driver do not live on,
         reconnecting to its broker forever. None: no watch.
+    keys, key_name, insecure : CURVE key directory (``femdem keys``) and the name of this worker's
+        keypair in it (default ``client``); without them the keys come from the environment
+        (:func:`femdem_protocol.curve.resolve`). No keys at all is an error unless ``insecure``
+        (or ``FEMDEM_INSECURE=1``) asks for plain TCP: raises
+        :class:`~femdem_protocol.curve.CurveKeyError` (after the store was opened).
 
     Returns the process exit code (0 after a graceful stop).
     """
@@ -109,6 +129,7 @@ def main(broker: str, store: str | None, *, threads: int = 1, prefetch: int = 1,
                     heartbeat_s=heartbeat_s, liveness=liveness, grace_s=grace_s,
                     extra_kinds=extra_kinds, trial_ttl_s=trial_ttl_s, health_file=health_file or None,
                     result_delay_s=result_delay_s, write_behind=write_behind)
+    worker.curve = _keys(keys, key_name, insecure)
 
     def _stop(signum: int, _frame: object) -> None:
         log.info("signal %d: stopping after the running job", signum)

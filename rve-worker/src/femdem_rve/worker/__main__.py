@@ -31,15 +31,26 @@ def cli(argv: list[str] | None = None) -> None:
     p.add_argument("--parent-pid", type=int, default=None,
                    help="stop (gracefully) when this process is no longer the worker's parent: local "
                         "workers of a driver that died without stopping them do not outlive it")
+    p.add_argument("--keys", default=None, help="CURVE key directory written by 'femdem keys' "
+                                                "(default: $FEMDEM_KEYS_DIR or the FEMDEM_CURVE_* variables)")
+    p.add_argument("--key-name", default=None, help="this worker's keypair in --keys (default: client)")
+    p.add_argument("--insecure", action="store_true", help="connect without CURVE (broker started with --insecure)")
     p.add_argument("--no-warmup", action="store_true")
     p.add_argument("--log-level", default="WARNING")
     a = p.parse_args(argv)
     logging.basicConfig(level=a.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    raise SystemExit(main(a.broker, a.store, threads=a.threads, prefetch=a.prefetch, name=a.name,
-         heartbeat_s=a.heartbeat_s, liveness=a.liveness, grace_s=a.grace_s,
-         extra_kinds=a.extra_kinds, warmup=not a.no_warmup,
+    from femdem_protocol.curve import CurveKeyError
+
+    try:
+        code = main(a.broker, a.store, threads=a.threads, prefetch=a.prefetch, name=a.name,
+                    heartbeat_s=a.heartbeat_s, liveness=a.liveness, grace_s=a.grace_s,
+                    extra_kinds=a.extra_kinds, warmup=not a.no_warmup,
                     trial_ttl_s=a.trial_ttl_s or None, health_file=a.health_file or None,
-                    result_delay_s=a.result_delay_s, write_behind=a.write_behind, parent_pid=a.parent_pid))
+                    result_delay_s=a.result_delay_s, write_behind=a.write_behind, parent_pid=a.parent_pid,
+                    keys=a.keys, key_name=a.key_name, insecure=a.insecure)
+    except CurveKeyError as exc:
+        p.error(str(exc))
+    raise SystemExit(code)
 
 
 if __name__ == "__main__":

@@ -21,6 +21,13 @@ handed back at once (``Disconnect(final=False, handback=...)``), running ones (i
 whose snapshot is being written) are finished within ``grace_s`` and answered, then a final
 ``Disconnect`` is sent. Snapshots are only ever written by the store's atomic ``put``, so an
 interrupted job never leaves a half-written snapshot.
+
+Hostile input on the socket: every message from the broker is decoded by the total decoder of
+:mod:`femdem_protocol.wire`; a malformed one is counted (``stats["rejected_messages"]``), logged at
+most once a minute (:class:`~femdem_protocol.peer_log.PeerLog`) and answered with an ``Error``. The
+DEALER socket sets ``ZMQ_MAXMSGSIZE`` (``max_frame_bytes``: a larger frame disconnects the peer
+before it is allocated), a message over ``max_message_bytes`` is dropped frame by frame, and with
+``curve`` keys the socket is a CURVE client that talks only to the broker holding the server key.
 """
 from __future__ import annotations
 
@@ -37,10 +44,12 @@ from typing import Any
 
 import zmq
 
+from femdem_protocol import curve as zcurve
 from femdem_protocol.messages import (Cancel, Disconnect, Error, Failure, Heartbeat, Job, Message,
                                       Ready)
 from femdem_protocol.store import SnapshotStore, open_store
-from femdem_protocol.wire import MAX_MESSAGE_BYTES, ProtocolError, decode_many, encode
+from femdem_protocol.peer_log import PeerLog
+from femdem_protocol.wire import MAX_HEADER_BYTES, MAX_MESSAGE_BYTES, ProtocolError, decode_many, encode
 
 from .kinds import (Deferred, JobContext, JobFn, JobKindUnavailable, RetryableJobError,
                     load_kinds)
@@ -81,6 +90,10 @@ class Worker:
     write_behind : complete ``dem`` jobs (checks, trial-snapshot write, result) in a writer thread,
         the result sent after the write (see the module docstring); False (default): in the
         compute thread.
+    max_message_bytes, max_frame_bytes : limits of one message from the broker (all its frames;
+        larger: dropped) and of one frame (``ZMQ_MAXMSGSIZE``; default ``max_message_bytes`` + 1 MiB).
+    curve : CURVE keys (client half: the server's public key and this worker's keypair); None:
+        plain TCP (only an ``--insecure`` broker accepts it).
     """
 
     def __init__(self, broker: str, store: str | SnapshotStore | None = None, *,
@@ -91,8 +104,12 @@ class Worker:
                  trial_ttl_s: float | None = 24 * 3600.0,
                  max_message_bytes: int = MAX_MESSAGE_BYTES, context: zmq.Context | None = None,
                  health_file: str | os.PathLike | None = None, result_delay_s: float = 0.005,
-                 write_behind: bool = False) -> None:
+                 write_behind: bool = False, max_frame_bytes: int | None = None,
+                 curve: zcurve.CurveKeys | None = None) -> None:
         self.broker = broker
+        self.curve = curve
+        self.max_frame_bytes = max_frame_bytes or max_message_bytes + MAX_HEADER_BYTES
+        self._peer_log = PeerLog(log)
         self.health_file = os.fspath(health_file) if health_file else None
         self._last_touch = 0.0
         self._health_warned = False
@@ -128,7 +145,8 @@ class Worker:
         self._stop = threading.Event()
         self._connections = 0
         self.sock: zmq.Socket | None = None
-        self.stats = {"jobs_done": 0, "jobs_failed": 0, "reconnects": 0, "rejected_messages": 0}
+        self.stats = {"jobs_done": 0, "jobs_failed": 0, "reconnects": 0, "rejected_messages": 0,
+                      "oversized_dropped": 0, "handler_errors": 0}
 
     # --- control ---------------------------------------------------------------------------------
 
@@ -297,6 +315,9 @@ class Worker:
         self.sock.setsockopt(zmq.IDENTITY, f"{self.name}/{self._connections}".encode())
         self.sock.setsockopt(zmq.SNDHWM, 100_000)
         self.sock.setsockopt(zmq.RCVHWM, 100_000)
+        self.sock.setsockopt(zmq.MAXMSGSIZE, self.max_frame_bytes)
+        if self.curve is not None:
+            zcurve.secure_client(self.sock, self.curve)
         self.sock.connect(self.broker)
         self._poller.register(self.sock, zmq.POLLIN)
         self._out = []
@@ -444,17 +465,44 @@ class Worker:
         assert self.sock is not None
         while True:
             try:
-                frames = self.sock.recv_multipart(zmq.NOBLOCK)
+                frames = self._recv()
             except zmq.Again:
                 return
             self._last_recv = time.monotonic()
+            if frames is None:
+                self.stats["oversized_dropped"] += 1
+                self._reject(ProtocolError(f"message exceeds the limit of {self.max_message_bytes} bytes",
+                                           code="oversized"))
+                continue
             for msg, _ in decode_many(frames, self.max_message_bytes):
                 if isinstance(msg, ProtocolError):
-                    self.stats["rejected_messages"] += 1
-                    log.warning("rejected message from broker: %s", msg)
-                    self._send(Error(id=msg.request_id, code=msg.code, message=str(msg)))
-                else:
+                    self._reject(msg)
+                    continue
+                try:
                     self._on_message(msg)
+                except Exception:  # a bug, not the broker's input: drop this message, keep serving
+                    self.stats["handler_errors"] += 1
+                    log.exception("worker: error handling %s %r (message dropped)", msg.op, msg.id)
+
+    def _recv(self) -> list[Any] | None:
+        """One multipart message from the broker, frame by frame; None (its frames discarded as
+        they arrive) once they add up to more than ``max_message_bytes``."""
+        frames = [self.sock.recv(zmq.NOBLOCK)]
+        total = len(frames[0])
+        over = total > self.max_message_bytes
+        while self.sock.getsockopt(zmq.RCVMORE):
+            frame = self.sock.recv()  # the parts of a message arrive together: no wait here
+            if not over:
+                total += len(frame)
+                over = total > self.max_message_bytes
+                if not over:
+                    frames.append(frame)
+        return None if over else frames
+
+    def _reject(self, exc: ProtocolError) -> None:
+        self.stats["rejected_messages"] += 1
+        self._peer_log.warn("broker", "rejected message from the broker: %s", exc)
+        self._send(Error(id=exc.request_id, code=exc.code, message=str(exc)[:1000]))
 
     def _on_message(self, msg: Message) -> None:
         if isinstance(msg, Job):

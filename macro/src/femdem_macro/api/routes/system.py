@@ -24,13 +24,17 @@ def healthz() -> dict:
 
 
 @probes.get("/readyz", responses={503: {"description": "Not ready."}})
-def readyz(store: StoreDep, manager: ManagerDep) -> JSONResponse:
-    """Readiness: the run database answers and the execution threads are alive."""
-    checks = {"database": True, "run_threads": manager.alive}
+def readyz(store: StoreDep, manager: ManagerDep, workers_source: WorkersSourceDep) -> JSONResponse:
+    """Readiness: the run database answers, the execution threads and the broker loop are alive."""
+    checks = {"database": True, "run_threads": manager.alive, "broker": True}
     try:
         store.count_by_state()
     except Exception:  # any database failure means not ready
         checks["database"] = False
+    try:
+        workers_source()  # a broker whose loop died raises BrokerStopped here
+    except Exception:
+        checks["broker"] = False
     ready = all(checks.values())
     return JSONResponse({"status": "ready" if ready else "not ready", "checks": checks},
                         status_code=200 if ready else 503)
