@@ -6,7 +6,6 @@ import json
 import subprocess
 import sys
 import threading
-import time
 from pathlib import Path
 
 import pytest
@@ -150,14 +149,27 @@ def test_redis_commit_survives_kill_and_restart(redis_server):
 
 
 @pytest.mark.redis
-def test_redis_calls_retry_while_server_restarts(redis_server):
+def test_redis_calls_retry_while_server_restarts(redis_server, monkeypatch):
+    """A command sent while the server is down fails, backs off and succeeds once the server is back:
+    the server is restarted from inside the client's first backoff (``ExponentialBackoff.compute``, called
+    once per failed attempt by redis' retry loop), so the count of failed attempts, not a clock, shows
+    that the call retried."""
+    from redis.backoff import ExponentialBackoff
+
     s = open_store(redis_server.url)
     s.put(key(0, 1), b"v")
     redis_server.kill()
-    threading.Timer(0.5, redis_server.start).start()
-    t0 = time.monotonic()
-    assert s.get(key(0, 1)) == b"v"  # blocks in backoff until the server is back
-    assert time.monotonic() - t0 >= 0.3
+    compute, failures = ExponentialBackoff.compute, []
+
+    def restart_on_first_failure(self, n):
+        failures.append(n)
+        if len(failures) == 1:
+            redis_server.start()            # waits until the server answers PING
+        return compute(self, n)
+
+    monkeypatch.setattr(ExponentialBackoff, "compute", restart_on_first_failure)
+    assert s.get(key(0, 1)) == b"v"        # retried until the server was back
+    assert failures and failures[0] == 1, failures
     s.close()
 
 
