@@ -9,7 +9,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from femdem_protocol.scene import TwoScaleScene
+from femdem_protocol.input_files import resolve_local
+from femdem_protocol.scene import FieldError, SceneError, TwoScaleScene
 from femdem_protocol.scene.macro import AnalyticMaterial, FileMesh
 
 from .fe import DisplacementBC, Mesh, NewtonSettings, Pressure, Program, SteppingSettings, read_mesh, rectangle
@@ -26,15 +27,16 @@ def build_mesh(scene: TwoScaleScene, base_dir: Path = Path(".")) -> Mesh:
     """The scene's mesh; a file mesh's relative path resolves against ``base_dir`` (the scene's folder)."""
     m = scene.macro.mesh
     if isinstance(m, FileMesh):
-        path = Path(m.path)
-        if not path.is_absolute():
-            path = base_dir / path
-        if not path.exists():
-            raise ValueError(f"macro.mesh.path: file not found: {path}")
-        mesh = read_mesh(str(path))
+        path = resolve_local(m.path, "macro.mesh.path", base_dir)
+        try:
+            mesh = read_mesh(str(path))
+        except Exception as exc:  # meshio raises many kinds; the message must name the field, not the path
+            reason = str(exc).replace(str(path), repr(m.path))
+            raise SceneError([FieldError("macro.mesh.path", f"cannot read the mesh: {type(exc).__name__}: "
+                                                            f"{reason[:300]}")]) from None
         want = _ELEMENT[scene.macro.element]
         if mesh.cell_type != want:
-            raise ValueError(f"macro.element: scene says {scene.macro.element} but {path} has {mesh.cell_type} cells")
+            raise ValueError(f"macro.element: scene says {scene.macro.element} but {m.path!r} has {mesh.cell_type} cells")
         return mesh
     notch = (m.notch_width, m.notch_depth) if m.notch_depth > 0 else None
     return rectangle(m.width, m.height, m.nx, m.ny, _ELEMENT[scene.macro.element], origin=m.origin, notch=notch)

@@ -13,9 +13,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from femdem_protocol.input_files import resolve_local
+from femdem_protocol.scene import FieldError, SceneError
 
 from .packing import prepare_rve
-from .packing_io import read_packing_csv
+from .packing_io import parse_packing_csv
 from .params import DemParams
 from .sieve import fuller_curve, sample_diameters
 from .state import RveState
@@ -101,13 +103,16 @@ def prepare_from_scene(scene, seed_offset: int = 0, base_dir: Path | None = None
     source = "generated"
     packing_sha256 = None
     if prep.packing_file is not None:
-        path = Path(prep.packing_file)
-        if not path.is_absolute() and base_dir is not None:
-            path = Path(base_dir) / path
-        initial = read_packing_csv(path)
+        field = "material.preparation.packing_file"
+        path = resolve_local(prep.packing_file, field, Path(base_dir) if base_dir is not None else Path("."))
+        blob = path.read_bytes()
+        try:
+            initial = parse_packing_csv(blob)
+        except ValueError as exc:
+            raise SceneError([FieldError(field, str(exc))]) from None
         n = int(initial[2].shape[0])
         source = str(path)
-        packing_sha256 = hashlib.sha256(path.read_bytes()).hexdigest()
+        packing_sha256 = hashlib.sha256(blob).hexdigest()
     else:
         n = int(mat.n_grains) if mat.n_grains is not None else _grains_for_cell(mat, sieve, seed)
     t0 = time.perf_counter()

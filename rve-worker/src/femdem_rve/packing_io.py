@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["read_packing_csv", "write_packing_csv"]
+__all__ = ["read_packing_csv", "parse_packing_csv", "write_packing_csv"]
 
 
 def write_packing_csv(path, h: np.ndarray, x: np.ndarray, radius: np.ndarray) -> None:
@@ -30,34 +30,53 @@ def write_packing_csv(path, h: np.ndarray, x: np.ndarray, radius: np.ndarray) ->
 
 
 def read_packing_csv(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Return ``(h (2, 2), s (n, 2) reduced in [0, 1), radius (n,))``; ValueError if the
-    cell line is missing or a row is malformed."""
+    """Return ``(h (2, 2), s (n, 2) reduced in [0, 1), radius (n,))`` of the file at ``path``;
+    ValueError (naming the line, not the file) if the cell line is missing or a row is malformed."""
+    return parse_packing_csv(Path(path).read_bytes())
+
+
+def _numbers(text: str, k: int, count: int, what: str) -> list[float]:
+    try:
+        v = [float(q) for q in text]
+    except ValueError:
+        raise ValueError(f"line {k}: {what} must be numbers") from None
+    if len(v) != count:
+        raise ValueError(f"line {k}: {what} needs {count} numbers, got {len(v)}")
+    if not all(np.isfinite(v)):
+        raise ValueError(f"line {k}: {what} must be finite numbers")
+    return v
+
+
+def parse_packing_csv(blob: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`read_packing_csv` of the file's bytes (UTF-8 text)."""
+    try:
+        text = blob.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"not UTF-8 text (byte {exc.start})") from None
     h = None
     rows = []
-    for k, line in enumerate(Path(path).read_text().splitlines(), start=1):
+    for k, line in enumerate(text.splitlines(), start=1):
         t = line.strip()
         if not t:
             continue
         if t.startswith("#"):
             body = t[1:].strip()
             if body.lower().startswith("cell:"):
-                v = [float(q) for q in body[5:].replace(",", " ").split()]
-                if len(v) != 4:
-                    raise ValueError(f"{path}:{k}: '# cell:' needs 4 numbers a_x a_y b_x b_y")
+                v = _numbers(body[5:].replace(",", " ").split(), k, 4, "'# cell: a_x a_y b_x b_y'")
                 h = np.array([[v[0], v[2]], [v[1], v[3]]])
             continue
         parts = [q.strip() for q in t.split(",")]
         if parts[:3] == ["x", "y", "r"]:
             continue
-        if len(parts) < 3:
-            raise ValueError(f"{path}:{k}: expected x,y,r")
-        rows.append([float(parts[0]), float(parts[1]), float(parts[2])])
+        rows.append(_numbers(parts[:3], k, 3, "a row x,y,r"))
     if h is None:
-        raise ValueError(f"{path}: missing '# cell: a_x a_y b_x b_y' header line")
+        raise ValueError("missing '# cell: a_x a_y b_x b_y' header line")
     if abs(np.linalg.det(h)) <= 0.0:
-        raise ValueError(f"{path}: degenerate cell")
+        raise ValueError("degenerate cell")
     data = np.asarray(rows, dtype=float).reshape(-1, 3)
+    if data.shape[0] == 0:
+        raise ValueError("no discs (rows x,y,r)")
     if np.any(data[:, 2] <= 0.0):
-        raise ValueError(f"{path}: radii must be > 0")
+        raise ValueError("radii must be > 0")
     s = np.linalg.solve(h, data[:, :2].T).T % 1.0
     return h, s, data[:, 2].copy()

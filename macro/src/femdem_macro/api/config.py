@@ -37,6 +37,12 @@ class Settings(BaseSettings):
     store_url: str = Field("", description="Snapshot store URL handed to the executor.")
     broker_url: str = Field("tcp://127.0.0.1:5555", description="Broker URL handed to the executor.")
     scenes_dir: Path = Field(default_factory=default_scenes_dir, description="Folder of the example scenes.")
+    input_dir: Path | None = Field(None, description="Operator's folder of input files (meshes, packings) that "
+                                   "scenes may name besides the uploads (read only; none by default).")
+    max_input_file_bytes: int = Field(64 * MIB, gt=0, le=2**40,
+                                      description="Largest input file (upload, mesh, packing), bytes.")
+    max_upload_total_bytes: int = Field(1024 * MIB, gt=0, le=2**50,
+                                        description="Largest total size of the upload area, bytes.")
     sse_poll_s: float = Field(0.2, gt=0, description="How often an event stream looks for new events, s.")
     sse_heartbeat_s: float = Field(15.0, gt=0, description="Keep-alive comment interval of event streams, s.")
 
@@ -50,6 +56,16 @@ class Settings(BaseSettings):
     def db_path(self) -> Path:
         """The SQLite database of runs and events."""
         return self.data_dir / "runs.sqlite3"
+
+    @property
+    def uploads_dir(self) -> Path:
+        """The upload area: files put with ``PUT /v1/files/{name}``."""
+        return self.data_dir / "files"
+
+    @property
+    def input_roots(self) -> list[Path]:
+        """Where a scene's file names are looked up, in order: the uploads, then ``input_dir``."""
+        return [self.uploads_dir] + ([self.input_dir] if self.input_dir is not None else [])
 
     @property
     def runs_dir(self) -> Path:

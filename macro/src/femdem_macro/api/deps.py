@@ -24,6 +24,7 @@ from .executor import EventSink, Executor, default_executor
 from .metrics import RequestCounters
 from .run_manager import RunManager
 from .run_store import RunStore
+from .uploads import UploadArea
 
 __all__ = [
     "Executor",
@@ -39,6 +40,7 @@ __all__ = [
     "WorkersSourceDep",
     "MetricsSourceDep",
     "CountersDep",
+    "UploadsDep",
     "require_token",
     "TokenGuard",
 ]
@@ -81,12 +83,17 @@ def _counters(request: Request) -> RequestCounters:
     return request.app.state.request_counters
 
 
+def _uploads(request: Request) -> UploadArea:
+    return request.app.state.uploads
+
+
 SettingsDep = Annotated[Settings, Depends(_settings)]
 StoreDep = Annotated[RunStore, Depends(_store)]
 ManagerDep = Annotated[RunManager, Depends(_manager)]
 WorkersSourceDep = Annotated[WorkersSource, Depends(_workers_source)]
 MetricsSourceDep = Annotated[MetricsSource, Depends(_metrics_source)]
 CountersDep = Annotated[RequestCounters, Depends(_counters)]
+UploadsDep = Annotated[UploadArea, Depends(_uploads)]
 
 
 def require_token(settings: SettingsDep, authorization: Annotated[str | None, Header()] = None) -> None:

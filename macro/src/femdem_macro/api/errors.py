@@ -3,13 +3,18 @@
 from __future__ import annotations
 
 from fastapi import FastAPI, Request
+from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from femdem_protocol.scene import SceneError
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from .responses import documented_methods
 
 from .run_manager import StateConflict
 from .run_store import IdempotencyConflict, RunNotFound
 from .scene_input import UnsupportedMediaType
+from .uploads import FileTooLarge, NoSuchFile, UploadAreaFull
 
 __all__ = ["install_error_handlers", "field_errors"]
 
@@ -50,11 +55,41 @@ async def _media_type(_: Request, exc: Exception) -> JSONResponse:
     return JSONResponse({"detail": str(exc)}, status_code=415)
 
 
+async def _no_file(_: Request, exc: Exception) -> JSONResponse:
+    return JSONResponse({"detail": f"no uploaded file named {exc.args[0]!r}"}, status_code=404)
+
+
+async def _file_too_large(_: Request, exc: Exception) -> JSONResponse:
+    return JSONResponse({"detail": str(exc)}, status_code=413)
+
+
+async def _area_full(_: Request, exc: Exception) -> JSONResponse:
+    return JSONResponse({"detail": str(exc)}, status_code=507)
+
+
+async def _http_error(request: Request, exc: Exception) -> JSONResponse:
+    """FastAPI's handler, except that a 405 lists every method of the path in ``Allow``.
+
+    (Starlette lists only those of the first route that matched the path.)
+    """
+    assert isinstance(exc, StarletteHTTPException)
+    if exc.status_code == 405:
+        allowed = documented_methods(request.app, request.url.path)
+        if allowed:
+            return JSONResponse({"detail": exc.detail}, status_code=405,
+                                headers={**(exc.headers or {}), "Allow": ", ".join(allowed)})
+    return await http_exception_handler(request, exc)
+
+
 def install_error_handlers(app: FastAPI) -> None:
     """Register the handlers on ``app``."""
+    app.add_exception_handler(StarletteHTTPException, _http_error)
     app.add_exception_handler(SceneError, _scene_error)
     app.add_exception_handler(RequestValidationError, _validation_error)
     app.add_exception_handler(RunNotFound, _not_found)
     app.add_exception_handler(StateConflict, _conflict)
     app.add_exception_handler(IdempotencyConflict, _idempotency)
     app.add_exception_handler(UnsupportedMediaType, _media_type)
+    app.add_exception_handler(NoSuchFile, _no_file)
+    app.add_exception_handler(FileTooLarge, _file_too_large)
+    app.add_exception_handler(UploadAreaFull, _area_full)

@@ -15,9 +15,11 @@ from .errors import install_error_handlers
 from .executor import Executor, default_executor
 from .metrics import RequestCounters
 from .middleware import BodyLimitMiddleware, RequestCountMiddleware
-from .routes import results, runs, scenes, system, ui
+from .responses import install_openapi
+from .routes import files, results, runs, scenes, system, ui
 from .run_manager import RunManager
 from .run_store import RunStore
+from .uploads import UploadArea
 
 __all__ = ["create_app", "API_PREFIX"]
 
@@ -64,17 +66,22 @@ def create_app(settings: Settings | None = None, executor: Executor | None = Non
     app.state.workers_source = workers_source or no_workers
     app.state.metrics_source = metrics_source or no_metrics
     app.state.request_counters = counters
+    app.state.uploads = UploadArea(settings.uploads_dir, settings.max_input_file_bytes,
+                                   settings.max_upload_total_bytes)
 
     install_error_handlers(app)
     app.include_router(runs.router, prefix=f"{API_PREFIX}/runs", tags=["runs"])
     app.include_router(results.router, prefix=f"{API_PREFIX}/runs", tags=["results"])
     app.include_router(scenes.router, prefix=f"{API_PREFIX}/scenes", tags=["scenes"])
+    app.include_router(files.router, prefix=f"{API_PREFIX}/files", tags=["files"])
     app.include_router(system.router, prefix=API_PREFIX, tags=["service"])
     app.include_router(system.probes, tags=["probes"])
     app.include_router(ui.router, tags=["dashboard"])
     app.mount("/ui/static", StaticFiles(directory=ui.STATIC_DIR), name="static")
 
     # The outermost middleware is added last: count every request, including those refused for size.
-    app.add_middleware(BodyLimitMiddleware, limit=settings.max_request_bytes)
+    app.add_middleware(BodyLimitMiddleware, limit=settings.max_request_bytes,
+                       prefixes={f"{API_PREFIX}/files/": settings.max_input_file_bytes})
+    install_openapi(app)
     app.add_middleware(RequestCountMiddleware, counters=counters)
     return app

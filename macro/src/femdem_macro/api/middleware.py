@@ -28,21 +28,30 @@ class BodyLimitMiddleware:
     """Answer 413 to a request whose body exceeds ``limit`` bytes.
 
     A declared ``Content-Length`` over the limit is refused before reading; a chunked body is
-    counted as it arrives and refused once it passes the limit.
+    counted as it arrives and refused once it passes the limit. ``prefixes`` gives other limits
+    to paths that start with a prefix (the file uploads).
     """
 
-    def __init__(self, app: ASGIApp, limit: int):
+    def __init__(self, app: ASGIApp, limit: int, prefixes: dict[str, int] | None = None):
         self.app = app
-        self.limit = limit
+        self.default_limit = limit
+        self.prefixes = dict(prefixes or {})
+
+    def _limit(self, path: str) -> int:
+        for prefix, limit in self.prefixes.items():
+            if path.startswith(prefix):
+                return limit
+        return self.default_limit
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
+        limit = self._limit(scope.get("path", ""))
         headers = dict(scope.get("headers") or [])
         declared = headers.get(b"content-length")
-        if declared is not None and declared.isdigit() and int(declared) > self.limit:
-            await _send_413(send, self.limit)
+        if declared is not None and declared.isdigit() and int(declared) > limit:
+            await _send_413(send, limit)
             return
         seen = 0
         started = False
@@ -52,7 +61,7 @@ class BodyLimitMiddleware:
             message = await receive()
             if message["type"] == "http.request":
                 seen += len(message.get("body", b""))
-                if seen > self.limit:
+                if seen > limit:
                     raise _TooLarge
             return message
 
@@ -66,7 +75,7 @@ class BodyLimitMiddleware:
             await self.app(scope, counted_receive, tracked_send)
         except _TooLarge:
             if not started:
-                await _send_413(send, self.limit)
+                await _send_413(send, limit)
 
 
 class RequestCountMiddleware:

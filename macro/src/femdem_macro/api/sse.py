@@ -9,6 +9,7 @@ from collections.abc import AsyncIterator
 
 from starlette.requests import Request
 
+from .responses import MAX_SEQ
 from .run_store import RunStore, StoredEvent
 from .schemas import TERMINAL_STATES
 
@@ -21,10 +22,15 @@ def format_event(event: StoredEvent) -> str:
 
 
 def parse_last_event_id(header: str | None, query: int | None) -> int:
-    """The sequence number to resume after: the ``Last-Event-ID`` header, else the query, else 0."""
-    if header is not None and header.strip().isdigit():
-        return int(header.strip())
-    return max(query or 0, 0)
+    """The sequence number to resume after: the ``Last-Event-ID`` header, else the query, else 0.
+
+    Only ASCII digits count (``str.isdigit`` also accepts '²'); values are clamped to
+    [0, 2^63 - 1], SQLite's integer range (an id beyond every event resumes after all of them).
+    """
+    text = (header or "").strip()
+    if text and text.isascii() and text.isdigit():
+        return min(int(text[:20]), MAX_SEQ)
+    return min(max(query or 0, 0), MAX_SEQ)
 
 
 async def event_stream(request: Request, store: RunStore, run_id: str, after: int,

@@ -108,8 +108,11 @@ def _has_nonfinite(obj: Any, path: str = "") -> str | None:
     return None
 
 
-def parse_scene(data: dict[str, Any], source: str = "scene") -> Scene:
+def parse_scene(data: dict[str, Any], source: str = "scene", *, strict: bool = False) -> Scene:
     """Validate a scene given as a mapping (parsed TOML or JSON).
+
+    With ``strict``, values must have the JSON Schema's types (no ``"4"`` or ``true`` for an
+    integer): what the REST API promises in its OpenAPI document.
 
     Raises
     ------
@@ -123,6 +126,12 @@ def parse_scene(data: dict[str, Any], source: str = "scene") -> Scene:
     if bad is not None:
         raise SceneError([FieldError(bad, "must be a finite number, got nan or inf")], source)
     try:
+        if strict:
+            try:
+                text = json.dumps(data, allow_nan=False)
+            except (TypeError, ValueError) as exc:  # a value JSON has no type for
+                raise SceneError([FieldError("", f"the scene must be plain JSON data: {exc}")], source) from None
+            return scene_adapter.validate_json(text, strict=True)
         return scene_adapter.validate_python(data)
     except ValidationError as exc:
         raise SceneError(_errors_from(exc), source) from None

@@ -109,8 +109,8 @@ class Solver(SceneModel):
     @classmethod
     def _apply_preset(cls, data: Any) -> Any:
         """Fill the preset's values under the explicit ones (an unknown name is left to the field's check)."""
-        if not isinstance(data, dict) or data.get("preset") not in PRESETS:
-            return data
+        if not isinstance(data, dict) or not isinstance(data.get("preset"), str) or data["preset"] not in PRESETS:
+            return data  # an unknown name, or not a string at all, is left to the field's check
         out = dict(data)
         for section, values in PRESETS[data["preset"]].items():
             given = out.get(section, {})

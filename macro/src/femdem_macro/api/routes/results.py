@@ -4,10 +4,11 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from fastapi import APIRouter, HTTPException, Query
+from fastapi import APIRouter, HTTPException, Path, Query
 from fastapi.responses import StreamingResponse
 
 from ..deps import StoreDep
+from ..responses import MAX_SEQ, refusals
 from ..run_views import ResultsUnavailable, curve_csv, curve_points, gauss_fields, gauss_fields_csv, read_results
 from ..schemas import CurvePublic
 
@@ -15,12 +16,14 @@ __all__ = ["router"]
 
 router = APIRouter()
 
+RunId = Annotated[str, Path(min_length=1, max_length=64)]
 Format = Annotated[Literal["json", "csv"], Query(description="json (default) or csv")]
 
 
 @router.get("/{run_id}/curve", response_model=CurvePublic,
-            responses={200: {"content": {"text/csv": {}}, "description": "The curve (JSON, or CSV)."}})
-def get_curve(run_id: str, store: StoreDep, format: Format = "json") -> CurvePublic | StreamingResponse:
+            responses={200: {"content": {"text/csv": {"schema": {"type": "string"}}},
+                             "description": "The curve (JSON, or CSV)."}, **refusals(404)})
+def get_curve(run_id: RunId, store: StoreDep, format: Format = "json") -> CurvePublic | StreamingResponse:
     """Deviatoric stress (Pa), axial and volumetric strain, load factor and iterations of every converged step."""
     run = store.get(run_id)
     points = curve_points(store.step_events(run.id))
@@ -30,8 +33,8 @@ def get_curve(run_id: str, store: StoreDep, format: Format = "json") -> CurvePub
     return CurvePublic(run_id=run.id, points=points)
 
 
-@router.get("/{run_id}/fields")
-def list_fields(run_id: str, store: StoreDep) -> dict:
+@router.get("/{run_id}/fields", responses=refusals(404))
+def list_fields(run_id: RunId, store: StoreDep) -> dict:
     """Steps with Gauss-point fields in the run's ``results.json`` and the field names."""
     try:
         steps = read_results(store.get(run_id).out_dir)["steps"]
@@ -42,8 +45,12 @@ def list_fields(run_id: str, store: StoreDep) -> dict:
     return {"run_id": run_id, "steps": [s.get("step") for s in with_fields], "fields": names}
 
 
-@router.get("/{run_id}/fields/{step}", response_model=None, responses={200: {"content": {"text/csv": {}}}})
-def get_fields(run_id: str, step: int, store: StoreDep, format: Format = "json") -> dict | StreamingResponse:
+@router.get("/{run_id}/fields/{step}", response_model=None,
+            responses={200: {"content": {"application/json": {"schema": {"type": "object"}},
+                                         "text/csv": {"schema": {"type": "string"}}},
+                             "description": "The step's fields (JSON, or CSV)."}, **refusals(404)})
+def get_fields(run_id: RunId, step: Annotated[int, Path(ge=0, le=MAX_SEQ)], store: StoreDep,
+               format: Format = "json") -> dict | StreamingResponse:
     """The Gauss-point fields (``P``, ``sigma``, ``F``, ... per Gauss point) of one converged step."""
     try:
         fields = gauss_fields(store.get(run_id).out_dir, step)
