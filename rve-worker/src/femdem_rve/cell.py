@@ -18,6 +18,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from femdem_protocol import detmath
+
 __all__ = [
     "deformation_gradient",
     "cell_area",
@@ -28,8 +30,8 @@ __all__ = [
 
 
 def deformation_gradient(h: np.ndarray, h0: np.ndarray) -> np.ndarray:
-    """Return ``F = h h0^-1`` (2, 2), dimensionless."""
-    return h @ np.linalg.inv(h0)
+    """Return ``F = h h0^-1`` (2, 2), dimensionless (explicit 2x2 algebra, no BLAS / LAPACK)."""
+    return detmath.mm2(h, detmath.inv2(h0))
 
 
 @njit(cache=True, nogil=True)
@@ -48,7 +50,8 @@ def cell_heights(h):
     which stays correct for a sheared cell.
     """
     a = cell_area(h)
-    return a / np.hypot(h[0, 1], h[1, 1]), a / np.hypot(h[0, 0], h[1, 0])
+    return (a / np.sqrt(h[0, 1] * h[0, 1] + h[1, 1] * h[1, 1]),
+            a / np.sqrt(h[0, 0] * h[0, 0] + h[1, 0] * h[1, 0]))
 
 
 @njit(cache=True, nogil=True)
@@ -63,13 +66,15 @@ def stretch_bounds(g):
 
 
 def _polar(g: np.ndarray) -> tuple[float, np.ndarray]:
-    """Polar decomposition ``g = R(angle) U`` of a 2x2 matrix with det > 0."""
-    a = g[0, 0] + g[1, 1]
-    b = g[1, 0] - g[0, 1]
-    angle = float(np.arctan2(b, a))
-    c, s = np.cos(angle), np.sin(angle)
+    """Polar decomposition ``g = R(angle) U`` of a 2x2 matrix with det > 0 (R from the exact unit
+    vector ``(a, b) / |(a, b)|``, the angle by :func:`femdem_protocol.detmath.atan2`)."""
+    a = float(g[0, 0] + g[1, 1])
+    b = float(g[1, 0] - g[0, 1])
+    angle = detmath.atan2(b, a)
+    rn = float(np.sqrt(a * a + b * b))
+    c, s = a / rn, b / rn
     r = np.array([[c, -s], [s, c]])
-    u = r.T @ g
+    u = detmath.mm2(r.T, g)
     return angle, 0.5 * (u + u.T)
 
 
@@ -85,16 +90,16 @@ def polar_path(f_old: np.ndarray, f_new: np.ndarray, h0: np.ndarray, n: int) -> 
     -------
     h_path : (n, 2, 2) float64 [m], entry ``k-1`` is the cell after sub-step ``k``.
     """
-    g = f_new @ np.linalg.inv(f_old)
-    if np.linalg.det(g) <= 0.0:
+    g = detmath.mm2(f_new, detmath.inv2(f_old))
+    if detmath.det2(g) <= 0.0:
         raise ValueError("dF gives det(F_new F_old^-1) <= 0: the cell would invert")
     angle, u = _polar(g)
     # all sub-steps at once (a Python loop cost ~30 µs per sub-step, i.e. 3 ms for 100)
     t = np.arange(1, n + 1, dtype=np.float64) / n
-    c, s = np.cos(t * angle), np.sin(t * angle)
+    s, c = detmath.sin_cos_array(t * angle)
     r = np.empty((n, 2, 2))
     r[:, 0, 0], r[:, 0, 1], r[:, 1, 0], r[:, 1, 1] = c, -s, s, c
     m = (1.0 - t)[:, None, None] * np.eye(2) + t[:, None, None] * u
-    out = np.matmul(np.matmul(np.matmul(r, m), f_old), h0)
-    out[n - 1] = f_new @ h0
+    out = detmath.mm2(detmath.mm2(detmath.mm2(r, m), f_old), h0)
+    out[n - 1] = detmath.mm2(f_new, h0)
     return out

@@ -5,9 +5,9 @@ arguments; an effect that is off is passed as ``None`` (pruned at compile time).
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
+
+from femdem_protocol import detmath
 
 from .integrate import STOP_FIXED, critical_dt_state, run_loop
 from .state import RveState
@@ -94,7 +94,7 @@ def run_steps(state: RveState, params, *, n_total: int, stop_mode: int = STOP_FI
     stats[1:5] = state.sigma.reshape(4)
     kn_const = float(params.kn) if params.kn is not None else 0.0
     kr_const = float(params.kr) if params.kr is not None else 0.0
-    tan_mu = math.tan(math.radians(params.friction_deg))
+    tan_mu = detmath.tan(detmath.radians(params.friction_deg))
     r_max = float(state.radius.max())
     bonded_arg = buf.bonded if params.bonds else None
     mr_arg = buf.mr if params.moments else None

@@ -272,10 +272,17 @@ def run_loop(s, u, theta, omega, radius, mass, inertia, h, f, torque,
                 hn = h.copy()
             hinv = _inv2(hn)
             g = _mm2(hn, _inv2(h))
-            ang = np.arctan2(g[1, 0] - g[0, 1], g[0, 0] + g[1, 1])
-            ca = np.cos(ang)
-            sa = np.sin(ang)
-            rot = ang != 0.0
+            # rotation of the polar split G = R U: R's unit vector (cos, sin) is (a, b) / |(a, b)|
+            # exactly (no atan2 / cos / sin: libm's last bits differ between CPUs)
+            ra = g[0, 0] + g[1, 1]
+            rb = g[1, 0] - g[0, 1]
+            rot = rb != 0.0 or ra < 0.0
+            ca = 1.0
+            sa = 0.0
+            if rot:
+                rn = np.sqrt(ra * ra + rb * rb)
+                ca = ra / rn
+                sa = rb / rn
             if not rot:
                 ldt = _mm2(hn - h, hinv)
             else:

@@ -27,6 +27,8 @@ import math
 
 import numpy as np
 
+from femdem_protocol import detmath
+
 from .engine import run_steps, time_step
 from .integrate import STOP_FIXED
 from .state import RveState
@@ -43,7 +45,7 @@ def servo_modulus_time(state: RveState, params) -> float:
     k = np.einsum("iikk", s) / 4.0
     g = (np.einsum("ijij", s) - 2.0 * k) / 4.0
     m = max(k, g, 1e-30)
-    area = abs(np.linalg.det(state.h))
+    area = abs(float(detmath.det2(state.h)))
     rho = float(np.sum(state.mass)) / area
     return m * math.sqrt(area) * math.sqrt(rho / m)
 
@@ -75,7 +77,7 @@ def run_mixed(state: RveState, params, axial_strain_rate: float, sigma_lateral: 
     if shear not in ("stress", "strain"):
         raise ValueError(f"shear must be 'stress' or 'strain', got {shear!r}")
     dt = time_step(state, params)
-    eps0 = math.log(state.F[1, 1])
+    eps0 = detmath.log(float(state.F[1, 1]))
     n = int(math.ceil((final_strain - eps0) / (axial_strain_rate * dt)))
     n = max(n, 1)
     l_presc = np.zeros((2, 2))
@@ -93,9 +95,9 @@ def run_mixed(state: RveState, params, axial_strain_rate: float, sigma_lateral: 
                     record_every=record_every, n_records=n_rec, dt=dt)
     rec = out["rec"]
     h = rec[:, 1:5].reshape(-1, 2, 2)
-    F = h @ np.linalg.inv(state.h0)
-    eps_a = np.log(F[:, 1, 1])
-    eps_v = np.log(np.abs(np.linalg.det(F)))
+    F = detmath.mm2(h, detmath.inv2(state.h0))
+    eps_a = np.array([detmath.log(float(v)) for v in F[:, 1, 1]])
+    eps_v = np.array([detmath.log(abs(float(v))) for v in detmath.det2(F)])
     sxx = rec[:, 5]
     k0 = max(1, len(sxx) // 20)
     err = float(np.max(np.abs(sxx[k0:] + sigma_lateral)) / sigma_lateral) if len(sxx) > k0 else float("nan")

@@ -14,6 +14,8 @@ import dataclasses
 import numpy as np
 from numba import njit
 
+from femdem_protocol import detmath
+
 from .engine import run_steps, time_step
 from .integrate import PREP_Z_FLOOR, STOP_SERVO
 from .neighbours import choose_r_cut, rebuild
@@ -32,7 +34,7 @@ def disc_masses(radius: np.ndarray, density: float, model: str):
     if model == "disc":
         m = density * np.pi * radius ** 2
         return m, 0.5 * m * radius ** 2
-    m = density * 4.0 / 3.0 * np.pi * radius ** 3
+    m = density * 4.0 / 3.0 * np.pi * (radius * radius * radius)  # not ** 3: numpy's SIMD power loop
     return m, 0.4 * m * radius ** 2
 
 
@@ -163,7 +165,7 @@ def prepare_rve(n_grains: int, d_min: float, d_max: float, sieve, solid_fraction
         h = np.eye(2) * side
     else:
         h, s, radius = (np.asarray(a, dtype=np.float64) for a in initial)
-        order = spatial_order(s, radius, float(np.sqrt(abs(np.linalg.det(h)))))
+        order = spatial_order(s, radius, float(np.sqrt(abs(detmath.det2(h)))))
         radius, s = radius[order].copy(), s[order].copy()
     prep = dataclasses.replace(params, viscous=True, bonds=False, dynamic=False)
     if friction_deg is not None:  # compaction friction (0: dense), the loading friction comes back after

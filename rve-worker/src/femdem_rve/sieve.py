@@ -9,14 +9,17 @@ from __future__ import annotations
 
 import numpy as np
 
+from femdem_protocol import detmath
+
 __all__ = ["fuller_curve", "sample_diameters"]
 
 
 def fuller_curve(d_min: float, d_max: float, exponent: float = 0.5, n: int = 33):
     """Fuller-like curve ``P(d) = (d^a - d_min^a)/(d_max^a - d_min^a)`` as (n, 2) points
     ``[diameter (m), passing (-)]``."""
-    d = np.geomspace(d_min, d_max, n)
-    p = (d ** exponent - d_min ** exponent) / (d_max ** exponent - d_min ** exponent)
+    d = detmath.geomspace(d_min, d_max, n)
+    da = np.array([detmath.pow(float(x), float(exponent)) for x in d])
+    p = (da - da[0]) / (da[-1] - da[0])
     return np.column_stack([d, p])
 
 
@@ -47,11 +50,14 @@ def sample_diameters(n: int, d_min: float, d_max: float, sieve, rng: np.random.G
     pts = fuller_curve(d_min, d_max) if sieve is None else np.asarray(sieve, float)
     if pts.ndim != 2 or pts.shape[1] != 2 or np.any(np.diff(pts[:, 0]) <= 0):
         raise ValueError("sieve must be (k, 2) points with increasing diameters")
-    grid = np.geomspace(d_min, d_max, 4097)
+    grid = detmath.geomspace(d_min, d_max, 4097)   # not numpy's: its power loop differs per CPU
     passing = np.interp(grid, pts[:, 0], pts[:, 1])
     dmass = np.diff(passing)
     mid = np.sqrt(grid[1:] * grid[:-1])
-    w = np.maximum(dmass, 0.0) / mid ** mass_exponent
+    q = float(mass_exponent)
+    midq = mid * mid if q == 2.0 else mid * mid * mid if q == 3.0 else \
+        np.array([detmath.pow(float(x), q) for x in mid])
+    w = np.maximum(dmass, 0.0) / midq
     cdf = np.concatenate([[0.0], np.cumsum(w)])
     cdf /= cdf[-1]
     d = np.interp(rng.random(n), cdf, grid)

@@ -10,6 +10,8 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from femdem_protocol import detmath
+
 __all__ = ["RveState", "ARRAY_FIELDS", "OPTIONAL_FIELDS", "SCALAR_FIELDS"]
 
 
@@ -74,8 +76,8 @@ class RveState:
 
     @property
     def F(self) -> np.ndarray:
-        """Deformation gradient ``F = h h0^-1`` (2, 2)."""
-        return self.h @ np.linalg.inv(self.h0)
+        """Deformation gradient ``F = h h0^-1`` (2, 2) (explicit 2x2 algebra: the same bits on every CPU)."""
+        return detmath.mm2(self.h, detmath.inv2(self.h0))
 
     def copy(self) -> "RveState":
         """Deep copy (arrays copied)."""

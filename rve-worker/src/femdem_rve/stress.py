@@ -11,6 +11,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from femdem_protocol import detmath
+
 from .cell import cell_area
 
 __all__ = ["love_weber", "piola", "skew"]
@@ -38,8 +40,8 @@ def love_weber(s, h, pi, pj, img, fs, fn, radius):
 
 
 def piola(sigma: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """``P = J sigma F^-T`` (2, 2) [Pa]."""
-    return np.linalg.det(F) * sigma @ np.linalg.inv(F).T
+    """``P = J sigma F^-T`` (2, 2) [Pa] (explicit 2x2 algebra: the same bits on every CPU)."""
+    return detmath.det2(F) * detmath.mm2(sigma, detmath.inv2(F).swapaxes(-1, -2))
 
 
 def skew(sigma: np.ndarray) -> np.ndarray:

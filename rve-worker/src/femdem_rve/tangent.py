@@ -20,10 +20,10 @@ For an isotropic packing of equal discs with no prestress this is the Voigt esti
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit
+
+from femdem_protocol import detmath
 
 from .state import RveState
 
@@ -64,8 +64,12 @@ def _tangent(s, h, finv, a0, pi, pj, img, fs, radius, kn_const, e_mod, ks_kn, ta
                     sg = 1.0 if fsc > 0.0 else -1.0
                     v += -sg * tan_mu * kn * t[p] * n[q]
                 k[p, q] = v
-        l0 = finv @ l
-        t0 = finv @ t
+        # F^-1 l and F^-1 t written out (numba's @ calls BLAS, whose kernels differ per CPU)
+        l0 = np.empty(2)
+        t0 = np.empty(2)
+        for r in range(2):
+            l0[r] = finv[r, 0] * l[0] + finv[r, 1] * l[1]
+            t0[r] = finv[r, 0] * t[0] + finv[r, 1] * t[1]
         kt = 0.0 if sliding else ks
         for ii in range(2):
             for jj in range(2):
@@ -82,10 +86,10 @@ def _tangent(s, h, finv, a0, pi, pj, img, fs, radius, kn_const, e_mod, ks_kn, ta
 def contact_network_tangent(state: RveState, params, slip: bool = True) -> np.ndarray:
     """Affine tangent ``A[i, J, k, L] = dP_iJ/dF_kL`` (2, 2, 2, 2) [Pa] of ``state``."""
     F = state.F
-    a0 = abs(np.linalg.det(state.h0))
+    a0 = abs(float(detmath.det2(state.h0)))
     bonded = state.bonded if (params.bonds and state.bonded is not None) else \
         np.zeros(state.m, np.uint8)
     kn_const = float(params.kn) if params.kn is not None else 0.0
-    return _tangent(state.s, state.h, np.linalg.inv(F), a0, state.pi, state.pj, state.img,
+    return _tangent(state.s, state.h, detmath.inv2(F), a0, state.pi, state.pj, state.img,
                     state.fs, state.radius, kn_const, float(params.E), float(params.ks_kn),
-                    math.tan(math.radians(params.friction_deg)), bonded, bool(slip))
+                    detmath.tan(detmath.radians(params.friction_deg)), bonded, bool(slip))

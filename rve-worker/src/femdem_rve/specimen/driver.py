@@ -36,6 +36,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from femdem_protocol import detmath
+
 from ..params import DemParams
 from .kernel import REC_COLS, run_specimen_loop
 from .geometry import polygon_area
@@ -100,8 +102,7 @@ def prepare_specimen(poly: np.ndarray, d_min: float, d_max: float, area_fraction
     key = pairs[:, 0].astype(np.int64) * len(r) + pairs[:, 1]
     pairs = pairs[np.argsort(key, kind="stable")]
     d0 = np.linalg.norm(x[pairs[:, 1]] - x[pairs[:, 0]], axis=1)
-    area = float(np.abs(np.dot(poly[:, 0], np.roll(poly[:, 1], -1))
-                        - np.dot(poly[:, 1], np.roll(poly[:, 0], -1))) / 2)
+    area = polygon_area(poly)
     d = 2 * r
     order = np.argsort(d)
     cm = np.cumsum(d[order] ** 2) / np.sum(d ** 2)
@@ -118,7 +119,7 @@ def jamming_fraction_estimate(d_min: float, d_max: float) -> float:
     """Area fraction [-] at which our frictionless Fuller-graded discs jam in a specimen outline,
     interpolated in ``log2(d_max / d_min)`` between our measurements (0.836 at 2-16 mm, 0.891 at
     0.5-16 mm, 10 x 10 cm square), clipped to [0.82, 0.90]."""
-    return float(min(0.90, max(0.82, 0.836 + 0.0275 * math.log2(d_max / d_min / 8.0))))
+    return float(min(0.90, max(0.82, 0.836 + 0.0275 * detmath.log2(d_max / d_min / 8.0))))
 
 
 def scale_stresses(params: DemParams, factor: float) -> DemParams:
@@ -320,8 +321,8 @@ def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: floa
     gap0 = float(wseg[1, 1] - wseg[0, 1])
     wvel = np.array([[0.0, 0.0], [0.0, sgn * velocity]])
     wfs = np.zeros((n, 2))
-    tan_mu = math.tan(math.radians(params.friction_deg))
-    tan_w = math.tan(math.radians(params.friction_deg if wall_friction_deg is None else wall_friction_deg))
+    tan_mu = detmath.tan(detmath.radians(params.friction_deg))
+    tan_w = detmath.tan(detmath.radians(params.friction_deg if wall_friction_deg is None else wall_friction_deg))
     zeta = params.viscous_zeta if params.viscous else 0.0
     alpha = params.local_alpha if params.local_damping else 0.0
     skin = params.skin_factor * float(r.min())

@@ -42,9 +42,10 @@ def dog_bone_polygon(h: float = 0.15, w_end: float = 0.10, w_mid: float = 0.06,
 
 
 def polygon_area(poly: np.ndarray) -> float:
-    """Area [m^2] of a simple polygon (shoelace formula)."""
+    """Area [m^2] of a simple polygon (shoelace formula; numpy's pairwise sum, not BLAS's dot, whose
+    kernels differ per CPU)."""
     x, y = poly[:, 0], poly[:, 1]
-    return 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+    return 0.5 * abs(float(np.sum(x * np.roll(y, -1)) - np.sum(y * np.roll(x, -1))))
 
 
 def width_at(poly: np.ndarray, y: float) -> float:
