@@ -10,6 +10,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from femdem_protocol import detmath
 from femdem_protocol.scene import DemScene
 from femdem_protocol.scene.loading import BiaxialLoading
 
@@ -45,8 +46,8 @@ def biaxial_curve(rec: dict[str, np.ndarray]) -> dict[str, list[float]]:
     for ea, ev, sa, sl, ss in zip(rec["strain_axial"], rec["volumetric_strain"], rec["sigma_axial"],
                                   rec["sigma_lateral"], rec["sigma_shear"]):
         q, p = stress_measures(np.array([[sl, ss], [ss, sa]]))
-        out["axial_strain"].append(float(1.0 - math.exp(ea)))      # -(F_yy - 1), as the macro curve
-        out["volumetric_strain"].append(float(1.0 - math.exp(ev)))  # 1 - det F
+        out["axial_strain"].append(float(1.0 - detmath.exp(float(ea))))      # -(F_yy - 1), as the macro curve
+        out["volumetric_strain"].append(float(1.0 - detmath.exp(float(ev))))  # 1 - det F
         out["deviatoric_stress"].append(q)
         out["mean_stress"].append(p)
         out["stress_ratio"].append(q / p if p > 0 else None)
@@ -72,7 +73,7 @@ def _biaxial(scene: DemScene, loading: BiaxialLoading, state, params, out_dir: P
     t0 = t_seg = time.perf_counter()
     dem_steps = 0
     for k in range(1, segments + 1):
-        target = math.log(1.0 - loading.axial_strain * k / segments)  # log strain, compression < 0
+        target = detmath.log(1.0 - loading.axial_strain * k / segments)  # log strain, compression < 0
         rec = run_mixed(state, params, rate, sigma0, target, record_every, servo_rate_factor=servo_factor,
                         shear=loading.shear)
         first = 0 if k == 1 else 1

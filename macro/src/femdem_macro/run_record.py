@@ -81,10 +81,37 @@ def libm_fingerprint() -> str:
     return h.hexdigest()[:16]
 
 
+# the paths whose results are the same bits on every x86-64 host (same package versions), whatever
+# the CPU's FMA / AVX2 / AVX-512, glibc's libm variant, numpy's SIMD loops and OpenBLAS' kernels:
+# no libm / numpy transcendental (femdem_protocol.detmath), no BLAS / LAPACK (explicit 2x2 algebra,
+# einsum, fe.linsolve.BandLU), numba kernels without fastmath (no FMA in their machine code).
+# Proven by tests/macro/test_golden_hashes.py; docs/reproducibility.md lists what is not covered.
+BITWISE_REPRODUCIBLE_PATHS = (
+    "rve: periodic-cell preparation (sieve curve, placement, servo compaction) and increments with "
+    "bonds, contact moments, dashpot, local damping, friction; stress, contact-network tangent",
+    "rve: servo biaxial (run_mixed)",
+    "specimen: dense packing (RSA, growth to jamming, bonds) and uniaxial runs (velocity control)",
+    "macro: FE kinematics, quadrature (1-4 points), assembly, band-LU solve, Newton (secant, line search, "
+    "fallback), acoustic tensor, two-scale driver with RVE materials",
+)
+NOT_COVERED = (
+    "analytic macro materials (neo-Hooke, damage: numpy log/exp/@)",
+    "packings read from CSV (numpy.linalg.solve)",
+    "quadrature of more than 4 points per direction (numpy leggauss)",
+    "plots, figures and summaries computed after a run",
+)
+
+
 def floating_point() -> dict[str, Any]:
     """What sets a run's last bits besides the software versions: the CPU (model, whether it has FMA,
     AVX2, AVX-512), the C library, numpy's SIMD paths in use, :func:`libm_fingerprint` and the
-    environment variables that switch code paths (:data:`_FP_ENV`, those set)."""
+    environment variables that switch code paths (:data:`_FP_ENV`, those set); and what does not:
+    ``bitwise_reproducible_paths`` (:data:`BITWISE_REPRODUCIBLE_PATHS`, the same bits whatever the
+    former, so two hosts' results on these paths agree even where their ``libm_fingerprint`` differs),
+    ``not_covered`` and ``detmath_self_check`` (a hash of :mod:`femdem_protocol.detmath` on fixed
+    inputs: equal on every host where the deterministic functions are what they claim)."""
+    from femdem_protocol import detmath
+
     model, flags = _cpu()
     libc = " ".join(x for x in platform.libc_ver() if x) or None
     try:
@@ -95,7 +122,9 @@ def floating_point() -> dict[str, Any]:
     return {"cpu": model, "fma": "fma" in flags if flags else None, "avx2": "avx2" in flags if flags else None,
             "avx512f": "avx512f" in flags if flags else None, "libc": libc, "numpy_simd": simd,
             "libm_fingerprint": libm_fingerprint(),
-            "env": {k: os.environ[k] for k in _FP_ENV if k in os.environ}}
+            "env": {k: os.environ[k] for k in _FP_ENV if k in os.environ},
+            "bitwise_reproducible_paths": list(BITWISE_REPRODUCIBLE_PATHS), "not_covered": list(NOT_COVERED),
+            "detmath_self_check": detmath.self_check(), "proof": "tests/macro/test_golden_hashes.py"}
 
 
 def software_versions() -> dict[str, Any]:

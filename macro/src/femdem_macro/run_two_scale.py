@@ -16,6 +16,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from femdem_protocol import detmath
 from femdem_protocol.plain import json_default
 from femdem_protocol.scene import TwoScaleScene
 
@@ -33,7 +34,7 @@ __all__ = ["run_two_scale_scene", "curve_point"]
 def curve_point(sigma: np.ndarray, F_bar: np.ndarray) -> dict[str, float]:
     """One point of the macro curve (compression positive) from σ̄ and F̄."""
     q, p = stress_measures(sigma)
-    return {"axial_strain": float(-(F_bar[1, 1] - 1.0)), "volumetric_strain": float(1.0 - np.linalg.det(F_bar)),
+    return {"axial_strain": float(-(F_bar[1, 1] - 1.0)), "volumetric_strain": float(1.0 - detmath.det2(F_bar)),
             "deviatoric_stress": q, "mean_stress": p, "stress_ratio": q / p if p > 0 else None}
 
 
@@ -54,7 +55,7 @@ class _StepWriter:
         if not self.vtk or step % self.every:
             return
         F = gauss["F"]
-        J = np.linalg.det(F)
+        J = detmath.det2(F)
         fields = {"F": F, "P": gauss["P"], "sigma": gauss["sigma"], "volumetric_strain": J - 1.0}
         if "indicator" in gauss:
             fields["acoustic_indicator"] = gauss["indicator"]
@@ -98,13 +99,14 @@ class _RveWriter:
 
 
 def _material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int, store_url: str, broker_url: str,
-              base_dir: Path, restart: Checkpoint | None, on_event, writer: WriteBehind):
+              base_dir: Path, restart: Checkpoint | None, on_event, writer: WriteBehind,
+              cancel: threading.Event | None = None):
     if scene.macro.material.model != "rve":
         return analytic_material(scene), None
     from .rve_setup import rve_material
 
     return rve_material(scene, out_dir, n_gp, workers=workers, store_url=store_url, broker_url=broker_url,
-                        base_dir=base_dir, restart=restart, on_event=on_event, writer=writer)
+                        base_dir=base_dir, restart=restart, on_event=on_event, writer=writer, cancel=cancel)
 
 
 def _first_loss(steps: list[dict[str, Any]]) -> dict[str, Any] | None:
@@ -166,7 +168,7 @@ def run_two_scale_scene(scene: TwoScaleScene, out_dir: Path, *, on_event: Callab
     try:
         material, service = _material(scene, out_dir, n_gp, workers=workers, store_url=store_url,
                                       broker_url=broker_url, base_dir=base_dir, restart=restart, on_event=on_event,
-                                      writer=durable)
+                                      writer=durable, cancel=cancel)
     except BaseException:
         durable.close()
         raise

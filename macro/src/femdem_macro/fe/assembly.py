@@ -54,13 +54,15 @@ class Assembler:
     def internal_force(self, P: np.ndarray) -> np.ndarray:
         """Global f_int (n_dof,) from P (n_el, n_q, 2, 2), N."""
         n_el, n_q = P.shape[:2]
-        fe = np.matmul(self._BtdV, P.reshape(n_el, n_q, 4, 1)).sum(axis=1)  # (e, 2·n_en, 1)
+        # einsum, not matmul: numpy's matmul calls BLAS, whose kernels (and last bits) differ per CPU
+        fe = np.einsum("eqdc,eqc->ed", self._BtdV, P.reshape(n_el, n_q, 4))  # (e, 2·n_en)
         return np.bincount(self.el_dofs.ravel(), weights=fe.ravel(), minlength=self.n_dof)
 
     def element_stiffness(self, A: np.ndarray) -> np.ndarray:
         """Element matrices (n_el, n_en·2, n_en·2) from A (n_el, n_q, 2, 2, 2, 2), N/m."""
         n_el, n_q = A.shape[:2]
-        return np.matmul(np.matmul(self._BtdV, A.reshape(n_el, n_q, 4, 4)), self._B).sum(axis=1)
+        BtA = np.einsum("eqdc,eqcg->eqdg", self._BtdV, A.reshape(n_el, n_q, 4, 4))  # einsum: no BLAS
+        return np.einsum("eqdg,eqgh->edh", BtA, self._B)
 
     def csr_data(self, Ke: np.ndarray) -> np.ndarray:
         """Sum element matrices into the data array of the cached CSR pattern."""

@@ -5,6 +5,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from femdem_protocol import detmath
+
 from .element_quad import element_by_name
 from .mesh import Mesh
 from .quadrature import Quadrature, gauss_square
@@ -44,7 +46,7 @@ class GaussGeometry:
         if np.any(detJ <= 0):
             bad = np.unique(np.nonzero(detJ <= 0)[0])
             raise ValueError(f"non-positive Jacobian in elements {bad[:10].tolist()}")
-        invJ = np.linalg.inv(Jac)  # ∂ξ_j/∂X_J
+        invJ = detmath.inv2(Jac)  # ∂ξ_j/∂X_J (explicit 2x2 inverse: LAPACK's bits depend on the CPU)
         dNdX = np.einsum("qaj,eqjJ->eqaJ", dNdxi, invJ)
         N = element.shape(q.points)
         return cls(

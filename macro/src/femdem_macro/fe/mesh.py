@@ -10,6 +10,8 @@ from typing import Callable
 
 import numpy as np
 
+from femdem_protocol import detmath
+
 __all__ = [
     "Mesh",
     "rectangle",
@@ -197,7 +199,8 @@ def quarter_annulus(a: float, b: float, nr: int, nt: int, element: str = "quad4"
     if element == "quad8":
         pts, cells = quad4_to_quad8(pts, cells)
     r, t = pts[:, 0], pts[:, 1]
-    xy = np.column_stack([r * np.cos(t), r * np.sin(t)])
+    st, ct = detmath.sin_cos_array(np.ascontiguousarray(t, dtype=np.float64))
+    xy = np.column_stack([r * ct, r * st])
     mesh = Mesh(xy, cells, element)
     tol = 1e-9 * b
     R = lambda X: np.hypot(X[:, 0], X[:, 1])  # noqa: E731

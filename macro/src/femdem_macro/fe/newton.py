@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..materials.base import Material, MaterialResponse, MaterialState
+from .linsolve import dense_solve, dot, norm
 from .system import DiscreteSystem
 
 __all__ = ["NewtonSettings", "StepOutcome", "newton_step", "evaluate_material"]
@@ -135,14 +136,39 @@ def _residual(system, resp, u, t):
     fi = system.internal_force(resp.P)
     fe = system.external_force(u, t)
     R = fi - fe
-    ref = max(np.linalg.norm(fi), np.linalg.norm(fe))
+    ref = max(norm(fi), norm(fe))
     return R, ref
 
 
+#: principal stretches of a Gauss point's F outside [1 / MAX_STRETCH, MAX_STRETCH] are refused before
+#: any material (RVE) sees them: no load step of a meaningful run gets there, a singular iteration does
+MAX_STRETCH = 50.0
+
+
 def _check_F(F):
+    """None, or why the trial F (n_gp, 2, 2) is refused before the material is called: non-finite,
+    an inverted element (det F <= 0), or a degenerate one (a principal stretch outside
+    [1/MAX_STRETCH, MAX_STRETCH], e.g. an iterate of a singular tangent)."""
+    F = np.asarray(F)
+    finite = np.isfinite(F).all(axis=(1, 2))
+    if not finite.all():
+        return f"non-finite deformation gradient at {int(np.sum(~finite))} Gauss points"
     J = F[:, 0, 0] * F[:, 1, 1] - F[:, 0, 1] * F[:, 1, 0]
     if np.any(J <= 0):
         return f"inverted element: det F <= 0 at {int(np.sum(J <= 0))} Gauss points"
+    # principal stretches: eigen-roots of C = F^T F (2x2 closed form)
+    c00 = F[:, 0, 0] ** 2 + F[:, 1, 0] ** 2
+    c11 = F[:, 0, 1] ** 2 + F[:, 1, 1] ** 2
+    c01 = F[:, 0, 0] * F[:, 0, 1] + F[:, 1, 0] * F[:, 1, 1]
+    mean = 0.5 * (c00 + c11)
+    rad = np.sqrt(0.25 * (c00 - c11) ** 2 + c01 ** 2)
+    lam_max = np.sqrt(mean + rad)
+    lam_min = J / lam_max  # lam_min lam_max = det F (exact, no cancellation)
+    bad = (lam_max > MAX_STRETCH) | (lam_min < 1.0 / MAX_STRETCH)
+    if np.any(bad):
+        g = int(np.argmax(bad))
+        return (f"degenerate element: principal stretches of F outside [1/{MAX_STRETCH:g}, {MAX_STRETCH:g}] at "
+                f"{int(np.sum(bad))} Gauss points (e.g. {lam_min[g]:.3g}, {lam_max[g]:.3g})")
     return None
 
 
@@ -207,7 +233,7 @@ def newton_step(system: DiscreteSystem, material: Material, u_c: np.ndarray, sta
             out.reason = msg
             return out
     u[f] += du
-    e_ref = abs(du @ rhs)
+    e_ref = abs(dot(du, rhs))
     A_use = A_c
     r_min = np.inf
     r_prev = np.inf
@@ -228,17 +254,17 @@ def newton_step(system: DiscreteSystem, material: Material, u_c: np.ndarray, sta
             out.reason = msg
             return out
         R, ref = _residual(system, resp, u, t_new)
-        rn = float(np.linalg.norm(R[f]))
-        energy = float(abs(du @ rhs))
-        dun = float(np.linalg.norm(du))
+        rn = norm(R[f])
+        energy = abs(dot(du, rhs))
+        dun = norm(du)
         out.residuals.append(rn)
         out.energies.append(energy)
         out.du_norms.append(dun)
         ok = {
             "residual": rn <= max(settings.rtol * ref, settings.atol),
             "energy": energy <= settings.etol * max(e_ref, 1e-300) or energy == 0.0,
-            "displacement": dun <= settings.utol * max(np.linalg.norm(u), 1e-300),
-            "increment": dun <= settings.itol * max(float(np.linalg.norm(u - u_c)), 1e-300),
+            "displacement": dun <= settings.utol * max(norm(u), 1e-300),
+            "increment": dun <= settings.itol * max(norm(u - u_c), 1e-300),
         }
         if all(ok[c] for c in settings.criteria):
             out.converged, out.reason, out.u, out.response = True, "converged", u, resp
@@ -308,9 +334,9 @@ def newton_step(system: DiscreteSystem, material: Material, u_c: np.ndarray, sta
         if on_fallback:
             if d_prev is not None:
                 dd = du - d_prev
-                den = float(dd @ dd)
+                den = dot(dd, dd)
                 if den > 0.0:
-                    omega = float(np.clip(-omega * float(d_prev @ dd) / den, 0.5, 4.0))
+                    omega = float(np.clip(-omega * dot(d_prev, dd) / den, 0.5, 4.0))
             d_prev = du.copy()
             du = omega * du
         du, msg = _limit(system, material, u, du, state_c, t_new, rn, settings, out)
@@ -365,17 +391,19 @@ class _Broyden:
         x = self.system.solve(self.lu, rhs)
         if self.z:
             Z, V = np.column_stack(self.z), np.column_stack(self.v)
-            x = x - Z @ np.linalg.solve(np.eye(len(self.z)) + V.T @ Z, V.T @ x)
+            # einsum and dense_solve, not @ / numpy.linalg.solve (BLAS / LAPACK bits differ per CPU)
+            y = dense_solve(np.eye(len(self.z)) + np.einsum("ni,nj->ij", V, Z), np.einsum("ni,n->i", V, x))
+            x = x - np.einsum("ni,i->n", Z, y)
         self.last = (rhs.copy(), x.copy())
         return x
 
     def update(self, s: np.ndarray, y: np.ndarray) -> None:
         """Secant condition J₊ s = y for the correction s = α d of the last solve (so J s = α rhs)."""
         rhs, d = self.last
-        dd, ss = float(d @ d), float(s @ s)
+        dd, ss = dot(d, d), dot(s, s)
         if dd <= 0.0 or ss <= 0.0:
             return
-        u = (y - (float(s @ d) / dd) * rhs) / ss
+        u = (y - (dot(s, d) / dd) * rhs) / ss
         if np.all(np.isfinite(u)):
             self.z.append(self.system.solve(self.lu, u))
             self.v.append(s.copy())
@@ -402,7 +430,7 @@ def _line_search(system, material, u, du, state_c, t, r0, settings, out):
         _accumulate(out, resp)
         if msg is None:
             R, _ = _residual(system, resp, v, t)
-            if np.linalg.norm(R[f]) < (1 - 1e-4 * s) * r0:
+            if norm(R[f]) < (1 - 1e-4 * s) * r0:
                 return s * du
         s *= 0.5
     return None

@@ -5,6 +5,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from femdem_protocol import detmath
+
 from ..materials.base import Material
 from .acoustic import acoustic_minimum
 from .checkpoint import Checkpoint
@@ -60,7 +62,7 @@ class Problem:
 
 def _cauchy(P, F):
     J = F[:, 0, 0] * F[:, 1, 1] - F[:, 0, 1] * F[:, 1, 0]
-    return P @ np.swapaxes(F, 1, 2) / J[:, None, None], J
+    return detmath.mm2(P, np.swapaxes(F, 1, 2)) / J[:, None, None], J
 
 
 def run(problem: Problem, system: DiscreteSystem | None = None, on_step=None, *,
@@ -181,7 +183,7 @@ def _record(problem, sys_, step, t, u, resp, A, det0, dV, node_sets, out, cuts) 
         sigma_avg=np.einsum("nij,n->ij", sigma, J * dV) / (J * dV).sum(),
         F_bar=Fb,
         eps_axial=float(Fb[a, a] - 1.0),
-        eps_vol=float(np.linalg.det(Fb) - 1.0),
+        eps_vol=float(detmath.det2(Fb) - 1.0),
         gauss=gauss,
         newton={"iterations": out.iterations, "residuals": out.residuals, "energies": out.energies,
                 "du_norms": out.du_norms, "cuts": cuts, "material_calls": out.material_calls,

@@ -2,18 +2,17 @@
 from __future__ import annotations
 
 import time
-import warnings
 from collections import defaultdict
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.linalg as sla
-import scipy.sparse.linalg as spla
+from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 from .assembly import Assembler
 from .boundary import DirichletPartition, DisplacementBC, Pressure
 from .element_quad import element_by_name
 from .kinematics import GaussGeometry, deformation_gradient
+from .linsolve import BandLU
 from .loads import PressureLoads, _R
 from .mesh import Mesh
 from .quadrature import gauss_line, gauss_square
@@ -76,7 +75,8 @@ class DiscreteSystem:
         self.loads = PressureLoads(mesh, list(pressures), thickness)
         self.thickness = thickness
         self.timer = Timer()
-        self.dense_limit = 150  # free dofs up to which a dense LU is used (faster for tiny meshes)
+        self.dense_limit = 150  # free dofs up to which the LU keeps the natural order (no reordering)
+        self._perm = None       # reverse Cuthill-McKee order of K_ff (its pattern is fixed)
         self._block_maps()
         self._boundary_operator()
 
@@ -136,30 +136,32 @@ class DiscreteSystem:
     def factorize(self, data: np.ndarray):
         """LU of K_ff and the K_fp block; returns (factor, Kfp).
 
-        Dense LAPACK LU up to ``dense_limit`` free dofs, SuperLU beyond. The CSR arrays of K_ff
-        are the CSC arrays of K_ffᵀ: SuperLU factorises K_ffᵀ without a
-        format conversion and :meth:`solve` uses ``trans="T"``.
+        :class:`~femdem_macro.fe.linsolve.BandLU` (band LU with partial pivoting in a numba kernel,
+        the same bits on every CPU; LAPACK's and SuperLU's results depend on the OpenBLAS kernel the
+        CPU selects): in the natural dof order up to ``dense_limit`` free dofs, reordered by reverse
+        Cuthill-McKee beyond (the order is computed once: the pattern of K_ff is fixed).
         """
         with self.timer("fe_solve"):
             Kff, Kfp = self.blocks(data)
-            if Kff.shape[0] <= self.dense_limit:
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore", sla.LinAlgWarning)
-                    fac = sla.lu_factor(Kff.toarray(), check_finite=False)
-                _check_pivots(np.diag(fac[0]))
-                return ("dense", fac), Kfp
-            KffT = sp.csc_matrix((Kff.data, Kff.indices, Kff.indptr), shape=Kff.shape)
-            lu = spla.splu(KffT, permc_spec="COLAMD")
-            _check_pivots(lu.U.diagonal())
-            return ("sparse", lu), Kfp
+            n = Kff.shape[0]
+            if n <= self.dense_limit:
+                perm = np.arange(n, dtype=np.int64)
+            else:
+                if self._perm is None or self._perm.size != n:
+                    pattern = sp.csr_matrix((np.ones(Kff.nnz), Kff.indices, Kff.indptr), shape=Kff.shape)
+                    pattern = (pattern + pattern.T).tocsr()
+                    self._perm = np.asarray(reverse_cuthill_mckee(pattern, symmetric_mode=True), dtype=np.int64)
+                perm = self._perm
+            if not np.all(np.isfinite(Kff.data)):
+                raise RuntimeError("singular K_ff (non-finite entries)")
+            lu = BandLU(Kff, perm=perm)
+            _check_pivots(lu.diag_u)
+            return lu, Kfp
 
     def solve(self, lu, rhs: np.ndarray) -> np.ndarray:
         """du_f = K_ff⁻¹ rhs."""
         with self.timer("fe_solve"):
-            kind, fac = lu
-            if kind == "dense":
-                return sla.lu_solve(fac, rhs, check_finite=False)
-            return fac.solve(rhs, trans="T")
+            return lu.solve(rhs)
 
     # ---- boundary average of the displacement gradient -----------------------------------------
     def _boundary_operator(self):
