@@ -99,14 +99,13 @@ class _RveWriter:
 
 
 def _material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int, store_url: str, broker_url: str,
-              base_dir: Path, restart: Checkpoint | None, on_event, writer: WriteBehind,
-              cancel: threading.Event | None = None):
+              base_dir: Path, restart: Checkpoint | None, on_event, writer: WriteBehind):
     if scene.macro.material.model != "rve":
         return analytic_material(scene), None
     from .rve_setup import rve_material
 
     return rve_material(scene, out_dir, n_gp, workers=workers, store_url=store_url, broker_url=broker_url,
-                        base_dir=base_dir, restart=restart, on_event=on_event, writer=writer, cancel=cancel)
+                        base_dir=base_dir, restart=restart, on_event=on_event, writer=writer)
 
 
 def _first_loss(steps: list[dict[str, Any]]) -> dict[str, Any] | None:
@@ -168,7 +167,7 @@ def run_two_scale_scene(scene: TwoScaleScene, out_dir: Path, *, on_event: Callab
     try:
         material, service = _material(scene, out_dir, n_gp, workers=workers, store_url=store_url,
                                       broker_url=broker_url, base_dir=base_dir, restart=restart, on_event=on_event,
-                                      writer=durable, cancel=cancel)
+                                      writer=durable)
     except BaseException:
         durable.close()
         raise
