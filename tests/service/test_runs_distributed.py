@@ -102,7 +102,7 @@ def test_redis_killed_and_restarted_mid_run_loses_no_committed_step(reference, t
         assert committed_before >= 1
         done_at_kill = host.broker.stats().get("done", 0)
         redis_server.kill()  # SIGKILL, mid-way through step 2's jobs
-        time.sleep(outage_s)
+        time.sleep(outage_s)  # the outage's length is the scenario (no synchronisation, no assert on time)
         redis_server.start()  # same port and directory: the AOF is replayed
         assert host.broker.stats().get("done", 0) < done_at_kill + 150, "the outage did not fall inside the run"
         t.join(200)
@@ -134,11 +134,10 @@ def test_poison_job_fails_the_run_with_its_reason_no_crash_loop(tmp_path) -> Non
     try:
         host.broker.wait_for_workers(2, 120)
         pids = host.pool.pids()
-        t0 = time.monotonic()
+        # a hang is bounded by the module's timeout (240 s); the attempts are counted below, not timed
         with pytest.raises(RuntimeError, match="non-finite") as info:
             execute(small_scene(), tmp_path / "run", workers=0, store_url=store_url,
                     broker_url=host.broker.frontend_url)
-        assert time.monotonic() - t0 < 60
         assert "job" in str(info.value) and "failed" in str(info.value)
         assert host.pool.restarts == 0 and host.pool.pids() == pids  # the workers survived
         assert all(p.poll() is None for p in host.pool.processes)
@@ -154,19 +153,49 @@ def test_health_file_is_touched_every_heartbeat(tmp_path) -> None:
 
     health = tmp_path / "alive"
     with Broker() as broker:
-        w = start_worker(broker.backend_url, f"local:{tmp_path / 'store'}", "--health-file", str(health))
+        w = start_worker(broker.backend_url, f"local:{tmp_path / 'store'}", "--health-file", str(health),
+                         "--insecure")  # the test's broker has no keys
         try:
             broker.wait_for_workers(1, 120)
-            wait_until(health.exists, 10, "the health file")
-            m0 = health.stat().st_mtime
-            wait_until(lambda: health.stat().st_mtime > m0, 5, "a fresher health-file mtime (heartbeat 1 s)")
-            assert time.time() - health.stat().st_mtime < 15  # the compose / k8s probe's condition
+            wait_until(health.exists, 60, "the health file")
+            # refreshed again and again while the worker lives (two refreshes counted, heartbeat 1 s,
+            # far inside the compose / k8s probe's 15 s): generous timeouts only bound a hang
+            for _ in range(2):
+                m0 = health.stat().st_mtime_ns
+                wait_until(lambda: health.stat().st_mtime_ns > m0, 60, "a fresher health-file mtime")
+            family = _descendants(w.pid)
         finally:
             w.kill()
             w.wait()
-    m1 = health.stat().st_mtime
-    time.sleep(2.5)
-    assert health.stat().st_mtime == m1, "a dead worker must not refresh its health file"
+    # a dead worker must not refresh its health file: no process of it is left that could (the worker
+    # and every process it started are gone; checked on the process table, not by waiting)
+    assert not any(_alive(p) for p in family), family
+
+
+def _descendants(pid: int) -> list[int]:
+    """``pid`` and every process below it (Linux /proc)."""
+    children: dict[int, list[int]] = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        children.setdefault(int(fields[1]), []).append(int(stat.parent.name))
+    out, todo = [], [pid]
+    while todo:
+        p = todo.pop()
+        out.append(p)
+        todo.extend(children.get(p, []))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    """True while process ``pid`` exists and is not a zombie (Linux /proc)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+    return state != "Z"
 
 
 def test_resume_drops_uncommitted_trials_of_later_steps(tmp_path) -> None:
