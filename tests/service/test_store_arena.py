@@ -267,13 +267,14 @@ def test_reader_racing_a_reuse_gets_not_found_never_wrong_bytes(tmp_path):
 
 
 _CHURN = """
-import sys, time
+import os, sys, time
 from femdem_protocol.store.local_store import LocalStore
 import numpy as np
 s = LocalStore(sys.argv[1], arena_bytes=4 * 82_000, arena_slots=3)
-t_end = time.monotonic() + float(sys.argv[2])
+stop = sys.argv[2]
+hang = time.monotonic() + 300   # only bounds a hang if the test process died
 i = 0
-while time.monotonic() < t_end:
+while not os.path.exists(stop) and time.monotonic() < hang:
     s.put(f"femdem:r1:gp:{i}:step:1:it0.base", np.full(10250, i, "<u8").tobytes())
     if i >= 2:
         s.delete([f"femdem:r1:gp:{i - 2}:step:1:it0.base"])
@@ -283,24 +284,32 @@ print(i)
 
 
 def test_reader_in_another_process_racing_a_churning_writer(tmp_path):
+    """A writer process puts and deletes keys (3 arena slots, reused) until the reader has read 50
+    distinct keys with the right bytes while they churn (counters, not a time box: the writer stops on
+    the reader's signal, so a slow machine only takes longer); a generous timeout fails loudly."""
     root = tmp_path / "s"
+    stop = tmp_path / "stop"
     LocalStore(root).close()
-    p = subprocess.Popen([sys.executable, "-c", _CHURN, str(root), "3"], stdout=subprocess.PIPE, text=True)
+    p = subprocess.Popen([sys.executable, "-c", _CHURN, str(root), str(stop)], stdout=subprocess.PIPE, text=True)
     s = LocalStore(root, arena_bytes=0)
-    hits = misses = 0
-    t_end = time.monotonic() + 2.5
-    while time.monotonic() < t_end:
-        for k in s.keys("femdem:r1:*"):  # live when listed, often deleted and reused when read
-            try:
-                got = s.get(k)
-            except SnapshotNotFound:
-                misses += 1
-                continue
-            assert got == payload(K.parse_snapshot_key(k)[1], 82_000), f"wrong bytes for {k}"
-            hits += 1
+    seen, misses = set(), 0
+    deadline = time.monotonic() + 120
+    try:
+        while len(seen) < 50:
+            if time.monotonic() > deadline or p.poll() is not None:
+                pytest.fail(f"the reader saw {len(seen)} of 50 keys (writer exit code {p.poll()}) within 120 s")
+            for k in s.keys("femdem:r1:*"):  # live when listed, often deleted and reused when read
+                try:
+                    got = s.get(k)
+                except SnapshotNotFound:
+                    misses += 1
+                    continue
+                assert got == payload(K.parse_snapshot_key(k)[1], 82_000), f"wrong bytes for {k}"
+                seen.add(k)
+    finally:
+        stop.touch()
     n_put = int(p.communicate(timeout=60)[0])
-    assert p.returncode == 0 and n_put > 50
-    assert hits > 50, (hits, misses)
+    assert p.returncode == 0 and n_put >= len(seen) >= 50, (n_put, len(seen), misses)
     s.close()
 
 
