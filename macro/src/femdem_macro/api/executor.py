@@ -7,7 +7,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Protocol
 
-__all__ = ["EventSink", "Executor", "default_executor"]
+__all__ = ["EventSink", "Executor", "default_executor", "is_retryable", "failure_summary"]
 
 EventSink = Callable[[dict[str, Any]], None]
 
@@ -36,3 +36,47 @@ def default_executor(scene: Any, out_dir: Path, **kwargs: Any) -> dict[str, Any]
     return execute(scene, out_dir, **kwargs)
 
 
+
+
+# Failures that a resume can cure: the snapshot store or the broker was unreachable. Named by
+# module and class so that this module imports neither redis nor the service.
+_OUTAGES = frozenset({
+    "redis.exceptions.ConnectionError", "redis.exceptions.TimeoutError",
+    "femdem_protocol.store.base.DurabilityError",
+    "femdem_macro.service.client.BrokerUnavailable", "femdem_macro.service.broker.BrokerStopped",
+})
+_OUTAGE_NAMES = frozenset(name.rsplit(".", 1)[1] for name in _OUTAGES) | {"ConnectionError", "TimeoutError",
+                                                                          "ConnectionRefusedError"}
+
+
+def _is_outage(exc: BaseException) -> bool:
+    if isinstance(exc, (ConnectionError, TimeoutError)):  # the builtin OSErrors of a refused or lost socket
+        return True
+    if {f"{c.__module__}.{c.__qualname__}" for c in type(exc).__mro__} & _OUTAGES:
+        return True
+    failures = getattr(exc, "failures", None)  # JobsFailed: every job lost to an outage on its worker
+    if type(exc).__name__ == "JobsFailed" and isinstance(failures, dict) and failures:
+        return all(str(getattr(f, "error", "")).split(":", 1)[0] in _OUTAGE_NAMES for f in failures.values())
+    return False
+
+
+def is_retryable(exc: BaseException) -> bool:
+    """Whether a run that failed with ``exc`` may finish when resumed from its last committed step.
+
+    True when ``exc`` or an exception it was raised from is an outage of the snapshot store or the
+    broker (a refused or lost connection, a timeout, ``DurabilityError``, ``BrokerUnavailable``);
+    false for a bad scene, a numerical failure or a bug, which a resume would only repeat.
+    """
+    seen: set[int] = set()
+    current: BaseException | None = exc
+    while current is not None and id(current) not in seen:
+        seen.add(id(current))
+        if _is_outage(current):
+            return True
+        current = current.__cause__ or current.__context__
+    return False
+
+
+def failure_summary(exc: BaseException) -> dict[str, Any]:
+    """The summary a failed run keeps: ``{"failure": {"type", "retryable"}}`` (resume reads it)."""
+    return {"failure": {"type": type(exc).__name__, "retryable": is_retryable(exc)}}

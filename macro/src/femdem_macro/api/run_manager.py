@@ -15,10 +15,11 @@ from typing import Any
 from femdem_protocol.scene import parse_scene
 
 from .config import Settings
-from .executor import Executor
+from .executor import Executor, failure_summary
 from .run_store import RunRecord, RunStore
 from .run_views import summary_stop_reason
 from .schemas import RunState
+from .uploads import scene_with_run_inputs
 
 __all__ = ["RunManager", "StateConflict"]
 
@@ -30,10 +31,10 @@ _STOP = object()
 class StateConflict(RuntimeError):
     """The run is not in a state that allows the requested operation."""
 
-    def __init__(self, run_id: str, state: RunState, operation: str):
+    def __init__(self, run_id: str, state: RunState, operation: str, why: str = ""):
         self.run_id = run_id
         self.state = state
-        super().__init__(f"run {run_id} is {state.value}: cannot {operation} it")
+        super().__init__(f"run {run_id} is {state.value}: cannot {operation} it{why}")
 
 
 class RunManager:
@@ -118,9 +119,18 @@ class RunManager:
         raise StateConflict(run_id, run.state, "cancel")
 
     def resume(self, run_id: str) -> RunRecord:
-        """Queue an ``interrupted`` run again; the executor is called with ``resume=True``."""
-        if not self.store.set_state(run_id, RunState.QUEUED, expect={RunState.INTERRUPTED}):
-            raise StateConflict(run_id, self.store.get(run_id).state, "resume")
+        """Queue an ``interrupted`` run, or one that ``failed`` for a retryable reason (the snapshot
+        store or the broker was unreachable), again; the executor is called with ``resume=True`` and
+        continues from the run's last committed step."""
+        run = self.store.get(run_id)
+        failure = (run.summary or {}).get("failure") if run.state is RunState.FAILED else None
+        retryable = isinstance(failure, dict) and failure.get("retryable") is True
+        allowed = {RunState.INTERRUPTED} | ({RunState.FAILED} if retryable else set())
+        if not self.store.set_state(run_id, RunState.QUEUED, expect=allowed):
+            run = self.store.get(run_id)
+            why = (": it failed for a reason a resume would repeat (submit a corrected scene)"
+                   if run.state is RunState.FAILED else "")
+            raise StateConflict(run_id, run.state, "resume", why)
         self._queue.put(run_id)
         return self.store.get(run_id)
 
@@ -170,7 +180,8 @@ class RunManager:
                 self.store.append_event(run.id, {"type": "log", "message": f"an event was dropped: {exc}"})
 
         try:
-            scene = parse_scene(run.scene, source=f"run {run.id}")
+            submitted = scene_with_run_inputs(run.scene, run.out_dir / "inputs", self.settings.max_input_file_bytes)
+            scene = parse_scene(submitted, source=f"run {run.id}")
             run.out_dir.mkdir(parents=True, exist_ok=True)
             summary = self.executor(scene, run.out_dir, on_event=on_event, cancel=cancel, resume=resume,
                                     workers=self.settings.workers, store_url=self.settings.store_url,
@@ -179,7 +190,7 @@ class RunManager:
             if cancel.is_set():
                 return RunState.CANCELLED, None, None
             log.exception("run %s failed", run.id)
-            return RunState.FAILED, f"{type(exc).__name__}: {exc}", None
+            return RunState.FAILED, f"{type(exc).__name__}: {exc}", failure_summary(exc)
         summary = summary if isinstance(summary, dict) else {"result": summary}
         if cancel.is_set():
             return RunState.CANCELLED, None, summary
