@@ -282,7 +282,9 @@ def secure_server(sock: zmq.Socket, keys: CurveKeys, domain: str) -> None:
 
 
 def release_server(ctx: zmq.Context, domain: str) -> None:
-    """Forget ``domain``; stop the context's authenticator when no domain is left."""
+    """Forget ``domain`` (a handshake under it is refused from now on). The context's
+    authenticator keeps running (a daemon thread): libzmq unbinds its ``inproc://zeromq.zap.01``
+    asynchronously, so a stopped one could not be replaced at once by the next broker's."""
     with _lock:
         entry = _auth.get(id(ctx))
         if entry is None:
@@ -290,9 +292,6 @@ def release_server(ctx: zmq.Context, domain: str) -> None:
         _, auth, allowed = entry
         allowed.domains.pop(domain, None)
         auth.credentials_providers.pop(domain, None)
-        if not allowed.domains:
-            del _auth[id(ctx)]
-            auth.stop()
 
 
 def denied_handshakes(ctx: zmq.Context, domain: str) -> int:

@@ -1,0 +1,222 @@
+"""Property: the broker, the worker and the client survive any byte sequence on their sockets.
+
+Real ZeroMQ sockets on loopback, real broker thread, real worker loop, real client. Hypothesis
+draws hostile multipart messages (``wire_strategies.frame_lists``: random bytes, random msgpack
+structures, mutated envelopes and fields, huge declared shapes, wrong dtypes, truncated and extra
+frames, batches with one broken message) and sends them; afterwards each component must still
+serve: no handler error, no loop restart, and real work completes (a worker process registers and
+a batch of jobs comes back with the right answers; the fuzzed worker answers a good job; the
+fuzzed client gets its result).
+"""
+from __future__ import annotations
+
+import socket
+import threading
+import time
+import uuid
+
+import msgpack
+import numpy as np
+import pytest
+import zmq
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from femdem_macro.service import Broker, BrokerClient, LocalPool
+from femdem_macro.service.broker_state import BrokerConfig
+from femdem_protocol.messages import Error, Job, Ready, Result
+from femdem_protocol.wire import decode_many, encode
+from femdem_rve.worker import Worker
+
+from run_helpers import wait_until
+from wire_strategies import frame_lists
+
+pytestmark = pytest.mark.timeout(300)
+
+HB = 0.2
+CFG = BrokerConfig(heartbeat_s=HB, liveness=3, max_attempts=3, client_timeout_s=2.0)
+FUZZ = dict(deadline=None, database=None,
+            suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+N_BROKER, N_WORKER, N_CLIENT = 1500, 600, 300
+messages = st.lists(frame_lists(), min_size=1, max_size=6)
+
+
+def _probe(sock: zmq.Socket, timeout_s: float = 30.0) -> None:
+    """Send a message with an unknown op and a fresh id on ``sock``; wait for its Error reply
+    (the peer's socket loop has handled everything sent before it on this connection)."""
+    rid = f"probe-{uuid.uuid4().hex}"
+    sock.send_multipart([msgpack.packb({"op": "probe", "v": [1, 0], "id": rid})])
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if sock.poll(100):
+            for msg, _ in decode_many(sock.recv_multipart()):
+                if isinstance(msg, Error) and msg.id == rid:
+                    assert msg.code == "unknown_op"
+                    return
+    raise AssertionError(f"no answer to the probe within {timeout_s} s: the peer's loop is not serving")
+
+
+def _dealer(ctx: zmq.Context, url: str) -> zmq.Socket:
+    s = ctx.socket(zmq.DEALER)
+    s.setsockopt(zmq.LINGER, 0)
+    s.setsockopt(zmq.IDENTITY, f"fuzz-{uuid.uuid4().hex[:8]}".encode())
+    s.connect(url)
+    return s
+
+
+def _send(sock: zmq.Socket, frames: list[bytes]) -> None:
+    sock.send_multipart(frames or [b""])  # a DEALER cannot send zero frames
+
+
+def _raw_tcp(url: str, data: bytes) -> None:
+    """``data`` on a plain TCP connection (not ZMTP) to ``url``."""
+    host, port = url.removeprefix("tcp://").rsplit(":", 1)
+    with socket.create_connection((host, int(port)), timeout=5) as s:
+        try:
+            s.sendall(data)
+        except OSError:
+            pass  # libzmq may close the connection at once: that is the point
+
+
+def test_broker_survives_fuzzing_then_serves_a_batch(tmp_path):
+    ctx = zmq.Context.instance()
+    broker = Broker(config=CFG, max_message_bytes=64 * 1024).start()
+    front, back = _dealer(ctx, broker.frontend_url), _dealer(ctx, broker.backend_url)
+    sent = {"n": 0, "t": time.perf_counter()}
+
+    @settings(max_examples=N_BROKER, **FUZZ)
+    @given(messages, st.sampled_from(["frontend", "backend", "raw"]), st.binary(max_size=256))
+    def fuzz(batch, where, raw):
+        if where == "raw":
+            _raw_tcp(broker.backend_url, raw)
+            return
+        sock = front if where == "frontend" else back
+        for frames in batch:
+            _send(sock, frames)
+            sent["n"] += 1
+
+    try:
+        fuzz()
+        _probe(front)
+        _probe(back)
+        elapsed = time.perf_counter() - sent["t"]
+        stats = broker.stats()
+        print(f"broker fuzz: {N_BROKER} examples, {sent['n']} messages in {elapsed:.1f} s; "
+              f"rejected {stats.get('rejected_messages', 0)}; stats {dict(sorted(stats.items()))}")
+        assert broker.alive
+        assert stats.get("handler_errors", 0) == 0 and stats.get("loop_restarts", 0) == 0
+        assert stats["rejected_messages"] > N_BROKER // 4  # the inputs were mostly hostile
+        front.close(0)
+        back.close(0)
+        # the fuzzers' fake workers expire (3 heartbeats); then a real worker process serves a batch
+        wait_until(lambda: broker.worker_count() == 0, 30, "the fake workers to expire")
+        with LocalPool(1, broker.backend_url, None, worker_args=["--heartbeat-s", str(HB), "--no-warmup"]), \
+                BrokerClient(broker.frontend_url, heartbeat_s=HB) as client:
+            broker.wait_for_workers(1, 60)
+            jobs = [Job(kind="noop", run="after-fuzz", dF=np.full((2, 2), float(i))) for i in range(20)]
+            results = client.map(jobs, timeout_s=60)
+        assert [r.P[0, 0] for r in results] == [float(i) for i in range(20)]  # noop echoes dF
+        assert broker.alive and broker.stats().get("handler_errors", 0) == 0
+    finally:
+        front.close(0)
+        back.close(0)
+        broker.stop()
+
+
+class _FakeBroker:
+    """A ROUTER standing in for the broker: it learns the worker's identity from its Ready."""
+
+    def __init__(self, ctx: zmq.Context) -> None:
+        self.sock = ctx.socket(zmq.ROUTER)
+        self.sock.setsockopt(zmq.LINGER, 0)
+        port = self.sock.bind_to_random_port("tcp://127.0.0.1")
+        self.url = f"tcp://127.0.0.1:{port}"
+        self.wid: bytes | None = None
+        self.replies: list = []
+
+    def drain(self, wait_s: float = 0.0) -> None:
+        while self.sock.poll(wait_s * 1000):
+            wait_s = 0.0
+            msg = self.sock.recv_multipart()
+            self.wid = msg[0]
+            self.replies += [m for m, _ in decode_many(msg[1:])]
+
+    def wait_for(self, predicate, timeout_s: float, what: str):
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            self.drain(0.1)
+            found = [m for m in self.replies if predicate(m)]
+            if found:
+                return found[0]
+        raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+
+    def send(self, frames: list[bytes]) -> None:
+        self.sock.send_multipart([self.wid, *(frames or [b""])])
+
+
+def test_worker_survives_fuzzing_then_serves_a_job():
+    ctx = zmq.Context.instance()
+    fake = _FakeBroker(ctx)
+    worker = Worker(fake.url, None, heartbeat_s=1.0, liveness=10_000, max_message_bytes=64 * 1024, prefetch=1)
+    t = threading.Thread(target=worker.run, name="fuzzed-worker", daemon=True)
+    t.start()
+    try:
+        fake.wait_for(lambda m: isinstance(m, Ready), 30, "the worker's Ready")
+        t0 = time.perf_counter()
+
+        @settings(max_examples=N_WORKER, **FUZZ)
+        @given(messages)
+        def fuzz(batch):
+            for frames in batch:
+                fake.send(frames)
+            fake.drain()
+
+        fuzz()
+        fake.replies.clear()
+        fake.send(encode(Job(id="good", kind="noop", dF=np.full((2, 2), 7.0))))
+        result = fake.wait_for(lambda m: isinstance(m, Result) and m.id == "good", 30, "the good job's result")
+        print(f"worker fuzz: {N_WORKER} examples in {time.perf_counter() - t0:.1f} s; stats {worker.stats}")
+        assert result.P.tolist() == [[7.0, 7.0], [7.0, 7.0]]
+        assert t.is_alive() and worker.stats["handler_errors"] == 0
+        assert worker.stats["rejected_messages"] > N_WORKER // 4
+    finally:
+        worker.request_stop()
+        t.join(15)
+        fake.sock.close(0)
+
+
+def test_client_survives_fuzzed_replies():
+    ctx = zmq.Context.instance()
+    fake = _FakeBroker(ctx)
+    client = BrokerClient(fake.url, heartbeat_s=5.0, broker_timeout_s=30.0, first_yield_s=0.0)
+    answered = {"n": 0}
+    t0 = time.perf_counter()
+    try:
+        @settings(max_examples=N_CLIENT, **FUZZ)
+        @given(messages)
+        def fuzz(batch):
+            job = Job(kind="noop", dF=np.eye(2))
+            out: dict = {}
+
+            def call():
+                out["results"] = client.map([job], timeout_s=30)
+
+            caller = threading.Thread(target=call)
+            caller.start()
+            msg = fake.sock.recv_multipart()  # the job
+            fake.wid = msg[0]
+            job_id = [m for m, _ in decode_many(msg[1:]) if isinstance(m, Job)][0].id
+            for frames in batch:
+                fake.send(frames)
+            fake.send(encode(Result(id=job_id, P=np.eye(2) * 3.0)))
+            caller.join(30)
+            assert not caller.is_alive() and out["results"][0].P[0, 0] == 3.0
+            answered["n"] += 1
+            fake.drain()  # pings
+
+        fuzz()
+        print(f"client fuzz: {answered['n']} calls in {time.perf_counter() - t0:.1f} s; stats {client.stats}")
+        assert answered["n"] == N_CLIENT and client.stats["rejected_messages"] > N_CLIENT // 4
+    finally:
+        client.close()
+        fake.sock.close(0)
