@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parents[2]
 DEMO = ROOT / "scenes" / "demo-two-scale.toml"
 
 __all__ = ["ROOT", "small_scene_dict", "small_scene", "curves_and_P", "assert_same_results", "wait_until",
-           "start_worker", "stop_process", "free_port", "ServeProcess"]
+           "start_worker", "stop_process", "free_port", "ServeProcess", "session_keys_dir"]
 
 
 def small_scene_dict(n_grains: int = 60) -> dict:
@@ -65,13 +65,32 @@ def wait_until(predicate, timeout_s: float, what: str, every_s: float = 0.05):
     raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
 
 
+_KEYS: list[Path] = []
+
+
+def session_keys_dir() -> Path:
+    """One CURVE key directory for this test session (``femdem keys``' format), shared by every
+    ``femdem serve`` and ``femdem worker`` started here through ``FEMDEM_KEYS_DIR``, as in docker-compose."""
+    if not _KEYS:
+        import tempfile
+
+        from femdem_protocol.curve import generate
+
+        d = Path(tempfile.mkdtemp(prefix="femdem-test-keys-"))
+        generate(d)
+        _KEYS.append(d)
+    return _KEYS[0]
+
+
 def start_worker(broker_url: str, store_url: str, *extra: str, env: dict | None = None,
                  log: Path | None = None) -> subprocess.Popen:
-    """A ``femdem worker`` process (the CLI entry point, as in docker-compose)."""
+    """A ``femdem worker`` process (the CLI entry point, as in docker-compose; the session's keys
+    unless ``--insecure`` is among ``extra``)."""
     cmd = [sys.executable, "-c", "from femdem_protocol.cli import main; main()", "worker",
            "--broker", broker_url, "--store", store_url, *extra]
     out = open(log, "ab") if log else subprocess.DEVNULL
-    return subprocess.Popen(cmd, env={**os.environ, **(env or {})}, stdout=out, stderr=subprocess.STDOUT,
+    keys = {} if "--insecure" in extra else {"FEMDEM_KEYS_DIR": str(session_keys_dir())}
+    return subprocess.Popen(cmd, env={**os.environ, **keys, **(env or {})}, stdout=out, stderr=subprocess.STDOUT,
                             stdin=subprocess.DEVNULL)
 
 
@@ -119,7 +138,8 @@ class ServeProcess:
                "--port", str(self.port), "--data", str(self.data), "--workers", str(self.workers),
                "--broker", self.broker_url, "--store", self.store_url]
         self.proc = subprocess.Popen(cmd, stdout=open(self.log_path, "ab"), stderr=subprocess.STDOUT,
-                                     stdin=subprocess.DEVNULL)
+                                     stdin=subprocess.DEVNULL,
+                                     env={**os.environ, "FEMDEM_KEYS_DIR": str(session_keys_dir())})
         wait_ready(self.url, self.proc, timeout_s=timeout_s, what="femdem serve", log_path=self.log_path,
                    on_timeout=self.kill)
         return self

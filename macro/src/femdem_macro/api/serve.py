@@ -57,7 +57,7 @@ class BrokerHost:
     workers : local worker processes (0: none; < 0: one per core).
     keys, insecure : CURVE key directory of the worker port (default: the environment, see
         :func:`femdem_protocol.curve.resolve`); without any, ephemeral keys that only the local
-        workers get (an error with ``workers=0``: nobody could connect); ``insecure``: none.
+        workers get (with ``workers=0`` nobody can connect: a warning says so); ``insecure``: none.
     """
 
     def __init__(self, backend: str, store_url: str, workers: int, *, keys: str | None = None,
@@ -68,10 +68,9 @@ class BrokerHost:
         self.n_local = workers if workers >= 0 else (os.cpu_count() or 1)
         self.curve, ephemeral = zcurve.resolve_broker(keys, insecure=insecure)
         if ephemeral and self.n_local == 0:
-            raise zcurve.CurveKeyError(
-                "--workers 0 waits for remote workers, which need the broker's keys: create them with "
-                f"'femdem keys --out DIR', pass --keys DIR (or {zcurve.ENV_DIR}=DIR) here and to every "
-                "worker; --insecure turns authentication off")
+            log.warning("the worker port has ephemeral CURVE keys and there are no local workers: no worker "
+                        "can connect. Create keys with 'femdem keys --out DIR' and pass --keys DIR (or "
+                        "%s=DIR) here and to every worker; --insecure turns authentication off", zcurve.ENV_DIR)
         limits = limits_from_env()
         self.broker = Broker(f"inproc://femdem-serve-{uuid.uuid4().hex}", backend,
                              BrokerConfig(max_capacity=limits.pop("max_capacity")), curve=self.curve, **limits)
