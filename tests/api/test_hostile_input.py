@@ -230,3 +230,21 @@ def test_an_uploaded_mesh_runs_like_the_generated_one(make_client, plate_scene, 
     q_a = np.array([p["deviatoric_stress"] for p in a])
     q_b = np.array([p["deviatoric_stress"] for p in b])
     assert np.max(np.abs(q_a - q_b)) <= 1e-9 * np.max(np.abs(q_a))  # same mesh, other node numbering
+
+
+@pytest.mark.timeout(300)
+def test_a_mesh_meshio_cannot_read_fails_the_run_not_the_service(make_client, plate_scene, tmp_path) -> None:
+    """meshio sys.exit()s on a file it cannot read: the run fails naming the field, the run thread lives on."""
+    from femdem_macro.api.deps import default_executor
+
+    client = make_client(default_executor, workers=0, broker_url="")
+    client.put("/v1/files/junk.msh", content=b"root:x:0:0:root:/root:/bin/bash\n")
+    scene = {**plate_scene, "output": {"figures": False, "vtk": False}}
+    bad = client.post("/v1/runs", json=with_mesh(scene, "junk.msh")).json()["id"]
+    run = wait_for_state(client, bad, FINISHED, timeout_s=120)
+    assert run["state"] == "failed" and run["error"].startswith("SceneError: ") and "macro.mesh.path" in run["error"]
+    assert str(tmp_path) not in run["error"] and "root:" not in run["error"]
+    assert run["summary"]["failure"]["retryable"] is False
+    assert client.get("/readyz").status_code == 200
+    good = client.post("/v1/runs", json=scene).json()["id"]
+    assert wait_for_state(client, good, FINISHED, timeout_s=240)["state"] == "completed"

@@ -52,7 +52,7 @@ MALFORMED = [
     ("missing-macro", {"kind": "two-scale"}, "macro", "required field is missing"),
     ("nan", with_(DEM, "material.density", float("nan")), "material.density", "must be a finite number"),
     ("inf", with_(DEM, "material.preparation.p0", float("inf")), "material.preparation.p0", "must be a finite number"),
-    ("negative-diameter", with_(DEM, "material.d_min", -1e-3), "material.d_min", "must be in (0, inf), got -0.001"),
+    ("negative-diameter", with_(DEM, "material.d_min", -1e-3), "material.d_min", "must be in [1e-07, 10], got -0.001"),
     ("dmin-above-dmax", with_(with_(DEM, "material.d_min", 0.02), "material.d_max", 0.01), "material.d_min", "must not exceed d_max (0.01 m), got 0.02"),
     ("unknown-kind", {"kind": "fem"}, "kind", "must be one of 'dem', 'two-scale', got 'fem'"),
     ("bad-face", with_(TWO, "macro.displacements", [{"face": "topp", "uy": -1.0}]), "macro.displacements.0.face", "must be one of"),

@@ -16,6 +16,7 @@ from pathlib import Path
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
+from .preflight import preflight
 from .run_record import new_run_dir
 from .runner import RunCancelled, execute
 
@@ -31,10 +32,19 @@ EXIT_INTERRUPTED = 130
 def run_cli(scene, scene_path: Path, *, out_dir: Path | None, workers: int, store: str, broker: str) -> int:
     """Run with a rich progress bar; print the summary line and where the figures and ParaView files are."""
     con = Console(stderr=True)
-    if out_dir is None:
-        out_dir = new_run_dir(scene.name)
-    else:
-        out_dir.mkdir(parents=True, exist_ok=True)
+    problems = preflight(scene, scene_path.parent)
+    if problems:
+        for e in problems:
+            con.print(f"[red]invalid scene[/] {scene_path}: {e}", highlight=False, soft_wrap=True)
+        return EXIT_INPUT
+    try:
+        if out_dir is None:
+            out_dir = new_run_dir(scene.name)
+        else:
+            out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        con.print(f"[red]error:[/] --out: cannot create the results folder: {exc.strerror}", highlight=False)
+        return EXIT_INPUT
     if workers < 0:
         workers = os.cpu_count() or 1
     cancel = threading.Event()

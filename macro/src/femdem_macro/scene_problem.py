@@ -30,8 +30,11 @@ def build_mesh(scene: TwoScaleScene, base_dir: Path = Path(".")) -> Mesh:
         path = resolve_local(m.path, "macro.mesh.path", base_dir)
         try:
             mesh = read_mesh(str(path))
+        except SystemExit:  # meshio calls sys.exit(1) on a file it cannot read
+            raise SceneError([FieldError("macro.mesh.path", "not a mesh file meshio can read (e.g. Gmsh .msh "
+                                                            "with quad or quad8 cells)")]) from None
         except Exception as exc:  # meshio raises many kinds; the message must name the field, not the path
-            reason = str(exc).replace(str(path), repr(m.path))
+            reason = str(exc).replace(str(path), m.path)
             raise SceneError([FieldError("macro.mesh.path", f"cannot read the mesh: {type(exc).__name__}: "
                                                             f"{reason[:300]}")]) from None
         want = _ELEMENT[scene.macro.element]

@@ -17,6 +17,7 @@ from typing import Annotated, Optional
 import typer
 from rich.console import Console
 
+from .cli_checks import OptionError, check_broker_url, check_out_dir, check_store_url, check_workers
 from .scene import SceneError, json_schema, load_scene
 
 __all__ = ["app", "main"]
@@ -41,6 +42,16 @@ def _impl(module: str, package: str):
                       f"(pip install ./{'macro' if package == 'femdem-macro' else 'rve-worker'})")
             raise typer.Exit(2) from None
         raise
+
+
+def _options(*checks) -> None:
+    """Run option checks (``lambda: check_workers(w)``, ...); exit 2 naming the first bad option."""
+    for check in checks:
+        try:
+            check()
+        except OptionError as exc:
+            err.print(f"[red]error:[/] {exc}", highlight=False, soft_wrap=True)
+            raise typer.Exit(2) from None
 
 
 def _load(scene: Path):
@@ -78,8 +89,14 @@ def schema(output: Annotated[Optional[Path], typer.Option("--out", help="Write t
         sys.stdout.write(text)
     else:
         tmp = output.with_suffix(output.suffix + ".tmp")
-        tmp.write_text(text, encoding="utf-8")
-        tmp.replace(output)
+        try:
+            tmp.write_text(text, encoding="utf-8")
+            tmp.replace(output)
+        except OSError as exc:
+            if tmp.is_file():
+                tmp.unlink()
+            err.print(f"[red]error:[/] --out: cannot write {str(output)!r}: {exc.strerror}", highlight=False)
+            raise typer.Exit(2) from None
         out.print(f"wrote {output}")
 
 
@@ -91,7 +108,13 @@ def run(
     store: Annotated[str, typer.Option(help="Snapshot store URL: local:PATH or redis://HOST:PORT/DB.")] = "",
     broker: Annotated[str, typer.Option(help="Broker URL to bind (default: a free loopback port).")] = "",
 ) -> None:
-    """Run a scene on the embedded default (local worker processes and a local snapshot store)."""
+    """Run a scene on the embedded default (local worker processes and a local snapshot store).
+
+    Every option and the scene (with the files it names) are checked before the results folder
+    is created: bad input exits 2 naming the option or field, with nothing written.
+    """
+    _options(lambda: check_workers(workers), lambda: check_store_url(store), lambda: check_broker_url(broker),
+             lambda: check_out_dir(out_dir))
     s = _load(scene)
     mod = _impl("femdem_macro.run", "femdem-macro")
     raise typer.Exit(mod.run_cli(s, scene, out_dir=out_dir, workers=workers, store=store, broker=broker))
@@ -141,6 +164,12 @@ def serve(
 ) -> None:
     """Serve the REST API and dashboard (the API process hosts the macro driver and the broker)."""
     from .curve import CurveKeyError
+
+    def _port() -> None:
+        if not 0 <= port <= 65535:
+            raise OptionError("--port", f"must be in 0-65535, got {port}")
+
+    _options(_port, lambda: check_workers(workers), lambda: check_store_url(store), lambda: check_broker_url(broker))
 
     mod = _impl("femdem_macro.api.serve", "femdem-macro")
     try:

@@ -186,7 +186,7 @@ class RunManager:
             summary = self.executor(scene, run.out_dir, on_event=on_event, cancel=cancel, resume=resume,
                                     workers=self.settings.workers, store_url=self.settings.store_url,
                                     broker_url=self.settings.broker_url)
-        except Exception as exc:
+        except (Exception, SystemExit) as exc:  # SystemExit: a library's sys.exit() must not end the thread
             if cancel.is_set():
                 return RunState.CANCELLED, None, None
             log.exception("run %s failed", run.id)
