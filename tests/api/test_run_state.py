@@ -3,8 +3,9 @@
 exit code.
 
 The runs are real (``femdem_macro.runner.execute`` in the API process, the analytic neo-Hookean
-plate, no DEM): the plate compressed by 150 % of its height inverts its elements, the stepping
-cuts the increment below ``min_increment`` and the driver stops with the reason.
+plate, no DEM): the plate compressed by 150 % of its height degenerates its elements (a principal
+stretch below 1/50, then det F <= 0), the stepping cuts the increment below ``min_increment`` and
+the driver stops with the reason.
 """
 
 from __future__ import annotations
@@ -51,7 +52,10 @@ def test_a_run_that_stops_is_stopped_with_its_reason(real_client: TestClient) ->
     run = wait_for_state(real_client, run_id, {"completed", "stopped", "failed", "cancelled"}, timeout_s=180)
     assert run["state"] == "stopped", run
     assert run["error"] is None
-    assert "step below dt_min" in run["stop_reason"] and "inverted element" in run["stop_reason"]
+    # the driver refuses the element before any material sees it: degenerate (a principal stretch
+    # below 1/50) or inverted (det F <= 0), whichever the cut steps reach first
+    assert "step below dt_min" in run["stop_reason"]
+    assert "degenerate element" in run["stop_reason"] or "inverted element" in run["stop_reason"]
     assert run["summary"]["completed"] is False
     assert run["stop_reason"] == run["summary"]["stop"]["reason"]
     assert 0.0 < run["load_factor"] < 1.0 and run["progress"] < 1.0

@@ -99,13 +99,14 @@ class _RveWriter:
 
 
 def _material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int, store_url: str, broker_url: str,
-              base_dir: Path, restart: Checkpoint | None, on_event, writer: WriteBehind):
+              base_dir: Path, restart: Checkpoint | None, on_event, writer: WriteBehind,
+              cancel: threading.Event | None = None):
     if scene.macro.material.model != "rve":
         return analytic_material(scene), None
     from .rve_setup import rve_material
 
     return rve_material(scene, out_dir, n_gp, workers=workers, store_url=store_url, broker_url=broker_url,
-                        base_dir=base_dir, restart=restart, on_event=on_event, writer=writer)
+                        base_dir=base_dir, restart=restart, on_event=on_event, writer=writer, cancel=cancel)
 
 
 def _first_loss(steps: list[dict[str, Any]]) -> dict[str, Any] | None:
@@ -167,7 +168,7 @@ def run_two_scale_scene(scene: TwoScaleScene, out_dir: Path, *, on_event: Callab
     try:
         material, service = _material(scene, out_dir, n_gp, workers=workers, store_url=store_url,
                                       broker_url=broker_url, base_dir=base_dir, restart=restart, on_event=on_event,
-                                      writer=durable)
+                                      writer=durable, cancel=cancel)
     except BaseException:
         durable.close()
         raise

@@ -32,12 +32,16 @@ class InProcessBackend:
 
     n_workers = 1
 
-    def __init__(self, store: SnapshotStore, params, run: str):
+    def __init__(self, store: SnapshotStore, params, run: str, cancel=None):
+        from femdem_rve.engine import StepsCancelled
         from femdem_rve.job import run_job
         from femdem_rve.snapshot import decode
 
         self.store, self.params, self.run_id = store, params, run
         self._run_job, self._decode = run_job, decode
+        self._cancelled = StepsCancelled
+        # a set cancel event stops the DEM loop between batches of steps
+        self._should_stop = cancel.is_set if cancel is not None else None
 
     def run(self, requests: list[RveRequest]) -> list[RveReply]:
         out = []
@@ -48,9 +52,14 @@ class InProcessBackend:
             if blob is None:  # decoded once per batch: the base and perturbed runs share it
                 blob = cache[req.in_key] = self._decode(self.store.get(req.in_key))
             t1 = time.perf_counter()
-            P, new, info = self._run_job(blob, req.dF, self.params, tangent=req.tangent,
-                                         substeps_like=getattr(req, "substeps_like", None),
-                                         snapshot_out=req.out_key is not None)
+            try:
+                P, new, info = self._run_job(blob, req.dF, self.params, tangent=req.tangent,
+                                             substeps_like=getattr(req, "substeps_like", None),
+                                             snapshot_out=req.out_key is not None, should_stop=self._should_stop)
+            except self._cancelled as exc:
+                from .runner import RunCancelled
+
+                raise RunCancelled(f"cancelled during an RVE run: {exc}") from None
             t2 = time.perf_counter()
             if req.out_key is not None:
                 self.store.put(req.out_key, new)

@@ -81,7 +81,7 @@ def _discard_earlier_run(store, run: str, url: str, *, own_store: bool, on_event
 
 
 def rve_material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int, store_url: str, broker_url: str,
-                 base_dir: Path, restart=None, on_event=None, writer=None):
+                 base_dir: Path, restart=None, on_event=None, writer=None, cancel=None):
     """(RveMaterial, backend) for the scene; the backend is closed by the caller.
 
     The backend: the broker already running in this process if ``broker_url`` is its frontend
@@ -90,6 +90,9 @@ def rve_material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int
 
     With ``restart`` (a :class:`~femdem_macro.fe.Checkpoint`), the Gauss points continue from the
     checkpoint's committed snapshot keys, which must still be in the store.
+
+    With ``cancel`` (the run's :class:`threading.Event`), a batch of RVE runs stops when it is set:
+    running DEM jobs stop between batches of steps, the call raises ``RunCancelled``.
 
     With ``writer`` (a :class:`~femdem_macro.write_behind.WriteBehind`), the steps' commits run on
     it (:class:`~femdem_macro.rve_backends.WriteBehindCommit`); the caller flushes it before it
@@ -142,7 +145,7 @@ def rve_material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int
     if shared is not None:  # a run under `femdem serve`: its broker and whichever workers joined it
         from .service.rve_service import ServiceBackend
 
-        backend = ServiceBackend(store, url, params, run, broker=shared)
+        backend = ServiceBackend(store, url, params, run, broker=shared, cancel=cancel)
         if on_event:
             n = shared.worker_count()
             on_event({"type": "log", "message": f"RVE jobs go to the broker at {shared.backend_url} "
@@ -151,11 +154,11 @@ def rve_material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int
     elif workers == 0:
         from .rve_backends import InProcessBackend
 
-        backend = InProcessBackend(store, params, run)
+        backend = InProcessBackend(store, params, run, cancel=cancel)
     else:
         from .service.rve_service import ServiceBackend
 
-        backend = ServiceBackend(store, url, params, run, workers=workers, broker_url=broker_url)
+        backend = ServiceBackend(store, url, params, run, workers=workers, broker_url=broker_url, cancel=cancel)
     if writer is not None:
         from .rve_backends import WriteBehindCommit
 

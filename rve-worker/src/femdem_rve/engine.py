@@ -10,9 +10,25 @@ import numpy as np
 from femdem_protocol import detmath
 
 from .integrate import STOP_FIXED, critical_dt_state, run_loop
+from .neighbours import rebuild_error
 from .state import RveState
 
-__all__ = ["StepOutcome", "run_steps", "check_dt", "time_step"]
+__all__ = ["StepOutcome", "run_steps", "check_dt", "time_step", "DemStateError", "StepsCancelled",
+           "BATCH_DISC_STEPS"]
+
+#: with a ``should_stop`` callback, the loop returns to Python every ``max(64, BATCH_DISC_STEPS // n)``
+#: steps to ask it (~50 ms for 400 discs on this host): a cancel stops a job within a batch
+BATCH_DISC_STEPS = 1_000_000
+
+
+class DemStateError(ValueError):
+    """The DEM state can no longer be advanced safely (non-finite positions: an unstable run;
+    a degenerate cell; discs piled on each other): the kernel stopped before indexing out of
+    bounds, the state is not to be used."""
+
+
+class StepsCancelled(RuntimeError):
+    """``should_stop()`` returned True between two batches of DEM steps."""
 
 
 class StepOutcome(dict):
@@ -49,7 +65,7 @@ def run_steps(state: RveState, params, *, n_total: int, stop_mode: int = STOP_FI
               h_path: np.ndarray | None = None, servo: dict | None = None,
               record_every: int = 0, n_records: int = 0,
               capacity: int | None = None, z_floor: float = 1.0,
-              dt: float | None = None) -> StepOutcome:
+              dt: float | None = None, should_stop=None) -> StepOutcome:
     """Advance ``state`` in place by up to ``n_total`` DEM steps (one numba call per
     buffer overflow, none per step).  The time step is set once, from the contact network at
     the start (:func:`time_step`; ``z_floor`` for calls that densify the packing), or ``dt``
@@ -63,6 +79,16 @@ def run_steps(state: RveState, params, *, n_total: int, stop_mode: int = STOP_FI
     capacity : initial contact-buffer capacity (default ``max(1.5 m + 64, 4 n)``); a
         rebuild that does not fit returns an overflow signal, the buffers are grown by
         1.5x and the loop resumes at the same step, so the result does not depend on it.
+    should_stop : callable of no arguments or None; asked between batches of
+        ``max(64, BATCH_DISC_STEPS // n)`` steps (the result does not depend on the batches):
+        True raises :class:`StepsCancelled` (the state is then partly advanced).
+
+    Raises
+    ------
+    DemStateError
+        When the kernel reports a state its neighbour search cannot represent (non-finite
+        positions or cell, a cell thinner than the largest disc, too many candidates), or
+        the final positions or velocities are not finite.
     """
     _ensure_history(state, params)
     if dt is None:
@@ -90,8 +116,9 @@ def run_steps(state: RveState, params, *, n_total: int, stop_mode: int = STOP_FI
     buf = _Buffers(state, cap, params)
     counters = np.zeros(8, np.int64)
     counters[7] = state.m
-    stats = np.zeros(10)
+    stats = np.zeros(14)
     stats[1:5] = state.sigma.reshape(4)
+    stats[10:14] = state.sigma.reshape(4)  # the first relaxation check compares with the start
     kn_const = float(params.kn) if params.kn is not None else 0.0
     kr_const = float(params.kr) if params.kr is not None else 0.0
     tan_mu = detmath.tan(detmath.radians(params.friction_deg))
@@ -100,7 +127,9 @@ def run_steps(state: RveState, params, *, n_total: int, stop_mode: int = STOP_FI
     mr_arg = buf.mr if params.moments else None
     zeta = float(params.viscous_zeta) if params.viscous else None
     alpha = float(params.local_alpha) if params.local_damping else None
+    batch = max(64, BATCH_DISC_STEPS // max(state.n, 1)) if should_stop is not None else None
     while True:
+        n_call = int(n_total) if batch is None else min(int(n_total), int(counters[0]) + batch)
         status = run_loop(state.s, state.u, state.theta, state.omega, state.radius, state.mass,
                           state.inertia, state.h, state.f, state.torque,
                           buf.pi, buf.pj, buf.img, buf.fs, buf.fn, bonded_arg, mr_arg,
@@ -110,11 +139,18 @@ def run_steps(state: RveState, params, *, n_total: int, stop_mode: int = STOP_FI
                           float(params.rolling_beta), kr_const, float(params.rolling_eta),
                           zeta, alpha, dt, float(state.r_cut), float(state.skin), r_max,
                           h_path, sv, l_presc, mask, target, scale, rate_max,
-                          int(n_total), int(stop_mode), int(params.check_every),
+                          n_call, int(stop_mode), int(params.check_every),
                           float(params.tol_unbalanced), float(params.tol_stress), tol_servo,
                           rec, rec_every, counters, stats)
+        if status == 2:
+            raise DemStateError(f"DEM state cannot be advanced at step {int(counters[0])} of {int(n_total)}: "
+                                f"{rebuild_error(int(counters[6]))}")
         if status == 0:
-            break
+            if counters[0] >= n_total or counters[4]:
+                break
+            if should_stop():
+                raise StepsCancelled(f"stopped after {int(counters[0])} of {int(n_total)} DEM steps")
+            continue
         buf.grow(int(counters[6] * 1.5) + 64, int(counters[7]))
         regrowths += 1
         bonded_arg = buf.bonded if params.bonds else None
@@ -129,6 +165,9 @@ def run_steps(state: RveState, params, *, n_total: int, stop_mode: int = STOP_FI
     state.step += steps
     state.time += steps * dt
     state.broken_bonds += int(counters[5])
+    if not (np.isfinite(state.s).all() and np.isfinite(state.u).all()):
+        raise DemStateError(f"DEM state became non-finite within {steps} steps (an unstable run: the time "
+                            "step is too large for the contact network the loading created)")
     return StepOutcome(steps=steps, converged=bool(counters[4]), unbalanced=float(stats[0]),
                        rebuilds=int(counters[1]), broken=int(counters[5]),
                        n_active=int(stats[5]), rec=None if rec is None else rec[:counters[3]],

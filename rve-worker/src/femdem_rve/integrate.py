@@ -56,7 +56,7 @@ from numba import njit
 
 from .cell import cell_area, stretch_bounds
 from .contact_law import contact_forces
-from .neighbours import rebuild
+from .neighbours import REBUILD_ERROR, rebuild
 
 __all__ = ["critical_dt", "critical_dt_state", "run_loop", "STOP_FIXED", "STOP_RELAX", "STOP_SERVO"]
 
@@ -212,6 +212,13 @@ def _unbalanced(f, nact, fsum):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
+def _keep_sig(stats, sig, sig_prev):
+    """Write the current stress and that of the last check into ``stats[1:5]``, ``stats[10:14]``."""
+    stats[1] = sig[0, 0]; stats[2] = sig[0, 1]; stats[3] = sig[1, 0]; stats[4] = sig[1, 1]
+    stats[10] = sig_prev[0, 0]; stats[11] = sig_prev[0, 1]; stats[12] = sig_prev[1, 0]; stats[13] = sig_prev[1, 1]
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def run_loop(s, u, theta, omega, radius, mass, inertia, h, f, torque,
              pi, pj, img, fs, fn, bonded, mr, s_build, h_build,
              kn_const, e_mod, ks_kn, tan_mu, coh_pa, ten_pa, kr_beta, kr_const, eta,
@@ -236,13 +243,20 @@ def run_loop(s, u, theta, omega, radius, mass, inertia, h, f, torque,
     rec : (R, 9) or None, every ``record_every`` steps ``[k, h00, h01, h10, h11,
         s_xx, s_xy, s_yx, s_yy]``.
     counters : int64 (8,) ``[step, rebuilds, resume, n_rec, converged, broken, need, m]``.
-    stats : float64 (10,) ``[unbalanced, s_xx, s_xy, s_yx, s_yy, n_active, (L dt) scratch x4]``
-        (sigma entries on entry are the stress of the current configuration).
+    stats : float64 (14,) ``[unbalanced, s_xx, s_xy, s_yx, s_yy, n_active, (L dt) scratch x4,
+        sigma of the last check x4]`` (sigma entries on entry are the stress of the current
+        configuration; the last four the stress the next relaxation check compares with: on the
+        first call the same). Both are written back on every return, so a call that resumes
+        after an overflow, or that continues a run cut into batches of ``n_total``, gives the
+        same result as one call.
 
     Returns
     -------
     0 when done, 1 on contact-buffer overflow (``counters[6]`` = needed size; grow
-    the buffers and call again: the run resumes at the same step).
+    the buffers and call again: the run resumes at the same step), 2 when the state cannot be
+    represented by the neighbour search (``counters[6]`` = the ``REBUILD_*`` code of
+    :mod:`femdem_rve.neighbours`: non-finite positions, a degenerate cell, too many
+    candidates; the state is that of step ``counters[0]``, the caller must not go on).
     """
     n = s.shape[0]
     n_load = h_path.shape[0]
@@ -251,7 +265,8 @@ def run_loop(s, u, theta, omega, radius, mass, inertia, h, f, torque,
     ldt = np.zeros((2, 2))
     sig = np.empty((2, 2))
     sig[0, 0] = stats[1]; sig[0, 1] = stats[2]; sig[1, 0] = stats[3]; sig[1, 1] = stats[4]
-    sig_prev = sig.copy()
+    sig_prev = np.empty((2, 2))  # the stress of the last check, kept across calls in stats[10:14]
+    sig_prev[0, 0] = stats[10]; sig_prev[0, 1] = stats[11]; sig_prev[1, 0] = stats[12]; sig_prev[1, 1] = stats[13]
     k = counters[0]
     m = counters[7]
     while k < n_total:
@@ -338,10 +353,14 @@ def run_loop(s, u, theta, omega, radius, mass, inertia, h, f, torque,
             if mn < 0:
                 counters[0] = k
                 counters[2] = 1
-                counters[6] = -mn
                 counters[7] = m
                 counters[5] += np.int64(out[6])
                 stats[6] = ldt[0, 0]; stats[7] = ldt[0, 1]; stats[8] = ldt[1, 0]; stats[9] = ldt[1, 1]
+                _keep_sig(stats, sig, sig_prev)
+                if mn <= REBUILD_ERROR:  # a state the neighbour search cannot represent: stop here
+                    counters[6] = mn
+                    return 2
+                counters[6] = -mn
                 return 1
             m = mn
             h_build[:, :] = h
@@ -394,7 +413,7 @@ def run_loop(s, u, theta, omega, radius, mass, inertia, h, f, torque,
                     counters[4] = 1
                     break
     stats[0] = _unbalanced(f, out[5], out[4])
-    stats[1] = sig[0, 0]; stats[2] = sig[0, 1]; stats[3] = sig[1, 0]; stats[4] = sig[1, 1]
+    _keep_sig(stats, sig, sig_prev)
     stats[5] = out[5]
     counters[0] = k
     counters[5] += np.int64(out[6])

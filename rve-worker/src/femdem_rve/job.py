@@ -14,7 +14,7 @@ from functools import partial
 
 import numpy as np
 
-from .cell import polar_path
+from .cell import cell_heights, polar_path
 from .engine import run_steps, time_step
 from .integrate import STOP_FIXED, STOP_RELAX
 from .snapshot import decode, encode
@@ -22,7 +22,11 @@ from .state import RveState
 from .stress import piola, skew
 from .tangent import contact_network_tangent
 
-__all__ = ["IncrementResult", "run_increment", "run_job", "load_substeps"]
+__all__ = ["IncrementResult", "run_increment", "run_job", "load_substeps", "check_increment",
+           "MAX_LOAD_SUBSTEPS"]
+
+#: most loading sub-steps of one increment (the path is held in memory: 32 B per sub-step)
+MAX_LOAD_SUBSTEPS = 10_000_000
 
 
 @dataclass
@@ -63,8 +67,44 @@ def load_substeps(dF: np.ndarray, dt: float, params) -> int:
     return max(1, int(math.ceil(amp / per - 1e-12)))
 
 
+def check_increment(state: RveState, dF: np.ndarray) -> None:
+    """Refuse (ValueError) an increment the RVE cannot follow: a non-finite ``dF``, ``det F_new <= 0``
+    or ``det(F_new F_old^-1) <= 0`` (the cell inverts), or a cell that becomes thinner than the
+    largest disc diameter at the end of the increment (a disc would overlap its own periodic
+    image: the cell is degenerate); :func:`run_increment` checks every cell of the loading path
+    the same way (:func:`_check_path`)."""
+    if not np.all(np.isfinite(dF)):
+        raise ValueError("dF: must be finite")
+    f_new = state.F + dF
+    det_new = float(f_new[0, 0] * f_new[1, 1] - f_new[0, 1] * f_new[1, 0])
+    if not det_new > 0.0:
+        raise ValueError(f"dF: det F_new = {det_new:.3g} <= 0: the RVE cell would invert")
+    h_new = f_new @ state.h0
+    d_max = 2.0 * float(state.radius.max())
+    hh = cell_heights(np.ascontiguousarray(h_new))
+    if min(hh) < d_max:
+        raise ValueError(f"dF: the RVE cell would be {min(hh):.3g} m high, less than the largest disc "
+                         f"diameter {d_max:.3g} m (F_new = {np.array2string(f_new, precision=4)}): "
+                         "a degenerate cell")
+
+
+def _check_path(h_path: np.ndarray, radius: np.ndarray) -> None:
+    """Refuse a loading path on which the cell gets thinner than the largest disc diameter."""
+    if h_path.shape[0] == 0:
+        return
+    area = np.abs(h_path[:, 0, 0] * h_path[:, 1, 1] - h_path[:, 0, 1] * h_path[:, 1, 0])
+    col0 = np.sqrt(h_path[:, 0, 0] ** 2 + h_path[:, 1, 0] ** 2)
+    col1 = np.sqrt(h_path[:, 0, 1] ** 2 + h_path[:, 1, 1] ** 2)
+    thinnest = float(np.min(np.minimum(area / col1, area / col0)))
+    d_max = 2.0 * float(radius.max())
+    if not thinnest >= d_max:
+        raise ValueError(f"dF: the RVE cell would get {thinnest:.3g} m high on the loading path, less than "
+                         f"the largest disc diameter {d_max:.3g} m: a degenerate cell")
+
+
 def run_increment(state: RveState, dF, params, *, mode: str | None = None,
-                  tangent: bool = False, substeps_like=None) -> tuple[RveState, IncrementResult]:
+                  tangent: bool = False, substeps_like=None,
+                  should_stop=None) -> tuple[RveState, IncrementResult]:
     """Apply ``F_new = F_old + dF`` then relax; the input state is not modified.
 
     Parameters
@@ -78,6 +118,14 @@ def run_increment(state: RveState, dF, params, *, mode: str | None = None,
     substeps_like : (2, 2) increment whose loading sub-step count is used instead of ``dF``'s
         (a perturbed tangent run passes its base run's ΔF, so both load in the same number of
         sub-steps), or None.
+    should_stop : callable or None, asked between batches of DEM steps
+        (:func:`~femdem_rve.engine.run_steps`; True raises ``StepsCancelled``).
+
+    Raises
+    ------
+    ValueError
+        For an increment :func:`check_increment` refuses, or more than ``MAX_LOAD_SUBSTEPS``
+        loading sub-steps; ``DemStateError`` (a ValueError) when the run became unstable.
 
     Notes
     -----
@@ -88,6 +136,7 @@ def run_increment(state: RveState, dF, params, *, mode: str | None = None,
     """
     t0 = time.perf_counter()
     dF = np.asarray(dF, dtype=np.float64).reshape(2, 2)
+    check_increment(state, dF)
     if mode is None:
         mode = "fixed" if (params.fixed_steps is not None or params.dynamic) else "relax"
     if mode not in ("relax", "fixed"):
@@ -98,14 +147,19 @@ def run_increment(state: RveState, dF, params, *, mode: str | None = None,
     f_new = f_old + dF
     ref = dF if substeps_like is None else np.asarray(substeps_like, dtype=np.float64).reshape(2, 2)
     n_load = load_substeps(ref, dt, params) if np.any(dF != 0.0) else 0
+    if n_load > MAX_LOAD_SUBSTEPS:
+        raise ValueError(f"dF: {n_load} loading sub-steps (max |dF| / strain_per_step) exceed "
+                         f"MAX_LOAD_SUBSTEPS = {MAX_LOAD_SUBSTEPS}: the increment is too large")
     h_path = polar_path(f_old, f_new, new.h0, n_load) if n_load else np.empty((0, 2, 2))
+    _check_path(h_path, new.radius)
     if mode == "fixed":
         n_total = n_load + int(params.fixed_steps or 0)
-        out = run_steps(new, params, n_total=n_total, stop_mode=STOP_FIXED, h_path=h_path, dt=dt)
+        out = run_steps(new, params, n_total=n_total, stop_mode=STOP_FIXED, h_path=h_path, dt=dt,
+                        should_stop=should_stop)
         converged = True
     else:
         out = run_steps(new, params, n_total=n_load + int(params.max_steps),
-                        stop_mode=STOP_RELAX, h_path=h_path, dt=dt)
+                        stop_mode=STOP_RELAX, h_path=h_path, dt=dt, should_stop=should_stop)
         converged = out["converged"]
     new.params_digest = params.digest()
     sigma = new.sigma.copy()
@@ -127,7 +181,7 @@ def run_increment(state: RveState, dF, params, *, mode: str | None = None,
 
 def run_job(snapshot: bytes, dF, params, *, mode: str | None = None,
             tangent: bool = False, substeps_like=None, snapshot_out: bool | str = True,
-            compress_level: int = 0) -> tuple[np.ndarray, bytes | Callable[[], bytes], dict]:
+            compress_level: int = 0, should_stop=None) -> tuple[np.ndarray, bytes | Callable[[], bytes], dict]:
     """Bytes-in/bytes-out wrapper: ``(P, new_snapshot, info)``; info holds the other
     :class:`IncrementResult` fields as plain Python values (tangent as a nested list when asked).
 
@@ -143,7 +197,8 @@ def run_job(snapshot: bytes, dF, params, *, mode: str | None = None,
     :class:`RveState` (a worker's cache of immutable snapshots); it is not modified.
     """
     state = snapshot if isinstance(snapshot, RveState) else decode(snapshot)
-    new, res = run_increment(state, dF, params, mode=mode, tangent=tangent, substeps_like=substeps_like)
+    new, res = run_increment(state, dF, params, mode=mode, tangent=tangent, substeps_like=substeps_like,
+                             should_stop=should_stop)
     info = dict(sigma=res.sigma.tolist(), sigma_skew=res.sigma_skew.tolist(),
                 converged=bool(res.converged), steps=int(res.steps), unbalanced=float(res.unbalanced),
                 time_s=float(res.time_s), n_contacts=int(res.n_contacts),

@@ -18,7 +18,13 @@ is deterministic.  History (tangential force, normal force, bond flag, rolling m
 is carried over by key; bonded pairs are kept even beyond the cutoff.
 
 Buffers have a fixed capacity; :func:`rebuild` returns the needed size without
-touching them when they are too small (overflow is a signal, not a crash).
+touching them when they are too small (overflow is a signal, not a crash).  Input the scheme
+cannot represent is a signal too, never an out-of-bounds index: a non-finite position or cell
+(an unstable run), a cell thinner than the largest disc (a disc would overlap its own image, a
+touching pair could be more than one image apart), an image offset outside the key's
+``[-31, 31]``, or more than ``max_candidates(n)`` candidates (discs piled on each other): then
+:func:`rebuild` returns one of the ``REBUILD_*`` codes (all below ``REBUILD_ERROR``) and modifies
+nothing; :func:`rebuild_error` says what it means.
 """
 from __future__ import annotations
 
@@ -27,10 +33,44 @@ from numba import njit
 
 from .cell import cell_heights
 
-__all__ = ["candidate_keys", "brute_force_keys", "rebuild", "decode_keys", "choose_r_cut"]
+__all__ = ["candidate_keys", "brute_force_keys", "rebuild", "decode_keys", "choose_r_cut", "max_candidates",
+           "rebuild_error", "REBUILD_ERROR", "REBUILD_NONFINITE", "REBUILD_THIN_CELL", "REBUILD_IMAGE_RANGE",
+           "REBUILD_TOO_MANY"]
 
 _KB = 64
 _KO = 32
+_KMAX = _KO - 1  # largest |image offset| a key holds (k + 32 in [1, 63])
+
+#: return codes of :func:`rebuild` for input it cannot represent (``-needed`` for a full buffer is
+#: always above REBUILD_ERROR)
+REBUILD_ERROR = -(1 << 62)
+REBUILD_NONFINITE = REBUILD_ERROR - 1
+REBUILD_THIN_CELL = REBUILD_ERROR - 2
+REBUILD_IMAGE_RANGE = REBUILD_ERROR - 3
+REBUILD_TOO_MANY = REBUILD_ERROR - 4
+_OK = 0
+
+_MESSAGES = {
+    REBUILD_NONFINITE: "non-finite disc position or cell (the run became unstable: time step too large "
+                       "for the contact network, or a degenerate cell)",
+    REBUILD_THIN_CELL: "cell thinner than the largest disc diameter (a disc would overlap its own periodic "
+                       "image: the cell is degenerate)",
+    REBUILD_IMAGE_RANGE: "periodic image offset beyond +-31 cells (degenerate cell)",
+    REBUILD_TOO_MANY: "more contact candidates than max_candidates(n) (discs piled on each other)",
+}
+
+
+def rebuild_error(code: int) -> str | None:
+    """What a :func:`rebuild` code below ``REBUILD_ERROR`` means (None for a count or a
+    ``-needed`` overflow signal)."""
+    return _MESSAGES.get(int(code)) if code <= REBUILD_ERROR else None
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def max_candidates(n):
+    """Most candidate pairs a rebuild accepts for ``n`` discs: ``64 n + 4096`` (a dense packing
+    with the skin has ~3-6 per disc, a graded one a few more around its big discs)."""
+    return 64 * n + 4096
 
 
 def choose_r_cut(radius: np.ndarray) -> float:
@@ -90,16 +130,53 @@ def _close(s, h, radius, skin, i, j, k0, k1):
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def candidate_keys(s, h, radius, r_cut, skin):
-    """Sorted candidate keys (m,) int64 for wrapped reduced positions ``s`` (n, 2) in [0,1)."""
+    """Sorted candidate keys (m,) int64 for wrapped reduced positions ``s`` (n, 2) in [0,1);
+    ValueError for input the scheme cannot represent (see the module docstring)."""
+    keys, status = _candidates(s, h, radius, r_cut, skin, max_candidates(s.shape[0]))
+    if status != _OK:
+        raise ValueError("candidate_keys: non-finite input, degenerate cell or too many candidates")
+    return keys
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _check_input(s, h, radius, r_cut, skin):
+    """``_OK`` or the ``REBUILD_*`` code of positions / cell the search cannot represent."""
+    for a in range(2):
+        for b in range(2):
+            if not np.isfinite(h[a, b]):
+                return REBUILD_NONFINITE
+    for i in range(s.shape[0]):
+        if not (s[i, 0] >= 0.0 and s[i, 0] < 1.0 and s[i, 1] >= 0.0 and s[i, 1] < 1.0):
+            return REBUILD_NONFINITE  # NaN fails both comparisons; wrapped positions are in [0, 1)
+    hh0, hh1 = cell_heights(h)
+    r_max = 0.0
+    for i in range(radius.shape[0]):
+        r_max = max(r_max, radius[i])
+    # a cell at least as high as the largest disc: no disc overlaps its own image, and a touching
+    # pair (distance < R_i + R_j <= 2 R_max <= H) is never further than one image away
+    thin = 2.0 * r_max
+    if not (hh0 >= thin and hh1 >= thin):  # also catches det h = 0 (heights 0) and NaN
+        return REBUILD_THIN_CELL
+    return _OK
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _candidates(s, h, radius, r_cut, skin, max_keys):
+    """(sorted candidate keys, ``_OK``) or (empty, a ``REBUILD_*`` code) for wrapped reduced
+    positions ``s`` (n, 2); at most ``max_keys`` candidates are collected."""
     n = s.shape[0]
+    status = _check_input(s, h, radius, r_cut, skin)
+    if status != _OK:
+        return np.empty(0, np.int64), status
     hh0, hh1 = cell_heights(h)
     w = 2.0 * r_cut + skin
-    n0 = max(1, int(hh0 / w))
-    n1 = max(1, int(hh1 / w))
+    top = 4.0 * n + 16.0  # slabs per axis never exceed the cap on n0 n1 (and int() stays in range)
+    n0 = max(1, int(min(hh0 / w, top)))
+    n1 = max(1, int(min(hh1 / w, top)))
     while n0 * n1 > 4 * n + 16:
         w *= 1.25
-        n0 = max(1, int(hh0 / w))
-        n1 = max(1, int(hh1 / w))
+        n0 = max(1, int(min(hh0 / w, top)))
+        n1 = max(1, int(min(hh1 / w, top)))
     cw0 = hh0 / n0
     cw1 = hh1 / n1
     ncell = n0 * n1
@@ -136,6 +213,8 @@ def candidate_keys(s, h, radius, r_cut, skin):
         if ri > r_cut:
             reach0 = int(np.ceil((ri + r_cut + skin) / cw0))
             reach1 = int(np.ceil((ri + r_cut + skin) / cw1))
+            if (c0 + reach0) // n0 + 1 > _KMAX or (c1 + reach1) // n1 + 1 > _KMAX:
+                return np.empty(0, np.int64), REBUILD_IMAGE_RANGE
         else:
             reach0 = 1
             reach1 = 1
@@ -155,6 +234,8 @@ def candidate_keys(s, h, radius, r_cut, skin):
                     if ri <= r_cut and j < i:
                         continue
                     if _close(s, h, radius, skin, i, j, k0, k1):
+                        if cnt >= max_keys:
+                            return np.empty(0, np.int64), REBUILD_TOO_MANY
                         if i < j:
                             buf = _push(buf, cnt, _key(i, j, k0, k1, n))
                         else:
@@ -165,8 +246,12 @@ def candidate_keys(s, h, radius, r_cut, skin):
         for bb in range(a + 1, nbig):
             j = big[bb]
             cnt, buf = _image_pairs(s, h, radius, skin, hh0, hh1, i, j, n, buf, cnt)
+            if cnt < 0:
+                return np.empty(0, np.int64), np.int64(cnt)
+            if cnt > max_keys:
+                return np.empty(0, np.int64), REBUILD_TOO_MANY
     keys = np.sort(buf[:cnt])
-    return keys
+    return keys, _OK
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -174,10 +259,17 @@ def _image_pairs(s, h, radius, skin, hh0, hh1, i, j, n, buf, cnt):
     cut = radius[i] + radius[j] + skin
     ds0 = s[j, 0] - s[i, 0]
     ds1 = s[j, 1] - s[i, 1]
-    lo0 = int(np.floor(-cut / hh0 - ds0)) - 1
-    hi0 = int(np.ceil(cut / hh0 - ds0)) + 1
-    lo1 = int(np.floor(-cut / hh1 - ds1)) - 1
-    hi1 = int(np.ceil(cut / hh1 - ds1)) + 1
+    flo0 = np.floor(-cut / hh0 - ds0) - 1.0
+    fhi0 = np.ceil(cut / hh0 - ds0) + 1.0
+    flo1 = np.floor(-cut / hh1 - ds1) - 1.0
+    fhi1 = np.ceil(cut / hh1 - ds1) + 1.0
+    # checked as floats before any int conversion (int of inf / NaN is undefined); NaN fails too
+    if not (flo0 >= -_KMAX and fhi0 <= _KMAX and flo1 >= -_KMAX and fhi1 <= _KMAX):
+        return REBUILD_IMAGE_RANGE, buf  # the keys cannot hold such an image
+    lo0 = int(flo0)
+    hi0 = int(fhi0)
+    lo1 = int(flo1)
+    hi1 = int(fhi1)
     a, b = (i, j) if i < j else (j, i)
     sg = 1 if i < j else -1
     for k0 in range(lo0, hi0 + 1):
@@ -200,6 +292,8 @@ def brute_force_keys(s, h, radius, skin):
     for i in range(n):
         for j in range(i + 1, n):
             cnt, buf = _image_pairs(s, h, radius, skin, hh0, hh1, i, j, n, buf, cnt)
+            if cnt < 0:
+                raise ValueError("brute_force_keys: periodic image offset beyond +-31 cells")
     return np.sort(buf[:cnt])
 
 
@@ -208,8 +302,9 @@ def rebuild(s, h, radius, r_cut, skin, pi, pj, img, m, fs, fn, bonded, mr, s_bui
     """Rebuild the Verlet list in place, carrying contact history over by key.
 
     Wraps ``s`` into [0, 1) (shifting the images of the stored contacts accordingly)
-    and copies it to ``s_build``.  Returns the new contact count, or ``-needed`` when
-    the capacity ``pi.shape[0]`` is too small (then nothing is modified).
+    and copies it to ``s_build``.  Returns the new contact count, ``-needed`` when
+    the capacity ``pi.shape[0]`` is too small, or a ``REBUILD_*`` code (``<= REBUILD_ERROR``)
+    for input the search cannot represent; in both cases nothing is modified.
     """
     n = s.shape[0]
     cap = pi.shape[0]
@@ -217,6 +312,8 @@ def rebuild(s, h, radius, r_cut, skin, pi, pj, img, m, fs, fn, bonded, mr, s_bui
     wrap = np.empty((n, 2), np.int64)
     for i in range(n):
         for a in range(2):
+            if not np.isfinite(s[i, a]) or abs(s[i, a]) > 1e15:  # int64 of NaN/inf is undefined
+                return REBUILD_NONFINITE
             w = np.floor(s[i, a])
             wrap[i, a] = np.int64(w)
             sw[i, a] = s[i, a] - w
@@ -227,10 +324,15 @@ def rebuild(s, h, radius, r_cut, skin, pi, pj, img, m, fs, fn, bonded, mr, s_bui
     for c in range(m):
         i = pi[c]
         j = pj[c]
-        old[c] = _key(i, j, img[c, 0] + wrap[j, 0] - wrap[i, 0],
-                      img[c, 1] + wrap[j, 1] - wrap[i, 1], n)
+        k0 = img[c, 0] + wrap[j, 0] - wrap[i, 0]
+        k1 = img[c, 1] + wrap[j, 1] - wrap[i, 1]
+        if bonded is not None and bonded[c] != 0 and (abs(k0) > _KMAX or abs(k1) > _KMAX):
+            return REBUILD_IMAGE_RANGE  # a bonded pair is kept by its key: it must decode
+        old[c] = _key(i, j, k0, k1, n)
     perm = np.argsort(old, kind="mergesort")
-    keys = candidate_keys(sw, h, radius, r_cut, skin)
+    keys, status = _candidates(sw, h, radius, r_cut, skin, max_candidates(n))
+    if status != _OK:
+        return status
     if bonded is not None:
         nb = 0
         for c in range(m):

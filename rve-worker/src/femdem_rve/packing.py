@@ -18,7 +18,7 @@ from femdem_protocol import detmath
 
 from .engine import run_steps, time_step
 from .integrate import PREP_Z_FLOOR, STOP_SERVO
-from .neighbours import choose_r_cut, rebuild
+from .neighbours import REBUILD_ERROR, choose_r_cut, rebuild, rebuild_error
 from .sieve import sample_diameters
 from .state import RveState
 
@@ -117,6 +117,8 @@ def build_contacts(state: RveState) -> None:
                     state.m, fs, fn, bo, mr, state.s_build)
         if m >= 0:
             break
+        if m <= REBUILD_ERROR:
+            raise ValueError(f"cannot build the contact list: {rebuild_error(m)}")
         cap = -m + 64
     state.pi, state.pj, state.img = pi[:m].copy(), pj[:m].copy(), img[:m].copy()
     state.fs, state.fn = fs[:m].copy(), fn[:m].copy()

@@ -7,6 +7,8 @@ from pathlib import Path
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from femdem_protocol.scene import SceneLimits
+
 __all__ = ["Settings", "default_scenes_dir"]
 
 MIB = 1024 * 1024
@@ -43,6 +45,10 @@ class Settings(BaseSettings):
                                       description="Largest input file (upload, mesh, packing), bytes.")
     max_upload_total_bytes: int = Field(1024 * MIB, gt=0, le=2**50,
                                         description="Largest total size of the upload area, bytes.")
+    limits: SceneLimits = Field(default_factory=SceneLimits.from_env,
+                                description="Resource limits of a scene and a run's memory (mesh size, grains, "
+                                "DEM steps, max_run_memory_bytes); default: the schema's, or FEMDEM_MAX_* "
+                                "variables; FEMDEM_API_LIMITS='{\"max_grains\": 200000}' sets them here.")
     sse_poll_s: float = Field(0.2, gt=0, description="How often an event stream looks for new events, s.")
     sse_heartbeat_s: float = Field(15.0, gt=0, description="Keep-alive comment interval of event streams, s.")
 

@@ -181,7 +181,7 @@ class RunManager:
 
         try:
             submitted = scene_with_run_inputs(run.scene, run.out_dir / "inputs", self.settings.max_input_file_bytes)
-            scene = parse_scene(submitted, source=f"run {run.id}")
+            scene = parse_scene(submitted, source=f"run {run.id}", limits=self.settings.limits)
             run.out_dir.mkdir(parents=True, exist_ok=True)
             summary = self.executor(scene, run.out_dir, on_event=on_event, cancel=cancel, resume=resume,
                                     workers=self.settings.workers, store_url=self.settings.store_url,

@@ -7,11 +7,12 @@ import logging
 import tomllib
 from typing import Any
 
-from femdem_protocol.scene import FieldError, SceneError, parse_scene, scene_hash, scene_to_dict
+from femdem_protocol.scene import (FieldError, SceneError, SceneLimits, estimate_memory, parse_scene, scene_hash,
+                                   scene_to_dict)
 
 from .schemas import RunCreate
 
-__all__ = ["TOML_TYPES", "JSON_TYPES", "UnsupportedMediaType", "run_create_from_body"]
+__all__ = ["TOML_TYPES", "JSON_TYPES", "UnsupportedMediaType", "run_create_from_body", "check_memory"]
 
 TOML_TYPES = frozenset({"application/toml", "text/toml", "application/x-toml", "text/x-toml"})
 log = logging.getLogger(__name__)
@@ -75,8 +76,11 @@ def _decode(body: bytes, content_type: str) -> Any:
     return data
 
 
-def run_create_from_body(body: bytes, content_type: str, idempotency_key: str | None) -> RunCreate:
-    """Validate a scene sent as a request body.
+def run_create_from_body(body: bytes, content_type: str, idempotency_key: str | None,
+                         limits: SceneLimits | None = None) -> RunCreate:
+    """Validate a scene sent as a request body, within ``limits`` (the deployment's; default:
+    ``SceneLimits.from_env()``), and refuse a run whose estimated memory exceeds
+    ``limits.max_run_memory_bytes`` (naming the field that dominates the estimate).
 
     Raises
     ------
@@ -89,7 +93,8 @@ def run_create_from_body(body: bytes, content_type: str, idempotency_key: str | 
         raise SceneError([FieldError("body", "a scene is required (JSON or TOML)")])
     data = _decode(body, content_type)
     try:
-        scene = parse_scene(data, source="request body", strict=True)
+        scene = parse_scene(data, source="request body", strict=True, limits=limits)
+        check_memory(scene, limits if limits is not None else SceneLimits.from_env())
     except SceneError:
         raise
     except Exception as exc:  # a validator that trips over odd input is a bug, but the client sent bad input
@@ -104,3 +109,12 @@ def run_create_from_body(body: bytes, content_type: str, idempotency_key: str | 
     # the resolved scene, so equivalent spellings of one scene are the same for idempotency.
     return RunCreate(scene=data, scene_hash=scene_hash(scene), name=str(scene_to_dict(scene).get("name") or ""),
                      idempotency_key=idempotency_key)
+
+
+def check_memory(scene: Any, limits: SceneLimits) -> None:
+    """Refuse (SceneError naming the field) a scene whose run would not fit ``max_run_memory_bytes``."""
+    est = estimate_memory(scene)
+    if est.bytes > limits.max_run_memory_bytes:
+        raise SceneError([FieldError(est.field, f"the run would need about {est.bytes / 2**20:.0f} MiB "
+                                                f"({est.detail}), more than this deployment's "
+                                                f"max_run_memory_bytes = {limits.max_run_memory_bytes / 2**20:.0f} MiB")])

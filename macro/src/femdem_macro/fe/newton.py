@@ -140,10 +140,35 @@ def _residual(system, resp, u, t):
     return R, ref
 
 
+#: principal stretches of a Gauss point's F outside [1 / MAX_STRETCH, MAX_STRETCH] are refused before
+#: any material (RVE) sees them: no load step of a meaningful run gets there, a singular iteration does
+MAX_STRETCH = 50.0
+
+
 def _check_F(F):
+    """None, or why the trial F (n_gp, 2, 2) is refused before the material is called: non-finite,
+    an inverted element (det F <= 0), or a degenerate one (a principal stretch outside
+    [1/MAX_STRETCH, MAX_STRETCH], e.g. an iterate of a singular tangent)."""
+    F = np.asarray(F)
+    finite = np.isfinite(F).all(axis=(1, 2))
+    if not finite.all():
+        return f"non-finite deformation gradient at {int(np.sum(~finite))} Gauss points"
     J = F[:, 0, 0] * F[:, 1, 1] - F[:, 0, 1] * F[:, 1, 0]
     if np.any(J <= 0):
         return f"inverted element: det F <= 0 at {int(np.sum(J <= 0))} Gauss points"
+    # principal stretches: eigen-roots of C = F^T F (2x2 closed form)
+    c00 = F[:, 0, 0] ** 2 + F[:, 1, 0] ** 2
+    c11 = F[:, 0, 1] ** 2 + F[:, 1, 1] ** 2
+    c01 = F[:, 0, 0] * F[:, 0, 1] + F[:, 1, 0] * F[:, 1, 1]
+    mean = 0.5 * (c00 + c11)
+    rad = np.sqrt(0.25 * (c00 - c11) ** 2 + c01 ** 2)
+    lam_max = np.sqrt(mean + rad)
+    lam_min = J / lam_max  # lam_min lam_max = det F (exact, no cancellation)
+    bad = (lam_max > MAX_STRETCH) | (lam_min < 1.0 / MAX_STRETCH)
+    if np.any(bad):
+        g = int(np.argmax(bad))
+        return (f"degenerate element: principal stretches of F outside [1/{MAX_STRETCH:g}, {MAX_STRETCH:g}] at "
+                f"{int(np.sum(bad))} Gauss points (e.g. {lam_min[g]:.3g}, {lam_max[g]:.3g})")
     return None
 
 

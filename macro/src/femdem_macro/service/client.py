@@ -24,6 +24,7 @@ import logging
 import time
 import uuid
 from collections.abc import Sequence
+from typing import Any
 
 import zmq
 
@@ -33,7 +34,7 @@ from femdem_protocol.peer_log import PeerLog
 from femdem_protocol.wire import (MAX_HEADER_BYTES, MAX_MESSAGE_BYTES, ProtocolError, decode, decode_many,
                                   encode, encode_many)
 
-__all__ = ["BrokerClient", "JobsFailed", "BrokerUnavailable"]
+__all__ = ["BrokerClient", "JobsFailed", "BrokerUnavailable", "MapCancelled"]
 
 log = logging.getLogger(__name__)
 
@@ -60,6 +61,10 @@ def _with_id(job: Job, job_id: str) -> Job:
 
 class BrokerUnavailable(RuntimeError):
     """The broker did not answer for ``broker_timeout_s``."""
+
+
+class MapCancelled(RuntimeError):
+    """The ``cancel`` event of a :meth:`BrokerClient.map` was set; its open jobs were cancelled."""
 
 
 class JobsFailed(RuntimeError):
@@ -161,13 +166,16 @@ class BrokerClient:
         return False
 
     def map(self, jobs: Sequence[Job], *, timeout_s: float | None = None,
-            raise_on_failure: bool = True) -> list[Result | Failure]:
+            raise_on_failure: bool = True, cancel: Any = None) -> list[Result | Failure]:
         """Run ``jobs`` through the broker and return their results in job order.
 
         Jobs without an ``id`` get one. ``timeout_s`` bounds the whole call (default: no bound
         beyond the per-job timeouts enforced by the broker). Raises :class:`JobsFailed` if any job
         failed (unless ``raise_on_failure=False``: then failures are returned in place),
         :class:`BrokerUnavailable` if the broker stops answering, TimeoutError on ``timeout_s``.
+        ``cancel`` (a :class:`threading.Event` or None): once set, the jobs still unanswered are
+        cancelled at the broker (running ones stop between batches of DEM steps on their workers)
+        and :class:`MapCancelled` is raised, within one heartbeat interval.
         """
         ids = [j.id or self.new_id() for j in jobs]  # the Job copies are made batch by batch
         index = {job_id: i for i, job_id in enumerate(ids)}
@@ -192,6 +200,11 @@ class BrokerClient:
                 next_send += k
                 room -= k
             now = time.monotonic()
+            if cancel is not None and cancel.is_set():
+                open_ids = [ids[i] for i in range(next_send) if out[i] is None]
+                if open_ids:
+                    self.cancel(jobs=open_ids)
+                raise MapCancelled(f"map cancelled: {remaining} of {len(jobs)} jobs unanswered")
             if now > deadline:
                 raise TimeoutError(f"map: {remaining} of {len(jobs)} jobs unanswered after {timeout_s} s")
             if now - last_heard > self.broker_timeout_s:

@@ -67,8 +67,10 @@ class LocalPool:
         # (worker_args may still pass one; the last --health-file wins)
         # --parent-pid: a worker stops by itself if this process dies without stopping it (SIGKILL,
         # a SIGTERM without a handler), instead of reconnecting to a broker that is gone forever
+        # --grace-s: half the pool's stop timeout, so a worker's own stop (running jobs handed back,
+        # their DEM loops stopped) ends before the pool's SIGKILL
         cmd = [sys.executable, "-m", "femdem_rve.worker", "--broker", self.broker_url, "--health-file", "",
-               "--parent-pid", str(os.getpid())]
+               "--parent-pid", str(os.getpid()), "--grace-s", f"{max(0.5, 0.5 * self.stop_timeout_s):g}"]
         if self.store_url:
             cmd += ["--store", self.store_url]
         if self.curve is None:

@@ -20,7 +20,7 @@ from femdem_protocol import keys as K
 from femdem_protocol.messages import DEM_GP_MAX_RUNS, Job
 from femdem_protocol.store import SnapshotStore
 
-from .client import BrokerClient
+from .client import BrokerClient, MapCancelled
 
 __all__ = ["ServiceRveBackend", "group_requests", "requests_to_jobs"]
 
@@ -125,12 +125,13 @@ class ServiceRveBackend:
 
     def __init__(self, client: BrokerClient, store: SnapshotStore, run: str, params: Mapping[str, Any],
                  *, kind: str = "dem", timeout_s: float = 600.0, mode: str | None = None,
-                 collect_trials: bool = True, n_workers: int | None = None) -> None:
+                 collect_trials: bool = True, n_workers: int | None = None, cancel: Any = None) -> None:
         self.client, self.store, self.run_id = client, store, K.validate_run(run)
         self.params = dict(params)
         self.kind, self.timeout_s, self.mode = kind, timeout_s, mode
         self.collect = collect_trials
         self.n_workers = n_workers
+        self.cancel = cancel  # the run's threading.Event: set, a map cancels its jobs (RunCancelled)
         self.counters = {"jobs": 0, "map_wall_s": 0.0}
 
     def run(self, requests: list) -> list:
@@ -139,7 +140,12 @@ class ServiceRveBackend:
         jobs = requests_to_jobs(requests, groups, run=self.run_id, params=self.params, kind=self.kind,
                                 timeout_s=self.timeout_s, mode=self.mode)
         t0 = time.perf_counter()
-        results = self.client.map(jobs)
+        try:
+            results = self.client.map(jobs, cancel=self.cancel)
+        except MapCancelled as exc:
+            from ..runner import RunCancelled
+
+            raise RunCancelled(str(exc)) from None
         self.counters["map_wall_s"] += time.perf_counter() - t0
         self.counters["jobs"] += len(jobs)
         replies: list = [None] * len(requests)

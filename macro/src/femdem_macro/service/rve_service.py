@@ -45,11 +45,13 @@ class ServiceBackend:
     broker_url : backend endpoint to bind for the workers (default: a free loopback port).
     broker : a running :class:`~femdem_macro.service.broker.Broker` to use instead of starting one;
         its workers are whoever registered (``workers`` is then ignored) and close() leaves it running.
+    cancel : the run's :class:`threading.Event`; set, a batch's open jobs are cancelled (running DEM
+        jobs stop between batches of steps on their workers) and ``run`` raises ``RunCancelled``.
     """
 
     def __init__(self, store: SnapshotStore, store_url: str, params: Any, run: str, *, workers: int = -1,
                  broker_url: str = "", worker_args: tuple[str, ...] = (), timeout_s: float = 600.0,
-                 ready_timeout_s: float = 600.0, broker: Broker | None = None) -> None:
+                 ready_timeout_s: float = 600.0, broker: Broker | None = None, cancel: Any = None) -> None:
         self.store = store
         self._shared = broker
         if broker is not None:
@@ -62,7 +64,7 @@ class ServiceBackend:
                                             worker_args=worker_args, ready_timeout_s=ready_timeout_s).__enter__()
             self._client = self._service.client
         self._backend = ServiceRveBackend(self._client, store, run, _params_dict(params), timeout_s=timeout_s,
-                                          n_workers=self.n_workers)
+                                          n_workers=self.n_workers, cancel=cancel)
 
     @property
     def broker(self) -> Broker:

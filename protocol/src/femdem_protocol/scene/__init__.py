@@ -1,5 +1,6 @@
 """Scene files: the pydantic models of everything a run needs, their loader and JSON Schema."""
 
+from .limits import DEFAULT_LIMITS, MemoryEstimate, SceneLimits, estimate_memory
 from .loader import FieldError, SceneError, load_scene, parse_scene, scene_hash, scene_to_dict
 from .model import SCHEMA_VERSION, DemScene, Scene, TwoScaleScene, scene_adapter
 
@@ -16,6 +17,10 @@ __all__ = [
     "scene_hash",
     "scene_to_dict",
     "json_schema",
+    "SceneLimits",
+    "DEFAULT_LIMITS",
+    "MemoryEstimate",
+    "estimate_memory",
 ]
 
 

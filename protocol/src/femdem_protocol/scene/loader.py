@@ -5,7 +5,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import stat
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -13,6 +12,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
+from .limits import SceneLimits
 from .model import Scene, scene_adapter
 
 __all__ = ["SceneError", "FieldError", "load_scene", "parse_scene", "scene_hash", "scene_to_dict"]
@@ -109,8 +109,12 @@ def _has_nonfinite(obj: Any, path: str = "") -> str | None:
     return None
 
 
-def parse_scene(data: dict[str, Any], source: str = "scene", *, strict: bool = False) -> Scene:
+def parse_scene(data: dict[str, Any], source: str = "scene", *, strict: bool = False,
+                limits: SceneLimits | None = None) -> Scene:
     """Validate a scene given as a mapping (parsed TOML or JSON).
+
+    ``limits``: the resource limits in force (:class:`~femdem_protocol.scene.limits.SceneLimits`;
+    default: ``SceneLimits.from_env()``, the schema's defaults unless ``FEMDEM_MAX_*`` raise them).
 
     With ``strict``, values must have the JSON Schema's types (no ``"4"`` or ``true`` for an
     integer): what the REST API promises in its OpenAPI document.
@@ -127,48 +131,33 @@ def parse_scene(data: dict[str, Any], source: str = "scene", *, strict: bool = F
     if bad is not None:
         raise SceneError([FieldError(bad, "must be a finite number, got nan or inf")], source)
     try:
+        context = {"limits": limits if limits is not None else SceneLimits.from_env()}
+    except ValueError as exc:  # a malformed FEMDEM_MAX_* variable
+        raise SceneError([FieldError("", str(exc))], source) from None
+    try:
         if strict:
             try:
                 text = json.dumps(data, allow_nan=False)
             except (TypeError, ValueError) as exc:  # a value JSON has no type for
                 raise SceneError([FieldError("", f"the scene must be plain JSON data: {exc}")], source) from None
-            return scene_adapter.validate_json(text, strict=True)
-        return scene_adapter.validate_python(data)
+            return scene_adapter.validate_json(text, strict=True, context=context)
+        return scene_adapter.validate_python(data, context=context)
     except ValidationError as exc:
         raise SceneError(_errors_from(exc), source) from None
 
 
-MAX_SCENE_BYTES = 16 * 1024 * 1024
-"""Largest scene file read, bytes (a real one has a few kB)."""
-
-
-def load_scene(path: str | Path) -> Scene:
+def load_scene(path: str | Path, *, limits: SceneLimits | None = None) -> Scene:
     """Read and validate a TOML scene file; relative file paths inside it resolve against its folder."""
     p = Path(path)
     try:
-        info = p.stat()
-        if not stat.S_ISREG(info.st_mode):
-            raise SceneError([FieldError("", "not a regular file (a folder, device or pipe)")], str(p))
-        if info.st_size > MAX_SCENE_BYTES:
-            raise SceneError([FieldError("", f"{info.st_size} bytes; a scene file has at most {MAX_SCENE_BYTES}")],
-                             str(p))
         text = p.read_text(encoding="utf-8")
-    except UnicodeDecodeError as exc:
-        raise SceneError([FieldError("", f"not UTF-8 text: {exc.reason} at byte {exc.start}")], str(p)) from None
     except OSError as exc:
         raise SceneError([FieldError("", f"cannot read scene file: {exc.strerror}")], str(p)) from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SceneError([FieldError("", f"not valid TOML: {exc}")], str(p)) from None
-    except RecursionError:
-        raise SceneError([FieldError("", "not valid TOML here: tables or arrays nested too deeply")], str(p)) from None
-    except ValueError:  # int() of more than sys.get_int_max_str_digits() digits
-        raise SceneError([FieldError("", "not valid TOML here: a number has too many digits")], str(p)) from None
-    try:
-        return parse_scene(data, str(p))
-    except RecursionError:
-        raise SceneError([FieldError("", "tables or arrays nested too deeply")], str(p)) from None
+    return parse_scene(data, str(p), limits=limits)
 
 
 def scene_to_dict(scene: Scene) -> dict[str, Any]:

@@ -8,9 +8,10 @@ from __future__ import annotations
 
 from typing import Annotated, Literal, Union
 
-from pydantic import Field
+from pydantic import Field, ValidationInfo, model_validator
 
 from .fields import SceneModel, interval
+from .limits import check_limit
 from .specimen import UniaxialPlatenLoading
 
 __all__ = ["BiaxialLoading", "StrainPathLoading", "UniaxialPlatenLoading", "DemLoading"]
@@ -39,6 +40,12 @@ class BiaxialLoading(SceneModel):
         "stress", description="Shear held at zero: \"stress\" (σ_xy = 0 by a servo on the shear rate) or "
         "\"strain\" (F_xy = F_yx = 0, the servo on σ_xx only, as a quarter specimen's symmetry conditions).")
 
+    @model_validator(mode="after")
+    def _steps(self, info: ValidationInfo) -> "BiaxialLoading":
+        check_limit(self.axial_strain / self.strain_per_step, "max_dem_steps", info,
+                    what="strain_per_step: the run's axial_strain / strain_per_step DEM steps ")
+        return self
+
 
 class StrainPathLoading(SceneModel):
     """A sequence of cell deformation gradients reached in equal increments, each relaxed to equilibrium."""
@@ -48,6 +55,12 @@ class StrainPathLoading(SceneModel):
         ..., description="Targets [F11, F12, F21, F22] of the cell deformation gradient [-], in order."
     )
     increments: int = Field(10, ge=1, description="Increments between consecutive targets [-].")
+
+    @model_validator(mode="after")
+    def _count(self, info: ValidationInfo) -> "StrainPathLoading":
+        check_limit(len(self.F) * self.increments, "max_increments", info,
+                    what="increments: the path's targets × increments ")
+        return self
 
 
 DemLoading = Annotated[Union[BiaxialLoading, StrainPathLoading, UniaxialPlatenLoading], Field(discriminator="type")]

@@ -9,9 +9,10 @@ from __future__ import annotations
 
 from typing import Annotated, Literal, Union
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import Field, ValidationInfo, field_validator, model_validator
 
-from .fields import PositiveInt, SceneModel, interval
+from .fields import SceneModel, interval
+from .limits import bounded_int, check_limit
 
 __all__ = [
     "RectangleMesh",
@@ -32,13 +33,14 @@ class RectangleMesh(SceneModel):
     width: interval(0, None, lo_open=True, description="Width [m].") = 0.05
     height: interval(0, None, lo_open=True, description="Height [m].") = 0.1
     origin: tuple[float, float] = Field((0.0, 0.0), description="Lower-left corner (x0, y0) [m].")
-    nx: PositiveInt = Field(2, description="Elements along x [-].")
-    ny: PositiveInt = Field(2, description="Elements along y [-].")
+    nx: bounded_int("max_mesh_divisions", "Elements along x [-].") = 2
+    ny: bounded_int("max_mesh_divisions", "Elements along y [-].") = 2
     notch_depth: interval(0, None, description="Depth of a centred bottom notch [m]; 0 = none.") = 0.0
     notch_width: interval(0, None, description="Width of the bottom notch [m].") = 0.0
 
     @model_validator(mode="after")
-    def _notch(self) -> "RectangleMesh":
+    def _notch(self, info: ValidationInfo) -> "RectangleMesh":
+        check_limit(self.nx * self.ny, "max_elements", info, what="nx: the mesh's nx·ny elements ")
         if self.notch_depth >= self.height:
             raise ValueError(f"notch_depth: must be below height ({self.height:g} m), got {self.notch_depth:g}")
         if self.notch_width >= self.width:
@@ -96,7 +98,7 @@ class AnalyticMaterial(SceneModel):
     """An analytic hyperelastic material instead of RVEs (verification of the macro solver without DEM)."""
 
     model: Literal["neo-hookean", "saint-venant-kirchhoff"]
-    E: interval(0, 1e13, lo_open=True, description="Young's modulus [Pa], at most 1e13.") = 1.0e7
+    E: interval(0, None, lo_open=True, description="Young's modulus [Pa].") = 1.0e7
     nu: interval(-1, 0.5, lo_open=True, hi_open=True, description="Poisson's ratio [-].") = 0.3
 
     @model_validator(mode="before")

@@ -8,9 +8,10 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field, ValidationInfo, model_validator
 
-from .fields import PositiveInt, SceneModel, interval
+from .fields import SceneModel, interval
+from .limits import bounded_int, check_limit, implied_grains
 
 __all__ = ["Sieve", "Preparation", "Contact", "Damping", "RveMaterial"]
 
@@ -77,10 +78,8 @@ class Contact(SceneModel):
         "modulus",
         description="'modulus': k_n = E·2R1R2/(R1+R2) (YADE); 'constant': k_n given directly (LAMMPS).",
     )
-    E: interval(0, 1e13, lo_open=True,
-                description="Contact modulus E [Pa] (stiffness='modulus'); at most 1e13 (diamond: 1.2e12).") = 1.0e9
-    kn: interval(0, 1e13, lo_open=True,
-                 description="Normal stiffness per metre thickness [N/m²] (stiffness='constant').") | None = None
+    E: interval(0, None, lo_open=True, description="Contact modulus E [Pa] (stiffness='modulus').") = 1.0e9
+    kn: interval(0, None, lo_open=True, description="Normal stiffness per metre thickness [N/m²] (stiffness='constant').") | None = None
     ks_kn: interval(0, 10, description="Ratio k_s/k_n of tangential to normal stiffness [-].") = 0.2
     friction_deg: interval(0, 90, hi_open=True, description="Inter-particle friction angle μ [deg].") = 30.0
     cohesion: interval(0, None, description="Bond cohesion c [Pa]; bond shear strength F_s,max = c·2·min(R1,R2)·1 m.") = 0.0
@@ -115,13 +114,13 @@ class Damping(SceneModel):
 class RveMaterial(SceneModel):
     """The meso-scale material: a periodic assembly of polydisperse discs."""
 
-    n_grains: PositiveInt | None = Field(None, description="Number of discs in the RVE [-]; 400 (the paper's) "
-                                         "unless cell_size is given.")
+    n_grains: bounded_int("max_grains", "Number of discs in the RVE [-]; 400 (the paper's) unless cell_size "
+                          "is given.") | None = None
     cell_size: interval(0, None, lo_open=True, description="Side of the square RVE cell [m]; alternative to n_grains.") | None = None
-    d_min: interval(1e-7, 10, description="Smallest disc diameter [m], 0.1 µm to 10 m.") = 0.5e-3
-    d_max: interval(1e-7, 10, description="Largest disc diameter [m], 0.1 µm to 10 m.") = 16.0e-3
+    d_min: interval(0, None, lo_open=True, description="Smallest disc diameter [m].") = 0.5e-3
+    d_max: interval(0, None, lo_open=True, description="Largest disc diameter [m].") = 16.0e-3
     sieve: Sieve = Sieve()
-    density: interval(0, 1e5, lo_open=True, description="Grain density [kg/m³], at most 1e5.") = 2600.0
+    density: interval(0, None, lo_open=True, description="Grain density [kg/m³].") = 2600.0
     mass_model: Literal["disc", "sphere"] = Field(
         "disc",
         description="'disc': m = ρπr², I = mr²/2 per metre thickness; 'sphere': m = 4/3ρπr³, I = 2/5 mr² "
@@ -140,7 +139,7 @@ class RveMaterial(SceneModel):
         return data
 
     @model_validator(mode="after")
-    def _sizes(self) -> "RveMaterial":
+    def _sizes(self, info: ValidationInfo) -> "RveMaterial":
         if self.d_min > self.d_max:
             raise ValueError(f"d_min: must not exceed d_max ({self.d_max:g} m), got {self.d_min:g}")
         if self.n_grains is not None and self.cell_size is not None:
@@ -149,4 +148,8 @@ class RveMaterial(SceneModel):
             raise ValueError(f"n_grains: an RVE needs at least 2 grains, got {self.n_grains}")
         if self.cell_size is not None and self.cell_size < 2.2 * self.d_max:
             raise ValueError(f"cell_size: must be at least 2.2 d_max ({2.2 * self.d_max:g} m), got {self.cell_size:g}")
+        if self.cell_size is not None:
+            check_limit(implied_grains(self), "max_grains", info,
+                        what=f"cell_size: {self.cell_size:g} m with d_min = {self.d_min:g} m holds up to "
+                             f"{implied_grains(self)} discs; the count ")
         return self

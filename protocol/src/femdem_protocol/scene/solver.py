@@ -7,6 +7,7 @@ from typing import Any, Literal
 from pydantic import Field, model_validator
 
 from .fields import PositiveInt, SceneModel, interval
+from .limits import bounded_int
 from .presets import PRESETS
 
 __all__ = ["DemSolver", "MacroSolver", "Solver"]
@@ -18,9 +19,8 @@ class DemSolver(SceneModel):
     dt_safety: interval(0, 1, lo_open=True, description="Time step as a fraction of the critical step [-].") = 0.5
     strain_per_step: interval(0, 1e-2, lo_open=True,
                               description="Largest strain applied per DEM step while an increment is applied [-].") = 1.0e-5
-    substeps: PositiveInt | None = Field(
-        None, description="DEM steps over which an increment ΔF is applied [-]; omitted: from strain_per_step."
-    )
+    substeps: bounded_int("max_dem_steps", "DEM steps over which an increment ΔF is applied [-]; omitted: from "
+                          "strain_per_step.") | None = None
     strain_rate: interval(0, None, lo_open=True,
                           description="Physical loading rate in the dynamic mode (physics.dynamic) [1/s].") = 1.0
     relaxation: Literal["tolerance", "fixed"] = Field(
@@ -28,10 +28,10 @@ class DemSolver(SceneModel):
         description="'tolerance': relax until the unbalanced-force ratio and stress change are below tolerance; "
         "'fixed': exactly fixed_steps DEM steps (so perturbed tangent runs stop at the same step).",
     )
-    fixed_steps: PositiveInt = Field(100, description="DEM steps per increment when relaxation='fixed' [-].")
+    fixed_steps: bounded_int("max_dem_steps", "DEM steps per increment when relaxation='fixed' [-].") = 100
     unbalanced_tol: interval(0, 1, lo_open=True, description="Unbalanced-force ratio tolerance [-].") = 1.0e-3
     stress_tol: interval(0, 1, lo_open=True, description="Relative stress-change tolerance between checks [-].") = 1.0e-3
-    max_steps: PositiveInt = Field(50_000, description="Cap on DEM steps per increment [-].")
+    max_steps: bounded_int("max_dem_steps", "Cap on DEM steps per increment [-].") = 50_000
 
 
 class MacroSolver(SceneModel):

@@ -109,6 +109,10 @@ class JobContext:
     #: the worker then wakes its writer thread for the previous job, so that the wake-up does not
     #: compete for the GIL with this job's start (None: nothing to call)
     before_compute: Callable[[], None] | None = None
+    #: ``cancelled(job_id)``: whether the job was cancelled while it runs (the broker's Cancel, or
+    #: a stop whose grace period is over); a DEM kind asks it between batches of DEM steps and
+    #: stops with ``StepsCancelled`` (None: never cancelled)
+    cancelled: Callable[[str], bool] | None = None
 
 
 @dataclass
@@ -388,15 +392,17 @@ def _run_dem_stack(job: Job, ctx: JobContext, dFs: np.ndarray, *, stacked: bool)
     base = dFs[0]
     if ctx.before_compute is not None:
         ctx.before_compute()
+    stop = None if ctx.cancelled is None else partial(ctx.cancelled, job.id)
     t0, c0 = time.perf_counter(), time.thread_time()
     P, new_snapshot, info = run_job(snapshot, base, params,
                                     mode=mode, tangent=tangent, substeps_like=like,
-                                    snapshot_out=snapshot_out)
+                                    snapshot_out=snapshot_out, should_stop=stop)
     dem = float(info["time_s"])
     if stacked:
         Ps, runs = [P], []
         for d in dFs[1:]:
-            Pk, _, run_info = run_job(snapshot, d, params, mode=mode, substeps_like=base, snapshot_out=False)
+            Pk, _, run_info = run_job(snapshot, d, params, mode=mode, substeps_like=base, snapshot_out=False,
+                                      should_stop=stop)
             Ps.append(Pk)
             runs.append(run_info)
             dem += float(run_info["time_s"])

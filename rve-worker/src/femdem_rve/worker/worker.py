@@ -19,8 +19,11 @@ the map's wall time was 2-7 % longer with it (docs/performance.md), so it is not
 Stop (:meth:`Worker.request_stop`, SIGTERM in :func:`femdem_rve.worker.main`): unstarted jobs are
 handed back at once (``Disconnect(final=False, handback=...)``), running ones (including those
 whose snapshot is being written) are finished within ``grace_s`` and answered, then a final
-``Disconnect`` is sent. Snapshots are only ever written by the store's atomic ``put``, so an
-interrupted job never leaves a half-written snapshot.
+``Disconnect`` is sent; once ``grace_s`` is over the running jobs are handed back and their DEM
+loops stop at their next batch of steps. A broker's ``Cancel`` drops a job not started yet and
+stops a running one the same way (:func:`femdem_rve.engine.run_steps` asks between batches of
+``max(64, 10^6 / n)`` steps, ~50 ms for 400 discs). Snapshots are only ever written by the
+store's atomic ``put``, so an interrupted job never leaves a half-written snapshot.
 
 Hostile input on the socket: every message from the broker is decoded by the total decoder of
 :mod:`femdem_protocol.wire`; a malformed one is counted (``stats["rejected_messages"]``), logged at
@@ -125,7 +128,8 @@ class Worker:
         self.max_message_bytes = max_message_bytes
         self.write_behind = bool(write_behind)
         self.ctx_job = JobContext(store=self.store, worker=self.name, trial_ttl_s=trial_ttl_s,
-                                  write_behind=self.write_behind, before_compute=self._release_writes)
+                                  write_behind=self.write_behind, before_compute=self._release_writes,
+                                  cancelled=self._is_aborted)
         self._tls = threading.local()  # per compute thread: .held, completions not yet handed on
         self._zctx = context or zmq.Context.instance()
         self._queue: queue.Queue[tuple[int, Job] | None] = queue.Queue()
@@ -136,6 +140,8 @@ class Worker:
         self._outstanding = 0  # jobs queued or running (under _lock)
         self._results_sent = self._results_forwarded = 0  # compute -> socket thread (under _lock)
         self._cancelled: set[str] = set()
+        self._aborted: set[str] = set()  # running jobs cancelled: their DEM loop stops at its next batch
+        self._abort_all = threading.Event()  # the stop's grace period is over: every running job stops
         self._trace_recv: dict[str, float] = {}  # job id -> receive time of a traced job
         self._t_sent = 0.0  # when a compute thread last handed a result to the socket thread
         self.result_delay_s = max(0.0, result_delay_s)
@@ -153,6 +159,10 @@ class Worker:
     def request_stop(self) -> None:
         """Ask the loop to stop gracefully (safe from a signal handler)."""
         self._stop.set()
+
+    def _is_aborted(self, job_id: str) -> bool:
+        """Whether running job ``job_id`` is to stop now (asked by the DEM loop between batches)."""
+        return self._abort_all.is_set() or job_id in self._aborted
 
     def wait_stopped(self, timeout_s: float) -> bool:
         """Wait up to ``timeout_s`` for a stop request; True if one was made."""
@@ -247,6 +257,7 @@ class Worker:
     def _finish(self, job: Job, sent: bool) -> None:
         with self._lock:
             self._running.discard(job.id)
+            self._aborted.discard(job.id)
             self._outstanding -= 1
             self._results_sent += sent
 
@@ -388,6 +399,7 @@ class Worker:
                             idle = self._results_forwarded == self._results_sent
                     if idle or now - draining_since > self.grace_s:
                         if not idle:  # flush results that arrived meanwhile, hand back the rest
+                            self._abort_all.set()  # their DEM loops stop at the next batch
                             log.warning("grace %.1f s over: handing back %s", self.grace_s, running)
                         self._send(Disconnect(reason="worker stopped", handback=running, final=True))
                         self._flush()
@@ -524,6 +536,8 @@ class Worker:
         elif isinstance(msg, Cancel):
             with self._lock:
                 self._cancelled.update(j for j in msg.jobs if j not in self._running)
+                # a running job is stopped too: its DEM loop asks between batches of steps
+                self._aborted.update(j for j in msg.jobs if j in self._running)
         elif isinstance(msg, Disconnect):
             log.info("broker asks to re-register: %s", msg.reason)
             with self._lock:

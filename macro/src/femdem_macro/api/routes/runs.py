@@ -35,7 +35,8 @@ async def create_run(request: Request, response: Response, store: StoreDep, mana
     ``material.preparation.packing_file``) are uploads (``PUT /v1/files/{name}``) or files of the
     configured input folder; the run takes its own copy of them.
     """
-    new = run_create_from_body(await request.body(), request.headers.get("content-type", ""), idempotency_key)
+    new = run_create_from_body(await request.body(), request.headers.get("content-type", ""), idempotency_key,
+                               limits=settings.limits)
     files = resolve_scene_files(new.scene, settings.input_roots, uploads.max_file_bytes)
     run, created = store.create(new)
     if created:
