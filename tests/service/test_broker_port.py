@@ -98,7 +98,11 @@ def test_rogue_capacity_is_clamped_and_its_lease_expires():
 
 
 def _monitor_events(sock: zmq.Socket) -> tuple[zmq.Socket, list]:
-    mon = sock.get_monitor_socket()
+    """A PAIR receiving ``sock``'s events (a fresh address: libzmq unbinds old ones lazily)."""
+    addr = f"inproc://monitor-{uuid.uuid4().hex}"
+    sock.monitor(addr, zmq.EVENT_ALL)
+    mon = sock.context.socket(zmq.PAIR)
+    mon.connect(addr)
     return mon, []
 
 
