@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import stat
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -146,18 +147,37 @@ def parse_scene(data: dict[str, Any], source: str = "scene", *, strict: bool = F
         raise SceneError(_errors_from(exc), source) from None
 
 
+MAX_SCENE_BYTES = 16 * 1024 * 1024
+"""Largest scene file read, bytes (a real one has a few kB)."""
+
+
 def load_scene(path: str | Path, *, limits: SceneLimits | None = None) -> Scene:
     """Read and validate a TOML scene file; relative file paths inside it resolve against its folder."""
     p = Path(path)
     try:
+        info = p.stat()
+        if not stat.S_ISREG(info.st_mode):
+            raise SceneError([FieldError("", "not a regular file (a folder, device or pipe)")], str(p))
+        if info.st_size > MAX_SCENE_BYTES:
+            raise SceneError([FieldError("", f"{info.st_size} bytes; a scene file has at most {MAX_SCENE_BYTES}")],
+                             str(p))
         text = p.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise SceneError([FieldError("", f"not UTF-8 text: {exc.reason} at byte {exc.start}")], str(p)) from None
     except OSError as exc:
         raise SceneError([FieldError("", f"cannot read scene file: {exc.strerror}")], str(p)) from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SceneError([FieldError("", f"not valid TOML: {exc}")], str(p)) from None
-    return parse_scene(data, str(p), limits=limits)
+    except RecursionError:
+        raise SceneError([FieldError("", "not valid TOML here: tables or arrays nested too deeply")], str(p)) from None
+    except ValueError:  # int() of more than sys.get_int_max_str_digits() digits
+        raise SceneError([FieldError("", "not valid TOML here: a number has too many digits")], str(p)) from None
+    try:
+        return parse_scene(data, str(p), limits=limits)
+    except RecursionError:
+        raise SceneError([FieldError("", "tables or arrays nested too deeply")], str(p)) from None
 
 
 def scene_to_dict(scene: Scene) -> dict[str, Any]:

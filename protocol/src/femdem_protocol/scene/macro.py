@@ -98,7 +98,7 @@ class AnalyticMaterial(SceneModel):
     """An analytic hyperelastic material instead of RVEs (verification of the macro solver without DEM)."""
 
     model: Literal["neo-hookean", "saint-venant-kirchhoff"]
-    E: interval(0, None, lo_open=True, description="Young's modulus [Pa].") = 1.0e7
+    E: interval(0, 1e13, lo_open=True, description="Young's modulus [Pa], at most 1e13.") = 1.0e7
     nu: interval(-1, 0.5, lo_open=True, hi_open=True, description="Poisson's ratio [-].") = 0.3
 
     @model_validator(mode="before")

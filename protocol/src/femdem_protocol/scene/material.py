@@ -78,8 +78,10 @@ class Contact(SceneModel):
         "modulus",
         description="'modulus': k_n = E·2R1R2/(R1+R2) (YADE); 'constant': k_n given directly (LAMMPS).",
     )
-    E: interval(0, None, lo_open=True, description="Contact modulus E [Pa] (stiffness='modulus').") = 1.0e9
-    kn: interval(0, None, lo_open=True, description="Normal stiffness per metre thickness [N/m²] (stiffness='constant').") | None = None
+    E: interval(0, 1e13, lo_open=True,
+                description="Contact modulus E [Pa] (stiffness='modulus'); at most 1e13 (diamond: 1.2e12).") = 1.0e9
+    kn: interval(0, 1e13, lo_open=True,
+                 description="Normal stiffness per metre thickness [N/m²] (stiffness='constant').") | None = None
     ks_kn: interval(0, 10, description="Ratio k_s/k_n of tangential to normal stiffness [-].") = 0.2
     friction_deg: interval(0, 90, hi_open=True, description="Inter-particle friction angle μ [deg].") = 30.0
     cohesion: interval(0, None, description="Bond cohesion c [Pa]; bond shear strength F_s,max = c·2·min(R1,R2)·1 m.") = 0.0
@@ -117,10 +119,10 @@ class RveMaterial(SceneModel):
     n_grains: bounded_int("max_grains", "Number of discs in the RVE [-]; 400 (the paper's) unless cell_size "
                           "is given.") | None = None
     cell_size: interval(0, None, lo_open=True, description="Side of the square RVE cell [m]; alternative to n_grains.") | None = None
-    d_min: interval(0, None, lo_open=True, description="Smallest disc diameter [m].") = 0.5e-3
-    d_max: interval(0, None, lo_open=True, description="Largest disc diameter [m].") = 16.0e-3
+    d_min: interval(1e-7, 10, description="Smallest disc diameter [m], 0.1 µm to 10 m.") = 0.5e-3
+    d_max: interval(1e-7, 10, description="Largest disc diameter [m], 0.1 µm to 10 m.") = 16.0e-3
     sieve: Sieve = Sieve()
-    density: interval(0, None, lo_open=True, description="Grain density [kg/m³].") = 2600.0
+    density: interval(0, 1e5, lo_open=True, description="Grain density [kg/m³], at most 1e5.") = 2600.0
     mass_model: Literal["disc", "sphere"] = Field(
         "disc",
         description="'disc': m = ρπr², I = mr²/2 per metre thickness; 'sphere': m = 4/3ρπr³, I = 2/5 mr² "
