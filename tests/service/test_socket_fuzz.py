@@ -123,6 +123,49 @@ def test_broker_survives_fuzzing_then_serves_a_batch(tmp_path):
         broker.stop()
 
 
+def test_issue_20_fatal_messages_leave_a_real_broker_serving():
+    """The inputs that stopped the broker for good (issue 20), one after the other on a real
+    broker: each gets an Error naming its path, and a worker process then serves a batch."""
+    ctx = zmq.Context.instance()
+    v = {"v": [1, 0], "id": ""}
+    bad = [
+        {**v, "op": [1]},                                        # unhashable op (list)
+        {**v, "op": {"a": 1}},                                   # unhashable op (map)
+        {**v, "op": "result", "id": "x", "f": None},             # f nil in a result
+        {**v, "op": "ready", "f": None},                         # f nil in a ready
+    ]
+    with Broker(config=CFG) as broker:
+        front, back = _dealer(ctx, broker.frontend_url), _dealer(ctx, broker.backend_url)
+        try:
+            for header in bad:
+                back.send_multipart([msgpack.packb(header, use_bin_type=True)])
+            back.send_multipart(encode(Ready(worker="w", capacity=1)))  # a Ready, then a handback of a list
+            back.send_multipart([msgpack.packb({**v, "op": "disconnect", "f": {"handback": [["x"]], "final": True}})])
+            front.send_multipart([msgpack.packb({**v, "op": [1]})])
+            paths = []
+            deadline = time.monotonic() + 30
+            while len(paths) < 5 and time.monotonic() < deadline:
+                if back.poll(100):
+                    paths += [m.message for m, _ in decode_many(back.recv_multipart()) if isinstance(m, Error)]
+            assert len(paths) == 5, paths
+            assert "'op' missing or not a str" in paths[0] and "'op' missing or not a str" in paths[1]
+            assert "'f' must be a map" in paths[2] and "'f' must be a map" in paths[3]
+            assert "handback" in paths[4] and "element 0 must be str" in paths[4]
+            _probe(front)
+            stats = broker.stats()
+            assert stats["rejected_messages"] == 7 and stats.get("handler_errors", 0) == 0  # 6 + the probe
+        finally:
+            front.close(0)
+            back.close(0)
+        wait_until(lambda: broker.worker_count() == 0, 30, "the fake worker to expire")
+        with LocalPool(1, broker.backend_url, None, worker_args=["--heartbeat-s", str(HB), "--no-warmup"]), \
+                BrokerClient(broker.frontend_url, heartbeat_s=HB) as client:
+            broker.wait_for_workers(1, 60)
+            assert [r.P[0, 0] for r in client.map([Job(kind="noop", dF=np.eye(2) * k) for k in range(4)])] == \
+                [0.0, 1.0, 2.0, 3.0]
+        assert broker.alive
+
+
 class _FakeBroker:
     """A ROUTER standing in for the broker: it learns the worker's identity from its Ready."""
 
@@ -157,7 +200,7 @@ class _FakeBroker:
 def test_worker_survives_fuzzing_then_serves_a_job():
     ctx = zmq.Context.instance()
     fake = _FakeBroker(ctx)
-    worker = Worker(fake.url, None, heartbeat_s=1.0, liveness=10_000, max_message_bytes=64 * 1024, prefetch=1)
+    worker = Worker(fake.url, None, heartbeat_s=0.25, liveness=4, max_message_bytes=64 * 1024, prefetch=1)
     t = threading.Thread(target=worker.run, name="fuzzed-worker", daemon=True)
     t.start()
     try:
@@ -172,7 +215,13 @@ def test_worker_survives_fuzzing_then_serves_a_job():
             fake.drain()
 
         fuzz()
+        # a frame over the worker's ZMQ_MAXMSGSIZE (64 KiB + 1 MiB): libzmq drops the connection for
+        # good (a protocol error); the worker finds the broker silent and reconnects (a new socket)
+        reconnects = worker.stats["reconnects"]
+        fake.send([b"\0" * (2 << 20)])
         fake.replies.clear()
+        fake.wait_for(lambda m: isinstance(m, Ready), 30, "the worker's Ready after reconnecting")
+        assert worker.stats["reconnects"] > reconnects
         fake.send(encode(Job(id="good", kind="noop", dF=np.full((2, 2), 7.0))))
         result = fake.wait_for(lambda m: isinstance(m, Result) and m.id == "good", 30, "the good job's result")
         print(f"worker fuzz: {N_WORKER} examples in {time.perf_counter() - t0:.1f} s; stats {worker.stats}")

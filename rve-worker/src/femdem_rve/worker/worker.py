@@ -346,8 +346,13 @@ class Worker:
 
     def _flush(self) -> None:
         if self._out and self.sock is not None:
-            self.sock.send_multipart(self._out)
-            self._last_send = time.monotonic()
+            try:  # never block: a DEALER whose connection libzmq dropped for good (e.g. after a frame
+                # over ZMQ_MAXMSGSIZE) has no pipe, and a blocking send would hang the loop forever;
+                # the liveness check then reconnects with a fresh socket
+                self.sock.send_multipart(self._out, zmq.NOBLOCK)
+                self._last_send = time.monotonic()
+            except zmq.Again:
+                self.stats["sends_dropped"] = self.stats.get("sends_dropped", 0) + 1
         self._out = []
 
     def run(self) -> None:
