@@ -234,3 +234,17 @@ def test_keys_from_femdem_keys_files(tmp_path):
         finally:
             proc.terminate()
             proc.wait(20)
+
+
+def test_client_with_an_unknown_key_gets_broker_unavailable_not_a_hang():
+    """A refused handshake leaves the client's DEALER without a pipe: its sends must not block."""
+    from femdem_macro.service.client import BrokerUnavailable
+
+    keys, stranger = curve.ephemeral(), curve.ephemeral()
+    wrong = curve.CurveKeys(keys.server_public, public=stranger.public, secret=stranger.secret)
+    with Broker(config=BrokerConfig(heartbeat_s=HB), curve=keys) as broker, \
+            BrokerClient(broker.frontend_url, heartbeat_s=HB, broker_timeout_s=2.0, curve=wrong) as client:
+        with pytest.raises(BrokerUnavailable):
+            client.map(noop_jobs(3))
+        assert not client.ping(0.5)
+        assert broker.stats()["curve_denied"] >= 1 and broker.stats().get("submitted", 0) == 0

@@ -152,7 +152,10 @@ class BrokerClient:
     def ping(self, timeout_s: float = 2.0) -> bool:
         """True if the broker answers a heartbeat within ``timeout_s``."""
         rid = self.new_id()
-        self.sock.send_multipart(encode(Heartbeat(id=rid)))
+        try:
+            self.sock.send_multipart(encode(Heartbeat(id=rid)), zmq.NOBLOCK)
+        except zmq.Again:
+            return False
         deadline = time.monotonic() + timeout_s
         while (left := deadline - time.monotonic()) > 0:
             if self.sock.poll(left * 1000):
@@ -192,9 +195,13 @@ class BrokerClient:
             while room > 0:  # batches of up to `batch` jobs per multipart message; the first is
                 # small, so that the broker dispatches the first jobs while the rest are encoded
                 k = min(room, self.batch if next_send else min(self.batch, self.first_batch))
-                self.sock.send_multipart(encode_many(
-                    [j if j.id else _with_id(j, ids[i]) for i, j in
-                     enumerate(jobs[next_send:next_send + k], next_send)]))
+                try:
+                    self.sock.send_multipart(encode_many(
+                        [j if j.id else _with_id(j, ids[i]) for i, j in
+                         enumerate(jobs[next_send:next_send + k], next_send)]), zmq.NOBLOCK)
+                except zmq.Again:  # no connection to queue on (libzmq dropped it for good: a refused
+                    break          # CURVE handshake, an oversized frame): retried next turn; a silent
+                    # broker raises BrokerUnavailable below instead of a send blocking forever
                 if next_send == 0 and k < room and self.first_yield_s > 0:
                     time.sleep(self.first_yield_s)
                 next_send += k
@@ -211,7 +218,10 @@ class BrokerClient:
                 raise BrokerUnavailable(f"broker at {self.url} silent for {self.broker_timeout_s} s "
                                         f"({remaining} of {len(jobs)} jobs unanswered)")
             if now - last_ping > self.heartbeat_s:
-                self.sock.send_multipart(encode(Heartbeat(id=f"{self.name}:ping")))
+                try:
+                    self.sock.send_multipart(encode(Heartbeat(id=f"{self.name}:ping")), zmq.NOBLOCK)
+                except zmq.Again:
+                    pass
                 last_ping = now
             if not self.sock.poll(min(self.heartbeat_s, max(deadline - now, 0.0)) * 1000):
                 continue
