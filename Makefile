@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-all venv clean bench warmup
+.PHONY: demo test test-all test-docker venv clean bench warmup
 
 $(STAMP): protocol/pyproject.toml rve-worker/pyproject.toml macro/pyproject.toml requirements-dev.txt
 	$(PY) -m venv $(VENV)
@@ -28,6 +28,17 @@ test: $(STAMP) warmup
 
 test-all: $(STAMP) warmup
 	$(BIN)/python -m pytest -q tests -m "slow or not slow"
+
+# Real containers (tests/docker, marked docker; never part of `make test`): stand-in base images
+# from Debian's packages when no registry is reachable (deploy/offline-base.sh keeps images that
+# exist), the compose images, then the compose stack, scaling and fault tests. Outside CI a
+# machine without a Docker engine skips them; under CI (CI set) that is a failure.
+test-docker: $(STAMP) warmup
+	@if ! docker info >/dev/null 2>&1; then \
+	  if [ -n "$$CI" ]; then echo "test-docker: no Docker engine answers (docker info failed) and CI is set" >&2; exit 1; fi; \
+	  echo "test-docker: no Docker engine answers: skipped (outside CI)"; exit 0; \
+	fi; \
+	deploy/offline-base.sh && $(BIN)/python -m pytest -q tests/docker -m docker
 
 clean:
 	rm -rf $(VENV) out

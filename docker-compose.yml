@@ -1,7 +1,10 @@
 # femdem on one host: Redis (append-only, noeviction), the API with the macro driver and the broker,
 # and a scalable pool of stateless DEM workers:
-#   docker compose up --build --scale rve-worker=4
-# The API listens on http://127.0.0.1:8000 (dashboard at /ui); workers connect to the broker at api:5555.
+#   docker compose up --build --scale rve-worker=4      (Compose v2; `docker-compose` v1 takes the same)
+# The API listens on http://127.0.0.1:${FEMDEM_API_PORT:-8000} (dashboard at /ui); workers connect to the
+# broker at api:5555 on the project's own network (the port is not published).
+# Without a registry, run deploy/offline-base.sh first: it builds the python and redis base images
+# from Debian's packages (docs/service.md#docker).
 
 services:
   redis:
@@ -26,8 +29,9 @@ services:
               "--store", "redis://redis:6379/0", "--broker", "tcp://0.0.0.0:5555", "--data", "/data"]
     environment:
       FEMDEM_API_TOKEN: ${FEMDEM_API_TOKEN:-}
+      FEMDEM_INSECURE: "1"      # the broker port is only on the project's network
     ports:
-      - "127.0.0.1:8000:8000"
+      - "127.0.0.1:${FEMDEM_API_PORT:-8000}:8000"
     volumes:
       - api-data:/data
     depends_on:
@@ -46,6 +50,8 @@ services:
       dockerfile: deploy/Dockerfile.worker
     image: femdem/rve-worker:0.1.0
     command: ["femdem", "worker", "--broker", "tcp://api:5555", "--store", "redis://redis:6379/0"]
+    environment:
+      FEMDEM_INSECURE: "1"
     depends_on:
       api:
         condition: service_healthy

@@ -48,6 +48,8 @@ spec:
             - name: FEMDEM_API_TOKEN
               valueFrom:
                 secretKeyRef: {name: femdem-api-token, key: token, optional: true}
+            - name: FEMDEM_INSECURE        # as in docker-compose.yml: no CURVE keys on the broker port
+              value: "1"
           readinessProbe:
             httpGet: {path: /readyz, port: 8000}
             periodSeconds: 5

@@ -18,6 +18,9 @@ spec:
         - name: rve-worker
           image: femdem/rve-worker:0.1.0
           args: ["femdem", "worker", "--broker", "tcp://femdem-api:5555", "--store", "redis://femdem-redis:6379/0"]
+          env:
+            - name: FEMDEM_INSECURE
+              value: "1"
           livenessProbe:
             exec:
               command: ["python", "-c", "import os, time, sys; sys.exit(time.time() - os.path.getmtime('/tmp/femdem-worker.alive') > 15)"]

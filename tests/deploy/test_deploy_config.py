@@ -41,7 +41,8 @@ def test_compose_services_and_scaling() -> None:
     assert any(v.startswith("redis-data:") for v in services["redis"]["volumes"])
     for name in ("redis", "api", "rve-worker"):
         assert "healthcheck" in services[name], name
-    assert services["api"]["ports"] == ["127.0.0.1:8000:8000"]
+    # loopback only; FEMDEM_API_PORT moves it (the docker tests use a free port)
+    assert services["api"]["ports"] == ["127.0.0.1:${FEMDEM_API_PORT:-8000}:8000"]
 
 
 def test_kubernetes_manifests_validate() -> None:
@@ -58,7 +59,7 @@ def test_kubernetes_manifests_validate() -> None:
 @pytest.mark.parametrize("dockerfile", sorted((ROOT / "deploy").glob("Dockerfile.*")), ids=lambda p: p.name)
 def test_dockerfile_copies_existing_paths(dockerfile: Path) -> None:
     text = dockerfile.read_text()
-    copies = re.findall(r"^COPY\s+(\S+)\s+\S+", text, flags=re.M)
+    copies = re.findall(r"^COPY\s+(?!--from=)(\S+)\s+\S+", text, flags=re.M)  # not a stage's files
     assert copies
     for src in copies:
         assert (ROOT / src).exists(), f"{dockerfile.name}: COPY {src} does not exist"
