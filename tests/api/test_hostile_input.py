@@ -232,19 +232,37 @@ def test_an_uploaded_mesh_runs_like_the_generated_one(make_client, plate_scene, 
     assert np.max(np.abs(q_a - q_b)) <= 1e-9 * np.max(np.abs(q_a))  # same mesh, other node numbering
 
 
-@pytest.mark.timeout(300)
-def test_a_mesh_meshio_cannot_read_fails_the_run_not_the_service(make_client, plate_scene, tmp_path) -> None:
-    """meshio sys.exit()s on a file it cannot read: the run fails naming the field, the run thread lives on."""
-    from femdem_macro.api.deps import default_executor
-
-    client = make_client(default_executor, workers=0, broker_url="")
+def test_file_contents_are_read_at_submission(make_client, plate_scene, tmp_path) -> None:
+    """A packing that is not one, a mesh meshio cannot read (it sys.exit()s) or one without the faces the
+    scene names: 422 naming the field, without the server's paths or the file's text."""
+    client = make_client()
     client.put("/v1/files/junk.msh", content=b"root:x:0:0:root:/root:/bin/bash\n")
-    scene = {**plate_scene, "output": {"figures": False, "vtk": False}}
-    bad = client.post("/v1/runs", json=with_mesh(scene, "junk.msh")).json()["id"]
-    run = wait_for_state(client, bad, FINISHED, timeout_s=120)
-    assert run["state"] == "failed" and run["error"].startswith("SceneError: ") and "macro.mesh.path" in run["error"]
-    assert str(tmp_path) not in run["error"] and "root:" not in run["error"]
-    assert run["summary"]["failure"]["retryable"] is False
+    client.put("/v1/files/junk.csv", content=b"root:x:0:0:root:/root:/bin/bash\n")
+    _plate_mesh_file(tmp_path / "plate.msh")
+    client.put("/v1/files/plate.msh", content=(tmp_path / "plate.msh").read_bytes())
+    r = client.post("/v1/runs", json=with_mesh(plate_scene, "junk.msh"))
+    assert "not a mesh file" in field_error(r, "macro.mesh.path")
+    r2 = client.post("/v1/runs", json=with_packing(plate_scene, "junk.csv"))
+    assert "line 1" in field_error(r2, "material.preparation.packing_file")
+    scene = with_mesh(plate_scene, "plate.msh")
+    scene["macro"]["displacements"] = [*scene["macro"]["displacements"], {"face": "rim", "ux": 0.0}]
+    r3 = client.post("/v1/runs", json=scene)
+    assert "no face 'rim'" in field_error(r3, "macro.displacements.3.face")
+    for response in (r, r2, r3):
+        assert_no_server_paths(response, tmp_path)
+        assert "root:" not in response.text
+    assert client.get("/v1/runs").json()["count"] == 0
+
+
+def test_a_library_sys_exit_fails_the_run_not_the_run_thread(make_client, plate_scene) -> None:
+    """meshio sys.exit()s on a file it cannot read; SystemExit in an executor must not end the run thread."""
+    def exits(scene, out_dir, **kwargs):
+        raise SystemExit(1)
+
+    client = make_client(exits)
+    run = wait_for_state(client, client.post("/v1/runs", json=plate_scene).json()["id"], FINISHED)
+    assert run["state"] == "failed" and run["summary"]["failure"] == {"type": "SystemExit", "retryable": False}
     assert client.get("/readyz").status_code == 200
-    good = client.post("/v1/runs", json=scene).json()["id"]
-    assert wait_for_state(client, good, FINISHED, timeout_s=240)["state"] == "completed"
+    client.app.state.run_manager.executor = SlowExecutor(steps=2, delay_s=0.01)
+    again = wait_for_state(client, client.post("/v1/runs", json=plate_scene).json()["id"], FINISHED)
+    assert again["state"] == "completed"

@@ -23,7 +23,7 @@ from femdem_protocol.scene import FieldError, SceneError
 from pydantic import BaseModel, Field
 
 __all__ = ["FilePublic", "FilesPublic", "UploadArea", "FileTooLarge", "UploadAreaFull", "NoSuchFile",
-           "NAME_PATTERN", "resolve_scene_files", "copy_run_inputs", "scene_with_run_inputs"]
+           "NAME_PATTERN", "resolve_scene_files", "check_scene_files", "copy_run_inputs", "scene_with_run_inputs"]
 
 NAME_PATTERN = r"^[A-Za-z0-9_][A-Za-z0-9._+-]{0,127}$"
 _NAME = re.compile(NAME_PATTERN)
@@ -160,6 +160,28 @@ def resolve_scene_files(scene: dict[str, Any], roots: list[Path], max_bytes: int
     if errors:
         raise SceneError(errors, "request body")
     return found
+
+
+def check_scene_files(scene: dict[str, Any], files: dict[str, tuple[str, Path]], limits: Any = None) -> None:
+    """Read the resolved files as the run will (:func:`femdem_macro.preflight.preflight`): a packing
+    that is not one, a mesh meshio cannot read or one without the faces the scene's conditions name
+    is refused now (SceneError naming the field), not when the run starts. Messages give the names
+    the scene used, never the server's paths."""
+    if not files:
+        return
+    from femdem_protocol.scene import parse_scene
+
+    from ..preflight import preflight
+
+    local = with_files(scene, {field: str(path) for field, (_, path) in files.items()})
+    problems = preflight(parse_scene(local, source="request body", limits=limits), Path("/"))
+    if problems:
+        def clean(message: str) -> str:
+            for name, path in files.values():
+                message = message.replace(str(path), name).replace(str(path.parent), "")
+            return message
+
+        raise SceneError([FieldError(e.path, clean(e.message)) for e in problems], "request body")
 
 
 def copy_run_inputs(files: dict[str, tuple[str, Path]], inputs_dir: Path) -> None:

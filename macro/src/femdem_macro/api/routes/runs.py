@@ -6,6 +6,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Header, Path, Query, Request, Response, status
 from fastapi.responses import StreamingResponse
+from starlette.concurrency import run_in_threadpool
 
 from ..deps import ManagerDep, SettingsDep, StoreDep, TokenGuard, UploadsDep
 from ..responses import MAX_SEQ, SCENE_BODY, SSE_CONTENT, refusals
@@ -13,7 +14,7 @@ from ..run_views import run_public
 from ..scene_input import run_create_from_body
 from ..schemas import RunPublic, RunsPublic, RunState
 from ..sse import event_stream, parse_last_event_id
-from ..uploads import copy_run_inputs, resolve_scene_files
+from ..uploads import check_scene_files, copy_run_inputs, resolve_scene_files
 
 __all__ = ["router"]
 
@@ -33,11 +34,13 @@ async def create_run(request: Request, response: Response, store: StoreDep, mana
     With an ``Idempotency-Key`` header, repeating the request returns the same run; the same key
     with a different scene is refused with 422. Files the scene names (``macro.mesh.path``,
     ``material.preparation.packing_file``) are uploads (``PUT /v1/files/{name}``) or files of the
-    configured input folder; the run takes its own copy of them.
+    configured input folder, read now (a packing that is not one, a mesh without the faces the
+    scene names: 422); the run takes its own copy of them.
     """
     new = run_create_from_body(await request.body(), request.headers.get("content-type", ""), idempotency_key,
                                limits=settings.limits)
     files = resolve_scene_files(new.scene, settings.input_roots, uploads.max_file_bytes)
+    await run_in_threadpool(check_scene_files, new.scene, files, settings.limits)  # reads a mesh: off the loop
     run, created = store.create(new)
     if created:
         copy_run_inputs(files, run.out_dir / "inputs")
