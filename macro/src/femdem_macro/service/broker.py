@@ -338,7 +338,14 @@ class Broker:
                 self._reply_error(sock, peer, ProtocolError(
                     f"message exceeds the limit of {self.max_message_bytes} bytes", code="oversized"))
                 continue
-            for header, frames in split_many(msg[1:], self.max_message_bytes):
+            try:
+                parts = split_many(msg[1:], self.max_message_bytes)
+            except Exception:  # split_many is total: a bug of the decoder, not a reason to stop
+                with self._lock:
+                    self.state.stats["handler_errors"] += 1
+                log.exception("broker: error splitting a message from %r (dropped)", peer)
+                continue
+            for header, frames in parts:
                 if type(header) is dict:
                     try:
                         on_message(peer, header, frames)
