@@ -137,10 +137,6 @@ _SCALAR_BY_NAME = {op: {name: (kind, optional, required, _default_of(MESSAGE_TYP
                    for op, spec in _SPLIT.items()}
 _SCALAR_TYPES = {"str": (str,), "int": (int,), "float": (float, int), "bool": (bool,),
                  "map": (dict,), "list": (list,)}
-#: per op and field: (element / key kind or None, bounds from the field's metadata)
-_CHECKS = {op: {name: (_item_kind(MESSAGE_TYPES[op], name), _bounds_of(MESSAGE_TYPES[op], name))
-                for name, _kind, _o, _r in spec[0]}
-           for op, spec in _SPLIT.items()}
 _INT64 = (-(2 ** 63), 2 ** 63 - 1)
 
 
@@ -387,26 +383,14 @@ def decode(frames: Sequence[Any], max_bytes: int = MAX_MESSAGE_BYTES) -> Message
 
 def _scalar(op: str, rid: str, name: str, kind: str, optional: bool, value: Any) -> Any:
     """``value`` of scalar field ``name`` checked against its ``kind``, the kind of its elements
-    (list) or keys (map) and the bounds in its metadata."""
+    (list) or keys (map) and the bounds in its metadata (:data:`_CHECKS`)."""
     t = type(value)
     if t in _SCALAR_TYPES[kind]:
-        item, bounds = _CHECKS[op][name]
-        if kind == "int":
-            lo, hi = _INT64
-            if not lo <= value <= hi:
-                raise ProtocolError(f"{op}: field {name!r} = {value} is outside the int64 range",
-                                    request_id=rid, path=f"f.{name}")
-        elif kind == "float":
+        if kind == "float":
             value = float(value)  # msgpack ints are < 2**64: always a finite float
-        elif item is not None:
-            items = value if kind == "list" else value.keys()
-            what = "element" if kind == "list" else "key"
-            for k, x in enumerate(items):
-                if type(x) is not str:
-                    raise ProtocolError(f"{op}: field {name!r} {what} {k} must be str, got "
-                                        f"{type(x).__name__}", request_id=rid, path=f"f.{name}[{k}]")
-        if bounds:
-            _check_bounds(op, rid, name, value, bounds)
+        check = _CHECKS[op][name]
+        if check is not None and not check(value):
+            raise _value_error(op, rid, name, kind, value)
         return value
     if value is None and optional:
         return None
@@ -416,14 +400,48 @@ def _scalar(op: str, rid: str, name: str, kind: str, optional: bool, value: Any)
                         path=f"f.{name}")
 
 
-def _check_bounds(op: str, rid: str, name: str, value: Any, bounds: dict[str, Any]) -> None:
-    """Raise unless ``value`` satisfies ``bounds`` (``finite``, ``gt``, ``ge``, ``le``)."""
-    bad = ((bounds.get("finite") and not math.isfinite(value)) or ("gt" in bounds and not value > bounds["gt"])
-           or ("ge" in bounds and not value >= bounds["ge"]) or ("le" in bounds and not value <= bounds["le"]))
-    if bad:
-        want = ", ".join(f"{k} {v}" if k != "finite" else "finite" for k, v in bounds.items())
-        raise ProtocolError(f"{op}: field {name!r} = {value!r} must be {want}", request_id=rid,
-                            path=f"f.{name}")
+def _value_error(op: str, rid: str, name: str, kind: str, value: Any) -> ProtocolError:
+    """The error of a value of the right type that failed its check (bounds or element type)."""
+    if kind in ("list", "map"):
+        items = value if kind == "list" else list(value)
+        k = next(k for k, x in enumerate(items) if type(x) is not str)
+        what = "element" if kind == "list" else "key"
+        return ProtocolError(f"{op}: field {name!r} {what} {k} must be str, got {type(items[k]).__name__}",
+                             request_id=rid, path=f"f.{name}[{k}]")
+    bounds = _bounds_of(MESSAGE_TYPES[op], name)
+    want = ", ".join("finite" if k == "finite" else f"{k} {v}" for k, v in bounds.items())
+    if kind == "int":
+        want = (want + ", " if want else "") + "within int64"
+    return ProtocolError(f"{op}: field {name!r} = {value!r:.40} must be {want}", request_id=rid, path=f"f.{name}")
+
+
+def _make_check(kind: str, item: str | None, bounds: dict[str, Any]):
+    """A predicate on a value of the right type, or None if there is nothing more to check."""
+    if kind in ("list", "map") and item == "str":
+        if kind == "list":
+            return lambda v: all(type(x) is str for x in v)
+        return lambda v: all(type(x) is str for x in v)  # iterating a dict gives its keys
+    if kind == "int":
+        lo, hi = _INT64
+        lo = max(lo, bounds.get("ge", lo), bounds["gt"] + 1 if "gt" in bounds else lo)
+        hi = min(hi, bounds.get("le", hi))
+        return lambda v: lo <= v <= hi
+    if kind == "float" and bounds:
+        lo, lo_open = (bounds["gt"], True) if "gt" in bounds else (bounds.get("ge", -math.inf), "ge" not in bounds)
+        hi, hi_open = bounds.get("le", math.inf), "le" not in bounds
+        if bounds.get("finite"):
+            lo_open = lo_open or lo == -math.inf
+            hi_open = hi_open or hi == math.inf
+        # NaN fails every comparison, so a bounded float is never NaN
+        return lambda v: (lo < v if lo_open else lo <= v) and (v < hi if hi_open else v <= hi) and v == v
+    return None
+
+
+#: per op and scalar field: the predicate of :func:`_make_check` (element / key types, int64 range,
+#: the bounds in the field's metadata), or None
+_CHECKS = {op: {name: _make_check(kind, _item_kind(MESSAGE_TYPES[op], name), _bounds_of(MESSAGE_TYPES[op], name))
+                for name, kind, _o, _r in spec[0]}
+           for op, spec in _SPLIT.items()}
 
 
 def field(header: dict[str, Any], name: str) -> Any:

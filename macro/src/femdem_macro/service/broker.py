@@ -190,6 +190,7 @@ class Broker:
 
     def start(self) -> "Broker":
         """Run the loop in a daemon thread (embedded mode)."""
+        self._running.set()  # alive from now on (not only once the thread got to run)
         self._thread = threading.Thread(target=self.run, name="femdem-broker", daemon=True)
         self._thread.start()
         return self
