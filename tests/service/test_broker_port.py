@@ -248,3 +248,17 @@ def test_client_with_an_unknown_key_gets_broker_unavailable_not_a_hang():
             client.map(noop_jobs(3))
         assert not client.ping(0.5)
         assert broker.stats()["curve_denied"] >= 1 and broker.stats().get("submitted", 0) == 0
+
+
+def test_femdem_worker_without_keys_exits_2_naming_the_options(tmp_path):
+    env = {k: v for k, v in os.environ.items()
+           if not k.startswith("FEMDEM_CURVE_") and k not in (curve.ENV_DIR, curve.ENV_INSECURE)}
+    r = subprocess.run([sys.executable, "-m", "femdem_protocol", "worker", "--broker", "tcp://127.0.0.1:1",
+                        "--store", f"local:{tmp_path / 'store'}", "--health-file", ""],
+                       capture_output=True, text=True, timeout=180, env=env)
+    assert r.returncode == 2, r.stderr
+    assert "--keys" in r.stderr and "--insecure" in r.stderr and "Traceback" not in r.stderr
+    bad = subprocess.run([sys.executable, "-m", "femdem_protocol", "worker", "--broker", "tcp://127.0.0.1:1",
+                          "--store", f"local:{tmp_path / 'store'}", "--health-file", "", "--keys",
+                          str(tmp_path / "nowhere")], capture_output=True, text=True, timeout=180, env=env)
+    assert bad.returncode == 2 and "no such key directory" in bad.stderr and "Traceback" not in bad.stderr
