@@ -62,7 +62,7 @@ def test_outages_are_retryable_and_bugs_are_not() -> None:
 
 
 @pytest.mark.redis
-@pytest.mark.timeout(300)
+@pytest.mark.timeout(900)  # 60 s alone on the 2-core host, 165 s while other suites ran
 def test_store_outage_then_resume_over_rest(make_client, redis_server) -> None:
     from femdem_macro.api.deps import default_executor
 
@@ -70,13 +70,13 @@ def test_store_outage_then_resume_over_rest(make_client, redis_server) -> None:
     scene = small_scene()
 
     reference = client.post("/v1/runs", json=scene).json()["id"]
-    assert wait_for_state(client, reference, FINISHED, timeout_s=120)["state"] == "completed"
+    assert wait_for_state(client, reference, FINISHED, timeout_s=300)["state"] == "completed"
 
     run_id = client.post("/v1/runs", json=scene).json()["id"]
     wait_for_state_and(client, run_id, lambda r: (r["step"] or 0) >= 1, "the first committed step")
     redis_server.kill()  # SIGKILL mid-run: step 2's snapshots cannot be written
     try:
-        failed = wait_for_state(client, run_id, FINISHED, timeout_s=120)
+        failed = wait_for_state(client, run_id, FINISHED, timeout_s=300)
     finally:
         redis_server.start()  # same port and data directory: the AOF is replayed
     print(f"the outage failed the run at step {failed['step']}: {failed['error'][:200]}")
@@ -87,7 +87,7 @@ def test_store_outage_then_resume_over_rest(make_client, redis_server) -> None:
 
     r = client.post(f"/v1/runs/{run_id}/resume")
     assert r.status_code == 202, r.text
-    done = wait_for_state(client, run_id, FINISHED, timeout_s=120)
+    done = wait_for_state(client, run_id, FINISHED, timeout_s=300)
     assert done["state"] == "completed", done
     assert done["attempts"] == 2 and done["error"] is None
     assert done["summary"]["resumed_from_step"] >= 1
@@ -99,7 +99,7 @@ def test_store_outage_then_resume_over_rest(make_client, redis_server) -> None:
     assert [[p[k] for k in keys] for p in curve] == [[p[k] for k in keys] for p in ref]
 
 
-def wait_for_state_and(client, run_id: str, predicate, what: str, timeout_s: float = 120.0) -> dict:
+def wait_for_state_and(client, run_id: str, predicate, what: str, timeout_s: float = 300.0) -> dict:
     """Poll the run until ``predicate(run)``; fail naming ``what`` (or the run's end) otherwise."""
     import time
 

@@ -19,7 +19,7 @@ HERE = Path(__file__).resolve().parent
 ST = Path(sys.executable).with_name("st")
 
 
-@pytest.mark.timeout(240)
+@pytest.mark.timeout(600)  # 34 s alone on the 2-core host, 70 s while other suites ran
 def test_schemathesis_all_checks_clean(tmp_path: Path) -> None:
     if not ST.exists():
         pytest.fail(f"schemathesis is not installed in this environment ({ST}); pip install -r requirements-dev.txt")
@@ -29,7 +29,7 @@ def test_schemathesis_all_checks_clean(tmp_path: Path) -> None:
                "--checks", "all", "--max-examples", "25", "--seed", "20", "--workers", "1",
                "--generation-database", "none", "--request-timeout", "10", "--no-color",
                "--suppress-health-check", "too_slow"]
-        done = subprocess.run(cmd, capture_output=True, text=True, timeout=200, cwd=tmp_path)
+        done = subprocess.run(cmd, capture_output=True, text=True, timeout=500, cwd=tmp_path)
     finally:
         api.stop()
     log = api.log_path.read_text(errors="replace")
