@@ -7,4 +7,9 @@ def crash(job, ctx):
     os._exit(17)
 
 
-KINDS = {"crash": crash}
+def abort(job, ctx):
+    """Die of SIGABRT, as glibc kills a process whose heap is corrupted (munmap_chunk(): invalid pointer)."""
+    os.abort()
+
+
+KINDS = {"crash": crash, "abort": abort}

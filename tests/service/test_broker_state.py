@@ -33,8 +33,10 @@ def test_queue_until_worker_then_dispatch_with_credits():
     _, acts = handle(s, WorkerReady(0.0, b"w1", capacity=2))
     assert sent_jobs(acts) == [(b"w1", "j1", 0), (b"w1", "j2", 0)]
     _, acts = handle(s, WorkerResult(0.1, b"w1", "j1", 0, [b"result"]))
+    assert not [a for a in acts if isinstance(a, SendToClient)]  # held until w1 is heard again
+    assert sent_jobs(acts) == [(b"w1", "j3", 0)]                  # but its credit is free at once
+    _, acts = handle(s, WorkerSeen(0.101, b"w1"))
     assert [a.frames for a in acts if isinstance(a, SendToClient)] == [[b"result"]]
-    assert sent_jobs(acts) == [(b"w1", "j3", 0)]
     assert s.stats["done"] == 1
 
 
@@ -79,10 +81,9 @@ def test_dead_worker_jobs_redispatched_and_late_duplicate_dropped():
     assert not [a for a in acts if isinstance(a, SendToClient)]
     assert any(isinstance(a, SendToWorker) and isinstance(a.message, Disconnect) for a in acts)
     assert s.stats["duplicates_dropped"] == 1
-    _, acts = handle(s, WorkerResult(3.3, b"w2", "j1", 1, [b"ok"]))
-    assert [a.frames for a in acts if isinstance(a, SendToClient)] == [[b"ok"]]
+    handle(s, WorkerResult(3.3, b"w2", "j1", 1, [b"ok"]))
     _, acts = handle(s, WorkerResult(3.4, b"w2", "j1", 1, [b"ok again"]))  # a second copy
-    assert not [a for a in acts if isinstance(a, SendToClient)]
+    assert [a.frames for a in acts if isinstance(a, SendToClient)] == [[b"ok"]]  # the first, trusted now
     assert s.stats["duplicates_dropped"] == 2
 
 
@@ -169,9 +170,9 @@ def test_handback_redispatches_at_once_and_draining_worker_gets_nothing():
     _, acts = handle(s, WorkerReady(0.2, b"w2", capacity=2))
     assert sent_jobs(acts) == [(b"w2", "b", 1)]
     assert s.jobs["b"].losses == 0
-    _, acts = handle(s, WorkerResult(0.3, b"w1", "a", 0, [b"ra"]))
+    handle(s, WorkerResult(0.3, b"w1", "a", 0, [b"ra"]))
+    _, acts = handle(s, WorkerDisconnect(0.4, b"w1", final=True))  # a goodbye: w1 was alive after it
     assert [a.frames for a in acts if isinstance(a, SendToClient)] == [[b"ra"]]
-    handle(s, WorkerDisconnect(0.4, b"w1", final=True))
     assert b"w1" not in s.workers
 
 
@@ -243,6 +244,7 @@ def test_job_latency_histogram_counts_submit_to_result_time():
     submit(s, "j2", now=1.0)
     handle(s, WorkerResult(1.004, b"w1", "j1", 0, [b"r"]))            # 4 ms
     handle(s, WorkerResult(3.0, b"w1", "j2", 0, [b"r"]))              # 2 s
+    handle(s, WorkerSeen(3.1, b"w1"))                                  # released (timed at receipt)
     lat = s.latency
     assert lat["count"] == 2 and abs(lat["sum"] - 2.004) < 1e-12
     assert lat["buckets"][0.001] == 0 and lat["buckets"][0.01] == 1  # cumulative, as in Prometheus

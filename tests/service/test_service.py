@@ -180,6 +180,7 @@ def test_malformed_result_fails_its_job_at_the_client(broker):
                     h = msgpack.unpackb(frames[0])
                     h["f"]["info"] = "not a map"
                     fake.send_multipart([msgpack.packb(h), *frames[1:]])
+                    fake.send_multipart(encode(Heartbeat()))  # alive after it: the broker forwards it
                     return
 
         t = threading.Thread(target=answer)

@@ -220,8 +220,10 @@ def test_worker_survives_fuzzing_then_serves_a_job():
         reconnects = worker.stats["reconnects"]
         fake.send([b"\0" * (2 << 20)])
         fake.replies.clear()
-        fake.wait_for(lambda m: isinstance(m, Ready), 30, "the worker's Ready after reconnecting")
-        assert worker.stats["reconnects"] > reconnects
+        # (a Ready the worker sent before, for a fuzzed Disconnect, may still be on its way: wait for
+        # the one of the reconnection)
+        fake.wait_for(lambda m: isinstance(m, Ready) and worker.stats["reconnects"] > reconnects, 30,
+                      "the worker's Ready after reconnecting")
         fake.send(encode(Job(id="good", kind="noop", dF=np.full((2, 2), 7.0))))
         result = fake.wait_for(lambda m: isinstance(m, Result) and m.id == "good", 30, "the good job's result")
         print(f"worker fuzz: {N_WORKER} examples in {time.perf_counter() - t0:.1f} s; stats {worker.stats}")

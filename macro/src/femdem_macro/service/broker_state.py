@@ -32,7 +32,14 @@ Reliability rules (after the ZeroMQ guide's Paranoid Pirate / Majordomo patterns
   it is removed and told to register again (a real worker does at once), its oldest ``threads``
   jobs count as lost (as timed out: re-run alone) and the rest go back unpenalised
   (``leases_expired``). A hoarder therefore keeps no job longer than one timeout, and a job is
-  no longer stuck behind a hung job on the same worker.
+  no longer stuck behind a hung job on the same worker;
+* a result is trusted only once its worker was seen alive after it (``hold_results``, on by
+  default): it is held until the worker's next message (its next result, or the heartbeat a worker
+  sends right after its results, ~1 ms later), then forwarded. A worker that dies meanwhile (silent,
+  or unreachable: killed by a signal, e.g. SIGABRT of a corrupted heap) may have sent it from a
+  damaged process, so its held results are dropped and their jobs re-run alone as suspects
+  (``results_distrusted``); its running jobs count a loss toward ``max_attempts`` (the poison cap),
+  as for any death.
 """
 from __future__ import annotations
 
@@ -91,6 +98,8 @@ class BrokerConfig:
     client_timeout_s: float = 30.0
     #: most jobs in flight on one worker, whatever its Ready says (threads + prefetch of a big host)
     max_capacity: int = 64
+    #: hold each result until its worker is seen alive after it (see the module docstring)
+    hold_results: bool = True
 
     @property
     def expiry_s(self) -> float:
@@ -132,6 +141,8 @@ class WorkerRecord:
     exclusive: bool = False    # runs a suspect job alone
     queued_for_dispatch: bool = False
     progress: float = 0.0      # last answer (result, failure, rejection) or first job since idle [s]
+    #: results received but not yet trusted: (job id, frames, time received [s]), oldest first
+    held: list = field(default_factory=list)
 
     @property
     def free(self) -> int:
@@ -466,10 +477,34 @@ def _touch(state: BrokerState, wid: bytes, now: float, actions: list[Action]) ->
                                                     final=True)))
         return None
     w.expires = now + state.config.expiry_s
+    if w.held:  # the worker is alive after its held results: they are trusted now
+        _release_held(state, w, actions)
     if w.congested:
         w.congested = False
         _make_available(state, w)
     return w
+
+
+def _release_held(state: BrokerState, w: WorkerRecord, actions: list[Action]) -> None:
+    """Forward the held results of ``w`` to their clients (the jobs are done)."""
+    held, w.held = w.held, []
+    for job_id, frames, t in held:
+        job = state.jobs.get(job_id)
+        if job is None or job.worker != w.wid:
+            continue  # cancelled (or re-run) meanwhile
+        _finish(state, job, JobStatus.DONE)
+        state.stats["done"] += 1
+        _record_latency(state, max(0.0, t - job.submitted))
+        actions.append(SendToClient(job.client, frames=frames))
+
+
+def _hold(state: BrokerState, w: WorkerRecord, job: JobRecord, frames: list[Any], now: float) -> None:
+    """Keep a result until ``w`` is seen alive again; its credit is free at once."""
+    w.held.append((job.job_id, frames, now))
+    w.inflight.pop(job.job_id, None)
+    if not w.inflight:
+        w.exclusive = False
+    _make_available(state, w)
 
 
 def _on_seen(state: BrokerState, ev: WorkerSeen, actions: list[Action]) -> None:
@@ -483,7 +518,12 @@ def _on_result(state: BrokerState, ev: WorkerResult, actions: list[Action]) -> N
         state.stats["duplicates_dropped"] += 1
         return
     w.progress = ev.now
-    if ev.ok:
+    if ev.ok and state.config.hold_results:
+        if job.job_id not in w.inflight:  # already held: a second copy
+            state.stats["duplicates_dropped"] += 1
+            return
+        _hold(state, w, job, ev.frames, ev.now)
+    elif ev.ok:
         _finish(state, job, JobStatus.DONE)
         state.stats["done"] += 1
         _record_latency(state, max(0.0, ev.now - job.submitted))
@@ -509,7 +549,19 @@ def _on_rejected(state: BrokerState, ev: WorkerRejected, actions: list[Action]) 
 
 def _lose_worker(state: BrokerState, w: WorkerRecord, why: str, actions: list[Action],
                  *, penalise: bool) -> None:
-    """Remove worker ``w``; its oldest ``threads`` jobs were running (lost), the rest prefetched."""
+    """Remove worker ``w``; its oldest ``threads`` jobs were running (lost), the rest prefetched.
+    Its held results: forwarded when it leaves alive (``penalise=False``), else dropped and their
+    jobs re-run alone (suspects, no loss: the running job is the likelier culprit)."""
+    if w.held and not penalise:
+        _release_held(state, w, actions)
+    elif w.held:
+        state.stats["results_distrusted"] += len(w.held)
+        for job_id, _, _ in w.held:
+            job = state.jobs.get(job_id)
+            if job is not None and job.worker == w.wid:
+                _requeue(state, job, lost=False, code="poison", why=f"{why} ({w.name}) after its result",
+                         actions=actions, suspect=True)
+        w.held = []
     state.workers.pop(w.wid, None)
     ids = list(w.inflight)
     running = set(ids[: w.threads]) if penalise else set()
@@ -550,6 +602,8 @@ def _on_disconnect(state: BrokerState, ev: WorkerDisconnect, actions: list[Actio
     if w is None:
         return
     w.expires = ev.now + state.config.expiry_s
+    if w.held:  # it is alive and says goodbye: its results are trusted
+        _release_held(state, w, actions)
     for job_id in ev.handback:
         job = state.jobs.get(job_id)
         if job is not None and job.worker == ev.wid:

@@ -61,6 +61,11 @@ __all__ = ["Worker"]
 
 log = logging.getLogger(__name__)
 
+#: a worker sends a heartbeat this long after its last results left [s]: the broker forwards a
+#: result only once it hears from the worker again (a process that died right after a result may
+#: have computed it with a damaged heap)
+CHECK_AFTER_RESULTS_S = 0.001
+
 
 def _is_instant(job: Job) -> bool:
     """A ``noop`` job without sleep and store I/O (broker benchmarks) runs inline in the socket
@@ -148,6 +153,8 @@ class Worker:
         self._turn_s = self.result_delay_s  # socket loop turn while busy [s] (set by the compute threads)
         self._pending: deque[Message] = deque()  # results left for the socket thread's next turn
         self._generation = 0
+        self._check_due = False  # results were sent: a heartbeat follows on the next loop turn
+        self._answered_inline = 0  # instant jobs answered by the socket thread itself
         self._stop = threading.Event()
         self._connections = 0
         self.sock: zmq.Socket | None = None
@@ -378,7 +385,12 @@ class Worker:
                 with self._lock:
                     busy = self.result_delay_s > 0 and (self._outstanding > 0 or bool(self._pending))
                 timeout_s = min(self.heartbeat_s / 2, self._turn_s) if busy else self.heartbeat_s / 2
+                if self._check_due:  # results went out last turn: say soon that this process lives on
+                    timeout_s = min(timeout_s, CHECK_AFTER_RESULTS_S)
                 events = dict(self._poller.poll(timeout_s * 1000))
+                with self._lock:
+                    answered = self._results_forwarded
+                sent_inline = self._answered_inline
                 self._forward_results(None)
                 if self.sock in events:
                     self._drain_broker()
@@ -386,6 +398,16 @@ class Worker:
                 for pair in pairs:
                     if pair in events:
                         self._forward_results(pair)
+                with self._lock:
+                    answered = self._results_forwarded != answered or self._answered_inline != sent_inline
+                if answered:
+                    self._check_due = True
+                elif self._check_due:
+                    # the broker holds results until it hears from their worker again (broker_state,
+                    # hold_results): any message a turn after them is that word, a heartbeat if none
+                    self._check_due = False
+                    if not self._out:
+                        self._send(Heartbeat())
                 self._flush()
                 now = time.monotonic()
                 if self._stop.is_set():
@@ -531,6 +553,7 @@ class Worker:
                                          f"{self.name} (known: {sorted(self.kinds)})"))
             elif _is_instant(msg):
                 self._send(self._execute(msg))  # no I/O, no sleep: answer from the socket thread
+                self._answered_inline += 1
             else:
                 if msg.params.get("_trace"):
                     self._trace_recv[msg.id] = time.perf_counter()
