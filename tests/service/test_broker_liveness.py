@@ -95,3 +95,6 @@ def test_peer_log_is_rate_limited_per_peer(caplog):
     for peer in (b"c", b"d", b"e"):  # bounded memory: the oldest peers are forgotten
         plog.warn(peer, "x")
     assert len(plog._peers) == 2
+    # a new identity for every message: at most `burst` lines per interval in all
+    flood = PeerLog(logging.getLogger("test.peer_log"), every_s=60.0, burst=5, clock=lambda: now["t"])
+    assert sum(flood.warn(i, "x") for i in range(10_000)) == 5 and len(flood._peers) <= 1024

@@ -243,7 +243,7 @@ def _envelope(head: Any) -> dict[str, Any]:
     if type(op) is not str:  # checked before the lookup: a list or a map is not hashable
         raise ProtocolError("header field 'op' missing or not a str", request_id=rid, path="op")
     if op not in MESSAGE_TYPES:
-        raise ProtocolError(f"unknown op {op!r}", code="unknown_op", request_id=rid, path="op")
+        raise ProtocolError(f"unknown op {op!r:.80}", code="unknown_op", request_id=rid, path="op")
     for what in ("f", "a", "b"):  # absent, or a map (nil is neither)
         if what in header and type(header[what]) is not dict:
             raise ProtocolError(f"{op}: header field {what!r} must be a map, got "
