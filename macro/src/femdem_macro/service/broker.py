@@ -131,6 +131,9 @@ class Broker:
                  restart_window_s: float = 60.0) -> None:
         self.config = config or BrokerConfig()
         self.state = BrokerState(config=self.config)
+        # exported from the start (femdem_broker_* in /metrics), so that an alert can watch them
+        self.state.stats.update(dict.fromkeys(("rejected_messages", "handler_errors", "loop_restarts",
+                                               "oversized_dropped", "capacity_clamped", "leases_expired"), 0))
         self.max_message_bytes = max_message_bytes
         self.max_frame_bytes = max_frame_bytes or max_message_bytes + MAX_HEADER_BYTES
         self.curve = curve
