@@ -169,6 +169,35 @@ def case_increment_refusals():
     return " | ".join(msgs)
 
 
+def case_issue20_replay():
+    """The run_steps call of issue 20 that raised IndexError at dab8f75 (demo scene, 60 grains, top
+    displaced by +0.5 in one increment): a Newton iterate F = [[0.058, 0.24], [0.056, 2.70]] (det 0.14)
+    squeezes the cell to 1.5 mm, a fifth of its largest disc. Replayed on the kernel it stops with a
+    thin-cell DemStateError; the RVE refuses the increment before any step."""
+    import dataclasses
+    import json
+    from pathlib import Path
+
+    from femdem_rve.cell import polar_path
+    from femdem_rve.snapshot import decode
+
+    data = Path(__file__).with_name("data")
+    meta = json.loads((data / "issue20-thin-cell.json").read_text())
+    st = decode((data / "issue20-thin-cell.snapshot").read_bytes())
+    fields = {f.name for f in dataclasses.fields(DemParams)}
+    p = DemParams(**{k: v for k, v in meta["params"].items() if k in fields})
+    F_new = np.array(meta["F_new"])
+    try:
+        run_increment(st, F_new - st.F, p)
+    except ValueError as exc:
+        assert "degenerate cell" in str(exc), exc
+    else:
+        raise AssertionError("the RVE accepted the increment of issue 20")
+    h_path = polar_path(st.F, F_new, st.h0, meta["n_load"])
+    run_steps(st, p, n_total=meta["n_total"], h_path=h_path, dt=meta["dt"])  # DemStateError expected
+    return "no error"
+
+
 CASES = {name[5:]: fn for name, fn in sorted(globals().items()) if name.startswith("case_")}
 
 

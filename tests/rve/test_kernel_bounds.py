@@ -3,7 +3,8 @@
 replace the normal cached kernels). Each case ends in a result or in a named Python exception,
 never in ``IndexError`` (out of bounds) or a crash of the process.
 
-The cases (``kernel_bounds_cases.py``): a 10^6 stretch, a compression below one disc diameter, all
+The cases (``kernel_bounds_cases.py``): the very call of issue 20 (``data/issue20-thin-cell.*``:
+the snapshot and the loading path's end, IndexError at dab8f75), a 10^6 stretch, a compression below one disc diameter, all
 discs piled on one point, NaN/inf positions, a runaway velocity, a time step 200 times the stable
 one, a servo crushing the cell, a 32:1 graded packing in a cell just above its largest disc, and the
 RVE's refusal of increments that invert or degenerate its cell. Compiling the bounds-checked kernels
@@ -32,6 +33,7 @@ EXPECTED = {
     "servo_crush": {"DemStateError"},
     "graded_big_discs_thin_cell": {"ok"},
     "increment_refusals": {"ok"},
+    "issue20_replay": {"DemStateError"},
 }
 
 
