@@ -432,8 +432,14 @@ def _make_check(kind: str, item: str | None, bounds: dict[str, Any]):
         if bounds.get("finite"):
             lo_open = lo_open or lo == -math.inf
             hi_open = hi_open or hi == math.inf
-        # NaN fails every comparison, so a bounded float is never NaN
-        return lambda v: (lo < v if lo_open else lo <= v) and (v < hi if hi_open else v <= hi) and v == v
+        # NaN fails every comparison, so a bounded float is never NaN (one fixed lambda per case: hot path)
+        if lo_open and hi_open:
+            return lambda v: lo < v < hi
+        if lo_open:
+            return lambda v: lo < v <= hi
+        if hi_open:
+            return lambda v: lo <= v < hi
+        return lambda v: lo <= v <= hi
     return None
 
 
