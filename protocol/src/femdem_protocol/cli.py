@@ -163,7 +163,7 @@ def serve(
     insecure: Annotated[bool, typer.Option("--insecure", help="No CURVE authentication on the worker port (trusted networks only).")] = False,
 ) -> None:
     """Serve the REST API and dashboard (the API process hosts the macro driver and the broker)."""
-    from .curve import CurveKeyError
+    from .curve import CurveKeyError, PortSettingError
 
     def _port() -> None:
         if not 0 <= port <= 65535:
@@ -175,8 +175,9 @@ def serve(
     try:
         code = mod.serve(host=host, port=port, data=data, workers=workers, store=store, broker=broker, keys=keys,
                          insecure=insecure)
-    except CurveKeyError as exc:
-        err.print(f"[red]error:[/] --keys: {exc}", highlight=False, soft_wrap=True)
+    except PortSettingError as exc:  # keys, or a FEMDEM_BROKER_* limit
+        where = "--keys: " if isinstance(exc, CurveKeyError) else ""
+        err.print(f"[red]error:[/] {where}{exc}", highlight=False, soft_wrap=True)
         raise typer.Exit(2) from None
     raise typer.Exit(code)
 

@@ -40,6 +40,7 @@ import zmq.utils.z85
 
 __all__ = [
     "CurveKeys",
+    "PortSettingError",
     "CurveKeyError",
     "ENV_DIR",
     "ENV_INSECURE",
@@ -64,7 +65,11 @@ _ENV_Z85 = {"server_public": "FEMDEM_CURVE_SERVER_PUBLIC", "server_secret": "FEM
 _ENV_ALLOWED = "FEMDEM_CURVE_ALLOWED"
 
 
-class CurveKeyError(ValueError):
+class PortSettingError(ValueError):
+    """A setting of the broker port (its keys, its limits) is wrong; the message names it."""
+
+
+class CurveKeyError(PortSettingError):
     """Keys missing, unreadable or malformed; the message names the file or variable."""
 
 

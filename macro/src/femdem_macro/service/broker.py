@@ -89,9 +89,9 @@ def _env_int(name: str, default: int, lo: int = 1) -> int:
     try:
         value = int(raw)
     except ValueError:
-        raise ValueError(f"{name}={raw!r} is not an integer") from None
+        raise zcurve.PortSettingError(f"{name}={raw!r:.40} is not an integer") from None
     if value < lo:
-        raise ValueError(f"{name}={value} must be >= {lo}")
+        raise zcurve.PortSettingError(f"{name}={value} must be >= {lo}")
     return value
 
 
@@ -99,7 +99,8 @@ def limits_from_env() -> dict[str, int]:
     """The broker port's limits from the environment (what a deployment sets):
     ``FEMDEM_BROKER_MAX_MESSAGE_BYTES`` (default 64 MiB), ``FEMDEM_BROKER_MAX_FRAME_BYTES`` (the
     socket's ZMQ_MAXMSGSIZE, default the message limit + 1 MiB) and ``FEMDEM_BROKER_MAX_CAPACITY``
-    (most jobs on one worker, default 64). Raises ValueError naming a bad variable."""
+    (most jobs on one worker, default 64). Raises
+    :class:`~femdem_protocol.curve.PortSettingError` naming a bad variable."""
     message = _env_int("FEMDEM_BROKER_MAX_MESSAGE_BYTES", MAX_MESSAGE_BYTES)
     return {"max_message_bytes": message,
             "max_frame_bytes": _env_int("FEMDEM_BROKER_MAX_FRAME_BYTES", message + MAX_HEADER_BYTES),
