@@ -39,12 +39,13 @@ class ApiProcess:
     """A real uvicorn process serving the API with the slow test executor (``api_test_server.py``)."""
 
     def __init__(self, data: Path, port: int | None = None, steps: int = 40, delay_s: float = 0.1,
-                 token: str | None = None):
+                 token: str | None = None, real_executor: bool = False):
         self.data = data
         self.port = port or free_port()
         self.steps = steps
         self.delay_s = delay_s
         self.token = token
+        self.real_executor = real_executor  # femdem_macro.runner.execute, in-process RVEs
         self.proc = None
         self.log_path = data.parent / f"api-{self.port}.log"
 
@@ -61,6 +62,8 @@ class ApiProcess:
                "--data", str(self.data), "--steps", str(self.steps), "--delay", str(self.delay_s)]
         if self.token:
             cmd += ["--token", self.token]
+        if self.real_executor:
+            cmd += ["--real-executor"]
         self.log = open(self.log_path, "ab")
         self.proc = subprocess.Popen(cmd, stdout=self.log, stderr=subprocess.STDOUT)
         wait_ready(self.url, self.proc, timeout_s=timeout_s, what="API process", log_path=self.log_path,

@@ -39,10 +39,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=40)
     parser.add_argument("--delay", type=float, default=0.1)
     parser.add_argument("--token", default=None)
+    parser.add_argument("--real-executor", action="store_true",
+                        help="run scenes with femdem_macro.runner.execute (RVEs in-process)")
     args = parser.parse_args(argv)
-    settings = Settings(host="127.0.0.1", port=args.port, data_dir=args.data, token=args.token)
-    return run_uvicorn(settings, executor=SlowExecutor(steps=args.steps, delay_s=args.delay),
-                       workers_source=_fake_workers, metrics_source=_FakeJobs())
+    settings = Settings(host="127.0.0.1", port=args.port, data_dir=args.data, token=args.token,
+                        workers=0 if args.real_executor else -1)
+    executor = None if args.real_executor else SlowExecutor(steps=args.steps, delay_s=args.delay)
+    return run_uvicorn(settings, executor=executor, workers_source=_fake_workers, metrics_source=_FakeJobs())
 
 
 if __name__ == "__main__":
