@@ -35,7 +35,11 @@ def test_reproduce_concrete_quick(tmp_path):
     assert len(sv) == 1 and (tmp_path / sv[0]).stat().st_size > 10_000
     assert "Sensitivity" in markdown_tables(saved)
     b = saved["baseline"]
-    assert 6 < b["compression"]["peak_stress"] / b["tension"]["peak_stress"] < 14  # the paper's two sets
+    # the paper's two parameter sets give f_c / f_t in (6, 14): judged on the study's own seed ensemble
+    # (ratio of the mean peaks over its seeds), not on the one baseline specimen, whose peaks are chaotic
+    for row in saved["scatter"]["rows"]:
+        ratio = row["ratio_tension_params"]["value"]
+        assert 1 / 14 < ratio < 1 / 6, row["ratio_tension_params"]
 
     # the summary line: one unwrapped line on stderr, no bar redrawn into the pipe
     lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
