@@ -54,7 +54,7 @@ def images(docker_engine):
     missing = [t for t in ("python:3.11-slim", "redis:7.2")
                if not docker_engine.images.list(name=t)]
     assert not missing, f"base images {missing} missing: run deploy/offline-base.sh (or pull them)"
-    Stack(name="femdembuild").compose("build", timeout_s=1500)
+    Stack(name="femdembuild").compose("build", "--force-rm", timeout_s=1500)
     return ["femdem/api:0.1.0", "femdem/rve-worker:0.1.0"]
 
 
