@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import time
 import tomllib
 from pathlib import Path
 
@@ -90,3 +91,25 @@ def test_cli_exit_code_of_a_stopped_run_is_3(tmp_path: Path) -> None:
     assert summary["completed"] is False
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["status"] == "stopped"
+
+
+def test_cancel_stops_a_run_inside_its_dem_jobs(tmp_path: Path) -> None:
+    """A run whose RVE jobs take 10^7 DEM steps each (hours) is cancelled over REST: the DEM loop
+    stops at its next batch of steps, the run ends 'cancelled' (issue 20, item 4)."""
+    demo = tomllib.loads((ROOT / "scenes" / "demo-two-scale.toml").read_text())
+    demo["material"]["n_grains"] = 60
+    demo["solver"]["dem"]["fixed_steps"] = 10_000_000
+    app = create_app(Settings(data_dir=tmp_path / "data", sse_poll_s=0.02, workers=0))
+    with TestClient(app) as client:
+        run_id = client.post("/v1/runs", json=demo).json()["id"]
+        wait_for_state(client, run_id, {"running"}, timeout_s=60)
+        # the RVE is prepared in the driver, then the first increment's DEM jobs start
+        deadline = time.monotonic() + 120
+        while not any("RVE" in str(e.data.get("message", "")) for e in app.state.run_store.events_after(run_id, 0)):
+            assert time.monotonic() < deadline, "no RVE preparation event"
+            time.sleep(0.05)
+        assert client.post(f"/v1/runs/{run_id}/cancel").status_code == 202
+        run = wait_for_state(client, run_id, {"cancelled", "completed", "stopped", "failed"}, timeout_s=120)
+        assert run["state"] == "cancelled", run
+        assert run["step"] is None  # no increment finished: it was stopped inside the DEM loop
+
