@@ -215,6 +215,8 @@ def run_two_scale_scene(scene: TwoScaleScene, out_dir: Path, *, on_event: Callab
             "du_norms": rec.newton.get("du_norms", []), "material_calls": rec.newton.get("material_calls"),
             "fallback_at": rec.newton.get("fallback_at"),
             "cuts": rec.newton.get("cuts", 0), "failed_attempts": rec.newton.get("failed_attempts", []),
+            **({k: rec.newton[k] for k in ("kinetic_energy", "internal_work", "kinetic_energy_over_work")}
+               if "kinetic_energy" in rec.newton else {}),
             "wall_time_s": wall,
             # of which waiting for the durability work of earlier steps (WriteBehind's bound) [s]
             "write_wait_s": durable.wait_s - state["write_wait"],

@@ -78,7 +78,8 @@ def newton_settings(scene: TwoScaleScene) -> NewtonSettings:
           "increment": {"criteria": ("increment",), "itol": s.tolerance}}[s.norm]
     return NewtonSettings(max_iter=s.max_iterations, line_search=s.line_search, modified=s.modified_newton,
                           tangent_update=s.tangent_update, fallback=s.fallback_tangent, secant=s.secant,
-                          max_dF=s.max_trial_strain, **kw)
+                          max_dF=s.max_trial_strain, dynamics=s.dynamics, density=s.density,
+                          loading_time=s.loading_time, **kw)
 
 
 def stepping_settings(scene: TwoScaleScene) -> SteppingSettings:

@@ -81,6 +81,12 @@ class NewtonSettings:
         tolerance into a large move along it (ΔF of 0.02–0.04 for a 0.002 % step, growing as the
         step is cut); the RVEs' loading sub-steps are set from |ΔF| and the strain per DEM step,
         so such a trial runs for minutes.
+    dynamics : {"none", "newmark"}
+        "newmark": implicit macro dynamics (:mod:`~femdem_macro.fe.dynamics`, average
+        acceleration) with the lumped mass of ``density`` [kg/m³] (per unit thickness); pseudo-time
+        maps to physical time by ``loading_time`` [s] per unit of pseudo-time. The driver passes
+        the step's :class:`~femdem_macro.fe.dynamics.Newmark` to :func:`newton_step`; the
+        convergence test is on the dynamic residual f_int − f_ext + M a.
     """
 
     criteria: tuple = ("residual",)
@@ -101,8 +107,13 @@ class NewtonSettings:
     secant: bool = False
     secant_max: int = 20
     max_dF: float | None = None
+    dynamics: str = "none"
+    density: float = 2200.0
+    loading_time: float = 1.0
 
     def __post_init__(self) -> None:
+        if self.dynamics not in ("none", "newmark"):
+            raise ValueError(f"dynamics must be 'none' or 'newmark', got {self.dynamics!r}")
         if self.tangent_update not in ("iteration", "step"):
             raise ValueError(f"tangent_update must be 'iteration' or 'step', got {self.tangent_update!r}")
 
@@ -132,12 +143,24 @@ def evaluate_material(system: DiscreteSystem, material: Material, F, state: Mate
         return material.evaluate(F, state, tangent=tangent)
 
 
-def _residual(system, resp, u, t):
+def _residual(system, resp, u, t, dyn=None):
     fi = system.internal_force(resp.P)
     fe = system.external_force(u, t)
     R = fi - fe
     ref = max(norm(fi), norm(fe))
+    if dyn is not None:
+        R = R + dyn.force(u)
     return R, ref
+
+
+def _stiffness(system, A, t, dyn=None):
+    """CSR data of K (+ M / (β Δt²) on the diagonal with dynamics)."""
+    data = system.stiffness_data(A, t)
+    if dyn is not None:
+        n = system.assembler.n_dof
+        i = np.arange(n)
+        data = data + np.bincount(system.assembler.positions(i, i), weights=dyn.c0 * dyn.m, minlength=data.size)
+    return data
 
 
 #: principal stretches of a Gauss point's F outside [1 / MAX_STRETCH, MAX_STRETCH] are refused before
@@ -201,7 +224,8 @@ def _check_response(system, resp, F):
 
 def newton_step(system: DiscreteSystem, material: Material, u_c: np.ndarray, state_c: MaterialState,
                 A_c: np.ndarray, P_c: np.ndarray, t_new: float, settings: NewtonSettings,
-                start_on_fallback: bool = False, A_predictor: np.ndarray | None = None) -> StepOutcome:
+                start_on_fallback: bool = False, A_predictor: np.ndarray | None = None,
+                dynamics=None) -> StepOutcome:
     """Solve the step to pseudo-time ``t_new`` from the committed (u_c, state_c).
 
     The predictor uses the tangent A_c at the committed state and the prescribed-displacement
@@ -209,6 +233,8 @@ def newton_step(system: DiscreteSystem, material: Material, u_c: np.ndarray, sta
     (or A_c for modified Newton). The committed state is not changed here. ``A_predictor``, if
     given, replaces A_c in the predictor only (the driver passes the committed state's fallback
     matrix when the step starts on the fallback: an indefinite A_c gives a wild predictor).
+    ``dynamics`` (a :class:`~femdem_macro.fe.dynamics.Newmark` of the step, or None): the inertia
+    force M a(u) joins the residual and M / (β Δt²) the iteration matrix.
     """
     part = system.partition
     f, p = part.free, part.prescribed
@@ -217,13 +243,15 @@ def newton_step(system: DiscreteSystem, material: Material, u_c: np.ndarray, sta
     up = part.values(t_new)[p]
     # --- predictor ---
     try:
-        data = system.stiffness_data(A_c if A_predictor is None else A_predictor, t_new)
+        data = _stiffness(system, A_c if A_predictor is None else A_predictor, t_new, dynamics)
         lu, Kfp = system.factorize(data)
     except (RuntimeError, ValueError) as exc:
         out.reason = f"singular tangent at step start: {exc}"
         return out
     fi = system.internal_force(P_c)
     R = fi - system.external_force(u, t_new)
+    if dynamics is not None:
+        R = R + dynamics.force(u)
     rhs = -R[f] - Kfp @ (up - u[p])
     du = system.solve(lu, rhs)
     u[p] = up
@@ -253,7 +281,7 @@ def newton_step(system: DiscreteSystem, material: Material, u_c: np.ndarray, sta
         if msg:
             out.reason = msg
             return out
-        R, ref = _residual(system, resp, u, t_new)
+        R, ref = _residual(system, resp, u, t_new, dynamics)
         rn = norm(R[f])
         energy = abs(dot(du, rhs))
         dun = norm(du)
@@ -284,14 +312,14 @@ def newton_step(system: DiscreteSystem, material: Material, u_c: np.ndarray, sta
             if switch:
                 out.fallback_at, on_fallback = k, True
                 try:
-                    lu, _ = system.factorize(system.stiffness_data(np.asarray(A_net), t_new))
+                    lu, _ = system.factorize(_stiffness(system, np.asarray(A_net), t_new, dynamics))
                 except RuntimeError as exc:
                     out.reason = f"singular fallback tangent: {exc}"
                     return out
                 broyden = _Broyden(system, lu)
             elif resp.A is not None and not on_fallback:
                 try:
-                    lu, _ = system.factorize(system.stiffness_data(A_use, t_new))
+                    lu, _ = system.factorize(_stiffness(system, A_use, t_new, dynamics))
                 except RuntimeError as exc:
                     out.reason = f"singular tangent: {exc}"
                     return out
@@ -300,7 +328,7 @@ def newton_step(system: DiscreteSystem, material: Material, u_c: np.ndarray, sta
                 broyden.update(s_prev, R[f] - R_prev_f)
             rhs = -R[f]
             du = broyden.solve(rhs)
-            du, msg = _limit(system, material, u, du, state_c, t_new, rn, settings, out)
+            du, msg = _limit(system, material, u, du, state_c, t_new, rn, settings, out, dynamics)
             if msg:
                 out.reason = msg
                 return out
@@ -317,13 +345,13 @@ def newton_step(system: DiscreteSystem, material: Material, u_c: np.ndarray, sta
                 out.fallback_at = k
             on_fallback = True
             try:
-                lu, _ = system.factorize(system.stiffness_data(np.asarray(A_net), t_new))
+                lu, _ = system.factorize(_stiffness(system, np.asarray(A_net), t_new, dynamics))
             except RuntimeError as exc:
                 out.reason = f"singular fallback tangent: {exc}"
                 return out
         elif resp.A is not None:
             try:
-                lu, _ = system.factorize(system.stiffness_data(A_use, t_new))
+                lu, _ = system.factorize(_stiffness(system, A_use, t_new, dynamics))
             except RuntimeError as exc:
                 out.reason = f"singular tangent: {exc}"
                 return out
@@ -339,7 +367,7 @@ def newton_step(system: DiscreteSystem, material: Material, u_c: np.ndarray, sta
                     omega = float(np.clip(-omega * dot(d_prev, dd) / den, 0.5, 4.0))
             d_prev = du.copy()
             du = omega * du
-        du, msg = _limit(system, material, u, du, state_c, t_new, rn, settings, out)
+        du, msg = _limit(system, material, u, du, state_c, t_new, rn, settings, out, dynamics)
         if msg:
             out.reason = msg
             return out
@@ -349,11 +377,11 @@ def newton_step(system: DiscreteSystem, material: Material, u_c: np.ndarray, sta
     return out
 
 
-def _limit(system, material, u, du, state_c, t_new, rn, settings, out):
+def _limit(system, material, u, du, state_c, t_new, rn, settings, out, dyn=None):
     """The correction ``du`` after the optional line search and trust region: (du, None), or
     (None, reason) when either fails."""
     if settings.line_search:
-        du = _line_search(system, material, u, du, state_c, t_new, rn, settings, out)
+        du = _line_search(system, material, u, du, state_c, t_new, rn, settings, out, dyn)
         if du is None:
             return None, "line search failed"
     if settings.max_dF is not None:
@@ -419,7 +447,7 @@ def _accumulate(out: StepOutcome, resp) -> None:
             out.material_diagnostics[k] = out.material_diagnostics.get(k, 0.0) + float(v)
 
 
-def _line_search(system, material, u, du, state_c, t, r0, settings, out):
+def _line_search(system, material, u, du, state_c, t, r0, settings, out, dyn=None):
     """Halve s until ‖R_f(u + s du)‖ < (1 − 1e-4 s) r0; returns s·du (or None)."""
     f = system.partition.free
     s = 1.0
@@ -429,7 +457,7 @@ def _line_search(system, material, u, du, state_c, t, r0, settings, out):
         resp, msg = _safe_evaluate(system, material, system.F(v), state_c, False)
         _accumulate(out, resp)
         if msg is None:
-            R, _ = _residual(system, resp, v, t)
+            R, _ = _residual(system, resp, v, t, dyn)
             if norm(R[f]) < (1 - 1e-4 * s) * r0:
                 return s * du
         s *= 0.5

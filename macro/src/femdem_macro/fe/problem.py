@@ -10,6 +10,7 @@ from femdem_protocol import detmath
 from ..materials.base import Material
 from .acoustic import acoustic_minimum
 from .checkpoint import Checkpoint
+from .dynamics import Newmark, lumped_mass
 from .mesh import Mesh
 from .newton import NewtonSettings, evaluate_material, newton_step
 from .results import FE_KEYS, Results, StepRecord
@@ -108,16 +109,32 @@ def run(problem: Problem, system: DiscreteSystem | None = None, on_step=None, *,
     failed: list[dict] = []  # the attempts cut before the next converged step, with their reasons
     sticky = False  # the last converged step needed the fallback matrix: start the next one on it
     A_fb = None     # ... and its fallback matrix, for the predictor
+    dyn_on = problem.newton.dynamics == "newmark"
+    if dyn_on:  # implicit dynamics: lumped mass, velocity and acceleration from rest (not in a Checkpoint)
+        geo = sys_.geometry
+        m_dof = lumped_mass(geo.N, geo.dV, problem.mesh.cells, problem.mesh.n_nodes, problem.newton.density)
+        v_c, a_c, work = np.zeros_like(u), np.zeros_like(u), 0.0
+        fi_c = sys_.internal_force(P_c)
     while True:
+        dyn = Newmark(m_dof, u, v_c, a_c, (t_new - t_old) * problem.newton.loading_time) if dyn_on else None
         out = newton_step(sys_, mat, u, state, A_c, P_c, t_new, problem.newton, start_on_fallback=sticky,
-                          A_predictor=A_fb if sticky else None)
+                          A_predictor=A_fb if sticky else None, dynamics=dyn)
         if out.converged:
+            if dyn_on:
+                v_c, a_c = dyn.advance(out.u)
+                fi_new = sys_.internal_force(out.response.P)
+                work += 0.5 * float(np.dot(fi_c + fi_new, out.u - u))  # ∫ f_int · du (trapezoidal) [J]
+                fi_c = fi_new
             resp = out.response
             state = mat.commit(resp.state)
             u, P_c, A_c = out.u, resp.P, out.A_last
             rec = _record(problem, sys_, step0 + len(results.steps) + 1, t_new, u, resp, A_c, det0, dV, node_sets,
                           out, cuts)
             rec.newton["failed_attempts"] = failed
+            if dyn_on:
+                ke = dyn.kinetic_energy(v_c)
+                rec.newton.update(kinetic_energy=ke, internal_work=work,
+                                  kinetic_energy_over_work=ke / work if work > 0 else None)
             failed = []
             # a step that needed the fallback, or whose tangent lost ellipticity (its corrections are
             # then unreliable: the linearised problem is not elliptic), hands the fallback on

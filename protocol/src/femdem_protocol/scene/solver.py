@@ -75,6 +75,16 @@ class MacroSolver(SceneModel):
     max_trial_strain: interval(0, None, lo_open=True, description="Largest max |F − F_c| of a Newton iterate at any Gauss "
                                "point, F_c the committed state's [-]: a larger one fails the attempt before the "
                                "material is called (the step is cut); omitted: no limit.") | None = None
+    dynamics: Literal["none", "newmark"] = Field(
+        "none",
+        description="'none': quasi-static Newton; 'newmark': implicit macro dynamics (Newmark average "
+        "acceleration) with the lumped mass of `density`: the residual gains M a, the iteration matrix "
+        "M / (β Δt²); the kinetic energy is reported per step.",
+    )
+    density: interval(0, None, lo_open=True, description="Mass density of the macro continuum for "
+                      "dynamics='newmark' [kg/m³].") = 2200.0
+    loading_time: interval(0, None, lo_open=True, description="Physical duration of one unit of the load "
+                           "program's pseudo-time for dynamics='newmark' [s].") = 1.0
     tangent: Literal["forward", "central", "contact-network", "exact"] = Field(
         "forward",
         description="'forward': paper eq. 6 (1+4 RVE runs in 2D); 'central': 1+8 runs; 'contact-network': "
