@@ -59,9 +59,9 @@ def test_element_count_is_bounded_even_when_each_side_fits() -> None:
 def test_a_cell_size_implying_too_many_grains_is_refused() -> None:
     scene = copy.deepcopy(DEMO)
     del scene["material"]["n_grains"]
-    scene["material"]["cell_size"] = 2.0  # 2 m of 2 mm discs: up to ~10^6
+    scene["material"]["cell_size"] = 2.0  # 2 m of 2-8 mm discs: ~3 x 10^5
     errors = _refusal(scene)
-    assert errors[0].startswith("material.cell_size: 2 m with d_min = 0.002 m holds up to "), errors
+    assert errors[0].startswith("material.cell_size: 2 m of this sieve curve holds about "), errors
 
 
 def test_a_biaxial_path_of_too_many_steps_is_refused() -> None:
@@ -111,3 +111,17 @@ def test_memory_estimate_grows_with_the_mesh_and_the_grains() -> None:
     finer = estimate_memory(parse_scene(_with(_with(DEMO, "macro.mesh.nx", 4), "macro.mesh.ny", 4)))
     assert small.field == "material.n_grains"
     assert more_grains.bytes > small.bytes and finer.bytes == pytest.approx(4 * small.bytes, rel=1e-12)
+
+
+def test_the_implied_count_is_the_preparations() -> None:
+    """The count a cell_size implies (a quadrature of the sieve curve) against the RVE package's own
+    choice (a 20 000-disc sample of the same curve): within 5 %."""
+    from femdem_protocol.scene.limits import implied_grains
+    from femdem_rve.from_scene import _grains_for_cell, sieve_from_scene
+
+    for base, cell in ((BIAXIAL, 0.2), (BIAXIAL, 0.06), (DEMO, 0.05)):
+        scene = copy.deepcopy(base)
+        scene["material"].pop("n_grains", None)
+        scene["material"]["cell_size"] = cell
+        m = parse_scene(scene).material
+        assert implied_grains(m) == pytest.approx(_grains_for_cell(m, sieve_from_scene(m), 1), rel=0.05)

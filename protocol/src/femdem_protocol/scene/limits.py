@@ -18,10 +18,11 @@ import os
 from collections.abc import Mapping
 from typing import Annotated, Any
 
+import numpy as np
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationInfo
 
 __all__ = ["SceneLimits", "DEFAULT_LIMITS", "ENV_PREFIX", "limits_of", "bounded_int", "check_limit",
-           "MemoryEstimate", "estimate_memory"]
+           "MemoryEstimate", "estimate_memory", "element_count", "implied_grains", "mean_disc_area"]
 
 ENV_PREFIX = "FEMDEM_"
 GIB = 1024**3
@@ -88,8 +89,9 @@ def bounded_int(limit_name: str, description: str, *, minimum: int = 1) -> Any:
     the default)."""
 
     def check(v: int, info: ValidationInfo) -> int:
-        if v < minimum:
-            raise ValueError(f"must be at least {minimum}, got {v}")
+        if v < minimum:  # the wording of fields.PositiveInt for minimum 1
+            raise ValueError(f"must be a positive integer, got {v}" if minimum == 1 else
+                             f"must be at least {minimum}, got {v}")
         check_limit(v, limit_name, info)
         return v
 
@@ -152,9 +154,31 @@ def element_count(mesh: Any) -> int:
 
 
 def implied_grains(material: Any) -> int:
-    """Discs of an RVE: ``n_grains``, or for a ``cell_size`` the most discs of at least d_min that
-    fit at a solid fraction of 0.9 (an upper bound; the preparation fills the cell at 0.82)."""
+    """Discs of an RVE: ``n_grains``, or for a ``cell_size`` the count the preparation chooses: the
+    cell filled at a solid fraction of 0.82 with discs of the sieve curve's number-mean area
+    (``femdem_rve.from_scene`` samples the same curve; this is its quadrature)."""
     if material.n_grains is not None:
         return int(material.n_grains)
-    d = material.d_min
-    return int(0.9 * material.cell_size**2 / (0.25 * 3.141592653589793 * d * d)) + 1
+    return max(2, int(round(0.82 * material.cell_size ** 2 / mean_disc_area(material))))
+
+
+def mean_disc_area(material: Any) -> float:
+    """Number-mean disc area [m²] of the sieve curve: mass fractions ``dP`` of diameter ``d`` hold
+    ``dP / d^q`` discs (``q`` = 2 for discs, 3 for the 'sphere' mass model)."""
+    d0, d1 = float(material.d_min), float(material.d_max)
+    sieve = material.sieve
+    if d1 <= d0:
+        return 0.25 * np.pi * d0 * d0
+    if sieve.curve == "uniform":  # uniform by number
+        return 0.25 * np.pi * (d0 * d0 + d0 * d1 + d1 * d1) / 3.0
+    d = np.geomspace(d0, d1, 4001)
+    if sieve.curve == "fuller":
+        a = float(sieve.exponent)
+        passing = (d ** a - d0 ** a) / (d1 ** a - d0 ** a)
+    else:
+        pts = np.asarray(sieve.points, dtype=float)
+        passing = np.interp(d, pts[:, 0], pts[:, 1])
+    q = 3.0 if material.mass_model == "sphere" else 2.0
+    dm = np.sqrt(d[1:] * d[:-1])
+    dP = np.diff(passing)
+    return float(0.25 * np.pi * np.sum(dP * dm ** (2.0 - q)) / np.sum(dP * dm ** (-q)))

@@ -152,6 +152,6 @@ class RveMaterial(SceneModel):
             raise ValueError(f"cell_size: must be at least 2.2 d_max ({2.2 * self.d_max:g} m), got {self.cell_size:g}")
         if self.cell_size is not None:
             check_limit(implied_grains(self), "max_grains", info,
-                        what=f"cell_size: {self.cell_size:g} m with d_min = {self.d_min:g} m holds up to "
+                        what=f"cell_size: {self.cell_size:g} m of this sieve curve holds about "
                              f"{implied_grains(self)} discs; the count ")
         return self
