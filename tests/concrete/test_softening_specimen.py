@@ -13,9 +13,11 @@ spread of a reference ensemble:
 
 the 4-sigma band of the mean of ``n`` independent seeds (a new host gives a new realization of each
 seed; a mean of that ensemble leaves the band with probability below 1e-4 for a normal spread).
-Reference ensemble: seeds 1-8 of this test's own cases (mean, sample std over the 8 seeds), printed
-by ``.venv/bin/python tests/concrete/test_softening_specimen.py`` (measured on the plain code path of
-an AMD EPYC host; the -FMA libm and ``NUMBA_CPU_NAME=generic`` paths fall inside the bands).
+Reference ensemble: seeds 1-8 of this test's own cases, printed by
+``.venv/bin/python tests/concrete/test_softening_specimen.py``, measured twice on an AMD EPYC host, with
+the glibc libm kernels and with the deterministic ones (two realizations of each seed): mean and
+standard deviation of the 16 (pooled: the mean of the two means, the std from the two within-sample
+variances and the difference of the means).  The -FMA libm and ``NUMBA_CPU_NAME=generic`` paths pass.
 """
 import math
 
@@ -29,13 +31,13 @@ V = 2.5e-3
 K = 4.0
 SEEDS = (1, 2, 3, 4, 5, 6)
 SEEDS_SLOW = (1, 2, 3, 4, 5, 6, 7, 8)
-# reference ensemble (seeds 1-8, r = 5 against brittle): mean, sample std
-REF_PEAK_RATIO = (1.140, 0.072)        # peak(r = 5) / peak(brittle), per seed
-REF_KINETIC_RATIO = (0.183, 0.112)     # (kinetic max / platen work)(r = 5) / the same (brittle), per seed
-REF_KINETIC_SOFT = (0.0333, 0.0193)    # kinetic max / platen work, r = 5
-REF_REBOUND_SOFT = (0.106, 0.080)      # largest rise on the branch above its running minimum / peak, r = 5
-# r = 20 (slow test): records between 0.9 and 0.3 of the peak, r = 20 minus brittle, per seed
-REF_RECORDS_GAIN_R20 = (32.1, 19.3)
+# reference ensemble (seeds 1-8 twice, r = 5 against brittle): mean, std (libm kernels | deterministic)
+REF_PEAK_RATIO = (1.116, 0.071)        # peak(r = 5) / peak(brittle), per seed (1.140 +- 0.072 | 1.092 +- 0.061)
+REF_KINETIC_RATIO = (0.249, 0.224)     # (kinetic max / platen work)(r = 5) / the same (brittle) (0.183 | 0.315)
+REF_KINETIC_SOFT = (0.0383, 0.0245)    # kinetic max / platen work, r = 5 (0.0333 | 0.0434)
+REF_REBOUND_SOFT = (0.097, 0.072)      # largest rise on the branch above its running minimum / peak, r = 5
+# r = 20 (slow test): records between 0.9 and 0.3 of the peak, r = 20 minus brittle (32.1 | 21.3)
+REF_RECORDS_GAIN_R20 = (26.7, 16.2)
 
 
 def _band(ref, n):
@@ -76,20 +78,21 @@ def runs():
 def test_softening_raises_the_peak_and_releases_less_kinetic_energy(runs):
     """r = 5 against brittle bonds on seeds 1-6 (each realization: :func:`_check_realization`).
     Ensemble (bands K = 4 around the reference, n = 6): the mean per-seed peak ratio in
-    [1.022, 1.258] (a softening bond keeps carrying load past its strength: the peak rises by 14 %
-    +- 7 %, it is *not* within 5 % of the brittle one as seed 1 happened to be where the study was set
-    up); the mean per-seed ratio of the kinetic share (largest kinetic energy / platen work) below
-    0.366 and the soft share's mean below 0.065 (the old per-run limits 0.5 and 0.1, now on the mean:
-    less stored energy released dynamically); the branch's mean rebound below 0.25 of the peak (it falls
-    overall)."""
+    [1.000, 1.232] and above 1 (a softening bond keeps carrying load past its strength: the peak rises by
+    12 % +- 7 %, above 1 in all 16 realizations measured; it is *not* within 5 % of the brittle one as
+    seed 1 happened to be where the study was set up); the mean per-seed ratio of the kinetic share
+    (largest kinetic energy / platen work) below 0.615, under 1 (the old per-run limit 0.5 is not a
+    property: seed 2 gives 0.89 with the deterministic kernels), the soft share's mean below 0.078 (old
+    per-run limit 0.1): less stored energy released dynamically; the branch's mean rebound below 0.25 of
+    the peak (band edge 0.21: it falls overall)."""
     for (seed, r), c in runs.items():
         _check_realization(c, r)
     n = len(SEEDS)
     ratio = sample_summary([runs[s, 5.0]["peak_stress"] / runs[s, None]["peak_stress"] for s in SEEDS])
     lo, hi = _band(REF_PEAK_RATIO, n)
-    assert lo > 1.0 and lo <= ratio["mean"] <= hi, ratio
+    assert lo <= ratio["mean"] <= hi and ratio["mean"] > 1.0, ratio
     kin = sample_summary([runs[s, 5.0]["kinetic_share"] / runs[s, None]["kinetic_share"] for s in SEEDS])
-    assert _band(REF_KINETIC_RATIO, n)[1] < 0.5 and kin["mean"] <= _band(REF_KINETIC_RATIO, n)[1], kin
+    assert _band(REF_KINETIC_RATIO, n)[1] < 1.0 and kin["mean"] <= _band(REF_KINETIC_RATIO, n)[1], kin
     soft = sample_summary([runs[s, 5.0]["kinetic_share"] for s in SEEDS])
     assert _band(REF_KINETIC_SOFT, n)[1] < 0.1 and soft["mean"] <= _band(REF_KINETIC_SOFT, n)[1], soft
     reb = sample_summary([runs[s, 5.0]["branch"]["rebound"] for s in SEEDS])
@@ -100,8 +103,9 @@ def test_softening_raises_the_peak_and_releases_less_kinetic_energy(runs):
 def test_strong_softening_gives_a_post_peak_branch():
     """r = 20 against brittle bonds on seeds 1-8: a descending branch instead of a snap-back.  At r = 5
     the gain in records between 0.9 and 0.3 of the peak is not resolved by the ensemble (paired gain
-    5.8 +- 4.4 records, standard error, seeds 1-8), at r = 20 it is: the mean paired gain inside its band
-    (K = 4, n = 8: at least 4.8 records, reference 32 +- 19) and the soft mean at least 15 records; the
+    5.8 +- 4.4 and 9 +- 4.8 records, standard error, seeds 1-8 twice), at r = 20 it is: the mean paired
+    gain inside its band (K = 4, n = 8: at least 3.8 records, reference 27 +- 16) and the soft mean at least
+    15 records; the
     largest kinetic energy of the soft runs below 0.05 of the platen work on average (reference 0.003)."""
     runs = _cases(SEEDS_SLOW, (None, 20.0))
     for (seed, r), c in runs.items():
