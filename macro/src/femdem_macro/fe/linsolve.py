@@ -97,6 +97,35 @@ def _band_solve(ab, kl, ku, piv, mult, b):
     return x
 
 
+@njit(cache=True, nogil=True)
+def _bandwidths(indptr, indices, pinv):
+    """Lower and upper bandwidths of the CSR matrix reordered by ``pinv`` (old index -> new index)."""
+    kl = 0
+    ku = 0
+    for i in range(indptr.shape[0] - 1):
+        r = pinv[i]
+        for p in range(indptr[i], indptr[i + 1]):
+            d = pinv[indices[p]] - r
+            if -d > kl:
+                kl = -d
+            if d > ku:
+                ku = d
+    return kl, ku
+
+
+@njit(cache=True, nogil=True)
+def _to_band(indptr, indices, data, pinv, kl, ku):
+    """Band storage (row r of the reordered matrix holds columns r - kl .. r + ku + kl) of a CSR matrix;
+    duplicate entries are summed in the CSR order."""
+    n = indptr.shape[0] - 1
+    ab = np.zeros((n, 2 * kl + ku + 1))
+    for i in range(n):
+        r = pinv[i]
+        for p in range(indptr[i], indptr[i + 1]):
+            ab[r, pinv[indices[p]] - r + kl] += data[p]
+    return ab
+
+
 class BandLU:
     """LU factorisation of a square sparse matrix ``K`` (any scipy format), reordered by reverse
     Cuthill-McKee; :meth:`solve` gives ``K^-1 b`` with the same bits on every CPU.
@@ -117,13 +146,13 @@ class BandLU:
         if perm is None:
             pattern = (abs(K) + abs(K).T).tocsr()
             perm = np.asarray(reverse_cuthill_mckee(pattern, symmetric_mode=True), dtype=np.int64)
-        self.perm = perm
-        Kp = K[perm][:, perm].tocoo()
-        off = Kp.col.astype(np.int64) - Kp.row.astype(np.int64)
-        self.kl = int(max(0, -off.min())) if off.size else 0
-        self.ku = int(max(0, off.max())) if off.size else 0
-        ab = np.zeros((n, 2 * self.kl + self.ku + 1))
-        np.add.at(ab, (Kp.row, off + self.kl), Kp.data)  # duplicates summed in the COO order (fixed)
+        self.perm = np.asarray(perm, dtype=np.int64)
+        pinv = np.empty(n, dtype=np.int64)
+        pinv[self.perm] = np.arange(n, dtype=np.int64)
+        indptr, indices = K.indptr.astype(np.int64), K.indices.astype(np.int64)
+        kl, ku = _bandwidths(indptr, indices, pinv)
+        self.kl, self.ku = int(kl), int(ku)
+        ab = _to_band(indptr, indices, np.asarray(K.data, dtype=np.float64), pinv, self.kl, self.ku)
         self.piv, self.mult, self.ok = _band_factor(ab, self.kl, self.ku)
         self.ab = ab
         self.diag_u = ab[:, self.kl].copy()
