@@ -11,15 +11,19 @@ Three runs, each hashed (sha256 of its result arrays' bytes, in a fixed order):
 * ``two_scale``: two load steps of a one-element two-scale run (Q4, four 40-disc RVEs with bonds, in
   process), the macro Newton with the contact-network tangent and the linear solves included.
 
+and ``detmath``, the self-check hash of :mod:`femdem_protocol.detmath` that every run manifest records.
+
 The hashes stored below were computed on the host that wrote them; a different host must reproduce
 them (that is the test). Each is recomputed in this process and in child processes that switch the
 code paths a host could differ in: glibc's libm variant (``GLIBC_TUNABLES=glibc.cpu.hwcaps=-FMA,-AVX2,
 -AVX512F,-AVX``: the names glibc 2.36 knows; its old ``-AVX2_Usable`` spellings are ignored silently),
 numpy's SIMD loops (``NPY_DISABLE_CPU_FEATURES`` = every dispatched feature this numpy reports), OpenBLAS'
 kernels (``OPENBLAS_CORETYPE=Prescott``, the oldest x86-64 kernels) and numba's code generation
-(``NUMBA_CPU_NAME=generic``, compiled afresh in a temporary cache).
+(``NUMBA_CPU_NAME=generic``, compiled in a cache of its own, :func:`generic_cache`: the first run on a
+machine compiles every kernel for it, a few minutes; later runs load them).
 
-Regenerate after a change that is meant to change results (and say so in the commit)::
+Regenerate after a change that is meant to change results (and say so in the commit): print the new
+hashes and paste them into ``GOLDEN``::
 
     .venv/bin/python tests/macro/test_golden_hashes.py --print
 """
@@ -43,6 +47,7 @@ GOLDEN = {
     "rve": "bd72b5acc6a745f0cad5c7098edc4e227968244f9c5f5b9553e9ecb5d26d0ebd",
     "specimen": "2793c340f9a036d42c694a167b4ae922b47d6d4aebff2b2333021b79f8ae4dcd",
     "two_scale": "88cd1a21857fefb5a7ae2d1209bd9711358f23aa158b1d02fc040ea89fff74ce",
+    "detmath": "a28214b55a19c598",
 }
 
 
@@ -134,7 +139,17 @@ def case_two_scale() -> str:
     return _digest([np.asarray(curve[k], float) for k in cols] + blobs)
 
 
-CASES = {"rve": case_rve, "specimen": case_specimen, "two_scale": case_two_scale}
+def case_detmath() -> str:
+    """The self-check hash the run manifests record (``versions.floating_point.detmath_self_check``)."""
+    from femdem_macro.run_record import floating_point
+    from femdem_protocol import detmath
+
+    fp = floating_point()
+    assert fp["detmath_self_check"] == detmath.self_check() and fp["bitwise_reproducible_paths"]
+    return fp["detmath_self_check"]
+
+
+CASES = {"rve": case_rve, "specimen": case_specimen, "two_scale": case_two_scale, "detmath": case_detmath}
 
 # glibc 2.36's names (ld.so --list-diagnostics: x86-64-v4/v3 hwcaps drop out with -FMA / -AVX2)
 GLIBC_SWITCH = "glibc.cpu.hwcaps=-FMA,-AVX2,-AVX512F,-AVX"
