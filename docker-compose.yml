@@ -7,6 +7,16 @@
 # from Debian's packages (docs/service.md#docker).
 
 services:
+  keys:       # one-shot: CurveZMQ keys of the broker port into the femdem-keys volume (existing keys are kept)
+    build:
+      context: .
+      dockerfile: deploy/Dockerfile.api
+    image: femdem/api:0.1.0
+    user: "0:0"     # the fresh volume is root's; the keys are handed to the images' user (uid 10001)
+    command: ["sh", "-c", "femdem keys --out /keys && chown -R 10001 /keys"]
+    volumes:
+      - femdem-keys:/keys
+
   redis:
     image: redis:7.2
     command: ["redis-server", "--appendonly", "yes", "--appendfsync", "everysec",
@@ -29,12 +39,15 @@ services:
               "--store", "redis://redis:6379/0", "--broker", "tcp://0.0.0.0:5555", "--data", "/data"]
     environment:
       FEMDEM_API_TOKEN: ${FEMDEM_API_TOKEN:-}
-      FEMDEM_INSECURE: "1"      # the broker port is only on the project's network
+      FEMDEM_KEYS_DIR: /keys    # CURVE on the broker port: only workers holding client.key_secret
     ports:
       - "127.0.0.1:${FEMDEM_API_PORT:-8000}:8000"
     volumes:
       - api-data:/data
+      - femdem-keys:/keys:ro
     depends_on:
+      keys:
+        condition: service_completed_successfully
       redis:
         condition: service_healthy
     healthcheck:
@@ -51,7 +64,9 @@ services:
     image: femdem/rve-worker:0.1.0
     command: ["femdem", "worker", "--broker", "tcp://api:5555", "--store", "redis://redis:6379/0"]
     environment:
-      FEMDEM_INSECURE: "1"
+      FEMDEM_KEYS_DIR: /keys
+    volumes:
+      - femdem-keys:/keys:ro
     depends_on:
       api:
         condition: service_healthy
@@ -66,3 +81,4 @@ services:
 volumes:
   redis-data:
   api-data:
+  femdem-keys:

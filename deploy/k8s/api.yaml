@@ -1,4 +1,6 @@
 # The REST API with the macro driver and the broker (one replica: it owns the runs it drives).
+# The broker port is CURVE-authenticated: create the keys once with
+#   femdem keys --out keys && kubectl create secret generic femdem-keys --from-file=keys/
 apiVersion: v1
 kind: Service
 metadata:
@@ -48,8 +50,8 @@ spec:
             - name: FEMDEM_API_TOKEN
               valueFrom:
                 secretKeyRef: {name: femdem-api-token, key: token, optional: true}
-            - name: FEMDEM_INSECURE        # as in docker-compose.yml: no CURVE keys on the broker port
-              value: "1"
+            - name: FEMDEM_KEYS_DIR        # as in docker-compose.yml: CURVE keys of the broker port
+              value: "/keys"
           readinessProbe:
             httpGet: {path: /readyz, port: 8000}
             periodSeconds: 5
@@ -61,7 +63,19 @@ spec:
           volumeMounts:
             - name: data
               mountPath: /data
+            - name: keys
+              mountPath: /keys
+              readOnly: true
+      securityContext:
+        fsGroup: 10001             # the images' user reads the keys (mode 0440)
       volumes:
         - name: data
           persistentVolumeClaim:
             claimName: femdem-api-data
+        - name: keys               # the broker's half: its keypair and the client public keys it allows
+          secret:
+            secretName: femdem-keys
+            defaultMode: 0440
+            items:
+              - {key: server.key_secret, path: server.key_secret}
+              - {key: client.key, path: client.key}

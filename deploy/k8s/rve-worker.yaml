@@ -19,8 +19,8 @@ spec:
           image: femdem/rve-worker:0.1.0
           args: ["femdem", "worker", "--broker", "tcp://femdem-api:5555", "--store", "redis://femdem-redis:6379/0"]
           env:
-            - name: FEMDEM_INSECURE
-              value: "1"
+            - name: FEMDEM_KEYS_DIR        # the femdem-keys secret (see api.yaml)
+              value: "/keys"
           livenessProbe:
             exec:
               command: ["python", "-c", "import os, time, sys; sys.exit(time.time() - os.path.getmtime('/tmp/femdem-worker.alive') > 15)"]
@@ -28,6 +28,20 @@ spec:
           resources:
             requests: {cpu: "1", memory: 512Mi}
             limits: {cpu: "1", memory: 2Gi}
+          volumeMounts:
+            - name: keys
+              mountPath: /keys
+              readOnly: true
+      securityContext:
+        fsGroup: 10001
+      volumes:
+        - name: keys               # the workers' half: the server's public key and the client keypair
+          secret:
+            secretName: femdem-keys
+            defaultMode: 0440
+            items:
+              - {key: server.key, path: server.key}
+              - {key: client.key_secret, path: client.key_secret}
 ---
 apiVersion: autoscaling/v2
 kind: HorizontalPodAutoscaler
