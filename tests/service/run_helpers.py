@@ -154,3 +154,25 @@ class ServeProcess:
         """SIGTERM: uvicorn stops, the broker and the local workers with it."""
         if self.proc is not None:
             stop_process(self.proc, 30.0)
+
+
+def probe(sock, timeout_s: float = 30.0):
+    """Send a message with an unknown op and a fresh id on the ZeroMQ socket ``sock``; return the
+    peer's Error reply, which comes once its socket loop has handled everything sent before it on
+    this connection. No reply within ``timeout_s`` (s) fails: the peer's loop is not serving."""
+    import uuid
+
+    import msgpack
+
+    from femdem_protocol.messages import Error
+    from femdem_protocol.wire import decode_many
+
+    rid = f"probe-{uuid.uuid4().hex}"
+    sock.send_multipart([msgpack.packb({"op": "probe", "v": [1, 0], "id": rid})])
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if sock.poll(100):
+            for msg, _ in decode_many(sock.recv_multipart()):
+                if isinstance(msg, Error) and msg.id == rid:
+                    return msg
+    raise AssertionError(f"no answer to the probe within {timeout_s} s: the peer's loop is not serving")

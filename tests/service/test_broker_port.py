@@ -30,7 +30,7 @@ from femdem_protocol import curve
 from femdem_protocol.messages import Disconnect, Error, Heartbeat, Job, Ready
 from femdem_protocol.wire import decode_many, encode
 
-from run_helpers import free_port, wait_until
+from run_helpers import free_port, probe, wait_until
 
 pytestmark = pytest.mark.timeout(180)
 
@@ -124,18 +124,6 @@ def _status_kb(pid: int, field: str) -> int:
     raise AssertionError(f"{field} missing in /proc/{pid}/status")
 
 
-def _probe(sock: zmq.Socket, timeout_s: float = 20.0) -> Error:
-    rid = f"probe-{uuid.uuid4().hex}"
-    sock.send_multipart([msgpack.packb({"op": "probe", "v": [1, 0], "id": rid})])
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if sock.poll(100):
-            for msg, _ in decode_many(sock.recv_multipart()):
-                if isinstance(msg, Error) and msg.id == rid:
-                    return msg
-    raise AssertionError("the broker did not answer the probe")
-
-
 def test_oversized_frame_disconnects_the_peer_and_memory_does_not_grow(tmp_path):
     """The standalone broker (python -m femdem_macro.service) with a 1 MiB message limit: a
     256 MiB frame is cut off by ZMQ_MAXMSGSIZE (2 MiB) before allocation."""
@@ -150,7 +138,7 @@ def test_oversized_frame_disconnects_the_peer_and_memory_does_not_grow(tmp_path)
     try:
         mon, seen = _monitor_events(sock)
         sock.connect(f"tcp://127.0.0.1:{back}")
-        _probe(sock, 60)  # the broker runs
+        probe(sock, 60)  # the broker runs
         hwm_before = _status_kb(proc.pid, "VmHWM")
         big = b"\0" * (256 << 20)
         sock.send(big, copy=False)
@@ -164,7 +152,7 @@ def test_oversized_frame_disconnects_the_peer_and_memory_does_not_grow(tmp_path)
         reply = wait_until(lambda: [m for m, _ in decode_many(other.recv_multipart())] if other.poll(100) else None,
                            30, "the oversized Error")
         assert isinstance(reply[0], Error) and reply[0].code == "oversized"
-        assert _probe(other).code == "unknown_op"  # and it keeps serving
+        assert probe(other).code == "unknown_op"  # and it keeps serving
         hwm_after = _status_kb(proc.pid, "VmHWM")
         other.close(0)
         mon.close(0)

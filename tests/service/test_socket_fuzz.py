@@ -28,7 +28,7 @@ from femdem_protocol.messages import Error, Job, Ready, Result
 from femdem_protocol.wire import decode_many, encode
 from femdem_rve.worker import Worker
 
-from run_helpers import wait_until
+from run_helpers import probe, wait_until
 from wire_strategies import frame_lists
 
 pytestmark = pytest.mark.timeout(300)
@@ -42,18 +42,8 @@ messages = st.lists(frame_lists(), min_size=1, max_size=6)
 
 
 def _probe(sock: zmq.Socket, timeout_s: float = 30.0) -> None:
-    """Send a message with an unknown op and a fresh id on ``sock``; wait for its Error reply
-    (the peer's socket loop has handled everything sent before it on this connection)."""
-    rid = f"probe-{uuid.uuid4().hex}"
-    sock.send_multipart([msgpack.packb({"op": "probe", "v": [1, 0], "id": rid})])
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if sock.poll(100):
-            for msg, _ in decode_many(sock.recv_multipart()):
-                if isinstance(msg, Error) and msg.id == rid:
-                    assert msg.code == "unknown_op"
-                    return
-    raise AssertionError(f"no answer to the probe within {timeout_s} s: the peer's loop is not serving")
+    """The peer answers a probe with 'unknown_op': its loop has handled all that came before."""
+    assert probe(sock, timeout_s).code == "unknown_op"
 
 
 def _dealer(ctx: zmq.Context, url: str) -> zmq.Socket:

@@ -125,14 +125,24 @@ def _log_parts(x):
 
 
 @_jit
+def _log_edge(x):
+    """``(True, value)`` where a logarithm of ``x`` has a fixed value (NaN below 0 and for NaN,
+    ``-inf`` at 0, ``inf`` at ``inf``), ``(False, 0.0)`` elsewhere."""
+    if x != x or x < 0.0:
+        return True, math.nan
+    if x == 0.0:
+        return True, -math.inf
+    if x == math.inf:
+        return True, x
+    return False, 0.0
+
+
+@_jit
 def log(x):
     """Natural logarithm of a float ``x`` (``-inf`` at 0, NaN below 0, ``inf`` at ``inf``)."""
-    if x != x or x < 0.0:
-        return math.nan
-    if x == 0.0:
-        return -math.inf
-    if x == math.inf:
-        return x
+    edge, v = _log_edge(x)
+    if edge:
+        return v
     e, s = _log_parts(x)
     return (e * _LN2_HI) + (s + e * _LN2_LO)
 
@@ -140,12 +150,9 @@ def log(x):
 @_jit
 def log2(x):
     """Base-2 logarithm (exact for powers of two)."""
-    if x != x or x < 0.0:
-        return math.nan
-    if x == 0.0:
-        return -math.inf
-    if x == math.inf:
-        return x
+    edge, v = _log_edge(x)
+    if edge:
+        return v
     e, s = _log_parts(x)
     return e + s * _INV_LN2
 
