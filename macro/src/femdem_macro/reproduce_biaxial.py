@@ -106,6 +106,8 @@ FEMXDEM = {"solver.dem.relaxation": "fixed", "solver.dem.substeps": 100, "solver
            "solver.macro.tangent": "contact-network",
            "solver.macro.norm": "displacement", "solver.macro.tolerance": 1e-2,
            "solver.macro.min_increment": 1e-4,
+           # FEMxDEM's plain Newton, not the scenes' secant updates (issue 21); as the scenes had it before
+           "solver.macro.secant": False, "solver.macro.max_iterations": 10, "solver.macro.easy_iterations": 6,
            "output.vtk": False, "output.acoustic_tensor": False}
 FEMXDEM_STRAIN_PER_STEP = 1e-3
 # one ingredient of the paper's settings added to FEMxDEM's, for its cost per step (full run only)
