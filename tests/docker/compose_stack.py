@@ -23,8 +23,9 @@ import docker
 import httpx
 
 ROOT = Path(__file__).resolve().parents[2]
+DEMO = ROOT / "scenes" / "demo-two-scale.toml"
 
-__all__ = ["ROOT", "COMPOSE", "Stack", "Api", "free_port", "wait_until", "metric"]
+__all__ = ["ROOT", "DEMO", "COMPOSE", "Stack", "Api", "free_port", "wait_until", "metric"]
 
 
 def _compose_cmd() -> list[str]:

@@ -17,9 +17,7 @@ import pytest
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from compose_stack import ROOT, Stack  # noqa: E402
-
-DEMO = ROOT / "scenes" / "demo-two-scale.toml"
+from compose_stack import DEMO, ROOT, Stack  # noqa: E402
 
 
 def pytest_configure(config) -> None:

@@ -10,8 +10,7 @@ import json
 
 import pytest
 from compare import assert_curve_equal, assert_results_equal, assert_steps_complete
-from compose_stack import Stack, metric
-from conftest import DEMO
+from compose_stack import DEMO, Stack, metric
 
 pytestmark = [pytest.mark.docker, pytest.mark.timeout(1500)]
 

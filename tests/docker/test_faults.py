@@ -17,10 +17,10 @@ import re
 import time
 from pathlib import Path
 
+import httpx
 import pytest
 from compare import assert_curve_equal, assert_results_equal
-from compose_stack import ROOT, Stack, metric, wait_until
-from conftest import DEMO
+from compose_stack import DEMO, ROOT, Stack, metric, wait_until
 
 pytestmark = [pytest.mark.docker, pytest.mark.timeout(900)]
 
@@ -206,12 +206,12 @@ def test_api_restart_mid_run_keeps_the_run(stack, reference) -> None:
         wait_until(stack.api.ready, 180, "the restarted API ready")
         state = stack.api.run(run_id)["state"]
         resumed = False
-        if state == "interrupted":
-            r = stack.api.get(f"/v1/runs/{run_id}")  # noqa: F841 - the run is kept
-            import httpx
-            rr = httpx.post(f"{stack.api.url}/v1/runs/{run_id}/resume", timeout=10)
-            assert rr.status_code == 202, rr.text
+        if state == "interrupted":   # the run is kept; resume it as `femdem serve` on one host says
+            r = httpx.post(f"{stack.api.url}/v1/runs/{run_id}/resume", timeout=10)
+            assert r.status_code == 202, r.text
             resumed = True
+        else:
+            assert state in ("running", "queued", "completed"), state
         wait_until(lambda: stack.api.workers() == 2, 180, "the workers registered with the restarted broker")
         return {"step_at_restart": s, "state_after_restart": state, "resumed_by_post": resumed}
 
