@@ -13,13 +13,9 @@ import time
 
 import pytest
 
+from ready_helpers import free_port
+
 REDIS_SERVER = shutil.which("redis-server") or "/usr/bin/redis-server"
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class RedisServer:
@@ -27,7 +23,7 @@ class RedisServer:
 
     def __init__(self, directory, port: int | None = None) -> None:
         self.dir = str(directory)
-        self.port = port or _free_port()
+        self.port = port or free_port()
         self.url = f"redis://127.0.0.1:{self.port}/0"
         self.proc: subprocess.Popen | None = None
 

@@ -6,12 +6,14 @@ any test module or helper can ``from ready_helpers import wait_ready``.
 
 from __future__ import annotations
 
+import random
+import socket
 import subprocess
 import time
 from collections.abc import Callable
 from pathlib import Path
 
-__all__ = ["wait_ready"]
+__all__ = ["free_port", "wait_ready"]
 
 
 def wait_ready(url: str, proc: subprocess.Popen, *, timeout_s: float, what: str, log_path: Path | None = None,
@@ -45,3 +47,34 @@ def wait_ready(url: str, proc: subprocess.Popen, *, timeout_s: float, what: str,
     if on_timeout is not None:
         on_timeout()
     raise RuntimeError(f"{what} not ready within {timeout_s} s: {tail()}")
+
+
+def _ephemeral_range() -> tuple[int, int]:
+    try:
+        lo, hi = (int(v) for v in open("/proc/sys/net/ipv4/ip_local_port_range").read().split())
+        return lo, hi
+    except (OSError, ValueError):
+        return 32768, 60999
+
+
+def free_port() -> int:
+    """A free loopback TCP port below the kernel's ephemeral range.
+
+    A port from ``bind(0)`` lies inside that range, and a client that reconnects to it while
+    nothing listens there (a broker or Redis being restarted on the same port) can be handed that
+    very port as its own local port: Linux then completes a TCP connection of the socket to itself,
+    which holds the port, and the restarted server's bind fails with 'Address already in use' (seen
+    in ``test_worker_reconnects_to_a_restarted_broker``). Below the range no client is given it.
+    """
+    lo, _ = _ephemeral_range()
+    top = max(lo - 1, 2000)
+    for _ in range(200):
+        port = random.randint(max(1025, top - 20000), top)
+        with socket.socket() as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+            return port
+    raise RuntimeError("no free loopback port below the ephemeral range after 200 tries")

@@ -6,7 +6,7 @@ import time
 from pathlib import Path
 
 from fastapi.testclient import TestClient
-from ready_helpers import wait_ready
+from ready_helpers import free_port, wait_ready
 
 __all__ = ["ROOT", "PLATE", "wait_for_state"]
 
@@ -24,15 +24,6 @@ def wait_for_state(client: TestClient, run_id: str, states: set[str], timeout_s:
         if time.monotonic() > deadline:
             raise AssertionError(f"run {run_id} stuck in {run['state']} (wanted {states})")
         time.sleep(0.02)
-
-
-def free_port() -> int:
-    """A free TCP port on the loopback interface."""
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class ApiProcess:

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import httpx
 import pytest
-from api_test_helpers import PLATE, free_port, wait_for_state
-from ready_helpers import wait_ready
+from api_test_helpers import PLATE, wait_for_state
+from ready_helpers import free_port, wait_ready
 
 FEMDEM = Path(sys.executable).with_name("femdem")
 

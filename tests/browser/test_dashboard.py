@@ -1,9 +1,6 @@
 """The dashboard in a real browser: Debian's chromium driven by Python playwright.
 
-Playwright's wheel (PyPI) carries its own driver; the browser is Debian's ``/usr/bin/chromium``
-(apt ``chromium``), passed as ``executable_path``, so nothing is downloaded and no npm registry is
-needed. Without chromium or playwright the test is skipped, unless the environment variable ``CI``
-is set: then it fails.
+Set-up (chromium, playwright, skip or fail in CI) in ``conftest.py``.
 
 Steps, as a user would: open ``/`` (redirected to ``/ui``), submit an invalid scene and see the
 failing field named, submit an example scene, watch the stress-strain curve grow, take a
@@ -16,42 +13,16 @@ from __future__ import annotations
 import os
 import re
 import shutil
-import sys
 import tempfile
 from pathlib import Path
 
 import pytest
-
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE.parent / "api"))
-
-from api_test_helpers import ApiProcess  # noqa: E402
+from api_test_helpers import ApiProcess
+from browser_helpers import ARGS, CHROMIUM
 
 pytestmark = pytest.mark.browser
 
-CHROMIUM = os.environ.get("FEMDEM_CHROMIUM", "/usr/bin/chromium")
 EXAMPLE = "elastic-plate-neo-hookean"
-ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-        "--disable-background-networking", "--disable-component-update", "--disable-sync"]
-
-
-def _missing() -> str | None:
-    if not Path(CHROMIUM).exists():
-        return f"{CHROMIUM} not found (apt-get install -y chromium)"
-    try:
-        import playwright.sync_api  # noqa: F401
-    except ImportError:
-        return "playwright not installed (pip install -r requirements-dev.txt)"
-    return None
-
-
-@pytest.fixture
-def browser_ready() -> None:
-    why = _missing()
-    if why is not None:
-        if os.environ.get("CI"):
-            pytest.fail(f"browser test cannot run in CI: {why}")
-        pytest.skip(why)
 
 
 def _not_blank(png: Path) -> dict:

@@ -6,19 +6,14 @@ from __future__ import annotations
 
 import json
 import shutil
-import sys
 import tempfile
 import urllib.request
 from pathlib import Path
 
 import pytest
 
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE.parent / "api"))
-sys.path.insert(0, str(HERE))
-
-from api_test_helpers import PLATE, ApiProcess  # noqa: E402
-from test_dashboard import ARGS, CHROMIUM, browser_ready  # noqa: E402,F401
+from api_test_helpers import PLATE, ApiProcess
+from browser_helpers import ARGS, CHROMIUM
 
 pytestmark = pytest.mark.browser
 

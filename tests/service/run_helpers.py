@@ -11,7 +11,7 @@ import tomllib
 from pathlib import Path
 
 from femdem_protocol.scene import parse_scene
-from ready_helpers import wait_ready
+from ready_helpers import free_port, wait_ready
 
 ROOT = Path(__file__).resolve().parents[2]
 DEMO = ROOT / "scenes" / "demo-two-scale.toml"
@@ -105,15 +105,6 @@ def stop_process(p: subprocess.Popen, timeout_s: float = 15.0) -> None:
             p.wait()
 
 
-def free_port() -> int:
-    """A free loopback TCP port."""
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 class ServeProcess:
     """A real ``femdem serve`` process (CLI entry point, real executor, its own broker)."""
 
@@ -163,7 +154,6 @@ def probe(sock, timeout_s: float = 30.0):
     import uuid
 
     import msgpack
-
     from femdem_protocol.messages import Error
     from femdem_protocol.wire import decode_many
 

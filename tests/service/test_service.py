@@ -21,6 +21,8 @@ from femdem_protocol.store import open_store
 from femdem_protocol.wire import decode, encode
 from femdem_rve.worker import Worker
 
+from ready_helpers import free_port
+
 HB = 0.2
 CFG = BrokerConfig(heartbeat_s=HB, liveness=3, max_attempts=3)
 WORKER_ARGS = ["--heartbeat-s", str(HB), "--no-warmup", "--grace-s", "10"]
@@ -414,11 +416,7 @@ def test_ipc_endpoints_embedded_mode(tmp_path):
 
 
 def test_worker_reconnects_to_a_restarted_broker():
-    import socket as socket_mod
-
-    with socket_mod.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
+    port = free_port()  # below the ephemeral range: the reconnecting worker cannot self-connect to it
     b1 = Broker("tcp://127.0.0.1:*", f"tcp://127.0.0.1:{port}", config=CFG).start()
     with LocalPool(1, b1.backend_url, None, worker_args=WORKER_ARGS):
         b1.wait_for_workers(1)

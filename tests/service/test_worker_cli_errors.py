@@ -1,19 +1,14 @@
 """`femdem worker` refuses a store it cannot reach with one clear line, not a traceback."""
 from __future__ import annotations
 
-import socket
 import subprocess
 import sys
 
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from ready_helpers import free_port
 
 
 def test_worker_with_unreachable_redis_exits_1_naming_the_cause():
-    port = _free_port()  # nothing listens there
+    port = free_port()  # nothing listens there
     r = subprocess.run([sys.executable, "-m", "femdem_protocol", "worker", "--broker", "tcp://127.0.0.1:5999",
                         "--store", f"redis://127.0.0.1:{port}/0", "--health-file", ""],
                        capture_output=True, text=True, timeout=120)
