@@ -225,11 +225,8 @@ def _cos_kernel(r):
 
 
 @_jit
-def sin(x):
-    """Sine of ``x`` [rad], ``|x| <= 2^20 pi/2`` (NaN beyond)."""
-    if not abs(x) <= _TRIG_LIMIT:
-        return math.nan
-    q, r = _reduce_pio2(x)
+def _sin_quadrant(q, r):
+    """``sin(q pi/2 + r)`` for a quadrant ``q`` in 0..3 and ``|r| <= pi/4``."""
     if q == 0:
         return _sin_kernel(r)
     if q == 1:
@@ -240,18 +237,21 @@ def sin(x):
 
 
 @_jit
+def sin(x):
+    """Sine of ``x`` [rad], ``|x| <= 2^20 pi/2`` (NaN beyond)."""
+    if not abs(x) <= _TRIG_LIMIT:
+        return math.nan
+    q, r = _reduce_pio2(x)
+    return _sin_quadrant(q, r)
+
+
+@_jit
 def cos(x):
     """Cosine of ``x`` [rad], ``|x| <= 2^20 pi/2`` (NaN beyond)."""
     if not abs(x) <= _TRIG_LIMIT:
         return math.nan
     q, r = _reduce_pio2(x)
-    if q == 0:
-        return _cos_kernel(r)
-    if q == 1:
-        return -_sin_kernel(r)
-    if q == 2:
-        return -_cos_kernel(r)
-    return _sin_kernel(r)
+    return _sin_quadrant((q + 1) % 4, r)  # cos x = sin(x + pi/2): one quadrant on
 
 
 @_jit
