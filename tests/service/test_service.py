@@ -416,20 +416,17 @@ def test_ipc_endpoints_embedded_mode(tmp_path):
 
 
 def test_worker_reconnects_to_a_restarted_broker():
-    port = free_port()  # below the ephemeral range: the reconnecting worker cannot self-connect to it
-    b1 = Broker("tcp://127.0.0.1:*", f"tcp://127.0.0.1:{port}", config=CFG).start()
+    port = free_port()
+    # The first broker has a context of its own: closing a socket releases its port only when
+    # libzmq's I/O thread gets to it, and terminating the context waits for exactly that (in the
+    # full suite a shared context's close had not released the port 10 s later, twice).
+    ctx1 = zmq.Context()
+    b1 = Broker("tcp://127.0.0.1:*", f"tcp://127.0.0.1:{port}", config=CFG, context=ctx1).start()
     with LocalPool(1, b1.backend_url, None, worker_args=WORKER_ARGS):
         b1.wait_for_workers(1)
         b1.stop()
-        deadline = time.monotonic() + 10
-        while True:  # zmq releases the port asynchronously after close
-            try:
-                b2 = Broker("tcp://127.0.0.1:*", f"tcp://127.0.0.1:{port}", config=CFG).start()
-                break
-            except zmq.ZMQError:
-                if time.monotonic() > deadline:
-                    raise
-                time.sleep(0.1)
+        ctx1.term()
+        b2 = Broker("tcp://127.0.0.1:*", f"tcp://127.0.0.1:{port}", config=CFG).start()
         try:
             b2.wait_for_workers(1, timeout_s=15)  # the worker noticed the silence and reconnected
             with BrokerClient(b2.frontend_url) as client:
