@@ -63,8 +63,8 @@ def free_port() -> int:
     A port from ``bind(0)`` lies inside that range, and a client that reconnects to it while
     nothing listens there (a broker or Redis being restarted on the same port) can be handed that
     very port as its own local port: Linux then completes a TCP connection of the socket to itself,
-    which holds the port, and the restarted server's bind fails with 'Address already in use' (seen
-    in ``test_worker_reconnects_to_a_restarted_broker``). Below the range no client is given it.
+    which holds the port, and the restarted server's bind fails with 'Address already in use'.
+    Below the range no client is given it.
     """
     lo, _ = _ephemeral_range()
     top = max(lo - 1, 2000)
