@@ -6,6 +6,7 @@ restarted on the same port and data directory to test AOF durability.
 """
 from __future__ import annotations
 
+import os
 import shutil
 import socket
 import subprocess
@@ -62,8 +63,11 @@ class RedisServer:
 
 @pytest.fixture
 def redis_server(tmp_path):
-    """A private redis-server (see :class:`RedisServer`); skipped if redis-server is missing."""
+    """A private redis-server (see :class:`RedisServer`); skipped if redis-server is missing,
+    except in CI (the environment variable ``CI`` set), where that fails: .ci/run installs it."""
     if not shutil.which(REDIS_SERVER):
+        if os.environ.get("CI"):
+            pytest.fail("redis-server not installed (apt-get install -y redis-server); CI must run the Redis tests")
         pytest.skip("redis-server not installed")
     server = RedisServer(tmp_path / "redis")
     (tmp_path / "redis").mkdir()
