@@ -13,7 +13,7 @@ from .integrate import STOP_FIXED, critical_dt_state, run_loop
 from .neighbours import rebuild_error
 from .state import RveState
 
-__all__ = ["StepOutcome", "run_steps", "check_dt", "time_step", "DemStateError", "StepsCancelled",
+__all__ = ["IncrementOutcome", "run_steps", "check_dt", "time_step", "DemStateError", "StepsCancelled",
            "BATCH_DISC_STEPS"]
 
 #: with a ``should_stop`` callback, the loop returns to Python every ``max(64, BATCH_DISC_STEPS // n)``
@@ -31,7 +31,7 @@ class StepsCancelled(RuntimeError):
     """``should_stop()`` returned True between two batches of DEM steps."""
 
 
-class StepOutcome(dict):
+class IncrementOutcome(dict):
     """Result of :func:`run_steps`: keys steps, converged, unbalanced, rebuilds, broken,
     n_active, rec, regrowths (buffer overflows handled)."""
 
@@ -65,7 +65,7 @@ def run_steps(state: RveState, params, *, n_total: int, stop_mode: int = STOP_FI
               h_path: np.ndarray | None = None, servo: dict | None = None,
               record_every: int = 0, n_records: int = 0,
               capacity: int | None = None, z_floor: float = 1.0,
-              dt: float | None = None, should_stop=None) -> StepOutcome:
+              dt: float | None = None, should_stop=None) -> IncrementOutcome:
     """Advance ``state`` in place by up to ``n_total`` DEM steps (one numba call per
     buffer overflow, none per step).  The time step is set once, from the contact network at
     the start (:func:`time_step`; ``z_floor`` for calls that densify the packing), or ``dt``
@@ -168,7 +168,7 @@ def run_steps(state: RveState, params, *, n_total: int, stop_mode: int = STOP_FI
     if not (np.isfinite(state.s).all() and np.isfinite(state.u).all()):
         raise DemStateError(f"DEM state became non-finite within {steps} steps (an unstable run: the time "
                             "step is too large for the contact network the loading created)")
-    return StepOutcome(steps=steps, converged=bool(counters[4]), unbalanced=float(stats[0]),
+    return IncrementOutcome(steps=steps, converged=bool(counters[4]), unbalanced=float(stats[0]),
                        rebuilds=int(counters[1]), broken=int(counters[5]),
                        n_active=int(stats[5]), rec=None if rec is None else rec[:counters[3]],
                        regrowths=regrowths)
