@@ -7,7 +7,7 @@ Usage::
 1. ``noop`` jobs through a broker thread and one local worker process, plain TCP against CURVE
    (both sides of the backend encrypted; the frontend is in-process): median jobs/s of ``repeats``
    maps of ``jobs`` jobs each, interleaved.
-2. Peak RSS (VmHWM) of a standalone broker process (``python -m femdem_macro.service``) before and
+2. Peak RSS (VmHWM) of a standalone broker process (``python -m femdem_protocol.broker``) before and
    after one frame of ``frame-mib`` MiB on its worker port, with the default ``ZMQ_MAXMSGSIZE``
    (message limit 64 MiB + 1 MiB) and with the cap lifted above the frame (``--max-frame-bytes``
    2^40: what the broker did before the cap).
@@ -42,8 +42,8 @@ def _free_port() -> int:
 
 
 def throughput(jobs: int, repeats: int) -> dict:
-    from femdem_macro.service import Broker, LocalPool
-    from femdem_macro.service.broker_state import BrokerConfig
+    from femdem_macro.service import LocalPool
+    from femdem_protocol.broker import Broker, BrokerConfig
     from femdem_macro.service.client import BrokerClient
     from femdem_protocol import curve
     from femdem_protocol.messages import Job
@@ -102,7 +102,7 @@ def _monitor(ctx: zmq.Context, sock: zmq.Socket) -> zmq.Socket:
 
 def peak_rss(frame_mib: int, max_frame_bytes: int | None) -> dict:
     front, back = _free_port(), _free_port()
-    cmd = [sys.executable, "-m", "femdem_macro.service", "--frontend", f"tcp://127.0.0.1:{front}",
+    cmd = [sys.executable, "-m", "femdem_protocol.broker", "--frontend", f"tcp://127.0.0.1:{front}",
            "--backend", f"tcp://127.0.0.1:{back}", "--insecure"]
     if max_frame_bytes:
         cmd += ["--max-frame-bytes", str(max_frame_bytes)]

@@ -3,7 +3,7 @@
 A. Wall time of scenes/demo-two-scale.toml submitted over REST to one compose stack with 1, 2
    and 4 worker containers (``--scale rve-worker=N``; the run's own wall_time_s and the client's
    submit-to-completed time), ``--repeats`` runs each; the curves are checked equal across N.
-B. One broker (``femdem_macro.service.broker.Broker`` in this process, backend bound on the
+B. One broker (``femdem_protocol.broker.Broker`` in this process, backend bound on the
    gateway address of a bench network of its own) and ``--noop-workers`` worker containers on
    that network: memory per idle worker (cgroup usage minus page cache), heartbeats missed while
    idle and under load (the broker's ``workers_expired``), and jobs/s of ``client.map`` of no-op
@@ -86,7 +86,7 @@ def _mem_bytes(container) -> int:
 def broker_noop(n_workers: int, n_jobs: int, repeats: int, idle_s: float) -> dict:
     """Part B: one broker, ``n_workers`` worker containers, no-op jobs."""
     import docker
-    from femdem_macro.service.broker import Broker
+    from femdem_protocol.broker import Broker
     from femdem_macro.service.client import BrokerClient
     from femdem_protocol.messages import Job
 

@@ -15,7 +15,8 @@ import time
 from pathlib import Path
 
 from femdem_macro.run_record import write_study_json
-from femdem_macro.service import Broker, BrokerClient, BrokerConfig, LocalPool
+from femdem_macro.service import BrokerClient, LocalPool
+from femdem_protocol.broker import Broker, BrokerConfig
 from femdem_protocol.messages import Job
 
 WORKER_ARGS = ["--no-warmup"]

@@ -13,9 +13,9 @@ from fastapi.testclient import TestClient
 from femdem_macro.api.broker_sources import broker_metrics_source, broker_workers_source
 from femdem_macro.api.config import Settings
 from femdem_macro.api.main import create_app
-from femdem_macro.service import Broker, BrokerClient, LocalPool
-from femdem_macro.service.broker import BrokerStopped
-from femdem_macro.service.broker_state import BrokerConfig, Tick
+from femdem_macro.service import BrokerClient, LocalPool
+from femdem_protocol.broker import Broker, BrokerConfig, BrokerStopped
+from femdem_protocol.broker.state import Tick
 from femdem_protocol.messages import Job
 from femdem_protocol.peer_log import PeerLog
 

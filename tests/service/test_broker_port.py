@@ -24,8 +24,8 @@ import pytest
 import zmq
 import zmq.utils.monitor
 
-from femdem_macro.service import Broker, BrokerClient, LocalPool
-from femdem_macro.service.broker_state import BrokerConfig
+from femdem_macro.service import BrokerClient, LocalPool
+from femdem_protocol.broker import Broker, BrokerConfig
 from femdem_protocol import curve
 from femdem_protocol.messages import Disconnect, Error, Heartbeat, Job, Ready
 from femdem_protocol.wire import decode_many, encode
@@ -125,11 +125,11 @@ def _status_kb(pid: int, field: str) -> int:
 
 
 def test_oversized_frame_disconnects_the_peer_and_memory_does_not_grow(tmp_path):
-    """The standalone broker (python -m femdem_macro.service) with a 1 MiB message limit: a
+    """The standalone broker (python -m femdem_protocol.broker) with a 1 MiB message limit: a
     256 MiB frame is cut off by ZMQ_MAXMSGSIZE (2 MiB) before allocation."""
     front, back = free_port(), free_port()
     log = open(tmp_path / "broker.log", "wb")
-    proc = subprocess.Popen([sys.executable, "-m", "femdem_macro.service", "--frontend", f"tcp://127.0.0.1:{front}",
+    proc = subprocess.Popen([sys.executable, "-m", "femdem_protocol.broker", "--frontend", f"tcp://127.0.0.1:{front}",
                              "--backend", f"tcp://127.0.0.1:{back}", "--insecure",
                              "--max-message-bytes", str(1 << 20)], stdout=log, stderr=subprocess.STDOUT)
     ctx = zmq.Context.instance()

@@ -1,7 +1,7 @@
-"""The broker state machine, without a network: every rule of broker_state's docstring."""
+"""The broker state machine, without a network: every rule of femdem_protocol.broker.state's docstring."""
 from __future__ import annotations
 
-from femdem_macro.service.broker_state import (BrokerConfig, BrokerState, ClientCancel, ClientSeen,
+from femdem_protocol.broker.state import (BrokerConfig, BrokerState, ClientCancel, ClientSeen,
                                                ClientSubmit,
                                                PeerUnreachable, SendJob, SendToClient, SendToWorker,
                                                Tick, WorkerDisconnect, WorkerReady, WorkerRejected,

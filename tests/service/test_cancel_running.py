@@ -18,7 +18,8 @@ import time
 import numpy as np
 import pytest
 
-from femdem_macro.service import Broker, BrokerClient, BrokerConfig
+from femdem_macro.service import BrokerClient
+from femdem_protocol.broker import Broker, BrokerConfig
 from femdem_macro.service.client import MapCancelled
 from femdem_protocol import keys as K
 from femdem_protocol.messages import Job

@@ -6,7 +6,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from femdem_macro.service import Broker, BrokerClient, BrokerConfig, LocalPool, ServiceRveBackend
+from femdem_macro.service import BrokerClient, LocalPool, ServiceRveBackend
+from femdem_protocol.broker import Broker, BrokerConfig
 from femdem_protocol import keys as K
 from femdem_protocol.messages import Job
 from femdem_protocol.store import open_store

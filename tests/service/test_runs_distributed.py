@@ -149,7 +149,7 @@ def test_poison_job_fails_the_run_with_its_reason_no_crash_loop(tmp_path) -> Non
 
 
 def test_health_file_is_touched_every_heartbeat(tmp_path) -> None:
-    from femdem_macro.service.broker import Broker
+    from femdem_protocol.broker import Broker
 
     health = tmp_path / "alive"
     with Broker() as broker:

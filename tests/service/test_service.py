@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 import zmq
 
-from femdem_macro.service import Broker, BrokerClient, BrokerConfig, JobsFailed, LocalPool
+from femdem_macro.service import BrokerClient, JobsFailed, LocalPool
+from femdem_protocol.broker import Broker, BrokerConfig
 from femdem_protocol import keys as K
 from femdem_protocol.messages import Error, Failure, Heartbeat, Job, Ready, Result
 from femdem_protocol.store import open_store
@@ -389,7 +390,7 @@ def _alive(pid):
 def test_local_workers_stop_when_their_driver_dies():
     """A driver killed with SIGKILL cannot stop its LocalPool: its workers notice that their parent
     is gone (--parent-pid) and stop by themselves instead of reconnecting forever."""
-    code = ("import time; from femdem_macro.service import Broker, LocalPool; b = Broker().start(); "
+    code = ("import time; from femdem_macro.service import LocalPool; from femdem_protocol.broker import Broker; b = Broker().start(); "
             f"p = LocalPool(2, b.backend_url, None, worker_args={WORKER_ARGS!r}).start(); "
             "b.wait_for_workers(2, 30); print(*p.pids(), flush=True); time.sleep(120)")
     driver = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from femdem_macro.bench_service import STAGES, stage_ledger
-from femdem_macro.service import Broker, BrokerClient, BrokerConfig, LocalPool
+from femdem_macro.service import BrokerClient, LocalPool
+from femdem_protocol.broker import Broker, BrokerConfig
 from femdem_protocol import keys as K
 from femdem_protocol.messages import Job
 from femdem_protocol.store import open_store

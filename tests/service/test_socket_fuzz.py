@@ -22,8 +22,8 @@ import zmq
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from femdem_macro.service import Broker, BrokerClient, LocalPool
-from femdem_macro.service.broker_state import BrokerConfig
+from femdem_macro.service import BrokerClient, LocalPool
+from femdem_protocol.broker import Broker, BrokerConfig
 from femdem_protocol.messages import Error, Job, Ready, Result
 from femdem_protocol.wire import decode_many, encode
 from femdem_rve.worker import Worker

@@ -10,8 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from femdem_macro.service import Broker, BrokerClient, BrokerConfig, JobsFailed, LocalPool
-from femdem_macro.service.broker_state import (BrokerState, ClientSubmit, SendJob, SendToClient, Tick,
+from femdem_macro.service import BrokerClient, JobsFailed, LocalPool
+from femdem_protocol.broker import Broker, BrokerConfig
+from femdem_protocol.broker.state import (BrokerState, ClientSubmit, SendJob, SendToClient, Tick,
                                                WorkerReady, WorkerResult, WorkerSeen, handle)
 from femdem_protocol.messages import Job
 

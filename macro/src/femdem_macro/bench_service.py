@@ -26,7 +26,8 @@ from pathlib import Path
 import numpy as np
 
 from femdem_protocol import progress
-from femdem_macro.service import Broker, BrokerClient, LocalPool
+from femdem_macro.service import BrokerClient, LocalPool
+from femdem_protocol.broker import Broker
 from femdem_protocol import keys as K
 from femdem_protocol.messages import Job, Result
 from femdem_protocol.store import open_store
@@ -61,7 +62,7 @@ def _throughput(n_workers: int, n_jobs: int, repeats: int, standalone: bool,
                 s.bind(("127.0.0.1", 0))
                 ports.append(s.getsockname()[1])
         front, back = (f"tcp://127.0.0.1:{p}" for p in ports)
-        broker_proc = subprocess.Popen([sys.executable, "-m", "femdem_macro.service", "--frontend",
+        broker_proc = subprocess.Popen([sys.executable, "-m", "femdem_protocol.broker", "--frontend",
                                         front, "--backend", back], stderr=subprocess.DEVNULL)
         broker = None
     else:

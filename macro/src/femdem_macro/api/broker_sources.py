@@ -1,4 +1,4 @@
-"""Adapters from a running :class:`femdem_macro.service.broker.Broker` to the API's injectable sources.
+"""Adapters from a running :class:`femdem_protocol.broker.Broker` to the API's injectable sources.
 
 Duck-typed: a broker needs ``stats() -> dict[str, int]`` and ``worker_count() -> int``; a
 ``workers() -> list[dict]``, a ``queue_depth()`` and a ``latency()`` method are used when present.

@@ -43,7 +43,7 @@ def default_executor(scene: Any, out_dir: Path, **kwargs: Any) -> dict[str, Any]
 _OUTAGES = frozenset({
     "redis.exceptions.ConnectionError", "redis.exceptions.TimeoutError",
     "femdem_protocol.store.base.DurabilityError",
-    "femdem_macro.service.client.BrokerUnavailable", "femdem_macro.service.broker.BrokerStopped",
+    "femdem_macro.service.client.BrokerUnavailable", "femdem_protocol.broker.loop.BrokerStopped",
 })
 _OUTAGE_NAMES = frozenset(name.rsplit(".", 1)[1] for name in _OUTAGES) | {"ConnectionError", "TimeoutError",
                                                                           "ConnectionRefusedError"}

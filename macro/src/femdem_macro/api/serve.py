@@ -5,7 +5,7 @@ Topology (docker-compose, k8s)::
     femdem serve --workers 0 --broker tcp://0.0.0.0:5555 --store redis://redis:6379/0
     femdem worker --broker tcp://api:5555 --store redis://redis:6379/0     (any number of them)
 
-The process starts one :class:`~femdem_macro.service.broker.Broker`: its worker endpoint is bound
+The process starts one :class:`~femdem_protocol.broker.Broker`: its worker endpoint is bound
 on ``--broker``, its client endpoint is in-process. Every run started through the API sends its RVE
 jobs to this broker (the executor gets the broker's frontend URL as ``broker_url``, see
 :mod:`femdem_macro.service.shared`), ``/v1/workers`` lists the workers registered with it and
@@ -62,7 +62,7 @@ class BrokerHost:
 
     def __init__(self, backend: str, store_url: str, workers: int, *, keys: str | None = None,
                  insecure: bool = False) -> None:
-        from femdem_macro.service.broker import Broker, BrokerConfig, limits_from_env
+        from femdem_protocol.broker import Broker, BrokerConfig, limits_from_env
         from femdem_protocol import curve as zcurve
 
         self.n_local = workers if workers >= 0 else (os.cpu_count() or 1)

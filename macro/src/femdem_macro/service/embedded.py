@@ -19,8 +19,7 @@ from collections.abc import Sequence
 from femdem_protocol import curve as zcurve
 from femdem_protocol.store import SnapshotStore, open_store
 
-from .broker import Broker, limits_from_env
-from .broker_state import BrokerConfig
+from femdem_protocol.broker import Broker, BrokerConfig, limits_from_env
 from .client import BrokerClient
 from .local_pool import LocalPool
 

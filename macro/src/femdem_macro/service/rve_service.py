@@ -16,7 +16,7 @@ import numpy as np
 
 from femdem_protocol.store import SnapshotStore
 
-from .broker import Broker
+from femdem_protocol.broker import Broker
 from .client import BrokerClient
 from .embedded import EmbeddedService
 from .rve_backend import ServiceRveBackend
@@ -43,7 +43,7 @@ class ServiceBackend:
     run : run id.
     workers : local worker processes (``<= 0``: one per core).
     broker_url : backend endpoint to bind for the workers (default: a free loopback port).
-    broker : a running :class:`~femdem_macro.service.broker.Broker` to use instead of starting one;
+    broker : a running :class:`~femdem_protocol.broker.Broker` to use instead of starting one;
         its workers are whoever registered (``workers`` is then ignored) and close() leaves it running.
     cancel : the run's :class:`threading.Event`; set, a batch's open jobs are cancelled (running DEM
         jobs stop between batches of steps on their workers) and ``run`` raises ``RunCancelled``.
@@ -68,7 +68,7 @@ class ServiceBackend:
 
     @property
     def broker(self) -> Broker:
-        """The running :class:`~femdem_macro.service.broker.Broker` (for metrics)."""
+        """The running :class:`~femdem_protocol.broker.Broker` (for metrics)."""
         return self._shared if self._shared is not None else self._service.broker
 
     def run(self, requests: list) -> list:

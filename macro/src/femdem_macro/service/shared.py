@@ -1,6 +1,6 @@
 """A broker shared by the runs of one process (``femdem serve``): register it, find it by URL.
 
-``femdem serve`` starts one :class:`~femdem_macro.service.broker.Broker` (its backend bound on
+``femdem serve`` starts one :class:`~femdem_protocol.broker.Broker` (its backend bound on
 ``--broker`` so that external ``femdem worker`` processes connect) and hands every run the broker's
 *frontend* URL as ``broker_url``. :func:`shared_broker` tells the run's RVE set-up that this URL
 names a broker already running in this process: the run then connects a client to it instead of
@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import threading
 
-from .broker import Broker
+from femdem_protocol.broker import Broker
 
 __all__ = ["register_broker", "unregister_broker", "shared_broker"]
 

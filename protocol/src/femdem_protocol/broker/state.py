@@ -2,7 +2,7 @@
 
 No sockets, no clock: every event carries ``now`` [s] and every effect is returned as an action, so
 the logic is unit-tested without a network (the pattern of dask's ``worker_state_machine``). The
-socket loop in :mod:`femdem_macro.service.broker` turns messages into events and executes actions.
+socket loop in :mod:`femdem_protocol.broker.loop` turns messages into events and executes actions.
 Job payloads are opaque frames here; the loop decodes and validates them.
 
 Reliability rules (after the ZeroMQ guide's Paranoid Pirate / Majordomo patterns):

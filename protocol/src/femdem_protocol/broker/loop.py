@@ -1,9 +1,9 @@
-"""The RVE job broker: a thin ZeroMQ loop around :mod:`femdem_macro.service.broker_state`.
+"""The RVE job broker: a thin ZeroMQ loop around :mod:`femdem_protocol.broker.state`.
 
 Two ROUTER sockets (``ROUTER_MANDATORY`` on both, every send checked): the *frontend* for driver
 clients (DEALER), the *backend* for workers (DEALER). Run it embedded in the driver process
 (:meth:`Broker.start` runs the loop in a daemon thread) or standalone
-(``python -m femdem_macro.service --frontend tcp://*:5555 --backend tcp://*:5556``).
+(``femdem broker`` or ``python -m femdem_protocol.broker --frontend tcp://*:5555 --backend tcp://*:5556``).
 
 Messages to one peer produced in one loop turn are sent as one batched multipart message
 (:func:`~femdem_protocol.wire.encode_many`). Every incoming message is checked at the edge
@@ -56,10 +56,9 @@ from femdem_protocol.peer_log import PeerLog
 from femdem_protocol.wire import (MAX_HEADER_BYTES, MAX_MESSAGE_BYTES, ProtocolError, build, encode, field,
                                   split_many)
 
-from .broker_state import (BrokerConfig, BrokerState, ClientCancel, ClientSeen, ClientSubmit,
-                           PeerUnreachable,
-                           SendJob, SendToClient, SendToWorker, Tick, WorkerDisconnect, WorkerReady,
-                           WorkerRejected, WorkerResult, WorkerSeen, handle)
+from .state import (BrokerConfig, BrokerState, ClientCancel, ClientSeen, ClientSubmit, PeerUnreachable,
+                    SendJob, SendToClient, SendToWorker, Tick, WorkerDisconnect, WorkerReady,
+                    WorkerRejected, WorkerResult, WorkerSeen, handle)
 
 __all__ = ["Broker", "BrokerStopped", "limits_from_env", "main"]
 
@@ -120,7 +119,7 @@ class Broker:
         (no legit frame is larger than a whole message; the margin lets a message just over the
         limit get an explicit Error reply rather than a silent disconnect).
     curve : CURVE keys (server half) for the TCP/IPC endpoints; None: no authentication (the
-        library default: the entry points, :class:`~femdem_macro.service.embedded.EmbeddedService`,
+        library default: the entry points, the macro driver's ``EmbeddedService``,
         ``femdem serve`` and :func:`main`, turn it on unless asked not to).
     max_restarts, restart_window_s : restart budget of the loop (see the module docstring).
     """
@@ -519,7 +518,7 @@ class Broker:
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Standalone broker: ``python -m femdem_macro.service --frontend ... --backend ...``."""
+    """Standalone broker: ``python -m femdem_protocol.broker --frontend ... --backend ...``."""
     p = argparse.ArgumentParser(description="femdem RVE job broker")
     p.add_argument("--frontend", default="tcp://*:5555", help="endpoint for driver clients")
     p.add_argument("--backend", default="tcp://*:5556", help="endpoint for workers")
