@@ -2,7 +2,7 @@
 import pytest
 
 from femdem_protocol import keys as K
-from femdem_protocol.status import JobStatus, RunStatus
+from femdem_protocol.status import JobStatus, RunState
 
 
 def test_snapshot_key_format_and_parse():
@@ -20,4 +20,4 @@ def test_bad_run_ids_refused(bad):
 
 
 def test_status_enums_are_str():
-    assert JobStatus.DONE == "done" and f"{RunStatus.RUNNING}" == "running"
+    assert JobStatus.DONE == "done" and f"{RunState.RUNNING}" == "running"

@@ -21,7 +21,9 @@ from .wire import encode
 
 __all__ = ["VECTOR_NAMES", "message_from_description", "load_vector", "write_vectors"]
 
-VECTOR_NAMES = ("job_v1", "result_v1", "error_v1")
+#: protocol 2.0 (issue 19: typed job options, stacked ``dF`` and ``P``, the result's tangent and runs);
+#: the 1.0 vectors (``job_v1`` ...) were retired with it
+VECTOR_NAMES = ("job_v2", "result_v2", "error_v2")
 
 
 def message_from_description(desc: dict[str, Any]) -> Message:
@@ -44,24 +46,28 @@ def load_vector(name: str) -> tuple[dict[str, Any], list[bytes]]:
 
 def _descriptions() -> dict[str, dict[str, Any]]:
     return {
-        "job_v1": {
+        "job_v2": {
             "op": Job.op, "id": "drv-1:42",
             "fields": {"kind": "dem", "run": "demo", "gp": 7, "step": 3, "attempt": 0,
                        "timeout_s": 30.0, "snapshot_key": "femdem:demo:gp:7:step:2:it1.base",
                        "trial_key": "femdem:demo:gp:7:step:3:it0.p1",
-                       "params": {"dt": 1e-6, "n_steps": 200}},
-            "arrays": {"dF": [[1.0e-3, 5.0e-4], [0.0, -2.0e-3]]},
+                       "params": {"dt": 1e-6, "n_steps": 200}, "tangent": True, "mode": "relax",
+                       "trace": False},
+            "arrays": {"dF": [[[1.0e-3, 5.0e-4], [0.0, -2.0e-3]], [[1.02e-3, 5.0e-4], [0.0, -2.0e-3]]],
+                       "substeps_like": [[1.0e-3, 5.0e-4], [0.0, -2.0e-3]]},
             "bytes_hex": {"data": "00ff10"},
         },
-        "result_v1": {
+        "result_v2": {
             "op": Result.op, "id": "drv-1:42",
             "fields": {"trial_key": "femdem:demo:gp:7:step:3:it0.p1", "info": {"n_steps": 200},
-                       "worker": "w-1", "attempt": 0},
-            "arrays": {"P": [[1.5e5, 2.0e3], [2.0e3, 9.0e4]]},
+                       "runs": [{"n_steps": 180}], "worker": "w-1", "attempt": 0},
+            "arrays": {"P": [[[1.5e5, 2.0e3], [2.0e3, 9.0e4]], [[1.6e5, 2.0e3], [2.0e3, 9.0e4]]],
+                       "tangent": [[[[1.0e8, 0.0], [0.0, 2.0e7]], [[0.0, 3.0e7], [3.0e7, 0.0]]],
+                                   [[[0.0, 3.0e7], [3.0e7, 0.0]], [[2.0e7, 0.0], [0.0, 1.0e8]]]]},
         },
-        "error_v1": {
+        "error_v2": {
             "op": Error.op, "id": "drv-1:42",
-            "fields": {"code": "version", "message": "protocol major version 2 is not supported"},
+            "fields": {"code": "version", "message": "protocol major version 3 is not supported"},
         },
     }
 

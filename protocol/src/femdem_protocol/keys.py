@@ -4,8 +4,9 @@ Snapshot keys are immutable and versioned::
 
     femdem:{run}:gp:{g}:step:{s}:{tag}
 
-``tag`` names the variant: ``init`` (the initial packing), ``it{k}.base`` (the base trial of Newton
-iteration ``k``), ``it{k}.p0`` .. ``it{k}.p7`` (perturbed trials for the numerical tangent) and so on.
+``tag`` names the variant: ``init`` (the initial packing, :func:`init_key`), ``trial.{digest}``
+(the trial snapshot of a base run, content-addressed by :func:`input_digest` of its input key and
+ΔF: :func:`trial_key`), ``it{k}.base`` / ``it{k}.p0`` (:func:`trial_tag`, older layouts) and so on.
 A re-dispatched job writes ``{tag}.a{attempt}`` so that a retry never collides with a half-finished
 earlier attempt. The committed pointer of every Gauss point of a run lives in one hash,
 ``femdem:{run}:committed`` (field = Gauss-point index, value = snapshot key), together with the
@@ -13,13 +14,19 @@ committed step ``femdem:{run}:step`` and the run metadata ``femdem:{run}:meta``.
 """
 from __future__ import annotations
 
+import hashlib
 import re
+
+import numpy as np
 
 __all__ = [
     "PREFIX",
     "validate_run",
     "validate_tag",
     "snapshot_key",
+    "init_key",
+    "trial_key",
+    "input_digest",
     "trial_tag",
     "attempt_key",
     "committed_key",
@@ -60,6 +67,28 @@ def snapshot_key(run: str, gp: int, step: int, tag: str) -> str:
     if int(gp) < 0 or int(step) < 0:
         raise ValueError(f"gp={gp} and step={step} must be >= 0")
     return f"{PREFIX}:{run}:gp:{int(gp)}:step:{int(step)}:{tag}"
+
+
+def init_key(run: str, gp: int) -> str:
+    """Key of Gauss point ``gp``'s prepared initial RVE: ``femdem:{run}:gp:{gp}:step:0:init``."""
+    return snapshot_key(run, gp, 0, "init")
+
+
+def input_digest(in_key: str, dF: np.ndarray) -> str:
+    """16 hex digits of SHA-256 over a job's input key and the exact bytes of its base ΔF (2, 2)."""
+    h = hashlib.sha256(in_key.encode())
+    h.update(np.ascontiguousarray(dF, dtype="<f8").tobytes())
+    return h.hexdigest()[:16]
+
+
+def trial_key(run: str, gp: int, step: int, digest: str) -> str:
+    """Key of a base run's trial snapshot: ``femdem:{run}:gp:{gp}:step:{step}:trial.{digest}``.
+
+    Content-addressed (``digest`` = :func:`input_digest`): the same job always writes the same key
+    with the same bytes (the DEM is deterministic), so retries, re-dispatch and a resumed run are
+    idempotent and different jobs never collide.
+    """
+    return snapshot_key(run, gp, step, f"trial.{digest}")
 
 
 def trial_tag(iteration: int, variant: str = "base") -> str:

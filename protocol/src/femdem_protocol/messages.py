@@ -11,8 +11,16 @@ Who sends what::
     broker -> worker        : Job, Cancel, Heartbeat, Disconnect, Error
     worker -> broker        : Ready, Result, Failure, Heartbeat, Disconnect, Error
 
-Arrays are float64 (SI units: ``dF`` and ``P`` are 2x2, ``P`` in Pa), bytes fields carry snapshots
-or opaque payloads. The encoding lives in :mod:`femdem_protocol.wire`.
+Arrays are float64 in SI units with stated shapes: a job's ``dF`` is always a stack (k, 2, 2) of
+deformation-gradient increments (the base run first, then its perturbed runs), a result's ``P`` the
+stack (k, 2, 2) of first Piola-Kirchhoff stresses [Pa] in the same order. Bytes fields carry
+snapshots or opaque payloads. The encoding lives in :mod:`femdem_protocol.wire`, which checks every
+array's shape against its field's ``metadata["shape"]`` when a message is decoded.
+
+Protocol 2.0 (issue 19): the job options that travelled as reserved ``params`` entries
+(``_tangent``, ``_mode``, ``_substeps_like``, ``_trace``) are typed :class:`Job` fields, ``dF`` is
+always stacked (the ``dem-gp`` kind is gone: a ``dem`` job of k runs), and a :class:`Result` carries
+the contact-network tangent and the perturbed runs' diagnostics as fields instead of ``info`` entries.
 """
 from __future__ import annotations
 
@@ -24,6 +32,7 @@ import numpy as np
 __all__ = [
     "PROTOCOL_VERSION",
     "DEM_GP_MAX_RUNS",
+    "JOB_MODES",
     "Message",
     "Job",
     "Result",
@@ -37,14 +46,20 @@ __all__ = [
     "POSITIVE_FINITE",
     "AT_LEAST_0",
     "AT_LEAST_1",
+    "INCREMENT_STACK",
+    "TANGENT_SHAPE",
+    "SUBSTEPS_SHAPE",
 ]
 
 #: (major, minor). A receiver refuses a different major version with an explicit :class:`Error`;
 #: a newer minor version may add optional fields, which older receivers ignore.
-PROTOCOL_VERSION: tuple[int, int] = (1, 0)
+PROTOCOL_VERSION: tuple[int, int] = (2, 0)
 
-#: most DEM runs in one ``dem-gp`` job: 1 base + 8 perturbed (the central-difference tangent)
+#: most DEM runs in one job: 1 base + 8 perturbed (the central-difference tangent)
 DEM_GP_MAX_RUNS: int = 9
+
+#: values of :attr:`Job.mode` (None: the worker's default for the parameters)
+JOB_MODES: tuple[str, ...] = ("relax", "fixed")
 
 
 #: field bounds, checked by :mod:`femdem_protocol.wire` when a message is decoded (every int field is
@@ -52,6 +67,10 @@ DEM_GP_MAX_RUNS: int = 9
 POSITIVE_FINITE = {"finite": True, "gt": 0.0}
 AT_LEAST_0 = {"ge": 0}
 AT_LEAST_1 = {"ge": 1}
+#: array shapes (``None``: any length, bounded by ``rows``), checked by the decoder
+INCREMENT_STACK = {"shape": (None, 2, 2), "rows": (1, DEM_GP_MAX_RUNS)}
+TANGENT_SHAPE = {"shape": (2, 2, 2, 2)}
+SUBSTEPS_SHAPE = {"shape": (2, 2)}
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -81,7 +100,8 @@ class Message:
 
 @dataclass(frozen=True, slots=True, eq=False)
 class Job(Message):
-    """One RVE evaluation: run job ``kind`` on the snapshot at ``snapshot_key`` with increment ``dF``.
+    """One RVE evaluation of a Gauss point: run job ``kind`` on the snapshot at ``snapshot_key``
+    with the increments ``dF``.
 
     Parameters
     ----------
@@ -91,11 +111,18 @@ class Job(Message):
     attempt : dispatch attempt, 0 for the first; set by the broker on re-dispatch.
     timeout_s : wall-clock limit of one attempt on a worker [s].
     snapshot_key : store key of the committed input snapshot (``None``: no input snapshot).
-    trial_key : store key the trial snapshot is written to (``None``: do not store the output).
-    params : kind-specific parameters as a plain map (for ``dem``: the DemParams fields).
-    dF : deformation-gradient increment, shape (2, 2), dimensionless; for ``dem-gp`` (a Gauss
-        point's base run and its perturbed runs in one job) a stack (k, 2, 2), base first,
-        ``k <= DEM_GP_MAX_RUNS``.
+    trial_key : store key the base run's trial snapshot is written to (``None``: do not store it).
+    params : kind-specific physical parameters as a plain map (for ``dem``: the DemParams fields).
+    dF : deformation-gradient increments, shape (k, 2, 2), dimensionless, ``1 <= k <=
+        DEM_GP_MAX_RUNS``: ``dF[0]`` is the base run (its snapshot goes to ``trial_key``),
+        ``dF[1:]`` its perturbed runs (the finite-difference tangent, paper eq. 6: k = 1 + 4 forward,
+        1 + 8 central), all from the same input snapshot, storing nothing.
+    tangent : also return the contact-network tangent of the base run (:attr:`Result.tangent`).
+    mode : ``"relax"``, ``"fixed"`` (:data:`JOB_MODES`) or None (the parameters decide).
+    substeps_like : (2, 2) increment whose loading sub-step count every run of the job uses, or
+        None: ``dF[0]``'s (perturbed runs always load in their base run's sub-steps, so that ε
+        cannot add a sub-step and a jump / ε to the tangent).
+    trace : add ``info["trace"]``, perf_counter stamps of the job's stages (benchmarks).
     data : optional inline payload (used by ``noop`` echo jobs).
     """
 
@@ -109,23 +136,37 @@ class Job(Message):
     snapshot_key: str | None = None
     trial_key: str | None = None
     params: dict[str, Any] = field(default_factory=dict)
-    dF: np.ndarray | None = None
+    tangent: bool = False
+    mode: str | None = field(default=None, metadata={"in": JOB_MODES})
+    trace: bool = False
+    dF: np.ndarray | None = field(default=None, metadata=INCREMENT_STACK)
+    substeps_like: np.ndarray | None = field(default=None, metadata=SUBSTEPS_SHAPE)
     data: bytes | None = None
+
+    @property
+    def n_runs(self) -> int:
+        """k, the DEM runs of the job (0 without ``dF``)."""
+        return 0 if self.dF is None else int(self.dF.shape[0])
 
 
 @dataclass(frozen=True, slots=True, eq=False)
 class Result(Message):
     """Successful answer to the :class:`Job` with the same ``id``.
 
-    ``P`` is the first Piola-Kirchhoff stress, shape (2, 2) [Pa] (a ``dem-gp`` job: (k, 2, 2), one
-    per run of its ``dF`` stack, and ``info["runs"]`` the perturbed runs' diagnostics); ``trial_key`` the key actually
-    written (with an attempt suffix after a retry); ``info`` diagnostics (steps, time, ...).
+    ``P`` is the stack (k, 2, 2) of first Piola-Kirchhoff stresses [Pa], one per run of the job's
+    ``dF`` in the same order; ``tangent`` the base run's contact-network tangent ``A[i, J, k, L]``
+    (2, 2, 2, 2) [Pa] when the job asked for it; ``trial_key`` the key actually written (with an
+    attempt suffix after a retry); ``info`` the base run's diagnostics (``converged``, ``steps``,
+    ``time_s``, ...) and the job's totals (``dem_s``, ``dem_cpu_s``, ``store_s`` [s]); ``runs`` the
+    perturbed runs' diagnostics (k - 1 maps).
     """
 
     op: ClassVar[str] = "result"
-    P: np.ndarray | None = None
+    P: np.ndarray | None = field(default=None, metadata=INCREMENT_STACK)
+    tangent: np.ndarray | None = field(default=None, metadata=TANGENT_SHAPE)
     trial_key: str | None = None
     info: dict[str, Any] = field(default_factory=dict)
+    runs: list[dict[str, Any]] = field(default_factory=list)
     worker: str = ""
     attempt: int = 0
     data: bytes | None = None

@@ -15,7 +15,8 @@ frames (any bytes, any msgpack structure, any frame count) it returns a message 
 :class:`ProtocolError`, never another exception (the property tested by
 ``tests/service/test_wire_fuzz.py``). Field types come from the annotations of
 :mod:`femdem_protocol.messages` (list elements and map keys included) and value bounds from their
-``metadata`` (:data:`~femdem_protocol.messages.INT64`, ``finite``, ``gt``, ``ge``).
+``metadata`` (``finite``, ``gt``, ``ge``, ``in`` for a str field's allowed values, ``shape`` and
+``rows`` for an array field: ``None`` in ``shape`` is any length within ``rows``).
 
 Batching: several messages may travel in one multipart message, simply concatenated
 (:func:`encode_many` / :func:`decode_many`). Every header says how many frames its message has
@@ -409,6 +410,9 @@ def _value_error(op: str, rid: str, name: str, kind: str, value: Any) -> Protoco
         return ProtocolError(f"{op}: field {name!r} {what} {k} must be str, got {type(items[k]).__name__}",
                              request_id=rid, path=f"f.{name}[{k}]")
     bounds = _bounds_of(MESSAGE_TYPES[op], name)
+    if kind == "str":
+        return ProtocolError(f"{op}: field {name!r} = {value!r:.40} must be one of {list(bounds['in'])}",
+                             request_id=rid, path=f"f.{name}")
     want = ", ".join("finite" if k == "finite" else f"{k} {v}" for k, v in bounds.items())
     if kind == "int":
         want = (want + ", " if want else "") + "within int64"
@@ -421,6 +425,9 @@ def _make_check(kind: str, item: str | None, bounds: dict[str, Any]):
         if kind == "list":
             return lambda v: all(type(x) is str for x in v)
         return lambda v: all(type(x) is str for x in v)  # iterating a dict gives its keys
+    if kind == "str" and "in" in bounds:
+        allowed = frozenset(bounds["in"])
+        return lambda v: v in allowed
     if kind == "int":
         lo, hi = _INT64
         lo = max(lo, bounds.get("ge", lo), bounds["gt"] + 1 if "gt" in bounds else lo)
@@ -448,6 +455,34 @@ def _make_check(kind: str, item: str | None, bounds: dict[str, Any]):
 _CHECKS = {op: {name: _make_check(kind, _item_kind(MESSAGE_TYPES[op], name), _bounds_of(MESSAGE_TYPES[op], name))
                 for name, kind, _o, _r in spec[0]}
            for op, spec in _SPLIT.items()}
+
+
+def _shape_check(op: str, name: str):
+    """A predicate on the decoded shape of array field ``name`` of ``op`` from its ``metadata``
+    (``shape``: a tuple with ``None`` for a free length, ``rows``: its (min, max)), or None."""
+    bounds = _bounds_of(MESSAGE_TYPES[op], name)
+    want = bounds.get("shape")
+    if want is None:
+        return None
+    lo, hi = bounds.get("rows", (0, _INT64[1]))
+
+    def check(shape: list[int]) -> bool:
+        return len(shape) == len(want) and all(
+            (lo <= n <= hi) if w is None else n == w for n, w in zip(shape, want))
+    return check
+
+
+def _shape_text(op: str, name: str) -> str:
+    """The allowed shape of array field ``name`` of ``op``, e.g. ``(k, 2, 2) with 1 <= k <= 9``."""
+    bounds = _bounds_of(MESSAGE_TYPES[op], name)
+    dims = ", ".join("k" if w is None else str(w) for w in bounds["shape"])
+    if "rows" in bounds:
+        return f"({dims}) with {bounds['rows'][0]} <= k <= {bounds['rows'][1]}"
+    return f"({dims})"
+
+
+#: per op and array field: the predicate of :func:`_shape_check`, or None
+_SHAPES = {op: {name: _shape_check(op, name) for name, _k, _o, _r in spec[1]} for op, spec in _SPLIT.items()}
 
 
 def field(header: dict[str, Any], name: str) -> Any:
@@ -479,6 +514,10 @@ def build(header: dict[str, Any], frames: Sequence[Any]) -> Message:
     for name, _kind, _optional, required in array_specs:
         if arrays and name in arrays:
             _dtype, shape, index = arrays[name]
+            check = _SHAPES[op][name]
+            if check is not None and not check(shape):
+                raise ProtocolError(f"{op}: array {name!r} of shape {tuple(shape)} must be "
+                                    f"{_shape_text(op, name)}", request_id=rid, path=f"a.{name}")
             kwargs[name] = np.frombuffer(_buf(frames[index]), dtype=_DTYPE).reshape(shape)
         elif required:
             raise ProtocolError(f"{op}: missing field {name!r}", request_id=rid)

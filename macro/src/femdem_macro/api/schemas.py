@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-from enum import StrEnum
 from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
+
+from femdem_protocol.status import RunState
 
 __all__ = [
     "RunState",
@@ -23,26 +24,6 @@ __all__ = [
     "ExampleScenesPublic",
     "StatsPublic",
 ]
-
-
-class RunState(StrEnum):
-    """Life cycle of a run held by the API.
-
-    ``queued`` → ``running`` → ``completed`` | ``stopped`` | ``failed`` | ``cancelled``:
-    ``completed`` only when the loading program finished; ``stopped`` when the run ended early on its
-    own (the step fell below the smallest increment, an inverted element, ...: the reason is in
-    ``stop_reason``, results up to the last converged step are kept); ``failed`` when the executor
-    raised. A run that was running when the API process died becomes ``interrupted`` at the next
-    start and may be resumed.
-    """
-
-    QUEUED = "queued"
-    RUNNING = "running"
-    COMPLETED = "completed"
-    STOPPED = "stopped"
-    FAILED = "failed"
-    CANCELLED = "cancelled"
-    INTERRUPTED = "interrupted"
 
 
 TERMINAL_STATES = frozenset({RunState.COMPLETED, RunState.STOPPED, RunState.FAILED, RunState.CANCELLED})
