@@ -1,2 +1,4 @@
 """femdem package."""
-__version__ = "0.1.0"
+from importlib.metadata import version as _version
+
+__version__ = _version("femdem-protocol")  # the repository's VERSION file, through the installed metadata

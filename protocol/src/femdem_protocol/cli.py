@@ -1,66 +1,131 @@
 """The ``femdem`` command line.
 
 The command lives in the protocol package because every image has it: the worker image carries
-only ``femdem-protocol`` and ``femdem-rve``, the driver image all three. Each sub-command imports
-its implementation lazily and says which package is missing if it is not installed.
+only ``femdem-protocol`` and ``femdem-rve``, the driver image all three. The protocol's own
+sub-commands are here (``validate``, ``schema``, ``keys``, ``broker``); the others are plug-ins
+that their packages register in the entry-point group ``femdem.commands`` (``run``, ``serve``,
+``plot``: femdem-macro; ``worker``: femdem-rve; ``bench``, ``reproduce``: femdem-studies), so
+that this package imports none of them. An entry point's object is a ``typer.Typer`` (added
+with ``app.add_typer(obj, name=<entry point name>)``) or a function (added with
+``app.command(name=<entry point name>)(obj)``); it is loaded only when its command runs (or
+``femdem --help`` lists it), so a broken or slow plug-in costs the other commands nothing. A
+known command whose package is not installed exits 2 naming the package to install.
 
-Exit status: 0 success, 1 run failure, 2 bad input (invalid scene, bad option).
+Exit status: 0 success, 1 run failure, 2 bad input (invalid scene, bad option, missing package).
 """
 
 from __future__ import annotations
 
-import importlib
+import json
 import sys
+from importlib.metadata import EntryPoint, entry_points
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated, Any, Optional
 
 import typer
 from rich.console import Console
+from typer.core import TyperGroup
+from typer.main import get_group
 
-from .cli_checks import OptionError, check_broker_url, check_out_dir, check_store_url, check_workers
+from . import broker as broker_service
+from .curve import ENV_DIR, CurveKeyError, generate
 from .scene import SceneError, json_schema, load_scene
 
-__all__ = ["app", "main"]
+__all__ = ["COMMANDS_GROUP", "PLUGIN_PROVIDERS", "app", "main"]
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, help="femdem: two-scale FEM×DEM for concrete and granular materials.")
-bench_app = typer.Typer(no_args_is_help=True, help="Benchmarks (results under bench/results/, summarised in docs/).")
-reproduce_app = typer.Typer(no_args_is_help=True, help="Regenerate the paper's studies.")
-app.add_typer(bench_app, name="bench")
-app.add_typer(reproduce_app, name="reproduce")
+COMMANDS_GROUP = "femdem.commands"
+"""Entry-point group of the sub-commands that other packages add to ``femdem``."""
+
+PLUGIN_PROVIDERS: dict[str, tuple[str, str]] = {
+    "run": ("femdem-macro", "./macro"),
+    "serve": ("femdem-macro", "./macro"),
+    "plot": ("femdem-macro", "./macro"),
+    "worker": ("femdem-rve", "./rve-worker"),
+    "bench": ("femdem-studies", "./studies"),
+    "reproduce": ("femdem-studies", "./studies"),
+}
+"""The plug-in sub-commands of the femdem distributions: command -> (distribution, source folder
+to ``pip install``), named in the error when the distribution is not installed."""
 
 err = Console(stderr=True)
 out = Console()
 
 
-def _impl(module: str, package: str):
-    """Import ``module`` or exit 2 naming the distribution that provides it."""
+def _registered() -> dict[str, EntryPoint]:
+    """The installed ``femdem.commands`` entry points by command name."""
+    return {ep.name: ep for ep in entry_points(group=COMMANDS_GROUP)}
+
+
+def _as_command(name: str, obj: Any) -> Any:
+    """The click command of an entry point's object: a ``typer.Typer`` becomes a group, a function
+    a command, both named ``name`` (what ``app.add_typer`` / ``app.command`` would make)."""
+    holder = typer.Typer()
+    if isinstance(obj, typer.Typer):
+        holder.add_typer(obj, name=name)
+    elif callable(obj):
+        holder.command(name=name)(obj)
+    else:
+        raise TypeError(f"{COMMANDS_GROUP} entry point {name!r} is a {type(obj).__name__}, "
+                        "neither a typer.Typer nor a function")
+    return get_group(holder).commands[name]
+
+
+def _not_installed(name: str, distribution: str) -> Any:
+    """A stand-in for a plug-in command whose distribution is missing: it accepts any arguments
+    and exits 2 naming the distribution and the folder to install it from."""
+    folder = next((f for d, f in PLUGIN_PROVIDERS.values() if d == distribution), distribution)
+
+    def missing() -> None:
+        err.print(f"[red]error:[/] this command needs the '{distribution}' package, which is not installed "
+                  f"(pip install {folder})")
+        raise typer.Exit(2)
+
+    holder = typer.Typer()
+    holder.command(name=name, help=f"(not installed: needs the '{distribution}' package)", add_help_option=False,
+                   context_settings={"ignore_unknown_options": True, "allow_extra_args": True})(missing)
+    return get_group(holder).commands[name]
+
+
+def _load_plugin(ep: EntryPoint) -> Any:
+    """The command of an installed entry point; a stand-in if its own module cannot be found (the
+    distribution's metadata outlived its files). Any other import error is the plug-in's bug and
+    propagates."""
     try:
-        return importlib.import_module(module)
+        obj = ep.load()
     except ModuleNotFoundError as exc:
-        if exc.name and module.startswith(exc.name):
-            err.print(f"[red]error:[/] this command needs the '{package}' package, which is not installed "
-                      f"(pip install ./{'macro' if package == 'femdem-macro' else 'rve-worker'})")
-            raise typer.Exit(2) from None
+        if exc.name and ep.module.startswith(exc.name):
+            distribution = ep.dist.name if ep.dist is not None else PLUGIN_PROVIDERS.get(ep.name, (ep.module,))[0]
+            return _not_installed(ep.name, distribution)
         raise
+    return _as_command(ep.name, obj)
 
 
-def _options(*checks) -> None:
-    """Run option checks (``lambda: check_workers(w)``, ...); exit 2 naming the first bad option."""
-    for check in checks:
-        try:
-            check()
-        except OptionError as exc:
-            err.print(f"[red]error:[/] {exc}", highlight=False, soft_wrap=True)
-            raise typer.Exit(2) from None
+class PluginGroup(TyperGroup):
+    """The ``femdem`` group: its own commands, then the ``femdem.commands`` plug-ins (loaded on first
+    use) and stand-ins for the known plug-ins that are not installed."""
+
+    def list_commands(self, ctx: Any) -> list[str]:
+        own = super().list_commands(ctx)
+        others = (set(_registered()) | set(PLUGIN_PROVIDERS)) - set(own)
+        return [*own, *sorted(others)]
+
+    def get_command(self, ctx: Any, cmd_name: str) -> Any:
+        command = super().get_command(ctx, cmd_name)
+        if command is not None:
+            return command
+        ep = _registered().get(cmd_name)
+        if ep is not None:
+            command = _load_plugin(ep)
+        elif cmd_name in PLUGIN_PROVIDERS:
+            command = _not_installed(cmd_name, PLUGIN_PROVIDERS[cmd_name][0])
+        else:
+            return None
+        self.commands[cmd_name] = command
+        return command
 
 
-def _load(scene: Path):
-    try:
-        return load_scene(scene)
-    except SceneError as exc:
-        for e in exc.errors:
-            err.print(f"[red]invalid scene[/] {exc.source}: {e}", highlight=False, soft_wrap=True)
-        raise typer.Exit(2) from None
+app = typer.Typer(cls=PluginGroup, add_completion=False, no_args_is_help=True,
+                  help="femdem: two-scale FEM×DEM for concrete and granular materials.")
 
 
 @app.command()
@@ -82,8 +147,6 @@ def validate(scenes: Annotated[list[Path], typer.Argument(help="Scene files (TOM
 @app.command()
 def schema(output: Annotated[Optional[Path], typer.Option("--out", help="Write to this file instead of stdout.")] = None) -> None:
     """Print (or write) the JSON Schema of scene files."""
-    import json
-
     text = json.dumps(json_schema(), indent=2, ensure_ascii=False) + "\n"
     if output is None:
         sys.stdout.write(text)
@@ -101,88 +164,6 @@ def schema(output: Annotated[Optional[Path], typer.Option("--out", help="Write t
 
 
 @app.command()
-def run(
-    scene: Annotated[Path, typer.Argument(help="Scene file (TOML).")],
-    out_dir: Annotated[Optional[Path], typer.Option("--out", help="Results folder (default: a new folder under out/).")] = None,
-    workers: Annotated[int, typer.Option(help="Local worker processes (0 = in-process; default = cores).")] = -1,
-    store: Annotated[str, typer.Option(help="Snapshot store URL: local:PATH or redis://HOST:PORT/DB.")] = "",
-    broker: Annotated[str, typer.Option(help="Broker URL to bind (default: a free loopback port).")] = "",
-) -> None:
-    """Run a scene on the embedded default (local worker processes and a local snapshot store).
-
-    Every option and the scene (with the files it names) are checked before the results folder
-    is created: bad input exits 2 naming the option or field, with nothing written.
-    """
-    _options(lambda: check_workers(workers), lambda: check_store_url(store), lambda: check_broker_url(broker),
-             lambda: check_out_dir(out_dir))
-    s = _load(scene)
-    mod = _impl("femdem_macro.run", "femdem-macro")
-    raise typer.Exit(mod.run_cli(s, scene, out_dir=out_dir, workers=workers, store=store, broker=broker))
-
-
-@app.command()
-def worker(
-    broker: Annotated[str, typer.Option(help="Broker URL, e.g. tcp://HOST:5555.")] = "tcp://127.0.0.1:5555",
-    store: Annotated[str, typer.Option(help="Snapshot store URL: local:PATH or redis://HOST:PORT/DB.")] = "local:out/store",
-    threads: Annotated[int, typer.Option(help="Compute threads (jobs run at once).")] = 1,
-    name: Annotated[Optional[str], typer.Option(help="Worker name (default: host-pid-random).")] = None,
-    health_file: Annotated[str, typer.Option(help="File touched every heartbeat for liveness probes ('' = none).")]
-    = "/tmp/femdem-worker.alive",
-    keys: Annotated[Optional[str], typer.Option(help="CURVE key directory written by 'femdem keys' (default: $FEMDEM_KEYS_DIR).")] = None,
-    key_name: Annotated[Optional[str], typer.Option(help="This worker's keypair in --keys (default: client).")] = None,
-    insecure: Annotated[bool, typer.Option("--insecure", help="Connect without CURVE (only to a broker started with --insecure).")] = False,
-) -> None:
-    """Run one stateless DEM worker that serves RVE jobs from a broker (until SIGTERM)."""
-    from .curve import CurveKeyError
-
-    mod = _impl("femdem_rve.worker", "femdem-rve")
-    try:
-        code = mod.main(broker=broker, store=store, threads=threads, name=name, health_file=health_file or None,
-                        keys=keys, key_name=key_name, insecure=insecure)
-    except CurveKeyError as exc:
-        err.print(f"[red]error:[/] --keys: {exc}", highlight=False, soft_wrap=True)
-        raise typer.Exit(2) from None
-    except Exception as exc:  # noqa: BLE001 - start-up failures (store, broker URL) get one clear line
-        ours = type(exc).__module__.split(".")[0] in ("redis", "zmq", "femdem_protocol")
-        if not (ours or isinstance(exc, (OSError, ValueError, RuntimeError))):
-            raise
-        err.print(f"[red]error:[/] the worker cannot start: {type(exc).__name__}: {exc}", highlight=False)
-        raise typer.Exit(1) from None
-    raise typer.Exit(code)
-
-
-@app.command()
-def serve(
-    host: Annotated[str, typer.Option(help="Address to bind.")] = "127.0.0.1",
-    port: Annotated[int, typer.Option(help="HTTP port.")] = 8000,
-    data: Annotated[Path, typer.Option(help="Folder where runs are persisted.")] = Path("out/api"),
-    workers: Annotated[int, typer.Option(help="Local worker processes to start (0 = none: workers connect; -1 = cores).")] = -1,
-    store: Annotated[str, typer.Option(help="Snapshot store URL shared with the workers (default local:DATA/store).")] = "",
-    broker: Annotated[str, typer.Option(help="Endpoint bound for workers (tcp://0.0.0.0:5555 for remote ones).")] = "tcp://127.0.0.1:5555",
-    keys: Annotated[Optional[str], typer.Option(help="CURVE key directory of the worker port (default: $FEMDEM_KEYS_DIR; none: ephemeral keys for the local workers).")] = None,
-    insecure: Annotated[bool, typer.Option("--insecure", help="No CURVE authentication on the worker port (trusted networks only).")] = False,
-) -> None:
-    """Serve the REST API and dashboard (the API process hosts the macro driver and the broker)."""
-    from .curve import CurveKeyError, PortSettingError
-
-    def _port() -> None:
-        if not 0 <= port <= 65535:
-            raise OptionError("--port", f"must be in 0-65535, got {port}")
-
-    _options(_port, lambda: check_workers(workers), lambda: check_store_url(store), lambda: check_broker_url(broker))
-
-    mod = _impl("femdem_macro.api.serve", "femdem-macro")
-    try:
-        code = mod.serve(host=host, port=port, data=data, workers=workers, store=store, broker=broker, keys=keys,
-                         insecure=insecure)
-    except PortSettingError as exc:  # keys, or a FEMDEM_BROKER_* limit
-        where = "--keys: " if isinstance(exc, CurveKeyError) else ""
-        err.print(f"[red]error:[/] {where}{exc}", highlight=False, soft_wrap=True)
-        raise typer.Exit(2) from None
-    raise typer.Exit(code)
-
-
-@app.command()
 def keys(
     directory: Annotated[Path, typer.Option("--out", help="Directory to write the keys into (created if missing).")] = Path("keys"),
     client: Annotated[Optional[list[str]], typer.Option("--client", help="Client keypair name (repeatable; default: client).")] = None,
@@ -193,8 +174,6 @@ def keys(
     The broker reads server.key_secret and allows every client *.key in the directory; workers read
     server.key and their own NAME.key_secret. Existing keypairs are kept unless --force.
     """
-    from .curve import ENV_DIR, CurveKeyError, generate
-
     try:
         written = generate(directory, clients=client or ["client"], force=force)
     except (CurveKeyError, OSError) as exc:
@@ -208,54 +187,14 @@ def keys(
               highlight=False, soft_wrap=True)
 
 
-@app.command()
-def plot(results: Annotated[Path, typer.Argument(help="A run's results folder.")]) -> None:
-    """Draw the standard figures of a run (PNG and PDF) into its folder."""
-    mod = _impl("femdem_macro.plots", "femdem-macro")
-    raise typer.Exit(mod.plot_cli(results))
+@app.command(add_help_option=False, context_settings={"ignore_unknown_options": True, "allow_extra_args": True})
+def broker(ctx: typer.Context) -> None:
+    """Run the standalone RVE job broker (femdem broker --help lists its options).
 
-
-def _bench(name: str, quick: bool, module: str, package: str) -> None:
-    mod = _impl(module, package)
-    raise typer.Exit(mod.bench_cli(name, quick=quick))
-
-
-@bench_app.command("dem")
-def bench_dem(quick: Annotated[bool, typer.Option(help="Reduced version.")] = False) -> None:
-    """DEM engine speed: particle-steps per second, contacts per particle, snapshot size."""
-    _bench("dem", quick, "femdem_rve.bench", "femdem-rve")
-
-
-@bench_app.command("service")
-def bench_service(quick: Annotated[bool, typer.Option(help="Reduced version.")] = False) -> None:
-    """Service overhead, broker throughput and worker speed-up."""
-    _bench("service", quick, "femdem_macro.bench", "femdem-macro")
-
-
-@bench_app.command("accuracy")
-def bench_accuracy(quick: Annotated[bool, typer.Option(help="Reduced version.")] = False) -> None:
-    """Accuracy against cost of every knob, with a Pareto plot."""
-    _bench("accuracy", quick, "femdem_macro.bench", "femdem-macro")
-
-
-@bench_app.command("hard")
-def bench_hard(quick: Annotated[bool, typer.Option(help="Reduced version.")] = False) -> None:
-    """The hard numerical cases at full size."""
-    _bench("hard", quick, "femdem_macro.bench", "femdem-macro")
-
-
-@reproduce_app.command("biaxial")
-def reproduce_biaxial(quick: Annotated[bool, typer.Option(help="Reduced version (the test suite runs it).")] = False) -> None:
-    """The paper's biaxial test: two-scale (smooth, frictional) against pure DEM (Fig. 2)."""
-    mod = _impl("femdem_macro.reproduce", "femdem-macro")
-    raise typer.Exit(mod.reproduce_cli("biaxial", quick=quick))
-
-
-@reproduce_app.command("concrete")
-def reproduce_concrete(quick: Annotated[bool, typer.Option(help="Reduced version (the test suite runs it).")] = False) -> None:
-    """The paper's concrete specimens: compression, tension, grading and loading-rate studies (Figs. 4-7)."""
-    mod = _impl("femdem_macro.reproduce", "femdem-macro")
-    raise typer.Exit(mod.reproduce_cli("concrete", quick=quick))
+    The options are those of ``python -m femdem_protocol.broker`` (--frontend, --backend, --keys,
+    --insecure, ...); bad ones exit 2.
+    """
+    broker_service.main(list(ctx.args), prog="femdem broker")
 
 
 def main() -> None:

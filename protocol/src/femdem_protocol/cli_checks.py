@@ -1,13 +1,27 @@
-"""Checks of ``femdem run``'s options, made before anything is written (exit 2 naming the option)."""
+"""Checks of ``femdem run``'s options, made before anything is written (exit 2 naming the option).
+
+:func:`require_options` and :func:`load_scene_or_exit` turn a failed check or an invalid scene
+into that exit; every package's ``femdem`` sub-commands (entry-point group ``femdem.commands``)
+use them, so that they all refuse bad input alike.
+"""
 
 from __future__ import annotations
 
 import os
 import re
+from collections.abc import Callable
 from pathlib import Path
 from urllib.parse import urlsplit
 
-__all__ = ["OptionError", "MAX_WORKERS", "check_workers", "check_store_url", "check_broker_url", "check_out_dir"]
+import typer
+from rich.console import Console
+
+from .scene import Scene, SceneError, load_scene
+
+__all__ = ["OptionError", "MAX_WORKERS", "check_workers", "check_store_url", "check_broker_url", "check_out_dir",
+           "require_options", "load_scene_or_exit"]
+
+_err = Console(stderr=True)
 
 MAX_WORKERS = 1024
 """Most local worker processes ``--workers`` may ask for."""
@@ -82,3 +96,23 @@ def check_out_dir(out_dir: Path | None) -> None:
             if not os.access(parent, os.W_OK | os.X_OK):
                 raise OptionError("--out", f"cannot create a folder in {str(parent)!r} (not writable)")
             return
+
+
+def require_options(*checks: Callable[[], None]) -> None:
+    """Run option checks (``lambda: check_workers(w)``, ...); exit 2 naming the first bad option."""
+    for check in checks:
+        try:
+            check()
+        except OptionError as exc:
+            _err.print(f"[red]error:[/] {exc}", highlight=False, soft_wrap=True)
+            raise typer.Exit(2) from None
+
+
+def load_scene_or_exit(scene: Path) -> Scene:
+    """The scene in file ``scene``; exit 2 naming each invalid field if it is not valid."""
+    try:
+        return load_scene(scene)
+    except SceneError as exc:
+        for e in exc.errors:
+            _err.print(f"[red]invalid scene[/] {exc.source}: {e}", highlight=False, soft_wrap=True)
+        raise typer.Exit(2) from None

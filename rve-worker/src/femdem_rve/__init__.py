@@ -13,7 +13,9 @@ Public entry points: :class:`femdem_rve.params.DemParams`,
 :func:`femdem_rve.job.run_increment`, :func:`femdem_rve.job.run_job`,
 :func:`femdem_rve.mixed.run_mixed`, :func:`warmup`.
 """
-__version__ = "0.1.0"
+from importlib.metadata import version as _version
+
+__version__ = _version("femdem-rve")  # the repository's VERSION file, through the installed metadata
 
 __all__ = ["warmup", "__version__"]
 

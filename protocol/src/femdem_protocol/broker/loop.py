@@ -517,9 +517,10 @@ class Broker:
         self._flush()
 
 
-def main(argv: list[str] | None = None) -> None:
-    """Standalone broker: ``python -m femdem_protocol.broker --frontend ... --backend ...``."""
-    p = argparse.ArgumentParser(description="femdem RVE job broker")
+def main(argv: list[str] | None = None, prog: str | None = None) -> None:
+    """Standalone broker: ``python -m femdem_protocol.broker --frontend ... --backend ...``
+    (``femdem broker ...``; ``prog`` names the command in its usage and errors)."""
+    p = argparse.ArgumentParser(prog=prog, description="femdem RVE job broker")
     p.add_argument("--frontend", default="tcp://*:5555", help="endpoint for driver clients")
     p.add_argument("--backend", default="tcp://*:5556", help="endpoint for workers")
     p.add_argument("--heartbeat-s", type=float, default=1.0)

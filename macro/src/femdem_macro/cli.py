@@ -1,0 +1,83 @@
+"""The macro package's ``femdem`` sub-commands: ``run``, ``serve`` and ``plot``.
+
+Registered in the entry-point group ``femdem.commands`` (``macro/pyproject.toml``) and added to
+the ``femdem`` command of :mod:`femdem_protocol.cli` when they run. Every option is checked
+before anything is written: bad input exits 2 naming the option or field, a failed run exits 1.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+from rich.console import Console
+
+from femdem_protocol.cli_checks import (OptionError, check_broker_url, check_out_dir, check_store_url,
+                                        check_workers, load_scene_or_exit, require_options)
+from femdem_protocol.curve import CurveKeyError, PortSettingError
+
+__all__ = ["run", "serve", "plot"]
+
+err = Console(stderr=True)
+
+# Each command imports its implementation when it runs (the only function-local imports here):
+# ``femdem run`` then loads neither FastAPI (serve) nor matplotlib (plot), and a bad option is
+# refused before any of them is loaded.
+
+
+def run(
+    scene: Annotated[Path, typer.Argument(help="Scene file (TOML).")],
+    out_dir: Annotated[Optional[Path], typer.Option("--out", help="Results folder (default: a new folder under out/).")] = None,
+    workers: Annotated[int, typer.Option(help="Local worker processes (0 = in-process; default = cores).")] = -1,
+    store: Annotated[str, typer.Option(help="Snapshot store URL: local:PATH or redis://HOST:PORT/DB.")] = "",
+    broker: Annotated[str, typer.Option(help="Broker URL to bind (default: a free loopback port).")] = "",
+) -> None:
+    """Run a scene on the embedded default (local worker processes and a local snapshot store).
+
+    Every option and the scene (with the files it names) are checked before the results folder
+    is created: bad input exits 2 naming the option or field, with nothing written.
+    """
+    require_options(lambda: check_workers(workers), lambda: check_store_url(store),
+                    lambda: check_broker_url(broker), lambda: check_out_dir(out_dir))
+    s = load_scene_or_exit(scene)
+    from femdem_macro.run import run_cli  # see the comment above run
+
+    raise typer.Exit(run_cli(s, scene, out_dir=out_dir, workers=workers, store=store, broker=broker))
+
+
+def serve(
+    host: Annotated[str, typer.Option(help="Address to bind.")] = "127.0.0.1",
+    port: Annotated[int, typer.Option(help="HTTP port.")] = 8000,
+    data: Annotated[Path, typer.Option(help="Folder where runs are persisted.")] = Path("out/api"),
+    workers: Annotated[int, typer.Option(help="Local worker processes to start (0 = none: workers connect; -1 = cores).")] = -1,
+    store: Annotated[str, typer.Option(help="Snapshot store URL shared with the workers (default local:DATA/store).")] = "",
+    broker: Annotated[str, typer.Option(help="Endpoint bound for workers (tcp://0.0.0.0:5555 for remote ones).")] = "tcp://127.0.0.1:5555",
+    keys: Annotated[Optional[str], typer.Option(help="CURVE key directory of the worker port (default: $FEMDEM_KEYS_DIR; none: ephemeral keys for the local workers).")] = None,
+    insecure: Annotated[bool, typer.Option("--insecure", help="No CURVE authentication on the worker port (trusted networks only).")] = False,
+) -> None:
+    """Serve the REST API and dashboard (the API process hosts the macro driver and the broker)."""
+
+    def _port() -> None:
+        if not 0 <= port <= 65535:
+            raise OptionError("--port", f"must be in 0-65535, got {port}")
+
+    require_options(_port, lambda: check_workers(workers), lambda: check_store_url(store),
+                    lambda: check_broker_url(broker))
+    from femdem_macro.api.serve import serve as serve_api  # see the comment above run
+
+    try:
+        code = serve_api(host=host, port=port, data=data, workers=workers, store=store, broker=broker, keys=keys,
+                         insecure=insecure)
+    except PortSettingError as exc:  # keys, or a FEMDEM_BROKER_* limit
+        where = "--keys: " if isinstance(exc, CurveKeyError) else ""
+        err.print(f"[red]error:[/] {where}{exc}", highlight=False, soft_wrap=True)
+        raise typer.Exit(2) from None
+    raise typer.Exit(code)
+
+
+def plot(results: Annotated[Path, typer.Argument(help="A run's results folder.")]) -> None:
+    """Draw the standard figures of a run (PNG and PDF) into its folder."""
+    from femdem_macro.plots import plot_cli  # see the comment above run
+
+    raise typer.Exit(plot_cli(results))
