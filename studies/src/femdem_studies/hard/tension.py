@@ -66,7 +66,7 @@ def case_tension_macro(quick: bool = True) -> dict:
     RVE of :func:`case_tension_rve` (no contacts, at rest) at F = 1.002 I: P = 0 and A = 0 exactly, every point reported unconverged, and the Newton
     check names the lost contacts; (b) a square of RVE material stretched to 2.4 % biaxially
     (0.2 % a step): steps are cut and the run stops with a reason, never NaN."""
-    from ..fe.newton import _check_response
+    from femdem_macro.fe.newton import _check_response
     from .macro_rve import run_rve_square, rve_material
 
     n = 40 if quick else 120

@@ -4,12 +4,12 @@ frictional platen, plus the runs at the settings common in the field (Guo & Zhao
 ``reproduce_biaxial(quick)`` runs the scenes in ``scenes/`` (``--quick``: reduced RVEs and strain,
 what the test suite runs), compares the curves and writes
 
-* ``bench/results/biaxial-<date>[-quick].json``: curves, measured differences, per step Newton
+* ``<results_dir>/biaxial-<date>[-quick].json`` (default the output folder ``out_root``): curves, measured differences, per step Newton
   iterations, step size, cut attempts with their reasons, acoustic minimum, time breakdown;
-* ``docs/figures/biaxial-q.png`` (σ1 − σ3 against ε1, paper Fig. 2a) and
-  ``docs/figures/biaxial-volumetric.png`` (ε_v against ε1, Fig. 2b), three curves each (full run;
-  quick runs write their figures into the output folder only, and ``biaxial-platens-q.png`` /
-  ``-volumetric.png`` of the platens pair).
+* ``<figures_dir>/biaxial-q.png`` (σ1 − σ3 against ε1, paper Fig. 2a) and
+  ``<figures_dir>/biaxial-volumetric.png`` (ε_v against ε1, Fig. 2b), three curves each (default
+  ``out_root/figures``; ``femdem reproduce biaxial --docs``: ``docs/figures``; quick runs also
+  ``biaxial-platens-q.png`` / ``-volumetric.png`` of the platens pair).
 
 Cases (labels of ``runs`` and ``curves``):
 
@@ -54,8 +54,8 @@ from femdem_protocol import progress
 from femdem_protocol.scene import parse_scene
 from femdem_protocol.scene.dotted import set_dotted
 
-from .run_record import write_study_json
-from .runner import execute
+from femdem_macro.run_record import write_study_json
+from femdem_macro.runner import execute
 
 __all__ = ["reproduce_biaxial", "scene_variant", "compare_curves", "compare_platens", "platen_checks", "continuity",
            "plot_biaxial"]
@@ -398,7 +398,7 @@ def _initial_snapshot(out: Path) -> bytes | None:
     from femdem_protocol.keys import snapshot_key
     from femdem_protocol.store import open_store
 
-    from .rve_setup import run_id_of
+    from femdem_macro.rve_setup import run_id_of
 
     if not (out / "store").exists():
         return None
@@ -443,7 +443,7 @@ def plot_biaxial(curves: dict[str, dict], fig_dir: Path, stem: str = "biaxial") 
 
 
 def reproduce_biaxial(quick: bool = False, out_root: Path | None = None, workers: int = 2,
-                      figures_dir: Path | None = None, results_dir: Path = Path("bench/results"),
+                      figures_dir: Path | None = None, results_dir: Path | None = None,
                       reuse: bool = False, only: tuple[str, ...] | None = None,
                       cost_variants: bool = True) -> dict[str, Any] | None:
     """Run the three cases, the FEMxDEM-settings runs and (full) the cost variants; returns the
@@ -543,10 +543,11 @@ def reproduce_biaxial(quick: bool = False, out_root: Path | None = None, workers
              "speed_femxdem_settings_s_per_step": speed["wall_time_per_step_s_median"], "cost_per_step": cost,
              "job_cpu_ms": job_ms, "cost_model": _cost_model(runs, job_ms),
              "checks": checks}
+    results_dir = Path(results_dir or out_root)
     results_dir.mkdir(parents=True, exist_ok=True)
     path = results_dir / f"biaxial-{date}{'-quick' if quick else ''}.json"
     write_study_json(path, study)
-    fig_dir = figures_dir or (out_root / "figures" if quick else Path("docs/figures"))
+    fig_dir = Path(figures_dir or out_root / "figures")
     figs = plot_biaxial({k: curves[k] for k in (*CASES, DEM_ZERO_SHEAR_STRAIN)}, fig_dir)
     if quick:
         figs += plot_biaxial({k: curves[k] for k in PLATENS}, fig_dir, stem="biaxial-platens")

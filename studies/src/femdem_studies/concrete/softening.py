@@ -16,16 +16,18 @@ Lateral strain control (:func:`lateral_study`, ``--lateral``): the compression t
 driven by a servo on the specimen's lateral strain (``run_uniaxial(control="lateral")``, the laboratory's
 circumferential-strain control of a brittle post-peak) against the velocity-controlled one, same specimen.
 
-Regenerate (figure ``docs/figures/concrete-softening.png``, results
-``bench/results/concrete-softening-<d_min in mm>mm-<date>.json``; with ``--moments``
-``docs/figures/concrete-moments.png`` and ``bench/results/concrete-moments-<d_min>mm-<date>.json``)::
+Run (figure ``<figures>/concrete-softening.png``, results
+``<results>/concrete-softening-<d_min in mm>mm-<date>.json``; with ``--moments``
+``<figures>/concrete-moments.png`` and ``<results>/concrete-moments-<d_min>mm-<date>.json``; the folders
+are ``out/concrete`` and ``out/concrete/figures``, ``--out DIR``: ``DIR`` and ``DIR/figures``, ``--docs``:
+``bench/results`` and ``docs/figures``, see :func:`femdem_studies.paths.output_dirs`)::
 
-    .venv/bin/python -m femdem_macro.concrete_softening [--d-min 0.004] [--ratios none,1,3,10,30]
-    .venv/bin/python -m femdem_macro.concrete_softening --moments none,0.5:0.5,1:1 [--d-min 0.004]
-    .venv/bin/python -m femdem_macro.concrete_softening --lateral --ratios none,10 [--d-min 0.004]
+    .venv/bin/python -m femdem_studies.concrete.softening [--d-min 0.004] [--ratios none,1,3,10,30] [--docs]
+    .venv/bin/python -m femdem_studies.concrete.softening --moments none,0.5:0.5,1:1 [--d-min 0.004]
+    .venv/bin/python -m femdem_studies.concrete.softening --lateral --ratios none,10 [--d-min 0.004]
 
-(``--lateral``: figure ``docs/figures/concrete-lateral-control.png``, results
-``bench/results/concrete-lateral-<d_min>mm-<date>.json``)
+(``--lateral``: figure ``<figures>/concrete-lateral-control.png``, results
+``<results>/concrete-lateral-<d_min>mm-<date>.json``)
 
 (the softening study is also part of the full ``femdem reproduce concrete``).
 """
@@ -38,7 +40,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .run_record import write_study_json
+from femdem_macro.run_record import write_study_json
+from femdem_rve.params import DemParams
+from femdem_rve.specimen import run_uniaxial
+
+from ..paths import output_dirs
+from .cases import BASE, COMP, GAMMA, SIZE, STRESS_SCALE, after_peak, prepared_specimen, public_fields, uniaxial_case
+from .plots import plot_softening, pyplot, save_figure
 
 __all__ = ["RATIOS", "MOMENTS", "SIZE", "LATERAL", "curve_energetics", "lateral_case", "lateral_study",
            "lateral_table", "main", "markdown_table", "moments_study", "post_peak_branch", "softening_study",
@@ -46,7 +54,6 @@ __all__ = ["RATIOS", "MOMENTS", "SIZE", "LATERAL", "curve_energetics", "lateral_
 
 RATIOS = (None, 1.0, 3.0, 10.0, 30.0)
 MOMENTS = (None, (1.0, 0.2), (0.5, 0.5), (1.0, 0.5), (2.0, 0.5), (0.5, 1.0), (1.0, 1.0), (2.0, 1.0))  # (β, η); None: off
-SIZE = {"compression": (0.10, 0.10), "tension": (0.06, 0.15)}   # loaded width, height [m]
 # servo of the lateral-control runs: target lateral strain rate [1/s] (platen about 1.1 mm/s before the
 # peak at d_min = 4 mm), error at which the forward speed saturates [-], forward / backward speed limits
 # [m/s], steps between servo updates, final target lateral strain [-]
@@ -89,15 +96,12 @@ def curve_energetics(res, mode: str) -> dict:
 def variant_study(variants, d_min: float = 4e-3, velocity: float = 2.5e-3, seed: int = 1,
                   figure: Path | None = None, title: str = "") -> dict:
     """Compression (square, c = 2.5, t = 1.25 MPa) and tension (dog-bone, c = 1.0, t = 0.5 MPa) for each
-    variant ``(label, kwargs)`` (``kwargs`` for :func:`femdem_macro.reproduce_concrete.uniaxial_case`:
+    variant ``(label, kwargs)`` (``kwargs`` for :func:`femdem_studies.concrete.cases.uniaxial_case`:
     ``softening`` and/or DemParams overrides); each case as ``uniaxial_case`` (run to 0.1 of the peak) plus
     ``label``, ``branch`` (:func:`post_peak_branch`), ``platen_work`` = width·height·∫σ dε [J/m],
     ``kinetic_max`` [J/m], ``broken_total`` and ``damaged_intact`` (bonds softened but not removed at the
     end).  Returns ``{"compression": [...], "tension": [...], "ratio": [f_t / f_c per variant], ...}``;
     writes the figure (curves of both tests) when ``figure`` is given."""
-    from .concrete_plots import plot_softening
-    from .reproduce_concrete import _strip, uniaxial_case
-
     t0 = time.perf_counter()
     out: dict = {"d_min": d_min, "velocity": velocity, "seed": seed, "labels": [lab for lab, _ in variants]}
     curves: dict = {}
@@ -113,7 +117,7 @@ def variant_study(variants, d_min: float = 4e-3, velocity: float = 2.5e-3, seed:
             c["damaged_intact"] = (int(np.sum((res.bond_kappa > 1.0) & res.alive))
                                    if res.bond_kappa is not None else 0)
             curves[mode].append((f"{label}: {c['peak_stress'] / 1e6:.2f} MPa", res.strain, res.stress))
-            out[mode].append(_strip(c))
+            out[mode].append(public_fields(c))
     out["ratio"] = [t["peak_stress"] / c["peak_stress"] for c, t in zip(out["compression"], out["tension"])]
     out["total_s"] = time.perf_counter() - t0
     if figure is not None:
@@ -160,13 +164,9 @@ def lateral_case(d_min: float = 4e-3, softening: float | None = None, seed: int 
     Returns the peak [Pa], strain at peak [-], :func:`curve_energetics`, ``snap_back`` = (axial strain at
     the peak - the smallest one after it) [-], ``tracking`` = the largest |lateral strain - target| before
     the peak [-], ``lateral_at_peak`` [-], ``steps``, ``run_s`` [s] (wall) and, under ``"_res"``, the result."""
-    from femdem_rve.params import DemParams
-    from femdem_rve.specimen import run_uniaxial
-
-    from .reproduce_concrete import BASE, COMP, GAMMA, STRESS_SCALE, _specimen
 
     kw = {**LATERAL, **servo}
-    spec = _specimen(True, d_min, 16e-3, GAMMA, seed)
+    spec = prepared_specimen(True, d_min, 16e-3, GAMMA, seed)
     t0 = time.perf_counter()
     res = run_uniaxial(spec, DemParams(**BASE, **COMP), mode="compression", clamp_depth=0.015, stop_fraction=0.1,
                        stress_scale=STRESS_SCALE, softening=softening, control="lateral", n_records=n_records, **kw)
@@ -184,11 +184,9 @@ def lateral_case(d_min: float = 4e-3, softening: float | None = None, seed: int 
 
 def lateral_study(d_min: float = 4e-3, ratios=(None,), seed: int = 1, figure: Path | None = None, **servo) -> dict:
     """For each bond law in ``ratios`` (None = brittle): the velocity-controlled compression at
-    ``LATERAL["velocity"]`` (:func:`femdem_macro.reproduce_concrete.uniaxial_case`, 0.1 of the peak) and the
+    ``LATERAL["velocity"]`` (:func:`femdem_studies.concrete.cases.uniaxial_case`, 0.1 of the peak) and the
     lateral-controlled one (:func:`lateral_case`); ``{"cases": [{"softening", "velocity": {...}, "lateral":
     {...}}], ...}``; the figure (stress against axial and against lateral strain) when ``figure`` is given."""
-    from .reproduce_concrete import _strip, uniaxial_case
-
     t0 = time.perf_counter()
     out: dict = {"d_min": d_min, "seed": seed, "servo": {**LATERAL, **servo}, "cases": []}
     curves = []
@@ -198,32 +196,19 @@ def lateral_study(d_min: float = 4e-3, ratios=(None,), seed: int = 1, figure: Pa
         vel.update(curve_energetics(vel["_res"], "compression"))
         lat = lateral_case(d_min, r, seed, **servo)
         for q in (vel, lat):
-            q.update(_after_peak(q["_res"]))
+            q.update(after_peak(q["_res"]))
         name = "brittle" if r is None else f"r = {r:g}"
         curves.append((name, vel["_res"], lat["_res"]))
-        out["cases"].append({"softening": r, "velocity": _strip(vel), "lateral": _strip(lat)})
+        out["cases"].append({"softening": r, "velocity": public_fields(vel), "lateral": public_fields(lat)})
     out["total_s"] = time.perf_counter() - t0
     if figure is not None:
         out["figure"] = str(_plot_lateral(curves, Path(figure), f"lateral strain control, d_min = {d_min * 1e3:g} mm"))
     return out
 
 
-def _after_peak(res) -> dict:
-    """Record-density-free measures of the post-peak: ``branch_steps`` = steps from the peak to the first
-    record below 0.3 of it (to the end when never), ``min_after_peak`` = the smallest stress after the
-    peak / peak [-]."""
-    i = int(np.argmax(res.stress))
-    pk = res.stress[i]
-    below = np.nonzero(res.stress[i:] < 0.3 * pk)[0]
-    end = i + int(below[0]) if len(below) else len(res.stress) - 1
-    return {"branch_steps": int(res.step[end] - res.step[i]), "min_after_peak": float(np.min(res.stress[i:]) / pk)}
-
-
 def _plot_lateral(curves, path: Path, title: str) -> Path:
     """Stress against axial strain (left) and against the lateral strain of the lateral runs (right)."""
-    from .concrete_plots import _plt, save_figure
-
-    plt = _plt()
+    plt = pyplot()
     fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
     for k, (name, rv, rl) in enumerate(curves):
         col = f"C{k}"
@@ -293,7 +278,7 @@ def _parse_moments(text: str) -> list:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m femdem_macro.concrete_softening", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m femdem_studies.concrete.softening", description=__doc__.split("\n")[0])
     ap.add_argument("--d-min", type=float, default=4e-3, help="smallest diameter [m] (default 0.004)")
     ap.add_argument("--velocity", type=float, default=2.5e-3, help="platen velocity [m/s] (default 0.0025)")
     ap.add_argument("--ratios", type=str, default="none,1,3,10,30", help="softening ratios, 'none' = brittle")
@@ -304,10 +289,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--lateral", action="store_true",
                     help="lateral strain control study instead (compression, the bond laws of --ratios, default brittle)")
     ap.add_argument("--figure", type=Path, default=None,
-                    help="figure (default docs/figures/concrete-{softening,moments}[-r<r>][-<d_min>mm][-v<v>mmps].png)")
+                    help="figure (default <figures>/concrete-{softening,moments}[-r<r>][-<d_min>mm][-v<v>mmps].png)")
     ap.add_argument("--seed", type=int, default=1, help="specimen seed (default 1)")
-    ap.add_argument("--results-dir", type=Path, default=Path("bench/results"))
+    ap.add_argument("--out", type=Path, default=None, help="folder of the results and figures/ (default out/concrete)")
+    ap.add_argument("--docs", action="store_true", help="regenerate the documentation: bench/results and docs/figures")
+    ap.add_argument("--results-dir", type=Path, default=None, help="results folder (default: from --out / --docs)")
     a = ap.parse_args(argv)
+    try:
+        dirs = output_dirs("concrete", a.out, a.docs)
+    except (ValueError, FileNotFoundError) as exc:
+        ap.error(str(exc))
+    a.results_dir = a.results_dir or dirs.results
     if not a.d_min > 0:
         ap.error(f"--d-min: must be > 0, got {a.d_min}")
     if not a.velocity > 0:
@@ -321,7 +313,7 @@ def main(argv: list[str] | None = None) -> int:
         except ValueError:
             ap.error(f"--ratios: comma-separated numbers or 'none', got {a.ratios!r}")
         sfx = ("" if a.d_min == 4e-3 else f"-{a.d_min * 1e3:g}mm") + ("" if a.seed == 1 else f"-seed{a.seed}")
-        study = lateral_study(a.d_min, ratios, a.seed, a.figure or Path(f"docs/figures/concrete-lateral-control{sfx}.png"))
+        study = lateral_study(a.d_min, ratios, a.seed, a.figure or dirs.figures / f"concrete-lateral-control{sfx}.png")
         a.results_dir.mkdir(parents=True, exist_ok=True)
         day = _dt.datetime.now(_dt.UTC).date().isoformat()
         path = a.results_dir / f"concrete-lateral-{a.d_min * 1e3:g}mm{'' if a.seed == 1 else f'-seed{a.seed}'}-{day}.json"
@@ -334,7 +326,7 @@ def main(argv: list[str] | None = None) -> int:
                                                                     f"-v{a.velocity * 1e3:g}mmps")
     suffix += "" if a.seed == 1 else f"-seed{a.seed}"
     soft = "" if a.moments is None or a.softening is None else f"-r{a.softening:g}"
-    figure = a.figure or Path(f"docs/figures/concrete-{kind}{soft}{suffix}.png")
+    figure = a.figure or dirs.figures / f"concrete-{kind}{soft}{suffix}.png"
     if a.moments is None:
         try:
             ratios = [None if q.strip().lower() == "none" else float(q) for q in a.ratios.split(",")]

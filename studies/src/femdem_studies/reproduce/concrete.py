@@ -1,7 +1,8 @@
 """``femdem reproduce concrete``: the paper's §4 studies on bounded DEM specimens.
 
-Studies (each a list of uniaxial runs, results to ``bench/results/concrete-<date>.json`` and
-figures to ``docs/figures/concrete-*.png``):
+Studies (each a list of uniaxial runs, results to ``<results_dir>/concrete-<date>[-quick].json`` and
+figures to ``<figures_dir>/concrete-*.png``: under ``out/`` unless the caller says otherwise;
+``femdem reproduce concrete --docs`` regenerates ``bench/results`` and ``docs/figures``):
 
 * baseline: compression of the 10 x 10 cm square (c = 2.5, t = 1.25 MPa) and tension of the
   dog-bone (c = 1.0, t = 0.5 MPa), plus tension with the compression parameters (strength ratio);
@@ -10,99 +11,31 @@ figures to ``docs/figures/concrete-*.png``):
 * velocity (Fig. 7): platen velocity 250 mm/s down to 0.0025 mm/s (the paper's 0.0025-25 mm/s and one
   decade above), compression and tension, dynamic mode, on a reduced grading (d_min = 4 mm) because
   the step count grows as 1 / velocity, with the inertial number of each run;
-* seed ensemble: every grading over seeds 1-8 at 25 mm/s (:mod:`femdem_macro.concrete_ensemble`); the
+* seed ensemble: every grading over seeds 1-8 at 25 mm/s (:mod:`femdem_studies.concrete.ensemble`); the
   issue's criteria (strength, f_t/f_c) are judged on its means;
 * interaction factor (full run only): gamma = 1 ... 1.8 on the dense packing, unscaled stresses;
 * sensitivity: each contact parameter changed alone, compression peak (d_min = 2 mm);
 * bond softening (full run only): quasi-static (2.5 mm/s) compression and tension, brittle bonds and
-  softening ratios :data:`femdem_macro.concrete_softening.RATIOS` (d_min = 4 mm), post-peak branch;
+  softening ratios :data:`femdem_studies.concrete.softening.RATIOS` (d_min = 4 mm), post-peak branch;
 * contact moments (full run only): the same with rolling resistance (β, η) in
-  :data:`femdem_macro.concrete_softening.MOMENTS` (d_min = 4 mm).
+  :data:`femdem_studies.concrete.softening.MOMENTS` (d_min = 4 mm).
 
 ``quick=True`` shrinks every study (d_min >= 2 mm, fewer velocities) to run in about a minute.
 """
 from __future__ import annotations
 
-import dataclasses
 import datetime as _dt
 import time
 from pathlib import Path
 
-from femdem_protocol import progress
+from femdem_macro.run_record import write_study_json
 
-from .run_record import write_study_json
+from ..concrete.cases import BASE, COMP, GAMMA, STRESS_SCALE, public_fields, uniaxial_case
+from ..concrete.ensemble import ensemble_table, seed_ensemble
+from ..concrete.plots import plot_curves, plot_fracture, plot_strength_velocity
+from ..concrete.softening import MOMENTS, RATIOS, markdown_table, moments_study, softening_study
 
-__all__ = ["reproduce_concrete", "headline", "uniaxial_case", "case_count", "markdown_tables", "BASE"]
-
-BASE = dict(E=380e9, ks_kn=0.2, friction_deg=30.0, density=2600.0, viscous_zeta=0.2, dt_safety=0.2,
-            bonds=True, viscous=True, dynamic=True)
-COMP = dict(cohesion_Pa=2.5e6, tensile_Pa=1.25e6)
-TENS = dict(cohesion_Pa=1.0e6, tensile_Pa=0.5e6)
-GAMMA = 1.05         # bonds on the contacts of the dense packing (and gaps below 5 % of R1 + R2)
-STRESS_SCALE = 7.2   # calibrated: compressive strength about 15 MPa (see docs/validation.md)
-_SPECIMENS: dict = {}
-
-
-def _specimen(comp: bool, d_min: float, d_max: float, gamma: float, seed: int):
-    """Prepared specimen, cached in-process (the dense compaction is the costly part)."""
-    from femdem_rve.specimen import dog_bone_polygon, prepare_specimen, square_polygon
-
-    key = (comp, d_min, d_max, gamma, seed)
-    if key not in _SPECIMENS:
-        poly, width = (square_polygon(0.10), 0.10) if comp else (dog_bone_polygon(), 0.06)
-        _SPECIMENS[key] = prepare_specimen(poly, d_min, d_max, 0.55, gamma, seed, width)
-    return _SPECIMENS[key]
-
-
-def uniaxial_case(mode: str, d_min: float, velocity: float = 0.025, seed: int = 1, gamma: float = GAMMA,
-                  d_max: float = 16e-3, keep: bool = False, stress_scale: float = STRESS_SCALE,
-                  softening: float | None = None, stop_fraction: float | None = 0.5, n_records: int | None = None,
-                  **overrides) -> dict:
-    """One uniaxial test (square in compression, dog-bone in tension); returns the summary
-    (peak [Pa], strain at peak [-], crack orientation, run time [s], the inertial number
-    ``I = (v / H) d50 sqrt(rho / peak)`` [-] and the wave transits before the peak
-    ``strain_at_peak sqrt(E_sec / rho) / v`` [-]) and, with ``keep``, the curve and the final
-    arrays under ``"_res"`` / ``"_spec"``.  ``softening``: bond softening ratio (None: brittle bonds,
-    :func:`femdem_rve.specimen.run_uniaxial`); ``stop_fraction``: stop once the stress fell below this
-    fraction of the peak after it (None: run to the final strain); ``n_records``: curve records (None:
-    ``run_uniaxial``'s default); ``overrides``: DemParams fields."""
-    import math
-
-    from femdem_rve.params import DemParams
-    from femdem_rve.specimen import broken_bond_orientation, broken_by, failure_step, run_uniaxial
-
-    from .run_specimen import curve_summary
-
-    comp = mode == "compression"
-    kw = {**BASE, **(COMP if comp else TENS), **overrides}
-    params = DemParams(**kw)
-    spec = _specimen(comp, d_min, d_max, gamma, seed)
-    t0 = time.perf_counter()
-    res = run_uniaxial(spec, params, mode=mode, velocity=velocity, final_strain=0.01 if comp else 0.002,
-                       clamp_depth=0.015 if comp else 0.02, stop_fraction=stop_fraction, stress_scale=stress_scale,
-                       softening=softening, **({} if n_records is None else {"n_records": n_records}))
-    out = curve_summary(res.strain, res.stress, res.kinetic, not comp)
-    k = failure_step(res)
-    height = 0.10 if comp else 0.15
-    rho = params.density * stress_scale
-    pk, ep = max(out["peak_stress"], 1e-30), max(out["strain_at_peak"], 1e-30)
-    out.update(mode=mode, d_min=d_min, d_max=d_max, velocity=velocity, seed=seed, gamma=gamma, softening=softening,
-               stress_scale=stress_scale, n=spec.info["n"], bonds=spec.info["bonds"],
-               d50_mass=spec.info["d50_mass"], d50_number=spec.info["d50_number"],
-               specimen={k2: spec.info.get(k2) for k2 in ("area_fraction_final", "bond_coordination", "growth",
-                                                       "rattlers", "removed_unbonded", "d_min_final",
-                                                       "d_max_final", "prepare_s", "compaction_steps")},
-               inertial_number=velocity / height * spec.info["d50_mass"] * math.sqrt(rho / pk),
-               transits_to_peak=ep * math.sqrt(pk / ep / rho) / velocity,
-               steps=res.steps, dt=res.dt,
-               run_s=time.perf_counter() - t0, crack=broken_bond_orientation(spec.x, spec.bonds, broken_by(res, k)),
-               params={k2: v for k2, v in dataclasses.asdict(params).items()
-                       if k2 in ("E", "ks_kn", "friction_deg", "cohesion_Pa", "tensile_Pa", "viscous_zeta")})
-    if keep:
-        out["_res"], out["_spec"], out["_at_fail"] = res, spec, broken_by(res, k)
-    progress.advance(info=f"{mode}, d_min = {d_min * 1e3:g} mm, v = {velocity:g} m/s, seed {seed}", steps=res.steps)
-    return out
-
+__all__ = ["reproduce_concrete", "headline", "case_count", "markdown_tables"]
 
 # platen velocities [m/s]: the paper's range 0.0025-25 mm/s and one decade above. The step count grows
 # as 1 / v: the slowest compression run alone is about 160 M DEM steps (half an hour on a free core,
@@ -122,31 +55,23 @@ def case_count(quick: bool) -> int:
     quick, 3·8·3 full), and (full run only)
     the interaction-factor study 3·len(GAMMAS), the softening study 2·len(RATIOS) and the contact-moment
     study 2·len(MOMENTS) (the progress bar's total)."""
-    from .concrete_softening import MOMENTS, RATIOS
-
     vel = VELOCITIES_QUICK if quick else VELOCITIES
     n_ens = 3 * (len(ENSEMBLE_SEEDS_QUICK) * len(ENSEMBLE_D_MIN_QUICK) if quick else len(ENSEMBLE_SEEDS) * 3)
     return (3 + 2 * (2 if quick else 3) + len(vel["compression"]) + len(vel["tension"]) + 9 + n_ens
             + (0 if quick else 3 * len(GAMMAS) + 2 * len(RATIOS) + 2 * len(MOMENTS)))
 
 
-def _strip(d: dict) -> dict:
-    return {k: v for k, v in d.items() if not k.startswith("_")}
-
-
 def reproduce_concrete(quick: bool = False, out_dir: Path | str | None = None, figures_dir: Path | None = None,
-                       results_dir: Path = Path("bench/results")) -> dict:
-    """Run the studies (paths relative to the working directory, the repository root).
+                       results_dir: Path | None = None) -> dict:
+    """Run the studies (relative paths from the working directory).
 
-    Writes ``results_dir/concrete-<date>[-quick].json`` and the figures to ``figures_dir``
-    (default ``docs/figures`` for the full run, ``out_dir/figures`` for a quick one;
-    ``out_dir`` defaults to ``out/reproduce-concrete[-quick]``).  Returns the study with
-    ``results`` (JSON path), ``figures`` (paths) and ``ok``.
+    Writes ``results_dir/concrete-<date>[-quick].json`` (default ``out_dir``) and the figures to
+    ``figures_dir`` (default ``out_dir/figures``); ``out_dir`` defaults to
+    ``out/reproduce-concrete[-quick]``.  Returns the study with ``results`` (JSON path), ``figures``
+    (paths) and ``ok``.
     """
-    from .concrete_plots import plot_curves, plot_fracture, plot_strength_velocity
-
     out_dir = Path(out_dir or Path("out") / ("reproduce-concrete" + ("-quick" if quick else "")))
-    figs = Path(figures_dir or (out_dir / "figures" if quick else Path("docs/figures")))
+    figs = Path(figures_dir or out_dir / "figures")
     t0 = time.perf_counter()
     dmin_base = 2e-3 if quick else 0.5e-3
     doc: dict = {"format": "femdem-concrete/1", "quick": quick, "gamma": GAMMA, "stress_scale": STRESS_SCALE,
@@ -155,7 +80,7 @@ def reproduce_concrete(quick: bool = False, out_dir: Path | str | None = None, f
     comp = uniaxial_case("compression", dmin_base, keep=True)
     tens = uniaxial_case("tension", dmin_base, keep=True)
     tens_same = uniaxial_case("tension", dmin_base, **COMP)
-    doc["baseline"] = {"compression": _strip(comp), "tension": _strip(tens), "tension_comp_params": _strip(tens_same),
+    doc["baseline"] = {"compression": public_fields(comp), "tension": public_fields(tens), "tension_comp_params": public_fields(tens_same),
                        "ratio_tension_params": tens["peak_stress"] / comp["peak_stress"],
                        "ratio_same_params": tens_same["peak_stress"] / comp["peak_stress"]}
     for case, name in ((comp, "compression"), (tens, "tension")):
@@ -176,7 +101,7 @@ def reproduce_concrete(quick: bool = False, out_dir: Path | str | None = None, f
             c = uniaxial_case(mode, dm, keep=True)
             curves.append((f"d_min={dm * 1e3:g} mm, d50={c['d50_mass'] * 1e3:.1f} mm", c["_res"].strain,
                            c["_res"].stress))
-            grading[mode].append(_strip(c))
+            grading[mode].append(public_fields(c))
         plot_curves(curves, figs / f"concrete-grading-{mode}.png", f"grading, {mode}", tension=mode == "tension")
     doc["grading"] = grading
     # velocity (Fig. 7), reduced grading
@@ -188,7 +113,7 @@ def reproduce_concrete(quick: bool = False, out_dir: Path | str | None = None, f
         for v in vels_by_mode[mode]:
             c = uniaxial_case(mode, dm_v, velocity=v, keep=True)
             curves.append((f"v = {v * 1e3:g} mm/s", c["_res"].strain, c["_res"].stress))
-            velocity[mode].append(_strip(c))
+            velocity[mode].append(public_fields(c))
         plot_curves(curves, figs / f"concrete-velocity-{mode}.png", f"loading velocity, {mode}",
                     tension=mode == "tension")
     doc["velocity"] = velocity
@@ -199,7 +124,7 @@ def reproduce_concrete(quick: bool = False, out_dir: Path | str | None = None, f
     ref = uniaxial_case("compression", dm_s)
     changes = [("E", 190e9), ("E", 760e9), ("ks_kn", 0.1), ("ks_kn", 0.4), ("cohesion_Pa", 5.0e6),
                ("tensile_Pa", 2.5e6), ("friction_deg", 15.0), ("friction_deg", 45.0)]
-    sens = {"d_min": dm_s, "reference": _strip(ref), "rows": []}
+    sens = {"d_min": dm_s, "reference": public_fields(ref), "rows": []}
     for name, val in changes:
         c = uniaxial_case("compression", dm_s, **{name: val})
         sens["rows"].append({"param": name, "value": val, "peak_stress": c["peak_stress"],
@@ -208,8 +133,6 @@ def reproduce_concrete(quick: bool = False, out_dir: Path | str | None = None, f
     doc["sensitivity"] = sens
     # seed ensemble (the trends above are single-seed, one realization each): every grading (4 mm quick)
     # over seeds 1-8 (1-3 quick) at the baseline velocity; the issue's criteria are judged on its means
-    from .concrete_ensemble import seed_ensemble
-
     doc["scatter"] = seed_ensemble(ENSEMBLE_D_MIN_QUICK if quick else dmins, ENSEMBLE_SEEDS_QUICK if quick
                                    else ENSEMBLE_SEEDS)
     # interaction factor on the dense packing, unscaled stresses (full run only): what gamma would
@@ -227,12 +150,10 @@ def reproduce_concrete(quick: bool = False, out_dir: Path | str | None = None, f
                          "ratio_same_params": ts["peak_stress"] / c["peak_stress"],
                          "nx2_compression": c["crack"]["nx2_broken"], "nx2_tension": t["crack"]["nx2_broken"]})
         doc["gamma_study"] = {"d_min": 2e-3, "stress_scale": 1.0, "rows": rows}
-        from .concrete_softening import moments_study, softening_study
-
         doc["softening"] = softening_study(figure=figs / "concrete-softening.png")
         doc["moments"] = moments_study(figure=figs / "concrete-moments.png")
     doc["total_s"] = time.perf_counter() - t0
-    res_dir = Path(results_dir)
+    res_dir = Path(results_dir or out_dir)
     res_dir.mkdir(parents=True, exist_ok=True)
     path = res_dir / f"concrete-{_dt.datetime.now(_dt.timezone.utc).date().isoformat()}{'-quick' if quick else ''}.json"
     write_study_json(path, doc)
@@ -260,43 +181,6 @@ def headline(doc: dict) -> str:
 def _row(c: dict) -> str:
     return (f"| {c['peak_stress'] / 1e6:.2f} | {c['strain_at_peak'] * 1e3:.3f} | {c['crack']['nx2_broken']:.2f} "
             f"({c['crack']['nx2_all']:.2f}) | {c['n']} | {c['steps']} | {c['run_s']:.1f} |")
-
-
-def _ensemble_table(sc: dict) -> list[str]:
-    """Markdown lines of the seed ensemble (:func:`femdem_macro.concrete_ensemble.seed_ensemble`; the
-    three-seed ``scatter`` of results files before 2026-12-19 as it was)."""
-    if "rows" not in sc:
-        out = [f"**Seed scatter** (d_min = {sc['d_min'] * 1e3:g} mm, seeds 1-3)", "",
-               "| test | peaks [MPa] | mean ± std [MPa] | ⟨n_x²⟩ broken |", "|---|---|---|---|"]
-        for m in ("compression", "tension", "tension_comp_params"):
-            out.append(f"| {m} | {', '.join(f'{q / 1e6:.2f}' for q in sc[m]['peaks'])} | "
-                       f"{sc[m]['mean'] / 1e6:.2f} ± {sc[m]['std'] / 1e6:.2f} | "
-                       f"{', '.join(f'{q:.2f}' for q in sc[m]['nx2_broken'])} |")
-        return out + ["", "f_t/f_c per seed: same parameters " + ", ".join(f"{q:.3f}" for q in sc["ratio_same_params"])
-                      + "; paper's sets " + ", ".join(f"{q:.3f}" for q in sc["ratio_tension_params"])]
-    seeds = sc["seeds"]
-    out = [f"**Seed ensemble** (seeds {seeds[0]}–{seeds[-1]}, {sc['velocity'] * 1e3:g} mm/s; mean ± sample std, "
-           "(min–max); f_t/f_c = ratio of the means ± its standard error)", "",
-           "| d_min [mm] | d50 by mass [mm] | f_c [MPa] | strain at peak [‰] | f_t c=1.0 [MPa] | f_t c=2.5 [MPa] | "
-           "f_t/f_c paper's sets | f_t/f_c same | ⟨n_x²⟩ broken comp. / tens. | post-peak < 0.5 peak |",
-           "|---|---|---|---|---|---|---|---|---|---|"]
-
-    def ms(st: dict, scale: float = 1e-6, f: str = ".2f") -> str:
-        return (f"{st['mean'] * scale:{f}} ± {st['std'] * scale:{f}} ({st['min'] * scale:{f}}–"
-                f"{st['max'] * scale:{f}})")
-
-    for r in sc["rows"]:
-        c, t, ts = r["compression"], r["tension"], r["tension_comp_params"]
-        reached = sum(q < 0.5 for k in (c, t) for q in k["final_over_peak"])
-        out.append(f"| {r['d_min'] * 1e3:g} | {c['d50_mass']['mean'] * 1e3:.2f} | {ms(c['peak'])} | "
-                   f"{c['strain_at_peak']['mean'] * 1e3:.2f} ± {c['strain_at_peak']['std'] * 1e3:.2f} | "
-                   f"{ms(t['peak'])} | {ms(ts['peak'])} | "
-                   f"{r['ratio_tension_params']['value']:.3f} ± {r['ratio_tension_params']['sem']:.3f} | "
-                   f"{r['ratio_same_params']['value']:.3f} ± {r['ratio_same_params']['sem']:.3f} | "
-                   f"{c['nx2_broken']['mean']:.2f} / {t['nx2_broken']['mean']:.2f} | "
-                   f"{reached}/{len(c['final_over_peak']) + len(t['final_over_peak'])}"
-                   + ("" if c["finite"] and t["finite"] else ", NOT FINITE") + " |")
-    return out
 
 
 def markdown_tables(doc: dict) -> str:
@@ -339,7 +223,7 @@ def markdown_tables(doc: dict) -> str:
         out.append(f"| {r['param']} | {r['value']:g} | {r['peak_stress'] / 1e6:.2f} | {r['peak_ratio']:.2f} | "
                    f"{r['strain_at_peak'] * 1e3:.3f} |")
     if "scatter" in doc:
-        out += ["", *_ensemble_table(doc["scatter"])]
+        out += ["", *ensemble_table(doc["scatter"])]
     if "gamma_study" in doc:
         gs = doc["gamma_study"]
         out += ["", f"**Interaction factor γ** (dense packing, d_min = {gs['d_min'] * 1e3:g} mm, unscaled stresses: "
@@ -353,8 +237,6 @@ def markdown_tables(doc: dict) -> str:
                        f"{r['ratio_same_params']:.3f} | {r['nx2_compression']:.2f} / {r['nx2_tension']:.2f} |")
     for key, title, bonds in (("softening", "Bond softening", ""), ("moments", "Contact moments", "brittle bonds, ")):
         if key in doc:
-            from .concrete_softening import markdown_table
-
             st = doc[key]
             out += ["", f"**{title}** (d_min = {st['d_min'] * 1e3:g} mm, {st['velocity'] * 1e3:g} mm/s, {bonds}run "
                     "to 0.1 of the peak)", "", markdown_table(st)]

@@ -1,15 +1,17 @@
 """``femdem bench accuracy``: what accuracy costs in time (issue 8).
 
-Every setting of :func:`femdem_macro.accuracy.plan.study_plan` is run once through
+Every setting of :func:`femdem_studies.accuracy.plan.study_plan` is run once through
 :func:`femdem_macro.runner.execute` (in this process, ``workers=0``, unless told otherwise: one core,
 no service in the measurement), its curve compared with the case's reference run and its cost
 recorded: wall time, core-seconds (CPU time of this process and of its finished child processes),
 DEM steps, RVE jobs and the run's own cost breakdown (DEM, transport, store, FE, idle). Writes
 
-* ``bench/results/accuracy-<date>.json`` (``accuracy-quick-<date>.json`` for ``--quick``), rewritten
-  after every run so that an interrupted study keeps what ran;
-* the Pareto figure and the generated table: ``docs/figures/accuracy-pareto.png`` and the generated
-  part of ``docs/accuracy.md`` for the full study, ``out/accuracy-quick/`` for ``--quick``.
+* ``<results_dir>/accuracy-<date>.json`` (``accuracy-quick-<date>.json`` for ``--quick``; default
+  ``out/accuracy-<size>``, ``femdem bench accuracy --docs``: ``bench/results``), rewritten after every run
+  so that an interrupted study keeps what ran;
+* the Pareto figure and the generated table: ``accuracy-pareto.png`` and ``accuracy.md`` in
+  ``out/accuracy-<size>``, or with ``docs`` ``docs/figures/accuracy-pareto.png`` and the generated part
+  of ``docs/accuracy.md``.
 
 A run whose folder already holds the measurement of the same scene (same scene hash) is not run
 again (``reuse``), so a study can be continued.
@@ -30,9 +32,12 @@ from typing import Any
 from femdem_protocol.scene import parse_scene, scene_hash
 from femdem_protocol.scene.dotted import set_dotted
 
-from .accuracy.analysis import analyse_case
-from .accuracy.plan import DELETE, Case, Setting, study_plan
-from .run_record import write_json_atomic, write_study_json
+from ..accuracy.analysis import analyse_case
+from ..accuracy.plan import DELETE, Case, Setting, study_plan
+from femdem_macro.run_record import write_study_json
+from femdem_protocol.run_files import write_json_atomic
+
+from ..paths import DOCS_FIGURES
 
 __all__ = ["run_accuracy_bench", "scene_with", "measure"]
 
@@ -42,7 +47,7 @@ MEASUREMENT = "accuracy-run.json"
 
 def scene_with(path: Path, *layers: dict[str, Any], name: str | None = None):
     """The scene at ``path`` with the dotted-key overrides of ``layers`` applied in order (a value
-    :data:`~femdem_macro.accuracy.plan.DELETE` removes the key), validated like any scene."""
+    :data:`~femdem_studies.accuracy.plan.DELETE` removes the key), validated like any scene."""
     data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
     for layer in layers:
         for k, v in layer.items():
@@ -78,8 +83,8 @@ def measure(scene, out_dir: Path, *, workers: int = 0, reuse: bool | str = True,
     """
     import threading
 
-    from .runner import RunCancelled
-    from .runner import execute
+    from femdem_protocol.runs import RunCancelled
+    from femdem_macro.runner import execute
 
     out_dir = Path(out_dir)
     digest = scene_hash(scene)
@@ -151,7 +156,7 @@ def _inertial_number(scene, summary: dict[str, Any]) -> float | None:
 def _warm_up(plan: list[Case], folder: Path, workers: int) -> float:
     """Run a short version of each case's base scene, unmeasured, so that no measurement pays for
     loading (or compiling) the numba kernels; returns its wall time [s]."""
-    from .runner import execute
+    from femdem_macro.runner import execute
 
     t0 = time.perf_counter()
     short = {"loading.axial_strain": 0.001, "material.n_grains": 100, "solver.dem.fixed_steps": 50,
@@ -183,18 +188,19 @@ def _case_json(case: Case) -> dict[str, Any]:
             "reference": None, "runs": []}
 
 
-def run_accuracy_bench(size: str | None = None, *, quick: bool | None = None, out_root: Path | None = None, results_dir: Path = Path("bench/results"),
-                       docs: bool | None = None, workers: int = 0, reuse: bool | str = True, cases: list[str] | None = None,
+def run_accuracy_bench(size: str | None = None, *, quick: bool | None = None, out_root: Path | None = None, results_dir: Path | None = None,
+                       docs: bool = False, workers: int = 0, reuse: bool | str = True, cases: list[str] | None = None,
                        on_progress=None, deadline: float | None = None,
                        max_run_s: float | None = None) -> dict[str, Any]:
-    """Run the study; returns it (also written to ``results_dir``).
+    """Run the study; returns it (also written to ``results_dir``, default ``out_root``).
 
     Parameters
     ----------
     size : 'full', 'quick' or 'tiny' (the test's version); ``quick`` = True/False is the CLI's
         spelling of 'quick'/'full'.
-    docs : write ``docs/figures/accuracy-pareto.png`` and the table of ``docs/accuracy.md``
-        (default: for the full study only; else figure and table go into ``out_root``).
+    out_root : folder of the runs, the figure and the table (default ``out/accuracy-<size>``).
+    docs : write ``docs/figures/accuracy-pareto.png`` and the table of ``docs/accuracy.md`` (paths
+        from the working directory, the repository root) instead of into ``out_root``.
     cases : names of the cases to run (default all).
     deadline : ``time.time()`` after which no new run is started (what did not run is listed
         under ``not_run``).
@@ -204,10 +210,9 @@ def run_accuracy_bench(size: str | None = None, *, quick: bool | None = None, ou
 
     size = size or ("quick" if quick else "full")
     out_root = Path(out_root or Path("out") / f"accuracy-{size}")
-    docs = (size == "full") if docs is None else docs
     date = _dt.date.today().isoformat()
     stem = "accuracy" if size == "full" else f"accuracy-{size}"
-    path = Path(results_dir) / f"{stem}-{date}.json"
+    path = Path(results_dir or out_root) / f"{stem}-{date}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     study: dict[str, Any] = {
         "date": date, "size": size, "command": "femdem bench accuracy" + ("" if size == "full" else f" --{size}"),
@@ -263,12 +268,12 @@ def run_accuracy_bench(size: str | None = None, *, quick: bool | None = None, ou
             write_study_json(path, study)
         analyse_case(cj)
     study.update(ok=not study["not_run"], partial=bool(study["not_run"]), load_after=os.getloadavg(), wall_s=time.perf_counter() - t_start)
-    from .accuracy.figure import plot_pareto
-    from .accuracy.report import write_report
+    from ..accuracy.figure import plot_pareto
+    from ..accuracy.report import write_report
 
-    fig = Path("docs/figures/accuracy-pareto.png") if docs else out_root / "accuracy-pareto.png"
+    fig = DOCS_FIGURES / "accuracy-pareto.png" if docs else out_root / "accuracy-pareto.png"
     study["figure"] = str(plot_pareto(study, fig))
-    doc = Path("docs/accuracy.md") if docs else out_root / "accuracy.md"
+    doc = DOCS_FIGURES.parent / "accuracy.md" if docs else out_root / "accuracy.md"
     study["results"] = str(path)
     study["doc"] = str(write_report(study, doc))
     write_study_json(path, study)

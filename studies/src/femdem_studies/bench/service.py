@@ -2,7 +2,8 @@
 the overhead of ``dem`` jobs as a fraction of their DEM time with its split per stage
 (:func:`stage_ledger`), and the 2-worker speed-up.
 
-Writes ``bench/results/service-<YYYY-MM-DD>.json``. Run::
+Writes ``service-<YYYY-MM-DD>.json`` into the folder it is given (``femdem bench service``: ``out/bench``,
+``--out DIR`` or ``--docs`` for ``bench/results``). Run::
 
     .venv/bin/python bench/service_bench.py [--quick]
 
@@ -33,11 +34,13 @@ from femdem_protocol.messages import Job, Result
 from femdem_protocol.store import open_store
 from femdem_protocol.wire import decode, encode
 
-from .run_record import write_study_json
+from femdem_macro.run_record import write_study_json
+
+from ..paths import DEFAULT_OUT
 
 __all__ = ["run_service_bench"]
 
-ROOT = Path("bench")  # results go to bench/results under the working directory (the repository)
+SCENES = Path("scenes")  # the repository's scenes, from the working directory (the repository root)
 SNAPSHOT_BYTES = 50_000
 WORKER_ARGS = ["--no-warmup", "--prefetch", "64"]
 
@@ -221,7 +224,7 @@ def default_scene():
 def _scene_file(name: str):
     from femdem_protocol.scene.loader import load_scene
 
-    return load_scene(ROOT.parent / "scenes" / name)
+    return load_scene(SCENES / name)
 
 
 def _demo_scene(n_grains: int):
@@ -516,11 +519,11 @@ def _dem_service(scene, label: str, n_gp: int, repeats: int, ab_rounds: int = 0,
 
 
 def run_service_bench(quick: bool = False, out_dir: str | os.PathLike | None = None) -> dict:
-    """Run the service benchmark and write ``service-<date>.json`` into ``out_dir``.
+    """Run the service benchmark and write ``service-<date>.json`` into ``out_dir`` (default ``out/bench``).
 
     Returns the result dictionary (see the module docstring).
     """
-    out_dir = Path(out_dir or ROOT / "results")
+    out_dir = Path(out_dir or DEFAULT_OUT / "bench")
     out_dir.mkdir(parents=True, exist_ok=True)
     n_jobs, repeats, n_lat = (5000, 2, 50) if quick else (20000, 3, 300)
     bar = progress.current()  # phases: 4 throughput configurations, the overheads, the DEM runs

@@ -48,7 +48,8 @@ def case_restart(quick: bool = True) -> dict:
     """Case 10: stop after step 1 of 3 (full: 2 of 4), resume, compare with the uninterrupted run."""
     from femdem_protocol.scene import parse_scene
 
-    from ..runner import RunCancelled, execute
+    from femdem_macro.runner import execute
+    from femdem_protocol.runs import RunCancelled
 
     n, n_steps = (16, 3) if quick else (100, 4)
     k_stop = 1 if quick else 2

@@ -4,7 +4,7 @@ Each case is a function ``case_<name>(quick: bool = True) -> dict`` that runs a 
 DEM engine or of the two-scale driver and returns ``{"case", "checks", "margins", ...}``:
 ``checks`` maps the name of every property that must hold to a bool, ``margins`` the measured
 figures behind them.  ``tests/hard`` asserts the checks at the reduced size (``quick=True``);
-``femdem bench hard`` (:mod:`femdem_macro.bench_hard`) runs them at full size and writes
+``femdem bench hard`` (:mod:`femdem_studies.bench.hard`) runs them at full size and writes
 ``bench/results/hard-<case>.json``.
 
 Modules: common (finite checks, tiny packings, a jittered bonded lattice), tension (cases 4, 5:

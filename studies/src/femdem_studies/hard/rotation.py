@@ -37,7 +37,7 @@ def _program(U):
 
 
 def _bcs(mesh, H):
-    from ..fe import DisplacementBC
+    from femdem_macro.fe import DisplacementBC
 
     tol = 1e-9
     mesh.add_set("boundary", lambda X: (X[:, 0] < tol) | (X[:, 0] > 1 - tol) | (X[:, 1] < tol) | (X[:, 1] > 1 - tol))
@@ -54,7 +54,7 @@ def _work(steps, t_from, t_to):
 
 
 def _run(mesh, mat, H, newton, dt):
-    from ..fe import Problem, SteppingSettings, run
+    from femdem_macro.fe import Problem, SteppingSettings, run
 
     bcs = _bcs(mesh, H)
     nodes = mesh.node_sets["boundary"]
@@ -68,8 +68,8 @@ def _run(mesh, mat, H, newton, dt):
 
 
 def _analytic(quick):
-    from ..fe import NewtonSettings, rectangle
-    from ..materials import NeoHookeCompressible
+    from femdem_macro.fe import NewtonSettings, rectangle
+    from femdem_macro.materials import NeoHookeCompressible
 
     U = np.array([[1.2, 0.05], [0.05, 0.9]])
     mat = NeoHookeCompressible(LAMBDA, MU)
@@ -94,7 +94,7 @@ def _analytic(quick):
 
 
 def _rve(quick):
-    from ..fe import NewtonSettings, rectangle
+    from femdem_macro.fe import NewtonSettings, rectangle
     from .macro_rve import rve_material
 
     p = base_params(max_steps=20_000, strain_per_step=1e-4)

@@ -18,7 +18,7 @@ process (``workers=0``).  Must hold:
   tol = :data:`TOLERANCE`: recomputed here from the stored Gauss-point P of each step (f_int
   assembled again, f_ext the dead pressure load), independently of the driver's own test;
 * the peak lies inside the run and the curve softens after it (q at the end < 0.95 of the peak);
-* the load curve is continuous: :func:`femdem_macro.reproduce_biaxial.continuity` (no |Δq| >
+* the load curve is continuous: :func:`femdem_studies.reproduce.biaxial.continuity` (no |Δq| >
   1.5 E0 Δε1) on the curve interpolated at the nominal step, every :data:`GRID` = 0.2 % of axial
   strain, and no single step drops q by more than :data:`MAX_DROP` of the peak.  The ratio per
   converged step is reported but not checked: after a cut the steps are down to 0.01 % and
@@ -100,8 +100,8 @@ def scene_dict(quick: bool = True, overrides: dict | None = None) -> dict:
 
 def residual_check(scene, steps: list[dict]) -> list[dict]:
     """‖R_f‖ and the force scale max(‖f_int‖, ‖f_ext‖) of every step, from its stored Gauss P."""
-    from ..fe.system import DiscreteSystem
-    from ..scene_problem import build_conditions, build_mesh
+    from femdem_macro.fe.system import DiscreteSystem
+    from femdem_macro.scene_problem import build_conditions, build_mesh
 
     mesh = build_mesh(scene)
     bcs, loads = build_conditions(scene, mesh)
@@ -132,7 +132,7 @@ def run_two_scale_case(scene, out_dir=None, *, prefix: str, **execute_kw) -> dic
     tolerance, every cut attempt with its reason. Returns ``summary, steps, curve, wall_s,
     failed`` (the cut attempts), ``residuals``, ``ratio`` (residual / force scale per step) and
     ``checks``."""
-    from ..runner import execute
+    from femdem_macro.runner import execute
 
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix=prefix) as tmp:
@@ -163,7 +163,7 @@ def case_through_peak(quick: bool = True, overrides: dict | None = None, out_dir
     (``workers=0``: in this process)."""
     from femdem_protocol.scene import parse_scene
 
-    from ..reproduce_biaxial import continuity
+    from ..reproduce.biaxial import continuity
 
     scene = parse_scene(scene_dict(quick, overrides), source="hard through-peak")
     run = run_two_scale_case(scene, out_dir, prefix="femdem-hard-peak-", workers=workers, resume=resume)

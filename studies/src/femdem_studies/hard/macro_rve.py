@@ -16,8 +16,8 @@ def rve_material(state, params, n_gp: int, *, tangent: str = "forward", workdir=
     from femdem_protocol.store import open_store
     from femdem_rve.snapshot import encode
 
-    from ..materials.rve import RveMaterial
-    from ..rve_backends import InProcessBackend
+    from femdem_macro.materials.rve import RveMaterial
+    from femdem_macro.rve_backends import InProcessBackend
 
     with contextlib.ExitStack() as stack:
         if workdir is None:
@@ -40,7 +40,7 @@ def run_rve_square(state, params, strain_x: float, strain_y: float, *, t_end: fl
     ``rtol`` is the Newton residual tolerance: the RVE stress carries relaxation noise of the order
     of ``tol_stress``, so it cannot be much smaller than that.  Returns ``(results, material)`` of :func:`femdem_macro.fe.run`; exceptions propagate.
     """
-    from ..fe import DisplacementBC, NewtonSettings, Problem, SteppingSettings, rectangle, roller, run
+    from femdem_macro.fe import DisplacementBC, NewtonSettings, Problem, SteppingSettings, rectangle, roller, run
 
     mesh = rectangle(1.0, 1.0, 2, 1, "quad4")
     with rve_material(state, params, 8, tangent=tangent, workdir=workdir) as mat:

@@ -1,8 +1,9 @@
 """``femdem bench hard``: the hard cases of issue 9 at full size (``--quick``: the test sizes).
 
-Every case of :mod:`femdem_macro.hard` runs once; its answer (checks and measured margins) is
-written to ``bench/results/hard-<case>.json`` and the figure of the ε sweep to
-``docs/figures/hard-eps-sweep.png``.  ``docs/stability.md`` lists the cases and their margins.
+Every case of :mod:`femdem_studies.hard` runs once; its answer (checks and measured margins) is
+written to ``<out>/hard-<case>.json`` and the figure of the ε sweep to ``<figures>/hard-eps-sweep.png``
+(``femdem bench hard``: ``out/bench`` and ``out/bench/figures``; ``--docs``: ``bench/results`` and
+``docs/figures``).  ``docs/stability.md`` lists the cases and their margins.
 """
 from __future__ import annotations
 
@@ -10,22 +11,22 @@ import time
 from pathlib import Path
 
 from femdem_protocol import progress
-from .hard import CASES
-from .run_record import write_study_json
+from ..hard import CASES
+from femdem_macro.run_record import write_study_json
 
 __all__ = ["run_hard_bench", "CASE_FUNCTIONS"]
 
 
 def _cases():
-    from .hard.eps_sweep import case_eps_sweep
-    from .hard.extremes import case_extremes
-    from .hard.restart import case_restart
-    from .hard.rotation import case_rotation
-    from .hard.unloading import case_unloading
-    from .hard.unloading_macro import case_unloading_macro
-    from .hard.tension import case_avalanche_macro, case_avalanche_rve, case_tension_macro, case_tension_rve
-    from .hard.through_peak import case_through_peak
-    from .hard.timestep import case_timestep
+    from ..hard.eps_sweep import case_eps_sweep
+    from ..hard.extremes import case_extremes
+    from ..hard.restart import case_restart
+    from ..hard.rotation import case_rotation
+    from ..hard.unloading import case_unloading
+    from ..hard.unloading_macro import case_unloading_macro
+    from ..hard.tension import case_avalanche_macro, case_avalanche_rve, case_tension_macro, case_tension_rve
+    from ..hard.through_peak import case_through_peak
+    from ..hard.timestep import case_timestep
 
     return {"tension-rve": case_tension_rve, "tension-macro": case_tension_macro,
             "avalanche-rve": case_avalanche_rve, "avalanche-macro": case_avalanche_macro,
@@ -44,15 +45,14 @@ def run_hard_bench(quick: bool, out_dir, *, figure_dir=None, only=None) -> dict:
     Parameters
     ----------
     quick : the reduced sizes of ``tests/hard`` (else the full sizes).
-    out_dir : folder of the JSON files (``bench/results`` from the CLI).
-    figure_dir : folder of the ε-sweep figure (default ``out_dir/../../docs/figures`` when it exists).
+    out_dir : folder of the JSON files.
+    figure_dir : folder of the ε-sweep figure (default ``out_dir``).
     only : iterable of case names to run (default all).
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    if figure_dir is None:
-        cand = out_dir.resolve().parents[1] / "docs" / "figures"
-        figure_dir = cand if cand.is_dir() else out_dir
+    figure_dir = Path(figure_dir) if figure_dir is not None else out_dir
+    figure_dir.mkdir(parents=True, exist_ok=True)
     funcs = _cases()
     summary: dict = {"quick": bool(quick), "passed": {}, "wall_s": {}}
     for name in (only or CASE_FUNCTIONS):

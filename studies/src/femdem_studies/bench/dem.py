@@ -8,9 +8,9 @@ Compile time excluded (a warm-up run first), median of >= 3 runs from the same s
 Usage::
 
     .venv/bin/python bench/dem_bench.py [--quick] [--out DIR] [--repeats 5]
-    femdem bench dem [--quick]                  # via femdem_rve.bench.bench_cli
+    femdem bench dem [--quick] [--out DIR | --docs]
 
-writes ``bench/results/dem-<YYYY-MM-DD>.json``: a list of rows with ``N``, ``grading``,
+writes ``<out>/dem-<YYYY-MM-DD>.json`` (default ``out/bench``; ``--docs``: ``bench/results``): a list of rows with ``N``, ``grading``,
 ``effects``, ``particle_steps_per_s``, ``contacts_per_particle`` (active contacts / N),
 ``coordination`` (2 x active / N), ``candidates_per_particle``, ``snapshot_bytes``,
 ``steps``, ``runs_s``.
@@ -31,13 +31,15 @@ import numpy as np
 
 from femdem_protocol import progress
 
-from .cell import polar_path
-from .engine import run_steps
-from .packing import prepare_rve
-from .params import DemParams
-from .snapshot import encode
+from femdem_rve.cell import polar_path
+from femdem_rve.engine import run_steps
+from femdem_rve.packing import prepare_rve
+from femdem_rve.params import DemParams
+from femdem_rve.snapshot import encode
 
-__all__ = ["run_dem_bench", "bench_row", "bench_cli", "GRADINGS", "EFFECT_SETS", "BASE", "SHEAR_PER_STEP"]
+from ..paths import DEFAULT_OUT
+
+__all__ = ["run_dem_bench", "bench_row", "row_count", "GRADINGS", "EFFECT_SETS", "BASE", "SHEAR_PER_STEP"]
 
 GRADINGS = {
     "1:4": dict(d_min=4e-3, d_max=16e-3, sieve="uniform"),
@@ -58,6 +60,11 @@ EFFECT_SETS = {
 # contacts under the isochoric shear (1e-6 per step liquefies it within 2 % strain)
 SHEAR_PER_STEP = 1e-8
 BASE = DemParams(E=380e9, ks_kn=0.2, friction_deg=18.0, density=2600.0, dt_safety=0.2)
+
+
+def row_count(quick: bool) -> int:
+    """Rows of :func:`run_dem_bench`: sizes x gradings x effect sets (the progress bar's total)."""
+    return (2 if quick else 3) * len(GRADINGS) * len(EFFECT_SETS)
 
 
 def _steps_for(n: int, quick: bool) -> int:
@@ -107,8 +114,8 @@ def bench_row(state, grading: str, effects: tuple, steps: int, repeats: int) -> 
 def run_dem_bench(quick: bool = False, out_dir: str | os.PathLike | None = None,
                   repeats: int = 5) -> Path:
     """Run the benchmark and write ``dem-<date>.json`` into ``out_dir`` (default
-    ``bench/results``); returns the path.  ``repeats`` (>= 3) timed runs per row, median."""
-    out_dir = Path(out_dir) if out_dir is not None else Path.cwd() / "bench" / "results"
+    ``out/bench``); returns the path.  ``repeats`` (>= 3) timed runs per row, median."""
+    out_dir = Path(out_dir) if out_dir is not None else DEFAULT_OUT / "bench"
     out_dir.mkdir(parents=True, exist_ok=True)
     sizes = (400, 1600) if quick else (400, 1600, 6400)
     repeats = max(3, int(repeats))
@@ -149,14 +156,3 @@ def run_dem_bench(quick: bool = False, out_dir: str | os.PathLike | None = None,
     path.write_text(json.dumps(rows, indent=1))
     return path
 
-
-def bench_cli(name: str = "dem", quick: bool = False) -> int:
-    """Entry point of ``femdem bench dem``: runs :func:`run_dem_bench`, prints the path."""
-    if name != "dem":
-        raise ValueError(f"femdem_rve.bench only runs the 'dem' benchmark, got {name!r}")
-    sizes = 2 if quick else 3
-    with progress.command_progress("femdem bench dem" + (" --quick" if quick else ""),
-                                   total=sizes * len(GRADINGS) * len(EFFECT_SETS), unit="rows"):
-        path = run_dem_bench(quick)
-    print(f"results: {path}")
-    return 0

@@ -7,7 +7,7 @@ The criteria of the concrete issue (strength of about 15 MPa, f_t/f_c between 1/
 trend) are therefore judged on ensemble means over seeds, with their standard errors, not on one run.
 
 Pure statistics (:func:`sample_summary`, :func:`ratio_of_means`) apart from the runs
-(:func:`seed_ensemble`, which calls :func:`femdem_macro.reproduce_concrete.uniaxial_case`). Stresses in
+(:func:`seed_ensemble`, which calls :func:`femdem_studies.concrete.cases.uniaxial_case`). Stresses in
 Pa, strains and ratios dimensionless.
 """
 from __future__ import annotations
@@ -19,7 +19,11 @@ import time
 from pathlib import Path
 from typing import Sequence
 
-__all__ = ["LABELS", "main", "parse_seeds", "ratio_of_means", "sample_summary", "seed_ensemble"]
+from femdem_macro.run_record import write_study_json
+
+from .cases import COMP, TENS, parse_floats, uniaxial_case
+
+__all__ = ["LABELS", "ensemble_table", "main", "parse_seeds", "ratio_of_means", "sample_summary", "seed_ensemble"]
 
 # (label, test, bond parameters): the paper's compression set (c = 2.5, t = 1.25 MPa), its tension set
 # (c = 1.0, t = 0.5 MPa) and the tension test with the compression set
@@ -60,8 +64,6 @@ def seed_ensemble(d_mins: Sequence[float], seeds: Sequence[int], velocity: float
     (the last record over the peak: below 0.5 once the run reached its post-peak stop), "finite"},
     "ratio_tension_params", "ratio_same_params" (:func:`ratio_of_means` of the tension over the
     compression peaks)}]}``."""
-    from .reproduce_concrete import COMP, TENS, uniaxial_case
-
     if not d_mins or not seeds:
         raise ValueError("d_mins and seeds: need at least one each")
     sets = {"comp": COMP, "tens": TENS}
@@ -85,6 +87,43 @@ def seed_ensemble(d_mins: Sequence[float], seeds: Sequence[int], velocity: float
     return {"velocity": float(velocity), "seeds": [int(s) for s in seeds], "rows": rows}
 
 
+def ensemble_table(sc: dict) -> list[str]:
+    """Markdown lines of the seed ensemble (:func:`seed_ensemble`; the
+    three-seed ``scatter`` of results files before 2026-12-19 as it was)."""
+    if "rows" not in sc:
+        out = [f"**Seed scatter** (d_min = {sc['d_min'] * 1e3:g} mm, seeds 1-3)", "",
+               "| test | peaks [MPa] | mean ± std [MPa] | ⟨n_x²⟩ broken |", "|---|---|---|---|"]
+        for m in ("compression", "tension", "tension_comp_params"):
+            out.append(f"| {m} | {', '.join(f'{q / 1e6:.2f}' for q in sc[m]['peaks'])} | "
+                       f"{sc[m]['mean'] / 1e6:.2f} ± {sc[m]['std'] / 1e6:.2f} | "
+                       f"{', '.join(f'{q:.2f}' for q in sc[m]['nx2_broken'])} |")
+        return out + ["", "f_t/f_c per seed: same parameters " + ", ".join(f"{q:.3f}" for q in sc["ratio_same_params"])
+                      + "; paper's sets " + ", ".join(f"{q:.3f}" for q in sc["ratio_tension_params"])]
+    seeds = sc["seeds"]
+    out = [f"**Seed ensemble** (seeds {seeds[0]}–{seeds[-1]}, {sc['velocity'] * 1e3:g} mm/s; mean ± sample std, "
+           "(min–max); f_t/f_c = ratio of the means ± its standard error)", "",
+           "| d_min [mm] | d50 by mass [mm] | f_c [MPa] | strain at peak [‰] | f_t c=1.0 [MPa] | f_t c=2.5 [MPa] | "
+           "f_t/f_c paper's sets | f_t/f_c same | ⟨n_x²⟩ broken comp. / tens. | post-peak < 0.5 peak |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
+
+    def ms(st: dict, scale: float = 1e-6, f: str = ".2f") -> str:
+        return (f"{st['mean'] * scale:{f}} ± {st['std'] * scale:{f}} ({st['min'] * scale:{f}}–"
+                f"{st['max'] * scale:{f}})")
+
+    for r in sc["rows"]:
+        c, t, ts = r["compression"], r["tension"], r["tension_comp_params"]
+        reached = sum(q < 0.5 for k in (c, t) for q in k["final_over_peak"])
+        out.append(f"| {r['d_min'] * 1e3:g} | {c['d50_mass']['mean'] * 1e3:.2f} | {ms(c['peak'])} | "
+                   f"{c['strain_at_peak']['mean'] * 1e3:.2f} ± {c['strain_at_peak']['std'] * 1e3:.2f} | "
+                   f"{ms(t['peak'])} | {ms(ts['peak'])} | "
+                   f"{r['ratio_tension_params']['value']:.3f} ± {r['ratio_tension_params']['sem']:.3f} | "
+                   f"{r['ratio_same_params']['value']:.3f} ± {r['ratio_same_params']['sem']:.3f} | "
+                   f"{c['nx2_broken']['mean']:.2f} / {t['nx2_broken']['mean']:.2f} | "
+                   f"{reached}/{len(c['final_over_peak']) + len(t['final_over_peak'])}"
+                   + ("" if c["finite"] and t["finite"] else ", NOT FINITE") + " |")
+    return out
+
+
 def parse_seeds(text: str) -> list[int]:
     """Seeds from ``"1-8"`` (a range, both ends included), ``"1,3,5"`` or a mix (``"1-3,7"``)."""
     seeds: list[int] = []
@@ -103,14 +142,10 @@ def parse_seeds(text: str) -> list[int]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m femdem_macro.concrete_ensemble``: one seed ensemble at a chosen velocity and gradings
+    """``python -m femdem_studies.concrete.ensemble``: one seed ensemble at a chosen velocity and gradings
     (e.g. the quasi-static side of the strength ratio: ``--velocity 2.5e-3``), written as a results file
     (inputs, seeds, software versions) and printed as the validation page's table."""
-    from .concrete_damping import _floats
-    from .reproduce_concrete import _ensemble_table
-    from .run_record import write_study_json
-
-    ap = argparse.ArgumentParser(prog="python -m femdem_macro.concrete_ensemble", description=main.__doc__)
+    ap = argparse.ArgumentParser(prog="python -m femdem_studies.concrete.ensemble", description=main.__doc__)
     ap.add_argument("--d-min", default="0.5e-3", help="smallest aggregate diameter(s) [m], comma-separated "
                     "(d_max = 16 mm); default 0.5e-3")
     ap.add_argument("--seeds", default="1-8", help="seeds, e.g. 1-8 or 1,3,5; default 1-8")
@@ -119,7 +154,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     a = ap.parse_args(argv)
     try:  # all input checked before the first specimen is prepared (minutes)
         seeds = parse_seeds(a.seeds)
-        d_mins = _floats(a.d_min, "d-min")
+        d_mins = parse_floats(a.d_min, "d-min")
         if not all(0 < d < 16e-3 for d in d_mins):
             raise ValueError(f"d-min: every diameter must be in (0, 0.016) m (d_max = 16 mm), got {a.d_min!r}")
         if not (a.velocity > 0 and math.isfinite(a.velocity)):
@@ -129,9 +164,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     t0 = time.perf_counter()
     doc = seed_ensemble(d_mins, seeds, velocity=a.velocity)
     doc["wall_s"] = time.perf_counter() - t0
-    doc["command"] = " ".join(["python -m femdem_macro.concrete_ensemble", *(argv if argv is not None else sys.argv[1:])])
+    doc["command"] = " ".join(["python -m femdem_studies.concrete.ensemble", *(argv if argv is not None else sys.argv[1:])])
     write_study_json(a.out, doc)
-    print("\n".join(_ensemble_table(doc)))
+    print("\n".join(ensemble_table(doc)))
     print(f"wrote {a.out} ({doc['wall_s']:.0f} s)")
     return 0
 

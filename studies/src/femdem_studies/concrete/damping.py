@@ -5,10 +5,10 @@ local coefficient alpha of about 0.08 (``f_i <- f_i - alpha |f_i| sign(v_i)``, p
 :mod:`femdem_rve.specimen.kernel`), on top of which our specimens keep their normal dashpot
 (``viscous_zeta`` = 0.2).  This study runs the reduced specimens of ``femdem reproduce concrete``
 (d_min = 4 mm by default; its specimen, parameters and set-up, as
-:func:`femdem_macro.reproduce_concrete.uniaxial_case`, with the DemParams overrides ``local_damping`` /
+:func:`femdem_studies.concrete.cases.uniaxial_case`, with the DemParams overrides ``local_damping`` /
 ``local_alpha``, and 20000 records so that the drop can be timed in wave transits) for each alpha and
 platen velocity, run to the final strain (no early stop, so that the stress at 1.5 and 2 times the peak
-strain exists), and measures the post-peak branch (:func:`femdem_macro.concrete_softening.post_peak_branch`),
+strain exists), and measures the post-peak branch (:func:`femdem_studies.concrete.softening.post_peak_branch`),
 the first drop (:func:`first_drop`: its depth and its duration in wave transits), the stress at
 multiples of the peak strain (:func:`stress_at_strain_multiples`), the kinetic energy / platen work up
 to failure (:func:`failure_energetics`), the crack orientation and the CPU time.
@@ -26,13 +26,14 @@ wave transits, to 0.5-0.65 of the peak, then re-loading); alpha only lowers the 
 0.25 mm/s it gives 14.9 MPa, so part of that rise is a rate effect of the damping; tension is unchanged
 within 1 %.
 
-Regenerate (results ``bench/results/concrete-damping-<tag>-<date>.json``)::
+Run (results ``<results>/concrete-damping-<tag>-<date>.json``: ``out/concrete`` by default, ``--out DIR``,
+or ``--docs`` for ``bench/results``)::
 
-    .venv/bin/python -m femdem_macro.concrete_damping --modes compression --alphas 0,0.05,0.08,0.2 \\
+    .venv/bin/python -m femdem_studies.concrete.damping --modes compression --alphas 0,0.05,0.08,0.2 \\
         --velocities 0.025,0.0025,0.00025 [--d-min 0.004] [--tag 4mm-compression]
-    .venv/bin/python -m femdem_macro.concrete_damping --modes tension --alphas 0,0.08,0.2 \\
+    .venv/bin/python -m femdem_studies.concrete.damping --modes tension --alphas 0,0.08,0.2 \\
         --velocities 0.025,0.0025,0.00025 --tag 4mm-tension
-    .venv/bin/python -m femdem_macro.concrete_damping --scene scenes/concrete-compression.toml --alphas 0.08,0 \\
+    .venv/bin/python -m femdem_studies.concrete.damping --scene scenes/concrete-compression.toml --alphas 0.08,0 \\
         --velocities 0.025 --tag full-compression        (also 0.0025: -v2.5; tension: concrete-tension.toml)
 """
 from __future__ import annotations
@@ -40,12 +41,21 @@ from __future__ import annotations
 import argparse
 import datetime as _dt
 import json
+import sys
+import tempfile
 import time
+import tomllib
 from pathlib import Path
 
 import numpy as np
 
-from .run_record import write_study_json
+from femdem_macro.run_record import write_study_json
+from femdem_rve.runs.specimen import run_specimen_scene
+from femdem_protocol.scene import parse_scene
+
+from ..paths import output_dirs
+from .cases import BASE, GAMMA, SIZE, STRESS_SCALE, after_peak, parse_floats, prepared_specimen, public_fields, uniaxial_case
+from .softening import curve_energetics, post_peak_branch
 
 __all__ = ["ALPHAS", "VELOCITIES", "damping_case", "damping_study", "failure_energetics", "main",
            "first_drop", "first_peak", "markdown_table", "scene_case", "stress_at_strain_multiples"]
@@ -84,10 +94,8 @@ def stress_at_strain_multiples(strain: np.ndarray, stress: np.ndarray, multiples
 def failure_energetics(res, mode: str, lo: float = 0.3) -> dict:
     """Up to failure = the first record after the (first, :func:`first_peak`) peak where ``|stress|`` fell below ``lo`` times the
     peak (the last record when never): ``kinetic_fail`` = the largest kinetic energy [J/m] up to it,
-    ``work_fail`` = width·height·|∫σ dε| up to it [J/m] (:data:`femdem_macro.concrete_softening.SIZE`),
+    ``work_fail`` = width·height·|∫σ dε| up to it [J/m] (:data:`femdem_studies.concrete.cases.SIZE`),
     their ratio ``ke_over_work`` [-], ``fail_index`` and ``strain_fail`` (magnitude) [-]."""
-    from .concrete_softening import SIZE
-
     w, h = SIZE[mode]
     s = np.abs(res.stress)
     i = first_peak(s)
@@ -148,24 +156,21 @@ def first_drop(res, height: float, rho: float, hi: float = 0.9, lo: float = 0.6,
 def damping_case(mode: str, alpha: float, velocity: float, d_min: float = 4e-3, seed: int = 1,
                  stop_fraction: float | None = None, n_records: int = 20000) -> dict:
     """One uniaxial test of ``femdem reproduce concrete``'s reduced specimen (square in compression, dog-bone
-    in tension: its specimen, parameters and set-up, :func:`femdem_macro.reproduce_concrete.uniaxial_case`)
+    in tension: its specimen, parameters and set-up, :func:`femdem_studies.concrete.cases.uniaxial_case`)
     with local damping ``alpha`` [-] (0: off, today's specimens) at the platen ``velocity`` [m/s], run to the
     final strain (``stop_fraction`` None) with ``n_records`` records (fine enough to time the drop in wave
     transits).  Returns ``peak_stress`` [Pa], ``strain_at_peak`` [-], ``crack`` (orientation of the bonds
     broken at failure), ``alpha``, ``steps``, ``cpu_s`` [s] (process time of the run, the specimen's
-    preparation excluded), the measures of :func:`femdem_macro.concrete_softening.curve_energetics`,
-    ``_after_peak``, :func:`failure_energetics`, :func:`first_drop` and ``at_peak_strain``
+    preparation excluded), the measures of :func:`femdem_studies.concrete.softening.curve_energetics`,
+    :func:`femdem_studies.concrete.cases.after_peak`, :func:`failure_energetics`, :func:`first_drop` and ``at_peak_strain``
     (:func:`stress_at_strain_multiples`); ``"_res"`` holds the result."""
-    from .concrete_softening import SIZE, _after_peak, curve_energetics
-    from .reproduce_concrete import BASE, GAMMA, STRESS_SCALE, _specimen, uniaxial_case
-
     if not (np.isfinite(alpha) and 0.0 <= alpha < 1.0):
         raise ValueError(f"alpha: local damping coefficient must be in [0, 1), got {alpha!r}")
     if not (np.isfinite(velocity) and velocity > 0):
         raise ValueError(f"velocity: must be > 0 m/s, got {velocity!r}")
     comp = mode == "compression"
     kw = {"local_damping": True, "local_alpha": float(alpha)} if alpha > 0 else {}
-    spec = _specimen(comp, d_min, 16e-3, GAMMA, seed)   # prepared (and cached) outside the timing
+    spec = prepared_specimen(comp, d_min, 16e-3, GAMMA, seed)   # prepared (and cached) outside the timing
     t0 = time.process_time()
     case = uniaxial_case(mode, d_min, velocity=velocity, seed=seed, keep=True, stop_fraction=stop_fraction,
                          n_records=n_records, **kw)
@@ -176,7 +181,7 @@ def damping_case(mode: str, alpha: float, velocity: float, d_min: float = 4e-3, 
     c.update(mode=mode, alpha=float(alpha), velocity=velocity, d_min=d_min, seed=seed, n=spec.info["n"],
              bonds=spec.info["bonds"], steps=res.steps, dt=res.dt, crack=case["crack"])
     c.update(curve_energetics(res, mode))
-    c.update(_after_peak(res))
+    c.update(after_peak(res))
     c.update(failure_energetics(res, mode))
     c.update(first_drop(res, SIZE[mode][1], BASE["density"] * STRESS_SCALE))
     i1 = first_peak(res.stress)
@@ -193,8 +198,6 @@ def damping_study(modes=("compression",), alphas=ALPHAS, velocities=VELOCITIES, 
     """:func:`damping_case` for every mode × velocity × alpha; ``{"cases": [...], "d_min", "seed",
     "total_s"}`` (each case without its arrays; with ``curves`` also ``"curve"``: strain, stress [Pa] and
     kinetic energy [J/m] of the records up to 0.05 of the peak, at most about 2000 of them, for the plots)."""
-    from .reproduce_concrete import _strip
-
     t0 = time.perf_counter()
     out: dict = {"d_min": d_min, "seed": seed, "cases": []}
     for mode in modes:
@@ -202,7 +205,7 @@ def damping_study(modes=("compression",), alphas=ALPHAS, velocities=VELOCITIES, 
             for a in alphas:
                 c = damping_case(mode, a, v, d_min, seed)
                 res = c["_res"]
-                q = _strip(c)
+                q = public_fields(c)
                 if curves:
                     s = np.abs(res.stress)
                     i = int(np.argmax(s))
@@ -222,18 +225,10 @@ def scene_case(path: Path, alpha: float, velocity: float | None = None, out_dir:
     """Run the scene at ``path`` (a uniaxial-platen scene) with local damping ``alpha`` (0: as is), at
     ``velocity`` [m/s] (None: the scene's) and ``stop_fraction`` (stop once below this fraction of the
     peak; the scenes' 0.5 stops before the 0.3 end of the branch measure) and ``records`` (curve points),
-    changed in memory only; returns :func:`femdem_macro.run_specimen.run_specimen_scene`'s summary plus the
+    changed in memory only; returns :func:`femdem_rve.runs.specimen.run_specimen_scene`'s summary plus the
     branch measures of :func:`damping_case` and ``cpu_s`` [s] (preparation included).  The record steps
     for :func:`first_drop` are recovered from the platen strain (``|strain| height / (velocity dt)``, the
-    platen moves ``velocity dt`` a step; ``height`` of :data:`femdem_macro.concrete_softening.SIZE`)."""
-    import tempfile
-    import tomllib
-
-    from femdem_protocol.scene import parse_scene
-
-    from .concrete_softening import SIZE, post_peak_branch
-    from .run_specimen import run_specimen_scene
-
+    platen moves ``velocity dt`` a step; ``height`` of :data:`femdem_studies.concrete.cases.SIZE`)."""
     data = tomllib.loads(Path(path).read_text())
     if alpha > 0:
         data.setdefault("physics", {})["local_damping"] = True
@@ -292,15 +287,8 @@ def markdown_table(study: dict) -> str:
     return "\n".join(rows)
 
 
-def _floats(text: str, name: str) -> list[float]:
-    try:
-        return [float(q) for q in text.split(",")]
-    except ValueError as e:
-        raise ValueError(f"{name}: comma-separated numbers, got {text!r}") from e
-
-
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m femdem_macro.concrete_damping", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m femdem_studies.concrete.damping", description=__doc__.split("\n")[0])
     ap.add_argument("--modes", default="compression", help="comma-separated: compression,tension")
     ap.add_argument("--alphas", default=",".join(f"{a:g}" for a in ALPHAS), help="local damping coefficients")
     ap.add_argument("--velocities", default=",".join(f"{v:g}" for v in VELOCITIES), help="platen velocities [m/s]")
@@ -308,11 +296,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--scene", type=Path, default=None, help="run this scene (full grading) instead")
     ap.add_argument("--tag", default=None, help="results file tag (default from the options)")
-    ap.add_argument("--results-dir", type=Path, default=Path("bench/results"))
+    ap.add_argument("--out", type=Path, default=None, help="results folder (default out/concrete)")
+    ap.add_argument("--docs", action="store_true", help="regenerate the documentation: bench/results")
+    ap.add_argument("--results-dir", type=Path, default=None, help="results folder (same as --out)")
     a = ap.parse_args(argv)
     try:
-        alphas = _floats(a.alphas, "--alphas")
-        vels = _floats(a.velocities, "--velocities")
+        a.results_dir = a.results_dir or output_dirs("concrete", a.out, a.docs).results
+    except (ValueError, FileNotFoundError) as exc:
+        ap.error(str(exc))
+    try:
+        alphas = parse_floats(a.alphas, "--alphas")
+        vels = parse_floats(a.velocities, "--velocities")
     except ValueError as e:
         ap.error(str(e))
     if any(not 0 <= q < 1 for q in alphas):
@@ -337,7 +331,7 @@ def main(argv: list[str] | None = None) -> int:
         study = damping_study(modes, alphas, vels, a.d_min, a.seed)
         tag = a.tag or f"{a.d_min * 1e3:g}mm-{'-'.join(modes)}"
     study["total_s"] = time.perf_counter() - t0
-    study["command"] = "python -m femdem_macro.concrete_damping " + " ".join(argv if argv is not None else __import__("sys").argv[1:])
+    study["command"] = "python -m femdem_studies.concrete.damping " + " ".join(argv if argv is not None else sys.argv[1:])
     path = a.results_dir / f"concrete-damping-{tag}-{day}.json"
     write_study_json(path, study)
     print(markdown_table(study))

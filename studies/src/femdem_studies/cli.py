@@ -1,0 +1,72 @@
+"""The studies' commands of ``femdem``: ``femdem bench NAME`` and ``femdem reproduce NAME``.
+
+:data:`bench_app` and :data:`reproduce_app` are registered under the entry-point group
+``femdem.commands`` (names ``bench`` and ``reproduce``, studies/pyproject.toml), where
+femdem_protocol.cli finds them; ``python -m femdem_studies`` runs them without it.  Every command
+writes under ``out/`` of the working directory unless given ``--out DIR``; ``--docs`` regenerates
+the repository's ``bench/results`` and ``docs/figures`` instead (run from the repository root).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from .bench.commands import bench_cli
+from .reproduce.commands import reproduce_cli
+
+__all__ = ["bench_app", "reproduce_app", "app"]
+
+bench_app = typer.Typer(no_args_is_help=True,
+                        help="Benchmarks (results under out/bench/; --docs: bench/results/, summarised in docs/).")
+reproduce_app = typer.Typer(no_args_is_help=True, help="Regenerate the paper's studies.")
+
+Quick = Annotated[bool, typer.Option(help="Reduced version.")]
+QuickTest = Annotated[bool, typer.Option(help="Reduced version (the test suite runs it).")]
+Out = Annotated[Optional[Path], typer.Option("--out", help="Folder to write into (default under out/).")]
+Docs = Annotated[bool, typer.Option("--docs", help="Regenerate the documentation: write bench/results/ and "
+                                                   "docs/figures/ of the repository (run from its root).")]
+
+
+@bench_app.command("dem")
+def bench_dem(quick: Quick = False, out: Out = None, docs: Docs = False) -> None:
+    """DEM engine speed: particle-steps per second, contacts per particle, snapshot size."""
+    raise typer.Exit(bench_cli("dem", quick=quick, out=out, docs=docs))
+
+
+@bench_app.command("service")
+def bench_service(quick: Quick = False, out: Out = None, docs: Docs = False) -> None:
+    """Service overhead, broker throughput and worker speed-up."""
+    raise typer.Exit(bench_cli("service", quick=quick, out=out, docs=docs))
+
+
+@bench_app.command("accuracy")
+def bench_accuracy(quick: Quick = False, out: Out = None, docs: Docs = False) -> None:
+    """Accuracy against cost of every knob, with a Pareto plot."""
+    raise typer.Exit(bench_cli("accuracy", quick=quick, out=out, docs=docs))
+
+
+@bench_app.command("hard")
+def bench_hard(quick: Quick = False, out: Out = None, docs: Docs = False) -> None:
+    """The hard numerical cases at full size."""
+    raise typer.Exit(bench_cli("hard", quick=quick, out=out, docs=docs))
+
+
+@reproduce_app.command("biaxial")
+def reproduce_biaxial(quick: QuickTest = False, out: Out = None, docs: Docs = False) -> None:
+    """The paper's biaxial test: two-scale (smooth, frictional) against pure DEM (Fig. 2)."""
+    raise typer.Exit(reproduce_cli("biaxial", quick=quick, out=out, docs=docs))
+
+
+@reproduce_app.command("concrete")
+def reproduce_concrete(quick: QuickTest = False, out: Out = None, docs: Docs = False) -> None:
+    """The paper's concrete specimens: compression, tension, grading and loading-rate studies (Figs. 4-7)."""
+    raise typer.Exit(reproduce_cli("concrete", quick=quick, out=out, docs=docs))
+
+
+app = typer.Typer(add_completion=False, no_args_is_help=True,
+                  help="femdem studies: benchmarks and the paper's reproductions (also `femdem bench`, `femdem reproduce`).")
+app.add_typer(bench_app, name="bench")
+app.add_typer(reproduce_app, name="reproduce")
