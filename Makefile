@@ -6,10 +6,10 @@ STAMP := $(VENV)/.installed
 
 .PHONY: demo test test-all test-docker venv clean bench warmup
 
-$(STAMP): protocol/pyproject.toml rve-worker/pyproject.toml macro/pyproject.toml requirements-dev.txt
+$(STAMP): protocol/pyproject.toml rve-worker/pyproject.toml macro/pyproject.toml studies/pyproject.toml requirements-dev.txt
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -e ./protocol -e ./rve-worker -e ./macro -r requirements-dev.txt
+	$(BIN)/pip install -q -e ./protocol -e ./rve-worker -e ./macro -e ./studies -r requirements-dev.txt
 	touch $(STAMP)
 
 venv: $(STAMP)
