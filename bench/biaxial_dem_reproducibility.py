@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from femdem_macro.reproduce_biaxial import CASES, SCENES, compare_curves, scene_variant
+from femdem_studies.reproduce.biaxial import CASES, SCENES, compare_curves, scene_variant
 from femdem_macro.runner import execute
 
 BASE = {"lateral_stress": 1.0e5, "strain_per_step": 5.0e-8}

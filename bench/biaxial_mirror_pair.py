@@ -30,7 +30,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from biaxial_smooth_vs_dem import RESUME, _dq_line, _peak, dem_reference, smooth_resume, smooth_run  # noqa: E402
-from femdem_macro.reproduce_biaxial import compare_curves  # noqa: E402
+from femdem_studies.reproduce.biaxial import compare_curves  # noqa: E402
 
 #: strains [-] at which the Gauss points' spread is printed (the nearest converged step)
 SPREAD_AT = (0.008, 0.016, 0.02, 0.024, 0.028, 0.032, 0.036, 0.04)

@@ -104,7 +104,7 @@ def _stats(x) -> dict:
 
 def measure(case: str, method: str, strain: float, grains: int | None, nx: int, share: bool,
             keep: Path | None = None) -> dict:
-    from femdem_macro.hard.through_peak import run_two_scale_case
+    from femdem_studies.hard.through_peak import run_two_scale_case
 
     scene = parse_scene(scene_dict(case, method, strain, grains, nx, share), source="bench path following")
     cpu0, t0 = time.process_time(), time.perf_counter()

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from femdem_macro.reproduce_biaxial import CASES, QUICK, QUICK_DEM, QUICK_TWO, SCENES, compare_curves, scene_variant
+from femdem_studies.reproduce.biaxial import CASES, QUICK, QUICK_DEM, QUICK_TWO, SCENES, compare_curves, scene_variant
 from femdem_macro.runner import execute
 
 
@@ -148,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{100 * d['max_dq_over_peak_prepeak']:.2f} %), max |d eps_v| {d['max_dev_abs']:.2e}")
         print("    q - q_DEM [% of peak] @ axial strain [%]:", _dq_line(ref, c["axial_strain"], c["deviatoric_stress"]))
     if a.figures:
-        from femdem_macro.reproduce_biaxial import DEM_ZERO_SHEAR_STRAIN, plot_biaxial
+        from femdem_studies.reproduce.biaxial import DEM_ZERO_SHEAR_STRAIN, plot_biaxial
 
         figs = plot_biaxial({"pure DEM": stress, "two-scale smooth": c, DEM_ZERO_SHEAR_STRAIN: strain}, a.figures,
                             stem=f"biaxial-smooth-vs-dem-{a.size}")

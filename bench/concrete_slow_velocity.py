@@ -4,7 +4,7 @@
 0.0025 mm/s, in one process. This script runs one velocity on its own (one process per case, e.g.
 to time a slow run or to try a velocity outside the sweep) and merges such runs with a study's
 sweep into the strength-against-velocity figure. Same specimen and parameters as the study's velocity sweep
-(`femdem_macro.reproduce_concrete.uniaxial_case`, d_min = 4 mm, dynamic mode, stop after the
+(`femdem_studies.reproduce.concrete.uniaxial_case`, d_min = 4 mm, dynamic mode, stop after the
 stress fell to half of the peak).
 
 Usage::
@@ -34,8 +34,9 @@ D_MIN = 4e-3  # m: the velocity sweep's grading (reproduce_concrete)
 
 def run(mode: str, velocity: float, out_dir: Path = RESULTS) -> Path:
     """One uniaxial test at ``velocity`` [m/s]; returns the JSON written."""
-    from femdem_macro.reproduce_concrete import _strip, uniaxial_case
-    from femdem_macro.run_record import software_versions, write_json_atomic
+    from femdem_studies.concrete.cases import public_fields, uniaxial_case
+    from femdem_macro.run_record import software_versions
+    from femdem_protocol.run_files import write_json_atomic
 
     if mode not in ("compression", "tension"):
         raise ValueError(f"mode: expected 'compression' or 'tension', got {mode!r}")
@@ -44,7 +45,7 @@ def run(mode: str, velocity: float, out_dir: Path = RESULTS) -> Path:
     t0 = time.perf_counter()
     c = uniaxial_case(mode, D_MIN, velocity=velocity, keep=True)
     res = c["_res"]
-    doc = {"case": _strip(c), "curve": {"strain": res.strain.tolist(), "stress": res.stress.tolist()},
+    doc = {"case": public_fields(c), "curve": {"strain": res.strain.tolist(), "stress": res.stress.tolist()},
            "wall_s": time.perf_counter() - t0, "date": _dt.datetime.now(_dt.timezone.utc).isoformat(),
            "command": " ".join([Path(sys.argv[0]).name, *sys.argv[1:]]), "versions": software_versions()}
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -58,7 +59,7 @@ def figure(study: Path | None = None, out: Path = Path("docs/figures/concrete-st
     """Strength against velocity from the latest study (or ``study``) and the slow runs."""
     import json
 
-    from femdem_macro.concrete_plots import plot_strength_velocity
+    from femdem_studies.concrete.plots import plot_strength_velocity
 
     study = study or sorted(p for p in results.glob("concrete-2*.json"))[-1]
     doc = json.loads(Path(study).read_text())

@@ -1,11 +1,11 @@
-"""DEM engine speed benchmark (not a timed test); the code lives in :mod:`femdem_rve.bench`.
+"""DEM engine speed benchmark (not a timed test); the code lives in :mod:`femdem_studies.bench.dem`.
 
 Usage::
 
     .venv/bin/python bench/dem_bench.py [--quick] [--out DIR] [--repeats 5]
 
 or from Python ``run_dem_bench(quick, out_dir) -> path``; writes
-``bench/results/dem-<YYYY-MM-DD>.json`` (see :mod:`femdem_rve.bench` for the rows).
+``bench/results/dem-<YYYY-MM-DD>.json`` (see :mod:`femdem_studies.bench.dem` for the rows).
 """
 from __future__ import annotations
 
@@ -15,8 +15,8 @@ from pathlib import Path
 
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
-from femdem_rve.bench import BASE, EFFECT_SETS, GRADINGS, _packing, bench_row  # noqa: E402,F401
-from femdem_rve.bench import run_dem_bench as _run  # noqa: E402
+from femdem_studies.bench.dem import BASE, EFFECT_SETS, GRADINGS, _packing, bench_row  # noqa: E402,F401
+from femdem_studies.bench.dem import run_dem_bench as _run  # noqa: E402
 
 RESULTS = Path(__file__).parent / "results"
 

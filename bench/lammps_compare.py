@@ -24,7 +24,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 from dem_bench import BASE, _packing, bench_row  # noqa: E402
-from femdem_rve.bench import SHEAR_PER_STEP  # noqa: E402
+from femdem_studies.bench.dem import SHEAR_PER_STEP  # noqa: E402
 
 from femdem_rve.engine import time_step  # noqa: E402
 

@@ -1,4 +1,4 @@
-"""Service benchmark (not a timed test); the code lives in :mod:`femdem_macro.bench_service`.
+"""Service benchmark (not a timed test); the code lives in :mod:`femdem_studies.bench.service`.
 
 Usage::
 
@@ -14,7 +14,8 @@ from pathlib import Path
 
 os.chdir(Path(__file__).resolve().parents[1])
 
-from femdem_macro.bench_service import main, run_service_bench  # noqa: E402,F401
+from femdem_studies.bench.service import main, run_service_bench  # noqa: E402,F401
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # this script regenerates the repository's bench/results (femdem bench service: out/bench unless --docs)
+    sys.exit(main(sys.argv[1:] if "--out" in sys.argv else [*sys.argv[1:], "--out", "bench/results"]))

@@ -168,7 +168,7 @@ def test_tension_scene_with_softening_runs(tmp_path):
     import tomllib
     from pathlib import Path
 
-    from femdem_macro.run_specimen import run_specimen_scene
+    from femdem_rve.runs.specimen import run_specimen_scene
     from femdem_protocol.scene import scene_adapter
 
     data = tomllib.loads((Path(__file__).parents[2] / "scenes" / "concrete-tension.toml").read_text())

@@ -1,11 +1,11 @@
-"""The post-peak measures of femdem_macro.concrete_damping on piecewise-linear curves with closed-form
+"""The post-peak measures of femdem_studies.concrete.damping on piecewise-linear curves with closed-form
 answers (no DEM run)."""
 import math
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from femdem_macro.concrete_damping import failure_energetics, first_drop, first_peak, stress_at_strain_multiples
+from femdem_studies.concrete.damping import failure_energetics, first_drop, first_peak, stress_at_strain_multiples
 
 EP, SP = 1.5e-3, 14e6   # peak strain [-], peak stress [Pa]
 

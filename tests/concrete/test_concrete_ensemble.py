@@ -1,4 +1,4 @@
-"""Statistics of the seed ensembles (``femdem_macro.concrete_ensemble``) against closed forms and an
+"""Statistics of the seed ensembles (``femdem_studies.concrete.ensemble``) against closed forms and an
 independent numpy computation; the runs themselves are covered by ``femdem reproduce concrete --quick``
 (test_reproduce_quick.py)."""
 import math
@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from femdem_macro.concrete_ensemble import ratio_of_means, sample_summary
+from femdem_studies.concrete.ensemble import ratio_of_means, sample_summary
 
 
 def test_sample_summary_closed_form():
@@ -42,7 +42,7 @@ def test_ratio_of_means_against_numpy_and_monte_carlo():
 
 
 def test_parse_seeds():
-    from femdem_macro.concrete_ensemble import parse_seeds
+    from femdem_studies.concrete.ensemble import parse_seeds
 
     assert parse_seeds("1-8") == list(range(1, 9))
     assert parse_seeds("1-3,7") == [1, 2, 3, 7]
@@ -56,7 +56,7 @@ def test_parse_seeds():
                                          (["--d-min", "0.02"], "d-min:"), (["--d-min", "x"], "d-min:"),
                                          (["--seeds", "4-2"], "seeds:")])
 def test_cli_bad_input_names_the_field(tmp_path, capsys, args, field):
-    from femdem_macro.concrete_ensemble import main
+    from femdem_studies.concrete.ensemble import main
 
     out = tmp_path / "ens.json"
     with pytest.raises(SystemExit) as exc:
@@ -70,8 +70,8 @@ def test_cli_runs_the_ensemble_and_records_it(tmp_path, capsys):
     single runs of the same cases (the runs are deterministic bitwise), its inputs and versions."""
     import json
 
-    from femdem_macro.concrete_ensemble import main
-    from femdem_macro.reproduce_concrete import COMP, TENS, uniaxial_case
+    from femdem_studies.concrete.ensemble import main
+    from femdem_studies.concrete.cases import COMP, TENS, uniaxial_case
 
     out = tmp_path / "ens.json"
     assert main(["--d-min", "4e-3", "--seeds", "2,3", "--velocity", "0.025", "--out", str(out)]) == 0

@@ -159,7 +159,7 @@ def test_compression_scene_with_contact_moments_runs(tmp_path):
     import tomllib
     from pathlib import Path
 
-    from femdem_macro.run_specimen import run_specimen_scene
+    from femdem_rve.runs.specimen import run_specimen_scene
     from femdem_protocol.scene import scene_adapter
 
     data = tomllib.loads((Path(__file__).parents[2] / "scenes" / "concrete-compression.toml").read_text())
@@ -176,7 +176,7 @@ def test_compression_scene_with_contact_moments_runs(tmp_path):
 
 def test_moment_study_arguments():
     """``--moments`` parses β:η pairs and 'none', and refuses anything else naming the option."""
-    from femdem_macro.concrete_softening import _parse_moments, main
+    from femdem_studies.concrete.softening import _parse_moments, main
 
     assert _parse_moments("none, 0.5:1,2:0.2") == [None, (0.5, 1.0), (2.0, 0.2)]
     for bad in ("1", "a:b", "-1:1"):

@@ -6,9 +6,9 @@ within about two wave transits whatever the platen does, see docs/validation.md,
 control".)"""
 import numpy as np
 import pytest
-from femdem_macro.concrete_ensemble import sample_summary
-from femdem_macro.concrete_softening import LATERAL, lateral_case
-from femdem_macro.reproduce_concrete import BASE, COMP, GAMMA, _specimen, uniaxial_case
+from femdem_studies.concrete.ensemble import sample_summary
+from femdem_studies.concrete.softening import LATERAL, lateral_case
+from femdem_studies.concrete.cases import BASE, COMP, GAMMA, prepared_specimen, uniaxial_case
 from femdem_rve.params import DemParams
 from femdem_rve.specimen import run_uniaxial
 from femdem_rve.specimen.driver import lateral_gauge
@@ -41,7 +41,7 @@ def test_lateral_gauge_closed_form():
                                        "retract_velocity"),
                                       ({"control": "lateral", "lateral_rate": 1e-3, "mode": "tension"}, "control")])
 def test_bad_lateral_input_is_refused(kw, field):
-    spec = _specimen(True, 4e-3, 16e-3, GAMMA, 1)
+    spec = prepared_specimen(True, 4e-3, 16e-3, GAMMA, 1)
     args = {"mode": "compression", "velocity": 2.5e-3, "final_strain": 1e-3, **kw}
     with pytest.raises(ValueError, match=field):
         run_uniaxial(spec, DemParams(**BASE, **COMP), **args)

@@ -6,7 +6,7 @@ import resource
 import subprocess
 import sys
 
-from femdem_macro.reproduce_concrete import case_count, markdown_tables
+from femdem_studies.reproduce.concrete import case_count, markdown_tables
 
 SUMMARY = re.compile(r"femdem reproduce concrete --quick completed: (\d+) steps \((\d+)/(\d+) specimens\), "
                      r"wall time ([\d.]+) s, core-seconds ([\d.]+)")

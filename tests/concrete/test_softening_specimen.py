@@ -23,9 +23,9 @@ import math
 
 import numpy as np
 import pytest
-from femdem_macro.concrete_ensemble import sample_summary
-from femdem_macro.concrete_softening import curve_energetics
-from femdem_macro.reproduce_concrete import uniaxial_case
+from femdem_studies.concrete.ensemble import sample_summary
+from femdem_studies.concrete.softening import curve_energetics
+from femdem_studies.concrete.cases import uniaxial_case
 
 V = 2.5e-3
 K = 4.0

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from femdem_macro.concrete_ensemble import ratio_of_means, sample_summary
-from femdem_macro.reproduce_concrete import COMP, uniaxial_case
+from femdem_studies.concrete.ensemble import ratio_of_means, sample_summary
+from femdem_studies.concrete.cases import COMP, uniaxial_case
 
 ROOT = Path(__file__).parents[2]
 
@@ -94,7 +94,7 @@ def test_scene_runs_reduced(name, tmp_path):
     """The scene file, with d_min = 4 mm, runs end to end: results.json, figures, VTK."""
     from femdem_protocol.scene import scene_adapter
 
-    from femdem_macro.run_specimen import run_specimen_scene
+    from femdem_rve.runs.specimen import run_specimen_scene
 
     data = tomllib.loads((ROOT / "scenes" / f"{name}.toml").read_text())
     data["material"]["d_min"] = 4e-3

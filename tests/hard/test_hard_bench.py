@@ -1,7 +1,7 @@
 """``femdem bench hard`` plumbing: every case is registered and one case writes its JSON."""
 import json
 
-from femdem_macro.bench_hard import CASE_FUNCTIONS, _cases, run_hard_bench
+from femdem_studies.bench.hard import CASE_FUNCTIONS, _cases, run_hard_bench
 
 
 def test_every_case_is_registered():

@@ -9,7 +9,7 @@ and the slow test judges the flat part and the truncation branch on the medians 
 import numpy as np
 import pytest
 
-from femdem_macro.hard.eps_sweep import case_eps_sweep
+from femdem_studies.hard.eps_sweep import case_eps_sweep
 
 CHAOTIC = ("default eps error < 2 %", "truncation branch measured")
 
@@ -37,8 +37,8 @@ def test_flat_part_and_truncation_branch_over_packings(monkeypatch):
     2 % (6.8e-3 measured), at ε = 1e-9 below 1e-3 (2.8e-5), and the median truncation ratio
     err(1e-1)/err(default) above 10 (140): the default ε sits in the flat part of the V on the
     ensemble, while single packings leave it (seeds 4 and 6 dense)."""
-    import femdem_macro.hard.common as common
-    import femdem_macro.hard.eps_sweep as es
+    import femdem_studies.hard.common as common
+    import femdem_studies.hard.eps_sweep as es
 
     packing = common.tiny_packing
     at_default, floor, truncation = [], [], []

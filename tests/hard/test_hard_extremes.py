@@ -1,8 +1,8 @@
 """Case 9: extreme but valid materials run or are refused with a reason, never hang or NaN."""
 import time
 
-from femdem_macro.hard import extremes
-from femdem_macro.hard.extremes import case_extremes
+from femdem_studies.hard import extremes
+from femdem_studies.hard.extremes import case_extremes
 
 from hard_helpers import assert_checks
 

@@ -1,6 +1,6 @@
 """Case 10: a two-scale run with the RVE material, cancelled after step k and resumed, equals the
 uninterrupted run bit for bit (runner.execute, workers=0)."""
-from femdem_macro.hard.restart import case_restart
+from femdem_studies.hard.restart import case_restart
 
 from hard_helpers import assert_checks
 

@@ -1,5 +1,5 @@
 """Case 7: a prestressed specimen rotated rigidly by 90° (analytic neo-Hooke and RVE material)."""
-from femdem_macro.hard.rotation import case_rotation
+from femdem_studies.hard.rotation import case_rotation
 
 from hard_helpers import assert_checks
 

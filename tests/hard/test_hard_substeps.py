@@ -9,9 +9,9 @@ RveMaterial for every perturbed run, carried to the workers as the job option
 """
 import numpy as np
 
-from femdem_macro.hard.common import base_params, tiny_packing
-from femdem_macro.hard.eps_sweep import DF0, tangent_fd
-from femdem_macro.hard.macro_rve import rve_material
+from femdem_studies.hard.common import base_params, tiny_packing
+from femdem_studies.hard.eps_sweep import DF0, tangent_fd
+from femdem_studies.hard.macro_rve import rve_material
 from femdem_rve.job import run_increment
 
 E00 = np.array([[1.0, 0.0], [0.0, 0.0]])

@@ -1,12 +1,12 @@
 """Cases 4 and 5: loss of contacts in tension and a bond-breaking avalanche (reduced size).
 
-Each test runs the case of :mod:`femdem_macro.hard.tension` (the same code as ``femdem bench
+Each test runs the case of :mod:`femdem_studies.hard.tension` (the same code as ``femdem bench
 hard``) and asserts its checks, plus the measured figures with stated tolerances.
 """
 import numpy as np
 import pytest
 
-from femdem_macro.hard.tension import (case_avalanche_macro, case_avalanche_rve, case_tension_macro,
+from femdem_studies.hard.tension import (case_avalanche_macro, case_avalanche_rve, case_tension_macro,
                                        case_tension_rve)
 
 from hard_helpers import assert_checks
@@ -25,7 +25,7 @@ def test_cohesionless_rve_pulled_apart_reports_zero_stress_and_nonconvergence():
     increments within 5000 DEM steps) is a realization's luck, not a property: the third increment
     needs 2000-3200 steps or more than 5000 (seeds 5 and 7 of 3-8); the first two converge in every
     realization measured (1300-2300 steps) and are checked on the case's packing instead."""
-    import femdem_macro.hard.tension as te
+    import femdem_studies.hard.tension as te
 
     res = case_tension_rve(quick=True)
     _without(res, ("loaded_increments_converge",))
@@ -56,8 +56,8 @@ REF_BROKEN = (9.0, 2.9)
 
 
 def _with_lattice_seed(seed, monkeypatch):
-    import femdem_macro.hard.common as common
-    import femdem_macro.hard.tension as te
+    import femdem_studies.hard.common as common
+    import femdem_studies.hard.tension as te
 
     lattice = common.bonded_lattice
     monkeypatch.setattr(te, "bonded_lattice", lambda params, **kw: lattice(params, **{**kw, "seed": seed}))

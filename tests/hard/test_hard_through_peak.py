@@ -5,7 +5,7 @@ reduced run to 10 % is marked slow; the full size (2 x 2 Q8, 400 discs, 10 %) is
 ``femdem bench hard``."""
 import pytest
 
-from femdem_macro.hard.through_peak import SETTINGS, TOLERANCE, case_through_peak
+from femdem_studies.hard.through_peak import SETTINGS, TOLERANCE, case_through_peak
 
 from hard_helpers import assert_checks
 

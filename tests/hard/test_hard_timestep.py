@@ -1,7 +1,7 @@
 """Case 8: the time step (1e5 DEM steps per variant on 40 discs) and the refusal above dt_crit."""
 import pytest
 
-from femdem_macro.hard.timestep import case_timestep
+from femdem_studies.hard.timestep import case_timestep
 
 from hard_helpers import assert_checks
 

@@ -4,7 +4,7 @@ The modulus ratio of one 60-grain packing is chaotic (packing seeds 3-7: 2.24, 2
 AMD EPYC host): the case runs on the packing seeds 3-7 and its ratio is judged on their mean."""
 import numpy as np
 
-from femdem_macro.hard.unloading import case_unloading
+from femdem_studies.hard.unloading import case_unloading
 
 SEEDS = (3, 4, 5, 6, 7)
 K = 4.0
@@ -13,8 +13,8 @@ CHAOTIC = ("unloading_stiffer_than_loading (1.5x)",)
 
 
 def _case(seed, monkeypatch):
-    import femdem_macro.hard.common as common
-    import femdem_macro.hard.unloading as un
+    import femdem_studies.hard.common as common
+    import femdem_studies.hard.unloading as un
 
     packing = common.tiny_packing
     monkeypatch.setattr(un, "tiny_packing", lambda n, params, **kw: packing(n, params, **{**kw, "seed": seed}))

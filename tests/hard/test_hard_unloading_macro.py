@@ -3,7 +3,7 @@
 Reduced size (100-disc RVEs of 2-8 mm, one Q8 element); the full size (2 x 2 Q8, 400 discs) is
 ``femdem bench hard``."""
 import numpy as np
-from femdem_macro.hard.unloading_macro import (
+from femdem_studies.hard.unloading_macro import (
     DRIFT,
     STIFFER,
     STRAINS,
@@ -69,7 +69,7 @@ CHAOTIC = (f"unloading_stiffer_than_loading ({STIFFER:g}x)", f"reload_returns_wi
 
 
 def _case(seed, monkeypatch):
-    import femdem_macro.hard.unloading_macro as um
+    import femdem_studies.hard.unloading_macro as um
 
     scene_dict = um.unloading_scene_dict
 

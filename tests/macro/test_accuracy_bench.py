@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from femdem_macro.accuracy.pareto import dominates
-from femdem_macro.bench_accuracy import run_accuracy_bench
+from femdem_studies.accuracy.pareto import dominates
+from femdem_studies.bench.accuracy import run_accuracy_bench
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -83,7 +83,7 @@ def test_outputs_are_written(study) -> None:
 
 
 def test_a_measurement_is_reused_only_for_the_same_scene(tmp_path: Path) -> None:
-    from femdem_macro.bench_accuracy import measure, scene_with
+    from femdem_studies.bench.accuracy import measure, scene_with
 
     plate = ROOT / "scenes/elastic-plate-neo-hookean.toml"
     quiet = {"output.vtk": False, "output.figures": False}

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from femdem_macro.accuracy import curve_errors, curve_features, dilatancy_angle_deg, l2_relative, pareto_front
-from femdem_macro.accuracy.pareto import dominates
+from femdem_studies.accuracy import curve_errors, curve_features, dilatancy_angle_deg, l2_relative, pareto_front
+from femdem_studies.accuracy.pareto import dominates
 
 
 def _curve(e, q, v):

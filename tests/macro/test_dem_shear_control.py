@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from femdem_macro.bench_accuracy import scene_with
+from femdem_studies.bench.accuracy import scene_with
 from femdem_macro.runner import execute
 
 ROOT = Path(__file__).resolve().parents[2]

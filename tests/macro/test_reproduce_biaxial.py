@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from femdem_macro.reproduce_biaxial import (PLATEN_MARGINS, PLATENS, compare_curves, compare_platens, continuity,
+from femdem_studies.reproduce.biaxial import (PLATEN_MARGINS, PLATENS, compare_curves, compare_platens, continuity,
                                             platen_checks, reproduce_biaxial)
 
 ROOT = Path(__file__).resolve().parents[2]

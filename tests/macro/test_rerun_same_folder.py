@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from femdem_macro.reproduce_biaxial import scene_variant
+from femdem_studies.reproduce.biaxial import scene_variant
 from femdem_macro.rve_setup import run_id_of
 from femdem_macro.runner import execute
 from femdem_protocol.store import open_store

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from femdem_macro.bench_accuracy import scene_with
+from femdem_studies.bench.accuracy import scene_with
 from femdem_macro.runner import COST_KEYS, execute
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -126,7 +126,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def _demo(over):
-    from femdem_macro.reproduce_biaxial import scene_variant
+    from femdem_studies.reproduce.biaxial import scene_variant
 
     base = {"material.n_grains": 40, "macro.mesh.nx": 1, "macro.mesh.ny": 1, "macro.displacements.2.uy": -0.0004,
             "solver.macro.initial_increment": 0.25, "solver.macro.max_increment": 0.25, "output.vtk": False,

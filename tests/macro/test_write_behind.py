@@ -93,9 +93,9 @@ def test_rve_run_cancelled_at_a_step_event_resumes_bit_exact(tmp_path):
     """RVE material (in-process backend, commits through the write-behind): a cancel set by step 1's
     event stops the run with step 1 committed in the store and checkpointed, nothing of step 2
     committed; the resumed run ends as the uninterrupted one, bit for bit."""
-    from femdem_macro.reproduce_biaxial import scene_variant
+    from femdem_studies.reproduce.biaxial import scene_variant
     from femdem_macro.rve_setup import run_id_of
-    from femdem_macro.runner import RunCancelled
+    from femdem_protocol.runs import RunCancelled
     from femdem_protocol.store import open_store
 
     scene = scene_variant(ROOT / "scenes" / "demo-two-scale.toml",
