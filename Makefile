@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-all test-docker venv clean bench warmup
+.PHONY: demo test test-all test-docker venv clean bench warmup lint-imports
 
 $(STAMP): protocol/pyproject.toml rve-worker/pyproject.toml macro/pyproject.toml studies/pyproject.toml requirements-dev.txt
 	$(PY) -m venv $(VENV)
@@ -23,10 +23,15 @@ warmup: $(STAMP)
 	@echo "femdem: compiling the DEM kernels (cached after the first run)"
 	@$(BIN)/python -c "import femdem_rve; femdem_rve.warmup()"
 
-test: $(STAMP) warmup
+# The dependency rule (macro -> protocol <- rve-worker; studies -> all three), contracts in
+# .importlinter: a forbidden import, even one inside a function, fails the build.
+lint-imports: $(STAMP)
+	$(BIN)/lint-imports --no-cache
+
+test: $(STAMP) lint-imports warmup
 	$(BIN)/python -m pytest -q tests
 
-test-all: $(STAMP) warmup
+test-all: $(STAMP) lint-imports warmup
 	$(BIN)/python -m pytest -q tests -m "slow or not slow"
 
 # Real containers (tests/docker, marked docker; never part of `make test`): stand-in base images

@@ -86,18 +86,32 @@ def _not_installed(name: str, distribution: str) -> Any:
     return get_group(holder).commands[name]
 
 
+def _unloadable(name: str, error: Exception) -> Any:
+    """A stand-in for a plug-in that fails to load: ``femdem --help`` still lists it (and every
+    other command), running it raises the load error."""
+
+    def broken() -> None:
+        raise error
+
+    holder = typer.Typer()
+    holder.command(name=name, help=f"(cannot be loaded: {type(error).__name__}: {error})", add_help_option=False,
+                   context_settings={"ignore_unknown_options": True, "allow_extra_args": True})(broken)
+    return get_group(holder).commands[name]
+
+
 def _load_plugin(ep: EntryPoint) -> Any:
-    """The command of an installed entry point; a stand-in if its own module cannot be found (the
-    distribution's metadata outlived its files). Any other import error is the plug-in's bug and
-    propagates."""
+    """The command of an installed entry point; a stand-in that exits 2 if its own module cannot be
+    found (the distribution's metadata outlived its files). Any other error while loading it is
+    the plug-in's bug: it is raised when the command runs."""
     try:
-        obj = ep.load()
+        return _as_command(ep.name, ep.load())
     except ModuleNotFoundError as exc:
         if exc.name and ep.module.startswith(exc.name):
             distribution = ep.dist.name if ep.dist is not None else PLUGIN_PROVIDERS.get(ep.name, (ep.module,))[0]
             return _not_installed(ep.name, distribution)
-        raise
-    return _as_command(ep.name, obj)
+        return _unloadable(ep.name, exc)
+    except Exception as exc:  # noqa: BLE001 - any plug-in bug: raised when its command runs
+        return _unloadable(ep.name, exc)
 
 
 class PluginGroup(TyperGroup):
