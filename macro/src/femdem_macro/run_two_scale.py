@@ -17,14 +17,18 @@ from typing import Any, Callable
 import numpy as np
 
 from femdem_protocol import detmath
+from femdem_protocol.paraview import PvdSeries
 from femdem_protocol.plain import json_default
+from femdem_protocol.run_files import write_bytes_atomic, write_json_atomic
+from femdem_protocol.runs import RunCancelled
+from femdem_protocol.rve_engine import load_engine
 from femdem_protocol.scene import TwoScaleScene
+from femdem_protocol.stress_measures import stress_measures
 
 from .fe import Checkpoint, Problem, run
 from .fe.results import FE_KEYS
-from .output import PvdSeries, write_gauss_vtu, write_macro_vtu
-from .run_record import write_bytes_atomic, write_json_atomic
-from .runner import RunCancelled, stress_measures
+from .output import write_gauss_vtu, write_macro_vtu
+from .rve_setup import rve_material
 from .scene_problem import analytic_material, build_conditions, build_mesh, newton_settings, stepping_settings
 from .write_behind import WriteBehind
 
@@ -71,12 +75,14 @@ class _StepWriter:
 
 
 class _RveWriter:
-    """Discs and contacts of the chosen Gauss points' committed RVEs (``output.rve_gauss_points``)."""
+    """Discs and contacts of the chosen Gauss points' committed RVEs (``output.rve_gauss_points``),
+    written by the RVE engine (:meth:`~femdem_protocol.rve_engine.RveEngine.write_vtk`)."""
 
     def __init__(self, out_dir: Path, scene: TwoScaleScene, service, resume: bool):
         self.points = [g for g in scene.output.rve_gauss_points] if (service is not None and scene.output.vtk) else []
         self.every = scene.output.every
         self.store = getattr(service, "store", None)
+        self.engine = load_engine("dem") if self.points else None
         self.folder = out_dir / "paraview"
         self.series = {}
         for g in self.points:
@@ -86,14 +92,9 @@ class _RveWriter:
     def write(self, ckpt: Checkpoint) -> None:
         if not self.points or self.store is None or ckpt.step % self.every:
             return
-        from femdem_rve.snapshot import decode
-
-        from .run_dem import write_rve_vtk
-
         keys = ckpt.state.fields["key"]
         for g in self.points:
-            state = decode(self.store.get(str(keys[g])))
-            d, c = write_rve_vtk(state, self.folder / f"rve-gp{g}", f"{ckpt.step:05d}")
+            d, c = self.engine.write_vtk(self.store.get(str(keys[g])), self.folder / f"rve-gp{g}", f"{ckpt.step:05d}")
             self.series[g][0].add(ckpt.t, d)
             self.series[g][1].add(ckpt.t, c)
 
@@ -103,8 +104,6 @@ def _material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int, s
               cancel: threading.Event | None = None):
     if scene.macro.material.model != "rve":
         return analytic_material(scene), None
-    from .rve_setup import rve_material
-
     return rve_material(scene, out_dir, n_gp, workers=workers, store_url=store_url, broker_url=broker_url,
                         base_dir=base_dir, restart=restart, on_event=on_event, writer=writer, cancel=cancel)
 

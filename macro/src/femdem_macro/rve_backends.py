@@ -1,22 +1,21 @@
-"""Backends that run batches of RVE jobs for :class:`~femdem_macro.materials.rve.RveMaterial`.
+"""The in-process :class:`~femdem_protocol.rve_engine.RveBackend` of the RVE material.
 
-``InProcessBackend`` runs them one after another in this process (``--workers 0``: debugging,
-tests, and the reference the distributed service must reproduce bit for bit).
-``WriteBehindCommit`` wraps a backend so that its commits run in the background, in order with
-the run's other durability writes (:mod:`femdem_macro.write_behind`).
+``InProcessBackend`` runs the jobs one after another in this process on the RVE engine found
+through the entry points (``--workers 0``: debugging, tests, and the reference the distributed
+service, :class:`~femdem_macro.service.rve_backend.ServiceBackend`, must reproduce bit for bit).
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
-import numpy as np
-
+from femdem_protocol.messages import Job, Result
+from femdem_protocol.runs import RunCancelled
+from femdem_protocol.rve_engine import RveCancelled, RveEngine, load_engine
 from femdem_protocol.store import SnapshotStore
 
-from .materials.rve import RveReply, RveRequest
-
-__all__ = ["InProcessBackend", "WriteBehindCommit"]
+__all__ = ["InProcessBackend"]
 
 
 class InProcessBackend:
@@ -25,74 +24,46 @@ class InProcessBackend:
     Parameters
     ----------
     store : SnapshotStore
-    params : femdem_rve.params.DemParams
     run : str
         Run id (the store's namespace).
+    engine : RveEngine or None
+        The engine the jobs run on (None: :func:`~femdem_protocol.rve_engine.load_engine`'s ``dem``).
+    cancel : threading.Event or None
+        Set, the running job stops between batches of DEM steps and :meth:`run` raises ``RunCancelled``.
     """
 
     n_workers = 1
 
-    def __init__(self, store: SnapshotStore, params, run: str, cancel=None):
-        from femdem_rve.engine import StepsCancelled
-        from femdem_rve.job import run_job
-        from femdem_rve.snapshot import decode
+    def __init__(self, store: SnapshotStore, run: str, engine: RveEngine | None = None, cancel=None):
+        self.store, self.run_id = store, run
+        self.engine = engine if engine is not None else load_engine("dem")
+        self._should_stop: Callable[[], bool] | None = cancel.is_set if cancel is not None else None
 
-        self.store, self.params, self.run_id = store, params, run
-        self._run_job, self._decode = run_job, decode
-        self._cancelled = StepsCancelled
-        # a set cancel event stops the DEM loop between batches of steps
-        self._should_stop = cancel.is_set if cancel is not None else None
-
-    def run(self, requests: list[RveRequest]) -> list[RveReply]:
+    def run(self, jobs: list[Job]) -> list[Result]:
+        """One :class:`Result` per job, in order; ``info["store_s"]``: the job's store time [s]."""
         out = []
-        cache: dict = {}
-        for req in requests:
+        loaded: dict[str, object] = {}
+        for job in jobs:
             t0 = time.perf_counter()
-            blob = cache.get(req.in_key)
-            if blob is None:  # decoded once per batch: the base and perturbed runs share it
-                blob = cache[req.in_key] = self._decode(self.store.get(req.in_key))
+            state = loaded.get(job.snapshot_key)
+            if state is None:  # decoded once per batch: the iteration's jobs of a point share it
+                state = loaded[job.snapshot_key] = self.engine.load(self.store.get(job.snapshot_key))
             t1 = time.perf_counter()
             try:
-                P, new, info = self._run_job(blob, req.dF, self.params, tangent=req.tangent,
-                                             substeps_like=getattr(req, "substeps_like", None),
-                                             snapshot_out=req.out_key is not None, should_stop=self._should_stop)
-            except self._cancelled as exc:
-                from .runner import RunCancelled
-
+                result, snapshot = self.engine.run(job, state, should_stop=self._should_stop)
+            except RveCancelled as exc:
                 raise RunCancelled(f"cancelled during an RVE run: {exc}") from None
             t2 = time.perf_counter()
-            if req.out_key is not None:
-                self.store.put(req.out_key, new)
-            info["store_s"] = (t1 - t0) + (time.perf_counter() - t2)
-            tangent = np.asarray(info.pop("tangent")) if "tangent" in info else None
-            out.append(RveReply(np.asarray(P), req.out_key, bool(info.get("converged", True)), tangent, info))
+            if snapshot is not None:
+                self.store.put(job.trial_key, snapshot)
+            result.info["store_s"] = (t1 - t0) + (time.perf_counter() - t2)
+            out.append(result)
         return out
 
     def commit(self, step: int, keys: dict[int, str]) -> None:
+        """Commit the Gauss points' trial keys of ``step`` atomically; collect the step's other trials."""
         self.store.commit(self.run_id, keys, step)
         self.store.collect_trials(self.run_id, step)
 
     def close(self) -> None:
         self.store.close()
-
-
-class WriteBehindCommit:
-    """An RVE backend whose ``commit`` runs on a :class:`~femdem_macro.write_behind.WriteBehind`
-    (in order with the run's other durability writes, beside the next step's jobs).
-
-    The next step's jobs read the committed trial snapshots, which exist as soon as the jobs that
-    wrote them answered; the commit makes them durable and the pointers atomic. Everything else
-    (``run``, ``store``, ``n_workers``, ``broker``, ``close``) is the wrapped backend's.
-    """
-
-    def __init__(self, backend, writer):
-        self.backend, self.writer = backend, writer
-
-    def run(self, requests: list[RveRequest]) -> list[RveReply]:
-        return self.backend.run(requests)
-
-    def commit(self, step: int, keys: dict[int, str]) -> None:
-        self.writer.submit(self.backend.commit, step, dict(keys))
-
-    def __getattr__(self, name: str):
-        return getattr(self.backend, name)

@@ -1,5 +1,8 @@
 """Set up the RVE material of a two-scale run: prepare (or resume) the Gauss points' RVEs in the
-snapshot store, choose the backend (in-process or the worker service), build the material."""
+snapshot store, choose the backend (in-process or the worker service), build the material.
+
+The DEM side is the :class:`~femdem_protocol.rve_engine.RveEngine` registered as ``dem`` (entry
+point group ``femdem.rve_engines``, installed by femdem-rve): this package never imports it."""
 
 from __future__ import annotations
 
@@ -8,13 +11,17 @@ from pathlib import Path
 
 import numpy as np
 
-from femdem_protocol.keys import run_prefix, snapshot_key
+from femdem_protocol.keys import init_key, parse_snapshot_key, run_prefix
+from femdem_protocol.rve_engine import RveEngine, load_engine
 from femdem_protocol.scene import TwoScaleScene
 from femdem_protocol.store import open_store
 
 from .materials.mirror_pair import MIRROR_PREFIX, MirrorPair, mirror_F
-from .materials.shared_history import SharedHistory
 from .materials.rve import RveMaterial
+from .materials.shared_history import SharedHistory
+from .rve_backends import InProcessBackend
+from .service.rve_backend import ServiceBackend
+from .service.shared import shared_broker
 
 __all__ = ["rve_material", "run_id_of"]
 
@@ -24,10 +31,7 @@ def run_id_of(out_dir: Path) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]", "_", Path(out_dir).resolve().name)[:128] or "run"
 
 
-def _prepare(scene: TwoScaleScene, store, run: str, n_gp: int, base_dir: Path, on_event):
-    from femdem_rve.from_scene import prepare_from_scene
-    from femdem_rve.snapshot import encode
-
+def _prepare(scene: TwoScaleScene, engine: RveEngine, store, run: str, n_gp: int, base_dir: Path, on_event):
     same = scene.macro.material.seeds == "same"
     n_rve = 1 if same else n_gp
     keys, sigmas, provenance = [], [], []
@@ -35,12 +39,12 @@ def _prepare(scene: TwoScaleScene, store, run: str, n_gp: int, base_dir: Path, o
         if on_event:
             on_event({"type": "log", "message": f"preparing RVE {g + 1}/{n_rve} "
                                                 f"({scene.material.n_grains} grains, p0 = {scene.material.preparation.p0:g} Pa)"})
-        state, prov = prepare_from_scene(scene, seed_offset=0 if same else g, base_dir=base_dir)
-        key = snapshot_key(run, g, 0, "init")
-        store.put(key, encode(state))
+        rve = engine.prepare(scene, seed_offset=0 if same else g, base_dir=base_dir)
+        key = init_key(run, g)
+        store.put(key, rve.snapshot)
         keys.append(key)
-        sigmas.append(np.asarray(state.sigma))
-        provenance.append(prov)
+        sigmas.append(np.asarray(rve.sigma))
+        provenance.append(rve.provenance)
     if same:
         keys = keys * n_gp
         sigmas = sigmas * n_gp
@@ -51,8 +55,6 @@ def _prepare(scene: TwoScaleScene, store, run: str, n_gp: int, base_dir: Path, o
 def _drop_uncommitted(store, run: str, step: int) -> int:
     """Delete the run's trial snapshots of steps after ``step`` (the resumed run recomputes them;
     after a power loss they may be torn, since stores make only committed snapshots durable)."""
-    from femdem_protocol.keys import parse_snapshot_key, run_prefix
-
     doomed = []
     for key in store.keys(run_prefix(run) + "*"):
         try:
@@ -95,8 +97,7 @@ def rve_material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int
     running DEM jobs stop between batches of steps, the call raises ``RunCancelled``.
 
     With ``writer`` (a :class:`~femdem_macro.write_behind.WriteBehind`), the steps' commits run on
-    it (:class:`~femdem_macro.rve_backends.WriteBehindCommit`); the caller flushes it before it
-    closes the backend.
+    it (``RveMaterial(writer=...)``); the caller flushes it before it closes the backend.
 
     With ``macro.material.mirror_pair``, the material is a
     :class:`~femdem_macro.materials.mirror_pair.MirrorPair` around an RVE material of 2 ``n_gp``
@@ -107,13 +108,12 @@ def rve_material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int
     of one history once (the trial keys are then named after the representatives' positions in the
     evaluated batch; they are content-addressed, so the names cannot collide).
     """
-    from femdem_rve.from_scene import params_from_scene
-
+    engine = load_engine("dem")
     run = run_id_of(out_dir)
     mirror = bool(getattr(scene.macro.material, "mirror_pair", False))
     url = store_url or f"local:{Path(out_dir) / 'store'}"
     store = open_store(url)
-    params = params_from_scene(scene)
+    params = engine.params(scene)
     first_step = 1
     if restart is not None:
         keys = [str(k) for k in restart.state.fields["key"]]
@@ -135,38 +135,26 @@ def rve_material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int
         provenance = [{"resumed_from_step": restart.step}]
     else:
         _discard_earlier_run(store, run, url, own_store=not store_url, on_event=on_event)
-        keys, sigma0, provenance = _prepare(scene, store, run, n_gp, base_dir, on_event)
+        keys, sigma0, provenance = _prepare(scene, engine, store, run, n_gp, base_dir, on_event)
         if mirror:  # the mirror copies start from the originals' snapshots; σ0 of the pair: M σ0 M averaged in
             keys = list(keys) + list(keys)
             sigma0 = 0.5 * (sigma0 + mirror_F(sigma0))
-    from .service.shared import shared_broker
-
     shared = shared_broker(broker_url)
     if shared is not None:  # a run under `femdem serve`: its broker and whichever workers joined it
-        from .service.rve_service import ServiceBackend
-
-        backend = ServiceBackend(store, url, params, run, broker=shared, cancel=cancel)
+        backend = ServiceBackend.on_broker(store, run, shared, cancel=cancel)
         if on_event:
             n = shared.worker_count()
             on_event({"type": "log", "message": f"RVE jobs go to the broker at {shared.backend_url} "
                                                 f"({n} worker{'s' if n != 1 else ''} registered"
                                                 f"{'; jobs wait until one connects' if n == 0 else ''})"})
     elif workers == 0:
-        from .rve_backends import InProcessBackend
-
-        backend = InProcessBackend(store, params, run, cancel=cancel)
+        backend = InProcessBackend(store, run, engine, cancel=cancel)
     else:
-        from .service.rve_service import ServiceBackend
-
-        backend = ServiceBackend(store, url, params, run, workers=workers, broker_url=broker_url, cancel=cancel)
-    if writer is not None:
-        from .rve_backends import WriteBehindCommit
-
-        backend = WriteBehindCommit(backend, writer)
+        backend = ServiceBackend.embedded(store, url, run, workers=workers, broker_url=broker_url, cancel=cancel)
     s = scene.solver.macro
     tangent = s.tangent if s.tangent in ("forward", "central", "contact-network") else "forward"
-    material = RveMaterial(backend, keys, tangent=tangent, epsilon=s.epsilon,
-                           key_of=lambda g, step, digest: snapshot_key(run, g, step, f"trial.{digest}"), first_step=first_step,
+    material = RveMaterial(backend, keys, tangent=tangent, epsilon=s.epsilon, run=run, params=params,
+                           first_step=first_step, writer=writer,
                            network_tangent=s.fallback_tangent and tangent in ("forward", "central"))
     if getattr(scene.macro.material, "share_histories", False):
         # inside the pair: a Gauss point and its mirror copy share too while F is diagonal to within

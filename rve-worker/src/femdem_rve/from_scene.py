@@ -14,10 +14,10 @@ from typing import Any
 
 import numpy as np
 from femdem_protocol.input_files import resolve_local
+from femdem_protocol.packing_csv import parse_packing_csv
 from femdem_protocol.scene import FieldError, SceneError
 
 from .packing import prepare_rve
-from .packing_io import parse_packing_csv
 from .params import DemParams
 from .sieve import fuller_curve, sample_diameters
 from .state import RveState
@@ -91,7 +91,7 @@ def prepare_from_scene(scene, seed_offset: int = 0, base_dir: Path | None = None
     Returns the state and a provenance dict (seed, grains, p0 reached, steps, wall time).
     ``material.cell_size`` is honoured approximately: the disc count is chosen so that the
     discs fill the cell at a solid fraction of 0.82.  ``preparation.packing_file`` (CSV,
-    see :mod:`femdem_rve.packing_io`; relative to ``base_dir``) replaces the random
+    see :mod:`femdem_protocol.packing_csv`; relative to ``base_dir``) replaces the random
     placement; the file's packing is then compacted to p0 as usual.
     """
     mat = scene.material

@@ -2,7 +2,9 @@
 
 ``run_increment`` is the constitutive call of the two-scale scheme
 (``F_new = F_old + dF``, F relative to ``h0``); ``run_job`` is its bytes-in/bytes-out
-wrapper for the distributed worker.
+wrapper; ``run_stack`` runs the k increments of one
+:class:`~femdem_protocol.messages.Job` (a base run and its perturbed runs) and is what both the
+service worker's ``dem`` kind and the in-process engine (:mod:`femdem_rve.engine_plugin`) call.
 """
 from __future__ import annotations
 
@@ -22,8 +24,8 @@ from .state import RveState
 from .stress import piola, skew
 from .tangent import contact_network_tangent
 
-__all__ = ["IncrementResult", "run_increment", "run_job", "load_substeps", "check_increment",
-           "MAX_LOAD_SUBSTEPS"]
+__all__ = ["IncrementResult", "StackRun", "run_increment", "run_job", "run_stack", "load_substeps",
+           "check_increment", "MAX_LOAD_SUBSTEPS"]
 
 #: most loading sub-steps of one increment (the path is held in memory: 32 B per sub-step)
 MAX_LOAD_SUBSTEPS = 10_000_000
@@ -216,3 +218,49 @@ def run_job(snapshot: bytes, dF, params, *, mode: str | None = None,
     else:
         raise ValueError(f"run_job: snapshot_out must be True, False or 'deferred', got {snapshot_out!r}")
     return res.P, blob, info
+
+
+@dataclass
+class StackRun:
+    """Outcome of :func:`run_stack`: ``P`` (k, 2, 2) [Pa] in the order of the stack; ``snapshot``
+    the base run's new snapshot (bytes, ``b""`` when not asked, or a function returning them:
+    ``snapshot_out="deferred"``); ``info`` the base run's diagnostics (:func:`run_job`, without the
+    tangent); ``runs`` the perturbed runs' diagnostics (k - 1); ``tangent`` the base run's
+    contact-network tangent (2, 2, 2, 2) [Pa] or None; ``dem_s`` the runs' DEM time summed [s]."""
+
+    P: np.ndarray
+    snapshot: bytes | Callable[[], bytes]
+    info: dict
+    runs: list[dict]
+    tangent: np.ndarray | None
+    dem_s: float
+
+
+def run_stack(snapshot, dF: np.ndarray, params, *, mode: str | None = None, tangent: bool = False,
+              substeps_like=None, snapshot_out: bool | str = True, should_stop=None) -> StackRun:
+    """The k runs of one job on the same input ``snapshot`` (bytes or a decoded :class:`RveState`).
+
+    ``dF`` (k, 2, 2): ``dF[0]`` the base run (its new snapshot per ``snapshot_out``, its
+    contact-network tangent if ``tangent``), ``dF[1:]`` the perturbed runs (no snapshot), each loaded
+    in the sub-steps of ``substeps_like`` (2, 2), or of ``dF[0]`` when it is None; the base run too
+    loads in ``substeps_like``'s sub-steps when it is given (a job of one perturbed run).
+    """
+    dF = np.asarray(dF, dtype=np.float64)
+    if dF.ndim != 3 or dF.shape[1:] != (2, 2) or dF.shape[0] < 1:
+        raise ValueError(f"run_stack: dF must be a (k, 2, 2) stack with k >= 1, got shape {dF.shape}")
+    state = snapshot if isinstance(snapshot, RveState) else decode(snapshot)
+    base = dF[0]
+    like = None if substeps_like is None else np.asarray(substeps_like, dtype=np.float64).reshape(2, 2)
+    P, new_snapshot, info = run_job(state, base, params, mode=mode, tangent=tangent, substeps_like=like,
+                                    snapshot_out=snapshot_out, should_stop=should_stop)
+    A = info.pop("tangent", None)
+    dem_s = float(info["time_s"])
+    Ps, runs = [P], []
+    for d in dF[1:]:
+        Pk, _, run_info = run_job(state, d, params, mode=mode, substeps_like=base if like is None else like,
+                                  snapshot_out=False, should_stop=should_stop)
+        Ps.append(Pk)
+        runs.append(run_info)
+        dem_s += float(run_info["time_s"])
+    return StackRun(P=np.array(Ps), snapshot=new_snapshot, info=info, runs=runs,
+                    tangent=None if A is None else np.asarray(A, dtype=np.float64), dem_s=dem_s)

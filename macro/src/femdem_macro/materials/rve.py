@@ -1,92 +1,64 @@
 r"""The DEM RVE as a macro material: every Gauss point is a periodic disc assembly.
 
 The committed state of a Gauss point is a snapshot *key* in a snapshot store (and the committed
-F). ``evaluate`` forms the increment ΔF = F_trial − F_committed of every point and hands the whole
-batch to an :class:`RveBackend` (in-process, or the ZeroMQ service of stateless workers), so the
-Gauss points run in parallel. The tangent is one of
+F). ``evaluate`` forms the increment ΔF = F_trial − F_committed of every point and hands one
+:class:`~femdem_protocol.messages.Job` per point to an :class:`~femdem_protocol.rve_engine.RveBackend`
+(in-process, or the ZeroMQ service of stateless workers), so the Gauss points run in parallel. A
+job's ``dF`` is the point's stack (k, 2, 2) of :func:`~.numerical_tangent.perturbed_stack`: the
+base ΔF, then its perturbed copies for the tangent, one of
 
-* ``forward`` — the paper's eq. (6): A_iJkL ≈ [P_iJ(ΔF + ε e_k⊗e_L) − P_iJ(ΔF)] / ε, 1 base + 4
-  perturbed runs per point, all from the same committed snapshot;
-* ``central`` — [P(ΔF + ε e_k⊗e_L) − P(ΔF − ε e_k⊗e_L)] / 2ε, 1 + 8 runs;
+* ``forward`` — the paper's eq. (6): A_iJkL ≈ [P_iJ(ΔF + ε e_k⊗e_L) − P_iJ(ΔF)] / ε, k = 1 + 4
+  runs per point, all from the same committed snapshot;
+* ``central`` — [P(ΔF + ε e_k⊗e_L) − P(ΔF − ε e_k⊗e_L)] / 2ε, k = 1 + 8;
 * ``contact-network`` — the affine estimate the RVE computes from its contacts in the base run
-  (one run per point).
+  (k = 1, ``Job.tangent``).
 
-Only the base run writes its snapshot (the trial key); perturbed runs return P only. A trial key
-is promoted to committed by :meth:`RveMaterial.commit`, i.e. only when the macro step converges.
+The answer is one :class:`~femdem_protocol.messages.Result` per point (P (k, 2, 2)), from which
+:func:`~.numerical_tangent.tangent_from_stack` forms A. Only the base run writes its snapshot (the
+trial key, :func:`femdem_protocol.keys.trial_key`); perturbed runs return P only. A trial key is
+promoted to committed by :meth:`RveMaterial.commit`, i.e. only when the macro step converges.
 """
 
 from __future__ import annotations
 
-import hashlib
 import time
-from dataclasses import dataclass, field
-from typing import Any, Protocol
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
+from femdem_protocol import keys as K
+from femdem_protocol.messages import Job, Result
+from femdem_protocol.rve_engine import RveBackend
+
 from .base import MaterialResponse, MaterialState
-from .numerical_tangent import perturbation_directions
+from .numerical_tangent import perturbed_stack, tangent_from_stack
 
-__all__ = ["RveRequest", "RveReply", "RveBackend", "RveMaterial", "iteration_requests", "broken_bond_fraction"]
+__all__ = ["RveMaterial", "gauss_point_jobs", "broken_bond_fraction", "JOB_TIMEOUT_S"]
 
-
-@dataclass(frozen=True)
-class RveRequest:
-    """One RVE run: load ``in_key``, apply ``dF`` (2, 2), store the result under ``out_key`` (or not).
-
-    ``substeps_like``: for a perturbed run, the base run's ΔF (2, 2): the RVE loads in as many
-    sub-steps as the base run does (otherwise ε can add a sub-step and a jump / ε to the tangent).
-    """
-
-    gp: int
-    in_key: str
-    dF: np.ndarray
-    out_key: str | None
-    tangent: bool = False
-    substeps_like: np.ndarray | None = None
+#: per-attempt limit of one Gauss point's job on a worker [s]
+JOB_TIMEOUT_S = 600.0
 
 
-@dataclass
-class RveReply:
-    """Result of one RVE run: P (2, 2) [Pa], the key actually written, convergence and diagnostics."""
-
-    P: np.ndarray
-    out_key: str | None
-    converged: bool
-    tangent: np.ndarray | None = None
-    info: dict[str, Any] = field(default_factory=dict)
-
-
-class RveBackend(Protocol):
-    """Runs a batch of RVE requests (in order) and reports where the time went."""
-
-    def run(self, requests: list[RveRequest]) -> list[RveReply]: ...
-
-    def commit(self, step: int, keys: dict[int, str]) -> None: ...
+def gauss_point_jobs(in_keys: list[str], dF: np.ndarray, *, run: str, step: int, params: Mapping[str, Any],
+                     scheme: str | None = None, epsilon: float = 2e-5, network_tangent: bool = False,
+                     mode: str | None = None, kind: str = "dem", timeout_s: float = JOB_TIMEOUT_S,
+                     trace: bool = False) -> list[Job]:
+    """The jobs of one Newton iteration, one per Gauss point g: from ``in_keys[g]``, the stack
+    :func:`~.numerical_tangent.perturbed_stack` of ``dF[g]`` (``scheme`` None: the base run
+    alone), the base run's snapshot to :func:`femdem_protocol.keys.trial_key` (content-addressed:
+    the input key and the exact bytes of ``dF[g]``), the contact-network tangent if
+    ``network_tangent``."""
+    stacks = perturbed_stack(dF, epsilon, scheme)
+    return [Job(kind=kind, run=run, gp=g, step=int(step), timeout_s=timeout_s, snapshot_key=in_keys[g],
+                trial_key=K.trial_key(run, g, step, K.input_digest(in_keys[g], dF[g])), params=dict(params),
+                tangent=bool(network_tangent), mode=mode, trace=trace, dF=stacks[g])
+            for g in range(len(in_keys))]
 
 
-def iteration_requests(in_keys: list[str], dF: np.ndarray, out_keys: list[str], *, signs=(1.0,),
-                       epsilon: float = 2e-5, network_tangent: bool = False) -> list[RveRequest]:
-    """The RVE runs of one Newton iteration, in the order :meth:`RveMaterial.evaluate` reads them:
-    per Gauss point g a base run of ``dF[g]`` from ``in_keys[g]`` storing ``out_keys[g]`` (with the
-    contact-network tangent if ``network_tangent``), then for each sign s and each perturbation
-    direction m (:func:`~.numerical_tangent.perturbation_directions`) the run of ``dF[g] + s ε D_m``,
-    loaded in the base run's sub-steps and storing nothing (``signs`` ``()``: no perturbed runs)."""
-    D = perturbation_directions()
-    n = len(in_keys)
-    reqs = [RveRequest(g, in_keys[g], dF[g].copy(), out_keys[g], network_tangent) for g in range(n)]
-    for s in signs:
-        for m in range(4):
-            reqs += [RveRequest(g, in_keys[g], dF[g] + s * epsilon * D[m], None, substeps_like=dF[g].copy())
-                     for g in range(n)]
-    return reqs
-
-
-def _digest(in_key: str, dF: np.ndarray) -> str:
-    """16 hex digits of SHA-256 over the input key and the exact bytes of ΔF."""
-    h = hashlib.sha256(in_key.encode())
-    h.update(np.ascontiguousarray(dF, dtype="<f8").tobytes())
-    return h.hexdigest()[:16]
+def _runs_info(result: Result) -> list[dict[str, Any]]:
+    """The diagnostics of every run of a result: the base run's ``info``, then its ``runs``."""
+    return [result.info, *result.runs]
 
 
 class RveMaterial:
@@ -100,23 +72,33 @@ class RveMaterial:
     tangent : {"forward", "central", "contact-network"}
     epsilon : float
         Perturbation ε of the numerical tangent [-] (paper: 2e-5).
-    key_of : callable (gp, step, digest) -> str
-        Name of the trial snapshot of a base run (see :mod:`femdem_protocol.keys`). ``digest`` is a
-        hash of the job's input (committed key and ΔF), so trial keys are content-addressed: the same
-        job always writes the same key with the same bytes (the DEM is deterministic), which makes
-        retries, re-dispatch and a resumed run idempotent, and different jobs never collide.
+    run : str
+        Run id: the jobs' ``run`` and the store namespace of the trial keys.
+    params : mapping
+        The DEM parameters every job carries (:meth:`RveEngine.params`).
+    first_step : int
+        Step being solved first (committed step + 1).
+    network_tangent : bool
+        Also ask every base run for the contact-network tangent (``diagnostics["A_network"]``, for
+        Newton's fallback iteration matrix; no extra RVE run).
+    writer : WriteBehind or None
+        Run :meth:`commit`'s store commit on it (in order with the run's other durability writes,
+        beside the next step's jobs, which read the trial snapshots that exist as soon as their jobs
+        answered), else inline.
+    mode : job mode (``"relax"``, ``"fixed"``; None: the parameters decide).
     """
 
     def __init__(self, backend: RveBackend, initial_keys: list[str], tangent: str = "forward",
-                 epsilon: float = 2e-5, key_of=None, first_step: int = 1, network_tangent: bool = False):
+                 epsilon: float = 2e-5, *, run: str = "run", params: Mapping[str, Any] | None = None,
+                 first_step: int = 1, network_tangent: bool = False, writer=None, mode: str | None = None,
+                 timeout_s: float = JOB_TIMEOUT_S):
         if tangent not in ("forward", "central", "contact-network"):
             raise ValueError(f"tangent must be 'forward', 'central' or 'contact-network', got {tangent!r}")
         self.backend, self.tangent, self.epsilon = backend, tangent, float(epsilon)
-        # also return the contact-network tangent of every base run (diagnostics["A_network"]), for
-        # Newton's fallback iteration matrix (NewtonSettings.fallback); costs no extra RVE run
         self.network_tangent = bool(network_tangent)
         self.initial_keys = list(initial_keys)
-        self.key_of = key_of or (lambda gp, step, digest: f"trial:{gp}:{step}:{digest}")
+        self.run_id, self.params = K.validate_run(run), dict(params or {})
+        self.writer, self.mode, self.timeout_s = writer, mode, float(timeout_s)
         self.step = first_step          # step being solved (committed step + 1)
         self.iteration = 0              # evaluations within the current step
         self.counters = {"rve_jobs": 0, "dem_steps": 0, "dem_s": 0.0, "store_s": 0.0, "transport_s": 0.0,
@@ -131,71 +113,71 @@ class RveMaterial:
 
     def commit(self, trial_state: MaterialState) -> MaterialState:
         keys = {g: str(k) for g, k in enumerate(trial_state.fields["key"])}
-        self.backend.commit(self.step, keys)
+        if self.writer is not None:
+            self.writer.submit(self.backend.commit, self.step, keys)
+        else:
+            self.backend.commit(self.step, keys)
         self.step += 1
         self.iteration = 0
         return MaterialState(trial_state.F.copy(), {"key": trial_state.fields["key"].copy()})
 
     def evaluate(self, F: np.ndarray, state: MaterialState, *, tangent: bool = True) -> MaterialResponse:
         t0 = time.perf_counter()
-        n = F.shape[0]
         dF = F - state.F
-        keys = state.fields["key"]
         self.iteration += 1
-        eps = self.epsilon
         net = (tangent and self.tangent == "contact-network") or self.network_tangent
-        signs: list[float] = []
-        if tangent and self.tangent in ("forward", "central"):
-            signs = [1.0] if self.tangent == "forward" else [1.0, -1.0]
-        in_keys = [str(k) for k in keys]
-        out_keys = [self.key_of(g, self.step, _digest(in_keys[g], dF[g])) for g in range(n)]
-        reqs = iteration_requests(in_keys, dF, out_keys, signs=signs, epsilon=eps, network_tangent=net)
-        replies = self.backend.run(reqs)
-        base = replies[:n]
-        P = np.array([r.P for r in base])
-        conv = np.array([r.converged for r in replies]).reshape(-1, n).all(axis=0)
+        scheme = self.tangent if tangent and self.tangent in ("forward", "central") else None
+        jobs = gauss_point_jobs([str(k) for k in state.fields["key"]], dF, run=self.run_id, step=self.step,
+                                params=self.params, scheme=scheme, epsilon=self.epsilon, network_tangent=net,
+                                mode=self.mode, timeout_s=self.timeout_s)
+        results = self.backend.run(jobs)
+        P_stack = np.array([r.P for r in results])  # (n, k, 2, 2)
+        P = P_stack[:, 0]
+        runs = [_runs_info(r) for r in results]
+        conv = np.array([all(bool(d.get("converged", True)) for d in rs) for rs in runs])
         A = None
         if tangent:
             if self.tangent == "contact-network":
-                A = np.array([r.tangent for r in base])
+                A = np.array([r.tangent for r in results])
             else:
-                Pp = np.array([r.P for r in replies[n:]]).reshape(len(signs), 4, n, 2, 2)
-                dP = (Pp[0] - P[None]) / eps if len(signs) == 1 else (Pp[0] - Pp[1]) / (2 * eps)
-                A = np.moveaxis(dP, 0, -1).reshape(n, 2, 2, 2, 2)
-        trial = MaterialState(F.copy(), {"key": np.array([r.out_key for r in base], dtype=object)})
+                A = tangent_from_stack(P_stack, self.epsilon, self.tangent)
+        trial = MaterialState(F.copy(), {"key": np.array([r.trial_key for r in results], dtype=object)})
         wall = time.perf_counter() - t0
         c = self.counters
-        c["rve_jobs"] += len(reqs)
-        c["dem_steps"] += int(sum(r.info.get("steps", 0) for r in replies))
-        c["dem_s"] += float(sum(r.info.get("time_s", 0.0) for r in replies))
-        c["store_s"] += float(sum(r.info.get("store_s", 0.0) for r in replies))
+        n_runs = int(P_stack.shape[0] * P_stack.shape[1])
+        every = [d for rs in runs for d in rs]
+        c["rve_jobs"] += n_runs
+        c["dem_steps"] += int(sum(d.get("steps", 0) for d in every))
+        c["dem_s"] += float(sum(d.get("time_s", 0.0) for d in every))
+        c["store_s"] += float(sum(d.get("store_s", 0.0) for d in every))
         # CPU time of the DEM calls (the workers report it; not inflated by a busy machine)
-        c["dem_cpu_s"] += float(sum(r.info.get("dem_cpu_s", 0.0) for r in replies))
+        c["dem_cpu_s"] += float(sum(d.get("dem_cpu_s", 0.0) for d in every))
         c["material_wall_s"] += wall
+        base = [r.info for r in results]
         diag = {
             "converged": conv,
-            "rve_jobs": len(reqs),
-            "dem_steps": np.array([r.info.get("steps", 0) for r in base]),
-            "unbalanced": np.array([r.info.get("unbalanced", np.nan) for r in base]),
-            "n_contacts": np.array([r.info.get("n_contacts", -1) for r in base]),
+            "rve_jobs": n_runs,
+            "dem_steps": np.array([d.get("steps", 0) for d in base]),
+            "unbalanced": np.array([d.get("unbalanced", np.nan) for d in base]),
+            "n_contacts": np.array([d.get("n_contacts", -1) for d in base]),
             "wall_time": wall,
         }
-        if self.network_tangent and all(r.tangent is not None for r in base):
-            diag["A_network"] = np.array([r.tangent for r in base])
+        if self.network_tangent and all(r.tangent is not None for r in results):
+            diag["A_network"] = np.array([r.tangent for r in results])
         bonds = _bond_fields(base)
         if bonds:
             diag["gauss_fields"] = bonds
         return MaterialResponse(P, A, trial, diag)
 
 
-def _bond_fields(base: list[RveReply]) -> dict[str, np.ndarray]:
+def _bond_fields(base: list[dict[str, Any]]) -> dict[str, np.ndarray]:
     """Per Gauss point ``bonds_initial``, ``bonds_intact`` (n,) and ``broken_bond_fraction``
-    = 1 − intact / initial (0 where the RVE had no bonds), from the base runs' diagnostics;
+    = 1 − intact / initial (0 where the RVE had no bonds), from the base runs' diagnostics (``Result.info``);
     empty when bonds are off (the replies carry no counts)."""
-    if not base or any("bonds_initial" not in r.info for r in base):
+    if not base or any("bonds_initial" not in d for d in base):
         return {}
-    initial = np.array([int(r.info["bonds_initial"]) for r in base])
-    intact = np.array([int(r.info["bonds_intact"]) for r in base])
+    initial = np.array([int(d["bonds_initial"]) for d in base])
+    intact = np.array([int(d["bonds_intact"]) for d in base])
     return {"bonds_initial": initial, "bonds_intact": intact,
             "broken_bond_fraction": broken_bond_fraction(initial, intact)}
 

@@ -7,8 +7,8 @@ without the API's dependencies.
 * :class:`~femdem_macro.service.client.BrokerClient` (``map(jobs) -> results``)
 * :class:`~femdem_macro.service.local_pool.LocalPool` (N ``python -m femdem_rve.worker`` processes)
 * :class:`~femdem_macro.service.embedded.EmbeddedService` (all of it for a single-host run)
-* :class:`~femdem_macro.service.rve_backend.ServiceRveBackend` (the RVE material's backend) and
-  :class:`~femdem_macro.service.rve_service.ServiceBackend` (the same on an embedded service)
+* :class:`~femdem_macro.service.rve_backend.ServiceBackend` (the RVE material's backend on the
+  service: an embedded broker + N local workers, the broker of ``femdem serve``, or any client)
 * :mod:`~femdem_macro.service.shared` (the broker of ``femdem serve``, found by its frontend URL)
 """
 from __future__ import annotations
@@ -16,10 +16,9 @@ from __future__ import annotations
 from .client import BrokerClient, BrokerUnavailable, JobsFailed
 from .embedded import EmbeddedService
 from .local_pool import LocalPool
-from .rve_backend import ServiceRveBackend
-from .rve_service import ServiceBackend
+from .rve_backend import ServiceBackend
 from .shared import register_broker, shared_broker, unregister_broker
 
 __all__ = ["BrokerClient", "BrokerUnavailable", "EmbeddedService",
-           "JobsFailed", "LocalPool", "ServiceBackend", "ServiceRveBackend", "register_broker", "shared_broker",
+           "JobsFailed", "LocalPool", "ServiceBackend", "register_broker", "shared_broker",
            "unregister_broker"]

@@ -8,34 +8,29 @@ return a :class:`Deferred` instead). The production registry holds:
   knows the job is running), sleeps ``params["sleep_s"]`` [s] (``time.sleep``, releases the GIL), reads the snapshot at ``snapshot_key`` if given, writes it (or ``job.data``) to the trial key
   if given, and returns ``P = dF`` (echo; zeros without ``dF``), ``info["store_s"]`` (time spent in
   the store [s]) and ``data`` echoed when ``params["echo"]`` is true.
-* ``dem``: one RVE increment: ``femdem_rve.job.run_job(snapshot, dF, params_from_dict(params),
-  mode=params["_mode"], tangent=params["_tangent"])`` on the snapshot at ``snapshot_key``.
-  ``params`` is the plain dict of :class:`femdem_rve.params.DemParams` fields plus the reserved
-  job options ``_tangent`` (bool), ``_mode`` (str or None) and ``_substeps_like`` (4 floats or
-  None: load in the sub-steps of that ΔF), removed before the conversion.
-  The new snapshot is written to ``keys.attempt_key(trial_key, attempt)`` unless ``trial_key`` is
-  None (perturbed tangent runs); ``P`` (2x2, Pa) and ``info`` (run_job's diagnostics plus
-  ``dem_s``, ``dem_cpu_s`` (CPU time of the DEM call) and ``store_s`` [s]) are returned. A non-finite P fails the job. Snapshots read are
-  kept in a per-process LRU cache (:class:`SnapshotCache`, 64 MiB): keys are immutable, so a cached
-  value is always the stored one, and the 5 jobs of a Gauss point in one Newton iteration (base +
-  4 perturbed) and the iterations of one step all read the same committed snapshot. The new
-  snapshot is written uncompressed (``run_job``'s default) and the ``DemParams`` object is reused
-  for equal ``params`` (:class:`ParamsCache`). ``params["_trace"] = True`` (benchmarks) adds
-  ``info["trace"]``: ``time.perf_counter()`` stamps [s] of the stages (recv, dequeued, start,
-  loaded, dem_end, encoded, stored, done; prev_sent: when the worker last handed a result to its
-  socket thread; write_start, write_end: the completion in the writer thread), comparable
-  between processes of one host. In a service worker (``JobContext.write_behind``) a job with a
-  ``trial_key`` returns a :class:`Deferred` right after the DEM call: the worker's writer thread
-  checks P, encodes and stores the snapshot and builds the Result, which is sent only after the
-  ``put`` returned, while the compute thread starts the next job.
-* ``dem-gp``: all DEM runs of one Gauss point in one Newton iteration, one job instead of 1 + 4
-  (or 1 + 8) ``dem`` jobs: ``dF`` is (k, 2, 2), ``k <= DEM_GP_MAX_RUNS``; ``dF[0]`` is the base
-  increment (its snapshot to ``trial_key``, ``_tangent`` and ``_substeps_like`` apply to it),
-  ``dF[1:]`` the perturbed ones, each loaded in ``dF[0]``'s sub-steps and storing nothing, all
-  from the same decoded snapshot. ``P`` is (k, 2, 2) in the same order, ``info`` is the base run's
-  with ``info["runs"]``: the other runs' diagnostics (``converged``, ``steps``, ``time_s``, ...).
-  The results are those of the separate ``dem`` jobs, bit for bit (the DEM is deterministic); the
-  messages, dispatches, cache look-ups and result hand-offs of the perturbed jobs are saved.
+* ``dem``: the DEM runs of one Gauss point in one Newton iteration
+  (:func:`femdem_rve.job.run_stack`): ``dF`` is the (k, 2, 2) stack of the job
+  (``1 <= k <= DEM_GP_MAX_RUNS``), ``dF[0]`` the base increment (its snapshot goes to
+  ``keys.attempt_key(trial_key, attempt)`` unless ``trial_key`` is None, ``job.tangent`` adds its
+  contact-network tangent), ``dF[1:]`` the perturbed ones, loaded in ``dF[0]``'s sub-steps (or
+  ``job.substeps_like``'s) and storing nothing, all from the same decoded snapshot at
+  ``snapshot_key``; ``job.mode`` chooses relax / fixed; ``job.params`` is the plain dict of
+  :class:`femdem_rve.params.DemParams` fields. ``P`` is (k, 2, 2) in the stack's order (a
+  non-finite P fails the job), ``tangent`` the base run's, ``info`` the base run's diagnostics
+  plus ``dem_s``, ``dem_cpu_s`` (CPU time of the DEM calls) and ``store_s`` [s], ``runs`` the
+  perturbed runs' diagnostics. The results are those of k separate one-run jobs, bit for bit (the
+  DEM is deterministic). Snapshots read are kept in an LRU cache per worker
+  (:class:`JobCaches` of the :class:`JobContext`: :class:`SnapshotCache` of 64 MiB, the decoded
+  states, the ``DemParams`` built per ``params`` dict): keys are immutable, so a cached value is
+  always the stored one, and the runs of a Gauss point and the iterations of one step all read
+  the same committed snapshot. ``job.trace`` (benchmarks) adds ``info["trace"]``:
+  ``time.perf_counter()`` stamps [s] of the stages (recv, dequeued, start, loaded, dem_end,
+  encoded, stored, done; prev_sent: when the worker last handed a result to its socket thread;
+  write_start, write_end: the completion in the writer thread), comparable between processes of
+  one host. In a service worker (``JobContext.write_behind``) a job with a ``trial_key`` returns a
+  :class:`Deferred` right after the DEM call: the worker's writer thread checks P, encodes and
+  stores the snapshot and builds the Result, which is sent only after the ``put`` returned, while
+  the compute thread starts the next job.
 
 Test-only kinds (e.g. one that kills the worker process) are never part of this registry: a test
 passes module paths (``pkg.mod`` or ``/path/file.py``) whose ``KINDS`` mapping is merged in, via
@@ -52,7 +47,7 @@ import threading
 import time
 from collections import OrderedDict
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -64,6 +59,10 @@ from femdem_protocol.messages import DEM_GP_MAX_RUNS, Job, Result
 from femdem_protocol.plain import to_plain
 from femdem_protocol.store import SnapshotStore
 
+from ..from_scene import params_from_dict
+from ..job import StackRun, run_stack
+from ..snapshot import decode
+
 __all__ = [
     "JobContext",
     "JobFn",
@@ -71,13 +70,14 @@ __all__ = [
     "JobKindUnavailable",
     "run_noop",
     "run_dem",
-    "run_dem_gp",
     "PRODUCTION_KINDS",
     "EXTRA_KINDS_ENV",
     "load_kinds",
     "plain",
     "SnapshotCache",
     "ParamsCache",
+    "DecodedCache",
+    "JobCaches",
     "Deferred",
 ]
 
@@ -113,6 +113,9 @@ class JobContext:
     #: a stop whose grace period is over); a DEM kind asks it between batches of DEM steps and
     #: stops with ``StepsCancelled`` (None: never cancelled)
     cancelled: Callable[[str], bool] | None = None
+    #: the worker's caches of snapshots, decoded states and parameters (one set per context: a
+    #: worker builds its context once and keeps it)
+    caches: "JobCaches" = field(default_factory=lambda: JobCaches())
 
 
 @dataclass
@@ -197,9 +200,6 @@ class SnapshotCache:
         return data
 
 
-_SNAPSHOTS = SnapshotCache()
-
-
 class _CountLru:
     """Thread-safe LRU of at most ``max_items`` values: :meth:`_lookup` and :meth:`_insert`."""
 
@@ -241,14 +241,10 @@ class DecodedCache(_CountLru):
         hit = self._lookup(key)
         if hit is not None:
             return hit
-        from femdem_rve.snapshot import decode
-
         state = decode(blob)
         self._insert(key, state)
         return state
 
-
-_DECODED = DecodedCache()
 
 class ParamsCache(_CountLru):
     """Small LRU of DEM parameter objects by the plain dict they were built from; thread-safe.
@@ -287,7 +283,14 @@ class ParamsCache(_CountLru):
         return hit
 
 
-_PARAMS = ParamsCache()
+@dataclass
+class JobCaches:
+    """The caches of one worker: raw snapshots (:class:`SnapshotCache`), decoded states
+    (:class:`DecodedCache`) and DEM parameter objects (:class:`ParamsCache`)."""
+
+    snapshots: SnapshotCache = field(default_factory=SnapshotCache)
+    decoded: DecodedCache = field(default_factory=DecodedCache)
+    params: ParamsCache = field(default_factory=ParamsCache)
 
 
 def run_noop(job: Job, ctx: JobContext) -> Result:
@@ -308,111 +311,47 @@ def run_noop(job: Job, ctx: JobContext) -> Result:
         written = attempt_key(job.trial_key, job.attempt)
         _store_call(_need_store(ctx, job).put, written, data or b"", ttl_s=ctx.trial_ttl_s)
     info = {"sleep_s": sleep_s, "store_s": time.perf_counter() - t0}
-    P = job.dF if job.dF is not None else np.zeros((2, 2))
+    P = job.dF if job.dF is not None else np.zeros((1, 2, 2))
     return Result(id=job.id, P=P, trial_key=written, info=info, worker=ctx.worker,
                   attempt=job.attempt, data=job.data if job.params.get("echo") else None)
 
 
-_DEM_API: tuple[Callable, Callable] | None = None
-
-
-def _dem_api() -> tuple[Callable, Callable]:
-    """``(run_job, params_from_dict)`` of the DEM package, imported lazily (once)."""
-    global _DEM_API
-    if _DEM_API is None:
-        _DEM_API = _find_dem_api()
-    return _DEM_API
-
-
-def _find_dem_api() -> tuple[Callable, Callable]:
-    try:
-        from femdem_rve.job import run_job
-    except ImportError as exc:
-        raise JobKindUnavailable(f"job kind 'dem' needs femdem_rve.job.run_job: {exc}") from exc
-    for module in ("femdem_rve.params", "femdem_rve.from_scene", "femdem_rve.job"):
-        try:
-            fn = getattr(importlib.import_module(module), "params_from_dict")
-            return run_job, fn
-        except (ImportError, AttributeError):
-            continue
-    raise JobKindUnavailable("job kind 'dem' needs femdem_rve.{params,from_scene}.params_from_dict")
-
-
 def run_dem(job: Job, ctx: JobContext) -> Result | Deferred:
-    """One DEM increment of the RVE of ``job`` (see the module docstring). With
-    ``ctx.write_behind`` a job that stores a trial snapshot runs its DEM call here and returns a
-    :class:`Deferred`: its ``complete()`` checks P, encodes and stores the snapshot and builds the
-    result."""
-    if job.dF is None or job.dF.shape != (2, 2):
-        raise ValueError(f"dem job {job.id}: field 'dF' must be a (2, 2) array")
-    return _run_dem_stack(job, ctx, job.dF[None], stacked=False)
-
-
-def run_dem_gp(job: Job, ctx: JobContext) -> Result | Deferred:
-    """A Gauss point's DEM runs of one Newton iteration in one job (see the module docstring):
-    ``dF[0]`` the base increment (its snapshot goes to ``trial_key``), ``dF[1:]`` the perturbed
-    increments, loaded in the base run's sub-steps, storing nothing; ``P`` is (k, 2, 2) in the
-    same order."""
+    """The DEM runs of ``job`` (see the module docstring). With ``ctx.write_behind`` a job that
+    stores a trial snapshot runs its DEM calls here and returns a :class:`Deferred`: its
+    ``complete()`` checks P, encodes and stores the snapshot and builds the result."""
     dF = job.dF
     if dF is None or dF.ndim != 3 or dF.shape[1:] != (2, 2) or not 1 <= dF.shape[0] <= DEM_GP_MAX_RUNS:
         shape = None if dF is None else tuple(dF.shape)
-        raise ValueError(f"dem-gp job {job.id}: field 'dF' must be a (k, 2, 2) array with "
+        raise ValueError(f"dem job {job.id}: field 'dF' must be a (k, 2, 2) array with "
                          f"1 <= k <= {DEM_GP_MAX_RUNS}, got shape {shape}")
-    return _run_dem_stack(job, ctx, dF, stacked=True)
-
-
-def _run_dem_stack(job: Job, ctx: JobContext, dFs: np.ndarray, *, stacked: bool) -> Result | Deferred:
-    """Run ``dFs[0]`` (the base: snapshot to the trial key, ``_tangent``, ``_substeps_like``) and
-    then every ``dFs[1:]`` (perturbed: loaded in ``dFs[0]``'s sub-steps, no snapshot) on the job's
-    snapshot. ``stacked=False`` (``dem`` jobs, a stack of one): P (2, 2) and the base run's info;
-    ``stacked=True`` (``dem-gp``): P (k, 2, 2) and the perturbed runs' info in ``info["runs"]``."""
     if job.snapshot_key is None:
         raise ValueError(f"{job.kind} job {job.id}: field 'snapshot_key' is required")
-    run_job, params_from_dict = _dem_api()
     store = _need_store(ctx, job)
-    options = dict(job.params)
-    tangent = bool(options.pop("_tangent", False))
-    mode = options.pop("_mode", None)
-    like = options.pop("_substeps_like", None)  # a perturbed run loads like its base run
-    like = None if like is None else np.asarray(like, dtype=np.float64).reshape(2, 2)
-    trace = {"start": time.perf_counter()} if options.pop("_trace", False) else None
+    caches = ctx.caches
+    trace = {"start": time.perf_counter()} if job.trace else None
     t0 = time.perf_counter()
     ck = (store_identity(store), job.snapshot_key)
-    snapshot = _DECODED.cached(ck)
+    snapshot = caches.decoded.cached(ck)
     if snapshot is None:  # the raw bytes only when the decoded state is not cached
-        snapshot = _DECODED.get(ck, _SNAPSHOTS.get(store, job.snapshot_key))
+        snapshot = caches.decoded.get(ck, caches.snapshots.get(store, job.snapshot_key))
     store_s = time.perf_counter() - t0
-    params = _PARAMS.get(options, params_from_dict)
+    params = caches.params.get(job.params, params_from_dict)
     # only a job that stores a snapshot is completed behind: the put is worth the writer thread's
     # wake-up; for a perturbed job (~20 us of checks and result) the wake-up of a second thread
     # cost more than it saved on this loaded 2-core host (gap +45 us per job in A/B runs)
     deferred = ctx.write_behind and job.trial_key is not None
     snapshot_out = job.trial_key is not None and ("deferred" if deferred else True)
-    dFs = np.array(dFs, dtype=np.float64)
-    base = dFs[0]
     if ctx.before_compute is not None:
         ctx.before_compute()
     stop = None if ctx.cancelled is None else partial(ctx.cancelled, job.id)
     t0, c0 = time.perf_counter(), time.thread_time()
-    P, new_snapshot, info = run_job(snapshot, base, params,
-                                    mode=mode, tangent=tangent, substeps_like=like,
-                                    snapshot_out=snapshot_out, should_stop=stop)
-    dem = float(info["time_s"])
-    if stacked:
-        Ps, runs = [P], []
-        for d in dFs[1:]:
-            Pk, _, run_info = run_job(snapshot, d, params, mode=mode, substeps_like=base, snapshot_out=False,
-                                      should_stop=stop)
-            Ps.append(Pk)
-            runs.append(run_info)
-            dem += float(run_info["time_s"])
-        P = np.array(Ps)
-        info["runs"] = runs
+    out = run_stack(snapshot, np.array(dF, dtype=np.float64), params, mode=job.mode, tangent=job.tangent,
+                    substeps_like=job.substeps_like, snapshot_out=snapshot_out, should_stop=stop)
     dem_s, dem_cpu_s = time.perf_counter() - t0, time.thread_time() - c0
     if trace is not None:  # "dem" = the DEM calls alone; the rest of the loop counts as "encode"
-        trace.update(loaded=t0, dem_end=t0 + dem, encoded=t0 + dem_s)
-    finish = partial(_finish_dem, job, ctx, store, P, new_snapshot, info,
-                     (dem_s, dem_cpu_s, store_s), trace, deferred, (len(dFs), 2, 2) if stacked else (2, 2))
+        trace.update(loaded=t0, dem_end=t0 + out.dem_s, encoded=t0 + dem_s)
+    finish = partial(_finish_dem, job, ctx, store, out, (dem_s, dem_cpu_s, store_s), trace, deferred)
     if deferred:
         if trace is not None:
             trace["stored"] = time.perf_counter()  # nothing is stored in this thread
@@ -420,24 +359,23 @@ def _run_dem_stack(job: Job, ctx: JobContext, dFs: np.ndarray, *, stacked: bool)
     return finish()
 
 
-def _finish_dem(job: Job, ctx: JobContext, store: SnapshotStore, P, new_snapshot, info: dict,
-                times: tuple[float, float, float], trace: dict | None, deferred: bool,
-                shape: tuple[int, ...] = (2, 2)) -> Result:
-    """The rest of :func:`run_dem` after the DEM call: check P (finite, of ``shape``), store the
-    trial snapshot (``new_snapshot``: bytes, or a function returning them), build the Result."""
+def _finish_dem(job: Job, ctx: JobContext, store: SnapshotStore, out: StackRun,
+                times: tuple[float, float, float], trace: dict | None, deferred: bool) -> Result:
+    """The rest of :func:`run_dem` after the DEM calls: check P (finite, (k, 2, 2)), store the
+    trial snapshot (``out.snapshot``: bytes, or a function returning them), build the Result."""
     t_start = time.perf_counter()
     dem_s, dem_cpu_s, store_s = times
-    P = np.asarray(P, dtype=np.float64)
-    if P.shape != shape or not all(map(math.isfinite, P.ravel().tolist())):
-        raise ValueError(f"{job.kind} job {job.id}: run_job returned a non-finite or mis-shaped P {P.tolist()}")
+    P = np.asarray(out.P, dtype=np.float64)
+    if P.shape != job.dF.shape or not all(map(math.isfinite, P.ravel().tolist())):
+        raise ValueError(f"{job.kind} job {job.id}: run_stack returned a non-finite or mis-shaped P {P.tolist()}")
     written = None
     if job.trial_key is not None:  # perturbed (tangent) runs return P only
         written = attempt_key(job.trial_key, job.attempt)
         t0 = time.perf_counter()
-        blob = new_snapshot() if callable(new_snapshot) else bytes(new_snapshot)
+        blob = out.snapshot() if callable(out.snapshot) else bytes(out.snapshot)
         _store_call(store.put, written, blob, ttl_s=ctx.trial_ttl_s)
         store_s += time.perf_counter() - t0
-    info = plain(info) if type(info) is dict else plain(dict(info or {}))
+    info = plain(out.info)
     if trace is not None:
         if deferred:
             trace.update(write_start=t_start, write_end=time.perf_counter())
@@ -448,10 +386,11 @@ def _finish_dem(job: Job, ctx: JobContext, store: SnapshotStore, P, new_snapshot
     info["dem_s"] = dem_s
     info["dem_cpu_s"] = dem_cpu_s
     info["store_s"] = store_s
-    return Result(id=job.id, P=P, trial_key=written, info=info, worker=ctx.worker, attempt=job.attempt)
+    return Result(id=job.id, P=P, tangent=out.tangent, trial_key=written, info=info, runs=plain(out.runs),
+                  worker=ctx.worker, attempt=job.attempt)
 
 
-PRODUCTION_KINDS: Mapping[str, JobFn] = {"noop": run_noop, "dem": run_dem, "dem-gp": run_dem_gp}
+PRODUCTION_KINDS: Mapping[str, JobFn] = {"noop": run_noop, "dem": run_dem}
 
 
 def _import_kinds(spec: str) -> Mapping[str, JobFn]:
