@@ -55,8 +55,8 @@ def test_loop_restarts_after_a_fault_and_keeps_its_jobs_and_workers():
         assert count["raised"] == 1 and broker.alive
         assert broker.worker_count() == 1  # same state: the worker did not need to register again
         with BrokerClient(broker.frontend_url, heartbeat_s=HB) as client:
-            results = client.map([Job(kind="noop", dF=np.full((2, 2), float(i))) for i in range(6)], timeout_s=60)
-        assert [r.P[0, 0] for r in results] == [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]
+            results = client.map([Job(kind="noop", dF=np.full((1, 2, 2), float(i))) for i in range(6)], timeout_s=60)
+        assert [r.P[0, 0, 0] for r in results] == [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]
         assert broker.stats()["workers_registered"] == 1
 
 

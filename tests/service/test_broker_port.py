@@ -39,7 +39,7 @@ WORKER_ARGS = ["--heartbeat-s", str(HB), "--no-warmup"]
 
 
 def noop_jobs(n: int, run: str = "r", **kw) -> list[Job]:
-    return [Job(kind="noop", run=run, dF=np.full((2, 2), float(i)), **kw) for i in range(n)]
+    return [Job(kind="noop", run=run, dF=np.full((1, 2, 2), float(i)), **kw) for i in range(n)]
 
 
 class Rogue(threading.Thread):
@@ -91,7 +91,7 @@ def test_rogue_capacity_is_clamped_and_its_lease_expires():
         stats = broker.stats()
     print(f"rogue took {len(rogue.jobs)} of 16 jobs; batch done in {elapsed:.1f} s (timeout_s 2.0); "
           f"leases_expired {stats.get('leases_expired')}, timeouts {stats.get('timeouts')}")
-    assert [r.P[0, 0] for r in results] == [float(i) for i in range(16)]
+    assert [r.P[0, 0, 0] for r in results] == [float(i) for i in range(16)]
     assert 1 <= len(rogue.jobs) <= 2  # clamped: never more than max_capacity, and none after its lease
     assert stats["leases_expired"] == 1
     assert any("lease expired" in reason for reason in rogue.disconnects)
@@ -148,7 +148,7 @@ def test_oversized_frame_disconnects_the_peer_and_memory_does_not_grow(tmp_path)
         other = ctx.socket(zmq.DEALER)
         other.setsockopt(zmq.LINGER, 0)
         other.connect(f"tcp://127.0.0.1:{back}")
-        other.send_multipart([msgpack.packb({"op": "heartbeat", "v": [1, 0], "id": "big"})] + [b"x" * 500_000] * 4)
+        other.send_multipart([msgpack.packb({"op": "heartbeat", "v": [2, 0], "id": "big"})] + [b"x" * 500_000] * 4)
         reply = wait_until(lambda: [m for m, _ in decode_many(other.recv_multipart())] if other.poll(100) else None,
                            30, "the oversized Error")
         assert isinstance(reply[0], Error) and reply[0].code == "oversized"
@@ -191,7 +191,7 @@ def test_curve_wrong_key_or_no_curve_gets_no_job_right_key_does(tmp_path):
                     BrokerClient(broker.frontend_url, heartbeat_s=HB, curve=keys) as client:
                 broker.wait_for_workers(1, 60)
                 results = client.map(noop_jobs(8), timeout_s=60)
-                assert [r.P[0, 0] for r in results] == [float(i) for i in range(8)]
+                assert [r.P[0, 0, 0] for r in results] == [float(i) for i in range(8)]
                 assert broker.worker_count() == 1 and broker.stats()["workers_registered"] == 1
 
 
@@ -218,7 +218,7 @@ def test_keys_from_femdem_keys_files(tmp_path):
         try:
             broker.wait_for_workers(1, 60)
             with BrokerClient(broker.frontend_url, heartbeat_s=HB, curve=curve.load(d, role="client")) as client:
-                assert [r.P[0, 0] for r in client.map(noop_jobs(4))] == [0.0, 1.0, 2.0, 3.0]
+                assert [r.P[0, 0, 0] for r in client.map(noop_jobs(4))] == [0.0, 1.0, 2.0, 3.0]
         finally:
             proc.terminate()
             proc.wait(20)
