@@ -14,7 +14,6 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-import femdem_protocol
 from femdem_protocol import cli
 
 PLUGIN = '''
@@ -122,13 +121,18 @@ def test_moved_commands_keep_their_options(command: str, options: list[str]) -> 
 
 
 _IMPORTERS = {"import_module", "__import__", "find_spec", "import_string", "load_module"}
-_OTHERS = ("femdem_macro", "femdem_rve", "femdem_studies")
+# the dependency rule of .importlinter: package -> the packages it must not import
+_FORBIDDEN = {"femdem_protocol": ("femdem_macro", "femdem_rve", "femdem_studies"),
+              "femdem_macro": ("femdem_rve", "femdem_studies"),
+              "femdem_rve": ("femdem_macro", "femdem_studies")}
 
 
-def test_protocol_names_no_other_package_in_an_import() -> None:
+@pytest.mark.parametrize("package", sorted(_FORBIDDEN))
+def test_no_package_names_a_forbidden_one_in_an_import(package: str) -> None:
     """No ``import`` statement (at any depth) and no importlib call with a literal module name in
-    femdem_protocol reaches the macro, RVE or studies packages (import-linter checks the former)."""
-    root = Path(femdem_protocol.__file__).parent
+    ``package`` reaches a package the rule forbids it (import-linter checks the statements; this
+    also catches ``importlib.import_module("femdem_macro...")``, as the old CLI did)."""
+    root = Path(__import__(package).__file__).parent
     found = []
     for path in sorted(root.rglob("*.py")):
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
@@ -142,5 +146,6 @@ def test_protocol_names_no_other_package_in_an_import() -> None:
                 fname = func.attr if isinstance(func, ast.Attribute) else getattr(func, "id", "")
                 if fname in _IMPORTERS:
                     names = [a.value for a in node.args if isinstance(a, ast.Constant) and isinstance(a.value, str)]
-            found += [f"{path.relative_to(root)}:{node.lineno} {n}" for n in names if n.split(".")[0] in _OTHERS]
+            found += [f"{path.relative_to(root)}:{node.lineno} {n}" for n in names
+                      if n.split(".")[0] in _FORBIDDEN[package]]
     assert found == []
