@@ -18,6 +18,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from femdem_rve.contact_law import contact_forces
+from femdem_rve.kernel_bundles import CellLaw, CellState, Contacts
 from femdem_rve.stress import love_weber
 
 SIDE = 0.02  # m, the square cell (large against the discs: no periodic self-contact)
@@ -46,9 +47,9 @@ def call(s, u, omega, radius, h, fs0, kn, ks_kn, mu_deg, *, bonded=None, coh=0.0
     fs = np.array([fs0], float); fn = np.zeros(1)
     f = np.zeros((2, 2)); torque = np.zeros(2); out = np.zeros(8)
     bo = None if bonded is None else np.array([1 if bonded else 0], np.uint8)
-    contact_forces(s, u, omega, radius, mass, h, np.zeros((2, 2)), 0.0, dt, pi, pj, img, 1, fs, fn,
-                   kn, 1.0, ks_kn, math.tan(math.radians(mu_deg)), bo, coh, ten, None, 0.0, 0.0, 0.0,
-                   zeta, f, torque, out, True)
+    cell = CellState(s, u, np.zeros(2), omega, radius, mass, np.ones(2), f, torque, s.copy(), h, h.copy())
+    law = CellLaw(kn, 1.0, ks_kn, math.tan(math.radians(mu_deg)), coh, ten, 0.0, 0.0, 0.0, zeta, None)
+    contact_forces(cell, Contacts(pi, pj, img, fs, fn, bo, None), 1, law, np.zeros((2, 2)), dt, out, True)
     return f, torque, fs[0], fn[0], (None if bo is None else int(bo[0]))
 
 

@@ -11,13 +11,15 @@ import pytest
 
 from femdem_studies.hard.eps_sweep import case_eps_sweep
 
+from hard_helpers import checks
+
 CHAOTIC = ("default eps error < 2 %", "truncation branch measured")
 
 
 def _properties(res):
     """The case's checks but its two chaotic ones; the jump that substeps from |ΔF| put into the
     tangent (known weak spot (a)): above 100 % at ε = 1e-9 on every packing (1.1-101 measured)."""
-    failed = [k for k, v in res["checks"].items() if not v and not any(c in k for c in CHAOTIC)]
+    failed = [k for k, v in checks(res).items() if not v and not any(c in k for c in CHAOTIC)]
     assert not failed, (failed, res["margins"])
     for pack in ("dense", "loose"):
         jump = np.array(res["margins"]["curves"][f"{pack} / tolerance, substeps from |ΔF|"]["forward"])

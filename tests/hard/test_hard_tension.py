@@ -9,12 +9,12 @@ import pytest
 from femdem_studies.hard.tension import (case_avalanche_macro, case_avalanche_rve, case_tension_macro,
                                        case_tension_rve)
 
-from hard_helpers import assert_checks
+from hard_helpers import assert_checks, checks
 
 
 def _without(res, chaotic):
     """``assert_checks`` of ``res`` but for the checks named in ``chaotic`` (judged by the caller)."""
-    failed = [k for k, v in res["checks"].items() if not v and k not in chaotic]
+    failed = [k for k, v in checks(res).items() if not v and k not in chaotic]
     assert not failed, (res["case"], failed, res["margins"])
 
 

@@ -6,6 +6,8 @@ import numpy as np
 
 from femdem_studies.hard.unloading import case_unloading
 
+from hard_helpers import checks
+
 SEEDS = (3, 4, 5, 6, 7)
 K = 4.0
 REF_RATIO = (2.18, 0.51)   # unloading / loading modulus, mean +- sample std over the packing seeds 3-7
@@ -33,7 +35,7 @@ def test_unloading_is_stiffer_and_cycles_shake_down(monkeypatch):
     ratios = []
     for seed in SEEDS:
         res = _case(seed, monkeypatch)
-        failed = [k for k, v in res["checks"].items() if not v and k not in CHAOTIC]
+        failed = [k for k, v in checks(res).items() if not v and k not in CHAOTIC]
         assert not failed, (seed, failed, res["margins"])
         m = res["margins"]
         assert m["ratio"] > 1.0

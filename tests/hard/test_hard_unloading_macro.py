@@ -3,9 +3,8 @@
 Reduced size (100-disc RVEs of 2-8 mm, one Q8 element); the full size (2 x 2 Q8, 400 discs) is
 ``femdem bench hard``."""
 import numpy as np
+from criteria import DRIFT, STIFFER, checks
 from femdem_studies.hard.unloading_macro import (
-    DRIFT,
-    STIFFER,
     STRAINS,
     case_unloading_macro,
     program_points,
@@ -96,7 +95,7 @@ def test_unloading_macro_reduced(monkeypatch):
     runs = [_case(s, monkeypatch) for s in SEEDS]
     ratios, drifts = [], []
     for res in runs:
-        failed = [k for k, v in res["checks"].items() if not v and k not in CHAOTIC]
+        failed = [k for k, v in checks(res).items() if not v and k not in CHAOTIC]
         assert not failed, (failed, res["margins"])
         m = res["margins"]
         assert abs(m["strain_at_reversal"] - STRAINS[0]) < 1e-9 and abs(m["strain_end_of_unloading"] - STRAINS[1]) < 1e-9

@@ -1,6 +1,6 @@
 """``femdem bench hard``: the hard cases of issue 9 at full size (``--quick``: the test sizes).
 
-Every case of :mod:`femdem_studies.hard` runs once; its answer (checks and measured margins) is
+Every case of :mod:`femdem_studies.hard` runs once; its record (observed facts and measured margins) is
 written to ``<out>/hard-<case>.json`` and the figure of the ε sweep to ``<figures>/hard-eps-sweep.png``
 (``femdem bench hard``: ``out/bench`` and ``out/bench/figures``; ``--docs``: ``bench/results`` and
 ``docs/figures``).  ``docs/stability.md`` lists the cases and their margins.
@@ -39,8 +39,8 @@ CASE_FUNCTIONS = CASES  # run order
 
 
 def run_hard_bench(quick: bool, out_dir, *, figure_dir=None, only=None) -> dict:
-    """Run the hard cases; write ``out_dir/hard-<case>.json``; returns ``{case: passed}`` plus
-    ``wall_s`` per case under ``"wall_s"``.
+    """Run the hard cases; write ``out_dir/hard-<case>.json``; returns ``{"quick", "wall_s": {case: wall
+    time [s]}}``.  The records are not judged here: their criteria are the tests' (tests/hard/criteria.py).
 
     Parameters
     ----------
@@ -54,7 +54,7 @@ def run_hard_bench(quick: bool, out_dir, *, figure_dir=None, only=None) -> dict:
     figure_dir = Path(figure_dir) if figure_dir is not None else out_dir
     figure_dir.mkdir(parents=True, exist_ok=True)
     funcs = _cases()
-    summary: dict = {"quick": bool(quick), "passed": {}, "wall_s": {}}
+    summary: dict = {"quick": bool(quick), "wall_s": {}}
     for name in (only or CASE_FUNCTIONS):
         t0 = time.perf_counter()
         bar = progress.current()
@@ -68,8 +68,7 @@ def run_hard_bench(quick: bool, out_dir, *, figure_dir=None, only=None) -> dict:
         res["command"] = "femdem bench hard" + (" --quick" if quick else "")
         res["date"] = time.strftime("%Y-%m-%d", time.gmtime())
         write_study_json(out_dir / f"hard-{name}.json", res, default=str)
-        summary["passed"][name] = res["passed"]
         summary["wall_s"][name] = round(time.perf_counter() - t0, 2)
-        progress.log(f"  {name}: {'passed' if res['passed'] else 'FAILED'} ({summary['wall_s'][name]:.1f} s)")
+        progress.log(f"  {name}: recorded ({summary['wall_s'][name]:.1f} s)")
         progress.advance(info=name)
     return summary

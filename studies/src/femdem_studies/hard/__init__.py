@@ -1,11 +1,12 @@
 """Hard cases that must stay numerically stable (issue 9).
 
 Each case is a function ``case_<name>(quick: bool = True) -> dict`` that runs a stress test of the
-DEM engine or of the two-scale driver and returns ``{"case", "checks", "margins", ...}``:
-``checks`` maps the name of every property that must hold to a bool, ``margins`` the measured
-figures behind them.  ``tests/hard`` asserts the checks at the reduced size (``quick=True``);
+DEM engine or of the two-scale driver and returns ``{"case", "observed", "margins", ...}``
+(:func:`.common.result`): ``observed`` maps threshold-free facts of the run to bools, ``margins`` the
+measured figures.  The cases judge nothing: the criteria (which facts must hold, the thresholds on
+the margins) live in ``tests/hard/criteria.py``, and ``tests/hard`` asserts them at the reduced size (``quick=True``);
 ``femdem bench hard`` (:mod:`femdem_studies.bench.hard`) runs them at full size and writes
-``bench/results/hard-<case>.json``.
+``hard-<case>.json`` (under ``out/bench``; ``--docs``: ``bench/results``).
 
 Modules: common (finite checks, tiny packings, a jittered bonded lattice), tension (cases 4, 5:
 loss of contacts, bond avalanche), macro_rve (a tiny two-scale square), timestep (case 8), extremes

@@ -1,4 +1,4 @@
-"""Shared pieces of the hard cases: finiteness checks, tiny packings, a bonded lattice."""
+"""Shared pieces of the hard cases: the finiteness test, tiny packings, a bonded lattice, the record."""
 from __future__ import annotations
 
 import dataclasses
@@ -80,10 +80,12 @@ def bonded_lattice(params, *, nx: int = 6, ny: int = 4, r: float = 1e-3, overlap
     return st
 
 
-def result(case: str, checks: dict[str, bool], margins: dict[str, Any], **extra) -> dict:
-    """The uniform answer of a case (JSON-able; ``passed`` = all checks hold)."""
-    checks = {k: bool(v) for k, v in checks.items()}
-    return {"case": case, "passed": all(checks.values()), "checks": checks,
+def result(case: str, observed: dict[str, bool], margins: dict[str, Any], **extra) -> dict:
+    """The uniform record of a case (JSON-able): ``observed`` maps threshold-free facts of the run (it
+    completed, everything is finite, a refusal named its field, two runs are bit-identical) to bools,
+    ``margins`` holds the measured figures, ``extra`` what else the case records.  The pass/fail
+    criteria (thresholds on the margins, which facts must hold) are the tests' (tests/hard/criteria.py)."""
+    return {"case": case, "observed": {k: bool(v) for k, v in observed.items()},
             "margins": to_plain(margins), **to_plain(extra)}
 
 

@@ -12,12 +12,12 @@ __all__ = ["run_rve_square", "rve_material"]
 def rve_material(state, params, n_gp: int, *, tangent: str = "forward", workdir=None):
     """An RveMaterial of ``n_gp`` points sharing ``state``, on an InProcessBackend and a local store
     (a temporary folder unless ``workdir``); closed on exit."""
-    from femdem_protocol.keys import snapshot_key
-    from femdem_protocol.store import open_store
-    from femdem_rve.snapshot import encode
-
     from femdem_macro.materials.rve import RveMaterial
     from femdem_macro.rve_backends import InProcessBackend
+    from femdem_protocol.keys import snapshot_key
+    from femdem_protocol.store import open_store
+    from femdem_rve.from_scene import params_to_dict
+    from femdem_rve.snapshot import encode
 
     with contextlib.ExitStack() as stack:
         if workdir is None:
@@ -27,10 +27,9 @@ def rve_material(state, params, n_gp: int, *, tangent: str = "forward", workdir=
         key = snapshot_key(run_id, 0, 0, "init")
         store.put(key, encode(state))
         store.commit(run_id, {g: key for g in range(n_gp)}, 0)
-        backend = InProcessBackend(store, params, run_id)
+        backend = InProcessBackend(store, run_id)
         stack.callback(backend.close)
-        yield RveMaterial(backend, [key] * n_gp, tangent=tangent,
-                          key_of=lambda g, step, dg: snapshot_key(run_id, g, step, f"trial.{dg}"))
+        yield RveMaterial(backend, [key] * n_gp, tangent=tangent, run=run_id, params=params_to_dict(params))
 
 
 def run_rve_square(state, params, strain_x: float, strain_y: float, *, t_end: float = 1.0,

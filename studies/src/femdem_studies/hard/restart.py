@@ -71,7 +71,7 @@ def case_restart(quick: bool = True) -> dict:
             cancelled = True
         s_part = execute(scene, part, workers=0, resume=True)
         a, b = _load(full), _load(part)
-    checks = {
+    observed = {
         "full_run_completed": bool(s_full.get("completed")),
         "stopped_after_step_k": cancelled,
         "resumed_from_step_k": s_part.get("resumed_from_step") == k_stop,
@@ -83,4 +83,4 @@ def case_restart(quick: bool = True) -> dict:
     }
     margins = {"n_grains": n, "gauss_points": 4, "steps": len(a[1]), "stopped_after": k_stop,
                "resumed_from_step": s_part.get("resumed_from_step"), "wall_s": time.perf_counter() - t0}
-    return result("restart", checks, margins)
+    return result("restart", observed, margins)

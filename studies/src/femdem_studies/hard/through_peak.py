@@ -10,7 +10,7 @@ peak hard), to 3.5 % axial strain (the peak is at ~2 %).  Both: 0.2 % axial stra
 (the increments are set from the end strain), down to 1e-3 % before the run stops; the RVE
 loading is pinned (300 fixed relaxation steps after the ΔF ramp at 1e-5 strain per DEM step),
 whatever the scene file says.  The run goes through :func:`femdem_macro.runner.execute` in this
-process (``workers=0``).  Must hold:
+process (``workers=0``).  Must hold (criteria in tests/hard/criteria.py; the case only measures):
 
 * the run reaches its end strain (10 %; reduced 3.5 %) (``completed``), nothing non-finite in
   the curve, the Gauss-point stresses or the residuals;
@@ -20,7 +20,7 @@ process (``workers=0``).  Must hold:
 * the peak lies inside the run and the curve softens after it (q at the end < 0.95 of the peak);
 * the load curve is continuous: :func:`femdem_studies.reproduce.biaxial.continuity` (no |Δq| >
   1.5 E0 Δε1) on the curve interpolated at the nominal step, every :data:`GRID` = 0.2 % of axial
-  strain, and no single step drops q by more than :data:`MAX_DROP` of the peak.  The ratio per
+  strain, and no single step drops q by more than 25 % of the peak.  The ratio per
   converged step is reported but not checked: after a cut the steps are down to 0.01 % and
   resolve the slip drops of the RVE's own sawtooth, which a step-wise slope bound calls jumps
   (the pure DEM reference, 400 discs, has a ratio of 2.6 between its output points and drops
@@ -73,7 +73,7 @@ GRID = 2.0e-3  # strain spacing of the resampled curve for the continuity check
 # largest drop of q in one step, relative to the peak: the pure DEM reference (400 discs,
 # bench/results/biaxial-2026-12-14.json) drops by 22.5 % of its peak between two output points
 # 0.1 % of strain apart (a slip avalanche), so a drop up to 25 % is physics, a larger one a jump
-MAX_DROP = 0.25
+# (the bound, MAX_DROP, is tests/hard/criteria.py's)
 PEAK_WINDOW = (0.005, 0.01)  # axial strain before / after the peak counted as "through the peak"
 
 
@@ -127,11 +127,10 @@ def _stats(x) -> dict:
 
 def run_two_scale_case(scene, out_dir=None, *, prefix: str, **execute_kw) -> dict:
     """Run ``scene`` with :func:`femdem_macro.runner.execute` (in ``out_dir``, else a temporary
-    folder) and the checks every two-scale hard case makes: nothing non-finite (curve, Gauss-point
-    P, residuals), every step's residual (recomputed by :func:`residual_check`) within the scene's
-    tolerance, every cut attempt with its reason. Returns ``summary, steps, curve, wall_s,
-    failed`` (the cut attempts), ``residuals``, ``ratio`` (residual / force scale per step) and
-    ``checks``."""
+    folder) and the facts every two-scale hard case records: nothing non-finite (curve, Gauss-point
+    P, residuals), every cut attempt with its reason, and each step's residual recomputed by
+    :func:`residual_check`. Returns ``summary, steps, curve, wall_s, failed`` (the cut attempts),
+    ``residuals``, ``ratio`` (residual / force scale per step) and ``observed``."""
     from femdem_macro.runner import execute
 
     t0 = time.perf_counter()
@@ -141,18 +140,16 @@ def run_two_scale_case(scene, out_dir=None, *, prefix: str, **execute_kw) -> dic
         doc = json.loads((out / "results.json").read_text())
     wall = time.perf_counter() - t0
     steps, curve = doc["steps"], doc["curve"]
-    tol = float(scene.solver.macro.tolerance)
     failed = [a for s in steps for a in (s.get("failed_attempts") or [])]
     res = residual_check(scene, steps)
     ratio = np.array([r["residual_N"] / r["scale_N"] for r in res])
-    checks = {
+    observed = {
         "no_nan_inf": all_finite([curve, [s["gauss"]["P"] for s in steps], [s["residuals"] for s in steps]]),
-        f"every_step_residual_below_{tol:g}": bool(ratio.size) and bool(np.all(ratio <= tol * (1 + 1e-9))),
         "cut_attempts_have_reasons": all(len(s.get("failed_attempts") or []) == s.get("cuts", 0) for s in steps)
         and all(a.get("reason") for a in failed),
     }
     return {"summary": summary, "steps": steps, "curve": curve, "wall_s": wall, "failed": failed,
-            "residuals": res, "ratio": ratio, "checks": checks}
+            "residuals": res, "ratio": ratio, "observed": observed}
 
 
 def case_through_peak(quick: bool = True, overrides: dict | None = None, out_dir=None, workers: int = 0,
@@ -195,14 +192,10 @@ def case_through_peak(quick: bool = True, overrides: dict | None = None, out_dir
         key = a["reason"].split(":")[0]
         reasons[key] = reasons.get(key, 0) + 1
     q_after = q[i_pk:]
-    checks = {
+    observed = {
         "completed_to_target_strain": bool(summary.get("completed")) and e_end >= target * (1 - 1e-6),
-        **run["checks"],
-        "recorded_residuals_reproduced": bool(rec_err < 1e-6),
-        "peak_inside_and_softening": 0 < i_pk < len(q) - 1 and float(q[-1]) < 0.95 * q_pk,
+        **run["observed"],
         "load_curve_continuous": bool(cont["continuous"]),
-        f"largest_step_drop_below_{MAX_DROP:g}_of_peak": bool(q_after.size > 1)
-        and float(np.max(-np.diff(q_after))) <= MAX_DROP * q_pk,
     }
     first_loe = (summary.get("loss_of_ellipticity") or {})
     margins = {
@@ -215,7 +208,7 @@ def case_through_peak(quick: bool = True, overrides: dict | None = None, out_dir
         "settings": {k: v for k, v in {**SETTINGS, **(overrides or {})}.items() if k.startswith("solver")},
         "residual_tolerance": tol,
         "final_axial_strain": e_end, "target_axial_strain": target,
-        "peak_q_Pa": q_pk, "strain_at_peak": e_pk, "final_q_Pa": float(q[-1]) if q.size else None,
+        "peak_q_Pa": q_pk, "strain_at_peak": e_pk, "peak_index": int(i_pk), "curve_points": int(len(q)), "final_q_Pa": float(q[-1]) if q.size else None,
         "softening": (q_pk - float(q[-1])) / q_pk if q.size else None,
         "steps": len(steps), "newton_iterations": _stats(its),
         "peak_window": [e_pk - PEAK_WINDOW[0], e_pk + PEAK_WINDOW[1]],
@@ -230,7 +223,7 @@ def case_through_peak(quick: bool = True, overrides: dict | None = None, out_dir
         "loss_of_ellipticity_steps": len(summary.get("loss_of_ellipticity_steps") or []),
         "rve_jobs": summary.get("rve_jobs"), "wall_s": wall,
     }
-    return result("through-peak", checks, margins,
+    return result("through-peak", observed, margins,
                   curve={k: curve[k] for k in ("axial_strain", "deviatoric_stress", "volumetric_strain")},
                   per_step={"axial_strain": e_steps, "newton_iterations": its, "cuts": [s.get("cuts", 0) for s in steps],
                             "increment": [s["increment"] for s in steps],

@@ -89,17 +89,14 @@ def _refusals() -> dict:
     return out
 
 
-VARIANTS = {  # name: (viscous, ks_kn, dt_safety, energy bound E_max / E_0)
-    "viscous-0.5 (scene default)": (True, 0.5, 0.5, 1.02),
-    "viscous-0.9": (True, 0.5, 0.9, 1.02),
-    "undamped-ks0.5-0.9": (False, 0.5, 0.9, 1.10),
-    "undamped-ks0-0.3": (False, 0.0, 0.3, 1.25),
-    "undamped-ks0-0.9": (False, 0.0, 0.9, 1.10),
+VARIANTS = {  # name: (viscous, ks_kn, dt_safety); their energy bounds are in tests/hard/criteria.py
+    "viscous-0.5 (scene default)": (True, 0.5, 0.5),
+    "viscous-0.9": (True, 0.5, 0.9),
+    "undamped-ks0.5-0.9": (False, 0.5, 0.9),
+    "undamped-ks0-0.3": (False, 0.0, 0.3),
+    "undamped-ks0-0.9": (False, 0.0, 0.9),
 }
-# Before the network bound (dt_crit = min sqrt(m/kn)), "viscous-0.9" and "undamped-ks0-0.9" blew
-# up; none is known unstable now.
-KNOWN_UNSTABLE: tuple[str, ...] = ()
-REPORTED_ONLY: tuple[str, ...] = ()
+# Before the network bound (dt_crit = min sqrt(m/kn)), "viscous-0.9" and "undamped-ks0-0.9" blew up.
 
 
 def _run_variant(st0, viscous, ks_kn, dt_safety, total):
@@ -135,25 +132,22 @@ def _run_variant(st0, viscous, ks_kn, dt_safety, total):
 def case_timestep(quick: bool = True) -> dict:
     """Case 8: 1e5 steps (full: 3e5) on 40 discs (full: 100) per variant of :data:`VARIANTS`.
 
-    ``checks`` hold every variant (all must be stable, 0.9 dt_crit included).
+    ``margins["variants"]`` records each variant's energy (``E_max_over_E0``, ``finite``); the bounds
+    they are judged by (all must be stable, 0.9 dt_crit included) are tests/hard/criteria.py's.
     """
     n, total = (40, 100_000) if quick else (100, 300_000)
     t0 = time.perf_counter()
     st0 = tiny_packing(n, base_params(friction_deg=89.0), friction_deg=0.0)
     runs = {}
-    for name, (viscous, ks_kn, dt_safety, bound) in VARIANTS.items():
+    for name, (viscous, ks_kn, dt_safety) in VARIANTS.items():
         runs[name] = _run_variant(st0, viscous, ks_kn, dt_safety, total)
-        runs[name]["bound"] = bound
-        runs[name]["stable"] = runs[name]["finite"] and runs[name]["E_max_over_E0"] <= bound
     ref = _refusals()
-    checks = {f"stable: {k}": v["stable"] for k, v in runs.items() if k not in KNOWN_UNSTABLE + REPORTED_ONLY}
-    checks.update({
+    observed = {
         "dt_is_dt_safety_dt_crit": all(abs(v["dt_over_dt_crit"] - VARIANTS[k][2]) < 1e-12 for k, v in runs.items()),
         "schema_refuses_dt_safety_over_1": ref["schema"] is not None and "dt_safety" in ref["schema"],
         "params_refuse_dt_safety_over_1": ref["params"] is not None and "dt_safety" in ref["params"],
         "engine_refuses_dt_over_dt_crit": ref["engine"] is not None and "dt_crit" in ref["engine"],
         "run_increment_refuses_before_running": ref["run_increment"] is not None and ref["state_untouched"],
-    })
+    }
     margins = {"n_discs": n, "steps": total, "variants": runs, "refusals": ref, "wall_s": time.perf_counter() - t0}
-    known = {k: runs[k]["stable"] for k in KNOWN_UNSTABLE}
-    return result("timestep", checks, margins, known_unstable=known)
+    return result("timestep", observed, margins)

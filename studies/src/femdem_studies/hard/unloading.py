@@ -3,7 +3,7 @@
 A dense packing (compacted frictionless to p0, then friction 30°) is sheared isochorically,
 ΔF = diag(+1, -1) x 5e-4 per increment (tolerance relaxation), for 24 increments (the secant
 modulus of q = σ_xx - σ_yy has dropped to about a third: contacts slide), then cycled three times
-(unload 4, reload 4 increments), then loaded on for 4 increments.  Must hold:
+(unload 4, reload 4 increments), then loaded on for 4 increments.  Must hold (criteria in tests/hard/criteria.py; the case only measures):
 
 * unloading is stiffer than loading: the first unloading increment's modulus dq/dγ exceeds the
   last loading increment's by a factor > 1.5 (sliding contacts stick on reversal).  The
@@ -50,11 +50,9 @@ def case_unloading(quick: bool = True) -> dict:
     rng = abs(rows[n_load + 3]["q"] - rows[n_load - 1]["q"])  # stress range of the first unloading
     d_tops = np.abs(np.diff(tops))
     resume = rows[-4:]
-    checks = {
+    observed = {
         "no_nan_inf": all_finite([[x["sigma"], x["A_shear"]] for x in rows]),
         "all_relaxations_converged": all(x["converged"] for x in rows),
-        "unloading_stiffer_than_loading (1.5x)": unload_first["modulus"] > 1.5 * load_last["modulus"] > 0,
-        "shakedown: top-stress drift decreases": bool(np.all(d_tops[1:] <= d_tops[:-1] + 0.02 * rng)),
         "loading resumes above the cycle top, softer than unloading": (resume[-1]["q"] > tops[-1]
                                                                       and resume[0]["modulus"] < unload_first["modulus"]),
     }
@@ -63,4 +61,4 @@ def case_unloading(quick: bool = True) -> dict:
                "A_shear_unloading_Pa": unload_first["A_shear"], "resume_modulus_Pa": resume[0]["modulus"], "top_stresses_Pa": tops, "top_drifts_Pa": d_tops,
                "cycle_range_Pa": rng, "q_Pa": [x["q"] for x in rows],
                "wall_s": time.perf_counter() - t0}
-    return result("unloading", checks, margins)
+    return result("unloading", observed, margins)

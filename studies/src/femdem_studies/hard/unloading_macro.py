@@ -9,17 +9,17 @@ strain path in % (t = 1, 1.5, 2.5 at the kinks), every step 0.2 % of axial strai
 adaptive stepper (:func:`femdem_macro.fe.stepping.load_steps`) already ends steps exactly on the
 program's breakpoints (the kinks); the case checks that a converged step ends on each kink.
 
-Must hold:
+Must hold (criteria in tests/hard/criteria.py; the case only measures):
 
 * the run completes the program, nothing non-finite (curve, Gauss-point P, residuals);
 * every step converged on the residual criterion (recomputed from the stored Gauss P with
   :func:`.through_peak.residual_check`), every cut attempt has its reason;
 * the steps land on the program's kinks (t = 1 and 1.5);
 * unloading is stiffer than loading: the unloading modulus dq/dε1 (secant over the unloading
-  branch, from the reversal at 1 % to 0.5 %) exceeds :data:`STIFFER` x the loading modulus just
+  branch, from the reversal at 1 % to 0.5 %) exceeds 1.5 x the loading modulus just
   before the reversal (the slope of the last :data:`LOAD_WINDOW` of loading, least squares);
 * no ratcheting beyond the physical one: on reloading, q at ε1 = 1 % (interpolated on the
-  reloading branch) is within :data:`DRIFT` of q at the reversal point.
+  reloading branch) is within 5 % of q at the reversal point.
 
 Reported: the moduli and their ratio, the first-step unloading modulus, the drift of q, the
 Newton iterations of the steps next to each kink (the last step before it, the first after it).
@@ -34,8 +34,6 @@ from .through_peak import QUICK, SETTINGS, STEP_STRAIN, TOLERANCE, run_two_scale
 __all__ = ["STRAINS", "case_unloading_macro", "program_points", "unloading_scene_dict"]
 
 STRAINS = (0.01, 0.005, 0.015)  # axial strain at the reversal, at the end of unloading, at the end
-STIFFER = 1.5  # unloading modulus / loading modulus before the reversal must exceed this
-DRIFT = 0.05  # |q_reload(ε_rev) - q_rev| / q_rev must stay below this (a few %)
 LOAD_WINDOW = 0.004  # strain before the reversal over which the loading modulus is fitted
 
 
@@ -111,13 +109,11 @@ def case_unloading_macro(quick: bool = True, out_dir=None) -> dict:
                 "after": steps[i]["newton_iterations"] if i < len(steps) else None,
                 "after_cut_attempts": len(steps[i].get("failed_attempts") or []) if i < len(steps) else None}
 
-    checks = {
+    observed = {
         "completed_program": bool(summary.get("completed")) and abs(float(ts[-1]) - t_end) < tiny
         and float(e[-1]) >= target * (1 - 1e-6),
-        **run["checks"],
+        **run["observed"],
         "steps_land_on_program_kinks": all(landed.values()),
-        f"unloading_stiffer_than_loading ({STIFFER:g}x)": bool(k_load > 0 and k_unload > STIFFER * k_load),
-        f"reload_returns_within_{DRIFT:g}_of_reversal_q": bool(abs(drift) < DRIFT),
     }
     margins = {
         "n_grains": scene.material.n_grains,
@@ -140,7 +136,7 @@ def case_unloading_macro(quick: bool = True, out_dir=None) -> dict:
         "cut_reasons": sorted({a["reason"].split(":")[0] for a in failed}),
         "stop": summary.get("stop"), "rve_jobs": summary.get("rve_jobs"), "wall_s": wall,
     }
-    return result("unloading-macro", checks, margins,
+    return result("unloading-macro", observed, margins,
                   per_step={"t": ts[1:], "axial_strain": e[1:], "deviatoric_stress": q[1:],
                             "newton_iterations": [s["newton_iterations"] for s in steps],
                             "cuts": [s.get("cuts", 0) for s in steps]})
