@@ -48,7 +48,7 @@ def throughput(jobs: int, repeats: int) -> dict:
     from femdem_protocol import curve
     from femdem_protocol.messages import Job
 
-    batch = [Job(kind="noop", dF=np.eye(2)) for _ in range(jobs)]
+    batch = [Job(kind="noop", dF=np.eye(2)[None]) for _ in range(jobs)]
     rates: dict[str, list[float]] = {"plain": [], "curve": []}
     setups = {}
     for mode in ("plain", "curve"):

@@ -6,6 +6,7 @@ import pytest
 
 from femdem_macro.fe import DisplacementBC, NewtonSettings, Problem, SteppingSettings, fixed, rectangle, run
 from femdem_macro.materials import NeoHookeCompressible
+from femdem_protocol.messages import Result
 
 from macro_helpers import LAMBDA, MU
 
@@ -18,16 +19,18 @@ class FakeBackend:
         self.nh = NeoHookeCompressible(LAMBDA, MU)
         self.batches, self.commits = [], []
 
-    def run(self, requests):
-        self.batches.append(len(requests))
-        F = np.array([self.store[r.in_key] + r.dF for r in requests])
-        P, A = self.nh.stress(F, True)
+    def run(self, jobs):
+        """One Result per job: P of every run of its ΔF stack (k, 2, 2), the base run's A if asked."""
+        self.batches.append(sum(job.n_runs for job in jobs))  # DEM runs of the batch
         out = []
-        for r, Fi, Pi, Ai in zip(requests, F, P, A):
-            if r.out_key is not None:
-                self.store[r.out_key] = Fi
-            out.append(rve.RveReply(P=Pi, out_key=r.out_key, converged=True, tangent=Ai if r.tangent else None,
-                                    info={"steps": 1, "time_s": 0.0}))
+        for job in jobs:
+            F = self.store[job.snapshot_key] + job.dF
+            P, A = self.nh.stress(F, True)
+            if job.trial_key is not None:
+                self.store[job.trial_key] = F[0]
+            out.append(Result(id=job.id, P=P, tangent=A[0] if job.tangent else None, trial_key=job.trial_key,
+                              info={"steps": 1, "time_s": 0.0},
+                              runs=[{"steps": 1, "time_s": 0.0}] * (job.n_runs - 1)))
         return out
 
     def commit(self, step, keys):

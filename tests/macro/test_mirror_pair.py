@@ -9,7 +9,8 @@ import pytest
 from femdem_macro.materials import DamageStVenantKirchhoff, NeoHookeCompressible, StVenantKirchhoff
 from femdem_macro.materials.base import MaterialResponse, MaterialState, identity_F
 from femdem_macro.materials.mirror_pair import MIRROR, MirrorPair, mirror_F, mirror_tangent
-from femdem_macro.materials.rve import RveMaterial, RveReply
+from femdem_macro.materials.rve import RveMaterial
+from femdem_protocol.messages import Result
 
 from macro_helpers import LAMBDA, MU, fd_tangent
 
@@ -128,21 +129,23 @@ def test_pair_history_states_split_and_commit():
 
 
 class FakeRveBackend:
-    """An 'RVE' that is an analytic material: the snapshot of a key is its F; a run loads in_key's F,
-    adds dF and answers P. Records the batches it is given."""
+    """An 'RVE' that is an analytic material: the snapshot of a key is its F; a job loads its
+    snapshot_key's F, adds each ΔF of its stack and answers P (k, 2, 2). Records the DEM runs of
+    every batch it is given."""
 
     def __init__(self, material):
         self.material, self.snap, self.batches, self.commits = material, {"init": np.eye(2)}, [], []
 
-    def run(self, requests):
-        self.batches.append(len(requests))
-        F = np.array([self.snap[r.in_key] + r.dF for r in requests])
-        P = self.material.evaluate(F, self.material.initial_state(len(F)), tangent=False).P
+    def run(self, jobs):
+        self.batches.append(sum(job.n_runs for job in jobs))
         out = []
-        for r, f, p in zip(requests, F, P):
-            if r.out_key is not None:
-                self.snap[r.out_key] = f
-            out.append(RveReply(p, r.out_key, True, info={"n_contacts": 10, "steps": 7}))
+        for job in jobs:
+            F = self.snap[job.snapshot_key] + job.dF
+            P = self.material.evaluate(F, self.material.initial_state(len(F)), tangent=False).P
+            if job.trial_key is not None:
+                self.snap[job.trial_key] = F[0]
+            out.append(Result(id=job.id, P=P, trial_key=job.trial_key, info={"n_contacts": 10, "steps": 7},
+                              runs=[{"n_contacts": 10, "steps": 7}] * (job.n_runs - 1)))
         return out
 
     def commit(self, step, keys):
@@ -180,7 +183,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def _demo(over):
-    from femdem_macro.reproduce_biaxial import scene_variant
+    from femdem_studies.reproduce.biaxial import scene_variant
 
     base = {"material.n_grains": 40, "macro.mesh.nx": 1, "macro.mesh.ny": 1, "macro.displacements.2.uy": -0.0004,
             "solver.macro.initial_increment": 0.25, "solver.macro.max_increment": 0.25, "output.vtk": False,
@@ -208,7 +211,8 @@ def test_two_scale_mirror_pair_run_resumes_bit_exact(tmp_path):
     with the pairs off is refused."""
     import threading
 
-    from femdem_macro.runner import RunCancelled, execute
+    from femdem_macro.runner import execute
+    from femdem_protocol.runs import RunCancelled
 
     scene = _demo({"macro.material.model": "rve", "macro.material.mirror_pair": True})
     full = tmp_path / "full"

@@ -10,18 +10,18 @@ POISON_GP = 3
 def poisoned_dem(job, ctx):
     if job.gp != POISON_GP:
         return _k.run_dem(job, ctx)
-    run_job, params_from_dict = _k._dem_api()
+    real = _k.run_stack
 
-    def nan_job(*args, **kw):
-        P, snap, info = run_job(*args, **kw)
-        return np.full((2, 2), np.nan), snap, info
+    def nan_stack(*args, **kw):
+        out = real(*args, **kw)
+        out.P = np.full_like(out.P, np.nan)
+        return out
 
-    real = _k._dem_api
-    _k._dem_api = lambda: (nan_job, params_from_dict)
+    _k.run_stack = nan_stack
     try:
         return _k.run_dem(job, ctx)  # the real finiteness check of the production kind fails the job
     finally:
-        _k._dem_api = real
+        _k.run_stack = real
 
 
 KINDS = {"dem": poisoned_dem}

@@ -158,7 +158,7 @@ def probe(sock, timeout_s: float = 30.0):
     from femdem_protocol.wire import decode_many
 
     rid = f"probe-{uuid.uuid4().hex}"
-    sock.send_multipart([msgpack.packb({"op": "probe", "v": [1, 0], "id": rid})])
+    sock.send_multipart([msgpack.packb({"op": "probe", "v": [2, 0], "id": rid})])
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if sock.poll(100):

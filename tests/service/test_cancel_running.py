@@ -43,9 +43,9 @@ def _lattice_snapshot():
 
 
 def _job(job_id: str, params, snap_key: str, fixed_steps: int) -> Job:
-    d = {**dataclasses.asdict(params), "fixed_steps": fixed_steps, "_mode": "fixed"}
+    d = {**dataclasses.asdict(params), "fixed_steps": fixed_steps}
     return Job(id=job_id, kind="dem", run="r", gp=0, step=1, snapshot_key=snap_key, trial_key=None,
-               dF=np.diag([-1e-5, 0.0]), params=d, timeout_s=3600.0)
+               dF=np.diag([-1e-5, 0.0])[None], params=d, mode="fixed", timeout_s=3600.0)
 
 
 def _wait(predicate, timeout_s: float, what: str) -> None:
@@ -67,11 +67,11 @@ def store_and_snapshot(tmp_path):
 
 
 def test_cancel_stops_a_running_dem_job(store_and_snapshot) -> None:
-    from femdem_rve.worker.worker import Worker
+    from femdem_rve.worker import Worker, WorkerConfig
 
     url, store, params, key = store_and_snapshot
     with Broker(config=BrokerConfig(heartbeat_s=0.2)) as broker:
-        worker = Worker(broker.backend_url, store, heartbeat_s=0.2, threads=1, prefetch=0)
+        worker = Worker(WorkerConfig(broker.backend_url, heartbeat_s=0.2, threads=1, prefetch=0), store)
         wt = threading.Thread(target=worker.run, daemon=True)
         wt.start()
         broker.wait_for_workers(1)

@@ -6,7 +6,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from femdem_macro.service import BrokerClient, LocalPool, ServiceRveBackend
+from femdem_macro.materials.rve import gauss_point_jobs
+from femdem_macro.service import BrokerClient, LocalPool, ServiceBackend
+from femdem_macro.service.rve_backend import join_results, split_jobs
 from femdem_protocol.broker import Broker, BrokerConfig
 from femdem_protocol import keys as K
 from femdem_protocol.messages import Job
@@ -25,28 +27,15 @@ def _tiny_rve():
     return p, encode(make_state(r, s, np.eye(2) * 0.02, p))
 
 
-@pytest.fixture
-def dem_api(monkeypatch):
-    """The real run_job; params_from_dict from the DEM package, or ``DemParams(**d)`` until it exists."""
-    pytest.importorskip("femdem_rve.job")
-    from femdem_rve.job import run_job
-    from femdem_rve.params import DemParams
-
-    try:
-        kinds._dem_api()
-    except kinds.JobKindUnavailable:
-        monkeypatch.setattr(kinds, "_dem_api", lambda: (run_job, lambda d: DemParams(**d)))
-
-
-def test_dem_kind_runs_the_engine_and_writes_the_trial(dem_api, tmp_path):
+def test_dem_kind_runs_the_engine_and_writes_the_trial(tmp_path):
     params, snapshot = _tiny_rve()
     store = open_store(f"local:{tmp_path / 's'}")
     store.put(K.snapshot_key("r", 0, 0, "init"), snapshot)
     job = Job(id="j", kind="dem", run="r", gp=0, step=1, snapshot_key=K.snapshot_key("r", 0, 0, "init"),
-              trial_key=K.snapshot_key("r", 0, 1, "it0.base"), dF=np.eye(2) * 1e-6,
-              params={**dataclasses.asdict(params), "_mode": "fixed"})
+              trial_key=K.snapshot_key("r", 0, 1, "it0.base"), dF=np.eye(2)[None] * 1e-6,
+              params=dataclasses.asdict(params), mode="fixed")
     res = kinds.run_dem(job, kinds.JobContext(store=store, worker="t"))
-    assert res.P.shape == (2, 2) and np.isfinite(res.P).all()
+    assert res.P.shape == (1, 2, 2) and np.isfinite(res.P).all() and res.runs == [] and res.tangent is None
     assert res.trial_key == job.trial_key and store.exists(res.trial_key)
     assert res.info["store_s"] >= 0 and res.info["dem_s"] > 0
     from femdem_rve.snapshot import decode
@@ -60,26 +49,29 @@ def test_dem_kind_runs_the_engine_and_writes_the_trial(dem_api, tmp_path):
         kinds.run_dem(garbage, kinds.JobContext(store=store))
 
 
-def test_service_backend_runs_requests_and_commits(tmp_path):
-    from femdem_macro.materials.rve import RveRequest
-
+def test_service_backend_runs_jobs_and_commits(tmp_path):
+    """noop jobs echo dF as P: 3 Gauss points of 2 runs each on 2 workers are split into one-run
+    jobs (3 < 2 points per worker) and joined back into one Result per point."""
     url = f"local:{tmp_path / 's'}"
     store = open_store(url)
     for g in range(3):
-        store.put(K.snapshot_key("run", g, 0, "init"), b"rve-%d" % g)
+        store.put(K.init_key("run", g), b"rve-%d" % g)
+    jobs = [Job(kind="noop", run="run", gp=g, step=1, snapshot_key=K.init_key("run", g),
+                trial_key=K.snapshot_key("run", g, 1, "it0.base"), dF=np.array([np.eye(2) * g, np.eye(2)]))
+            for g in range(3)]
     with Broker(config=BrokerConfig(heartbeat_s=0.2)) as broker, \
             LocalPool(2, broker.backend_url, url, worker_args=["--no-warmup", "--heartbeat-s", "0.2"]):
         broker.wait_for_workers(2)
         with BrokerClient(broker.frontend_url) as client:
-            backend = ServiceRveBackend(client, store, "run", params={}, kind="noop")
-            reqs = [RveRequest(g, K.snapshot_key("run", g, 0, "init"), np.eye(2) * g,
-                               K.snapshot_key("run", g, 1, "it0.base")) for g in range(3)]
-            reqs += [RveRequest(g, K.snapshot_key("run", g, 0, "init"), np.eye(2), None) for g in range(3)]
-            replies = backend.run(reqs)
-            assert [r.P[0, 0] for r in replies] == [0, 1, 2, 1, 1, 1]
-            assert [r.out_key for r in replies[3:]] == [None] * 3
+            backend = ServiceBackend(client, store, "run", n_workers=2)
+            results = backend.run(jobs)
+            assert backend.counters["jobs"] == 6  # split: one job per run
+            assert [r.P.shape for r in results] == [(2, 2, 2)] * 3
+            assert [r.P[0, 0, 0] for r in results] == [0, 1, 2] and all(r.P[1, 0, 0] == 1 for r in results)
+            assert [len(r.runs) for r in results] == [1, 1, 1]
+            assert [r.trial_key for r in results] == [j.trial_key for j in jobs]
             store.put(K.snapshot_key("run", 0, 1, "it1.base"), b"older iteration")
-            backend.commit(1, {g: r.out_key for g, r in enumerate(replies[:3])})
+            backend.commit(1, {g: r.trial_key for g, r in enumerate(results)})
     c = store.get_committed("run")
     assert c.step == 1 and store.get(c.pointers[2]) == b"rve-2"
     assert not store.exists(K.snapshot_key("run", 0, 1, "it1.base"))  # trials collected
@@ -87,52 +79,43 @@ def test_service_backend_runs_requests_and_commits(tmp_path):
 
 def test_service_backend_reproduces_the_in_process_backend_bit_for_bit(tmp_path):
     pytest.importorskip("femdem_rve.from_scene")
-    from pathlib import Path
-
-    from femdem_macro.materials.rve import RveRequest
     from femdem_macro.rve_backends import InProcessBackend
-    from femdem_macro.service import ServiceBackend
-    from femdem_protocol.scene.loader import load_scene
-    from femdem_rve.from_scene import params_from_scene, prepare_from_scene
-    from femdem_rve.snapshot import encode
 
-    scene = load_scene(Path(__file__).parents[2] / "scenes" / "demo-two-scale.toml")
-    state, _ = prepare_from_scene(scene)
-    params = params_from_scene(scene)
-    dF = np.array([[-1e-4, 2e-5], [2e-5, 5e-5]])
-
-    def requests(tag):
-        reqs = [RveRequest(g, K.snapshot_key("r", g, 0, "init"), dF * (g + 1),
-                           K.snapshot_key("r", g, 1, tag)) for g in range(2)]
-        return reqs + [RveRequest(g, K.snapshot_key("r", g, 0, "init"), dF + 2e-5 * np.eye(2), None)
-                       for g in range(2)]
-
-    replies = {}
+    _, pdict, snapshot = _demo_rve()
+    dF = np.array([np.array([[-1e-4, 2e-5], [2e-5, 5e-5]]) * (g + 1) for g in range(2)])
+    jobs = gauss_point_jobs([K.init_key("r", g) for g in range(2)], dF, run="r", step=1, params=pdict,
+                            scheme="forward", network_tangent=True)
+    results = {}
     for name in ("local", "service"):
         url = f"local:{tmp_path / name}"
         store = open_store(url)
         for g in range(2):
-            store.put(K.snapshot_key("r", g, 0, "init"), encode(state))
+            store.put(K.init_key("r", g), snapshot)
         if name == "local":
-            backend = InProcessBackend(store, params, "r")
-        else:
-            backend = ServiceBackend(store, url, params, "r", workers=2,
-                                     worker_args=("--no-warmup", "--heartbeat-s", "0.5"))
+            backend = InProcessBackend(store, "r")
+        else:  # 2 points on 2 workers: split into one-run jobs
+            backend = ServiceBackend.embedded(store, url, "r", workers=2,
+                                              worker_args=("--no-warmup", "--heartbeat-s", "0.5"))
         try:
-            replies[name] = backend.run(requests("it0.base"))
-            backend.commit(1, {g: r.out_key for g, r in enumerate(replies[name][:2])})
+            results[name] = backend.run(jobs)
+            if name == "service":
+                assert backend.counters["jobs"] == 10
+            backend.commit(1, {g: r.trial_key for g, r in enumerate(results[name])})
             assert store.get_committed("r").step == 1
-            replies[name + "_snap"] = [store.get(r.out_key) for r in replies[name][:2]]
+            results[name + "_snap"] = [store.get(r.trial_key) for r in results[name]]
         finally:
             backend.close()
-    for a, b in zip(replies["local"], replies["service"]):
-        assert np.array_equal(a.P, b.P) and a.out_key == b.out_key and a.converged == b.converged
-    assert replies["local_snap"] == replies["service_snap"]
+    for a, b in zip(results["local"], results["service"], strict=True):
+        assert a.P.shape == (5, 2, 2) and np.array_equal(a.P, b.P) and a.trial_key == b.trial_key
+        assert np.array_equal(a.tangent, b.tangent)
+        assert [d["steps"] for d in (a.info, *a.runs)] == [d["steps"] for d in (b.info, *b.runs)]
+        assert [d["converged"] for d in (a.info, *a.runs)] == [d["converged"] for d in (b.info, *b.runs)]
+    assert results["local_snap"] == results["service_snap"]
 
 
-def test_dem_kind_result_carries_bond_counts_over_the_wire(dem_api, tmp_path):
+def test_dem_kind_result_carries_bond_counts_over_the_wire(tmp_path):
     """A periodic chain of two bonded discs (1.9 mm apart, radii 1 mm, cell 3.8 mm wide) stretched
-    20 %: both bonds break in tension. The Result's info map (optional keys, protocol 1.0 unchanged)
+    20 %: both bonds break in tension. The Result's info map (optional keys)
     carries bonds_initial = 2 and bonds_intact = 0 through encode/decode; no keys without bonds."""
     from femdem_protocol.wire import decode, encode
     from femdem_rve.packing import make_state
@@ -147,13 +130,13 @@ def test_dem_kind_result_carries_bond_counts_over_the_wire(dem_api, tmp_path):
     store = open_store(f"local:{tmp_path / 's'}")
     key = K.snapshot_key("r", 0, 0, "init")
     store.put(key, encode_rve(st))
-    job = Job(id="b", kind="dem", run="r", gp=0, step=1, snapshot_key=key, dF=np.diag([0.2, 0.0]),
-              params={**dataclasses.asdict(p), "_mode": "fixed"})
+    job = Job(id="b", kind="dem", run="r", gp=0, step=1, snapshot_key=key, dF=np.diag([0.2, 0.0])[None],
+              params=dataclasses.asdict(p), mode="fixed")
     res = decode(encode(kinds.run_dem(job, kinds.JobContext(store=store, worker="t"))))
     assert (res.info["bonds_initial"], res.info["bonds_intact"], res.info["broken_bonds"]) == (2, 0, 2)
     store.put(K.snapshot_key("r", 1, 0, "init"), _tiny_rve()[1])
     plain_job = dataclasses.replace(job, id="n", snapshot_key=K.snapshot_key("r", 1, 0, "init"),
-                                    params={**dataclasses.asdict(_tiny_rve()[0]), "_mode": "fixed"})
+                                    params=dataclasses.asdict(_tiny_rve()[0]))
     assert "bonds_initial" not in kinds.run_dem(plain_job, kinds.JobContext(store=store)).info
 
 
@@ -170,106 +153,66 @@ def _demo_rve():
     return params, params_to_dict(params), encode(state)
 
 
-def test_dem_gp_job_gives_the_separate_dem_jobs_results_bit_for_bit(tmp_path):
-    """One ``dem-gp`` job (base + 4 perturbed runs) against the 5 ``dem`` jobs the RVE material
-    would otherwise send: the same P (bitwise), the same trial snapshot bytes, per-run info."""
+def test_stacked_job_gives_the_separate_one_run_jobs_results_bit_for_bit(tmp_path):
+    """One ``dem`` job of 5 runs (base + 4 perturbed) against the 5 one-run jobs the service sends
+    when it splits it: the same P (bitwise), the same trial snapshot bytes, per-run info."""
     pytest.importorskip("femdem_rve.from_scene")
     _, pdict, snapshot = _demo_rve()
     dF = np.array([[-1e-4, 2e-5], [2e-5, 5e-5]])
     stack = np.array([dF] + [dF + 2e-5 * (np.arange(4) == m).reshape(2, 2) for m in range(4)])
-    init = K.snapshot_key("r", 0, 0, "init")
+    init = K.init_key("r", 0)
+    job = Job(id="g", kind="dem", run="r", gp=0, step=1, snapshot_key=init, trial_key=K.snapshot_key("r", 0, 1, "t"),
+              params=dict(pdict), dF=stack, tangent=True)
     results = {}
-    for name in ("gp", "separate"):
+    for name in ("stacked", "separate"):
         store = open_store(f"local:{tmp_path / name}")
         store.put(init, snapshot)
         ctx = kinds.JobContext(store=store, worker="t")
-        trial = K.snapshot_key("r", 0, 1, "it0.base")
-        if name == "gp":
-            res = kinds.run_dem_gp(Job(id="g", kind="dem-gp", run="r", gp=0, step=1, snapshot_key=init,
-                                       trial_key=trial, params=dict(pdict), dF=stack), ctx)
-            assert res.P.shape == (5, 2, 2) and len(res.info["runs"]) == 4
-            assert all(r["steps"] > 0 and "converged" in r for r in res.info["runs"])
-            results[name] = (res.P, store.get(res.trial_key))
+        if name == "stacked":
+            res = kinds.run_dem(job, ctx)
+            assert res.P.shape == (5, 2, 2) and len(res.runs) == 4 and res.tangent.shape == (2, 2, 2, 2)
+            assert all(r["steps"] > 0 and "converged" in r for r in res.runs)
         else:
-            base = kinds.run_dem(Job(id="b", kind="dem", run="r", gp=0, step=1, snapshot_key=init,
-                                     trial_key=trial, params=dict(pdict), dF=stack[0]), ctx)
-            Ps = [base.P] + [kinds.run_dem(Job(id=f"p{m}", kind="dem", run="r", gp=0, step=1, snapshot_key=init,
-                                               params={**pdict, "_substeps_like": stack[0].ravel().tolist()},
-                                               dF=stack[m]), ctx).P for m in range(1, 5)]
-            results[name] = (np.array(Ps), store.get(base.trial_key))
+            sent, groups = split_jobs([job], 0)
+            assert groups == [[0, 1, 2, 3, 4]] and [j.n_runs for j in sent] == [1] * 5
+            assert all(np.array_equal(j.substeps_like, stack[0]) and j.trial_key is None for j in sent[1:])
+            res = join_results(job, [kinds.run_dem(j, ctx) for j in sent])
+        results[name] = (res, store.get(res.trial_key))
         store.close()
-    assert np.array_equal(results["gp"][0], results["separate"][0])
-    assert results["gp"][1] == results["separate"][1]
-    assert not np.array_equal(results["gp"][0][0], results["gp"][0][1])  # the perturbation did something
+    (a, snap_a), (b, snap_b) = results["stacked"], results["separate"]
+    assert np.array_equal(a.P, b.P) and np.array_equal(a.tangent, b.tangent) and snap_a == snap_b
+    assert [r["steps"] for r in a.runs] == [r["steps"] for r in b.runs]
+    assert not np.array_equal(a.P[0], a.P[1])  # the perturbation did something
 
 
 @pytest.mark.parametrize("shape", [(2, 2), (0, 2, 2), (10, 2, 2), (3, 3, 3)])
-def test_dem_gp_job_refuses_a_bad_dF_stack_naming_the_field(tmp_path, shape):
+def test_dem_job_refuses_a_bad_dF_stack_naming_the_field(tmp_path, shape):
     store = open_store(f"local:{tmp_path / 's'}")
-    job = Job(id="x", kind="dem-gp", snapshot_key="femdem:r:gp:0:step:0:init", dF=np.zeros(shape))
-    with pytest.raises(ValueError, match=r"dem-gp job x: field 'dF' must be a \(k, 2, 2\) array"):
-        kinds.run_dem_gp(job, kinds.JobContext(store=store))
+    job = Job(id="x", kind="dem", snapshot_key="femdem:r:gp:0:step:0:init", dF=np.zeros(shape))
+    with pytest.raises(ValueError, match=r"dem job x: field 'dF' must be a \(k, 2, 2\) array"):
+        kinds.run_dem(job, kinds.JobContext(store=store))
 
 
-def _req(gp, in_key, dF, out_key=None, like=None):
-    from femdem_macro.materials.rve import RveRequest
-
-    return RveRequest(gp, in_key, np.asarray(dF, dtype=float), out_key,
-                      substeps_like=None if like is None else np.asarray(like, dtype=float))
-
-
-def test_group_requests_joins_each_base_with_its_own_perturbed_runs():
-    from femdem_macro.service.rve_backend import group_requests
-
-    d0, d1 = np.eye(2) * 1e-4, np.eye(2) * 2e-4
-    reqs = [_req(0, "k0", d0, "t0"), _req(1, "k1", d1, "t1"),
-            _req(0, "k0", d0 + 1e-9, like=d0), _req(1, "k1", d1 + 1e-9, like=d1),
-            _req(0, "k0", d0 - 1e-9, like=d0), _req(1, "k1", d1 - 1e-9, like=d1),
-            _req(1, "k1", d1, like=d0),           # names another base's ΔF: stays alone
-            _req(0, "other", d0, like=d0),        # another input snapshot: alone
-            _req(2, "k2", d0)]                    # a run that stores nothing and perturbs nothing
-    assert group_requests(reqs, None) == [[0, 2, 4], [1, 3, 5], [6], [7], [8]]
-    assert group_requests(reqs, 1) == [[0, 2, 4], [1, 3, 5], [6], [7], [8]]  # 2 points >= 2 x 1 worker
-    assert group_requests(reqs, 2) == [[i] for i in range(len(reqs))]  # 2 points < 2 x 2 workers
-    many = [_req(0, "k", d0, "t")] + [_req(0, "k", d0 + 1e-9 * (m + 1), like=d0) for m in range(12)]
-    groups = group_requests(many, None)
-    assert groups[0] == list(range(9)) and groups[1:] == [[i] for i in range(9, 13)]  # at most 9 runs
-    assert sorted(i for g in groups for i in g) == list(range(13))
+def test_split_jobs_keeps_a_point_together_with_enough_points_per_worker():
+    d0 = np.eye(2) * 1e-4
+    jobs = gauss_point_jobs([f"k{g}" for g in range(4)], np.array([d0 * (g + 1) for g in range(4)]), run="r",
+                            step=1, params={}, scheme="central")
+    assert [j.n_runs for j in jobs] == [9] * 4
+    assert split_jobs(jobs, None) == (jobs, [[0], [1], [2], [3]])
+    assert split_jobs(jobs, 2)[1] == [[0], [1], [2], [3]]  # 4 points >= 2 x 2 workers
+    sent, groups = split_jobs(jobs, 3)  # 4 < 2 x 3: one job per run, the bases first
+    assert len(sent) == 36 and [sent[i].gp for i in range(4)] == [0, 1, 2, 3]
+    assert groups[1] == [1 + 4 * i for i in range(9)]
+    assert all(sent[i].trial_key is not None for i in range(4)) and all(s.trial_key is None for s in sent[4:])
+    assert sorted(i for g in groups for i in g) == list(range(36))
 
 
-def test_service_backend_with_dem_gp_jobs_reproduces_the_in_process_backend_bit_for_bit(tmp_path):
-    """The RVE material's requests (base + 4 perturbed per point, as ``RveMaterial.evaluate`` forms
-    them) through 1 worker, grouped into ``dem-gp`` jobs, against the in-process backend."""
-    pytest.importorskip("femdem_rve.from_scene")
-    from femdem_macro.rve_backends import InProcessBackend
-    from femdem_macro.service import ServiceBackend
-    from femdem_macro.service.rve_backend import group_requests
-
-    from femdem_macro.materials.rve import iteration_requests
-
-    params, _, snapshot = _demo_rve()
-    dF = np.array([np.array([[-1e-4, 2e-5], [2e-5, 5e-5]]) * (g + 1) for g in range(3)])
-    reqs = iteration_requests([K.snapshot_key("r", g, 0, "init") for g in range(3)], dF,
-                              [K.snapshot_key("r", g, 1, "it0.base") for g in range(3)])
-    assert len(reqs) == 15 and all(r.substeps_like is not None for r in reqs[3:])
-    assert len(group_requests(reqs, 1)) == 3
-    replies = {}
-    for name in ("local", "service"):
-        url = f"local:{tmp_path / name}"
-        store = open_store(url)
-        for g in range(3):
-            store.put(K.snapshot_key("r", g, 0, "init"), snapshot)
-        backend = (InProcessBackend(store, params, "r") if name == "local" else
-                   ServiceBackend(store, url, params, "r", workers=1,
-                                  worker_args=("--no-warmup", "--heartbeat-s", "0.5")))
-        try:
-            replies[name] = backend.run(reqs)
-            if name == "service":
-                assert backend._backend.counters["jobs"] == 3  # one dem-gp job per Gauss point
-            replies[name + "_snap"] = [store.get(r.out_key) for r in replies[name][:3]]
-        finally:
-            backend.close()
-    for a, b in zip(replies["local"], replies["service"], strict=True):
-        assert np.array_equal(a.P, b.P) and a.out_key == b.out_key and a.converged == b.converged
-        assert a.info["steps"] == b.info["steps"]
-    assert replies["local_snap"] == replies["service_snap"]
+def test_gauss_point_jobs_stack_the_forward_perturbations_after_the_base():
+    dF = np.array([[[1e-4, 0.0], [0.0, -2e-4]]])
+    (job,) = gauss_point_jobs(["femdem:r:gp:0:step:0:init"], dF, run="r", step=3, params={"E": 1.0},
+                              scheme="forward", epsilon=1e-5)
+    assert job.dF.shape == (5, 2, 2) and np.array_equal(job.dF[0], dF[0])
+    for m in range(4):
+        assert np.array_equal(job.dF[1 + m], dF[0] + 1e-5 * (np.arange(4) == m).reshape(2, 2))
+    assert job.trial_key == K.trial_key("r", 0, 3, K.input_digest("femdem:r:gp:0:step:0:init", dF[0]))
+    assert job.kind == "dem" and job.step == 3 and job.params == {"E": 1.0} and not job.tangent

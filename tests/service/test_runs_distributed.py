@@ -221,9 +221,8 @@ def test_repeated_job_in_another_process_writes_the_same_trial_bytes(tmp_path) -
     by another process is a no-op instead of an ImmutableKeyError."""
     import numpy as np
 
-    from femdem_macro.materials.rve import _digest
     from femdem_macro.service import BrokerClient
-    from femdem_protocol.keys import snapshot_key
+    from femdem_protocol.keys import input_digest, snapshot_key, trial_key
     from femdem_protocol.messages import Job
     from femdem_rve.from_scene import params_from_scene, params_to_dict, prepare_from_scene
     from femdem_rve.snapshot import encode
@@ -236,17 +235,17 @@ def test_repeated_job_in_another_process_writes_the_same_trial_bytes(tmp_path) -
     in_key = snapshot_key("rep", 0, 0, "init")
     store.put(in_key, encode(state))
     dF = np.array([[1e-4, 2e-5], [0.0, -3e-4]])
-    trial = snapshot_key("rep", 0, 1, f"trial.{_digest(in_key, dF)}")
-    params = {**params_to_dict(params_from_scene(scene)), "_tangent": False, "_mode": None}
+    trial = trial_key("rep", 0, 1, input_digest(in_key, dF))
+    params = params_to_dict(params_from_scene(scene))
     job = Job(id="rep:1", kind="dem", run="rep", gp=0, step=1, snapshot_key=in_key, trial_key=trial,
-              params=params, dF=dF)
+              params=params, dF=dF[None])
     first = run_dem(job, JobContext(store=store, worker="this-process"))  # the interrupted run's job
     bytes_first = store.get(trial)
     with BrokerHost("tcp://127.0.0.1:*", store_url, workers=1) as host:
         host.broker.wait_for_workers(1, 120)
         with BrokerClient(host.broker.frontend_url) as client:
             (again,) = client.map([Job(kind="dem", run="rep", gp=0, step=1, snapshot_key=in_key,
-                                       trial_key=trial, params=params, dF=dF)])  # the resumed run's
+                                       trial_key=trial, params=params, dF=dF[None])])  # the resumed run's
     assert again.worker != first.worker
     assert again.trial_key == first.trial_key == trial
     assert np.array_equal(again.P, first.P) and store.get(trial) == bytes_first

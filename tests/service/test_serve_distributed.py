@@ -30,7 +30,7 @@ def test_serve_workers0_external_workers_sigkill_and_resume(tmp_path) -> None:
     from femdem_macro.runner import execute
     from femdem_protocol.scene import parse_scene
 
-    # 5 steps, so that the kill after the first one lands mid-run (with one dem-gp job per Gauss
+    # 5 steps, so that the kill after the first one lands mid-run (with one job per Gauss
     # point a step of the 2-step scene took less than the test's polling and metrics requests)
     scene = small_scene_dict()
     scene["solver"]["macro"].update(initial_increment=0.2, max_increment=0.2)

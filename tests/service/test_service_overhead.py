@@ -9,7 +9,7 @@ import signal
 import numpy as np
 import pytest
 
-from femdem_macro.bench_service import STAGES, stage_ledger
+from femdem_studies.bench.service import STAGES, stage_ledger
 from femdem_macro.service import BrokerClient, LocalPool
 from femdem_protocol.broker import Broker, BrokerConfig
 from femdem_protocol import keys as K
@@ -46,12 +46,12 @@ def test_stage_ledger_adds_up_to_the_wall_time_of_a_traced_map(tmp_path):
     store = open_store(url)
     key = K.snapshot_key("t", 0, 0, "init")
     store.put(key, snapshot)
-    plain = {**dataclasses.asdict(params), "_mode": "fixed", "_trace": True}
-    jobs = [Job(kind="dem", run="t", gp=0, step=1, snapshot_key=key, params=plain,
+    plain = dataclasses.asdict(params)
+    jobs = [Job(kind="dem", run="t", gp=0, step=1, snapshot_key=key, params=plain, mode="fixed", trace=True,
                 trial_key=K.snapshot_key("t", 0, 1, f"it{i}.base") if i % 3 == 0 else None,
-                dF=np.eye(2) * 1e-6 * (i + 1)) for i in range(7)]
+                dF=np.eye(2)[None] * 1e-6 * (i + 1)) for i in range(7)]
     # a Gauss point's runs in one job: its DEM part is the sum of its runs' times
-    jobs.append(Job(kind="dem-gp", run="t", gp=0, step=1, snapshot_key=key, params=plain,
+    jobs.append(Job(kind="dem", run="t", gp=0, step=1, snapshot_key=key, params=plain, mode="fixed", trace=True,
                     trial_key=K.snapshot_key("t", 0, 1, "gp.base"),
                     dF=np.array([np.eye(2) * 1e-6, np.eye(2) * 2e-6, np.eye(2) * 3e-6])))
     with Broker(config=BrokerConfig(heartbeat_s=0.5)) as broker, \
@@ -67,8 +67,8 @@ def test_stage_ledger_adds_up_to_the_wall_time_of_a_traced_map(tmp_path):
     ledger = stage_ledger(t0, t1, results)
     assert all(ledger[k] >= 0.0 for k in STAGES), ledger
     assert abs(sum(ledger[k] for k in ("dem", *STAGES)) - (t1 - t0)) < 1e-9
-    assert len(results[-1].info["runs"]) == 2
-    run_times = [r.info["time_s"] for r in results] + [x["time_s"] for x in results[-1].info["runs"]]
+    assert len(results[-1].runs) == 2
+    run_times = [r.info["time_s"] for r in results] + [x["time_s"] for x in results[-1].runs]
     assert ledger["dem"] == pytest.approx(sum(run_times), rel=0, abs=1e-9)
     stamps = ("recv", "dequeued", "start", "loaded", "dem_end", "encoded", "stored", "done")
     for r in results:
@@ -129,7 +129,7 @@ def test_worker_stopped_during_its_job_delivers_the_result(tmp_path):
 
         def run() -> None:
             with BrokerClient(broker.frontend_url) as client:
-                job = Job(kind="noop", params={"sleep_s": 1.0, "started_file": str(started)}, dF=np.eye(2) * 3)
+                job = Job(kind="noop", params={"sleep_s": 1.0, "started_file": str(started)}, dF=np.eye(2)[None] * 3)
                 out["results"] = client.map([job], timeout_s=10)
 
         t = threading.Thread(target=run)
@@ -145,7 +145,7 @@ def test_worker_stopped_during_its_job_delivers_the_result(tmp_path):
         t.join(15)
         assert pool.processes[0].wait(10) == 0  # a graceful stop
     (r,) = out["results"]
-    assert r.P[0, 0] == 3.0 and r.worker == name
+    assert r.P[0, 0, 0] == 3.0 and r.worker == name
 
 
 class _SlowStore:
@@ -187,9 +187,8 @@ def test_write_behind_completion_equals_the_direct_one(tmp_path):
     store = open_store(f"local:{tmp_path / 's'}")
     key = K.snapshot_key("t", 0, 0, "init")
     store.put(key, snapshot)
-    base = Job(id="b", kind="dem", run="t", gp=0, step=1, snapshot_key=key, dF=np.eye(2) * 2e-6,
-               trial_key=K.snapshot_key("t", 0, 1, "direct"),
-               params={**dataclasses.asdict(params), "_mode": "fixed"})
+    base = Job(id="b", kind="dem", run="t", gp=0, step=1, snapshot_key=key, dF=np.eye(2)[None] * 2e-6,
+               trial_key=K.snapshot_key("t", 0, 1, "direct"), params=dataclasses.asdict(params), mode="fixed")
     direct = kinds.run_dem(base, kinds.JobContext(store=store))
     later = kinds.run_dem(dataclasses.replace(base, trial_key=K.snapshot_key("t", 0, 1, "behind")),
                           kinds.JobContext(store=store, write_behind=True))
@@ -210,23 +209,23 @@ def test_write_behind_result_leaves_only_after_its_snapshot_is_stored(tmp_path):
     meanwhile is answered too; a put that fails turns the result into a Failure naming the error."""
     import time
 
-    from femdem_rve.worker import Worker
+    from femdem_rve.worker import Worker, WorkerConfig
 
     params, snapshot = _tiny_rve()
     inner = open_store(f"local:{tmp_path / 's'}")
     key = K.snapshot_key("t", 0, 0, "init")
     inner.put(key, snapshot)
-    plain = {**dataclasses.asdict(params), "_mode": "fixed"}
+    plain = dataclasses.asdict(params)
     for fail in (None, ValueError("disk on fire")):
         store = _SlowStore(inner, delay_s=0.3, fail=fail)
         with Broker(config=BrokerConfig(heartbeat_s=0.5)) as broker:
-            worker = Worker(broker.backend_url, store, heartbeat_s=0.5, prefetch=1, write_behind=True)
+            worker = Worker(WorkerConfig(broker.backend_url, heartbeat_s=0.5, prefetch=1, write_behind=True), store)
             thread = _serve(worker)
             broker.wait_for_workers(1, 60)
             tag = "fail" if fail else "ok"
-            jobs = [Job(kind="dem", run="t", gp=0, step=1, snapshot_key=key, params=plain,
+            jobs = [Job(kind="dem", run="t", gp=0, step=1, snapshot_key=key, params=plain, mode="fixed",
                         trial_key=K.snapshot_key("t", 0, 1, f"{tag}{i}") if i != 1 else None,
-                        dF=np.eye(2) * 1e-6 * (i + 1)) for i in range(3)]
+                        dF=np.eye(2)[None] * 1e-6 * (i + 1)) for i in range(3)]
             with BrokerClient(broker.frontend_url) as client:
                 got = {}
                 for job in jobs:  # one job per map: its answer's arrival time is the map's return

@@ -56,7 +56,7 @@ def test_decode_is_total(frames):
 
 def test_known_fatal_inputs_are_typed_errors():
     """The inputs of issue 20 that stopped the broker: each is one ProtocolError naming its path."""
-    base = {"v": [1, 0], "id": "x"}
+    base = {"v": [2, 0], "id": "x"}
     cases = {
         "op a list": ({**base, "op": [1]}, "op"),
         "op a map": ({**base, "op": {"a": 1}}, "op"),
@@ -95,9 +95,9 @@ def test_valid_batches_still_decode(ops, data):
         if op == "job":
             msgs.append(Job(id=text or "j", run=text, gp=n, timeout_s=data.draw(
                 st.floats(min_value=1e-9, max_value=1e300)), params={text: n},
-                dF=np.eye(2) * data.draw(st.floats(allow_nan=False, allow_infinity=False))))
+                dF=np.eye(2)[None] * data.draw(st.floats(allow_nan=False, allow_infinity=False))))
         elif op == "result":
-            msgs.append(Result(id=text, P=np.zeros((2, 2)), info={"n": n}, attempt=n))
+            msgs.append(Result(id=text, P=np.zeros((1, 2, 2)), info={"n": n}, attempt=n))
         elif op == "ready":
             msgs.append(Ready(worker=text, capacity=max(1, n), threads=1, kinds=[text]))
         else:

@@ -32,8 +32,8 @@ msgpack_values = st.recursive(
 
 VALID = [
     Job(id="c:1", kind="noop", run="r", gp=1, step=2, timeout_s=5.0, params={"x": 1},
-        dF=np.eye(2), data=b"\x00\x01"),
-    Result(id="c:1", P=np.ones((2, 2)), trial_key="k", info={"steps": 3}, worker="w", attempt=1,
+        dF=np.eye(2)[None], data=b"\x00\x01"),
+    Result(id="c:1", P=np.ones((1, 2, 2)), trial_key="k", info={"steps": 3}, worker="w", attempt=1,
            data=b"abc"),
     Failure(id="c:1", code="error", error="e", retryable=True, attempt=1),
     Ready(worker="w", capacity=2, threads=1, kinds=["noop"]),

@@ -2,9 +2,9 @@
 
 Frame 0 is a msgpack map, the header::
 
-    {"op": "job", "v": [1, 0], "id": "<request id>",
+    {"op": "job", "v": [2, 0], "id": "<request id>",
      "f": {<scalar, map and list fields>},
-     "a": {<array field>: ["<f8", [2, 2], <frame index>]},
+     "a": {<array field>: ["<f8", [k, 2, 2], <frame index>]},
      "b": {<bytes field>: <frame index>}}
 
 followed by one raw little-endian float64 frame per array field and one frame per bytes field, in

@@ -112,8 +112,8 @@ def _wait_workers(client: BrokerClient, broker: Broker | None, n: int, timeout_s
 def _codec_s(repeats: int = 2000) -> float:
     """Encode + decode of one job and one result (the wire work per job, one side) [s]."""
     job = Job(id="b:1", kind="dem", run="r", gp=1, step=1, snapshot_key="k" * 40, trial_key="t" * 40,
-              params={"dt": 1e-6, "n": 10}, dF=np.eye(2) * 1e-3)
-    res = Result(id="b:1", P=np.eye(2), trial_key="t" * 40, info={"steps": 100})
+              params={"dt": 1e-6, "n": 10}, dF=np.eye(2)[None] * 1e-3)
+    res = Result(id="b:1", P=np.eye(2)[None], trial_key="t" * 40, info={"steps": 100})
     t0 = time.perf_counter()
     for _ in range(repeats):
         decode(encode(job))
@@ -148,7 +148,7 @@ def _job_latency_s(store_url: str, n_jobs: int) -> tuple[float, float]:
         with BrokerClient(broker.frontend_url) as client:
             for i in range(n_jobs + 5):
                 job = Job(kind="noop", run="lat", gp=0, step=1, snapshot_key=K.snapshot_key("lat", 0, 0, "init"),
-                          trial_key=K.snapshot_key("lat", 0, 1, f"it{i}.base"), dF=np.eye(2))
+                          trial_key=K.snapshot_key("lat", 0, 1, f"it{i}.base"), dF=np.eye(2)[None])
                 t0 = time.perf_counter()
                 (r,) = client.map([job])
                 if i >= 5:  # the first jobs warm up connections and caches
@@ -202,9 +202,8 @@ def _free_cores(n: int = 2) -> float:
 def _dem_status() -> str | None:
     """None if the ``dem`` job kind can run here, else the reason it cannot."""
     try:
-        from femdem_rve.worker.kinds import _dem_api
+        from femdem_rve.worker.kinds import run_dem  # noqa: F401 - the dem kind and the DEM package
 
-        _dem_api()
         return None
     except Exception as exc:  # JobKindUnavailable, ImportError
         return str(exc)
@@ -251,30 +250,33 @@ _DF = np.array([[-2e-4, 5e-5], [5e-5, 1e-4]])  # a typical macro increment (0.02
 
 
 def _dem(r: Result) -> float:
-    """DEM compute time of a job [s]: ``run_increment`` alone (``info["time_s"]``; a ``dem-gp`` job:
+    """DEM compute time of a job [s]: ``run_increment`` alone (``info["time_s"]``; a job of k runs:
     summed over its runs), without the snapshot decoding/encoding, store I/O and parameter handling
     around it in the worker."""
     return sum(_run_times(r))
 
 
 def _run_times(r: Result) -> list[float]:
-    """DEM compute time [s] of every RVE run of a job (one, or a ``dem-gp`` job's k)."""
-    return [float(r.info["time_s"])] + [float(x["time_s"]) for x in r.info.get("runs", ())]
+    """DEM compute time [s] of every RVE run of a job (its base run, then its ``runs``)."""
+    return [float(r.info["time_s"])] + [float(x["time_s"]) for x in r.runs]
 
 
 def _iteration_jobs(params: dict, key_of, trial_of, n_gp: int, trace: bool,
                     dF: np.ndarray = _DF, n_workers: int | None = None) -> list[Job]:
     """One Newton iteration's jobs as the service backend sends them: the RVE material's requests
     (per Gauss point a base run that stores its trial and 4 runs perturbed by ε = 2e-5, loaded in the
-    base run's sub-steps), grouped by :func:`~femdem_macro.service.rve_backend.group_requests` for
-    ``n_workers`` workers (None: one ``dem-gp`` job per point; 0: never grouped, 5 ``dem`` jobs per
-    point, as before the ``dem-gp`` kind); ``dF`` is the base increment."""
-    from femdem_macro.materials.rve import iteration_requests
-    from femdem_macro.service.rve_backend import group_requests, requests_to_jobs
+    base run's sub-steps), split by :func:`~femdem_macro.service.rve_backend.split_jobs` for
+    ``n_workers`` workers (None: one 5-run job per point; 0: always split, 5 one-run jobs per
+    point); ``dF`` is the base increment."""
+    import dataclasses
 
-    reqs = iteration_requests([key_of(g) for g in range(n_gp)], np.broadcast_to(dF, (n_gp, 2, 2)),
-                              [trial_of(g) for g in range(n_gp)], signs=(1.0,), epsilon=2e-5)
-    return requests_to_jobs(reqs, group_requests(reqs, n_workers), run="dem", params={**params, **({"_trace": True} if trace else {})})
+    from femdem_macro.materials.rve import gauss_point_jobs
+    from femdem_macro.service.rve_backend import split_jobs
+
+    jobs = gauss_point_jobs([key_of(g) for g in range(n_gp)], np.broadcast_to(dF, (n_gp, 2, 2)), run="dem", step=1,
+                            params=params, scheme="forward", epsilon=2e-5, trace=trace)
+    jobs = [dataclasses.replace(job, trial_key=trial_of(g)) for g, job in enumerate(jobs)]
+    return split_jobs(jobs, n_workers)[0]
 
 
 #: the worker-side stages of :func:`stage_ledger`, in job order
@@ -342,7 +344,7 @@ def _dem_jobs_one_at_a_time(params: dict, snapshot: bytes, n_jobs: int, dF: np.n
             for i in range(n_jobs + 5):
                 job = Job(kind="dem", run="one", gp=0, step=1, snapshot_key=key,
                           trial_key=K.snapshot_key("one", 0, 1, f"trial.{i:06d}"),
-                          params={**params, "_tangent": False, "_mode": None}, dF=dF)
+                          params=dict(params), dF=dF[None])
                 t0 = time.perf_counter()
                 (r,) = client.map([job])
                 if i >= 5:
