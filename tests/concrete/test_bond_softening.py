@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 from femdem_rve.contact_law import bond_integrity, pair_force
+from femdem_rve.kernel_bundles import Bond, PairBodies, PairKinematics, PairLaw
 from femdem_rve.params import DemParams
 from femdem_rve.specimen import Specimen, run_uniaxial
 
@@ -86,8 +87,8 @@ def _drive(path, soft, shear=False, fn_min=FT, fs_max=FSM, tan_mu=0.0):
         lx, ly = (0.0, d0 + p) if not shear else (0.0, d0)
         dux = -(p - prev) if shear else 0.0   # j moves in -x: slip along t = (-n_y, n_x) = (-1, 0)
         act, brk, _fx, _fy, fsc, fnt, _fn_el, _ai, _aj, kappa = pair_force(
-            lx, ly, R1, R2, d0, KN, 0.2, tan_mu, dux, 0.0, 0.0, 1e-6, 0.0, 0.0, fs, True, fn_min, fs_max,
-            None, 1.0, 1.0, soft, kappa)
+            PairKinematics(lx, ly, dux, 0.0, 0.0, 0.0, 0.0), PairBodies(R1, R2, 1.0, 1.0, d0),
+            PairLaw(KN, 0.2, tan_mu), Bond(True, fn_min, fs_max, kappa), fs, 1e-6, None, soft)
         assert brk == 0 and act
         fs = fsc
         prev = p
@@ -136,8 +137,8 @@ def test_shear_softening_without_friction():
     env = np.where(path <= us0, ks * path, fsm * (1 - (path - us0) / (r * us0)))
     assert np.allclose(np.abs(f), env, rtol=1e-6, atol=1e-9 * fsm)
     d0 = R1 + R2
-    out = pair_force(0.0, d0, R1, R2, d0, KN, 0.2, 0.0, -0.01 * us0, 0.0, 0.0, 1e-6, 0.0, 0.0, f[-1], True,
-                     FT, fsm, None, 1.0, 1.0, r, kappa)
+    out = pair_force(PairKinematics(0.0, d0, -0.01 * us0, 0.0, 0.0, 0.0, 0.0), PairBodies(R1, R2, 1.0, 1.0, d0),
+                     PairLaw(KN, 0.2, 0.0), Bond(True, FT, fsm, kappa), f[-1], 1e-6, None, r)
     assert out[1] == 2 and out[9] >= 1 + r
 
 

@@ -7,6 +7,8 @@ import numpy as np
 import pytest
 from femdem_rve.params import DemParams
 from femdem_rve.specimen import prepare_specimen, run_uniaxial, square_polygon
+from femdem_rve.kernel_bundles import (Bonds, FrictionalContacts, RollingLaw, SpecimenDiscs, SpecimenLaw, SpecimenRun,
+                                       Walls)
 from femdem_rve.specimen.kernel import REC_COLS, run_specimen_loop
 
 E = 380e9
@@ -50,11 +52,13 @@ class _Pair:
         """``n`` steps; returns the moment after each [N m/m]."""
         out = []
         for _ in range(n):
-            run_specimen_loop(self.x, self.v, self.omega, self.radius, self.mass, self.inertia, *self.b, None,
-                              self.bmr, self.roll, *self.c, self.cmr, self.counters, self.x_build, np.zeros((0, 4)),
-                              np.zeros((0, 2)), np.zeros((2, 0)), -np.ones(2, np.int64), False, E, KS_KN,
-                              math.tan(math.radians(30.0)), 0.0, self.zeta, 0.0, self.dt, 0.5 * R, 1, 0,
-                              np.zeros((1, len(REC_COLS))), self.counters[0] == 0)
+            run_specimen_loop(SpecimenDiscs(self.x, self.v, self.omega, self.radius, self.mass, self.inertia,
+                                            self.x_build), Bonds(*self.b, self.bmr), FrictionalContacts(*self.c, self.cmr),
+                              Walls(np.zeros((0, 4)), np.zeros((0, 2)), np.zeros((2, 0)), -np.ones(2, np.int64), False),
+                              SpecimenLaw(E, KS_KN, math.tan(math.radians(30.0)), 0.0, self.zeta, 0.0, None,
+                                          None if self.roll is None else RollingLaw(*self.roll)),
+                              SpecimenRun(self.dt, 0.5 * R, 1, 0, np.zeros((1, len(REC_COLS))), self.counters[0] == 0),
+                              self.counters)
             out.append(self.moment())
         return np.array(out)
 

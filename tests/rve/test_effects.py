@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from femdem_rve.integrate import run_loop
+from femdem_rve.kernel_bundles import CellLaw, CellState, Contacts
 from femdem_rve.job import run_increment
 
 NEUTRAL = {
@@ -42,14 +43,16 @@ def test_effect_sets_compile_to_separate_specialisations(packed, params_elastic)
     run_increment(packed, np.zeros((2, 2)),
                   dataclasses.replace(params_elastic, fixed_steps=2, bonds=True, moments=True,
                                       local_damping=True, local_alpha=0.1))
-    # run_loop arguments 15 bonded, 16 mr, 28 zeta, 29 alpha: NoneType when the effect is
-    # off, so each effect set is its own compiled specialisation with the branches pruned
-    idx = (15, 16, 28, 29)
-    sigs = [tuple(str(sig[k]) for k in idx) for sig in run_loop.signatures]
+    # run_loop's bundles: Contacts.bonded, Contacts.mr, CellLaw.zeta, CellLaw.alpha are NoneType when the
+    # effect is off, so each effect set is its own compiled specialisation with the branches pruned
+    def effects(sig):
+        contacts, law = sig[1].types, sig[2].types
+        return tuple(str(t) for t in (contacts[5], contacts[6], law[9], law[10]))
+    sigs = [effects(sig) for sig in run_loop.signatures]
     assert ("none", "none", "float64", "none") in sigs      # viscous only
     assert ("none", "none", "none", "none") in sigs         # plain friction
-    full = [s for s in run_loop.signatures if all(str(s[k]) != "none" for k in idx)]
-    plain = [s for s in run_loop.signatures if all(str(s[k]) == "none" for k in idx)]
+    full = [s for s in sigs if all(t != "none" for t in s)]
+    plain = [s for s in sigs if all(t == "none" for t in s)]
     assert full and plain
 
 
@@ -62,12 +65,14 @@ def test_pruned_variant_has_no_effect_code():
     s = np.array([[0.5, 0.5], [0.51, 0.5]]); z2 = np.zeros((2, 2)); r = np.full(2, 0.6e-3)
     pi = np.array([0], np.int32); pj = np.array([1], np.int32); img = np.zeros((1, 2), np.int32)
     fs = np.zeros(1); fn = np.zeros(1); f = np.zeros((2, 2)); tq = np.zeros(2); out = np.zeros(8)
-    common = (s, z2, np.zeros(2), r, np.ones(2), np.eye(2) * 0.1, z2, 0.0, 1e-6, pi, pj, img, 1,
-              fs, fn, 1e6, 1.0, 0.5, 0.5)
-    k(*common, None, 0.0, 0.0, None, 0.0, 0.0, 0.0, None, f, tq, out, True)
-    k(*common, np.ones(1, np.uint8), 1.0, 1.0, np.zeros(1), 0.1, 0.0, 0.1, 1.0, f, tq, out, True)
+    cell = CellState(s, z2, np.zeros(2), np.zeros(2), r, np.ones(2), np.ones(2), f, tq, s.copy(), np.eye(2) * 0.1,
+                     np.eye(2) * 0.1)
+    k(cell, Contacts(pi, pj, img, fs, fn, None, None), 1,
+      CellLaw(1e6, 1.0, 0.5, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0, None, None), z2, 1e-6, out, True)
+    k(cell, Contacts(pi, pj, img, fs, fn, np.ones(1, np.uint8), np.zeros(1)), 1,
+      CellLaw(1e6, 1.0, 0.5, 0.5, 1.0, 1.0, 0.1, 0.0, 0.1, 1.0, None), z2, 1e-6, out, True)
     plain, full = k.signatures
-    assert str(plain[19]) == "none" and str(full[19]) != "none"
+    assert str(plain[1].types[5]) == "none" and str(full[1].types[5]) != "none"
     a_plain, a_full = k.inspect_asm(plain), k.inspect_asm(full)
     assert len(a_plain) < 0.9 * len(a_full)
     # the dashpot's sqrt(m_eff kn) is gone from the pruned variant

@@ -6,6 +6,7 @@ import pytest
 
 from femdem_rve.contact_law import contact_forces
 from femdem_rve.engine import run_steps
+from femdem_rve.kernel_bundles import CellLaw, CellState, Contacts
 from femdem_rve.params import DemParams
 
 from conftest import two_disc_state
@@ -53,9 +54,10 @@ def _call(s, h, radius, u, omega, fs, fn, kn, ks_kn, mu_deg, dt, bonded=None, co
           mr=None, kr=0.0, eta=0.0):
     f = np.zeros((2, 2)); tq = np.zeros(2); out = np.zeros(8)
     pi = np.array([0], np.int32); pj = np.array([1], np.int32); img = np.zeros((1, 2), np.int32)
-    contact_forces(s, u, omega, radius, np.ones(2), h, np.zeros((2, 2)), 0.0, dt, pi, pj, img, 1,
-                   fs, fn, kn, 1.0, ks_kn, math.tan(math.radians(mu_deg)), bonded, coh, ten,
-                   mr, 0.0, kr, eta, None, f, tq, out, True)
+    n = len(radius)
+    cell = CellState(s, u, np.zeros(n), omega, radius, np.ones(n), np.ones(n), f, tq, s.copy(), h, h.copy())
+    law = CellLaw(kn, 1.0, ks_kn, math.tan(math.radians(mu_deg)), coh, ten, 0.0, kr, eta, None, None)
+    contact_forces(cell, Contacts(pi, pj, img, fs, fn, bonded, mr), 1, law, np.zeros((2, 2)), dt, out, True)
     return f, tq, out
 
 

@@ -20,239 +20,180 @@ Force exerted by ``i`` on ``j`` (per metre thickness) is ``f = F_n n + F_s t`` w
 
 Disc ``j`` receives ``+f`` and torque ``-a_j F_s + M``, disc ``i`` ``-f`` and
 ``-a_i F_s - M``.  Spin ``omega`` is relative to the rotation of the cell; the
-integrator passes a rotation-free ``L dt`` and ``W dt = 0`` (kept as an argument for
-schemes that carry the spin in ``L``).
+cell passes a rotation-free ``L dt`` and ``W dt = 0`` (a field of
+:data:`~femdem_rve.kernel_bundles.PairKinematics`, kept for schemes that carry the spin in ``L``).
 
-The law of one pair is :func:`pair_force` (pure, also called by the bounded specimens'
-kernel), its rolling resistance :func:`rolling_moment` (likewise shared); :func:`contact_forces`
-is the cell loop around them (periodic branch vector, history arrays, stress sums).  A bond with linear softening
+The law of one pair is :func:`pair_force`, composed of the small pure parts of
+:mod:`femdem_rve.contact_parts` (normal spring, dashpot, tangential spring and Coulomb slider,
+brittle or softening bond; rolling resistance :func:`rolling_moment` beside it), in the style of
+jax-md's pair energies lifted to a system: :func:`contact_forces` is the periodic cell's loop
+around them (periodic branch vector, history arrays, stress sums), and the bounded specimens'
+kernel (:mod:`femdem_rve.specimen.kernel`) calls the same pair law.  A bond with linear softening
 (:func:`softening_bond`) is an option of the specimens only: the periodic cell passes
-``soft = None``.
+``soft = None``.  To add a contact effect: a part in :mod:`femdem_rve.contact_parts`, its switch
+(None when off) as an argument of :func:`pair_force`, and its history array in
+:data:`~femdem_rve.kernel_bundles.Contacts`.
 
 Effects off are passed as ``None`` (``bonded``, ``mr``, ``zeta``): numba compiles a
 separate specialisation where the ``is None`` branches are pruned, so an effect that
-is off costs nothing in the hot loop.
+is off costs nothing in the hot loop.  Numba prunes only on function arguments, so a bundle's
+None-able field is handed to the small helper that tests it (``_bond_intact``, ``_add_rolling``...).
 
-Numba caches each kernel by its own file: after a change here, the cached callers
-(``integrate.py``, ``specimen/kernel.py``) keep the old law compiled in until their files
-change too or their ``__pycache__`` is removed (a fresh checkout compiles everything).
+Numba caches each kernel by its own file: after a change here or in ``contact_parts.py``, the
+cached callers (``integrate.py``, ``specimen/kernel.py``) keep the old law compiled in until their
+files change too or their ``__pycache__`` is removed (a fresh checkout compiles everything).
 """
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
 
+from .contact_parts import (bond_fails_in_tension, bond_integrity, contact_frame, coulomb_limit, coulomb_slider,
+                            dashpot, inactive, normal_spring, normal_stiffness_recip, pair_strain, reduced_mass,
+                            rolling_moment, softening_bond, tangential_spring, tangential_stiffness)
+from .kernel_bundles import Bond, PairBodies, PairForce, PairKinematics, PairLaw, RollingLaw
+from .kernel_slots import OUT_ACTIVE, OUT_BROKEN, OUT_FSUM, OUT_S
+
 __all__ = ["contact_forces", "pair_force", "rolling_moment", "softening_bond", "bond_integrity"]
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def bond_integrity(kappa, soft):
-    """Integrity ``1 - D`` [-] of a softening bond with damage history ``kappa`` and softening
-    ratio ``soft = r``: 1 for ``kappa <= 1`` (elastic), ``(1 - (kappa - 1) / r) / kappa`` on the
-    softening branch (secant to the linear envelope), 0 from ``kappa >= 1 + r`` (removed)."""
-    if kappa <= 1.0:
-        return 1.0
-    w = (1.0 - (kappa - 1.0) / soft) / kappa
-    return w if w > 0.0 else 0.0
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def softening_bond(nx, ny, tx, ty, ai, aj, dun, dut, delta, kn, ks, tan_mu, dt, fs_old, fn_min,
-                   fs_max, zeta, mass_i, mass_j, soft, kappa):
-    """An intact bond with linear softening (a cohesive law with a finite softening length);
-    the part of :func:`pair_force` that replaces the brittle bond when ``soft`` is given.
-
-    Undamaged (effective) forces: ``F_n0 = kn delta`` (``delta = d_eq - d``, compression
-    positive), ``F_s0 <- F_s0 - ks dut`` (incremental, as the brittle bond).  Their use of the
-    bond's strength is ``f = max(-F_n0 / F_n,min, |F_s0| / (F_s,max + max(F_n0, -F_n,min) tan mu))``
-    (the brittle bond's two failure criteria, so the elastic limit ``f = 1`` is the brittle
-    bond's strength); the damage history ``kappa`` is the largest ``f`` above 1 reached so far
-    (irreversible; 0 while the bond has never reached its strength).
-    Integrity ``w = 1 - D`` (:func:`bond_integrity`) follows from the linear envelope: on
-    monotonic loading the force falls linearly from the strength at ``f = 1`` to zero at
-    ``f = 1 + r``; in pure tension ``F = F_n,min (1 - (u - u0) / w_c)`` with the opening
-    ``u = -delta``, ``u0 = F_n,min / kn`` and the softening length ``w_c = r u0`` [m], so the
-    work to full separation is ``F_n,min u0 (1 + r) / 2`` [J/m] (per metre thickness); in
-    shear likewise with ``u0 = (F_s,max + F_n0 tan mu) / ks``.  Forces carried:
-    ``F_n = F_n0`` in compression (a closed crack transmits compression undamaged),
-    ``w F_n0`` in tension, ``F_s = w F_s0`` (unloading and reloading are elastic along the
-    secant ``w k``, at reduced stiffness and strength); the normal dashpot acts undamaged.
-    The bond is removed when ``kappa >= 1 + r``: ``broken`` is 1 when the tensile term of
-    ``f`` dominates, else 2; the pair then acts as an unbonded frictional contact (inactive
-    when ``delta <= 0``), as after a brittle failure.  ``fs_old`` is the carried (damaged)
-    force ``w(kappa) F_s0``.  The pair's kinematics (normal ``n``, tangent ``t``, lever arms
-    ``ai, aj``, relative normal and tangential displacements ``dun, dut``) and ``ks`` come from
-    :func:`pair_force`.  Returns :func:`pair_force`'s tuple.
-    """
-    fs0 = fs_old
-    if kappa > 1.0:
-        w_old = bond_integrity(kappa, soft)
-        fs0 = fs_old / w_old if w_old > 0.0 else 0.0
-    fs0 -= ks * dut
-    fn0 = kn * delta
-    # utilisations, evaluated only where they exceed the history (no division on the elastic path)
-    kref = max(kappa, 1.0)
-    ut = 0.0
-    if fn0 < -kref * fn_min:
-        ut = -fn0 / fn_min if fn_min > 0.0 else np.inf
-    us = 0.0
-    den = fs_max + max(fn0, -fn_min) * tan_mu
-    if abs(fs0) > kref * den:
-        us = abs(fs0) / den if den > 0.0 else np.inf
-    k_new = max(kappa, ut, us)
-    if k_new >= 1.0 + soft:
-        brk = 1 if ut >= us else 2
-        if delta <= 0.0:
-            return False, brk, 0.0, 0.0, 0.0, 0.0, fn0, ai, aj, k_new
-        fsmax = max(fn0 * tan_mu, 0.0)
-        fsc = fs0
-        if abs(fsc) > fsmax:
-            fsc = fsmax if fsc > 0.0 else -fsmax
-        fnt = fn0
-        brk_state = brk
-    elif k_new > 1.0:
-        w = bond_integrity(k_new, soft)
-        fnt = fn0 if fn0 >= 0.0 else w * fn0
-        fsc = w * fs0
-        brk_state = 0
-    else:
-        fnt = fn0
-        fsc = fs0
-        brk_state = 0
-    if zeta is not None:
-        meff = mass_i * mass_j / (mass_i + mass_j)
-        fnt = fnt - 2.0 * zeta * np.sqrt(meff * kn) * (dun / dt)
-    fx = fnt * nx + fsc * tx
-    fy = fnt * ny + fsc * ty
-    return True, brk_state, fx, fy, fsc, fnt, fn0, ai, aj, k_new
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def pair_force(lx, ly, ri, rj, d_eq, kn, ks_kn, tan_mu, dux, duy, wdt, dt, omega_i, omega_j,
-               fs_old, is_bonded, fn_min, fs_max, zeta, mass_i, mass_j, soft, kappa):
-    """The contact law for one disc pair (no array access: shared by the periodic cell and
-    the bounded specimens, :mod:`femdem_rve.specimen.kernel`).
+def pair_force(kin, bodies, law, bond, fs_old, dt, zeta, soft):
+    """The contact law for one disc pair, composed of the parts of :mod:`femdem_rve.contact_parts`
+    (no array access: shared by the periodic cell and the bounded specimens,
+    :mod:`femdem_rve.specimen.kernel`).
 
     Parameters
     ----------
-    lx, ly : branch vector from i to j [m] (``d = |l| > 0``); ri, rj : radii [m].
-    d_eq : distance of zero normal force [m]: ``ri + rj`` (geometric overlap), or a
-        bond's equilibrium length (specimens); ``delta = d_eq - d``.
-    kn [N/m/m], ks_kn, tan_mu [-]; dux, duy : displacement of j relative to i over the
-        step [m], rotations excluded; wdt : ``W dt`` [rad]; dt [s]; omega_i, omega_j
-        [rad/s]; fs_old : tangential force of the previous step [N/m].
-    is_bonded : intact bond; fn_min, fs_max : its tensile and cohesive strength [N/m]
-        (used only when bonded).
-    zeta : dashpot ratio or None (branch pruned); mass_i, mass_j [kg/m].
-    soft : softening ratio ``r = w_c / u_0`` [-] of a bonded pair, or None (the brittle
-        bond; branch pruned); kappa : the bond's damage history (see
-        :func:`softening_bond`; 0 for a fresh bond, passed through unchanged when ``soft``
-        is None or the pair is not bonded).
+    kin : :data:`~femdem_rve.kernel_bundles.PairKinematics` (branch from i to j [m], ``d = |l| > 0``;
+        displacement of j relative to i over the step [m], rotations excluded; ``W dt`` [rad]; spins
+        [rad/s]).
+    bodies : :data:`~femdem_rve.kernel_bundles.PairBodies` (radii [m], masses [kg/m], ``d_eq`` the
+        distance of zero normal force [m]: ``ri + rj`` (geometric overlap), or a bond's equilibrium
+        length (specimens); ``delta = d_eq - d``).
+    law : :data:`~femdem_rve.kernel_bundles.PairLaw` (``kn`` [N/m/m], ``ks_kn``, ``tan_mu`` [-]).
+    bond : :data:`~femdem_rve.kernel_bundles.Bond` (intact bond; tensile and cohesive strength
+        [N/m], used only when bonded; damage history ``kappa``, see
+        :func:`~femdem_rve.contact_parts.softening_bond`: 0 for a fresh bond, passed through unchanged
+        when ``soft`` is None or the pair is not bonded).
+    fs_old : tangential force of the previous step [N/m]; dt [s].
+    zeta : dashpot ratio or None (branch pruned).
+    soft : softening ratio ``r = w_c / u_0`` [-] of a bonded pair, or None (the brittle bond;
+        branch pruned).
 
     Returns
     -------
-    ``(active, broken, fx, fy, fs, fn, fn_el, ai, aj, kappa)``: ``active`` False when the pair
-    exerts no force this step (a bond that broke with ``delta <= 0``: reset the history);
-    ``broken`` 0, 1 (tension) or 2 (shear) when the bond broke this step; ``(fx, fy)``
-    force on j [N/m] (``-f`` on i); ``fs`` the new tangential force, ``fn`` the total
-    normal force (dashpot included), ``fn_el = kn delta``; ``ai, aj`` the lever arms [m]
+    :data:`~femdem_rve.kernel_bundles.PairForce` ``(active, broken, fx, fy, fs, fn, fn_el, ai, aj,
+    kappa)``: ``active`` False when the pair exerts no force this step (a bond that broke with
+    ``delta <= 0``: reset the history); ``broken`` 0, 1 (tension) or 2 (shear) when the bond broke
+    this step; ``(fx, fy)`` force on j [N/m] (``-f`` on i); ``fs`` the new tangential force, ``fn``
+    the total normal force (dashpot included), ``fn_el = kn delta``; ``ai, aj`` the lever arms [m]
     (torques ``-ai fs`` on i and ``-aj fs`` on j); ``kappa`` the new damage history.
     """
-    d = np.sqrt(lx * lx + ly * ly)
-    inv_d = 1.0 / d
-    inv_rs = 1.0 / (ri + rj)
-    nx = lx * inv_d
-    ny = ly * inv_d
-    tx = -ny
-    ty = nx
-    delta = d_eq - d
-    fn_el = kn * delta
-    bond = is_bonded
+    frame = contact_frame(kin.lx, kin.ly, bodies.ri, bodies.rj)
+    strain = pair_strain(frame, kin, bodies.d_eq, dt)
+    kn = law.kn
+    tan_mu = law.tan_mu
+    delta = strain.delta
+    fn_el = normal_spring(kn, delta)
+    bonded = bond.is_bonded
     brk = 0
-    ai = d * ri * inv_rs
-    aj = d * rj * inv_rs
-    dun = dux * nx + duy * ny
-    dut = dux * tx + duy * ty - wdt * d - (omega_i * ai + omega_j * aj) * dt
-    ks = ks_kn * kn
     if soft is not None:
-        if bond:
-            return softening_bond(nx, ny, tx, ty, ai, aj, dun, dut, delta, kn, ks, tan_mu, dt, fs_old,
-                                  fn_min, fs_max, zeta, mass_i, mass_j, soft, kappa)
-    if bond:
-        if fn_el < -fn_min:
-            bond = False
+        if bonded:
+            return softening_bond(frame, strain, bodies, law, bond, fs_old, dt, zeta, soft)
+    if bonded:
+        if bond_fails_in_tension(fn_el, bond.fn_min):
+            bonded = False
             brk = 1
             if delta <= 0.0:
-                return False, brk, 0.0, 0.0, 0.0, 0.0, fn_el, 0.0, 0.0, kappa
-    fsc = fs_old - ks * dut
+                return inactive(brk, fn_el, 0.0, 0.0, bond.kappa)
+    fsc = tangential_spring(fs_old, tangential_stiffness(kn, law.ks_kn), strain.dut)
     fnt = fn_el
     if zeta is not None:
-        meff = mass_i * mass_j / (mass_i + mass_j)
-        fnt = fn_el - 2.0 * zeta * np.sqrt(meff * kn) * (dun / dt)
-    fsmax = fn_el * tan_mu
-    if bond:
-        fsmax += fs_max
-    if fsmax < 0.0:
-        fsmax = 0.0
-    if abs(fsc) > fsmax:
-        if bond:
-            bond = False
-            brk = 2
-            fsmax = max(fn_el * tan_mu, 0.0)
-            if delta <= 0.0:
-                return False, brk, 0.0, 0.0, 0.0, 0.0, fn_el, ai, aj, kappa
+        fnt = fn_el - dashpot(zeta, reduced_mass(bodies.mass_i, bodies.mass_j), kn, strain.dun / dt)
+    fsmax = coulomb_limit(fn_el, tan_mu, bonded, bond.fs_max)
+    if bonded and abs(fsc) > fsmax:  # the bond fails in shear, the pair slides at its friction limit
+        brk = 2
+        fsmax = max(fn_el * tan_mu, 0.0)
+        if delta <= 0.0:
+            return inactive(brk, fn_el, frame.ai, frame.aj, bond.kappa)
         fsc = fsmax if fsc > 0.0 else -fsmax
-    fx = fnt * nx + fsc * tx
-    fy = fnt * ny + fsc * ty
-    return True, brk, fx, fy, fsc, fnt, fn_el, ai, aj, kappa
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def rolling_moment(m_old, ri, rj, kn, ks_kn, kr_beta, kr_const, eta, omega_i, omega_j, dt, fn_el):
-    """Rolling resistance (contact moment) of one pair, shared by the periodic cell and the bounded
-    specimens: the new moment ``M`` [N m/m] exerted by i on j (``+M`` on j, ``-M`` on i).
-
-    ``M <- m_old - kr (omega_j - omega_i) dt``, then ``|M| <= eta R_eff max(fn_el, 0)``, with
-    ``R_eff = ri rj / (ri + rj)`` [m] and ``kr = kr_const`` [N m/rad/m] when > 0, else
-    ``kr = kr_beta ks_kn kn R_eff^2``; ``kn`` [N/m/m], ``fn_el = kn delta`` [N/m] (compression
-    positive: a pair in tension carries no moment), ``omega`` [rad/s], ``dt`` [s].
-    """
-    reff = ri * rj * (1.0 / (ri + rj))
-    if kr_const > 0.0:
-        kr = kr_const
     else:
-        kr = kr_beta * (ks_kn * kn) * reff * reff
-    mc = m_old - kr * (omega_j - omega_i) * dt
-    mmax = eta * reff * max(fn_el, 0.0)
-    if abs(mc) > mmax:
-        mc = mmax if mc > 0.0 else -mmax
-    return mc
+        fsc = coulomb_slider(fsc, fsmax)
+    fx = fnt * frame.nx + fsc * frame.tx
+    fy = fnt * frame.ny + fsc * frame.ty
+    return PairForce(True, brk, fx, fy, fsc, fnt, fn_el, frame.ai, frame.aj, bond.kappa)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def contact_forces(s, u, omega, radius, mass, h, ldt, wdt, dt,
-                   pi, pj, img, m, fs, fn,
-                   kn_const, e_mod, ks_kn, tan_mu,
-                   bonded, coh_pa, ten_pa,
-                   mr, kr_beta, kr_const, eta,
-                   zeta,
-                   f, torque, out, want_fsum):
-    """Compute all contact forces; update contact history in place.
+def _bond_intact(bonded, c):
+    """Contact ``c`` holds an intact bond (``bonded`` None: no bonds)."""
+    if bonded is None:
+        return False
+    return bonded[c] != 0
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _clear_moment(mr, c):
+    if mr is not None:
+        mr[c] = 0.0
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _record_break(bonded, c, brk):
+    """Mark the bond of contact ``c`` broken when ``brk != 0``; returns the bonds broken (0 or 1)."""
+    if bonded is not None:
+        if brk != 0:
+            bonded[c] = 0
+            return 1
+    return 0
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _add_rolling(mr, c, bodies, kin, law, roll, dt, fn_el, ti, tj):
+    """Torques ``(ti, tj)`` with contact ``c``'s rolling moment added (``mr`` None: unchanged)."""
+    if mr is not None:
+        mc = rolling_moment(mr[c], bodies, kin, law, roll, dt, fn_el)
+        mr[c] = mc
+        tj += mc
+        ti -= mc
+    return ti, tj
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def contact_forces(cell, contacts, m, law, ldt, dt, out, want_fsum):
+    """Compute all contact forces of the periodic cell; update the contact history in place.
 
     Parameters
     ----------
-    s, u : (n, 2) reduced positions [-] and fluctuating velocities [m/s].
-    omega : (n,) spin relative to the cell spin [rad/s]; radius, mass (n,) [m], [kg/m].
-    h : (2, 2) cell [m]; ldt : (2, 2) ``L dt`` of this step; wdt : ``W dt`` [rad].
-    pi, pj : (cap,) int32; img : (cap, 2) int32; m : number of contacts in use.
-    fs, fn : (cap,) tangential / total normal force [N/m], updated.
-    kn_const : > 0 selects a constant kn [N/m/m], else ``kn = E 2 Ri Rj/(Ri+Rj)``.
-    bonded : (cap,) uint8 or None; mr : (cap,) rolling moment [N m/m] or None;
-    zeta : damping ratio or None.
-    f, torque : (n, 2), (n,) output body force [N/m] and torque [N m/m] (accumulated).
-    out : (8,) output ``[s_xx, s_xy, s_yx, s_yy]`` sums of ``f (x) l`` [N m/m],
-        ``sum |f_c|`` (only when ``want_fsum``), active contacts, broken bonds, (unused).
+    cell : :data:`~femdem_rve.kernel_bundles.CellState` (reads ``s, u, omega, radius, mass, h``;
+        accumulates the body force ``f`` [N/m] and ``torque`` [N m/m]).  The spin ``omega`` is
+        relative to the cell's; ``W dt = 0`` (the polar split removes the cell's spin from ``L dt``).
+    contacts : :data:`~femdem_rve.kernel_bundles.Contacts` (``fs, fn`` [N/m] updated; ``bonded``
+        and ``mr`` None when off); m : number of contacts in use.
+    law : :data:`~femdem_rve.kernel_bundles.CellLaw` (``kn_const`` > 0 selects a constant kn [N/m/m],
+        else ``kn = E 2 Ri Rj/(Ri+Rj)``; ``zeta`` None when off).
+    ldt : (2, 2) ``L dt`` of this step; dt [s].
+    out : (N_OUT,) sums, slots of :mod:`femdem_rve.kernel_slots`: ``OUT_S..OUT_S+3``
+        ``[s_xx, s_xy, s_yx, s_yy]`` sums of ``f (x) l`` [N m/m], ``OUT_FSUM`` ``sum |f_c|`` (only
+        when ``want_fsum``), ``OUT_ACTIVE`` active contacts, ``OUT_BROKEN`` broken bonds (accumulated).
     """
+    s = cell.s
+    u = cell.u
+    omega = cell.omega
+    radius = cell.radius
+    mass = cell.mass
+    f = cell.f
+    torque = cell.torque
+    h = cell.h
+    pi = contacts.pi
+    pj = contacts.pj
+    img = contacts.img
+    fs = contacts.fs
+    fn = contacts.fn
+    e_mod = law.e_mod
+    kn_const = law.kn_const
+    roll = RollingLaw(law.kr_beta, law.kr_const, law.eta)
     h00 = h[0, 0]; h01 = h[0, 1]; h10 = h[1, 0]; h11 = h[1, 1]
     l00 = ldt[0, 0]; l01 = ldt[0, 1]; l10 = ldt[1, 0]; l11 = ldt[1, 1]
     sxx = 0.0; sxy = 0.0; syx = 0.0; syy = 0.0
@@ -270,53 +211,43 @@ def contact_forces(s, u, omega, radius, mass, h, ldt, wdt, dt,
         rj = radius[j]
         rsum = ri + rj
         d2 = lx * lx + ly * ly
-        is_bonded = False
-        if bonded is not None:
-            is_bonded = bonded[c] != 0
+        is_bonded = _bond_intact(contacts.bonded, c)
         if d2 >= rsum * rsum and not is_bonded:
             fs[c] = 0.0
             fn[c] = 0.0
-            if mr is not None:
-                mr[c] = 0.0
+            _clear_moment(contacts.mr, c)
             continue
         if kn_const > 0.0:
             kn = kn_const
         else:
-            kn = e_mod * 2.0 * ri * rj * (1.0 / rsum)
+            kn = normal_stiffness_recip(e_mod, ri, rj)
         fn_min = 0.0
         fs_max = 0.0
         if is_bonded:
-            fn_min = ten_pa * 2.0 * min(ri, rj)
-            fs_max = coh_pa * 2.0 * min(ri, rj)
+            fn_min = law.ten_pa * 2.0 * min(ri, rj)
+            fs_max = law.coh_pa * 2.0 * min(ri, rj)
         dux = (u[j, 0] - u[i, 0]) * dt + l00 * lx + l01 * ly
         duy = (u[j, 1] - u[i, 1]) * dt + l10 * lx + l11 * ly
-        act, brk, fx, fy, fsc, fnt, fn_el, ai, aj, _ = pair_force(
-            lx, ly, ri, rj, rsum, kn, ks_kn, tan_mu, dux, duy, wdt, dt, omega[i], omega[j],
-            fs[c], is_bonded, fn_min, fs_max, zeta, mass[i], mass[j], None, 0.0)
-        if bonded is not None:
-            if brk != 0:
-                bonded[c] = 0
-                broken += 1
-        if not act:
+        kin = PairKinematics(lx, ly, dux, duy, 0.0, omega[i], omega[j])
+        bodies = PairBodies(ri, rj, mass[i], mass[j], rsum)
+        pl = PairLaw(kn, law.ks_kn, law.tan_mu)
+        r = pair_force(kin, bodies, pl, Bond(is_bonded, fn_min, fs_max, 0.0), fs[c], dt, law.zeta, None)
+        broken += _record_break(contacts.bonded, c, r.broken)
+        if not r.active:
             fs[c] = 0.0
             fn[c] = 0.0
-            if mr is not None:
-                mr[c] = 0.0
+            _clear_moment(contacts.mr, c)
             continue
+        fx = r.fx
+        fy = r.fy
+        fsc = r.fs
         fs[c] = fsc
-        fn[c] = fnt
+        fn[c] = r.fn
         f[j, 0] += fx
         f[j, 1] += fy
         f[i, 0] -= fx
         f[i, 1] -= fy
-        ti = -ai * fsc
-        tj = -aj * fsc
-        if mr is not None:
-            mc = rolling_moment(mr[c], ri, rj, kn, ks_kn, kr_beta, kr_const, eta, omega[i], omega[j], dt,
-                                fn_el)
-            mr[c] = mc
-            tj += mc
-            ti -= mc
+        ti, tj = _add_rolling(contacts.mr, c, bodies, kin, pl, roll, dt, r.fn_el, -r.ai * fsc, -r.aj * fsc)
         torque[i] += ti
         torque[j] += tj
         sxx += fx * lx
@@ -326,10 +257,10 @@ def contact_forces(s, u, omega, radius, mass, h, ldt, wdt, dt,
         if want_fsum:
             fsum += np.sqrt(fx * fx + fy * fy)
         nact += 1
-    out[0] = sxx
-    out[1] = sxy
-    out[2] = syx
-    out[3] = syy
-    out[4] = fsum
-    out[5] = nact
-    out[6] += broken
+    out[OUT_S] = sxx
+    out[OUT_S + 1] = sxy
+    out[OUT_S + 2] = syx
+    out[OUT_S + 3] = syy
+    out[OUT_FSUM] = fsum
+    out[OUT_ACTIVE] = nact
+    out[OUT_BROKEN] += broken

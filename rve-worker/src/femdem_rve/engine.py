@@ -1,7 +1,8 @@
 """Orchestration of the numba step loop: buffers, overflow regrowth, effect arguments.
 
-This is the only place that maps a :class:`~femdem_rve.params.DemParams` onto kernel
-arguments; an effect that is off is passed as ``None`` (pruned at compile time).
+This is the only place that maps a :class:`~femdem_rve.params.DemParams` onto the kernel's
+argument bundles (:mod:`femdem_rve.kernel_bundles`); an effect that is off is passed as ``None``
+(pruned at compile time).
 """
 from __future__ import annotations
 
@@ -10,6 +11,9 @@ import numpy as np
 from femdem_protocol import detmath
 
 from .integrate import STOP_FIXED, critical_dt_state, run_loop
+from .kernel_bundles import CellLaw, CellState, Contacts, Loading, Schedule, Verlet
+from .kernel_slots import (BROKEN, CONVERGED, M, N_ACTIVE, N_COUNTERS, N_REC, N_STATS, NEED, REBUILDS, SIG, SIG_PREV,
+                           STEP, UNBALANCED)
 from .neighbours import rebuild_error
 from .state import RveState
 
@@ -114,64 +118,56 @@ def run_steps(state: RveState, params, *, n_total: int, stop_mode: int = STOP_FI
     cap = max(int(1.5 * state.m) + 64, 4 * state.n) if capacity is None else max(int(capacity), state.m)
     regrowths = 0
     buf = _Buffers(state, cap, params)
-    counters = np.zeros(8, np.int64)
-    counters[7] = state.m
-    stats = np.zeros(14)
-    stats[1:5] = state.sigma.reshape(4)
-    stats[10:14] = state.sigma.reshape(4)  # the first relaxation check compares with the start
-    kn_const = float(params.kn) if params.kn is not None else 0.0
-    kr_const = float(params.kr) if params.kr is not None else 0.0
-    tan_mu = detmath.tan(detmath.radians(params.friction_deg))
-    r_max = float(state.radius.max())
-    bonded_arg = buf.bonded if params.bonds else None
-    mr_arg = buf.mr if params.moments else None
-    zeta = float(params.viscous_zeta) if params.viscous else None
-    alpha = float(params.local_alpha) if params.local_damping else None
+    counters = np.zeros(N_COUNTERS, np.int64)
+    counters[M] = state.m
+    stats = np.zeros(N_STATS)
+    stats[SIG:SIG + 4] = state.sigma.reshape(4)
+    stats[SIG_PREV:SIG_PREV + 4] = state.sigma.reshape(4)  # the first relaxation check compares with the start
+    cell = CellState(state.s, state.u, state.theta, state.omega, state.radius, state.mass, state.inertia,
+                     state.f, state.torque, state.s_build, state.h, state.h_build)
+    law = CellLaw(float(params.kn) if params.kn is not None else 0.0, float(params.E), float(params.ks_kn),
+                  detmath.tan(detmath.radians(params.friction_deg)),
+                  float(params.cohesion_Pa), float(params.tensile_Pa),
+                  float(params.rolling_beta), float(params.kr) if params.kr is not None else 0.0,
+                  float(params.rolling_eta),
+                  float(params.viscous_zeta) if params.viscous else None,
+                  float(params.local_alpha) if params.local_damping else None)
+    verlet = Verlet(float(state.r_cut), float(state.skin), float(state.radius.max()))
+    loading = Loading(h_path, sv, l_presc, mask, target, scale, rate_max)
     batch = max(64, BATCH_DISC_STEPS // max(state.n, 1)) if should_stop is not None else None
     while True:
-        n_call = int(n_total) if batch is None else min(int(n_total), int(counters[0]) + batch)
-        status = run_loop(state.s, state.u, state.theta, state.omega, state.radius, state.mass,
-                          state.inertia, state.h, state.f, state.torque,
-                          buf.pi, buf.pj, buf.img, buf.fs, buf.fn, bonded_arg, mr_arg,
-                          state.s_build, state.h_build,
-                          kn_const, float(params.E), float(params.ks_kn), tan_mu,
-                          float(params.cohesion_Pa), float(params.tensile_Pa),
-                          float(params.rolling_beta), kr_const, float(params.rolling_eta),
-                          zeta, alpha, dt, float(state.r_cut), float(state.skin), r_max,
-                          h_path, sv, l_presc, mask, target, scale, rate_max,
-                          n_call, int(stop_mode), int(params.check_every),
-                          float(params.tol_unbalanced), float(params.tol_stress), tol_servo,
-                          rec, rec_every, counters, stats)
+        n_call = int(n_total) if batch is None else min(int(n_total), int(counters[STEP]) + batch)
+        schedule = Schedule(dt, n_call, int(stop_mode), int(params.check_every), float(params.tol_unbalanced),
+                            float(params.tol_stress), tol_servo, rec, rec_every)
+        status = run_loop(cell, buf.contacts(params), law, verlet, loading, schedule, counters, stats)
         if status == 2:
-            raise DemStateError(f"DEM state cannot be advanced at step {int(counters[0])} of {int(n_total)}: "
-                                f"{rebuild_error(int(counters[6]))}")
+            raise DemStateError(f"DEM state cannot be advanced at step {int(counters[STEP])} of {int(n_total)}: "
+                                f"{rebuild_error(int(counters[NEED]))}")
         if status == 0:
-            if counters[0] >= n_total or counters[4]:
+            if counters[STEP] >= n_total or counters[CONVERGED]:
                 break
             if should_stop():
-                raise StepsCancelled(f"stopped after {int(counters[0])} of {int(n_total)} DEM steps")
+                raise StepsCancelled(f"stopped after {int(counters[STEP])} of {int(n_total)} DEM steps")
             continue
-        buf.grow(int(counters[6] * 1.5) + 64, int(counters[7]))
+        buf.grow(int(counters[NEED] * 1.5) + 64, int(counters[M]))
         regrowths += 1
-        bonded_arg = buf.bonded if params.bonds else None
-        mr_arg = buf.mr if params.moments else None
-    m = int(counters[7])
-    steps = int(counters[0])
+    m = int(counters[M])
+    steps = int(counters[STEP])
     state.pi = buf.pi[:m].copy(); state.pj = buf.pj[:m].copy(); state.img = buf.img[:m].copy()
     state.fs = buf.fs[:m].copy(); state.fn = buf.fn[:m].copy()
     state.bonded = buf.bonded[:m].copy() if params.bonds else None
     state.mr = buf.mr[:m].copy() if params.moments else None
-    state.sigma = stats[1:5].reshape(2, 2).copy()
+    state.sigma = stats[SIG:SIG + 4].reshape(2, 2).copy()
     state.step += steps
     state.time += steps * dt
-    state.broken_bonds += int(counters[5])
+    state.broken_bonds += int(counters[BROKEN])
     if not (np.isfinite(state.s).all() and np.isfinite(state.u).all()):
         raise DemStateError(f"DEM state became non-finite within {steps} steps (an unstable run: the time "
                             "step is too large for the contact network the loading created)")
-    return IncrementOutcome(steps=steps, converged=bool(counters[4]), unbalanced=float(stats[0]),
-                       rebuilds=int(counters[1]), broken=int(counters[5]),
-                       n_active=int(stats[5]), rec=None if rec is None else rec[:counters[3]],
-                       regrowths=regrowths)
+    return IncrementOutcome(steps=steps, converged=bool(counters[CONVERGED]), unbalanced=float(stats[UNBALANCED]),
+                            rebuilds=int(counters[REBUILDS]), broken=int(counters[BROKEN]),
+                            n_active=int(stats[N_ACTIVE]), rec=None if rec is None else rec[:counters[N_REC]],
+                            regrowths=regrowths)
 
 
 class _Buffers:
@@ -190,6 +186,11 @@ class _Buffers:
             self.bonded = np.zeros(cap, np.uint8); self.bonded[:m] = state.bonded
         if params.moments:
             self.mr = np.zeros(cap); self.mr[:m] = state.mr
+
+    def contacts(self, params) -> Contacts:
+        """The buffers as the kernel's :data:`~femdem_rve.kernel_bundles.Contacts` (effects off: None)."""
+        return Contacts(self.pi, self.pj, self.img, self.fs, self.fn,
+                        self.bonded if params.bonds else None, self.mr if params.moments else None)
 
     def grow(self, cap: int, m: int) -> None:
         for name in ("pi", "pj", "img", "fs", "fn", "bonded", "mr"):

@@ -56,6 +56,10 @@ from numba import njit
 
 from .cell import cell_area, stretch_bounds
 from .contact_law import contact_forces
+from .contact_parts import normal_stiffness, tangential_stiffness
+from .kernel_bundles import Network, StiffnessLaw
+from .kernel_slots import (BROKEN, CONVERGED, LDT, M, N_ACTIVE, N_OUT, N_REC, NEED, OUT_ACTIVE, OUT_BROKEN, OUT_FSUM,
+                           OUT_S, REBUILDS, RESUME, SIG, SIG_PREV, STEP, UNBALANCED)
 from .neighbours import REBUILD_ERROR, rebuild
 
 __all__ = ["critical_dt", "critical_dt_state", "run_loop", "STOP_FIXED", "STOP_RELAX", "STOP_SERVO"]
@@ -68,17 +72,17 @@ COLLISION_STEPS = 10.0  # steps per binary collision in a conservative (undamped
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _pair_rows(i, j, radius, mass, inertia, kn_const, e_mod, ks_kn, kr_beta, kr_const, moments, zeta):
+def _pair_rows(i, j, radius, mass, inertia, law):
     """Gershgorin row contributions (stiffness to ``i``, to ``j``; damping to ``i``, to ``j``)
-    of one contact (see the module docstring)."""
+    of one contact (see the module docstring; ``law`` a :data:`~femdem_rve.kernel_bundles.StiffnessLaw`)."""
     ri = radius[i]
     rj = radius[j]
-    kn = kn_const if kn_const > 0.0 else e_mod * 2.0 * ri * rj / (ri + rj)
-    ks = ks_kn * kn
+    kn = law.kn_const if law.kn_const > 0.0 else normal_stiffness(law.e_mod, ri, rj)
+    ks = tangential_stiffness(kn, law.ks_kn)
     kr = 0.0
-    if moments:
+    if law.moments:
         reff = ri * rj / (ri + rj)
-        kr = kr_const if kr_const > 0.0 else kr_beta * ks * reff * reff
+        kr = law.kr_const if law.kr_const > 0.0 else law.kr_beta * ks * reff * reff
     ai = 1.0 / mass[i]
     aj = 1.0 / mass[j]
     bi = ai + ri * ri / inertia[i]
@@ -88,17 +92,26 @@ def _pair_rows(i, j, radius, mass, inertia, kn_const, e_mod, ks_kn, kr_beta, kr_
     off = kn * np.sqrt(ai * aj) + ks * np.sqrt(bi * bj) + kr * np.sqrt(ii * ij)
     ci = 0.0
     cj = 0.0
-    if zeta > 0.0:
-        cn = 2.0 * zeta * np.sqrt(mass[i] * mass[j] / (mass[i] + mass[j]) * kn)
+    if law.zeta > 0.0:
+        cn = 2.0 * law.zeta * np.sqrt(mass[i] * mass[j] / (mass[i] + mass[j]) * kn)
         ci = cn * (ai + np.sqrt(ai * aj))
         cj = cn * (aj + np.sqrt(ai * aj))
     return kn * ai + ks * bi + kr * ii + off, kn * aj + ks * bj + kr * ij + off, ci, cj
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _dt_crit_kernel(radius, mass, inertia, s, h, pi, pj, img, m, bonded, use_network, z_floor,
-                    kn_const, e_mod, ks_kn, kr_beta, kr_const, moments, zeta, conservative):
+def _dt_crit_kernel(radius, mass, inertia, net, law, use_network, z_floor):
+    """Critical time step [s] (the module docstring's rule) of discs ``radius, mass, inertia`` (n,)
+    with the contact network ``net`` (:data:`~femdem_rve.kernel_bundles.Network`, counted when
+    ``use_network``) and the stiffnesses ``law`` (:data:`~femdem_rve.kernel_bundles.StiffnessLaw`);
+    ``z_floor`` contacts per disc with the largest disc at least."""
     n = radius.shape[0]
+    s = net.s
+    h = net.h
+    pi = net.pi
+    pj = net.pj
+    img = net.img
+    bonded = net.bonded
     big = 0
     for k in range(n):
         if radius[k] > radius[big]:
@@ -106,7 +119,7 @@ def _dt_crit_kernel(radius, mass, inertia, s, h, pi, pj, img, m, bonded, use_net
     krow = np.zeros(n)
     crow = np.zeros(n)
     if use_network:
-        for c in range(m):
+        for c in range(net.m):
             i = pi[c]
             j = pj[c]
             dsx = s[j, 0] - s[i, 0] + img[c, 0]
@@ -118,8 +131,7 @@ def _dt_crit_kernel(radius, mass, inertia, s, h, pi, pj, img, m, bonded, use_net
             if bonded.shape[0] > 0 and bonded[c] != 0:
                 touch = True
             if touch:
-                k_i, k_j, c_i, c_j = _pair_rows(i, j, radius, mass, inertia, kn_const, e_mod, ks_kn,
-                                                kr_beta, kr_const, moments, zeta)
+                k_i, k_j, c_i, c_j = _pair_rows(i, j, radius, mass, inertia, law)
                 krow[i] += k_i
                 krow[j] += k_j
                 crow[i] += c_i
@@ -127,30 +139,32 @@ def _dt_crit_kernel(radius, mass, inertia, s, h, pi, pj, img, m, bonded, use_net
     w2 = 0.0
     g = 0.0
     t_coll = np.inf
+    kn_const = law.kn_const
     for k in range(n):  # floor: every disc touches the largest disc z_floor times
-        k_f, _, c_f, _ = _pair_rows(k, big, radius, mass, inertia, kn_const, e_mod, ks_kn,
-                                    kr_beta, kr_const, moments, zeta)
+        k_f, _, c_f, _ = _pair_rows(k, big, radius, mass, inertia, law)
         w2 = max(w2, max(krow[k], z_floor * k_f))
         g = max(g, max(crow[k], z_floor * c_f))
-        if conservative:  # collision time of k against the largest disc and against its equal
+        if law.conservative:  # collision time of k against the largest disc and against its equal
             rb = radius[big]
             rk = radius[k]
-            kn_b = kn_const if kn_const > 0.0 else e_mod * 2.0 * rk * rb / (rk + rb)
-            kn_k = kn_const if kn_const > 0.0 else e_mod * rk
+            kn_b = kn_const if kn_const > 0.0 else normal_stiffness(law.e_mod, rk, rb)
+            # against its equal: normal_stiffness(E, R, R) = E R, written so (the general formula
+            # rounds differently)
+            kn_k = kn_const if kn_const > 0.0 else law.e_mod * rk
             t_coll = min(t_coll, np.pi * np.sqrt(mass[k] * mass[big] / (mass[k] + mass[big]) / kn_b))
             t_coll = min(t_coll, np.pi * np.sqrt(0.5 * mass[k] / kn_k))
     dt_lin = 2.0 / (np.sqrt(w2 + 0.25 * g * g) + 0.5 * g)
     return min(dt_lin, t_coll / COLLISION_STEPS)
 
 
-def _law_args(params):
+def _stiffness_law(params) -> StiffnessLaw:
     zeta = float(params.viscous_zeta) if params.viscous else 0.0
     conservative = zeta <= 0.0 and not (params.local_damping and params.local_alpha > 0.0)
     # without friction and bonds the tangential force is always clipped to 0: no tangential spring
     ks_kn = 0.0 if (params.friction_deg == 0.0 and not params.bonds) else float(params.ks_kn)
-    return (float(params.kn) if params.kn is not None else 0.0, float(params.E), ks_kn,
-            float(params.rolling_beta), float(params.kr) if params.kr is not None else 0.0,
-            bool(params.moments), zeta, conservative)
+    return StiffnessLaw(float(params.kn) if params.kn is not None else 0.0, float(params.E), ks_kn,
+                        float(params.rolling_beta), float(params.kr) if params.kr is not None else 0.0,
+                        bool(params.moments), zeta, conservative)
 
 
 _NO_BONDS = np.zeros(0, np.uint8)
@@ -162,9 +176,9 @@ _NO_IMG = np.zeros((0, 2), np.int32)
 def critical_dt(radius: np.ndarray, mass: np.ndarray, inertia: np.ndarray, params) -> float:
     """Critical time step [s] of discs that each touch the largest disc once (the floor of
     :func:`critical_dt_state`, for a state without contacts; see the module docstring)."""
+    net = Network(_NO_S, np.eye(2), _NO_I, _NO_I, _NO_IMG, 0, _NO_BONDS)
     return float(_dt_crit_kernel(np.ascontiguousarray(radius, np.float64), np.ascontiguousarray(mass, np.float64),
-                                 np.ascontiguousarray(inertia, np.float64), _NO_S, np.eye(2), _NO_I, _NO_I,
-                                 _NO_IMG, 0, _NO_BONDS, False, 1.0, *_law_args(params)))
+                                 np.ascontiguousarray(inertia, np.float64), net, _stiffness_law(params), False, 1.0))
 
 
 def critical_dt_state(state, params, z_floor: float = 1.0) -> float:
@@ -173,9 +187,9 @@ def critical_dt_state(state, params, z_floor: float = 1.0) -> float:
     the largest disc at least ``z_floor`` times (1; :func:`~femdem_rve.packing.prepare_rve`
     uses :data:`PREP_Z_FLOOR` because one compaction call turns a gas into a dense packing)."""
     bonded = state.bonded if state.bonded is not None else _NO_BONDS
-    return float(_dt_crit_kernel(state.radius, state.mass, state.inertia, state.s, np.ascontiguousarray(state.h),
-                                 state.pi, state.pj, state.img, int(state.m), bonded, True, float(z_floor),
-                                 *_law_args(params)))
+    net = Network(state.s, np.ascontiguousarray(state.h), state.pi, state.pj, state.img, int(state.m), bonded)
+    return float(_dt_crit_kernel(state.radius, state.mass, state.inertia, net, _stiffness_law(params), True,
+                                 float(z_floor)))
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -213,64 +227,116 @@ def _unbalanced(f, nact, fsum):
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _keep_sig(stats, sig, sig_prev):
-    """Write the current stress and that of the last check into ``stats[1:5]``, ``stats[10:14]``."""
-    stats[1] = sig[0, 0]; stats[2] = sig[0, 1]; stats[3] = sig[1, 0]; stats[4] = sig[1, 1]
-    stats[10] = sig_prev[0, 0]; stats[11] = sig_prev[0, 1]; stats[12] = sig_prev[1, 0]; stats[13] = sig_prev[1, 1]
+    """Write the current stress and that of the last check into ``stats[SIG:SIG+4]``, ``stats[SIG_PREV:SIG_PREV+4]``."""
+    stats[SIG] = sig[0, 0]; stats[SIG + 1] = sig[0, 1]; stats[SIG + 2] = sig[1, 0]; stats[SIG + 3] = sig[1, 1]
+    stats[SIG_PREV] = sig_prev[0, 0]; stats[SIG_PREV + 1] = sig_prev[0, 1]
+    stats[SIG_PREV + 2] = sig_prev[1, 0]; stats[SIG_PREV + 3] = sig_prev[1, 1]
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def run_loop(s, u, theta, omega, radius, mass, inertia, h, f, torque,
-             pi, pj, img, fs, fn, bonded, mr, s_build, h_build,
-             kn_const, e_mod, ks_kn, tan_mu, coh_pa, ten_pa, kr_beta, kr_const, eta,
-             zeta, alpha,
-             dt, r_cut, skin, r_max,
-             h_path, servo, l_presc, ctrl_mask, sig_target, servo_scale, rate_max,
-             n_total, stop_mode, check_every, tol_unb, tol_stress, tol_servo,
-             rec, record_every, counters, stats):
-    """Run DEM steps until ``n_total`` or a stopping test; all state updated in place.
+def _local_damping(fx, vx, alpha):
+    """Force (or torque) ``fx`` with local damping ``- alpha |fx| sign(vx)`` (``alpha`` None: off)."""
+    if alpha is not None:
+        return fx - alpha * abs(fx) * np.sign(vx)
+    return fx
 
-    Parameters (beyond the state arrays, see :mod:`femdem_rve.state`)
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _record(rec, k, record_every, counters, h, sig):
+    """Row ``[k, h00, h01, h10, h11, s_xx, s_xy, s_yx, s_yy]`` of ``rec`` every ``record_every`` steps
+    (``rec`` None: no records)."""
+    if rec is not None:
+        if k % record_every == 0 and counters[N_REC] < rec.shape[0]:
+            r = counters[N_REC]
+            rec[r, 0] = k
+            rec[r, 1] = h[0, 0]; rec[r, 2] = h[0, 1]; rec[r, 3] = h[1, 0]; rec[r, 4] = h[1, 1]
+            rec[r, 5] = sig[0, 0]; rec[r, 6] = sig[0, 1]; rec[r, 7] = sig[1, 0]; rec[r, 8] = sig[1, 1]
+            counters[N_REC] += 1
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def run_loop(cell, contacts, law, verlet, loading, schedule, counters, stats):
+    """Run DEM steps until ``schedule.n_total`` or a stopping test; all state updated in place.
+
+    Parameters
     ----------
-    h_path : (n_load, 2, 2) cell after each loading sub-step (steps ``k < n_load``).
-    servo : 1 to drive the cell by ``l_presc`` (2, 2) [1/s] plus a servo on the
-        components where ``ctrl_mask`` (2, 2) is 1:
+    cell : :data:`~femdem_rve.kernel_bundles.CellState` (discs and cell, see :mod:`femdem_rve.state`).
+    contacts : :data:`~femdem_rve.kernel_bundles.Contacts` (fixed-capacity buffers; ``bonded``,
+        ``mr`` None when off).
+    law : :data:`~femdem_rve.kernel_bundles.CellLaw` (``zeta``, ``alpha`` None when off).
+    verlet : :data:`~femdem_rve.kernel_bundles.Verlet` (``r_cut``, ``skin``, ``r_max`` [m]).
+    loading : :data:`~femdem_rve.kernel_bundles.Loading`: ``h_path`` (n_load, 2, 2) cell after each
+        loading sub-step (steps ``k < n_load``); ``servo`` 1 to drive the cell by ``l_presc`` (2, 2)
+        [1/s] plus a servo on the components where ``ctrl_mask`` (2, 2) is 1:
         ``D_ab = rate_max clip((sig_target_ab - sigma_ab) / servo_scale, -1, 1)``
         (the xy pair is driven symmetrically).  Used after the loading path.
-    n_total : step cap; stop_mode 0 runs exactly n_total steps, 1 stops when
-        ``unbalanced < tol_unb`` and ``max|d sigma| <= tol_stress max|sigma|`` between
-        two checks (after the loading path), 2 when the controlled stress is within
-        ``tol_servo max|sig_target|`` and ``unbalanced < tol_unb``.
-    rec : (R, 9) or None, every ``record_every`` steps ``[k, h00, h01, h10, h11,
-        s_xx, s_xy, s_yx, s_yy]``.
-    counters : int64 (8,) ``[step, rebuilds, resume, n_rec, converged, broken, need, m]``.
-    stats : float64 (14,) ``[unbalanced, s_xx, s_xy, s_yx, s_yy, n_active, (L dt) scratch x4,
-        sigma of the last check x4]`` (sigma entries on entry are the stress of the current
-        configuration; the last four the stress the next relaxation check compares with: on the
-        first call the same). Both are written back on every return, so a call that resumes
-        after an overflow, or that continues a run cut into batches of ``n_total``, gives the
-        same result as one call.
+    schedule : :data:`~femdem_rve.kernel_bundles.Schedule`: ``dt`` [s]; ``n_total`` step cap;
+        ``stop_mode`` 0 runs exactly n_total steps, 1 stops when ``unbalanced < tol_unb`` and
+        ``max|d sigma| <= tol_stress max|sigma|`` between two checks (after the loading path), 2 when
+        the controlled stress is within ``tol_servo max|sig_target|`` and ``unbalanced < tol_unb``;
+        ``rec`` (R, 9) or None, every ``record_every`` steps ``[k, h00, h01, h10, h11, s_xx, s_xy,
+        s_yx, s_yy]``.
+    counters : int64 (N_COUNTERS,), slots of :mod:`femdem_rve.kernel_slots` ``STEP, REBUILDS, RESUME,
+        N_REC, CONVERGED, BROKEN, NEED, M``.
+    stats : float64 (N_STATS,), slots ``UNBALANCED``, ``SIG`` (4), ``N_ACTIVE``, ``LDT`` (4, scratch of
+        a step to resume), ``SIG_PREV`` (4) (the ``SIG`` entries on entry are the stress of the current
+        configuration; ``SIG_PREV`` the stress the next relaxation check compares with: on the first
+        call the same).  Both are written back on every return, so a call that resumes after an
+        overflow, or that continues a run cut into batches of ``n_total``, gives the same result as
+        one call.
 
     Returns
     -------
-    0 when done, 1 on contact-buffer overflow (``counters[6]`` = needed size; grow
-    the buffers and call again: the run resumes at the same step), 2 when the state cannot be
-    represented by the neighbour search (``counters[6]`` = the ``REBUILD_*`` code of
-    :mod:`femdem_rve.neighbours`: non-finite positions, a degenerate cell, too many
-    candidates; the state is that of step ``counters[0]``, the caller must not go on).
+    0 when done, 1 on contact-buffer overflow (``counters[NEED]`` = needed size; grow the buffers and
+    call again: the run resumes at the same step), 2 when the state cannot be represented by the
+    neighbour search (``counters[NEED]`` = the ``REBUILD_*`` code of :mod:`femdem_rve.neighbours`:
+    non-finite positions, a degenerate cell, too many candidates; the state is that of step
+    ``counters[STEP]``, the caller must not go on).
     """
+    s = cell.s
+    u = cell.u
+    theta = cell.theta
+    omega = cell.omega
+    radius = cell.radius
+    mass = cell.mass
+    inertia = cell.inertia
+    f = cell.f
+    torque = cell.torque
+    s_build = cell.s_build
+    h = cell.h
+    h_build = cell.h_build
+    alpha = law.alpha
+    r_cut = verlet.r_cut
+    skin = verlet.skin
+    r_max = verlet.r_max
+    h_path = loading.h_path
+    servo = loading.servo
+    l_presc = loading.l_presc
+    ctrl_mask = loading.ctrl_mask
+    sig_target = loading.sig_target
+    servo_scale = loading.servo_scale
+    rate_max = loading.rate_max
+    dt = schedule.dt
+    n_total = schedule.n_total
+    stop_mode = schedule.stop_mode
+    check_every = schedule.check_every
+    tol_unb = schedule.tol_unb
+    tol_stress = schedule.tol_stress
+    tol_servo = schedule.tol_servo
     n = s.shape[0]
     n_load = h_path.shape[0]
-    out = np.zeros(8)
-    out[6] = 0.0
+    out = np.zeros(N_OUT)
+    out[OUT_BROKEN] = 0.0
     ldt = np.zeros((2, 2))
     sig = np.empty((2, 2))
-    sig[0, 0] = stats[1]; sig[0, 1] = stats[2]; sig[1, 0] = stats[3]; sig[1, 1] = stats[4]
-    sig_prev = np.empty((2, 2))  # the stress of the last check, kept across calls in stats[10:14]
-    sig_prev[0, 0] = stats[10]; sig_prev[0, 1] = stats[11]; sig_prev[1, 0] = stats[12]; sig_prev[1, 1] = stats[13]
-    k = counters[0]
-    m = counters[7]
+    sig[0, 0] = stats[SIG]; sig[0, 1] = stats[SIG + 1]; sig[1, 0] = stats[SIG + 2]; sig[1, 1] = stats[SIG + 3]
+    sig_prev = np.empty((2, 2))  # the stress of the last check, kept across calls in stats[SIG_PREV:]
+    sig_prev[0, 0] = stats[SIG_PREV]; sig_prev[0, 1] = stats[SIG_PREV + 1]
+    sig_prev[1, 0] = stats[SIG_PREV + 2]; sig_prev[1, 1] = stats[SIG_PREV + 3]
+    k = counters[STEP]
+    m = counters[M]
     while k < n_total:
-        if counters[2] == 0:
+        if counters[RESUME] == 0:
             if k < n_load:
                 hn = h_path[k].copy()
             elif servo == 1:
@@ -314,10 +380,9 @@ def run_loop(s, u, theta, omega, radius, mass, inertia, h, f, torque,
                 fx = f[i, 0]
                 fy = f[i, 1]
                 tq = torque[i]
-                if alpha is not None:
-                    fx -= alpha * abs(fx) * np.sign(u[i, 0])
-                    fy -= alpha * abs(fy) * np.sign(u[i, 1])
-                    tq -= alpha * abs(tq) * np.sign(omega[i])
+                fx = _local_damping(fx, u[i, 0], alpha)
+                fy = _local_damping(fy, u[i, 1], alpha)
+                tq = _local_damping(tq, omega[i], alpha)
                 ux = u[i, 0] + fx / mass[i] * dt
                 uy = u[i, 1] + fy / mass[i] * dt
                 omega[i] += tq / inertia[i] * dt
@@ -345,51 +410,42 @@ def run_loop(s, u, theta, omega, radius, mass, inertia, h, f, torque,
             shrink = max(1.0 - lam_min, 0.0) * (2.0 * r_max + skin)
             do_rebuild = 2.0 * np.sqrt(dmax) + shrink > skin
         else:
-            ldt[0, 0] = stats[6]; ldt[0, 1] = stats[7]; ldt[1, 0] = stats[8]; ldt[1, 1] = stats[9]
+            ldt[0, 0] = stats[LDT]; ldt[0, 1] = stats[LDT + 1]; ldt[1, 0] = stats[LDT + 2]; ldt[1, 1] = stats[LDT + 3]
             do_rebuild = True
-            counters[2] = 0
+            counters[RESUME] = 0
         if do_rebuild:
-            mn = rebuild(s, h, radius, r_cut, skin, pi, pj, img, m, fs, fn, bonded, mr, s_build)
+            mn = rebuild(s, h, radius, r_cut, skin, contacts.pi, contacts.pj, contacts.img, m, contacts.fs,
+                         contacts.fn, contacts.bonded, contacts.mr, s_build)
             if mn < 0:
-                counters[0] = k
-                counters[2] = 1
-                counters[7] = m
-                counters[5] += np.int64(out[6])
-                stats[6] = ldt[0, 0]; stats[7] = ldt[0, 1]; stats[8] = ldt[1, 0]; stats[9] = ldt[1, 1]
+                counters[STEP] = k
+                counters[RESUME] = 1
+                counters[M] = m
+                counters[BROKEN] += np.int64(out[OUT_BROKEN])
+                stats[LDT] = ldt[0, 0]; stats[LDT + 1] = ldt[0, 1]; stats[LDT + 2] = ldt[1, 0]; stats[LDT + 3] = ldt[1, 1]
                 _keep_sig(stats, sig, sig_prev)
                 if mn <= REBUILD_ERROR:  # a state the neighbour search cannot represent: stop here
-                    counters[6] = mn
+                    counters[NEED] = mn
                     return 2
-                counters[6] = -mn
+                counters[NEED] = -mn
                 return 1
             m = mn
             h_build[:, :] = h
-            counters[1] += 1
-        wdt = 0.0  # spin of the cell is removed from ldt by the polar split
-        out[7] = 0.0
+            counters[REBUILDS] += 1
+        out[N_OUT - 1] = 0.0
         k1 = k + 1
         want = k1 == n_total or (stop_mode != 0 and k1 >= n_load
                                  and (k1 - n_load) % check_every == 0)
-        contact_forces(s, u, omega, radius, mass, h, ldt, wdt, dt,
-                       pi, pj, img, m, fs, fn, kn_const, e_mod, ks_kn, tan_mu,
-                       bonded, coh_pa, ten_pa, mr, kr_beta, kr_const, eta, zeta,
-                       f, torque, out, want)
+        contact_forces(cell, contacts, m, law, ldt, dt, out, want)  # W dt = 0: the polar split removed the spin
         area = cell_area(h)
-        sig[0, 0] = -out[0] / area
-        sig[0, 1] = -out[1] / area
-        sig[1, 0] = -out[2] / area
-        sig[1, 1] = -out[3] / area
+        sig[0, 0] = -out[OUT_S] / area
+        sig[0, 1] = -out[OUT_S + 1] / area
+        sig[1, 0] = -out[OUT_S + 2] / area
+        sig[1, 1] = -out[OUT_S + 3] / area
         k += 1
-        if rec is not None:
-            if k % record_every == 0 and counters[3] < rec.shape[0]:
-                r = counters[3]
-                rec[r, 0] = k
-                rec[r, 1] = h[0, 0]; rec[r, 2] = h[0, 1]; rec[r, 3] = h[1, 0]; rec[r, 4] = h[1, 1]
-                rec[r, 5] = sig[0, 0]; rec[r, 6] = sig[0, 1]; rec[r, 7] = sig[1, 0]; rec[r, 8] = sig[1, 1]
-                counters[3] += 1
+        _record(schedule.rec, k, schedule.record_every, counters, h, sig)
         if stop_mode != 0 and k >= n_load and (k - n_load) % check_every == 0:
-            unb = _unbalanced(f, out[5], out[4])
-            stats[0] = unb
+            unb = _unbalanced(f, out[OUT_ACTIVE], out[OUT_FSUM])
+            stats[UNBALANCED] = unb
             if stop_mode == 1:
                 smax = 0.0
                 dmax = 0.0
@@ -399,7 +455,7 @@ def run_loop(s, u, theta, omega, radius, mass, inertia, h, f, torque,
                         dmax = max(dmax, abs(sig[a, b] - sig_prev[a, b]))
                 sig_prev[:, :] = sig
                 if unb < tol_unb and dmax <= tol_stress * smax:
-                    counters[4] = 1
+                    counters[CONVERGED] = 1
                     break
             else:
                 tmax = 0.0
@@ -410,12 +466,12 @@ def run_loop(s, u, theta, omega, radius, mass, inertia, h, f, torque,
                         if ctrl_mask[a, b] != 0.0:
                             emax = max(emax, abs(sig[a, b] - sig_target[a, b]))
                 if unb < tol_unb and emax <= tol_servo * tmax:
-                    counters[4] = 1
+                    counters[CONVERGED] = 1
                     break
-    stats[0] = _unbalanced(f, out[5], out[4])
+    stats[UNBALANCED] = _unbalanced(f, out[OUT_ACTIVE], out[OUT_FSUM])
     _keep_sig(stats, sig, sig_prev)
-    stats[5] = out[5]
-    counters[0] = k
-    counters[5] += np.int64(out[6])
-    counters[7] = m
+    stats[N_ACTIVE] = out[OUT_ACTIVE]
+    counters[STEP] = k
+    counters[BROKEN] += np.int64(out[OUT_BROKEN])
+    counters[M] = m
     return 0

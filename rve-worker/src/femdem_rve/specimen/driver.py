@@ -37,7 +37,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from femdem_protocol import detmath
+from femdem_protocol.contact_scales import normal_stiffness, wall_normal_stiffness
 
+from ..kernel_bundles import Bonds, FrictionalContacts, RollingLaw, SpecimenDiscs, SpecimenLaw, SpecimenRun, Walls
+from ..kernel_slots import SPEC_M, SPEC_N_COUNTERS, SPEC_NEEDED, SPEC_STEP
 from ..params import DemParams
 from .kernel import REC_COLS, run_specimen_loop
 from .geometry import polygon_area
@@ -137,7 +140,7 @@ def scale_stresses(params: DemParams, factor: float) -> DemParams:
 
 def specimen_dt(radius: np.ndarray, mass: np.ndarray, params: DemParams) -> float:
     """Explicit step [s] (see module docstring)."""
-    dtc = float(np.sqrt(np.min(mass / (params.E * 2.0 * radius))))
+    dtc = float(np.sqrt(np.min(mass / wall_normal_stiffness(params.E, radius))))
     if params.viscous and params.viscous_zeta > 0:
         z = params.viscous_zeta
         dtc *= math.sqrt(1 + z * z) - z
@@ -280,7 +283,7 @@ def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: floa
     bi = spec.bonds[:, 0].copy(); bj = spec.bonds[:, 1].copy()
     bkey = bi.astype(np.int64) * n + bj
     rmin = np.minimum(r[bi], r[bj])
-    bkn = params.E * 2.0 * r[bi] * r[bj] / (r[bi] + r[bj])
+    bkn = normal_stiffness(params.E, r[bi], r[bj])
     on = params.bonds
     bfnmin = params.tensile_Pa * 2.0 * rmin if on else np.zeros(len(bi))
     bfsmax = params.cohesion_Pa * 2.0 * rmin if on else np.zeros(len(bi))
@@ -296,12 +299,12 @@ def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: floa
         for name, val in (("rolling_beta", params.rolling_beta), ("kr", kr), ("rolling_eta", params.rolling_eta)):
             if not (math.isfinite(val) and val >= 0.0):
                 raise ValueError(f"{name}: must be finite and >= 0 with contact moments, got {val!r}")
-        roll = (float(params.rolling_beta), kr, float(params.rolling_eta))
+        roll = RollingLaw(float(params.rolling_beta), kr, float(params.rolling_eta))
     bmr = np.zeros(nb)
     cap = 8 * n + 64
     ci = np.zeros(cap, np.int32); cj = np.zeros(cap, np.int32)
     cfs = np.zeros(cap); cfn = np.zeros(cap); cmr = np.zeros(cap)
-    counters = np.zeros(6, np.int64)
+    counters = np.zeros(SPEC_N_COUNTERS, np.int64)
     x_build = x.copy()
     ylo = float((x[:, 1] - r).min()); yhi = float((x[:, 1] + r).max())
     height = yhi - ylo
@@ -343,6 +346,10 @@ def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: floa
     snaps = []
     snap_every = n_total // snapshots if snapshots else 0
     t0 = time.perf_counter()
+    discs = SpecimenDiscs(x, v, omega, r, mass, inertia, x_build)
+    bonds = Bonds(bi, bj, bkey, spec.d0, bkn, bfnmin, bfsmax, bfs, bfn, balive, bbreak, bkappa, bmr)
+    walls = Walls(wseg, wvel, wfs, clamp, slide)
+    law = SpecimenLaw(params.E, params.ks_kn, tan_mu, tan_w, zeta, alpha, soft, roll)
     first = True
     peak = 0.0
     done = 0
@@ -350,28 +357,24 @@ def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: floa
         k = min(chunk, n_total - done)
         rec = np.zeros((k // rec_every + 1, len(REC_COLS)))
         while True:
-            got = run_specimen_loop(x, v, omega, r, mass, inertia, bi, bj, bkey, spec.d0, bkn,
-                                    bfnmin, bfsmax, bfs, bfn, balive, bbreak, bkappa, soft, bmr, roll,
-                                    ci, cj, cfs, cfn, cmr,
-                                    counters, x_build, wseg, wvel, wfs, clamp, slide,
-                                    params.E, params.ks_kn, tan_mu, tan_w, zeta, alpha, dt, skin,
-                                    k, rec_every, rec, first)
+            got = run_specimen_loop(discs, bonds, FrictionalContacts(ci, cj, cfs, cfn, cmr), walls, law,
+                                    SpecimenRun(dt, skin, k, rec_every, rec, first), counters)
             if got >= 0:
                 break
             # contact buffer full at a rebuild (before that step ran): grow the buffers,
             # keeping the current list and its history, and resume with a forced rebuild;
             # the records of this partial chunk are dropped
-            cap = int(counters[4] * 1.5) + 64
-            mm = int(counters[1])
+            cap = int(counters[SPEC_NEEDED] * 1.5) + 64
+            mm = int(counters[SPEC_M])
             grow = [np.zeros(cap, a.dtype) for a in (ci, cj, cfs, cfn, cmr)]
             for g, a in zip(grow, (ci, cj, cfs, cfn, cmr)):
                 g[:mm] = a[:mm]
             ci, cj, cfs, cfn, cmr = grow
-            k -= int(counters[0]) - done
-            done = int(counters[0])
+            k -= int(counters[SPEC_STEP]) - done
+            done = int(counters[SPEC_STEP])
             first = True
         first = False
-        done = int(counters[0])
+        done = int(counters[SPEC_STEP])
         if got:
             rows.append(rec[:got])
         if lateral:
@@ -400,13 +403,13 @@ def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: floa
     strain = -disp / height
     stress = 0.5 * (recs[:, 5] - recs[:, 4]) / spec.width
     mode_arr = np.where(bbreak == -1, 0, np.where(bbreak >= 0, 1, 2)).astype(np.int8)
-    m = int(counters[1])
+    m = int(counters[SPEC_M])
     return UniaxialResult(strain=strain, stress=stress, step=recs[:, 0].astype(np.int64), kinetic=recs[:, 6], broken=recs[:, 7],
                           x=x, radius=r, bonds=spec.bonds, alive=balive.astype(bool),
                           break_step=np.where(bbreak >= 0, bbreak, np.where(bbreak == -1, -1, -bbreak - 2)),
                           break_mode=mode_arr, contacts=np.column_stack([ci[:m], cj[:m]]),
                           contact_fn=cfn[:m].copy(), bond_fn=bfn.copy(), dt=dt,
-                          steps=int(counters[0]), wall_s=wall, snapshots=snaps,
+                          steps=int(counters[SPEC_STEP]), wall_s=wall, snapshots=snaps,
                           bond_kappa=bkappa if soft is not None else None,
                           bond_moment=bmr if roll is not None else None,
                           contact_moment=cmr[:m].copy() if roll is not None else None,

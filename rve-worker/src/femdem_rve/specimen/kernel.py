@@ -41,7 +41,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..contact_law import pair_force, rolling_moment
+from ..contact_law import pair_force
+from ..contact_parts import (coulomb_slider, dashpot, normal_spring, normal_stiffness, rolling_moment, tangential_spring,
+                             tangential_stiffness, wall_normal_stiffness)
+from ..kernel_bundles import Bond, PairBodies, PairKinematics, PairLaw
+from ..kernel_slots import SPEC_BROKEN, SPEC_M, SPEC_NEEDED, SPEC_REBUILDS, SPEC_STEP
 
 __all__ = ["run_specimen_loop", "REC_COLS"]
 
@@ -115,50 +119,73 @@ def _rebuild(x, radius, skin, bkey, balive, ci, cj, cfs, cmr, m, x_build):
     return nk
 
 
-@njit(cache=True, nogil=True, inline="always")
-def _pair(i, j, x, v, omega, radius, mass, dt, d0, kn, ks_kn, tan_mu, zeta, fsh,
-          fn_min, fs_max, bonded, f, torque, soft, kappa, roll, mr):
+@njit(cache=True, nogil=True)
+def _pair(i, j, discs, f, torque, d0, pl, bond, fsh, mr, dt, zeta, soft, roll):
     """Force of one disc-disc interaction by :func:`femdem_rve.contact_law.pair_force`
-    (absolute coordinates: branch ``x_j - x_i``, relative displacement ``(v_j - v_i) dt``);
-    returns ``(fs_new, fn, state, kappa, m_new)`` with state 0 = no contact, 1 = active, 2 = bond
-    broken in tension, 3 = in shear (a bond broken in shear with ``d < d0`` still acts this
-    step as a frictional contact, as in the periodic cell), ``kappa`` the bond's new damage
-    history (``soft``, ``kappa``: see :func:`femdem_rve.contact_law.pair_force`), ``m_new`` the
-    rolling moment [N m/m] (:func:`femdem_rve.contact_law.rolling_moment` with ``roll = (beta,
-    kr, eta)`` and the previous moment ``mr``; 0 when ``roll`` is None or the pair is inactive)."""
+    (absolute coordinates: branch ``x_j - x_i``, relative displacement ``(v_j - v_i) dt``), added
+    to ``f`` and ``torque``; ``d0`` the bond's equilibrium length [m] (used when
+    ``bond.is_bonded``), ``pl`` the :data:`~femdem_rve.kernel_bundles.PairLaw`, ``bond`` the
+    :data:`~femdem_rve.kernel_bundles.Bond`, ``fsh`` the previous tangential force [N/m], ``mr`` the
+    previous rolling moment [N m/m]; returns ``(fs_new, fn, state, kappa, m_new)`` with state 0 = no
+    contact, 1 = active, 2 = bond broken in tension, 3 = in shear (a bond broken in shear with
+    ``d < d0`` still acts this step as a frictional contact, as in the periodic cell), ``kappa`` the
+    bond's new damage history (``soft``: see :func:`femdem_rve.contact_law.pair_force`), ``m_new``
+    the rolling moment (:func:`femdem_rve.contact_parts.rolling_moment` with ``roll`` a
+    :data:`~femdem_rve.kernel_bundles.RollingLaw`; 0 when ``roll`` is None or the pair is inactive)."""
+    x = discs.x
+    v = discs.v
+    omega = discs.omega
+    radius = discs.radius
+    mass = discs.mass
     lx = x[j, 0] - x[i, 0]
     ly = x[j, 1] - x[i, 1]
     ri = radius[i]
     rj = radius[j]
-    if bonded:
+    if bond.is_bonded:
         d_eq = d0
     else:
         d_eq = ri + rj
         if lx * lx + ly * ly >= d_eq * d_eq:
-            return 0.0, 0.0, 0, kappa, 0.0
-    act, brk, fx, fy, fsc, fnt, fn_el, ai, aj, kap = pair_force(
-        lx, ly, ri, rj, d_eq, kn, ks_kn, tan_mu, (v[j, 0] - v[i, 0]) * dt,
-        (v[j, 1] - v[i, 1]) * dt, 0.0, dt, omega[i], omega[j], fsh, bonded, fn_min, fs_max,
-        zeta, mass[i], mass[j], soft, kappa)
-    if not act:
-        return 0.0, 0.0, 1 + brk if brk else 0, kap, 0.0
-    f[j, 0] += fx
-    f[j, 1] += fy
-    f[i, 0] -= fx
-    f[i, 1] -= fy
-    torque[i] -= ai * fsc
-    torque[j] -= aj * fsc
+            return 0.0, 0.0, 0, bond.kappa, 0.0
+    kin = PairKinematics(lx, ly, (v[j, 0] - v[i, 0]) * dt, (v[j, 1] - v[i, 1]) * dt, 0.0, omega[i], omega[j])
+    bodies = PairBodies(ri, rj, mass[i], mass[j], d_eq)
+    r = pair_force(kin, bodies, pl, bond, fsh, dt, zeta, soft)
+    brk = r.broken
+    if not r.active:
+        return 0.0, 0.0, 1 + brk if brk else 0, r.kappa, 0.0
+    fsc = r.fs
+    f[j, 0] += r.fx
+    f[j, 1] += r.fy
+    f[i, 0] -= r.fx
+    f[i, 1] -= r.fy
+    torque[i] -= r.ai * fsc
+    torque[j] -= r.aj * fsc
     mc = 0.0
     if roll is not None:
-        mc = rolling_moment(mr, ri, rj, kn, ks_kn, roll[0], roll[1], roll[2], omega[i], omega[j], dt, fn_el)
+        mc = rolling_moment(mr, bodies, kin, pl, roll, dt, r.fn_el)
         torque[j] += mc
         torque[i] -= mc
-    return fsc, fnt, 1 + brk, kap, mc
+    return fsc, r.fn, 1 + brk, r.kappa, mc
 
 
 @njit(cache=True, nogil=True)
-def _walls(x, v, omega, radius, mass, dt, e_mod, ks_kn, tan_mu_w, zeta, wseg, wvel,
-           wfs, clamp, f, torque, wforce):
+def _walls(discs, walls, law, dt, f, torque, wforce):
+    """Disc-wall contacts (the parts of :mod:`femdem_rve.contact_parts` on a disc-segment geometry:
+    ``kn = 2 E R``, tangential spring, dashpot, Coulomb slider with ``tan_mu_w``), added to ``f``,
+    ``torque`` and the walls' reactions ``wforce`` (nw, 2) [N/m]; clamped discs are skipped."""
+    x = discs.x
+    v = discs.v
+    omega = discs.omega
+    radius = discs.radius
+    mass = discs.mass
+    wseg = walls.seg
+    wvel = walls.vel
+    wfs = walls.fs
+    clamp = walls.clamp
+    e_mod = law.e_mod
+    ks_kn = law.ks_kn
+    tan_mu_w = law.tan_mu_w
+    zeta = law.zeta
     n = x.shape[0]
     nw = wseg.shape[0]
     for i in range(n):
@@ -179,18 +206,16 @@ def _walls(x, v, omega, radius, mass, dt, e_mod, ks_kn, tan_mu_w, zeta, wseg, wv
             d = np.sqrt(d2)
             nx = lx / d; ny = ly / d
             tx = -ny; ty = nx
-            kn = e_mod * 2.0 * r
-            fn_el = kn * (r - d)
+            kn = wall_normal_stiffness(e_mod, r)
+            fn_el = normal_spring(kn, r - d)
             dvx = wvel[w, 0] - v[i, 0]
             dvy = wvel[w, 1] - v[i, 1]
             dut = (dvx * tx + dvy * ty - omega[i] * d) * dt
-            fsc = wfs[i, w] - ks_kn * kn * dut
+            fsc = tangential_spring(wfs[i, w], tangential_stiffness(kn, ks_kn), dut)
             fnt = fn_el
             if zeta > 0.0:
-                fnt -= 2.0 * zeta * np.sqrt(mass[i] * kn) * (dvx * nx + dvy * ny)
-            fsmax = max(fn_el * tan_mu_w, 0.0)
-            if abs(fsc) > fsmax:
-                fsc = fsmax if fsc > 0.0 else -fsmax
+                fnt -= dashpot(zeta, mass[i], kn, dvx * nx + dvy * ny)
+            fsc = coulomb_slider(fsc, max(fn_el * tan_mu_w, 0.0))
             wfs[i, w] = fsc
             fx = fnt * nx + fsc * tx
             fy = fnt * ny + fsc * ty
@@ -202,41 +227,89 @@ def _walls(x, v, omega, radius, mass, dt, e_mod, ks_kn, tan_mu_w, zeta, wseg, wv
 
 
 @njit(cache=True, nogil=True)
-def run_specimen_loop(x, v, omega, radius, mass, inertia,
-                      bi, bj, bkey, bd0, bkn, bfnmin, bfsmax, bfs, bfn, balive, bbreak,
-                      bkappa, soft, bmr, roll, ci, cj, cfs, cfn, cmr, counters, x_build,
-                      wseg, wvel, wfs, clamp, slide,
-                      e_mod, ks_kn, tan_mu, tan_mu_w, zeta, alpha, dt, skin,
-                      n_steps, record_every, rec, force_rebuild):
-    """Run ``n_steps`` explicit steps; everything updated in place.
+def _bond_kappa(soft, kappa, b):
+    """Damage history of bond ``b`` (0 for brittle bonds, ``soft`` None)."""
+    if soft is not None:
+        return kappa[b]
+    return 0.0
+
+
+@njit(cache=True, nogil=True)
+def _set_kappa(soft, kappa, b, value):
+    if soft is not None:
+        kappa[b] = value
+
+
+@njit(cache=True, nogil=True)
+def _set_moment(roll, mr, c, value):
+    """Store a rolling moment history entry (``roll`` None: no moments, nothing stored)."""
+    if roll is not None:
+        mr[c] = value
+
+
+@njit(cache=True, nogil=True)
+def run_specimen_loop(discs, bonds, contacts, walls, law, run, counters):
+    """Run ``run.n_steps`` explicit steps; everything updated in place.
 
     Parameters
     ----------
-    x, v : (n, 2) positions [m], velocities [m/s]; omega (n,) [rad/s];
-    radius, mass, inertia : (n,) [m], [kg/m], [kg m^2/m].
-    bi, bj, bkey : (nb,) bonds (i < j), key ``i n + j`` sorted; bd0, bkn : equilibrium
-        length [m] and kn [N/m/m]; bfnmin, bfsmax : strengths [N/m]; bfs, bfn : forces
-        [N/m] (updated); balive (nb,) uint8; bbreak (nb,) int64 step of failure
-        (``-1`` intact, ``step`` in tension, ``-(step + 2)`` in shear).
-    bkappa : (nb,) damage history of softening bonds [-] (updated; read only when ``soft``
-        is not None); soft : softening ratio ``w_c / u0`` [-] or None (brittle bonds).
-    bmr : (nb,) rolling moments of the bonds [N m/m] (updated; used only when ``roll`` is not
-        None); roll : ``(rolling_beta [-], kr [N m/rad/m] (0: from beta), rolling_eta [-])``
+    discs : :data:`~femdem_rve.kernel_bundles.SpecimenDiscs` (``x, v`` (n, 2) [m], [m/s], ``omega``
+        (n,) [rad/s], ``radius, mass, inertia`` (n,) [m], [kg/m], [kg m^2/m], ``x_build`` (n, 2)).
+    bonds : :data:`~femdem_rve.kernel_bundles.Bonds` (nb,): i < j, key ``i n + j`` sorted; ``d0``,
+        ``kn`` equilibrium length [m] and kn [N/m/m]; strengths ``fn_min, fs_max`` [N/m]; forces
+        ``fs, fn`` [N/m] (updated); ``alive`` uint8; ``break_step`` int64 step of failure (``-1``
+        intact, ``step`` in tension, ``-(step + 2)`` in shear); ``kappa`` damage history of softening
+        bonds [-] (updated; read only when ``law.soft`` is not None); ``mr`` rolling moments [N m/m]
+        (updated; used only when ``law.roll`` is not None).
+    contacts : :data:`~femdem_rve.kernel_bundles.FrictionalContacts` (cap,) (``mr`` their rolling
+        moments).
+    walls : :data:`~femdem_rve.kernel_bundles.Walls`: ``seg`` (nw, 4) [m], moved by ``vel`` (nw, 2)
+        [m/s]; ``fs`` (n, nw) wall shear history; ``clamp`` (n,) int64 wall index or -1; ``slide``
+        True to let clamped discs move freely in x.
+    law : :data:`~femdem_rve.kernel_bundles.SpecimenLaw`: ``e_mod`` [Pa], ``ks_kn``, ``tan_mu``,
+        ``tan_mu_w`` [-], ``zeta`` [-] (0 = off), ``alpha`` [-] (0 = off), ``soft`` softening ratio
+        ``w_c / u0`` [-] or None (brittle bonds), ``roll`` a :data:`~femdem_rve.kernel_bundles.RollingLaw`
         or None (no contact moments).
-    ci, cj, cfs, cfn, cmr : (cap,) frictional contacts (cmr: their rolling moments); counters int64 (6,)
-        ``[step, m, rebuilds, broken, needed, overflow]``; x_build (n, 2).
-    wseg (nw, 4) walls [m], moved by wvel (nw, 2) [m/s]; wfs (n, nw) wall shear history;
-    clamp (n,) int64 wall index or -1; slide : True to let clamped discs move freely in x.
-    e_mod [Pa], ks_kn, tan_mu, tan_mu_w [-], zeta [-] (0 = off), alpha [-] (0 = off),
-    dt [s], skin [m].
-    rec : (R, 8) rows ``REC_COLS`` every ``record_every`` steps (forces are the wall
-        reactions [N/m], y components); force_rebuild : rebuild the contact list first.
+    run : :data:`~femdem_rve.kernel_bundles.SpecimenRun`: ``dt`` [s], ``skin`` [m], ``n_steps``;
+        ``rec`` (R, 8) rows ``REC_COLS`` every ``record_every`` steps (forces are the wall reactions
+        [N/m], y components); ``force_rebuild`` rebuild the contact list first.
+    counters : int64 (SPEC_N_COUNTERS,), slots of :mod:`femdem_rve.kernel_slots` ``SPEC_STEP, SPEC_M,
+        SPEC_REBUILDS, SPEC_BROKEN, SPEC_NEEDED, SPEC_OVERFLOW``.
 
     Returns
     -------
-    rows written to ``rec``, or ``-1`` on contact-buffer overflow (``counters[4]`` holds
+    rows written to ``rec``, or ``-1`` on contact-buffer overflow (``counters[SPEC_NEEDED]`` holds
     the size needed; grow and call again).
     """
+    x = discs.x
+    v = discs.v
+    omega = discs.omega
+    radius = discs.radius
+    mass = discs.mass
+    inertia = discs.inertia
+    x_build = discs.x_build
+    bi = bonds.bi
+    bj = bonds.bj
+    bfs = bonds.fs
+    bfn = bonds.fn
+    balive = bonds.alive
+    ci = contacts.ci
+    cj = contacts.cj
+    cfs = contacts.fs
+    cfn = contacts.fn
+    wseg = walls.seg
+    wvel = walls.vel
+    clamp = walls.clamp
+    slide = walls.slide
+    e_mod = law.e_mod
+    alpha = law.alpha
+    zeta = law.zeta
+    soft = law.soft
+    roll = law.roll
+    dt = run.dt
+    skin = run.skin
+    record_every = run.record_every
+    rec = run.rec
     n = x.shape[0]
     nw = wseg.shape[0]
     nb = bi.shape[0]
@@ -244,58 +317,51 @@ def run_specimen_loop(x, v, omega, radius, mass, inertia,
     torque = np.zeros(n)
     wforce = np.zeros((nw, 2))
     nrow = 0
-    m = counters[1]
-    need = force_rebuild
-    for it in range(n_steps):
+    m = counters[SPEC_M]
+    need = run.force_rebuild
+    for it in range(run.n_steps):
         if need:
-            mn = _rebuild(x, radius, skin, bkey, balive, ci, cj, cfs, cmr, m, x_build)
+            mn = _rebuild(x, radius, skin, bonds.key, balive, ci, cj, cfs, contacts.mr, m, x_build)
             if mn < 0:
-                counters[4] = -mn
-                counters[1] = m
+                counters[SPEC_NEEDED] = -mn
+                counters[SPEC_M] = m
                 return -1
             m = mn
-            counters[2] += 1
+            counters[SPEC_REBUILDS] += 1
             need = False
         f[:, :] = 0.0
         torque[:] = 0.0
         wforce[:, :] = 0.0
-        step = counters[0]
+        step = counters[SPEC_STEP]
         for b in range(nb):
             if balive[b] == 0:
                 continue
-            kap = 0.0
-            if soft is not None:
-                kap = bkappa[b]
-            fsn, fnn, st, kap, mc = _pair(bi[b], bj[b], x, v, omega, radius, mass, dt, bd0[b], bkn[b],
-                                          ks_kn, tan_mu, zeta, bfs[b], bfnmin[b], bfsmax[b], True,
-                                          f, torque, soft, kap, roll, bmr[b])
-            if soft is not None:
-                bkappa[b] = kap
+            bond = Bond(True, bonds.fn_min[b], bonds.fs_max[b], _bond_kappa(soft, bonds.kappa, b))
+            fsn, fnn, st, kap, mc = _pair(bi[b], bj[b], discs, f, torque, bonds.d0[b],
+                                          PairLaw(bonds.kn[b], law.ks_kn, law.tan_mu), bond, bfs[b], bonds.mr[b],
+                                          dt, zeta, soft, roll)
+            _set_kappa(soft, bonds.kappa, b, kap)
             if st >= 2:
                 balive[b] = 0
-                bbreak[b] = step if st == 2 else -(step + 2)
+                bonds.break_step[b] = step if st == 2 else -(step + 2)
                 bfs[b] = 0.0
                 bfn[b] = 0.0
-                if roll is not None:
-                    bmr[b] = 0.0
-                counters[3] += 1
+                _set_moment(roll, bonds.mr, b, 0.0)
+                counters[SPEC_BROKEN] += 1
                 need = True
             else:
                 bfs[b] = fsn
                 bfn[b] = fnn
-                if roll is not None:
-                    bmr[b] = mc
+                _set_moment(roll, bonds.mr, b, mc)
         for c in range(m):
             i = ci[c]; j = cj[c]
-            kn = e_mod * 2.0 * radius[i] * radius[j] / (radius[i] + radius[j])
-            fsn, fnn, st, _, mc = _pair(i, j, x, v, omega, radius, mass, dt, 0.0, kn, ks_kn, tan_mu,
-                                        zeta, cfs[c], 0.0, 0.0, False, f, torque, None, 0.0, roll, cmr[c])
+            kn = normal_stiffness(e_mod, radius[i], radius[j])
+            fsn, fnn, st, _, mc = _pair(i, j, discs, f, torque, 0.0, PairLaw(kn, law.ks_kn, law.tan_mu),
+                                        Bond(False, 0.0, 0.0, 0.0), cfs[c], contacts.mr[c], dt, zeta, None, roll)
             cfs[c] = fsn
             cfn[c] = fnn
-            if roll is not None:
-                cmr[c] = mc
-        _walls(x, v, omega, radius, mass, dt, e_mod, ks_kn, tan_mu_w, zeta, wseg, wvel, wfs,
-               clamp, f, torque, wforce)
+            _set_moment(roll, contacts.mr, c, mc)
+        _walls(discs, walls, law, dt, f, torque, wforce)
         ke = 0.0
         dmax = 0.0
         for i in range(n):
@@ -333,16 +399,16 @@ def run_specimen_loop(x, v, omega, radius, mass, inertia,
             wseg[w, 3] += wvel[w, 1] * dt
         if 2.0 * np.sqrt(dmax) > skin:
             need = True
-        counters[0] += 1
-        if record_every > 0 and counters[0] % record_every == 0 and nrow < rec.shape[0]:
-            rec[nrow, 0] = counters[0]
-            rec[nrow, 1] = counters[0] * dt
+        counters[SPEC_STEP] += 1
+        if record_every > 0 and counters[SPEC_STEP] % record_every == 0 and nrow < rec.shape[0]:
+            rec[nrow, 0] = counters[SPEC_STEP]
+            rec[nrow, 1] = counters[SPEC_STEP] * dt
             rec[nrow, 2] = wseg[0, 1] if nw > 0 else 0.0
             rec[nrow, 3] = wseg[1, 1] if nw > 1 else 0.0
             rec[nrow, 4] = wforce[0, 1] if nw > 0 else 0.0
             rec[nrow, 5] = wforce[1, 1] if nw > 1 else 0.0
             rec[nrow, 6] = ke
-            rec[nrow, 7] = counters[3]
+            rec[nrow, 7] = counters[SPEC_BROKEN]
             nrow += 1
-    counters[1] = m
+    counters[SPEC_M] = m
     return nrow

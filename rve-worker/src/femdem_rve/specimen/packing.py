@@ -23,8 +23,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from femdem_protocol.contact_scales import wall_normal_stiffness
+
+from ..kernel_bundles import Bonds, FrictionalContacts, SpecimenDiscs, SpecimenLaw, SpecimenRun, Walls
+from ..kernel_slots import SPEC_M, SPEC_N_COUNTERS, SPEC_NEEDED
 from ..sieve import sample_diameters
 from .geometry import inside_polygon, polygon_area
+from .kernel import REC_COLS, run_specimen_loop
 
 __all__ = ["fill_polygon", "compact_in_polygon", "bond_pairs", "remove_unbonded"]
 
@@ -215,8 +220,6 @@ def compact_in_polygon(poly: np.ndarray, x: np.ndarray, radius: np.ndarray, *, E
     ``contact_coordination`` [-], ``phases`` (growth phases; each next one 4 times slower),
     ``rattlers`` (discs with < 2 contacts).
     """
-    from .kernel import REC_COLS, run_specimen_loop
-
     x = np.ascontiguousarray(x, dtype=float).copy()
     r = np.asarray(radius, float).copy()
     n = len(r)
@@ -231,9 +234,12 @@ def compact_in_polygon(poly: np.ndarray, x: np.ndarray, radius: np.ndarray, *, E
     cap = 8 * n + 64
     ci = np.zeros(cap, np.int32); cj = np.zeros(cap, np.int32); cfs = np.zeros(cap); cfn = np.zeros(cap)
     cmr = np.zeros(cap)
-    counters = np.zeros(6, np.int64)
+    counters = np.zeros(SPEC_N_COUNTERS, np.int64)
     x_build = x.copy()
     rec = np.zeros((1, len(REC_COLS)))
+    no_bonds = Bonds(e_i, e_i, e_k, e_f, e_f, e_f, e_f, e_f, e_f, balive, e_k, e_f, e_f)
+    walls = Walls(wseg, wvel, wfs, clamp, False)
+    law = SpecimenLaw(E, 0.2, 0.0, 0.0, 0.5, 0.7, None, None)  # friction 0, dashpot 0.5, Cundall damping 0.7
     r0 = r.copy()
     steps = 0
     growing = True
@@ -246,19 +252,18 @@ def compact_in_polygon(poly: np.ndarray, x: np.ndarray, radius: np.ndarray, *, E
             r *= 1.0 + g * chunk * max(0.05, 1.0 - ratio)
         mass = density * np.pi * r ** 2
         inertia = 0.5 * mass * r ** 2
-        dt = 0.2 * float(np.sqrt(np.min(mass / (E * 2.0 * r))))
+        dt = 0.2 * float(np.sqrt(np.min(mass / wall_normal_stiffness(E, r))))
         skin = 0.5 * float(r.min())
         while True:
-            got = run_specimen_loop(x, v, omega, r, mass, inertia, e_i, e_i, e_k, e_f, e_f, e_f, e_f, e_f, e_f,
-                                    balive, e_k, e_f, None, e_f, None, ci, cj, cfs, cfn, cmr, counters, x_build,
-                                    wseg, wvel, wfs, clamp,
-                                    False, E, 0.2, 0.0, 0.0, 0.5, 0.7, dt, skin, chunk, 0, rec, True)
+            got = run_specimen_loop(SpecimenDiscs(x, v, omega, r, mass, inertia, x_build), no_bonds,
+                                    FrictionalContacts(ci, cj, cfs, cfn, cmr), walls, law,
+                                    SpecimenRun(dt, skin, chunk, 0, rec, True), counters)
             if got >= 0:
                 break
-            cap = int(counters[4] * 1.5) + 64
+            cap = int(counters[SPEC_NEEDED] * 1.5) + 64
             ci = np.zeros(cap, np.int32); cj = np.zeros(cap, np.int32); cfs = np.zeros(cap); cfn = np.zeros(cap)
             cmr = np.zeros(cap)
-            counters[1] = 0
+            counters[SPEC_M] = 0
         steps += chunk
         ratio = _overlap_stats(x, r)[0] / overlap_target
         if growing:
