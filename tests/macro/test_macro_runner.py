@@ -1,15 +1,18 @@
-"""The runner on an analytic-material scene: outputs, manifest, cancel and bit-exact resume."""
+"""The runner on an analytic-material scene: outputs, manifest, cancel and bit-exact resume; pure-DEM
+scenes handed to the scene runners registered by the DEM package."""
 from __future__ import annotations
 
 import json
 import threading
+import tomllib
 from pathlib import Path
 
 import meshio
 import pytest
 
+from femdem_protocol.runs import RunCancelled
 from femdem_protocol.scene import load_scene
-from femdem_macro.runner import RunCancelled, execute
+from femdem_macro.runner import execute
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENE = ROOT / "scenes" / "elastic-plate-neo-hookean.toml"
@@ -60,7 +63,7 @@ def test_cancel_then_resume_is_bit_exact(tmp_path):
 
 
 def test_chosen_gauss_points_rve_written_as_vtk(tmp_path):
-    from femdem_macro.reproduce_biaxial import scene_variant
+    from femdem_studies.reproduce.biaxial import scene_variant
 
     scene = scene_variant(ROOT / "scenes" / "demo-two-scale.toml",
                           {"material.n_grains": 40, "macro.displacements.2.uy": -0.0004,
@@ -76,8 +79,40 @@ def test_chosen_gauss_points_rve_written_as_vtk(tmp_path):
 
 
 def test_unknown_gauss_point_is_refused(tmp_path):
-    from femdem_macro.reproduce_biaxial import scene_variant
+    from femdem_studies.reproduce.biaxial import scene_variant
 
     scene = scene_variant(ROOT / "scenes" / "demo-two-scale.toml", {"output.rve_gauss_points": [16]})
     with pytest.raises(ValueError, match=r"output.rve_gauss_points: \[16\] do not exist"):
         execute(scene, tmp_path, workers=0)
+
+
+@pytest.mark.parametrize("loading, module", [("biaxial", "femdem_rve.runs.rve"),
+                                             ("strain-path", "femdem_rve.runs.rve"),
+                                             ("uniaxial-platen", "femdem_rve.runs.specimen")])
+def test_pure_dem_scenes_are_run_by_the_registered_scene_runner(loading, module):
+    """Every pure-DEM loading type has its runner under femdem.scene_runners, from the DEM package."""
+    from femdem_macro.runner import scene_runner
+    from femdem_protocol.scene import parse_scene
+
+    d = tomllib.loads((ROOT / "scenes" / "biaxial-dem.toml").read_text(encoding="utf-8"))
+    if loading == "strain-path":
+        d["loading"] = {"type": "strain-path", "F": [[1.0, 0.0, 0.0, 0.99]]}
+    elif loading == "uniaxial-platen":
+        d = tomllib.loads((ROOT / "scenes" / "concrete-compression.toml").read_text(encoding="utf-8"))
+    runner = scene_runner(parse_scene(d, loading))
+    assert runner.__module__ == module
+
+
+def test_missing_scene_runner_names_the_package_to_install(monkeypatch, tmp_path):
+    """Without a package that registers DEM runners, a DEM scene fails before it runs, naming femdem-rve."""
+    import femdem_macro.runner as runner_module
+    from femdem_macro.runner import MissingSceneRunner
+    from importlib.metadata import entry_points
+
+    nothing = entry_points(group="femdem.no-such-group")
+    monkeypatch.setattr(runner_module, "entry_points", lambda **kw: nothing)
+    scene = load_scene(ROOT / "scenes" / "biaxial-dem.toml")
+    with pytest.raises(MissingSceneRunner, match=r"loading.type = 'biaxial': install the package femdem-rve"):
+        execute(scene, tmp_path, workers=0)
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    assert manifest["status"] == "failed" and "femdem-rve" in manifest["error"]

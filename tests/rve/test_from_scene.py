@@ -38,7 +38,7 @@ def test_prepare_reduced_biaxial_scene():
 
 
 def test_packing_file_round_trip_and_scene(tmp_path):
-    from femdem_rve.packing_io import read_packing_csv, write_packing_csv
+    from femdem_protocol.packing_csv import read_packing_csv, write_packing_csv
     rng = np.random.default_rng(3)
     h = np.array([[0.03, 0.004], [0.0, 0.028]])
     s = rng.random((40, 2))

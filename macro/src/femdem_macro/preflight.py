@@ -10,7 +10,10 @@ from __future__ import annotations
 from pathlib import Path
 
 from femdem_protocol.input_files import resolve_local
+from femdem_protocol.packing_csv import parse_packing_csv
 from femdem_protocol.scene import FieldError, SceneError
+
+from .scene_problem import build_conditions, build_mesh
 
 __all__ = ["preflight"]
 
@@ -26,16 +29,12 @@ def preflight(scene, base_dir: Path) -> list[FieldError]:
     if packing is not None:
         field = "material.preparation.packing_file"
         try:
-            from femdem_rve.packing_io import parse_packing_csv
-
             parse_packing_csv(resolve_local(packing, field, base_dir).read_bytes())
         except SceneError as exc:
             problems += exc.errors
         except ValueError as exc:
             problems.append(FieldError(field, str(exc)))
     if scene.kind == "two-scale":
-        from .scene_problem import build_conditions, build_mesh
-
         try:
             build_conditions(scene, build_mesh(scene, base_dir))
         except SceneError as exc:

@@ -16,9 +16,11 @@ from pathlib import Path
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
+from femdem_protocol.runs import RunCancelled
+
 from .preflight import preflight
 from .run_record import new_run_dir
-from .runner import RunCancelled, execute
+from .runner import execute
 
 __all__ = ["run_cli", "EXIT_COMPLETED", "EXIT_FAILED", "EXIT_INPUT", "EXIT_STOPPED", "EXIT_INTERRUPTED"]
 

@@ -2,7 +2,8 @@
 
 A results folder holds ``manifest.json`` (the resolved scene, its hash, the scene file's text,
 seeds, versions, command line, start and end time, status) next to the run's results. Files are
-written to a temporary name and renamed, so a crash never leaves a half-written file.
+written to a temporary name and renamed (:mod:`femdem_protocol.run_files`), so a crash never
+leaves a half-written file.
 """
 
 from __future__ import annotations
@@ -19,10 +20,11 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+from femdem_protocol import detmath
 from femdem_protocol.plain import json_default
+from femdem_protocol.run_files import write_bytes_atomic, write_json_atomic
 
-__all__ = ["floating_point", "software_versions", "new_run_dir", "write_json_atomic", "write_study_json", "write_bytes_atomic",
-           "RunRecord"]
+__all__ = ["floating_point", "software_versions", "new_run_dir", "write_study_json", "RunRecord"]
 
 _PACKAGES = ("femdem-protocol", "femdem-rve", "femdem-macro", "numpy", "numba", "llvmlite", "scipy", "pydantic",
              "pyzmq", "msgpack", "redis", "meshio", "fastapi")
@@ -110,8 +112,6 @@ def floating_point() -> dict[str, Any]:
     former, so two hosts' results on these paths agree even where their ``libm_fingerprint`` differs),
     ``not_covered`` and ``detmath_self_check`` (a hash of :mod:`femdem_protocol.detmath` on fixed
     inputs: equal on every host where the deterministic functions are what they claim)."""
-    from femdem_protocol import detmath
-
     model, flags = _cpu()
     libc = " ".join(x for x in platform.libc_ver() if x) or None
     try:
@@ -165,12 +165,6 @@ def new_run_dir(name: str, base: Path = Path("out")) -> Path:
     raise RuntimeError(f"cannot create a new run folder under {base}")
 
 
-def write_json_atomic(path: Path, obj: Any) -> None:
-    """Write ``obj`` as JSON to ``path`` via a temporary file and an atomic rename
-    (:func:`write_bytes_atomic`; encoded first, so a value JSON cannot hold writes nothing)."""
-    write_bytes_atomic(path, json.dumps(obj, indent=1, default=json_default, allow_nan=False).encode("utf-8"))
-
-
 def write_study_json(path: Path, doc: dict[str, Any], default=json_default) -> Path:
     """Write a study's or benchmark's results ``doc`` to ``path`` atomically, adding ``versions``
     (:func:`software_versions`, with the floating-point environment) unless it holds them.  NaN is
@@ -181,17 +175,6 @@ def write_study_json(path: Path, doc: dict[str, Any], default=json_default) -> P
     path = Path(path)
     write_bytes_atomic(path, json.dumps(doc, indent=1, default=default).encode("utf-8"))
     return path
-
-
-def write_bytes_atomic(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file (fsync-ed) and an atomic rename."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
 
 
 class RunRecord:

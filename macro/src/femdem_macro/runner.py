@@ -1,43 +1,65 @@
-"""Run a scene end to end: the orchestration around the FE driver and the DEM engine.
+"""Run a scene end to end: the orchestration around the FE driver and the DEM scene runners.
 
 ``execute`` is the one entry point used by ``femdem run`` (embedded), the REST API's run manager
-and the studies. It records the run (manifest with inputs, seed, versions), runs a pure-DEM or a
-two-scale scene, writes ``results.json`` (curves, per-step records, mesh), ParaView files and
-figures into the run folder, and reports progress through ``on_event``.
-
-Curve conventions (``results.json``): compression positive, as in soil mechanics —
-``axial_strain`` = −(F̄_yy − 1), ``volumetric_strain`` = 1 − det F̄ (contraction positive),
-``deviatoric_stress`` = σ1 − σ3 (principal values of the average Cauchy stress), ``mean_stress``
-= −tr σ / 2, all in SI (Pa).
+and the studies. It records the run (manifest with inputs, seed, versions), runs a two-scale scene
+itself or hands a pure-DEM scene to the scene runner registered for its ``loading.type`` under
+the entry-point group ``femdem.scene_runners`` (:mod:`femdem_protocol.runs`; femdem_rve registers
+them, this package never imports it), writes ``results.json`` (curves, per-step records, mesh),
+ParaView files and figures into the run folder, and reports progress through ``on_event``.
+Curve conventions: :mod:`femdem_protocol.stress_measures`.
 """
 
 from __future__ import annotations
 
+import json
 import threading
 import time
+from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any, Callable
 
-import numpy as np
-
+from femdem_protocol.run_files import write_json_atomic
+from femdem_protocol.runs import SCENE_RUNNERS, RunCancelled, SceneRunner, scene_runner_name
 from femdem_protocol.scene import Scene, scene_hash, scene_to_dict
 
-from .run_record import RunRecord, write_json_atomic
+from .plots import plot_results
+from .run_record import RunRecord
 
-__all__ = ["execute", "RunCancelled", "stress_measures"]
+__all__ = ["execute", "scene_runner", "MissingSceneRunner", "RunCancelled"]
 
 Event = dict[str, Any]
 
+#: The distribution that registers the pure-DEM scene runners (named in the error when none is found).
+DEM_RUNNERS_PACKAGE = "femdem-rve"
 
-class RunCancelled(Exception):
-    """Raised inside a run when its cancel event is set; the run stops after the current step."""
+
+class MissingSceneRunner(LookupError):
+    """No scene runner is installed for a pure-DEM scene's ``loading.type``."""
 
 
-def stress_measures(sigma: np.ndarray) -> tuple[float, float]:
-    """(σ1 − σ3, p) of a 2×2 Cauchy stress (tension positive in, compression positive out) [Pa]."""
-    s = 0.5 * (sigma + sigma.T)
-    ev = np.linalg.eigvalsh(s)
-    return float(ev[1] - ev[0]), float(-0.5 * (ev[0] + ev[1]))
+def scene_runner(scene: Scene) -> SceneRunner:
+    """The runner registered under ``femdem.scene_runners`` for the pure-DEM ``scene``.
+
+    Raises
+    ------
+    MissingSceneRunner
+        If no installed package registers one (naming the package to install).
+    """
+    name = scene_runner_name(scene)
+    found = entry_points(group=SCENE_RUNNERS, name=name)
+    if not found:
+        raise MissingSceneRunner(
+            f"no scene runner for kind = 'dem' scenes with loading.type = '{name}': install the package "
+            f"{DEM_RUNNERS_PACKAGE} (pip install femdem-rve, or -e ./rve-worker in a checkout), which "
+            f"registers it under the entry-point group '{SCENE_RUNNERS}'")
+    return next(iter(found)).load()
+
+
+def _standard_figures(summary: dict[str, Any], out_dir: Path) -> None:
+    """Add the standard figures of the run's ``results.json`` (:func:`femdem_macro.plots.plot_results`)
+    to a pure-DEM runner's ``summary`` that drew none of its own."""
+    results = json.loads((out_dir / "results.json").read_text(encoding="utf-8"))
+    summary["figures"] = [str(p) for p in plot_results(results, out_dir / "figures")]
 
 
 def _emit(on_event: Callable[[Event], None] | None, event: Event) -> None:
@@ -96,9 +118,9 @@ def execute(scene: Scene, out_dir: Path, *, on_event: Callable[[Event], None] | 
     _emit(on_event, {"type": "state", "state": "running"})
     try:
         if scene.kind == "dem":
-            from .run_dem import run_dem_scene
-
-            summary = run_dem_scene(scene, out_dir, on_event=on_event, cancel=cancel, base_dir=base_dir)
+            summary = scene_runner(scene)(scene, out_dir, on_event=on_event, cancel=cancel, base_dir=base_dir)
+            if scene.output.figures and "figures" not in summary:
+                _standard_figures(summary, out_dir)
         else:
             from .run_two_scale import run_two_scale_scene
 

@@ -4,7 +4,7 @@ Modules: params (DemParams), cell (h, F, loading path), sieve (grading), packing
 (prepare_rve), neighbours (O(N) Verlet list), contact_law (force kernel), integrate
 (numba step loop), engine (buffers, effect dispatch), stress (Love-Weber, P), tangent
 (contact-network dP/dF), snapshot (binary format), job (run_increment, run_job), mixed
-(servo biaxial), from_scene (scene mapping), packing_io (CSV packings), bench (speed
+(servo biaxial), from_scene (scene mapping), runs (pure-DEM scene runners), bench (speed
 benchmark).
 
 Public entry points: :class:`femdem_rve.params.DemParams`,

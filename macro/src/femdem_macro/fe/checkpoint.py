@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from femdem_protocol.run_files import write_bytes_atomic
+
 from ..materials.base import MaterialState
 
 __all__ = ["Checkpoint"]
@@ -34,8 +36,6 @@ class Checkpoint:
 
     def save(self, path: Path) -> None:
         """Write atomically (temporary file, fsync, rename)."""
-        from ..run_record import write_bytes_atomic
-
         write_bytes_atomic(Path(path), self.to_bytes())
 
     def to_bytes(self) -> bytes:

@@ -7,11 +7,12 @@ tensors; the out-of-plane component of F is 1 and of σ, P is written 0 (the mac
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import meshio
 import numpy as np
+
+from femdem_protocol.paraview import write_vtu_atomic
 
 __all__ = ["write_macro_vtu", "write_gauss_vtu", "tensor9"]
 
@@ -26,14 +27,6 @@ def tensor9(t: np.ndarray, out_of_plane: float = 0.0) -> np.ndarray:
     out[:, :2, :2] = t
     out[:, 2, 2] = out_of_plane
     return out.reshape(n, 9)
-
-
-def _write(mesh: meshio.Mesh, path: Path) -> Path:
-    path = Path(path)
-    tmp = path.with_name(f".{path.stem}.tmp.vtu")
-    meshio.write(tmp, mesh, file_format="vtu", binary=True)
-    os.replace(tmp, path)
-    return path
 
 
 def _point_fields(fields: dict[str, np.ndarray], n: int) -> dict[str, np.ndarray]:
@@ -70,7 +63,7 @@ def write_macro_vtu(path: Path, nodes: np.ndarray, cells: np.ndarray, displaceme
         avg = a.reshape(e, points_per_cell, *a.shape[1:]).mean(axis=1)
         cell_data[name] = [avg]
     mesh = meshio.Mesh(pts, [(_CELL_TYPE[k], cells)], point_data={"displacement": disp}, cell_data=cell_data)
-    return _write(mesh, path)
+    return write_vtu_atomic(mesh, path)
 
 
 def write_gauss_vtu(path: Path, points: np.ndarray, fields: dict[str, np.ndarray]) -> Path:
@@ -79,4 +72,4 @@ def write_gauss_vtu(path: Path, points: np.ndarray, fields: dict[str, np.ndarray
     g = len(points)
     pts = np.column_stack([points, np.zeros(g)])
     mesh = meshio.Mesh(pts, [("vertex", np.arange(g).reshape(-1, 1))], point_data=_point_fields(fields, g))
-    return _write(mesh, path)
+    return write_vtu_atomic(mesh, path)

@@ -1,13 +1,19 @@
-"""ParaView ``.pvd`` collection files: an index of VTU files against time, rewritten atomically."""
+"""ParaView output shared by the macro and the DEM runs: ``.pvd`` collection files (an index of VTU
+files against time, rewritten atomically) and the atomic write of one VTU file.
+
+This module does not import meshio: :func:`write_vtu_atomic` takes a ``meshio.Mesh`` built by the
+caller (the macro and DEM VTU writers) and calls its ``write`` method.
+"""
 
 from __future__ import annotations
 
 import os
 import re
 from pathlib import Path
+from typing import Any
 from xml.sax.saxutils import quoteattr
 
-__all__ = ["PvdSeries"]
+__all__ = ["PvdSeries", "write_vtu_atomic"]
 
 
 class PvdSeries:
@@ -40,3 +46,13 @@ class PvdSeries:
         tmp = self.path.with_name(f".{self.path.name}.tmp")
         tmp.write_text("\n".join(lines), encoding="utf-8")
         os.replace(tmp, self.path)
+
+
+def write_vtu_atomic(mesh: Any, path: Path) -> Path:
+    """Write ``mesh`` (a ``meshio.Mesh``) as binary VTU to ``path`` via a temporary file in the same
+    folder and an atomic rename; returns ``path``."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.stem}.tmp.vtu")
+    mesh.write(tmp, file_format="vtu", binary=True)
+    os.replace(tmp, path)
+    return path

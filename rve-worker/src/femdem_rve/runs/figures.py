@@ -1,14 +1,18 @@
-"""Figures of the concrete specimen tests: stress-strain curves and broken-bond fracture maps."""
+"""Figures of a specimen run (``femdem run`` of a uniaxial-platen scene): stress-strain curves and
+broken-bond fracture maps.  The concrete studies (femdem_studies.concrete.plots) reuse them."""
 from __future__ import annotations
 
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_curves", "plot_fracture", "plot_strength_velocity", "plot_softening"]
+__all__ = ["plot_curves", "plot_fracture", "pyplot", "save_figure"]
 
 
-def _plt():
+def pyplot():
+    """matplotlib.pyplot on the Agg backend (files only, no display)."""
+    # imported here, on the first figure: matplotlib is an optional dependency of femdem_rve (the
+    # ``runs`` extra), which its worker never needs
     import matplotlib
 
     matplotlib.use("Agg")
@@ -25,7 +29,7 @@ def save_figure(fig, path: Path, title: str | None = None) -> Path:
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=130)
-    _plt().close(fig)
+    pyplot().close(fig)
     return path
 
 
@@ -33,7 +37,7 @@ def plot_curves(curves: list[tuple[str, np.ndarray, np.ndarray]], path: Path, ti
                 tension: bool = False) -> Path:
     """Stress-strain diagram; ``curves`` = [(label, strain (R,) [-], stress (R,) [Pa])];
     tension curves are drawn with flipped signs (tension positive)."""
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(5.5, 4))
     s = -1.0 if tension else 1.0
     for label, e, sig in curves:
@@ -53,7 +57,7 @@ def plot_fracture(x: np.ndarray, radius: np.ndarray, bonds: np.ndarray, broken: 
 
     x : (n, 2) [m]; radius : (n,) [m]; bonds : (nb, 2); broken : (nb,) bool; poly : (k, 2).
     """
-    plt = _plt()
+    plt = pyplot()
     from matplotlib.collections import EllipseCollection, LineCollection
 
     fig, ax = plt.subplots(figsize=(4.5, 4.5 * np.ptp(poly[:, 1]) / np.ptp(poly[:, 0]) + 0.5))
@@ -75,49 +79,3 @@ def plot_fracture(x: np.ndarray, radius: np.ndarray, bonds: np.ndarray, broken: 
     ax.set_ylabel("y [mm]")
     ax.set_title(title, fontsize=9)
     return save_figure(fig, path)
-
-
-def plot_strength_velocity(rows: dict[str, list[tuple[float, float]]], path: Path) -> Path:
-    """Peak stress against platen velocity (paper Fig. 7), one marker line per mode.
-
-    ``rows`` = {mode: [(velocity [m/s], peak stress [Pa]), ...]}; drawn in mm/s and MPa on a
-    logarithmic velocity axis, each mode normalised by its slowest run on a second panel."""
-    plt = _plt()
-    fig, (ax, axr) = plt.subplots(1, 2, figsize=(9, 3.8))
-    for mode, pts in rows.items():
-        pts = sorted(pts)
-        v = np.array([p[0] for p in pts]) * 1e3
-        s = np.array([p[1] for p in pts]) / 1e6
-        ax.semilogx(v, s, "o-", label=mode)
-        axr.semilogx(v, s / s[0], "o-", label=mode)
-    ax.set_xlabel("platen velocity [mm/s]")
-    ax.set_ylabel("strength [MPa]")
-    ax.set_title("strength against velocity")
-    axr.set_xlabel("platen velocity [mm/s]")
-    axr.set_ylabel("strength / strength at the slowest velocity [-]")
-    axr.set_title("relative to the slowest run")
-    for a in (ax, axr):
-        a.grid(alpha=0.3, which="both")
-        a.legend(fontsize=8)
-    return save_figure(fig, path)
-
-
-def plot_softening(curves: dict[str, list[tuple[str, np.ndarray, np.ndarray]]], path: Path, title: str) -> Path:
-    """Two panels, compression and tension: ``curves[mode]`` = [(label, strain (R,) [-], stress (R,) [Pa])]
-    (tension drawn positive), dotted lines at 0.9 and 0.3 of the first curve's peak."""
-    plt = _plt()
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-    for ax, mode in zip(axes, ("compression", "tension")):
-        s = -1.0 if mode == "tension" else 1.0
-        for label, e, sig in curves.get(mode, []):
-            ax.plot(s * np.asarray(e) * 1e3, s * np.asarray(sig) / 1e6, label=label, lw=1.2)
-        if curves.get(mode):
-            pk = float(np.max(np.abs(curves[mode][0][2]))) / 1e6
-            for q in (0.9, 0.3):
-                ax.axhline(q * pk, color="0.6", lw=0.6, ls=":")
-        ax.set_xlabel(("tensile" if s < 0 else "compressive") + " strain [‰]")
-        ax.set_ylabel(("tensile" if s < 0 else "compressive") + " stress [MPa]")
-        ax.set_title(mode)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
-    return save_figure(fig, path, title)

@@ -1,8 +1,10 @@
 """A bounded-specimen DEM scene (``loading.type = "uniaxial-platen"``, paper §4).
 
-``run_specimen_scene`` prepares the specimen, drives the platen and writes ``results.json``
+``run_specimen_scene`` (the scene runner registered for ``uniaxial-platen`` under
+``femdem.scene_runners``) prepares the specimen, drives the platen and writes ``results.json``
 (curve: platen stress [Pa] against platen strain [-], compression positive), figures
-(stress-strain, broken bonds) and VTK of discs and contacts (bonds, with their state).
+(stress-strain, broken bonds: :mod:`femdem_rve.runs.figures`) and VTK of discs and contacts
+(bonds, with their state).
 
 A specimen is always driven in physical time at the platen velocity (no relaxation between
 increments, ``physics.dynamic``'s meaning); quasi-static behaviour is obtained by a slow enough
@@ -21,20 +23,23 @@ from typing import Any, Callable
 
 import numpy as np
 
+from femdem_protocol.paraview import PvdSeries
+from femdem_protocol.run_files import write_json_atomic
+from femdem_protocol.runs import RunCancelled
 from femdem_protocol.scene import DemScene
 
-from .output import PvdSeries, write_contacts_vtu, write_discs_vtu
-from .run_record import write_json_atomic
+from ..from_scene import params_from_scene, sieve_from_scene
+from ..specimen import (broken_bond_orientation, broken_by, dog_bone_polygon, failure_step, prepare_specimen,
+                        run_uniaxial, square_polygon)
+from ..specimen.geometry import width_at
+from .figures import plot_curves, plot_fracture
+from .vtk import write_specimen_vtk
 
-__all__ = ["specimen_from_scene", "run_specimen_scene", "curve_summary", "write_specimen_vtk"]
+__all__ = ["specimen_from_scene", "run_specimen_scene", "curve_summary"]
 
 
 def specimen_from_scene(scene: DemScene, seed_offset: int = 0):
     """Prepared :class:`femdem_rve.specimen.Specimen` of a uniaxial-platen scene."""
-    from femdem_rve.from_scene import sieve_from_scene
-    from femdem_rve.specimen import dog_bone_polygon, prepare_specimen, square_polygon
-    from femdem_rve.specimen.geometry import width_at
-
     sp = scene.loading.specimen
     if sp.shape == "square":
         poly, w = square_polygon(sp.side), sp.side
@@ -61,23 +66,9 @@ def curve_summary(strain: np.ndarray, stress: np.ndarray, kinetic: np.ndarray, t
             "kinetic_max": float(np.max(kinetic)) if len(kinetic) else 0.0}
 
 
-def write_specimen_vtk(folder: Path, tag: str, x, radius, v, bonds, alive, bond_fn) -> tuple[Path, Path]:
-    """Discs and bonds (``bonded`` = intact) as ``discs-TAG.vtu`` and ``contacts-TAG.vtu``."""
-    folder.mkdir(parents=True, exist_ok=True)
-    d = write_discs_vtu(folder / f"discs-{tag}.vtu", x, radius, v)
-    branch = x[bonds[:, 1]] - x[bonds[:, 0]]
-    c = write_contacts_vtu(folder / f"contacts-{tag}.vtu", x, bonds, branch, bond_fn, alive)
-    return d, c
-
-
 def run_specimen_scene(scene: DemScene, out_dir: Path, *, on_event: Callable | None = None,
                        cancel: threading.Event | None = None, base_dir: Path | None = None) -> dict[str, Any]:
     """Run a uniaxial-platen scene; returns the summary (also written in ``results.json``)."""
-    from femdem_rve.from_scene import params_from_scene
-    from femdem_rve.specimen import broken_bond_orientation, broken_by, failure_step, run_uniaxial
-
-    from .concrete_plots import plot_curves, plot_fracture
-
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     ld = scene.loading
@@ -91,8 +82,6 @@ def run_specimen_scene(scene: DemScene, out_dir: Path, *, on_event: Callable | N
         if on_event:
             on_event({"type": "progress", "fraction": float(frac), "stress": float(s)})
         if cancel is not None and cancel.is_set():
-            from .runner import RunCancelled
-
             raise RunCancelled("cancelled")
 
     res = run_uniaxial(spec, params, mode=ld.mode, velocity=ld.velocity, final_strain=ld.final_strain,

@@ -2,6 +2,9 @@
 
 A contact across a periodic boundary is drawn from disc i to the periodic image of disc j, which
 is added as an extra point, so that force chains look continuous at the cell boundary.
+:func:`write_rve_vtk` writes a periodic cell's state (also from its snapshot bytes,
+:func:`write_rve_snapshot_vtk`, for a two-scale run's chosen Gauss points),
+:func:`write_specimen_vtk` a bounded specimen's discs and bonds.
 """
 
 from __future__ import annotations
@@ -11,9 +14,12 @@ from pathlib import Path
 import meshio
 import numpy as np
 
-from .vtk_macro import _write
+from femdem_protocol.paraview import write_vtu_atomic
 
-__all__ = ["write_discs_vtu", "write_contacts_vtu"]
+from ..snapshot import decode
+from ..state import RveState
+
+__all__ = ["write_discs_vtu", "write_contacts_vtu", "write_rve_vtk", "write_rve_snapshot_vtk", "write_specimen_vtk"]
 
 
 def _xyz(x: np.ndarray) -> np.ndarray:
@@ -36,7 +42,7 @@ def write_discs_vtu(path: Path, x: np.ndarray, r: np.ndarray, v: np.ndarray | No
     if omega is not None:
         data["angular_velocity"] = np.asarray(omega, dtype=float)
     mesh = meshio.Mesh(_xyz(x), [("vertex", np.arange(n).reshape(-1, 1))], point_data=data)
-    return _write(mesh, path)
+    return write_vtu_atomic(mesh, path)
 
 
 def write_contacts_vtu(path: Path, x: np.ndarray, pairs: np.ndarray, branch: np.ndarray,
@@ -64,4 +70,37 @@ def write_contacts_vtu(path: Path, x: np.ndarray, pairs: np.ndarray, branch: np.
     if fs is not None:
         cell_data["tangential_force"] = [np.asarray(fs, dtype=float)]
     mesh = meshio.Mesh(pts, [("line", lines)] if m else [("line", np.zeros((0, 2), dtype=np.int64))], cell_data=cell_data)
-    return _write(mesh, path)
+    return write_vtu_atomic(mesh, path)
+
+
+def write_rve_vtk(state: RveState, folder: Path, tag: str) -> tuple[Path, Path]:
+    """Discs and contact network of an RVE state as two VTU files ``discs-TAG.vtu``, ``contacts-TAG.vtu``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    x = (state.h @ state.s.T).T
+    v = state.u
+    discs = write_discs_vtu(folder / f"discs-{tag}.vtu", x, state.radius, v, state.theta, state.omega)
+    pi, pj = np.asarray(state.pi), np.asarray(state.pj)
+    d = state.s[pj] + np.asarray(state.img, dtype=float) - state.s[pi]
+    branch = (state.h @ d.T).T
+    bonded = None if state.bonded is None else np.asarray(state.bonded).astype(bool)
+    contacts = write_contacts_vtu(folder / f"contacts-{tag}.vtu", x, np.column_stack([pi, pj]), branch,
+                                  np.asarray(state.fn), bonded, np.asarray(state.fs))
+    return discs, contacts
+
+
+def write_rve_snapshot_vtk(blob: bytes, folder: Path, tag: str) -> tuple[Path, Path]:
+    """:func:`write_rve_vtk` of the RVE state encoded in ``blob`` (:func:`femdem_rve.snapshot.encode`)."""
+    return write_rve_vtk(decode(blob), folder, tag)
+
+
+def write_specimen_vtk(folder: Path, tag: str, x, radius, v, bonds, alive, bond_fn) -> tuple[Path, Path]:
+    """Discs and bonds (``bonded`` = intact) as ``discs-TAG.vtu`` and ``contacts-TAG.vtu``.
+
+    x (n, 2) [m], radius (n,) [m], v (n, 2) [m/s] or None, bonds (nb, 2) disc indices,
+    alive (nb,) bool, bond_fn (nb,) normal force of each bond [N/m].
+    """
+    folder.mkdir(parents=True, exist_ok=True)
+    d = write_discs_vtu(folder / f"discs-{tag}.vtu", x, radius, v)
+    branch = x[bonds[:, 1]] - x[bonds[:, 0]]
+    c = write_contacts_vtu(folder / f"contacts-{tag}.vtu", x, bonds, branch, bond_fn, alive)
+    return d, c

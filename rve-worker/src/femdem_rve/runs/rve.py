@@ -1,4 +1,13 @@
-"""A pure-DEM scene: one RVE driven along a loading path (the paper's "pure DEM" element test)."""
+"""A pure-DEM scene on a periodic cell: one RVE driven along a loading path (the paper's "pure DEM"
+element test), ``loading.type = "biaxial"`` (servo on the lateral stress) or ``"strain-path"``
+(prescribed cell deformation gradients).
+
+:func:`run_rve_scene` is the scene runner (:class:`femdem_protocol.runs.SceneRunner`) registered
+for both loading types under ``femdem.scene_runners``. It writes ``rve-initial.snapshot``,
+``results.json`` (curve, summary; for a strain path also F, P and convergence per increment) and,
+with ``output.vtk``, the discs and contacts as VTU series; the standard figures of
+``results.json`` are drawn by the caller.
+"""
 
 from __future__ import annotations
 
@@ -11,32 +20,24 @@ from typing import Any, Callable
 import numpy as np
 
 from femdem_protocol import detmath
+from femdem_protocol.paraview import PvdSeries
+from femdem_protocol.run_files import write_json_atomic
+from femdem_protocol.runs import RunCancelled
 from femdem_protocol.scene import DemScene
 from femdem_protocol.scene.loading import BiaxialLoading
+from femdem_protocol.stress_measures import stress_measures
 
-from .output import PvdSeries, write_contacts_vtu, write_discs_vtu
-from .run_record import write_json_atomic
-from .runner import RunCancelled, stress_measures
+from ..engine import time_step
+from ..from_scene import params_from_scene, prepare_from_scene
+from ..job import run_increment
+from ..mixed import run_mixed
+from ..snapshot import encode
+from .vtk import write_rve_vtk
 
-__all__ = ["run_dem_scene", "write_rve_vtk", "biaxial_curve", "SERVO_STRAIN_PER_STEP"]
+__all__ = ["run_rve_scene", "biaxial_curve", "SERVO_STRAIN_PER_STEP"]
 
 #: Largest lateral strain per DEM step of the biaxial servo [-].
 SERVO_STRAIN_PER_STEP = 2.0e-6
-
-
-def write_rve_vtk(state, folder: Path, tag: str) -> tuple[Path, Path]:
-    """Discs and contact network of an RVE state as two VTU files ``discs-TAG.vtu``, ``contacts-TAG.vtu``."""
-    folder.mkdir(parents=True, exist_ok=True)
-    x = (state.h @ state.s.T).T
-    v = state.u
-    discs = write_discs_vtu(folder / f"discs-{tag}.vtu", x, state.radius, v, state.theta, state.omega)
-    pi, pj = np.asarray(state.pi), np.asarray(state.pj)
-    d = state.s[pj] + np.asarray(state.img, dtype=float) - state.s[pi]
-    branch = (state.h @ d.T).T
-    bonded = None if state.bonded is None else np.asarray(state.bonded).astype(bool)
-    contacts = write_contacts_vtu(folder / f"contacts-{tag}.vtu", x, np.column_stack([pi, pj]), branch,
-                                  np.asarray(state.fn), bonded, np.asarray(state.fs))
-    return discs, contacts
 
 
 def biaxial_curve(rec: dict[str, np.ndarray]) -> dict[str, list[float]]:
@@ -57,9 +58,6 @@ def biaxial_curve(rec: dict[str, np.ndarray]) -> dict[str, list[float]]:
 
 def _biaxial(scene: DemScene, loading: BiaxialLoading, state, params, out_dir: Path, on_event, cancel,
              vtk_series) -> dict[str, Any]:
-    from femdem_rve.engine import time_step
-    from femdem_rve.mixed import run_mixed
-
     sigma0 = loading.lateral_stress or scene.material.preparation.p0
     dt = time_step(state, params)
     rate = -loading.strain_per_step / dt
@@ -118,8 +116,6 @@ def _biaxial(scene: DemScene, loading: BiaxialLoading, state, params, out_dir: P
 
 
 def _strain_path(scene: DemScene, state, params, out_dir: Path, on_event, cancel, vtk_series) -> dict[str, Any]:
-    from femdem_rve.job import run_increment
-
     curve: dict[str, list] = {k: [] for k in ("axial_strain", "volumetric_strain", "deviatoric_stress",
                                                "mean_stress", "stress_ratio")}
     F_hist, P_hist, conv = [], [], []
@@ -161,18 +157,10 @@ def _strain_path(scene: DemScene, state, params, out_dir: Path, on_event, cancel
     return {"curve": curve, "F": F_hist, "P": P_hist, "converged": conv, "dem_steps": int(state.step)}
 
 
-def run_dem_scene(scene: DemScene, out_dir: Path, *, on_event: Callable | None, cancel: threading.Event,
+def run_rve_scene(scene: DemScene, out_dir: Path, *, on_event: Callable | None, cancel: threading.Event,
                   base_dir: Path) -> dict[str, Any]:
-    """Prepare the RVE and drive it along the scene's loading path; returns the summary."""
-    from femdem_protocol.scene.loading import UniaxialPlatenLoading
-
-    if isinstance(scene.loading, UniaxialPlatenLoading):  # a bounded specimen, not an RVE
-        from .run_specimen import run_specimen_scene
-
-        return run_specimen_scene(scene, out_dir, on_event=on_event, cancel=cancel, base_dir=base_dir)
-    from femdem_rve.from_scene import params_from_scene, prepare_from_scene
-    from femdem_rve.snapshot import encode
-
+    """Prepare the RVE and drive it along the scene's loading path (biaxial or strain path);
+    returns the summary (also in ``results.json``)."""
     params = params_from_scene(scene)
     if on_event:
         on_event({"type": "log", "message": f"preparing the RVE ({scene.material.n_grains} grains)"})
@@ -197,10 +185,6 @@ def run_dem_scene(scene: DemScene, out_dir: Path, *, on_event: Callable | None, 
     doc = {"format": "femdem-results/1", "kind": "dem", "name": scene.name, "curve": out["curve"],
            "steps": [], "summary": summary, **{k: out[k] for k in ("F", "P", "converged") if k in out}}
     write_json_atomic(out_dir / "results.json", doc)
-    if scene.output.figures:
-        from .plots import plot_results
-
-        summary["figures"] = [str(p) for p in plot_results(doc, out_dir / "figures")]
     if series is not None:
         summary["paraview"] = [str(series[0].path), str(series[1].path)]
     return summary
