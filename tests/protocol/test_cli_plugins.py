@@ -74,6 +74,13 @@ def test_a_known_command_whose_package_is_missing_exits_2_naming_it(fake_plugins
         assert f"needs the '{package}' package, which is not installed (pip install {folder})" in text, text
 
 
+def test_a_mistyped_command_suggests_plug_ins_too(fake_plugins) -> None:
+    done = invoke("shuot", "hi")
+    assert done.exit_code == 2
+    assert "Did you mean 'shout'?" in done.output
+    assert "femdem_fake_plugin" not in sys.modules  # suggesting loads nothing
+
+
 def test_an_import_error_inside_a_plugin_is_not_hidden(fake_plugins) -> None:
     done = invoke("broken")
     assert isinstance(done.exception, ModuleNotFoundError)

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import sys
+from difflib import get_close_matches
 from importlib.metadata import EntryPoint, entry_points
 from pathlib import Path
 from typing import Annotated, Any, Optional
@@ -136,6 +137,14 @@ class PluginGroup(TyperGroup):
             return None
         self.commands[cmd_name] = command
         return command
+
+    def resolve_command(self, ctx: Any, args: list[str]) -> Any:
+        """As typer's, with the plug-ins' names among the suggestions for a mistyped command."""
+        if args and not args[0].startswith("-") and self.get_command(ctx, args[0]) is None:
+            matches = get_close_matches(args[0], self.list_commands(ctx))
+            if matches:
+                ctx.fail(f"No such command {args[0]!r}. Did you mean {', '.join(repr(m) for m in matches)}?")
+        return super().resolve_command(ctx, args)
 
 
 app = typer.Typer(cls=PluginGroup, add_completion=False, no_args_is_help=True,

@@ -2,4 +2,4 @@
 from .loop import main
 
 if __name__ == "__main__":
-    main()
+    main(prog="python -m femdem_protocol.broker")
