@@ -52,11 +52,6 @@ err = Console(stderr=True)
 out = Console()
 
 
-def _registered() -> dict[str, EntryPoint]:
-    """The installed ``femdem.commands`` entry points by command name."""
-    return {ep.name: ep for ep in entry_points(group=COMMANDS_GROUP)}
-
-
 def _as_command(name: str, obj: Any) -> Any:
     """The click command of an entry point's object: a ``typer.Typer`` becomes a group, a function
     a command, both named ``name`` (what ``app.add_typer`` / ``app.command`` would make)."""
@@ -119,16 +114,24 @@ class PluginGroup(TyperGroup):
     """The ``femdem`` group: its own commands, then the ``femdem.commands`` plug-ins (loaded on first
     use) and stand-ins for the known plug-ins that are not installed."""
 
+    _plugins: dict[str, EntryPoint] | None = None
+
+    def _registered(self) -> dict[str, EntryPoint]:
+        """The installed ``femdem.commands`` entry points by command name (read once per invocation)."""
+        if self._plugins is None:
+            self._plugins = {ep.name: ep for ep in entry_points(group=COMMANDS_GROUP)}
+        return self._plugins
+
     def list_commands(self, ctx: Any) -> list[str]:
         own = super().list_commands(ctx)
-        others = (set(_registered()) | set(PLUGIN_PROVIDERS)) - set(own)
+        others = (set(self._registered()) | set(PLUGIN_PROVIDERS)) - set(own)
         return [*own, *sorted(others)]
 
     def get_command(self, ctx: Any, cmd_name: str) -> Any:
         command = super().get_command(ctx, cmd_name)
         if command is not None:
             return command
-        ep = _registered().get(cmd_name)
+        ep = self._registered().get(cmd_name)
         if ep is not None:
             command = _load_plugin(ep)
         elif cmd_name in PLUGIN_PROVIDERS:

@@ -14,8 +14,6 @@ from rich.console import Console
 
 from femdem_protocol.curve import CurveKeyError
 
-from .worker import main as worker_main
-
 __all__ = ["worker"]
 
 err = Console(stderr=True)
@@ -33,6 +31,10 @@ def worker(
     insecure: Annotated[bool, typer.Option("--insecure", help="Connect without CURVE (only to a broker started with --insecure).")] = False,
 ) -> None:
     """Run one stateless DEM worker that serves RVE jobs from a broker (until SIGTERM)."""
+    # imported when the worker runs: it loads numba and the DEM engine, which `femdem --help`
+    # (that lists this command) need not
+    from femdem_rve.worker import main as worker_main
+
     try:
         code = worker_main(broker=broker, store=store, threads=threads, name=name, health_file=health_file or None,
                            keys=keys, key_name=key_name, insecure=insecure)
