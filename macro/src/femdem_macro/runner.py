@@ -24,6 +24,7 @@ from femdem_protocol.scene import Scene, scene_hash, scene_to_dict
 
 from .plots import plot_results
 from .run_record import RunRecord
+from .run_two_scale import run_two_scale_scene
 
 __all__ = ["execute", "scene_runner", "MissingSceneRunner", "RunCancelled"]
 
@@ -122,8 +123,6 @@ def execute(scene: Scene, out_dir: Path, *, on_event: Callable[[Event], None] | 
             if scene.output.figures and "figures" not in summary:
                 _standard_figures(summary, out_dir)
         else:
-            from .run_two_scale import run_two_scale_scene
-
             summary = run_two_scale_scene(scene, out_dir, on_event=on_event, cancel=cancel, resume=resume,
                                           workers=workers, store_url=store_url, broker_url=broker_url,
                                           base_dir=base_dir)
