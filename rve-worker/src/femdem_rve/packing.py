@@ -142,7 +142,7 @@ def prepare_rve(n_grains: int, d_min: float, d_max: float, sieve, solid_fraction
     friction_deg : friction angle during compaction [deg] (None: ``params.friction_deg``);
         0 gives the densest packing.
     initial : optional ``(h, s, radius)`` start packing (e.g. from
-        :func:`femdem_rve.packing_io.read_packing_csv`) instead of the random placement;
+        :func:`femdem_protocol.packing_csv.read_packing_csv`) instead of the random placement;
         then n_grains, d_min, d_max, sieve, solid_fraction_initial and seed are unused.
     tol_p : tolerance on every stress component, relative to p0 (shear held at 0);
         compaction_strain_per_step :
