@@ -58,7 +58,7 @@ def plot_fracture(x: np.ndarray, radius: np.ndarray, bonds: np.ndarray, broken: 
     x : (n, 2) [m]; radius : (n,) [m]; bonds : (nb, 2); broken : (nb,) bool; poly : (k, 2).
     """
     plt = pyplot()
-    from matplotlib.collections import EllipseCollection, LineCollection
+    from matplotlib.collections import EllipseCollection, LineCollection  # optional, as in pyplot()
 
     fig, ax = plt.subplots(figsize=(4.5, 4.5 * np.ptp(poly[:, 1]) / np.ptp(poly[:, 0]) + 0.5))
     ax.add_collection(EllipseCollection(2e3 * radius, 2e3 * radius, 0, units="xy", offsets=x * 1e3,
