@@ -67,7 +67,7 @@ class DemEngine:
     def write_vtk(self, snapshot: bytes, folder: Path, tag: str) -> tuple[Path, Path]:
         """Discs and contacts of ``snapshot`` as ``folder/discs-{tag}.vtu``, ``folder/contacts-{tag}.vtu``."""
         # imported here: the VTU writers need meshio, the optional `runs` extra that a worker lacks
-        from .runs.rve import write_rve_vtk
+        from .runs.vtk import write_rve_vtk
 
         return write_rve_vtk(decode(snapshot), Path(folder), tag)
 

@@ -2,9 +2,8 @@
 
 A contact across a periodic boundary is drawn from disc i to the periodic image of disc j, which
 is added as an extra point, so that force chains look continuous at the cell boundary.
-:func:`write_rve_vtk` writes a periodic cell's state (also from its snapshot bytes,
-:func:`write_rve_snapshot_vtk`, for a two-scale run's chosen Gauss points),
-:func:`write_specimen_vtk` a bounded specimen's discs and bonds.
+:func:`write_rve_vtk` writes a periodic cell's state (also a two-scale run's chosen Gauss points,
+through the RVE engine's ``write_vtk``), :func:`write_specimen_vtk` a bounded specimen's discs and bonds.
 """
 
 from __future__ import annotations
@@ -16,10 +15,9 @@ import numpy as np
 
 from femdem_protocol.paraview import write_vtu_atomic
 
-from ..snapshot import decode
 from ..state import RveState
 
-__all__ = ["write_discs_vtu", "write_contacts_vtu", "write_rve_vtk", "write_rve_snapshot_vtk", "write_specimen_vtk"]
+__all__ = ["write_discs_vtu", "write_contacts_vtu", "write_rve_vtk", "write_specimen_vtk"]
 
 
 def _xyz(x: np.ndarray) -> np.ndarray:
@@ -86,11 +84,6 @@ def write_rve_vtk(state: RveState, folder: Path, tag: str) -> tuple[Path, Path]:
     contacts = write_contacts_vtu(folder / f"contacts-{tag}.vtu", x, np.column_stack([pi, pj]), branch,
                                   np.asarray(state.fn), bonded, np.asarray(state.fs))
     return discs, contacts
-
-
-def write_rve_snapshot_vtk(blob: bytes, folder: Path, tag: str) -> tuple[Path, Path]:
-    """:func:`write_rve_vtk` of the RVE state encoded in ``blob`` (:func:`femdem_rve.snapshot.encode`)."""
-    return write_rve_vtk(decode(blob), folder, tag)
 
 
 def write_specimen_vtk(folder: Path, tag: str, x, radius, v, bonds, alive, bond_fn) -> tuple[Path, Path]:
