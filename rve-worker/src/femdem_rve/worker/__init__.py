@@ -12,10 +12,16 @@ import signal
 import threading
 from collections.abc import Sequence
 
+import femdem_rve
+from femdem_protocol import curve
+from femdem_protocol.store import open_store
+
 from .kinds import EXTRA_KINDS_ENV, JobContext, PRODUCTION_KINDS, load_kinds
+from .worker_state import WorkerConfig
 from .worker import Worker
 
-__all__ = ["main", "Worker", "JobContext", "PRODUCTION_KINDS", "EXTRA_KINDS_ENV", "load_kinds", "warm_up", "DEFAULT_HEALTH_FILE"]
+__all__ = ["main", "Worker", "WorkerConfig", "JobContext", "PRODUCTION_KINDS", "EXTRA_KINDS_ENV", "load_kinds",
+           "warm_up", "DEFAULT_HEALTH_FILE"]
 
 log = logging.getLogger(__name__)
 
@@ -26,8 +32,6 @@ DEFAULT_HEALTH_FILE = "/tmp/femdem-worker.alive"
 def warm_up() -> None:
     """Compile the DEM kernels before the worker announces itself (``femdem_rve.warmup()`` if the
     DEM package provides it; a no-op otherwise)."""
-    import femdem_rve
-
     fn = getattr(femdem_rve, "warmup", None)
     if callable(fn):
         log.info("warming up the DEM kernels")
@@ -40,9 +44,6 @@ def _warm_up_touching(health_file: str | None, every_s: float) -> None:
     if health_file is None:
         warm_up()
         return
-    import os
-    import threading
-
     done = threading.Event()
 
     def touch() -> None:
@@ -76,8 +77,6 @@ def _watch_parent(worker: Worker, parent_pid: int, period_s: float) -> None:
 
 def _keys(directory: str | None, name: str | None, insecure: bool):
     """This worker's CURVE keys (see :func:`main`)."""
-    from femdem_protocol import curve
-
     found = curve.resolve("client", directory=directory, insecure=insecure, name=name)
     if found is None and not (insecure or curve.is_insecure_env()):
         raise curve.CurveKeyError(
@@ -125,11 +124,13 @@ def main(broker: str, store: str | None, *, threads: int = 1, prefetch: int = 1,
     """
     if warmup:
         _warm_up_touching(health_file or None, heartbeat_s)
-    worker = Worker(broker, store, name=name, threads=threads, prefetch=prefetch,
-                    heartbeat_s=heartbeat_s, liveness=liveness, grace_s=grace_s,
-                    extra_kinds=extra_kinds, trial_ttl_s=trial_ttl_s, health_file=health_file or None,
-                    result_delay_s=result_delay_s, write_behind=write_behind)
-    worker.curve = _keys(keys, key_name, insecure)
+    opened = open_store(store) if isinstance(store, str) else store  # before the keys: a bad store is named first
+    config = WorkerConfig(broker, name=name, threads=threads, prefetch=prefetch,
+                          heartbeat_s=heartbeat_s, liveness=liveness, grace_s=grace_s,
+                          extra_kinds=tuple(extra_kinds), trial_ttl_s=trial_ttl_s,
+                          health_file=health_file or None, result_delay_s=result_delay_s,
+                          write_behind=write_behind, curve=_keys(keys, key_name, insecure))
+    worker = Worker(config, opened)
 
     def _stop(signum: int, _frame: object) -> None:
         log.info("signal %d: stopping after the running job", signum)

@@ -4,6 +4,8 @@ from __future__ import annotations
 import argparse
 import logging
 
+from femdem_protocol.curve import CurveKeyError
+
 from . import DEFAULT_HEALTH_FILE, main
 
 
@@ -39,8 +41,6 @@ def cli(argv: list[str] | None = None) -> None:
     p.add_argument("--log-level", default="WARNING")
     a = p.parse_args(argv)
     logging.basicConfig(level=a.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    from femdem_protocol.curve import CurveKeyError
-
     try:
         code = main(a.broker, a.store, threads=a.threads, prefetch=a.prefetch, name=a.name,
                     heartbeat_s=a.heartbeat_s, liveness=a.liveness, grace_s=a.grace_s,
