@@ -20,7 +20,7 @@ from femdem_protocol import keys as K
 from femdem_protocol.messages import Error, Failure, Heartbeat, Job, Ready, Result
 from femdem_protocol.store import open_store
 from femdem_protocol.wire import decode, encode
-from femdem_rve.worker import Worker
+from femdem_rve.worker import Worker, WorkerConfig
 
 from ready_helpers import free_port
 
@@ -202,7 +202,7 @@ def test_bad_messages_to_worker_get_error_replies():
     router = ctx.socket(zmq.ROUTER)
     router.setsockopt(zmq.LINGER, 0)
     port = router.bind_to_random_port("tcp://127.0.0.1")
-    worker = Worker(f"tcp://127.0.0.1:{port}", None, heartbeat_s=HB, max_message_bytes=256 * 1024)
+    worker = Worker(WorkerConfig(f"tcp://127.0.0.1:{port}", heartbeat_s=HB, max_message_bytes=256 * 1024))
     t = threading.Thread(target=worker.run, daemon=True)
     t.start()
     try:

@@ -26,7 +26,7 @@ from femdem_macro.service import BrokerClient, LocalPool
 from femdem_protocol.broker import Broker, BrokerConfig
 from femdem_protocol.messages import Error, Job, Ready, Result
 from femdem_protocol.wire import decode_many, encode
-from femdem_rve.worker import Worker
+from femdem_rve.worker import Worker, WorkerConfig
 
 from run_helpers import probe, wait_until
 from wire_strategies import frame_lists
@@ -190,7 +190,7 @@ class _FakeBroker:
 def test_worker_survives_fuzzing_then_serves_a_job():
     ctx = zmq.Context.instance()
     fake = _FakeBroker(ctx)
-    worker = Worker(fake.url, None, heartbeat_s=0.25, liveness=4, max_message_bytes=64 * 1024, prefetch=1)
+    worker = Worker(WorkerConfig(fake.url, heartbeat_s=0.25, liveness=4, max_message_bytes=64 * 1024, prefetch=1))
     t = threading.Thread(target=worker.run, name="fuzzed-worker", daemon=True)
     t.start()
     try:
