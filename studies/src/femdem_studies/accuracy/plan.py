@@ -22,6 +22,7 @@ Overrides are dotted keys into the scene's TOML table (``macro.displacements.2.u
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from femdem_protocol.scene.solver import DemSolver
 from typing import Any
 
 __all__ = ["Setting", "Case", "study_plan", "DELETE", "TWO_SCALE_STRAIN"]
@@ -63,7 +64,6 @@ _GRADING = {"material.d_min": 2.0e-3, "material.d_max": 8.0e-3}
 
 def _dt_base() -> float:
     """The schema's default DEM time-step safety factor (the study's base value) [-]."""
-    from femdem_protocol.scene.solver import DemSolver
 
     return float(DemSolver().dt_safety)
 

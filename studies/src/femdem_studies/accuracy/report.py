@@ -7,6 +7,7 @@ replaced (a new page gets a short stub around them).
 
 from __future__ import annotations
 
+from femdem_protocol.scene.presets import PRESETS
 from pathlib import Path
 from typing import Any
 
@@ -65,7 +66,6 @@ def tables(study: dict[str, Any]) -> str:
 
 def _presets(study: dict[str, Any]) -> list[str]:
     """The presets' values and their measured error and cost (the smooth case's preset runs)."""
-    from femdem_protocol.scene.presets import PRESETS
 
     runs = {r["value"]: r for r in (study["cases"].get("smooth") or {}).get("runs", []) if r["knob"] == "preset"}
     base = next((r for r in (study["cases"].get("smooth") or {}).get("runs", []) if r["id"] == "base"), None)

@@ -32,12 +32,20 @@ from typing import Any
 from femdem_protocol.scene import parse_scene, scene_hash
 from femdem_protocol.scene.dotted import set_dotted
 
-from ..accuracy.analysis import analyse_case
-from ..accuracy.plan import DELETE, Case, Setting, study_plan
 from femdem_macro.run_record import write_study_json
 from femdem_protocol.run_files import write_json_atomic
 
+from ..accuracy.analysis import analyse_case
+from ..accuracy.plan import Case, DELETE, Setting, study_plan
+
+from femdem_macro.runner import execute
+from femdem_protocol import progress
+from femdem_protocol.runs import RunCancelled
+
+from ..accuracy.figure import plot_pareto
+from ..accuracy.report import write_report
 from ..paths import DOCS_FIGURES
+import threading
 
 __all__ = ["run_accuracy_bench", "scene_with", "measure"]
 
@@ -81,10 +89,6 @@ def measure(scene, out_dir: Path, *, workers: int = 0, reuse: bool | str = True,
     ``max_run_s``: wall-time cap; a run stopped by it is recorded as not completed, with the curve of
     its committed steps.
     """
-    import threading
-
-    from femdem_protocol.runs import RunCancelled
-    from femdem_macro.runner import execute
 
     out_dir = Path(out_dir)
     digest = scene_hash(scene)
@@ -156,7 +160,6 @@ def _inertial_number(scene, summary: dict[str, Any]) -> float | None:
 def _warm_up(plan: list[Case], folder: Path, workers: int) -> float:
     """Run a short version of each case's base scene, unmeasured, so that no measurement pays for
     loading (or compiling) the numba kernels; returns its wall time [s]."""
-    from femdem_macro.runner import execute
 
     t0 = time.perf_counter()
     short = {"loading.axial_strain": 0.001, "material.n_grains": 100, "solver.dem.fixed_steps": 50,
@@ -206,7 +209,6 @@ def run_accuracy_bench(size: str | None = None, *, quick: bool | None = None, ou
         under ``not_run``).
     max_run_s : wall-time cap of one run (see :func:`measure`).
     """
-    from femdem_protocol import progress
 
     size = size or ("quick" if quick else "full")
     out_root = Path(out_root or Path("out") / f"accuracy-{size}")
@@ -268,8 +270,6 @@ def run_accuracy_bench(size: str | None = None, *, quick: bool | None = None, ou
             write_study_json(path, study)
         analyse_case(cj)
     study.update(ok=not study["not_run"], partial=bool(study["not_run"]), load_after=os.getloadavg(), wall_s=time.perf_counter() - t_start)
-    from ..accuracy.figure import plot_pareto
-    from ..accuracy.report import write_report
 
     fig = DOCS_FIGURES / "accuracy-pareto.png" if docs else out_root / "accuracy-pareto.png"
     study["figure"] = str(plot_pareto(study, fig))

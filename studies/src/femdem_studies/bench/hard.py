@@ -10,24 +10,24 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from femdem_protocol import progress
-from ..hard import CASES
 from femdem_macro.run_record import write_study_json
+from femdem_protocol import progress
+
+from ..hard import CASES
+from ..hard.eps_sweep import case_eps_sweep
+from ..hard.extremes import case_extremes
+from ..hard.restart import case_restart
+from ..hard.rotation import case_rotation
+from ..hard.tension import case_avalanche_macro, case_avalanche_rve, case_tension_macro, case_tension_rve
+from ..hard.through_peak import case_through_peak
+from ..hard.timestep import case_timestep
+from ..hard.unloading import case_unloading
+from ..hard.unloading_macro import case_unloading_macro
 
 __all__ = ["run_hard_bench", "CASE_FUNCTIONS"]
 
 
 def _cases():
-    from ..hard.eps_sweep import case_eps_sweep
-    from ..hard.extremes import case_extremes
-    from ..hard.restart import case_restart
-    from ..hard.rotation import case_rotation
-    from ..hard.unloading import case_unloading
-    from ..hard.unloading_macro import case_unloading_macro
-    from ..hard.tension import case_avalanche_macro, case_avalanche_rve, case_tension_macro, case_tension_rve
-    from ..hard.through_peak import case_through_peak
-    from ..hard.timestep import case_timestep
-
     return {"tension-rve": case_tension_rve, "tension-macro": case_tension_macro,
             "avalanche-rve": case_avalanche_rve, "avalanche-macro": case_avalanche_macro,
             "timestep": case_timestep, "extremes": case_extremes, "eps-sweep": case_eps_sweep,

@@ -8,6 +8,9 @@ from typing import Any
 import numpy as np
 
 from femdem_protocol.plain import to_plain
+from femdem_rve.job import run_increment
+from femdem_rve.packing import build_contacts, make_state, prepare_rve
+from femdem_rve.params import DemParams
 
 __all__ = ["all_finite", "base_params", "tiny_packing", "bonded_lattice", "result"]
 
@@ -30,7 +33,6 @@ def all_finite(obj: Any) -> bool:
 
 def base_params(**kw):
     """Constant-stiffness, critically damped DEM parameters (kn = 1e7 N/m/m, fast to relax)."""
-    from femdem_rve.params import DemParams
 
     # dt_safety 0.6 of the network bound ~ 0.3 sqrt(m / kn) on these dense packings
     p = DemParams(kn=1e7, ks_kn=0.5, friction_deg=30.0, dt_safety=0.6, tol_unbalanced=1e-3,
@@ -41,7 +43,6 @@ def base_params(**kw):
 def tiny_packing(n: int, params, *, seed: int = 3, d_min: float = 1e-3, d_max: float = 2e-3,
                  p0: float = 1e5, friction_deg: float | None = 0.0):
     """A periodic packing of ``n`` discs compacted to ``p0`` [Pa] (compaction friction 0: dense)."""
-    from femdem_rve.packing import prepare_rve
 
     return prepare_rve(n, d_min, d_max, "uniform", 0.5, p0, seed, params, friction_deg=friction_deg)
 
@@ -53,8 +54,6 @@ def bonded_lattice(params, *, nx: int = 6, ny: int = 4, r: float = 1e-3, overlap
     Spacing ``2 r (1 - overlap)``; reduced positions are jittered by ``N(0, jitter)`` so that the
     bonds do not all break in the same sub-step.  ``ny`` must be even (periodic rows).
     """
-    from femdem_rve.job import run_increment
-    from femdem_rve.packing import build_contacts, make_state
 
     if ny % 2:
         raise ValueError("ny must be even for a periodic triangular lattice")

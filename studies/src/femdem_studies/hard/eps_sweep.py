@@ -28,6 +28,8 @@ import time
 
 import numpy as np
 
+from femdem_rve.job import run_increment
+
 from .common import base_params, result, tiny_packing
 
 __all__ = ["tangent_fd", "sweep", "case_eps_sweep"]
@@ -46,7 +48,6 @@ def _directions():
 
 def tangent_fd(state, params, eps: float, scheme: str, mode: str, P0=None) -> np.ndarray:
     """(2, 2, 2, 2) finite-difference tangent of ``run_increment`` at ``ΔF0`` (A[i, J, k, L])."""
-    from femdem_rve.job import run_increment
 
     def P(dF):
         return run_increment(state, dF, params, mode=mode)[1].P
@@ -68,7 +69,6 @@ def sweep(state, params, mode: str, eps_values, ref_params=None) -> dict:
     differences at ``EPS_REF`` with ``ref_params``, default ``params``).  A frictional packing is
     incrementally nonlinear (sliding contacts answer +ε and -ε differently), so the forward limit
     is one-sided and differs from the central one; that gap is returned as ``one_sided_gap``."""
-    from femdem_rve.job import run_increment
 
     P0 = run_increment(state, DF0, params, mode=mode)[1].P
     pref = ref_params or params

@@ -20,6 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
+from femdem_protocol.scene import parse_scene, SceneError
+from femdem_rve.from_scene import params_from_scene, prepare_from_scene
+from femdem_rve.job import run_increment
+
 from .common import all_finite, result
 
 __all__ = ["VARIANTS", "run_variant", "case_extremes"]
@@ -55,9 +59,6 @@ def _scene_dict(overrides: dict) -> dict:
 
 def run_variant(overrides: dict) -> dict:
     """Validate, prepare and load one variant in this process; returns its outcome dict."""
-    from femdem_protocol.scene import SceneError, parse_scene
-    from femdem_rve.from_scene import params_from_scene, prepare_from_scene
-    from femdem_rve.job import run_increment
 
     t0 = time.perf_counter()
     try:

@@ -3,6 +3,13 @@ from __future__ import annotations
 
 import contextlib
 import tempfile
+from femdem_macro.fe import DisplacementBC, NewtonSettings, Problem, rectangle, roller, run, SteppingSettings
+from femdem_macro.materials.rve import RveMaterial
+from femdem_macro.rve_backends import InProcessBackend
+from femdem_protocol.keys import snapshot_key
+from femdem_protocol.store import open_store
+from femdem_rve.from_scene import params_to_dict
+from femdem_rve.snapshot import encode
 from pathlib import Path
 
 __all__ = ["run_rve_square", "rve_material"]
@@ -12,12 +19,6 @@ __all__ = ["run_rve_square", "rve_material"]
 def rve_material(state, params, n_gp: int, *, tangent: str = "forward", workdir=None):
     """An RveMaterial of ``n_gp`` points sharing ``state``, on an InProcessBackend and a local store
     (a temporary folder unless ``workdir``); closed on exit."""
-    from femdem_macro.materials.rve import RveMaterial
-    from femdem_macro.rve_backends import InProcessBackend
-    from femdem_protocol.keys import snapshot_key
-    from femdem_protocol.store import open_store
-    from femdem_rve.from_scene import params_to_dict
-    from femdem_rve.snapshot import encode
 
     with contextlib.ExitStack() as stack:
         if workdir is None:
@@ -39,7 +40,6 @@ def run_rve_square(state, params, strain_x: float, strain_y: float, *, t_end: fl
     ``rtol`` is the Newton residual tolerance: the RVE stress carries relaxation noise of the order
     of ``tol_stress``, so it cannot be much smaller than that.  Returns ``(results, material)`` of :func:`femdem_macro.fe.run`; exceptions propagate.
     """
-    from femdem_macro.fe import DisplacementBC, NewtonSettings, Problem, SteppingSettings, rectangle, roller, run
 
     mesh = rectangle(1.0, 1.0, 2, 1, "quad4")
     with rve_material(state, params, 8, tangent=tangent, workdir=workdir) as mat:

@@ -16,6 +16,10 @@ import time
 import tomllib
 from pathlib import Path
 
+from femdem_macro.runner import execute
+from femdem_protocol.runs import RunCancelled
+from femdem_protocol.scene import parse_scene
+
 from .common import all_finite, result
 
 __all__ = ["scene_dict", "case_restart"]
@@ -46,10 +50,6 @@ def _load(out: Path):
 
 def case_restart(quick: bool = True) -> dict:
     """Case 10: stop after step 1 of 3 (full: 2 of 4), resume, compare with the uninterrupted run."""
-    from femdem_protocol.scene import parse_scene
-
-    from femdem_macro.runner import execute
-    from femdem_protocol.runs import RunCancelled
 
     n, n_steps = (16, 3) if quick else (100, 4)
     k_stop = 1 if quick else 2

@@ -16,7 +16,11 @@ import time
 
 import numpy as np
 
+from femdem_macro.fe import DisplacementBC, NewtonSettings, Problem, rectangle, run, SteppingSettings
+from femdem_macro.materials import NeoHookeCompressible
+
 from .common import all_finite, base_params, result, tiny_packing
+from .macro_rve import rve_material
 
 __all__ = ["rotation", "case_rotation"]
 
@@ -37,8 +41,6 @@ def _program(U):
 
 
 def _bcs(mesh, H):
-    from femdem_macro.fe import DisplacementBC
-
     tol = 1e-9
     mesh.add_set("boundary", lambda X: (X[:, 0] < tol) | (X[:, 0] > 1 - tol) | (X[:, 1] < tol) | (X[:, 1] > 1 - tol))
     return [DisplacementBC("boundary", i, (lambda i: lambda t, X: X @ H(t)[i])(i)) for i in range(2)]
@@ -54,8 +56,6 @@ def _work(steps, t_from, t_to):
 
 
 def _run(mesh, mat, H, newton, dt):
-    from femdem_macro.fe import Problem, SteppingSettings, run
-
     bcs = _bcs(mesh, H)
     nodes = mesh.node_sets["boundary"]
     prob = Problem(mesh, mat, bcs, newton=newton, stepping=SteppingSettings(dt=dt, dt_max=dt, grow=1.0))
@@ -68,9 +68,6 @@ def _run(mesh, mat, H, newton, dt):
 
 
 def _analytic(quick):
-    from femdem_macro.fe import NewtonSettings, rectangle
-    from femdem_macro.materials import NeoHookeCompressible
-
     U = np.array([[1.2, 0.05], [0.05, 0.9]])
     mat = NeoHookeCompressible(LAMBDA, MU)
     mesh = rectangle(1.0, 1.0, 2, 2, "quad8")
@@ -94,9 +91,6 @@ def _analytic(quick):
 
 
 def _rve(quick):
-    from femdem_macro.fe import NewtonSettings, rectangle
-    from .macro_rve import rve_material
-
     p = base_params(max_steps=20_000, strain_per_step=1e-4)
     st = tiny_packing(40 if quick else 100, p)
     s0 = st.sigma.copy()

@@ -16,14 +16,17 @@ import time
 
 import numpy as np
 
+from femdem_macro.fe.newton import _check_response
+from femdem_rve.job import run_increment
+
 from .common import all_finite, base_params, bonded_lattice, result, tiny_packing
+from .macro_rve import run_rve_square, rve_material
 
 __all__ = ["case_tension_rve", "case_tension_macro", "case_avalanche_rve", "case_avalanche_macro"]
 
 
 def _pull(state, params, dF, n_max):
     """Increments of ``dF`` until no contact is left (or ``n_max``): list of per-increment dicts."""
-    from femdem_rve.job import run_increment
 
     rows, s = [], state
     for k in range(n_max):
@@ -66,8 +69,6 @@ def case_tension_macro(quick: bool = True) -> dict:
     RVE of :func:`case_tension_rve` (no contacts, at rest) at F = 1.002 I: P = 0 and A = 0 exactly, every point reported unconverged, and the Newton
     check names the lost contacts; (b) a square of RVE material stretched to 2.4 % biaxially
     (0.2 % a step): steps are cut and the run stops with a reason, never NaN."""
-    from femdem_macro.fe.newton import _check_response
-    from .macro_rve import run_rve_square, rve_material
 
     n = 40 if quick else 120
     p = base_params(max_steps=5_000 if quick else 20_000)
@@ -110,7 +111,6 @@ def _avalanche_params(max_steps: int):
 
 def case_avalanche_rve(quick: bool = True) -> dict:
     """Case 5, RVE level: a bonded lattice pulled along x in steps of ΔF_xx = 1e-3."""
-    from femdem_rve.job import run_increment
 
     p = _avalanche_params(800)
     t0 = time.perf_counter()
@@ -147,7 +147,6 @@ def case_avalanche_macro(quick: bool = True) -> dict:
     20 000 steps (the avalanche settles: the run goes through the snap-back, the stress drops by
     more than half of its peak; a step may still be cut on the way).  Some step must have been cut and the run continued.
     """
-    from .macro_rve import run_rve_square
 
     t0 = time.perf_counter()
     out = {}

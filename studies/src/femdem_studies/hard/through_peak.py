@@ -44,6 +44,12 @@ import numpy as np
 
 from femdem_protocol.scene.dotted import set_dotted
 
+from femdem_macro.fe.system import DiscreteSystem
+from femdem_macro.runner import execute
+from femdem_macro.scene_problem import build_conditions, build_mesh
+from femdem_protocol.scene import parse_scene
+
+from ..reproduce.biaxial import continuity
 from .common import all_finite, result
 
 __all__ = ["SETTINGS", "TOLERANCE", "scene_dict", "case_through_peak", "residual_check", "run_two_scale_case"]
@@ -100,8 +106,6 @@ def scene_dict(quick: bool = True, overrides: dict | None = None) -> dict:
 
 def residual_check(scene, steps: list[dict]) -> list[dict]:
     """‖R_f‖ and the force scale max(‖f_int‖, ‖f_ext‖) of every step, from its stored Gauss P."""
-    from femdem_macro.fe.system import DiscreteSystem
-    from femdem_macro.scene_problem import build_conditions, build_mesh
 
     mesh = build_mesh(scene)
     bcs, loads = build_conditions(scene, mesh)
@@ -131,7 +135,6 @@ def run_two_scale_case(scene, out_dir=None, *, prefix: str, **execute_kw) -> dic
     P, residuals), every cut attempt with its reason, and each step's residual recomputed by
     :func:`residual_check`. Returns ``summary, steps, curve, wall_s, failed`` (the cut attempts),
     ``residuals``, ``ratio`` (residual / force scale per step) and ``observed``."""
-    from femdem_macro.runner import execute
 
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix=prefix) as tmp:
@@ -158,9 +161,6 @@ def case_through_peak(quick: bool = True, overrides: dict | None = None, out_dir
     ``out_dir`` keeps the run folder (default: a temporary one); ``workers`` and ``resume`` (go
     on from the last committed step of ``out_dir``) as in :func:`femdem_macro.runner.execute`
     (``workers=0``: in this process)."""
-    from femdem_protocol.scene import parse_scene
-
-    from ..reproduce.biaxial import continuity
 
     scene = parse_scene(scene_dict(quick, overrides), source="hard through-peak")
     run = run_two_scale_case(scene, out_dir, prefix="femdem-hard-peak-", workers=workers, resume=resume)

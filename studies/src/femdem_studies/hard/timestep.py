@@ -21,6 +21,13 @@ from pathlib import Path
 
 import numpy as np
 
+from femdem_protocol.contact_scales import normal_stiffness
+from femdem_protocol.scene import parse_scene, SceneError
+from femdem_rve.engine import time_step
+from femdem_rve.integrate import critical_dt_state
+from femdem_rve.job import run_increment
+from femdem_rve.params import DemParams
+
 from .common import all_finite, base_params, result, tiny_packing
 
 __all__ = ["case_timestep", "energy"]
@@ -36,7 +43,7 @@ def energy(state, params) -> dict:
     r = state.radius
     e_kin = 0.5 * float(np.sum(state.mass * np.sum(state.u ** 2, axis=1)) + np.sum(state.inertia * state.omega ** 2))
     ri, rj = r[state.pi], r[state.pj]
-    kn = np.full(ri.shape, float(params.kn)) if params.kn is not None else params.E * 2 * ri * rj / (ri + rj)
+    kn = np.full(ri.shape, float(params.kn)) if params.kn is not None else normal_stiffness(params.E, ri, rj)
     ks = params.ks_kn * kn
     ds = state.s[state.pj] - state.s[state.pi] + state.img
     d = np.linalg.norm(ds @ state.h.T, axis=1)
@@ -48,9 +55,6 @@ def energy(state, params) -> dict:
 
 def _refusals() -> dict:
     """Messages of the three refusals of a step above dt_crit (None when not refused)."""
-    from femdem_protocol.scene import SceneError, parse_scene
-    from femdem_rve.engine import time_step
-    from femdem_rve.params import DemParams
 
     out = {}
     root = Path(__file__).resolve().parents[4]
@@ -70,7 +74,6 @@ def _refusals() -> dict:
     p = base_params(viscous=False)
     st = tiny_packing(20, p)
     before = st.s.copy()
-    from femdem_rve.integrate import critical_dt_state
 
     dtc = critical_dt_state(st, p)
     try:
@@ -78,7 +81,6 @@ def _refusals() -> dict:
         out["engine"] = None
     except ValueError as exc:
         out["engine"] = str(exc)
-    from femdem_rve.job import run_increment
 
     try:
         run_increment(st, np.zeros((2, 2)), dataclasses.replace(p, dt=1.5 * dtc, fixed_steps=10), mode="fixed")
@@ -100,9 +102,6 @@ VARIANTS = {  # name: (viscous, ks_kn, dt_safety); their energy bounds are in te
 
 
 def _run_variant(st0, viscous, ks_kn, dt_safety, total):
-    from femdem_rve.integrate import critical_dt_state
-    from femdem_rve.job import run_increment
-
     p = base_params(dt_safety=dt_safety, viscous=viscous, local_damping=False, friction_deg=89.0, ks_kn=ks_kn)
     st = st0.copy()
     rng = np.random.default_rng(0)

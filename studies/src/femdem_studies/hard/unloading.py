@@ -20,14 +20,14 @@ import time
 
 import numpy as np
 
+from femdem_rve.job import run_increment
+
 from .common import all_finite, base_params, result, tiny_packing
 
 __all__ = ["case_unloading"]
 
 
 def case_unloading(quick: bool = True) -> dict:
-    from femdem_rve.job import run_increment
-
     n = 60 if quick else 200
     p = base_params(friction_deg=30.0, tol_unbalanced=1e-4, tol_stress=1e-6, max_steps=50_000)
     t0 = time.perf_counter()

@@ -28,8 +28,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from femdem_protocol.scene import parse_scene
+
 from .common import result
-from .through_peak import QUICK, SETTINGS, STEP_STRAIN, TOLERANCE, run_two_scale_case, scene_dict
+from .through_peak import QUICK, run_two_scale_case, scene_dict, SETTINGS, STEP_STRAIN, TOLERANCE
 
 __all__ = ["STRAINS", "case_unloading_macro", "program_points", "unloading_scene_dict"]
 
@@ -71,7 +73,6 @@ def _slope(x, y) -> float:
 
 def case_unloading_macro(quick: bool = True, out_dir=None) -> dict:
     """Run the case (reduced when ``quick``); ``out_dir`` keeps the run folder (default: temporary)."""
-    from femdem_protocol.scene import parse_scene
 
     scene = parse_scene(unloading_scene_dict(quick), source="hard unloading-macro")
     pts = program_points()

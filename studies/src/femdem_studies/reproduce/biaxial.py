@@ -56,6 +56,13 @@ from femdem_protocol.scene.dotted import set_dotted
 
 from femdem_macro.run_record import write_study_json
 from femdem_macro.runner import execute
+from femdem_macro.rve_setup import run_id_of
+from femdem_protocol.keys import snapshot_key
+from femdem_protocol.scene import scene_hash
+from femdem_protocol.store import open_store
+from femdem_rve.from_scene import params_from_scene
+from femdem_rve.job import run_job
+from femdem_rve.snapshot import decode
 
 __all__ = ["reproduce_biaxial", "scene_variant", "compare_curves", "compare_platens", "platen_checks", "continuity",
            "plot_biaxial"]
@@ -247,8 +254,6 @@ def _run(label: str, scene, out: Path, workers: int, scene_path: Path, reuse: bo
     log: list[str] = []
     done = out / "results.json"
     if reuse and done.exists() and (out / "manifest.json").exists():
-        from femdem_protocol.scene import scene_hash
-
         old = json.loads(done.read_text())
         man = json.loads((out / "manifest.json").read_text())
         same = man.get("scene_hash") == scene_hash(scene)
@@ -361,9 +366,6 @@ def _femxdem_over(total_strain: float, extra: dict[str, Any] | None = None) -> d
 def job_cpu_costs(snapshot: bytes, repeats: int = 5) -> dict[str, float]:
     """CPU time [ms] of one RVE job of each kind on ``snapshot`` (median of ``repeats``; process
     time, so a busy machine does not inflate it): the per-job prices of the cost comparison."""
-    from femdem_rve.from_scene import params_from_scene
-    from femdem_rve.job import run_job
-    from femdem_rve.snapshot import decode
 
     state = decode(snapshot)
     smooth = SCENES / CASES["two-scale smooth"]
@@ -395,10 +397,6 @@ def job_cpu_costs(snapshot: bytes, repeats: int = 5) -> dict[str, float]:
 
 def _initial_snapshot(out: Path) -> bytes | None:
     """The prepared RVE of a two-scale run folder (its store's step-0 snapshot of Gauss point 0)."""
-    from femdem_protocol.keys import snapshot_key
-    from femdem_protocol.store import open_store
-
-    from femdem_macro.rve_setup import run_id_of
 
     if not (out / "store").exists():
         return None
