@@ -56,6 +56,40 @@ def biaxial_curve(rec: dict[str, np.ndarray]) -> dict[str, list[float]]:
     return out
 
 
+def _step_event(k: int, n: int, curve: dict[str, list], t0: float, t_step: float) -> dict[str, Any]:
+    """The ``step`` event of segment or increment ``k`` of ``n``: the curve's last point, the wall time
+    since ``t0`` and, as its cost, the DEM time since ``t_step`` (the runner and the API sum the steps'
+    costs) [s]."""
+    return {"type": "step", "step": k, "load_factor": k / n, "t": k / n,
+            "axial_strain": curve["axial_strain"][-1], "deviatoric_stress": curve["deviatoric_stress"][-1],
+            "volumetric_strain": curve["volumetric_strain"][-1], "newton_iterations": 0,
+            "dt": 1.0 / n, "wall_time_s": time.perf_counter() - t0,
+            "cost": {"dem_s": time.perf_counter() - t_step, "transport_s": 0.0, "store_s": 0.0,
+                     "fe_s": 0.0, "idle_s": 0.0}}
+
+
+def _append_records(merged: dict[str, list], rec: dict[str, Any], first: int) -> None:
+    """Append the array records of one servo segment (``run_mixed``'s) to ``merged``, from row ``first``
+    (1 after the first segment: its first row repeats the previous segment's last)."""
+    for key, val in rec.items():
+        if isinstance(val, np.ndarray):
+            merged.setdefault(key, []).extend(np.asarray(val)[first:].tolist())
+
+
+def _merged_curve(merged: dict[str, list]) -> dict[str, list[float]]:
+    """:func:`biaxial_curve` of the records merged so far."""
+    return biaxial_curve({key: np.asarray(v) for key, v in merged.items()})
+
+
+def _lateral_stress_error(curve: dict[str, list], sigma0: float, tolerance: float) -> dict[str, float]:
+    """|σ_lateral − σ0| / σ0 [-] of a servo biaxial curve after its first 5 % (while the servo takes
+    hold): mean, 95th percentile, max, the stated ``tolerance`` and the fraction of points within it."""
+    err = np.abs(np.asarray(curve["lateral_stress"]) - sigma0) / sigma0
+    err = err[len(err) // 20:]
+    return {"mean": float(err.mean()), "p95": float(np.percentile(err, 95)), "max": float(err.max()),
+            "tolerance": tolerance, "fraction_within_tolerance": float(np.mean(err <= tolerance))}
+
+
 def _biaxial(scene: DemScene, loading: BiaxialLoading, state, params, out_dir: Path, on_event, cancel,
              vtk_series) -> dict[str, Any]:
     sigma0 = loading.lateral_stress or scene.material.preparation.p0
@@ -74,34 +108,21 @@ def _biaxial(scene: DemScene, loading: BiaxialLoading, state, params, out_dir: P
         target = detmath.log(1.0 - loading.axial_strain * k / segments)  # log strain, compression < 0
         rec = run_mixed(state, params, rate, sigma0, target, record_every, servo_rate_factor=servo_factor,
                         shear=loading.shear)
-        first = 0 if k == 1 else 1
-        for key, val in rec.items():
-            if isinstance(val, np.ndarray):
-                merged.setdefault(key, []).extend(np.asarray(val)[first:].tolist())
+        _append_records(merged, rec, first=0 if k == 1 else 1)
         dem_steps = int(state.step)
-        curve = biaxial_curve({key: np.asarray(v) for key, v in merged.items()})
+        curve = _merged_curve(merged)
         if vtk_series is not None:
             d, c = write_rve_vtk(state, out_dir / "paraview", f"{k:04d}")
             vtk_series[0].add(-target, d)
             vtk_series[1].add(-target, c)
         if on_event:
-            on_event({"type": "step", "step": k, "load_factor": k / segments, "t": k / segments,
-                      "axial_strain": curve["axial_strain"][-1], "deviatoric_stress": curve["deviatoric_stress"][-1],
-                      "volumetric_strain": curve["volumetric_strain"][-1], "newton_iterations": 0,
-                      "dt": 1.0 / segments, "wall_time_s": time.perf_counter() - t0,
-                      # this segment's own time (the API and the runner sum the steps' costs)
-                      "cost": {"dem_s": time.perf_counter() - t_seg, "transport_s": 0.0, "store_s": 0.0,
-                               "fe_s": 0.0, "idle_s": 0.0}})
+            on_event(_step_event(k, segments, curve, t0, t_seg))
         t_seg = time.perf_counter()
         if cancel.is_set():
             raise RunCancelled(f"cancelled at axial strain {curve['axial_strain'][-1]:.4f}")
-    curve = biaxial_curve({key: np.asarray(v) for key, v in merged.items()})
+    curve = _merged_curve(merged)
     i_peak = int(np.argmax(curve["deviatoric_stress"]))
-    err = np.abs(np.asarray(curve["lateral_stress"]) - sigma0) / sigma0
-    err = err[len(err) // 20:]  # after the first 5 % of the curve, while the servo takes hold
-    lateral = {"mean": float(err.mean()), "p95": float(np.percentile(err, 95)), "max": float(err.max()),
-               "tolerance": loading.servo_tolerance,
-               "fraction_within_tolerance": float(np.mean(err <= loading.servo_tolerance))}
+    lateral = _lateral_stress_error(curve, sigma0, loading.servo_tolerance)
     if on_event and lateral["p95"] > loading.servo_tolerance:
         on_event({"type": "log", "message": f"lateral stress outside the servo tolerance "
                   f"{loading.servo_tolerance:g} at {100 * (1 - lateral['fraction_within_tolerance']):.1f} % of the "
@@ -141,12 +162,7 @@ def _strain_path(scene: DemScene, state, params, out_dir: Path, on_event, cancel
             P_hist.append(res.P.tolist())
             conv.append(bool(res.converged))
             if on_event:
-                on_event({"type": "step", "step": k, "load_factor": k / n_total, "t": k / n_total,
-                          "axial_strain": curve["axial_strain"][-1], "deviatoric_stress": q,
-                          "volumetric_strain": curve["volumetric_strain"][-1], "newton_iterations": 0,
-                          "dt": 1.0 / n_total, "wall_time_s": time.perf_counter() - t0,
-                          "cost": {"dem_s": time.perf_counter() - t_inc, "transport_s": 0.0, "store_s": 0.0,
-                                   "fe_s": 0.0, "idle_s": 0.0}})
+                on_event(_step_event(k, n_total, curve, t0, t_inc))
             t_inc = time.perf_counter()
             if cancel.is_set():
                 raise RunCancelled(f"cancelled after increment {k}")

@@ -66,6 +66,65 @@ def curve_summary(strain: np.ndarray, stress: np.ndarray, kinetic: np.ndarray, t
             "kinetic_max": float(np.max(kinetic)) if len(kinetic) else 0.0}
 
 
+def _progress(on_event: Callable | None, cancel: threading.Event | None) -> Callable[[float, float], None]:
+    """``run_uniaxial``'s progress callback: a ``progress`` event (fraction [-], stress [Pa]) and the
+    cancel check (:class:`RunCancelled`)."""
+    def progress(frac, s):
+        if on_event:
+            on_event({"type": "progress", "fraction": float(frac), "stress": float(s)})
+        if cancel is not None and cancel.is_set():
+            raise RunCancelled("cancelled")
+    return progress
+
+
+def _run_platens(scene: DemScene, spec, params, progress: Callable[[float, float], None]):
+    """:func:`femdem_rve.specimen.run_uniaxial` with the scene's loading."""
+    ld = scene.loading
+    return run_uniaxial(spec, params, mode=ld.mode, velocity=ld.velocity, final_strain=ld.final_strain,
+                        grip=ld.grip, clamp_depth=ld.clamp_depth, wall_friction_deg=ld.platen_friction_deg,
+                        mass_scale=ld.mass_scale, n_records=ld.records,
+                        stop_fraction=ld.stop_fraction or None,
+                        snapshots=ld.vtk_frames if scene.output.vtk else 0, progress=progress,
+                        stress_scale=ld.stress_scale, softening=scene.material.contact.softening_ratio,
+                        control=ld.control, lateral_rate=ld.lateral_rate, lateral_band=ld.lateral_band,
+                        lateral_tolerance=ld.lateral_tolerance, retract_velocity=ld.retract_velocity)
+
+
+def _results_curve(res) -> dict[str, list]:
+    """The curve of ``results.json``: platen strain [-], stress [Pa], kinetic energy [J/m], broken
+    bonds per record, and with lateral control the lateral strain [-] and platen velocity [m/s]."""
+    return {"strain": res.strain.tolist(), "stress": res.stress.tolist(),
+            "kinetic_energy": res.kinetic.tolist(), "broken": res.broken.tolist(),
+            **({} if res.lateral_strain is None else
+               {"lateral_strain": res.lateral_strain.tolist(), "platen_velocity": res.platen_velocity.tolist()})}
+
+
+def _write_figures(scene: DemScene, spec, res, at_fail, orient: dict, peak_stress: float, tension: bool,
+                   figs: Path) -> list[str]:
+    """The stress-strain figure and the fracture map (bonds broken at failure) of the run."""
+    return [
+        str(plot_curves([(scene.name, res.strain, res.stress)], figs / "stress-strain.png",
+                        f"{scene.name}: peak {peak_stress / 1e6:.2f} MPa", tension)),
+        str(plot_fracture(spec.x, res.radius, res.bonds, at_fail, spec.poly, figs / "fracture.png",
+                          f"{scene.name}: {orient['count']} bonds broken at failure (stress 0.8 peak "
+                          f"post-peak), <n_x²> = {orient['nx2_broken']:.2f}")),
+    ]
+
+
+def _write_vtk_frames(pv: Path, spec, res) -> list[str]:
+    """Discs and bonds of the prepared specimen, of the run's snapshots and of its end as VTU series
+    (time = DEM step × dt [s]); the bonds' normal force only in the last frame."""
+    series = (PvdSeries(pv / "discs.pvd"), PvdSeries(pv / "contacts.pvd"))
+    frames = [({"x": spec.x, "alive": np.ones(len(spec.bonds), bool), "step": 0})] + res.snapshots
+    frames.append({"x": res.x, "alive": res.alive, "step": res.steps})
+    for k, fr in enumerate(frames):
+        d, c = write_specimen_vtk(pv, f"{k:04d}", fr["x"], spec.radius, None, spec.bonds, fr["alive"],
+                                  res.bond_fn if k == len(frames) - 1 else np.zeros(len(spec.bonds)))
+        series[0].add(fr["step"] * res.dt, d)
+        series[1].add(fr["step"] * res.dt, c)
+    return [str(series[0].path), str(series[1].path)]
+
+
 def run_specimen_scene(scene: DemScene, out_dir: Path, *, on_event: Callable | None = None,
                        cancel: threading.Event | None = None, base_dir: Path | None = None) -> dict[str, Any]:
     """Run a uniaxial-platen scene; returns the summary (also written in ``results.json``)."""
@@ -77,21 +136,7 @@ def run_specimen_scene(scene: DemScene, out_dir: Path, *, on_event: Callable | N
     spec = specimen_from_scene(scene)
     if on_event:
         on_event({"type": "log", "message": f"specimen: {spec.info['n']} discs, {spec.info['bonds']} bonds"})
-
-    def progress(frac, s):
-        if on_event:
-            on_event({"type": "progress", "fraction": float(frac), "stress": float(s)})
-        if cancel is not None and cancel.is_set():
-            raise RunCancelled("cancelled")
-
-    res = run_uniaxial(spec, params, mode=ld.mode, velocity=ld.velocity, final_strain=ld.final_strain,
-                       grip=ld.grip, clamp_depth=ld.clamp_depth, wall_friction_deg=ld.platen_friction_deg,
-                       mass_scale=ld.mass_scale, n_records=ld.records,
-                       stop_fraction=ld.stop_fraction or None,
-                       snapshots=ld.vtk_frames if scene.output.vtk else 0, progress=progress,
-                       stress_scale=ld.stress_scale, softening=scene.material.contact.softening_ratio,
-                       control=ld.control, lateral_rate=ld.lateral_rate, lateral_band=ld.lateral_band,
-                       lateral_tolerance=ld.lateral_tolerance, retract_velocity=ld.retract_velocity)
+    res = _run_platens(scene, spec, params, _progress(on_event, cancel))
     tension = ld.mode == "tension"
     summ = curve_summary(res.strain, res.stress, res.kinetic, tension)
     k_fail = failure_step(res)
@@ -109,33 +154,13 @@ def run_specimen_scene(scene: DemScene, out_dir: Path, *, on_event: Callable | N
                "broken_in_shear": int((res.break_mode == 2).sum()), "crack_orientation": orient, **summ}
     if res.bond_kappa is not None:
         summary["damaged_intact_bonds"] = int(((res.bond_kappa > 1.0) & res.alive).sum())
-    doc = {"format": "femdem-results/1", "kind": "dem", "name": scene.name,
-           "curve": {"strain": res.strain.tolist(), "stress": res.stress.tolist(),
-                     "kinetic_energy": res.kinetic.tolist(), "broken": res.broken.tolist(),
-                     **({} if res.lateral_strain is None else
-                        {"lateral_strain": res.lateral_strain.tolist(),
-                         "platen_velocity": res.platen_velocity.tolist()})},
+    doc = {"format": "femdem-results/1", "kind": "dem", "name": scene.name, "curve": _results_curve(res),
            "steps": [], "summary": summary}
     write_json_atomic(out_dir / "results.json", doc)
     if scene.output.figures:
-        figs = out_dir / "figures"
-        summary["figures"] = [
-            str(plot_curves([(scene.name, res.strain, res.stress)], figs / "stress-strain.png",
-                            f"{scene.name}: peak {summ['peak_stress'] / 1e6:.2f} MPa", tension)),
-            str(plot_fracture(spec.x, res.radius, res.bonds, at_fail, spec.poly, figs / "fracture.png",
-                              f"{scene.name}: {orient['count']} bonds broken at failure (stress 0.8 peak "
-                              f"post-peak), <n_x²> = {orient['nx2_broken']:.2f}")),
-        ]
+        summary["figures"] = _write_figures(scene, spec, res, at_fail, orient, summ["peak_stress"], tension,
+                                            out_dir / "figures")
     if scene.output.vtk:
-        pv = out_dir / "paraview"
-        series = (PvdSeries(pv / "discs.pvd"), PvdSeries(pv / "contacts.pvd"))
-        frames = [({"x": spec.x, "alive": np.ones(len(spec.bonds), bool), "step": 0})] + res.snapshots
-        frames.append({"x": res.x, "alive": res.alive, "step": res.steps})
-        for k, fr in enumerate(frames):
-            d, c = write_specimen_vtk(pv, f"{k:04d}", fr["x"], spec.radius, None, spec.bonds, fr["alive"],
-                                      res.bond_fn if k == len(frames) - 1 else np.zeros(len(spec.bonds)))
-            series[0].add(fr["step"] * res.dt, d)
-            series[1].add(fr["step"] * res.dt, c)
-        summary["paraview"] = [str(series[0].path), str(series[1].path)]
+        summary["paraview"] = _write_vtk_frames(out_dir / "paraview", spec, res)
     write_json_atomic(out_dir / "results.json", doc)
     return summary
