@@ -166,3 +166,37 @@ def test_tangent_error_vs_epsilon_V_shape():
     assert cen.min() < 1e-8 and fwd.min() < 1e-6
     # the paper's eps = 2e-5 with the forward difference
     assert tangent_errors("forward", [2e-5])[0] < 1e-4
+
+
+@pytest.mark.parametrize("scheme", ["forward", "central"])
+def test_the_one_finite_difference_is_the_stack_of_eq_6(scheme):
+    """perturbed_stack / tangent_from_stack (used by NumericalTangent and the RVE material's jobs):
+    row 1 + 4 i_s + (2k + L) of the stack is F + s ε e_k⊗e_L, and A is eq. 6 (forward) or its central
+    form written out per component."""
+    from femdem_macro.materials.numerical_tangent import perturbed_stack, stack_size, tangent_from_stack
+
+    m = NeoHookeCompressible(LAMBDA, MU)
+    F, eps = F_BATCH[:3], 1e-6
+    stack = perturbed_stack(F, eps, scheme)
+    k = stack_size(scheme)
+    assert stack.shape == (3, k, 2, 2) and k == (5 if scheme == "forward" else 9)
+    assert np.array_equal(stack[:, 0], F) and np.array_equal(perturbed_stack(F, eps, None), F[:, None])
+    signs = (1.0,) if scheme == "forward" else (1.0, -1.0)
+    P = m.evaluate(stack.reshape(-1, 2, 2), m.initial_state(3 * k), tangent=False).P.reshape(3, k, 2, 2)
+    A = tangent_from_stack(P, eps, scheme)
+    for i_s, s in enumerate(signs):
+        for kk in range(2):
+            for L in range(2):
+                E = np.zeros((2, 2))
+                E[kk, L] = s * eps
+                assert np.array_equal(stack[:, 1 + 4 * i_s + 2 * kk + L], F + E)
+    for kk in range(2):
+        for L in range(2):
+            m_ = 2 * kk + L
+            want = ((P[:, 1 + m_] - P[:, 0]) / eps if scheme == "forward"
+                    else (P[:, 1 + m_] - P[:, 5 + m_]) / (2 * eps))
+            assert np.array_equal(A[:, :, :, kk, L], want)
+    exact = m.evaluate(F, m.initial_state(3)).A
+    assert np.abs(A - exact).max() / np.abs(exact).max() < (1e-4 if scheme == "forward" else 1e-7)
+    nt = NumericalTangent(m, eps, scheme).evaluate(F, m.initial_state(3))
+    assert np.array_equal(nt.A, A) and np.array_equal(nt.P, P[:, 0])
