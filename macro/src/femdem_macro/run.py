@@ -12,6 +12,7 @@ from __future__ import annotations
 import os
 import threading
 from pathlib import Path
+from typing import Callable
 
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
@@ -31,29 +32,21 @@ EXIT_STOPPED = 3
 EXIT_INTERRUPTED = 130
 
 
-def run_cli(scene, scene_path: Path, *, out_dir: Path | None, workers: int, store: str, broker: str) -> int:
-    """Run with a rich progress bar; print the summary line and where the figures and ParaView files are."""
-    con = Console(stderr=True)
-    problems = preflight(scene, scene_path.parent)
-    if problems:
-        for e in problems:
-            con.print(f"[red]invalid scene[/] {scene_path}: {e}", highlight=False, soft_wrap=True)
-        return EXIT_INPUT
-    try:
-        if out_dir is None:
-            out_dir = new_run_dir(scene.name)
-        else:
-            out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        con.print(f"[red]error:[/] --out: cannot create the results folder: {exc.strerror}", highlight=False)
-        return EXIT_INPUT
-    if workers < 0:
-        workers = os.cpu_count() or 1
-    cancel = threading.Event()
+def _results_folder(name: str, out_dir: Path | None) -> Path:
+    """``out_dir`` (created) or a new ``out/<name>-<time>`` folder; OSError if it cannot be created."""
+    if out_dir is None:
+        return new_run_dir(name)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    return out_dir
+
+
+def _progress_bar(con: Console, name: str) -> tuple[Progress, Callable[[dict], None]]:
+    """A rich progress bar (none into a pipe or a CI log: the summary line says it) and the ``on_event``
+    that advances it on ``step`` events and prints ``log`` events."""
     progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.percentage:>5.1f}%"),
                         TextColumn("{task.fields[info]}"), TimeElapsedColumn(), console=con, transient=False,
-                        disable=not con.is_terminal)  # no bar into a pipe or a CI log: the summary line says it
-    task = progress.add_task(scene.name, total=1.0, info="starting")
+                        disable=not con.is_terminal)
+    task = progress.add_task(name, total=1.0, info="starting")
 
     def on_event(ev: dict) -> None:
         if ev["type"] == "step":
@@ -63,20 +56,11 @@ def run_cli(scene, scene_path: Path, *, out_dir: Path | None, workers: int, stor
         elif ev["type"] == "log":
             progress.console.print(f"  {ev['message']}", highlight=False, soft_wrap=True)
 
-    con.print(f"femdem: running [bold]{scene_path}[/] ({scene.kind}) into {out_dir} "
-              f"with {workers} local worker{'s' if workers != 1 else ''}", highlight=False, soft_wrap=True)
-    try:
-        with progress:
-            summary = execute(scene, out_dir, on_event=on_event, cancel=cancel, workers=workers, store_url=store,
-                              broker_url=broker, scene_path=scene_path)
-    except KeyboardInterrupt:
-        con.print("[yellow]interrupted[/]")
-        return EXIT_INTERRUPTED
-    except RunCancelled:
-        return EXIT_FAILED
-    except Exception as exc:  # noqa: BLE001 - reported to the user with the manifest path
-        con.print(f"[red]run failed:[/] {type(exc).__name__}: {exc}\n  manifest: {out_dir / 'manifest.json'}")
-        return EXIT_FAILED
+    return progress, on_event
+
+
+def _print_summary(con: Console, summary: dict, out_dir: Path) -> None:
+    """The summary line, then where the results, figures (PNG) and ParaView files are."""
     stop = summary.get("stop") or {}
     state = "completed" if summary.get("completed", True) else f"stopped: {stop.get('reason', '?')}"
     con.print(f"[bold]{state}[/]: {summary.get('steps', '-')} steps, wall time {summary['wall_time_s']:.1f} s, "
@@ -87,4 +71,37 @@ def run_cli(scene, scene_path: Path, *, out_dir: Path | None, workers: int, stor
             print(f"figure:   {p}")
     for p in summary.get("paraview", []):
         print(f"paraview: {p}")
+
+
+def run_cli(scene, scene_path: Path, *, out_dir: Path | None, workers: int, store: str, broker: str) -> int:
+    """Run with a rich progress bar; print the summary line and where the figures and ParaView files are."""
+    con = Console(stderr=True)
+    problems = preflight(scene, scene_path.parent)
+    if problems:
+        for e in problems:
+            con.print(f"[red]invalid scene[/] {scene_path}: {e}", highlight=False, soft_wrap=True)
+        return EXIT_INPUT
+    try:
+        out_dir = _results_folder(scene.name, out_dir)
+    except OSError as exc:
+        con.print(f"[red]error:[/] --out: cannot create the results folder: {exc.strerror}", highlight=False)
+        return EXIT_INPUT
+    if workers < 0:
+        workers = os.cpu_count() or 1
+    progress, on_event = _progress_bar(con, scene.name)
+    con.print(f"femdem: running [bold]{scene_path}[/] ({scene.kind}) into {out_dir} "
+              f"with {workers} local worker{'s' if workers != 1 else ''}", highlight=False, soft_wrap=True)
+    try:
+        with progress:
+            summary = execute(scene, out_dir, on_event=on_event, cancel=threading.Event(), workers=workers,
+                              store_url=store, broker_url=broker, scene_path=scene_path)
+    except KeyboardInterrupt:
+        con.print("[yellow]interrupted[/]")
+        return EXIT_INTERRUPTED
+    except RunCancelled:
+        return EXIT_FAILED
+    except Exception as exc:  # noqa: BLE001 - reported to the user with the manifest path
+        con.print(f"[red]run failed:[/] {type(exc).__name__}: {exc}\n  manifest: {out_dir / 'manifest.json'}")
+        return EXIT_FAILED
+    _print_summary(con, summary, out_dir)
     return EXIT_COMPLETED if summary.get("completed", True) else EXIT_STOPPED
