@@ -8,13 +8,34 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from femdem_protocol.messages import (Cancel, Disconnect, Error, Failure, Heartbeat, Job, Ready,
-                                      Result)
-from femdem_rve.worker.worker_state import (CHECK_AFTER_RESULTS_S, AbortAll, Answered, CancelJobs,
-                                            Connect, Dropped, Enqueue, Exit, Log, Malformed, Phase,
-                                            QueuedTaken, Received, RunInline, Send, SendFrames, Start,
-                                            StopRequested, TakeQueued, Tick, TouchHealth, WorkerConfig,
-                                            WorkerState, handle, poll_timeout_s)
+from femdem_protocol.messages import Cancel, Disconnect, Error, Failure, Heartbeat, Job, Ready, Result
+from femdem_rve.worker.worker_state import (
+    CHECK_AFTER_RESULTS_S,
+    AbortAll,
+    Answered,
+    CancelJobs,
+    Connect,
+    Dropped,
+    Enqueue,
+    Exit,
+    Log,
+    Malformed,
+    Phase,
+    QueuedTaken,
+    Received,
+    RunInline,
+    Send,
+    SendFrames,
+    Start,
+    StopRequested,
+    TakeQueued,
+    Tick,
+    TouchHealth,
+    WorkerConfig,
+    WorkerState,
+    handle,
+    poll_timeout_s,
+)
 
 HB = 1.0
 CFG = WorkerConfig("tcp://broker:5556", heartbeat_s=HB, liveness=3, grace_s=10.0, reconnect_max_s=3.0,

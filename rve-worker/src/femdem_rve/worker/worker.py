@@ -109,7 +109,15 @@ class Worker:
         self._turn_s = max(0.0, config.result_delay_s)  # loop turn while busy [s] (set by compute threads)
         self._pending: deque[tuple[str, Message]] = deque()  # answers left for the loop's next turn
         self._stop = threading.Event()
+        self._stop_fed = False  # the stop request went to the state machine
         self._exit = False
+        #: the executor of each action type
+        self._execute_action: dict[type, Callable[[Any], ws.Event | None]] = {
+            ws.SendFrames: self._send_frames, ws.Send: self._send_message, ws.Enqueue: self._enqueue,
+            ws.RunInline: self._run_inline, ws.CancelJobs: self._cancel_jobs, ws.AbortAll: self._abort_all_jobs,
+            ws.TakeQueued: self._take_queued_jobs, ws.TouchHealth: self._touch, ws.Log: self._log,
+            ws.Connect: self._reconnect, ws.Exit: self._end,
+        }
         self.sock: zmq.Socket | None = None
         self._poller = zmq.Poller()
         self._out: list[Any] = []
@@ -160,7 +168,8 @@ class Worker:
         out = self._zctx.socket(zmq.PAIR)
         out.setsockopt(zmq.LINGER, 1000)
         out.connect(endpoint)
-        self._tls.held = held = deque()
+        held: deque[tuple[Job, Deferred]] = deque()
+        self._tls.held = held
         try:
             while True:
                 try:
@@ -293,36 +302,16 @@ class Worker:
 
     def run(self) -> None:
         """Serve until stopped; returns after the final Disconnect."""
-        pairs = []
-        workers = []
-        for i in range(self.config.compute_threads):
-            pair, t = self._start_thread(self._compute, f"compute-{i}")
-            pairs.append(pair)
-            workers.append(t)
+        pairs = [self._start_thread(self._compute, f"compute-{i}") for i in range(self.config.compute_threads)]
         if self.config.write_behind:
-            pair, _ = self._start_thread(self._writer, "writer")
-            pairs.append(pair)
-        stop_fed = False
+            pairs.append(self._start_thread(self._writer, "writer"))
         try:
             self._feed(ws.Start(time.monotonic()))
             self._flush()
             while not self._exit:
-                timeout_s = ws.poll_timeout_s(self.state, time.monotonic(), self._turn_s)
-                events = dict(self._poller.poll(timeout_s * 1000))
-                now = time.monotonic()
-                self._forward_pending(now)
-                if self.sock in events:
-                    self._drain_broker()
-                for pair in pairs:
-                    if pair in events:
-                        self._forward_pipe(pair, now)
-                if not stop_fed and self._stop.is_set():
-                    stop_fed = True
-                    self._feed(ws.StopRequested(now))
-                self._feed(ws.Tick(now))
-                self._flush()
+                self._turn(pairs)
         finally:
-            for _ in workers:
+            for _ in range(self.config.compute_threads):
                 self._queue.put(None)
             self._writes.put(None)
             if self.sock is not None:
@@ -332,53 +321,78 @@ class Worker:
             for pair in pairs:
                 pair.close(0)
 
+    def _turn(self, pairs: list[zmq.Socket]) -> None:
+        """One turn of the loop: wait for messages (at most until the next timer), feed them, the
+        answers of the compute threads, a stop request and the timers to the state machine, send."""
+        timeout_s = ws.poll_timeout_s(self.state, time.monotonic(), self._turn_s)
+        events = dict(self._poller.poll(int(timeout_s * 1000)))
+        now = time.monotonic()
+        self._forward_pending(now)
+        if self.sock in events:
+            self._drain_broker()
+        for pair in pairs:
+            if pair in events:
+                self._forward_pipe(pair, now)
+        if not self._stop_fed and self._stop.is_set():
+            self._stop_fed = True
+            self._feed(ws.StopRequested(now))
+        self._feed(ws.Tick(now))
+        self._flush()
+
     def _feed(self, event: ws.Event) -> None:
         """Apply ``event`` and execute its actions, and those of the events they answer with."""
         todo = [event]
         while todo:
             _, actions = ws.handle(self.state, todo.pop())
             for action in actions:
-                reply = self._do(action)
+                reply = self._execute_action[type(action)](action)
                 if reply is not None:
                     todo.append(reply)
 
-    def _do(self, action: ws.Action) -> ws.Event | None:
-        """Execute one action; an event when the action has an answer for the state machine."""
-        if isinstance(action, ws.SendFrames):
-            self._out.extend(action.frames)
-        elif isinstance(action, ws.Send):
-            self._out.extend(encode(action.message))
-        elif isinstance(action, ws.Enqueue):
-            if action.job.trace:
-                self._trace_recv[action.job.id] = time.perf_counter()
-            self._queue.put((action.generation, action.job))
-        elif isinstance(action, ws.RunInline):  # no I/O, no sleep: answered from the socket thread
-            return ws.Answered(time.monotonic(), ((action.job.id, self._execute(action.job)),))
-        elif isinstance(action, ws.CancelJobs):
-            with self._lock:
-                # a running job is stopped too: its DEM loop asks between batches of steps
-                self._aborted.update(j for j in action.jobs if j in self._running)
-                self._cancelled.update(j for j in action.jobs if j not in self._running)
-        elif isinstance(action, ws.TakeQueued):
-            return ws.QueuedTaken(time.monotonic(), tuple(self._take_queued(action.generation)),
-                                  action.purpose)
-        elif isinstance(action, ws.TouchHealth):
-            self.touch_health()
-        elif isinstance(action, ws.Log):
-            if action.peer:
-                self._peer_log.warn(action.peer, "%s", action.text)
-            else:
-                log.log(action.level, "%s", action.text)
-        elif isinstance(action, ws.Connect):
-            self._connect(action.identity)
-        elif isinstance(action, ws.AbortAll):
-            self._abort_all.set()
-        elif isinstance(action, ws.Exit):
-            self._flush()
-            self._exit = True
+    # --- actions (each returns the event that answers it, or None) ---------------------------------
+
+    def _send_frames(self, action: ws.SendFrames) -> None:
+        self._out.extend(action.frames)
+
+    def _send_message(self, action: ws.Send) -> None:
+        self._out.extend(encode(action.message))
+
+    def _enqueue(self, action: ws.Enqueue) -> None:
+        if action.job.trace:
+            self._trace_recv[action.job.id] = time.perf_counter()
+        self._queue.put((action.generation, action.job))
+
+    def _run_inline(self, action: ws.RunInline) -> ws.Answered:
+        """No I/O, no sleep: answered from the socket thread."""
+        return ws.Answered(time.monotonic(), ((action.job.id, self._execute(action.job)),))
+
+    def _cancel_jobs(self, action: ws.CancelJobs) -> None:
+        with self._lock:
+            # a running job is stopped too: its DEM loop asks between batches of steps
+            self._aborted.update(j for j in action.jobs if j in self._running)
+            self._cancelled.update(j for j in action.jobs if j not in self._running)
+
+    def _abort_all_jobs(self, action: ws.AbortAll) -> None:
+        self._abort_all.set()
+
+    def _take_queued_jobs(self, action: ws.TakeQueued) -> ws.QueuedTaken:
+        return ws.QueuedTaken(time.monotonic(), tuple(self._take_queued(action.generation)), action.purpose)
+
+    def _touch(self, action: ws.TouchHealth) -> None:
+        self.touch_health()
+
+    def _log(self, action: ws.Log) -> None:
+        if action.peer:
+            self._peer_log.warn(action.peer, "%s", action.text)
         else:
-            raise TypeError(f"not a worker action: {action!r}")
-        return None
+            log.log(action.level, "%s", action.text)
+
+    def _reconnect(self, action: ws.Connect) -> None:
+        self._connect(action.identity)
+
+    def _end(self, action: ws.Exit) -> None:
+        self._flush()
+        self._exit = True
 
     def _connect(self, identity: str) -> None:
         """A new DEALER socket to the broker (the old one, if any, closed with what it still held)."""
@@ -408,17 +422,16 @@ class Worker:
                 self._loop_stats["sends_dropped"] += 1
         self._out = []
 
-    def _start_thread(self, target: Callable[[str], None], name: str) -> tuple[zmq.Socket, threading.Thread]:
-        """A daemon thread running ``target(endpoint)`` and the PAIR socket (registered with the
+    def _start_thread(self, target: Callable[[str], None], name: str) -> zmq.Socket:
+        """Start a daemon thread running ``target(endpoint)``; the PAIR socket (registered with the
         poller) on which the socket loop receives what it sends."""
         endpoint = f"inproc://femdem-worker-{uuid.uuid4().hex}-{name}"
         pair = self._zctx.socket(zmq.PAIR)
         pair.setsockopt(zmq.LINGER, 0)
         pair.bind(endpoint)
         self._poller.register(pair, zmq.POLLIN)
-        t = threading.Thread(target=target, args=(endpoint,), name=name, daemon=True)
-        t.start()
-        return pair, t
+        threading.Thread(target=target, args=(endpoint,), name=name, daemon=True).start()
+        return pair
 
     def _forward_pending(self, now: float) -> None:
         """Answers the compute threads left for this turn (``result_delay_s``) go to the state machine."""
@@ -450,7 +463,7 @@ class Worker:
         """Set the job generation and remove the unstarted jobs from the queue; their ids."""
         with self._lock:
             self._generation = generation
-        ids = []
+        ids: list[str] = []
         while True:
             try:
                 item = self._queue.get_nowait()

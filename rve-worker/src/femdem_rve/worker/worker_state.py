@@ -41,11 +41,11 @@ from __future__ import annotations
 import enum
 import logging
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Union
+from typing import TYPE_CHECKING, Any
 
-from femdem_protocol.messages import (Cancel, Disconnect, Error, Failure, Heartbeat, Job, Message,
-                                      Ready)
+from femdem_protocol.messages import Cancel, Disconnect, Error, Failure, Heartbeat, Job, Message, Ready
 from femdem_protocol.wire import MAX_HEADER_BYTES, MAX_MESSAGE_BYTES
 
 if TYPE_CHECKING:
@@ -158,7 +158,7 @@ class WorkerConfig:
         return self.heartbeat_s * self.liveness
 
 
-class Phase(str, enum.Enum):
+class Phase(enum.StrEnum):
     """Where the worker is in its life."""
 
     NEW = "new"              # before Start
@@ -276,7 +276,7 @@ class Tick:
     now: float
 
 
-Event = Union[Start, Received, Malformed, Answered, Dropped, QueuedTaken, StopRequested, Tick]
+Event = Start | Received | Malformed | Answered | Dropped | QueuedTaken | StopRequested | Tick
 
 
 # --- actions --------------------------------------------------------------------------------------
@@ -357,8 +357,8 @@ class Exit:
     """Flush what is queued and end the loop."""
 
 
-Action = Union[Connect, Send, SendFrames, Enqueue, RunInline, CancelJobs, AbortAll, TakeQueued,
-               TouchHealth, Log, Exit]
+Action = (Connect | Send | SendFrames | Enqueue | RunInline | CancelJobs | AbortAll | TakeQueued
+          | TouchHealth | Log | Exit)
 
 
 # --- the machine ----------------------------------------------------------------------------------
@@ -388,11 +388,7 @@ def _connect(state: WorkerState, now: float, actions: list) -> None:
 
 def _send_answers(state: WorkerState, now: float, actions: list, answers) -> None:
     for job_id, payload in answers:
-        n = state.outstanding[job_id]
-        if n > 1:
-            state.outstanding[job_id] = n - 1
-        else:
-            state.outstanding.pop(job_id, None)
+        _forget(state, (job_id,))
         actions.append(SendFrames(payload) if isinstance(payload, list) else Send(payload))
     if answers:
         state.last_send = now
@@ -400,6 +396,7 @@ def _send_answers(state: WorkerState, now: float, actions: list, answers) -> Non
 
 
 def _forget(state: WorkerState, jobs) -> None:
+    """The jobs are no longer outstanding (answered, dropped or taken off the queue)."""
     for job_id in jobs:
         n = state.outstanding[job_id]
         if n > 1:
@@ -479,30 +476,54 @@ def _on_stop(state: WorkerState, ev: StopRequested, actions: list) -> None:
     actions.append(TakeQueued("stop", state.generation))
 
 
-def _on_tick(state: WorkerState, ev: Tick, actions: list) -> None:
-    now, cfg = ev.now, state.config
-    if state.phase in (Phase.NEW, Phase.STOPPED):
-        return
+def _check_after_results(state: WorkerState, now: float, actions: list) -> None:
+    """The heartbeat a turn after results went out (the broker holds results until it hears from
+    their worker again, ``hold_results``: any message a turn after them is that word)."""
     if state.answered_since_tick:
         state.check_due = True
     elif state.check_due:
-        # the broker holds results until it hears from their worker again (hold_results): any
-        # message a turn after them is that word, a heartbeat if none
         state.check_due = False
         if not state.sent_since_tick and state.phase is not Phase.BACKOFF:
             _send(state, now, actions, Heartbeat())
     state.answered_since_tick = state.sent_since_tick = False
-    if state.phase is Phase.DRAINING:
-        idle = not state.outstanding
-        if idle or now - state.draining_since > cfg.grace_s:
-            running = sorted(state.outstanding)
-            if not idle:
-                actions.append(AbortAll())  # their DEM loops stop at the next batch of steps
-                actions.append(Log(logging.WARNING, f"grace {cfg.grace_s:.1f} s over: handing back {running}"))
-            _send(state, now, actions, Disconnect(reason="worker stopped", handback=running, final=True))
-            state.phase = Phase.STOPPED
-            actions.append(Exit())
-            return
+
+
+def _drained(state: WorkerState, now: float, actions: list) -> bool:
+    """While draining: the final Disconnect once nothing is outstanding or the grace is over."""
+    grace_s = state.config.grace_s
+    idle = not state.outstanding
+    if not idle and now - state.draining_since <= grace_s:
+        return False
+    running = sorted(state.outstanding)
+    if not idle:
+        actions.append(AbortAll())  # their DEM loops stop at the next batch of steps
+        actions.append(Log(logging.WARNING, f"grace {grace_s:.1f} s over: handing back {running}"))
+    _send(state, now, actions, Disconnect(reason="worker stopped", handback=running, final=True))
+    state.phase = Phase.STOPPED
+    actions.append(Exit())
+    return True
+
+
+def _lose_broker(state: WorkerState, now: float, actions: list) -> None:
+    """The broker is silent past its expiry: give up the queue and back off before reconnecting."""
+    cfg = state.config
+    actions.append(Log(logging.WARNING, f"broker {cfg.broker} silent for {now - state.last_recv:.1f} s: "
+                                        f"reconnecting in {state.backoff_s:.1f} s"))
+    state.stats["reconnects"] += 1
+    state.generation += 1
+    actions.append(TakeQueued("reconnect", state.generation))
+    state.phase = Phase.BACKOFF
+    state.reconnect_at = now + state.backoff_s
+    state.backoff_s = min(2 * state.backoff_s, cfg.reconnect_max_s)
+
+
+def _on_tick(state: WorkerState, ev: Tick, actions: list) -> None:
+    now, cfg = ev.now, state.config
+    if state.phase is Phase.NEW:
+        return
+    _check_after_results(state, now, actions)
+    if state.phase is Phase.DRAINING and _drained(state, now, actions):
+        return
     if state.phase is Phase.BACKOFF:
         if now >= state.reconnect_at:
             _connect(state, now, actions)
@@ -512,51 +533,55 @@ def _on_tick(state: WorkerState, ev: Tick, actions: list) -> None:
         state.last_touch = now
         actions.append(TouchHealth())
     if state.phase is Phase.CONNECTED and now - state.last_recv > cfg.expiry_s:
-        actions.append(Log(logging.WARNING, f"broker {cfg.broker} silent for {now - state.last_recv:.1f} s: "
-                                            f"reconnecting in {state.backoff_s:.1f} s"))
-        state.stats["reconnects"] += 1
-        state.generation += 1
-        actions.append(TakeQueued("reconnect", state.generation))
-        state.phase = Phase.BACKOFF
-        state.reconnect_at = now + state.backoff_s
-        state.backoff_s = min(2 * state.backoff_s, cfg.reconnect_max_s)
+        _lose_broker(state, now, actions)
+
+
+def _on_answered(state: WorkerState, ev: Answered, actions: list) -> None:
+    if state.phase is Phase.BACKOFF:
+        state.held.extend(ev.answers)
+    else:
+        _send_answers(state, ev.now, actions, ev.answers)
+
+
+def _on_dropped(state: WorkerState, ev: Dropped, actions: list) -> None:
+    _forget(state, ev.jobs)
+
+
+def _on_start(state: WorkerState, ev: Start, actions: list) -> None:
+    if state.phase is not Phase.NEW:
+        return
+    state.backoff_s = state.config.heartbeat_s
+    if state.config.health_file is not None:
+        state.last_touch = ev.now
+        actions.append(TouchHealth())
+    _connect(state, ev.now, actions)
+
+
+#: the transition of each event type
+_TRANSITIONS: dict[type, Callable[[WorkerState, Any, list], None]] = {
+    Answered: _on_answered,
+    Received: _on_received,
+    Tick: _on_tick,
+    Dropped: _on_dropped,
+    Malformed: _on_malformed,
+    QueuedTaken: _on_queued_taken,
+    StopRequested: _on_stop,
+    Start: _on_start,
+}
 
 
 def handle(state: WorkerState, event: Event) -> tuple[WorkerState, list[Action]]:
     """Apply ``event`` to ``state`` (in place); return the state and the actions to execute, in order.
 
     Raises only on a programming error (an event type it does not know); nothing in a broker's
-    message makes it raise.
+    message makes it raise. After the final Disconnect (``Phase.STOPPED``) every event is ignored.
     """
-    actions: list[Action] = []
-    if state.phase is Phase.STOPPED:  # the final Disconnect went out: nothing more to say
-        return state, actions
-    if isinstance(event, Answered):
-        if state.phase is Phase.BACKOFF:
-            state.held.extend(event.answers)
-        else:
-            _send_answers(state, event.now, actions, event.answers)
-    elif isinstance(event, Received):
-        _on_received(state, event, actions)
-    elif isinstance(event, Tick):
-        _on_tick(state, event, actions)
-    elif isinstance(event, Dropped):
-        _forget(state, event.jobs)
-    elif isinstance(event, Malformed):
-        _on_malformed(state, event, actions)
-    elif isinstance(event, QueuedTaken):
-        _on_queued_taken(state, event, actions)
-    elif isinstance(event, StopRequested):
-        _on_stop(state, event, actions)
-    elif isinstance(event, Start):
-        if state.phase is Phase.NEW:
-            state.backoff_s = state.config.heartbeat_s
-            if state.config.health_file is not None:
-                state.last_touch = event.now
-                actions.append(TouchHealth())
-            _connect(state, event.now, actions)
-    else:
+    transition = _TRANSITIONS.get(type(event))
+    if transition is None:
         raise TypeError(f"not a worker event: {event!r}")
+    actions: list[Action] = []
+    if state.phase is not Phase.STOPPED:
+        transition(state, event, actions)
     return state, actions
 
 
