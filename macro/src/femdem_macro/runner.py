@@ -137,6 +137,13 @@ def execute(scene: Scene, out_dir: Path, *, on_event: Callable[[Event], None] | 
     summary["wall_time_s"] = time.perf_counter() - t0
     summary["cost"] = cost  # the steps' breakdown summed: DEM, transport, store, FE, idle [s]
     summary.setdefault("core_seconds", summary.get("core_seconds", 0.0) + (time.process_time() - cpu0))
+    _finish(record, summary, out_dir, on_event)
+    return summary
+
+
+def _finish(record: RunRecord, summary: dict[str, Any], out_dir: Path, on_event: Callable[[Event], None]) -> None:
+    """Record a run that ended without an error: 'completed' when its loading program ended, else
+    'stopped' (with the summary's ``stop`` reason); write ``summary.json`` and emit the final state."""
     finished = summary.get("completed", True) is not False  # completed only when the program ended
     record.finish("completed" if finished else "stopped", summary=summary)
     write_json_atomic(out_dir / "summary.json", summary)
@@ -145,4 +152,3 @@ def execute(scene: Scene, out_dir: Path, *, on_event: Callable[[Event], None] | 
     else:
         stop = summary.get("stop") if isinstance(summary.get("stop"), dict) else {}
         _emit(on_event, {"type": "state", "state": "stopped", "reason": stop.get("reason"), "summary": summary})
-    return summary
