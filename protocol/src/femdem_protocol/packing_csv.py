@@ -47,12 +47,8 @@ def _numbers(text: str, k: int, count: int, what: str) -> list[float]:
     return v
 
 
-def parse_packing_csv(blob: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`read_packing_csv` of the file's bytes (UTF-8 text)."""
-    try:
-        text = blob.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ValueError(f"not UTF-8 text (byte {exc.start})") from None
+def _cell_and_rows(text: str) -> tuple[np.ndarray | None, list[list[float]]]:
+    """The ``# cell:`` matrix h (2, 2) [m] (None if the line is missing) and the rows ``x, y, r`` [m]."""
     h = None
     rows = []
     for k, line in enumerate(text.splitlines(), start=1):
@@ -69,6 +65,16 @@ def parse_packing_csv(blob: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         if parts[:3] == ["x", "y", "r"]:
             continue
         rows.append(_numbers(parts[:3], k, 3, "a row x,y,r"))
+    return h, rows
+
+
+def parse_packing_csv(blob: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`read_packing_csv` of the file's bytes (UTF-8 text)."""
+    try:
+        text = blob.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"not UTF-8 text (byte {exc.start})") from None
+    h, rows = _cell_and_rows(text)
     if h is None:
         raise ValueError("missing '# cell: a_x a_y b_x b_y' header line")
     if abs(np.linalg.det(h)) <= 0.0:
