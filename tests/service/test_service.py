@@ -40,7 +40,7 @@ def broker():
 
 
 def sleep_jobs(n, sleep_s, run="r", **kw):
-    return [Job(kind="noop", run=run, params={"sleep_s": sleep_s}, dF=np.full((2, 2), float(i)), **kw)
+    return [Job(kind="noop", run=run, params={"sleep_s": sleep_s}, dF=np.full((1, 2, 2), float(i)), **kw)
             for i in range(n)]
 
 
@@ -57,7 +57,7 @@ def started_jobs(n, sleep_s, folder, run="r"):
     """``n`` noop jobs sleeping ``sleep_s`` [s], job i creating ``folder/started-i`` when it starts
     (the worker's own signal that the job runs: an event instead of a timer)."""
     return [Job(kind="noop", run=run, params={"sleep_s": sleep_s, "started_file": str(folder / f"started-{i}")},
-                dF=np.full((2, 2), float(i))) for i in range(n)]
+                dF=np.full((1, 2, 2), float(i))) for i in range(n)]
 
 
 def when_started(folder, n, action, *args, **kwargs):
@@ -79,10 +79,10 @@ def test_map_in_order_with_store(broker, tmp_path):
     with LocalPool(2, broker.backend_url, url, worker_args=WORKER_ARGS):
         broker.wait_for_workers(2)
         jobs = [Job(kind="noop", run="r", gp=g, step=1, snapshot_key=K.snapshot_key("r", g, 0, "init"),
-                    trial_key=K.snapshot_key("r", g, 1, "it0.base"), dF=np.eye(2) * g) for g in range(6)]
+                    trial_key=K.snapshot_key("r", g, 1, "it0.base"), dF=np.eye(2)[None] * g) for g in range(6)]
         with BrokerClient(broker.frontend_url) as client:
             results = client.map(jobs)
-    assert [r.P[0, 0] for r in results] == [0, 1, 2, 3, 4, 5]
+    assert [r.P[0, 0, 0] for r in results] == [0, 1, 2, 3, 4, 5]
     for g, r in enumerate(results):
         assert r.trial_key == K.snapshot_key("r", g, 1, "it0.base")
         assert store.get(r.trial_key) == b"snap-%d" % g
@@ -117,11 +117,11 @@ def _expect_error(sock, code):
 
 
 def _bad_messages():
-    job = [bytes(f) for f in encode(Job(id="x:1", dF=np.eye(2)))]
+    job = [bytes(f) for f in encode(Job(id="x:1", dF=np.eye(2)[None]))]
     h = msgpack.unpackb(job[0])
     return [
         ([b"\xc1garbage"], "malformed"),
-        ([msgpack.packb(dict(h, v=[2, 0])), *job[1:]], "version"),
+        ([msgpack.packb(dict(h, v=[3, 0])), *job[1:]], "version"),
         ([msgpack.packb(dict(h, op="nuke")), *job[1:]], "unknown_op"),
         (job[:1], "malformed"),  # array frame missing: truncated
         ([job[0], b"\x00" * 7], "malformed"),  # wrong array byte length
@@ -146,7 +146,7 @@ def test_bad_messages_to_broker_get_error_replies(broker):
         _expect_error(client, "malformed")
         # both keep serving
         with BrokerClient(broker.frontend_url) as good:
-            assert good.map([Job(kind="noop", dF=np.eye(2))])[0].P[1, 1] == 1.0
+            assert good.map([Job(kind="noop", dF=np.eye(2)[None])])[0].P[0, 1, 1] == 1.0
         client.close()
         fake_worker.close()
     assert broker.stats()["rejected_messages"] >= 14
@@ -157,14 +157,14 @@ def test_job_with_a_malformed_field_fails_naming_it_and_the_worker_keeps_serving
     with LocalPool(1, broker.backend_url, None, worker_args=WORKER_ARGS), \
             BrokerClient(broker.frontend_url) as client:
         broker.wait_for_workers(1)
-        bad, good = client.map([Job(kind="noop", gp="x"), Job(kind="noop", dF=np.eye(2) * 2)],
+        bad, good = client.map([Job(kind="noop", gp="x"), Job(kind="noop", dF=np.eye(2)[None] * 2)],
                                raise_on_failure=False)
         assert isinstance(bad, Failure) and bad.code == "malformed" and "'gp'" in bad.error, bad
         # failed at once: on its first attempt, not after retries or timeouts (counters, not a clock)
         assert bad.attempts == 1, bad
         assert broker.stats().get("redispatched", 0) == 0 and broker.stats().get("timeouts", 0) == 0
-        assert isinstance(good, Result) and good.P[0, 0] == 2.0
-        assert client.map([Job(kind="noop", dF=np.eye(2))])[0].P[1, 1] == 1.0
+        assert isinstance(good, Result) and good.P[0, 0, 0] == 2.0
+        assert client.map([Job(kind="noop", dF=np.eye(2)[None])])[0].P[0, 1, 1] == 1.0
     assert broker.stats()["failed_malformed"] == 1
 
 
@@ -222,9 +222,9 @@ def test_bad_messages_to_worker_get_error_replies():
             router.send_multipart([wid, *frames])
             msg = recv_non_heartbeat()
             assert isinstance(msg, Error) and msg.code == code, (code, msg)
-        router.send_multipart([wid, *encode(Job(id="ok:1", kind="noop", dF=np.eye(2) * 3))])
+        router.send_multipart([wid, *encode(Job(id="ok:1", kind="noop", dF=np.eye(2)[None] * 3))])
         msg = recv_non_heartbeat()
-        assert isinstance(msg, Result) and msg.id == "ok:1" and msg.P[0, 0] == 3.0
+        assert isinstance(msg, Result) and msg.id == "ok:1" and msg.P[0, 0, 0] == 3.0
         router.send_multipart([wid, *encode(Job(id="ok:2", kind="no_such_kind"))])
         msg = recv_non_heartbeat()
         assert msg.op == "failure" and msg.code == "unknown_kind"
@@ -262,7 +262,7 @@ def test_late_duplicate_from_stopped_worker_dropped(broker, tmp_path):
             wait_until(lambda: broker.stats().get("duplicates_dropped", 0) >= 1, what="dropped duplicate")
             wait_until(lambda: broker.worker_count() == 2, what="re-registration")
             assert len(client.map(sleep_jobs(4, 0.0))) == 4
-    assert [r.P[0, 0] for r in results] == [0.0, 1.0]
+    assert [r.P[0, 0, 0] for r in results] == [0.0, 1.0]
     assert broker.stats()["done"] == 6
 
 
@@ -284,7 +284,7 @@ def test_poison_job_fails_after_bounded_attempts(broker, position):
             # worker (then both run alone afterwards and the blame is corrected)
             assert info.value.failures[position].attempts in (3, 4)
             good = [r for i, r in enumerate(info.value.results) if i != position]
-            assert [r.P[0, 0] for r in good] == [0, 1, 2, 3, 4]
+            assert [r.P[0, 0, 0] for r in good] == [0, 1, 2, 3, 4]
             assert pool.restarts <= 4  # one per attempt, no crash loop
             broker.wait_for_workers(2)
             assert len(client.map(sleep_jobs(3, 0.0))) == 3
@@ -299,7 +299,7 @@ def test_garbage_dem_snapshot_fails_the_job_not_the_worker(broker, tmp_path):
         with BrokerClient(broker.frontend_url) as client:
             with pytest.raises(JobsFailed) as info:
                 client.map([Job(kind="dem", snapshot_key="femdem:r:gp:0:step:0:init",
-                                trial_key="femdem:r:gp:0:step:1:it0.base", dF=np.eye(2) * 1e-3,
+                                trial_key="femdem:r:gp:0:step:1:it0.base", dF=np.eye(2)[None] * 1e-3,
                                 params={})])
             assert info.value.failures[0].code in ("error", "unavailable")
             assert pool.processes[0].poll() is None
@@ -350,7 +350,7 @@ def test_sigterm_hands_back_and_finishes(broker, tmp_path):
         with BrokerClient(broker.frontend_url) as client:
             results = client.map(started_jobs(4, 0.8, tmp_path))
         assert pool.processes[0].wait(5) == 0
-    assert [r.P[0, 0] for r in results] == [0, 1, 2, 3]
+    assert [r.P[0, 0, 0] for r in results] == [0, 1, 2, 3]
     stats = broker.stats()
     assert stats["handed_back"] >= 1 and stats.get("workers_expired", 0) == 0
     assert stats.get("failed_poison", 0) == 0
@@ -369,7 +369,7 @@ def test_femdem_worker_command_serves_and_stops_on_sigterm(broker, tmp_path):
     try:
         broker.wait_for_workers(1, timeout_s=50)  # after warming up the DEM kernels
         with BrokerClient(broker.frontend_url) as client:
-            assert client.map(sleep_jobs(2, 0.0))[1].P[0, 0] == 1.0
+            assert client.map(sleep_jobs(2, 0.0))[1].P[0, 0, 0] == 1.0
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(15) == 0
         wait_until(lambda: broker.worker_count() == 0, what="final disconnect")
@@ -470,7 +470,7 @@ def test_sigterm_grace_over_hands_back_the_running_job(broker, tmp_path):
         with BrokerClient(broker.frontend_url) as client:
             results = client.map(started_jobs(2, 3.0, tmp_path))
         assert quick_stop.processes[0].wait(5) == 0
-    assert [r.P[0, 0] for r in results] == [0, 1]
+    assert [r.P[0, 0, 0] for r in results] == [0, 1]
     stats = broker.stats()
     assert stats["handed_back"] == 1 and stats.get("failed_poison", 0) == 0
     assert stats.get("workers_expired", 0) == 0

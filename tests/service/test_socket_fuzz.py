@@ -103,9 +103,9 @@ def test_broker_survives_fuzzing_then_serves_a_batch(tmp_path):
         with LocalPool(1, broker.backend_url, None, worker_args=["--heartbeat-s", str(HB), "--no-warmup"]), \
                 BrokerClient(broker.frontend_url, heartbeat_s=HB) as client:
             broker.wait_for_workers(1, 60)
-            jobs = [Job(kind="noop", run="after-fuzz", dF=np.full((2, 2), float(i))) for i in range(20)]
+            jobs = [Job(kind="noop", run="after-fuzz", dF=np.full((1, 2, 2), float(i))) for i in range(20)]
             results = client.map(jobs, timeout_s=60)
-        assert [r.P[0, 0] for r in results] == [float(i) for i in range(20)]  # noop echoes dF
+        assert [r.P[0, 0, 0] for r in results] == [float(i) for i in range(20)]  # noop echoes dF
         assert broker.alive and broker.stats().get("handler_errors", 0) == 0
     finally:
         front.close(0)
@@ -117,7 +117,7 @@ def test_issue_20_fatal_messages_leave_a_real_broker_serving():
     """The inputs that stopped the broker for good (issue 20), one after the other on a real
     broker: each gets an Error naming its path, and a worker process then serves a batch."""
     ctx = zmq.Context.instance()
-    v = {"v": [1, 0], "id": ""}
+    v = {"v": [2, 0], "id": ""}
     bad = [
         {**v, "op": [1]},                                        # unhashable op (list)
         {**v, "op": {"a": 1}},                                   # unhashable op (map)
@@ -151,7 +151,7 @@ def test_issue_20_fatal_messages_leave_a_real_broker_serving():
         with LocalPool(1, broker.backend_url, None, worker_args=["--heartbeat-s", str(HB), "--no-warmup"]), \
                 BrokerClient(broker.frontend_url, heartbeat_s=HB) as client:
             broker.wait_for_workers(1, 60)
-            assert [r.P[0, 0] for r in client.map([Job(kind="noop", dF=np.eye(2) * k) for k in range(4)])] == \
+            assert [r.P[0, 0, 0] for r in client.map([Job(kind="noop", dF=np.eye(2)[None] * k) for k in range(4)])] == \
                 [0.0, 1.0, 2.0, 3.0]
         assert broker.alive
 
@@ -214,10 +214,10 @@ def test_worker_survives_fuzzing_then_serves_a_job():
         # the one of the reconnection)
         fake.wait_for(lambda m: isinstance(m, Ready) and worker.stats["reconnects"] > reconnects, 30,
                       "the worker's Ready after reconnecting")
-        fake.send(encode(Job(id="good", kind="noop", dF=np.full((2, 2), 7.0))))
+        fake.send(encode(Job(id="good", kind="noop", dF=np.full((1, 2, 2), 7.0))))
         result = fake.wait_for(lambda m: isinstance(m, Result) and m.id == "good", 30, "the good job's result")
         print(f"worker fuzz: {N_WORKER} examples in {time.perf_counter() - t0:.1f} s; stats {worker.stats}")
-        assert result.P.tolist() == [[7.0, 7.0], [7.0, 7.0]]
+        assert result.P.tolist() == [[[7.0, 7.0], [7.0, 7.0]]]
         assert t.is_alive() and worker.stats["handler_errors"] == 0
         assert worker.stats["rejected_messages"] > N_WORKER // 4
     finally:
@@ -236,7 +236,7 @@ def test_client_survives_fuzzed_replies():
         @settings(max_examples=N_CLIENT, **FUZZ)
         @given(messages)
         def fuzz(batch):
-            job = Job(kind="noop", dF=np.eye(2))
+            job = Job(kind="noop", dF=np.eye(2)[None])
             out: dict = {}
 
             def call():
@@ -249,9 +249,9 @@ def test_client_survives_fuzzed_replies():
             job_id = [m for m, _ in decode_many(msg[1:]) if isinstance(m, Job)][0].id
             for frames in batch:
                 fake.send(frames)
-            fake.send(encode(Result(id=job_id, P=np.eye(2) * 3.0)))
+            fake.send(encode(Result(id=job_id, P=np.eye(2)[None] * 3.0)))
             caller.join(30)
-            assert not caller.is_alive() and out["results"][0].P[0, 0] == 3.0
+            assert not caller.is_alive() and out["results"][0].P[0, 0, 0] == 3.0
             answered["n"] += 1
             fake.drain()  # pings
 

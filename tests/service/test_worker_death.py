@@ -70,7 +70,7 @@ def test_a_job_that_aborts_its_worker_is_failed_as_poison_after_max_attempts() -
     with Broker(config=cfg) as broker, \
             LocalPool(2, broker.backend_url, None, worker_args=args, env=env, respawn=True) as pool:
         broker.wait_for_workers(2)
-        jobs = [Job(kind="noop", run="r", params={"sleep_s": 0.02}, dF=np.full((2, 2), float(i))) for i in range(4)]
+        jobs = [Job(kind="noop", run="r", params={"sleep_s": 0.02}, dF=np.full((1, 2, 2), float(i))) for i in range(4)]
         jobs.insert(1, Job(kind="abort", run="r"))
         with BrokerClient(broker.frontend_url) as client:
             with pytest.raises(JobsFailed) as info:
@@ -79,7 +79,7 @@ def test_a_job_that_aborts_its_worker_is_failed_as_poison_after_max_attempts() -
         failure = info.value.failures[1]
         assert failure.code == "poison" and failure.attempts in (3, 4), failure
         good = [r for i, r in enumerate(info.value.results) if i != 1]
-        assert [r.P[0, 0] for r in good] == [0, 1, 2, 3]
+        assert [r.P[0, 0, 0] for r in good] == [0, 1, 2, 3]
         deadline = time.monotonic() + 30  # the pool respawns each worker that died of SIGABRT
         while pool.restarts < failure.attempts and time.monotonic() < deadline:
             time.sleep(0.05)
