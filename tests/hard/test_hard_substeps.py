@@ -3,9 +3,9 @@
 With sub-steps derived from max|ΔF| (``ceil(max|ΔF| / strain_per_step)``), ΔF0 = diag(1e-4,
 -0.5e-4) = 5 sub-steps of 2e-5 exactly, and ΔF0 + ε e_x⊗e_x needs 6: the forward-difference
 tangent then carries a jump / ε (measured: relative error 13 at ε = 1e-9, 0.13 at 1e-7, see
-case 6).  ``run_increment(..., substeps_like=ΔF0)`` and ``RveRequest.substeps_like`` (set by
-RveMaterial for every perturbed run, carried to the workers as the job option
-``_substeps_like``) remove it.
+case 6).  ``run_increment(..., substeps_like=ΔF0)`` and ``femdem_rve.job.run_stack`` (the perturbed
+runs ``dF[1:]`` of a job load in ``dF[0]``'s sub-steps; a one-run job split off by the service
+carries ``Job.substeps_like``) remove it.
 """
 import numpy as np
 
@@ -39,8 +39,9 @@ def test_rve_material_forward_tangent_at_a_tiny_eps_matches_the_smooth_limit():
         mat.epsilon = 1e-7
         replies = []
         run = mat.backend.run
-        mat.backend.run = lambda reqs: replies.extend(run(reqs)) or replies[-len(reqs):]
+        mat.backend.run = lambda jobs: replies.extend(run(jobs)) or replies[-len(jobs):]
         resp = mat.evaluate((np.eye(2) + DF0)[None], mat.initial_state(1))
-    assert {r.info["load_steps"] for r in replies} == {5}
+    assert {d["load_steps"] for r in replies for d in (r.info, *r.runs)} == {5}
+    assert [r.P.shape for r in replies] == [(5, 2, 2)]  # one job: the base and 4 perturbed runs
     err = np.linalg.norm(resp.A[0] - ref) / np.linalg.norm(ref)
     assert err < 1e-4, err  # without substeps_like: ~0.13 (case 6)
