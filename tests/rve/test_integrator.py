@@ -4,6 +4,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from femdem_protocol.contact_scales import normal_stiffness
 from femdem_rve.engine import run_steps
 from femdem_rve.integrate import critical_dt, critical_dt_state
 from femdem_rve.job import run_increment
@@ -63,7 +64,7 @@ def _scaled_stiffness(st, p):
             continue
         nv = l / d
         t = np.array([-nv[1], nv[0]])
-        kn = p.kn if p.kn is not None else p.E * 2 * ri * rj / (ri + rj)
+        kn = p.kn if p.kn is not None else normal_stiffness(p.E, ri, rj)
         idx = [3 * i, 3 * i + 1, 3 * i + 2, 3 * j, 3 * j + 1, 3 * j + 2]
         b = np.r_[-nv, 0.0, nv, 0.0]
         g = np.r_[-t, -ri, t, -rj]

@@ -191,6 +191,8 @@ def contact_forces(cell, contacts, m, law, ldt, dt, out, want_fsum):
     img = contacts.img
     fs = contacts.fs
     fn = contacts.fn
+    bonded = contacts.bonded  # None-able: read once (a field read in the loop costs a refcount pair)
+    mr = contacts.mr
     e_mod = law.e_mod
     kn_const = law.kn_const
     roll = RollingLaw(law.kr_beta, law.kr_const, law.eta)
@@ -211,11 +213,11 @@ def contact_forces(cell, contacts, m, law, ldt, dt, out, want_fsum):
         rj = radius[j]
         rsum = ri + rj
         d2 = lx * lx + ly * ly
-        is_bonded = _bond_intact(contacts.bonded, c)
+        is_bonded = _bond_intact(bonded, c)
         if d2 >= rsum * rsum and not is_bonded:
             fs[c] = 0.0
             fn[c] = 0.0
-            _clear_moment(contacts.mr, c)
+            _clear_moment(mr, c)
             continue
         if kn_const > 0.0:
             kn = kn_const
@@ -232,11 +234,11 @@ def contact_forces(cell, contacts, m, law, ldt, dt, out, want_fsum):
         bodies = PairBodies(ri, rj, mass[i], mass[j], rsum)
         pl = PairLaw(kn, law.ks_kn, law.tan_mu)
         r = pair_force(kin, bodies, pl, Bond(is_bonded, fn_min, fs_max, 0.0), fs[c], dt, law.zeta, None)
-        broken += _record_break(contacts.bonded, c, r.broken)
+        broken += _record_break(bonded, c, r.broken)
         if not r.active:
             fs[c] = 0.0
             fn[c] = 0.0
-            _clear_moment(contacts.mr, c)
+            _clear_moment(mr, c)
             continue
         fx = r.fx
         fy = r.fy
@@ -247,7 +249,7 @@ def contact_forces(cell, contacts, m, law, ldt, dt, out, want_fsum):
         f[j, 1] += fy
         f[i, 0] -= fx
         f[i, 1] -= fy
-        ti, tj = _add_rolling(contacts.mr, c, bodies, kin, pl, roll, dt, r.fn_el, -r.ai * fsc, -r.aj * fsc)
+        ti, tj = _add_rolling(mr, c, bodies, kin, pl, roll, dt, r.fn_el, -r.ai * fsc, -r.aj * fsc)
         torque[i] += ti
         torque[j] += tj
         sxx += fx * lx

@@ -34,22 +34,24 @@ __all__ = ["normal_stiffness", "normal_stiffness_recip", "wall_normal_stiffness"
            "rolling_moment", "inactive"]
 
 _JIT = dict(cache=True, nogil=True, error_model="numpy")
+#: the scalar parts are inlined in numba IR (no call, no status check in the pair law's hot path)
+_JIT_INLINE = dict(_JIT, inline="always")
 
 #: njit twins of the plain-float definitions in :mod:`femdem_protocol.contact_scales` (protocol does not
 #: depend on numba; compiling the very same functions keeps one definition and its operation order)
-normal_stiffness = njit(**_JIT)(contact_scales.normal_stiffness)
-normal_stiffness_recip = njit(**_JIT)(contact_scales.normal_stiffness_recip)
-wall_normal_stiffness = njit(**_JIT)(contact_scales.wall_normal_stiffness)
-tangential_stiffness = njit(**_JIT)(contact_scales.tangential_stiffness)
+normal_stiffness = njit(**_JIT_INLINE)(contact_scales.normal_stiffness)
+normal_stiffness_recip = njit(**_JIT_INLINE)(contact_scales.normal_stiffness_recip)
+wall_normal_stiffness = njit(**_JIT_INLINE)(contact_scales.wall_normal_stiffness)
+tangential_stiffness = njit(**_JIT_INLINE)(contact_scales.tangential_stiffness)
 
 
-@njit(**_JIT)
+@njit(**_JIT_INLINE)
 def reduced_mass(mass_i, mass_j):
     """``m_eff = m_i m_j / (m_i + m_j)`` [kg/m]."""
     return mass_i * mass_j / (mass_i + mass_j)
 
 
-@njit(**_JIT)
+@njit(**_JIT_INLINE)
 def contact_frame(lx, ly, ri, rj):
     """:data:`~femdem_rve.kernel_bundles.ContactFrame` of a pair with branch ``(lx, ly)`` from i to j
     [m] (``d = |l| > 0``) and radii ``ri, rj`` [m]: ``n = l / d``, ``t = (-n_y, n_x)``, lever arms
@@ -62,7 +64,7 @@ def contact_frame(lx, ly, ri, rj):
     return ContactFrame(d, nx, ny, -ny, nx, d * ri * inv_rs, d * rj * inv_rs)
 
 
-@njit(**_JIT)
+@njit(**_JIT_INLINE)
 def pair_strain(frame, kin, d_eq, dt):
     """:data:`~femdem_rve.kernel_bundles.PairStrain` over the step: ``delta = d_eq - d`` [m],
     ``du_n = n . du``, ``du_t = t . du - W dt d - (omega_i a_i + omega_j a_j) dt`` [m]
@@ -73,26 +75,26 @@ def pair_strain(frame, kin, d_eq, dt):
     return PairStrain(d_eq - frame.d, dun, dut)
 
 
-@njit(**_JIT)
+@njit(**_JIT_INLINE)
 def normal_spring(kn, delta):
     """Elastic normal force ``F_n = k_n delta`` [N/m] (compression positive)."""
     return kn * delta
 
 
-@njit(**_JIT)
+@njit(**_JIT_INLINE)
 def tangential_spring(fs_old, ks, dut):
     """Trial tangential force ``F_s - k_s du_t`` [N/m] (incremental, before the slider)."""
     return fs_old - ks * dut
 
 
-@njit(**_JIT)
+@njit(**_JIT_INLINE)
 def dashpot(zeta, meff, kn, vn):
     """Normal dashpot force ``c_n v_n = 2 zeta sqrt(m_eff k_n) v_n`` [N/m] (subtract it from ``F_n``;
     ``v_n`` [m/s] the normal approach velocity, negative on approach)."""
     return 2.0 * zeta * np.sqrt(meff * kn) * vn
 
 
-@njit(**_JIT)
+@njit(**_JIT_INLINE)
 def coulomb_limit(fn_el, tan_mu, is_bonded, fs_max):
     """Largest tangential force ``max(0, F_n tan mu [+ F_s,max of an intact bond])`` [N/m]."""
     fsmax = fn_el * tan_mu
@@ -103,7 +105,7 @@ def coulomb_limit(fn_el, tan_mu, is_bonded, fs_max):
     return fsmax
 
 
-@njit(**_JIT)
+@njit(**_JIT_INLINE)
 def coulomb_slider(fs_trial, fs_limit):
     """The trial tangential force clipped to ``|F_s| <= fs_limit`` [N/m] (sliding keeps the sign)."""
     if abs(fs_trial) > fs_limit:
@@ -111,19 +113,19 @@ def coulomb_slider(fs_trial, fs_limit):
     return fs_trial
 
 
-@njit(**_JIT)
+@njit(**_JIT_INLINE)
 def bond_fails_in_tension(fn_el, fn_min):
     """True when a brittle bond's elastic normal force is below its tensile strength, ``F_n < -F_n,min``."""
     return fn_el < -fn_min
 
 
-@njit(**_JIT)
+@njit(**_JIT_INLINE)
 def inactive(broken, fn_el, ai, aj, kappa):
     """:data:`~femdem_rve.kernel_bundles.PairForce` of a pair that exerts no force this step."""
     return PairForce(False, broken, 0.0, 0.0, 0.0, 0.0, fn_el, ai, aj, kappa)
 
 
-@njit(**_JIT)
+@njit(**_JIT_INLINE)
 def bond_integrity(kappa, soft):
     """Integrity ``1 - D`` [-] of a softening bond with damage history ``kappa`` and softening
     ratio ``soft = r``: 1 for ``kappa <= 1`` (elastic), ``(1 - (kappa - 1) / r) / kappa`` on the
@@ -215,7 +217,7 @@ def softening_bond(frame, strain, bodies, law, bond, fs_old, dt, zeta, soft):
     return PairForce(True, brk_state, fx, fy, fsc, fnt, fn0, frame.ai, frame.aj, k_new)
 
 
-@njit(**_JIT)
+@njit(**_JIT_INLINE)
 def rolling_moment(m_old, bodies, kin, law, roll, dt, fn_el):
     """Rolling resistance (contact moment) of one pair, shared by the periodic cell and the bounded
     specimens: the new moment ``M`` [N m/m] exerted by i on j (``+M`` on j, ``-M`` on i).

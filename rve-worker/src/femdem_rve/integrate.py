@@ -44,6 +44,16 @@ frictionless packing blows up at 0.5-0.9 of the linear bound, standard MD practi
 bound: ``dt_safety`` < 1 covers them.  ``dt = dt_safety dt_crit``; a larger ``dt`` is
 refused.
 
+Kernel interface: :func:`run_loop` takes eight named bundles (:mod:`femdem_rve.kernel_bundles`:
+``CellState``, ``Contacts``, ``CellLaw``, ``Verlet``, ``Loading``, ``Schedule``; ``counters`` and
+``stats`` with the named slots of :mod:`femdem_rve.kernel_slots`), and computes forces with the
+pair law of :mod:`femdem_rve.contact_law` that the bounded specimens share.  The specimens keep a
+step loop of their own (:mod:`femdem_rve.specimen.kernel`): absolute coordinates, a bond list apart
+from the contact list, walls and clamps, forces before the kick instead of after the drift; merging
+the two loops would reorder floating-point operations (other bits).  Their time step is
+:func:`wall_spring_dt` (a wall is the stiffest spring a specimen disc meets), not the network rule
+below, for the same reason.
+
 Determinism: every kernel is ``@njit(cache=True, nogil=True, error_model="numpy")``
 (no fastmath, no parallel reductions; ``error_model="numpy"`` only drops the
 zero-division checks, results are IEEE), sums run in the fixed, sorted contact order,
@@ -54,6 +64,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from femdem_protocol.contact_scales import wall_normal_stiffness
+
 from .cell import cell_area, stretch_bounds
 from .contact_law import contact_forces
 from .contact_parts import normal_stiffness, tangential_stiffness
@@ -62,7 +74,7 @@ from .kernel_slots import (BROKEN, CONVERGED, LDT, M, N_ACTIVE, N_OUT, N_REC, NE
                            OUT_S, REBUILDS, RESUME, SIG, SIG_PREV, STEP, UNBALANCED)
 from .neighbours import REBUILD_ERROR, rebuild
 
-__all__ = ["critical_dt", "critical_dt_state", "run_loop", "STOP_FIXED", "STOP_RELAX", "STOP_SERVO"]
+__all__ = ["critical_dt", "critical_dt_state", "wall_spring_dt", "run_loop", "STOP_FIXED", "STOP_RELAX", "STOP_SERVO"]
 
 STOP_FIXED = 0
 STOP_RELAX = 1
@@ -181,6 +193,15 @@ def critical_dt(radius: np.ndarray, mass: np.ndarray, inertia: np.ndarray, param
                                  np.ascontiguousarray(inertia, np.float64), net, _stiffness_law(params), False, 1.0))
 
 
+def wall_spring_dt(radius: np.ndarray, mass: np.ndarray, e_mod: float) -> float:
+    """``min_i sqrt(m_i / k_n,wall,i)`` [s] with the disc-wall stiffness ``k_n = 2 E R_i``: the
+    undamped period scale of the stiffest spring a disc of a bounded specimen meets (a wall's).
+    The specimens' step (:func:`femdem_rve.specimen.driver.specimen_dt`, the dense packing) is a
+    fraction of it; the periodic cell uses the network rule (:func:`critical_dt_state`) instead.
+    ``radius`` [m], ``mass`` [kg/m] (n,), ``e_mod`` [Pa]."""
+    return float(np.sqrt(np.min(mass / wall_normal_stiffness(e_mod, radius))))
+
+
 def critical_dt_state(state, params, z_floor: float = 1.0) -> float:
     """Critical time step [s] of the contact network of ``state`` (touching or bonded contacts,
     Gershgorin bound; see the module docstring).  ``z_floor``: every disc is counted as touching
@@ -255,6 +276,135 @@ def _record(rec, k, record_every, counters, h, sig):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
+def _next_cell(h, loading, k, sig, dt):
+    """The cell after step ``k`` [m]: ``h_path[k]`` on the loading path, then ``h + L h dt`` with the
+    servo's ``L`` (from the stress ``sig`` [Pa]), or ``h`` unchanged."""
+    h_path = loading.h_path
+    ctrl_mask = loading.ctrl_mask
+    sig_target = loading.sig_target
+    servo_scale = loading.servo_scale
+    rate_max = loading.rate_max
+    if k < h_path.shape[0]:
+        hn = h_path[k].copy()
+    elif loading.servo == 1:
+        lv = loading.l_presc.copy()
+        for a in range(2):
+            if ctrl_mask[a, a] != 0.0:
+                lv[a, a] = rate_max * min(max((sig_target[a, a] - sig[a, a]) / servo_scale, -1.0), 1.0)
+        if ctrl_mask[0, 1] != 0.0:
+            dxy = 0.5 * (sig[0, 1] + sig[1, 0])
+            lv[0, 1] = rate_max * min(max((sig_target[0, 1] - dxy) / servo_scale, -1.0), 1.0)
+            lv[1, 0] = lv[0, 1]
+        hn = h + _mm2(lv, h) * dt
+    else:
+        hn = h.copy()
+    return hn
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _rotation_free_increment(h, hn):
+    """Polar split of the cell increment ``G = hn h^-1 = R U``: returns ``(hn^-1, L dt, rot, cos, sin)``
+    with the rotation-free ``L dt = R (U - I) U^-1 R^T`` and ``R``'s unit vector (``rot`` False: no
+    rotation, ``L dt = (hn - h) hn^-1``)."""
+    hinv = _inv2(hn)
+    g = _mm2(hn, _inv2(h))
+    # rotation of the polar split G = R U: R's unit vector (cos, sin) is (a, b) / |(a, b)|
+    # exactly (no atan2 / cos / sin: libm's last bits differ between CPUs)
+    ra = g[0, 0] + g[1, 1]
+    rb = g[1, 0] - g[0, 1]
+    rot = rb != 0.0 or ra < 0.0
+    ca = 1.0
+    sa = 0.0
+    if rot:
+        rn = np.sqrt(ra * ra + rb * rb)
+        ca = ra / rn
+        sa = rb / rn
+    if not rot:
+        ldt = _mm2(hn - h, hinv)
+    else:
+        # rotation-free part of the increment, G = R U:  R (U - I) U^-1 R^T
+        rm = np.array([[ca, -sa], [sa, ca]])
+        um = _mm2(rm.T.copy(), g)
+        ldt = _mm2(_mm2(rm, _mm2(um - np.eye(2), _inv2(um))), rm.T.copy())
+    return hinv, ldt, rot, ca, sa
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _kick_drift(cell, hn, hinv, rot, ca, sa, alpha, dt):
+    """One fused pass over the discs: kick (local damping ``alpha`` or None), co-rotation with the cell
+    (``rot``: by ``(ca, sa)``), drift in the new cell ``hn`` (inverse ``hinv``); clears the force
+    accumulators; returns the largest squared displacement since the last build [m^2]."""
+    s = cell.s
+    u = cell.u
+    theta = cell.theta
+    omega = cell.omega
+    mass = cell.mass
+    inertia = cell.inertia
+    f = cell.f
+    torque = cell.torque
+    s_build = cell.s_build
+    h00 = hn[0, 0]; h01 = hn[0, 1]; h10 = hn[1, 0]; h11 = hn[1, 1]
+    i00 = hinv[0, 0]; i01 = hinv[0, 1]; i10 = hinv[1, 0]; i11 = hinv[1, 1]
+    dmax = 0.0
+    for i in range(s.shape[0]):
+        fx = f[i, 0]
+        fy = f[i, 1]
+        tq = torque[i]
+        fx = _local_damping(fx, u[i, 0], alpha)
+        fy = _local_damping(fy, u[i, 1], alpha)
+        tq = _local_damping(tq, omega[i], alpha)
+        ux = u[i, 0] + fx / mass[i] * dt
+        uy = u[i, 1] + fy / mass[i] * dt
+        omega[i] += tq / inertia[i] * dt
+        theta[i] += omega[i] * dt
+        f[i, 0] = 0.0
+        f[i, 1] = 0.0
+        torque[i] = 0.0
+        if rot:
+            # objective update: the fluctuating velocity co-rotates with the cell
+            vx = ca * ux - sa * uy
+            uy = sa * ux + ca * uy
+            ux = vx
+        u[i, 0] = ux
+        u[i, 1] = uy
+        s[i, 0] += (i00 * ux + i01 * uy) * dt
+        s[i, 1] += (i10 * ux + i11 * uy) * dt
+        dx = s[i, 0] - s_build[i, 0]
+        dy = s[i, 1] - s_build[i, 1]
+        ex = h00 * dx + h01 * dy
+        ey = h10 * dx + h11 * dy
+        d2 = ex * ex + ey * ey
+        if d2 > dmax:
+            dmax = d2
+    return dmax
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _stop_test(schedule, loading, unb, sig, sig_prev):
+    """The stopping test of a check (see :func:`run_loop`): relaxed (``STOP_RELAX``; ``sig_prev`` is set
+    to ``sig``) or the servo's target reached (``STOP_SERVO``), with the unbalanced force ``unb``."""
+    if schedule.stop_mode == 1:
+        smax = 0.0
+        dmax = 0.0
+        for a in range(2):
+            for b in range(2):
+                smax = max(smax, abs(sig[a, b]))
+                dmax = max(dmax, abs(sig[a, b] - sig_prev[a, b]))
+        sig_prev[:, :] = sig
+        return unb < schedule.tol_unb and dmax <= schedule.tol_stress * smax
+    sig_target = loading.sig_target
+    ctrl_mask = loading.ctrl_mask
+    tmax = 0.0
+    emax = 0.0
+    for a in range(2):
+        for b in range(2):
+            tmax = max(tmax, abs(sig_target[a, b]))
+            if ctrl_mask[a, b] != 0.0:
+                emax = max(emax, abs(sig[a, b] - sig_target[a, b]))
+    return unb < schedule.tol_unb and emax <= schedule.tol_servo * tmax
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def run_loop(cell, contacts, law, verlet, loading, schedule, counters, stats):
     """Run DEM steps until ``schedule.n_total`` or a stopping test; all state updated in place.
 
@@ -294,14 +444,8 @@ def run_loop(cell, contacts, law, verlet, loading, schedule, counters, stats):
     ``counters[STEP]``, the caller must not go on).
     """
     s = cell.s
-    u = cell.u
-    theta = cell.theta
-    omega = cell.omega
     radius = cell.radius
-    mass = cell.mass
-    inertia = cell.inertia
     f = cell.f
-    torque = cell.torque
     s_build = cell.s_build
     h = cell.h
     h_build = cell.h_build
@@ -310,20 +454,10 @@ def run_loop(cell, contacts, law, verlet, loading, schedule, counters, stats):
     skin = verlet.skin
     r_max = verlet.r_max
     h_path = loading.h_path
-    servo = loading.servo
-    l_presc = loading.l_presc
-    ctrl_mask = loading.ctrl_mask
-    sig_target = loading.sig_target
-    servo_scale = loading.servo_scale
-    rate_max = loading.rate_max
     dt = schedule.dt
     n_total = schedule.n_total
     stop_mode = schedule.stop_mode
     check_every = schedule.check_every
-    tol_unb = schedule.tol_unb
-    tol_stress = schedule.tol_stress
-    tol_servo = schedule.tol_servo
-    n = s.shape[0]
     n_load = h_path.shape[0]
     out = np.zeros(N_OUT)
     out[OUT_BROKEN] = 0.0
@@ -337,75 +471,10 @@ def run_loop(cell, contacts, law, verlet, loading, schedule, counters, stats):
     m = counters[M]
     while k < n_total:
         if counters[RESUME] == 0:
-            if k < n_load:
-                hn = h_path[k].copy()
-            elif servo == 1:
-                lv = l_presc.copy()
-                for a in range(2):
-                    if ctrl_mask[a, a] != 0.0:
-                        lv[a, a] = rate_max * min(max((sig_target[a, a] - sig[a, a]) / servo_scale, -1.0), 1.0)
-                if ctrl_mask[0, 1] != 0.0:
-                    dxy = 0.5 * (sig[0, 1] + sig[1, 0])
-                    lv[0, 1] = rate_max * min(max((sig_target[0, 1] - dxy) / servo_scale, -1.0), 1.0)
-                    lv[1, 0] = lv[0, 1]
-                hn = h + _mm2(lv, h) * dt
-            else:
-                hn = h.copy()
-            hinv = _inv2(hn)
-            g = _mm2(hn, _inv2(h))
-            # rotation of the polar split G = R U: R's unit vector (cos, sin) is (a, b) / |(a, b)|
-            # exactly (no atan2 / cos / sin: libm's last bits differ between CPUs)
-            ra = g[0, 0] + g[1, 1]
-            rb = g[1, 0] - g[0, 1]
-            rot = rb != 0.0 or ra < 0.0
-            ca = 1.0
-            sa = 0.0
-            if rot:
-                rn = np.sqrt(ra * ra + rb * rb)
-                ca = ra / rn
-                sa = rb / rn
-            if not rot:
-                ldt = _mm2(hn - h, hinv)
-            else:
-                # rotation-free part of the increment, G = R U:  R (U - I) U^-1 R^T
-                rm = np.array([[ca, -sa], [sa, ca]])
-                um = _mm2(rm.T.copy(), g)
-                ldt = _mm2(_mm2(rm, _mm2(um - np.eye(2), _inv2(um))), rm.T.copy())
+            hn = _next_cell(h, loading, k, sig, dt)
+            hinv, ldt, rot, ca, sa = _rotation_free_increment(h, hn)
             h[:, :] = hn
-            h00 = hn[0, 0]; h01 = hn[0, 1]; h10 = hn[1, 0]; h11 = hn[1, 1]
-            i00 = hinv[0, 0]; i01 = hinv[0, 1]; i10 = hinv[1, 0]; i11 = hinv[1, 1]
-            dmax = 0.0
-            # one fused pass: kick, (co-rotation), drift, displacement since the last build
-            for i in range(n):
-                fx = f[i, 0]
-                fy = f[i, 1]
-                tq = torque[i]
-                fx = _local_damping(fx, u[i, 0], alpha)
-                fy = _local_damping(fy, u[i, 1], alpha)
-                tq = _local_damping(tq, omega[i], alpha)
-                ux = u[i, 0] + fx / mass[i] * dt
-                uy = u[i, 1] + fy / mass[i] * dt
-                omega[i] += tq / inertia[i] * dt
-                theta[i] += omega[i] * dt
-                f[i, 0] = 0.0
-                f[i, 1] = 0.0
-                torque[i] = 0.0
-                if rot:
-                    # objective update: the fluctuating velocity co-rotates with the cell
-                    vx = ca * ux - sa * uy
-                    uy = sa * ux + ca * uy
-                    ux = vx
-                u[i, 0] = ux
-                u[i, 1] = uy
-                s[i, 0] += (i00 * ux + i01 * uy) * dt
-                s[i, 1] += (i10 * ux + i11 * uy) * dt
-                dx = s[i, 0] - s_build[i, 0]
-                dy = s[i, 1] - s_build[i, 1]
-                ex = h00 * dx + h01 * dy
-                ey = h10 * dx + h11 * dy
-                d2 = ex * ex + ey * ey
-                if d2 > dmax:
-                    dmax = d2
+            dmax = _kick_drift(cell, hn, hinv, rot, ca, sa, alpha, dt)
             lam_min, lam_max = stretch_bounds(_mm2(hn, _inv2(h_build)))
             shrink = max(1.0 - lam_min, 0.0) * (2.0 * r_max + skin)
             do_rebuild = 2.0 * np.sqrt(dmax) + shrink > skin
@@ -446,28 +515,9 @@ def run_loop(cell, contacts, law, verlet, loading, schedule, counters, stats):
         if stop_mode != 0 and k >= n_load and (k - n_load) % check_every == 0:
             unb = _unbalanced(f, out[OUT_ACTIVE], out[OUT_FSUM])
             stats[UNBALANCED] = unb
-            if stop_mode == 1:
-                smax = 0.0
-                dmax = 0.0
-                for a in range(2):
-                    for b in range(2):
-                        smax = max(smax, abs(sig[a, b]))
-                        dmax = max(dmax, abs(sig[a, b] - sig_prev[a, b]))
-                sig_prev[:, :] = sig
-                if unb < tol_unb and dmax <= tol_stress * smax:
-                    counters[CONVERGED] = 1
-                    break
-            else:
-                tmax = 0.0
-                emax = 0.0
-                for a in range(2):
-                    for b in range(2):
-                        tmax = max(tmax, abs(sig_target[a, b]))
-                        if ctrl_mask[a, b] != 0.0:
-                            emax = max(emax, abs(sig[a, b] - sig_target[a, b]))
-                if unb < tol_unb and emax <= tol_servo * tmax:
-                    counters[CONVERGED] = 1
-                    break
+            if _stop_test(schedule, loading, unb, sig, sig_prev):
+                counters[CONVERGED] = 1
+                break
     stats[UNBALANCED] = _unbalanced(f, out[OUT_ACTIVE], out[OUT_FSUM])
     _keep_sig(stats, sig, sig_prev)
     stats[N_ACTIVE] = out[OUT_ACTIVE]

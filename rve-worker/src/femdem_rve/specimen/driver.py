@@ -37,8 +37,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from femdem_protocol import detmath
-from femdem_protocol.contact_scales import normal_stiffness, wall_normal_stiffness
+from femdem_protocol.contact_scales import normal_stiffness
 
+from ..integrate import wall_spring_dt
 from ..kernel_bundles import Bonds, FrictionalContacts, RollingLaw, SpecimenDiscs, SpecimenLaw, SpecimenRun, Walls
 from ..kernel_slots import SPEC_M, SPEC_N_COUNTERS, SPEC_NEEDED, SPEC_STEP
 from ..params import DemParams
@@ -140,7 +141,7 @@ def scale_stresses(params: DemParams, factor: float) -> DemParams:
 
 def specimen_dt(radius: np.ndarray, mass: np.ndarray, params: DemParams) -> float:
     """Explicit step [s] (see module docstring)."""
-    dtc = float(np.sqrt(np.min(mass / wall_normal_stiffness(params.E, radius))))
+    dtc = wall_spring_dt(radius, mass, params.E)
     if params.viscous and params.viscous_zeta > 0:
         z = params.viscous_zeta
         dtc *= math.sqrt(1 + z * z) - z

@@ -293,6 +293,15 @@ def run_specimen_loop(discs, bonds, contacts, walls, law, run, counters):
     bfs = bonds.fs
     bfn = bonds.fn
     balive = bonds.alive
+    bkey = bonds.key
+    bd0 = bonds.d0
+    bkn = bonds.kn
+    bfnmin = bonds.fn_min
+    bfsmax = bonds.fs_max
+    bbreak = bonds.break_step
+    bkappa = bonds.kappa
+    bmr = bonds.mr
+    cmr = contacts.mr
     ci = contacts.ci
     cj = contacts.cj
     cfs = contacts.fs
@@ -302,6 +311,8 @@ def run_specimen_loop(discs, bonds, contacts, walls, law, run, counters):
     clamp = walls.clamp
     slide = walls.slide
     e_mod = law.e_mod
+    ks_kn = law.ks_kn
+    tan_mu = law.tan_mu
     alpha = law.alpha
     zeta = law.zeta
     soft = law.soft
@@ -321,7 +332,7 @@ def run_specimen_loop(discs, bonds, contacts, walls, law, run, counters):
     need = run.force_rebuild
     for it in range(run.n_steps):
         if need:
-            mn = _rebuild(x, radius, skin, bonds.key, balive, ci, cj, cfs, contacts.mr, m, x_build)
+            mn = _rebuild(x, radius, skin, bkey, balive, ci, cj, cfs, cmr, m, x_build)
             if mn < 0:
                 counters[SPEC_NEEDED] = -mn
                 counters[SPEC_M] = m
@@ -336,31 +347,30 @@ def run_specimen_loop(discs, bonds, contacts, walls, law, run, counters):
         for b in range(nb):
             if balive[b] == 0:
                 continue
-            bond = Bond(True, bonds.fn_min[b], bonds.fs_max[b], _bond_kappa(soft, bonds.kappa, b))
-            fsn, fnn, st, kap, mc = _pair(bi[b], bj[b], discs, f, torque, bonds.d0[b],
-                                          PairLaw(bonds.kn[b], law.ks_kn, law.tan_mu), bond, bfs[b], bonds.mr[b],
-                                          dt, zeta, soft, roll)
-            _set_kappa(soft, bonds.kappa, b, kap)
+            bond = Bond(True, bfnmin[b], bfsmax[b], _bond_kappa(soft, bkappa, b))
+            fsn, fnn, st, kap, mc = _pair(bi[b], bj[b], discs, f, torque, bd0[b], PairLaw(bkn[b], ks_kn, tan_mu),
+                                          bond, bfs[b], bmr[b], dt, zeta, soft, roll)
+            _set_kappa(soft, bkappa, b, kap)
             if st >= 2:
                 balive[b] = 0
-                bonds.break_step[b] = step if st == 2 else -(step + 2)
+                bbreak[b] = step if st == 2 else -(step + 2)
                 bfs[b] = 0.0
                 bfn[b] = 0.0
-                _set_moment(roll, bonds.mr, b, 0.0)
+                _set_moment(roll, bmr, b, 0.0)
                 counters[SPEC_BROKEN] += 1
                 need = True
             else:
                 bfs[b] = fsn
                 bfn[b] = fnn
-                _set_moment(roll, bonds.mr, b, mc)
+                _set_moment(roll, bmr, b, mc)
         for c in range(m):
             i = ci[c]; j = cj[c]
             kn = normal_stiffness(e_mod, radius[i], radius[j])
-            fsn, fnn, st, _, mc = _pair(i, j, discs, f, torque, 0.0, PairLaw(kn, law.ks_kn, law.tan_mu),
-                                        Bond(False, 0.0, 0.0, 0.0), cfs[c], contacts.mr[c], dt, zeta, None, roll)
+            fsn, fnn, st, _, mc = _pair(i, j, discs, f, torque, 0.0, PairLaw(kn, ks_kn, tan_mu),
+                                        Bond(False, 0.0, 0.0, 0.0), cfs[c], cmr[c], dt, zeta, None, roll)
             cfs[c] = fsn
             cfn[c] = fnn
-            _set_moment(roll, contacts.mr, c, mc)
+            _set_moment(roll, cmr, c, mc)
         _walls(discs, walls, law, dt, f, torque, wforce)
         ke = 0.0
         dmax = 0.0

@@ -23,8 +23,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from femdem_protocol.contact_scales import wall_normal_stiffness
-
+from ..integrate import wall_spring_dt
 from ..kernel_bundles import Bonds, FrictionalContacts, SpecimenDiscs, SpecimenLaw, SpecimenRun, Walls
 from ..kernel_slots import SPEC_M, SPEC_N_COUNTERS, SPEC_NEEDED
 from ..sieve import sample_diameters
@@ -252,7 +251,7 @@ def compact_in_polygon(poly: np.ndarray, x: np.ndarray, radius: np.ndarray, *, E
             r *= 1.0 + g * chunk * max(0.05, 1.0 - ratio)
         mass = density * np.pi * r ** 2
         inertia = 0.5 * mass * r ** 2
-        dt = 0.2 * float(np.sqrt(np.min(mass / wall_normal_stiffness(E, r))))
+        dt = 0.2 * wall_spring_dt(r, mass, E)
         skin = 0.5 * float(r.min())
         while True:
             got = run_specimen_loop(SpecimenDiscs(x, v, omega, r, mass, inertia, x_build), no_bonds,
