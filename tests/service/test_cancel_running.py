@@ -88,12 +88,12 @@ def test_cancel_stops_a_running_dem_job(store_and_snapshot) -> None:
 
         mt = threading.Thread(target=run_map, daemon=True)
         mt.start()
-        _wait(lambda: "long" in worker._running, 60, "the long job to start on the worker")
+        _wait(lambda: "long" in worker.running, 60, "the long job to start on the worker")
         cancel.set()
         mt.join(30)
         assert isinstance(outcome.get("result"), MapCancelled), outcome
         # the worker's DEM loop stops at its next batch; the job leaves the worker
-        _wait(lambda: not worker._running, 60, "the cancelled job to stop (10^7 steps would take minutes)")
+        _wait(lambda: not worker.running, 60, "the cancelled job to stop (10^7 steps would take minutes)")
         assert worker.stats["jobs_failed"] == 1  # it ended by StepsCancelled, reported as a failure
         with BrokerClient(broker.frontend_url) as client:  # the worker serves the next job
             (res,) = client.map([_job("short", params, key, 10)], timeout_s=120)

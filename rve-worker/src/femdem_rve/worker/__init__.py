@@ -16,12 +16,13 @@ import femdem_rve
 from femdem_protocol import curve
 from femdem_protocol.store import open_store
 
+from .executor import JobExecutor
 from .kinds import EXTRA_KINDS_ENV, PRODUCTION_KINDS, JobContext, load_kinds
 from .worker import Worker
 from .worker_state import WorkerConfig
 
-__all__ = ["main", "Worker", "WorkerConfig", "JobContext", "PRODUCTION_KINDS", "EXTRA_KINDS_ENV", "load_kinds",
-           "warm_up", "DEFAULT_HEALTH_FILE"]
+__all__ = ["main", "Worker", "WorkerConfig", "JobExecutor", "JobContext", "PRODUCTION_KINDS", "EXTRA_KINDS_ENV",
+           "load_kinds", "warm_up", "DEFAULT_HEALTH_FILE"]
 
 log = logging.getLogger(__name__)
 
