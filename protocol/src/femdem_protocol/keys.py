@@ -30,6 +30,9 @@ __all__ = [
     "trial_tag",
     "attempt_key",
     "committed_key",
+    "committed_pattern",
+    "run_of_committed_key",
+    "is_snapshot_key",
     "step_key",
     "meta_key",
     "run_prefix",
@@ -104,6 +107,24 @@ def attempt_key(key: str, attempt: int) -> str:
 def committed_key(run: str) -> str:
     """Hash holding the committed snapshot key of every Gauss point of ``run``."""
     return f"{PREFIX}:{validate_run(run)}:committed"
+
+
+def committed_pattern() -> str:
+    """Glob pattern matching the committed-pointer hash of every run (:func:`committed_key`)."""
+    return f"{PREFIX}:*:committed"
+
+
+def run_of_committed_key(key: str) -> str:
+    """The run id of a :func:`committed_key`; ValueError if ``key`` is not one."""
+    head, tail = f"{PREFIX}:", ":committed"
+    if not (key.startswith(head) and key.endswith(tail)):
+        raise ValueError(f"{key!r} is not a committed key {head}{{run}}{tail}")
+    return validate_run(key[len(head):-len(tail)])
+
+
+def is_snapshot_key(key: str) -> bool:
+    """Whether ``key`` names a snapshot (``femdem:{run}:gp:{g}:step:{s}:{tag}``)."""
+    return _SNAPSHOT_RE.match(key) is not None
 
 
 def step_key(run: str) -> str:

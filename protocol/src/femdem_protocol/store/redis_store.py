@@ -212,8 +212,8 @@ class RedisStore(SnapshotStore):
 
     def runs(self) -> list[str]:
         out = []
-        for k in self.r.scan_iter(match=f"{K.PREFIX}:*:committed", count=1000):
-            out.append(k.decode()[len(K.PREFIX) + 1:-len(":committed")])
+        for k in self.r.scan_iter(match=K.committed_pattern(), count=1000):
+            out.append(K.run_of_committed_key(k.decode()))
         return sorted(out)
 
     def set_meta(self, run: str, meta: bytes) -> None:
@@ -224,7 +224,7 @@ class RedisStore(SnapshotStore):
 
     def delete_run(self, run: str) -> int:
         all_keys = [k.decode() for k in self.r.scan_iter(match=K.run_prefix(run) + "*", count=1000)]
-        snapshots = [k for k in all_keys if ":gp:" in k]
+        snapshots = [k for k in all_keys if K.is_snapshot_key(k)]
         self.delete(all_keys)
         return len(snapshots)
 
