@@ -2,7 +2,7 @@
 
 * :class:`RveEngine`: the DEM package seen from the macro driver (prepare a scene's initial RVE,
   its parameters as a plain map, run one :class:`~femdem_protocol.messages.Job` on a loaded
-  snapshot, the discs and contacts of a snapshot for output). ``femdem_rve`` registers its engine
+  snapshot, a snapshot's discs and contacts as ParaView files). ``femdem_rve`` registers its engine
   under the entry-point group :data:`ENGINE_GROUP` (name ``dem``); :func:`load_engine` finds it at
   run time, so ``femdem_macro`` never imports ``femdem_rve``.
 * :class:`RveBackend`: runs a batch of jobs and commits a step's trial snapshots; implemented in
@@ -21,7 +21,7 @@ import numpy as np
 
 from .messages import Job, Result
 
-__all__ = ["ENGINE_GROUP", "RveCancelled", "PreparedRve", "RveGeometry", "RveEngine", "RveBackend",
+__all__ = ["ENGINE_GROUP", "RveCancelled", "PreparedRve", "RveEngine", "RveBackend",
            "load_engine"]
 
 #: entry-point group of the RVE engines (``name = "module:object"``, the object an :class:`RveEngine`)
@@ -42,30 +42,6 @@ class PreparedRve:
     provenance: dict[str, Any] = field(default_factory=dict)
 
 
-@dataclass(frozen=True)
-class RveGeometry:
-    """Discs and contacts of one RVE snapshot, for output (SI units).
-
-    Attributes
-    ----------
-    x : (n, 2) disc centres [m]; radius : (n,) [m]; velocity : (n, 2) [m/s];
-    theta : (n,) rotations [rad]; omega : (n,) spins [rad/s];
-    pairs : (m, 2) int disc indices of the contacts; branch : (m, 2) branch vectors [m];
-    fn, fs : (m,) normal and tangential contact forces [N]; bonded : (m,) bool or None (no bonds).
-    """
-
-    x: np.ndarray
-    radius: np.ndarray
-    velocity: np.ndarray
-    theta: np.ndarray
-    omega: np.ndarray
-    pairs: np.ndarray
-    branch: np.ndarray
-    fn: np.ndarray
-    fs: np.ndarray
-    bonded: np.ndarray | None
-
-
 @runtime_checkable
 class RveEngine(Protocol):
     """The DEM side of a two-scale run (see the module docstring).
@@ -83,8 +59,9 @@ class RveEngine(Protocol):
         The job's k runs on ``state``: its :class:`Result` (P (k, 2, 2), ...) and the base run's
         new snapshot (None when ``job.trial_key`` is None). Raises :class:`RveCancelled` when
         ``should_stop()`` turns True, ValueError for an increment the RVE cannot follow.
-    geometry(snapshot) -> RveGeometry
-        Discs and contacts of a snapshot (output).
+    write_vtk(snapshot, folder, tag) -> (Path, Path)
+        The discs and the contact network of a snapshot as ``folder/discs-{tag}.vtu`` and
+        ``folder/contacts-{tag}.vtu`` (output of the chosen Gauss points' RVEs).
     """
 
     def params(self, scene: Any) -> dict[str, Any]: ...
@@ -96,7 +73,7 @@ class RveEngine(Protocol):
     def run(self, job: Job, state: Any, *, should_stop: Callable[[], bool] | None = None
             ) -> tuple[Result, bytes | None]: ...
 
-    def geometry(self, snapshot: bytes) -> RveGeometry: ...
+    def write_vtk(self, snapshot: bytes, folder: Path, tag: str) -> tuple[Path, Path]: ...
 
 
 @runtime_checkable
