@@ -66,7 +66,8 @@ def _throughput(n_workers: int, n_jobs: int, repeats: int, standalone: bool,
                 ports.append(s.getsockname()[1])
         front, back = (f"tcp://127.0.0.1:{p}" for p in ports)
         broker_proc = subprocess.Popen([sys.executable, "-m", "femdem_protocol.broker", "--frontend",
-                                        front, "--backend", back], stderr=subprocess.DEVNULL)
+                                        front, "--backend", back, "--insecure"],  # loopback only
+                                       stderr=subprocess.DEVNULL)
         broker = None
     else:
         broker = Broker().start()
