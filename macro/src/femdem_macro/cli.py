@@ -8,13 +8,20 @@ before anything is written: bad input exits 2 naming the option or field, a fail
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 from rich.console import Console
 
-from femdem_protocol.cli_checks import (OptionError, check_broker_url, check_out_dir, check_store_url,
-                                        check_workers, load_scene_or_exit, require_options)
+from femdem_protocol.cli_checks import (
+    OptionError,
+    check_broker_url,
+    check_out_dir,
+    check_store_url,
+    check_workers,
+    load_scene_or_exit,
+    require_options,
+)
 from femdem_protocol.curve import CurveKeyError, PortSettingError
 
 __all__ = ["run", "serve", "plot"]
@@ -28,7 +35,9 @@ err = Console(stderr=True)
 
 def run(
     scene: Annotated[Path, typer.Argument(help="Scene file (TOML).")],
-    out_dir: Annotated[Optional[Path], typer.Option("--out", help="Results folder (default: a new folder under out/).")] = None,
+    out_dir: Annotated[
+        Path | None, typer.Option("--out", help="Results folder (default: a new folder under out/).")
+    ] = None,
     workers: Annotated[int, typer.Option(help="Local worker processes (0 = in-process; default = cores).")] = -1,
     store: Annotated[str, typer.Option(help="Snapshot store URL: local:PATH or redis://HOST:PORT/DB.")] = "",
     broker: Annotated[str, typer.Option(help="Broker URL to bind (default: a free loopback port).")] = "",
@@ -38,8 +47,12 @@ def run(
     Every option and the scene (with the files it names) are checked before the results folder
     is created: bad input exits 2 naming the option or field, with nothing written.
     """
-    require_options(lambda: check_workers(workers), lambda: check_store_url(store),
-                    lambda: check_broker_url(broker), lambda: check_out_dir(out_dir))
+    require_options(
+        lambda: check_workers(workers),
+        lambda: check_store_url(store),
+        lambda: check_broker_url(broker),
+        lambda: check_out_dir(out_dir),
+    )
     s = load_scene_or_exit(scene)
     from femdem_macro.run import run_cli  # see the comment above run
 
@@ -50,11 +63,24 @@ def serve(
     host: Annotated[str, typer.Option(help="Address to bind.")] = "127.0.0.1",
     port: Annotated[int, typer.Option(help="HTTP port.")] = 8000,
     data: Annotated[Path, typer.Option(help="Folder where runs are persisted.")] = Path("out/api"),
-    workers: Annotated[int, typer.Option(help="Local worker processes to start (0 = none: workers connect; -1 = cores).")] = -1,
-    store: Annotated[str, typer.Option(help="Snapshot store URL shared with the workers (default local:DATA/store).")] = "",
-    broker: Annotated[str, typer.Option(help="Endpoint bound for workers (tcp://0.0.0.0:5555 for remote ones).")] = "tcp://127.0.0.1:5555",
-    keys: Annotated[Optional[str], typer.Option(help="CURVE key directory of the worker port (default: $FEMDEM_KEYS_DIR; none: ephemeral keys for the local workers).")] = None,
-    insecure: Annotated[bool, typer.Option("--insecure", help="No CURVE authentication on the worker port (trusted networks only).")] = False,
+    workers: Annotated[
+        int, typer.Option(help="Local worker processes to start (0 = none: workers connect; -1 = cores).")
+    ] = -1,
+    store: Annotated[
+        str, typer.Option(help="Snapshot store URL shared with the workers (default local:DATA/store).")
+    ] = "",
+    broker: Annotated[
+        str, typer.Option(help="Endpoint bound for workers (tcp://0.0.0.0:5555 for remote ones).")
+    ] = "tcp://127.0.0.1:5555",
+    keys: Annotated[
+        str | None,
+        typer.Option(
+            help="CURVE key directory of the worker port (default: $FEMDEM_KEYS_DIR; none: ephemeral keys for the local workers)."
+        ),
+    ] = None,
+    insecure: Annotated[
+        bool, typer.Option("--insecure", help="No CURVE authentication on the worker port (trusted networks only).")
+    ] = False,
 ) -> None:
     """Serve the REST API and dashboard (the API process hosts the macro driver and the broker)."""
 
@@ -62,13 +88,15 @@ def serve(
         if not 0 <= port <= 65535:
             raise OptionError("--port", f"must be in 0-65535, got {port}")
 
-    require_options(_port, lambda: check_workers(workers), lambda: check_store_url(store),
-                    lambda: check_broker_url(broker))
+    require_options(
+        _port, lambda: check_workers(workers), lambda: check_store_url(store), lambda: check_broker_url(broker)
+    )
     from femdem_macro.api.serve import serve as serve_api  # see the comment above run
 
     try:
-        code = serve_api(host=host, port=port, data=data, workers=workers, store=store, broker=broker, keys=keys,
-                         insecure=insecure)
+        code = serve_api(
+            host=host, port=port, data=data, workers=workers, store=store, broker=broker, keys=keys, insecure=insecure
+        )
     except PortSettingError as exc:  # keys, or a FEMDEM_BROKER_* limit
         where = "--keys: " if isinstance(exc, CurveKeyError) else ""
         err.print(f"[red]error:[/] {where}{exc}", highlight=False, soft_wrap=True)

@@ -54,10 +54,18 @@ def _curve_axes(curves: dict[str, dict[str, Any]], key: str, ylabel: str, scale:
 def plot_comparison(curves: dict[str, dict[str, Any]], out_dir: Path, stem: str = "biaxial") -> list[Path]:
     """Several runs' curves on one figure each: (a) σ1−σ3 and (b) ε_v against ε1 (the paper's Fig. 2)."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    paths = _save(_curve_axes(curves, "deviatoric_stress", "deviatoric stress σ₁−σ₃ [kPa]", 1e-3,
-                              "(a) stress–strain"), out_dir, f"{stem}-stress-strain")
-    paths += _save(_curve_axes(curves, "volumetric_strain", "volumetric strain ε_v [%] (contraction > 0)", 100.0,
-                               "(b) volume change"), out_dir, f"{stem}-volumetric")
+    paths = _save(
+        _curve_axes(curves, "deviatoric_stress", "deviatoric stress σ₁−σ₃ [kPa]", 1e-3, "(a) stress–strain"),
+        out_dir,
+        f"{stem}-stress-strain",
+    )
+    paths += _save(
+        _curve_axes(
+            curves, "volumetric_strain", "volumetric strain ε_v [%] (contraction > 0)", 100.0, "(b) volume change"
+        ),
+        out_dir,
+        f"{stem}-volumetric",
+    )
     return paths
 
 
@@ -140,8 +148,16 @@ def _bonds_figure(results: dict[str, Any], out_dir: Path) -> list[Path]:
     last = steps[-1]
     frac = np.asarray(last["broken_bond_fraction"], dtype=float)
     fig, axes = plt.subplots(1, 2, figsize=(9, 4))
-    _mesh_scatter(fig, axes[0], mesh, 100.0 * frac, "broken bonds [%]", cmap="viridis", vmin=0.0,
-                  vmax=max(1e-9, 100.0 * float(frac.max())))
+    _mesh_scatter(
+        fig,
+        axes[0],
+        mesh,
+        100.0 * frac,
+        "broken bonds [%]",
+        cmap="viridis",
+        vmin=0.0,
+        vmax=max(1e-9, 100.0 * float(frac.max())),
+    )
     axes[0].set_title(f"broken-bond fraction, step {last['step']}")
     ax = axes[1]
     k = [0] + [s["step"] for s in steps]

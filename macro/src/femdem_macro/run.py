@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import os
 import threading
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
@@ -43,15 +43,24 @@ def _results_folder(name: str, out_dir: Path | None) -> Path:
 def _progress_bar(con: Console, name: str) -> tuple[Progress, Callable[[dict], None]]:
     """A rich progress bar (none into a pipe or a CI log: the summary line says it) and the ``on_event``
     that advances it on ``step`` events and prints ``log`` events."""
-    progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.percentage:>5.1f}%"),
-                        TextColumn("{task.fields[info]}"), TimeElapsedColumn(), console=con, transient=False,
-                        disable=not con.is_terminal)
+    progress = Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        TextColumn("{task.percentage:>5.1f}%"),
+        TextColumn("{task.fields[info]}"),
+        TimeElapsedColumn(),
+        console=con,
+        transient=False,
+        disable=not con.is_terminal,
+    )
     task = progress.add_task(name, total=1.0, info="starting")
 
     def on_event(ev: dict) -> None:
         if ev["type"] == "step":
-            info = (f"step {ev['step']}  ε1 = {100 * ev['axial_strain']:.2f} %  "
-                    f"σ1−σ3 = {ev['deviatoric_stress'] / 1e3:.1f} kPa  Newton {ev['newton_iterations']}")
+            info = (
+                f"step {ev['step']}  ε1 = {100 * ev['axial_strain']:.2f} %  "
+                f"σ1−σ3 = {ev['deviatoric_stress'] / 1e3:.1f} kPa  Newton {ev['newton_iterations']}"
+            )
             progress.update(task, completed=min(1.0, ev["load_factor"]), info=info)
         elif ev["type"] == "log":
             progress.console.print(f"  {ev['message']}", highlight=False, soft_wrap=True)
@@ -63,8 +72,12 @@ def _print_summary(con: Console, summary: dict, out_dir: Path) -> None:
     """The summary line, then where the results, figures (PNG) and ParaView files are."""
     stop = summary.get("stop") or {}
     state = "completed" if summary.get("completed", True) else f"stopped: {stop.get('reason', '?')}"
-    con.print(f"[bold]{state}[/]: {summary.get('steps', '-')} steps, wall time {summary['wall_time_s']:.1f} s, "
-              f"core-seconds {summary.get('core_seconds', 0.0):.1f}", highlight=False, soft_wrap=True)
+    con.print(
+        f"[bold]{state}[/]: {summary.get('steps', '-')} steps, wall time {summary['wall_time_s']:.1f} s, "
+        f"core-seconds {summary.get('core_seconds', 0.0):.1f}",
+        highlight=False,
+        soft_wrap=True,
+    )
     print(f"results:  {out_dir / 'results.json'}")
     for p in summary.get("figures", []):
         if p.endswith(".png"):
@@ -89,12 +102,24 @@ def run_cli(scene, scene_path: Path, *, out_dir: Path | None, workers: int, stor
     if workers < 0:
         workers = os.cpu_count() or 1
     progress, on_event = _progress_bar(con, scene.name)
-    con.print(f"femdem: running [bold]{scene_path}[/] ({scene.kind}) into {out_dir} "
-              f"with {workers} local worker{'s' if workers != 1 else ''}", highlight=False, soft_wrap=True)
+    con.print(
+        f"femdem: running [bold]{scene_path}[/] ({scene.kind}) into {out_dir} "
+        f"with {workers} local worker{'s' if workers != 1 else ''}",
+        highlight=False,
+        soft_wrap=True,
+    )
     try:
         with progress:
-            summary = execute(scene, out_dir, on_event=on_event, cancel=threading.Event(), workers=workers,
-                              store_url=store, broker_url=broker, scene_path=scene_path)
+            summary = execute(
+                scene,
+                out_dir,
+                on_event=on_event,
+                cancel=threading.Event(),
+                workers=workers,
+                store_url=store,
+                broker_url=broker,
+                scene_path=scene_path,
+            )
     except KeyboardInterrupt:
         con.print("[yellow]interrupted[/]")
         return EXIT_INTERRUPTED

@@ -26,8 +26,21 @@ from femdem_protocol.run_files import write_bytes_atomic, write_json_atomic
 
 __all__ = ["floating_point", "software_versions", "new_run_dir", "write_study_json", "RunRecord"]
 
-_PACKAGES = ("femdem-protocol", "femdem-rve", "femdem-macro", "numpy", "numba", "llvmlite", "scipy", "pydantic",
-             "pyzmq", "msgpack", "redis", "meshio", "fastapi")
+_PACKAGES = (
+    "femdem-protocol",
+    "femdem-rve",
+    "femdem-macro",
+    "numpy",
+    "numba",
+    "llvmlite",
+    "scipy",
+    "pydantic",
+    "pyzmq",
+    "msgpack",
+    "redis",
+    "meshio",
+    "fastapi",
+)
 
 
 def _git_commit(where: Path) -> str | None:
@@ -37,14 +50,25 @@ def _git_commit(where: Path) -> str | None:
         return None
     if r.returncode != 0:
         return None
-    dirty = subprocess.run(["git", "-C", str(where), "status", "--porcelain", "--untracked-files=no"],
-                           capture_output=True, text=True, timeout=5).stdout.strip()
+    dirty = subprocess.run(
+        ["git", "-C", str(where), "status", "--porcelain", "--untracked-files=no"],
+        capture_output=True,
+        text=True,
+        timeout=5,
+    ).stdout.strip()
     return r.stdout.strip() + ("-dirty" if dirty else "")
 
 
 # environment variables that change which floating-point code paths run (and so a run's last bits)
-_FP_ENV = ("GLIBC_TUNABLES", "NPY_DISABLE_CPU_FEATURES", "NPY_ENABLE_CPU_FEATURES", "NUMBA_CPU_NAME",
-           "NUMBA_CPU_FEATURES", "OPENBLAS_CORETYPE", "OMP_NUM_THREADS")
+_FP_ENV = (
+    "GLIBC_TUNABLES",
+    "NPY_DISABLE_CPU_FEATURES",
+    "NPY_ENABLE_CPU_FEATURES",
+    "NUMBA_CPU_NAME",
+    "NUMBA_CPU_FEATURES",
+    "OPENBLAS_CORETYPE",
+    "OMP_NUM_THREADS",
+)
 
 
 def _cpu() -> tuple[str, set[str]]:
@@ -78,7 +102,7 @@ def libm_fingerprint() -> str:
     for i in range(4000):
         v = 0.1 + 0.0137 * i
         h.update(float.hex(math.exp(v % 700.0)).encode())
-        for y in (math.log(v), math.sin(v), math.cos(v), v ** 0.37, math.atan2(v, 1.3)):
+        for y in (math.log(v), math.sin(v), math.cos(v), v**0.37, math.atan2(v, 1.3)):
             h.update(float.hex(y).encode())
     return h.hexdigest()[:16]
 
@@ -116,15 +140,24 @@ def floating_point() -> dict[str, Any]:
     libc = " ".join(x for x in platform.libc_ver() if x) or None
     try:
         from numpy._core._multiarray_umath import __cpu_baseline__, __cpu_dispatch__, __cpu_features__
+
         simd = list(__cpu_baseline__) + [k for k in __cpu_dispatch__ if __cpu_features__.get(k)]
-    except ImportError:   # numpy < 2
+    except ImportError:  # numpy < 2
         simd = None
-    return {"cpu": model, "fma": "fma" in flags if flags else None, "avx2": "avx2" in flags if flags else None,
-            "avx512f": "avx512f" in flags if flags else None, "libc": libc, "numpy_simd": simd,
-            "libm_fingerprint": libm_fingerprint(),
-            "env": {k: os.environ[k] for k in _FP_ENV if k in os.environ},
-            "bitwise_reproducible_paths": list(BITWISE_REPRODUCIBLE_PATHS), "not_covered": list(NOT_COVERED),
-            "detmath_self_check": detmath.self_check(), "proof": "tests/macro/test_golden_hashes.py"}
+    return {
+        "cpu": model,
+        "fma": "fma" in flags if flags else None,
+        "avx2": "avx2" in flags if flags else None,
+        "avx512f": "avx512f" in flags if flags else None,
+        "libc": libc,
+        "numpy_simd": simd,
+        "libm_fingerprint": libm_fingerprint(),
+        "env": {k: os.environ[k] for k in _FP_ENV if k in os.environ},
+        "bitwise_reproducible_paths": list(BITWISE_REPRODUCIBLE_PATHS),
+        "not_covered": list(NOT_COVERED),
+        "detmath_self_check": detmath.self_check(),
+        "proof": "tests/macro/test_golden_hashes.py",
+    }
 
 
 def software_versions() -> dict[str, Any]:
@@ -148,12 +181,12 @@ def software_versions() -> dict[str, Any]:
 
 
 def _now() -> str:
-    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
 
 
 def new_run_dir(name: str, base: Path = Path("out")) -> Path:
     """A new, not yet existing folder ``base/<name>-<UTC time>[-k]`` (created)."""
-    stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%d-%H%M%S")
+    stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%d-%H%M%S")
     base.mkdir(parents=True, exist_ok=True)
     for k in range(1000):
         path = base / (f"{name}-{stamp}" + (f"-{k}" if k else ""))
@@ -180,8 +213,14 @@ def write_study_json(path: Path, doc: dict[str, Any], default=json_default) -> P
 class RunRecord:
     """The manifest of one run: created at start (status 'running'), completed at the end."""
 
-    def __init__(self, out_dir: Path, scene_dict: dict[str, Any], scene_hash: str, scene_text: str | None = None,
-                 extra: dict[str, Any] | None = None):
+    def __init__(
+        self,
+        out_dir: Path,
+        scene_dict: dict[str, Any],
+        scene_hash: str,
+        scene_text: str | None = None,
+        extra: dict[str, Any] | None = None,
+    ):
         self.out_dir = Path(out_dir)
         self.path = self.out_dir / "manifest.json"
         self.data: dict[str, Any] = {

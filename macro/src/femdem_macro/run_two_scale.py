@@ -11,8 +11,9 @@ from __future__ import annotations
 import json
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -38,8 +39,13 @@ __all__ = ["run_two_scale_scene", "curve_point"]
 def curve_point(sigma: np.ndarray, F_bar: np.ndarray) -> dict[str, float]:
     """One point of the macro curve (compression positive) from σ̄ and F̄."""
     q, p = stress_measures(sigma)
-    return {"axial_strain": float(-(F_bar[1, 1] - 1.0)), "volumetric_strain": float(1.0 - detmath.det2(F_bar)),
-            "deviatoric_stress": q, "mean_stress": p, "stress_ratio": q / p if p > 0 else None}
+    return {
+        "axial_strain": float(-(F_bar[1, 1] - 1.0)),
+        "volumetric_strain": float(1.0 - detmath.det2(F_bar)),
+        "deviatoric_stress": q,
+        "mean_stress": p,
+        "stress_ratio": q / p if p > 0 else None,
+    }
 
 
 class _StepWriter:
@@ -67,8 +73,9 @@ class _StepWriter:
         if "broken_bond_fraction" in gauss:
             fields["broken_bond_fraction"] = gauss["broken_bond_fraction"]
             fields["bonds_intact"] = gauss["bonds_intact"]
-        m = write_macro_vtu(self.vtk_dir / f"macro-{step:05d}.vtu", self.mesh.points, self.mesh.cells, u, fields,
-                            self.gp_per_cell)
+        m = write_macro_vtu(
+            self.vtk_dir / f"macro-{step:05d}.vtu", self.mesh.points, self.mesh.cells, u, fields, self.gp_per_cell
+        )
         g = write_gauss_vtu(self.vtk_dir / f"gauss-{step:05d}.vtu", self.system.geometry.X.reshape(-1, 2), fields)
         self.macro_series.add(t, m)
         self.gauss_series.add(t, g)
@@ -86,8 +93,10 @@ class _RveWriter:
         self.folder = out_dir / "paraview"
         self.series = {}
         for g in self.points:
-            self.series[g] = (PvdSeries(self.folder / f"rve-gp{g}-discs.pvd", resume=resume),
-                              PvdSeries(self.folder / f"rve-gp{g}-contacts.pvd", resume=resume))
+            self.series[g] = (
+                PvdSeries(self.folder / f"rve-gp{g}-discs.pvd", resume=resume),
+                PvdSeries(self.folder / f"rve-gp{g}-contacts.pvd", resume=resume),
+            )
 
     def write(self, ckpt: Checkpoint) -> None:
         if not self.points or self.store is None or ckpt.step % self.every:
@@ -99,13 +108,35 @@ class _RveWriter:
             self.series[g][1].add(ckpt.t, c)
 
 
-def _material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int, store_url: str, broker_url: str,
-              base_dir: Path, restart: Checkpoint | None, on_event, writer: WriteBehind,
-              cancel: threading.Event | None = None):
+def _material(
+    scene: TwoScaleScene,
+    out_dir: Path,
+    n_gp: int,
+    *,
+    workers: int,
+    store_url: str,
+    broker_url: str,
+    base_dir: Path,
+    restart: Checkpoint | None,
+    on_event,
+    writer: WriteBehind,
+    cancel: threading.Event | None = None,
+):
     if scene.macro.material.model != "rve":
         return analytic_material(scene), None
-    return rve_material(scene, out_dir, n_gp, workers=workers, store_url=store_url, broker_url=broker_url,
-                        base_dir=base_dir, restart=restart, on_event=on_event, writer=writer, cancel=cancel)
+    return rve_material(
+        scene,
+        out_dir,
+        n_gp,
+        workers=workers,
+        store_url=store_url,
+        broker_url=broker_url,
+        base_dir=base_dir,
+        restart=restart,
+        on_event=on_event,
+        writer=writer,
+        cancel=cancel,
+    )
 
 
 def _first_loss(steps: list[dict[str, Any]]) -> dict[str, Any] | None:
@@ -113,8 +144,14 @@ def _first_loss(steps: list[dict[str, Any]]) -> dict[str, Any] | None:
     for s in steps:
         if s.get("loss_of_ellipticity"):
             g = int(s["acoustic_min_gauss_point"])
-            return {"step": s["step"], "gauss_point": g, "angle_deg": float(s["acoustic_angle_deg"][g]),
-                    "axial_strain": s["axial_strain"], "acoustic_min": s["acoustic_min"], "message": s.get("message")}
+            return {
+                "step": s["step"],
+                "gauss_point": g,
+                "angle_deg": float(s["acoustic_angle_deg"][g]),
+                "axial_strain": s["axial_strain"],
+                "acoustic_min": s["acoustic_min"],
+                "message": s.get("message"),
+            }
     return None
 
 
@@ -127,8 +164,16 @@ def _json(obj: Any) -> str:
     return json.dumps(obj, default=json_default, allow_nan=False)
 
 
-def _write_records(out_dir: Path, step: int, steps_json: tuple[str, ...], curve_json: str, checkpoint: bytes,
-                   events: tuple[dict, ...], on_event: Callable | None, cancel: threading.Event) -> None:
+def _write_records(
+    out_dir: Path,
+    step: int,
+    steps_json: tuple[str, ...],
+    curve_json: str,
+    checkpoint: bytes,
+    events: tuple[dict, ...],
+    on_event: Callable | None,
+    cancel: threading.Event,
+) -> None:
     """The records of converged step ``step``, once its commit is durable (a task of the run's
     :class:`~femdem_macro.write_behind.WriteBehind`): ``progress.json`` (``{"steps": [...],
     "curve": {...}}`` from the steps' and the curve's JSON texts), then ``checkpoint.npz``, each
@@ -146,8 +191,18 @@ def _write_records(out_dir: Path, step: int, steps_json: tuple[str, ...], curve_
         raise RunCancelled(f"cancelled after step {step}")
 
 
-def run_two_scale_scene(scene: TwoScaleScene, out_dir: Path, *, on_event: Callable | None, cancel: threading.Event,
-                        resume: bool, workers: int, store_url: str, broker_url: str, base_dir: Path) -> dict[str, Any]:
+def run_two_scale_scene(
+    scene: TwoScaleScene,
+    out_dir: Path,
+    *,
+    on_event: Callable | None,
+    cancel: threading.Event,
+    resume: bool,
+    workers: int,
+    store_url: str,
+    broker_url: str,
+    base_dir: Path,
+) -> dict[str, Any]:
     """Run a two-scale (or analytic-material verification) scene; returns the summary."""
     mesh = build_mesh(scene, base_dir)
     bcs, loads = build_conditions(scene, mesh)
@@ -165,26 +220,58 @@ def run_two_scale_scene(scene: TwoScaleScene, out_dir: Path, *, on_event: Callab
     # the steps' commits, progress.json and checkpoint.npz, in order, beside the next step's jobs
     durable = WriteBehind(max_pending=6)  # up to 3 steps' commits and records in flight
     try:
-        material, service = _material(scene, out_dir, n_gp, workers=workers, store_url=store_url,
-                                      broker_url=broker_url, base_dir=base_dir, restart=restart, on_event=on_event,
-                                      writer=durable, cancel=cancel)
+        material, service = _material(
+            scene,
+            out_dir,
+            n_gp,
+            workers=workers,
+            store_url=store_url,
+            broker_url=broker_url,
+            base_dir=base_dir,
+            restart=restart,
+            on_event=on_event,
+            writer=durable,
+            cancel=cancel,
+        )
     except BaseException:
         durable.close()
         raise
-    problem = Problem(mesh, material, bcs, loads, quadrature_order=order, newton=newton_settings(scene),
-                      stepping=stepping_settings(scene), acoustic=scene.output.acoustic_tensor, axial_direction=1)
+    problem = Problem(
+        mesh,
+        material,
+        bcs,
+        loads,
+        quadrature_order=order,
+        newton=newton_settings(scene),
+        stepping=stepping_settings(scene),
+        acoustic=scene.output.acoustic_tensor,
+        axial_direction=1,
+    )
     writer = _StepWriter(out_dir, mesh, system, scene.output.every, scene.output.vtk, resume=restart is not None)
     steps: list[dict[str, Any]] = []
     sigma0 = np.zeros((2, 2))
-    curve: dict[str, list[float]] = {k: [] for k in ("load_factor", "axial_strain", "volumetric_strain",
-                                                      "deviatoric_stress", "mean_stress", "stress_ratio")}
+    curve: dict[str, list[float]] = {
+        k: []
+        for k in (
+            "load_factor",
+            "axial_strain",
+            "volumetric_strain",
+            "deviatoric_stress",
+            "mean_stress",
+            "stress_ratio",
+        )
+    }
     if restart is not None:
         steps = [s for s in progress["steps"] if s["step"] <= restart.step]
         curve = {k: v[: restart.step + 1] for k, v in progress["curve"].items()}
     steps_json = [_json(s) for s in steps]  # each step's record encoded once, for progress.json
     t_start = time.perf_counter()
-    state = {"t": restart.t if restart else 0.0, "wall": t_start, "write_wait": 0.0,
-             "counters": dict(getattr(material, "counters", {}) or {})}
+    state = {
+        "t": restart.t if restart else 0.0,
+        "wall": t_start,
+        "write_wait": 0.0,
+        "counters": dict(getattr(material, "counters", {}) or {}),
+    }
     t_end = problem.stepping.t_end
 
     def add_point(t: float, sigma: np.ndarray, F_bar: np.ndarray) -> dict[str, float]:
@@ -209,35 +296,52 @@ def run_two_scale_scene(scene: TwoScaleScene, out_dir: Path, *, on_event: Callab
         pt = add_point(rec.t, rec.sigma_avg, rec.F_bar)
         g = rec.gauss
         entry: dict[str, Any] = {
-            "step": rec.step, "t": rec.t, "increment": rec.t - state["t"],
-            "newton_iterations": rec.newton["iterations"], "residuals": rec.newton["residuals"],
-            "du_norms": rec.newton.get("du_norms", []), "material_calls": rec.newton.get("material_calls"),
+            "step": rec.step,
+            "t": rec.t,
+            "increment": rec.t - state["t"],
+            "newton_iterations": rec.newton["iterations"],
+            "residuals": rec.newton["residuals"],
+            "du_norms": rec.newton.get("du_norms", []),
+            "material_calls": rec.newton.get("material_calls"),
             "fallback_at": rec.newton.get("fallback_at"),
-            "cuts": rec.newton.get("cuts", 0), "failed_attempts": rec.newton.get("failed_attempts", []),
-            **({k: rec.newton[k] for k in ("kinetic_energy", "internal_work", "kinetic_energy_over_work")}
-               if "kinetic_energy" in rec.newton else {}),
+            "cuts": rec.newton.get("cuts", 0),
+            "failed_attempts": rec.newton.get("failed_attempts", []),
+            **(
+                {k: rec.newton[k] for k in ("kinetic_energy", "internal_work", "kinetic_energy_over_work")}
+                if "kinetic_energy" in rec.newton
+                else {}
+            ),
             "wall_time_s": wall,
             # of which waiting for the durability work of earlier steps (WriteBehind's bound) [s]
             "write_wait_s": durable.wait_s - state["write_wait"],
             "cost": {"dem_s": dem_s, "transport_s": transport_s, "store_s": store_s, "fe_s": fe_s, "idle_s": idle_s},
-            "rve_jobs": int(delta.get("rve_jobs", 0)), "dem_steps": int(delta.get("dem_steps", 0)),
+            "rve_jobs": int(delta.get("rve_jobs", 0)),
+            "dem_steps": int(delta.get("dem_steps", 0)),
             "dem_cpu_s": float(delta.get("dem_cpu_s", 0.0)),  # summed over the workers
             **pt,
             "loss_of_ellipticity": bool(rec.loss_of_ellipticity),
             "gauss": {k: np.asarray(g[k]).tolist() for k in ("P", "sigma", "F") if k in g},
         }
         if "broken_bond_fraction" in g:
-            entry.update(broken_bond_fraction=np.asarray(g["broken_bond_fraction"], dtype=float).tolist(),
-                         bonds_initial=np.asarray(g["bonds_initial"]).tolist(),
-                         bonds_intact=np.asarray(g["bonds_intact"]).tolist())
+            entry.update(
+                broken_bond_fraction=np.asarray(g["broken_bond_fraction"], dtype=float).tolist(),
+                bonds_initial=np.asarray(g["bonds_initial"]).tolist(),
+                bonds_intact=np.asarray(g["bonds_intact"]).tolist(),
+            )
         if "indicator" in g:
             ind = np.asarray(g["indicator"], dtype=float)
             k_min = int(np.argmin(ind))
-            entry.update(acoustic_indicator=ind.tolist(), acoustic_angle_deg=np.degrees(g["theta"]).tolist(),
-                         acoustic_min=float(ind[k_min]), acoustic_min_gauss_point=k_min)
+            entry.update(
+                acoustic_indicator=ind.tolist(),
+                acoustic_angle_deg=np.degrees(g["theta"]).tolist(),
+                acoustic_min=float(ind[k_min]),
+                acoustic_min_gauss_point=k_min,
+            )
             if rec.loss_of_ellipticity:
-                msg = (f"loss of ellipticity at step {rec.step}, Gauss point {k_min}, "
-                       f"angle {np.degrees(g['theta'][k_min]):.1f}°")
+                msg = (
+                    f"loss of ellipticity at step {rec.step}, Gauss point {k_min}, "
+                    f"angle {np.degrees(g['theta'][k_min]):.1f}°"
+                )
                 entry["message"] = msg
                 if on_event:
                     on_event({"type": "log", "message": msg})
@@ -245,22 +349,41 @@ def run_two_scale_scene(scene: TwoScaleScene, out_dir: Path, *, on_event: Callab
         writer.write(rec.step, rec.t, rec.u, g)
         state.update(t=rec.t, wall=now, counters=counters, write_wait=durable.wait_s)
         if on_event:  # sent once the step is durable (on_checkpoint): a step event names a committed step
-            step_events.append({"type": "step", "step": rec.step, "load_factor": rec.t / t_end, "t": rec.t,
-                                "axial_strain": pt["axial_strain"], "deviatoric_stress": pt["deviatoric_stress"],
-                                "volumetric_strain": pt["volumetric_strain"],
-                                "newton_iterations": rec.newton["iterations"], "dt": entry["increment"],
-                                "wall_time_s": now - t_start, "cost": entry["cost"]})
+            step_events.append(
+                {
+                    "type": "step",
+                    "step": rec.step,
+                    "load_factor": rec.t / t_end,
+                    "t": rec.t,
+                    "axial_strain": pt["axial_strain"],
+                    "deviatoric_stress": pt["deviatoric_stress"],
+                    "volumetric_strain": pt["volumetric_strain"],
+                    "newton_iterations": rec.newton["iterations"],
+                    "dt": entry["increment"],
+                    "wall_time_s": now - t_start,
+                    "cost": entry["cost"],
+                }
+            )
 
     rve_writer = _RveWriter(out_dir, scene, service, resume=restart is not None)
     step_events: list[dict[str, Any]] = []
 
     def on_checkpoint(ckpt: Checkpoint) -> None:
         # encoded here (the lists grow on this thread), written in the background after the commit
-        steps_json.extend(_json(s) for s in steps[len(steps_json):])
+        steps_json.extend(_json(s) for s in steps[len(steps_json) :])
         events = tuple(step_events)
         step_events.clear()
-        durable.submit(_write_records, out_dir, ckpt.step, tuple(steps_json), _json(curve), ckpt.to_bytes(), events,
-                       on_event, cancel)
+        durable.submit(
+            _write_records,
+            out_dir,
+            ckpt.step,
+            tuple(steps_json),
+            _json(curve),
+            ckpt.to_bytes(),
+            events,
+            on_event,
+            cancel,
+        )
         rve_writer.write(ckpt)
         if cancel.is_set():  # stop once the step is committed and checkpointed, so a resume continues after it
             durable.flush()  # raises the RunCancelled of _write_records if it saw the cancel first
@@ -277,10 +400,15 @@ def run_two_scale_scene(scene: TwoScaleScene, out_dir: Path, *, on_event: Callab
         if service is not None:
             service.close()
     summary = {
-        "kind": "two-scale", "name": scene.name, "completed": bool(results.stop.get("completed", False)),
-        "stop": results.stop, "steps": len(steps), "resumed_from_step": restart.step if restart else None,
+        "kind": "two-scale",
+        "name": scene.name,
+        "completed": bool(results.stop.get("completed", False)),
+        "stop": results.stop,
+        "steps": len(steps),
+        "resumed_from_step": restart.step if restart else None,
         "newton_iterations": int(sum(s["newton_iterations"] for s in steps)),
-        "fe_s": results.fe_seconds(), "material_s": results.material_seconds(),
+        "fe_s": results.fe_seconds(),
+        "material_s": results.material_seconds(),
         "fe_fraction": results.fe_seconds() / max(1e-12, time.perf_counter() - t_start),
         "rve_jobs": int(getattr(material, "counters", {}).get("rve_jobs", 0)),
         "dem_steps": int(getattr(material, "counters", {}).get("dem_steps", 0)),
@@ -292,18 +420,32 @@ def run_two_scale_scene(scene: TwoScaleScene, out_dir: Path, *, on_event: Callab
         "share_histories": bool(getattr(scene.macro.material, "share_histories", False)),
         # the commits and records written beside the steps: their wall and CPU time, and how long
         # the driver waited for them (the bound on pending writes, the final flush) [s]
-        "write_behind": {"tasks": durable.tasks, "busy_s": durable.busy_s, "cpu_s": durable.cpu_s,
-                         "wait_s": durable.wait_s},
+        "write_behind": {
+            "tasks": durable.tasks,
+            "busy_s": durable.busy_s,
+            "cpu_s": durable.cpu_s,
+            "wait_s": durable.wait_s,
+        },
         # the first step whose tangent lost ellipticity (None: never, or acoustic check off)
         "loss_of_ellipticity": _first_loss(steps),
         "loss_of_ellipticity_steps": [s["step"] for s in steps if s.get("loss_of_ellipticity")],
     }
     gp = system.geometry.X.reshape(-1, 2)
     results_doc = {
-        "format": "femdem-results/1", "kind": "two-scale", "name": scene.name, "curve": curve, "steps": steps,
-        "mesh": {"nodes": mesh.points.tolist(), "cells": mesh.cells.tolist(), "element": scene.macro.element,
-                 "gauss_points": gp.tolist()},
-        "stop": results.stop, "timings": results.timings, "summary": summary,
+        "format": "femdem-results/1",
+        "kind": "two-scale",
+        "name": scene.name,
+        "curve": curve,
+        "steps": steps,
+        "mesh": {
+            "nodes": mesh.points.tolist(),
+            "cells": mesh.cells.tolist(),
+            "element": scene.macro.element,
+            "gauss_points": gp.tolist(),
+        },
+        "stop": results.stop,
+        "timings": results.timings,
+        "summary": summary,
     }
     write_json_atomic(out_dir / "results.json", results_doc)
     if scene.output.figures:

@@ -14,9 +14,10 @@ from __future__ import annotations
 import json
 import threading
 import time
+from collections.abc import Callable
 from importlib.metadata import entry_points
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from femdem_protocol.run_files import write_json_atomic
 from femdem_protocol.runs import SCENE_RUNNERS, RunCancelled, SceneRunner, scene_runner_name
@@ -52,7 +53,8 @@ def scene_runner(scene: Scene) -> SceneRunner:
         raise MissingSceneRunner(
             f"no scene runner for kind = 'dem' scenes with loading.type = '{name}': install the package "
             f"{DEM_RUNNERS_PACKAGE} (pip install femdem-rve, or -e ./rve-worker in a checkout), which "
-            f"registers it under the entry-point group '{SCENE_RUNNERS}'")
+            f"registers it under the entry-point group '{SCENE_RUNNERS}'"
+        )
     return next(iter(found)).load()
 
 
@@ -73,17 +75,28 @@ COST_KEYS = ("dem_s", "transport_s", "store_s", "fe_s", "idle_s")
 
 def _cost_totals(on_event: Callable[[Event], None] | None, totals: dict[str, float]) -> Callable[[Event], None]:
     """``on_event`` that also adds each step event's ``cost`` (seconds of that step) to ``totals``."""
+
     def forward(event: Event) -> None:
         if event.get("type") == "step":
             for k in COST_KEYS:
                 totals[k] += float((event.get("cost") or {}).get(k, 0.0) or 0.0)
         _emit(on_event, event)
+
     return forward
 
 
-def execute(scene: Scene, out_dir: Path, *, on_event: Callable[[Event], None] | None = None,
-            cancel: threading.Event | None = None, resume: bool = False, workers: int = -1,
-            store_url: str = "", broker_url: str = "", scene_path: Path | None = None) -> dict[str, Any]:
+def execute(
+    scene: Scene,
+    out_dir: Path,
+    *,
+    on_event: Callable[[Event], None] | None = None,
+    cancel: threading.Event | None = None,
+    resume: bool = False,
+    workers: int = -1,
+    store_url: str = "",
+    broker_url: str = "",
+    scene_path: Path | None = None,
+) -> dict[str, Any]:
     """Run ``scene`` with results in ``out_dir``; returns the summary (also in ``manifest.json``).
 
     Parameters
@@ -109,8 +122,9 @@ def execute(scene: Scene, out_dir: Path, *, on_event: Callable[[Event], None] | 
     out_dir.mkdir(parents=True, exist_ok=True)
     cancel = cancel or threading.Event()
     text = scene_path.read_text(encoding="utf-8") if scene_path is not None else None
-    record = RunRecord(out_dir, scene_to_dict(scene), scene_hash(scene), text,
-                       extra={"resumed": bool(resume), "workers": workers})
+    record = RunRecord(
+        out_dir, scene_to_dict(scene), scene_hash(scene), text, extra={"resumed": bool(resume), "workers": workers}
+    )
     base_dir = scene_path.parent if scene_path is not None else Path(".")
     t0 = time.perf_counter()
     cpu0 = time.process_time()
@@ -123,9 +137,17 @@ def execute(scene: Scene, out_dir: Path, *, on_event: Callable[[Event], None] | 
             if scene.output.figures and "figures" not in summary:
                 _standard_figures(summary, out_dir)
         else:
-            summary = run_two_scale_scene(scene, out_dir, on_event=on_event, cancel=cancel, resume=resume,
-                                          workers=workers, store_url=store_url, broker_url=broker_url,
-                                          base_dir=base_dir)
+            summary = run_two_scale_scene(
+                scene,
+                out_dir,
+                on_event=on_event,
+                cancel=cancel,
+                resume=resume,
+                workers=workers,
+                store_url=store_url,
+                broker_url=broker_url,
+                base_dir=base_dir,
+            )
     except RunCancelled:
         record.finish("cancelled", wall_time_s=time.perf_counter() - t0)
         _emit(on_event, {"type": "state", "state": "cancelled"})

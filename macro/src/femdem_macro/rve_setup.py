@@ -37,8 +37,13 @@ def _prepare(scene: TwoScaleScene, engine: RveEngine, store, run: str, n_gp: int
     keys, sigmas, provenance = [], [], []
     for g in range(n_rve):
         if on_event:
-            on_event({"type": "log", "message": f"preparing RVE {g + 1}/{n_rve} "
-                                                f"({scene.material.n_grains} grains, p0 = {scene.material.preparation.p0:g} Pa)"})
+            on_event(
+                {
+                    "type": "log",
+                    "message": f"preparing RVE {g + 1}/{n_rve} "
+                    f"({scene.material.n_grains} grains, p0 = {scene.material.preparation.p0:g} Pa)",
+                }
+            )
         rve = engine.prepare(scene, seed_offset=0 if same else g, base_dir=base_dir)
         key = init_key(run, g)
         store.put(key, rve.snapshot)
@@ -74,16 +79,35 @@ def _discard_earlier_run(store, run: str, url: str, *, own_store: bool, on_event
     if committed.step < 0 and not store.keys(run_prefix(run) + "gp:*"):
         return
     if not own_store:
-        raise RuntimeError(f"store {url} already holds run {run!r} (committed step {committed.step}): resume "
-                           "it, delete it, or write the new run to another results folder")
+        raise RuntimeError(
+            f"store {url} already holds run {run!r} (committed step {committed.step}): resume "
+            "it, delete it, or write the new run to another results folder"
+        )
     n = store.delete_run(run)
     if on_event:
-        on_event({"type": "log", "message": f"fresh run: deleted the earlier run's {n} snapshots "
-                                            f"(committed step {committed.step}) from {url}"})
+        on_event(
+            {
+                "type": "log",
+                "message": f"fresh run: deleted the earlier run's {n} snapshots "
+                f"(committed step {committed.step}) from {url}",
+            }
+        )
 
 
-def rve_material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int, store_url: str, broker_url: str,
-                 base_dir: Path, restart=None, on_event=None, writer=None, cancel=None):
+def rve_material(
+    scene: TwoScaleScene,
+    out_dir: Path,
+    n_gp: int,
+    *,
+    workers: int,
+    store_url: str,
+    broker_url: str,
+    base_dir: Path,
+    restart=None,
+    on_event=None,
+    writer=None,
+    cancel=None,
+):
     """(RveMaterial, backend) for the scene; the backend is closed by the caller.
 
     The backend: the broker already running in this process if ``broker_url`` is its frontend
@@ -119,16 +143,20 @@ def rve_material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int
         keys = [str(k) for k in restart.state.fields["key"]]
         if mirror:
             if MIRROR_PREFIX + "key" not in restart.state.fields:
-                raise RuntimeError("cannot resume: macro.material.mirror_pair is on but the checkpoint has no "
-                                   "mirror copies' snapshot keys (it was written with mirror_pair off)")
+                raise RuntimeError(
+                    "cannot resume: macro.material.mirror_pair is on but the checkpoint has no "
+                    "mirror copies' snapshot keys (it was written with mirror_pair off)"
+                )
             keys += [str(k) for k in restart.state.fields[MIRROR_PREFIX + "key"]]
         elif MIRROR_PREFIX + "key" in restart.state.fields:
-            raise RuntimeError("cannot resume: the checkpoint was written with macro.material.mirror_pair on "
-                               "but the scene has it off")
+            raise RuntimeError(
+                "cannot resume: the checkpoint was written with macro.material.mirror_pair on but the scene has it off"
+            )
         missing = [k for k in keys if not store.exists(k)]
         if missing:
-            raise RuntimeError(f"cannot resume: {len(missing)} committed snapshots are missing from {url}, "
-                               f"e.g. {missing[0]}")
+            raise RuntimeError(
+                f"cannot resume: {len(missing)} committed snapshots are missing from {url}, e.g. {missing[0]}"
+            )
         first_step = restart.step + 1
         _drop_uncommitted(store, run, restart.step)
         sigma0 = np.zeros((2, 2))
@@ -144,18 +172,31 @@ def rve_material(scene: TwoScaleScene, out_dir: Path, n_gp: int, *, workers: int
         backend = ServiceBackend.on_broker(store, run, shared, cancel=cancel)
         if on_event:
             n = shared.worker_count()
-            on_event({"type": "log", "message": f"RVE jobs go to the broker at {shared.backend_url} "
-                                                f"({n} worker{'s' if n != 1 else ''} registered"
-                                                f"{'; jobs wait until one connects' if n == 0 else ''})"})
+            on_event(
+                {
+                    "type": "log",
+                    "message": f"RVE jobs go to the broker at {shared.backend_url} "
+                    f"({n} worker{'s' if n != 1 else ''} registered"
+                    f"{'; jobs wait until one connects' if n == 0 else ''})",
+                }
+            )
     elif workers == 0:
         backend = InProcessBackend(store, run, engine, cancel=cancel)
     else:
         backend = ServiceBackend.embedded(store, url, run, workers=workers, broker_url=broker_url, cancel=cancel)
     s = scene.solver.macro
     tangent = s.tangent if s.tangent in ("forward", "central", "contact-network") else "forward"
-    material = RveMaterial(backend, keys, tangent=tangent, epsilon=s.epsilon, run=run, params=params,
-                           first_step=first_step, writer=writer,
-                           network_tangent=s.fallback_tangent and tangent in ("forward", "central"))
+    material = RveMaterial(
+        backend,
+        keys,
+        tangent=tangent,
+        epsilon=s.epsilon,
+        run=run,
+        params=params,
+        first_step=first_step,
+        writer=writer,
+        network_tangent=s.fallback_tangent and tangent in ("forward", "central"),
+    )
     if getattr(scene.macro.material, "share_histories", False):
         # inside the pair: a Gauss point and its mirror copy share too while F is diagonal to within
         # the tolerance (M F M = F), which keeps the pair's odd components (P_xy, ...) exactly zero

@@ -16,8 +16,7 @@ from femdem_protocol.scene.macro import AnalyticMaterial, FileMesh
 from .fe import DisplacementBC, Mesh, NewtonSettings, Pressure, Program, SteppingSettings, read_mesh, rectangle
 from .materials import NeoHookeCompressible, NumericalTangent, StVenantKirchhoff, lame
 
-__all__ = ["build_mesh", "build_conditions", "newton_settings", "stepping_settings", "analytic_material",
-           "CONSTANT"]
+__all__ = ["build_mesh", "build_conditions", "newton_settings", "stepping_settings", "analytic_material", "CONSTANT"]
 
 CONSTANT = Program((0.0, 1.0), (1.0, 1.0))
 _ELEMENT = {"Q4": "quad4", "Q8": "quad8"}
@@ -31,15 +30,23 @@ def build_mesh(scene: TwoScaleScene, base_dir: Path = Path(".")) -> Mesh:
         try:
             mesh = read_mesh(str(path))
         except SystemExit:  # meshio calls sys.exit(1) on a file it cannot read
-            raise SceneError([FieldError("macro.mesh.path", "not a mesh file meshio can read (e.g. Gmsh .msh "
-                                                            "with quad or quad8 cells)")]) from None
+            raise SceneError(
+                [
+                    FieldError(
+                        "macro.mesh.path", "not a mesh file meshio can read (e.g. Gmsh .msh with quad or quad8 cells)"
+                    )
+                ]
+            ) from None
         except Exception as exc:  # meshio raises many kinds; the message must name the field, not the path
             reason = str(exc).replace(str(path), m.path)
-            raise SceneError([FieldError("macro.mesh.path", f"cannot read the mesh: {type(exc).__name__}: "
-                                                            f"{reason[:300]}")]) from None
+            raise SceneError(
+                [FieldError("macro.mesh.path", f"cannot read the mesh: {type(exc).__name__}: {reason[:300]}")]
+            ) from None
         want = _ELEMENT[scene.macro.element]
         if mesh.cell_type != want:
-            raise ValueError(f"macro.element: scene says {scene.macro.element} but {m.path!r} has {mesh.cell_type} cells")
+            raise ValueError(
+                f"macro.element: scene says {scene.macro.element} but {m.path!r} has {mesh.cell_type} cells"
+            )
         return mesh
     notch = (m.notch_width, m.notch_depth) if m.notch_depth > 0 else None
     return rectangle(m.width, m.height, m.nx, m.ny, _ELEMENT[scene.macro.element], origin=m.origin, notch=notch)
@@ -56,8 +63,9 @@ def build_conditions(scene: TwoScaleScene, mesh: Mesh) -> tuple[list[Displacemen
     bcs: list[DisplacementBC] = []
     for i, d in enumerate(scene.macro.displacements):
         if d.face not in mesh.node_sets:
-            raise ValueError(f"macro.displacements.{i}.face: mesh has no face '{d.face}' "
-                             f"(faces: {sorted(mesh.node_sets)})")
+            raise ValueError(
+                f"macro.displacements.{i}.face: mesh has no face '{d.face}' (faces: {sorted(mesh.node_sets)})"
+            )
         for comp, val in ((0, d.ux), (1, d.uy)):
             if val is not None:
                 bcs.append(DisplacementBC(d.face, comp, float(val), program=prog if d.ramp else CONSTANT))
@@ -72,23 +80,40 @@ def build_conditions(scene: TwoScaleScene, mesh: Mesh) -> tuple[list[Displacemen
 def newton_settings(scene: TwoScaleScene) -> NewtonSettings:
     """Newton settings: the scene's norm and tolerance, iterations, line search, modified Newton."""
     s = scene.solver.macro
-    kw = {"residual": {"criteria": ("residual",), "rtol": s.tolerance},
-          "energy": {"criteria": ("energy",), "etol": s.tolerance},
-          "displacement": {"criteria": ("displacement",), "utol": s.tolerance},
-          "increment": {"criteria": ("increment",), "itol": s.tolerance}}[s.norm]
-    return NewtonSettings(max_iter=s.max_iterations, line_search=s.line_search, modified=s.modified_newton,
-                          tangent_update=s.tangent_update, fallback=s.fallback_tangent, secant=s.secant,
-                          max_dF=s.max_trial_strain, dynamics=s.dynamics, density=s.density,
-                          loading_time=s.loading_time, **kw)
+    kw = {
+        "residual": {"criteria": ("residual",), "rtol": s.tolerance},
+        "energy": {"criteria": ("energy",), "etol": s.tolerance},
+        "displacement": {"criteria": ("displacement",), "utol": s.tolerance},
+        "increment": {"criteria": ("increment",), "itol": s.tolerance},
+    }[s.norm]
+    return NewtonSettings(
+        max_iter=s.max_iterations,
+        line_search=s.line_search,
+        modified=s.modified_newton,
+        tangent_update=s.tangent_update,
+        fallback=s.fallback_tangent,
+        secant=s.secant,
+        max_dF=s.max_trial_strain,
+        dynamics=s.dynamics,
+        density=s.density,
+        loading_time=s.loading_time,
+        **kw,
+    )
 
 
 def stepping_settings(scene: TwoScaleScene) -> SteppingSettings:
     """Adaptive stepping over the load program's pseudo-time."""
     s = scene.solver.macro
     t_end = scene.macro.program.points[-1][0]
-    return SteppingSettings(t_end=t_end, dt=s.initial_increment * t_end, dt_min=s.min_increment * t_end,
-                            dt_max=s.max_increment * t_end, grow=s.growth, cut=s.cut,
-                            easy_iterations=s.easy_iterations)
+    return SteppingSettings(
+        t_end=t_end,
+        dt=s.initial_increment * t_end,
+        dt_min=s.min_increment * t_end,
+        dt_max=s.max_increment * t_end,
+        grow=s.growth,
+        cut=s.cut,
+        easy_iterations=s.easy_iterations,
+    )
 
 
 def analytic_material(scene: TwoScaleScene):

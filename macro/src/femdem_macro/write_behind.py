@@ -28,6 +28,7 @@ commit is durable. The store's committed step is never more than one step ahead 
 checkpoint (commit n + 1 is queued behind the records of step n), as after a crash between the
 inline commit and the checkpoint, which a resume handles (it recommits that step).
 """
+
 from __future__ import annotations
 
 import threading

@@ -21,7 +21,7 @@ import sys
 from difflib import get_close_matches
 from importlib.metadata import EntryPoint, entry_points
 from pathlib import Path
-from typing import Annotated, Any, Optional
+from typing import Annotated, Any
 
 import typer
 from rich.console import Console
@@ -61,8 +61,9 @@ def _as_command(name: str, obj: Any) -> Any:
     elif callable(obj):
         holder.command(name=name)(obj)
     else:
-        raise TypeError(f"{COMMANDS_GROUP} entry point {name!r} is a {type(obj).__name__}, "
-                        "neither a typer.Typer nor a function")
+        raise TypeError(
+            f"{COMMANDS_GROUP} entry point {name!r} is a {type(obj).__name__}, neither a typer.Typer nor a function"
+        )
     return get_group(holder).commands[name]
 
 
@@ -72,13 +73,19 @@ def _not_installed(name: str, distribution: str) -> Any:
     folder = next((f for d, f in PLUGIN_PROVIDERS.values() if d == distribution), distribution)
 
     def missing() -> None:
-        err.print(f"[red]error:[/] this command needs the '{distribution}' package, which is not installed "
-                  f"(pip install {folder})")
+        err.print(
+            f"[red]error:[/] this command needs the '{distribution}' package, which is not installed "
+            f"(pip install {folder})"
+        )
         raise typer.Exit(2)
 
     holder = typer.Typer()
-    holder.command(name=name, help=f"(not installed: needs the '{distribution}' package)", add_help_option=False,
-                   context_settings={"ignore_unknown_options": True, "allow_extra_args": True})(missing)
+    holder.command(
+        name=name,
+        help=f"(not installed: needs the '{distribution}' package)",
+        add_help_option=False,
+        context_settings={"ignore_unknown_options": True, "allow_extra_args": True},
+    )(missing)
     return get_group(holder).commands[name]
 
 
@@ -90,8 +97,12 @@ def _unloadable(name: str, error: Exception) -> Any:
         raise error
 
     holder = typer.Typer()
-    holder.command(name=name, help=f"(cannot be loaded: {type(error).__name__}: {error})", add_help_option=False,
-                   context_settings={"ignore_unknown_options": True, "allow_extra_args": True})(broken)
+    holder.command(
+        name=name,
+        help=f"(cannot be loaded: {type(error).__name__}: {error})",
+        add_help_option=False,
+        context_settings={"ignore_unknown_options": True, "allow_extra_args": True},
+    )(broken)
     return get_group(holder).commands[name]
 
 
@@ -150,8 +161,12 @@ class PluginGroup(TyperGroup):
         return super().resolve_command(ctx, args)
 
 
-app = typer.Typer(cls=PluginGroup, add_completion=False, no_args_is_help=True,
-                  help="femdem: two-scale FEM×DEM for concrete and granular materials.")
+app = typer.Typer(
+    cls=PluginGroup,
+    add_completion=False,
+    no_args_is_help=True,
+    help="femdem: two-scale FEM×DEM for concrete and granular materials.",
+)
 
 
 @app.command()
@@ -171,7 +186,9 @@ def validate(scenes: Annotated[list[Path], typer.Argument(help="Scene files (TOM
 
 
 @app.command()
-def schema(output: Annotated[Optional[Path], typer.Option("--out", help="Write to this file instead of stdout.")] = None) -> None:
+def schema(
+    output: Annotated[Path | None, typer.Option("--out", help="Write to this file instead of stdout.")] = None,
+) -> None:
     """Print (or write) the JSON Schema of scene files."""
     text = json.dumps(json_schema(), indent=2, ensure_ascii=False) + "\n"
     if output is None:
@@ -191,9 +208,15 @@ def schema(output: Annotated[Optional[Path], typer.Option("--out", help="Write t
 
 @app.command()
 def keys(
-    directory: Annotated[Path, typer.Option("--out", help="Directory to write the keys into (created if missing).")] = Path("keys"),
-    client: Annotated[Optional[list[str]], typer.Option("--client", help="Client keypair name (repeatable; default: client).")] = None,
-    force: Annotated[bool, typer.Option("--force", help="Replace existing keypairs (every peer then needs the new files).")] = False,
+    directory: Annotated[
+        Path, typer.Option("--out", help="Directory to write the keys into (created if missing).")
+    ] = Path("keys"),
+    client: Annotated[
+        list[str] | None, typer.Option("--client", help="Client keypair name (repeatable; default: client).")
+    ] = None,
+    force: Annotated[
+        bool, typer.Option("--force", help="Replace existing keypairs (every peer then needs the new files).")
+    ] = False,
 ) -> None:
     """Generate CurveZMQ keys for the broker port: a server keypair and client keypairs (z85 certificates).
 
@@ -209,8 +232,11 @@ def keys(
         out.print(f"wrote {path}", highlight=False, soft_wrap=True)
     if not written:
         out.print(f"{directory}: the keys exist (--force replaces them)", highlight=False, soft_wrap=True)
-    out.print(f"pass them with --keys {directory} or {ENV_DIR}={directory} (femdem serve, femdem worker)",
-              highlight=False, soft_wrap=True)
+    out.print(
+        f"pass them with --keys {directory} or {ENV_DIR}={directory} (femdem serve, femdem worker)",
+        highlight=False,
+        soft_wrap=True,
+    )
 
 
 @app.command(add_help_option=False, context_settings={"ignore_unknown_options": True, "allow_extra_args": True})

@@ -18,8 +18,16 @@ from rich.console import Console
 
 from .scene import Scene, SceneError, load_scene
 
-__all__ = ["OptionError", "MAX_WORKERS", "check_workers", "check_store_url", "check_broker_url", "check_out_dir",
-           "require_options", "load_scene_or_exit"]
+__all__ = [
+    "OptionError",
+    "MAX_WORKERS",
+    "check_workers",
+    "check_store_url",
+    "check_broker_url",
+    "check_out_dir",
+    "require_options",
+    "load_scene_or_exit",
+]
 
 _err = Console(stderr=True)
 
@@ -41,8 +49,9 @@ class OptionError(ValueError):
 def check_workers(workers: int) -> None:
     """-1 (one per core), 0 (in this process) or 1 to :data:`MAX_WORKERS` processes."""
     if workers < -1 or workers > MAX_WORKERS:
-        raise OptionError("--workers", f"must be -1 (one per core), 0 (in this process) or 1 to {MAX_WORKERS}, "
-                                       f"got {workers}")
+        raise OptionError(
+            "--workers", f"must be -1 (one per core), 0 (in this process) or 1 to {MAX_WORKERS}, got {workers}"
+        )
 
 
 def check_store_url(url: str) -> None:

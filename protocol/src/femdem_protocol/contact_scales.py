@@ -16,6 +16,7 @@ forms differ in the last bit for some radii, so both are kept, each under one na
 (:func:`normal_stiffness` and :func:`normal_stiffness_recip`), until a change that is allowed to move
 the golden hashes merges them.
 """
+
 from __future__ import annotations
 
 __all__ = ["normal_stiffness", "normal_stiffness_recip", "wall_normal_stiffness", "tangential_stiffness"]

@@ -25,6 +25,7 @@ local worker processes get the ephemeral keys of their driver, :func:`to_env`). 
 (``femdem run``, the embedded service, ``femdem serve`` with local workers) make ephemeral keys
 (:func:`ephemeral`) when none are configured, so the port is authenticated without user action.
 """
+
 from __future__ import annotations
 
 import os
@@ -60,8 +61,12 @@ __all__ = [
 ENV_DIR = "FEMDEM_KEYS_DIR"
 ENV_INSECURE = "FEMDEM_INSECURE"
 ENV_KEY_NAME = "FEMDEM_KEY_NAME"
-_ENV_Z85 = {"server_public": "FEMDEM_CURVE_SERVER_PUBLIC", "server_secret": "FEMDEM_CURVE_SERVER_SECRET",
-            "public": "FEMDEM_CURVE_PUBLIC", "secret": "FEMDEM_CURVE_SECRET"}
+_ENV_Z85 = {
+    "server_public": "FEMDEM_CURVE_SERVER_PUBLIC",
+    "server_secret": "FEMDEM_CURVE_SERVER_SECRET",
+    "public": "FEMDEM_CURVE_PUBLIC",
+    "secret": "FEMDEM_CURVE_SECRET",
+}
 _ENV_ALLOWED = "FEMDEM_CURVE_ALLOWED"
 
 
@@ -110,8 +115,14 @@ def _z85(value: str | bytes, where: str) -> bytes:
 def _write_secret(path: Path, banner: str, public: bytes, secret: bytes | None) -> None:
     """A ZeroMQ certificate file; written to a temporary name (mode 0600 if it holds a secret)
     and renamed, so a reader never sees half a key."""
-    lines = [f"#   ****  {banner}  ****", "#   ZeroMQ CURVE certificate, written by femdem keys", "",
-             "metadata", "curve", f'    public-key = "{public.decode()}"']
+    lines = [
+        f"#   ****  {banner}  ****",
+        "#   ZeroMQ CURVE certificate, written by femdem keys",
+        "",
+        "metadata",
+        "curve",
+        f'    public-key = "{public.decode()}"',
+    ]
     if secret is not None:
         lines.append(f'    secret-key = "{secret.decode()}"')
     tmp = path.with_name(path.name + ".tmp")
@@ -121,8 +132,7 @@ def _write_secret(path: Path, banner: str, public: bytes, secret: bytes | None) 
     os.replace(tmp, path)
 
 
-def generate(directory: str | os.PathLike, clients: Iterable[str] = ("client",), *,
-             force: bool = False) -> list[Path]:
+def generate(directory: str | os.PathLike, clients: Iterable[str] = ("client",), *, force: bool = False) -> list[Path]:
     """Write a server keypair (unless one exists and not ``force``) and one keypair per client
     name (same rule) into ``directory``; return the files written."""
     d = Path(directory)
@@ -159,8 +169,7 @@ def load(directory: str | os.PathLike, *, role: str, name: str = "client") -> Cu
         raise CurveKeyError(f"{d}: no such key directory (create it with: femdem keys --out {d})")
     if role == "server":
         public, secret = _load_file(d / "server.key_secret", secret=True)
-        allowed = frozenset(_load_file(p, secret=False)[0] for p in sorted(d.glob("*.key"))
-                            if p.name != "server.key")
+        allowed = frozenset(_load_file(p, secret=False)[0] for p in sorted(d.glob("*.key")) if p.name != "server.key")
         if not allowed:
             raise CurveKeyError(f"{d}: no client public key (*.key besides server.key) to allow")
         return CurveKeys(public, secret, allowed=allowed)
@@ -181,8 +190,11 @@ def to_env(keys: CurveKeys) -> dict[str, str]:
     """Environment variables handing the client half of ``keys`` to a child process."""
     if not keys.can_connect:
         raise CurveKeyError("these keys hold no client keypair to hand to a worker")
-    return {_ENV_Z85["server_public"]: keys.server_public.decode(), _ENV_Z85["public"]: keys.public.decode(),
-            _ENV_Z85["secret"]: keys.secret.decode()}
+    return {
+        _ENV_Z85["server_public"]: keys.server_public.decode(),
+        _ENV_Z85["public"]: keys.public.decode(),
+        _ENV_Z85["secret"]: keys.secret.decode(),
+    }
 
 
 def is_insecure_env(environ: Mapping[str, str] | None = None) -> bool:
@@ -191,8 +203,14 @@ def is_insecure_env(environ: Mapping[str, str] | None = None) -> bool:
     return env.get(ENV_INSECURE, "").strip().lower() in ("1", "true", "yes")
 
 
-def resolve(role: str, *, directory: str | os.PathLike | None = None, insecure: bool = False,
-            name: str | None = None, environ: Mapping[str, str] | None = None) -> CurveKeys | None:
+def resolve(
+    role: str,
+    *,
+    directory: str | os.PathLike | None = None,
+    insecure: bool = False,
+    name: str | None = None,
+    environ: Mapping[str, str] | None = None,
+) -> CurveKeys | None:
     """The keys of ``role`` from an explicit ``directory``, else the environment (see the module
     docstring); ``None`` if security is off (``insecure`` / ``FEMDEM_INSECURE``) or no key is
     configured (the caller decides: make ephemeral keys, refuse to start, or warn)."""
@@ -216,13 +234,16 @@ def resolve(role: str, *, directory: str | os.PathLike | None = None, insecure: 
         allowed = frozenset(_z85(k, _ENV_ALLOWED) for k in env[_ENV_ALLOWED].split(",") if k.strip())
         return CurveKeys(z["server_public"], z["server_secret"], allowed=allowed)
     if z["public"] is None or z["secret"] is None:
-        raise CurveKeyError(f"a worker needs {_ENV_Z85['public']} and {_ENV_Z85['secret']} besides "
-                        f"{_ENV_Z85['server_public']} (or {ENV_DIR})")
+        raise CurveKeyError(
+            f"a worker needs {_ENV_Z85['public']} and {_ENV_Z85['secret']} besides "
+            f"{_ENV_Z85['server_public']} (or {ENV_DIR})"
+        )
     return CurveKeys(z["server_public"], public=z["public"], secret=z["secret"])
 
 
-def resolve_broker(directory: str | os.PathLike | None = None, *, insecure: bool = False,
-                   environ: Mapping[str, str] | None = None) -> tuple[CurveKeys | None, bool]:
+def resolve_broker(
+    directory: str | os.PathLike | None = None, *, insecure: bool = False, environ: Mapping[str, str] | None = None
+) -> tuple[CurveKeys | None, bool]:
     """Keys of a broker that may start local workers: ``(keys, ephemeral)``. The configured keys
     (as :func:`resolve`, plus the client keypair of the same source for the local workers when it
     has one), else fresh :func:`ephemeral` keys (``ephemeral`` True: no remote peer can know them);
@@ -245,6 +266,7 @@ def resolve_broker(directory: str | os.PathLike | None = None, *, insecure: bool
 
 # --- ZAP: one authenticator per context, one domain per broker ---------------------------------------
 
+
 class _Allowed:
     """ZAP credentials provider: the allowed client keys of each domain; counts denials."""
 
@@ -260,7 +282,7 @@ class _Allowed:
 
 
 _lock = threading.Lock()
-_auth: dict[int, tuple[zmq.Context, "zmq.auth.thread.ThreadAuthenticator", _Allowed]] = {}
+_auth: dict[int, tuple[zmq.Context, zmq.auth.thread.ThreadAuthenticator, _Allowed]] = {}
 
 
 def secure_server(sock: zmq.Socket, keys: CurveKeys, domain: str) -> None:

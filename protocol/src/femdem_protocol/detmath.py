@@ -18,6 +18,7 @@ within ``2 + 2 |y log x|`` ulp.  ``sin`` / ``cos`` / ``tan`` accept ``|x| <= 2^2
 Every function is numba-jitted when numba is importable (``cache=True``) and plain Python
 otherwise; the jitted and the plain versions give the same bits (``.py_func`` is the plain one).
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -25,8 +26,25 @@ import math
 
 import numpy as np
 
-__all__ = ["exp", "log", "log2", "pow", "sin", "cos", "tan", "atan", "atan2", "radians",
-           "exp_array", "geomspace", "sin_cos_array", "det2", "inv2", "mm2", "self_check"]
+__all__ = [
+    "exp",
+    "log",
+    "log2",
+    "pow",
+    "sin",
+    "cos",
+    "tan",
+    "atan",
+    "atan2",
+    "radians",
+    "exp_array",
+    "geomspace",
+    "sin_cos_array",
+    "det2",
+    "inv2",
+    "mm2",
+    "self_check",
+]
 
 try:  # numba is a dependency of femdem-rve and femdem-macro, not of the protocol package itself
     from numba import njit as _njit
@@ -34,23 +52,25 @@ try:  # numba is a dependency of femdem-rve and femdem-macro, not of the protoco
     def _jit(f):
         return _njit(cache=True, nogil=True)(f)
 except ImportError:  # pragma: no cover - exercised only without numba
+
     def _jit(f):
         return f
 
-_LN2_HI = 6.93147180369123816490e-01   # ln 2 with its 21 low bits zero: k * _LN2_HI is exact for |k| < 2^11
-_LN2_LO = 1.90821492927058770002e-10   # ln 2 - _LN2_HI
-_INV_LN2 = 1.44269504088896338700e+00
+
+_LN2_HI = 6.93147180369123816490e-01  # ln 2 with its 21 low bits zero: k * _LN2_HI is exact for |k| < 2^11
+_LN2_LO = 1.90821492927058770002e-10  # ln 2 - _LN2_HI
+_INV_LN2 = 1.44269504088896338700e00
 _LN2 = 0.6931471805599453
 _SQRT_HALF = 0.7071067811865476
 # pi/2 in three parts of 33 bits each (fdlibm's pio2_1, pio2_2, pio2_3) and the remainder
-_PIO2_1 = 1.57079632673412561417e+00
+_PIO2_1 = 1.57079632673412561417e00
 _PIO2_2 = 6.07710050630396597660e-11
 _PIO2_3 = 2.02226624871116645580e-21
 _PIO2_3T = 8.47842766036889956997e-32
 _INV_PIO2 = 6.36619772367581382433e-01
-_PI_HI = 3.14159265358979311600e+00    # nearest double to pi
-_PI_LO = 1.22464679914735317720e-16    # pi - _PI_HI
-_PIO2_HI = 1.57079632679489655800e+00
+_PI_HI = 3.14159265358979311600e00  # nearest double to pi
+_PI_LO = 1.22464679914735317720e-16  # pi - _PI_HI
+_PIO2_HI = 1.57079632679489655800e00
 _PIO2_LO = 6.12323399573676588613e-17
 _PIO4_HI = 7.85398163397448278999e-01
 _PIO4_LO = 3.06161699786838301793e-17
@@ -59,7 +79,7 @@ _ATAN_HALF_HI = 4.63647609000806093515e-01
 _ATAN_HALF_LO = 2.26987774529616870924e-17
 _ATAN_3HALF_HI = 9.82793723247329054082e-01
 _ATAN_3HALF_LO = 1.39033110312309984516e-17
-_TRIG_LIMIT = 1647099.3291652855       # 2^20 pi / 2
+_TRIG_LIMIT = 1647099.3291652855  # 2^20 pi / 2
 
 
 @_jit
@@ -72,7 +92,7 @@ def exp(x):
     if x < -745.1332191019412:
         return 0.0
     k = math.floor(x * _INV_LN2 + 0.5)
-    r = (x - k * _LN2_HI) - k * _LN2_LO            # |r| <= ln2 / 2 (+ a few ulp)
+    r = (x - k * _LN2_HI) - k * _LN2_LO  # |r| <= ln2 / 2 (+ a few ulp)
     # Taylor series of e^r - 1 to r^17 / 17!, Horner; the truncation is below 2^-60 for |r| < 0.35
     p = 1.0 / 355687428096000.0
     p = p * r + 1.0 / 20922789888000.0
@@ -100,11 +120,11 @@ def exp(x):
 @_jit
 def _log_parts(x):
     """``log(x) = e ln2 + s`` for a finite ``x > 0``: returns ``(e, s)``, ``|s| <= 0.35``."""
-    m, e = math.frexp(x)          # x = m 2^e, m in [0.5, 1)
+    m, e = math.frexp(x)  # x = m 2^e, m in [0.5, 1)
     if m < _SQRT_HALF:
         m *= 2.0
         e -= 1
-    f = (m - 1.0) / (m + 1.0)      # m - 1 is exact (Sterbenz); |f| <= 0.1716
+    f = (m - 1.0) / (m + 1.0)  # m - 1 is exact (Sterbenz); |f| <= 0.1716
     z = f * f
     # atanh series: log m = 2 f (1 + z/3 + z^2/5 + ...), to z^13 (truncation < 2^-62)
     p = 1.0 / 27.0
@@ -180,8 +200,8 @@ def pow(x, y):
 def _reduce_pio2(x):
     """``x = n pi/2 + r`` for ``|x| <= 2^20 pi/2``: returns ``(n mod 4, r)``, ``|r| <= pi/4`` (+ ulp)."""
     n = math.floor(x * _INV_PIO2 + 0.5)
-    r = x - n * _PIO2_1            # exact: n has <= 21 bits, _PIO2_1 33
-    w = n * _PIO2_2                # exact as well
+    r = x - n * _PIO2_1  # exact: n has <= 21 bits, _PIO2_1 33
+    w = n * _PIO2_2  # exact as well
     t = r
     r = t - w
     w = n * _PIO2_3 - ((t - r) - w)
@@ -196,7 +216,7 @@ def _reduce_pio2(x):
 @_jit
 def _sin_kernel(r):
     z = r * r
-    p = 1.0 / 355687428096000.0     # 1/17!
+    p = 1.0 / 355687428096000.0  # 1/17!
     p = p * z - 1.0 / 1307674368000.0
     p = p * z + 1.0 / 6227020800.0
     p = p * z - 1.0 / 39916800.0
@@ -210,7 +230,7 @@ def _sin_kernel(r):
 @_jit
 def _cos_kernel(r):
     z = r * r
-    p = -1.0 / 6402373705728000.0    # -1/18!
+    p = -1.0 / 6402373705728000.0  # -1/18!
     p = p * z + 1.0 / 20922789888000.0
     p = p * z - 1.0 / 87178291200.0
     p = p * z + 1.0 / 479001600.0
@@ -286,13 +306,13 @@ def atan(x):
     t = abs(x)
     if t < 0.4375:
         r = _atan_series(t)
-    elif t < 0.6875:     # atan(1/2) + atan((2t - 1) / (2 + t))
+    elif t < 0.6875:  # atan(1/2) + atan((2t - 1) / (2 + t))
         r = _ATAN_HALF_HI + (_atan_series((2.0 * t - 1.0) / (2.0 + t)) + _ATAN_HALF_LO)
-    elif t < 1.1875:     # pi/4 + atan((t - 1) / (t + 1))
+    elif t < 1.1875:  # pi/4 + atan((t - 1) / (t + 1))
         r = _PIO4_HI + (_atan_series((t - 1.0) / (t + 1.0)) + _PIO4_LO)
-    elif t < 2.4375:     # atan(3/2) + atan((t - 1.5) / (1 + 1.5 t))
+    elif t < 2.4375:  # atan(3/2) + atan((t - 1.5) / (1 + 1.5 t))
         r = _ATAN_3HALF_HI + (_atan_series((t - 1.5) / (1.0 + 1.5 * t)) + _ATAN_3HALF_LO)
-    elif t < 1e17:       # pi/2 - atan(1/t)
+    elif t < 1e17:  # pi/2 - atan(1/t)
         r = _PIO2_HI + (_PIO2_LO - _atan_series(1.0 / t))
     else:
         r = _PIO2_HI
@@ -369,8 +389,17 @@ def self_check() -> str:
     h = hashlib.sha256()
     for i in range(2000):
         v = 0.001 + 0.0173 * i
-        for y in (exp(v - 17.0), log(v), log2(v), pow(v, 0.37), sin(v), cos(v), tan(v - 17.0),
-                  atan(v - 17.0), atan2(v - 17.0, 3.1 - 0.003 * i)):
+        for y in (
+            exp(v - 17.0),
+            log(v),
+            log2(v),
+            pow(v, 0.37),
+            sin(v),
+            cos(v),
+            tan(v - 17.0),
+            atan(v - 17.0),
+            atan2(v - 17.0, 3.1 - 0.003 * i),
+        ):
             h.update(float.hex(float(y)).encode())
     return h.hexdigest()[:16]
 

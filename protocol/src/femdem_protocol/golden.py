@@ -6,6 +6,7 @@ array of the frames' bytes). The test suite checks that encoding the description
 stored bytes and decoding the bytes gives the message, so the encoding stays stable across releases.
 Regenerate (only on a deliberate protocol version change) with ``python -m femdem_protocol.golden``.
 """
+
 from __future__ import annotations
 
 import json
@@ -47,26 +48,49 @@ def load_vector(name: str) -> tuple[dict[str, Any], list[bytes]]:
 def _descriptions() -> dict[str, dict[str, Any]]:
     return {
         "job_v2": {
-            "op": Job.op, "id": "drv-1:42",
-            "fields": {"kind": "dem", "run": "demo", "gp": 7, "step": 3, "attempt": 0,
-                       "timeout_s": 30.0, "snapshot_key": "femdem:demo:gp:7:step:2:it1.base",
-                       "trial_key": "femdem:demo:gp:7:step:3:it0.p1",
-                       "params": {"dt": 1e-6, "n_steps": 200}, "tangent": True, "mode": "relax",
-                       "trace": False},
-            "arrays": {"dF": [[[1.0e-3, 5.0e-4], [0.0, -2.0e-3]], [[1.02e-3, 5.0e-4], [0.0, -2.0e-3]]],
-                       "substeps_like": [[1.0e-3, 5.0e-4], [0.0, -2.0e-3]]},
+            "op": Job.op,
+            "id": "drv-1:42",
+            "fields": {
+                "kind": "dem",
+                "run": "demo",
+                "gp": 7,
+                "step": 3,
+                "attempt": 0,
+                "timeout_s": 30.0,
+                "snapshot_key": "femdem:demo:gp:7:step:2:it1.base",
+                "trial_key": "femdem:demo:gp:7:step:3:it0.p1",
+                "params": {"dt": 1e-6, "n_steps": 200},
+                "tangent": True,
+                "mode": "relax",
+                "trace": False,
+            },
+            "arrays": {
+                "dF": [[[1.0e-3, 5.0e-4], [0.0, -2.0e-3]], [[1.02e-3, 5.0e-4], [0.0, -2.0e-3]]],
+                "substeps_like": [[1.0e-3, 5.0e-4], [0.0, -2.0e-3]],
+            },
             "bytes_hex": {"data": "00ff10"},
         },
         "result_v2": {
-            "op": Result.op, "id": "drv-1:42",
-            "fields": {"trial_key": "femdem:demo:gp:7:step:3:it0.p1", "info": {"n_steps": 200},
-                       "runs": [{"n_steps": 180}], "worker": "w-1", "attempt": 0},
-            "arrays": {"P": [[[1.5e5, 2.0e3], [2.0e3, 9.0e4]], [[1.6e5, 2.0e3], [2.0e3, 9.0e4]]],
-                       "tangent": [[[[1.0e8, 0.0], [0.0, 2.0e7]], [[0.0, 3.0e7], [3.0e7, 0.0]]],
-                                   [[[0.0, 3.0e7], [3.0e7, 0.0]], [[2.0e7, 0.0], [0.0, 1.0e8]]]]},
+            "op": Result.op,
+            "id": "drv-1:42",
+            "fields": {
+                "trial_key": "femdem:demo:gp:7:step:3:it0.p1",
+                "info": {"n_steps": 200},
+                "runs": [{"n_steps": 180}],
+                "worker": "w-1",
+                "attempt": 0,
+            },
+            "arrays": {
+                "P": [[[1.5e5, 2.0e3], [2.0e3, 9.0e4]], [[1.6e5, 2.0e3], [2.0e3, 9.0e4]]],
+                "tangent": [
+                    [[[1.0e8, 0.0], [0.0, 2.0e7]], [[0.0, 3.0e7], [3.0e7, 0.0]]],
+                    [[[0.0, 3.0e7], [3.0e7, 0.0]], [[2.0e7, 0.0], [0.0, 1.0e8]]],
+                ],
+            },
         },
         "error_v2": {
-            "op": Error.op, "id": "drv-1:42",
+            "op": Error.op,
+            "id": "drv-1:42",
             "fields": {"code": "version", "message": "protocol major version 3 is not supported"},
         },
     }

@@ -25,8 +25,16 @@ from typing import Any
 
 from .scene import FieldError, SceneError
 
-__all__ = ["FILE_FIELDS", "DEFAULT_MAX_BYTES", "max_input_bytes", "file_fields", "check_relative_name",
-           "resolve_in_roots", "resolve_local", "with_files"]
+__all__ = [
+    "FILE_FIELDS",
+    "DEFAULT_MAX_BYTES",
+    "max_input_bytes",
+    "file_fields",
+    "check_relative_name",
+    "resolve_in_roots",
+    "resolve_local",
+    "with_files",
+]
 
 FILE_FIELDS = ("material.preparation.packing_file", "macro.mesh.path")
 """Dotted scene fields that name a file."""

@@ -12,6 +12,7 @@ earlier attempt. The committed pointer of every Gauss point of a run lives in on
 ``femdem:{run}:committed`` (field = Gauss-point index, value = snapshot key), together with the
 committed step ``femdem:{run}:step`` and the run metadata ``femdem:{run}:meta``.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -119,7 +120,7 @@ def run_of_committed_key(key: str) -> str:
     head, tail = f"{PREFIX}:", ":committed"
     if not (key.startswith(head) and key.endswith(tail)):
         raise ValueError(f"{key!r} is not a committed key {head}{{run}}{tail}")
-    return validate_run(key[len(head):-len(tail)])
+    return validate_run(key[len(head) : -len(tail)])
 
 
 def is_snapshot_key(key: str) -> bool:

@@ -22,6 +22,7 @@ Protocol 2.0 (issue 19): the job options that travelled as reserved ``params`` e
 always stacked (the ``dem-gp`` kind is gone: a ``dem`` job of k runs), and a :class:`Result` carries
 the contact-network tangent and the perturbed runs' diagnostics as fields instead of ``info`` entries.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field

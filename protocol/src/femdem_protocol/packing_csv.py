@@ -11,6 +11,7 @@ Format (written by :func:`write_packing_csv`, read by :func:`read_packing_csv`):
 Lines starting with ``#`` other than ``# cell:`` are comments; the ``x,y,r`` header
 row is optional.  Positions may lie outside the cell (they are wrapped).
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -22,9 +23,11 @@ __all__ = ["read_packing_csv", "parse_packing_csv", "write_packing_csv"]
 
 def write_packing_csv(path, h: np.ndarray, x: np.ndarray, radius: np.ndarray) -> None:
     """Write cell ``h`` (2, 2), positions ``x`` (n, 2) and radii (n,) [m] (17 digits)."""
-    lines = ["# femdem packing v1",
-             "# cell: " + " ".join(f"{v:.17g}" for v in (h[0, 0], h[1, 0], h[0, 1], h[1, 1])),
-             "x,y,r"]
+    lines = [
+        "# femdem packing v1",
+        "# cell: " + " ".join(f"{v:.17g}" for v in (h[0, 0], h[1, 0], h[0, 1], h[1, 1])),
+        "x,y,r",
+    ]
     lines += [f"{a:.17g},{b:.17g},{c:.17g}" for (a, b), c in zip(x, radius)]
     Path(path).write_text("\n".join(lines) + "\n")
 

@@ -38,9 +38,11 @@ class PvdSeries:
         rel = os.path.relpath(Path(vtu), self.path.parent)
         self.entries = [e for e in self.entries if e[1] != rel]
         self.entries.append((float(time), rel))
-        lines = ['<?xml version="1.0"?>',
-                 '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">',
-                 "  <Collection>"]
+        lines = [
+            '<?xml version="1.0"?>',
+            '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">',
+            "  <Collection>",
+        ]
         lines += [f'    <DataSet timestep="{t:.10g}" group="" part="0" file={quoteattr(f)}/>' for t, f in self.entries]
         lines += ["  </Collection>", "</VTKFile>", ""]
         tmp = self.path.with_name(f".{self.path.name}.tmp")

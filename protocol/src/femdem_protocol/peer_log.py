@@ -6,6 +6,7 @@ were suppressed meanwhile; and at most ``burst`` lines per ``every_s`` in all (p
 their identity for every message are peers too). Every rejection is still counted by the caller's
 metrics.
 """
+
 from __future__ import annotations
 
 import logging
@@ -28,8 +29,14 @@ class PeerLog:
     clock : monotonic clock [s] (injectable for tests).
     """
 
-    def __init__(self, logger: logging.Logger, every_s: float = 60.0, max_peers: int = 1024,
-                 burst: int = 20, clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        logger: logging.Logger,
+        every_s: float = 60.0,
+        max_peers: int = 1024,
+        burst: int = 20,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         self.logger = logger
         self.every_s = every_s
         self.max_peers = max_peers
@@ -49,8 +56,9 @@ class PeerLog:
         window = self._window
         if now - window[0] >= self.every_s:
             if window[2]:
-                self.logger.warning("%d more rejections from other peers suppressed in the last %g s",
-                                    window[2], self.every_s)
+                self.logger.warning(
+                    "%d more rejections from other peers suppressed in the last %g s", window[2], self.every_s
+                )
             window[:] = [now, 0, 0]
         if window[1] >= self.burst:
             window[2] += 1

@@ -3,6 +3,7 @@
 One conversion for everything femdem writes: run records, results files, events of the REST API,
 hard-case reports and the ``info`` maps of RVE job results.
 """
+
 from __future__ import annotations
 
 from pathlib import PurePath
@@ -31,8 +32,9 @@ def _plain(obj: Any, stringify: bool) -> Any:
     if type(obj) in _SCALARS:
         return obj
     if isinstance(obj, dict):
-        return {k if type(k) is str else str(k): v if type(v) in _SCALARS else _plain(v, stringify)
-                for k, v in obj.items()}
+        return {
+            k if type(k) is str else str(k): v if type(v) in _SCALARS else _plain(v, stringify) for k, v in obj.items()
+        }
     if isinstance(obj, (list, tuple)):
         return [v if type(v) in _SCALARS else _plain(v, stringify) for v in obj]
     if isinstance(obj, np.ndarray):

@@ -55,9 +55,15 @@ class CommandProgress:
         self._steps_reported = False
         self.console = console or Console(stderr=True)
         # no terminal (CI, a pipe): no bar at all, only the logged lines and the summary line
-        self._progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                                  TextColumn("{task.fields[info]}"), TimeElapsedColumn(), console=self.console,
-                                  disable=not self.console.is_terminal)
+        self._progress = Progress(
+            TextColumn("[bold]{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn("{task.fields[info]}"),
+            TimeElapsedColumn(),
+            console=self.console,
+            disable=not self.console.is_terminal,
+        )
         self._task = self._progress.add_task(title, total=total, info="")
         self._t0 = time.perf_counter()
         self._cpu0 = core_seconds()
@@ -110,16 +116,19 @@ class CommandProgress:
         """``<title> <status>: N steps (done/total unit), wall time W s, core-seconds C``."""
         steps = self.steps if self._steps_reported else self.done
         of = f"{self.done}/{self.total}" if self.total is not None else f"{self.done}"
-        return (f"{self.title} {status}: {steps} steps ({of} {self.unit}), wall time {self.wall_s():.1f} s, "
-                f"core-seconds {self.core_s():.1f}")
+        return (
+            f"{self.title} {status}: {steps} steps ({of} {self.unit}), wall time {self.wall_s():.1f} s, "
+            f"core-seconds {self.core_s():.1f}"
+        )
 
 
 _ACTIVE: list[CommandProgress] = []
 
 
 @contextmanager
-def command_progress(title: str, total: int | None, *, unit: str = "cases",
-                     console: Console | None = None) -> Iterator[CommandProgress]:
+def command_progress(
+    title: str, total: int | None, *, unit: str = "cases", console: Console | None = None
+) -> Iterator[CommandProgress]:
     """Show a bar while the block runs, then print the summary line (also when it fails)."""
     bar = CommandProgress(title, total, unit, console)
     _ACTIVE.append(bar)

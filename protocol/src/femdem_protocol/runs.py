@@ -17,8 +17,9 @@ The caller records the run (manifest, ``summary.json``); when a runner's summary
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable, Protocol
+from typing import Any, Protocol
 
 __all__ = ["SCENE_RUNNERS", "RunCancelled", "SceneRunner", "scene_runner_name"]
 
@@ -47,8 +48,15 @@ class SceneRunner(Protocol):
         Folder that relative file names of the scene (e.g. a packing file) are resolved against.
     """
 
-    def __call__(self, scene: Any, out_dir: Path, *, on_event: Callable[[dict[str, Any]], None] | None,
-                 cancel: threading.Event, base_dir: Path) -> dict[str, Any]: ...
+    def __call__(
+        self,
+        scene: Any,
+        out_dir: Path,
+        *,
+        on_event: Callable[[dict[str, Any]], None] | None,
+        cancel: threading.Event,
+        base_dir: Path,
+    ) -> dict[str, Any]: ...
 
 
 def scene_runner_name(scene: Any) -> str:

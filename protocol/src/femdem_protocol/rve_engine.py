@@ -10,19 +10,20 @@
   (``femdem_macro.service.rve_backend.ServiceBackend``). Both answer every job with one
   :class:`~femdem_protocol.messages.Result`, bit for bit the same.
 """
+
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
 from pathlib import Path
-from typing import Any, Callable, Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
 from .messages import Job, Result
 
-__all__ = ["ENGINE_GROUP", "RveCancelled", "PreparedRve", "RveEngine", "RveBackend",
-           "load_engine"]
+__all__ = ["ENGINE_GROUP", "RveCancelled", "PreparedRve", "RveEngine", "RveBackend", "load_engine"]
 
 #: entry-point group of the RVE engines (``name = "module:object"``, the object an :class:`RveEngine`)
 ENGINE_GROUP = "femdem.rve_engines"
@@ -70,8 +71,9 @@ class RveEngine(Protocol):
 
     def load(self, snapshot: bytes) -> Any: ...
 
-    def run(self, job: Job, state: Any, *, should_stop: Callable[[], bool] | None = None
-            ) -> tuple[Result, bytes | None]: ...
+    def run(
+        self, job: Job, state: Any, *, should_stop: Callable[[], bool] | None = None
+    ) -> tuple[Result, bytes | None]: ...
 
     def write_vtk(self, snapshot: bytes, folder: Path, tag: str) -> tuple[Path, Path]: ...
 
@@ -106,7 +108,9 @@ def load_engine(name: str = "dem") -> RveEngine:
     """
     found = [ep for ep in entry_points(group=ENGINE_GROUP) if ep.name == name]
     if not found:
-        raise RuntimeError(f"no RVE engine {name!r} in entry-point group {ENGINE_GROUP!r}: install the "
-                           "femdem-rve package (pip install -e ./rve-worker) for two-scale runs")
+        raise RuntimeError(
+            f"no RVE engine {name!r} in entry-point group {ENGINE_GROUP!r}: install the "
+            "femdem-rve package (pip install -e ./rve-worker) for two-scale runs"
+        )
     engine = found[0].load()
     return engine() if isinstance(engine, type) else engine

@@ -1,4 +1,5 @@
 """Status values of jobs and runs, as ``str`` enums so they travel and print as plain text."""
+
 from __future__ import annotations
 
 from enum import StrEnum

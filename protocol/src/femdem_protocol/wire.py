@@ -23,11 +23,13 @@ Batching: several messages may travel in one multipart message, simply concatena
 (``1 + len(a) + len(b)``) and frame indices are relative to the message's own header, so a single
 message is a batch of one and the golden encoding of a message does not depend on batching.
 """
+
 from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import msgpack
 import numpy as np
@@ -85,8 +87,16 @@ class VersionMismatch(ProtocolError):
 
 # --- per-class field specs, derived once from the dataclass annotations -----------------------------
 
-_KIND_OF = {"str": "str", "int": "int", "float": "float", "bool": "bool", "dict": "map",
-            "list": "list", "np.ndarray": "array", "bytes": "bytes"}
+_KIND_OF = {
+    "str": "str",
+    "int": "int",
+    "float": "float",
+    "bool": "bool",
+    "dict": "map",
+    "list": "list",
+    "np.ndarray": "array",
+    "bytes": "bytes",
+}
 
 
 def _spec_of(cls: type[Message]) -> list[tuple[str, str, bool, bool]]:
@@ -122,8 +132,14 @@ def _bounds_of(cls: type[Message], name: str) -> dict[str, Any]:
 
 _SPECS = {op: _spec_of(cls) for op, cls in MESSAGE_TYPES.items()}
 #: per op: (scalar/map/list specs, array specs, bytes specs)
-_SPLIT = {op: ([x for x in spec if x[1] not in ("array", "bytes")], [x for x in spec if x[1] == "array"],
-               [x for x in spec if x[1] == "bytes"]) for op, spec in _SPECS.items()}
+_SPLIT = {
+    op: (
+        [x for x in spec if x[1] not in ("array", "bytes")],
+        [x for x in spec if x[1] == "array"],
+        [x for x in spec if x[1] == "bytes"],
+    )
+    for op, spec in _SPECS.items()
+}
 #: accepted Python types per scalar kind (bool is not an int here, an int is a valid float)
 
 
@@ -133,15 +149,19 @@ def _default_of(cls: type[Message], name: str) -> Any:
 
 
 #: per op and scalar field: (kind, optional, required, default factory), for :func:`field`
-_SCALAR_BY_NAME = {op: {name: (kind, optional, required, _default_of(MESSAGE_TYPES[op], name))
-                        for name, kind, optional, required in spec[0]}
-                   for op, spec in _SPLIT.items()}
-_SCALAR_TYPES = {"str": (str,), "int": (int,), "float": (float, int), "bool": (bool,),
-                 "map": (dict,), "list": (list,)}
-_INT64 = (-(2 ** 63), 2 ** 63 - 1)
+_SCALAR_BY_NAME = {
+    op: {
+        name: (kind, optional, required, _default_of(MESSAGE_TYPES[op], name))
+        for name, kind, optional, required in spec[0]
+    }
+    for op, spec in _SPLIT.items()
+}
+_SCALAR_TYPES = {"str": (str,), "int": (int,), "float": (float, int), "bool": (bool,), "map": (dict,), "list": (list,)}
+_INT64 = (-(2**63), 2**63 - 1)
 
 
 # --- encode -------------------------------------------------------------------------------------------
+
 
 def encode(msg: Message) -> list[Any]:
     """Encode ``msg`` as a list of frames (bytes / buffers) for ``socket.send_multipart``.
@@ -179,6 +199,7 @@ def encode(msg: Message) -> list[Any]:
 
 # --- decode -------------------------------------------------------------------------------------------
 
+
 def _buf(frame: Any) -> memoryview:
     """A read-only byte view of a frame (bytes, zmq.Frame or buffer) without copying."""
     if hasattr(frame, "buffer"):
@@ -211,8 +232,9 @@ def peek_header(frames: Sequence[Any], max_bytes: int = MAX_MESSAGE_BYTES) -> di
 def _check_size(nbytes: int, max_bytes: int, request_id: str = "") -> None:
     """Raise ``oversized`` if a message of ``nbytes`` exceeds ``max_bytes``."""
     if nbytes > max_bytes:
-        raise ProtocolError(f"message of {nbytes} bytes exceeds the limit of {max_bytes} bytes",
-                            code="oversized", request_id=request_id)
+        raise ProtocolError(
+            f"message of {nbytes} bytes exceeds the limit of {max_bytes} bytes", code="oversized", request_id=request_id
+        )
 
 
 def _envelope(head: Any) -> dict[str, Any]:
@@ -232,14 +254,14 @@ def _envelope(head: Any) -> dict[str, Any]:
     if type(rid) is not str:
         raise ProtocolError(f"header field 'id' must be str, got {type(rid).__name__}", path="id")
     version = header.get("v")
-    if (type(version) is not list or len(version) != 2
-            or type(version[0]) is not int or type(version[1]) is not int):
-        raise ProtocolError(f"header field 'v' must be [major, minor], got {version!r:.80}", request_id=rid,
-                            path="v")
+    if type(version) is not list or len(version) != 2 or type(version[0]) is not int or type(version[1]) is not int:
+        raise ProtocolError(f"header field 'v' must be [major, minor], got {version!r:.80}", request_id=rid, path="v")
     if version[0] != _MAJOR:
         raise VersionMismatch(
             f"protocol major version {version[0]} is not supported (this side speaks "
-            f"{PROTOCOL_VERSION[0]}.{PROTOCOL_VERSION[1]})", request_id=rid)
+            f"{PROTOCOL_VERSION[0]}.{PROTOCOL_VERSION[1]})",
+            request_id=rid,
+        )
     op = header.get("op")
     if type(op) is not str:  # checked before the lookup: a list or a map is not hashable
         raise ProtocolError("header field 'op' missing or not a str", request_id=rid, path="op")
@@ -247,8 +269,11 @@ def _envelope(head: Any) -> dict[str, Any]:
         raise ProtocolError(f"unknown op {op!r:.80}", code="unknown_op", request_id=rid, path="op")
     for what in ("f", "a", "b"):  # absent, or a map (nil is neither)
         if what in header and type(header[what]) is not dict:
-            raise ProtocolError(f"{op}: header field {what!r} must be a map, got "
-                                f"{type(header[what]).__name__}", request_id=rid, path=what)
+            raise ProtocolError(
+                f"{op}: header field {what!r} must be a map, got {type(header[what]).__name__}",
+                request_id=rid,
+                path=what,
+            )
     return header
 
 
@@ -261,21 +286,28 @@ def _check_array(op: str, name: str, desc: Any, frames: Sequence[Any]) -> None:
     if type(dtype) is not str or dtype != _DTYPE:
         raise ProtocolError(f"{op}: array {name!r:.80} dtype must be {_DTYPE!r}, got {dtype!r:.80}", path=path)
     if type(shape) is not list or len(shape) > _MAX_NDIM:
-        raise ProtocolError(f"{op}: array {name!r:.80} shape {shape!r:.80} is not a list of <= {_MAX_NDIM} "
-                            f"ints >= 0", path=path)
+        raise ProtocolError(
+            f"{op}: array {name!r:.80} shape {shape!r:.80} is not a list of <= {_MAX_NDIM} ints >= 0", path=path
+        )
     expected = 8
     for n in shape:
         if type(n) is not int or n < 0:
-            raise ProtocolError(f"{op}: array {name!r:.80} shape {shape!r:.80} is not a list of <= "
-                                f"{_MAX_NDIM} ints >= 0", path=path)
+            raise ProtocolError(
+                f"{op}: array {name!r:.80} shape {shape!r:.80} is not a list of <= {_MAX_NDIM} ints >= 0", path=path
+            )
         expected *= n  # a huge declared shape is a big int that no frame matches, never an allocation
     if type(index) is not int or not 1 <= index < len(frames):
-        raise ProtocolError(f"{op}: array {name!r:.80} refers to frame {index!r:.80} but the message has "
-                            f"{len(frames)} frames (truncated?)", path=path)
+        raise ProtocolError(
+            f"{op}: array {name!r:.80} refers to frame {index!r:.80} but the message has "
+            f"{len(frames)} frames (truncated?)",
+            path=path,
+        )
     nbytes = _nbytes(frames[index])
     if nbytes != expected:
-        raise ProtocolError(f"{op}: array {name!r:.80} of shape {tuple(shape)} needs {expected} bytes, "
-                            f"frame {index} has {nbytes}", path=path)
+        raise ProtocolError(
+            f"{op}: array {name!r:.80} of shape {tuple(shape)} needs {expected} bytes, frame {index} has {nbytes}",
+            path=path,
+        )
 
 
 def _n_frames(header: dict[str, Any]) -> int:
@@ -290,8 +322,9 @@ def _check_frames(header: dict[str, Any], frames: Sequence[Any]) -> None:
     op, rid = header["op"], header.get("id", "")
     used = _n_frames(header)
     if used != len(frames):
-        raise ProtocolError(f"{op}: header describes {used} frames, message has {len(frames)}",
-                            request_id=rid, path="frames")
+        raise ProtocolError(
+            f"{op}: header describes {used} frames, message has {len(frames)}", request_id=rid, path="frames"
+        )
     if used == 1:
         return
     try:
@@ -299,15 +332,17 @@ def _check_frames(header: dict[str, Any], frames: Sequence[Any]) -> None:
             _check_array(op, name, desc, frames)
         for name, index in header.get("b", {}).items():
             if type(index) is not int or not 1 <= index < len(frames):
-                raise ProtocolError(f"{op}: bytes field {name!r:.80} refers to missing frame {index!r:.80}",
-                                    path=f"b.{name}")
+                raise ProtocolError(
+                    f"{op}: bytes field {name!r:.80} refers to missing frame {index!r:.80}", path=f"b.{name}"
+                )
     except ProtocolError as exc:
         exc.request_id = rid
         raise
 
 
-def split_many(frames: Sequence[Any], max_bytes: int = MAX_MESSAGE_BYTES
-               ) -> list[tuple[dict[str, Any] | ProtocolError, list[Any]]]:
+def split_many(
+    frames: Sequence[Any], max_bytes: int = MAX_MESSAGE_BYTES
+) -> list[tuple[dict[str, Any] | ProtocolError, list[Any]]]:
     """Split a (possibly batched) multipart message and check the envelope and the frame structure
     of every message in it (version, op, id, frame count, array lengths, bytes indices, size),
     without decoding the fields: what a router needs to forward a message it does not interpret.
@@ -330,7 +365,7 @@ def split_many(frames: Sequence[Any], max_bytes: int = MAX_MESSAGE_BYTES
         except ProtocolError as exc:
             out.append((exc, frames[pos:]))
             return out
-        part = frames[pos:pos + count]
+        part = frames[pos : pos + count]
         try:
             if count > 1:
                 _check_size(frames_nbytes(part), max_bytes, header["id"])
@@ -350,8 +385,9 @@ def encode_many(msgs: Sequence[Message]) -> list[Any]:
     return frames
 
 
-def decode_many(frames: Sequence[Any], max_bytes: int = MAX_MESSAGE_BYTES
-                ) -> list[tuple[Message | ProtocolError, list[Any]]]:
+def decode_many(
+    frames: Sequence[Any], max_bytes: int = MAX_MESSAGE_BYTES
+) -> list[tuple[Message | ProtocolError, list[Any]]]:
     """Split a (possibly batched) multipart message and decode every message in it.
 
     Returns ``[(message or ProtocolError, its frames)]``. A message that fails validation gives a
@@ -397,8 +433,7 @@ def _scalar(op: str, rid: str, name: str, kind: str, optional: bool, value: Any)
         return None
     if value is None:
         raise ProtocolError(f"{op}: field {name!r} must not be null", request_id=rid, path=f"f.{name}")
-    raise ProtocolError(f"{op}: field {name!r} must be {kind}, got {t.__name__}", request_id=rid,
-                        path=f"f.{name}")
+    raise ProtocolError(f"{op}: field {name!r} must be {kind}, got {t.__name__}", request_id=rid, path=f"f.{name}")
 
 
 def _value_error(op: str, rid: str, name: str, kind: str, value: Any) -> ProtocolError:
@@ -407,12 +442,18 @@ def _value_error(op: str, rid: str, name: str, kind: str, value: Any) -> Protoco
         items = value if kind == "list" else list(value)
         k = next(k for k, x in enumerate(items) if type(x) is not str)
         what = "element" if kind == "list" else "key"
-        return ProtocolError(f"{op}: field {name!r} {what} {k} must be str, got {type(items[k]).__name__}",
-                             request_id=rid, path=f"f.{name}[{k}]")
+        return ProtocolError(
+            f"{op}: field {name!r} {what} {k} must be str, got {type(items[k]).__name__}",
+            request_id=rid,
+            path=f"f.{name}[{k}]",
+        )
     bounds = _bounds_of(MESSAGE_TYPES[op], name)
     if kind == "str":
-        return ProtocolError(f"{op}: field {name!r} = {value!r:.40} must be one of {list(bounds['in'])}",
-                             request_id=rid, path=f"f.{name}")
+        return ProtocolError(
+            f"{op}: field {name!r} = {value!r:.40} must be one of {list(bounds['in'])}",
+            request_id=rid,
+            path=f"f.{name}",
+        )
     want = ", ".join("finite" if k == "finite" else f"{k} {v}" for k, v in bounds.items())
     if kind == "int":
         want = (want + ", " if want else "") + "within int64"
@@ -452,9 +493,13 @@ def _make_check(kind: str, item: str | None, bounds: dict[str, Any]):
 
 #: per op and scalar field: the predicate of :func:`_make_check` (element / key types, int64 range,
 #: the bounds in the field's metadata), or None
-_CHECKS = {op: {name: _make_check(kind, _item_kind(MESSAGE_TYPES[op], name), _bounds_of(MESSAGE_TYPES[op], name))
-                for name, kind, _o, _r in spec[0]}
-           for op, spec in _SPLIT.items()}
+_CHECKS = {
+    op: {
+        name: _make_check(kind, _item_kind(MESSAGE_TYPES[op], name), _bounds_of(MESSAGE_TYPES[op], name))
+        for name, kind, _o, _r in spec[0]
+    }
+    for op, spec in _SPLIT.items()
+}
 
 
 def _shape_check(op: str, name: str):
@@ -467,8 +512,8 @@ def _shape_check(op: str, name: str):
     lo, hi = bounds.get("rows", (0, _INT64[1]))
 
     def check(shape: list[int]) -> bool:
-        return len(shape) == len(want) and all(
-            (lo <= n <= hi) if w is None else n == w for n, w in zip(shape, want))
+        return len(shape) == len(want) and all((lo <= n <= hi) if w is None else n == w for n, w in zip(shape, want))
+
     return check
 
 
@@ -516,8 +561,11 @@ def build(header: dict[str, Any], frames: Sequence[Any]) -> Message:
             _dtype, shape, index = arrays[name]
             check = _SHAPES[op][name]
             if check is not None and not check(shape):
-                raise ProtocolError(f"{op}: array {name!r} of shape {tuple(shape)} must be "
-                                    f"{_shape_text(op, name)}", request_id=rid, path=f"a.{name}")
+                raise ProtocolError(
+                    f"{op}: array {name!r} of shape {tuple(shape)} must be {_shape_text(op, name)}",
+                    request_id=rid,
+                    path=f"a.{name}",
+                )
             kwargs[name] = np.frombuffer(_buf(frames[index]), dtype=_DTYPE).reshape(shape)
         elif required:
             raise ProtocolError(f"{op}: missing field {name!r}", request_id=rid)

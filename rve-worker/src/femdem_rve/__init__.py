@@ -13,6 +13,7 @@ Public entry points: :class:`femdem_rve.params.DemParams`,
 :func:`femdem_rve.job.run_increment`, :func:`femdem_rve.job.run_job`,
 :func:`femdem_rve.mixed.run_mixed`, :func:`warmup`.
 """
+
 from importlib.metadata import version as _version
 
 __version__ = _version("femdem-rve")  # the repository's VERSION file, through the installed metadata
@@ -38,10 +39,21 @@ def warmup(effect_sets=None) -> int:
     from .tangent import contact_network_tangent
 
     if effect_sets is None:
-        effect_sets = [dict(bonds=a, moments=b, viscous=c, local_damping=d)
-                       for a, b, c, d in itertools.product([False, True], repeat=4)]
-    base = DemParams(kn=1e6, E=1.0, rolling_beta=0.1, rolling_eta=0.1, local_alpha=0.1,
-                     cohesion_Pa=1.0, tensile_Pa=1.0, max_steps=10, fixed_steps=5)
+        effect_sets = [
+            dict(bonds=a, moments=b, viscous=c, local_damping=d)
+            for a, b, c, d in itertools.product([False, True], repeat=4)
+        ]
+    base = DemParams(
+        kn=1e6,
+        E=1.0,
+        rolling_beta=0.1,
+        rolling_eta=0.1,
+        local_alpha=0.1,
+        cohesion_Pa=1.0,
+        tensile_Pa=1.0,
+        max_steps=10,
+        fixed_steps=5,
+    )
     r = np.array([1e-3, 1e-3, 1.2e-3])
     s = np.array([[0.2, 0.2], [0.2 + 2.0e-3 / 0.02, 0.2], [0.6, 0.6]])
     count = 0
@@ -49,8 +61,7 @@ def warmup(effect_sets=None) -> int:
         p = dataclasses.replace(base, **eff)
         st = make_state(r, s, np.eye(2) * 0.02, p)
         st, _ = run_increment(st, np.zeros((2, 2)) + 1e-6, p, mode="fixed")
-        run_increment(st, np.zeros((2, 2)), dataclasses.replace(p, fixed_steps=None),
-                      mode="relax")
+        run_increment(st, np.zeros((2, 2)), dataclasses.replace(p, fixed_steps=None), mode="relax")
         contact_network_tangent(st, p)
         count += 1
     return count

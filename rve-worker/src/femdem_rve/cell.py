@@ -13,6 +13,7 @@ The deformation gradient of the cell relative to the reference cell ``h0`` is
 ``F = h h0^-1`` (rotation and shear included); the cell area per unit thickness
 is ``A = |det h|`` [m^2 / m].
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -50,8 +51,7 @@ def cell_heights(h):
     which stays correct for a sheared cell.
     """
     a = cell_area(h)
-    return (a / np.sqrt(h[0, 1] * h[0, 1] + h[1, 1] * h[1, 1]),
-            a / np.sqrt(h[0, 0] * h[0, 0] + h[1, 0] * h[1, 0]))
+    return (a / np.sqrt(h[0, 1] * h[0, 1] + h[1, 1] * h[1, 1]), a / np.sqrt(h[0, 0] * h[0, 0] + h[1, 0] * h[1, 0]))
 
 
 @njit(cache=True, nogil=True)

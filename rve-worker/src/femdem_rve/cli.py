@@ -7,7 +7,7 @@ to the ``femdem`` command of :mod:`femdem_protocol.cli` when it runs. Exit statu
 
 from __future__ import annotations
 
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 from rich.console import Console
@@ -21,14 +21,21 @@ err = Console(stderr=True)
 
 def worker(
     broker: Annotated[str, typer.Option(help="Broker URL, e.g. tcp://HOST:5555.")] = "tcp://127.0.0.1:5555",
-    store: Annotated[str, typer.Option(help="Snapshot store URL: local:PATH or redis://HOST:PORT/DB.")] = "local:out/store",
+    store: Annotated[
+        str, typer.Option(help="Snapshot store URL: local:PATH or redis://HOST:PORT/DB.")
+    ] = "local:out/store",
     threads: Annotated[int, typer.Option(help="Compute threads (jobs run at once).")] = 1,
-    name: Annotated[Optional[str], typer.Option(help="Worker name (default: host-pid-random).")] = None,
-    health_file: Annotated[str, typer.Option(help="File touched every heartbeat for liveness probes ('' = none).")]
-    = "/tmp/femdem-worker.alive",
-    keys: Annotated[Optional[str], typer.Option(help="CURVE key directory written by 'femdem keys' (default: $FEMDEM_KEYS_DIR).")] = None,
-    key_name: Annotated[Optional[str], typer.Option(help="This worker's keypair in --keys (default: client).")] = None,
-    insecure: Annotated[bool, typer.Option("--insecure", help="Connect without CURVE (only to a broker started with --insecure).")] = False,
+    name: Annotated[str | None, typer.Option(help="Worker name (default: host-pid-random).")] = None,
+    health_file: Annotated[
+        str, typer.Option(help="File touched every heartbeat for liveness probes ('' = none).")
+    ] = "/tmp/femdem-worker.alive",
+    keys: Annotated[
+        str | None, typer.Option(help="CURVE key directory written by 'femdem keys' (default: $FEMDEM_KEYS_DIR).")
+    ] = None,
+    key_name: Annotated[str | None, typer.Option(help="This worker's keypair in --keys (default: client).")] = None,
+    insecure: Annotated[
+        bool, typer.Option("--insecure", help="Connect without CURVE (only to a broker started with --insecure).")
+    ] = False,
 ) -> None:
     """Run one stateless DEM worker that serves RVE jobs from a broker (until SIGTERM)."""
     # imported when the worker runs: it loads numba and the DEM engine, which `femdem --help`
@@ -36,8 +43,16 @@ def worker(
     from femdem_rve.worker import main as worker_main
 
     try:
-        code = worker_main(broker=broker, store=store, threads=threads, name=name, health_file=health_file or None,
-                           keys=keys, key_name=key_name, insecure=insecure)
+        code = worker_main(
+            broker=broker,
+            store=store,
+            threads=threads,
+            name=name,
+            health_file=health_file or None,
+            keys=keys,
+            key_name=key_name,
+            insecure=insecure,
+        )
     except CurveKeyError as exc:
         err.print(f"[red]error:[/] --keys: {exc}", highlight=False, soft_wrap=True)
         raise typer.Exit(2) from None

@@ -43,14 +43,29 @@ Numba caches each kernel by its own file: after a change here or in ``contact_pa
 cached callers (``integrate.py``, ``specimen/kernel.py``) keep the old law compiled in until their
 files change too or their ``__pycache__`` is removed (a fresh checkout compiles everything).
 """
+
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
 
-from .contact_parts import (bond_fails_in_tension, bond_integrity, contact_frame, coulomb_limit, coulomb_slider,
-                            dashpot, inactive, normal_spring, normal_stiffness_recip, pair_strain, reduced_mass,
-                            rolling_moment, softening_bond, tangential_spring, tangential_stiffness)
+from .contact_parts import (
+    bond_fails_in_tension,
+    bond_integrity,
+    contact_frame,
+    coulomb_limit,
+    coulomb_slider,
+    dashpot,
+    inactive,
+    normal_spring,
+    normal_stiffness_recip,
+    pair_strain,
+    reduced_mass,
+    rolling_moment,
+    softening_bond,
+    tangential_spring,
+    tangential_stiffness,
+)
 from .kernel_bundles import Bond, PairBodies, PairForce, PairKinematics, PairLaw, RollingLaw
 from .kernel_slots import OUT_ACTIVE, OUT_BROKEN, OUT_FSUM, OUT_S
 
@@ -196,9 +211,18 @@ def contact_forces(cell, contacts, m, law, ldt, dt, out, want_fsum):
     e_mod = law.e_mod
     kn_const = law.kn_const
     roll = RollingLaw(law.kr_beta, law.kr_const, law.eta)
-    h00 = h[0, 0]; h01 = h[0, 1]; h10 = h[1, 0]; h11 = h[1, 1]
-    l00 = ldt[0, 0]; l01 = ldt[0, 1]; l10 = ldt[1, 0]; l11 = ldt[1, 1]
-    sxx = 0.0; sxy = 0.0; syx = 0.0; syy = 0.0
+    h00 = h[0, 0]
+    h01 = h[0, 1]
+    h10 = h[1, 0]
+    h11 = h[1, 1]
+    l00 = ldt[0, 0]
+    l01 = ldt[0, 1]
+    l10 = ldt[1, 0]
+    l11 = ldt[1, 1]
+    sxx = 0.0
+    sxy = 0.0
+    syx = 0.0
+    syy = 0.0
     fsum = 0.0
     nact = 0
     broken = 0

@@ -19,6 +19,7 @@ Each part is one physical element (per metre thickness, compression positive):
 (:mod:`femdem_rve.specimen.kernel`) both call; the specimens' disc-wall contact uses the same parts.
 Every part keeps the operation order of the expression it came from (bitwise results).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -28,10 +29,25 @@ from femdem_protocol import contact_scales
 
 from .kernel_bundles import ContactFrame, PairForce, PairStrain
 
-__all__ = ["normal_stiffness", "normal_stiffness_recip", "wall_normal_stiffness", "tangential_stiffness",
-           "reduced_mass", "contact_frame", "pair_strain", "normal_spring", "tangential_spring", "dashpot",
-           "coulomb_limit", "coulomb_slider", "bond_fails_in_tension", "bond_integrity", "softening_bond",
-           "rolling_moment", "inactive"]
+__all__ = [
+    "normal_stiffness",
+    "normal_stiffness_recip",
+    "wall_normal_stiffness",
+    "tangential_stiffness",
+    "reduced_mass",
+    "contact_frame",
+    "pair_strain",
+    "normal_spring",
+    "tangential_spring",
+    "dashpot",
+    "coulomb_limit",
+    "coulomb_slider",
+    "bond_fails_in_tension",
+    "bond_integrity",
+    "softening_bond",
+    "rolling_moment",
+    "inactive",
+]
 
 _JIT = dict(cache=True, nogil=True, error_model="numpy")
 #: the scalar parts are inlined in numba IR (no call, no status check in the pair law's hot path)
@@ -70,8 +86,12 @@ def pair_strain(frame, kin, d_eq, dt):
     ``du_n = n . du``, ``du_t = t . du - W dt d - (omega_i a_i + omega_j a_j) dt`` [m]
     (``kin`` a :data:`~femdem_rve.kernel_bundles.PairKinematics`, ``dt`` [s])."""
     dun = kin.dux * frame.nx + kin.duy * frame.ny
-    dut = (kin.dux * frame.tx + kin.duy * frame.ty - kin.wdt * frame.d
-           - (kin.omega_i * frame.ai + kin.omega_j * frame.aj) * dt)
+    dut = (
+        kin.dux * frame.tx
+        + kin.duy * frame.ty
+        - kin.wdt * frame.d
+        - (kin.omega_i * frame.ai + kin.omega_j * frame.aj) * dt
+    )
     return PairStrain(d_eq - frame.d, dun, dut)
 
 

@@ -4,6 +4,7 @@ This is the only place that maps a :class:`~femdem_rve.params.DemParams` onto th
 argument bundles (:mod:`femdem_rve.kernel_bundles`); an effect that is off is passed as ``None``
 (pruned at compile time).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -12,13 +13,33 @@ from femdem_protocol import detmath
 
 from .integrate import STOP_FIXED, critical_dt_state, run_loop
 from .kernel_bundles import CellLaw, CellState, Contacts, Loading, Schedule, Verlet
-from .kernel_slots import (BROKEN, CONVERGED, M, N_ACTIVE, N_COUNTERS, N_REC, N_STATS, NEED, REBUILDS, SIG, SIG_PREV,
-                           STEP, UNBALANCED)
+from .kernel_slots import (
+    BROKEN,
+    CONVERGED,
+    N_ACTIVE,
+    N_COUNTERS,
+    N_REC,
+    N_STATS,
+    NEED,
+    REBUILDS,
+    SIG,
+    SIG_PREV,
+    STEP,
+    UNBALANCED,
+    M,
+)
 from .neighbours import rebuild_error
 from .state import RveState
 
-__all__ = ["IncrementOutcome", "run_steps", "check_dt", "time_step", "DemStateError", "StepsCancelled",
-           "BATCH_DISC_STEPS"]
+__all__ = [
+    "IncrementOutcome",
+    "run_steps",
+    "check_dt",
+    "time_step",
+    "DemStateError",
+    "StepsCancelled",
+    "BATCH_DISC_STEPS",
+]
 
 #: with a ``should_stop`` callback, the loop returns to Python every ``max(64, BATCH_DISC_STEPS // n)``
 #: steps to ask it (~50 ms for 400 discs on this host): a cancel stops a job within a batch
@@ -52,9 +73,11 @@ def time_step(state: RveState, params, z_floor: float = 1.0) -> float:
 def check_dt(dt: float, dt_crit: float) -> None:
     """Refuse a time step over the stability limit (ValueError naming ``dt``)."""
     if not (dt > 0.0) or dt > dt_crit:
-        raise ValueError(f"time step dt={dt:.6g} s exceeds the critical step dt_crit="
-                         f"{dt_crit:.6g} s (Gershgorin bound of the contact network); reduce params.dt "
-                         "or params.dt_safety")
+        raise ValueError(
+            f"time step dt={dt:.6g} s exceeds the critical step dt_crit="
+            f"{dt_crit:.6g} s (Gershgorin bound of the contact network); reduce params.dt "
+            "or params.dt_safety"
+        )
 
 
 def _ensure_history(state: RveState, params) -> None:
@@ -65,11 +88,21 @@ def _ensure_history(state: RveState, params) -> None:
         state.mr = np.zeros(m)
 
 
-def run_steps(state: RveState, params, *, n_total: int, stop_mode: int = STOP_FIXED,
-              h_path: np.ndarray | None = None, servo: dict | None = None,
-              record_every: int = 0, n_records: int = 0,
-              capacity: int | None = None, z_floor: float = 1.0,
-              dt: float | None = None, should_stop=None) -> IncrementOutcome:
+def run_steps(
+    state: RveState,
+    params,
+    *,
+    n_total: int,
+    stop_mode: int = STOP_FIXED,
+    h_path: np.ndarray | None = None,
+    servo: dict | None = None,
+    record_every: int = 0,
+    n_records: int = 0,
+    capacity: int | None = None,
+    z_floor: float = 1.0,
+    dt: float | None = None,
+    should_stop=None,
+) -> IncrementOutcome:
     """Advance ``state`` in place by up to ``n_total`` DEM steps (one numba call per
     buffer overflow, none per step).  The time step is set once, from the contact network at
     the start (:func:`time_step`; ``z_floor`` for calls that densify the packing), or ``dt``
@@ -105,13 +138,20 @@ def run_steps(state: RveState, params, *, n_total: int, stop_mode: int = STOP_FI
     h_path = np.ascontiguousarray(h_path, dtype=np.float64)
     if servo is None:
         sv = 0
-        l_presc = np.zeros((2, 2)); mask = np.zeros((2, 2)); target = np.zeros((2, 2))
-        scale = 1.0; rate_max = 0.0; tol_servo = 0.0
+        l_presc = np.zeros((2, 2))
+        mask = np.zeros((2, 2))
+        target = np.zeros((2, 2))
+        scale = 1.0
+        rate_max = 0.0
+        tol_servo = 0.0
     else:
         sv = 1
-        l_presc = np.asarray(servo["l_presc"], float); mask = np.asarray(servo["mask"], float)
-        target = np.asarray(servo["target"], float); scale = float(servo["scale"])
-        rate_max = float(servo["rate_max"]); tol_servo = float(servo.get("tol", 0.0))
+        l_presc = np.asarray(servo["l_presc"], float)
+        mask = np.asarray(servo["mask"], float)
+        target = np.asarray(servo["target"], float)
+        scale = float(servo["scale"])
+        rate_max = float(servo["rate_max"])
+        tol_servo = float(servo.get("tol", 0.0))
     rec = np.zeros((n_records, 9)) if record_every > 0 and n_records > 0 else None
     rec_every = max(int(record_every), 1)
 
@@ -121,28 +161,57 @@ def run_steps(state: RveState, params, *, n_total: int, stop_mode: int = STOP_FI
     counters = np.zeros(N_COUNTERS, np.int64)
     counters[M] = state.m
     stats = np.zeros(N_STATS)
-    stats[SIG:SIG + 4] = state.sigma.reshape(4)
-    stats[SIG_PREV:SIG_PREV + 4] = state.sigma.reshape(4)  # the first relaxation check compares with the start
-    cell = CellState(state.s, state.u, state.theta, state.omega, state.radius, state.mass, state.inertia,
-                     state.f, state.torque, state.s_build, state.h, state.h_build)
-    law = CellLaw(float(params.kn) if params.kn is not None else 0.0, float(params.E), float(params.ks_kn),
-                  detmath.tan(detmath.radians(params.friction_deg)),
-                  float(params.cohesion_Pa), float(params.tensile_Pa),
-                  float(params.rolling_beta), float(params.kr) if params.kr is not None else 0.0,
-                  float(params.rolling_eta),
-                  float(params.viscous_zeta) if params.viscous else None,
-                  float(params.local_alpha) if params.local_damping else None)
+    stats[SIG : SIG + 4] = state.sigma.reshape(4)
+    stats[SIG_PREV : SIG_PREV + 4] = state.sigma.reshape(4)  # the first relaxation check compares with the start
+    cell = CellState(
+        state.s,
+        state.u,
+        state.theta,
+        state.omega,
+        state.radius,
+        state.mass,
+        state.inertia,
+        state.f,
+        state.torque,
+        state.s_build,
+        state.h,
+        state.h_build,
+    )
+    law = CellLaw(
+        float(params.kn) if params.kn is not None else 0.0,
+        float(params.E),
+        float(params.ks_kn),
+        detmath.tan(detmath.radians(params.friction_deg)),
+        float(params.cohesion_Pa),
+        float(params.tensile_Pa),
+        float(params.rolling_beta),
+        float(params.kr) if params.kr is not None else 0.0,
+        float(params.rolling_eta),
+        float(params.viscous_zeta) if params.viscous else None,
+        float(params.local_alpha) if params.local_damping else None,
+    )
     verlet = Verlet(float(state.r_cut), float(state.skin), float(state.radius.max()))
     loading = Loading(h_path, sv, l_presc, mask, target, scale, rate_max)
     batch = max(64, BATCH_DISC_STEPS // max(state.n, 1)) if should_stop is not None else None
     while True:
         n_call = int(n_total) if batch is None else min(int(n_total), int(counters[STEP]) + batch)
-        schedule = Schedule(dt, n_call, int(stop_mode), int(params.check_every), float(params.tol_unbalanced),
-                            float(params.tol_stress), tol_servo, rec, rec_every)
+        schedule = Schedule(
+            dt,
+            n_call,
+            int(stop_mode),
+            int(params.check_every),
+            float(params.tol_unbalanced),
+            float(params.tol_stress),
+            tol_servo,
+            rec,
+            rec_every,
+        )
         status = run_loop(cell, buf.contacts(params), law, verlet, loading, schedule, counters, stats)
         if status == 2:
-            raise DemStateError(f"DEM state cannot be advanced at step {int(counters[STEP])} of {int(n_total)}: "
-                                f"{rebuild_error(int(counters[NEED]))}")
+            raise DemStateError(
+                f"DEM state cannot be advanced at step {int(counters[STEP])} of {int(n_total)}: "
+                f"{rebuild_error(int(counters[NEED]))}"
+            )
         if status == 0:
             if counters[STEP] >= n_total or counters[CONVERGED]:
                 break
@@ -153,21 +222,32 @@ def run_steps(state: RveState, params, *, n_total: int, stop_mode: int = STOP_FI
         regrowths += 1
     m = int(counters[M])
     steps = int(counters[STEP])
-    state.pi = buf.pi[:m].copy(); state.pj = buf.pj[:m].copy(); state.img = buf.img[:m].copy()
-    state.fs = buf.fs[:m].copy(); state.fn = buf.fn[:m].copy()
+    state.pi = buf.pi[:m].copy()
+    state.pj = buf.pj[:m].copy()
+    state.img = buf.img[:m].copy()
+    state.fs = buf.fs[:m].copy()
+    state.fn = buf.fn[:m].copy()
     state.bonded = buf.bonded[:m].copy() if params.bonds else None
     state.mr = buf.mr[:m].copy() if params.moments else None
-    state.sigma = stats[SIG:SIG + 4].reshape(2, 2).copy()
+    state.sigma = stats[SIG : SIG + 4].reshape(2, 2).copy()
     state.step += steps
     state.time += steps * dt
     state.broken_bonds += int(counters[BROKEN])
     if not (np.isfinite(state.s).all() and np.isfinite(state.u).all()):
-        raise DemStateError(f"DEM state became non-finite within {steps} steps (an unstable run: the time "
-                            "step is too large for the contact network the loading created)")
-    return IncrementOutcome(steps=steps, converged=bool(counters[CONVERGED]), unbalanced=float(stats[UNBALANCED]),
-                            rebuilds=int(counters[REBUILDS]), broken=int(counters[BROKEN]),
-                            n_active=int(stats[N_ACTIVE]), rec=None if rec is None else rec[:counters[N_REC]],
-                            regrowths=regrowths)
+        raise DemStateError(
+            f"DEM state became non-finite within {steps} steps (an unstable run: the time "
+            "step is too large for the contact network the loading created)"
+        )
+    return IncrementOutcome(
+        steps=steps,
+        converged=bool(counters[CONVERGED]),
+        unbalanced=float(stats[UNBALANCED]),
+        rebuilds=int(counters[REBUILDS]),
+        broken=int(counters[BROKEN]),
+        n_active=int(stats[N_ACTIVE]),
+        rec=None if rec is None else rec[: counters[N_REC]],
+        regrowths=regrowths,
+    )
 
 
 class _Buffers:
@@ -175,22 +255,36 @@ class _Buffers:
 
     def __init__(self, state: RveState, cap: int, params) -> None:
         m = state.m
-        self.pi = np.zeros(cap, np.int32); self.pi[:m] = state.pi
-        self.pj = np.zeros(cap, np.int32); self.pj[:m] = state.pj
-        self.img = np.zeros((cap, 2), np.int32); self.img[:m] = state.img
-        self.fs = np.zeros(cap); self.fs[:m] = state.fs
-        self.fn = np.zeros(cap); self.fn[:m] = state.fn
+        self.pi = np.zeros(cap, np.int32)
+        self.pi[:m] = state.pi
+        self.pj = np.zeros(cap, np.int32)
+        self.pj[:m] = state.pj
+        self.img = np.zeros((cap, 2), np.int32)
+        self.img[:m] = state.img
+        self.fs = np.zeros(cap)
+        self.fs[:m] = state.fs
+        self.fn = np.zeros(cap)
+        self.fn[:m] = state.fn
         self.bonded = None
         self.mr = None
         if params.bonds:
-            self.bonded = np.zeros(cap, np.uint8); self.bonded[:m] = state.bonded
+            self.bonded = np.zeros(cap, np.uint8)
+            self.bonded[:m] = state.bonded
         if params.moments:
-            self.mr = np.zeros(cap); self.mr[:m] = state.mr
+            self.mr = np.zeros(cap)
+            self.mr[:m] = state.mr
 
     def contacts(self, params) -> Contacts:
         """The buffers as the kernel's :data:`~femdem_rve.kernel_bundles.Contacts` (effects off: None)."""
-        return Contacts(self.pi, self.pj, self.img, self.fs, self.fn,
-                        self.bonded if params.bonds else None, self.mr if params.moments else None)
+        return Contacts(
+            self.pi,
+            self.pj,
+            self.img,
+            self.fs,
+            self.fn,
+            self.bonded if params.bonds else None,
+            self.mr if params.moments else None,
+        )
 
     def grow(self, cap: int, m: int) -> None:
         for name in ("pi", "pj", "img", "fs", "fn", "bonded", "mr"):

@@ -5,6 +5,7 @@ where ``femdem_macro`` finds it at run time (:func:`femdem_protocol.rve_engine.l
 without importing this package. A job runs through the same :func:`femdem_rve.job.run_stack` as
 on a service worker (``femdem_rve.worker.kinds.run_dem``), so both answer with the same Result.
 """
+
 from __future__ import annotations
 
 from collections.abc import Callable
@@ -48,20 +49,35 @@ class DemEngine:
         """The decoded snapshot (runs never modify it)."""
         return decode(snapshot)
 
-    def run(self, job: Job, state: RveState, *, should_stop: Callable[[], bool] | None = None
-            ) -> tuple[Result, bytes | None]:
+    def run(
+        self, job: Job, state: RveState, *, should_stop: Callable[[], bool] | None = None
+    ) -> tuple[Result, bytes | None]:
         """The job's k runs on ``state``: its Result and the base run's new snapshot (None without
         a ``trial_key``). ``info`` is the base run's diagnostics, ``runs`` the perturbed runs'."""
         params = self._params.get(job.params, params_from_dict)
         store = job.trial_key is not None
         try:
-            out = run_stack(state, job.dF, params, mode=job.mode, tangent=job.tangent,
-                            substeps_like=job.substeps_like, snapshot_out=store, should_stop=should_stop)
+            out = run_stack(
+                state,
+                job.dF,
+                params,
+                mode=job.mode,
+                tangent=job.tangent,
+                substeps_like=job.substeps_like,
+                snapshot_out=store,
+                should_stop=should_stop,
+            )
         except StepsCancelled as exc:
             raise RveCancelled(str(exc)) from None
-        result = Result(id=job.id, P=out.P, tangent=out.tangent, trial_key=job.trial_key,
-                        info=to_plain(out.info, unknown="str"), runs=to_plain(out.runs, unknown="str"),
-                        attempt=job.attempt)
+        result = Result(
+            id=job.id,
+            P=out.P,
+            tangent=out.tangent,
+            trial_key=job.trial_key,
+            info=to_plain(out.info, unknown="str"),
+            runs=to_plain(out.runs, unknown="str"),
+            attempt=job.attempt,
+        )
         return result, (bytes(out.snapshot) if store else None)
 
     def write_vtk(self, snapshot: bytes, folder: Path, tag: str) -> tuple[Path, Path]:

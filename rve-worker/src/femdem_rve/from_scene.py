@@ -4,6 +4,7 @@
 base_dir) -> (RveState, provenance)`` are what the macro driver and the DEM-only runner
 call; ``params_from_dict`` rebuilds parameters from the plain dict a worker job carries.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -13,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from femdem_protocol.input_files import resolve_local
 from femdem_protocol.packing_csv import parse_packing_csv
 from femdem_protocol.scene import FieldError, SceneError
@@ -22,8 +24,7 @@ from .params import DemParams
 from .sieve import fuller_curve, sample_diameters
 from .state import RveState
 
-__all__ = ["params_from_scene", "params_from_dict", "params_to_dict", "prepare_from_scene",
-           "sieve_from_scene"]
+__all__ = ["params_from_scene", "params_from_dict", "params_to_dict", "prepare_from_scene", "sieve_from_scene"]
 
 
 def params_from_dict(d: dict[str, Any]) -> DemParams:
@@ -47,20 +48,31 @@ def params_from_scene(scene) -> DemParams:
     dem = scene.solver.dem
     ph = scene.physics
     return DemParams(
-        E=float(c.E), kn=float(c.kn) if c.stiffness == "constant" else None,
-        ks_kn=float(c.ks_kn), friction_deg=float(c.friction_deg),
-        cohesion_Pa=float(c.cohesion), tensile_Pa=float(c.tensile_strength),
-        rolling_beta=float(c.rolling_stiffness), rolling_eta=float(c.rolling_limit),
-        density=float(mat.density), mass_model=str(mat.mass_model),
-        viscous_zeta=float(mat.damping.viscous_ratio), local_alpha=float(mat.damping.local),
+        E=float(c.E),
+        kn=float(c.kn) if c.stiffness == "constant" else None,
+        ks_kn=float(c.ks_kn),
+        friction_deg=float(c.friction_deg),
+        cohesion_Pa=float(c.cohesion),
+        tensile_Pa=float(c.tensile_strength),
+        rolling_beta=float(c.rolling_stiffness),
+        rolling_eta=float(c.rolling_limit),
+        density=float(mat.density),
+        mass_model=str(mat.mass_model),
+        viscous_zeta=float(mat.damping.viscous_ratio),
+        local_alpha=float(mat.damping.local),
         dt_safety=float(dem.dt_safety),
-        bonds=bool(ph.bonds), moments=bool(ph.contact_moments), viscous=bool(ph.viscous_damping),
-        local_damping=bool(ph.local_damping), dynamic=bool(ph.dynamic),
-        tol_unbalanced=float(dem.unbalanced_tol), tol_stress=float(dem.stress_tol),
+        bonds=bool(ph.bonds),
+        moments=bool(ph.contact_moments),
+        viscous=bool(ph.viscous_damping),
+        local_damping=bool(ph.local_damping),
+        dynamic=bool(ph.dynamic),
+        tol_unbalanced=float(dem.unbalanced_tol),
+        tol_stress=float(dem.stress_tol),
         max_steps=int(dem.max_steps),
         fixed_steps=int(dem.fixed_steps) if dem.relaxation == "fixed" else None,
         substeps=int(dem.substeps) if dem.substeps is not None else None,
-        strain_per_step=float(dem.strain_per_step), strain_rate=float(dem.strain_rate),
+        strain_per_step=float(dem.strain_per_step),
+        strain_rate=float(dem.strain_rate),
     )
 
 
@@ -80,12 +92,11 @@ def _grains_for_cell(mat, sieve, seed: int, final_fraction: float = 0.82) -> int
     rng = np.random.default_rng(seed + 7_919)
     q = 3.0 if mat.mass_model == "sphere" else 2.0
     d = sample_diameters(20_000, mat.d_min, mat.d_max, sieve, rng, mass_exponent=q)
-    mean_area = float(np.mean(np.pi * d ** 2 / 4.0))
-    return max(2, int(round(final_fraction * mat.cell_size ** 2 / mean_area)))
+    mean_area = float(np.mean(np.pi * d**2 / 4.0))
+    return max(2, int(round(final_fraction * mat.cell_size**2 / mean_area)))
 
 
-def prepare_from_scene(scene, seed_offset: int = 0, base_dir: Path | None = None
-                       ) -> tuple[RveState, dict[str, Any]]:
+def prepare_from_scene(scene, seed_offset: int = 0, base_dir: Path | None = None) -> tuple[RveState, dict[str, Any]]:
     """Prepare the scene's RVE (seed ``material.seed + seed_offset``).
 
     Returns the state and a provenance dict (seed, grains, p0 reached, steps, wall time).
@@ -116,17 +127,35 @@ def prepare_from_scene(scene, seed_offset: int = 0, base_dir: Path | None = None
     else:
         n = int(mat.n_grains) if mat.n_grains is not None else _grains_for_cell(mat, sieve, seed)
     t0 = time.perf_counter()
-    state = prepare_rve(n, float(mat.d_min), float(mat.d_max), sieve,
-                        float(prep.solid_fraction_initial), float(prep.p0), seed, params,
-                        tol_p=float(prep.tolerance),
-                        compaction_strain_per_step=float(prep.strain_rate), initial=initial,
-                        friction_deg=float(prep.friction_deg))
+    state = prepare_rve(
+        n,
+        float(mat.d_min),
+        float(mat.d_max),
+        sieve,
+        float(prep.solid_fraction_initial),
+        float(prep.p0),
+        seed,
+        params,
+        tol_p=float(prep.tolerance),
+        compaction_strain_per_step=float(prep.strain_rate),
+        initial=initial,
+        friction_deg=float(prep.friction_deg),
+    )
     p_reached = float(-0.5 * np.trace(state.sigma))
     area = abs(float(np.linalg.det(state.h)))
-    prov = dict(seed=seed, n_grains=n, packing=source, packing_sha256=packing_sha256, p0_target=float(prep.p0), p0_reached=p_reached,
-                converged=bool(state.extra.get("prep_converged", False)),
-                steps=int(state.extra.get("prep_steps", 0)), wall_s=time.perf_counter() - t0,
-                solid_fraction=float(np.sum(np.pi * state.radius ** 2)) / area,
-                cell_size=float(np.sqrt(area)), n_contacts=int(np.sum(state.fn > 0)),
-                params_digest=params.digest())
+    prov = dict(
+        seed=seed,
+        n_grains=n,
+        packing=source,
+        packing_sha256=packing_sha256,
+        p0_target=float(prep.p0),
+        p0_reached=p_reached,
+        converged=bool(state.extra.get("prep_converged", False)),
+        steps=int(state.extra.get("prep_steps", 0)),
+        wall_s=time.perf_counter() - t0,
+        solid_fraction=float(np.sum(np.pi * state.radius**2)) / area,
+        cell_size=float(np.sqrt(area)),
+        n_contacts=int(np.sum(state.fn > 0)),
+        params_digest=params.digest(),
+    )
     return state, prov

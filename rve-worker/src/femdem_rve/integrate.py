@@ -59,6 +59,7 @@ Determinism: every kernel is ``@njit(cache=True, nogil=True, error_model="numpy"
 zero-division checks, results are IEEE), sums run in the fixed, sorted contact order,
 so the same snapshot and dF give bitwise identical results in every process.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -70,8 +71,26 @@ from .cell import cell_area, stretch_bounds
 from .contact_law import contact_forces
 from .contact_parts import normal_stiffness, tangential_stiffness
 from .kernel_bundles import Network, StiffnessLaw
-from .kernel_slots import (BROKEN, CONVERGED, LDT, M, N_ACTIVE, N_OUT, N_REC, NEED, OUT_ACTIVE, OUT_BROKEN, OUT_FSUM,
-                           OUT_S, REBUILDS, RESUME, SIG, SIG_PREV, STEP, UNBALANCED)
+from .kernel_slots import (
+    BROKEN,
+    CONVERGED,
+    LDT,
+    N_ACTIVE,
+    N_OUT,
+    N_REC,
+    NEED,
+    OUT_ACTIVE,
+    OUT_BROKEN,
+    OUT_FSUM,
+    OUT_S,
+    REBUILDS,
+    RESUME,
+    SIG,
+    SIG_PREV,
+    STEP,
+    UNBALANCED,
+    M,
+)
 from .neighbours import REBUILD_ERROR, rebuild
 
 __all__ = ["critical_dt", "critical_dt_state", "wall_spring_dt", "run_loop", "STOP_FIXED", "STOP_RELAX", "STOP_SERVO"]
@@ -174,9 +193,16 @@ def _stiffness_law(params) -> StiffnessLaw:
     conservative = zeta <= 0.0 and not (params.local_damping and params.local_alpha > 0.0)
     # without friction and bonds the tangential force is always clipped to 0: no tangential spring
     ks_kn = 0.0 if (params.friction_deg == 0.0 and not params.bonds) else float(params.ks_kn)
-    return StiffnessLaw(float(params.kn) if params.kn is not None else 0.0, float(params.E), ks_kn,
-                        float(params.rolling_beta), float(params.kr) if params.kr is not None else 0.0,
-                        bool(params.moments), zeta, conservative)
+    return StiffnessLaw(
+        float(params.kn) if params.kn is not None else 0.0,
+        float(params.E),
+        ks_kn,
+        float(params.rolling_beta),
+        float(params.kr) if params.kr is not None else 0.0,
+        bool(params.moments),
+        zeta,
+        conservative,
+    )
 
 
 _NO_BONDS = np.zeros(0, np.uint8)
@@ -189,8 +215,17 @@ def critical_dt(radius: np.ndarray, mass: np.ndarray, inertia: np.ndarray, param
     """Critical time step [s] of discs that each touch the largest disc once (the floor of
     :func:`critical_dt_state`, for a state without contacts; see the module docstring)."""
     net = Network(_NO_S, np.eye(2), _NO_I, _NO_I, _NO_IMG, 0, _NO_BONDS)
-    return float(_dt_crit_kernel(np.ascontiguousarray(radius, np.float64), np.ascontiguousarray(mass, np.float64),
-                                 np.ascontiguousarray(inertia, np.float64), net, _stiffness_law(params), False, 1.0))
+    return float(
+        _dt_crit_kernel(
+            np.ascontiguousarray(radius, np.float64),
+            np.ascontiguousarray(mass, np.float64),
+            np.ascontiguousarray(inertia, np.float64),
+            net,
+            _stiffness_law(params),
+            False,
+            1.0,
+        )
+    )
 
 
 def wall_spring_dt(radius: np.ndarray, mass: np.ndarray, e_mod: float) -> float:
@@ -209,8 +244,9 @@ def critical_dt_state(state, params, z_floor: float = 1.0) -> float:
     uses :data:`PREP_Z_FLOOR` because one compaction call turns a gas into a dense packing)."""
     bonded = state.bonded if state.bonded is not None else _NO_BONDS
     net = Network(state.s, np.ascontiguousarray(state.h), state.pi, state.pj, state.img, int(state.m), bonded)
-    return float(_dt_crit_kernel(state.radius, state.mass, state.inertia, net, _stiffness_law(params), True,
-                                 float(z_floor)))
+    return float(
+        _dt_crit_kernel(state.radius, state.mass, state.inertia, net, _stiffness_law(params), True, float(z_floor))
+    )
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -249,9 +285,14 @@ def _unbalanced(f, nact, fsum):
 @njit(cache=True, nogil=True, error_model="numpy")
 def _keep_sig(stats, sig, sig_prev):
     """Write the current stress and that of the last check into ``stats[SIG:SIG+4]``, ``stats[SIG_PREV:SIG_PREV+4]``."""
-    stats[SIG] = sig[0, 0]; stats[SIG + 1] = sig[0, 1]; stats[SIG + 2] = sig[1, 0]; stats[SIG + 3] = sig[1, 1]
-    stats[SIG_PREV] = sig_prev[0, 0]; stats[SIG_PREV + 1] = sig_prev[0, 1]
-    stats[SIG_PREV + 2] = sig_prev[1, 0]; stats[SIG_PREV + 3] = sig_prev[1, 1]
+    stats[SIG] = sig[0, 0]
+    stats[SIG + 1] = sig[0, 1]
+    stats[SIG + 2] = sig[1, 0]
+    stats[SIG + 3] = sig[1, 1]
+    stats[SIG_PREV] = sig_prev[0, 0]
+    stats[SIG_PREV + 1] = sig_prev[0, 1]
+    stats[SIG_PREV + 2] = sig_prev[1, 0]
+    stats[SIG_PREV + 3] = sig_prev[1, 1]
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -270,8 +311,14 @@ def _record(rec, k, record_every, counters, h, sig):
         if k % record_every == 0 and counters[N_REC] < rec.shape[0]:
             r = counters[N_REC]
             rec[r, 0] = k
-            rec[r, 1] = h[0, 0]; rec[r, 2] = h[0, 1]; rec[r, 3] = h[1, 0]; rec[r, 4] = h[1, 1]
-            rec[r, 5] = sig[0, 0]; rec[r, 6] = sig[0, 1]; rec[r, 7] = sig[1, 0]; rec[r, 8] = sig[1, 1]
+            rec[r, 1] = h[0, 0]
+            rec[r, 2] = h[0, 1]
+            rec[r, 3] = h[1, 0]
+            rec[r, 4] = h[1, 1]
+            rec[r, 5] = sig[0, 0]
+            rec[r, 6] = sig[0, 1]
+            rec[r, 7] = sig[1, 0]
+            rec[r, 8] = sig[1, 1]
             counters[N_REC] += 1
 
 
@@ -343,8 +390,14 @@ def _kick_drift(cell, hn, hinv, rot, ca, sa, alpha, dt):
     f = cell.f
     torque = cell.torque
     s_build = cell.s_build
-    h00 = hn[0, 0]; h01 = hn[0, 1]; h10 = hn[1, 0]; h11 = hn[1, 1]
-    i00 = hinv[0, 0]; i01 = hinv[0, 1]; i10 = hinv[1, 0]; i11 = hinv[1, 1]
+    h00 = hn[0, 0]
+    h01 = hn[0, 1]
+    h10 = hn[1, 0]
+    h11 = hn[1, 1]
+    i00 = hinv[0, 0]
+    i01 = hinv[0, 1]
+    i10 = hinv[1, 0]
+    i11 = hinv[1, 1]
     dmax = 0.0
     for i in range(s.shape[0]):
         fx = f[i, 0]
@@ -463,10 +516,15 @@ def run_loop(cell, contacts, law, verlet, loading, schedule, counters, stats):
     out[OUT_BROKEN] = 0.0
     ldt = np.zeros((2, 2))
     sig = np.empty((2, 2))
-    sig[0, 0] = stats[SIG]; sig[0, 1] = stats[SIG + 1]; sig[1, 0] = stats[SIG + 2]; sig[1, 1] = stats[SIG + 3]
+    sig[0, 0] = stats[SIG]
+    sig[0, 1] = stats[SIG + 1]
+    sig[1, 0] = stats[SIG + 2]
+    sig[1, 1] = stats[SIG + 3]
     sig_prev = np.empty((2, 2))  # the stress of the last check, kept across calls in stats[SIG_PREV:]
-    sig_prev[0, 0] = stats[SIG_PREV]; sig_prev[0, 1] = stats[SIG_PREV + 1]
-    sig_prev[1, 0] = stats[SIG_PREV + 2]; sig_prev[1, 1] = stats[SIG_PREV + 3]
+    sig_prev[0, 0] = stats[SIG_PREV]
+    sig_prev[0, 1] = stats[SIG_PREV + 1]
+    sig_prev[1, 0] = stats[SIG_PREV + 2]
+    sig_prev[1, 1] = stats[SIG_PREV + 3]
     k = counters[STEP]
     m = counters[M]
     while k < n_total:
@@ -479,18 +537,38 @@ def run_loop(cell, contacts, law, verlet, loading, schedule, counters, stats):
             shrink = max(1.0 - lam_min, 0.0) * (2.0 * r_max + skin)
             do_rebuild = 2.0 * np.sqrt(dmax) + shrink > skin
         else:
-            ldt[0, 0] = stats[LDT]; ldt[0, 1] = stats[LDT + 1]; ldt[1, 0] = stats[LDT + 2]; ldt[1, 1] = stats[LDT + 3]
+            ldt[0, 0] = stats[LDT]
+            ldt[0, 1] = stats[LDT + 1]
+            ldt[1, 0] = stats[LDT + 2]
+            ldt[1, 1] = stats[LDT + 3]
             do_rebuild = True
             counters[RESUME] = 0
         if do_rebuild:
-            mn = rebuild(s, h, radius, r_cut, skin, contacts.pi, contacts.pj, contacts.img, m, contacts.fs,
-                         contacts.fn, contacts.bonded, contacts.mr, s_build)
+            mn = rebuild(
+                s,
+                h,
+                radius,
+                r_cut,
+                skin,
+                contacts.pi,
+                contacts.pj,
+                contacts.img,
+                m,
+                contacts.fs,
+                contacts.fn,
+                contacts.bonded,
+                contacts.mr,
+                s_build,
+            )
             if mn < 0:
                 counters[STEP] = k
                 counters[RESUME] = 1
                 counters[M] = m
                 counters[BROKEN] += np.int64(out[OUT_BROKEN])
-                stats[LDT] = ldt[0, 0]; stats[LDT + 1] = ldt[0, 1]; stats[LDT + 2] = ldt[1, 0]; stats[LDT + 3] = ldt[1, 1]
+                stats[LDT] = ldt[0, 0]
+                stats[LDT + 1] = ldt[0, 1]
+                stats[LDT + 2] = ldt[1, 0]
+                stats[LDT + 3] = ldt[1, 1]
                 _keep_sig(stats, sig, sig_prev)
                 if mn <= REBUILD_ERROR:  # a state the neighbour search cannot represent: stop here
                     counters[NEED] = mn
@@ -502,8 +580,7 @@ def run_loop(cell, contacts, law, verlet, loading, schedule, counters, stats):
             counters[REBUILDS] += 1
         out[N_OUT - 1] = 0.0
         k1 = k + 1
-        want = k1 == n_total or (stop_mode != 0 and k1 >= n_load
-                                 and (k1 - n_load) % check_every == 0)
+        want = k1 == n_total or (stop_mode != 0 and k1 >= n_load and (k1 - n_load) % check_every == 0)
         contact_forces(cell, contacts, m, law, ldt, dt, out, want)  # W dt = 0: the polar split removed the spin
         area = cell_area(h)
         sig[0, 0] = -out[OUT_S] / area

@@ -6,6 +6,7 @@ wrapper; ``run_stack`` runs the k increments of one
 :class:`~femdem_protocol.messages.Job` (a base run and its perturbed runs) and is what both the
 service worker's ``dem`` kind and the in-process engine (:mod:`femdem_rve.engine_plugin`) call.
 """
+
 from __future__ import annotations
 
 import math
@@ -24,8 +25,16 @@ from .state import RveState
 from .stress import piola, skew
 from .tangent import contact_network_tangent
 
-__all__ = ["IncrementResult", "StackRun", "run_increment", "run_job", "run_stack", "load_substeps",
-           "check_increment", "MAX_LOAD_SUBSTEPS"]
+__all__ = [
+    "IncrementResult",
+    "StackRun",
+    "run_increment",
+    "run_job",
+    "run_stack",
+    "load_substeps",
+    "check_increment",
+    "MAX_LOAD_SUBSTEPS",
+]
 
 #: most loading sub-steps of one increment (the path is held in memory: 32 B per sub-step)
 MAX_LOAD_SUBSTEPS = 10_000_000
@@ -85,9 +94,11 @@ def check_increment(state: RveState, dF: np.ndarray) -> None:
     d_max = 2.0 * float(state.radius.max())
     hh = cell_heights(np.ascontiguousarray(h_new))
     if min(hh) < d_max:
-        raise ValueError(f"dF: the RVE cell would be {min(hh):.3g} m high, less than the largest disc "
-                         f"diameter {d_max:.3g} m (F_new = {np.array2string(f_new, precision=4)}): "
-                         "a degenerate cell")
+        raise ValueError(
+            f"dF: the RVE cell would be {min(hh):.3g} m high, less than the largest disc "
+            f"diameter {d_max:.3g} m (F_new = {np.array2string(f_new, precision=4)}): "
+            "a degenerate cell"
+        )
 
 
 def _check_path(h_path: np.ndarray, radius: np.ndarray) -> None:
@@ -100,13 +111,15 @@ def _check_path(h_path: np.ndarray, radius: np.ndarray) -> None:
     thinnest = float(np.min(np.minimum(area / col1, area / col0)))
     d_max = 2.0 * float(radius.max())
     if not thinnest >= d_max:
-        raise ValueError(f"dF: the RVE cell would get {thinnest:.3g} m high on the loading path, less than "
-                         f"the largest disc diameter {d_max:.3g} m: a degenerate cell")
+        raise ValueError(
+            f"dF: the RVE cell would get {thinnest:.3g} m high on the loading path, less than "
+            f"the largest disc diameter {d_max:.3g} m: a degenerate cell"
+        )
 
 
-def run_increment(state: RveState, dF, params, *, mode: str | None = None,
-                  tangent: bool = False, substeps_like=None,
-                  should_stop=None) -> tuple[RveState, IncrementResult]:
+def run_increment(
+    state: RveState, dF, params, *, mode: str | None = None, tangent: bool = False, substeps_like=None, should_stop=None
+) -> tuple[RveState, IncrementResult]:
     """Apply ``F_new = F_old + dF`` then relax; the input state is not modified.
 
     Parameters
@@ -150,27 +163,44 @@ def run_increment(state: RveState, dF, params, *, mode: str | None = None,
     ref = dF if substeps_like is None else np.asarray(substeps_like, dtype=np.float64).reshape(2, 2)
     n_load = load_substeps(ref, dt, params) if np.any(dF != 0.0) else 0
     if n_load > MAX_LOAD_SUBSTEPS:
-        raise ValueError(f"dF: {n_load} loading sub-steps (max |dF| / strain_per_step) exceed "
-                         f"MAX_LOAD_SUBSTEPS = {MAX_LOAD_SUBSTEPS}: the increment is too large")
+        raise ValueError(
+            f"dF: {n_load} loading sub-steps (max |dF| / strain_per_step) exceed "
+            f"MAX_LOAD_SUBSTEPS = {MAX_LOAD_SUBSTEPS}: the increment is too large"
+        )
     h_path = polar_path(f_old, f_new, new.h0, n_load) if n_load else np.empty((0, 2, 2))
     _check_path(h_path, new.radius)
     if mode == "fixed":
         n_total = n_load + int(params.fixed_steps or 0)
-        out = run_steps(new, params, n_total=n_total, stop_mode=STOP_FIXED, h_path=h_path, dt=dt,
-                        should_stop=should_stop)
+        out = run_steps(
+            new, params, n_total=n_total, stop_mode=STOP_FIXED, h_path=h_path, dt=dt, should_stop=should_stop
+        )
         converged = True
     else:
-        out = run_steps(new, params, n_total=n_load + int(params.max_steps),
-                        stop_mode=STOP_RELAX, h_path=h_path, dt=dt, should_stop=should_stop)
+        out = run_steps(
+            new,
+            params,
+            n_total=n_load + int(params.max_steps),
+            stop_mode=STOP_RELAX,
+            h_path=h_path,
+            dt=dt,
+            should_stop=should_stop,
+        )
         converged = out["converged"]
     new.params_digest = params.digest()
     sigma = new.sigma.copy()
     F = new.F
-    res = IncrementResult(P=piola(sigma, F), sigma=sigma, sigma_skew=skew(sigma),
-                          converged=bool(converged), steps=out["steps"],
-                          unbalanced=out["unbalanced"], time_s=time.perf_counter() - t0,
-                          n_contacts=out["n_active"], broken_bonds=out["broken"],
-                          load_steps=n_load)
+    res = IncrementResult(
+        P=piola(sigma, F),
+        sigma=sigma,
+        sigma_skew=skew(sigma),
+        converged=bool(converged),
+        steps=out["steps"],
+        unbalanced=out["unbalanced"],
+        time_s=time.perf_counter() - t0,
+        n_contacts=out["n_active"],
+        broken_bonds=out["broken"],
+        load_steps=n_load,
+    )
     if new.bonded is not None:
         # bonded pairs survive every Verlet rebuild and a broken bond never forms again, so the
         # intact ones plus all broken since preparation are the prepared RVE's bonds
@@ -181,9 +211,18 @@ def run_increment(state: RveState, dF, params, *, mode: str | None = None,
     return new, res
 
 
-def run_job(snapshot: bytes, dF, params, *, mode: str | None = None,
-            tangent: bool = False, substeps_like=None, snapshot_out: bool | str = True,
-            compress_level: int = 0, should_stop=None) -> tuple[np.ndarray, bytes | Callable[[], bytes], dict]:
+def run_job(
+    snapshot: bytes,
+    dF,
+    params,
+    *,
+    mode: str | None = None,
+    tangent: bool = False,
+    substeps_like=None,
+    snapshot_out: bool | str = True,
+    compress_level: int = 0,
+    should_stop=None,
+) -> tuple[np.ndarray, bytes | Callable[[], bytes], dict]:
     """Bytes-in/bytes-out wrapper: ``(P, new_snapshot, info)``; info holds the other
     :class:`IncrementResult` fields as plain Python values (tangent as a nested list when asked).
 
@@ -199,12 +238,20 @@ def run_job(snapshot: bytes, dF, params, *, mode: str | None = None,
     :class:`RveState` (a worker's cache of immutable snapshots); it is not modified.
     """
     state = snapshot if isinstance(snapshot, RveState) else decode(snapshot)
-    new, res = run_increment(state, dF, params, mode=mode, tangent=tangent, substeps_like=substeps_like,
-                             should_stop=should_stop)
-    info = dict(sigma=res.sigma.tolist(), sigma_skew=res.sigma_skew.tolist(),
-                converged=bool(res.converged), steps=int(res.steps), unbalanced=float(res.unbalanced),
-                time_s=float(res.time_s), n_contacts=int(res.n_contacts),
-                broken_bonds=int(res.broken_bonds), load_steps=int(res.load_steps))
+    new, res = run_increment(
+        state, dF, params, mode=mode, tangent=tangent, substeps_like=substeps_like, should_stop=should_stop
+    )
+    info = dict(
+        sigma=res.sigma.tolist(),
+        sigma_skew=res.sigma_skew.tolist(),
+        converged=bool(res.converged),
+        steps=int(res.steps),
+        unbalanced=float(res.unbalanced),
+        time_s=float(res.time_s),
+        n_contacts=int(res.n_contacts),
+        broken_bonds=int(res.broken_bonds),
+        load_steps=int(res.load_steps),
+    )
     if res.bonds_initial is not None:
         info.update(bonds_initial=int(res.bonds_initial), bonds_intact=int(res.bonds_intact))
     if res.tangent is not None:
@@ -236,8 +283,17 @@ class StackRun:
     dem_s: float
 
 
-def run_stack(snapshot, dF: np.ndarray, params, *, mode: str | None = None, tangent: bool = False,
-              substeps_like=None, snapshot_out: bool | str = True, should_stop=None) -> StackRun:
+def run_stack(
+    snapshot,
+    dF: np.ndarray,
+    params,
+    *,
+    mode: str | None = None,
+    tangent: bool = False,
+    substeps_like=None,
+    snapshot_out: bool | str = True,
+    should_stop=None,
+) -> StackRun:
     """The k runs of one job on the same input ``snapshot`` (bytes or a decoded :class:`RveState`).
 
     ``dF`` (k, 2, 2): ``dF[0]`` the base run (its new snapshot per ``snapshot_out``, its
@@ -251,16 +307,37 @@ def run_stack(snapshot, dF: np.ndarray, params, *, mode: str | None = None, tang
     state = snapshot if isinstance(snapshot, RveState) else decode(snapshot)
     base = dF[0]
     like = None if substeps_like is None else np.asarray(substeps_like, dtype=np.float64).reshape(2, 2)
-    P, new_snapshot, info = run_job(state, base, params, mode=mode, tangent=tangent, substeps_like=like,
-                                    snapshot_out=snapshot_out, should_stop=should_stop)
+    P, new_snapshot, info = run_job(
+        state,
+        base,
+        params,
+        mode=mode,
+        tangent=tangent,
+        substeps_like=like,
+        snapshot_out=snapshot_out,
+        should_stop=should_stop,
+    )
     A = info.pop("tangent", None)
     dem_s = float(info["time_s"])
     Ps, runs = [P], []
     for d in dF[1:]:
-        Pk, _, run_info = run_job(state, d, params, mode=mode, substeps_like=base if like is None else like,
-                                  snapshot_out=False, should_stop=should_stop)
+        Pk, _, run_info = run_job(
+            state,
+            d,
+            params,
+            mode=mode,
+            substeps_like=base if like is None else like,
+            snapshot_out=False,
+            should_stop=should_stop,
+        )
         Ps.append(Pk)
         runs.append(run_info)
         dem_s += float(run_info["time_s"])
-    return StackRun(P=np.array(Ps), snapshot=new_snapshot, info=info, runs=runs,
-                    tangent=None if A is None else np.asarray(A, dtype=np.float64), dem_s=dem_s)
+    return StackRun(
+        P=np.array(Ps),
+        snapshot=new_snapshot,
+        info=info,
+        runs=runs,
+        tangent=None if A is None else np.asarray(A, dtype=np.float64),
+        dem_s=dem_s,
+    )

@@ -13,14 +13,35 @@ tests it (e.g. ``pair_force(..., law.zeta, ...)``) instead of testing it itself.
 The counters and statistics arrays the kernels report through have named slots:
 :mod:`femdem_rve.kernel_slots`.
 """
+
 from __future__ import annotations
 
 from collections import namedtuple
 
-__all__ = ["CellState", "Contacts", "CellLaw", "Verlet", "Loading", "Schedule", "StiffnessLaw",
-           "Network", "PairKinematics", "PairBodies", "PairLaw", "Bond", "ContactFrame", "PairStrain",
-           "PairForce", "RollingLaw", "SpecimenDiscs", "Bonds", "FrictionalContacts", "Walls",
-           "SpecimenLaw", "SpecimenRun"]
+__all__ = [
+    "CellState",
+    "Contacts",
+    "CellLaw",
+    "Verlet",
+    "Loading",
+    "Schedule",
+    "StiffnessLaw",
+    "Network",
+    "PairKinematics",
+    "PairBodies",
+    "PairLaw",
+    "Bond",
+    "ContactFrame",
+    "PairStrain",
+    "PairForce",
+    "RollingLaw",
+    "SpecimenDiscs",
+    "Bonds",
+    "FrictionalContacts",
+    "Walls",
+    "SpecimenLaw",
+    "SpecimenRun",
+]
 
 # ---- the periodic cell (femdem_rve.integrate.run_loop) ---------------------------------------------
 

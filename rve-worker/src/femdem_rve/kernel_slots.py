@@ -23,13 +23,38 @@ Bounded specimen, :func:`femdem_rve.specimen.kernel.run_specimen_loop`, ``counte
 (:data:`SPEC_N_COUNTERS`,): :data:`SPEC_STEP`, :data:`SPEC_M` contacts in use, :data:`SPEC_REBUILDS`,
 :data:`SPEC_BROKEN`, :data:`SPEC_NEEDED` buffer size needed on overflow, :data:`SPEC_OVERFLOW` (spare).
 """
+
 from __future__ import annotations
 
-__all__ = ["STEP", "REBUILDS", "RESUME", "N_REC", "CONVERGED", "BROKEN", "NEED", "M", "N_COUNTERS",
-           "UNBALANCED", "SIG", "N_ACTIVE", "LDT", "SIG_PREV", "N_STATS",
-           "OUT_S", "OUT_FSUM", "OUT_ACTIVE", "OUT_BROKEN", "N_OUT",
-           "SPEC_STEP", "SPEC_M", "SPEC_REBUILDS", "SPEC_BROKEN", "SPEC_NEEDED", "SPEC_OVERFLOW",
-           "SPEC_N_COUNTERS"]
+__all__ = [
+    "STEP",
+    "REBUILDS",
+    "RESUME",
+    "N_REC",
+    "CONVERGED",
+    "BROKEN",
+    "NEED",
+    "M",
+    "N_COUNTERS",
+    "UNBALANCED",
+    "SIG",
+    "N_ACTIVE",
+    "LDT",
+    "SIG_PREV",
+    "N_STATS",
+    "OUT_S",
+    "OUT_FSUM",
+    "OUT_ACTIVE",
+    "OUT_BROKEN",
+    "N_OUT",
+    "SPEC_STEP",
+    "SPEC_M",
+    "SPEC_REBUILDS",
+    "SPEC_BROKEN",
+    "SPEC_NEEDED",
+    "SPEC_OVERFLOW",
+    "SPEC_N_COUNTERS",
+]
 
 # periodic cell: counters (int64)
 STEP = 0

@@ -21,6 +21,7 @@ to be quasi-static there); kappa = 5 gives 3 % / 12 %.  Axial strain is the log
 strain ``eps_yy = ln F_yy`` (so ``eps_yy = axial_strain_rate t`` exactly), volumetric
 strain ``eps_v = ln det F`` (dilation positive).
 """
+
 from __future__ import annotations
 
 import math
@@ -50,9 +51,19 @@ def servo_modulus_time(state: RveState, params) -> float:
     return m * math.sqrt(area) * math.sqrt(rho / m)
 
 
-def run_mixed(state: RveState, params, axial_strain_rate: float, sigma_lateral: float,
-              final_strain: float, record_every: int = 100, *, servo_frac: float = 0.05,
-              servo_rate_factor: float = 4.0, kappa: float | None = None, shear: str = "stress") -> dict:
+def run_mixed(
+    state: RveState,
+    params,
+    axial_strain_rate: float,
+    sigma_lateral: float,
+    final_strain: float,
+    record_every: int = 100,
+    *,
+    servo_frac: float = 0.05,
+    servo_rate_factor: float = 4.0,
+    kappa: float | None = None,
+    shear: str = "stress",
+) -> dict:
     """Run a servo-controlled biaxial test in place on ``state`` up to ``final_strain``.
 
     Parameters
@@ -88,11 +99,11 @@ def run_mixed(state: RveState, params, axial_strain_rate: float, sigma_lateral: 
     scale = servo_frac * sigma_lateral
     if kappa is not None:
         scale = rate_max * servo_modulus_time(state, params) / kappa
-    servo = dict(l_presc=l_presc, mask=mask, target=target, scale=scale,
-                 rate_max=rate_max, tol=0.0)
+    servo = dict(l_presc=l_presc, mask=mask, target=target, scale=scale, rate_max=rate_max, tol=0.0)
     n_rec = n // max(record_every, 1) + 1
-    out = run_steps(state, params, n_total=n, stop_mode=STOP_FIXED, servo=servo,
-                    record_every=record_every, n_records=n_rec, dt=dt)
+    out = run_steps(
+        state, params, n_total=n, stop_mode=STOP_FIXED, servo=servo, record_every=record_every, n_records=n_rec, dt=dt
+    )
     rec = out["rec"]
     h = rec[:, 1:5].reshape(-1, 2, 2)
     F = detmath.mm2(h, detmath.inv2(state.h0))
@@ -101,7 +112,15 @@ def run_mixed(state: RveState, params, axial_strain_rate: float, sigma_lateral: 
     sxx = rec[:, 5]
     k0 = max(1, len(sxx) // 20)
     err = float(np.max(np.abs(sxx[k0:] + sigma_lateral)) / sigma_lateral) if len(sxx) > k0 else float("nan")
-    return dict(step=rec[:, 0].astype(np.int64), strain_axial=eps_a, sigma_axial=rec[:, 8],
-                sigma_lateral=sxx, sigma_shear=0.5 * (rec[:, 6] + rec[:, 7]),
-                volumetric_strain=eps_v, shear_strain=0.5 * (F[:, 0, 1] + F[:, 1, 0]), lateral_error_max=err,
-                steps=out["steps"], dt=dt)
+    return dict(
+        step=rec[:, 0].astype(np.int64),
+        strain_axial=eps_a,
+        sigma_axial=rec[:, 8],
+        sigma_lateral=sxx,
+        sigma_shear=0.5 * (rec[:, 6] + rec[:, 7]),
+        volumetric_strain=eps_v,
+        shear_strain=0.5 * (F[:, 0, 1] + F[:, 1, 0]),
+        lateral_error_max=err,
+        steps=out["steps"],
+        dt=dt,
+    )

@@ -26,6 +26,7 @@ touching pair could be more than one image apart), an image offset outside the k
 :func:`rebuild` returns one of the ``REBUILD_*`` codes (all below ``REBUILD_ERROR``) and modifies
 nothing; :func:`rebuild_error` says what it means.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -33,9 +34,20 @@ from numba import njit
 
 from .cell import cell_heights
 
-__all__ = ["candidate_keys", "brute_force_keys", "rebuild", "decode_keys", "choose_r_cut", "max_candidates",
-           "rebuild_error", "REBUILD_ERROR", "REBUILD_NONFINITE", "REBUILD_THIN_CELL", "REBUILD_IMAGE_RANGE",
-           "REBUILD_TOO_MANY"]
+__all__ = [
+    "candidate_keys",
+    "brute_force_keys",
+    "rebuild",
+    "decode_keys",
+    "choose_r_cut",
+    "max_candidates",
+    "rebuild_error",
+    "REBUILD_ERROR",
+    "REBUILD_NONFINITE",
+    "REBUILD_THIN_CELL",
+    "REBUILD_IMAGE_RANGE",
+    "REBUILD_TOO_MANY",
+]
 
 _KB = 64
 _KO = 32
@@ -52,9 +64,9 @@ _OK = 0
 
 _MESSAGES = {
     REBUILD_NONFINITE: "non-finite disc position or cell (the run became unstable: time step too large "
-                       "for the contact network, or a degenerate cell)",
+    "for the contact network, or a degenerate cell)",
     REBUILD_THIN_CELL: "cell thinner than the largest disc diameter (a disc would overlap its own periodic "
-                       "image: the cell is degenerate)",
+    "image: the cell is degenerate)",
     REBUILD_IMAGE_RANGE: "periodic image offset beyond +-31 cells (degenerate cell)",
     REBUILD_TOO_MANY: "more contact candidates than max_candidates(n) (discs piled on each other)",
 }
@@ -340,7 +352,7 @@ def rebuild(s, h, radius, r_cut, skin, pi, pj, img, m, fs, fn, bonded, mr, s_bui
                 nb += 1
         if nb > 0:
             ext = np.empty(keys.shape[0] + nb, np.int64)
-            ext[:keys.shape[0]] = keys
+            ext[: keys.shape[0]] = keys
             p = keys.shape[0]
             for c in range(m):
                 if bonded[c] != 0:

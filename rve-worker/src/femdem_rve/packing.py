@@ -7,6 +7,7 @@ limited strain rate until the mean stress reaches ``p0`` within 1 % with a small
 unbalanced force ratio; bonds are created on the contacts present at the end when
 ``params.bonds`` is on.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -32,10 +33,10 @@ def disc_masses(radius: np.ndarray, density: float, model: str):
     ``m = rho 4/3 pi r^3``, ``I = 2/5 m r^2``.
     """
     if model == "disc":
-        m = density * np.pi * radius ** 2
-        return m, 0.5 * m * radius ** 2
+        m = density * np.pi * radius**2
+        return m, 0.5 * m * radius**2
     m = density * 4.0 / 3.0 * np.pi * (radius * radius * radius)  # not ** 3: numpy's SIMD power loop
-    return m, 0.4 * m * radius ** 2
+    return m, 0.4 * m * radius**2
 
 
 @njit(cache=True, nogil=True)
@@ -84,14 +85,29 @@ def make_state(radius: np.ndarray, s: np.ndarray, h: np.ndarray, params) -> RveS
     n = radius.shape[0]
     mass, inertia = disc_masses(radius, params.density, params.mass_model)
     st = RveState(
-        h0=h.copy(), h=h.copy(), s=s.copy(), u=np.zeros((n, 2)), theta=np.zeros(n),
-        omega=np.zeros(n), radius=radius.copy(), mass=mass, inertia=inertia,
-        f=np.zeros((n, 2)), torque=np.zeros(n), pi=np.zeros(0, np.int32),
-        pj=np.zeros(0, np.int32), img=np.zeros((0, 2), np.int32), fs=np.zeros(0),
-        fn=np.zeros(0), s_build=s.copy(), h_build=h.copy(), sigma=np.zeros((2, 2)),
+        h0=h.copy(),
+        h=h.copy(),
+        s=s.copy(),
+        u=np.zeros((n, 2)),
+        theta=np.zeros(n),
+        omega=np.zeros(n),
+        radius=radius.copy(),
+        mass=mass,
+        inertia=inertia,
+        f=np.zeros((n, 2)),
+        torque=np.zeros(n),
+        pi=np.zeros(0, np.int32),
+        pj=np.zeros(0, np.int32),
+        img=np.zeros((0, 2), np.int32),
+        fs=np.zeros(0),
+        fn=np.zeros(0),
+        s_build=s.copy(),
+        h_build=h.copy(),
+        sigma=np.zeros((2, 2)),
         bonded=np.zeros(0, np.uint8) if params.bonds else None,
         mr=np.zeros(0) if params.moments else None,
-        r_cut=choose_r_cut(radius), skin=params.skin_factor * float(radius.min()),
+        r_cut=choose_r_cut(radius),
+        skin=params.skin_factor * float(radius.min()),
         params_digest=params.digest(),
     )
     build_contacts(st)
@@ -102,19 +118,25 @@ def build_contacts(state: RveState) -> None:
     """(Re)build the Verlet candidate list of ``state`` in place (history carried over)."""
     cap = 8 * state.n + state.m + 64
     while True:
-        pi = np.zeros(cap, np.int32); pi[:state.m] = state.pi
-        pj = np.zeros(cap, np.int32); pj[:state.m] = state.pj
-        img = np.zeros((cap, 2), np.int32); img[:state.m] = state.img
-        fs = np.zeros(cap); fs[:state.m] = state.fs
-        fn = np.zeros(cap); fn[:state.m] = state.fn
+        pi = np.zeros(cap, np.int32)
+        pi[: state.m] = state.pi
+        pj = np.zeros(cap, np.int32)
+        pj[: state.m] = state.pj
+        img = np.zeros((cap, 2), np.int32)
+        img[: state.m] = state.img
+        fs = np.zeros(cap)
+        fs[: state.m] = state.fs
+        fn = np.zeros(cap)
+        fn[: state.m] = state.fn
         bo = None if state.bonded is None else np.zeros(cap, np.uint8)
         mr = None if state.mr is None else np.zeros(cap)
         if bo is not None:
-            bo[:state.m] = state.bonded
+            bo[: state.m] = state.bonded
         if mr is not None:
-            mr[:state.m] = state.mr
-        m = rebuild(state.s, state.h, state.radius, state.r_cut, state.skin, pi, pj, img,
-                    state.m, fs, fn, bo, mr, state.s_build)
+            mr[: state.m] = state.mr
+        m = rebuild(
+            state.s, state.h, state.radius, state.r_cut, state.skin, pi, pj, img, state.m, fs, fn, bo, mr, state.s_build
+        )
         if m >= 0:
             break
         if m <= REBUILD_ERROR:
@@ -127,10 +149,22 @@ def build_contacts(state: RveState) -> None:
     state.h_build = state.h.copy()
 
 
-def prepare_rve(n_grains: int, d_min: float, d_max: float, sieve, solid_fraction_initial: float,
-                p0: float, seed: int, params, *, tol_p: float = 0.01, max_steps: int = 400_000,
-                compaction_strain_per_step: float = 2e-5, initial=None,
-                friction_deg: float | None = None) -> RveState:
+def prepare_rve(
+    n_grains: int,
+    d_min: float,
+    d_max: float,
+    sieve,
+    solid_fraction_initial: float,
+    p0: float,
+    seed: int,
+    params,
+    *,
+    tol_p: float = 0.01,
+    max_steps: int = 400_000,
+    compaction_strain_per_step: float = 2e-5,
+    initial=None,
+    friction_deg: float | None = None,
+) -> RveState:
     """Prepare an isotropically compacted periodic RVE.
 
     Parameters
@@ -157,7 +191,7 @@ def prepare_rve(n_grains: int, d_min: float, d_max: float, sieve, solid_fraction
         q = 3.0 if params.mass_model == "sphere" else 2.0
         d = sample_diameters(n_grains, d_min, d_max, sieve, rng, mass_exponent=q)
         radius = 0.5 * d
-        side = float(np.sqrt(np.sum(np.pi * radius ** 2) / solid_fraction_initial))
+        side = float(np.sqrt(np.sum(np.pi * radius**2) / solid_fraction_initial))
         if side < 2.2 * radius.max():
             raise ValueError("cell smaller than 2.2 x largest diameter: increase n_grains")
         u = rng.random((64 * n_grains, 2))
@@ -174,14 +208,16 @@ def prepare_rve(n_grains: int, d_min: float, d_max: float, sieve, solid_fraction
         prep = dataclasses.replace(prep, friction_deg=float(friction_deg))
     state = make_state(radius, s, h, prep)
     target = -p0 * np.eye(2)
-    servo = dict(l_presc=np.zeros((2, 2)), mask=np.ones((2, 2)), target=target, scale=0.5 * p0,
-                 rate_max=0.0, tol=tol_p)
+    servo = dict(l_presc=np.zeros((2, 2)), mask=np.ones((2, 2)), target=target, scale=0.5 * p0, rate_max=0.0, tol=tol_p)
     rate = compaction_strain_per_step / time_step(state, prep, PREP_Z_FLOOR)
     # phase 1: fast shrink until every stress component is within 50 % of the target
     # (no equilibrium test); then the servo at 1/10 and, if needed, 1/100 of the rate
     # until within tol_p with unbalanced < tol_unbalanced
-    phases = [(1.0, 0.5, dataclasses.replace(prep, tol_unbalanced=1e9, check_every=1)),
-              (0.1, tol_p, prep), (0.01, tol_p, prep)]
+    phases = [
+        (1.0, 0.5, dataclasses.replace(prep, tol_unbalanced=1e9, check_every=1)),
+        (0.1, tol_p, prep),
+        (0.01, tol_p, prep),
+    ]
     steps = 0
     converged = False
     for factor, tol, pp in phases:

@@ -18,6 +18,7 @@ Stiffness conventions
 * normal viscous damping ``c_n = 2 zeta sqrt(m_eff kn)``, ``m_eff = m1 m2 / (m1 + m2)``;
 * local (Cundall) damping ``f_i <- f_i - alpha |f_i| sign(u_i)`` per component.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -94,8 +95,9 @@ class DemParams:
         if self.mass_model not in ("disc", "sphere"):
             raise ValueError(f"mass_model must be 'disc' or 'sphere', got {self.mass_model!r}")
         if not (0.0 < self.dt_safety <= 1.0):
-            raise ValueError(f"dt_safety={self.dt_safety} must lie in (0, 1]: a step over "
-                             "the stability limit dt_crit is refused")
+            raise ValueError(
+                f"dt_safety={self.dt_safety} must lie in (0, 1]: a step over the stability limit dt_crit is refused"
+            )
         if self.kn is None and not self.E > 0.0:
             raise ValueError("E must be > 0 when kn is None")
 

@@ -5,6 +5,7 @@ grain mass ``~ d^q`` (``q = 2`` for discs per unit thickness, ``3`` for spheres)
 *number* density of diameters is ``p(d) ~ P'(d) / d^q``; diameters are drawn by
 inverse transform sampling of that density on a fine logarithmic grid.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -23,8 +24,9 @@ def fuller_curve(d_min: float, d_max: float, exponent: float = 0.5, n: int = 33)
     return np.column_stack([d, p])
 
 
-def sample_diameters(n: int, d_min: float, d_max: float, sieve, rng: np.random.Generator,
-                     mass_exponent: float = 2.0) -> np.ndarray:
+def sample_diameters(
+    n: int, d_min: float, d_max: float, sieve, rng: np.random.Generator, mass_exponent: float = 2.0
+) -> np.ndarray:
     """Draw ``n`` diameters [m] in ``[d_min, d_max]``.
 
     Parameters
@@ -50,13 +52,12 @@ def sample_diameters(n: int, d_min: float, d_max: float, sieve, rng: np.random.G
     pts = fuller_curve(d_min, d_max) if sieve is None else np.asarray(sieve, float)
     if pts.ndim != 2 or pts.shape[1] != 2 or np.any(np.diff(pts[:, 0]) <= 0):
         raise ValueError("sieve must be (k, 2) points with increasing diameters")
-    grid = detmath.geomspace(d_min, d_max, 4097)   # not numpy's: its power loop differs per CPU
+    grid = detmath.geomspace(d_min, d_max, 4097)  # not numpy's: its power loop differs per CPU
     passing = np.interp(grid, pts[:, 0], pts[:, 1])
     dmass = np.diff(passing)
     mid = np.sqrt(grid[1:] * grid[:-1])
     q = float(mass_exponent)
-    midq = mid * mid if q == 2.0 else mid * mid * mid if q == 3.0 else \
-        np.array([detmath.pow(float(x), q) for x in mid])
+    midq = mid * mid if q == 2.0 else mid * mid * mid if q == 3.0 else np.array([detmath.pow(float(x), q) for x in mid])
     w = np.maximum(dmass, 0.0) / midq
     cdf = np.concatenate([[0.0], np.cumsum(w)])
     cdf /= cdf[-1]

@@ -13,6 +13,7 @@ Layout (all little-endian)::
 Arrays absent from a run (bonds or moments off) are absent from the snapshot.
 The round trip is bit-exact.
 """
+
 from __future__ import annotations
 
 import struct
@@ -44,8 +45,7 @@ def encode(state: RveState, compress: bool = True, level: int = 6) -> bytes:
         chunks.append(le.tobytes())
     scalars = {k: getattr(state, k) for k in SCALAR_FIELDS}
     scalars = {k: (float(v) if isinstance(v, float) else v) for k, v in scalars.items()}
-    header = msgpack.packb({"arrays": meta, "scalars": scalars, "extra": state.extra},
-                           use_bin_type=True)
+    header = msgpack.packb({"arrays": meta, "scalars": scalars, "extra": state.extra}, use_bin_type=True)
     payload = b"".join(chunks)
     flags = 0
     if compress:
@@ -64,8 +64,8 @@ def decode(blob: bytes) -> RveState:
     if version != VERSION:
         raise ValueError(f"snapshot version {version} not supported (expected {VERSION})")
     off = _HDR.size
-    header = msgpack.unpackb(blob[off:off + hlen], raw=False)
-    payload = blob[off + hlen:]
+    header = msgpack.unpackb(blob[off : off + hlen], raw=False)
+    payload = blob[off + hlen :]
     if flags & 1:
         payload = zlib.decompress(payload)
     kw = {}

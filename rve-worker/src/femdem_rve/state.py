@@ -4,6 +4,7 @@ Everything needed to continue a run bit-exactly is held here (and in the snapsho
 cell, discs, the body forces of the current configuration (leapfrog restarts from
 them), contact history and the Verlet-list reference configuration.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
@@ -79,7 +80,7 @@ class RveState:
         """Deformation gradient ``F = h h0^-1`` (2, 2) (explicit 2x2 algebra: the same bits on every CPU)."""
         return detmath.mm2(self.h, detmath.inv2(self.h0))
 
-    def copy(self) -> "RveState":
+    def copy(self) -> RveState:
         """Deep copy (arrays copied)."""
         kw = {}
         for fl in fields(self):
@@ -88,7 +89,26 @@ class RveState:
         return RveState(**kw)
 
 
-ARRAY_FIELDS = ("h0", "h", "s", "u", "theta", "omega", "radius", "mass", "inertia", "f",
-                "torque", "pi", "pj", "img", "fs", "fn", "s_build", "h_build", "sigma")
+ARRAY_FIELDS = (
+    "h0",
+    "h",
+    "s",
+    "u",
+    "theta",
+    "omega",
+    "radius",
+    "mass",
+    "inertia",
+    "f",
+    "torque",
+    "pi",
+    "pj",
+    "img",
+    "fs",
+    "fn",
+    "s_build",
+    "h_build",
+    "sigma",
+)
 OPTIONAL_FIELDS = ("bonded", "mr")
 SCALAR_FIELDS = ("time", "step", "dt", "r_cut", "skin", "broken_bonds", "params_digest")

@@ -6,6 +6,7 @@ from i to j; ``A = |det h|`` per metre thickness.  Tension positive, as the macr
 First Piola-Kirchhoff ``P = J sigma F^-T``, ``J = det F``.  The skew part
 ``(sigma - sigma^T)/2`` is reported (nonzero only out of equilibrium or with moments).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -25,17 +26,21 @@ def love_weber(s, h, pi, pj, img, fs, fn, radius):
     for c in range(pi.shape[0]):
         if fn[c] == 0.0 and fs[c] == 0.0:
             continue
-        i = pi[c]; j = pj[c]
+        i = pi[c]
+        j = pj[c]
         dx = s[j, 0] - s[i, 0] + img[c, 0]
         dy = s[j, 1] - s[i, 1] + img[c, 1]
         lx = h[0, 0] * dx + h[0, 1] * dy
         ly = h[1, 0] * dx + h[1, 1] * dy
         d = np.sqrt(lx * lx + ly * ly)
-        nx = lx / d; ny = ly / d
+        nx = lx / d
+        ny = ly / d
         fx = fn[c] * nx - fs[c] * ny
         fy = fn[c] * ny + fs[c] * nx
-        sig[0, 0] += fx * lx; sig[0, 1] += fx * ly
-        sig[1, 0] += fy * lx; sig[1, 1] += fy * ly
+        sig[0, 0] += fx * lx
+        sig[0, 1] += fx * ly
+        sig[1, 0] += fy * lx
+        sig[1, 1] += fy * ly
     return -sig / cell_area(h)
 
 

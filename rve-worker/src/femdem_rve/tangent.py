@@ -18,6 +18,7 @@ enter (quasi-static).
 For an isotropic packing of equal discs with no prestress this is the Voigt estimate
 ``K = Z phi kn / (2 pi)``, ``G = Z phi (kn + ks) / (4 pi)``.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -31,23 +32,25 @@ __all__ = ["contact_network_tangent"]
 
 
 @njit(cache=True, nogil=True)
-def _tangent(s, h, finv, a0, pi, pj, img, fs, radius, kn_const, e_mod, ks_kn, tan_mu,
-             bonded_mask, slip):
+def _tangent(s, h, finv, a0, pi, pj, img, fs, radius, kn_const, e_mod, ks_kn, tan_mu, bonded_mask, slip):
     a = np.zeros((2, 2, 2, 2))
     for c in range(pi.shape[0]):
-        i = pi[c]; j = pj[c]
+        i = pi[c]
+        j = pj[c]
         dx = s[j, 0] - s[i, 0] + img[c, 0]
         dy = s[j, 1] - s[i, 1] + img[c, 1]
         l = np.empty(2)
         l[0] = h[0, 0] * dx + h[0, 1] * dy
         l[1] = h[1, 0] * dx + h[1, 1] * dy
-        ri = radius[i]; rj = radius[j]
+        ri = radius[i]
+        rj = radius[j]
         d = np.sqrt(l[0] * l[0] + l[1] * l[1])
         if d >= ri + rj and bonded_mask[c] == 0:
             continue
         n = l / d
         t = np.empty(2)
-        t[0] = -n[1]; t[1] = n[0]
+        t[0] = -n[1]
+        t[1] = n[0]
         kn = kn_const if kn_const > 0.0 else e_mod * 2.0 * ri * rj * (1.0 / (ri + rj))
         ks = ks_kn * kn
         fn_el = kn * (ri + rj - d)
@@ -78,8 +81,7 @@ def _tangent(s, h, finv, a0, pi, pj, img, fs, radius, kn_const, e_mod, ks_kn, ta
                         a[ii, jj, kk, ll] -= k[ii, kk] * l0[jj] * l0[ll] / a0
                         # tangential spring sees only the rate of deformation D:
                         # dF_s = -ks t . sym(dF F^-1) l
-                        a[ii, jj, kk, ll] += 0.5 * kt * t[ii] * l0[jj] * (
-                            t[kk] * l0[ll] + l[kk] * t0[ll]) / a0
+                        a[ii, jj, kk, ll] += 0.5 * kt * t[ii] * l0[jj] * (t[kk] * l0[ll] + l[kk] * t0[ll]) / a0
     return a
 
 
@@ -87,9 +89,22 @@ def contact_network_tangent(state: RveState, params, slip: bool = True) -> np.nd
     """Affine tangent ``A[i, J, k, L] = dP_iJ/dF_kL`` (2, 2, 2, 2) [Pa] of ``state``."""
     F = state.F
     a0 = abs(float(detmath.det2(state.h0)))
-    bonded = state.bonded if (params.bonds and state.bonded is not None) else \
-        np.zeros(state.m, np.uint8)
+    bonded = state.bonded if (params.bonds and state.bonded is not None) else np.zeros(state.m, np.uint8)
     kn_const = float(params.kn) if params.kn is not None else 0.0
-    return _tangent(state.s, state.h, detmath.inv2(F), a0, state.pi, state.pj, state.img,
-                    state.fs, state.radius, kn_const, float(params.E), float(params.ks_kn),
-                    detmath.tan(detmath.radians(params.friction_deg)), bonded, bool(slip))
+    return _tangent(
+        state.s,
+        state.h,
+        detmath.inv2(F),
+        a0,
+        state.pi,
+        state.pj,
+        state.img,
+        state.fs,
+        state.radius,
+        kn_const,
+        float(params.E),
+        float(params.ks_kn),
+        detmath.tan(detmath.radians(params.friction_deg)),
+        bonded,
+        bool(slip),
+    )

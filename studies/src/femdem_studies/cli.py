@@ -10,7 +10,7 @@ the repository's ``bench/results`` and ``docs/figures`` instead (run from the re
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -19,15 +19,22 @@ from .reproduce.commands import reproduce_cli
 
 __all__ = ["bench_app", "reproduce_app", "app"]
 
-bench_app = typer.Typer(no_args_is_help=True,
-                        help="Benchmarks (results under out/bench/; --docs: bench/results/, summarised in docs/).")
+bench_app = typer.Typer(
+    no_args_is_help=True, help="Benchmarks (results under out/bench/; --docs: bench/results/, summarised in docs/)."
+)
 reproduce_app = typer.Typer(no_args_is_help=True, help="Regenerate the paper's studies.")
 
 Quick = Annotated[bool, typer.Option(help="Reduced version.")]
 QuickTest = Annotated[bool, typer.Option(help="Reduced version (the test suite runs it).")]
-Out = Annotated[Optional[Path], typer.Option("--out", help="Folder to write into (default under out/).")]
-Docs = Annotated[bool, typer.Option("--docs", help="Regenerate the documentation: write bench/results/ and "
-                                                   "docs/figures/ of the repository (run from its root).")]
+Out = Annotated[Path | None, typer.Option("--out", help="Folder to write into (default under out/).")]
+Docs = Annotated[
+    bool,
+    typer.Option(
+        "--docs",
+        help="Regenerate the documentation: write bench/results/ and "
+        "docs/figures/ of the repository (run from its root).",
+    ),
+]
 
 
 @bench_app.command("dem")
@@ -66,7 +73,10 @@ def reproduce_concrete(quick: QuickTest = False, out: Out = None, docs: Docs = F
     raise typer.Exit(reproduce_cli("concrete", quick=quick, out=out, docs=docs))
 
 
-app = typer.Typer(add_completion=False, no_args_is_help=True,
-                  help="femdem studies: benchmarks and the paper's reproductions (also `femdem bench`, `femdem reproduce`).")
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    help="femdem studies: benchmarks and the paper's reproductions (also `femdem bench`, `femdem reproduce`).",
+)
 app.add_typer(bench_app, name="bench")
 app.add_typer(reproduce_app, name="reproduce")

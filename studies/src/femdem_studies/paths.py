@@ -5,6 +5,7 @@ default ``out/<study>``.  Only when asked to regenerate the documentation (``--d
 into the repository's ``bench/results`` and ``docs/figures``, which must then exist in the working
 directory (run from the repository root).
 """
+
 from __future__ import annotations
 
 import os

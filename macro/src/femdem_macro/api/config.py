@@ -39,16 +39,23 @@ class Settings(BaseSettings):
     store_url: str = Field("", description="Snapshot store URL handed to the executor.")
     broker_url: str = Field("tcp://127.0.0.1:5555", description="Broker URL handed to the executor.")
     scenes_dir: Path = Field(default_factory=default_scenes_dir, description="Folder of the example scenes.")
-    input_dir: Path | None = Field(None, description="Operator's folder of input files (meshes, packings) that "
-                                   "scenes may name besides the uploads (read only; none by default).")
-    max_input_file_bytes: int = Field(64 * MIB, gt=0, le=2**40,
-                                      description="Largest input file (upload, mesh, packing), bytes.")
-    max_upload_total_bytes: int = Field(1024 * MIB, gt=0, le=2**50,
-                                        description="Largest total size of the upload area, bytes.")
-    limits: SceneLimits = Field(default_factory=SceneLimits.from_env,
-                                description="Resource limits of a scene and a run's memory (mesh size, grains, "
-                                "DEM steps, max_run_memory_bytes); default: the schema's, or FEMDEM_MAX_* "
-                                "variables; FEMDEM_API_LIMITS='{\"max_grains\": 200000}' sets them here.")
+    input_dir: Path | None = Field(
+        None,
+        description="Operator's folder of input files (meshes, packings) that "
+        "scenes may name besides the uploads (read only; none by default).",
+    )
+    max_input_file_bytes: int = Field(
+        64 * MIB, gt=0, le=2**40, description="Largest input file (upload, mesh, packing), bytes."
+    )
+    max_upload_total_bytes: int = Field(
+        1024 * MIB, gt=0, le=2**50, description="Largest total size of the upload area, bytes."
+    )
+    limits: SceneLimits = Field(
+        default_factory=SceneLimits.from_env,
+        description="Resource limits of a scene and a run's memory (mesh size, grains, "
+        "DEM steps, max_run_memory_bytes); default: the schema's, or FEMDEM_MAX_* "
+        "variables; FEMDEM_API_LIMITS='{\"max_grains\": 200000}' sets them here.",
+    )
     sse_poll_s: float = Field(0.2, gt=0, description="How often an event stream looks for new events, s.")
     sse_heartbeat_s: float = Field(15.0, gt=0, description="Keep-alive comment interval of event streams, s.")
 

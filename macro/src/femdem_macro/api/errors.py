@@ -6,11 +6,11 @@ from fastapi import FastAPI, Request
 from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
-from femdem_protocol.scene import SceneError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from .responses import documented_methods
+from femdem_protocol.scene import SceneError
 
+from .responses import documented_methods
 from .run_manager import StateConflict
 from .run_store import IdempotencyConflict, RunNotFound
 from .scene_input import UnsupportedMediaType
@@ -76,8 +76,9 @@ async def _http_error(request: Request, exc: Exception) -> JSONResponse:
     if exc.status_code == 405:
         allowed = documented_methods(request.app, request.url.path)
         if allowed:
-            return JSONResponse({"detail": exc.detail}, status_code=405,
-                                headers={**(exc.headers or {}), "Allow": ", ".join(allowed)})
+            return JSONResponse(
+                {"detail": exc.detail}, status_code=405, headers={**(exc.headers or {}), "Allow": ", ".join(allowed)}
+            )
     return await http_exception_handler(request, exc)
 
 

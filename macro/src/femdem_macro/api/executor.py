@@ -23,8 +23,18 @@ class Executor(Protocol):
     what an earlier, interrupted call left in ``out_dir``.
     """
 
-    def __call__(self, scene: Any, out_dir: Path, *, on_event: EventSink, cancel: threading.Event,
-                 resume: bool = False, workers: int, store_url: str, broker_url: str) -> dict[str, Any]: ...
+    def __call__(
+        self,
+        scene: Any,
+        out_dir: Path,
+        *,
+        on_event: EventSink,
+        cancel: threading.Event,
+        resume: bool = False,
+        workers: int,
+        store_url: str,
+        broker_url: str,
+    ) -> dict[str, Any]: ...
 
 
 def default_executor(scene: Any, out_dir: Path, **kwargs: Any) -> dict[str, Any]:
@@ -36,17 +46,22 @@ def default_executor(scene: Any, out_dir: Path, **kwargs: Any) -> dict[str, Any]
     return execute(scene, out_dir, **kwargs)
 
 
-
-
 # Failures that a resume can cure: the snapshot store or the broker was unreachable. Named by
 # module and class so that this module imports neither redis nor the service.
-_OUTAGES = frozenset({
-    "redis.exceptions.ConnectionError", "redis.exceptions.TimeoutError",
-    "femdem_protocol.store.base.DurabilityError",
-    "femdem_macro.service.client.BrokerUnavailable", "femdem_protocol.broker.loop.BrokerStopped",
-})
-_OUTAGE_NAMES = frozenset(name.rsplit(".", 1)[1] for name in _OUTAGES) | {"ConnectionError", "TimeoutError",
-                                                                          "ConnectionRefusedError"}
+_OUTAGES = frozenset(
+    {
+        "redis.exceptions.ConnectionError",
+        "redis.exceptions.TimeoutError",
+        "femdem_protocol.store.base.DurabilityError",
+        "femdem_macro.service.client.BrokerUnavailable",
+        "femdem_protocol.broker.loop.BrokerStopped",
+    }
+)
+_OUTAGE_NAMES = frozenset(name.rsplit(".", 1)[1] for name in _OUTAGES) | {
+    "ConnectionError",
+    "TimeoutError",
+    "ConnectionRefusedError",
+}
 
 
 def _is_outage(exc: BaseException) -> bool:

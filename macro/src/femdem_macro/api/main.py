@@ -26,8 +26,12 @@ __all__ = ["create_app", "API_PREFIX"]
 API_PREFIX = "/v1"
 
 
-def create_app(settings: Settings | None = None, executor: Executor | None = None,
-               workers_source: WorkersSource | None = None, metrics_source: MetricsSource | None = None) -> FastAPI:
+def create_app(
+    settings: Settings | None = None,
+    executor: Executor | None = None,
+    workers_source: WorkersSource | None = None,
+    metrics_source: MetricsSource | None = None,
+) -> FastAPI:
     """Build the API.
 
     Parameters
@@ -58,16 +62,19 @@ def create_app(settings: Settings | None = None, executor: Executor | None = Non
         finally:
             manager.stop()
 
-    app = FastAPI(title="femdem", version=__version__, lifespan=lifespan,
-                  description="Two-scale FEM×DEM runs: submit scenes, follow their progress, read their results.")
+    app = FastAPI(
+        title="femdem",
+        version=__version__,
+        lifespan=lifespan,
+        description="Two-scale FEM×DEM runs: submit scenes, follow their progress, read their results.",
+    )
     app.state.settings = settings
     app.state.run_store = store
     app.state.run_manager = manager
     app.state.workers_source = workers_source or no_workers
     app.state.metrics_source = metrics_source or no_metrics
     app.state.request_counters = counters
-    app.state.uploads = UploadArea(settings.uploads_dir, settings.max_input_file_bytes,
-                                   settings.max_upload_total_bytes)
+    app.state.uploads = UploadArea(settings.uploads_dir, settings.max_input_file_bytes, settings.max_upload_total_bytes)
 
     install_error_handlers(app)
     app.include_router(runs.router, prefix=f"{API_PREFIX}/runs", tags=["runs"])
@@ -80,8 +87,11 @@ def create_app(settings: Settings | None = None, executor: Executor | None = Non
     app.mount("/ui/static", StaticFiles(directory=ui.STATIC_DIR), name="static")
 
     # The outermost middleware is added last: count every request, including those refused for size.
-    app.add_middleware(BodyLimitMiddleware, limit=settings.max_request_bytes,
-                       prefixes={f"{API_PREFIX}/files/": settings.max_input_file_bytes})
+    app.add_middleware(
+        BodyLimitMiddleware,
+        limit=settings.max_request_bytes,
+        prefixes={f"{API_PREFIX}/files/": settings.max_input_file_bytes},
+    )
     install_openapi(app)
     app.add_middleware(RequestCountMiddleware, counters=counters)
     return app

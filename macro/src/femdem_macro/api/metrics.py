@@ -69,8 +69,12 @@ def _broker_lines(source: Mapping[str, Any]) -> list[str]:
     lines: list[str] = []
     jobs = source.get("jobs_total")
     if isinstance(jobs, Mapping):
-        lines += _family("femdem_jobs_total", "counter", "RVE jobs finished by the broker, by status.",
-                         [("", {"status": k}, v) for k, v in sorted(jobs.items()) if _is_number(v)])
+        lines += _family(
+            "femdem_jobs_total",
+            "counter",
+            "RVE jobs finished by the broker, by status.",
+            [("", {"status": k}, v) for k, v in sorted(jobs.items()) if _is_number(v)],
+        )
     elif _is_number(jobs):
         lines += _family("femdem_jobs_total", "counter", "RVE jobs finished by the broker.", [("", {}, jobs)])
     latency = source.get("job_latency_seconds")
@@ -84,8 +88,10 @@ def _broker_lines(source: Mapping[str, Any]) -> list[str]:
             samples.append(("_bucket", {"le": "+Inf"}, latency["count"]))
         samples += [("_sum", {}, latency.get("sum", 0.0)), ("_count", {}, latency["count"])]
         lines += _family("femdem_job_latency_seconds", kind, "Time from job submission to its result, s.", samples)
-    for key, name, help_text in (("queue_depth", "femdem_job_queue_depth", "RVE jobs waiting for a worker."),
-                                 ("workers", "femdem_workers", "RVE workers registered with the broker.")):
+    for key, name, help_text in (
+        ("queue_depth", "femdem_job_queue_depth", "RVE jobs waiting for a worker."),
+        ("workers", "femdem_workers", "RVE workers registered with the broker."),
+    ):
         if _is_number(source.get(key)):
             lines += _family(name, "gauge", help_text, [("", {}, source[key])])
     known = {"jobs_total", "job_latency_seconds", "queue_depth", "workers"}
@@ -96,8 +102,13 @@ def _broker_lines(source: Mapping[str, Any]) -> list[str]:
     return lines
 
 
-def render_metrics(runs_by_state: Mapping[str, int], requests: Mapping[tuple[str, str, int], int],
-                   run_queue_depth: int, source: Mapping[str, Any], worker_count: int | None) -> str:
+def render_metrics(
+    runs_by_state: Mapping[str, int],
+    requests: Mapping[tuple[str, str, int], int],
+    run_queue_depth: int,
+    source: Mapping[str, Any],
+    worker_count: int | None,
+) -> str:
     """The full ``/metrics`` page.
 
     Parameters
@@ -108,11 +119,19 @@ def render_metrics(runs_by_state: Mapping[str, int], requests: Mapping[tuple[str
     source : the broker metrics source's dict (see :mod:`femdem_macro.api.deps`)
     worker_count : workers from the registry, used when ``source`` has no ``workers``
     """
-    lines = _family("femdem_api_runs", "gauge", "Runs held by the API, by state.",
-                    [("", {"state": s}, n) for s, n in sorted(runs_by_state.items())])
+    lines = _family(
+        "femdem_api_runs",
+        "gauge",
+        "Runs held by the API, by state.",
+        [("", {"state": s}, n) for s, n in sorted(runs_by_state.items())],
+    )
     lines += _family("femdem_api_run_queue_depth", "gauge", "Runs waiting to execute.", [("", {}, run_queue_depth)])
-    lines += _family("femdem_api_requests_total", "counter", "HTTP requests handled, by route and status.",
-                     [("", {"method": m, "route": r, "status": s}, n) for (m, r, s), n in sorted(requests.items())])
+    lines += _family(
+        "femdem_api_requests_total",
+        "counter",
+        "HTTP requests handled, by route and status.",
+        [("", {"method": m, "route": r, "status": s}, n) for (m, r, s), n in sorted(requests.items())],
+    )
     merged = dict(source)
     if worker_count is not None and not _is_number(merged.get("workers")):
         merged["workers"] = worker_count

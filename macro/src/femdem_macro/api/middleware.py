@@ -19,8 +19,13 @@ class _TooLarge(Exception):
 
 async def _send_413(send: Send, limit: int) -> None:
     body = json.dumps({"detail": f"request body larger than {limit} bytes"}).encode()
-    await send({"type": "http.response.start", "status": 413,
-                "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode())]})
+    await send(
+        {
+            "type": "http.response.start",
+            "status": 413,
+            "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode())],
+        }
+    )
     await send({"type": "http.response.body", "body": body})
 
 
@@ -94,8 +99,9 @@ class RequestCountMiddleware:
         if self._templates is None:
             app = scope.get("app")
             paths = list(app.openapi()["paths"]) if hasattr(app, "openapi") else []
-            self._templates = [(re.compile("^" + re.sub(r"\\{[^/]+?\\}", "[^/]+", re.escape(p)) + "$"), p)
-                               for p in paths]
+            self._templates = [
+                (re.compile("^" + re.sub(r"\\{[^/]+?\\}", "[^/]+", re.escape(p)) + "$"), p) for p in paths
+            ]
         path = scope.get("path", "")
         for pattern, template in self._templates:
             if pattern.match(path):

@@ -16,8 +16,16 @@ from pydantic import BaseModel
 
 from .schemas import FieldErrorPublic
 
-__all__ = ["ErrorPublic", "FieldErrorsPublic", "refusals", "SCENE_BODY", "SSE_CONTENT", "install_openapi",
-           "documented_methods", "MAX_SEQ"]
+__all__ = [
+    "ErrorPublic",
+    "FieldErrorsPublic",
+    "refusals",
+    "SCENE_BODY",
+    "SSE_CONTENT",
+    "install_openapi",
+    "documented_methods",
+    "MAX_SEQ",
+]
 
 MAX_SEQ = 2**63 - 1
 """Largest sequence number or offset a query may give (SQLite's INTEGER range)."""
@@ -60,18 +68,30 @@ def refusals(*codes: int, **why: str) -> dict[int | str, dict[str, Any]]:
 
 SCENE_BODY = {
     "description": "A scene as JSON (schema: the scene file's JSON Schema, `femdem schema`), or as TOML "
-                   "with Content-Type application/toml. Cross-field rules (e.g. d_min <= d_max) are "
-                   "checked too and answered with 422 naming the field.",
-    "content": {"application/json": {"schema": {"$ref": "#/components/schemas/Scene"}},
-                "application/toml": {"schema": {"type": "string", "description": "The scene file's text."}}},
+    "with Content-Type application/toml. Cross-field rules (e.g. d_min <= d_max) are "
+    "checked too and answered with 422 naming the field.",
+    "content": {
+        "application/json": {"schema": {"$ref": "#/components/schemas/Scene"}},
+        "application/toml": {"schema": {"type": "string", "description": "The scene file's text."}},
+    },
     "required": True,
 }
 
 
-SSE_CONTENT = {"text/event-stream": {"schema": {
-    "type": "object", "description": "One Server-Sent Event: id (sequence number), event (type), data (JSON).",
-    "properties": {"id": {"type": "string"}, "event": {"type": "string"}, "data": {"type": "string"},
-                   "retry": {"type": "string"}}}}}
+SSE_CONTENT = {
+    "text/event-stream": {
+        "schema": {
+            "type": "object",
+            "description": "One Server-Sent Event: id (sequence number), event (type), data (JSON).",
+            "properties": {
+                "id": {"type": "string"},
+                "event": {"type": "string"},
+                "data": {"type": "string"},
+                "retry": {"type": "string"},
+            },
+        }
+    }
+}
 
 
 def documented_methods(app: FastAPI, path: str) -> list[str]:

@@ -128,8 +128,11 @@ class RunManager:
         allowed = {RunState.INTERRUPTED} | ({RunState.FAILED} if retryable else set())
         if not self.store.set_state(run_id, RunState.QUEUED, expect=allowed):
             run = self.store.get(run_id)
-            why = (": it failed for a reason a resume would repeat (submit a corrected scene)"
-                   if run.state is RunState.FAILED else "")
+            why = (
+                ": it failed for a reason a resume would repeat (submit a corrected scene)"
+                if run.state is RunState.FAILED
+                else ""
+            )
             raise StateConflict(run_id, run.state, "resume", why)
         self._queue.put(run_id)
         return self.store.get(run_id)
@@ -166,8 +169,9 @@ class RunManager:
         reason = summary_stop_reason(summary) if state is RunState.STOPPED else None
         self.store.set_state(run_id, state, error=error, summary=summary, reason=reason)
 
-    def _call_executor(self, run: RunRecord, cancel: threading.Event,
-                       resume: bool) -> tuple[RunState, str | None, dict[str, Any] | None]:
+    def _call_executor(
+        self, run: RunRecord, cancel: threading.Event, resume: bool
+    ) -> tuple[RunState, str | None, dict[str, Any] | None]:
         def on_event(event: dict[str, Any]) -> None:
             if isinstance(event, dict) and event.get("type") == "state":
                 # The run's state is the API's to tell: what the executor reports is kept as a log line.
@@ -183,9 +187,16 @@ class RunManager:
             submitted = scene_with_run_inputs(run.scene, run.out_dir / "inputs", self.settings.max_input_file_bytes)
             scene = parse_scene(submitted, source=f"run {run.id}", limits=self.settings.limits)
             run.out_dir.mkdir(parents=True, exist_ok=True)
-            summary = self.executor(scene, run.out_dir, on_event=on_event, cancel=cancel, resume=resume,
-                                    workers=self.settings.workers, store_url=self.settings.store_url,
-                                    broker_url=self.settings.broker_url)
+            summary = self.executor(
+                scene,
+                run.out_dir,
+                on_event=on_event,
+                cancel=cancel,
+                resume=resume,
+                workers=self.settings.workers,
+                store_url=self.settings.store_url,
+                broker_url=self.settings.broker_url,
+            )
         except (Exception, SystemExit) as exc:  # SystemExit: a library's sys.exit() must not end the thread
             if cancel.is_set():
                 return RunState.CANCELLED, None, None
@@ -197,4 +208,3 @@ class RunManager:
         # completed only when the loading program finished: a summary saying otherwise is a stop
         finished = summary.get("completed", True) is not False
         return (RunState.COMPLETED if finished else RunState.STOPPED), None, summary
-

@@ -107,7 +107,7 @@ class RunRecord:
 
 
 def _now() -> str:
-    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="milliseconds")
+    return _dt.datetime.now(_dt.UTC).isoformat(timespec="milliseconds")
 
 
 def _finite(obj: Any) -> Any:
@@ -228,8 +228,17 @@ class RunStore:
             cur.execute(
                 "INSERT INTO runs (id, created_order, name, state, scene_json, scene_hash, idempotency_key,"
                 " out_dir, created_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                (run_id, order, new.name, RunState.QUEUED.value, _dumps(new.scene), new.scene_hash,
-                 new.idempotency_key, str(self.runs_dir / run_id), _now()),
+                (
+                    run_id,
+                    order,
+                    new.name,
+                    RunState.QUEUED.value,
+                    _dumps(new.scene),
+                    new.scene_hash,
+                    new.idempotency_key,
+                    str(self.runs_dir / run_id),
+                    _now(),
+                ),
             )
             self._append(cur, run_id, {"type": "state", "state": RunState.QUEUED.value})
             row = cur.execute("SELECT * FROM runs WHERE id = ?", (run_id,)).fetchone()
@@ -245,14 +254,17 @@ class RunStore:
     def page(self, state: RunState | None = None, limit: int = 100, offset: int = 0) -> tuple[list[RunRecord], int]:
         """A page of runs, newest first, and the number of runs matching ``state``."""
         where, params = ("WHERE state = ?", (state.value,)) if state else ("", ())
-        rows = self._read(f"SELECT * FROM runs {where} ORDER BY created_order DESC LIMIT ? OFFSET ?",
-                          (*params, limit, offset))
+        rows = self._read(
+            f"SELECT * FROM runs {where} ORDER BY created_order DESC LIMIT ? OFFSET ?", (*params, limit, offset)
+        )
         count = self._read(f"SELECT COUNT(*) FROM runs {where}", params)[0][0]
         return [_record(r) for r in rows], count
 
     def ids_in_state(self, state: RunState) -> list[str]:
         """Ids of the runs in ``state``, oldest first."""
-        return [r["id"] for r in self._read("SELECT id FROM runs WHERE state = ? ORDER BY created_order", (state.value,))]
+        return [
+            r["id"] for r in self._read("SELECT id FROM runs WHERE state = ? ORDER BY created_order", (state.value,))
+        ]
 
     def count_by_state(self) -> dict[str, int]:
         """Number of runs in each state (every state present, zero included)."""
@@ -261,9 +273,16 @@ class RunStore:
             counts[row["state"]] = row["n"]
         return counts
 
-    def set_state(self, run_id: str, state: RunState, *, expect: set[RunState] | None = None,
-                  error: str | None = None, summary: dict[str, Any] | None = None,
-                  reason: str | None = None) -> bool:
+    def set_state(
+        self,
+        run_id: str,
+        state: RunState,
+        *,
+        expect: set[RunState] | None = None,
+        error: str | None = None,
+        summary: dict[str, Any] | None = None,
+        reason: str | None = None,
+    ) -> bool:
         """Move a run to ``state`` and record a ``state`` event, atomically.
 
         With ``expect``, the move happens only from one of those states; returns whether it happened.
@@ -281,8 +300,12 @@ class RunStore:
             sets = ["state = ?"]
             params: list[Any] = [state.value]
             if state is RunState.RUNNING:
-                sets += ["started_at = COALESCE(started_at, ?)", "attempts = attempts + 1",
-                         "finished_at = NULL", "error = NULL"]
+                sets += [
+                    "started_at = COALESCE(started_at, ?)",
+                    "attempts = attempts + 1",
+                    "finished_at = NULL",
+                    "error = NULL",
+                ]
                 params.append(now)
             if state in TERMINAL_STATES:
                 sets.append("finished_at = ?")
@@ -306,8 +329,12 @@ class RunStore:
         """At start-up: every run left ``running`` by a dead process becomes ``interrupted``."""
         ids = self.ids_in_state(RunState.RUNNING)
         for run_id in ids:
-            self.set_state(run_id, RunState.INTERRUPTED, expect={RunState.RUNNING},
-                           error="the API process stopped while the run was executing")
+            self.set_state(
+                run_id,
+                RunState.INTERRUPTED,
+                expect={RunState.RUNNING},
+                error="the API process stopped while the run was executing",
+            )
         return ids
 
     # --- events ------------------------------------------------------------------------------------
@@ -315,15 +342,18 @@ class RunStore:
     def _append(self, cur: sqlite3.Cursor, run_id: str, event: dict[str, Any]) -> int:
         seq = cur.execute("SELECT last_event_seq + 1 FROM runs WHERE id = ?", (run_id,)).fetchone()[0]
         kind = str(event.get("type", "log"))
-        cur.execute("INSERT INTO events (run_id, seq, type, data_json, created_at) VALUES (?, ?, ?, ?, ?)",
-                    (run_id, seq, kind, _dumps(event), _now()))
+        cur.execute(
+            "INSERT INTO events (run_id, seq, type, data_json, created_at) VALUES (?, ?, ?, ?, ?)",
+            (run_id, seq, kind, _dumps(event), _now()),
+        )
         cur.execute("UPDATE runs SET last_event_seq = ? WHERE id = ?", (seq, run_id))
         if kind == "step":
             cost = json.loads(cur.execute("SELECT cost_json FROM runs WHERE id = ?", (run_id,)).fetchone()[0])
             for key in COST_KEYS:
                 cost[key] = float(cost.get(key, 0.0)) + float((event.get("cost") or {}).get(key, 0.0) or 0.0)
-            cur.execute("UPDATE runs SET last_step_json = ?, cost_json = ? WHERE id = ?",
-                        (_dumps(event), _dumps(cost), run_id))
+            cur.execute(
+                "UPDATE runs SET last_step_json = ?, cost_json = ? WHERE id = ?", (_dumps(event), _dumps(cost), run_id)
+            )
         return seq
 
     def append_event(self, run_id: str, event: dict[str, Any]) -> int:
@@ -337,16 +367,20 @@ class RunStore:
 
     def events_after(self, run_id: str, seq: int, limit: int = 1000) -> list[StoredEvent]:
         """The run's events with a sequence number above ``seq``, in order."""
-        rows = self._read("SELECT * FROM events WHERE run_id = ? AND seq > ? ORDER BY seq LIMIT ?",
-                          (run_id, seq, limit))
+        rows = self._read(
+            "SELECT * FROM events WHERE run_id = ? AND seq > ? ORDER BY seq LIMIT ?", (run_id, seq, limit)
+        )
         return [StoredEvent(r["run_id"], r["seq"], r["type"], json.loads(r["data_json"])) for r in rows]
 
     def step_events(self, run_id: str) -> Iterator[dict[str, Any]]:
         """The run's ``step`` events in order, read from the database in pages."""
         last = 0
         while True:
-            rows = self._read("SELECT seq, data_json FROM events WHERE run_id = ? AND type = 'step' AND seq > ?"
-                              " ORDER BY seq LIMIT 500", (run_id, last))
+            rows = self._read(
+                "SELECT seq, data_json FROM events WHERE run_id = ? AND type = 'step' AND seq > ?"
+                " ORDER BY seq LIMIT 500",
+                (run_id, last),
+            )
             if not rows:
                 return
             for r in rows:

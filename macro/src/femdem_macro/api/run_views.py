@@ -12,11 +12,29 @@ from typing import Any
 from .run_store import COST_KEYS, RunRecord
 from .schemas import CostBreakdown, CurvePoint, RunPublic, RunState
 
-__all__ = ["run_public", "stop_reason", "summary_stop_reason", "curve_points", "CURVE_COLUMNS", "curve_csv", "read_results", "ResultsUnavailable",
-           "gauss_fields", "gauss_fields_csv"]
+__all__ = [
+    "run_public",
+    "stop_reason",
+    "summary_stop_reason",
+    "curve_points",
+    "CURVE_COLUMNS",
+    "curve_csv",
+    "read_results",
+    "ResultsUnavailable",
+    "gauss_fields",
+    "gauss_fields_csv",
+]
 
-CURVE_COLUMNS = ("step", "load_factor", "axial_strain", "deviatoric_stress", "volumetric_strain",
-                 "newton_iterations", "dt", "wall_time_s")
+CURVE_COLUMNS = (
+    "step",
+    "load_factor",
+    "axial_strain",
+    "deviatoric_stress",
+    "volumetric_strain",
+    "newton_iterations",
+    "dt",
+    "wall_time_s",
+)
 
 
 def _progress(run: RunRecord) -> float:
@@ -34,14 +52,26 @@ def run_public(run: RunRecord) -> RunPublic:
     """The public view of one stored run (the latest step gives step, λ, iterations and progress)."""
     step = run.last_step or {}
     return RunPublic(
-        id=run.id, name=run.name, state=run.state, scene_hash=run.scene_hash,
-        created_at=run.created_at, started_at=run.started_at, finished_at=run.finished_at,
-        step=step.get("step"), load_factor=step.get("load_factor"), progress=_progress(run),
-        newton_iterations=step.get("newton_iterations"), axial_strain=step.get("axial_strain"),
-        deviatoric_stress=step.get("deviatoric_stress"), wall_time_s=step.get("wall_time_s"),
+        id=run.id,
+        name=run.name,
+        state=run.state,
+        scene_hash=run.scene_hash,
+        created_at=run.created_at,
+        started_at=run.started_at,
+        finished_at=run.finished_at,
+        step=step.get("step"),
+        load_factor=step.get("load_factor"),
+        progress=_progress(run),
+        newton_iterations=step.get("newton_iterations"),
+        axial_strain=step.get("axial_strain"),
+        deviatoric_stress=step.get("deviatoric_stress"),
+        wall_time_s=step.get("wall_time_s"),
         cost=CostBreakdown(**{k: run.cost.get(k, 0.0) for k in COST_KEYS}),
-        last_event_id=run.last_event_seq, attempts=run.attempts, error=run.error,
-        stop_reason=stop_reason(run), summary=run.summary,
+        last_event_id=run.last_event_seq,
+        attempts=run.attempts,
+        error=run.error,
+        stop_reason=stop_reason(run),
+        summary=run.summary,
     )
 
 

@@ -7,8 +7,15 @@ import logging
 import tomllib
 from typing import Any
 
-from femdem_protocol.scene import (FieldError, SceneError, SceneLimits, estimate_memory, parse_scene, scene_hash,
-                                   scene_to_dict)
+from femdem_protocol.scene import (
+    FieldError,
+    SceneError,
+    SceneLimits,
+    estimate_memory,
+    parse_scene,
+    scene_hash,
+    scene_to_dict,
+)
 
 from .schemas import RunCreate
 
@@ -76,8 +83,9 @@ def _decode(body: bytes, content_type: str) -> Any:
     return data
 
 
-def run_create_from_body(body: bytes, content_type: str, idempotency_key: str | None,
-                         limits: SceneLimits | None = None) -> RunCreate:
+def run_create_from_body(
+    body: bytes, content_type: str, idempotency_key: str | None, limits: SceneLimits | None = None
+) -> RunCreate:
     """Validate a scene sent as a request body, within ``limits`` (the deployment's; default:
     ``SceneLimits.from_env()``), and refuse a run whose estimated memory exceeds
     ``limits.max_run_memory_bytes`` (naming the field that dominates the estimate).
@@ -99,22 +107,34 @@ def run_create_from_body(body: bytes, content_type: str, idempotency_key: str | 
         raise
     except Exception as exc:  # a validator that trips over odd input is a bug, but the client sent bad input
         log.exception("scene validation raised %s instead of a field error", type(exc).__name__)
-        raise SceneError([FieldError("body", f"the scene cannot be validated ({type(exc).__name__}); "
-                                             "check the types of its fields")]) from None
+        raise SceneError(
+            [FieldError("body", f"the scene cannot be validated ({type(exc).__name__}); check the types of its fields")]
+        ) from None
     try:
         json.dumps(data, allow_nan=False)
     except (TypeError, ValueError) as exc:
         raise SceneError([FieldError("body", f"the scene must be plain JSON data: {exc}")]) from None
     # The scene is kept as submitted and validated again when it executes; its hash is that of
     # the resolved scene, so equivalent spellings of one scene are the same for idempotency.
-    return RunCreate(scene=data, scene_hash=scene_hash(scene), name=str(scene_to_dict(scene).get("name") or ""),
-                     idempotency_key=idempotency_key)
+    return RunCreate(
+        scene=data,
+        scene_hash=scene_hash(scene),
+        name=str(scene_to_dict(scene).get("name") or ""),
+        idempotency_key=idempotency_key,
+    )
 
 
 def check_memory(scene: Any, limits: SceneLimits) -> None:
     """Refuse (SceneError naming the field) a scene whose run would not fit ``max_run_memory_bytes``."""
     est = estimate_memory(scene)
     if est.bytes > limits.max_run_memory_bytes:
-        raise SceneError([FieldError(est.field, f"the run would need about {est.bytes / 2**20:.0f} MiB "
-                                                f"({est.detail}), more than this deployment's "
-                                                f"max_run_memory_bytes = {limits.max_run_memory_bytes / 2**20:.0f} MiB")])
+        raise SceneError(
+            [
+                FieldError(
+                    est.field,
+                    f"the run would need about {est.bytes / 2**20:.0f} MiB "
+                    f"({est.detail}), more than this deployment's "
+                    f"max_run_memory_bytes = {limits.max_run_memory_bytes / 2**20:.0f} MiB",
+                )
+            ]
+        )

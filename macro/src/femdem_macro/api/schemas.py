@@ -71,8 +71,11 @@ class RunPublic(BaseModel):
     last_event_id: int = Field(0, description="Sequence number of the run's latest event.")
     attempts: int = Field(0, description="How many times the run was started (1 + resumes).")
     error: str | None = Field(None, description="Why the run failed (state 'failed' or 'interrupted').")
-    stop_reason: str | None = Field(None, description="Why the run stopped before the loading program ended "
-                                    "(state 'stopped'), e.g. 'step below dt_min=... : inverted element ...'.")
+    stop_reason: str | None = Field(
+        None,
+        description="Why the run stopped before the loading program ended "
+        "(state 'stopped'), e.g. 'step below dt_min=... : inverted element ...'.",
+    )
     summary: dict[str, Any] | None = Field(None, description="What the executor returned when it finished.")
 
 

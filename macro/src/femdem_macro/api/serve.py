@@ -34,15 +34,22 @@ __all__ = ["serve", "run_uvicorn", "BrokerHost"]
 log = logging.getLogger(__name__)
 
 
-def run_uvicorn(settings: Settings, executor: Executor | None = None, workers_source: WorkersSource | None = None,
-                metrics_source: MetricsSource | None = None) -> int:
+def run_uvicorn(
+    settings: Settings,
+    executor: Executor | None = None,
+    workers_source: WorkersSource | None = None,
+    metrics_source: MetricsSource | None = None,
+) -> int:
     """Serve ``create_app(settings, ...)`` on ``settings.host:settings.port`` until stopped; returns 0."""
     app = create_app(settings, executor=executor, workers_source=workers_source, metrics_source=metrics_source)
     if settings.host not in ("127.0.0.1", "::1", "localhost") and settings.token is None:
-        log.warning("serving on %s without a token: anyone who reaches it can start and cancel runs "
-                    "(set FEMDEM_API_TOKEN)", settings.host)
-    config = uvicorn.Config(app, host=settings.host, port=settings.port, log_level="info",
-                            timeout_graceful_shutdown=10, proxy_headers=False)
+        log.warning(
+            "serving on %s without a token: anyone who reaches it can start and cancel runs (set FEMDEM_API_TOKEN)",
+            settings.host,
+        )
+    config = uvicorn.Config(
+        app, host=settings.host, port=settings.port, log_level="info", timeout_graceful_shutdown=10, proxy_headers=False
+    )
     uvicorn.Server(config).run()
     return 0
 
@@ -60,34 +67,45 @@ class BrokerHost:
         workers get (with ``workers=0`` nobody can connect: a warning says so); ``insecure``: none.
     """
 
-    def __init__(self, backend: str, store_url: str, workers: int, *, keys: str | None = None,
-                 insecure: bool = False) -> None:
-        from femdem_protocol.broker import Broker, BrokerConfig, limits_from_env
+    def __init__(
+        self, backend: str, store_url: str, workers: int, *, keys: str | None = None, insecure: bool = False
+    ) -> None:
         from femdem_protocol import curve as zcurve
+        from femdem_protocol.broker import Broker, BrokerConfig, limits_from_env
 
         self.n_local = workers if workers >= 0 else (os.cpu_count() or 1)
         self.curve, ephemeral = zcurve.resolve_broker(keys, insecure=insecure)
         if ephemeral and self.n_local == 0:
-            log.warning("the worker port has ephemeral CURVE keys and there are no local workers: no worker "
-                        "can connect. Create keys with 'femdem keys --out DIR' and pass --keys DIR (or "
-                        "%s=DIR) here and to every worker; --insecure turns authentication off", zcurve.ENV_DIR)
+            log.warning(
+                "the worker port has ephemeral CURVE keys and there are no local workers: no worker "
+                "can connect. Create keys with 'femdem keys --out DIR' and pass --keys DIR (or "
+                "%s=DIR) here and to every worker; --insecure turns authentication off",
+                zcurve.ENV_DIR,
+            )
         limits = limits_from_env()
-        self.broker = Broker(f"inproc://femdem-serve-{uuid.uuid4().hex}", backend,
-                             BrokerConfig(max_capacity=limits.pop("max_capacity")), curve=self.curve, **limits)
+        self.broker = Broker(
+            f"inproc://femdem-serve-{uuid.uuid4().hex}",
+            backend,
+            BrokerConfig(max_capacity=limits.pop("max_capacity")),
+            curve=self.curve,
+            **limits,
+        )
         self.store_url = store_url
         self.pool = None
 
-    def __enter__(self) -> "BrokerHost":
+    def __enter__(self) -> BrokerHost:
         from femdem_macro.service.local_pool import LocalPool
         from femdem_macro.service.shared import register_broker
 
         self.broker.start()
         register_broker(self.broker)
         if self.n_local:
-            self.pool = LocalPool(self.n_local, self.broker.backend_url, self.store_url, respawn=True,
-                                  curve=self.curve).start()
-        log.info("broker: workers connect to %s (%d local), store %s", self.broker.backend_url,
-                 self.n_local, self.store_url)
+            self.pool = LocalPool(
+                self.n_local, self.broker.backend_url, self.store_url, respawn=True, curve=self.curve
+            ).start()
+        log.info(
+            "broker: workers connect to %s (%d local), store %s", self.broker.backend_url, self.n_local, self.store_url
+        )
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -99,9 +117,16 @@ class BrokerHost:
         self.broker.stop()
 
 
-def serve(host: str = "127.0.0.1", port: int = 8000, data: Path = Path("out/api"), workers: int = -1,
-          store: str = "", broker: str = "tcp://127.0.0.1:5555", keys: str | None = None,
-          insecure: bool = False) -> int:
+def serve(
+    host: str = "127.0.0.1",
+    port: int = 8000,
+    data: Path = Path("out/api"),
+    workers: int = -1,
+    store: str = "",
+    broker: str = "tcp://127.0.0.1:5555",
+    keys: str | None = None,
+    insecure: bool = False,
+) -> int:
     """Serve the API and the dashboard (``/ui``) with the real executor and a broker; returns the exit status.
 
     Parameters
@@ -122,10 +147,19 @@ def serve(host: str = "127.0.0.1", port: int = 8000, data: Path = Path("out/api"
     previous = _stop_on_sigterm()
     try:
         with BrokerHost(broker, store, workers, keys=keys, insecure=insecure) as host_broker:
-            settings = Settings(host=host, port=port, data_dir=Path(data), workers=workers, store_url=store,
-                                broker_url=host_broker.broker.frontend_url)
-            return run_uvicorn(settings, workers_source=broker_workers_source(host_broker.broker),
-                               metrics_source=broker_metrics_source(host_broker.broker))
+            settings = Settings(
+                host=host,
+                port=port,
+                data_dir=Path(data),
+                workers=workers,
+                store_url=store,
+                broker_url=host_broker.broker.frontend_url,
+            )
+            return run_uvicorn(
+                settings,
+                workers_source=broker_workers_source(host_broker.broker),
+                metrics_source=broker_metrics_source(host_broker.broker),
+            )
     except (_Stopped, KeyboardInterrupt):
         # uvicorn shuts down gracefully on SIGTERM/SIGINT and then re-raises the signal; we turn it
         # into an exception so that the broker and the local workers are stopped too (no orphans)

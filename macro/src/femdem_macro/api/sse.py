@@ -33,8 +33,9 @@ def parse_last_event_id(header: str | None, query: int | None) -> int:
     return min(max(query or 0, 0), MAX_SEQ)
 
 
-async def event_stream(request: Request, store: RunStore, run_id: str, after: int,
-                       poll_s: float, heartbeat_s: float) -> AsyncIterator[str]:
+async def event_stream(
+    request: Request, store: RunStore, run_id: str, after: int, poll_s: float, heartbeat_s: float
+) -> AsyncIterator[str]:
     """Yield the run's events after ``after``, then new ones as they are stored.
 
     Ends once the run is finished and every event was sent, or when the client goes away; a

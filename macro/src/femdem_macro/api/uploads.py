@@ -18,12 +18,24 @@ from collections.abc import AsyncIterator
 from pathlib import Path
 from typing import Any
 
-from femdem_protocol.input_files import file_fields, resolve_in_roots, with_files
-from femdem_protocol.scene import FieldError, SceneError
 from pydantic import BaseModel, Field
 
-__all__ = ["FilePublic", "FilesPublic", "UploadArea", "FileTooLarge", "UploadAreaFull", "NoSuchFile",
-           "NAME_PATTERN", "resolve_scene_files", "check_scene_files", "copy_run_inputs", "scene_with_run_inputs"]
+from femdem_protocol.input_files import file_fields, resolve_in_roots, with_files
+from femdem_protocol.scene import FieldError, SceneError
+
+__all__ = [
+    "FilePublic",
+    "FilesPublic",
+    "UploadArea",
+    "FileTooLarge",
+    "UploadAreaFull",
+    "NoSuchFile",
+    "NAME_PATTERN",
+    "resolve_scene_files",
+    "check_scene_files",
+    "copy_run_inputs",
+    "scene_with_run_inputs",
+]
 
 NAME_PATTERN = r"^[A-Za-z0-9_][A-Za-z0-9._+-]{0,127}$"
 _NAME = re.compile(NAME_PATTERN)
@@ -176,6 +188,7 @@ def check_scene_files(scene: dict[str, Any], files: dict[str, tuple[str, Path]],
     local = with_files(scene, {field: str(path) for field, (_, path) in files.items()})
     problems = preflight(parse_scene(local, source="request body", limits=limits), Path("/"))
     if problems:
+
         def clean(message: str) -> str:
             for name, path in files.values():
                 message = message.replace(str(path), name).replace(str(path.parent), "")

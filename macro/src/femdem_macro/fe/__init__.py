@@ -1,13 +1,14 @@
 """Finite-strain total-Lagrangian plane-strain FE: elements, mesh, assembly, Newton, stepping."""
+
 from .acoustic import acoustic_minimum, acoustic_tensor, det_acoustic, det_q_coefficients
 from .assembly import Assembler
 from .boundary import DirichletPartition, DisplacementBC, Pressure, Program, fixed, roller
+from .checkpoint import Checkpoint
 from .element_quad import ElementLine2, ElementLine3, ElementQuad4, ElementQuad8, element_by_name
 from .kinematics import GaussGeometry, deformation_gradient
 from .loads import PressureLoads
 from .mesh import Mesh, quad4_to_quad8, quarter_annulus, read_mesh, rectangle
 from .newton import NewtonSettings, StepOutcome, newton_step
-from .checkpoint import Checkpoint
 from .problem import Problem, run
 from .quadrature import Quadrature, gauss_line, gauss_square
 from .results import Results, StepRecord
@@ -16,18 +17,46 @@ from .stepping import SteppingSettings, StopReport, load_steps
 from .system import DiscreteSystem, Timer
 
 __all__ = [
-    "acoustic_minimum", "acoustic_tensor", "det_acoustic", "det_q_coefficients",
+    "acoustic_minimum",
+    "acoustic_tensor",
+    "det_acoustic",
+    "det_q_coefficients",
     "Assembler",
-    "DirichletPartition", "DisplacementBC", "Pressure", "Program", "fixed", "roller",
-    "ElementLine2", "ElementLine3", "ElementQuad4", "ElementQuad8", "element_by_name",
-    "GaussGeometry", "deformation_gradient",
+    "DirichletPartition",
+    "DisplacementBC",
+    "Pressure",
+    "Program",
+    "fixed",
+    "roller",
+    "ElementLine2",
+    "ElementLine3",
+    "ElementQuad4",
+    "ElementQuad8",
+    "element_by_name",
+    "GaussGeometry",
+    "deformation_gradient",
     "PressureLoads",
-    "Mesh", "quad4_to_quad8", "quarter_annulus", "read_mesh", "rectangle",
-    "NewtonSettings", "StepOutcome", "newton_step",
-    "Checkpoint", "Problem", "run",
-    "Quadrature", "gauss_line", "gauss_square",
-    "Results", "StepRecord",
-    "biaxial_quarter", "three_point_bending",
-    "SteppingSettings", "StopReport", "load_steps",
-    "DiscreteSystem", "Timer",
+    "Mesh",
+    "quad4_to_quad8",
+    "quarter_annulus",
+    "read_mesh",
+    "rectangle",
+    "NewtonSettings",
+    "StepOutcome",
+    "newton_step",
+    "Checkpoint",
+    "Problem",
+    "run",
+    "Quadrature",
+    "gauss_line",
+    "gauss_square",
+    "Results",
+    "StepRecord",
+    "biaxial_quarter",
+    "three_point_bending",
+    "SteppingSettings",
+    "StopReport",
+    "load_steps",
+    "DiscreteSystem",
+    "Timer",
 ]

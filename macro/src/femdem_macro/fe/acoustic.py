@@ -11,6 +11,7 @@ Ellipticity is lost where min det Q ≤ 0 (which hands the fallback matrix to th
 feeds the trajectory: cos / sin are :mod:`femdem_protocol.detmath`'s, the contractions einsum's, no
 BLAS / LAPACK, the same bits on every CPU).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -18,6 +19,7 @@ import numpy as np
 from femdem_protocol import detmath
 
 __all__ = ["acoustic_tensor", "det_acoustic", "det_q_coefficients", "acoustic_minimum"]
+
 
 def acoustic_tensor(A: np.ndarray, theta: np.ndarray) -> np.ndarray:
     """Q_ik(θ) for A (p, 2, 2, 2, 2) and angles θ (m,) in rad; returns (p, m, 2, 2), Pa."""

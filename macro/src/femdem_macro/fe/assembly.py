@@ -2,6 +2,7 @@
 
 Degrees of freedom: dof = 2·node + component.
 """
+
 from __future__ import annotations
 
 import numpy as np

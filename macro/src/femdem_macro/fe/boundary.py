@@ -2,10 +2,11 @@
 
 Pseudo-time t is dimensionless; a :class:`Program` maps t to a load factor, piecewise linear.
 """
+
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
 
 import numpy as np
 

@@ -5,6 +5,7 @@ e.g. the RVE snapshot keys), the last converged stress and tangent (the next ste
 the pseudo-time, the next step size and the acoustic reference. It is written as ``.npz``
 (numeric arrays, exact float64) with a JSON entry for non-numeric fields, atomically.
 """
+
 from __future__ import annotations
 
 import io
@@ -40,8 +41,13 @@ class Checkpoint:
 
     def to_bytes(self) -> bytes:
         """The ``.npz`` file's bytes (what :meth:`save` writes, :meth:`load` reads)."""
-        arrays = {"u": self.u, "P": self.P, "A": self.A, "F": self.state.F,
-                  "scalars": np.array([self.step, self.t, self.dt], dtype=float)}
+        arrays = {
+            "u": self.u,
+            "P": self.P,
+            "A": self.A,
+            "F": self.state.F,
+            "scalars": np.array([self.step, self.t, self.dt], dtype=float),
+        }
         meta = {"fields": {}, "reference": {}}
         for k, v in self.state.fields.items():
             a = np.asarray(v)
@@ -56,12 +62,20 @@ class Checkpoint:
         return buf.getvalue()
 
     @classmethod
-    def load(cls, path: Path) -> "Checkpoint":
+    def load(cls, path: Path) -> Checkpoint:
         with np.load(Path(path), allow_pickle=False) as z:
             meta = json.loads(bytes(z["meta"]).decode())
             step, t, dt = z["scalars"]
-            fields = {k[len("field_"):]: z[k].copy() for k in z.files if k.startswith("field_")}
+            fields = {k[len("field_") :]: z[k].copy() for k in z.files if k.startswith("field_")}
             fields.update({k: np.array(v, dtype=object) for k, v in meta["fields"].items()})
-            ref = {k[len("ref_"):]: z[k].copy() for k in z.files if k.startswith("ref_")}
-            return cls(int(step), float(t), float(dt), z["u"].copy(), z["P"].copy(), z["A"].copy(),
-                       MaterialState(z["F"].copy(), fields), ref)
+            ref = {k[len("ref_") :]: z[k].copy() for k in z.files if k.startswith("ref_")}
+            return cls(
+                int(step),
+                float(t),
+                float(dt),
+                z["u"].copy(),
+                z["P"].copy(),
+                z["A"].copy(),
+                MaterialState(z["F"].copy(), fields),
+                ref,
+            )

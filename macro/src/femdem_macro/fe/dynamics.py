@@ -8,6 +8,7 @@ matrix positive definite for the modes with |negative stiffness| < M / (β Δt²
 not a jump of the iterate, carries the structure to the next equilibrium; the kinetic energy
 ½ vᵀ M v reports how far a step is from quasi-static.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -24,8 +25,8 @@ def lumped_mass(N: np.ndarray, dV: np.ndarray, cells: np.ndarray, n_nodes: int, 
     [kg/m³]. Each element's diagonal of the consistent mass ∫ρ N_a² dV is scaled to the element's
     mass (row sums of the Q8 consistent mass are negative at the corners; these are positive).
     """
-    diag = rho * np.einsum("qa,eq->ea", N * N, dV)          # (n_el, n_en)
-    mass_el = rho * dV.sum(axis=1)                          # (n_el,)
+    diag = rho * np.einsum("qa,eq->ea", N * N, dV)  # (n_el, n_en)
+    mass_el = rho * dV.sum(axis=1)  # (n_el,)
     diag *= (mass_el / diag.sum(axis=1))[:, None]
     m_node = np.bincount(cells.ravel(), weights=diag.ravel(), minlength=n_nodes)
     return np.repeat(m_node, 2)

@@ -1,4 +1,5 @@
 """Isoparametric quadrilateral elements (Q4 bilinear, Q8 serendipity) and their edges."""
+
 from __future__ import annotations
 
 import numpy as np

@@ -1,4 +1,5 @@
 """Reference-configuration geometry at the Gauss points and the deformation gradient F = I + ∂u/∂X."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -36,7 +37,7 @@ class GaussGeometry:
     X: np.ndarray
 
     @classmethod
-    def build(cls, mesh: Mesh, quadrature: Quadrature | None = None, thickness: float = 1.0) -> "GaussGeometry":
+    def build(cls, mesh: Mesh, quadrature: Quadrature | None = None, thickness: float = 1.0) -> GaussGeometry:
         element, _ = element_by_name(mesh.cell_type)
         q = quadrature or gauss_square(element.default_order)
         dNdxi = element.gradient(q.points)  # (q, a, j)

@@ -15,6 +15,7 @@ it: measured on this host, each of them returns other last bits under another co
   the array length, and numpy does not dispatch the float64 add reduction by CPU), no BLAS ``ddot``.
 * :func:`dense_solve`: a small dense system by the same LU kernel (the secant update's Woodbury matrix).
 """
+
 from __future__ import annotations
 
 import numpy as np

@@ -1,7 +1,8 @@
 """Pressure loads on boundary edges: dead (reference faces) or follower (current faces)."""
+
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 

@@ -3,10 +3,11 @@
 Lengths in metres. A mesh stores named node sets and edge sets (boundary edges, nodes in the
 element's local edge order, so the reference outward normal is (dY, −dX)/dξ along the edge).
 """
+
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -183,8 +184,10 @@ def rectangle(
         xm = x0 + 0.5 * lx
         mesh.add_set(
             "notch",
-            lambda X: (np.abs(np.abs(X[:, 0] - xm) - 0.5 * width) < tol) & (X[:, 1] < y0 + depth + tol)
-            | (np.abs(X[:, 1] - y0 - depth) < tol) & (np.abs(X[:, 0] - xm) < 0.5 * width + tol),
+            lambda X: (
+                (np.abs(np.abs(X[:, 0] - xm) - 0.5 * width) < tol) & (X[:, 1] < y0 + depth + tol)
+                | (np.abs(X[:, 1] - y0 - depth) < tol) & (np.abs(X[:, 0] - xm) < 0.5 * width + tol)
+            ),
         )
     return mesh
 
@@ -261,8 +264,11 @@ def _named_line_cells(m) -> dict:
             if parts:
                 out[name] = np.vstack(parts)
     for name, per_type in getattr(m, "cell_sets_dict", {}).items():
-        parts = [np.vstack([b.data for b in m.cells if b.type == ct])[idx]
-                 for ct, idx in per_type.items() if ct in ("line", "line3") and len(idx)]
+        parts = [
+            np.vstack([b.data for b in m.cells if b.type == ct])[idx]
+            for ct, idx in per_type.items()
+            if ct in ("line", "line3") and len(idx)
+        ]
         if parts and name not in out:
             out[name] = np.vstack(parts)
     return out

@@ -1,4 +1,5 @@
 """One load step by Newton–Raphson with trial states (committed only by the caller on success)."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -133,8 +134,8 @@ class StepOutcome:
     A_last: np.ndarray | None = None
     material_calls: int = 0
     material_diagnostics: dict = field(default_factory=dict)
-    fallback_at: int | None = None   # iteration after which the fallback matrix was used
-    trust_cuts: int = 0              # corrections shortened to fit max_dF
+    fallback_at: int | None = None  # iteration after which the fallback matrix was used
+    trust_cuts: int = 0  # corrections shortened to fit max_dF
 
 
 def evaluate_material(system: DiscreteSystem, material: Material, F, state: MaterialState, tangent: bool):
@@ -184,14 +185,16 @@ def _check_F(F):
     c11 = F[:, 0, 1] ** 2 + F[:, 1, 1] ** 2
     c01 = F[:, 0, 0] * F[:, 0, 1] + F[:, 1, 0] * F[:, 1, 1]
     mean = 0.5 * (c00 + c11)
-    rad = np.sqrt(0.25 * (c00 - c11) ** 2 + c01 ** 2)
+    rad = np.sqrt(0.25 * (c00 - c11) ** 2 + c01**2)
     lam_max = np.sqrt(mean + rad)
     lam_min = J / lam_max  # lam_min lam_max = det F (exact, no cancellation)
     bad = (lam_max > MAX_STRETCH) | (lam_min < 1.0 / MAX_STRETCH)
     if np.any(bad):
         g = int(np.argmax(bad))
-        return (f"degenerate element: principal stretches of F outside [1/{MAX_STRETCH:g}, {MAX_STRETCH:g}] at "
-                f"{int(np.sum(bad))} Gauss points (e.g. {lam_min[g]:.3g}, {lam_max[g]:.3g})")
+        return (
+            f"degenerate element: principal stretches of F outside [1/{MAX_STRETCH:g}, {MAX_STRETCH:g}] at "
+            f"{int(np.sum(bad))} Gauss points (e.g. {lam_min[g]:.3g}, {lam_max[g]:.3g})"
+        )
     return None
 
 
@@ -214,18 +217,29 @@ def _check_response(system, resp, F):
         msg = f"material not converged at {int(bad.sum())} of {bad.size} Gauss points"
         nc = resp.diagnostics.get("n_contacts")
         if nc is not None and np.any(np.asarray(nc)[bad] == 0):
-            msg += (f" ({int(np.sum(np.asarray(nc)[bad] == 0))} of them RVEs without contacts: "
-                    "zero stress, singular tangent)")
+            msg += (
+                f" ({int(np.sum(np.asarray(nc)[bad] == 0))} of them RVEs without contacts: "
+                "zero stress, singular tangent)"
+            )
         return msg
     if not np.all(np.isfinite(resp.P)):
         return "material returned non-finite stress"
     return None
 
 
-def newton_step(system: DiscreteSystem, material: Material, u_c: np.ndarray, state_c: MaterialState,
-                A_c: np.ndarray, P_c: np.ndarray, t_new: float, settings: NewtonSettings,
-                start_on_fallback: bool = False, A_predictor: np.ndarray | None = None,
-                dynamics=None) -> StepOutcome:
+def newton_step(
+    system: DiscreteSystem,
+    material: Material,
+    u_c: np.ndarray,
+    state_c: MaterialState,
+    A_c: np.ndarray,
+    P_c: np.ndarray,
+    t_new: float,
+    settings: NewtonSettings,
+    start_on_fallback: bool = False,
+    A_predictor: np.ndarray | None = None,
+    dynamics=None,
+) -> StepOutcome:
     """Solve the step to pseudo-time ``t_new`` from the committed (u_c, state_c).
 
     The predictor uses the tangent A_c at the committed state and the prescribed-displacement
@@ -396,7 +410,10 @@ def _trust(system, u, du, F_c, max_dF, out):
     v = u.copy()
     base = float(np.abs(system.F(v) - F_c).max())
     if base > max_dF:
-        return None, f"trial ΔF too large: max |F - F_c| = {base:.3g} > max_dF = {max_dF:g} for the prescribed part alone"
+        return (
+            None,
+            f"trial ΔF too large: max |F - F_c| = {base:.3g} > max_dF = {max_dF:g} for the prescribed part alone",
+        )
     for k in range(40):
         v[f] = u[f] + du
         if float(np.abs(system.F(v) - F_c).max()) <= max_dF:
@@ -411,9 +428,9 @@ class _Broyden:
 
     def __init__(self, system, lu):
         self.system, self.lu = system, lu
-        self.z: list[np.ndarray] = []   # K₀⁻¹ uᵢ
-        self.v: list[np.ndarray] = []   # sᵢ
-        self.last = None                # (rhs, d) of the last solve: J d = rhs
+        self.z: list[np.ndarray] = []  # K₀⁻¹ uᵢ
+        self.v: list[np.ndarray] = []  # sᵢ
+        self.last = None  # (rhs, d) of the last solve: J d = rhs
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         x = self.system.solve(self.lu, rhs)

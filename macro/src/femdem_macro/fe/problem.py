@@ -1,4 +1,5 @@
 """A macro boundary-value problem and the driver that runs it step by step."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -66,8 +67,14 @@ def _cauchy(P, F):
     return detmath.mm2(P, np.swapaxes(F, 1, 2)) / J[:, None, None], J
 
 
-def run(problem: Problem, system: DiscreteSystem | None = None, on_step=None, *,
-        restart: Checkpoint | None = None, on_checkpoint=None) -> Results:
+def run(
+    problem: Problem,
+    system: DiscreteSystem | None = None,
+    on_step=None,
+    *,
+    restart: Checkpoint | None = None,
+    on_checkpoint=None,
+) -> Results:
     """Run the loading program; returns :class:`Results` (also when the run stops early).
 
     ``on_step(record)`` is called after every converged step (e.g. to write output);
@@ -108,7 +115,7 @@ def run(problem: Problem, system: DiscreteSystem | None = None, on_step=None, *,
     cuts, last_times = 0, sys_.timer.snapshot()
     failed: list[dict] = []  # the attempts cut before the next converged step, with their reasons
     sticky = False  # the last converged step needed the fallback matrix: start the next one on it
-    A_fb = None     # ... and its fallback matrix, for the predictor
+    A_fb = None  # ... and its fallback matrix, for the predictor
     dyn_on = problem.newton.dynamics == "newmark"
     if dyn_on:  # implicit dynamics: lumped mass, velocity and acceleration from rest (not in a Checkpoint)
         geo = sys_.geometry
@@ -117,8 +124,19 @@ def run(problem: Problem, system: DiscreteSystem | None = None, on_step=None, *,
         fi_c = sys_.internal_force(P_c)
     while True:
         dyn = Newmark(m_dof, u, v_c, a_c, (t_new - t_old) * problem.newton.loading_time) if dyn_on else None
-        out = newton_step(sys_, mat, u, state, A_c, P_c, t_new, problem.newton, start_on_fallback=sticky,
-                          A_predictor=A_fb if sticky else None, dynamics=dyn)
+        out = newton_step(
+            sys_,
+            mat,
+            u,
+            state,
+            A_c,
+            P_c,
+            t_new,
+            problem.newton,
+            start_on_fallback=sticky,
+            A_predictor=A_fb if sticky else None,
+            dynamics=dyn,
+        )
         if out.converged:
             if dyn_on:
                 v_c, a_c = dyn.advance(out.u)
@@ -128,13 +146,15 @@ def run(problem: Problem, system: DiscreteSystem | None = None, on_step=None, *,
             resp = out.response
             state = mat.commit(resp.state)
             u, P_c, A_c = out.u, resp.P, out.A_last
-            rec = _record(problem, sys_, step0 + len(results.steps) + 1, t_new, u, resp, A_c, det0, dV, node_sets,
-                          out, cuts)
+            rec = _record(
+                problem, sys_, step0 + len(results.steps) + 1, t_new, u, resp, A_c, det0, dV, node_sets, out, cuts
+            )
             rec.newton["failed_attempts"] = failed
             if dyn_on:
                 ke = dyn.kinetic_energy(v_c)
-                rec.newton.update(kinetic_energy=ke, internal_work=work,
-                                  kinetic_energy_over_work=ke / work if work > 0 else None)
+                rec.newton.update(
+                    kinetic_energy=ke, internal_work=work, kinetic_energy_over_work=ke / work if work > 0 else None
+                )
             failed = []
             # a step that needed the fallback, or whose tangent lost ellipticity (its corrections are
             # then unreliable: the linearised problem is not elliptic), hands the fallback on
@@ -150,9 +170,16 @@ def run(problem: Problem, system: DiscreteSystem | None = None, on_step=None, *,
                 on_step(rec)
         else:
             cuts += 1
-            failed.append({"t_old": float(t_old), "t_new": float(t_new), "reason": out.reason,
-                           "iterations": out.iterations, "residuals": [float(r) for r in out.residuals],
-                           "fallback_at": out.fallback_at})
+            failed.append(
+                {
+                    "t_old": float(t_old),
+                    "t_new": float(t_new),
+                    "reason": out.reason,
+                    "iterations": out.iterations,
+                    "residuals": [float(r) for r in out.residuals],
+                    "fallback_at": out.fallback_at,
+                }
+            )
         try:
             t_old, t_new = gen.send(out)
         except StopIteration as stop:
@@ -161,8 +188,11 @@ def run(problem: Problem, system: DiscreteSystem | None = None, on_step=None, *,
         else:
             stopped = False
         if out.converged and on_checkpoint is not None:
-            on_checkpoint(Checkpoint(step0 + len(results.steps), monitor["t"], monitor["dt"], u, P_c, A_c, state,
-                                     results.reference))
+            on_checkpoint(
+                Checkpoint(
+                    step0 + len(results.steps), monitor["t"], monitor["dt"], u, P_c, A_c, state, results.reference
+                )
+            )
         if stopped:
             break
     results.timings = sys_.timer.snapshot()
@@ -202,10 +232,16 @@ def _record(problem, sys_, step, t, u, resp, A, det0, dV, node_sets, out, cuts) 
         eps_axial=float(Fb[a, a] - 1.0),
         eps_vol=float(detmath.det2(Fb) - 1.0),
         gauss=gauss,
-        newton={"iterations": out.iterations, "residuals": out.residuals, "energies": out.energies,
-                "du_norms": out.du_norms, "cuts": cuts, "material_calls": out.material_calls,
-                "fallback_at": out.fallback_at,
-                "material_diagnostics": out.material_diagnostics},
+        newton={
+            "iterations": out.iterations,
+            "residuals": out.residuals,
+            "energies": out.energies,
+            "du_norms": out.du_norms,
+            "cuts": cuts,
+            "material_calls": out.material_calls,
+            "fallback_at": out.fallback_at,
+            "material_diagnostics": out.material_diagnostics,
+        },
         timings={},
         u=u2.copy(),
         loss_of_ellipticity=lost,

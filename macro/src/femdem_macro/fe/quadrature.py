@@ -1,4 +1,5 @@
 """Gauss-Legendre quadrature rules on the reference square and the reference line."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass

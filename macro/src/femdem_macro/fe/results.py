@@ -1,4 +1,5 @@
 """Per-step results of a run, serialisable to plain JSON (no pickle)."""
+
 from __future__ import annotations
 
 import json
@@ -109,6 +110,6 @@ class Results:
             json.dump(self.to_dict(), fh)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Results":
+    def from_dict(cls, d: dict) -> Results:
         """Rebuild (steps become plain dicts with list values; ``curve`` works on them)."""
         return cls(steps=list(d["steps"]), stop=d["stop"], timings=d["timings"], reference=d.get("reference", {}))

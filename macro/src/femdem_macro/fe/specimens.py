@@ -1,6 +1,7 @@
 """Ready-made problems of the paper: biaxial compression (quarter specimen) and a notched beam
 in three-point bending. Plain constructors in SI units for the scene layer to call.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -51,9 +52,17 @@ def biaxial_quarter(
     if top == "frictional":
         bcs.append(DisplacementBC("top", 0, 0.0))
     pressures = [Pressure("left", sigma0, program=Program((0.0, 1.0), (1.0, 1.0)))] if sigma0 else []
-    return Problem(mesh, material, bcs, pressures, quadrature_order=quadrature_order,
-                   newton=newton or NewtonSettings(), stepping=stepping or SteppingSettings(),
-                   acoustic=acoustic, axial_direction=1)
+    return Problem(
+        mesh,
+        material,
+        bcs,
+        pressures,
+        quadrature_order=quadrature_order,
+        newton=newton or NewtonSettings(),
+        stepping=stepping or SteppingSettings(),
+        acoustic=acoustic,
+        axial_direction=1,
+    )
 
 
 def three_point_bending(
@@ -92,5 +101,13 @@ def three_point_bending(
         DisplacementBC("support_right", 1, 0.0),
         DisplacementBC("load", 1, -deflection),
     ]
-    return Problem(mesh, material, bcs, quadrature_order=quadrature_order, newton=newton or NewtonSettings(),
-                   stepping=stepping or SteppingSettings(), acoustic=acoustic, axial_direction=0)
+    return Problem(
+        mesh,
+        material,
+        bcs,
+        quadrature_order=quadrature_order,
+        newton=newton or NewtonSettings(),
+        stepping=stepping or SteppingSettings(),
+        acoustic=acoustic,
+        axial_direction=0,
+    )

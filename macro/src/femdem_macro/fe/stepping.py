@@ -4,6 +4,7 @@ Protocol: ``gen = load_steps(settings, breakpoints)``; ``t_old, t_new = next(gen
 ``gen.send(outcome)`` returns the next (t_old, t_new). The generator returns (StopIteration.value) a
 :class:`StopReport` when t_end is reached or the step would fall below dt_min.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -65,8 +66,9 @@ class StopReport:
         }
 
 
-def load_steps(settings: SteppingSettings, breakpoints=(), start: tuple[float, float] | None = None,
-               monitor: dict | None = None):
+def load_steps(
+    settings: SteppingSettings, breakpoints=(), start: tuple[float, float] | None = None, monitor: dict | None = None
+):
     """Generator of (t_old, t_new); steps end exactly on ``breakpoints`` (kinks of the programs).
 
     ``start = (t, dt)`` continues a run from pseudo-time t with step dt (a restart); ``monitor``,
@@ -99,9 +101,15 @@ def load_steps(settings: SteppingSettings, breakpoints=(), start: tuple[float, f
         if monitor is not None:
             monitor.update(t=t, dt=dt)
         if not outcome.converged and dt < s.dt_min:
-            return StopReport(False, float(t), f"step below dt_min={s.dt_min:g} at t={t:.6g}: {outcome.reason}",
-                              failed_step=n_ok + 1, attempts=failures)
+            return StopReport(
+                False,
+                float(t),
+                f"step below dt_min={s.dt_min:g} at t={t:.6g}: {outcome.reason}",
+                failed_step=n_ok + 1,
+                attempts=failures,
+            )
         if attempts >= s.max_steps:
-            return StopReport(False, float(t), f"max_steps={s.max_steps} reached", failed_step=n_ok + 1,
-                              attempts=failures)
+            return StopReport(
+                False, float(t), f"max_steps={s.max_steps} reached", failed_step=n_ok + 1, attempts=failures
+            )
     return StopReport(True, float(t), "t_end reached")

@@ -1,4 +1,5 @@
 """The discrete system of one problem: FE operators, Dirichlet partition, loads and timers."""
+
 from __future__ import annotations
 
 import time
@@ -13,7 +14,7 @@ from .boundary import DirichletPartition, DisplacementBC, Pressure
 from .element_quad import element_by_name
 from .kinematics import GaussGeometry, deformation_gradient
 from .linsolve import BandLU
-from .loads import PressureLoads, _R
+from .loads import _R, PressureLoads
 from .mesh import Mesh
 from .quadrature import gauss_line, gauss_square
 
@@ -64,8 +65,14 @@ class DiscreteSystem:
         Out-of-plane thickness, m (plane strain: forces in N per ``thickness``).
     """
 
-    def __init__(self, mesh: Mesh, bcs: list[DisplacementBC], pressures: list[Pressure] = (),
-                 quadrature_order: int | None = None, thickness: float = 1.0):
+    def __init__(
+        self,
+        mesh: Mesh,
+        bcs: list[DisplacementBC],
+        pressures: list[Pressure] = (),
+        quadrature_order: int | None = None,
+        thickness: float = 1.0,
+    ):
         self.mesh = mesh
         element, _ = element_by_name(mesh.cell_type)
         self.quadrature = gauss_square(quadrature_order or element.default_order)
@@ -76,7 +83,7 @@ class DiscreteSystem:
         self.thickness = thickness
         self.timer = Timer()
         self.dense_limit = 150  # free dofs up to which the LU keeps the natural order (no reordering)
-        self._perm = None       # reverse Cuthill-McKee order of K_ff (its pattern is fixed)
+        self._perm = None  # reverse Cuthill-McKee order of K_ff (its pattern is fixed)
         self._block_maps()
         self._boundary_operator()
 
@@ -96,10 +103,14 @@ class DiscreteSystem:
         nf = f.size
         self._ff = np.flatnonzero(is_free[rows] & is_free[cols])
         self._fp = np.flatnonzero(is_free[rows] & ~is_free[cols])
-        self._ff_struct = (loc[cols[self._ff]].astype(np.int32),
-                           np.searchsorted(loc[rows[self._ff]], np.arange(nf + 1)).astype(np.int32))
-        self._fp_struct = (locp[cols[self._fp]].astype(np.int32),
-                           np.searchsorted(loc[rows[self._fp]], np.arange(nf + 1)).astype(np.int32))
+        self._ff_struct = (
+            loc[cols[self._ff]].astype(np.int32),
+            np.searchsorted(loc[rows[self._ff]], np.arange(nf + 1)).astype(np.int32),
+        )
+        self._fp_struct = (
+            locp[cols[self._fp]].astype(np.int32),
+            np.searchsorted(loc[rows[self._fp]], np.arange(nf + 1)).astype(np.int32),
+        )
 
     def blocks(self, data: np.ndarray):
         """K_ff and K_fp (CSR, cached structure) from the full CSR data."""

@@ -1,4 +1,5 @@
 """Constitutive models for the macro solver, all behind one batched interface."""
+
 from .base import Material, MaterialResponse, MaterialState, identity_F
 from .damage import DamageStVenantKirchhoff
 from .hyperelastic import ElasticBase, LinearElasticSmallStrain, NeoHookeCompressible, StVenantKirchhoff, lame

@@ -8,6 +8,7 @@ committed states untouched.
 
 Index convention (2D, plane strain): ``P[n, i, J]``, ``A[n, i, J, k, L] = ∂P_iJ/∂F_kL``.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -44,7 +45,7 @@ class MaterialState:
     def n_points(self) -> int:
         return int(self.F.shape[0])
 
-    def take(self, index: np.ndarray) -> "MaterialState":
+    def take(self, index: np.ndarray) -> MaterialState:
         """The state of the points ``index`` (copies), e.g. to replicate for perturbed evaluations."""
         return MaterialState(self.F[index].copy(), {k: np.asarray(v)[index].copy() for k, v in self.fields.items()})
 

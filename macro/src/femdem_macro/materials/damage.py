@@ -2,6 +2,7 @@
 
 Used to test trial/commit: the damage driving variable κ only grows in a *committed* step.
 """
+
 from __future__ import annotations
 
 import numpy as np

@@ -2,6 +2,7 @@
 
 Lamé parameters λ, μ in Pa. ``A[n,i,J,k,L] = ∂P_iJ/∂F_kL``.
 """
+
 from __future__ import annotations
 
 import numpy as np

@@ -21,6 +21,7 @@ are the originals (driven with F), n..2n−1 their mirror copies (driven with M 
 built with its ``initial_keys`` duplicated, all 2n RVE runs of an iteration go to the backend at
 once and run in parallel). Units: P and 𝔸 in Pa, as the inner material's.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -32,9 +33,9 @@ __all__ = ["MIRROR", "MirrorPair", "mirror_F", "mirror_tangent", "MIRROR_PREFIX"
 
 #: The reflection M = diag(1, −1) (about the x axis: y → −y).
 MIRROR = np.diag([1.0, -1.0])
-_S = np.diag(MIRROR)                                   # M_ii
-_SIGN2 = np.einsum("i,J->iJ", _S, _S)                  # M_ii M_JJ
-_SIGN4 = np.einsum("i,J,k,L->iJkL", _S, _S, _S, _S)    # M_ii M_JJ M_kk M_LL
+_S = np.diag(MIRROR)  # M_ii
+_SIGN2 = np.einsum("i,J->iJ", _S, _S)  # M_ii M_JJ
+_SIGN4 = np.einsum("i,J,k,L->iJkL", _S, _S, _S, _S)  # M_ii M_JJ M_kk M_LL
 
 #: Name prefix of the mirror copies' state fields (``"key"`` → ``"mirror_key"``).
 MIRROR_PREFIX = "mirror_"
@@ -71,8 +72,10 @@ def _inner_fields(fields: dict) -> dict:
     base = [k for k in fields if not k.startswith(MIRROR_PREFIX)]
     missing = [k for k in base if MIRROR_PREFIX + k not in fields]
     if missing:
-        raise ValueError(f"mirror pair: state field {missing[0]!r} has no {MIRROR_PREFIX + missing[0]!r} "
-                         "(a state of the unpaired material?)")
+        raise ValueError(
+            f"mirror pair: state field {missing[0]!r} has no {MIRROR_PREFIX + missing[0]!r} "
+            "(a state of the unpaired material?)"
+        )
     return {k: np.concatenate([np.asarray(fields[k]), np.asarray(fields[MIRROR_PREFIX + k])]) for k in base}
 
 

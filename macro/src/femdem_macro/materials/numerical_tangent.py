@@ -16,14 +16,21 @@ state as its base point, so a distributed black box runs them in parallel; only 
 evaluations' trial states are kept) and the DEM RVE material (one job per Gauss point whose ΔF is
 that stack, :mod:`femdem_macro.materials.rve`) both use them.
 """
+
 from __future__ import annotations
 
 import numpy as np
 
 from .base import Material, MaterialResponse, MaterialState
 
-__all__ = ["NumericalTangent", "perturbation_directions", "SCHEMES", "stack_size", "perturbed_stack",
-           "tangent_from_stack"]
+__all__ = [
+    "NumericalTangent",
+    "perturbation_directions",
+    "SCHEMES",
+    "stack_size",
+    "perturbed_stack",
+    "tangent_from_stack",
+]
 
 #: the finite-difference schemes and their signs of ε
 SCHEMES: dict[str, tuple[float, ...]] = {"forward": (1.0,), "central": (1.0, -1.0)}

@@ -40,20 +40,44 @@ __all__ = ["RveMaterial", "gauss_point_jobs", "broken_bond_fraction", "JOB_TIMEO
 JOB_TIMEOUT_S = 600.0
 
 
-def gauss_point_jobs(in_keys: list[str], dF: np.ndarray, *, run: str, step: int, params: Mapping[str, Any],
-                     scheme: str | None = None, epsilon: float = 2e-5, network_tangent: bool = False,
-                     mode: str | None = None, kind: str = "dem", timeout_s: float = JOB_TIMEOUT_S,
-                     trace: bool = False) -> list[Job]:
+def gauss_point_jobs(
+    in_keys: list[str],
+    dF: np.ndarray,
+    *,
+    run: str,
+    step: int,
+    params: Mapping[str, Any],
+    scheme: str | None = None,
+    epsilon: float = 2e-5,
+    network_tangent: bool = False,
+    mode: str | None = None,
+    kind: str = "dem",
+    timeout_s: float = JOB_TIMEOUT_S,
+    trace: bool = False,
+) -> list[Job]:
     """The jobs of one Newton iteration, one per Gauss point g: from ``in_keys[g]``, the stack
     :func:`~.numerical_tangent.perturbed_stack` of ``dF[g]`` (``scheme`` None: the base run
     alone), the base run's snapshot to :func:`femdem_protocol.keys.trial_key` (content-addressed:
     the input key and the exact bytes of ``dF[g]``), the contact-network tangent if
     ``network_tangent``."""
     stacks = perturbed_stack(dF, epsilon, scheme)
-    return [Job(kind=kind, run=run, gp=g, step=int(step), timeout_s=timeout_s, snapshot_key=in_keys[g],
-                trial_key=K.trial_key(run, g, step, K.input_digest(in_keys[g], dF[g])), params=dict(params),
-                tangent=bool(network_tangent), mode=mode, trace=trace, dF=stacks[g])
-            for g in range(len(in_keys))]
+    return [
+        Job(
+            kind=kind,
+            run=run,
+            gp=g,
+            step=int(step),
+            timeout_s=timeout_s,
+            snapshot_key=in_keys[g],
+            trial_key=K.trial_key(run, g, step, K.input_digest(in_keys[g], dF[g])),
+            params=dict(params),
+            tangent=bool(network_tangent),
+            mode=mode,
+            trace=trace,
+            dF=stacks[g],
+        )
+        for g in range(len(in_keys))
+    ]
 
 
 def _runs_info(result: Result) -> list[dict[str, Any]]:
@@ -88,10 +112,21 @@ class RveMaterial:
     mode : job mode (``"relax"``, ``"fixed"``; None: the parameters decide).
     """
 
-    def __init__(self, backend: RveBackend, initial_keys: list[str], tangent: str = "forward",
-                 epsilon: float = 2e-5, *, run: str = "run", params: Mapping[str, Any] | None = None,
-                 first_step: int = 1, network_tangent: bool = False, writer=None, mode: str | None = None,
-                 timeout_s: float = JOB_TIMEOUT_S):
+    def __init__(
+        self,
+        backend: RveBackend,
+        initial_keys: list[str],
+        tangent: str = "forward",
+        epsilon: float = 2e-5,
+        *,
+        run: str = "run",
+        params: Mapping[str, Any] | None = None,
+        first_step: int = 1,
+        network_tangent: bool = False,
+        writer=None,
+        mode: str | None = None,
+        timeout_s: float = JOB_TIMEOUT_S,
+    ):
         if tangent not in ("forward", "central", "contact-network"):
             raise ValueError(f"tangent must be 'forward', 'central' or 'contact-network', got {tangent!r}")
         self.backend, self.tangent, self.epsilon = backend, tangent, float(epsilon)
@@ -99,10 +134,17 @@ class RveMaterial:
         self.initial_keys = list(initial_keys)
         self.run_id, self.params = K.validate_run(run), dict(params or {})
         self.writer, self.mode, self.timeout_s = writer, mode, float(timeout_s)
-        self.step = first_step          # step being solved (committed step + 1)
-        self.iteration = 0              # evaluations within the current step
-        self.counters = {"rve_jobs": 0, "dem_steps": 0, "dem_s": 0.0, "store_s": 0.0, "transport_s": 0.0,
-                         "material_wall_s": 0.0, "dem_cpu_s": 0.0}
+        self.step = first_step  # step being solved (committed step + 1)
+        self.iteration = 0  # evaluations within the current step
+        self.counters = {
+            "rve_jobs": 0,
+            "dem_steps": 0,
+            "dem_s": 0.0,
+            "store_s": 0.0,
+            "transport_s": 0.0,
+            "material_wall_s": 0.0,
+            "dem_cpu_s": 0.0,
+        }
 
     # -- Material interface -------------------------------------------------------------------
     def initial_state(self, n_points: int) -> MaterialState:
@@ -127,9 +169,18 @@ class RveMaterial:
         self.iteration += 1
         net = (tangent and self.tangent == "contact-network") or self.network_tangent
         scheme = self.tangent if tangent and self.tangent in ("forward", "central") else None
-        jobs = gauss_point_jobs([str(k) for k in state.fields["key"]], dF, run=self.run_id, step=self.step,
-                                params=self.params, scheme=scheme, epsilon=self.epsilon, network_tangent=net,
-                                mode=self.mode, timeout_s=self.timeout_s)
+        jobs = gauss_point_jobs(
+            [str(k) for k in state.fields["key"]],
+            dF,
+            run=self.run_id,
+            step=self.step,
+            params=self.params,
+            scheme=scheme,
+            epsilon=self.epsilon,
+            network_tangent=net,
+            mode=self.mode,
+            timeout_s=self.timeout_s,
+        )
         results = self.backend.run(jobs)
         P_stack = np.array([r.P for r in results])  # (n, k, 2, 2)
         P = P_stack[:, 0]
@@ -178,8 +229,11 @@ def _bond_fields(base: list[dict[str, Any]]) -> dict[str, np.ndarray]:
         return {}
     initial = np.array([int(d["bonds_initial"]) for d in base])
     intact = np.array([int(d["bonds_intact"]) for d in base])
-    return {"bonds_initial": initial, "bonds_intact": intact,
-            "broken_bond_fraction": broken_bond_fraction(initial, intact)}
+    return {
+        "bonds_initial": initial,
+        "bonds_intact": intact,
+        "broken_bond_fraction": broken_bond_fraction(initial, intact),
+    }
 
 
 def broken_bond_fraction(initial: np.ndarray, intact: np.ndarray) -> np.ndarray:

@@ -23,6 +23,7 @@ meant to come from numerical noise.
 
 Units: P and 𝔸 in Pa, as the inner material's; ``tol`` dimensionless.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -122,8 +123,10 @@ class SharedHistory:
         k = int(reps.size)
         where = np.searchsorted(reps, rep)  # position of each point's representative in `reps`
         r = self.inner.evaluate(F[reps], state.take(reps), tangent=tangent)
-        trial = MaterialState(np.asarray(r.state.F)[where].copy(),
-                              {name: np.asarray(v)[where].copy() for name, v in r.state.fields.items()})
+        trial = MaterialState(
+            np.asarray(r.state.F)[where].copy(),
+            {name: np.asarray(v)[where].copy() for name, v in r.state.fields.items()},
+        )
         diag = {name: _expand(v, where, k) for name, v in r.diagnostics.items()}
         diag["shared_groups"] = k
         return MaterialResponse(r.P[where].copy(), None if r.A is None else r.A[where].copy(), trial, diag)

@@ -41,8 +41,14 @@ def _point_fields(fields: dict[str, np.ndarray], n: int) -> dict[str, np.ndarray
     return out
 
 
-def write_macro_vtu(path: Path, nodes: np.ndarray, cells: np.ndarray, displacement: np.ndarray,
-                    gauss_fields: dict[str, np.ndarray], points_per_cell: int) -> Path:
+def write_macro_vtu(
+    path: Path,
+    nodes: np.ndarray,
+    cells: np.ndarray,
+    displacement: np.ndarray,
+    gauss_fields: dict[str, np.ndarray],
+    points_per_cell: int,
+) -> Path:
     """Write the mesh with point ``displacement`` and element averages of the Gauss-point fields.
 
     Parameters

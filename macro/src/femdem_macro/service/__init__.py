@@ -11,6 +11,7 @@ without the API's dependencies.
   service: an embedded broker + N local workers, the broker of ``femdem serve``, or any client)
 * :mod:`~femdem_macro.service.shared` (the broker of ``femdem serve``, found by its frontend URL)
 """
+
 from __future__ import annotations
 
 from .client import BrokerClient, BrokerUnavailable, JobsFailed
@@ -19,6 +20,14 @@ from .local_pool import LocalPool
 from .rve_backend import ServiceBackend
 from .shared import register_broker, shared_broker, unregister_broker
 
-__all__ = ["BrokerClient", "BrokerUnavailable", "EmbeddedService",
-           "JobsFailed", "LocalPool", "ServiceBackend", "register_broker", "shared_broker",
-           "unregister_broker"]
+__all__ = [
+    "BrokerClient",
+    "BrokerUnavailable",
+    "EmbeddedService",
+    "JobsFailed",
+    "LocalPool",
+    "ServiceBackend",
+    "register_broker",
+    "shared_broker",
+    "unregister_broker",
+]

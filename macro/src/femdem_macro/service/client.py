@@ -17,6 +17,7 @@ names one of the call's jobs fails that job; any other malformed reply is counte
 (``stats["rejected_messages"]``), logged at most once a minute and dropped, never raised. The
 socket sets ``ZMQ_MAXMSGSIZE`` and, with ``curve`` keys on a TCP/IPC endpoint, is a CURVE client.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -31,8 +32,15 @@ import zmq
 from femdem_protocol import curve as zcurve
 from femdem_protocol.messages import Cancel, Error, Failure, Heartbeat, Job, Result
 from femdem_protocol.peer_log import PeerLog
-from femdem_protocol.wire import (MAX_HEADER_BYTES, MAX_MESSAGE_BYTES, ProtocolError, decode, decode_many,
-                                  encode, encode_many)
+from femdem_protocol.wire import (
+    MAX_HEADER_BYTES,
+    MAX_MESSAGE_BYTES,
+    ProtocolError,
+    decode,
+    decode_many,
+    encode,
+    encode_many,
+)
 
 __all__ = ["BrokerClient", "JobsFailed", "BrokerUnavailable", "MapCancelled"]
 
@@ -105,11 +113,21 @@ class BrokerClient:
         + 1 MiB).
     """
 
-    def __init__(self, url: str, *, name: str | None = None, window: int = 4096, batch: int = 64,
-                 heartbeat_s: float = 1.0, broker_timeout_s: float = 10.0,
-                 context: zmq.Context | None = None, first_batch: int = _FIRST_BATCH,
-                 first_yield_s: float = _FIRST_YIELD_S, curve: zcurve.CurveKeys | None = None,
-                 max_message_bytes: int = MAX_MESSAGE_BYTES) -> None:
+    def __init__(
+        self,
+        url: str,
+        *,
+        name: str | None = None,
+        window: int = 4096,
+        batch: int = 64,
+        heartbeat_s: float = 1.0,
+        broker_timeout_s: float = 10.0,
+        context: zmq.Context | None = None,
+        first_batch: int = _FIRST_BATCH,
+        first_yield_s: float = _FIRST_YIELD_S,
+        curve: zcurve.CurveKeys | None = None,
+        max_message_bytes: int = MAX_MESSAGE_BYTES,
+    ) -> None:
         self.url = url
         self.name = name or f"drv-{uuid.uuid4().hex[:8]}"
         self.window = window
@@ -138,7 +156,7 @@ class BrokerClient:
         """Close the socket."""
         self.sock.close(0)
 
-    def __enter__(self) -> "BrokerClient":
+    def __enter__(self) -> BrokerClient:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -168,8 +186,9 @@ class BrokerClient:
                     return True
         return False
 
-    def map(self, jobs: Sequence[Job], *, timeout_s: float | None = None,
-            raise_on_failure: bool = True, cancel: Any = None) -> list[Result | Failure]:
+    def map(
+        self, jobs: Sequence[Job], *, timeout_s: float | None = None, raise_on_failure: bool = True, cancel: Any = None
+    ) -> list[Result | Failure]:
         """Run ``jobs`` through the broker and return their results in job order.
 
         Jobs without an ``id`` get one. ``timeout_s`` bounds the whole call (default: no bound
@@ -196,11 +215,17 @@ class BrokerClient:
                 # small, so that the broker dispatches the first jobs while the rest are encoded
                 k = min(room, self.batch if next_send else min(self.batch, self.first_batch))
                 try:
-                    self.sock.send_multipart(encode_many(
-                        [j if j.id else _with_id(j, ids[i]) for i, j in
-                         enumerate(jobs[next_send:next_send + k], next_send)]), zmq.NOBLOCK)
+                    self.sock.send_multipart(
+                        encode_many(
+                            [
+                                j if j.id else _with_id(j, ids[i])
+                                for i, j in enumerate(jobs[next_send : next_send + k], next_send)
+                            ]
+                        ),
+                        zmq.NOBLOCK,
+                    )
                 except zmq.Again:  # no connection to queue on (libzmq dropped it for good: a refused
-                    break          # CURVE handshake, an oversized frame): retried next turn; a silent
+                    break  # CURVE handshake, an oversized frame): retried next turn; a silent
                     # broker raises BrokerUnavailable below instead of a send blocking forever
                 if next_send == 0 and k < room and self.first_yield_s > 0:
                     time.sleep(self.first_yield_s)
@@ -215,8 +240,10 @@ class BrokerClient:
             if now > deadline:
                 raise TimeoutError(f"map: {remaining} of {len(jobs)} jobs unanswered after {timeout_s} s")
             if now - last_heard > self.broker_timeout_s:
-                raise BrokerUnavailable(f"broker at {self.url} silent for {self.broker_timeout_s} s "
-                                        f"({remaining} of {len(jobs)} jobs unanswered)")
+                raise BrokerUnavailable(
+                    f"broker at {self.url} silent for {self.broker_timeout_s} s "
+                    f"({remaining} of {len(jobs)} jobs unanswered)"
+                )
             if now - last_ping > self.heartbeat_s:
                 try:
                     self.sock.send_multipart(encode(Heartbeat(id=f"{self.name}:ping")), zmq.NOBLOCK)
@@ -233,7 +260,7 @@ class BrokerClient:
                 last_heard = time.monotonic()
                 for msg, _ in decode_many(frames, self.max_message_bytes):
                     if isinstance(msg, ProtocolError):  # the broker checked only the envelope:
-                        i = index.get(msg.request_id)   # a malformed result fails its job
+                        i = index.get(msg.request_id)  # a malformed result fails its job
                         if i is None:  # about no job of this call: count, log, drop
                             self._rejected(msg)
                             continue

@@ -10,6 +10,7 @@ The broker's frontend is ``inproc://`` (the client lives in the same process), i
 loopback TCP port (or ``backend``), to which the worker processes connect; remote workers may join
 too when ``backend`` binds a public interface (``tcp://0.0.0.0:5556``).
 """
+
 from __future__ import annotations
 
 import os
@@ -17,9 +18,9 @@ import uuid
 from collections.abc import Sequence
 
 from femdem_protocol import curve as zcurve
+from femdem_protocol.broker import Broker, BrokerConfig, limits_from_env
 from femdem_protocol.store import SnapshotStore, open_store
 
-from femdem_protocol.broker import Broker, BrokerConfig, limits_from_env
 from .client import BrokerClient
 from .local_pool import LocalPool
 
@@ -49,9 +50,17 @@ class EmbeddedService:
         authentication.
     """
 
-    def __init__(self, n_workers: int | None = None, store_url: str = "local:out/store", *,
-                 backend: str = "tcp://127.0.0.1:*", config: BrokerConfig | None = None,
-                 worker_args: Sequence[str] = (), ready_timeout_s: float = 300.0, curve="auto") -> None:
+    def __init__(
+        self,
+        n_workers: int | None = None,
+        store_url: str = "local:out/store",
+        *,
+        backend: str = "tcp://127.0.0.1:*",
+        config: BrokerConfig | None = None,
+        worker_args: Sequence[str] = (),
+        ready_timeout_s: float = 300.0,
+        curve="auto",
+    ) -> None:
         self.n_workers = n_workers if n_workers is not None else (os.cpu_count() or 1)
         self.store_url = store_url
         self.backend = backend
@@ -66,13 +75,20 @@ class EmbeddedService:
         self.client: BrokerClient | None = None
         self.store: SnapshotStore | None = None
 
-    def __enter__(self) -> "EmbeddedService":
+    def __enter__(self) -> EmbeddedService:
         self.store = open_store(self.store_url)
-        self.broker = Broker(f"inproc://femdem-broker-{uuid.uuid4().hex}", self.backend, self.config,
-                             curve=self.curve, **_limits()).start()
+        self.broker = Broker(
+            f"inproc://femdem-broker-{uuid.uuid4().hex}", self.backend, self.config, curve=self.curve, **_limits()
+        ).start()
         try:
-            self.pool = LocalPool(self.n_workers, self.broker.backend_url, self.store_url,
-                                  worker_args=self.worker_args, respawn=True, curve=self.curve).start()
+            self.pool = LocalPool(
+                self.n_workers,
+                self.broker.backend_url,
+                self.store_url,
+                worker_args=self.worker_args,
+                respawn=True,
+                curve=self.curve,
+            ).start()
             self.broker.wait_for_workers(self.n_workers, self.ready_timeout_s)
             self.client = BrokerClient(self.broker.frontend_url)
         except BaseException:

@@ -10,6 +10,7 @@ With ``respawn=True`` a supervisor thread restarts workers that die (e.g. killed
 with a delay of ``respawn_delay_s``; ``pool.restarts`` counts the restarts. Leaving the context sends
 SIGTERM (graceful: hand back / finish), then SIGKILL after ``stop_timeout_s``.
 """
+
 from __future__ import annotations
 
 import os
@@ -38,18 +39,30 @@ class LocalPool:
         environment, never on the command line); None: the workers connect with ``--insecure``.
     """
 
-    def __init__(self, n: int, broker_url: str, store_url: str | None = None, *,
-                 worker_args: Sequence[str] = (), env: Mapping[str, str] | None = None,
-                 respawn: bool = False, respawn_delay_s: float = 0.2, stop_timeout_s: float = 10.0,
-                 curve=None) -> None:
+    def __init__(
+        self,
+        n: int,
+        broker_url: str,
+        store_url: str | None = None,
+        *,
+        worker_args: Sequence[str] = (),
+        env: Mapping[str, str] | None = None,
+        respawn: bool = False,
+        respawn_delay_s: float = 0.2,
+        stop_timeout_s: float = 10.0,
+        curve=None,
+    ) -> None:
         from femdem_protocol import curve as zcurve
 
         self.n = n
         self.broker_url = broker_url
         self.store_url = store_url
         self.worker_args = list(worker_args)
-        self.env = {k: v for k, v in {**os.environ, **(env or {})}.items()
-                    if not k.startswith("FEMDEM_CURVE_") and k not in (zcurve.ENV_DIR, zcurve.ENV_INSECURE)}
+        self.env = {
+            k: v
+            for k, v in {**os.environ, **(env or {})}.items()
+            if not k.startswith("FEMDEM_CURVE_") and k not in (zcurve.ENV_DIR, zcurve.ENV_INSECURE)
+        }
         self.curve = curve
         if curve is not None:
             self.env.update(zcurve.to_env(curve))
@@ -69,8 +82,19 @@ class LocalPool:
         # a SIGTERM without a handler), instead of reconnecting to a broker that is gone forever
         # --grace-s: half the pool's stop timeout, so a worker's own stop (running jobs handed back,
         # their DEM loops stopped) ends before the pool's SIGKILL
-        cmd = [sys.executable, "-m", "femdem_rve.worker", "--broker", self.broker_url, "--health-file", "",
-               "--parent-pid", str(os.getpid()), "--grace-s", f"{max(0.5, 0.5 * self.stop_timeout_s):g}"]
+        cmd = [
+            sys.executable,
+            "-m",
+            "femdem_rve.worker",
+            "--broker",
+            self.broker_url,
+            "--health-file",
+            "",
+            "--parent-pid",
+            str(os.getpid()),
+            "--grace-s",
+            f"{max(0.5, 0.5 * self.stop_timeout_s):g}",
+        ]
         if self.store_url:
             cmd += ["--store", self.store_url]
         if self.curve is None:
@@ -80,7 +104,7 @@ class LocalPool:
     def _spawn(self) -> subprocess.Popen:
         return subprocess.Popen(self._command(), env=self.env, stdin=subprocess.DEVNULL)
 
-    def start(self) -> "LocalPool":
+    def start(self) -> LocalPool:
         """Start the worker processes (and the supervisor if ``respawn``)."""
         with self._lock:
             self.processes = [self._spawn() for _ in range(self.n)]
@@ -128,7 +152,7 @@ class LocalPool:
                 p.kill()
                 p.wait()
 
-    def __enter__(self) -> "LocalPool":
+    def __enter__(self) -> LocalPool:
         return self.start()
 
     def __exit__(self, *exc: object) -> None:

@@ -17,6 +17,7 @@ may join: ``femdem worker --broker tcp://THIS_HOST:5556 --store redis://...``);
 process (:func:`~femdem_macro.service.shared.shared_broker`); the constructor takes a connected
 client.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -43,8 +44,9 @@ __all__ = ["ServiceBackend", "split_jobs", "join_results", "GROUP_MIN_POINTS_PER
 GROUP_MIN_POINTS_PER_WORKER = 2
 
 
-def split_jobs(jobs: Sequence[Job], n_workers: int | None,
-               min_points_per_worker: int = GROUP_MIN_POINTS_PER_WORKER) -> tuple[list[Job], list[list[int]]]:
+def split_jobs(
+    jobs: Sequence[Job], n_workers: int | None, min_points_per_worker: int = GROUP_MIN_POINTS_PER_WORKER
+) -> tuple[list[Job], list[list[int]]]:
     """``(jobs to send, groups)``: the jobs as they are when there are at least
     ``min_points_per_worker * n_workers`` of them (``n_workers=None``: always; 0: never), else every
     job of k runs as k one-run jobs: first the base runs of all jobs (``dF[:1]``, the trial key, the
@@ -63,8 +65,11 @@ def split_jobs(jobs: Sequence[Job], n_workers: int | None,
             if i < job.n_runs:
                 like = job.substeps_like if job.substeps_like is not None else job.dF[0]
                 groups[j].append(len(sent))
-                sent.append(dataclasses.replace(job, dF=job.dF[i:i + 1], trial_key=None, tangent=False,
-                                                substeps_like=np.array(like)))
+                sent.append(
+                    dataclasses.replace(
+                        job, dF=job.dF[i : i + 1], trial_key=None, tangent=False, substeps_like=np.array(like)
+                    )
+                )
     return sent, groups
 
 
@@ -93,9 +98,18 @@ class ServiceBackend:
         jobs stop between batches of steps on their workers) and ``run`` raises ``RunCancelled``.
     """
 
-    def __init__(self, client: BrokerClient, store: SnapshotStore, run: str, *, n_workers: int | None = None,
-                 collect_trials: bool = True, cancel: Any = None, service: EmbeddedService | None = None,
-                 broker: Broker | None = None) -> None:
+    def __init__(
+        self,
+        client: BrokerClient,
+        store: SnapshotStore,
+        run: str,
+        *,
+        n_workers: int | None = None,
+        collect_trials: bool = True,
+        cancel: Any = None,
+        service: EmbeddedService | None = None,
+        broker: Broker | None = None,
+    ) -> None:
         self.client, self.store, self.run_id = client, store, K.validate_run(run)
         self.n_workers = n_workers
         self.collect = collect_trials
@@ -104,23 +118,43 @@ class ServiceBackend:
         self.counters = {"jobs": 0, "map_wall_s": 0.0}
 
     @classmethod
-    def embedded(cls, store: SnapshotStore, store_url: str, run: str, *, workers: int = -1, broker_url: str = "",
-                 worker_args: tuple[str, ...] = (), ready_timeout_s: float = 600.0,
-                 cancel: Any = None) -> "ServiceBackend":
+    def embedded(
+        cls,
+        store: SnapshotStore,
+        store_url: str,
+        run: str,
+        *,
+        workers: int = -1,
+        broker_url: str = "",
+        worker_args: tuple[str, ...] = (),
+        ready_timeout_s: float = 600.0,
+        cancel: Any = None,
+    ) -> ServiceBackend:
         """A broker in this process and ``workers`` local worker processes (``<= 0``: one per core)
         sharing ``store_url`` (backend bound on ``broker_url``, default a free loopback port);
         :meth:`close` stops them."""
         n = workers if workers > 0 else (os.cpu_count() or 1)
-        service = EmbeddedService(n, store_url, backend=broker_url or "tcp://127.0.0.1:*",
-                                  worker_args=worker_args, ready_timeout_s=ready_timeout_s).__enter__()
+        service = EmbeddedService(
+            n,
+            store_url,
+            backend=broker_url or "tcp://127.0.0.1:*",
+            worker_args=worker_args,
+            ready_timeout_s=ready_timeout_s,
+        ).__enter__()
         return cls(service.client, store, run, n_workers=n, cancel=cancel, service=service)
 
     @classmethod
-    def on_broker(cls, store: SnapshotStore, run: str, broker: Broker, *, cancel: Any = None) -> "ServiceBackend":
+    def on_broker(cls, store: SnapshotStore, run: str, broker: Broker, *, cancel: Any = None) -> ServiceBackend:
         """A client of ``broker`` (the broker of ``femdem serve``; its workers are whoever registered);
         :meth:`close` leaves it running."""
-        return cls(BrokerClient(broker.frontend_url), store, run, n_workers=max(1, broker.worker_count()),
-                   cancel=cancel, broker=broker)
+        return cls(
+            BrokerClient(broker.frontend_url),
+            store,
+            run,
+            n_workers=max(1, broker.worker_count()),
+            cancel=cancel,
+            broker=broker,
+        )
 
     @property
     def broker(self) -> Broker | None:

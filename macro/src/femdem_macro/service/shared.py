@@ -6,6 +6,7 @@
 names a broker already running in this process: the run then connects a client to it instead of
 starting an embedded broker and worker pool of its own.
 """
+
 from __future__ import annotations
 
 import threading

@@ -10,10 +10,19 @@ It lives in the protocol package, which every image carries, and needs only the 
 pyzmq and msgpack: the standalone broker pulls in none of the API's dependencies (FastAPI,
 scipy, matplotlib) nor the macro or RVE packages.
 """
+
 from __future__ import annotations
 
 from .loop import Broker, BrokerStopped, limits_from_env, main
 from .state import LATENCY_BUCKETS_S, BrokerConfig, BrokerState, handle
 
-__all__ = ["Broker", "BrokerConfig", "BrokerState", "BrokerStopped", "LATENCY_BUCKETS_S", "handle",
-           "limits_from_env", "main"]
+__all__ = [
+    "Broker",
+    "BrokerConfig",
+    "BrokerState",
+    "BrokerStopped",
+    "LATENCY_BUCKETS_S",
+    "handle",
+    "limits_from_env",
+    "main",
+]

@@ -1,4 +1,5 @@
 """``python -m femdem_protocol.broker --frontend tcp://*:5555 --backend tcp://*:5556``: standalone broker."""
+
 from .loop import main
 
 if __name__ == "__main__":

@@ -35,6 +35,7 @@ Authentication: with ``curve`` (:class:`~femdem_protocol.curve.CurveKeys`) the T
 CURVE servers and a ZAP handler admits only the allowed client keys (``curve_denied`` counts the
 refused handshakes); ``inproc://`` endpoints (same process) need none.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -53,12 +54,26 @@ import zmq
 from femdem_protocol import curve as zcurve
 from femdem_protocol.messages import Cancel, Disconnect, Error, Heartbeat, Ready
 from femdem_protocol.peer_log import PeerLog
-from femdem_protocol.wire import (MAX_HEADER_BYTES, MAX_MESSAGE_BYTES, ProtocolError, build, encode, field,
-                                  split_many)
+from femdem_protocol.wire import MAX_HEADER_BYTES, MAX_MESSAGE_BYTES, ProtocolError, build, encode, field, split_many
 
-from .state import (BrokerConfig, BrokerState, ClientCancel, ClientSeen, ClientSubmit, PeerUnreachable,
-                    SendJob, SendToClient, SendToWorker, Tick, WorkerDisconnect, WorkerReady,
-                    WorkerRejected, WorkerResult, WorkerSeen, handle)
+from .state import (
+    BrokerConfig,
+    BrokerState,
+    ClientCancel,
+    ClientSeen,
+    ClientSubmit,
+    PeerUnreachable,
+    SendJob,
+    SendToClient,
+    SendToWorker,
+    Tick,
+    WorkerDisconnect,
+    WorkerReady,
+    WorkerRejected,
+    WorkerResult,
+    WorkerSeen,
+    handle,
+)
 
 __all__ = ["Broker", "BrokerStopped", "limits_from_env", "main"]
 
@@ -101,9 +116,11 @@ def limits_from_env() -> dict[str, int]:
     (most jobs on one worker, default 64). Raises
     :class:`~femdem_protocol.curve.PortSettingError` naming a bad variable."""
     message = _env_int("FEMDEM_BROKER_MAX_MESSAGE_BYTES", MAX_MESSAGE_BYTES)
-    return {"max_message_bytes": message,
-            "max_frame_bytes": _env_int("FEMDEM_BROKER_MAX_FRAME_BYTES", message + MAX_HEADER_BYTES),
-            "max_capacity": _env_int("FEMDEM_BROKER_MAX_CAPACITY", BrokerConfig.max_capacity)}
+    return {
+        "max_message_bytes": message,
+        "max_frame_bytes": _env_int("FEMDEM_BROKER_MAX_FRAME_BYTES", message + MAX_HEADER_BYTES),
+        "max_capacity": _env_int("FEMDEM_BROKER_MAX_CAPACITY", BrokerConfig.max_capacity),
+    }
 
 
 class Broker:
@@ -124,16 +141,35 @@ class Broker:
     max_restarts, restart_window_s : restart budget of the loop (see the module docstring).
     """
 
-    def __init__(self, frontend: str = "tcp://127.0.0.1:*", backend: str = "tcp://127.0.0.1:*",
-                 config: BrokerConfig | None = None, *, max_message_bytes: int = MAX_MESSAGE_BYTES,
-                 max_frame_bytes: int | None = None, curve: zcurve.CurveKeys | None = None,
-                 context: zmq.Context | None = None, max_restarts: int = 5,
-                 restart_window_s: float = 60.0) -> None:
+    def __init__(
+        self,
+        frontend: str = "tcp://127.0.0.1:*",
+        backend: str = "tcp://127.0.0.1:*",
+        config: BrokerConfig | None = None,
+        *,
+        max_message_bytes: int = MAX_MESSAGE_BYTES,
+        max_frame_bytes: int | None = None,
+        curve: zcurve.CurveKeys | None = None,
+        context: zmq.Context | None = None,
+        max_restarts: int = 5,
+        restart_window_s: float = 60.0,
+    ) -> None:
         self.config = config or BrokerConfig()
         self.state = BrokerState(config=self.config)
         # exported from the start (femdem_broker_* in /metrics), so that an alert can watch them
-        self.state.stats.update(dict.fromkeys(("rejected_messages", "handler_errors", "loop_restarts",
-                                               "oversized_dropped", "capacity_clamped", "leases_expired"), 0))
+        self.state.stats.update(
+            dict.fromkeys(
+                (
+                    "rejected_messages",
+                    "handler_errors",
+                    "loop_restarts",
+                    "oversized_dropped",
+                    "capacity_clamped",
+                    "leases_expired",
+                ),
+                0,
+            )
+        )
         self.max_message_bytes = max_message_bytes
         self.max_frame_bytes = max_frame_bytes or max_message_bytes + MAX_HEADER_BYTES
         self.curve = curve
@@ -191,7 +227,7 @@ class Broker:
 
     # --- public API ------------------------------------------------------------------------------
 
-    def start(self) -> "Broker":
+    def start(self) -> Broker:
         """Run the loop in a daemon thread (embedded mode)."""
         self._running.set()  # alive from now on (not only once the thread got to run)
         self._thread = threading.Thread(target=self.run, name="femdem-broker", daemon=True)
@@ -209,7 +245,7 @@ class Broker:
             self.backend.close(0)
             self._release_curve()
 
-    def __enter__(self) -> "Broker":
+    def __enter__(self) -> Broker:
         return self.start()
 
     def __exit__(self, *exc: object) -> None:
@@ -226,9 +262,16 @@ class Broker:
         :class:`BrokerStopped` if the loop is dead: a dead broker serves nobody)."""
         self._check_alive()
         with self._lock:
-            return [{"name": w.name, "capacity": w.capacity, "threads": w.threads,
-                     "in_flight": len(w.inflight), "draining": w.draining}
-                    for w in self.state.workers.values()]
+            return [
+                {
+                    "name": w.name,
+                    "capacity": w.capacity,
+                    "threads": w.threads,
+                    "in_flight": len(w.inflight),
+                    "draining": w.draining,
+                }
+                for w in self.state.workers.values()
+            ]
 
     def queue_depth(self) -> int:
         """Jobs waiting for a worker."""
@@ -255,8 +298,9 @@ class Broker:
         deadline = time.monotonic() + timeout_s
         while self.worker_count() < n:  # raises BrokerStopped if the loop died
             if time.monotonic() > deadline:
-                raise TimeoutError(f"only {self.worker_count()} of {n} workers registered at "
-                                   f"{self.backend_url} within {timeout_s} s")
+                raise TimeoutError(
+                    f"only {self.worker_count()} of {n} workers registered at {self.backend_url} within {timeout_s} s"
+                )
             time.sleep(0.02)
 
     # --- loop ------------------------------------------------------------------------------------
@@ -284,11 +328,14 @@ class Broker:
                         self.state.stats["loop_restarts"] += 1
                     if len(restarts) > self.max_restarts:
                         self.failure = exc
-                        log.critical("broker loop died %d times in %.0f s: giving up (the broker is not "
-                                     "ready any more)", len(restarts), self.restart_window_s, exc_info=True)
+                        log.critical(
+                            "broker loop died %d times in %.0f s: giving up (the broker is not ready any more)",
+                            len(restarts),
+                            self.restart_window_s,
+                            exc_info=True,
+                        )
                         raise
-                    log.error("broker loop died: restarting it on the same sockets and state",
-                              exc_info=True)
+                    log.error("broker loop died: restarting it on the same sockets and state", exc_info=True)
                     self._stop.wait(0.05)
         finally:
             self._running.clear()
@@ -339,8 +386,11 @@ class Broker:
                     self._reply_error(sock, peer, ProtocolError("empty message: no header frame"))
                 continue
             if msg[1] is None:  # frames over max_message_bytes, dropped as they arrived
-                self._reply_error(sock, peer, ProtocolError(
-                    f"message exceeds the limit of {self.max_message_bytes} bytes", code="oversized"))
+                self._reply_error(
+                    sock,
+                    peer,
+                    ProtocolError(f"message exceeds the limit of {self.max_message_bytes} bytes", code="oversized"),
+                )
                 continue
             try:
                 parts = split_many(msg[1:], self.max_message_bytes)
@@ -358,8 +408,7 @@ class Broker:
                     except Exception:  # a bug, not the peer's input: drop this message, keep serving
                         with self._lock:
                             self.state.stats["handler_errors"] += 1
-                        log.exception("broker: error handling %r from %r (message dropped)",
-                                      header.get("op"), peer)
+                        log.exception("broker: error handling %r from %r (message dropped)", header.get("op"), peer)
                 else:
                     self._reply_error(sock, peer, header)
             if flush_each:
@@ -410,8 +459,11 @@ class Broker:
         if op == "job":
             if not header["id"]:
                 raise ProtocolError("job: empty 'id'")
-            self._apply(ClientSubmit(now, client, header["id"], frames, run=field(header, "run"),
-                                     timeout_s=field(header, "timeout_s")))
+            self._apply(
+                ClientSubmit(
+                    now, client, header["id"], frames, run=field(header, "run"), timeout_s=field(header, "timeout_s")
+                )
+            )
             return
         msg = build(header, frames)
         if isinstance(msg, Cancel):
@@ -420,8 +472,7 @@ class Broker:
             self._apply(ClientSeen(now, client))
             self._queue(self.frontend, client, encode(Heartbeat(id=msg.id)))
         else:
-            raise ProtocolError(f"op {msg.op!r} is not accepted from a client", code="unexpected",
-                                request_id=msg.id)
+            raise ProtocolError(f"op {msg.op!r} is not accepted from a client", code="unexpected", request_id=msg.id)
 
     def _on_worker_message(self, wid: bytes, header: dict, frames: list[Any]) -> None:
         """As :meth:`_on_client_message`, for a worker: results and failures are forwarded with
@@ -432,14 +483,30 @@ class Broker:
             self._apply(WorkerResult(now, wid, header["id"], field(header, "attempt"), frames))
             return
         if op == "failure":
-            self._apply(WorkerResult(now, wid, header["id"], field(header, "attempt"), frames, ok=False,
-                                     retryable=field(header, "retryable"), error=field(header, "error")))
+            self._apply(
+                WorkerResult(
+                    now,
+                    wid,
+                    header["id"],
+                    field(header, "attempt"),
+                    frames,
+                    ok=False,
+                    retryable=field(header, "retryable"),
+                    error=field(header, "error"),
+                )
+            )
             return
         msg = build(header, frames)
         if isinstance(msg, Ready):
             if msg.capacity > self.config.max_capacity:
-                self._peer_log.warn((wid, "capacity"), "worker %r (%r) advertises capacity %d: clamped to "
-                                    "max_capacity %d", wid, msg.worker, msg.capacity, self.config.max_capacity)
+                self._peer_log.warn(
+                    (wid, "capacity"),
+                    "worker %r (%r) advertises capacity %d: clamped to max_capacity %d",
+                    wid,
+                    msg.worker,
+                    msg.capacity,
+                    self.config.max_capacity,
+                )
             self._apply(WorkerReady(now, wid, msg.worker, msg.capacity, msg.threads))
         elif isinstance(msg, Disconnect):
             self._apply(WorkerDisconnect(now, wid, tuple(msg.handback), msg.final))
@@ -449,13 +516,13 @@ class Broker:
         elif isinstance(msg, Heartbeat):
             self._apply(WorkerSeen(now, wid))
         else:
-            raise ProtocolError(f"op {msg.op!r} is not accepted from a worker", code="unexpected",
-                                request_id=msg.id)
+            raise ProtocolError(f"op {msg.op!r} is not accepted from a worker", code="unexpected", request_id=msg.id)
 
     # --- outgoing: batched per peer, flushed once per loop turn -----------------------------------
 
-    def _queue(self, sock: zmq.Socket, peer: bytes, frames: list[Any], job_id: str | None = None,
-               critical: bool = True) -> None:
+    def _queue(
+        self, sock: zmq.Socket, peer: bytes, frames: list[Any], job_id: str | None = None, critical: bool = True
+    ) -> None:
         """Queue ``frames`` for ``peer``; ``job_id`` marks a dispatch (re-queued if the send fails),
         ``critical=False`` a message whose loss needs no reaction (a Disconnect)."""
         entry = self._outbox.setdefault((sock, peer), ([], [], [False]))
@@ -504,8 +571,9 @@ class Broker:
             frames = action.frames if action.attempt == 0 else _with_attempt(action.frames, action.attempt)
             self._queue(self.backend, action.wid, frames, job_id=action.job_id)
         elif isinstance(action, SendToWorker):
-            self._queue(self.backend, action.wid, encode(action.message),
-                        critical=not isinstance(action.message, Disconnect))
+            self._queue(
+                self.backend, action.wid, encode(action.message), critical=not isinstance(action.message, Disconnect)
+            )
         elif isinstance(action, SendToClient):
             frames = action.frames if action.frames is not None else encode(action.message)
             self._queue(self.frontend, action.client, frames)
@@ -531,11 +599,19 @@ def main(argv: list[str] | None = None, prog: str | None = None) -> None:
         limits = limits_from_env()
     except ValueError as exc:
         p.error(str(exc))
-    p.add_argument("--max-capacity", type=int, default=limits["max_capacity"],
-                   help="most jobs in flight on one worker, whatever it advertises")
+    p.add_argument(
+        "--max-capacity",
+        type=int,
+        default=limits["max_capacity"],
+        help="most jobs in flight on one worker, whatever it advertises",
+    )
     p.add_argument("--max-message-bytes", type=int, default=limits["max_message_bytes"])
-    p.add_argument("--max-frame-bytes", type=int, default=limits["max_frame_bytes"],
-                   help="ZMQ_MAXMSGSIZE: a peer sending a larger frame is disconnected")
+    p.add_argument(
+        "--max-frame-bytes",
+        type=int,
+        default=limits["max_frame_bytes"],
+        help="ZMQ_MAXMSGSIZE: a peer sending a larger frame is disconnected",
+    )
     p.add_argument("--keys", default=None, help=f"CURVE key directory (femdem keys); default ${zcurve.ENV_DIR}")
     p.add_argument("--insecure", action="store_true", help="no CURVE authentication (trusted networks only)")
     a = p.parse_args(argv)
@@ -547,14 +623,25 @@ def main(argv: list[str] | None = None, prog: str | None = None) -> None:
     except zcurve.CurveKeyError as exc:
         p.error(f"--keys: {exc}")
     if keys is None and not (a.insecure or zcurve.is_insecure_env()):
-        p.error(f"the broker needs CURVE keys: create them with 'femdem keys --out DIR' and pass --keys DIR "
-                f"(or {zcurve.ENV_DIR}=DIR); --insecure turns authentication off")
+        p.error(
+            f"the broker needs CURVE keys: create them with 'femdem keys --out DIR' and pass --keys DIR "
+            f"(or {zcurve.ENV_DIR}=DIR); --insecure turns authentication off"
+        )
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    broker = Broker(a.frontend, a.backend, BrokerConfig(a.heartbeat_s, a.liveness, a.max_attempts, a.client_timeout_s,
-                                                        max_capacity=a.max_capacity),
-                    max_message_bytes=a.max_message_bytes, max_frame_bytes=a.max_frame_bytes, curve=keys)
-    log.info("broker: clients at %s, workers at %s, %s", broker.frontend_url, broker.backend_url,
-             "CURVE on" if keys is not None else "NO AUTHENTICATION (--insecure)")
+    broker = Broker(
+        a.frontend,
+        a.backend,
+        BrokerConfig(a.heartbeat_s, a.liveness, a.max_attempts, a.client_timeout_s, max_capacity=a.max_capacity),
+        max_message_bytes=a.max_message_bytes,
+        max_frame_bytes=a.max_frame_bytes,
+        curve=keys,
+    )
+    log.info(
+        "broker: clients at %s, workers at %s, %s",
+        broker.frontend_url,
+        broker.backend_url,
+        "CURVE on" if keys is not None else "NO AUTHENTICATION (--insecure)",
+    )
     try:
         broker.run()
     except KeyboardInterrupt:

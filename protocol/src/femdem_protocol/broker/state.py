@@ -41,6 +41,7 @@ Reliability rules (after the ZeroMQ guide's Paranoid Pirate / Majordomo patterns
   (``results_distrusted``); its running jobs count a loss toward ``max_attempts`` (the poison cap),
   as for any death.
 """
+
 from __future__ import annotations
 
 from collections import Counter, OrderedDict, deque
@@ -79,7 +80,7 @@ __all__ = [
 LATENCY_BUCKETS_S = (0.001, 0.01, 0.1, 0.5, 1.0, 5.0, 30.0, 120.0, 600.0)
 
 
-def _record_latency(state: "BrokerState", seconds: float) -> None:
+def _record_latency(state: BrokerState, seconds: float) -> None:
     lat = state.latency
     lat["count"] += 1
     lat["sum"] += seconds
@@ -116,13 +117,13 @@ class JobRecord:
     frames: list[Any]
     run: str = ""
     timeout_s: float = 60.0
-    attempt: int = -1          # index of the current dispatch (-1: never dispatched)
-    losses: int = 0            # attempts lost to a dead worker, a timeout or a retryable failure
-    suspect: bool = False      # was on a dying worker / timed out: runs alone from now on
+    attempt: int = -1  # index of the current dispatch (-1: never dispatched)
+    losses: int = 0  # attempts lost to a dead worker, a timeout or a retryable failure
+    suspect: bool = False  # was on a dying worker / timed out: runs alone from now on
     status: JobStatus = JobStatus.QUEUED
     worker: bytes | None = None
     deadline: float = float("inf")
-    submitted: float = 0.0     # when the client submitted it [s, monotonic]
+    submitted: float = 0.0  # when the client submitted it [s, monotonic]
 
 
 @dataclass
@@ -133,14 +134,14 @@ class WorkerRecord:
     name: str = ""
     capacity: int = 1
     threads: int = 1
-    inflight: "OrderedDict[str, None]" = field(default_factory=OrderedDict)
+    inflight: OrderedDict[str, None] = field(default_factory=OrderedDict)
     expires: float = 0.0
     last_sent: float = 0.0
     draining: bool = False
-    congested: bool = False    # its send queue was full; cleared by its next message
-    exclusive: bool = False    # runs a suspect job alone
+    congested: bool = False  # its send queue was full; cleared by its next message
+    exclusive: bool = False  # runs a suspect job alone
     queued_for_dispatch: bool = False
-    progress: float = 0.0      # last answer (result, failure, rejection) or first job since idle [s]
+    progress: float = 0.0  # last answer (result, failure, rejection) or first job since idle [s]
     #: results received but not yet trusted: (job id, frames, time received [s]), oldest first
     held: list = field(default_factory=list)
 
@@ -166,11 +167,13 @@ class BrokerState:
     stats: Counter = field(default_factory=Counter)
     #: submit-to-result time of finished jobs: count, sum [s] and cumulative counts per bucket
     #: upper bound ``le`` [s] (Prometheus histogram convention)
-    latency: dict = field(default_factory=lambda: {"count": 0, "sum": 0.0,
-                                                   "buckets": {le: 0 for le in LATENCY_BUCKETS_S}})
+    latency: dict = field(
+        default_factory=lambda: {"count": 0, "sum": 0.0, "buckets": {le: 0 for le in LATENCY_BUCKETS_S}}
+    )
 
 
 # --- events ---------------------------------------------------------------------------------------
+
 
 @dataclass(slots=True)
 class ClientSubmit:
@@ -267,11 +270,22 @@ class Tick:
     now: float
 
 
-Event = Union[ClientSubmit, ClientCancel, ClientSeen, WorkerReady, WorkerSeen, WorkerResult, WorkerRejected,
-              WorkerDisconnect, PeerUnreachable, Tick]
+Event = Union[
+    ClientSubmit,
+    ClientCancel,
+    ClientSeen,
+    WorkerReady,
+    WorkerSeen,
+    WorkerResult,
+    WorkerRejected,
+    WorkerDisconnect,
+    PeerUnreachable,
+    Tick,
+]
 
 
 # --- actions --------------------------------------------------------------------------------------
+
 
 @dataclass(slots=True)
 class SendJob:
@@ -302,6 +316,7 @@ Action = Union[SendJob, SendToClient, SendToWorker]
 
 
 # --- transitions ----------------------------------------------------------------------------------
+
 
 def handle(state: BrokerState, event: Event) -> tuple[BrokerState, list[Action]]:
     """Apply ``event`` to ``state`` (updated in place and returned) and return the actions."""
@@ -336,16 +351,27 @@ def _finish(state: BrokerState, job: JobRecord, status: JobStatus) -> None:
     _release(state, job)
 
 
-def _fail(state: BrokerState, job: JobRecord, code: str, error: str, actions: list[Action],
-          status: JobStatus = JobStatus.FAILED) -> None:
+def _fail(
+    state: BrokerState,
+    job: JobRecord,
+    code: str,
+    error: str,
+    actions: list[Action],
+    status: JobStatus = JobStatus.FAILED,
+) -> None:
     _finish(state, job, status)
     state.stats[f"failed_{code}"] += 1
-    actions.append(SendToClient(job.client, message=Failure(
-        id=job.job_id, code=code, error=error, retryable=False, attempts=job.attempt + 1)))
+    actions.append(
+        SendToClient(
+            job.client,
+            message=Failure(id=job.job_id, code=code, error=error, retryable=False, attempts=job.attempt + 1),
+        )
+    )
 
 
-def _requeue(state: BrokerState, job: JobRecord, *, lost: bool, code: str, why: str,
-             actions: list[Action], suspect: bool = False) -> None:
+def _requeue(
+    state: BrokerState, job: JobRecord, *, lost: bool, code: str, why: str, actions: list[Action], suspect: bool = False
+) -> None:
     """Take ``job`` off its worker and queue it again (front; suspects to their own queue); fail
     it after max_attempts losses."""
     _release(state, job)
@@ -353,8 +379,14 @@ def _requeue(state: BrokerState, job: JobRecord, *, lost: bool, code: str, why: 
     if lost:
         job.losses += 1
         if job.losses >= state.config.max_attempts:
-            _fail(state, job, code, f"job {job.job_id} lost {job.losses} times (last: {why}); "
-                  f"giving up after max_attempts={state.config.max_attempts}", actions)
+            _fail(
+                state,
+                job,
+                code,
+                f"job {job.job_id} lost {job.losses} times (last: {why}); "
+                f"giving up after max_attempts={state.config.max_attempts}",
+                actions,
+            )
             return
     job.status = JobStatus.QUEUED
     job.deadline = float("inf")
@@ -365,8 +397,7 @@ def _requeue(state: BrokerState, job: JobRecord, *, lost: bool, code: str, why: 
     state.stats["redispatched"] += 1
 
 
-def _assign(state: BrokerState, w: WorkerRecord, job: JobRecord, now: float,
-            actions: list[Action]) -> None:
+def _assign(state: BrokerState, w: WorkerRecord, job: JobRecord, now: float, actions: list[Action]) -> None:
     job.attempt += 1
     job.status = JobStatus.RUNNING
     job.worker = w.wid
@@ -386,8 +417,10 @@ def _dispatch_suspects(state: BrokerState, now: float, actions: list[Action]) ->
         if job is None or job.status is not JobStatus.QUEUED:
             state.suspects.popleft()
             continue
-        idle = next((w for w in state.workers.values()
-                     if not w.inflight and not (w.draining or w.congested or w.exclusive)), None)
+        idle = next(
+            (w for w in state.workers.values() if not w.inflight and not (w.draining or w.congested or w.exclusive)),
+            None,
+        )
         if idle is None:
             return
         state.suspects.popleft()
@@ -425,11 +458,16 @@ def _on_submit(state: BrokerState, ev: ClientSubmit, actions: list[Action]) -> N
 
     state.clients[ev.client] = ev.now
     if ev.job_id in state.jobs:
-        actions.append(SendToClient(ev.client, message=Error(
-            id=ev.job_id, code="duplicate", message=f"job id {ev.job_id!r} is already queued")))
+        actions.append(
+            SendToClient(
+                ev.client,
+                message=Error(id=ev.job_id, code="duplicate", message=f"job id {ev.job_id!r} is already queued"),
+            )
+        )
         return
-    state.jobs[ev.job_id] = JobRecord(ev.job_id, ev.client, ev.frames, run=ev.run,
-                                      timeout_s=ev.timeout_s, submitted=ev.now)
+    state.jobs[ev.job_id] = JobRecord(
+        ev.job_id, ev.client, ev.frames, run=ev.run, timeout_s=ev.timeout_s, submitted=ev.now
+    )
     state.pending.append(ev.job_id)
     state.stats["submitted"] += 1
 
@@ -462,8 +500,14 @@ def _on_ready(state: BrokerState, ev: WorkerReady, actions: list[Action]) -> Non
     capacity = min(max(1, ev.capacity), state.config.max_capacity)
     if capacity != ev.capacity:
         state.stats["capacity_clamped"] += 1
-    w = WorkerRecord(ev.wid, ev.name, capacity=capacity, threads=min(max(1, ev.threads), capacity),
-                     expires=ev.now + state.config.expiry_s, last_sent=ev.now)
+    w = WorkerRecord(
+        ev.wid,
+        ev.name,
+        capacity=capacity,
+        threads=min(max(1, ev.threads), capacity),
+        expires=ev.now + state.config.expiry_s,
+        last_sent=ev.now,
+    )
     state.workers[ev.wid] = w
     state.stats["workers_registered"] += 1
     _make_available(state, w)
@@ -473,8 +517,7 @@ def _touch(state: BrokerState, wid: bytes, now: float, actions: list[Action]) ->
     w = state.workers.get(wid)
     if w is None:
         state.stats["unknown_worker_messages"] += 1
-        actions.append(SendToWorker(wid, Disconnect(reason="unknown worker: register again",
-                                                    final=True)))
+        actions.append(SendToWorker(wid, Disconnect(reason="unknown worker: register again", final=True)))
         return None
     w.expires = now + state.config.expiry_s
     if w.held:  # the worker is alive after its held results: they are trusted now
@@ -529,8 +572,7 @@ def _on_result(state: BrokerState, ev: WorkerResult, actions: list[Action]) -> N
         _record_latency(state, max(0.0, ev.now - job.submitted))
         actions.append(SendToClient(job.client, frames=ev.frames))
     elif ev.retryable:
-        _requeue(state, job, lost=True, code="error", why=ev.error or "retryable failure",
-                 actions=actions)
+        _requeue(state, job, lost=True, code="error", why=ev.error or "retryable failure", actions=actions)
     else:
         _finish(state, job, JobStatus.FAILED)
         state.stats["failed_error"] += 1
@@ -543,12 +585,10 @@ def _on_rejected(state: BrokerState, ev: WorkerRejected, actions: list[Action]) 
     if w is None or job is None or job.worker != ev.wid:
         return  # an error about something else (a heartbeat it could not read, ...): it is alive
     w.progress = ev.now
-    _fail(state, job, ev.code, f"worker {w.name or ev.wid!r} rejected job {job.job_id}: {ev.message}",
-          actions)
+    _fail(state, job, ev.code, f"worker {w.name or ev.wid!r} rejected job {job.job_id}: {ev.message}", actions)
 
 
-def _lose_worker(state: BrokerState, w: WorkerRecord, why: str, actions: list[Action],
-                 *, penalise: bool) -> None:
+def _lose_worker(state: BrokerState, w: WorkerRecord, why: str, actions: list[Action], *, penalise: bool) -> None:
     """Remove worker ``w``; its oldest ``threads`` jobs were running (lost), the rest prefetched.
     Its held results: forwarded when it leaves alive (``penalise=False``), else dropped and their
     jobs re-run alone (suspects, no loss: the running job is the likelier culprit)."""
@@ -559,32 +599,52 @@ def _lose_worker(state: BrokerState, w: WorkerRecord, why: str, actions: list[Ac
         for job_id, _, _ in w.held:
             job = state.jobs.get(job_id)
             if job is not None and job.worker == w.wid:
-                _requeue(state, job, lost=False, code="poison", why=f"{why} ({w.name}) after its result",
-                         actions=actions, suspect=True)
+                _requeue(
+                    state,
+                    job,
+                    lost=False,
+                    code="poison",
+                    why=f"{why} ({w.name}) after its result",
+                    actions=actions,
+                    suspect=True,
+                )
         w.held = []
     state.workers.pop(w.wid, None)
     ids = list(w.inflight)
     running = set(ids[: w.threads]) if penalise else set()
     # suspects queue in order (append); unpenalised jobs go back to the front of pending
     # (appendleft), in reverse so that they keep their order
-    for job_id in (ids if penalise else reversed(ids)):
+    for job_id in ids if penalise else reversed(ids):
         job = state.jobs.get(job_id)
         if job is not None:
-            _requeue(state, job, lost=job_id in running, code="poison", why=f"{why} ({w.name})",
-                     actions=actions, suspect=penalise)
+            _requeue(
+                state,
+                job,
+                lost=job_id in running,
+                code="poison",
+                why=f"{why} ({w.name})",
+                actions=actions,
+                suspect=penalise,
+            )
     w.inflight.clear()
 
 
-def _expire_lease(state: BrokerState, w: WorkerRecord, now: float, lease: float,
-                  actions: list[Action]) -> None:
+def _expire_lease(state: BrokerState, w: WorkerRecord, now: float, lease: float, actions: list[Action]) -> None:
     """``w`` held jobs without answering any for longer than ``lease`` [s]: take them away (its
     oldest ``threads`` count as lost, the rest go back unpenalised) and make it register again."""
     state.stats["leases_expired"] += 1
     held = list(w.inflight)
     actions.append(SendToWorker(w.wid, Cancel(jobs=held)))
-    actions.append(SendToWorker(w.wid, Disconnect(
-        reason=f"lease expired: {len(held)} jobs held without an answer for {now - w.progress:.1f} s "
-               f"(> timeout_s {lease:g}); register again", final=True)))
+    actions.append(
+        SendToWorker(
+            w.wid,
+            Disconnect(
+                reason=f"lease expired: {len(held)} jobs held without an answer for {now - w.progress:.1f} s "
+                f"(> timeout_s {lease:g}); register again",
+                final=True,
+            ),
+        )
+    )
     state.workers.pop(w.wid, None)
     running = set(held[: w.threads])
     for job_id in reversed(held):  # appendleft in reverse: the jobs keep their order
@@ -592,8 +652,15 @@ def _expire_lease(state: BrokerState, w: WorkerRecord, now: float, lease: float,
         if job is not None:
             lost = job_id in running  # as a timed-out attempt: counted, and re-run alone
             state.stats["timeouts"] += lost
-            _requeue(state, job, lost=lost, code="timeout", suspect=lost, actions=actions,
-                     why=f"attempt exceeded timeout_s={job.timeout_s} (lease of {w.name or w.wid!r} expired)")
+            _requeue(
+                state,
+                job,
+                lost=lost,
+                code="timeout",
+                suspect=lost,
+                actions=actions,
+                why=f"attempt exceeded timeout_s={job.timeout_s} (lease of {w.name or w.wid!r} expired)",
+            )
     w.inflight.clear()
 
 
@@ -628,8 +695,7 @@ def _on_unreachable(state: BrokerState, ev: PeerUnreachable, actions: list[Actio
         _lose_worker(state, w, "worker unreachable", actions, penalise=True)
     elif ev.job_id is not None and ev.job_id in state.jobs:  # queue full: try again later
         w.congested = True
-        _requeue(state, state.jobs[ev.job_id], lost=False, code="error", why="send queue full",
-                 actions=actions)
+        _requeue(state, state.jobs[ev.job_id], lost=False, code="error", why="send queue full", actions=actions)
 
 
 def _on_tick(state: BrokerState, ev: Tick, actions: list[Action]) -> None:
@@ -656,8 +722,15 @@ def _on_tick(state: BrokerState, ev: Tick, actions: list[Action]) -> None:
             w.last_sent = now
         for job in overdue:
             state.stats["timeouts"] += 1
-            _requeue(state, job, lost=True, code="timeout",
-                     why=f"attempt exceeded timeout_s={job.timeout_s}", actions=actions, suspect=True)
+            _requeue(
+                state,
+                job,
+                lost=True,
+                code="timeout",
+                why=f"attempt exceeded timeout_s={job.timeout_s}",
+                actions=actions,
+                suspect=True,
+            )
         if now - w.last_sent >= state.config.heartbeat_s:
             w.last_sent = now
             actions.append(SendToWorker(w.wid, Heartbeat()))

@@ -1,5 +1,6 @@
 """Dotted-key overrides of a scene's plain dict (``"solver.dem.fixed_steps"``, list items by index:
 ``"macro.displacements.2.uy"``), for studies that derive scene variants from a scene file."""
+
 from __future__ import annotations
 
 from typing import Any

@@ -55,9 +55,8 @@ def interval(
     def check(v: float) -> float:
         if not math.isfinite(v):
             raise ValueError(f"must be a finite number, got {v}")
-        bad = (
-            (lo is not None and (v < lo or (lo_open and v == lo)))
-            or (hi is not None and (v > hi or (hi_open and v == hi)))
+        bad = (lo is not None and (v < lo or (lo_open and v == lo))) or (
+            hi is not None and (v > hi or (hi_open and v == hi))
         )
         if bad:
             raise ValueError(f"must be in {text}, got {v:g}")

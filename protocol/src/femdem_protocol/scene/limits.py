@@ -21,8 +21,19 @@ from typing import Annotated, Any
 import numpy as np
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationInfo
 
-__all__ = ["SceneLimits", "DEFAULT_LIMITS", "ENV_PREFIX", "limits_of", "bounded_int", "check_limit",
-           "MemoryEstimate", "estimate_memory", "element_count", "implied_grains", "mean_disc_area"]
+__all__ = [
+    "SceneLimits",
+    "DEFAULT_LIMITS",
+    "ENV_PREFIX",
+    "limits_of",
+    "bounded_int",
+    "check_limit",
+    "MemoryEstimate",
+    "estimate_memory",
+    "element_count",
+    "implied_grains",
+    "mean_disc_area",
+]
 
 ENV_PREFIX = "FEMDEM_"
 GIB = 1024**3
@@ -34,20 +45,41 @@ class SceneLimits(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     max_mesh_divisions: int = Field(2000, ge=1, le=2**40, description="Largest nx or ny of a rectangle mesh [-].")
-    max_elements: int = Field(100_000, ge=1, le=2**40, description="Largest number of macro elements (nx·ny, "
-                              "or the cells of a mesh file) [-].")
-    max_grains: int = Field(50_000, ge=2, le=2**40, description="Largest number of discs of an RVE (n_grains, or "
-                            "the count implied by cell_size) [-].")
-    max_dem_steps: int = Field(10_000_000, ge=1, le=2**52, description="Largest number of DEM steps one "
-                               "request may ask for: solver.dem.fixed_steps, max_steps, substeps, the loading "
-                               "sub-steps of one increment, a biaxial run's axial_strain/strain_per_step [-].")
-    max_increments: int = Field(1_000_000, ge=1, le=2**40, description="Largest number of increments of a "
-                                "strain path (targets × increments) [-].")
-    max_run_memory_bytes: int = Field(8 * GIB, ge=1, le=2**60, description="Largest estimated memory of one run "
-                                      "accepted by the API [bytes] (see estimate_memory).")
+    max_elements: int = Field(
+        100_000,
+        ge=1,
+        le=2**40,
+        description="Largest number of macro elements (nx·ny, or the cells of a mesh file) [-].",
+    )
+    max_grains: int = Field(
+        50_000,
+        ge=2,
+        le=2**40,
+        description="Largest number of discs of an RVE (n_grains, or the count implied by cell_size) [-].",
+    )
+    max_dem_steps: int = Field(
+        10_000_000,
+        ge=1,
+        le=2**52,
+        description="Largest number of DEM steps one "
+        "request may ask for: solver.dem.fixed_steps, max_steps, substeps, the loading "
+        "sub-steps of one increment, a biaxial run's axial_strain/strain_per_step [-].",
+    )
+    max_increments: int = Field(
+        1_000_000,
+        ge=1,
+        le=2**40,
+        description="Largest number of increments of a strain path (targets × increments) [-].",
+    )
+    max_run_memory_bytes: int = Field(
+        8 * GIB,
+        ge=1,
+        le=2**60,
+        description="Largest estimated memory of one run accepted by the API [bytes] (see estimate_memory).",
+    )
 
     @classmethod
-    def from_env(cls, environ: Mapping[str, str] | None = None) -> "SceneLimits":
+    def from_env(cls, environ: Mapping[str, str] | None = None) -> SceneLimits:
         """Defaults overridden by ``FEMDEM_MAX_GRAINS``, ``FEMDEM_MAX_ELEMENTS``, ... (the field
         names upper-cased after ``FEMDEM_``); a malformed value is a ValueError naming the variable."""
         env = os.environ if environ is None else environ
@@ -90,16 +122,22 @@ def bounded_int(limit_name: str, description: str, *, minimum: int = 1) -> Any:
 
     def check(v: int, info: ValidationInfo) -> int:
         if v < minimum:  # the wording of fields.PositiveInt for minimum 1
-            raise ValueError(f"must be a positive integer, got {v}" if minimum == 1 else
-                             f"must be at least {minimum}, got {v}")
+            raise ValueError(
+                f"must be a positive integer, got {v}" if minimum == 1 else f"must be at least {minimum}, got {v}"
+            )
         check_limit(v, limit_name, info)
         return v
 
     default = getattr(DEFAULT_LIMITS, limit_name)
-    return Annotated[int, AfterValidator(check), Field(
-        description=f"{description} At most {default} unless the deployment raises {limit_name} "
-                    f"({ENV_PREFIX}{limit_name.upper()}).",
-        json_schema_extra={"minimum": minimum, "maximum": default})]
+    return Annotated[
+        int,
+        AfterValidator(check),
+        Field(
+            description=f"{description} At most {default} unless the deployment raises {limit_name} "
+            f"({ENV_PREFIX}{limit_name.upper()}).",
+            json_schema_extra={"minimum": minimum, "maximum": default},
+        ),
+    ]
 
 
 # --- the API's admission estimate -------------------------------------------------------------------
@@ -135,8 +173,7 @@ def estimate_memory(scene: Any) -> MemoryEstimate:
     n_grains = implied_grains(scene.material)
     rve = RVE_COPIES * n_grains * BYTES_PER_GRAIN
     if scene.kind != "two-scale":
-        return MemoryEstimate(bytes=rve, field="material.n_grains",
-                              detail=f"one RVE of {n_grains} grains")
+        return MemoryEstimate(bytes=rve, field="material.n_grains", detail=f"one RVE of {n_grains} grains")
     mesh = scene.macro.mesh
     n_el = element_count(mesh)
     g = GAUSS_PER_ELEMENT.get(scene.macro.quadrature, 9)
@@ -159,7 +196,7 @@ def implied_grains(material: Any) -> int:
     (``femdem_rve.from_scene`` samples the same curve; this is its quadrature)."""
     if material.n_grains is not None:
         return int(material.n_grains)
-    return max(2, int(round(0.82 * material.cell_size ** 2 / mean_disc_area(material))))
+    return max(2, int(round(0.82 * material.cell_size**2 / mean_disc_area(material))))
 
 
 def mean_disc_area(material: Any) -> float:
@@ -174,7 +211,7 @@ def mean_disc_area(material: Any) -> float:
     d = np.geomspace(d0, d1, 4001)
     if sieve.curve == "fuller":
         a = float(sieve.exponent)
-        passing = (d ** a - d0 ** a) / (d1 ** a - d0 ** a)
+        passing = (d**a - d0**a) / (d1**a - d0**a)
     else:
         pts = np.asarray(sieve.points, dtype=float)
         passing = np.interp(d, pts[:, 0], pts[:, 1])

@@ -110,8 +110,9 @@ def _has_nonfinite(obj: Any, path: str = "") -> str | None:
     return None
 
 
-def parse_scene(data: dict[str, Any], source: str = "scene", *, strict: bool = False,
-                limits: SceneLimits | None = None) -> Scene:
+def parse_scene(
+    data: dict[str, Any], source: str = "scene", *, strict: bool = False, limits: SceneLimits | None = None
+) -> Scene:
     """Validate a scene given as a mapping (parsed TOML or JSON).
 
     ``limits``: the resource limits in force (:class:`~femdem_protocol.scene.limits.SceneLimits`;
@@ -159,8 +160,9 @@ def load_scene(path: str | Path, *, limits: SceneLimits | None = None) -> Scene:
         if not stat.S_ISREG(info.st_mode):
             raise SceneError([FieldError("", "not a regular file (a folder, device or pipe)")], str(p))
         if info.st_size > MAX_SCENE_BYTES:
-            raise SceneError([FieldError("", f"{info.st_size} bytes; a scene file has at most {MAX_SCENE_BYTES}")],
-                             str(p))
+            raise SceneError(
+                [FieldError("", f"{info.st_size} bytes; a scene file has at most {MAX_SCENE_BYTES}")], str(p)
+            )
         text = p.read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:
         raise SceneError([FieldError("", f"not UTF-8 text: {exc.reason} at byte {exc.start}")], str(p)) from None

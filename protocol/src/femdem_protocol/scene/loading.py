@@ -6,7 +6,7 @@ as a positive shortening strain. Stresses in Pa, positive = compressive for conf
 
 from __future__ import annotations
 
-from typing import Annotated, Literal, Union
+from typing import Annotated, Literal
 
 from pydantic import Field, ValidationInfo, model_validator
 
@@ -28,22 +28,43 @@ class BiaxialLoading(SceneModel):
 
     type: Literal["biaxial"] = "biaxial"
     axial_strain: interval(0, 0.5, lo_open=True, description="Final axial (vertical) shortening strain [-].") = 0.12
-    lateral_stress: interval(0, None, lo_open=True, description="Confining stress σ0 held on the lateral faces [Pa]; "
-                             "defaults to material.preparation.p0.") | None = None
-    strain_per_step: interval(0, 1e-3, lo_open=True, description="Axial strain per DEM step [-]; the lateral "
-                              "servo tracks σ0 more tightly the smaller it is.") = 1.0e-7
-    servo_tolerance: interval(0, 0.5, lo_open=True,
-                              description="Stated relative tolerance on the lateral stress; the run reports the "
-                              "fraction of points within it and warns when the 95th percentile is outside [-].") = 0.01
+    lateral_stress: (
+        interval(
+            0,
+            None,
+            lo_open=True,
+            description="Confining stress σ0 held on the lateral faces [Pa]; defaults to material.preparation.p0.",
+        )
+        | None
+    ) = None
+    strain_per_step: interval(
+        0,
+        1e-3,
+        lo_open=True,
+        description="Axial strain per DEM step [-]; the lateral servo tracks σ0 more tightly the smaller it is.",
+    ) = 1.0e-7
+    servo_tolerance: interval(
+        0,
+        0.5,
+        lo_open=True,
+        description="Stated relative tolerance on the lateral stress; the run reports the "
+        "fraction of points within it and warns when the 95th percentile is outside [-].",
+    ) = 0.01
     record_every: interval(0, 0.1, lo_open=True, description="Axial strain between recorded points [-].") = 1.0e-3
     shear: Literal["stress", "strain"] = Field(
-        "stress", description="Shear held at zero: \"stress\" (σ_xy = 0 by a servo on the shear rate) or "
-        "\"strain\" (F_xy = F_yx = 0, the servo on σ_xx only, as a quarter specimen's symmetry conditions).")
+        "stress",
+        description='Shear held at zero: "stress" (σ_xy = 0 by a servo on the shear rate) or '
+        '"strain" (F_xy = F_yx = 0, the servo on σ_xx only, as a quarter specimen\'s symmetry conditions).',
+    )
 
     @model_validator(mode="after")
-    def _steps(self, info: ValidationInfo) -> "BiaxialLoading":
-        check_limit(self.axial_strain / self.strain_per_step, "max_dem_steps", info,
-                    what="strain_per_step: the run's axial_strain / strain_per_step DEM steps ")
+    def _steps(self, info: ValidationInfo) -> BiaxialLoading:
+        check_limit(
+            self.axial_strain / self.strain_per_step,
+            "max_dem_steps",
+            info,
+            what="strain_per_step: the run's axial_strain / strain_per_step DEM steps ",
+        )
         return self
 
 
@@ -57,10 +78,11 @@ class StrainPathLoading(SceneModel):
     increments: int = Field(10, ge=1, description="Increments between consecutive targets [-].")
 
     @model_validator(mode="after")
-    def _count(self, info: ValidationInfo) -> "StrainPathLoading":
-        check_limit(len(self.F) * self.increments, "max_increments", info,
-                    what="increments: the path's targets × increments ")
+    def _count(self, info: ValidationInfo) -> StrainPathLoading:
+        check_limit(
+            len(self.F) * self.increments, "max_increments", info, what="increments: the path's targets × increments "
+        )
         return self
 
 
-DemLoading = Annotated[Union[BiaxialLoading, StrainPathLoading, UniaxialPlatenLoading], Field(discriminator="type")]
+DemLoading = Annotated[BiaxialLoading | StrainPathLoading | UniaxialPlatenLoading, Field(discriminator="type")]

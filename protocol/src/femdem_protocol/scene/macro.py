@@ -7,7 +7,7 @@ faces are its physical-group names.
 
 from __future__ import annotations
 
-from typing import Annotated, Literal, Union
+from typing import Annotated, Literal
 
 from pydantic import Field, ValidationInfo, field_validator, model_validator
 
@@ -39,7 +39,7 @@ class RectangleMesh(SceneModel):
     notch_width: interval(0, None, description="Width of the bottom notch [m].") = 0.0
 
     @model_validator(mode="after")
-    def _notch(self, info: ValidationInfo) -> "RectangleMesh":
+    def _notch(self, info: ValidationInfo) -> RectangleMesh:
         check_limit(self.nx * self.ny, "max_elements", info, what="nx: the mesh's nx·ny elements ")
         if self.notch_depth >= self.height:
             raise ValueError(f"notch_depth: must be below height ({self.height:g} m), got {self.notch_depth:g}")
@@ -64,7 +64,7 @@ class Displacement(SceneModel):
     ramp: bool = Field(True, description="Scale the values by the load program (false: held constant).")
 
     @model_validator(mode="after")
-    def _some(self) -> "Displacement":
+    def _some(self) -> Displacement:
         if self.ux is None and self.uy is None:
             raise ValueError("ux: give ux, uy or both")
         return self
@@ -76,7 +76,9 @@ class Pressure(SceneModel):
     face: str = Field(..., description="Face name.")
     pressure: float = Field(..., description="Pressure [Pa], positive = compressive.")
     ramp: bool = Field(False, description="Scale by the load program (false: held constant from the start).")
-    follower: bool = Field(False, description="Follow the deformed face (true) or act on the reference face (dead load).")
+    follower: bool = Field(
+        False, description="Follow the deformed face (true) or act on the reference face (dead load)."
+    )
 
 
 class Program(SceneModel):
@@ -87,7 +89,7 @@ class Program(SceneModel):
     )
 
     @model_validator(mode="after")
-    def _increasing(self) -> "Program":
+    def _increasing(self) -> Program:
         ts = [p[0] for p in self.points]
         if len(ts) < 2 or ts[0] != 0.0 or any(b <= a for a, b in zip(ts, ts[1:])):
             raise ValueError("points: needs at least two points, t starting at 0 and strictly increasing")
@@ -105,8 +107,10 @@ class AnalyticMaterial(SceneModel):
     @classmethod
     def _no_mirror_pair(cls, data):
         if isinstance(data, dict) and "mirror_pair" in data:
-            raise ValueError("mirror_pair: pairs DEM RVEs with their mirror images (model = 'rve'); an analytic "
-                             "material is isotropic, its pair is itself")
+            raise ValueError(
+                "mirror_pair: pairs DEM RVEs with their mirror images (model = 'rve'); an analytic "
+                "material is isotropic, its pair is itself"
+            )
         return data
 
 
@@ -134,17 +138,21 @@ class RveRef(SceneModel):
         "round-off into a localized mode, at one RVE run per group instead of per point; points that differ by "
         "more are evaluated one by one. false: every Gauss point is evaluated.",
     )
-    share_tolerance: interval(0, 1e-6, description="Largest max-component difference of the committed and of "
-                              "the trial F of two Gauss points that share an evaluation (share_histories) [-].") = 1e-9
+    share_tolerance: interval(
+        0,
+        1e-6,
+        description="Largest max-component difference of the committed and of "
+        "the trial F of two Gauss points that share an evaluation (share_histories) [-].",
+    ) = 1e-9
 
 
-MacroMaterial = Annotated[Union[RveRef, AnalyticMaterial], Field(discriminator="model")]
+MacroMaterial = Annotated[RveRef | AnalyticMaterial, Field(discriminator="model")]
 
 
 class MacroProblem(SceneModel):
     """The macroscopic boundary-value problem (plane strain, total Lagrangian)."""
 
-    mesh: Annotated[Union[RectangleMesh, FileMesh], Field(discriminator="type")] = RectangleMesh()
+    mesh: Annotated[RectangleMesh | FileMesh, Field(discriminator="type")] = RectangleMesh()
     element: Literal["Q4", "Q8"] = Field("Q8", description="Q4 bilinear or Q8 serendipity quadrilateral.")
     quadrature: Literal["2x2", "3x3"] = Field("2x2", description="Gauss rule per element.")
     material: MacroMaterial = RveRef()
@@ -157,10 +165,11 @@ class MacroProblem(SceneModel):
         """A material table without ``model`` is the RVE's (its default), e.g. ``[macro.material]
         mirror_pair = true``: not an error about a missing discriminator."""
         return {**v, "model": "rve"} if isinstance(v, dict) and "model" not in v else v
+
     program: Program = Program()
 
     @model_validator(mode="after")
-    def _bcs(self) -> "MacroProblem":
+    def _bcs(self) -> MacroProblem:
         if not self.displacements:
             raise ValueError("displacements: at least one face must be supported")
         if self.element == "Q4" and self.quadrature == "3x3":

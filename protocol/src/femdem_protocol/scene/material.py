@@ -32,7 +32,7 @@ class Sieve(SceneModel):
     )
 
     @model_validator(mode="after")
-    def _table(self) -> "Sieve":
+    def _table(self) -> Sieve:
         if self.curve == "table":
             if not self.points or len(self.points) < 2:
                 raise ValueError("points: curve='table' needs at least two [d, passing] points")
@@ -60,7 +60,9 @@ class Preparation(SceneModel):
         0, 1e-2, lo_open=True, description="Compaction strain per DEM step while the cell shrinks [-]."
     ) = 1.0e-5
     friction_deg: interval(
-        0, 90, hi_open=True,
+        0,
+        90,
+        hi_open=True,
         description="Inter-particle friction angle during compaction [deg]: 0 gives the densest packing, the "
         "contact's friction angle a loose one (the usual way to control the initial density).",
     ) = 0.0
@@ -78,27 +80,42 @@ class Contact(SceneModel):
         "modulus",
         description="'modulus': k_n = E·2R1R2/(R1+R2) (YADE); 'constant': k_n given directly (LAMMPS).",
     )
-    E: interval(0, 1e13, lo_open=True,
-                description="Contact modulus E [Pa] (stiffness='modulus'); at most 1e13 (diamond: 1.2e12).") = 1.0e9
-    kn: interval(0, 1e13, lo_open=True,
-                 description="Normal stiffness per metre thickness [N/m²] (stiffness='constant').") | None = None
+    E: interval(
+        0,
+        1e13,
+        lo_open=True,
+        description="Contact modulus E [Pa] (stiffness='modulus'); at most 1e13 (diamond: 1.2e12).",
+    ) = 1.0e9
+    kn: (
+        interval(
+            0, 1e13, lo_open=True, description="Normal stiffness per metre thickness [N/m²] (stiffness='constant')."
+        )
+        | None
+    ) = None
     ks_kn: interval(0, 10, description="Ratio k_s/k_n of tangential to normal stiffness [-].") = 0.2
     friction_deg: interval(0, 90, hi_open=True, description="Inter-particle friction angle μ [deg].") = 30.0
-    cohesion: interval(0, None, description="Bond cohesion c [Pa]; bond shear strength F_s,max = c·2·min(R1,R2)·1 m.") = 0.0
+    cohesion: interval(
+        0, None, description="Bond cohesion c [Pa]; bond shear strength F_s,max = c·2·min(R1,R2)·1 m."
+    ) = 0.0
     tensile_strength: interval(0, None, description="Bond tensile resistance [Pa]; F_n,min = t·2·min(R1,R2)·1 m.") = 0.0
-    softening_ratio: interval(
-        0, None, lo_open=True,
-        description="Optional bond softening (default off: brittle bonds, the paper's): past its strength a "
-        "bond's force falls linearly to zero over softening_ratio × its elastic limit displacement "
-        "(w_c = r·F_n,min/k_n in tension, r·F_s,max/k_s in shear), damaged bonds unload elastically at reduced "
-        "stiffness and strength (irreversible), and a fully softened bond is removed; work of separation per "
-        "bond F_n,min²(1 + r)/(2 k_n) [J/m]. Bounded specimens only (loading.type = 'uniaxial-platen') [-].",
-    ) | None = None
+    softening_ratio: (
+        interval(
+            0,
+            None,
+            lo_open=True,
+            description="Optional bond softening (default off: brittle bonds, the paper's): past its strength a "
+            "bond's force falls linearly to zero over softening_ratio × its elastic limit displacement "
+            "(w_c = r·F_n,min/k_n in tension, r·F_s,max/k_s in shear), damaged bonds unload elastically at reduced "
+            "stiffness and strength (irreversible), and a fully softened bond is removed; work of separation per "
+            "bond F_n,min²(1 + r)/(2 k_n) [J/m]. Bounded specimens only (loading.type = 'uniaxial-platen') [-].",
+        )
+        | None
+    ) = None
     rolling_stiffness: interval(0, None, description="Rolling stiffness factor β: k_r = β·k_s·R_eff² [-].") = 0.0
     rolling_limit: interval(0, None, description="Rolling limit η: |M| ≤ η·R_eff·F_n [-].") = 0.0
 
     @model_validator(mode="after")
-    def _kn(self) -> "Contact":
+    def _kn(self) -> Contact:
         if self.stiffness == "constant" and self.kn is None:
             raise ValueError("kn: required when stiffness='constant'")
         if self.stiffness == "modulus" and self.kn is not None:
@@ -116,9 +133,12 @@ class Damping(SceneModel):
 class RveMaterial(SceneModel):
     """The meso-scale material: a periodic assembly of polydisperse discs."""
 
-    n_grains: bounded_int("max_grains", "Number of discs in the RVE [-]; 400 (the paper's) unless cell_size "
-                          "is given.") | None = None
-    cell_size: interval(0, None, lo_open=True, description="Side of the square RVE cell [m]; alternative to n_grains.") | None = None
+    n_grains: (
+        bounded_int("max_grains", "Number of discs in the RVE [-]; 400 (the paper's) unless cell_size is given.") | None
+    ) = None
+    cell_size: (
+        interval(0, None, lo_open=True, description="Side of the square RVE cell [m]; alternative to n_grains.") | None
+    ) = None
     d_min: interval(1e-7, 10, description="Smallest disc diameter [m], 0.1 µm to 10 m.") = 0.5e-3
     d_max: interval(1e-7, 10, description="Largest disc diameter [m], 0.1 µm to 10 m.") = 16.0e-3
     sieve: Sieve = Sieve()
@@ -141,7 +161,7 @@ class RveMaterial(SceneModel):
         return data
 
     @model_validator(mode="after")
-    def _sizes(self, info: ValidationInfo) -> "RveMaterial":
+    def _sizes(self, info: ValidationInfo) -> RveMaterial:
         if self.d_min > self.d_max:
             raise ValueError(f"d_min: must not exceed d_max ({self.d_max:g} m), got {self.d_min:g}")
         if self.n_grains is not None and self.cell_size is not None:
@@ -151,7 +171,11 @@ class RveMaterial(SceneModel):
         if self.cell_size is not None and self.cell_size < 2.2 * self.d_max:
             raise ValueError(f"cell_size: must be at least 2.2 d_max ({2.2 * self.d_max:g} m), got {self.cell_size:g}")
         if self.cell_size is not None:
-            check_limit(implied_grains(self), "max_grains", info,
-                        what=f"cell_size: {self.cell_size:g} m of this sieve curve holds about "
-                             f"{implied_grains(self)} discs; the count ")
+            check_limit(
+                implied_grains(self),
+                "max_grains",
+                info,
+                what=f"cell_size: {self.cell_size:g} m of this sieve curve holds about "
+                f"{implied_grains(self)} discs; the count ",
+            )
         return self

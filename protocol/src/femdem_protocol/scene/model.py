@@ -6,7 +6,7 @@ A scene is either ``kind = "dem"`` (one RVE driven along a prescribed loading pa
 
 from __future__ import annotations
 
-from typing import Annotated, Literal, Union
+from typing import Annotated, Literal
 
 from pydantic import Field, TypeAdapter, model_validator
 
@@ -70,11 +70,13 @@ class DemScene(_SceneBase):
     loading: DemLoading = Field(..., description="Loading path of the RVE.")
 
     @model_validator(mode="after")
-    def _physics(self) -> "DemScene":
+    def _physics(self) -> DemScene:
         _check_physics(self.material, self.physics)
         if self.material.contact.softening_ratio is not None and self.loading.type != "uniaxial-platen":
-            raise ValueError("material.contact.softening_ratio: bond softening is implemented for bounded specimens "
-                             "(loading.type = 'uniaxial-platen') only, not for the periodic RVE")
+            raise ValueError(
+                "material.contact.softening_ratio: bond softening is implemented for bounded specimens "
+                "(loading.type = 'uniaxial-platen') only, not for the periodic RVE"
+            )
         return self
 
 
@@ -85,18 +87,22 @@ class TwoScaleScene(_SceneBase):
     macro: MacroProblem = Field(..., description="The macroscopic boundary-value problem.")
 
     @model_validator(mode="after")
-    def _physics(self) -> "TwoScaleScene":
+    def _physics(self) -> TwoScaleScene:
         _check_physics(self.material, self.physics)
         if self.material.contact.softening_ratio is not None:
-            raise ValueError("material.contact.softening_ratio: bond softening is implemented for bounded specimens "
-                             "(kind = 'dem', loading.type = 'uniaxial-platen') only, not for the periodic RVEs")
+            raise ValueError(
+                "material.contact.softening_ratio: bond softening is implemented for bounded specimens "
+                "(kind = 'dem', loading.type = 'uniaxial-platen') only, not for the periodic RVEs"
+            )
         if self.macro.material.model != "rve" and self.solver.macro.tangent == "contact-network":
             raise ValueError("solver.macro.tangent: 'contact-network' needs macro.material.model = 'rve'")
         if self.macro.material.model == "rve" and self.solver.macro.tangent == "exact":
-            raise ValueError("solver.macro.tangent: 'exact' is for analytic materials; RVEs use "
-                             "'forward', 'central' or 'contact-network'")
+            raise ValueError(
+                "solver.macro.tangent: 'exact' is for analytic materials; RVEs use "
+                "'forward', 'central' or 'contact-network'"
+            )
         return self
 
 
-Scene = Annotated[Union[DemScene, TwoScaleScene], Field(discriminator="kind")]
+Scene = Annotated[DemScene | TwoScaleScene, Field(discriminator="kind")]
 scene_adapter: TypeAdapter = TypeAdapter(Scene)

@@ -14,7 +14,9 @@ class Physics(SceneModel):
 
     bonds: bool = Field(False, description="Cohesive bonds with cohesion and tensile resistance that break.")
     contact_moments: bool = Field(False, description="Rolling resistance: a rolling spring with a Coulomb-type limit.")
-    viscous_damping: bool = Field(True, description="Normal viscous damping (fraction of critical, damping.viscous_ratio).")
+    viscous_damping: bool = Field(
+        True, description="Normal viscous damping (fraction of critical, damping.viscous_ratio)."
+    )
     local_damping: bool = Field(False, description="Local non-viscous (Cundall) damping (damping.local).")
     dynamic: bool = Field(
         False,

@@ -16,20 +16,37 @@ __all__ = ["PRESETS", "PRESET_NAMES"]
 PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     "fast": {
         "dem": {"relaxation": "fixed", "fixed_steps": 250, "strain_per_step": 3.0e-5},
-        "macro": {"tangent": "contact-network", "modified_newton": False, "tolerance": 1.0e-2, "norm": "residual",
-                  "max_iterations": 12},
+        "macro": {
+            "tangent": "contact-network",
+            "modified_newton": False,
+            "tolerance": 1.0e-2,
+            "norm": "residual",
+            "max_iterations": 12,
+        },
     },
     "default": {
         "dem": {"relaxation": "fixed", "fixed_steps": 1000, "strain_per_step": 1.0e-5},
-        "macro": {"tangent": "forward", "epsilon": 2.0e-5, "modified_newton": False, "tolerance": 1.0e-3,
-                  "norm": "residual", "max_iterations": 12},
+        "macro": {
+            "tangent": "forward",
+            "epsilon": 2.0e-5,
+            "modified_newton": False,
+            "tolerance": 1.0e-3,
+            "norm": "residual",
+            "max_iterations": 12,
+        },
     },
     "accurate": {
         "dem": {"relaxation": "fixed", "fixed_steps": 4000, "strain_per_step": 2.0e-6, "dt_safety": 0.35},
         # Newton tolerance 1e-3, not tighter: 1e-4 is below the RVEs' noise floor from about 1 % axial strain
         # on (measured: the steps are cut to 0.01 % and the run crawls)
-        "macro": {"tangent": "forward", "epsilon": 2.0e-5, "modified_newton": False, "tolerance": 1.0e-3,
-                  "norm": "residual", "max_iterations": 16},
+        "macro": {
+            "tangent": "forward",
+            "epsilon": 2.0e-5,
+            "modified_newton": False,
+            "tolerance": 1.0e-3,
+            "norm": "residual",
+            "max_iterations": 16,
+        },
     },
 }
 

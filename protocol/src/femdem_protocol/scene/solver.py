@@ -17,12 +17,18 @@ class DemSolver(SceneModel):
     """Explicit DEM integration and the relaxation to quasi-static equilibrium after each increment."""
 
     dt_safety: interval(0, 1, lo_open=True, description="Time step as a fraction of the critical step [-].") = 0.5
-    strain_per_step: interval(0, 1e-2, lo_open=True,
-                              description="Largest strain applied per DEM step while an increment is applied [-].") = 1.0e-5
-    substeps: bounded_int("max_dem_steps", "DEM steps over which an increment ΔF is applied [-]; omitted: from "
-                          "strain_per_step.") | None = None
-    strain_rate: interval(0, None, lo_open=True,
-                          description="Physical loading rate in the dynamic mode (physics.dynamic) [1/s].") = 1.0
+    strain_per_step: interval(
+        0, 1e-2, lo_open=True, description="Largest strain applied per DEM step while an increment is applied [-]."
+    ) = 1.0e-5
+    substeps: (
+        bounded_int(
+            "max_dem_steps", "DEM steps over which an increment ΔF is applied [-]; omitted: from strain_per_step."
+        )
+        | None
+    ) = None
+    strain_rate: interval(
+        0, None, lo_open=True, description="Physical loading rate in the dynamic mode (physics.dynamic) [1/s]."
+    ) = 1.0
     relaxation: Literal["tolerance", "fixed"] = Field(
         "tolerance",
         description="'tolerance': relax until the unbalanced-force ratio and stress change are below tolerance; "
@@ -30,7 +36,9 @@ class DemSolver(SceneModel):
     )
     fixed_steps: bounded_int("max_dem_steps", "DEM steps per increment when relaxation='fixed' [-].") = 100
     unbalanced_tol: interval(0, 1, lo_open=True, description="Unbalanced-force ratio tolerance [-].") = 1.0e-3
-    stress_tol: interval(0, 1, lo_open=True, description="Relative stress-change tolerance between checks [-].") = 1.0e-3
+    stress_tol: interval(0, 1, lo_open=True, description="Relative stress-change tolerance between checks [-].") = (
+        1.0e-3
+    )
     max_steps: bounded_int("max_dem_steps", "Cap on DEM steps per increment [-].") = 50_000
 
 
@@ -46,8 +54,9 @@ class MacroSolver(SceneModel):
         4, description="A step converged in at most this many Newton iterations lets the increment grow [-]."
     )
     norm: Literal["residual", "energy", "displacement", "increment"] = Field(
-        "residual", description="Convergence measure: ‖R‖/‖R_ref‖, energy |du·R|/|du0·R0|, ‖du‖/‖u‖ (FEMxDEM's, "
-        "u the total displacement), or ‖du‖/‖Δu‖ (Δu the step's displacement increment)."
+        "residual",
+        description="Convergence measure: ‖R‖/‖R_ref‖, energy |du·R|/|du0·R0|, ‖du‖/‖u‖ (FEMxDEM's, "
+        "u the total displacement), or ‖du‖/‖Δu‖ (Δu the step's displacement increment).",
     )
     tolerance: interval(0, 1, lo_open=True, description="Newton tolerance on the chosen norm [-].") = 1.0e-6
     max_iterations: PositiveInt = Field(12, description="Newton iterations before the step is cut [-].")
@@ -72,19 +81,32 @@ class MacroSolver(SceneModel):
         "contact-network fallback once the iteration stalls, is corrected in the modes where it is off "
         "(e.g. the softening mode past the peak).",
     )
-    max_trial_strain: interval(0, None, lo_open=True, description="Largest max |F − F_c| of a Newton iterate at any Gauss "
-                               "point, F_c the committed state's [-]: a larger one fails the attempt before the "
-                               "material is called (the step is cut); omitted: no limit.") | None = None
+    max_trial_strain: (
+        interval(
+            0,
+            None,
+            lo_open=True,
+            description="Largest max |F − F_c| of a Newton iterate at any Gauss "
+            "point, F_c the committed state's [-]: a larger one fails the attempt before the "
+            "material is called (the step is cut); omitted: no limit.",
+        )
+        | None
+    ) = None
     dynamics: Literal["none", "newmark"] = Field(
         "none",
         description="'none': quasi-static Newton; 'newmark': implicit macro dynamics (Newmark average "
         "acceleration) with the lumped mass of `density`: the residual gains M a, the iteration matrix "
         "M / (β Δt²); the kinetic energy is reported per step.",
     )
-    density: interval(0, None, lo_open=True, description="Mass density of the macro continuum for "
-                      "dynamics='newmark' [kg/m³].") = 2200.0
-    loading_time: interval(0, None, lo_open=True, description="Physical duration of one unit of the load "
-                           "program's pseudo-time for dynamics='newmark' [s].") = 1.0
+    density: interval(
+        0, None, lo_open=True, description="Mass density of the macro continuum for dynamics='newmark' [kg/m³]."
+    ) = 2200.0
+    loading_time: interval(
+        0,
+        None,
+        lo_open=True,
+        description="Physical duration of one unit of the load program's pseudo-time for dynamics='newmark' [s].",
+    ) = 1.0
     tangent: Literal["forward", "central", "contact-network", "exact"] = Field(
         "forward",
         description="'forward': paper eq. 6 (1+4 RVE runs in 2D); 'central': 1+8 runs; 'contact-network': "
@@ -93,13 +115,17 @@ class MacroSolver(SceneModel):
     epsilon: interval(0, 0.1, lo_open=True, description="Perturbation ε of the numerical tangent [-].") = 2.0e-5
 
     @model_validator(mode="after")
-    def _increments(self) -> "MacroSolver":
+    def _increments(self) -> MacroSolver:
         if self.min_increment > self.initial_increment:
-            raise ValueError(f"min_increment: must not exceed initial_increment ({self.initial_increment:g}), "
-                             f"got {self.min_increment:g}")
+            raise ValueError(
+                f"min_increment: must not exceed initial_increment ({self.initial_increment:g}), "
+                f"got {self.min_increment:g}"
+            )
         if self.initial_increment > self.max_increment:
-            raise ValueError(f"initial_increment: must not exceed max_increment ({self.max_increment:g}), "
-                             f"got {self.initial_increment:g}")
+            raise ValueError(
+                f"initial_increment: must not exceed max_increment ({self.max_increment:g}), "
+                f"got {self.initial_increment:g}"
+            )
         return self
 
 

@@ -36,8 +36,16 @@ class Specimen(SceneModel):
     points: list[tuple[float, float]] | None = Field(
         None, description="For shape='polygon': counter-clockwise corners [[x (m), y (m)], ...]; loaded in y."
     )
-    loaded_width: interval(0, None, lo_open=True, description="Cross-section width used for the stress [m]; "
-                           "default: side (square), neck_width (dog-bone), the narrowest width (polygon).") | None = None
+    loaded_width: (
+        interval(
+            0,
+            None,
+            lo_open=True,
+            description="Cross-section width used for the stress [m]; "
+            "default: side (square), neck_width (dog-bone), the narrowest width (polygon).",
+        )
+        | None
+    ) = None
     packing: Literal["dense", "rsa"] = Field(
         "dense",
         description="'dense': discs placed by random sequential addition at area_fraction with diameters scaled "
@@ -45,14 +53,22 @@ class Specimen(SceneModel):
         "diameters span about d_min-d_max and the discs touch; 'rsa': random sequential addition only (loose, "
         "no contacts; needs a large interaction_factor).",
     )
-    area_fraction: interval(0.05, 0.8, description="Disc area fraction of the random sequential addition [-] "
-                            "(the final fraction for packing='rsa'; the starting one for 'dense').") = 0.55
-    interaction_factor: interval(1, 3, description="Pairs with centre distance < factor·(R1+R2) are bonded at "
-                                 "preparation, with that distance as the bond's equilibrium length [-] "
-                                 "(YADE's interactionDetectionFactor).") = 1.5
+    area_fraction: interval(
+        0.05,
+        0.8,
+        description="Disc area fraction of the random sequential addition [-] "
+        "(the final fraction for packing='rsa'; the starting one for 'dense').",
+    ) = 0.55
+    interaction_factor: interval(
+        1,
+        3,
+        description="Pairs with centre distance < factor·(R1+R2) are bonded at "
+        "preparation, with that distance as the bond's equilibrium length [-] "
+        "(YADE's interactionDetectionFactor).",
+    ) = 1.5
 
     @model_validator(mode="after")
-    def _shape(self) -> "Specimen":
+    def _shape(self) -> Specimen:
         if self.shape == "polygon":
             if not self.points or len(self.points) < 3:
                 raise ValueError("points: shape='polygon' needs at least three [x, y] corners")
@@ -81,29 +97,59 @@ class UniaxialPlatenLoading(SceneModel):
         "Default: clamp-slide in compression, clamp in tension.",
     )
     clamp_depth: interval(0, None, lo_open=True, description="Depth of the clamped end layers [m].") = 0.015
-    platen_friction_deg: interval(0, 90, hi_open=True, description="Friction angle of a 'wall' platen [deg]; "
-                                  "default: the contact's friction angle.") | None = None
-    stress_scale: interval(0, None, lo_open=True, description="Common factor on the contact modulus, the bond "
-                           "strengths and the density [-]: the motion is unchanged and every stress is multiplied "
-                           "by it (a units convention for the bond forces, see docs/validation.md).") = 1.0
-    mass_scale: interval(1, None, description="Factor on all masses [-] (time step × √factor); in the dynamic "
-                         "mode equivalent to velocity × √factor with true masses.") = 1.0
-    stop_fraction: interval(0, 1, description="Stop after the peak once the stress fell below this fraction of "
-                            "it [-]; 0 runs to final_strain.") = 0.2
+    platen_friction_deg: (
+        interval(
+            0,
+            90,
+            hi_open=True,
+            description="Friction angle of a 'wall' platen [deg]; default: the contact's friction angle.",
+        )
+        | None
+    ) = None
+    stress_scale: interval(
+        0,
+        None,
+        lo_open=True,
+        description="Common factor on the contact modulus, the bond "
+        "strengths and the density [-]: the motion is unchanged and every stress is multiplied "
+        "by it (a units convention for the bond forces, see docs/validation.md).",
+    ) = 1.0
+    mass_scale: interval(
+        1,
+        None,
+        description="Factor on all masses [-] (time step × √factor); in the dynamic "
+        "mode equivalent to velocity × √factor with true masses.",
+    ) = 1.0
+    stop_fraction: interval(
+        0,
+        1,
+        description="Stop after the peak once the stress fell below this fraction of it [-]; 0 runs to final_strain.",
+    ) = 0.2
     records: int = Field(400, ge=10, description="Points recorded on the curve [-].")
     vtk_frames: int = Field(5, ge=0, description="Intermediate VTK frames written [-].")
     control: Literal["velocity", "lateral"] = Field(
-        "velocity", description="'velocity': the top platen at 'velocity'; 'lateral' (compression only): a servo "
+        "velocity",
+        description="'velocity': the top platen at 'velocity'; 'lateral' (compression only): a servo "
         "sets the platen speed so that the specimen's lateral strain (mean x of the free discs within "
         "lateral_band of each lateral edge) grows at lateral_rate, the speed clipped to [-retract_velocity, "
-        "velocity]; the run lasts until the target lateral strain reaches final_strain.")
-    lateral_rate: interval(0, None, lo_open=True, description="Target lateral strain rate of control = "
-                           "'lateral' [1/s].") | None = None
-    lateral_tolerance: interval(0, None, lo_open=True, description="Lateral strain error at which the servo's "
-                                "forward speed saturates at 'velocity' [-].") = 1e-4
+        "velocity]; the run lasts until the target lateral strain reaches final_strain.",
+    )
+    lateral_rate: (
+        interval(0, None, lo_open=True, description="Target lateral strain rate of control = 'lateral' [1/s].") | None
+    ) = None
+    lateral_tolerance: interval(
+        0,
+        None,
+        lo_open=True,
+        description="Lateral strain error at which the servo's forward speed saturates at 'velocity' [-].",
+    ) = 1e-4
     lateral_band: interval(0, None, lo_open=True, description="Depth of the lateral gauge bands [m].") = 0.02
-    retract_velocity: interval(0, None, lo_open=True, description="Largest backward platen speed of the servo "
-                               "[m/s]; default: velocity.") | None = None
+    retract_velocity: (
+        interval(
+            0, None, lo_open=True, description="Largest backward platen speed of the servo [m/s]; default: velocity."
+        )
+        | None
+    ) = None
 
     @model_validator(mode="after")
     def _lateral_control(self):

@@ -6,12 +6,20 @@ Open one from a URL with :func:`open_store`:
 * ``redis://HOST:PORT/DB`` (``rediss://`` too): :class:`RedisStore`; query ``?strict=0`` only warns
   when noeviction / durable commits cannot be ensured.
 """
+
 from __future__ import annotations
 
 from urllib.parse import parse_qs, urlsplit, urlunsplit
 
-from .base import (Committed, CommitError, DurabilityError, ImmutableKeyError, SnapshotNotFound,
-                   SnapshotStore, StoreError)
+from .base import (
+    CommitError,
+    Committed,
+    DurabilityError,
+    ImmutableKeyError,
+    SnapshotNotFound,
+    SnapshotStore,
+    StoreError,
+)
 
 __all__ = [
     "open_store",

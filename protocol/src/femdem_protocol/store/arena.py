@@ -32,6 +32,7 @@ before it publishes) and makes deleting (LIVE -> DEAD, by any process) safe agai
 writer's reuse. ``lock`` also holds a counter bumped whenever an arena file appears or goes, so a
 process re-lists the directory only when the set changed. Readers take no lock.
 """
+
 from __future__ import annotations
 
 import fcntl
@@ -113,7 +114,7 @@ class Arena:
         n, toff = self.hdr[_H_NSLOTS], self.hdr[_H_TABLE]
         self.n_slots = n
         self.ring_off, self.ring_size = self.hdr[_H_RING], self.hdr[_H_RSIZE]
-        cols = [mv[toff + 8 * n * c:toff + 8 * n * (c + 1)] for c in range(len(_COLUMNS))]
+        cols = [mv[toff + 8 * n * c : toff + 8 * n * (c + 1)] for c in range(len(_COLUMNS))]
         self.gen = cols[0].cast("Q")
         self.hash_lo, self.hash_hi = toff + 8 * n, toff + 16 * n  # byte range of the hash column
         self.off, self.length, self.klen = (c.cast("q") for c in cols[2:])
@@ -126,7 +127,7 @@ class Arena:
     # --- creation / opening ---------------------------------------------------------------------
 
     @classmethod
-    def create(cls, directory: Path, ring_bytes: int, n_slots: int) -> "Arena":
+    def create(cls, directory: Path, ring_bytes: int, n_slots: int) -> Arena:
         """Create a new arena owned by this process (call under the store lock)."""
         name = uuid.uuid4().hex
         tmp, path = directory / f".{name}.tmp", directory / f"{name}.arena"
@@ -151,7 +152,7 @@ class Arena:
         return cls(path, mm)
 
     @classmethod
-    def open(cls, path: Path) -> "Arena | None":
+    def open(cls, path: Path) -> Arena | None:
         """Map an existing arena; None if it vanished or is not an arena."""
         try:
             fd = os.open(path, os.O_RDWR)
@@ -169,7 +170,7 @@ class Arena:
     # --- reading --------------------------------------------------------------------------------
 
     def _copy(self, start: int, n: int) -> bytes:
-        return self.mm[start:start + n]
+        return self.mm[start : start + n]
 
     def _read(self, i: int, kb: bytes | None) -> tuple[int, bytes, bytes] | None:
         """(gen, key bytes, data) of slot ``i`` if it is LIVE and stays so while copied (and its
@@ -280,11 +281,11 @@ class Arena:
         self.gen[i] = g | WRITING
         start = self.ring_off + pos
         mm = self.mm
-        mm[start:start + klen] = kb
-        mm[start + klen:start + klen + n] = data
+        mm[start : start + klen] = kb
+        mm[start + klen : start + klen + n] = data
         self.off[i], self.klen[i], self.length[i] = pos, klen, n
         h = self.hash_lo + 8 * i
-        mm[h:h + 8] = hb
+        mm[h : h + 8] = hb
         self._publish(i, g | LIVE)
         self.entries.append((i, g | LIVE, pos, pos + need))
         self.head = pos + need
@@ -298,7 +299,7 @@ class Arena:
             return False
         self.gen[i] = (g & ~3) | DEAD
         h = self.hash_lo + 8 * i
-        self.mm[h:h + 8] = _NO_HASH
+        self.mm[h : h + 8] = _NO_HASH
         return True
 
     def has_live(self) -> bool:
@@ -312,7 +313,7 @@ class Arena:
         self.hdr[_H_OPEN] = 0
 
 
-_ALL_SETS: "weakref.WeakSet[ArenaSet]" = weakref.WeakSet()
+_ALL_SETS: weakref.WeakSet[ArenaSet] = weakref.WeakSet()
 
 
 def _after_fork_in_child() -> None:
@@ -365,8 +366,8 @@ class ArenaSet:
         self._lmm = mmap.mmap(self._lfd, _LOCK_SIZE, mmap.MAP_SHARED, mmap.PROT_READ | mmap.PROT_WRITE)
         mv = memoryview(self._lmm)
         self._hdr = mv[:16].cast("Q")  # arena-list version, "file filter filled"
-        self._bloom = mv[_BLOOM_OFF:_BLOOM_OFF + _BLOOM_BYTES]
-        self._counts = mv[_COUNT_OFF:_COUNT_OFF + 2 * _N_BUCKETS].cast("H")
+        self._bloom = mv[_BLOOM_OFF : _BLOOM_OFF + _BLOOM_BYTES]
+        self._counts = mv[_COUNT_OFF : _COUNT_OFF + 2 * _N_BUCKETS].cast("H")
         if not self._hdr[1]:
             with self.locked():  # a store from before the filter: enter its existing files once
                 if not self._hdr[1]:
@@ -446,8 +447,7 @@ class ArenaSet:
 
     # --- operations -----------------------------------------------------------------------------
 
-    def find(self, key: str, kb: bytes | None = None, hb: bytes | None = None
-             ) -> tuple[Arena, int, int, bytes] | None:
+    def find(self, key: str, kb: bytes | None = None, hb: bytes | None = None) -> tuple[Arena, int, int, bytes] | None:
         """(arena, slot, gen, data) of a live entry of ``key`` in any arena, or None."""
         if kb is None:
             kb = key.encode()

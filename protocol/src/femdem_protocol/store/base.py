@@ -4,6 +4,7 @@ A store holds immutable RVE snapshots (bytes) under the keys of :mod:`femdem_pro
 for every run the committed pointer of each Gauss point and the committed step. ``commit`` advances
 all pointers of a run at once: a reader sees either the old or the new set, never a mix.
 """
+
 from __future__ import annotations
 
 import abc
@@ -122,8 +123,10 @@ class SnapshotStore(abc.ABC):
 
         committed = self.get_committed(run)
         if committed.step < step:
-            raise CommitError(f"run {run!r}: step {step} is not committed (committed step "
-                              f"{committed.step}); its trials may still be needed")
+            raise CommitError(
+                f"run {run!r}: step {step} is not committed (committed step "
+                f"{committed.step}); its trials may still be needed"
+            )
         keep = set(committed.pointers.values())
         doomed = [k for k in self.keys(step_pattern(run, step)) if k not in keep]
         return self.delete(doomed) if doomed else 0
@@ -143,7 +146,7 @@ class SnapshotStore(abc.ABC):
     def runs(self) -> list[str]:
         """Ids of runs that have committed pointers."""
 
-    def __enter__(self) -> "SnapshotStore":
+    def __enter__(self) -> SnapshotStore:
         return self
 
     def __exit__(self, *exc: object) -> None:

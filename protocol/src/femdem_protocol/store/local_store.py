@@ -34,6 +34,7 @@ which, like the files of uncommitted trials, need no durability. A put checks th
 arena for the key under one store-wide lock (``arenas/lock``), so keys stay immutable across
 processes.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -53,7 +54,7 @@ from urllib.parse import quote, unquote
 from .. import keys as K
 from . import arena as A
 from .arena import DEFAULT_ARENA_BYTES, DEFAULT_SLOTS, ArenaSet, key_hash
-from .base import Committed, CommitError, ImmutableKeyError, SnapshotNotFound, SnapshotStore
+from .base import CommitError, Committed, ImmutableKeyError, SnapshotNotFound, SnapshotStore
 
 __all__ = ["LocalStore"]
 
@@ -108,8 +109,7 @@ def _publish_noreplace(tmp: Path, path: Path) -> bool:
 
 # quote(key, safe="") of an ASCII key as one str.translate (quote loops over the bytes in Python:
 # ~90 us right after a DEM call, with cold caches)
-_QUOTE = {c: f"%{c:02X}" for c in range(128)
-          if not (chr(c).isalnum() or chr(c) in "_.-~")}
+_QUOTE = {c: f"%{c:02X}" for c in range(128) if not (chr(c).isalnum() or chr(c) in "_.-~")}
 
 
 def _quote(key: str) -> str:
@@ -131,8 +131,15 @@ class LocalStore(SnapshotStore):
     arena_slots : entries of the arena's slot table (most snapshots live at once in the arena).
     """
 
-    def __init__(self, root: str | os.PathLike, *, fsync: bool = True, fsync_puts: bool = False,
-                 arena_bytes: int = DEFAULT_ARENA_BYTES, arena_slots: int = DEFAULT_SLOTS) -> None:
+    def __init__(
+        self,
+        root: str | os.PathLike,
+        *,
+        fsync: bool = True,
+        fsync_puts: bool = False,
+        arena_bytes: int = DEFAULT_ARENA_BYTES,
+        arena_slots: int = DEFAULT_SLOTS,
+    ) -> None:
         self.root = Path(root)
         self.objects = self.root / "objects"
         self.objects.mkdir(parents=True, exist_ok=True)
@@ -147,8 +154,9 @@ class LocalStore(SnapshotStore):
         self._lock = threading.Lock()
         self._pool: ThreadPoolExecutor | None = None  # fsync threads of commits
         self._pool_pid = 0
-        self._db = sqlite3.connect(self.root / "index.sqlite", timeout=30.0, isolation_level=None,
-                                   check_same_thread=False)
+        self._db = sqlite3.connect(
+            self.root / "index.sqlite", timeout=30.0, isolation_level=None, check_same_thread=False
+        )
         self._open_index()
         self._arenas = ArenaSet(self.root, 0 if self.fsync_puts else arena_bytes, arena_slots)
 
@@ -199,8 +207,9 @@ class LocalStore(SnapshotStore):
                 elif arenas.put_new(kb, hb, data):
                     return
             if r == A.DIFFERENT:
-                raise ImmutableKeyError(f"snapshot key {key!r} already holds different bytes; "
-                                        "snapshot keys are immutable")
+                raise ImmutableKeyError(
+                    f"snapshot key {key!r} already holds different bytes; snapshot keys are immutable"
+                )
             if r != A.SAME:  # no room in the arena, or no arena
                 arenas.note_file(hb)
                 self._put_file(key, self._path(key), data)
@@ -227,8 +236,7 @@ class LocalStore(SnapshotStore):
 
     def _check_same(self, key: str, path: Path, data: bytes) -> None:
         if path.read_bytes() != bytes(data):
-            raise ImmutableKeyError(f"snapshot key {key!r} already holds different bytes; "
-                                    "snapshot keys are immutable")
+            raise ImmutableKeyError(f"snapshot key {key!r} already holds different bytes; snapshot keys are immutable")
 
     def get(self, key: str) -> bytes:
         path = self._path(key)
@@ -321,8 +329,10 @@ class LocalStore(SnapshotStore):
         K.validate_run(run)
         missing = [k for k in pointers.values() if not self.exists(k)]
         if missing:
-            raise CommitError(f"run {run!r} step {step}: refusing to commit missing snapshots "
-                              f"{missing[:5]}{' ...' if len(missing) > 5 else ''}")
+            raise CommitError(
+                f"run {run!r} step {step}: refusing to commit missing snapshots "
+                f"{missing[:5]}{' ...' if len(missing) > 5 else ''}"
+            )
         self._fsync_committed(pointers.values())
         with self._lock:
             db = self._db
@@ -331,10 +341,14 @@ class LocalStore(SnapshotStore):
                 row = db.execute("SELECT step FROM runs WHERE run = ?", (run,)).fetchone()
                 if row is not None and step < row[0]:
                     raise CommitError(f"run {run!r}: step {step} is older than the committed step {row[0]}")
-                db.executemany("INSERT OR REPLACE INTO committed (run, gp, key) VALUES (?, ?, ?)",
-                               [(run, int(g), k) for g, k in pointers.items()])
-                db.execute("INSERT INTO runs (run, step) VALUES (?, ?) "
-                           "ON CONFLICT(run) DO UPDATE SET step = excluded.step", (run, int(step)))
+                db.executemany(
+                    "INSERT OR REPLACE INTO committed (run, gp, key) VALUES (?, ?, ?)",
+                    [(run, int(g), k) for g, k in pointers.items()],
+                )
+                db.execute(
+                    "INSERT INTO runs (run, step) VALUES (?, ?) ON CONFLICT(run) DO UPDATE SET step = excluded.step",
+                    (run, int(step)),
+                )
                 db.execute("COMMIT")
             except BaseException:
                 db.execute("ROLLBACK")
@@ -360,8 +374,10 @@ class LocalStore(SnapshotStore):
     def set_meta(self, run: str, meta: bytes) -> None:
         K.validate_run(run)
         with self._lock:
-            self._db.execute("INSERT INTO runs (run, meta) VALUES (?, ?) "
-                             "ON CONFLICT(run) DO UPDATE SET meta = excluded.meta", (run, bytes(meta)))
+            self._db.execute(
+                "INSERT INTO runs (run, meta) VALUES (?, ?) ON CONFLICT(run) DO UPDATE SET meta = excluded.meta",
+                (run, bytes(meta)),
+            )
 
     def get_meta(self, run: str) -> bytes | None:
         with self._lock:

@@ -19,6 +19,7 @@
 * Keys are not hash-tagged: the store targets a single Redis server (or a primary with replicas),
   not Redis Cluster.
 """
+
 from __future__ import annotations
 
 import logging
@@ -33,8 +34,15 @@ from redis.exceptions import TimeoutError as RedisTimeoutError
 from redis.retry import Retry
 
 from .. import keys as K
-from .base import (Committed, CommitError, DurabilityError, ImmutableKeyError, SnapshotNotFound,
-                   SnapshotStore, StoreError)
+from .base import (
+    CommitError,
+    Committed,
+    DurabilityError,
+    ImmutableKeyError,
+    SnapshotNotFound,
+    SnapshotStore,
+    StoreError,
+)
 
 __all__ = ["RedisStore"]
 
@@ -83,18 +91,31 @@ class RedisStore(SnapshotStore):
     socket_timeout_s : socket timeout of one command [s].
     """
 
-    def __init__(self, url: str, *, strict: bool = True, retries: int = 8,
-                 waitaof_timeout_s: float = 5.0, socket_timeout_s: float = 10.0) -> None:
+    def __init__(
+        self,
+        url: str,
+        *,
+        strict: bool = True,
+        retries: int = 8,
+        waitaof_timeout_s: float = 5.0,
+        socket_timeout_s: float = 10.0,
+    ) -> None:
         self.url = url
         self.strict = strict
         self.waitaof_timeout_s = waitaof_timeout_s
-        retry = Retry(ExponentialBackoff(cap=1.0, base=0.05), retries,
-                      supported_errors=(RedisConnectionError, RedisTimeoutError, TimeoutError,
-                                        ConnectionRefusedError))
+        retry = Retry(
+            ExponentialBackoff(cap=1.0, base=0.05),
+            retries,
+            supported_errors=(RedisConnectionError, RedisTimeoutError, TimeoutError, ConnectionRefusedError),
+        )
         self.r = redis.Redis.from_url(
-            url, retry=retry, retry_on_error=[RedisConnectionError, RedisTimeoutError],
-            socket_timeout=socket_timeout_s, socket_connect_timeout=min(5.0, socket_timeout_s),
-            health_check_interval=30)
+            url,
+            retry=retry,
+            retry_on_error=[RedisConnectionError, RedisTimeoutError],
+            socket_timeout=socket_timeout_s,
+            socket_connect_timeout=min(5.0, socket_timeout_s),
+            health_check_interval=30,
+        )
         self._put = self.r.register_script(_PUT)
         self._commit = self.r.register_script(_COMMIT)
         self.server_version: tuple[int, ...] = ()
@@ -125,8 +146,10 @@ class RedisStore(SnapshotStore):
         persistence = self.r.info("persistence")
         if not int(persistence.get("aof_enabled", 0)):
             self.durability = "none"
-            self._refuse_or_warn(f"Redis at {self.url} has appendonly off: commits would not be "
-                                 "durable; start it with --appendonly yes", DurabilityError)
+            self._refuse_or_warn(
+                f"Redis at {self.url} has appendonly off: commits would not be durable; start it with --appendonly yes",
+                DurabilityError,
+            )
             return
         if self.has_waitaof:
             self.durability = "waitaof"
@@ -137,9 +160,12 @@ class RedisStore(SnapshotStore):
             self.durability = "appendfsync-always"
         except ResponseError as exc:
             self.durability = "aof-everysec"
-            self._refuse_or_warn(f"Redis {info.get('redis_version')} at {self.url} has no WAITAOF and "
-                                 f"appendfsync cannot be set to always ({exc}): a commit may be lost "
-                                 "in the last second before a crash", DurabilityError)
+            self._refuse_or_warn(
+                f"Redis {info.get('redis_version')} at {self.url} has no WAITAOF and "
+                f"appendfsync cannot be set to always ({exc}): a commit may be lost "
+                "in the last second before a crash",
+                DurabilityError,
+            )
 
     # --- snapshots -------------------------------------------------------------------------------
 
@@ -149,8 +175,9 @@ class RedisStore(SnapshotStore):
             self._put(keys=[key], args=[bytes(data), ttl_ms])
         except ResponseError as exc:
             if "IMMUTABLE" in str(exc):
-                raise ImmutableKeyError(f"snapshot key {key!r} already holds different bytes; "
-                                        "snapshot keys are immutable") from None
+                raise ImmutableKeyError(
+                    f"snapshot key {key!r} already holds different bytes; snapshot keys are immutable"
+                ) from None
             raise
 
     def get(self, key: str) -> bytes:
@@ -165,7 +192,7 @@ class RedisStore(SnapshotStore):
     def delete(self, keys: list[str]) -> int:
         n = 0
         for i in range(0, len(keys), 500):
-            n += int(self.r.delete(*keys[i:i + 500]))
+            n += int(self.r.delete(*keys[i : i + 500]))
         return n
 
     def keys(self, pattern: str) -> list[str]:
@@ -176,39 +203,45 @@ class RedisStore(SnapshotStore):
     def commit(self, run: str, pointers: Mapping[int, str], step: int) -> None:
         items = sorted((int(g), k) for g, k in pointers.items())
         try:
-            self._commit(keys=[K.committed_key(run), K.step_key(run), *(k for _, k in items)],
-                         args=[int(step), *(g for g, _ in items)])
+            self._commit(
+                keys=[K.committed_key(run), K.step_key(run), *(k for _, k in items)],
+                args=[int(step), *(g for g, _ in items)],
+            )
         except ResponseError as exc:
             text = str(exc)
             if "MISSING" in text:
-                raise CommitError(f"run {run!r} step {step}: refusing to commit missing snapshot "
-                                  f"{text.split('MISSING', 1)[1].strip()}") from None
+                raise CommitError(
+                    f"run {run!r} step {step}: refusing to commit missing snapshot "
+                    f"{text.split('MISSING', 1)[1].strip()}"
+                ) from None
             if "STEPBACK" in text:
-                raise CommitError(f"run {run!r}: step {step} is older than the committed step "
-                                  f"{text.split('STEPBACK', 1)[1].strip()}") from None
+                raise CommitError(
+                    f"run {run!r}: step {step} is older than the committed step {text.split('STEPBACK', 1)[1].strip()}"
+                ) from None
             raise
         self._confirm_durable(run, step)
 
     def _confirm_durable(self, run: str, step: int) -> None:
         if self.durability == "waitaof":
-            local, _replicas = self.r.execute_command(
-                "WAITAOF", 1, 0, int(self.waitaof_timeout_s * 1000))
+            local, _replicas = self.r.execute_command("WAITAOF", 1, 0, int(self.waitaof_timeout_s * 1000))
             if int(local) < 1:
-                raise DurabilityError(f"run {run!r} step {step}: WAITAOF did not confirm the local "
-                                      f"AOF fsync within {self.waitaof_timeout_s} s")
+                raise DurabilityError(
+                    f"run {run!r} step {step}: WAITAOF did not confirm the local "
+                    f"AOF fsync within {self.waitaof_timeout_s} s"
+                )
         elif self.durability == "appendfsync-always":
             pass  # the server fsyncs the AOF before replying to the commit script
         else:
-            log.warning("run %s step %s committed without a durability confirmation (%s)",
-                        run, step, self.durability)
+            log.warning("run %s step %s committed without a durability confirmation (%s)", run, step, self.durability)
 
     def get_committed(self, run: str) -> Committed:
         pipe = self.r.pipeline(transaction=True)  # MULTI/EXEC: one consistent read
         pipe.get(K.step_key(run))
         pipe.hgetall(K.committed_key(run))
         step, pointers = pipe.execute()
-        return Committed(step=int(step) if step is not None else -1,
-                         pointers={int(g): k.decode() for g, k in pointers.items()})
+        return Committed(
+            step=int(step) if step is not None else -1, pointers={int(g): k.decode() for g, k in pointers.items()}
+        )
 
     def runs(self) -> list[str]:
         out = []

@@ -14,8 +14,9 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -42,12 +43,22 @@ SERVO_STRAIN_PER_STEP = 2.0e-6
 
 def biaxial_curve(rec: dict[str, np.ndarray]) -> dict[str, list[float]]:
     """Curve of a servo biaxial run (compression positive): ε1 = 1 − F_yy, ε_v = 1 − det F, σ1 − σ3, p, q/p."""
-    out: dict[str, list[float]] = {k: [] for k in ("axial_strain", "volumetric_strain", "deviatoric_stress",
-                                                    "mean_stress", "stress_ratio", "lateral_stress")}
-    for ea, ev, sa, sl, ss in zip(rec["strain_axial"], rec["volumetric_strain"], rec["sigma_axial"],
-                                  rec["sigma_lateral"], rec["sigma_shear"]):
+    out: dict[str, list[float]] = {
+        k: []
+        for k in (
+            "axial_strain",
+            "volumetric_strain",
+            "deviatoric_stress",
+            "mean_stress",
+            "stress_ratio",
+            "lateral_stress",
+        )
+    }
+    for ea, ev, sa, sl, ss in zip(
+        rec["strain_axial"], rec["volumetric_strain"], rec["sigma_axial"], rec["sigma_lateral"], rec["sigma_shear"]
+    ):
         q, p = stress_measures(np.array([[sl, ss], [ss, sa]]))
-        out["axial_strain"].append(float(1.0 - detmath.exp(float(ea))))      # -(F_yy - 1), as the macro curve
+        out["axial_strain"].append(float(1.0 - detmath.exp(float(ea))))  # -(F_yy - 1), as the macro curve
         out["volumetric_strain"].append(float(1.0 - detmath.exp(float(ev))))  # 1 - det F
         out["deviatoric_stress"].append(q)
         out["mean_stress"].append(p)
@@ -60,12 +71,19 @@ def _step_event(k: int, n: int, curve: dict[str, list], t0: float, t_step: float
     """The ``step`` event of segment or increment ``k`` of ``n``: the curve's last point, the wall time
     since ``t0`` and, as its cost, the DEM time since ``t_step`` (the runner and the API sum the steps'
     costs) [s]."""
-    return {"type": "step", "step": k, "load_factor": k / n, "t": k / n,
-            "axial_strain": curve["axial_strain"][-1], "deviatoric_stress": curve["deviatoric_stress"][-1],
-            "volumetric_strain": curve["volumetric_strain"][-1], "newton_iterations": 0,
-            "dt": 1.0 / n, "wall_time_s": time.perf_counter() - t0,
-            "cost": {"dem_s": time.perf_counter() - t_step, "transport_s": 0.0, "store_s": 0.0,
-                     "fe_s": 0.0, "idle_s": 0.0}}
+    return {
+        "type": "step",
+        "step": k,
+        "load_factor": k / n,
+        "t": k / n,
+        "axial_strain": curve["axial_strain"][-1],
+        "deviatoric_stress": curve["deviatoric_stress"][-1],
+        "volumetric_strain": curve["volumetric_strain"][-1],
+        "newton_iterations": 0,
+        "dt": 1.0 / n,
+        "wall_time_s": time.perf_counter() - t0,
+        "cost": {"dem_s": time.perf_counter() - t_step, "transport_s": 0.0, "store_s": 0.0, "fe_s": 0.0, "idle_s": 0.0},
+    }
 
 
 def _append_records(merged: dict[str, list], rec: dict[str, Any], first: int) -> None:
@@ -85,13 +103,19 @@ def _lateral_stress_error(curve: dict[str, list], sigma0: float, tolerance: floa
     """|σ_lateral − σ0| / σ0 [-] of a servo biaxial curve after its first 5 % (while the servo takes
     hold): mean, 95th percentile, max, the stated ``tolerance`` and the fraction of points within it."""
     err = np.abs(np.asarray(curve["lateral_stress"]) - sigma0) / sigma0
-    err = err[len(err) // 20:]
-    return {"mean": float(err.mean()), "p95": float(np.percentile(err, 95)), "max": float(err.max()),
-            "tolerance": tolerance, "fraction_within_tolerance": float(np.mean(err <= tolerance))}
+    err = err[len(err) // 20 :]
+    return {
+        "mean": float(err.mean()),
+        "p95": float(np.percentile(err, 95)),
+        "max": float(err.max()),
+        "tolerance": tolerance,
+        "fraction_within_tolerance": float(np.mean(err <= tolerance)),
+    }
 
 
-def _biaxial(scene: DemScene, loading: BiaxialLoading, state, params, out_dir: Path, on_event, cancel,
-             vtk_series) -> dict[str, Any]:
+def _biaxial(
+    scene: DemScene, loading: BiaxialLoading, state, params, out_dir: Path, on_event, cancel, vtk_series
+) -> dict[str, Any]:
     sigma0 = loading.lateral_stress or scene.material.preparation.p0
     dt = time_step(state, params)
     rate = -loading.strain_per_step / dt
@@ -106,8 +130,9 @@ def _biaxial(scene: DemScene, loading: BiaxialLoading, state, params, out_dir: P
     dem_steps = 0
     for k in range(1, segments + 1):
         target = detmath.log(1.0 - loading.axial_strain * k / segments)  # log strain, compression < 0
-        rec = run_mixed(state, params, rate, sigma0, target, record_every, servo_rate_factor=servo_factor,
-                        shear=loading.shear)
+        rec = run_mixed(
+            state, params, rate, sigma0, target, record_every, servo_rate_factor=servo_factor, shear=loading.shear
+        )
         _append_records(merged, rec, first=0 if k == 1 else 1)
         dem_steps = int(state.step)
         curve = _merged_curve(merged)
@@ -124,21 +149,36 @@ def _biaxial(scene: DemScene, loading: BiaxialLoading, state, params, out_dir: P
     i_peak = int(np.argmax(curve["deviatoric_stress"]))
     lateral = _lateral_stress_error(curve, sigma0, loading.servo_tolerance)
     if on_event and lateral["p95"] > loading.servo_tolerance:
-        on_event({"type": "log", "message": f"lateral stress outside the servo tolerance "
-                  f"{loading.servo_tolerance:g} at {100 * (1 - lateral['fraction_within_tolerance']):.1f} % of the "
-                  f"points (max {lateral['max']:.3g}); use a smaller loading.strain_per_step"})
+        on_event(
+            {
+                "type": "log",
+                "message": f"lateral stress outside the servo tolerance "
+                f"{loading.servo_tolerance:g} at {100 * (1 - lateral['fraction_within_tolerance']):.1f} % of the "
+                f"points (max {lateral['max']:.3g}); use a smaller loading.strain_per_step",
+            }
+        )
     # what the shear control held at zero, and what it left free: |σ_xy| / σ0 and |F_xy + F_yx| / 2 [-]
-    shear = {"control": loading.shear,
-             "stress_max_over_sigma0": float(np.max(np.abs(merged["sigma_shear"]))) / sigma0,
-             "strain_max": float(np.max(np.abs(merged["shear_strain"])))}
-    return {"curve": curve, "lateral_stress_error": lateral, "shear": shear, "dem_steps": dem_steps, "dt": dt,
-            "peak_deviatoric_stress": curve["deviatoric_stress"][i_peak],
-            "axial_strain_at_peak": curve["axial_strain"][i_peak], "sigma0": sigma0}
+    shear = {
+        "control": loading.shear,
+        "stress_max_over_sigma0": float(np.max(np.abs(merged["sigma_shear"]))) / sigma0,
+        "strain_max": float(np.max(np.abs(merged["shear_strain"]))),
+    }
+    return {
+        "curve": curve,
+        "lateral_stress_error": lateral,
+        "shear": shear,
+        "dem_steps": dem_steps,
+        "dt": dt,
+        "peak_deviatoric_stress": curve["deviatoric_stress"][i_peak],
+        "axial_strain_at_peak": curve["axial_strain"][i_peak],
+        "sigma0": sigma0,
+    }
 
 
 def _strain_path(scene: DemScene, state, params, out_dir: Path, on_event, cancel, vtk_series) -> dict[str, Any]:
-    curve: dict[str, list] = {k: [] for k in ("axial_strain", "volumetric_strain", "deviatoric_stress",
-                                               "mean_stress", "stress_ratio")}
+    curve: dict[str, list] = {
+        k: [] for k in ("axial_strain", "volumetric_strain", "deviatoric_stress", "mean_stress", "stress_ratio")
+    }
     F_hist, P_hist, conv = [], [], []
     F_prev = np.eye(2)
     k = 0
@@ -173,8 +213,9 @@ def _strain_path(scene: DemScene, state, params, out_dir: Path, on_event, cancel
     return {"curve": curve, "F": F_hist, "P": P_hist, "converged": conv, "dem_steps": int(state.step)}
 
 
-def run_rve_scene(scene: DemScene, out_dir: Path, *, on_event: Callable | None, cancel: threading.Event,
-                  base_dir: Path) -> dict[str, Any]:
+def run_rve_scene(
+    scene: DemScene, out_dir: Path, *, on_event: Callable | None, cancel: threading.Event, base_dir: Path
+) -> dict[str, Any]:
     """Prepare the RVE and drive it along the scene's loading path (biaxial or strain path);
     returns the summary (also in ``results.json``)."""
     params = params_from_scene(scene)
@@ -195,11 +236,25 @@ def run_rve_scene(scene: DemScene, out_dir: Path, *, on_event: Callable | None, 
     else:
         out = _strain_path(scene, state, params, out_dir, on_event, cancel, series)
     wall = time.perf_counter() - t0
-    summary = {"kind": "dem", "name": scene.name, "completed": True, "preparation": provenance,
-               "preparation_s": t_prep, "dem_steps": out.get("dem_steps"), "core_seconds": wall,
-               **{k: v for k, v in out.items() if k not in ("curve", "F", "P", "converged")}}
-    doc = {"format": "femdem-results/1", "kind": "dem", "name": scene.name, "curve": out["curve"],
-           "steps": [], "summary": summary, **{k: out[k] for k in ("F", "P", "converged") if k in out}}
+    summary = {
+        "kind": "dem",
+        "name": scene.name,
+        "completed": True,
+        "preparation": provenance,
+        "preparation_s": t_prep,
+        "dem_steps": out.get("dem_steps"),
+        "core_seconds": wall,
+        **{k: v for k, v in out.items() if k not in ("curve", "F", "P", "converged")},
+    }
+    doc = {
+        "format": "femdem-results/1",
+        "kind": "dem",
+        "name": scene.name,
+        "curve": out["curve"],
+        "steps": [],
+        "summary": summary,
+        **{k: out[k] for k in ("F", "P", "converged") if k in out},
+    }
     write_json_atomic(out_dir / "results.json", doc)
     if series is not None:
         summary["paraview"] = [str(series[0].path), str(series[1].path)]

@@ -14,12 +14,14 @@ periodic cell's rolling resistance to the bonds and contacts (off in the concret
 ``loading.control = "lateral"`` drives the platen by a servo on the lateral strain instead
 (``femdem_rve.specimen.run_uniaxial``; the curve then also holds the lateral strain and platen speed).
 """
+
 from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -29,8 +31,15 @@ from femdem_protocol.runs import RunCancelled
 from femdem_protocol.scene import DemScene
 
 from ..from_scene import params_from_scene, sieve_from_scene
-from ..specimen import (broken_bond_orientation, broken_by, dog_bone_polygon, failure_step, prepare_specimen,
-                        run_uniaxial, square_polygon)
+from ..specimen import (
+    broken_bond_orientation,
+    broken_by,
+    dog_bone_polygon,
+    failure_step,
+    prepare_specimen,
+    run_uniaxial,
+    square_polygon,
+)
 from ..specimen.geometry import width_at
 from .figures import plot_curves, plot_fracture
 from .vtk import write_specimen_vtk
@@ -51,8 +60,17 @@ def specimen_from_scene(scene: DemScene, seed_offset: int = 0):
         ys = np.linspace(poly[:, 1].min(), poly[:, 1].max(), 203)[1:-1]
         w = min(width_at(poly, y) for y in ys)
     mat = scene.material
-    return prepare_specimen(poly, mat.d_min, mat.d_max, sp.area_fraction, sp.interaction_factor,
-                            mat.seed + seed_offset, sp.loaded_width or w, sieve_from_scene(mat), packing=sp.packing)
+    return prepare_specimen(
+        poly,
+        mat.d_min,
+        mat.d_max,
+        sp.area_fraction,
+        sp.interaction_factor,
+        mat.seed + seed_offset,
+        sp.loaded_width or w,
+        sieve_from_scene(mat),
+        packing=sp.packing,
+    )
 
 
 def curve_summary(strain: np.ndarray, stress: np.ndarray, kinetic: np.ndarray, tension: bool) -> dict:
@@ -61,53 +79,96 @@ def curve_summary(strain: np.ndarray, stress: np.ndarray, kinetic: np.ndarray, t
     s = -stress if tension else stress
     e = -strain if tension else strain
     i = int(np.argmax(s)) if len(s) else 0
-    return {"peak_stress": float(s[i]) if len(s) else 0.0, "strain_at_peak": float(e[i]) if len(s) else 0.0,
-            "final_stress": float(s[-1]) if len(s) else 0.0, "finite": bool(np.all(np.isfinite(stress))),
-            "kinetic_max": float(np.max(kinetic)) if len(kinetic) else 0.0}
+    return {
+        "peak_stress": float(s[i]) if len(s) else 0.0,
+        "strain_at_peak": float(e[i]) if len(s) else 0.0,
+        "final_stress": float(s[-1]) if len(s) else 0.0,
+        "finite": bool(np.all(np.isfinite(stress))),
+        "kinetic_max": float(np.max(kinetic)) if len(kinetic) else 0.0,
+    }
 
 
 def _progress(on_event: Callable | None, cancel: threading.Event | None) -> Callable[[float, float], None]:
     """``run_uniaxial``'s progress callback: a ``progress`` event (fraction [-], stress [Pa]) and the
     cancel check (:class:`RunCancelled`)."""
+
     def progress(frac, s):
         if on_event:
             on_event({"type": "progress", "fraction": float(frac), "stress": float(s)})
         if cancel is not None and cancel.is_set():
             raise RunCancelled("cancelled")
+
     return progress
 
 
 def _run_platens(scene: DemScene, spec, params, progress: Callable[[float, float], None]):
     """:func:`femdem_rve.specimen.run_uniaxial` with the scene's loading."""
     ld = scene.loading
-    return run_uniaxial(spec, params, mode=ld.mode, velocity=ld.velocity, final_strain=ld.final_strain,
-                        grip=ld.grip, clamp_depth=ld.clamp_depth, wall_friction_deg=ld.platen_friction_deg,
-                        mass_scale=ld.mass_scale, n_records=ld.records,
-                        stop_fraction=ld.stop_fraction or None,
-                        snapshots=ld.vtk_frames if scene.output.vtk else 0, progress=progress,
-                        stress_scale=ld.stress_scale, softening=scene.material.contact.softening_ratio,
-                        control=ld.control, lateral_rate=ld.lateral_rate, lateral_band=ld.lateral_band,
-                        lateral_tolerance=ld.lateral_tolerance, retract_velocity=ld.retract_velocity)
+    return run_uniaxial(
+        spec,
+        params,
+        mode=ld.mode,
+        velocity=ld.velocity,
+        final_strain=ld.final_strain,
+        grip=ld.grip,
+        clamp_depth=ld.clamp_depth,
+        wall_friction_deg=ld.platen_friction_deg,
+        mass_scale=ld.mass_scale,
+        n_records=ld.records,
+        stop_fraction=ld.stop_fraction or None,
+        snapshots=ld.vtk_frames if scene.output.vtk else 0,
+        progress=progress,
+        stress_scale=ld.stress_scale,
+        softening=scene.material.contact.softening_ratio,
+        control=ld.control,
+        lateral_rate=ld.lateral_rate,
+        lateral_band=ld.lateral_band,
+        lateral_tolerance=ld.lateral_tolerance,
+        retract_velocity=ld.retract_velocity,
+    )
 
 
 def _results_curve(res) -> dict[str, list]:
     """The curve of ``results.json``: platen strain [-], stress [Pa], kinetic energy [J/m], broken
     bonds per record, and with lateral control the lateral strain [-] and platen velocity [m/s]."""
-    return {"strain": res.strain.tolist(), "stress": res.stress.tolist(),
-            "kinetic_energy": res.kinetic.tolist(), "broken": res.broken.tolist(),
-            **({} if res.lateral_strain is None else
-               {"lateral_strain": res.lateral_strain.tolist(), "platen_velocity": res.platen_velocity.tolist()})}
+    return {
+        "strain": res.strain.tolist(),
+        "stress": res.stress.tolist(),
+        "kinetic_energy": res.kinetic.tolist(),
+        "broken": res.broken.tolist(),
+        **(
+            {}
+            if res.lateral_strain is None
+            else {"lateral_strain": res.lateral_strain.tolist(), "platen_velocity": res.platen_velocity.tolist()}
+        ),
+    }
 
 
-def _write_figures(scene: DemScene, spec, res, at_fail, orient: dict, peak_stress: float, tension: bool,
-                   figs: Path) -> list[str]:
+def _write_figures(
+    scene: DemScene, spec, res, at_fail, orient: dict, peak_stress: float, tension: bool, figs: Path
+) -> list[str]:
     """The stress-strain figure and the fracture map (bonds broken at failure) of the run."""
     return [
-        str(plot_curves([(scene.name, res.strain, res.stress)], figs / "stress-strain.png",
-                        f"{scene.name}: peak {peak_stress / 1e6:.2f} MPa", tension)),
-        str(plot_fracture(spec.x, res.radius, res.bonds, at_fail, spec.poly, figs / "fracture.png",
-                          f"{scene.name}: {orient['count']} bonds broken at failure (stress 0.8 peak "
-                          f"post-peak), <n_x²> = {orient['nx2_broken']:.2f}")),
+        str(
+            plot_curves(
+                [(scene.name, res.strain, res.stress)],
+                figs / "stress-strain.png",
+                f"{scene.name}: peak {peak_stress / 1e6:.2f} MPa",
+                tension,
+            )
+        ),
+        str(
+            plot_fracture(
+                spec.x,
+                res.radius,
+                res.bonds,
+                at_fail,
+                spec.poly,
+                figs / "fracture.png",
+                f"{scene.name}: {orient['count']} bonds broken at failure (stress 0.8 peak "
+                f"post-peak), <n_x²> = {orient['nx2_broken']:.2f}",
+            )
+        ),
     ]
 
 
@@ -118,15 +179,29 @@ def _write_vtk_frames(pv: Path, spec, res) -> list[str]:
     frames = [({"x": spec.x, "alive": np.ones(len(spec.bonds), bool), "step": 0})] + res.snapshots
     frames.append({"x": res.x, "alive": res.alive, "step": res.steps})
     for k, fr in enumerate(frames):
-        d, c = write_specimen_vtk(pv, f"{k:04d}", fr["x"], spec.radius, None, spec.bonds, fr["alive"],
-                                  res.bond_fn if k == len(frames) - 1 else np.zeros(len(spec.bonds)))
+        d, c = write_specimen_vtk(
+            pv,
+            f"{k:04d}",
+            fr["x"],
+            spec.radius,
+            None,
+            spec.bonds,
+            fr["alive"],
+            res.bond_fn if k == len(frames) - 1 else np.zeros(len(spec.bonds)),
+        )
         series[0].add(fr["step"] * res.dt, d)
         series[1].add(fr["step"] * res.dt, c)
     return [str(series[0].path), str(series[1].path)]
 
 
-def run_specimen_scene(scene: DemScene, out_dir: Path, *, on_event: Callable | None = None,
-                       cancel: threading.Event | None = None, base_dir: Path | None = None) -> dict[str, Any]:
+def run_specimen_scene(
+    scene: DemScene,
+    out_dir: Path,
+    *,
+    on_event: Callable | None = None,
+    cancel: threading.Event | None = None,
+    base_dir: Path | None = None,
+) -> dict[str, Any]:
     """Run a uniaxial-platen scene; returns the summary (also written in ``results.json``)."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -143,23 +218,42 @@ def run_specimen_scene(scene: DemScene, out_dir: Path, *, on_event: Callable | N
     at_fail = broken_by(res, k_fail)
     orient = broken_bond_orientation(spec.x, res.bonds, at_fail)
     orient["at_step"] = k_fail
-    summary = {"kind": "dem", "name": scene.name, "completed": True, "mode": ld.mode,
-               "specimen": spec.info, "stress_scale": ld.stress_scale,
-               "softening_ratio": scene.material.contact.softening_ratio,
-               "contact_moments": ({"rolling_stiffness": params.rolling_beta, "rolling_limit": params.rolling_eta}
-                                   if params.moments else None),
-               "control": ld.control, "dt": res.dt, "dem_steps": res.steps,
-               "core_seconds": time.perf_counter() - t0,
-               "broken_bonds": int((~res.alive).sum()), "broken_in_tension": int((res.break_mode == 1).sum()),
-               "broken_in_shear": int((res.break_mode == 2).sum()), "crack_orientation": orient, **summ}
+    summary = {
+        "kind": "dem",
+        "name": scene.name,
+        "completed": True,
+        "mode": ld.mode,
+        "specimen": spec.info,
+        "stress_scale": ld.stress_scale,
+        "softening_ratio": scene.material.contact.softening_ratio,
+        "contact_moments": (
+            {"rolling_stiffness": params.rolling_beta, "rolling_limit": params.rolling_eta} if params.moments else None
+        ),
+        "control": ld.control,
+        "dt": res.dt,
+        "dem_steps": res.steps,
+        "core_seconds": time.perf_counter() - t0,
+        "broken_bonds": int((~res.alive).sum()),
+        "broken_in_tension": int((res.break_mode == 1).sum()),
+        "broken_in_shear": int((res.break_mode == 2).sum()),
+        "crack_orientation": orient,
+        **summ,
+    }
     if res.bond_kappa is not None:
         summary["damaged_intact_bonds"] = int(((res.bond_kappa > 1.0) & res.alive).sum())
-    doc = {"format": "femdem-results/1", "kind": "dem", "name": scene.name, "curve": _results_curve(res),
-           "steps": [], "summary": summary}
+    doc = {
+        "format": "femdem-results/1",
+        "kind": "dem",
+        "name": scene.name,
+        "curve": _results_curve(res),
+        "steps": [],
+        "summary": summary,
+    }
     write_json_atomic(out_dir / "results.json", doc)
     if scene.output.figures:
-        summary["figures"] = _write_figures(scene, spec, res, at_fail, orient, summ["peak_stress"], tension,
-                                            out_dir / "figures")
+        summary["figures"] = _write_figures(
+            scene, spec, res, at_fail, orient, summ["peak_stress"], tension, out_dir / "figures"
+        )
     if scene.output.vtk:
         summary["paraview"] = _write_vtk_frames(out_dir / "paraview", spec, res)
     write_json_atomic(out_dir / "results.json", doc)

@@ -25,8 +25,14 @@ def _xyz(x: np.ndarray) -> np.ndarray:
     return np.column_stack([x, np.zeros(len(x))])
 
 
-def write_discs_vtu(path: Path, x: np.ndarray, r: np.ndarray, v: np.ndarray | None = None,
-                    theta: np.ndarray | None = None, omega: np.ndarray | None = None) -> Path:
+def write_discs_vtu(
+    path: Path,
+    x: np.ndarray,
+    r: np.ndarray,
+    v: np.ndarray | None = None,
+    theta: np.ndarray | None = None,
+    omega: np.ndarray | None = None,
+) -> Path:
     """Discs as vertices. x (n, 2) [m], r (n,) [m], v (n, 2) [m/s], theta (n,) [rad], omega (n,) [rad/s].
 
     In ParaView, a Glyph filter with a 2D circle source scaled by ``radius`` draws the discs.
@@ -43,8 +49,15 @@ def write_discs_vtu(path: Path, x: np.ndarray, r: np.ndarray, v: np.ndarray | No
     return write_vtu_atomic(mesh, path)
 
 
-def write_contacts_vtu(path: Path, x: np.ndarray, pairs: np.ndarray, branch: np.ndarray,
-                       fn: np.ndarray, bonded: np.ndarray | None = None, fs: np.ndarray | None = None) -> Path:
+def write_contacts_vtu(
+    path: Path,
+    x: np.ndarray,
+    pairs: np.ndarray,
+    branch: np.ndarray,
+    fn: np.ndarray,
+    bonded: np.ndarray | None = None,
+    fs: np.ndarray | None = None,
+) -> Path:
     """Contacts as line cells.
 
     Parameters
@@ -62,12 +75,17 @@ def write_contacts_vtu(path: Path, x: np.ndarray, pairs: np.ndarray, branch: np.
     ends = x[pairs[:, 0]] + np.asarray(branch, dtype=float).reshape(-1, 2)
     pts = np.vstack([_xyz(x), _xyz(ends)])
     lines = np.column_stack([pairs[:, 0], len(x) + np.arange(m)])
-    cell_data = {"normal_force": [np.asarray(fn, dtype=float)], "abs_normal_force": [np.abs(np.asarray(fn, dtype=float))]}
+    cell_data = {
+        "normal_force": [np.asarray(fn, dtype=float)],
+        "abs_normal_force": [np.abs(np.asarray(fn, dtype=float))],
+    }
     if bonded is not None:
         cell_data["bond_intact"] = [np.asarray(bonded, dtype=np.int8).astype(float)]
     if fs is not None:
         cell_data["tangential_force"] = [np.asarray(fs, dtype=float)]
-    mesh = meshio.Mesh(pts, [("line", lines)] if m else [("line", np.zeros((0, 2), dtype=np.int64))], cell_data=cell_data)
+    mesh = meshio.Mesh(
+        pts, [("line", lines)] if m else [("line", np.zeros((0, 2), dtype=np.int64))], cell_data=cell_data
+    )
     return write_vtu_atomic(mesh, path)
 
 
@@ -81,8 +99,15 @@ def write_rve_vtk(state: RveState, folder: Path, tag: str) -> tuple[Path, Path]:
     d = state.s[pj] + np.asarray(state.img, dtype=float) - state.s[pi]
     branch = (state.h @ d.T).T
     bonded = None if state.bonded is None else np.asarray(state.bonded).astype(bool)
-    contacts = write_contacts_vtu(folder / f"contacts-{tag}.vtu", x, np.column_stack([pi, pj]), branch,
-                                  np.asarray(state.fn), bonded, np.asarray(state.fs))
+    contacts = write_contacts_vtu(
+        folder / f"contacts-{tag}.vtu",
+        x,
+        np.column_stack([pi, pj]),
+        branch,
+        np.asarray(state.fn),
+        bonded,
+        np.asarray(state.fs),
+    )
     return discs, contacts
 
 

@@ -27,6 +27,7 @@ Time step: ``dt = dt_safety min_i sqrt(m_i / (E 2 R_i)) (sqrt(1 + zeta^2) - zeta
 ``velocity sqrt(mass_scale)`` with the true masses, since the dimensionless loading rate
 is ``v sqrt(rho / E)``.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -43,12 +44,23 @@ from ..integrate import wall_spring_dt
 from ..kernel_bundles import Bonds, FrictionalContacts, RollingLaw, SpecimenDiscs, SpecimenLaw, SpecimenRun, Walls
 from ..kernel_slots import SPEC_M, SPEC_N_COUNTERS, SPEC_NEEDED, SPEC_STEP
 from ..params import DemParams
-from .kernel import REC_COLS, run_specimen_loop
 from .geometry import polygon_area
+from .kernel import REC_COLS, run_specimen_loop
 from .packing import bond_pairs, compact_in_polygon, fill_polygon, remove_unbonded
 
-__all__ = ["Specimen", "prepare_specimen", "lateral_gauge", "specimen_dt", "scale_stresses", "jamming_fraction_estimate",
-           "run_uniaxial", "UniaxialResult", "broken_bond_orientation", "failure_step", "broken_by"]
+__all__ = [
+    "Specimen",
+    "prepare_specimen",
+    "lateral_gauge",
+    "specimen_dt",
+    "scale_stresses",
+    "jamming_fraction_estimate",
+    "run_uniaxial",
+    "UniaxialResult",
+    "broken_bond_orientation",
+    "failure_step",
+    "broken_by",
+]
 
 
 @dataclass
@@ -71,9 +83,18 @@ class Specimen:
     info: dict = field(default_factory=dict)
 
 
-def prepare_specimen(poly: np.ndarray, d_min: float, d_max: float, area_fraction: float,
-                     gamma: float, seed: int, width: float, sieve=None, packing: str = "dense",
-                     dense_fraction: float | None = None) -> Specimen:
+def prepare_specimen(
+    poly: np.ndarray,
+    d_min: float,
+    d_max: float,
+    area_fraction: float,
+    gamma: float,
+    seed: int,
+    width: float,
+    sieve=None,
+    packing: str = "dense",
+    dense_fraction: float | None = None,
+) -> Specimen:
     """Fill ``poly`` with discs, bond pairs with ``d < gamma (Ri + Rj)`` and drop unbonded discs
     (see :mod:`femdem_rve.specimen.packing`).
 
@@ -94,8 +115,12 @@ def prepare_specimen(poly: np.ndarray, d_min: float, d_max: float, area_fraction
             sv = [(kappa * dd, pp) for dd, pp in sieve]
         x, r, info = fill_polygon(poly, kappa * d_min, kappa * d_max, area_fraction, rng, sv)
         x, r, cinfo = compact_in_polygon(poly, x, r)
-        info.update(packing="dense", rsa_area_fraction=info.pop("area_fraction"), **cinfo,
-                    jammed_area_fraction=float(np.pi * np.sum(r ** 2) / polygon_area(poly)))
+        info.update(
+            packing="dense",
+            rsa_area_fraction=info.pop("area_fraction"),
+            **cinfo,
+            jammed_area_fraction=float(np.pi * np.sum(r**2) / polygon_area(poly)),
+        )
     elif packing == "rsa":
         x, r, info = fill_polygon(poly, d_min, d_max, area_fraction, rng, sieve)
         info["packing"] = "rsa"
@@ -109,13 +134,20 @@ def prepare_specimen(poly: np.ndarray, d_min: float, d_max: float, area_fraction
     area = polygon_area(poly)
     d = 2 * r
     order = np.argsort(d)
-    cm = np.cumsum(d[order] ** 2) / np.sum(d ** 2)
-    info.update(removed_unbonded=removed, n=len(r), bonds=len(pairs),
-                bond_coordination=2.0 * len(pairs) / len(r), gamma=gamma,
-                area_fraction_final=float(np.pi * np.sum(r ** 2) / area),
-                d50_mass=float(d[order][np.searchsorted(cm, 0.5)]),
-                d50_number=float(np.median(d)), d_min_final=float(d.min()), d_max_final=float(d.max()),
-                prepare_s=time.perf_counter() - t0)
+    cm = np.cumsum(d[order] ** 2) / np.sum(d**2)
+    info.update(
+        removed_unbonded=removed,
+        n=len(r),
+        bonds=len(pairs),
+        bond_coordination=2.0 * len(pairs) / len(r),
+        gamma=gamma,
+        area_fraction_final=float(np.pi * np.sum(r**2) / area),
+        d50_mass=float(d[order][np.searchsorted(cm, 0.5)]),
+        d50_number=float(np.median(d)),
+        d_min_final=float(d.min()),
+        d_max_final=float(d.max()),
+        prepare_s=time.perf_counter() - t0,
+    )
     return Specimen(poly, x, r, pairs.astype(np.int32), d0, width, info)
 
 
@@ -133,10 +165,15 @@ def scale_stresses(params: DemParams, factor: float) -> DemParams:
     (exact similarity of the model)."""
     if factor == 1.0:
         return params
-    return dataclasses.replace(params, E=params.E * factor, cohesion_Pa=params.cohesion_Pa * factor,
-                               tensile_Pa=params.tensile_Pa * factor, density=params.density * factor,
-                               kn=None if params.kn is None else params.kn * factor,
-                               kr=None if params.kr is None else params.kr * factor)
+    return dataclasses.replace(
+        params,
+        E=params.E * factor,
+        cohesion_Pa=params.cohesion_Pa * factor,
+        tensile_Pa=params.tensile_Pa * factor,
+        density=params.density * factor,
+        kn=None if params.kn is None else params.kn * factor,
+        kr=None if params.kr is None else params.kr * factor,
+    )
 
 
 def specimen_dt(radius: np.ndarray, mass: np.ndarray, params: DemParams) -> float:
@@ -207,15 +244,30 @@ def lateral_gauge(x0: np.ndarray, clamp: np.ndarray, band: float) -> tuple[np.nd
     return left, right, gauge
 
 
-def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: float,
-                 final_strain: float, grip: str | None = None, clamp_depth: float = 0.02,
-                 wall_friction_deg: float | None = None, mass_scale: float = 1.0,
-                 n_records: int = 400, stop_fraction: float | None = 0.2,
-                 snapshots: int = 0, progress=None, stress_scale: float = 1.0,
-                 softening: float | None = None, control: str = "velocity",
-                 lateral_rate: float | None = None, lateral_band: float = 0.02,
-                 lateral_tolerance: float = 1e-4, retract_velocity: float | None = None,
-                 servo_every: int = 20) -> UniaxialResult:
+def run_uniaxial(
+    spec: Specimen,
+    params: DemParams,
+    *,
+    mode: str,
+    velocity: float,
+    final_strain: float,
+    grip: str | None = None,
+    clamp_depth: float = 0.02,
+    wall_friction_deg: float | None = None,
+    mass_scale: float = 1.0,
+    n_records: int = 400,
+    stop_fraction: float | None = 0.2,
+    snapshots: int = 0,
+    progress=None,
+    stress_scale: float = 1.0,
+    softening: float | None = None,
+    control: str = "velocity",
+    lateral_rate: float | None = None,
+    lateral_band: float = 0.02,
+    lateral_tolerance: float = 1e-4,
+    retract_velocity: float | None = None,
+    servo_every: int = 20,
+) -> UniaxialResult:
     """Drive the top platen at ``velocity`` [m/s] until ``final_strain`` [-], or (``control =
     "lateral"``) by a servo on the lateral strain.
 
@@ -266,8 +318,12 @@ def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: floa
         if mode != "compression":
             raise ValueError("control: 'lateral' is implemented for mode='compression' only")
         retract_velocity = velocity if retract_velocity is None else retract_velocity
-        for name, val in (("lateral_rate", lateral_rate), ("lateral_band", lateral_band),
-                          ("lateral_tolerance", lateral_tolerance), ("retract_velocity", retract_velocity)):
+        for name, val in (
+            ("lateral_rate", lateral_rate),
+            ("lateral_band", lateral_band),
+            ("lateral_tolerance", lateral_tolerance),
+            ("retract_velocity", retract_velocity),
+        ):
             if val is None or not (math.isfinite(val) and val > 0.0):
                 raise ValueError(f"{name}: must be a finite number > 0 with control='lateral', got {val!r}")
         if int(servo_every) < 1:
@@ -277,11 +333,13 @@ def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: floa
     r = spec.radius.copy()
     n = len(r)
     rho = params.density * mass_scale
-    mass = rho * np.pi * r ** 2
-    inertia = 0.5 * mass * r ** 2
+    mass = rho * np.pi * r**2
+    inertia = 0.5 * mass * r**2
     dt = specimen_dt(r, mass, params)
-    v = np.zeros((n, 2)); omega = np.zeros(n)
-    bi = spec.bonds[:, 0].copy(); bj = spec.bonds[:, 1].copy()
+    v = np.zeros((n, 2))
+    omega = np.zeros(n)
+    bi = spec.bonds[:, 0].copy()
+    bj = spec.bonds[:, 1].copy()
     bkey = bi.astype(np.int64) * n + bj
     rmin = np.minimum(r[bi], r[bj])
     bkn = normal_stiffness(params.E, r[bi], r[bj])
@@ -289,7 +347,8 @@ def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: floa
     bfnmin = params.tensile_Pa * 2.0 * rmin if on else np.zeros(len(bi))
     bfsmax = params.cohesion_Pa * 2.0 * rmin if on else np.zeros(len(bi))
     nb = len(bi)
-    bfs = np.zeros(nb); bfn = np.zeros(nb)
+    bfs = np.zeros(nb)
+    bfn = np.zeros(nb)
     balive = np.ones(nb, np.uint8) if on else np.zeros(nb, np.uint8)
     bbreak = -np.ones(nb, np.int64)
     bkappa = np.zeros(nb)
@@ -303,13 +362,18 @@ def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: floa
         roll = RollingLaw(float(params.rolling_beta), kr, float(params.rolling_eta))
     bmr = np.zeros(nb)
     cap = 8 * n + 64
-    ci = np.zeros(cap, np.int32); cj = np.zeros(cap, np.int32)
-    cfs = np.zeros(cap); cfn = np.zeros(cap); cmr = np.zeros(cap)
+    ci = np.zeros(cap, np.int32)
+    cj = np.zeros(cap, np.int32)
+    cfs = np.zeros(cap)
+    cfn = np.zeros(cap)
+    cmr = np.zeros(cap)
     counters = np.zeros(SPEC_N_COUNTERS, np.int64)
     x_build = x.copy()
-    ylo = float((x[:, 1] - r).min()); yhi = float((x[:, 1] + r).max())
+    ylo = float((x[:, 1] - r).min())
+    yhi = float((x[:, 1] + r).max())
     height = yhi - ylo
-    xl = float(spec.poly[:, 0].min()) - 0.5 * height; xr = float(spec.poly[:, 0].max()) + 0.5 * height
+    xl = float(spec.poly[:, 0].min()) - 0.5 * height
+    xr = float(spec.poly[:, 0].max()) + 0.5 * height
     sgn = -1.0 if mode == "compression" else 1.0
     clamp = -np.ones(n, np.int64)
     if grip == "wall":
@@ -338,7 +402,7 @@ def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: floa
         rec_every = ke_ * max(1, n_total // n_records // ke_)
         chunk = ke_
         wvel[1, 1] = 0.0
-        servo_log = {}   # step -> (lateral strain, platen speed)
+        servo_log = {}  # step -> (lateral strain, platen speed)
     else:
         n_total = int(math.ceil(final_strain * height / (velocity * dt)))
         rec_every = max(1, n_total // n_records)
@@ -358,8 +422,15 @@ def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: floa
         k = min(chunk, n_total - done)
         rec = np.zeros((k // rec_every + 1, len(REC_COLS)))
         while True:
-            got = run_specimen_loop(discs, bonds, FrictionalContacts(ci, cj, cfs, cfn, cmr), walls, law,
-                                    SpecimenRun(dt, skin, k, rec_every, rec, first), counters)
+            got = run_specimen_loop(
+                discs,
+                bonds,
+                FrictionalContacts(ci, cj, cfs, cfn, cmr),
+                walls,
+                law,
+                SpecimenRun(dt, skin, k, rec_every, rec, first),
+                counters,
+            )
             if got >= 0:
                 break
             # contact buffer full at a rebuild (before that step ran): grow the buffers,
@@ -391,13 +462,23 @@ def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: floa
             peak = max(peak, float(np.max(np.abs(s_all))))
             if progress is not None:
                 progress(done / n_total, s_now)
-            if (stop_fraction is not None and peak > 0 and abs(s_all[-1]) < stop_fraction * peak
-                    and np.argmax(np.abs(s_all)) < len(s_all) - 5):
+            if (
+                stop_fraction is not None
+                and peak > 0
+                and abs(s_all[-1]) < stop_fraction * peak
+                and np.argmax(np.abs(s_all)) < len(s_all) - 5
+            ):
                 break
         if snap_every and done // snap_every > len(snaps):
-            snaps.append({"x": x.copy(), "alive": balive.astype(bool).copy(), "step": done,
-                          **({"kappa": bkappa.copy()} if soft is not None else {}),
-                          **({"moment": bmr.copy()} if roll is not None else {})})
+            snaps.append(
+                {
+                    "x": x.copy(),
+                    "alive": balive.astype(bool).copy(),
+                    "step": done,
+                    **({"kappa": bkappa.copy()} if soft is not None else {}),
+                    **({"moment": bmr.copy()} if roll is not None else {}),
+                }
+            )
     wall = time.perf_counter() - t0
     recs = np.concatenate(rows) if rows else np.zeros((0, len(REC_COLS)))
     disp = (recs[:, 3] - recs[:, 2]) - gap0  # > 0 when the platens separate
@@ -405,16 +486,30 @@ def run_uniaxial(spec: Specimen, params: DemParams, *, mode: str, velocity: floa
     stress = 0.5 * (recs[:, 5] - recs[:, 4]) / spec.width
     mode_arr = np.where(bbreak == -1, 0, np.where(bbreak >= 0, 1, 2)).astype(np.int8)
     m = int(counters[SPEC_M])
-    return UniaxialResult(strain=strain, stress=stress, step=recs[:, 0].astype(np.int64), kinetic=recs[:, 6], broken=recs[:, 7],
-                          x=x, radius=r, bonds=spec.bonds, alive=balive.astype(bool),
-                          break_step=np.where(bbreak >= 0, bbreak, np.where(bbreak == -1, -1, -bbreak - 2)),
-                          break_mode=mode_arr, contacts=np.column_stack([ci[:m], cj[:m]]),
-                          contact_fn=cfn[:m].copy(), bond_fn=bfn.copy(), dt=dt,
-                          steps=int(counters[SPEC_STEP]), wall_s=wall, snapshots=snaps,
-                          bond_kappa=bkappa if soft is not None else None,
-                          bond_moment=bmr if roll is not None else None,
-                          contact_moment=cmr[:m].copy() if roll is not None else None,
-                          **(_servo_columns(servo_log, recs[:, 0]) if lateral else {}))
+    return UniaxialResult(
+        strain=strain,
+        stress=stress,
+        step=recs[:, 0].astype(np.int64),
+        kinetic=recs[:, 6],
+        broken=recs[:, 7],
+        x=x,
+        radius=r,
+        bonds=spec.bonds,
+        alive=balive.astype(bool),
+        break_step=np.where(bbreak >= 0, bbreak, np.where(bbreak == -1, -1, -bbreak - 2)),
+        break_mode=mode_arr,
+        contacts=np.column_stack([ci[:m], cj[:m]]),
+        contact_fn=cfn[:m].copy(),
+        bond_fn=bfn.copy(),
+        dt=dt,
+        steps=int(counters[SPEC_STEP]),
+        wall_s=wall,
+        snapshots=snaps,
+        bond_kappa=bkappa if soft is not None else None,
+        bond_moment=bmr if roll is not None else None,
+        contact_moment=cmr[:m].copy() if roll is not None else None,
+        **(_servo_columns(servo_log, recs[:, 0]) if lateral else {}),
+    )
 
 
 def _servo_columns(log: dict, steps: np.ndarray) -> dict:
@@ -437,8 +532,11 @@ def broken_bond_orientation(x: np.ndarray, bonds: np.ndarray, broken: np.ndarray
     n = d / np.linalg.norm(d, axis=1)[:, None]
     nx2 = n[:, 0] ** 2
     b = np.asarray(broken, bool)
-    return {"nx2_broken": float(nx2[b].mean()) if b.any() else float("nan"),
-            "nx2_all": float(nx2.mean()), "count": int(b.sum())}
+    return {
+        "nx2_broken": float(nx2[b].mean()) if b.any() else float("nan"),
+        "nx2_all": float(nx2.mean()),
+        "count": int(b.sum()),
+    }
 
 
 def failure_step(res: UniaxialResult, drop: float = 0.8) -> int:

@@ -12,13 +12,13 @@ Shapes (the paper, §4, Fig. 3):
 
 Polygons are (k, 2) float arrays, counter-clockwise, not closed (last != first).
 """
+
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
 
-__all__ = ["square_polygon", "dog_bone_polygon", "polygon_area", "inside_polygon",
-           "width_at"]
+__all__ = ["square_polygon", "dog_bone_polygon", "polygon_area", "inside_polygon", "width_at"]
 
 
 def square_polygon(a: float = 0.10) -> np.ndarray:
@@ -26,8 +26,9 @@ def square_polygon(a: float = 0.10) -> np.ndarray:
     return np.array([[0.0, 0.0], [a, 0.0], [a, a], [0.0, a]])
 
 
-def dog_bone_polygon(h: float = 0.15, w_end: float = 0.10, w_mid: float = 0.06,
-                     l_end: float = 0.03, l_taper: float = 0.025) -> np.ndarray:
+def dog_bone_polygon(
+    h: float = 0.15, w_end: float = 0.10, w_mid: float = 0.06, l_end: float = 0.03, l_taper: float = 0.025
+) -> np.ndarray:
     """(12, 2) dog-bone outline [m] (see module docstring), bottom edge on y = 0."""
     if not (0.0 < w_mid <= w_end and 2.0 * (l_end + l_taper) < h):
         raise ValueError("dog-bone needs 0 < w_mid <= w_end and 2 (l_end + l_taper) < h")
@@ -68,18 +69,22 @@ def inside_polygon(poly, x, y, r):
     k = poly.shape[0]
     inside = False
     for a in range(k):
-        x1 = poly[a, 0]; y1 = poly[a, 1]
+        x1 = poly[a, 0]
+        y1 = poly[a, 1]
         b = (a + 1) % k
-        x2 = poly[b, 0]; y2 = poly[b, 1]
+        x2 = poly[b, 0]
+        y2 = poly[b, 1]
         if (y1 > y) != (y2 > y):
             xc = x1 + (y - y1) * (x2 - x1) / (y2 - y1)
             if x < xc:
                 inside = not inside
-        ex = x2 - x1; ey = y2 - y1
+        ex = x2 - x1
+        ey = y2 - y1
         l2 = ex * ex + ey * ey
         t = ((x - x1) * ex + (y - y1) * ey) / l2
         t = min(max(t, 0.0), 1.0)
-        dx = x - (x1 + t * ex); dy = y - (y1 + t * ey)
+        dx = x - (x1 + t * ex)
+        dy = y - (y1 + t * ey)
         if dx * dx + dy * dy < r * r:
             return False
     return inside

@@ -36,14 +36,23 @@ Numba's cache is keyed on this file's own content: a change in
 :mod:`femdem_rve.contact_law` alone leaves the cached loop with the old pair law compiled
 in, so change this file too (or delete its ``__pycache__``) when the pair law changes.
 """
+
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
 
 from ..contact_law import pair_force
-from ..contact_parts import (coulomb_slider, dashpot, normal_spring, normal_stiffness, rolling_moment, tangential_spring,
-                             tangential_stiffness, wall_normal_stiffness)
+from ..contact_parts import (
+    coulomb_slider,
+    dashpot,
+    normal_spring,
+    normal_stiffness,
+    rolling_moment,
+    tangential_spring,
+    tangential_stiffness,
+    wall_normal_stiffness,
+)
 from ..kernel_bundles import Bond, PairBodies, PairKinematics, PairLaw
 from ..kernel_slots import SPEC_BROKEN, SPEC_M, SPEC_NEEDED, SPEC_REBUILDS, SPEC_STEP
 
@@ -92,7 +101,8 @@ def _rebuild(x, radius, skin, bkey, balive, ci, cj, cfs, cmr, m, x_build):
             dy = x[j, 1] - x[i, 1]
             cut = radius[i] + radius[j] + skin
             if dx * dx + dy * dy < cut * cut:
-                p = min(i, j); q = max(i, j)
+                p = min(i, j)
+                q = max(i, j)
                 k = np.int64(p) * n + q
                 b = _find(bkey, k)
                 if b >= 0 and balive[b] != 0:
@@ -193,19 +203,23 @@ def _walls(discs, walls, law, dt, f, torque, wforce):
             continue
         r = radius[i]
         for w in range(nw):
-            x1 = wseg[w, 0]; y1 = wseg[w, 1]
-            ex = wseg[w, 2] - x1; ey = wseg[w, 3] - y1
+            x1 = wseg[w, 0]
+            y1 = wseg[w, 1]
+            ex = wseg[w, 2] - x1
+            ey = wseg[w, 3] - y1
             t = ((x[i, 0] - x1) * ex + (x[i, 1] - y1) * ey) / (ex * ex + ey * ey)
             t = min(max(t, 0.0), 1.0)
-            lx = x1 + t * ex - x[i, 0]   # from the disc centre to the wall point
+            lx = x1 + t * ex - x[i, 0]  # from the disc centre to the wall point
             ly = y1 + t * ey - x[i, 1]
             d2 = lx * lx + ly * ly
             if d2 >= r * r:
                 wfs[i, w] = 0.0
                 continue
             d = np.sqrt(d2)
-            nx = lx / d; ny = ly / d
-            tx = -ny; ty = nx
+            nx = lx / d
+            ny = ly / d
+            tx = -ny
+            ty = nx
             kn = wall_normal_stiffness(e_mod, r)
             fn_el = normal_spring(kn, r - d)
             dvx = wvel[w, 0] - v[i, 0]
@@ -348,8 +362,22 @@ def run_specimen_loop(discs, bonds, contacts, walls, law, run, counters):
             if balive[b] == 0:
                 continue
             bond = Bond(True, bfnmin[b], bfsmax[b], _bond_kappa(soft, bkappa, b))
-            fsn, fnn, st, kap, mc = _pair(bi[b], bj[b], discs, f, torque, bd0[b], PairLaw(bkn[b], ks_kn, tan_mu),
-                                          bond, bfs[b], bmr[b], dt, zeta, soft, roll)
+            fsn, fnn, st, kap, mc = _pair(
+                bi[b],
+                bj[b],
+                discs,
+                f,
+                torque,
+                bd0[b],
+                PairLaw(bkn[b], ks_kn, tan_mu),
+                bond,
+                bfs[b],
+                bmr[b],
+                dt,
+                zeta,
+                soft,
+                roll,
+            )
             _set_kappa(soft, bkappa, b, kap)
             if st >= 2:
                 balive[b] = 0
@@ -364,10 +392,25 @@ def run_specimen_loop(discs, bonds, contacts, walls, law, run, counters):
                 bfn[b] = fnn
                 _set_moment(roll, bmr, b, mc)
         for c in range(m):
-            i = ci[c]; j = cj[c]
+            i = ci[c]
+            j = cj[c]
             kn = normal_stiffness(e_mod, radius[i], radius[j])
-            fsn, fnn, st, _, mc = _pair(i, j, discs, f, torque, 0.0, PairLaw(kn, ks_kn, tan_mu),
-                                        Bond(False, 0.0, 0.0, 0.0), cfs[c], cmr[c], dt, zeta, None, roll)
+            fsn, fnn, st, _, mc = _pair(
+                i,
+                j,
+                discs,
+                f,
+                torque,
+                0.0,
+                PairLaw(kn, ks_kn, tan_mu),
+                Bond(False, 0.0, 0.0, 0.0),
+                cfs[c],
+                cmr[c],
+                dt,
+                zeta,
+                None,
+                roll,
+            )
             cfs[c] = fsn
             cfn[c] = fnn
             _set_moment(roll, cmr, c, mc)
@@ -388,7 +431,9 @@ def run_specimen_loop(discs, bonds, contacts, walls, law, run, counters):
                 v[i, 1] = wvel[w, 1]
                 omega[i] = 0.0
             else:
-                fx = f[i, 0]; fy = f[i, 1]; tq = torque[i]
+                fx = f[i, 0]
+                fy = f[i, 1]
+                tq = torque[i]
                 if alpha > 0.0:
                     fx -= alpha * abs(fx) * np.sign(v[i, 0])
                     fy -= alpha * abs(fy) * np.sign(v[i, 1])

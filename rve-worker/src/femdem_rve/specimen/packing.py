@@ -18,6 +18,7 @@ Preparation (documented choice)
    (YADE CPM's reference length), so the packing starts stress-free;
 4. discs left with no bond (rattlers, floaters in the gaps) are removed and reported.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -44,8 +45,10 @@ def _rsa(poly, radius, x0, y0, cs, nx, ny, seed, max_tries, pos, placed):
     nxt = np.empty(cap, np.int64)
     who = np.empty(cap, np.int64)
     used = 0
-    xmin = poly[:, 0].min(); xmax = poly[:, 0].max()
-    ymin = poly[:, 1].min(); ymax = poly[:, 1].max()
+    xmin = poly[:, 0].min()
+    xmax = poly[:, 0].max()
+    ymin = poly[:, 1].min()
+    ymax = poly[:, 1].max()
     for i in range(n):
         r = radius[i]
         if xmax - xmin < 2 * r or ymax - ymin < 2 * r:
@@ -55,15 +58,18 @@ def _rsa(poly, radius, x0, y0, cs, nx, ny, seed, max_tries, pos, placed):
             y = ymin + r + (ymax - ymin - 2 * r) * np.random.random()
             if not inside_polygon(poly, x, y, r):
                 continue
-            ca = max(int((x - r - x0) / cs), 0); cb = min(int((x + r - x0) / cs), nx - 1)
-            cc = max(int((y - r - y0) / cs), 0); cd = min(int((y + r - y0) / cs), ny - 1)
+            ca = max(int((x - r - x0) / cs), 0)
+            cb = min(int((x + r - x0) / cs), nx - 1)
+            cc = max(int((y - r - y0) / cs), 0)
+            cd = min(int((y + r - y0) / cs), ny - 1)
             ok = True
             for gx in range(ca, cb + 1):
                 for gy in range(cc, cd + 1):
                     e = head[gy * nx + gx]
                     while e >= 0:
                         j = who[e]
-                        dx = pos[j, 0] - x; dy = pos[j, 1] - y
+                        dx = pos[j, 0] - x
+                        dy = pos[j, 1] - y
                         rr = radius[j] + r
                         if dx * dx + dy * dy < rr * rr:
                             ok = False
@@ -77,19 +83,29 @@ def _rsa(poly, radius, x0, y0, cs, nx, ny, seed, max_tries, pos, placed):
                 continue
             if used + (cb - ca + 1) * (cd - cc + 1) > cap:
                 return -1
-            pos[i, 0] = x; pos[i, 1] = y
+            pos[i, 0] = x
+            pos[i, 1] = y
             placed[i] = 1
             for gx in range(ca, cb + 1):
                 for gy in range(cc, cd + 1):
                     c = gy * nx + gx
-                    who[used] = i; nxt[used] = head[c]; head[c] = used
+                    who[used] = i
+                    nxt[used] = head[c]
+                    head[c] = used
                     used += 1
             break
     return 0
 
 
-def fill_polygon(poly: np.ndarray, d_min: float, d_max: float, area_fraction: float,
-                 rng: np.random.Generator, sieve=None, max_tries: int = 4000):
+def fill_polygon(
+    poly: np.ndarray,
+    d_min: float,
+    d_max: float,
+    area_fraction: float,
+    rng: np.random.Generator,
+    sieve=None,
+    max_tries: int = 4000,
+):
     """Discs inside ``poly`` at a target aggregate area fraction.
 
     Parameters
@@ -105,14 +121,13 @@ def fill_polygon(poly: np.ndarray, d_min: float, d_max: float, area_fraction: fl
     """
     area = polygon_area(poly)
     target = area_fraction * area
-    d = sample_diameters(max(2000, int(40 * target / (np.pi * d_min ** 2 / 4)) // 10 + 2000),
-                         d_min, d_max, sieve, rng)
+    d = sample_diameters(max(2000, int(40 * target / (np.pi * d_min**2 / 4)) // 10 + 2000), d_min, d_max, sieve, rng)
     d = rng.permutation(d)
-    cum = np.cumsum(np.pi * d ** 2 / 4)
+    cum = np.cumsum(np.pi * d**2 / 4)
     while cum[-1] < target:  # more grains needed
         more = rng.permutation(sample_diameters(len(d), d_min, d_max, sieve, rng))
         d = np.concatenate([d, more])
-        cum = np.cumsum(np.pi * d ** 2 / 4)
+        cum = np.cumsum(np.pi * d**2 / 4)
     d = np.sort(d[: int(np.searchsorted(cum, target)) + 1])[::-1].copy()
     radius = 0.5 * d
     cs = max(2.0 * radius.min(), np.sqrt(area / len(radius)))
@@ -121,13 +136,15 @@ def fill_polygon(poly: np.ndarray, d_min: float, d_max: float, area_fraction: fl
     ny = int(np.ceil((poly[:, 1].max() - y0) / cs)) + 1
     pos = np.zeros((len(radius), 2))
     placed = np.zeros(len(radius), np.uint8)
-    if _rsa(poly, radius, x0, y0, cs, nx, ny, int(rng.integers(2 ** 31 - 1)), max_tries,
-            pos, placed) < 0:
+    if _rsa(poly, radius, x0, y0, cs, nx, ny, int(rng.integers(2**31 - 1)), max_tries, pos, placed) < 0:
         raise RuntimeError("RSA cell buffer overflow")
     keep = placed.astype(bool)
     x, r = pos[keep], radius[keep]
-    return x, r, {"area_fraction": float(np.pi * np.sum(r ** 2) / area),
-                  "rejected": int((~keep).sum()), "n": int(keep.sum())}
+    return (
+        x,
+        r,
+        {"area_fraction": float(np.pi * np.sum(r**2) / area), "rejected": int((~keep).sum()), "n": int(keep.sum())},
+    )
 
 
 @njit(cache=True, nogil=True)
@@ -139,17 +156,21 @@ def _sweep_pairs(x, radius, order, factor, extra, out):
     cap = out.shape[0]
     for a in range(n):
         i = order[a]
-        xi = x[i, 0]; yi = x[i, 1]; ri = radius[i]
+        xi = x[i, 0]
+        yi = x[i, 1]
+        ri = radius[i]
         hi = xi + factor * ri
         for b in range(a + 1, n):
             j = order[b]
             if x[j, 0] - factor * radius[j] > hi + extra:
                 break
-            dx = x[j, 0] - xi; dy = x[j, 1] - yi
+            dx = x[j, 0] - xi
+            dy = x[j, 1] - yi
             cut = factor * (ri + radius[j]) + extra
             if dx * dx + dy * dy < cut * cut:
                 if m < cap:
-                    out[m, 0] = min(i, j); out[m, 1] = max(i, j)
+                    out[m, 0] = min(i, j)
+                    out[m, 1] = max(i, j)
                 m += 1
     return m if m <= cap else -m
 
@@ -193,10 +214,19 @@ def _overlap_stats(x: np.ndarray, radius: np.ndarray) -> tuple[float, float, flo
     return float(np.sum(rel) / len(radius)), float(np.mean(rel)), 2.0 * len(p) / len(radius), int((deg < 2).sum())
 
 
-def compact_in_polygon(poly: np.ndarray, x: np.ndarray, radius: np.ndarray, *, E: float = 1e9,
-                       density: float = 2600.0, overlap_target: float = 1e-3,
-                       growth_per_step: float = 2e-5, chunk: int = 50, relax_steps: int = 2000,
-                       max_steps: int = 400_000) -> tuple[np.ndarray, np.ndarray, dict]:
+def compact_in_polygon(
+    poly: np.ndarray,
+    x: np.ndarray,
+    radius: np.ndarray,
+    *,
+    E: float = 1e9,
+    density: float = 2600.0,
+    overlap_target: float = 1e-3,
+    growth_per_step: float = 2e-5,
+    chunk: int = 50,
+    relax_steps: int = 2000,
+    max_steps: int = 400_000,
+) -> tuple[np.ndarray, np.ndarray, dict]:
     """Dense packing by radius growth: frictionless discs inside the outline's walls grow by a
     common factor until jammed.
 
@@ -227,11 +257,17 @@ def compact_in_polygon(poly: np.ndarray, x: np.ndarray, radius: np.ndarray, *, E
     wvel = np.zeros((k, 2))
     wfs = np.zeros((n, k))
     clamp = -np.ones(n, np.int64)
-    v = np.zeros((n, 2)); omega = np.zeros(n)
-    e_i = np.zeros(0, np.int32); e_k = np.zeros(0, np.int64); e_f = np.zeros(0)
+    v = np.zeros((n, 2))
+    omega = np.zeros(n)
+    e_i = np.zeros(0, np.int32)
+    e_k = np.zeros(0, np.int64)
+    e_f = np.zeros(0)
     balive = np.zeros(0, np.uint8)
     cap = 8 * n + 64
-    ci = np.zeros(cap, np.int32); cj = np.zeros(cap, np.int32); cfs = np.zeros(cap); cfn = np.zeros(cap)
+    ci = np.zeros(cap, np.int32)
+    cj = np.zeros(cap, np.int32)
+    cfs = np.zeros(cap)
+    cfn = np.zeros(cap)
     cmr = np.zeros(cap)
     counters = np.zeros(SPEC_N_COUNTERS, np.int64)
     x_build = x.copy()
@@ -249,18 +285,27 @@ def compact_in_polygon(poly: np.ndarray, x: np.ndarray, radius: np.ndarray, *, E
     while steps < max_steps:
         if growing:
             r *= 1.0 + g * chunk * max(0.05, 1.0 - ratio)
-        mass = density * np.pi * r ** 2
-        inertia = 0.5 * mass * r ** 2
+        mass = density * np.pi * r**2
+        inertia = 0.5 * mass * r**2
         dt = 0.2 * wall_spring_dt(r, mass, E)
         skin = 0.5 * float(r.min())
         while True:
-            got = run_specimen_loop(SpecimenDiscs(x, v, omega, r, mass, inertia, x_build), no_bonds,
-                                    FrictionalContacts(ci, cj, cfs, cfn, cmr), walls, law,
-                                    SpecimenRun(dt, skin, chunk, 0, rec, True), counters)
+            got = run_specimen_loop(
+                SpecimenDiscs(x, v, omega, r, mass, inertia, x_build),
+                no_bonds,
+                FrictionalContacts(ci, cj, cfs, cfn, cmr),
+                walls,
+                law,
+                SpecimenRun(dt, skin, chunk, 0, rec, True),
+                counters,
+            )
             if got >= 0:
                 break
             cap = int(counters[SPEC_NEEDED] * 1.5) + 64
-            ci = np.zeros(cap, np.int32); cj = np.zeros(cap, np.int32); cfs = np.zeros(cap); cfn = np.zeros(cap)
+            ci = np.zeros(cap, np.int32)
+            cj = np.zeros(cap, np.int32)
+            cfs = np.zeros(cap)
+            cfn = np.zeros(cap)
             cmr = np.zeros(cap)
             counters[SPEC_M] = 0
         steps += chunk
@@ -274,10 +319,21 @@ def compact_in_polygon(poly: np.ndarray, x: np.ndarray, radius: np.ndarray, *, E
             if relaxed >= relax_steps:
                 phases += 1
                 if ratio >= 0.25:
-                    break   # the overlaps survived relaxation: jammed
+                    break  # the overlaps survived relaxation: jammed
                 growing = True  # a transient (dynamic) overlap: grow on, four times slower
                 g *= 0.25
     od, ov, z, ratt = _overlap_stats(x, r)
-    return x, r, {"growth": float(r[0] / r0[0]), "compaction_steps": steps, "overlap_per_disc": od,
-                  "mean_overlap": ov,
-                  "contact_coordination": z, "rattlers": ratt, "jammed": not growing, "phases": phases}
+    return (
+        x,
+        r,
+        {
+            "growth": float(r[0] / r0[0]),
+            "compaction_steps": steps,
+            "overlap_per_disc": od,
+            "mean_overlap": ov,
+            "contact_coordination": z,
+            "rattlers": ratt,
+            "jammed": not growing,
+            "phases": phases,
+        },
+    )

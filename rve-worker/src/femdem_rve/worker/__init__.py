@@ -3,6 +3,7 @@
 Entry point :func:`main` (``python -m femdem_rve.worker --broker tcp://HOST:PORT --store URL``,
 and ``femdem worker`` of the CLI).
 """
+
 from __future__ import annotations
 
 import gc
@@ -21,8 +22,18 @@ from .kinds import EXTRA_KINDS_ENV, PRODUCTION_KINDS, JobContext, load_kinds
 from .worker import Worker
 from .worker_state import WorkerConfig
 
-__all__ = ["main", "Worker", "WorkerConfig", "JobExecutor", "JobContext", "PRODUCTION_KINDS", "EXTRA_KINDS_ENV",
-           "load_kinds", "warm_up", "DEFAULT_HEALTH_FILE"]
+__all__ = [
+    "main",
+    "Worker",
+    "WorkerConfig",
+    "JobExecutor",
+    "JobContext",
+    "PRODUCTION_KINDS",
+    "EXTRA_KINDS_ENV",
+    "load_kinds",
+    "warm_up",
+    "DEFAULT_HEALTH_FILE",
+]
 
 log = logging.getLogger(__name__)
 
@@ -82,19 +93,34 @@ def _keys(directory: str | None, name: str | None, insecure: bool):
     if found is None and not (insecure or curve.is_insecure_env()):
         raise curve.CurveKeyError(
             f"no CURVE keys: pass --keys DIR (written by 'femdem keys') or set {curve.ENV_DIR}=DIR; "
-            f"--insecure connects without authentication (only to a broker started with --insecure)")
+            f"--insecure connects without authentication (only to a broker started with --insecure)"
+        )
     if found is None:
         log.warning("connecting to the broker without CURVE authentication (--insecure)")
     return found
 
 
-def main(broker: str, store: str | None, *, threads: int = 1, prefetch: int = 1,
-         name: str | None = None, heartbeat_s: float = 1.0, liveness: int = 3,
-         grace_s: float = 30.0, extra_kinds: Sequence[str] = (), warmup: bool = True,
-         trial_ttl_s: float | None = 24 * 3600.0,
-         health_file: str | None = DEFAULT_HEALTH_FILE, result_delay_s: float = 0.005,
-         write_behind: bool = False, parent_pid: int | None = None, keys: str | None = None,
-         key_name: str | None = None, insecure: bool = False) -> int:
+def main(
+    broker: str,
+    store: str | None,
+    *,
+    threads: int = 1,
+    prefetch: int = 1,
+    name: str | None = None,
+    heartbeat_s: float = 1.0,
+    liveness: int = 3,
+    grace_s: float = 30.0,
+    extra_kinds: Sequence[str] = (),
+    warmup: bool = True,
+    trial_ttl_s: float | None = 24 * 3600.0,
+    health_file: str | None = DEFAULT_HEALTH_FILE,
+    result_delay_s: float = 0.005,
+    write_behind: bool = False,
+    parent_pid: int | None = None,
+    keys: str | None = None,
+    key_name: str | None = None,
+    insecure: bool = False,
+) -> int:
     """Run one worker until SIGTERM/SIGINT, then hand back unstarted jobs and finish running ones.
 
     Parameters
@@ -126,11 +152,21 @@ def main(broker: str, store: str | None, *, threads: int = 1, prefetch: int = 1,
     if warmup:
         _warm_up_touching(health_file or None, heartbeat_s)
     opened = open_store(store) if isinstance(store, str) else store  # before the keys: a bad store is named first
-    config = WorkerConfig(broker, name=name, threads=threads, prefetch=prefetch,
-                          heartbeat_s=heartbeat_s, liveness=liveness, grace_s=grace_s,
-                          extra_kinds=tuple(extra_kinds), trial_ttl_s=trial_ttl_s,
-                          health_file=health_file or None, result_delay_s=result_delay_s,
-                          write_behind=write_behind, curve=_keys(keys, key_name, insecure))
+    config = WorkerConfig(
+        broker,
+        name=name,
+        threads=threads,
+        prefetch=prefetch,
+        heartbeat_s=heartbeat_s,
+        liveness=liveness,
+        grace_s=grace_s,
+        extra_kinds=tuple(extra_kinds),
+        trial_ttl_s=trial_ttl_s,
+        health_file=health_file or None,
+        result_delay_s=result_delay_s,
+        write_behind=write_behind,
+        curve=_keys(keys, key_name, insecure),
+    )
     worker = Worker(config, opened)
 
     def _stop(signum: int, _frame: object) -> None:
@@ -140,8 +176,9 @@ def main(broker: str, store: str | None, *, threads: int = 1, prefetch: int = 1,
     signal.signal(signal.SIGTERM, _stop)
     signal.signal(signal.SIGINT, _stop)
     if parent_pid is not None:
-        threading.Thread(target=_watch_parent, args=(worker, parent_pid, heartbeat_s), daemon=True,
-                         name="parent-watch").start()
+        threading.Thread(
+            target=_watch_parent, args=(worker, parent_pid, heartbeat_s), daemon=True, name="parent-watch"
+        ).start()
     log.info("worker %s: broker %s, store %s, kinds %s", worker.name, broker, store, sorted(worker.kinds))
     # the objects that exist now (modules, compiled numba kernels: ~400 000) leave the collector's
     # reach: a full collection over them takes 0.2-2 s on this host and would stall a job now and then

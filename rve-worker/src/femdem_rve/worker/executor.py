@@ -25,6 +25,7 @@ loop's next batch of steps (:func:`femdem_rve.engine.run_steps` asks between bat
 running job once a stop's grace is over. Snapshots are only ever written by the store's atomic
 ``put``, so an interrupted job never leaves a half-written snapshot.
 """
+
 from __future__ import annotations
 
 import logging
@@ -61,14 +62,25 @@ class JobExecutor:
     context : ZeroMQ context of the pipes to the socket loop.
     """
 
-    def __init__(self, config: WorkerConfig, kinds: Mapping[str, JobFn], store: SnapshotStore | None,
-                 name: str, context: zmq.Context) -> None:
+    def __init__(
+        self,
+        config: WorkerConfig,
+        kinds: Mapping[str, JobFn],
+        store: SnapshotStore | None,
+        name: str,
+        context: zmq.Context,
+    ) -> None:
         self.config = config
         self.kinds = kinds
         self.name = name
-        self.ctx_job = JobContext(store=store, worker=name, trial_ttl_s=config.trial_ttl_s,
-                                  write_behind=config.write_behind, before_compute=self._release_writes,
-                                  cancelled=self._is_aborted)
+        self.ctx_job = JobContext(
+            store=store,
+            worker=name,
+            trial_ttl_s=config.trial_ttl_s,
+            write_behind=config.write_behind,
+            before_compute=self._release_writes,
+            cancelled=self._is_aborted,
+        )
         self._zctx = context
         self._tls = threading.local()  # per compute thread: .held, completions not yet handed on
         self._queue: queue.Queue[tuple[int, Job] | None] = queue.Queue()
@@ -91,8 +103,7 @@ class JobExecutor:
 
     def start(self, poller: zmq.Poller) -> list[zmq.Socket]:
         """Start the threads; the pipes (registered with ``poller``) on which their answers arrive."""
-        pipes = [self._start_thread(self._compute, f"compute-{i}", poller)
-                 for i in range(self.config.compute_threads)]
+        pipes = [self._start_thread(self._compute, f"compute-{i}", poller) for i in range(self.config.compute_threads)]
         if self.config.write_behind:
             pipes.append(self._start_thread(self._writer, "writer", poller))
         return pipes
@@ -303,17 +314,31 @@ class JobExecutor:
                 else:
                     trace = result.info.setdefault("trace", {}) if isinstance(result.info, dict) else None
                 if trace is not None:
-                    trace.update(recv=self._trace_recv.pop(job.id, t_start), dequeued=t_start,
-                                 done=time.perf_counter(), prev_sent=self._t_sent)
+                    trace.update(
+                        recv=self._trace_recv.pop(job.id, t_start),
+                        dequeued=t_start,
+                        done=time.perf_counter(),
+                        prev_sent=self._t_sent,
+                    )
             return result
         except Exception as exc:  # every job error becomes a Failure, the worker keeps serving
             return self._failure(job, exc)
 
     def _failure(self, job: Job, exc: Exception) -> Failure:
         self.stats["jobs_failed"] += 1
-        code = ("retryable" if isinstance(exc, RetryableJobError)
-                else "unavailable" if isinstance(exc, JobKindUnavailable) else "error")
+        code = (
+            "retryable"
+            if isinstance(exc, RetryableJobError)
+            else "unavailable"
+            if isinstance(exc, JobKindUnavailable)
+            else "error"
+        )
         log.warning("job %s (%s) failed: %s: %s", job.id, job.kind, type(exc).__name__, exc)
-        return Failure(id=job.id, code=code, error=f"{type(exc).__name__}: {exc}",
-                       retryable=isinstance(exc, RetryableJobError), attempt=job.attempt,
-                       worker=self.name)
+        return Failure(
+            id=job.id,
+            code=code,
+            error=f"{type(exc).__name__}: {exc}",
+            retryable=isinstance(exc, RetryableJobError),
+            attempt=job.attempt,
+            worker=self.name,
+        )

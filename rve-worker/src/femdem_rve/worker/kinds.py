@@ -37,6 +37,7 @@ passes module paths (``pkg.mod`` or ``/path/file.py``) whose ``KINDS`` mapping i
 ``Worker(extra_kinds=...)``, ``--extra-kinds`` or the environment variable
 ``FEMDEM_WORKER_EXTRA_KINDS`` (comma separated).
 """
+
 from __future__ import annotations
 
 import importlib
@@ -115,7 +116,7 @@ class JobContext:
     cancelled: Callable[[str], bool] | None = None
     #: the worker's caches of snapshots, decoded states and parameters (one set per context: a
     #: worker builds its context once and keeps it)
-    caches: "JobCaches" = field(default_factory=lambda: JobCaches())
+    caches: JobCaches = field(default_factory=lambda: JobCaches())
 
 
 @dataclass
@@ -131,6 +132,7 @@ class Deferred:
 
 
 JobFn = Callable[[Job, JobContext], "Result | Deferred"]
+
 
 def plain(obj: Any) -> Any:
     """Convert ``obj`` to msgpack-able plain Python (numpy scalars/arrays -> numbers/lists, other
@@ -312,8 +314,15 @@ def run_noop(job: Job, ctx: JobContext) -> Result:
         _store_call(_need_store(ctx, job).put, written, data or b"", ttl_s=ctx.trial_ttl_s)
     info = {"sleep_s": sleep_s, "store_s": time.perf_counter() - t0}
     P = job.dF if job.dF is not None else np.zeros((1, 2, 2))
-    return Result(id=job.id, P=P, trial_key=written, info=info, worker=ctx.worker,
-                  attempt=job.attempt, data=job.data if job.params.get("echo") else None)
+    return Result(
+        id=job.id,
+        P=P,
+        trial_key=written,
+        info=info,
+        worker=ctx.worker,
+        attempt=job.attempt,
+        data=job.data if job.params.get("echo") else None,
+    )
 
 
 def run_dem(job: Job, ctx: JobContext) -> Result | Deferred:
@@ -323,8 +332,10 @@ def run_dem(job: Job, ctx: JobContext) -> Result | Deferred:
     dF = job.dF
     if dF is None or dF.ndim != 3 or dF.shape[1:] != (2, 2) or not 1 <= dF.shape[0] <= DEM_GP_MAX_RUNS:
         shape = None if dF is None else tuple(dF.shape)
-        raise ValueError(f"dem job {job.id}: field 'dF' must be a (k, 2, 2) array with "
-                         f"1 <= k <= {DEM_GP_MAX_RUNS}, got shape {shape}")
+        raise ValueError(
+            f"dem job {job.id}: field 'dF' must be a (k, 2, 2) array with "
+            f"1 <= k <= {DEM_GP_MAX_RUNS}, got shape {shape}"
+        )
     if job.snapshot_key is None:
         raise ValueError(f"{job.kind} job {job.id}: field 'snapshot_key' is required")
     store = _need_store(ctx, job)
@@ -346,8 +357,16 @@ def run_dem(job: Job, ctx: JobContext) -> Result | Deferred:
         ctx.before_compute()
     stop = None if ctx.cancelled is None else partial(ctx.cancelled, job.id)
     t0, c0 = time.perf_counter(), time.thread_time()
-    out = run_stack(snapshot, np.array(dF, dtype=np.float64), params, mode=job.mode, tangent=job.tangent,
-                    substeps_like=job.substeps_like, snapshot_out=snapshot_out, should_stop=stop)
+    out = run_stack(
+        snapshot,
+        np.array(dF, dtype=np.float64),
+        params,
+        mode=job.mode,
+        tangent=job.tangent,
+        substeps_like=job.substeps_like,
+        snapshot_out=snapshot_out,
+        should_stop=stop,
+    )
     dem_s, dem_cpu_s = time.perf_counter() - t0, time.thread_time() - c0
     if trace is not None:  # "dem" = the DEM calls alone; the rest of the loop counts as "encode"
         trace.update(loaded=t0, dem_end=t0 + out.dem_s, encoded=t0 + dem_s)
@@ -359,8 +378,15 @@ def run_dem(job: Job, ctx: JobContext) -> Result | Deferred:
     return finish()
 
 
-def _finish_dem(job: Job, ctx: JobContext, store: SnapshotStore, out: StackRun,
-                times: tuple[float, float, float], trace: dict | None, deferred: bool) -> Result:
+def _finish_dem(
+    job: Job,
+    ctx: JobContext,
+    store: SnapshotStore,
+    out: StackRun,
+    times: tuple[float, float, float],
+    trace: dict | None,
+    deferred: bool,
+) -> Result:
     """The rest of :func:`run_dem` after the DEM calls: check P (finite, (k, 2, 2)), store the
     trial snapshot (``out.snapshot``: bytes, or a function returning them), build the Result."""
     t_start = time.perf_counter()
@@ -386,8 +412,16 @@ def _finish_dem(job: Job, ctx: JobContext, store: SnapshotStore, out: StackRun,
     info["dem_s"] = dem_s
     info["dem_cpu_s"] = dem_cpu_s
     info["store_s"] = store_s
-    return Result(id=job.id, P=P, tangent=out.tangent, trial_key=written, info=info, runs=plain(out.runs),
-                  worker=ctx.worker, attempt=job.attempt)
+    return Result(
+        id=job.id,
+        P=P,
+        tangent=out.tangent,
+        trial_key=written,
+        info=info,
+        runs=plain(out.runs),
+        worker=ctx.worker,
+        attempt=job.attempt,
+    )
 
 
 PRODUCTION_KINDS: Mapping[str, JobFn] = {"noop": run_noop, "dem": run_dem}

@@ -22,6 +22,7 @@ the socket is a CURVE client that talks only to the broker holding the server ke
 while handling one message (a bug) drops that message (``stats["handler_errors"]``); the loop
 serves on. Sends never block (a DEALER whose connection libzmq dropped has no pipe).
 """
+
 from __future__ import annotations
 
 import logging
@@ -61,14 +62,21 @@ class Worker:
     context : ZeroMQ context (default: the process' shared one).
     """
 
-    def __init__(self, config: WorkerConfig, store: str | SnapshotStore | None = None, *,
-                 kinds: Mapping[str, JobFn] | None = None, context: zmq.Context | None = None) -> None:
+    def __init__(
+        self,
+        config: WorkerConfig,
+        store: str | SnapshotStore | None = None,
+        *,
+        kinds: Mapping[str, JobFn] | None = None,
+        context: zmq.Context | None = None,
+    ) -> None:
         self.config = config
         self.store = open_store(store) if isinstance(store, str) else store
         self.name = config.name or f"{socket.gethostname()}-{os.getpid()}-{uuid.uuid4().hex[:4]}"
         self.kinds = dict(kinds) if kinds is not None else load_kinds(config.extra_kinds)
-        self.state = WorkerState(config, self.name, tuple(sorted(self.kinds)),
-                                 host=socket.gethostname(), pid=os.getpid())
+        self.state = WorkerState(
+            config, self.name, tuple(sorted(self.kinds)), host=socket.gethostname(), pid=os.getpid()
+        )
         self._zctx = context or zmq.Context.instance()
         self.executor = JobExecutor(config, self.kinds, self.store, self.name, self._zctx)
         self._peer_log = PeerLog(log)
@@ -78,10 +86,17 @@ class Worker:
         self._exit = False
         #: the executor of each action type
         self._execute_action: dict[type, Callable[[Any], ws.Event | None]] = {
-            ws.SendFrames: self._send_frames, ws.Send: self._send_message, ws.Enqueue: self._enqueue,
-            ws.RunInline: self._run_inline, ws.CancelJobs: self._cancel_jobs, ws.AbortAll: self._abort_all_jobs,
-            ws.TakeQueued: self._take_queued_jobs, ws.TouchHealth: self._touch, ws.Log: self._log,
-            ws.Connect: self._reconnect, ws.Exit: self._end,
+            ws.SendFrames: self._send_frames,
+            ws.Send: self._send_message,
+            ws.Enqueue: self._enqueue,
+            ws.RunInline: self._run_inline,
+            ws.CancelJobs: self._cancel_jobs,
+            ws.AbortAll: self._abort_all_jobs,
+            ws.TakeQueued: self._take_queued_jobs,
+            ws.TouchHealth: self._touch,
+            ws.Log: self._log,
+            ws.Connect: self._reconnect,
+            ws.Exit: self._end,
         }
         self.sock: zmq.Socket | None = None
         self._poller = zmq.Poller()
@@ -91,8 +106,7 @@ class Worker:
     @property
     def stats(self) -> dict[str, int]:
         """Counters: jobs done and failed, reconnects, rejected and oversized messages, handler errors."""
-        out = {"jobs_done": 0, "jobs_failed": 0, "reconnects": 0, "rejected_messages": 0,
-               "oversized_dropped": 0}
+        out = {"jobs_done": 0, "jobs_failed": 0, "reconnects": 0, "rejected_messages": 0, "oversized_dropped": 0}
         out.update(self.executor.stats)
         out.update(self.state.stats)
         out.update(self._loop_stats)
@@ -196,8 +210,7 @@ class Worker:
         self.executor.abort_all()
 
     def _take_queued_jobs(self, action: ws.TakeQueued) -> ws.QueuedTaken:
-        return ws.QueuedTaken(time.monotonic(), tuple(self.executor.take_queued(action.generation)),
-                              action.purpose)
+        return ws.QueuedTaken(time.monotonic(), tuple(self.executor.take_queued(action.generation)), action.purpose)
 
     def _touch(self, action: ws.TouchHealth) -> None:
         self.touch_health()
@@ -268,8 +281,9 @@ class Worker:
                 return
             now = time.monotonic()
             if frames is None:
-                self._feed(ws.Malformed(now, "oversized", f"message exceeds the limit of {limit} bytes",
-                                        oversized=True))
+                self._feed(
+                    ws.Malformed(now, "oversized", f"message exceeds the limit of {limit} bytes", oversized=True)
+                )
                 continue
             for msg, _ in decode_many(frames, limit):
                 try:

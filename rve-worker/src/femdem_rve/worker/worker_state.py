@@ -36,6 +36,7 @@ Rules (after the ZeroMQ guide's Paranoid Pirate worker):
   an ``Error``; an op a worker does not accept is answered with ``Error(code="unexpected")``;
   nothing the broker sends raises here.
 """
+
 from __future__ import annotations
 
 import enum
@@ -161,11 +162,11 @@ class WorkerConfig:
 class Phase(enum.StrEnum):
     """Where the worker is in its life."""
 
-    NEW = "new"              # before Start
+    NEW = "new"  # before Start
     CONNECTED = "connected"  # registered (or registering) with a broker it hears
-    BACKOFF = "backoff"      # the broker went silent: waiting to reconnect
-    DRAINING = "draining"    # stop requested: finishing running jobs
-    STOPPED = "stopped"      # the final Disconnect was sent
+    BACKOFF = "backoff"  # the broker went silent: waiting to reconnect
+    DRAINING = "draining"  # stop requested: finishing running jobs
+    STOPPED = "stopped"  # the final Disconnect was sent
 
 
 @dataclass
@@ -182,20 +183,20 @@ class WorkerState:
     host: str = ""
     pid: int = 0
     phase: Phase = Phase.NEW
-    connections: int = 0          # sockets opened: the identity of the current one is name/connections
+    connections: int = 0  # sockets opened: the identity of the current one is name/connections
     #: jobs enqueued under an older generation are dropped unstarted; it changes only with a
     #: :class:`TakeQueued` (which tells the shell), i.e. whenever the queued jobs are given up
     generation: int = 0
     outstanding: Counter = field(default_factory=Counter)
-    last_recv: float = 0.0        # last message from the broker [s]
-    last_send: float = 0.0        # last message to the broker [s]
+    last_recv: float = 0.0  # last message from the broker [s]
+    last_send: float = 0.0  # last message to the broker [s]
     last_touch: float = float("-inf")  # last health-file refresh [s]
-    backoff_s: float = 0.0        # wait before the next reconnection [s]
-    reconnect_at: float = 0.0     # when BACKOFF ends [s]
-    draining_since: float = 0.0   # when the stop was requested [s]
+    backoff_s: float = 0.0  # wait before the next reconnection [s]
+    reconnect_at: float = 0.0  # when BACKOFF ends [s]
+    draining_since: float = 0.0  # when the stop was requested [s]
     answered_since_tick: bool = False  # results went out since the last Tick
-    sent_since_tick: bool = False      # anything went out since the last Tick
-    check_due: bool = False       # results went out last turn: a heartbeat follows now
+    sent_since_tick: bool = False  # anything went out since the last Tick
+    check_due: bool = False  # results went out last turn: a heartbeat follows now
     #: answers finished while in BACKOFF, sent after the next Ready: (job id, payload)
     held: list = field(default_factory=list)
     stats: Counter = field(default_factory=Counter)
@@ -203,11 +204,18 @@ class WorkerState:
     def ready(self) -> Ready:
         """The registration message."""
         cfg = self.config
-        return Ready(worker=self.name, capacity=cfg.capacity, threads=cfg.compute_threads,
-                     kinds=list(self.kinds), host=self.host, pid=self.pid)
+        return Ready(
+            worker=self.name,
+            capacity=cfg.capacity,
+            threads=cfg.compute_threads,
+            kinds=list(self.kinds),
+            host=self.host,
+            pid=self.pid,
+        )
 
 
 # --- events ---------------------------------------------------------------------------------------
+
 
 @dataclass(frozen=True, slots=True)
 class Start:
@@ -280,6 +288,7 @@ Event = Start | Received | Malformed | Answered | Dropped | QueuedTaken | StopRe
 
 
 # --- actions --------------------------------------------------------------------------------------
+
 
 @dataclass(frozen=True, slots=True)
 class Connect:
@@ -357,17 +366,18 @@ class Exit:
     """Flush what is queued and end the loop."""
 
 
-Action = (Connect | Send | SendFrames | Enqueue | RunInline | CancelJobs | AbortAll | TakeQueued
-          | TouchHealth | Log | Exit)
+Action = (
+    Connect | Send | SendFrames | Enqueue | RunInline | CancelJobs | AbortAll | TakeQueued | TouchHealth | Log | Exit
+)
 
 
 # --- the machine ----------------------------------------------------------------------------------
 
+
 def is_instant(job: Job) -> bool:
     """A ``noop`` job without sleep and store I/O (broker benchmarks) runs inline in the socket
     thread: handing it to a compute thread would only measure the thread switch."""
-    return (job.kind == "noop" and not job.params.get("sleep_s") and job.snapshot_key is None
-            and job.trial_key is None)
+    return job.kind == "noop" and not job.params.get("sleep_s") and job.snapshot_key is None and job.trial_key is None
 
 
 def _send(state: WorkerState, now: float, actions: list, message: Message) -> None:
@@ -410,10 +420,18 @@ def _on_job(state: WorkerState, ev: Received, job: Job, actions: list) -> None:
         _send(state, ev.now, actions, Disconnect(reason="worker stopping", handback=[job.id], final=False))
     elif job.kind not in state.kinds:
         state.stats["unknown_kind"] += 1
-        _send(state, ev.now, actions, Failure(
-            id=job.id, code="unknown_kind", attempt=job.attempt, worker=state.name,
-            error=f"job kind {job.kind!r} is not registered on worker {state.name} "
-                  f"(known: {list(state.kinds)})"))
+        _send(
+            state,
+            ev.now,
+            actions,
+            Failure(
+                id=job.id,
+                code="unknown_kind",
+                attempt=job.attempt,
+                worker=state.name,
+                error=f"job kind {job.kind!r} is not registered on worker {state.name} (known: {list(state.kinds)})",
+            ),
+        )
     else:
         state.outstanding[job.id] += 1
         actions.append(RunInline(job) if is_instant(job) else Enqueue(job, state.generation))
@@ -442,8 +460,12 @@ def _on_received(state: WorkerState, ev: Received, actions: list) -> None:
     elif isinstance(msg, Error):
         actions.append(Log(logging.WARNING, f"broker reports error {msg.code}: {msg.message}"))
     else:
-        _send(state, ev.now, actions, Error(id=msg.id, code="unexpected",
-                                            message=f"op {msg.op!r} is not accepted by a worker"))
+        _send(
+            state,
+            ev.now,
+            actions,
+            Error(id=msg.id, code="unexpected", message=f"op {msg.op!r} is not accepted by a worker"),
+        )
 
 
 def _on_malformed(state: WorkerState, ev: Malformed, actions: list) -> None:
@@ -462,8 +484,7 @@ def _on_malformed(state: WorkerState, ev: Malformed, actions: list) -> None:
 def _on_queued_taken(state: WorkerState, ev: QueuedTaken, actions: list) -> None:
     _forget(state, ev.jobs)
     if ev.purpose == "stop":
-        _send(state, ev.now, actions, Disconnect(reason="worker stopping", handback=list(ev.jobs),
-                                                 final=False))
+        _send(state, ev.now, actions, Disconnect(reason="worker stopping", handback=list(ev.jobs), final=False))
 
 
 def _on_stop(state: WorkerState, ev: StopRequested, actions: list) -> None:
@@ -507,8 +528,12 @@ def _drained(state: WorkerState, now: float, actions: list) -> bool:
 def _lose_broker(state: WorkerState, now: float, actions: list) -> None:
     """The broker is silent past its expiry: give up the queue and back off before reconnecting."""
     cfg = state.config
-    actions.append(Log(logging.WARNING, f"broker {cfg.broker} silent for {now - state.last_recv:.1f} s: "
-                                        f"reconnecting in {state.backoff_s:.1f} s"))
+    actions.append(
+        Log(
+            logging.WARNING,
+            f"broker {cfg.broker} silent for {now - state.last_recv:.1f} s: reconnecting in {state.backoff_s:.1f} s",
+        )
+    )
     state.stats["reconnects"] += 1
     state.generation += 1
     actions.append(TakeQueued("reconnect", state.generation))

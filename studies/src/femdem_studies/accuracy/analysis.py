@@ -49,8 +49,15 @@ def analyse_case(case: dict[str, Any]) -> dict[str, Any]:
         kr = knob_ref.get(r["knob"])
         r["knob_errors"] = curve_errors(kr["curve"], r["curve"]) if (kr and r.get("curve")) else None
     ref_hash = ref.get("scene_hash") if ref else None  # the reference may also be a sweep's member
-    front_pool = [r for r in case["runs"] if _ok(r) and r["id"] != ref_id and r["errors"] is not None
-                  and r.get("scene_hash") != ref_hash and not r.get("same_as")]
+    front_pool = [
+        r
+        for r in case["runs"]
+        if _ok(r)
+        and r["id"] != ref_id
+        and r["errors"] is not None
+        and r.get("scene_hash") != ref_hash
+        and not r.get("same_as")
+    ]
     case["pareto"] = {}
     for c in COSTS:
         idx = pareto_front([float(r["cost"][c]) for r in front_pool], [float(r["errors"][PRIMARY]) for r in front_pool])
@@ -78,6 +85,9 @@ def _scatter(case: dict[str, Any]) -> dict[str, Any]:
         first = seeds[1]
         l2 = [curve_errors(first["curve"], r["curve"])["l2_rel"] for s, r in seeds.items() if s != 1]
         peaks = np.array([curve_features(r["curve"])["peak_q"] for r in seeds.values()])
-        out[str(size)] = {"seeds": sorted(seeds), "l2_rel_mean": float(np.mean(l2)),
-                          "peak_q_cv": float(np.std(peaks, ddof=1) / np.mean(peaks)) if len(peaks) > 1 else math.nan}
+        out[str(size)] = {
+            "seeds": sorted(seeds),
+            "l2_rel_mean": float(np.mean(l2)),
+            "peak_q_cv": float(np.std(peaks, ddof=1) / np.mean(peaks)) if len(peaks) > 1 else math.nan,
+        }
     return out

@@ -32,15 +32,34 @@ def plot_pareto(study: dict[str, Any], path: Path) -> Path:
         for col, cost in enumerate(("wall_s", "core_s")):
             ax = axes[row][col]
             for k in knobs:
-                pts = [r for r in case["runs"] if r["knob"] == k and r.get("errors") and r.get("completed")
-                       and r["errors"][PRIMARY] > 0 and not r.get("same_as")]
+                pts = [
+                    r
+                    for r in case["runs"]
+                    if r["knob"] == k
+                    and r.get("errors")
+                    and r.get("completed")
+                    and r["errors"][PRIMARY] > 0
+                    and not r.get("same_as")
+                ]
                 if pts:
-                    ax.scatter([r["cost"][cost] for r in pts], [r["errors"][PRIMARY] for r in pts], s=28,
-                               color=colour[k], label=k, zorder=3)
+                    ax.scatter(
+                        [r["cost"][cost] for r in pts],
+                        [r["errors"][PRIMARY] for r in pts],
+                        s=28,
+                        color=colour[k],
+                        label=k,
+                        zorder=3,
+                    )
             front = [next(r for r in case["runs"] if r["id"] == i) for i in case["pareto"].get(cost, [])]
             if front:
-                ax.plot([r["cost"][cost] for r in front], [r["errors"][PRIMARY] for r in front], "k-", lw=1,
-                        label="Pareto front", zorder=2)
+                ax.plot(
+                    [r["cost"][cost] for r in front],
+                    [r["errors"][PRIMARY] for r in front],
+                    "k-",
+                    lw=1,
+                    label="Pareto front",
+                    zorder=2,
+                )
             if ref and ref.get("cost"):
                 ax.axvline(ref["cost"][cost], color="grey", ls=":", lw=1, label="reference (error 0)")
             if floor:

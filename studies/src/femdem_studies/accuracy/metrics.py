@@ -54,8 +54,13 @@ def curve_features(curve: dict[str, Any]) -> dict[str, float | None]:
     """Peak q [Pa], strain at peak [-], final strain [-], q at the final strain [Pa], ψ [deg]."""
     e, q, _ = _arrays(curve)
     i = int(np.argmax(q))
-    return {"peak_q": float(q[i]), "strain_at_peak": float(e[i]), "final_strain": float(e[-1]),
-            "final_q": float(q[-1]), "dilatancy_deg": dilatancy_angle_deg(curve)}
+    return {
+        "peak_q": float(q[i]),
+        "strain_at_peak": float(e[i]),
+        "final_strain": float(e[-1]),
+        "final_q": float(q[-1]),
+        "dilatancy_deg": dilatancy_angle_deg(curve),
+    }
 
 
 def l2_relative(e_ref: np.ndarray, q_ref: np.ndarray, e: np.ndarray, q: np.ndarray, *, n: int = 400) -> float:
@@ -71,7 +76,7 @@ def l2_relative(e_ref: np.ndarray, q_ref: np.ndarray, e: np.ndarray, q: np.ndarr
         return float("nan")
     grid = np.linspace(lo, hi, n)
     a, b = np.interp(grid, e, q), np.interp(grid, e_ref, q_ref)
-    den = np.trapezoid(b ** 2, grid)
+    den = np.trapezoid(b**2, grid)
     return float(math.sqrt(np.trapezoid((a - b) ** 2, grid) / den)) if den > 0 else float("nan")
 
 
@@ -94,9 +99,11 @@ def curve_errors(ref: dict[str, Any], other: dict[str, Any]) -> dict[str, float 
     dil = None
     if fr["dilatancy_deg"] is not None and fo["dilatancy_deg"] is not None:
         dil = abs(fo["dilatancy_deg"] - fr["dilatancy_deg"])
-    return {"peak_q_rel": abs(fo["peak_q"] - fr["peak_q"]) / fr["peak_q"],
-            "strain_at_peak_abs": abs(fo["strain_at_peak"] - fr["strain_at_peak"]),
-            "final_q_rel": abs(q_end_o - q_end_r) / abs(q_end_r) if q_end_r else float("nan"),
-            "dilatancy_abs_deg": dil,
-            "l2_rel": l2_relative(e_r, q_r, e_o, q_o),
-            "common_strain": float(common)}
+    return {
+        "peak_q_rel": abs(fo["peak_q"] - fr["peak_q"]) / fr["peak_q"],
+        "strain_at_peak_abs": abs(fo["strain_at_peak"] - fr["strain_at_peak"]),
+        "final_q_rel": abs(q_end_o - q_end_r) / abs(q_end_r) if q_end_r else float("nan"),
+        "dilatancy_abs_deg": dil,
+        "l2_rel": l2_relative(e_r, q_r, e_o, q_o),
+        "common_strain": float(common),
+    }

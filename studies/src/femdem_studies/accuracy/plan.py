@@ -22,8 +22,9 @@ Overrides are dotted keys into the scene's TOML table (``macro.displacements.2.u
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from femdem_protocol.scene.solver import DemSolver
 from typing import Any
+
+from femdem_protocol.scene.solver import DemSolver
 
 __all__ = ["Setting", "Case", "study_plan", "DELETE", "TWO_SCALE_STRAIN"]
 
@@ -73,9 +74,14 @@ def _dem_case(size: str) -> Case:
     strain = {"full": 0.03, "quick": 0.025, "tiny": 0.004}[size]
     sps0 = 1.0e-7 if full else 2.0e-7
     dt0 = _dt_base()
-    base = {**_NO_FILES, **_GRADING, "material.n_grains": 400 if full else 100,
-            "loading.axial_strain": strain, "loading.strain_per_step": sps0,
-            "loading.record_every": 5.0e-4 if not tiny else 2.0e-4}
+    base = {
+        **_NO_FILES,
+        **_GRADING,
+        "material.n_grains": 400 if full else 100,
+        "loading.axial_strain": strain,
+        "loading.strain_per_step": sps0,
+        "loading.record_every": 5.0e-4 if not tiny else 2.0e-4,
+    }
     sizes = (100, 200, 400, 800, 1600) if full else ((100, 200) if size == "quick" else (100,))
     sps = (8e-7, 4e-7, 2e-7, 1e-7, 5e-8) if full else ((4e-7, 2e-7, 1e-7) if size == "quick" else (4e-7,))
     dts = (0.9, 0.35, 0.7) if full else ((0.9, 0.3) if size == "quick" else ())
@@ -87,23 +93,45 @@ def _dem_case(size: str) -> Case:
     # the reference: the largest RVE at the finest loading rate and time step (full study: 1600
     # grains, ~125 core-seconds)
     ref_n = sizes[-1]
-    ref = {"material.n_grains": ref_n, **dt_over(min(dts), min(sps))} if not tiny else \
-        {"loading.strain_per_step": 1.0e-7}
+    ref = (
+        {"material.n_grains": ref_n, **dt_over(min(dts), min(sps))} if not tiny else {"loading.strain_per_step": 1.0e-7}
+    )
     # cheap sweeps first, the large RVEs last: a study stopped by its time limit keeps the most
     st: list[Setting] = []
     for v in sps:
-        st.append(Setting("axial strain per DEM step", f"{v:g}", v, {"loading.strain_per_step": v},
-                          knob_reference=v == min(sps) and not tiny))
+        st.append(
+            Setting(
+                "axial strain per DEM step",
+                f"{v:g}",
+                v,
+                {"loading.strain_per_step": v},
+                knob_reference=v == min(sps) and not tiny,
+            )
+        )
     for v in dts:
-        st.append(Setting("dt safety factor", f"{v:g} (same strain rate)", v, dt_over(v, sps0),
-                          knob_reference=v == min(dts)))
+        st.append(
+            Setting("dt safety factor", f"{v:g} (same strain rate)", v, dt_over(v, sps0), knob_reference=v == min(dts))
+        )
     seeds = {100: 3, 200: 3, 400: 2, 800: 2, 1600: 1} if full else {n: 1 if tiny else 2 for n in sizes}
     for n in sizes:
         for s in range(1, seeds[n] + 1):
-            st.append(Setting("RVE size", f"{n} grains, seed {s}", n, {"material.n_grains": n, "material.seed": s},
-                              knob_reference=(n == ref_n and s == 1)))
-    return Case("dem", "biaxial-dem.toml", f"pure DEM biaxial, 2-8 mm grains, to {100 * strain:g} % axial strain",
-                base, ref, tuple(st))
+            st.append(
+                Setting(
+                    "RVE size",
+                    f"{n} grains, seed {s}",
+                    n,
+                    {"material.n_grains": n, "material.seed": s},
+                    knob_reference=(n == ref_n and s == 1),
+                )
+            )
+    return Case(
+        "dem",
+        "biaxial-dem.toml",
+        f"pure DEM biaxial, 2-8 mm grains, to {100 * strain:g} % axial strain",
+        base,
+        ref,
+        tuple(st),
+    )
 
 
 def _increment(strain_per_step: float, total: float) -> dict[str, float]:
@@ -117,24 +145,46 @@ def _smooth_case(size: str) -> Case:
     fixed0 = {"full": 1000, "quick": 500, "tiny": 200}[size]
     sps0 = 1.0e-5  # the schema default: 200 DEM sub-steps per 0.2 % increment
     dt0 = _dt_base()
-    base = {**_NO_FILES, **_GRADING, "material.n_grains": 100, "macro.mesh.nx": 1, "macro.mesh.ny": 1,
-            "macro.displacements.2.uy": -0.1 * total, **_increment(STEP_STRAIN, total),
-            "solver.dem.relaxation": "fixed", "solver.dem.fixed_steps": fixed0, "solver.dem.strain_per_step": sps0,
-            "solver.macro.tangent": "forward", "solver.macro.epsilon": 2.0e-5,
-            "solver.macro.tolerance": 1.0e-3, "solver.macro.max_iterations": 12}
+    base = {
+        **_NO_FILES,
+        **_GRADING,
+        "material.n_grains": 100,
+        "macro.mesh.nx": 1,
+        "macro.mesh.ny": 1,
+        "macro.displacements.2.uy": -0.1 * total,
+        **_increment(STEP_STRAIN, total),
+        "solver.dem.relaxation": "fixed",
+        "solver.dem.fixed_steps": fixed0,
+        "solver.dem.strain_per_step": sps0,
+        "solver.macro.tangent": "forward",
+        "solver.macro.epsilon": 2.0e-5,
+        "solver.macro.tolerance": 1.0e-3,
+        "solver.macro.max_iterations": 12,
+    }
 
     def dt_over(v: float, sps: float = sps0, fixed: int = fixed0) -> dict[str, Any]:
         # the same physical loading rate and relaxation time, integrated with another step
-        return {"solver.dem.dt_safety": v, "solver.dem.strain_per_step": sps * v / dt0,
-                "solver.dem.fixed_steps": int(round(fixed * dt0 / v))}
+        return {
+            "solver.dem.dt_safety": v,
+            "solver.dem.strain_per_step": sps * v / dt0,
+            "solver.dem.fixed_steps": int(round(fixed * dt0 / v)),
+        }
 
     if size == "tiny":
-        ref = {"solver.macro.tangent": "central", "solver.macro.epsilon": 1.0e-5, "solver.macro.tolerance": 1.0e-4,
-               "solver.dem.fixed_steps": 400}
+        ref = {
+            "solver.macro.tangent": "central",
+            "solver.macro.epsilon": 1.0e-5,
+            "solver.macro.tolerance": 1.0e-4,
+            "solver.dem.fixed_steps": 400,
+        }
     else:
-        ref = {"solver.macro.tangent": "central", "solver.macro.epsilon": 1.0e-5, "solver.macro.tolerance": 1.0e-4,
-               **_increment(STEP_STRAIN / 2, total),
-               **dt_over(0.35, sps=1.0e-6 if full else 2.0e-6, fixed=4000 if full else 1000)}
+        ref = {
+            "solver.macro.tangent": "central",
+            "solver.macro.epsilon": 1.0e-5,
+            "solver.macro.tolerance": 1.0e-4,
+            **_increment(STEP_STRAIN / 2, total),
+            **dt_over(0.35, sps=1.0e-6 if full else 2.0e-6, fixed=4000 if full else 1000),
+        }
     st: list[Setting] = []
 
     second: set[int] = set()  # full study: settings run after every knob's first values
@@ -147,48 +197,99 @@ def _smooth_case(size: str) -> Case:
     fwd = (1e-7, 1e-6, 1e-5, 2e-5, 1e-4, 1e-3, 1e-2) if full else ((2e-5, 1e-3) if quick else (2e-5,))
     cen = (1e-7, 1e-5, 1e-3, 1e-2) if full else ((1e-5,) if quick else ())
     for e in fwd:
-        add("tangent", f"forward, ε = {e:g}", e, {"solver.macro.tangent": "forward", "solver.macro.epsilon": e},
-            later=e in (1e-6, 1e-5, 1e-4))
+        add(
+            "tangent",
+            f"forward, ε = {e:g}",
+            e,
+            {"solver.macro.tangent": "forward", "solver.macro.epsilon": e},
+            later=e in (1e-6, 1e-5, 1e-4),
+        )
     for e in cen:
-        add("tangent", f"central, ε = {e:g}", e, {"solver.macro.tangent": "central", "solver.macro.epsilon": e},
-            kr=e == 1e-5, later=e != 1e-5)
+        add(
+            "tangent",
+            f"central, ε = {e:g}",
+            e,
+            {"solver.macro.tangent": "central", "solver.macro.epsilon": e},
+            kr=e == 1e-5,
+            later=e != 1e-5,
+        )
     add("tangent", "modified Newton (forward, ε = 2e-05)", 2e-5, {"solver.macro.modified_newton": True})
     add("tangent", "contact-network", None, {"solver.macro.tangent": "contact-network"})
     if size == "tiny":
-        return Case("smooth", "biaxial-two-scale-smooth.toml", "two-scale biaxial, smooth platen (tiny)",
-                    base, ref, tuple(st))
+        return Case(
+            "smooth", "biaxial-two-scale-smooth.toml", "two-scale biaxial, smooth platen (tiny)", base, ref, tuple(st)
+        )
     relax = (250, 500, 1000, 2000, 4000) if full else (250, 500, 1000)
     for n in relax:
-        add("relaxation", f"fixed {n} DEM steps", n, {"solver.dem.fixed_steps": n}, kr=n == relax[-1],
-            later=n in (500, 2000))
-    for tol in ((1e-2,) if full else ()):
-        add("relaxation", f"to tolerance {tol:g}", tol, {"solver.dem.relaxation": "tolerance",
-                                                         "solver.dem.unbalanced_tol": tol, "solver.dem.stress_tol": tol},
-            later=True)
+        add(
+            "relaxation",
+            f"fixed {n} DEM steps",
+            n,
+            {"solver.dem.fixed_steps": n},
+            kr=n == relax[-1],
+            later=n in (500, 2000),
+        )
+    for tol in (1e-2,) if full else ():
+        add(
+            "relaxation",
+            f"to tolerance {tol:g}",
+            tol,
+            {"solver.dem.relaxation": "tolerance", "solver.dem.unbalanced_tol": tol, "solver.dem.stress_tol": tol},
+            later=True,
+        )
     subs = (1e-4, 3e-5, 1e-5, 3e-6, 1e-6) if full else (1e-4, 1e-5)
     for v in subs:
-        add("sub-steps per increment", f"{STEP_STRAIN / v:.0f} per {100 * STEP_STRAIN:g} % step ({v:g} per DEM step)",
-            STEP_STRAIN / v, {"solver.dem.strain_per_step": v}, kr=v == min(subs), later=v in (3e-5, 3e-6))
+        add(
+            "sub-steps per increment",
+            f"{STEP_STRAIN / v:.0f} per {100 * STEP_STRAIN:g} % step ({v:g} per DEM step)",
+            STEP_STRAIN / v,
+            {"solver.dem.strain_per_step": v},
+            kr=v == min(subs),
+            later=v in (3e-5, 3e-6),
+        )
     dts = (0.9, 0.7, 0.35, 0.25) if full else (0.9, 0.35)
     for v in dts:
-        add("dt safety factor", f"{v:g} (same strain rate and relaxation time)", v, dt_over(v), kr=v == min(dts),
-            later=v in (0.7, 0.35))
-    for s in ((2 * STEP_STRAIN, STEP_STRAIN / 2, STEP_STRAIN / 4) if full else (STEP_STRAIN / 2,)):
-        add("load increment", f"{100 * s:g} % per step", s, _increment(s, total),
-            kr=s == (STEP_STRAIN / 4 if full else STEP_STRAIN / 2), later=s == STEP_STRAIN / 2)
+        add(
+            "dt safety factor",
+            f"{v:g} (same strain rate and relaxation time)",
+            v,
+            dt_over(v),
+            kr=v == min(dts),
+            later=v in (0.7, 0.35),
+        )
+    for s in (2 * STEP_STRAIN, STEP_STRAIN / 2, STEP_STRAIN / 4) if full else (STEP_STRAIN / 2,):
+        add(
+            "load increment",
+            f"{100 * s:g} % per step",
+            s,
+            _increment(s, total),
+            kr=s == (STEP_STRAIN / 4 if full else STEP_STRAIN / 2),
+            later=s == STEP_STRAIN / 2,
+        )
     tols = (1e-1, 1e-2, 1e-4) if full else (1e-2,)
     for tol in tols:
         add("Newton tolerance", f"{tol:g}", tol, {"solver.macro.tolerance": tol}, kr=tol == 1e-4, later=tol == 1e-2)
-    for s in ((2, 3) if full else (2,)):
+    for s in (2, 3) if full else (2,):
         add("seed (scatter)", f"seed {s}", s, {"material.seed": s})
     for p in ("fast", "default", "accurate"):
-        over = {"solver.dem": DELETE, "solver.macro.tangent": DELETE, "solver.macro.epsilon": DELETE,
-                "solver.macro.tolerance": DELETE, "solver.macro.max_iterations": DELETE, "solver.preset": p}
+        over = {
+            "solver.dem": DELETE,
+            "solver.macro.tangent": DELETE,
+            "solver.macro.epsilon": DELETE,
+            "solver.macro.tolerance": DELETE,
+            "solver.macro.max_iterations": DELETE,
+            "solver.preset": p,
+        }
         add("preset", p, p, over)
     st = [s for i, s in enumerate(st) if i not in second] + [s for i, s in enumerate(st) if i in second]
-    return Case("smooth", "biaxial-two-scale-smooth.toml",
-                f"two-scale biaxial, smooth platen, 1 Q8 element, 100-grain RVEs, to {100 * total:g} % axial strain",
-                base, ref, tuple(st))
+    return Case(
+        "smooth",
+        "biaxial-two-scale-smooth.toml",
+        f"two-scale biaxial, smooth platen, 1 Q8 element, 100-grain RVEs, to {100 * total:g} % axial strain",
+        base,
+        ref,
+        tuple(st),
+    )
 
 
 def _frictional_case(size: str) -> Case:
@@ -198,11 +299,26 @@ def _frictional_case(size: str) -> Case:
     base.pop("macro.mesh.nx")
     base.pop("macro.mesh.ny")
     meshes = (1, 2, 4, 8) if size == "full" else (1, 2)
-    st = tuple(Setting("mesh", f"{n * n} elements ({n}×{n})", n * n, {"macro.mesh.nx": n, "macro.mesh.ny": n},
-                       knob_reference=n == meshes[-1]) for n in meshes)
-    return Case("frictional", "biaxial-two-scale-frictional.toml",
-                f"two-scale biaxial, frictional platen, 100-grain RVEs, to {100 * total:g} % axial strain; "
-                "reference: the finest mesh", base, {}, st, reference_is_finest="mesh")
+    st = tuple(
+        Setting(
+            "mesh",
+            f"{n * n} elements ({n}×{n})",
+            n * n,
+            {"macro.mesh.nx": n, "macro.mesh.ny": n},
+            knob_reference=n == meshes[-1],
+        )
+        for n in meshes
+    )
+    return Case(
+        "frictional",
+        "biaxial-two-scale-frictional.toml",
+        f"two-scale biaxial, frictional platen, 100-grain RVEs, to {100 * total:g} % axial strain; "
+        "reference: the finest mesh",
+        base,
+        {},
+        st,
+        reference_is_finest="mesh",
+    )
 
 
 def study_plan(size: str = "full") -> list[Case]:

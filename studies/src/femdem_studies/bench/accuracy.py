@@ -24,28 +24,25 @@ import json
 import os
 import resource
 import shutil
+import threading
 import time
 import tomllib
 from pathlib import Path
 from typing import Any
 
+from femdem_macro.run_record import write_study_json
+from femdem_macro.runner import execute
+from femdem_protocol import progress
+from femdem_protocol.run_files import write_json_atomic
+from femdem_protocol.runs import RunCancelled
 from femdem_protocol.scene import parse_scene, scene_hash
 from femdem_protocol.scene.dotted import set_dotted
 
-from femdem_macro.run_record import write_study_json
-from femdem_protocol.run_files import write_json_atomic
-
 from ..accuracy.analysis import analyse_case
-from ..accuracy.plan import Case, DELETE, Setting, study_plan
-
-from femdem_macro.runner import execute
-from femdem_protocol import progress
-from femdem_protocol.runs import RunCancelled
-
 from ..accuracy.figure import plot_pareto
+from ..accuracy.plan import DELETE, Case, Setting, study_plan
 from ..accuracy.report import write_report
 from ..paths import DOCS_FIGURES
-import threading
 
 __all__ = ["run_accuracy_bench", "scene_with", "measure"]
 
@@ -79,8 +76,9 @@ def _truncated_curve(out_dir: Path) -> dict[str, list] | None:
     return {k: curve[k] for k in ("axial_strain", "deviatoric_stress", "volumetric_strain")}
 
 
-def measure(scene, out_dir: Path, *, workers: int = 0, reuse: bool | str = True,
-            max_run_s: float | None = None) -> dict[str, Any]:
+def measure(
+    scene, out_dir: Path, *, workers: int = 0, reuse: bool | str = True, max_run_s: float | None = None
+) -> dict[str, Any]:
     """Run ``scene`` into ``out_dir``; its curve, completion and cost (see module doc).
 
     ``reuse``: True takes the folder's earlier measurement if it is of the same scene (scene hash);
@@ -123,20 +121,30 @@ def measure(scene, out_dir: Path, *, workers: int = 0, reuse: bool | str = True,
     res_path = out_dir / "results.json"
     doc = json.loads(res_path.read_text()) if res_path.exists() and not rec["error"] else {}
     steps = doc.get("steps") or []
-    breakdown = {k: float(sum((s.get("cost") or {}).get(k, 0.0) for s in steps))
-                 for k in ("dem_s", "transport_s", "store_s", "fe_s", "idle_s")}
+    breakdown = {
+        k: float(sum((s.get("cost") or {}).get(k, 0.0) for s in steps))
+        for k in ("dem_s", "transport_s", "store_s", "fe_s", "idle_s")
+    }
     two = scene.kind == "two-scale"
     rec.update(
         completed=bool(summary.get("completed", False)) and not rec["error"],
         stop=summary.get("stop"),
-        curve=({k: doc["curve"][k] for k in ("axial_strain", "deviatoric_stress", "volumetric_strain")} if doc
-               else rec.pop("truncated_curve", None)),
-        cost={"wall_s": wall, "core_s": core, "dem_steps": int(summary.get("dem_steps") or 0),
-              "rve_jobs": int(summary.get("rve_jobs") or 0) if two else 1,
-              "macro_steps": len(steps) if two else 0,
-              "newton_iterations": int(summary.get("newton_iterations") or 0),
-              "fe_fraction": summary.get("fe_fraction"), "breakdown": breakdown if two else None,
-              "preparation_s": summary.get("preparation_s")},
+        curve=(
+            {k: doc["curve"][k] for k in ("axial_strain", "deviatoric_stress", "volumetric_strain")}
+            if doc
+            else rec.pop("truncated_curve", None)
+        ),
+        cost={
+            "wall_s": wall,
+            "core_s": core,
+            "dem_steps": int(summary.get("dem_steps") or 0),
+            "rve_jobs": int(summary.get("rve_jobs") or 0) if two else 1,
+            "macro_steps": len(steps) if two else 0,
+            "newton_iterations": int(summary.get("newton_iterations") or 0),
+            "fe_fraction": summary.get("fe_fraction"),
+            "breakdown": breakdown if two else None,
+            "preparation_s": summary.get("preparation_s"),
+        },
     )
     if scene.kind == "dem" and summary:
         rec["inertial_number"] = _inertial_number(scene, summary)
@@ -162,14 +170,27 @@ def _warm_up(plan: list[Case], folder: Path, workers: int) -> float:
     loading (or compiling) the numba kernels; returns its wall time [s]."""
 
     t0 = time.perf_counter()
-    short = {"loading.axial_strain": 0.001, "material.n_grains": 100, "solver.dem.fixed_steps": 50,
-             "macro.displacements.2.uy": -0.0001, "solver.macro.initial_increment": 1.0,
-             "solver.macro.max_increment": 1.0, "solver.macro.tolerance": 0.5}
+    short = {
+        "loading.axial_strain": 0.001,
+        "material.n_grains": 100,
+        "solver.dem.fixed_steps": 50,
+        "macro.displacements.2.uy": -0.0001,
+        "solver.macro.initial_increment": 1.0,
+        "solver.macro.max_increment": 1.0,
+        "solver.macro.tolerance": 0.5,
+    }
     for case in plan:
-        scene = scene_with(SCENES / case.scene, case.base,
-                           {k: v for k, v in short.items() if k.split(".")[0] in ("material", "solver")
-                            or (k.startswith("loading") == case.scene.startswith("biaxial-dem"))},
-                           name="accuracy-warm-up")
+        scene = scene_with(
+            SCENES / case.scene,
+            case.base,
+            {
+                k: v
+                for k, v in short.items()
+                if k.split(".")[0] in ("material", "solver")
+                or (k.startswith("loading") == case.scene.startswith("biaxial-dem"))
+            },
+            name="accuracy-warm-up",
+        )
         try:
             execute(scene, folder / case.name, workers=workers)
         except Exception:  # noqa: BLE001 - only the kernels matter here, not the answer
@@ -186,15 +207,31 @@ def _case_json(case: Case) -> dict[str, Any]:
     def ser(d):
         return {k: ("<delete>" if v is DELETE else v) for k, v in d.items()}
 
-    return {"description": case.description, "scene": case.scene, "base": ser(case.base),
-            "reference_overrides": ser(case.reference), "reference_is_finest": case.reference_is_finest,
-            "reference": None, "runs": []}
+    return {
+        "description": case.description,
+        "scene": case.scene,
+        "base": ser(case.base),
+        "reference_overrides": ser(case.reference),
+        "reference_is_finest": case.reference_is_finest,
+        "reference": None,
+        "runs": [],
+    }
 
 
-def run_accuracy_bench(size: str | None = None, *, quick: bool | None = None, out_root: Path | None = None, results_dir: Path | None = None,
-                       docs: bool = False, workers: int = 0, reuse: bool | str = True, cases: list[str] | None = None,
-                       on_progress=None, deadline: float | None = None,
-                       max_run_s: float | None = None) -> dict[str, Any]:
+def run_accuracy_bench(
+    size: str | None = None,
+    *,
+    quick: bool | None = None,
+    out_root: Path | None = None,
+    results_dir: Path | None = None,
+    docs: bool = False,
+    workers: int = 0,
+    reuse: bool | str = True,
+    cases: list[str] | None = None,
+    on_progress=None,
+    deadline: float | None = None,
+    max_run_s: float | None = None,
+) -> dict[str, Any]:
     """Run the study; returns it (also written to ``results_dir``, default ``out_root``).
 
     Parameters
@@ -217,10 +254,17 @@ def run_accuracy_bench(size: str | None = None, *, quick: bool | None = None, ou
     path = Path(results_dir or out_root) / f"{stem}-{date}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     study: dict[str, Any] = {
-        "date": date, "size": size, "command": "femdem bench accuracy" + ("" if size == "full" else f" --{size}"),
-        "workers": workers, "cpus": os.cpu_count(), "load_before": os.getloadavg(), "partial": True,
-        "error_measure": "whole-curve relative L2 error of q(ε1) against the case's reference", "cases": {},
-        "not_run": []}
+        "date": date,
+        "size": size,
+        "command": "femdem bench accuracy" + ("" if size == "full" else f" --{size}"),
+        "workers": workers,
+        "cpus": os.cpu_count(),
+        "load_before": os.getloadavg(),
+        "partial": True,
+        "error_measure": "whole-curve relative L2 error of q(ε1) against the case's reference",
+        "cases": {},
+        "not_run": [],
+    }
     t_start = time.perf_counter()
     plan = [c for c in study_plan(size) if not cases or c.name in cases]
     will_run = size != "tiny" and (deadline is None or time.time() < deadline)
@@ -240,11 +284,16 @@ def run_accuracy_bench(size: str | None = None, *, quick: bool | None = None, ou
             # one name per case, so that equal settings of two sweeps have equal scene hashes
             scene = scene_with(SCENES / case.scene, case.base, over, name=f"accuracy-{case.name}")
             digest = scene_hash(scene)
-            entry = {"id": rid, "knob": setting.knob if setting else "reference",
-                     "label": setting.label if setting else "reference (every knob at its most accurate value)",
-                     "value": setting.value if setting else None, "knob_reference": bool(setting and setting.knob_reference),
-                     "overrides": {k: ("<delete>" if v is DELETE else v) for k, v in over.items()},
-                     "seed": scene.material.seed, "n_grains": scene.material.n_grains}
+            entry = {
+                "id": rid,
+                "knob": setting.knob if setting else "reference",
+                "label": setting.label if setting else "reference (every knob at its most accurate value)",
+                "value": setting.value if setting else None,
+                "knob_reference": bool(setting and setting.knob_reference),
+                "overrides": {k: ("<delete>" if v is DELETE else v) for k, v in over.items()},
+                "seed": scene.material.seed,
+                "n_grains": scene.material.n_grains,
+            }
             if digest in seen:  # the same scene as an earlier setting (e.g. a sweep's base value)
                 progress.advance(info=f"{case.name}: {entry['label']}")
                 first = next(r for r in cj["runs"] if r["id"] == seen[digest])
@@ -259,7 +308,9 @@ def run_accuracy_bench(size: str | None = None, *, quick: bool | None = None, ou
             if on_progress:
                 on_progress(f"{case.name}: {entry['label']}")
             rec = measure(scene, out_root / case.name / rid, workers=workers, reuse=reuse, max_run_s=max_run_s)
-            progress.advance(info=f"{case.name}: {entry['label']}", steps=rec["cost"]["dem_steps"] if rec.get("cost") else 0)
+            progress.advance(
+                info=f"{case.name}: {entry['label']}", steps=rec["cost"]["dem_steps"] if rec.get("cost") else 0
+            )
             seen[digest] = rid
             entry.update(rec)
             if rid == "reference":
@@ -269,7 +320,12 @@ def run_accuracy_bench(size: str | None = None, *, quick: bool | None = None, ou
             study["wall_s"] = time.perf_counter() - t_start
             write_study_json(path, study)
         analyse_case(cj)
-    study.update(ok=not study["not_run"], partial=bool(study["not_run"]), load_after=os.getloadavg(), wall_s=time.perf_counter() - t_start)
+    study.update(
+        ok=not study["not_run"],
+        partial=bool(study["not_run"]),
+        load_after=os.getloadavg(),
+        wall_s=time.perf_counter() - t_start,
+    )
 
     fig = DOCS_FIGURES / "accuracy-pareto.png" if docs else out_root / "accuracy-pareto.png"
     study["figure"] = str(plot_pareto(study, fig))

@@ -15,6 +15,7 @@ writes ``<out>/dem-<YYYY-MM-DD>.json`` (default ``out/bench``; ``--docs``: ``ben
 ``coordination`` (2 x active / N), ``candidates_per_particle``, ``snapshot_bytes``,
 ``steps``, ``runs_s``.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -30,7 +31,6 @@ from pathlib import Path
 import numpy as np
 
 from femdem_protocol import progress
-
 from femdem_rve.cell import polar_path
 from femdem_rve.engine import run_steps
 from femdem_rve.packing import prepare_rve
@@ -53,8 +53,16 @@ EFFECT_SETS = {
     ("moments",): dict(viscous=False, moments=True, rolling_beta=0.5, rolling_eta=0.5),
     ("local_damping",): dict(viscous=False, local_damping=True, local_alpha=0.05),
     ("bonds", "moments", "viscous", "local_damping"): dict(
-        bonds=True, moments=True, viscous=True, local_damping=True, cohesion_Pa=2.5e6,
-        tensile_Pa=1.25e6, rolling_beta=0.5, rolling_eta=0.5, local_alpha=0.05),
+        bonds=True,
+        moments=True,
+        viscous=True,
+        local_damping=True,
+        cohesion_Pa=2.5e6,
+        tensile_Pa=1.25e6,
+        rolling_beta=0.5,
+        rolling_eta=0.5,
+        local_alpha=0.05,
+    ),
 }
 # shear strain per DEM step: slow enough that the (loose, mu = 18 deg) packing keeps its
 # contacts under the isochoric shear (1e-6 per step liquefies it within 2 % strain)
@@ -68,7 +76,7 @@ def row_count(quick: bool) -> int:
 
 
 def _steps_for(n: int, quick: bool) -> int:
-    total = 2_000_000 if quick else 8_000_000          # particle-steps per timed run
+    total = 2_000_000 if quick else 8_000_000  # particle-steps per timed run
     return max(200, total // n)
 
 
@@ -76,8 +84,19 @@ def _packing(n: int, grading: str, seed: int = 1):
     g = GRADINGS[grading]
     prep = dataclasses.replace(BASE, bonds=True)
     # frictionless compaction: a dense packing (the benchmark shears a dense packing slowly)
-    return prepare_rve(n, g["d_min"], g["d_max"], g["sieve"], 0.4, 1e6, seed, prep,
-                       max_steps=60_000, compaction_strain_per_step=5e-5, friction_deg=0.0)
+    return prepare_rve(
+        n,
+        g["d_min"],
+        g["d_max"],
+        g["sieve"],
+        0.4,
+        1e6,
+        seed,
+        prep,
+        max_steps=60_000,
+        compaction_strain_per_step=5e-5,
+        friction_deg=0.0,
+    )
 
 
 def bench_row(state, grading: str, effects: tuple, steps: int, repeats: int) -> dict:
@@ -90,7 +109,7 @@ def bench_row(state, grading: str, effects: tuple, steps: int, repeats: int) -> 
     dF = np.array([[0.0, SHEAR_PER_STEP * steps], [0.0, 0.0]])
     path = polar_path(F, F + dF, st0.h0, steps)
     warm = st0.copy()
-    run_steps(warm, p, n_total=min(steps, 50), h_path=path[:50])     # compile / load cache
+    run_steps(warm, p, n_total=min(steps, 50), h_path=path[:50])  # compile / load cache
     times = []
     out = None
     end = None
@@ -102,17 +121,24 @@ def bench_row(state, grading: str, effects: tuple, steps: int, repeats: int) -> 
         end = st
     med = statistics.median(times)
     n = st0.n
-    return dict(N=n, grading=grading, effects=list(effects), steps=steps,
-                particle_steps_per_s=n * steps / med, us_per_step=1e6 * med / steps,
-                contacts_per_particle=out["n_active"] / n,
-                coordination=2.0 * out["n_active"] / n,
-                candidates_per_particle=end.m / n, rebuilds=out["rebuilds"],
-                snapshot_bytes=len(encode(end)), snapshot_bytes_raw=len(encode(end, compress=False)),
-                runs_s=times)
+    return dict(
+        N=n,
+        grading=grading,
+        effects=list(effects),
+        steps=steps,
+        particle_steps_per_s=n * steps / med,
+        us_per_step=1e6 * med / steps,
+        contacts_per_particle=out["n_active"] / n,
+        coordination=2.0 * out["n_active"] / n,
+        candidates_per_particle=end.m / n,
+        rebuilds=out["rebuilds"],
+        snapshot_bytes=len(encode(end)),
+        snapshot_bytes_raw=len(encode(end, compress=False)),
+        runs_s=times,
+    )
 
 
-def run_dem_bench(quick: bool = False, out_dir: str | os.PathLike | None = None,
-                  repeats: int = 5) -> Path:
+def run_dem_bench(quick: bool = False, out_dir: str | os.PathLike | None = None, repeats: int = 5) -> Path:
     """Run the benchmark and write ``dem-<date>.json`` into ``out_dir`` (default
     ``out/bench``); returns the path.  ``repeats`` (>= 3) timed runs per row, median."""
     out_dir = Path(out_dir) if out_dir is not None else DEFAULT_OUT / "bench"
@@ -130,19 +156,28 @@ def run_dem_bench(quick: bool = False, out_dir: str | os.PathLike | None = None,
                 row = bench_row(state, grading, effects, _steps_for(n, quick), repeats)
                 row["prep_s"] = prep_s
                 rows.append(row)
-                line = (f"N={n:5d} {grading:9s} {'+'.join(effects) or 'friction':40s} "
-                        f"{row['particle_steps_per_s']:.3e} particle-steps/s "
-                        f"({row['us_per_step']:.1f} us/step, {row['contacts_per_particle']:.2f} "
-                        f"contacts/particle, snapshot {row['snapshot_bytes']} B)")
+                line = (
+                    f"N={n:5d} {grading:9s} {'+'.join(effects) or 'friction':40s} "
+                    f"{row['particle_steps_per_s']:.3e} particle-steps/s "
+                    f"({row['us_per_step']:.1f} us/step, {row['contacts_per_particle']:.2f} "
+                    f"contacts/particle, snapshot {row['snapshot_bytes']} B)"
+                )
                 if progress.current() is not None:
                     progress.log(line)
                     progress.advance(info=f"N={n} {grading}", steps=_steps_for(n, quick) * repeats)
                 else:
                     print(line, flush=True)
-    meta = dict(machine=platform.processor() or platform.machine(), python=sys.version.split()[0],
-                date=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-                quick=quick, threads=1, repeats=repeats, loadavg_before=list(load_before),
-                loadavg_after=list(os.getloadavg()), cpus=os.cpu_count())
+    meta = dict(
+        machine=platform.processor() or platform.machine(),
+        python=sys.version.split()[0],
+        date=_dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        quick=quick,
+        threads=1,
+        repeats=repeats,
+        loadavg_before=list(load_before),
+        loadavg_after=list(os.getloadavg()),
+        cpus=os.cpu_count(),
+    )
     for r in rows:
         r["meta"] = meta
     path = out_dir / f"dem-{_dt.date.today().isoformat()}.json"
@@ -155,4 +190,3 @@ def run_dem_bench(quick: bool = False, out_dir: str | os.PathLike | None = None,
         rows = rows + keep
     path.write_text(json.dumps(rows, indent=1))
     return path
-

@@ -5,6 +5,7 @@ written to ``<out>/hard-<case>.json`` and the figure of the ε sweep to ``<figur
 (``femdem bench hard``: ``out/bench`` and ``out/bench/figures``; ``--docs``: ``bench/results`` and
 ``docs/figures``).  ``docs/stability.md`` lists the cases and their margins.
 """
+
 from __future__ import annotations
 
 import time
@@ -28,11 +29,20 @@ __all__ = ["run_hard_bench", "CASE_FUNCTIONS"]
 
 
 def _cases():
-    return {"tension-rve": case_tension_rve, "tension-macro": case_tension_macro,
-            "avalanche-rve": case_avalanche_rve, "avalanche-macro": case_avalanche_macro,
-            "timestep": case_timestep, "extremes": case_extremes, "eps-sweep": case_eps_sweep,
-            "restart": case_restart, "rotation": case_rotation, "unloading": case_unloading,
-            "through-peak": case_through_peak, "unloading-macro": case_unloading_macro}
+    return {
+        "tension-rve": case_tension_rve,
+        "tension-macro": case_tension_macro,
+        "avalanche-rve": case_avalanche_rve,
+        "avalanche-macro": case_avalanche_macro,
+        "timestep": case_timestep,
+        "extremes": case_extremes,
+        "eps-sweep": case_eps_sweep,
+        "restart": case_restart,
+        "rotation": case_rotation,
+        "unloading": case_unloading,
+        "through-peak": case_through_peak,
+        "unloading-macro": case_unloading_macro,
+    }
 
 
 CASE_FUNCTIONS = CASES  # run order
@@ -55,7 +65,7 @@ def run_hard_bench(quick: bool, out_dir, *, figure_dir=None, only=None) -> dict:
     figure_dir.mkdir(parents=True, exist_ok=True)
     funcs = _cases()
     summary: dict = {"quick": bool(quick), "wall_s": {}}
-    for name in (only or CASE_FUNCTIONS):
+    for name in only or CASE_FUNCTIONS:
         t0 = time.perf_counter()
         bar = progress.current()
         if bar is not None:

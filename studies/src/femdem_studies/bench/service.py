@@ -9,6 +9,7 @@ Writes ``service-<YYYY-MM-DD>.json`` into the folder it is given (``femdem bench
 
 Numbers depend on the machine load: the load average at the start is recorded with the results.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -26,15 +27,14 @@ from pathlib import Path
 
 import numpy as np
 
-from femdem_protocol import progress
+from femdem_macro.run_record import write_study_json
 from femdem_macro.service import BrokerClient, LocalPool
-from femdem_protocol.broker import Broker
 from femdem_protocol import keys as K
+from femdem_protocol import progress
+from femdem_protocol.broker import Broker
 from femdem_protocol.messages import Job, Result
 from femdem_protocol.store import open_store
 from femdem_protocol.wire import decode, encode
-
-from femdem_macro.run_record import write_study_json
 
 from ..paths import DEFAULT_OUT
 
@@ -51,8 +51,7 @@ def _cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def _throughput(n_workers: int, n_jobs: int, repeats: int, standalone: bool,
-                cpu: dict | None = None) -> list[float]:
+def _throughput(n_workers: int, n_jobs: int, repeats: int, standalone: bool, cpu: dict | None = None) -> list[float]:
     """jobs/s of ``repeats`` maps of ``n_jobs`` no-op jobs through a broker and ``n_workers``.
 
     With a standalone broker, ``cpu`` receives the CPU time per job [s] of broker, workers, client.
@@ -65,17 +64,26 @@ def _throughput(n_workers: int, n_jobs: int, repeats: int, standalone: bool,
                 s.bind(("127.0.0.1", 0))
                 ports.append(s.getsockname()[1])
         front, back = (f"tcp://127.0.0.1:{p}" for p in ports)
-        broker_proc = subprocess.Popen([sys.executable, "-m", "femdem_protocol.broker", "--frontend",
-                                        front, "--backend", back, "--insecure"],  # loopback only
-                                       stderr=subprocess.DEVNULL)
+        broker_proc = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "femdem_protocol.broker",
+                "--frontend",
+                front,
+                "--backend",
+                back,
+                "--insecure",
+            ],  # loopback only
+            stderr=subprocess.DEVNULL,
+        )
         broker = None
     else:
         broker = Broker().start()
         front, back = broker.frontend_url, broker.backend_url
     rates = []
     try:
-        with LocalPool(n_workers, back, None, worker_args=WORKER_ARGS) as pool, \
-                BrokerClient(front) as client:
+        with LocalPool(n_workers, back, None, worker_args=WORKER_ARGS) as pool, BrokerClient(front) as client:
             _wait_workers(client, broker, n_workers)
             for _ in range(repeats):
                 jobs = [Job(kind="noop") for _ in range(n_jobs)]
@@ -112,8 +120,17 @@ def _wait_workers(client: BrokerClient, broker: Broker | None, n: int, timeout_s
 
 def _codec_s(repeats: int = 2000) -> float:
     """Encode + decode of one job and one result (the wire work per job, one side) [s]."""
-    job = Job(id="b:1", kind="dem", run="r", gp=1, step=1, snapshot_key="k" * 40, trial_key="t" * 40,
-              params={"dt": 1e-6, "n": 10}, dF=np.eye(2)[None] * 1e-3)
+    job = Job(
+        id="b:1",
+        kind="dem",
+        run="r",
+        gp=1,
+        step=1,
+        snapshot_key="k" * 40,
+        trial_key="t" * 40,
+        params={"dt": 1e-6, "n": 10},
+        dF=np.eye(2)[None] * 1e-3,
+    )
     res = Result(id="b:1", P=np.eye(2)[None], trial_key="t" * 40, info={"steps": 100})
     t0 = time.perf_counter()
     for _ in range(repeats):
@@ -148,8 +165,15 @@ def _job_latency_s(store_url: str, n_jobs: int) -> tuple[float, float]:
         broker.wait_for_workers(1, 60)
         with BrokerClient(broker.frontend_url) as client:
             for i in range(n_jobs + 5):
-                job = Job(kind="noop", run="lat", gp=0, step=1, snapshot_key=K.snapshot_key("lat", 0, 0, "init"),
-                          trial_key=K.snapshot_key("lat", 0, 1, f"it{i}.base"), dF=np.eye(2)[None])
+                job = Job(
+                    kind="noop",
+                    run="lat",
+                    gp=0,
+                    step=1,
+                    snapshot_key=K.snapshot_key("lat", 0, 0, "init"),
+                    trial_key=K.snapshot_key("lat", 0, 1, f"it{i}.base"),
+                    dF=np.eye(2)[None],
+                )
                 t0 = time.perf_counter()
                 (r,) = client.map([job])
                 if i >= 5:  # the first jobs warm up connections and caches
@@ -169,9 +193,22 @@ class _Redis:
             s.bind(("127.0.0.1", 0))
             self.port = s.getsockname()[1]
         self.url = f"redis://127.0.0.1:{self.port}/0"
-        self.proc = subprocess.Popen(["redis-server", "--port", str(self.port), "--bind", "127.0.0.1",
-                                      "--save", "", "--appendonly", "yes", "--dir", self.dir],
-                                     stdout=subprocess.DEVNULL)
+        self.proc = subprocess.Popen(
+            [
+                "redis-server",
+                "--port",
+                str(self.port),
+                "--bind",
+                "127.0.0.1",
+                "--save",
+                "",
+                "--appendonly",
+                "yes",
+                "--dir",
+                self.dir,
+            ],
+            stdout=subprocess.DEVNULL,
+        )
         import redis
 
         for _ in range(200):
@@ -187,15 +224,16 @@ class _Redis:
         shutil.rmtree(self.dir, ignore_errors=True)
 
 
-_BUSY = ("import time\nt=time.perf_counter(); c=time.process_time(); x=0\n"
-         "for i in range(5_000_000): x+=i\nprint(time.process_time()-c, time.perf_counter()-t)")
+_BUSY = (
+    "import time\nt=time.perf_counter(); c=time.process_time(); x=0\n"
+    "for i in range(5_000_000): x+=i\nprint(time.process_time()-c, time.perf_counter()-t)"
+)
 
 
 def _free_cores(n: int = 2) -> float:
     """How many cores ``n`` CPU-bound processes actually get right now (sum CPU / wall), to read
     the speed-up against: on a host shared with other jobs it can be well below ``n``."""
-    procs = [subprocess.Popen([sys.executable, "-c", _BUSY], stdout=subprocess.PIPE, text=True)
-             for _ in range(n)]
+    procs = [subprocess.Popen([sys.executable, "-c", _BUSY], stdout=subprocess.PIPE, text=True) for _ in range(n)]
     outs = [tuple(map(float, p.communicate()[0].split())) for p in procs]
     return sum(c for c, _ in outs) / max(w for _, w in outs)
 
@@ -215,10 +253,17 @@ def default_scene():
     DEM solver are the scene defaults (400 grains, relaxation to tolerance)."""
     from femdem_protocol.scene import parse_scene
 
-    return parse_scene({"kind": "two-scale", "name": "scene-defaults", "macro": {
-        "mesh": {"type": "rectangle", "width": 0.05, "height": 0.1, "nx": 1, "ny": 1},
-        "displacements": [{"face": "bottom", "uy": 0.0}, {"face": "top", "uy": -0.001}]}},
-        source="bench: scene defaults")
+    return parse_scene(
+        {
+            "kind": "two-scale",
+            "name": "scene-defaults",
+            "macro": {
+                "mesh": {"type": "rectangle", "width": 0.05, "height": 0.1, "nx": 1, "ny": 1},
+                "displacements": [{"face": "bottom", "uy": 0.0}, {"face": "top", "uy": -0.001}],
+            },
+        },
+        source="bench: scene defaults",
+    )
 
 
 def _scene_file(name: str):
@@ -233,14 +278,13 @@ def _demo_scene(n_grains: int):
 
 
 #: the full benchmark's second DEM case: the RVE job of the biaxial two-scale scene
-SCENE_RVE_LABEL = ("biaxial-two-scale-smooth RVE (0.2 % axial step: 1e-6 strain per DEM step + 500 "
-                   "fixed steps)")
+SCENE_RVE_LABEL = "biaxial-two-scale-smooth RVE (0.2 % axial step: 1e-6 strain per DEM step + 500 fixed steps)"
 _DF_BIAXIAL = np.array([[5e-4, 0.0], [0.0, -2e-3]])  # one 0.2 % step of the biaxial test
 
 
 def _dem_rve(scene):
     """(params dict, snapshot bytes) of the scene's RVE prepared by ``prepare_from_scene``."""
-    from femdem_rve.from_scene import (params_from_scene, params_to_dict, prepare_from_scene)
+    from femdem_rve.from_scene import params_from_scene, params_to_dict, prepare_from_scene
     from femdem_rve.snapshot import encode as encode_rve
 
     state, _ = prepare_from_scene(scene)
@@ -262,8 +306,9 @@ def _run_times(r: Result) -> list[float]:
     return [float(r.info["time_s"])] + [float(x["time_s"]) for x in r.runs]
 
 
-def _iteration_jobs(params: dict, key_of, trial_of, n_gp: int, trace: bool,
-                    dF: np.ndarray = _DF, n_workers: int | None = None) -> list[Job]:
+def _iteration_jobs(
+    params: dict, key_of, trial_of, n_gp: int, trace: bool, dF: np.ndarray = _DF, n_workers: int | None = None
+) -> list[Job]:
     """One Newton iteration's jobs as the service backend sends them: the RVE material's requests
     (per Gauss point a base run that stores its trial and 4 runs perturbed by ε = 2e-5, loaded in the
     base run's sub-steps), split by :func:`~femdem_macro.service.rve_backend.split_jobs` for
@@ -274,8 +319,16 @@ def _iteration_jobs(params: dict, key_of, trial_of, n_gp: int, trace: bool,
     from femdem_macro.materials.rve import gauss_point_jobs
     from femdem_macro.service.rve_backend import split_jobs
 
-    jobs = gauss_point_jobs([key_of(g) for g in range(n_gp)], np.broadcast_to(dF, (n_gp, 2, 2)), run="dem", step=1,
-                            params=params, scheme="forward", epsilon=2e-5, trace=trace)
+    jobs = gauss_point_jobs(
+        [key_of(g) for g in range(n_gp)],
+        np.broadcast_to(dF, (n_gp, 2, 2)),
+        run="dem",
+        step=1,
+        params=params,
+        scheme="forward",
+        epsilon=2e-5,
+        trace=trace,
+    )
     jobs = [dataclasses.replace(job, trial_key=trial_of(g)) for g, job in enumerate(jobs)]
     return split_jobs(jobs, n_workers)[0]
 
@@ -343,9 +396,16 @@ def _dem_jobs_one_at_a_time(params: dict, snapshot: bytes, n_jobs: int, dF: np.n
         broker.wait_for_workers(1, 300)
         with BrokerClient(broker.frontend_url) as client:
             for i in range(n_jobs + 5):
-                job = Job(kind="dem", run="one", gp=0, step=1, snapshot_key=key,
-                          trial_key=K.snapshot_key("one", 0, 1, f"trial.{i:06d}"),
-                          params=dict(params), dF=dF[None])
+                job = Job(
+                    kind="dem",
+                    run="one",
+                    gp=0,
+                    step=1,
+                    snapshot_key=key,
+                    trial_key=K.snapshot_key("one", 0, 1, f"trial.{i:06d}"),
+                    params=dict(params),
+                    dF=dF[None],
+                )
                 t0 = time.perf_counter()
                 (r,) = client.map([job])
                 if i >= 5:
@@ -355,22 +415,28 @@ def _dem_jobs_one_at_a_time(params: dict, snapshot: bytes, n_jobs: int, dF: np.n
     store.close()
     shutil.rmtree(tmp, ignore_errors=True)
     over = [a - b for a, b in zip(trips, dems)]
-    return {"jobs": n_jobs, "round_trip_s_median": statistics.median(trips),
-            "dem_s_in_worker_median": statistics.median(dems),
-            "dem_s_in_process_median": statistics.median(inproc),
-            "store_s_in_worker_median": statistics.median(stores),
-            "overhead_s_median": statistics.median(over),
-            "overhead_fraction_of_dem": statistics.median(over) / statistics.median(dems)}
+    return {
+        "jobs": n_jobs,
+        "round_trip_s_median": statistics.median(trips),
+        "dem_s_in_worker_median": statistics.median(dems),
+        "dem_s_in_process_median": statistics.median(inproc),
+        "store_s_in_worker_median": statistics.median(stores),
+        "overhead_s_median": statistics.median(over),
+        "overhead_fraction_of_dem": statistics.median(over) / statistics.median(dems),
+    }
 
 
 #: variants of :func:`ab_overhead` in the benchmark: a Gauss point's 5 runs as one ``dem-gp`` job
 #: (the default) against 5 separate ``dem`` jobs (``n_workers`` 0: never grouped), same worker
-AB_VARIANTS = {"gp_jobs": {"worker_args": ["--prefetch", "1"]},
-               "separate_jobs": {"worker_args": ["--prefetch", "1"], "n_workers": 0}}
+AB_VARIANTS = {
+    "gp_jobs": {"worker_args": ["--prefetch", "1"]},
+    "separate_jobs": {"worker_args": ["--prefetch", "1"], "n_workers": 0},
+}
 
 
-def ab_overhead(params: dict, snapshot: bytes, n_gp: int, rounds: int,
-                variants: dict[str, list[str] | dict] | None = None) -> dict:
+def ab_overhead(
+    params: dict, snapshot: bytes, n_gp: int, rounds: int, variants: dict[str, list[str] | dict] | None = None
+) -> dict:
     """overhead_fraction of variants (name -> worker command-line arguments, or a map with
     ``worker_args``, ``client`` (:class:`BrokerClient` keyword arguments), ``env`` (the workers'
     extra environment), ``client_cls`` (instead of :class:`BrokerClient`) and ``n_workers`` (how
@@ -398,8 +464,9 @@ def ab_overhead(params: dict, snapshot: bytes, n_gp: int, rounds: int,
             broker = Broker().start()
             stack.append(broker)
             spec = variants[n] if isinstance(variants[n], dict) else {"worker_args": variants[n]}
-            pool = LocalPool(1, broker.backend_url, url, worker_args=spec.get("worker_args", []),
-                             env=spec.get("env")).start()
+            pool = LocalPool(
+                1, broker.backend_url, url, worker_args=spec.get("worker_args", []), env=spec.get("env")
+            ).start()
             stack.append(pool)
             broker.wait_for_workers(1, 300)
             clients[n] = spec.get("client_cls", BrokerClient)(broker.frontend_url, **spec.get("client", {}))
@@ -409,9 +476,14 @@ def ab_overhead(params: dict, snapshot: bytes, n_gp: int, rounds: int,
             for v, n in enumerate(order):
                 tag = K.trial_tag(1000 * (names.index(n) + 1) + it)
                 spec = variants[n] if isinstance(variants[n], dict) else {}
-                jobs = _iteration_jobs(params, lambda g: K.snapshot_key("dem", g, 0, "init"),
-                                       lambda g: K.snapshot_key("dem", g, 1, tag), n_gp, trace=True,
-                                       n_workers=spec.get("n_workers"))
+                jobs = _iteration_jobs(
+                    params,
+                    lambda g: K.snapshot_key("dem", g, 0, "init"),
+                    lambda g: K.snapshot_key("dem", g, 1, tag),
+                    n_gp,
+                    trace=True,
+                    n_workers=spec.get("n_workers"),
+                )
                 t0 = time.perf_counter()
                 results = clients[n].map(jobs)
                 t1 = time.perf_counter()
@@ -428,14 +500,22 @@ def ab_overhead(params: dict, snapshot: bytes, n_gp: int, rounds: int,
         store.close()
         shutil.rmtree(tmp, ignore_errors=True)
     med = statistics.median
-    out: dict = {"variants": {n: v if isinstance(v, list) else
-                              {k: x for k, x in v.items() if k != "client_cls"} for n, v in variants.items()},
-                 "rounds": rounds, "jobs_per_iteration": 5 * n_gp}
+    out: dict = {
+        "variants": {
+            n: v if isinstance(v, list) else {k: x for k, x in v.items() if k != "client_cls"}
+            for n, v in variants.items()
+        },
+        "rounds": rounds,
+        "jobs_per_iteration": 5 * n_gp,
+    }
     for n in names:
-        out[n] = {"overhead_fraction": med(fr[n]), "overhead_fractions": fr[n],
-                  "wall_s_median": med(walls[n]), "dem_s_median": med(dems[n]),
-                  "stages_fraction_of_dem": {k: med(L[k] / L["dem"] for L in led[n])
-                                             for k in (*STAGES, "write_behind")}}
+        out[n] = {
+            "overhead_fraction": med(fr[n]),
+            "overhead_fractions": fr[n],
+            "wall_s_median": med(walls[n]),
+            "dem_s_median": med(dems[n]),
+            "stages_fraction_of_dem": {k: med(L[k] / L["dem"] for L in led[n]) for k in (*STAGES, "write_behind")},
+        }
     if len(names) >= 2:
         a, b = names[:2]
         out["ratio"] = med(x / y for x, y in zip(fr[a], fr[b]))
@@ -447,8 +527,7 @@ def ab_overhead(params: dict, snapshot: bytes, n_gp: int, rounds: int,
     return out
 
 
-def _dem_service(scene, label: str, n_gp: int, repeats: int, ab_rounds: int = 0,
-                 dF: np.ndarray = _DF) -> dict:
+def _dem_service(scene, label: str, n_gp: int, repeats: int, ab_rounds: int = 0, dF: np.ndarray = _DF) -> dict:
     """One Newton iteration's jobs (per Gauss point 1 base + 4 perturbed runs, as
     :func:`_iteration_jobs` groups them for the number of workers) through the
     service with 1 and 2 workers: wall time, DEM time, overhead fraction, its stage ledger and the
@@ -462,25 +541,37 @@ def _dem_service(scene, label: str, n_gp: int, repeats: int, ab_rounds: int = 0,
     for g in range(n_gp):
         store.put(K.snapshot_key("dem", g, 0, "init"), snapshot)
     n_jobs = 5 * n_gp  # RVE runs per iteration; "per job" below = per RVE run
-    out: dict = {"scene": label, "relaxation": scene.solver.dem.relaxation, "n_grains": n_grains,
-                 "dF": dF.tolist(),
-                 "snapshot_bytes": len(snapshot), "gauss_points": n_gp, "jobs_per_iteration": n_jobs,
-                 "messages_per_iteration": {}, "repeats": repeats}
+    out: dict = {
+        "scene": label,
+        "relaxation": scene.solver.dem.relaxation,
+        "n_grains": n_grains,
+        "dF": dF.tolist(),
+        "snapshot_bytes": len(snapshot),
+        "gauss_points": n_gp,
+        "jobs_per_iteration": n_jobs,
+        "messages_per_iteration": {},
+        "repeats": repeats,
+    }
     walls: dict[int, list[float]] = {}
     out["load_average_before"] = os.getloadavg()
     out["free_cores_before"] = _free_cores()
     fractions, per_job, ledgers, cpu_fractions, dem_medians = [], [], [], [], []
     for n_workers in (1, 2):
         walls[n_workers] = []
-        with Broker() as broker, LocalPool(n_workers, broker.backend_url, url,
-                                           worker_args=["--prefetch", "1"]) as pool:
+        with Broker() as broker, LocalPool(n_workers, broker.backend_url, url, worker_args=["--prefetch", "1"]) as pool:
             broker.wait_for_workers(n_workers, 300)
             with BrokerClient(broker.frontend_url) as client:
                 for it in range(repeats + 1):  # iteration 0 warms caches
                     tag = K.trial_tag(it + 100 * n_workers)
-                    jobs = _iteration_jobs(params, lambda g: K.snapshot_key("dem", g, 0, "init"),
-                                           lambda g: K.snapshot_key("dem", g, 1, tag), n_gp, trace=True,
-                                           dF=dF, n_workers=n_workers)
+                    jobs = _iteration_jobs(
+                        params,
+                        lambda g: K.snapshot_key("dem", g, 0, "init"),
+                        lambda g: K.snapshot_key("dem", g, 1, tag),
+                        n_gp,
+                        trace=True,
+                        dF=dF,
+                        n_workers=n_workers,
+                    )
                     out["messages_per_iteration"][n_workers] = len(jobs)
                     c0 = sum(_cpu_s(pid) for pid in pool.pids()) + time.process_time()
                     t0 = time.perf_counter()
@@ -541,14 +632,19 @@ def run_service_bench(quick: bool = False, out_dir: str | os.PathLike | None = N
         for n_workers in (1, 2):
             rates = _throughput(n_workers, n_jobs, repeats, standalone, cpu if n_workers == 1 else None)
             throughput[mode][f"{n_workers}_worker{'s' if n_workers > 1 else ''}"] = {
-                "best": max(rates), "median": statistics.median(rates), "runs": rates}
+                "best": max(rates),
+                "median": statistics.median(rates),
+                "runs": rates,
+            }
             progress.advance(info=f"throughput {mode}, {n_workers} worker(s)")
     best = max((v["best"], m, k) for m, d in throughput.items() for k, v in d.items())
 
     tmp = tempfile.mkdtemp(prefix="femdem-bench-store-")
     local_url = f"local:{tmp}"
-    overhead = {"codec_job_and_result_s": _codec_s(),
-                "store_get_put_50kB_local_s": _store_io_s(local_url, 20 if quick else 100)}
+    overhead = {
+        "codec_job_and_result_s": _codec_s(),
+        "store_get_put_50kB_local_s": _store_io_s(local_url, 20 if quick else 100),
+    }
     per_job, in_worker = _job_latency_s(local_url, n_lat)
     overhead["store_in_worker_local_s"] = in_worker
     overhead["transport_and_dispatch_s"] = per_job - in_worker
@@ -570,13 +666,15 @@ def run_service_bench(quick: bool = False, out_dir: str | os.PathLike | None = N
         if not quick:
             dem_runs.append(_dem_service(_demo_scene(100), "demo-two-scale (fixed 200 relaxation steps)", 16, 5))
             progress.advance(info="DEM jobs, demo scene")
-        main_dem = _dem_service(default_scene(), "scene defaults (400 grains, relaxation to tolerance)",
-                                4 if quick else 16, 5, ab_rounds=10)
+        main_dem = _dem_service(
+            default_scene(), "scene defaults (400 grains, relaxation to tolerance)", 4 if quick else 16, 5, ab_rounds=10
+        )
         dem_runs.append(main_dem)
         progress.advance(info="DEM jobs, scene defaults")
         if not quick:  # what the overhead is on the RVE job of a production scene
-            dem_runs.append(_dem_service(_scene_file("biaxial-two-scale-smooth.toml"), SCENE_RVE_LABEL,
-                                         16, 3, dF=_DF_BIAXIAL))
+            dem_runs.append(
+                _dem_service(_scene_file("biaxial-two-scale-smooth.toml"), SCENE_RVE_LABEL, 16, 3, dF=_DF_BIAXIAL)
+            )
             progress.advance(info="DEM jobs, biaxial scene")
     else:
         main_dem = None
@@ -593,68 +691,81 @@ def run_service_bench(quick: bool = False, out_dir: str | os.PathLike | None = N
         "throughput": throughput,
         "cpu_s_per_job_1_worker": {k: statistics.median(v) for k, v in cpu.items()},
         "broker_cpu_bound_jobs_per_s": 1.0 / statistics.median(cpu["broker"]) if cpu.get("broker") else None,
-        "throughput_setup": (f"{n_jobs} no-op jobs per map, client window 4096 / batch 64, worker "
-                             "credits 65 (1 thread + prefetch 64), all processes on this host"),
+        "throughput_setup": (
+            f"{n_jobs} no-op jobs per map, client window 4096 / batch 64, worker "
+            "credits 65 (1 thread + prefetch 64), all processes on this host"
+        ),
         "per_job_overhead_s": per_job,
-        "per_job_overhead_setup": ("median round trip of one job sent alone: client -> broker -> "
-                                   "worker (local store get + put of 50 kB, not fsync-ed: only commits are) -> broker -> client"),
+        "per_job_overhead_setup": (
+            "median round trip of one job sent alone: client -> broker -> "
+            "worker (local store get + put of 50 kB, not fsync-ed: only commits are) -> broker -> client"
+        ),
         "overhead_breakdown": overhead,
         "overhead_fraction": main_dem["overhead_fraction"] if main_dem else None,
         "per_job_overhead_dem_s": main_dem["per_job_overhead_s"] if main_dem else None,
         "dem_s_per_job": main_dem["dem_s_per_job_median"] if main_dem else None,
         "overhead_stages_s_per_job": main_dem["stages_s_per_job_1_worker"] if main_dem else None,
-        "overhead_fraction_one_job_at_a_time": (main_dem["one_at_a_time"]["overhead_fraction_of_dem"]
-                                                if main_dem else None),
+        "overhead_fraction_one_job_at_a_time": (
+            main_dem["one_at_a_time"]["overhead_fraction_of_dem"] if main_dem else None
+        ),
         "overhead_cpu_fraction": main_dem.get("overhead_cpu_fraction_1_worker") if main_dem else None,
-        "overhead_fraction_gp_jobs_over_separate_jobs": (main_dem["ab_gp_jobs"]["ratio"]
-                                                         if main_dem and "ab_gp_jobs" in main_dem else None),
-        "wall_gp_jobs_over_separate_jobs": (main_dem["ab_gp_jobs"]["wall_ratio"]
-                                            if main_dem and "ab_gp_jobs" in main_dem else None),
-        "overhead_fraction_separate_jobs": (main_dem["ab_gp_jobs"]["separate_jobs"]["overhead_fraction"]
-                                            if main_dem and "ab_gp_jobs" in main_dem else None),
+        "overhead_fraction_gp_jobs_over_separate_jobs": (
+            main_dem["ab_gp_jobs"]["ratio"] if main_dem and "ab_gp_jobs" in main_dem else None
+        ),
+        "wall_gp_jobs_over_separate_jobs": (
+            main_dem["ab_gp_jobs"]["wall_ratio"] if main_dem and "ab_gp_jobs" in main_dem else None
+        ),
+        "overhead_fraction_separate_jobs": (
+            main_dem["ab_gp_jobs"]["separate_jobs"]["overhead_fraction"]
+            if main_dem and "ab_gp_jobs" in main_dem
+            else None
+        ),
         "overhead_goal_fraction": 0.02,
         "scene_rve_overhead_fraction": scene_rve["overhead_fraction"] if scene_rve else None,
         "scene_rve_dem_s_per_job": scene_rve["dem_s_per_job_median"] if scene_rve else None,
         "speedup_2_workers": main_dem["speedup_2_workers"] if main_dem else None,
         "dem": dem_runs,
-        "dem_setup": ("one Newton iteration as the service backend sends it: per Gauss point 1 base "
-                      "run (stores its trial) + 4 perturbed runs (loaded in the base run's sub-steps), "
-                      "grouped into one dem-gp job per Gauss point (group_requests: at least 2 Gauss "
-                      "points per worker; messages_per_iteration), one map() call, local store, "
-                      "worker --prefetch 1; iteration 0 warms caches, then `repeats` iterations. "
-                      "DEM time = run_increment alone (info time_s, summed over a dem-gp job's runs): "
-                      "snapshot decode/encode, store I/O, parameters, messages and hand-offs are "
-                      "overhead. overhead_fraction = median over the iterations of (wall - sum of DEM "
-                      "time) / (sum of DEM time) with 1 worker (= per-run overhead / DEM time per RVE "
-                      "run); jobs_per_iteration and 'per job' count RVE runs (5 per Gauss point); "
-                      "per_job_overhead_s = (wall - sum DEM) / runs; stages_s_per_job_1_worker splits "
-                      "that wall time exactly "
-                      "(bench_service.stage_ledger: head = map() call to first job started, gap = job "
-                      "done to next dequeued, pre = dequeued to DEM start, encode = snapshot encoding "
-                      "and, in a dem-gp job, the handling between its runs, "
-                      "store = put, post = Result built, tail = last job done to map() return), from "
-                      "perf_counter stamps of _trace jobs (one clock for the processes of this host), "
-                      "medians over the iterations per run; speedup_2_workers = median wall(1) / "
-                      "median wall(2) (best: min / min); the headline values are those of the "
-                      "scene-defaults RVE (400 grains, relaxation to tolerance); scene_rve_*: the "
-                      "same for the RVE job of scenes/biaxial-two-scale-smooth.toml (full run only); "
-                      "one_at_a_time: single dem jobs "
-                      "sent one at a time to 1 worker, overhead = round trip - DEM time in the worker, as a "
-                      "fraction of that DEM time; overhead_cpu_fraction = (CPU time of worker processes "
-                      "+ client/broker process - CPU time of the DEM calls) / CPU time of the DEM calls "
-                      "over one iteration with 1 worker, median of the repeats (/proc tick resolution "
-                      "10 ms); other jobs on this shared host make the wall-clock values vary between "
-                      "runs: free_cores_before says how many cores two busy processes got just before; "
-                      "ab_gp_jobs (ab_overhead): the same iteration alternately as dem-gp jobs and as "
-                      "5 separate dem jobs per Gauss point, one broker + 1 worker "
-                      "each, ratio / wall_ratio / dem_ratio = medians over the rounds of the two "
-                      "overhead fractions / walls / DEM times"),
-        "notes": [("the dem job kind is not available: " + dem_reason) if dem_reason else
-                  "dem job kind measured end to end",
-                  "broker_jobs_per_s is wall-clock on a shared 2-core host where client, broker and "
-                  "workers compete for the cores (see load_average_at_start); "
-                  "broker_cpu_bound_jobs_per_s = 1 / (broker CPU time per job) is the rate one "
-                  "free core would sustain, not a measured rate."],
+        "dem_setup": (
+            "one Newton iteration as the service backend sends it: per Gauss point 1 base "
+            "run (stores its trial) + 4 perturbed runs (loaded in the base run's sub-steps), "
+            "grouped into one dem-gp job per Gauss point (group_requests: at least 2 Gauss "
+            "points per worker; messages_per_iteration), one map() call, local store, "
+            "worker --prefetch 1; iteration 0 warms caches, then `repeats` iterations. "
+            "DEM time = run_increment alone (info time_s, summed over a dem-gp job's runs): "
+            "snapshot decode/encode, store I/O, parameters, messages and hand-offs are "
+            "overhead. overhead_fraction = median over the iterations of (wall - sum of DEM "
+            "time) / (sum of DEM time) with 1 worker (= per-run overhead / DEM time per RVE "
+            "run); jobs_per_iteration and 'per job' count RVE runs (5 per Gauss point); "
+            "per_job_overhead_s = (wall - sum DEM) / runs; stages_s_per_job_1_worker splits "
+            "that wall time exactly "
+            "(bench_service.stage_ledger: head = map() call to first job started, gap = job "
+            "done to next dequeued, pre = dequeued to DEM start, encode = snapshot encoding "
+            "and, in a dem-gp job, the handling between its runs, "
+            "store = put, post = Result built, tail = last job done to map() return), from "
+            "perf_counter stamps of _trace jobs (one clock for the processes of this host), "
+            "medians over the iterations per run; speedup_2_workers = median wall(1) / "
+            "median wall(2) (best: min / min); the headline values are those of the "
+            "scene-defaults RVE (400 grains, relaxation to tolerance); scene_rve_*: the "
+            "same for the RVE job of scenes/biaxial-two-scale-smooth.toml (full run only); "
+            "one_at_a_time: single dem jobs "
+            "sent one at a time to 1 worker, overhead = round trip - DEM time in the worker, as a "
+            "fraction of that DEM time; overhead_cpu_fraction = (CPU time of worker processes "
+            "+ client/broker process - CPU time of the DEM calls) / CPU time of the DEM calls "
+            "over one iteration with 1 worker, median of the repeats (/proc tick resolution "
+            "10 ms); other jobs on this shared host make the wall-clock values vary between "
+            "runs: free_cores_before says how many cores two busy processes got just before; "
+            "ab_gp_jobs (ab_overhead): the same iteration alternately as dem-gp jobs and as "
+            "5 separate dem jobs per Gauss point, one broker + 1 worker "
+            "each, ratio / wall_ratio / dem_ratio = medians over the rounds of the two "
+            "overhead fractions / walls / DEM times"
+        ),
+        "notes": [
+            ("the dem job kind is not available: " + dem_reason) if dem_reason else "dem job kind measured end to end",
+            "broker_jobs_per_s is wall-clock on a shared 2-core host where client, broker and "
+            "workers compete for the cores (see load_average_at_start); "
+            "broker_cpu_bound_jobs_per_s = 1 / (broker CPU time per job) is the rate one "
+            "free core would sustain, not a measured rate.",
+        ],
     }
     path = out_dir / f"service-{result['date']}.json"
     write_study_json(path, result)

@@ -36,6 +36,7 @@ or ``--docs`` for ``bench/results``)::
     .venv/bin/python -m femdem_studies.concrete.damping --scene scenes/concrete-compression.toml --alphas 0.08,0 \\
         --velocities 0.025 --tag full-compression        (also 0.0025: -v2.5; tension: concrete-tension.toml)
 """
+
 from __future__ import annotations
 
 import argparse
@@ -50,18 +51,39 @@ from pathlib import Path
 import numpy as np
 
 from femdem_macro.run_record import write_study_json
-from femdem_rve.runs.specimen import run_specimen_scene
 from femdem_protocol.scene import parse_scene
+from femdem_rve.runs.specimen import run_specimen_scene
 
 from ..paths import output_dirs
-from .cases import BASE, GAMMA, SIZE, STRESS_SCALE, after_peak, parse_floats, prepared_specimen, public_fields, uniaxial_case
+from .cases import (
+    BASE,
+    GAMMA,
+    SIZE,
+    STRESS_SCALE,
+    after_peak,
+    parse_floats,
+    prepared_specimen,
+    public_fields,
+    uniaxial_case,
+)
 from .softening import curve_energetics, post_peak_branch
 
-__all__ = ["ALPHAS", "VELOCITIES", "damping_case", "damping_study", "failure_energetics", "main",
-           "first_drop", "first_peak", "markdown_table", "scene_case", "stress_at_strain_multiples"]
+__all__ = [
+    "ALPHAS",
+    "VELOCITIES",
+    "damping_case",
+    "damping_study",
+    "failure_energetics",
+    "main",
+    "first_drop",
+    "first_peak",
+    "markdown_table",
+    "scene_case",
+    "stress_at_strain_multiples",
+]
 
 ALPHAS = (0.0, 0.05, 0.08, 0.2)
-VELOCITIES = (2.5e-2, 2.5e-3, 2.5e-4)   # platen velocities [m/s]
+VELOCITIES = (2.5e-2, 2.5e-3, 2.5e-4)  # platen velocities [m/s]
 
 
 def stress_at_strain_multiples(strain: np.ndarray, stress: np.ndarray, multiples=(1.5, 2.0)) -> dict:
@@ -101,10 +123,15 @@ def failure_energetics(res, mode: str, lo: float = 0.3) -> dict:
     i = first_peak(s)
     below = np.nonzero(s[i:] < lo * s[i])[0]
     end = i + int(below[0]) if len(below) else len(s) - 1
-    ke = float(np.max(res.kinetic[:end + 1]))
-    work = float(w * h * abs(np.trapezoid(res.stress[:end + 1], res.strain[:end + 1])))
-    return {"kinetic_fail": ke, "work_fail": work, "ke_over_work": ke / work if work > 0 else float("nan"),
-            "fail_index": end, "strain_fail": float(abs(res.strain[end]))}
+    ke = float(np.max(res.kinetic[: end + 1]))
+    work = float(w * h * abs(np.trapezoid(res.stress[: end + 1], res.strain[: end + 1])))
+    return {
+        "kinetic_fail": ke,
+        "work_fail": work,
+        "ke_over_work": ke / work if work > 0 else float("nan"),
+        "fail_index": end,
+        "strain_fail": float(abs(res.strain[end])),
+    }
 
 
 def first_peak(stress: np.ndarray, lo: float = 0.6) -> int:
@@ -116,13 +143,14 @@ def first_peak(stress: np.ndarray, lo: float = 0.6) -> int:
     if len(s) == 0:
         return 0
     run = np.maximum.accumulate(s)
-    fall = np.nonzero((s < lo * run) & (run >= 0.5 * s.max()))[0]   # not the start-up transient
+    fall = np.nonzero((s < lo * run) & (run >= 0.5 * s.max()))[0]  # not the start-up transient
     end = int(fall[0]) if len(fall) else len(s)
     return int(np.argmax(s[:end]))
 
 
-def first_drop(res, height: float, rho: float, hi: float = 0.9, lo: float = 0.6, rise: float = 0.05,
-               peak_index: int | None = None) -> dict:
+def first_drop(
+    res, height: float, rho: float, hi: float = 0.9, lo: float = 0.6, rise: float = 0.05, peak_index: int | None = None
+) -> dict:
     """The first stress drop after the peak of a :class:`femdem_rve.specimen.UniaxialResult` (magnitudes):
     ``dip`` = the running minimum of ``|stress|`` / peak when it first rises again by more than ``rise``
     times the peak (the lowest value of the whole post-peak when it never does) [-], ``drop_transits`` =
@@ -149,12 +177,24 @@ def first_drop(res, height: float, rho: float, hi: float = 0.9, lo: float = 0.6,
         tr = steps * res.dt / transit_s
     else:
         steps, tr = -1, float("nan")
-    return {"dip": dip, "drop_transits": float(tr), "drop_steps": steps, "transit_s": float(transit_s),
-            "record_transits": float((res.step[1] - res.step[0]) * res.dt / transit_s) if len(res.step) > 1 else 0.0}
+    return {
+        "dip": dip,
+        "drop_transits": float(tr),
+        "drop_steps": steps,
+        "transit_s": float(transit_s),
+        "record_transits": float((res.step[1] - res.step[0]) * res.dt / transit_s) if len(res.step) > 1 else 0.0,
+    }
 
 
-def damping_case(mode: str, alpha: float, velocity: float, d_min: float = 4e-3, seed: int = 1,
-                 stop_fraction: float | None = None, n_records: int = 20000) -> dict:
+def damping_case(
+    mode: str,
+    alpha: float,
+    velocity: float,
+    d_min: float = 4e-3,
+    seed: int = 1,
+    stop_fraction: float | None = None,
+    n_records: int = 20000,
+) -> dict:
     """One uniaxial test of ``femdem reproduce concrete``'s reduced specimen (square in compression, dog-bone
     in tension: its specimen, parameters and set-up, :func:`femdem_studies.concrete.cases.uniaxial_case`)
     with local damping ``alpha`` [-] (0: off, today's specimens) at the platen ``velocity`` [m/s], run to the
@@ -170,16 +210,26 @@ def damping_case(mode: str, alpha: float, velocity: float, d_min: float = 4e-3, 
         raise ValueError(f"velocity: must be > 0 m/s, got {velocity!r}")
     comp = mode == "compression"
     kw = {"local_damping": True, "local_alpha": float(alpha)} if alpha > 0 else {}
-    spec = prepared_specimen(comp, d_min, 16e-3, GAMMA, seed)   # prepared (and cached) outside the timing
+    spec = prepared_specimen(comp, d_min, 16e-3, GAMMA, seed)  # prepared (and cached) outside the timing
     t0 = time.process_time()
-    case = uniaxial_case(mode, d_min, velocity=velocity, seed=seed, keep=True, stop_fraction=stop_fraction,
-                         n_records=n_records, **kw)
+    case = uniaxial_case(
+        mode, d_min, velocity=velocity, seed=seed, keep=True, stop_fraction=stop_fraction, n_records=n_records, **kw
+    )
     res = case["_res"]
-    c = {k: case[k] for k in ("peak_stress", "strain_at_peak", "final_stress", "finite", "kinetic_max")
-         if k in case}
+    c = {k: case[k] for k in ("peak_stress", "strain_at_peak", "final_stress", "finite", "kinetic_max") if k in case}
     c["cpu_s"] = time.process_time() - t0
-    c.update(mode=mode, alpha=float(alpha), velocity=velocity, d_min=d_min, seed=seed, n=spec.info["n"],
-             bonds=spec.info["bonds"], steps=res.steps, dt=res.dt, crack=case["crack"])
+    c.update(
+        mode=mode,
+        alpha=float(alpha),
+        velocity=velocity,
+        d_min=d_min,
+        seed=seed,
+        n=spec.info["n"],
+        bonds=spec.info["bonds"],
+        steps=res.steps,
+        dt=res.dt,
+        crack=case["crack"],
+    )
     c.update(curve_energetics(res, mode))
     c.update(after_peak(res))
     c.update(failure_energetics(res, mode))
@@ -193,8 +243,14 @@ def damping_case(mode: str, alpha: float, velocity: float, d_min: float = 4e-3, 
     return c
 
 
-def damping_study(modes=("compression",), alphas=ALPHAS, velocities=VELOCITIES, d_min: float = 4e-3,
-                  seed: int = 1, curves: bool = True) -> dict:
+def damping_study(
+    modes=("compression",),
+    alphas=ALPHAS,
+    velocities=VELOCITIES,
+    d_min: float = 4e-3,
+    seed: int = 1,
+    curves: bool = True,
+) -> dict:
     """:func:`damping_case` for every mode × velocity × alpha; ``{"cases": [...], "d_min", "seed",
     "total_s"}`` (each case without its arrays; with ``curves`` also ``"curve"``: strain, stress [Pa] and
     kinetic energy [J/m] of the records up to 0.05 of the peak, at most about 2000 of them, for the plots)."""
@@ -212,16 +268,25 @@ def damping_study(modes=("compression",), alphas=ALPHAS, velocities=VELOCITIES, 
                     below = np.nonzero(s[i:] < 0.05 * s[i])[0]
                     end = i + int(below[0]) + 1 if len(below) else len(s)
                     sl = slice(0, end, max(1, end // 2000))
-                    q["curve"] = {"strain": res.strain[sl].tolist(), "stress": res.stress[sl].tolist(),
-                                  "kinetic": res.kinetic[sl].tolist()}
+                    q["curve"] = {
+                        "strain": res.strain[sl].tolist(),
+                        "stress": res.stress[sl].tolist(),
+                        "kinetic": res.kinetic[sl].tolist(),
+                    }
                 out["cases"].append(q)
                 print(_row(q), flush=True)
     out["total_s"] = time.perf_counter() - t0
     return out
 
 
-def scene_case(path: Path, alpha: float, velocity: float | None = None, out_dir: Path | None = None,
-               stop_fraction: float | None = 0.1, records: int = 4000) -> dict:
+def scene_case(
+    path: Path,
+    alpha: float,
+    velocity: float | None = None,
+    out_dir: Path | None = None,
+    stop_fraction: float | None = 0.1,
+    records: int = 4000,
+) -> dict:
     """Run the scene at ``path`` (a uniaxial-platen scene) with local damping ``alpha`` (0: as is), at
     ``velocity`` [m/s] (None: the scene's) and ``stop_fraction`` (stop once below this fraction of the
     peak; the scenes' 0.5 stops before the 0.3 end of the branch measure) and ``records`` (curve points),
@@ -244,25 +309,39 @@ def scene_case(path: Path, alpha: float, velocity: float | None = None, out_dir:
     summ = run_specimen_scene(scene, out_dir)
     cpu = time.process_time() - t0
     doc = json.loads((out_dir / "results.json").read_text())
-    strain = np.asarray(doc["curve"]["strain"]); stress = np.asarray(doc["curve"]["stress"])
+    strain = np.asarray(doc["curve"]["strain"])
+    stress = np.asarray(doc["curve"]["stress"])
     ke = np.asarray(doc["curve"]["kinetic_energy"])
     mode = scene.loading.mode
 
-    class _R:   # the fields failure_energetics reads
+    class _R:  # the fields failure_energetics reads
         pass
 
-    r = _R(); r.strain, r.stress, r.kinetic = strain, stress, ke
+    r = _R()
+    r.strain, r.stress, r.kinetic = strain, stress, ke
     h = SIZE[mode][1]
     r.dt = summ["dt"]
     r.step = np.rint(np.abs(strain) * h / (scene.loading.velocity * r.dt)).astype(np.int64)
     rho = scene.material.density * scene.loading.stress_scale
-    summ.update(alpha=float(alpha), velocity=scene.loading.velocity, scene=str(path), cpu_s=cpu,
-                branch=post_peak_branch(strain, stress), at_peak_strain=stress_at_strain_multiples(strain, stress),
-                **failure_energetics(r, mode), **first_drop(r, h, rho), crack=summ.pop("crack_orientation"), run_s=summ["core_seconds"],
-                steps=summ["dem_steps"])
+    summ.update(
+        alpha=float(alpha),
+        velocity=scene.loading.velocity,
+        scene=str(path),
+        cpu_s=cpu,
+        branch=post_peak_branch(strain, stress),
+        at_peak_strain=stress_at_strain_multiples(strain, stress),
+        **failure_energetics(r, mode),
+        **first_drop(r, h, rho),
+        crack=summ.pop("crack_orientation"),
+        run_s=summ["core_seconds"],
+        steps=summ["dem_steps"],
+    )
     i1 = first_peak(stress)
-    summ.update(first_peak_stress=float(abs(stress[i1])), first_peak_strain=float(abs(strain[i1])),
-                specimen={k: summ["specimen"].get(k) for k in ("n", "bonds", "d_min_final", "prepare_s")})
+    summ.update(
+        first_peak_stress=float(abs(stress[i1])),
+        first_peak_strain=float(abs(strain[i1])),
+        specimen={k: summ["specimen"].get(k) for k in ("n", "bonds", "d_min_final", "prepare_s")},
+    )
     return summ
 
 
@@ -270,19 +349,23 @@ def _row(c: dict) -> str:
     b = c["branch"]
     a = c["at_peak_strain"]
     cr = c.get("crack") or {}
-    return (f"| {c['mode']} | {c['alpha']:g} | {c['velocity'] * 1e3:g} | {c['peak_stress'] / 1e6:.2f} | "
-            f"{c['strain_at_peak'] * 1e3:.3f} | {c.get('first_peak_stress', float('nan')) / 1e6:.2f} | {b['records']} | {b['strain_span'] * 1e3:.3f} | "
-            f"{a['1.5']:.2f} | {a['2']:.2f} | {c.get('dip', float('nan')):.2f} | "
-            f"{c.get('drop_transits', float('nan')):.1f} | {c['ke_over_work']:.3f} | {cr.get('nx2_broken', float('nan')):.2f} | "
-            f"{c['steps']} | {c['cpu_s']:.1f} |")
+    return (
+        f"| {c['mode']} | {c['alpha']:g} | {c['velocity'] * 1e3:g} | {c['peak_stress'] / 1e6:.2f} | "
+        f"{c['strain_at_peak'] * 1e3:.3f} | {c.get('first_peak_stress', float('nan')) / 1e6:.2f} | {b['records']} | {b['strain_span'] * 1e3:.3f} | "
+        f"{a['1.5']:.2f} | {a['2']:.2f} | {c.get('dip', float('nan')):.2f} | "
+        f"{c.get('drop_transits', float('nan')):.1f} | {c['ke_over_work']:.3f} | {cr.get('nx2_broken', float('nan')):.2f} | "
+        f"{c['steps']} | {c['cpu_s']:.1f} |"
+    )
 
 
 def markdown_table(study: dict) -> str:
     """Markdown table of :func:`damping_study`'s cases."""
-    rows = ["| test | alpha | v [mm/s] | peak [MPa] | strain at peak [‰] | first peak [MPa] | records 0.9→0.3 peak | "
-            "strain span peak→0.3 [‰] | σ/peak at 1.5 ε_peak | σ/peak at 2 ε_peak | first dip / peak | "
-            "0.9→0.6 peak [wave transits] | E_kin/W_platen to failure | <n_x²> broken | steps | CPU [s] |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    rows = [
+        "| test | alpha | v [mm/s] | peak [MPa] | strain at peak [‰] | first peak [MPa] | records 0.9→0.3 peak | "
+        "strain span peak→0.3 [‰] | σ/peak at 1.5 ε_peak | σ/peak at 2 ε_peak | first dip / peak | "
+        "0.9→0.6 peak [wave transits] | E_kin/W_platen to failure | <n_x²> broken | steps | CPU [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     rows += [_row(c) for c in study["cases"]]
     return "\n".join(rows)
 
@@ -331,7 +414,9 @@ def main(argv: list[str] | None = None) -> int:
         study = damping_study(modes, alphas, vels, a.d_min, a.seed)
         tag = a.tag or f"{a.d_min * 1e3:g}mm-{'-'.join(modes)}"
     study["total_s"] = time.perf_counter() - t0
-    study["command"] = "python -m femdem_studies.concrete.damping " + " ".join(argv if argv is not None else sys.argv[1:])
+    study["command"] = "python -m femdem_studies.concrete.damping " + " ".join(
+        argv if argv is not None else sys.argv[1:]
+    )
     path = a.results_dir / f"concrete-damping-{tag}-{day}.json"
     write_study_json(path, study)
     print(markdown_table(study))

@@ -1,6 +1,7 @@
 """Figures of the concrete studies: strength against platen velocity (paper Fig. 7) and the post-peak
 curves of the softening and moment studies.  The figures of one specimen run (stress-strain curves,
 fracture maps) are the library's (:mod:`femdem_rve.runs.figures`), re-exported here."""
+
 from __future__ import annotations
 
 from pathlib import Path

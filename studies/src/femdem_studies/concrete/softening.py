@@ -31,6 +31,7 @@ are ``out/concrete`` and ``out/concrete/figures``, ``--out DIR``: ``DIR`` and ``
 
 (the softening study is also part of the full ``femdem reproduce concrete``).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -48,17 +49,40 @@ from ..paths import output_dirs
 from .cases import BASE, COMP, GAMMA, SIZE, STRESS_SCALE, after_peak, prepared_specimen, public_fields, uniaxial_case
 from .plots import plot_softening, pyplot, save_figure
 
-__all__ = ["RATIOS", "MOMENTS", "SIZE", "LATERAL", "curve_energetics", "lateral_case", "lateral_study",
-           "lateral_table", "main", "markdown_table", "moments_study", "post_peak_branch", "softening_study",
-           "variant_study"]
+__all__ = [
+    "RATIOS",
+    "MOMENTS",
+    "SIZE",
+    "LATERAL",
+    "curve_energetics",
+    "lateral_case",
+    "lateral_study",
+    "lateral_table",
+    "main",
+    "markdown_table",
+    "moments_study",
+    "post_peak_branch",
+    "softening_study",
+    "variant_study",
+]
 
 RATIOS = (None, 1.0, 3.0, 10.0, 30.0)
-MOMENTS = (None, (1.0, 0.2), (0.5, 0.5), (1.0, 0.5), (2.0, 0.5), (0.5, 1.0), (1.0, 1.0), (2.0, 1.0))  # (β, η); None: off
+MOMENTS = (
+    None,
+    (1.0, 0.2),
+    (0.5, 0.5),
+    (1.0, 0.5),
+    (2.0, 0.5),
+    (0.5, 1.0),
+    (1.0, 1.0),
+    (2.0, 1.0),
+)  # (β, η); None: off
 # servo of the lateral-control runs: target lateral strain rate [1/s] (platen about 1.1 mm/s before the
 # peak at d_min = 4 mm), error at which the forward speed saturates [-], forward / backward speed limits
 # [m/s], steps between servo updates, final target lateral strain [-]
-LATERAL = dict(lateral_rate=5e-3, lateral_tolerance=1e-4, velocity=2.5e-3, retract_velocity=0.25,
-               servo_every=20, final_strain=5e-3)
+LATERAL = dict(
+    lateral_rate=5e-3, lateral_tolerance=1e-4, velocity=2.5e-3, retract_velocity=0.25, servo_every=20, final_strain=5e-3
+)
 
 
 def post_peak_branch(strain: np.ndarray, stress: np.ndarray, hi: float = 0.9, lo: float = 0.3) -> dict:
@@ -75,11 +99,15 @@ def post_peak_branch(strain: np.ndarray, stress: np.ndarray, hi: float = 0.9, lo
     post = s[i:]
     below = np.nonzero(post < lo * pk)[0]
     end = int(below[0]) if len(below) else len(post)
-    seg = post[:end + 1] if len(below) else post
+    seg = post[: end + 1] if len(below) else post
     on = (post[:end] <= hi * pk) & (post[:end] >= lo * pk)
     rebound = float(np.max(seg - np.minimum.accumulate(seg)) / pk)
-    return {"records": int(on.sum()), "strain_span": float(e[i + min(end, len(post) - 1)] - e[i]),
-            "rebound": rebound, "reached_lo": bool(len(below))}
+    return {
+        "records": int(on.sum()),
+        "strain_span": float(e[i + min(end, len(post) - 1)] - e[i]),
+        "rebound": rebound,
+        "reached_lo": bool(len(below)),
+    }
 
 
 def curve_energetics(res, mode: str) -> dict:
@@ -87,14 +115,17 @@ def curve_energetics(res, mode: str) -> dict:
     ``kinetic_max`` [J/m] and ``finite_all`` (stress and kinetic energy finite) of a
     :class:`femdem_rve.specimen.UniaxialResult` of ``mode``'s specimen (:data:`SIZE`)."""
     w, h = SIZE[mode]
-    return {"branch": post_peak_branch(res.strain, res.stress),
-            "platen_work": float(w * h * abs(np.trapezoid(res.stress, res.strain))),
-            "kinetic_max": float(np.max(res.kinetic)) if len(res.kinetic) else 0.0,
-            "finite_all": bool(np.all(np.isfinite(res.stress)) and np.all(np.isfinite(res.kinetic)))}
+    return {
+        "branch": post_peak_branch(res.strain, res.stress),
+        "platen_work": float(w * h * abs(np.trapezoid(res.stress, res.strain))),
+        "kinetic_max": float(np.max(res.kinetic)) if len(res.kinetic) else 0.0,
+        "finite_all": bool(np.all(np.isfinite(res.stress)) and np.all(np.isfinite(res.kinetic))),
+    }
 
 
-def variant_study(variants, d_min: float = 4e-3, velocity: float = 2.5e-3, seed: int = 1,
-                  figure: Path | None = None, title: str = "") -> dict:
+def variant_study(
+    variants, d_min: float = 4e-3, velocity: float = 2.5e-3, seed: int = 1, figure: Path | None = None, title: str = ""
+) -> dict:
     """Compression (square, c = 2.5, t = 1.25 MPa) and tension (dog-bone, c = 1.0, t = 0.5 MPa) for each
     variant ``(label, kwargs)`` (``kwargs`` for :func:`femdem_studies.concrete.cases.uniaxial_case`:
     ``softening`` and/or DemParams overrides); each case as ``uniaxial_case`` (run to 0.1 of the peak) plus
@@ -114,8 +145,7 @@ def variant_study(variants, d_min: float = 4e-3, velocity: float = 2.5e-3, seed:
             c.update(curve_energetics(res, mode))
             c["label"] = label
             c["broken_total"] = int(np.sum(~res.alive))
-            c["damaged_intact"] = (int(np.sum((res.bond_kappa > 1.0) & res.alive))
-                                   if res.bond_kappa is not None else 0)
+            c["damaged_intact"] = int(np.sum((res.bond_kappa > 1.0) & res.alive)) if res.bond_kappa is not None else 0
             curves[mode].append((f"{label}: {c['peak_stress'] / 1e6:.2f} MPa", res.strain, res.stress))
             out[mode].append(public_fields(c))
     out["ratio"] = [t["peak_stress"] / c["peak_stress"] for c, t in zip(out["compression"], out["tension"])]
@@ -125,18 +155,31 @@ def variant_study(variants, d_min: float = 4e-3, velocity: float = 2.5e-3, seed:
     return out
 
 
-def softening_study(d_min: float = 4e-3, velocity: float = 2.5e-3, ratios=RATIOS, seed: int = 1,
-                    figure: Path | None = None) -> dict:
+def softening_study(
+    d_min: float = 4e-3, velocity: float = 2.5e-3, ratios=RATIOS, seed: int = 1, figure: Path | None = None
+) -> dict:
     """:func:`variant_study` over bond softening ratios (None = brittle); also ``"ratios"``."""
     variants = [("brittle" if r is None else f"softening r = {r:g}", {"softening": r}) for r in ratios]
-    out = variant_study(variants, d_min, velocity, seed, figure,
-                        f"bond softening, d_min = {d_min * 1e3:g} mm, v = {velocity * 1e3:g} mm/s")
+    out = variant_study(
+        variants,
+        d_min,
+        velocity,
+        seed,
+        figure,
+        f"bond softening, d_min = {d_min * 1e3:g} mm, v = {velocity * 1e3:g} mm/s",
+    )
     out["ratios"] = list(ratios)
     return out
 
 
-def moments_study(d_min: float = 4e-3, velocity: float = 2.5e-3, moments=MOMENTS, seed: int = 1,
-                  figure: Path | None = None, softening: float | None = None) -> dict:
+def moments_study(
+    d_min: float = 4e-3,
+    velocity: float = 2.5e-3,
+    moments=MOMENTS,
+    seed: int = 1,
+    figure: Path | None = None,
+    softening: float | None = None,
+) -> dict:
     """:func:`variant_study` over contact moments ``(β, η)`` (``rolling_beta``: k_r = β k_s R_eff², and
     ``rolling_eta``: |M| <= η R_eff F_n; None = without moments), brittle bonds or ``softening``; also
     ``"moments"``."""
@@ -147,18 +190,29 @@ def moments_study(d_min: float = 4e-3, velocity: float = 2.5e-3, moments=MOMENTS
             variants.append(("no moments", kw))
         else:
             beta, eta = m
-            variants.append((f"β = {beta:g}, η = {eta:g}", {**kw, "moments": True, "rolling_beta": float(beta),
-                                                            "rolling_eta": float(eta)}))
+            variants.append(
+                (
+                    f"β = {beta:g}, η = {eta:g}",
+                    {**kw, "moments": True, "rolling_beta": float(beta), "rolling_eta": float(eta)},
+                )
+            )
     soft = "brittle bonds" if softening is None else f"softening r = {softening:g}"
-    out = variant_study(variants, d_min, velocity, seed, figure,
-                        f"contact moments, {soft}, d_min = {d_min * 1e3:g} mm, v = {velocity * 1e3:g} mm/s")
+    out = variant_study(
+        variants,
+        d_min,
+        velocity,
+        seed,
+        figure,
+        f"contact moments, {soft}, d_min = {d_min * 1e3:g} mm, v = {velocity * 1e3:g} mm/s",
+    )
     out["moments"] = [None if m is None else list(m) for m in moments]
     out["softening"] = softening
     return out
 
 
-def lateral_case(d_min: float = 4e-3, softening: float | None = None, seed: int = 1, n_records: int = 4000,
-                 **servo) -> dict:
+def lateral_case(
+    d_min: float = 4e-3, softening: float | None = None, seed: int = 1, n_records: int = 4000, **servo
+) -> dict:
     """Compression of ``femdem reproduce concrete``'s square specimen under lateral strain control
     (:data:`LATERAL`, overridden by ``servo``; brittle bonds or ``softening``), run to 0.1 of the peak.
     Returns the peak [Pa], strain at peak [-], :func:`curve_energetics`, ``snap_back`` = (axial strain at
@@ -168,16 +222,34 @@ def lateral_case(d_min: float = 4e-3, softening: float | None = None, seed: int 
     kw = {**LATERAL, **servo}
     spec = prepared_specimen(True, d_min, 16e-3, GAMMA, seed)
     t0 = time.perf_counter()
-    res = run_uniaxial(spec, DemParams(**BASE, **COMP), mode="compression", clamp_depth=0.015, stop_fraction=0.1,
-                       stress_scale=STRESS_SCALE, softening=softening, control="lateral", n_records=n_records, **kw)
+    res = run_uniaxial(
+        spec,
+        DemParams(**BASE, **COMP),
+        mode="compression",
+        clamp_depth=0.015,
+        stop_fraction=0.1,
+        stress_scale=STRESS_SCALE,
+        softening=softening,
+        control="lateral",
+        n_records=n_records,
+        **kw,
+    )
     run_s = time.perf_counter() - t0
     i = int(np.argmax(res.stress))
     target = kw["lateral_rate"] * res.step * res.dt
-    out = {"d_min": d_min, "softening": softening, "servo": kw, "peak_stress": float(res.stress[i]),
-           "strain_at_peak": float(res.strain[i]), "lateral_at_peak": float(res.lateral_strain[i]),
-           "snap_back": float(res.strain[i] - np.min(res.strain[i:])),
-           "tracking": float(np.max(np.abs(res.lateral_strain[:i + 1] - target[:i + 1]))),
-           "steps": res.steps, "run_s": run_s, **curve_energetics(res, "compression")}
+    out = {
+        "d_min": d_min,
+        "softening": softening,
+        "servo": kw,
+        "peak_stress": float(res.stress[i]),
+        "strain_at_peak": float(res.strain[i]),
+        "lateral_at_peak": float(res.lateral_strain[i]),
+        "snap_back": float(res.strain[i] - np.min(res.strain[i:])),
+        "tracking": float(np.max(np.abs(res.lateral_strain[: i + 1] - target[: i + 1]))),
+        "steps": res.steps,
+        "run_s": run_s,
+        **curve_energetics(res, "compression"),
+    }
     out["_res"] = res
     return out
 
@@ -191,8 +263,15 @@ def lateral_study(d_min: float = 4e-3, ratios=(None,), seed: int = 1, figure: Pa
     out: dict = {"d_min": d_min, "seed": seed, "servo": {**LATERAL, **servo}, "cases": []}
     curves = []
     for r in ratios:
-        vel = uniaxial_case("compression", d_min, velocity=out["servo"]["velocity"], seed=seed, keep=True,
-                            stop_fraction=0.1, softening=r)
+        vel = uniaxial_case(
+            "compression",
+            d_min,
+            velocity=out["servo"]["velocity"],
+            seed=seed,
+            keep=True,
+            stop_fraction=0.1,
+            softening=r,
+        )
         vel.update(curve_energetics(vel["_res"], "compression"))
         lat = lateral_case(d_min, r, seed, **servo)
         for q in (vel, lat):
@@ -227,36 +306,44 @@ def _plot_lateral(curves, path: Path, title: str) -> Path:
 
 def lateral_table(study: dict) -> str:
     """Markdown table of :func:`lateral_study`'s result (for docs/validation.md)."""
-    rows = ["| bonds | control | peak [MPa] | strain at peak [‰] | records 0.9→0.3 peak | rebound / peak | "
-            "snap-back [‰] | steps peak→0.3 peak | min σ after peak / peak | E_kin,max / W_platen | steps | run [s] |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    rows = [
+        "| bonds | control | peak [MPa] | strain at peak [‰] | records 0.9→0.3 peak | rebound / peak | "
+        "snap-back [‰] | steps peak→0.3 peak | min σ after peak / peak | E_kin,max / W_platen | steps | run [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for c in study["cases"]:
         name = "brittle" if c["softening"] is None else f"r = {c['softening']:g}"
         for ctl in ("velocity", "lateral"):
             q = c[ctl]
             sb = f"{q['snap_back'] * 1e3:.3f}" if "snap_back" in q else "–"
-            rows.append(f"| {name} | {ctl} | {q['peak_stress'] / 1e6:.2f} | {q['strain_at_peak'] * 1e3:.3f} | "
-                        f"{q['branch']['records']} | {q['branch']['rebound']:.3f} | {sb} | "
-                        f"{q['branch_steps']}{'' if q['branch']['reached_lo'] else ' (not reached)'} | "
-                        f"{q['min_after_peak']:.3f} | "
-                        f"{q['kinetic_max'] / q['platen_work']:.3f} | {q['steps']} | {q['run_s']:.1f} |")
+            rows.append(
+                f"| {name} | {ctl} | {q['peak_stress'] / 1e6:.2f} | {q['strain_at_peak'] * 1e3:.3f} | "
+                f"{q['branch']['records']} | {q['branch']['rebound']:.3f} | {sb} | "
+                f"{q['branch_steps']}{'' if q['branch']['reached_lo'] else ' (not reached)'} | "
+                f"{q['min_after_peak']:.3f} | "
+                f"{q['kinetic_max'] / q['platen_work']:.3f} | {q['steps']} | {q['run_s']:.1f} |"
+            )
     return "\n".join(rows)
 
 
 def markdown_table(study: dict) -> str:
     """Markdown table of :func:`softening_study`'s result (for docs/validation.md)."""
-    rows = ["| test | variant | peak [MPa] | strain at peak [‰] | records 0.9→0.3 peak | strain span [‰] | "
-            "rebound / peak | E_kin,max / W_platen | broken (damaged) bonds | steps | run [s] |",
-            "|---|---|---|---|---|---|---|---|---|---|---|"]
+    rows = [
+        "| test | variant | peak [MPa] | strain at peak [‰] | records 0.9→0.3 peak | strain span [‰] | "
+        "rebound / peak | E_kin,max / W_platen | broken (damaged) bonds | steps | run [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for mode in ("compression", "tension"):
         for c in study[mode]:
             b = c["branch"]
             name = c.get("label") or ("brittle" if c["softening"] is None else f"{c['softening']:g}")
-            rows.append(f"| {mode} | {name} | "
-                        f"{c['peak_stress'] / 1e6:.2f} | {c['strain_at_peak'] * 1e3:.3f} | {b['records']} | "
-                        f"{b['strain_span'] * 1e3:.3f} | {b['rebound']:.3f} | "
-                        f"{c['kinetic_max'] / c['platen_work']:.3f} | {c['broken_total']} ({c['damaged_intact']}) | "
-                        f"{c['steps']} | {c['run_s']:.1f} |")
+            rows.append(
+                f"| {mode} | {name} | "
+                f"{c['peak_stress'] / 1e6:.2f} | {c['strain_at_peak'] * 1e3:.3f} | {b['records']} | "
+                f"{b['strain_span'] * 1e3:.3f} | {b['rebound']:.3f} | "
+                f"{c['kinetic_max'] / c['platen_work']:.3f} | {c['broken_total']} ({c['damaged_intact']}) | "
+                f"{c['steps']} | {c['run_s']:.1f} |"
+            )
     names = study.get("labels") or ["brittle" if r is None else f"r = {r:g}" for r in study["ratios"]]
     rows += ["", "f_t/f_c: " + ", ".join(f"{n} {q:.3f}" for n, q in zip(names, study["ratio"]))]
     return "\n".join(rows)
@@ -282,14 +369,24 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--d-min", type=float, default=4e-3, help="smallest diameter [m] (default 0.004)")
     ap.add_argument("--velocity", type=float, default=2.5e-3, help="platen velocity [m/s] (default 0.0025)")
     ap.add_argument("--ratios", type=str, default="none,1,3,10,30", help="softening ratios, 'none' = brittle")
-    ap.add_argument("--moments", type=str, default=None,
-                    help="contact-moment study instead: comma-separated β:η pairs, 'none' = without moments, "
-                    "'default' = MOMENTS")
+    ap.add_argument(
+        "--moments",
+        type=str,
+        default=None,
+        help="contact-moment study instead: comma-separated β:η pairs, 'none' = without moments, 'default' = MOMENTS",
+    )
     ap.add_argument("--softening", type=float, default=None, help="bond softening ratio of the moment study")
-    ap.add_argument("--lateral", action="store_true",
-                    help="lateral strain control study instead (compression, the bond laws of --ratios, default brittle)")
-    ap.add_argument("--figure", type=Path, default=None,
-                    help="figure (default <figures>/concrete-{softening,moments}[-r<r>][-<d_min>mm][-v<v>mmps].png)")
+    ap.add_argument(
+        "--lateral",
+        action="store_true",
+        help="lateral strain control study instead (compression, the bond laws of --ratios, default brittle)",
+    )
+    ap.add_argument(
+        "--figure",
+        type=Path,
+        default=None,
+        help="figure (default <figures>/concrete-{softening,moments}[-r<r>][-<d_min>mm][-v<v>mmps].png)",
+    )
     ap.add_argument("--seed", type=int, default=1, help="specimen seed (default 1)")
     ap.add_argument("--out", type=Path, default=None, help="folder of the results and figures/ (default out/concrete)")
     ap.add_argument("--docs", action="store_true", help="regenerate the documentation: bench/results and docs/figures")
@@ -308,22 +405,27 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--softening: must be > 0, got {a.softening}")
     if a.lateral:
         try:
-            ratios = [None if q.strip().lower() == "none" else float(q) for q in
-                      ("none" if a.ratios == ap.get_default("ratios") else a.ratios).split(",")]
+            ratios = [
+                None if q.strip().lower() == "none" else float(q)
+                for q in ("none" if a.ratios == ap.get_default("ratios") else a.ratios).split(",")
+            ]
         except ValueError:
             ap.error(f"--ratios: comma-separated numbers or 'none', got {a.ratios!r}")
         sfx = ("" if a.d_min == 4e-3 else f"-{a.d_min * 1e3:g}mm") + ("" if a.seed == 1 else f"-seed{a.seed}")
         study = lateral_study(a.d_min, ratios, a.seed, a.figure or dirs.figures / f"concrete-lateral-control{sfx}.png")
         a.results_dir.mkdir(parents=True, exist_ok=True)
         day = _dt.datetime.now(_dt.UTC).date().isoformat()
-        path = a.results_dir / f"concrete-lateral-{a.d_min * 1e3:g}mm{'' if a.seed == 1 else f'-seed{a.seed}'}-{day}.json"
+        path = (
+            a.results_dir / f"concrete-lateral-{a.d_min * 1e3:g}mm{'' if a.seed == 1 else f'-seed{a.seed}'}-{day}.json"
+        )
         write_study_json(path, study)
         print(lateral_table(study))
         print(f"results: {path} ({study['total_s']:.0f} s); figure: {study.get('figure')}")
         return 0
     kind = "softening" if a.moments is None else "moments"
-    suffix = ("" if a.d_min == 4e-3 else f"-{a.d_min * 1e3:g}mm") + ("" if a.velocity == 2.5e-3 else
-                                                                    f"-v{a.velocity * 1e3:g}mmps")
+    suffix = ("" if a.d_min == 4e-3 else f"-{a.d_min * 1e3:g}mm") + (
+        "" if a.velocity == 2.5e-3 else f"-v{a.velocity * 1e3:g}mmps"
+    )
     suffix += "" if a.seed == 1 else f"-seed{a.seed}"
     soft = "" if a.moments is None or a.softening is None else f"-r{a.softening:g}"
     figure = a.figure or dirs.figures / f"concrete-{kind}{soft}{suffix}.png"

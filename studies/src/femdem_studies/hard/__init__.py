@@ -16,8 +16,20 @@ through the peak to 10 % axial strain), unloading_macro (case 3, two-scale: the 
 loaded to 1 %, unloaded to 0.5 %, reloaded to 1.5 % axial strain).  Case 11 (property-based) lives in
 ``tests/hard/test_hard_contact_properties.py`` only.
 """
+
 __all__ = ["CASES"]
 
-CASES = ("tension-rve", "tension-macro", "avalanche-rve", "avalanche-macro", "timestep", "extremes",
-         "eps-sweep", "restart", "rotation", "unloading", "through-peak",
-         "unloading-macro")
+CASES = (
+    "tension-rve",
+    "tension-macro",
+    "avalanche-rve",
+    "avalanche-macro",
+    "timestep",
+    "extremes",
+    "eps-sweep",
+    "restart",
+    "rotation",
+    "unloading",
+    "through-peak",
+    "unloading-macro",
+)

@@ -1,4 +1,5 @@
 """Shared pieces of the hard cases: the finiteness test, tiny packings, a bonded lattice, the record."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -35,20 +36,37 @@ def base_params(**kw):
     """Constant-stiffness, critically damped DEM parameters (kn = 1e7 N/m/m, fast to relax)."""
 
     # dt_safety 0.6 of the network bound ~ 0.3 sqrt(m / kn) on these dense packings
-    p = DemParams(kn=1e7, ks_kn=0.5, friction_deg=30.0, dt_safety=0.6, tol_unbalanced=1e-3,
-                  tol_stress=1e-5, strain_per_step=2e-5, max_steps=20_000)
+    p = DemParams(
+        kn=1e7,
+        ks_kn=0.5,
+        friction_deg=30.0,
+        dt_safety=0.6,
+        tol_unbalanced=1e-3,
+        tol_stress=1e-5,
+        strain_per_step=2e-5,
+        max_steps=20_000,
+    )
     return dataclasses.replace(p, **kw)
 
 
-def tiny_packing(n: int, params, *, seed: int = 3, d_min: float = 1e-3, d_max: float = 2e-3,
-                 p0: float = 1e5, friction_deg: float | None = 0.0):
+def tiny_packing(
+    n: int,
+    params,
+    *,
+    seed: int = 3,
+    d_min: float = 1e-3,
+    d_max: float = 2e-3,
+    p0: float = 1e5,
+    friction_deg: float | None = 0.0,
+):
     """A periodic packing of ``n`` discs compacted to ``p0`` [Pa] (compaction friction 0: dense)."""
 
     return prepare_rve(n, d_min, d_max, "uniform", 0.5, p0, seed, params, friction_deg=friction_deg)
 
 
-def bonded_lattice(params, *, nx: int = 6, ny: int = 4, r: float = 1e-3, overlap: float = 1e-3,
-                   jitter: float = 1e-4, seed: int = 1):
+def bonded_lattice(
+    params, *, nx: int = 6, ny: int = 4, r: float = 1e-3, overlap: float = 1e-3, jitter: float = 1e-4, seed: int = 1
+):
     """Triangular lattice of equal discs (radius ``r``), every contact bonded, relaxed at rest.
 
     Spacing ``2 r (1 - overlap)``; reduced positions are jittered by ``N(0, jitter)`` so that the
@@ -58,8 +76,7 @@ def bonded_lattice(params, *, nx: int = 6, ny: int = 4, r: float = 1e-3, overlap
     if ny % 2:
         raise ValueError("ny must be even for a periodic triangular lattice")
     a = 2.0 * r * (1.0 - overlap)
-    pos = np.array([((i + 0.5 * (j % 2)) * a, j * a * math.sqrt(3.0) / 2.0)
-                    for j in range(ny) for i in range(nx)])
+    pos = np.array([((i + 0.5 * (j % 2)) * a, j * a * math.sqrt(3.0) / 2.0) for j in range(ny) for i in range(nx)])
     h = np.diag([nx * a, ny * a * math.sqrt(3.0) / 2.0])
     rng = np.random.default_rng(seed)
     s = (pos / np.diag(h) + rng.normal(0.0, jitter, pos.shape)) % 1.0
@@ -84,7 +101,9 @@ def result(case: str, observed: dict[str, bool], margins: dict[str, Any], **extr
     completed, everything is finite, a refusal named its field, two runs are bit-identical) to bools,
     ``margins`` holds the measured figures, ``extra`` what else the case records.  The pass/fail
     criteria (thresholds on the margins, which facts must hold) are the tests' (tests/hard/criteria.py)."""
-    return {"case": case, "observed": {k: bool(v) for k, v in observed.items()},
-            "margins": to_plain(margins), **to_plain(extra)}
-
-
+    return {
+        "case": case,
+        "observed": {k: bool(v) for k, v in observed.items()},
+        "margins": to_plain(margins),
+        **to_plain(extra),
+    }

@@ -21,6 +21,7 @@ smooth (contacts at the Coulomb limit or just touching switch at ε ~ 1e-7), a f
 with ``substeps=None`` the ε on F_xx adds a loading sub-step (known weak spot (a), now avoided by
 ``RveRequest.substeps_like``) and the forward difference carries a jump / ε.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -80,8 +81,12 @@ def sweep(state, params, mode: str, eps_values, ref_params=None) -> dict:
     for e in eps_values:
         fwd.append(np.linalg.norm(tangent_fd(state, params, e, "forward", mode, P0=P0) - A_f_ref) / nref)
         cen.append(np.linalg.norm(tangent_fd(state, params, e, "central", mode) - A_c_ref) / nref)
-    return {"forward": np.array(fwd), "central": np.array(cen), "A_ref_norm_Pa": float(nref),
-            "one_sided_gap": float(np.linalg.norm(A_f_ref - A_c_ref) / nref)}
+    return {
+        "forward": np.array(fwd),
+        "central": np.array(cen),
+        "A_ref_norm_Pa": float(nref),
+        "one_sided_gap": float(np.linalg.norm(A_f_ref - A_c_ref) / nref),
+    }
 
 
 def _at(eps_values, err, e):
@@ -105,27 +110,35 @@ def case_eps_sweep(quick: bool = True, figure: str | None = None) -> dict:
     curves, margins = {}, {}
     for pack, fric in (("dense", 0.0), ("loose", 30.0)):
         st = tiny_packing(n, p, friction_deg=fric)
-        phi = float(np.sum(np.pi * st.radius ** 2) / abs(np.linalg.det(st.h)))
+        phi = float(np.sum(np.pi * st.radius**2) / abs(np.linalg.det(st.h)))
         for name, (pp, mode, pref) in schedules.items():
             c = sweep(st, pp, mode, eps_values, ref_params=pref)
             key = f"{pack} / {name}"
             curves[key] = c
             k = int(np.argmin(c["forward"]))
-            margins[key] = {"solid_fraction": phi, "best_eps": float(eps_values[k]),
-                            "best_forward_err": float(c["forward"][k]),
-                            "forward_err_at_default": _at(eps_values, c["forward"], EPS_DEFAULT),
-                            "central_err_at_default": _at(eps_values, c["central"], EPS_DEFAULT),
-                            "central_err_at_best": float(c["central"][k]),
-                            "noise_floor_forward_err_at_1e-9": float(c["forward"][0]),
-                            "truncation_forward_err_at_1e-1": float(c["forward"][-1]),
-                            "forward_vs_central_at_eps_ref": c["one_sided_gap"],
-                            "A_ref_norm_Pa": c["A_ref_norm_Pa"]}
+            margins[key] = {
+                "solid_fraction": phi,
+                "best_eps": float(eps_values[k]),
+                "best_forward_err": float(c["forward"][k]),
+                "forward_err_at_default": _at(eps_values, c["forward"], EPS_DEFAULT),
+                "central_err_at_default": _at(eps_values, c["central"], EPS_DEFAULT),
+                "central_err_at_best": float(c["central"][k]),
+                "noise_floor_forward_err_at_1e-9": float(c["forward"][0]),
+                "truncation_forward_err_at_1e-1": float(c["forward"][-1]),
+                "forward_vs_central_at_eps_ref": c["one_sided_gap"],
+                "A_ref_norm_Pa": c["A_ref_norm_Pa"],
+            }
     if figure:
         _plot(eps_values, curves, figure, n)
-    observed = {"all errors finite": all(np.all(np.isfinite(c["forward"])) and np.all(np.isfinite(c["central"]))
-                                      for c in curves.values())}
-    known = {pack: margins[f"{pack} / tolerance, substeps from |ΔF|"]["forward_err_at_default"] for pack in
-             ("dense", "loose")}
+    observed = {
+        "all errors finite": all(
+            np.all(np.isfinite(c["forward"])) and np.all(np.isfinite(c["central"])) for c in curves.values()
+        )
+    }
+    known = {
+        pack: margins[f"{pack} / tolerance, substeps from |ΔF|"]["forward_err_at_default"]
+        for pack in ("dense", "loose")
+    }
     margins["eps"] = eps_values
     margins["curves"] = {k: {"forward": v["forward"], "central": v["central"]} for k, v in curves.items()}
     margins["wall_s"] = time.perf_counter() - t0
@@ -152,8 +165,10 @@ def _plot(eps_values, curves, path, n):
         ax.grid(True, which="both", alpha=0.3)
     axes[0].set_ylabel("|A_FD(ε) − A_FD,ref| / |A_ref|")
     axes[1].legend(fontsize=7)
-    fig.suptitle(f"RVE numerical tangent, {n} grains: ε sweep (reference: forward / central difference "
-                 "at ε = 3e-7, sub-steps fixed)")
+    fig.suptitle(
+        f"RVE numerical tangent, {n} grains: ε sweep (reference: forward / central difference "
+        "at ε = 3e-7, sub-steps fixed)"
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -9,6 +9,7 @@ increments ``ΔF = diag(+0.5e-3, -1e-3)``, in a forked child process with a wall
 Outcomes: ``ran`` (every number finite), ``refused`` (a SceneError/ValueError with its message)
 — both fine — or ``timeout``, ``crash``, ``nan``: failures.
 """
+
 from __future__ import annotations
 
 import copy
@@ -20,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from femdem_protocol.scene import parse_scene, SceneError
+from femdem_protocol.scene import SceneError, parse_scene
 from femdem_rve.from_scene import params_from_scene, prepare_from_scene
 from femdem_rve.job import run_increment
 
@@ -71,12 +72,25 @@ def run_variant(overrides: dict) -> dict:
     s = state
     for _ in range(3):
         s, r = run_increment(s, np.diag([0.5e-3, -1e-3]), params)
-        rows.append({"sigma": r.sigma.tolist(), "converged": r.converged, "steps": r.steps,
-                     "n_contacts": r.n_contacts, "unbalanced": r.unbalanced})
+        rows.append(
+            {
+                "sigma": r.sigma.tolist(),
+                "converged": r.converged,
+                "steps": r.steps,
+                "n_contacts": r.n_contacts,
+                "unbalanced": r.unbalanced,
+            }
+        )
     finite = all_finite([[x["sigma"], x["unbalanced"]] for x in rows] + [s.s, s.u, s.omega, s.fn, s.fs])
-    return {"status": "ran" if finite else "nan", "n_grains": prov["n_grains"], "prep_converged": prov["converged"],
-            "p0_reached_Pa": prov["p0_reached"], "solid_fraction": prov["solid_fraction"], "increments": rows,
-            "wall_s": time.perf_counter() - t0}
+    return {
+        "status": "ran" if finite else "nan",
+        "n_grains": prov["n_grains"],
+        "prep_converged": prov["converged"],
+        "p0_reached_Pa": prov["p0_reached"],
+        "solid_fraction": prov["solid_fraction"],
+        "increments": rows,
+        "wall_s": time.perf_counter() - t0,
+    }
 
 
 def _child(conn, overrides):
@@ -100,9 +114,11 @@ def _run_with_timeout(overrides: dict, timeout_s: float) -> dict:
         proc.kill()  # the child we started, by its handle
         proc.join()
     if out is None:
-        return {"status": "timeout" if proc.exitcode in (None, -9) else "crash",
-                "reason": f"no answer within {timeout_s:g} s (exit code {proc.exitcode})",
-                "wall_s": time.perf_counter() - t0}
+        return {
+            "status": "timeout" if proc.exitcode in (None, -9) else "crash",
+            "reason": f"no answer within {timeout_s:g} s (exit code {proc.exitcode})",
+            "wall_s": time.perf_counter() - t0,
+        }
     return out
 
 
@@ -117,10 +133,16 @@ def case_extremes(quick: bool = True) -> dict:
     out = {name: _run_with_timeout(ov, timeout_s) for name, ov in variants.items()}
     # unbonded contacts: friction 0 (F_s,max = 0) and ks = 0 both give F_s = 0, the same run bit for bit
     f0, k0 = out["friction-0"], out["ks-0"]
-    observed = {"friction-0 == ks-0 bit for bit": (f0["status"] == k0["status"] == "ran"
-                                                   and f0["increments"] == k0["increments"])}
-    margins = {name: {k: v for k, v in o.items() if k != "increments"} |
-               ({"last_increment": o["increments"][-1]} if "increments" in o else {}) for name, o in out.items()}
+    observed = {
+        "friction-0 == ks-0 bit for bit": (
+            f0["status"] == k0["status"] == "ran" and f0["increments"] == k0["increments"]
+        )
+    }
+    margins = {
+        name: {k: v for k, v in o.items() if k != "increments"}
+        | ({"last_increment": o["increments"][-1]} if "increments" in o else {})
+        for name, o in out.items()
+    }
     margins["timeout_s"] = timeout_s
     margins["wall_s"] = time.perf_counter() - t0
     return result("extremes", observed, margins)

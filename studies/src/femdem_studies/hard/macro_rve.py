@@ -1,16 +1,18 @@
 """A tiny two-scale problem: a unit square of 2 x 1 Q4 elements (8 Gauss points sharing one RVE)."""
+
 from __future__ import annotations
 
 import contextlib
 import tempfile
-from femdem_macro.fe import DisplacementBC, NewtonSettings, Problem, rectangle, roller, run, SteppingSettings
+from pathlib import Path
+
+from femdem_macro.fe import DisplacementBC, NewtonSettings, Problem, SteppingSettings, rectangle, roller, run
 from femdem_macro.materials.rve import RveMaterial
 from femdem_macro.rve_backends import InProcessBackend
 from femdem_protocol.keys import snapshot_key
 from femdem_protocol.store import open_store
 from femdem_rve.from_scene import params_to_dict
 from femdem_rve.snapshot import encode
-from pathlib import Path
 
 __all__ = ["run_rve_square", "rve_material"]
 
@@ -33,8 +35,19 @@ def rve_material(state, params, n_gp: int, *, tangent: str = "forward", workdir=
         yield RveMaterial(backend, [key] * n_gp, tangent=tangent, run=run_id, params=params_to_dict(params))
 
 
-def run_rve_square(state, params, strain_x: float, strain_y: float, *, t_end: float = 1.0,
-                   dt: float = 0.25, dt_min: float = 0.02, rtol: float = 1e-3, tangent: str = "forward", workdir=None):
+def run_rve_square(
+    state,
+    params,
+    strain_x: float,
+    strain_y: float,
+    *,
+    t_end: float = 1.0,
+    dt: float = 0.25,
+    dt_min: float = 0.02,
+    rtol: float = 1e-3,
+    tangent: str = "forward",
+    workdir=None,
+):
     """Stretch a unit square (rollers left/bottom, displaced right/top) made of RVE material.
 
     ``rtol`` is the Newton residual tolerance: the RVE stress carries relaxation noise of the order
@@ -43,9 +56,17 @@ def run_rve_square(state, params, strain_x: float, strain_y: float, *, t_end: fl
 
     mesh = rectangle(1.0, 1.0, 2, 1, "quad4")
     with rve_material(state, params, 8, tangent=tangent, workdir=workdir) as mat:
-        bcs = roller("left", 0) + roller("bottom", 1) + [DisplacementBC("right", 0, strain_x),
-                                                         DisplacementBC("top", 1, strain_y)]
-        prob = Problem(mesh, mat, bcs, newton=NewtonSettings(rtol=rtol, atol=1e-6, max_iter=12),
-                       stepping=SteppingSettings(t_end=t_end, dt=dt, dt_max=dt, dt_min=dt_min, grow=1.0))
+        bcs = (
+            roller("left", 0)
+            + roller("bottom", 1)
+            + [DisplacementBC("right", 0, strain_x), DisplacementBC("top", 1, strain_y)]
+        )
+        prob = Problem(
+            mesh,
+            mat,
+            bcs,
+            newton=NewtonSettings(rtol=rtol, atol=1e-6, max_iter=12),
+            stepping=SteppingSettings(t_end=t_end, dt=dt, dt_max=dt, dt_min=dt_min, grow=1.0),
+        )
         res = run(prob)
     return res, mat

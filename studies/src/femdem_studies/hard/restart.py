@@ -7,6 +7,7 @@ uninterrupted, and again cancelled after step ``k`` and resumed (``resume=True``
 checkpoint and snapshot store.  The curves, the per-step Gauss-point P and the Newton residuals
 must be equal bit for bit (floats compared through their JSON repr).
 """
+
 from __future__ import annotations
 
 import json
@@ -81,6 +82,12 @@ def case_restart(quick: bool = True) -> dict:
         "newton_residuals_bit_identical": a[2] == b[2] and all(r for r in a[2]),
         "no_nan_inf": all_finite([a[1], b[1]]),
     }
-    margins = {"n_grains": n, "gauss_points": 4, "steps": len(a[1]), "stopped_after": k_stop,
-               "resumed_from_step": s_part.get("resumed_from_step"), "wall_s": time.perf_counter() - t0}
+    margins = {
+        "n_grains": n,
+        "gauss_points": 4,
+        "steps": len(a[1]),
+        "stopped_after": k_stop,
+        "resumed_from_step": s_part.get("resumed_from_step"),
+        "wall_s": time.perf_counter() - t0,
+    }
     return result("restart", observed, margins)

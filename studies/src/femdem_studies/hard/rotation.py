@@ -10,13 +10,14 @@ the stored energy ``ψ(U) A`` (so the work measure is live).
 * RVE: RveMaterial (contact-network tangent, InProcessBackend) on 2 x 2 Q4 elements, the
   prestress being the RVE's own σ0 = -p0 I (U = I), tolerances of the DEM relaxation (1e-2).
 """
+
 from __future__ import annotations
 
 import time
 
 import numpy as np
 
-from femdem_macro.fe import DisplacementBC, NewtonSettings, Problem, rectangle, run, SteppingSettings
+from femdem_macro.fe import DisplacementBC, NewtonSettings, Problem, SteppingSettings, rectangle, run
 from femdem_macro.materials import NeoHookeCompressible
 
 from .common import all_finite, base_params, result, tiny_packing
@@ -37,6 +38,7 @@ def _program(U):
         a = min(2.0 * t, 1.0)
         th = 0.5 * np.pi * max(0.0, 2.0 * t - 1.0)
         return rotation(th) @ (np.eye(2) + a * (U - np.eye(2))) - np.eye(2)
+
     return H
 
 
@@ -78,16 +80,27 @@ def _analytic(quick):
     psi = 0.5 * MU * (np.trace(U.T @ U) + 1 - 3) - MU * np.log(J) + 0.5 * LAMBDA * np.log(J) ** 2
     rot = [s for s in res.steps if s.t > 0.5 + 1e-12]
     errP = max(np.abs(s.gauss["P"] - rotation(0.5 * np.pi * (2 * s.t - 1)) @ PU).max() for s in rot) / np.abs(PU).max()
-    errS = max(np.abs(s.sigma_avg - rotation(0.5 * np.pi * (2 * s.t - 1)) @ sU @ rotation(0.5 * np.pi * (2 * s.t - 1)).T).max()
-               for s in rot) / np.abs(sU).max()
+    errS = (
+        max(
+            np.abs(
+                s.sigma_avg - rotation(0.5 * np.pi * (2 * s.t - 1)) @ sU @ rotation(0.5 * np.pi * (2 * s.t - 1)).T
+            ).max()
+            for s in rot
+        )
+        / np.abs(sU).max()
+    )
     w_stretch = _work(res.steps, 0.0, 0.5)  # from the first converged step (the first increment is missing)
     first = res.steps[0]
     w_stretch += 0.5 * float(np.sum(first.f_b * first.u_b))  # from t = 0 (zero force) to the first step
     w_rot = _work(res.steps, 0.5, 1.0)
     ev = [np.linalg.eigvalsh(0.5 * (s.sigma_avg + s.sigma_avg.T)) for s in rot]
-    return res, {"P_rel_err": errP, "sigma_rel_err": errS, "W_rotation_over_psiA": abs(w_rot) / psi,
-                 "W_stretch_over_psiA": w_stretch / psi, "principal_spread_rel": float(np.ptp(np.array(ev), axis=0).max()
-                                                                                / np.abs(sU).max())}
+    return res, {
+        "P_rel_err": errP,
+        "sigma_rel_err": errS,
+        "W_rotation_over_psiA": abs(w_rot) / psi,
+        "W_stretch_over_psiA": w_stretch / psi,
+        "principal_spread_rel": float(np.ptp(np.array(ev), axis=0).max() / np.abs(sU).max()),
+    }
 
 
 def _rve(quick):
@@ -98,13 +111,25 @@ def _rve(quick):
     with rve_material(st, p, 16, tangent="contact-network") as mat:
         res, _ = _run(mesh, mat, _program(np.eye(2)), NewtonSettings(rtol=1e-3, atol=1e-3, max_iter=10), 0.1)
     rot = [s for s in res.steps if s.t > 0.5 + 1e-12]
-    err = max(np.abs(s.sigma_avg - rotation(0.5 * np.pi * (2 * s.t - 1)) @ s0 @ rotation(0.5 * np.pi * (2 * s.t - 1)).T).max()
-              for s in rot) / np.abs(s0).max()
+    err = (
+        max(
+            np.abs(
+                s.sigma_avg - rotation(0.5 * np.pi * (2 * s.t - 1)) @ s0 @ rotation(0.5 * np.pi * (2 * s.t - 1)).T
+            ).max()
+            for s in rot
+        )
+        / np.abs(s0).max()
+    )
     w_rot = _work(res.steps, 0.5, 1.0)
     p0 = -0.5 * np.trace(s0)
     # work scale: p0 over a volumetric strain of 1e-3 on the unit area [J/m]
-    return res, {"sigma_rel_err": err, "W_rotation_J_per_m": w_rot, "W_scale_J_per_m": p0 * 1e-3,
-                 "sigma0_Pa": s0, "sigma_end_Pa": res.steps[-1].sigma_avg if res.steps else None}
+    return res, {
+        "sigma_rel_err": err,
+        "W_rotation_J_per_m": w_rot,
+        "W_scale_J_per_m": p0 * 1e-3,
+        "sigma0_Pa": s0,
+        "sigma_end_Pa": res.steps[-1].sigma_avg if res.steps else None,
+    }
 
 
 def case_rotation(quick: bool = True) -> dict:

@@ -10,6 +10,7 @@
   increment with the avalanche reports non-convergence, the stress drop is finite, and the macro
   step is cut, the run continues (converged steps before and after the cut) or stops cleanly.
 """
+
 from __future__ import annotations
 
 import time
@@ -31,9 +32,20 @@ def _pull(state, params, dF, n_max):
     rows, s = [], state
     for k in range(n_max):
         s, r = run_increment(s, dF, params, tangent=True)
-        rows.append(dict(k=k, sigma=r.sigma, P=r.P, tangent=r.tangent, converged=r.converged,
-                         n_contacts=r.n_contacts, unbalanced=r.unbalanced, steps=r.steps,
-                         broken=r.broken_bonds, u=s.u.copy()))
+        rows.append(
+            dict(
+                k=k,
+                sigma=r.sigma,
+                P=r.P,
+                tangent=r.tangent,
+                converged=r.converged,
+                n_contacts=r.n_contacts,
+                unbalanced=r.unbalanced,
+                steps=r.steps,
+                broken=r.broken_bonds,
+                u=s.u.copy(),
+            )
+        )
         if r.n_contacts == 0 and k > 0 and rows[-2]["n_contacts"] == 0:
             break
     return rows, s
@@ -56,11 +68,15 @@ def case_tension_rve(quick: bool = True) -> dict:
         "loaded_increments_converge": all(r["converged"] for r in rows[:3]),
     }
     first = lost[0]["k"] if lost else None
-    margins = {"n_grains": n, "increments": len(rows),
-               "strain_at_contact_loss": None if first is None else 2e-3 * (first + 1),
-               "max_abs_sigma_without_contacts_Pa": max((float(np.abs(r["sigma"]).max()) for r in lost), default=None),
-               "unbalanced_without_contacts": [float(r["unbalanced"]) for r in lost],
-               "max_speed_m_s": float(np.abs(final.u).max()), "wall_s": time.perf_counter() - t0}
+    margins = {
+        "n_grains": n,
+        "increments": len(rows),
+        "strain_at_contact_loss": None if first is None else 2e-3 * (first + 1),
+        "max_abs_sigma_without_contacts_Pa": max((float(np.abs(r["sigma"]).max()) for r in lost), default=None),
+        "unbalanced_without_contacts": [float(r["unbalanced"]) for r in lost],
+        "max_speed_m_s": float(np.abs(final.u).max()),
+        "wall_s": time.perf_counter() - t0,
+    }
     return result("tension-rve", observed, margins)
 
 
@@ -94,10 +110,18 @@ def case_tension_macro(quick: bool = True) -> dict:
         "no_nan_inf": all_finite([[s.u, s.P_avg, s.sigma_avg, s.gauss.get("P")] for s in res.steps]),
         "clean_reason": "material not converged" in stop["reason"],
     }
-    margins = {"n_grains": n, "direct_reason": direct_reason, "stop_reason": stop["reason"], "t_stop": stop["t"],
-               "strain_at_stop": 0.024 * stop["t"], "converged_steps": len(res.steps), "attempt_reasons": reasons,
-               "cuts_and_attempts": sum(s.newton["cuts"] for s in res.steps) + len(stop["attempts"]),
-               "rve_jobs": mat.counters["rve_jobs"], "wall_s": time.perf_counter() - t0}
+    margins = {
+        "n_grains": n,
+        "direct_reason": direct_reason,
+        "stop_reason": stop["reason"],
+        "t_stop": stop["t"],
+        "strain_at_stop": 0.024 * stop["t"],
+        "converged_steps": len(res.steps),
+        "attempt_reasons": reasons,
+        "cuts_and_attempts": sum(s.newton["cuts"] for s in res.steps) + len(stop["attempts"]),
+        "rve_jobs": mat.counters["rve_jobs"],
+        "wall_s": time.perf_counter() - t0,
+    }
     return result("tension-macro", observed, margins)
 
 
@@ -105,8 +129,9 @@ def _avalanche_params(max_steps: int):
     """Bonded lattice parameters; local damping 0.1 (the lattice has undamped shear modes that keep
     the stress-change test from ever holding).  A normal increment relaxes in ~250 steps, the
     avalanche needs ~1150: ``max_steps = 800`` makes the relaxation report it as unconverged."""
-    return base_params(max_steps=max_steps, bonds=True, cohesion_Pa=1e5, tensile_Pa=1e5,
-                       local_damping=True, local_alpha=0.1)
+    return base_params(
+        max_steps=max_steps, bonds=True, cohesion_Pa=1e5, tensile_Pa=1e5, local_damping=True, local_alpha=0.1
+    )
 
 
 def case_avalanche_rve(quick: bool = True) -> dict:
@@ -119,8 +144,17 @@ def case_avalanche_rve(quick: bool = True) -> dict:
     rows, s = [], st
     for k in range(16):
         s, r = run_increment(s, np.diag([1e-3, 0.0]), p)
-        rows.append(dict(sxx=float(r.sigma[0, 0]), converged=r.converged, broken=r.broken_bonds, steps=r.steps,
-                         unbalanced=r.unbalanced, sigma=r.sigma, u=s.u.copy()))
+        rows.append(
+            dict(
+                sxx=float(r.sigma[0, 0]),
+                converged=r.converged,
+                broken=r.broken_bonds,
+                steps=r.steps,
+                unbalanced=r.unbalanced,
+                sigma=r.sigma,
+                u=s.u.copy(),
+            )
+        )
     sxx = np.array([r["sxx"] for r in rows])
     drops = np.r_[0.0, sxx[:-1] - sxx[1:]]
     k_av = int(np.argmax(drops))
@@ -131,10 +165,18 @@ def case_avalanche_rve(quick: bool = True) -> dict:
         "before_avalanche_converged": all(r["converged"] for r in rows[2:k_av]),
         "bonds_never_heal": int(s.bonded.sum()) == n_bonds - sum(r["broken"] for r in rows),
     }
-    margins = {"n_discs": st.n, "n_bonds": n_bonds, "peak_sxx_Pa": peak, "drop_Pa": float(drops[k_av]),
-               "avalanche_increment": k_av, "bonds_broken_in_avalanche": rows[k_av]["broken"],
-               "unbalanced_after_avalanche": rows[k_av]["unbalanced"], "sxx_Pa": sxx,
-               "dem_steps": [r["steps"] for r in rows], "wall_s": time.perf_counter() - t0}
+    margins = {
+        "n_discs": st.n,
+        "n_bonds": n_bonds,
+        "peak_sxx_Pa": peak,
+        "drop_Pa": float(drops[k_av]),
+        "avalanche_increment": k_av,
+        "bonds_broken_in_avalanche": rows[k_av]["broken"],
+        "unbalanced_after_avalanche": rows[k_av]["unbalanced"],
+        "sxx_Pa": sxx,
+        "dem_steps": [r["steps"] for r in rows],
+        "wall_s": time.perf_counter() - t0,
+    }
     return result("avalanche-rve", observed, margins)
 
 
@@ -154,18 +196,32 @@ def case_avalanche_macro(quick: bool = True) -> dict:
         p = _avalanche_params(budget)
         st = bonded_lattice(p, nx=6 if quick else 12, ny=4 if quick else 8)
         res, _ = run_rve_square(st, p, 0.02, 0.0, dt=0.125, dt_min=0.01)
-        out[label] = dict(res=res, stop=res.stop, cuts=[s.newton["cuts"] for s in res.steps],
-                          sxx=[float(s.sigma_avg[0, 0]) for s in res.steps])
+        out[label] = dict(
+            res=res,
+            stop=res.stop,
+            cuts=[s.newton["cuts"] for s in res.steps],
+            sxx=[float(s.sigma_avg[0, 0]) for s in res.steps],
+        )
     tight = out["tight"]
     observed = {
-        "no_nan_inf": all(all_finite([[s.u, s.P_avg, s.sigma_avg, s.gauss.get("P")] for s in o["res"].steps])
-                          for o in out.values()),
-        "tight_stopped_cleanly": (not tight["stop"]["completed"]
-                                  and "material not converged" in tight["stop"]["reason"]),
+        "no_nan_inf": all(
+            all_finite([[s.u, s.P_avg, s.sigma_avg, s.gauss.get("P")] for s in o["res"].steps]) for o in out.values()
+        ),
+        "tight_stopped_cleanly": (
+            not tight["stop"]["completed"] and "material not converged" in tight["stop"]["reason"]
+        ),
     }
-    margins = {label: {"stop_reason": o["stop"]["reason"], "completed": o["stop"]["completed"],
-                       "t_stop": o["stop"]["t"], "converged_steps": len(o["res"].steps), "cuts_per_step": o["cuts"],
-                       "failed_attempts": [a["reason"] for a in o["stop"]["attempts"]], "sxx_Pa": o["sxx"]}
-               for label, o in out.items()}
+    margins = {
+        label: {
+            "stop_reason": o["stop"]["reason"],
+            "completed": o["stop"]["completed"],
+            "t_stop": o["stop"]["t"],
+            "converged_steps": len(o["res"].steps),
+            "cuts_per_step": o["cuts"],
+            "failed_attempts": [a["reason"] for a in o["stop"]["attempts"]],
+            "sxx_Pa": o["sxx"],
+        }
+        for label, o in out.items()
+    }
     margins["wall_s"] = time.perf_counter() - t0
     return result("avalanche-macro", observed, margins)

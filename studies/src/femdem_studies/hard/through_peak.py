@@ -32,6 +32,7 @@ steps between 0.5 % axial strain before and 1 % after the peak): median and max 
 Zhao's FEMxDEM needs 35-87 there), the iterations of the cut attempts, the cut reasons, the
 tangent used and the acoustic (loss-of-ellipticity) record.
 """
+
 from __future__ import annotations
 
 import json
@@ -42,12 +43,11 @@ from pathlib import Path
 
 import numpy as np
 
-from femdem_protocol.scene.dotted import set_dotted
-
 from femdem_macro.fe.system import DiscreteSystem
 from femdem_macro.runner import execute
 from femdem_macro.scene_problem import build_conditions, build_mesh
 from femdem_protocol.scene import parse_scene
+from femdem_protocol.scene.dotted import set_dotted
 
 from ..reproduce.biaxial import continuity
 from .common import all_finite, result
@@ -59,21 +59,34 @@ TOLERANCE = 5.0e-3  # ‖R_f‖ / max(‖f_int‖, ‖f_ext‖): the biaxial sce
 # once per step attempt, Broyden secant updates of the iteration matrix within the attempt, no
 # contact-network fallback (see docs/stability.md, "Cases 1–2", for the measurements behind them).
 SETTINGS = {
-    "solver.macro.tangent": "forward", "solver.macro.epsilon": 2.0e-5, "solver.macro.tangent_update": "step",
-    "solver.macro.secant": True, "solver.macro.fallback_tangent": False,
-    "solver.macro.norm": "residual", "solver.macro.tolerance": TOLERANCE,
+    "solver.macro.tangent": "forward",
+    "solver.macro.epsilon": 2.0e-5,
+    "solver.macro.tangent_update": "step",
+    "solver.macro.secant": True,
+    "solver.macro.fallback_tangent": False,
+    "solver.macro.norm": "residual",
+    "solver.macro.tolerance": TOLERANCE,
     # 15 iterations per attempt: with 10 the full run from the start stops at the peak (2.01 %:
     # residuals oscillating just above the tolerance in every cut attempt; docs/stability.md)
-    "solver.macro.max_iterations": 15, "solver.macro.easy_iterations": 8,
+    "solver.macro.max_iterations": 15,
+    "solver.macro.easy_iterations": 8,
     # a wild secant correction must not hand the RVEs a huge ΔF (its loading sub-steps, |ΔF| / 1e-5,
     # ran for minutes in the full run): 10 x the nominal step's axial strain
     "solver.macro.max_trial_strain": 0.02,
-    "solver.dem.relaxation": "fixed", "solver.dem.fixed_steps": 300, "solver.dem.strain_per_step": 1.0e-5,
-    "output.vtk": False, "output.figures": False,
+    "solver.dem.relaxation": "fixed",
+    "solver.dem.fixed_steps": 300,
+    "solver.dem.strain_per_step": 1.0e-5,
+    "output.vtk": False,
+    "output.figures": False,
 }
 STEP_STRAIN = (2.0e-3, 1.0e-5)  # axial strain per step: first and largest; smallest (then the run stops)
-QUICK = {"material.n_grains": 100, "material.d_min": 2.0e-3, "material.d_max": 8.0e-3,
-         "macro.mesh.nx": 1, "macro.mesh.ny": 1}
+QUICK = {
+    "material.n_grains": 100,
+    "material.d_min": 2.0e-3,
+    "material.d_max": 8.0e-3,
+    "macro.mesh.nx": 1,
+    "macro.mesh.ny": 1,
+}
 QUICK_STRAIN = 0.035  # the reduced run's end (the peak is at ~2 %); full: the scene's 10 %
 GRID = 2.0e-3  # strain spacing of the resampled curve for the continuity check
 # largest drop of q in one step, relative to the peak: the pure DEM reference (400 discs,
@@ -97,8 +110,11 @@ def scene_dict(quick: bool = True, overrides: dict | None = None) -> dict:
     # the same axial strain per step whatever the end strain (the increments are fractions of it)
     total = -d["macro"]["displacements"][2]["uy"] / d["macro"]["mesh"]["height"]
     sm = d["solver"]["macro"]
-    for key, v in (("initial_increment", STEP_STRAIN[0]), ("max_increment", STEP_STRAIN[0]),
-                   ("min_increment", STEP_STRAIN[1])):
+    for key, v in (
+        ("initial_increment", STEP_STRAIN[0]),
+        ("max_increment", STEP_STRAIN[0]),
+        ("min_increment", STEP_STRAIN[1]),
+    ):
         if f"solver.macro.{key}" not in (overrides or {}):
             sm[key] = v / total
     return d
@@ -118,15 +134,24 @@ def residual_check(scene, steps: list[dict]) -> list[dict]:
         fi = system.internal_force(P)
         fe = system.external_force(u0, s["t"])  # dead pressure load (not a follower): independent of u
         ref = max(np.linalg.norm(fi), np.linalg.norm(fe))
-        out.append({"step": s["step"], "residual_N": float(np.linalg.norm((fi - fe)[f])), "scale_N": float(ref),
-                    "recorded_N": float(s["residuals"][-1])})
+        out.append(
+            {
+                "step": s["step"],
+                "residual_N": float(np.linalg.norm((fi - fe)[f])),
+                "scale_N": float(ref),
+                "recorded_N": float(s["residuals"][-1]),
+            }
+        )
     return out
 
 
 def _stats(x) -> dict:
     x = np.asarray(x, dtype=float)
-    return {"median": float(np.median(x)), "max": float(x.max()), "mean": float(x.mean()), "n": int(x.size)} \
-        if x.size else {"median": None, "max": None, "mean": None, "n": 0}
+    return (
+        {"median": float(np.median(x)), "max": float(x.max()), "mean": float(x.mean()), "n": int(x.size)}
+        if x.size
+        else {"median": None, "max": None, "mean": None, "n": 0}
+    )
 
 
 def run_two_scale_case(scene, out_dir=None, *, prefix: str, **execute_kw) -> dict:
@@ -151,12 +176,21 @@ def run_two_scale_case(scene, out_dir=None, *, prefix: str, **execute_kw) -> dic
         "cut_attempts_have_reasons": all(len(s.get("failed_attempts") or []) == s.get("cuts", 0) for s in steps)
         and all(a.get("reason") for a in failed),
     }
-    return {"summary": summary, "steps": steps, "curve": curve, "wall_s": wall, "failed": failed,
-            "residuals": res, "ratio": ratio, "observed": observed}
+    return {
+        "summary": summary,
+        "steps": steps,
+        "curve": curve,
+        "wall_s": wall,
+        "failed": failed,
+        "residuals": res,
+        "ratio": ratio,
+        "observed": observed,
+    }
 
 
-def case_through_peak(quick: bool = True, overrides: dict | None = None, out_dir=None, workers: int = 0,
-                      resume: bool = False) -> dict:
+def case_through_peak(
+    quick: bool = True, overrides: dict | None = None, out_dir=None, workers: int = 0, resume: bool = False
+) -> dict:
     """Run the case (reduced when ``quick``); ``overrides`` (dotted scene keys) change settings,
     ``out_dir`` keeps the run folder (default: a temporary one); ``workers`` and ``resume`` (go
     on from the last committed step of ``out_dir``) as in :func:`femdem_macro.runner.execute`
@@ -164,8 +198,9 @@ def case_through_peak(quick: bool = True, overrides: dict | None = None, out_dir
 
     scene = parse_scene(scene_dict(quick, overrides), source="hard through-peak")
     run = run_two_scale_case(scene, out_dir, prefix="femdem-hard-peak-", workers=workers, resume=resume)
-    summary, steps, curve, wall, failed, res = (run[k] for k in ("summary", "steps", "curve", "wall_s",
-                                                                "failed", "residuals"))
+    summary, steps, curve, wall, failed, res = (
+        run[k] for k in ("summary", "steps", "curve", "wall_s", "failed", "residuals")
+    )
     ratio = run["ratio"]
     tol = float(scene.solver.macro.tolerance)
     e = np.asarray(curve["axial_strain"], dtype=float)
@@ -179,14 +214,18 @@ def case_through_peak(quick: bool = True, overrides: dict | None = None, out_dir
     window = (e_steps >= e_pk - PEAK_WINDOW[0]) & (e_steps <= e_pk + PEAK_WINDOW[1])
     cut_its = [a["iterations"] for a in failed]
     # every iteration of a step, its cut attempts included
-    its_all = np.array([s["newton_iterations"] + sum(a["iterations"] for a in (s.get("failed_attempts") or []))
-                        for s in steps])
+    its_all = np.array(
+        [s["newton_iterations"] + sum(a["iterations"] for a in (s.get("failed_attempts") or [])) for s in steps]
+    )
     rec_err = max((abs(r["residual_N"] - r["recorded_N"]) / r["scale_N"] for r in res), default=np.nan)
     cont_steps = continuity(curve)  # per converged step: cut steps resolve the RVE's slip drops
     grid = np.append(np.arange(0.0, e_end, GRID), e_end) if e.size else np.zeros(0)
     order = np.argsort(e)
-    cont = continuity({"axial_strain": grid, "deviatoric_stress": np.interp(grid, e[order], q[order])}) \
-        if e.size else {"continuous": False}
+    cont = (
+        continuity({"axial_strain": grid, "deviatoric_stress": np.interp(grid, e[order], q[order])})
+        if e.size
+        else {"continuous": False}
+    )
     reasons: dict[str, int] = {}
     for a in failed:
         key = a["reason"].split(":")[0]
@@ -197,37 +236,65 @@ def case_through_peak(quick: bool = True, overrides: dict | None = None, out_dir
         **run["observed"],
         "load_curve_continuous": bool(cont["continuous"]),
     }
-    first_loe = (summary.get("loss_of_ellipticity") or {})
+    first_loe = summary.get("loss_of_ellipticity") or {}
     margins = {
-        "n_grains": scene.material.n_grains, "mesh": f"{scene.macro.mesh.nx}x{scene.macro.mesh.ny} {scene.macro.element}",
+        "n_grains": scene.material.n_grains,
+        "mesh": f"{scene.macro.mesh.nx}x{scene.macro.mesh.ny} {scene.macro.element}",
         "gauss_points": len(steps[0]["gauss"]["P"]) if steps else 0,
         "tangent": "forward difference (paper eq. 6, eps %g), once per step attempt; Broyden secant updates of the "
-                   "iteration matrix within the attempt" % scene.solver.macro.epsilon
-        if scene.solver.macro.secant else f"{scene.solver.macro.tangent}",
+        "iteration matrix within the attempt" % scene.solver.macro.epsilon
+        if scene.solver.macro.secant
+        else f"{scene.solver.macro.tangent}",
         "fallback_tangent": scene.solver.macro.fallback_tangent,
         "settings": {k: v for k, v in {**SETTINGS, **(overrides or {})}.items() if k.startswith("solver")},
         "residual_tolerance": tol,
-        "final_axial_strain": e_end, "target_axial_strain": target,
-        "peak_q_Pa": q_pk, "strain_at_peak": e_pk, "peak_index": int(i_pk), "curve_points": int(len(q)), "final_q_Pa": float(q[-1]) if q.size else None,
+        "final_axial_strain": e_end,
+        "target_axial_strain": target,
+        "peak_q_Pa": q_pk,
+        "strain_at_peak": e_pk,
+        "peak_index": int(i_pk),
+        "curve_points": int(len(q)),
+        "final_q_Pa": float(q[-1]) if q.size else None,
         "softening": (q_pk - float(q[-1])) / q_pk if q.size else None,
-        "steps": len(steps), "newton_iterations": _stats(its),
+        "steps": len(steps),
+        "newton_iterations": _stats(its),
         "peak_window": [e_pk - PEAK_WINDOW[0], e_pk + PEAK_WINDOW[1]],
         "newton_iterations_through_peak": _stats(its[window]),
         "newton_iterations_with_cut_attempts_through_peak": _stats(its_all[window]),
-        "steps_with_cuts": int(sum(1 for s in steps if s.get("cuts"))), "cut_attempts": len(failed),
-        "cut_attempt_iterations": _stats(cut_its), "cut_reasons": reasons,
+        "steps_with_cuts": int(sum(1 for s in steps if s.get("cuts"))),
+        "cut_attempts": len(failed),
+        "cut_attempt_iterations": _stats(cut_its),
+        "cut_reasons": reasons,
         "stop": summary.get("stop"),
-        "residual_over_scale": _stats(ratio), "recorded_residual_error": rec_err,
-        "continuity_on_grid": dict(cont, grid=GRID), "continuity_per_step": cont_steps, "max_q_drop_after_peak_Pa": float(np.max(-np.diff(q_after))) if q_after.size > 1 else 0.0,
-        "loss_of_ellipticity_first": {k: first_loe.get(k) for k in ("step", "axial_strain", "gauss_point", "angle_deg")},
+        "residual_over_scale": _stats(ratio),
+        "recorded_residual_error": rec_err,
+        "continuity_on_grid": dict(cont, grid=GRID),
+        "continuity_per_step": cont_steps,
+        "max_q_drop_after_peak_Pa": float(np.max(-np.diff(q_after))) if q_after.size > 1 else 0.0,
+        "loss_of_ellipticity_first": {
+            k: first_loe.get(k) for k in ("step", "axial_strain", "gauss_point", "angle_deg")
+        },
         "loss_of_ellipticity_steps": len(summary.get("loss_of_ellipticity_steps") or []),
-        "rve_jobs": summary.get("rve_jobs"), "wall_s": wall,
+        "rve_jobs": summary.get("rve_jobs"),
+        "wall_s": wall,
     }
-    return result("through-peak", observed, margins,
-                  curve={k: curve[k] for k in ("axial_strain", "deviatoric_stress", "volumetric_strain")},
-                  per_step={"axial_strain": e_steps, "newton_iterations": its, "cuts": [s.get("cuts", 0) for s in steps],
-                            "increment": [s["increment"] for s in steps],
-                            "failed_attempts": {s["step"]: [{"reason": a["reason"], "iterations": a["iterations"],
-                                                             "t_old": a["t_old"], "t_new": a["t_new"]}
-                                                            for a in s["failed_attempts"]]
-                                                for s in steps if s.get("failed_attempts")}})
+    return result(
+        "through-peak",
+        observed,
+        margins,
+        curve={k: curve[k] for k in ("axial_strain", "deviatoric_stress", "volumetric_strain")},
+        per_step={
+            "axial_strain": e_steps,
+            "newton_iterations": its,
+            "cuts": [s.get("cuts", 0) for s in steps],
+            "increment": [s["increment"] for s in steps],
+            "failed_attempts": {
+                s["step"]: [
+                    {"reason": a["reason"], "iterations": a["iterations"], "t_old": a["t_old"], "t_new": a["t_new"]}
+                    for a in s["failed_attempts"]
+                ]
+                for s in steps
+                if s.get("failed_attempts")
+            },
+        },
+    )

@@ -11,6 +11,7 @@
   (a SceneError naming the field), DemParams refuses it (ValueError), and the engine refuses an
   explicit ``params.dt > dt_crit`` (ValueError from ``check_dt``) without touching the state.
 """
+
 from __future__ import annotations
 
 import copy
@@ -22,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from femdem_protocol.contact_scales import normal_stiffness
-from femdem_protocol.scene import parse_scene, SceneError
+from femdem_protocol.scene import SceneError, parse_scene
 from femdem_rve.engine import time_step
 from femdem_rve.integrate import critical_dt_state
 from femdem_rve.job import run_increment
@@ -41,15 +42,15 @@ def energy(state, params) -> dict:
     ``E 2 Ri Rj / (Ri + Rj)``).
     """
     r = state.radius
-    e_kin = 0.5 * float(np.sum(state.mass * np.sum(state.u ** 2, axis=1)) + np.sum(state.inertia * state.omega ** 2))
+    e_kin = 0.5 * float(np.sum(state.mass * np.sum(state.u**2, axis=1)) + np.sum(state.inertia * state.omega**2))
     ri, rj = r[state.pi], r[state.pj]
     kn = np.full(ri.shape, float(params.kn)) if params.kn is not None else normal_stiffness(params.E, ri, rj)
     ks = params.ks_kn * kn
     ds = state.s[state.pj] - state.s[state.pi] + state.img
     d = np.linalg.norm(ds @ state.h.T, axis=1)
     delta = np.maximum(ri + rj - d, 0.0)  # geometric overlap: the stored fn may carry a dashpot
-    e_n = 0.5 * float(np.sum(kn * delta ** 2))
-    e_s = 0.5 * float(np.sum(np.where(ks > 0, state.fs ** 2 / np.where(ks > 0, ks, 1.0), 0.0)))
+    e_n = 0.5 * float(np.sum(kn * delta**2))
+    e_s = 0.5 * float(np.sum(np.where(ks > 0, state.fs**2 / np.where(ks > 0, ks, 1.0), 0.0)))
     return {"kinetic": e_kin, "elastic": e_n + e_s, "total": e_kin + e_n + e_s}
 
 
@@ -107,7 +108,7 @@ def _run_variant(st0, viscous, ks_kn, dt_safety, total):
     rng = np.random.default_rng(0)
     # kick: random velocities carrying 20 % of the elastic energy (a dynamic state, not a resting one)
     v = rng.normal(0.0, 1.0, st.u.shape)
-    v *= np.sqrt(0.2 * energy(st, p)["elastic"] / (0.5 * np.sum(st.mass * np.sum(v ** 2, axis=1))))
+    v *= np.sqrt(0.2 * energy(st, p)["elastic"] / (0.5 * np.sum(st.mass * np.sum(v**2, axis=1))))
     st.u[:] = v
     chunk = total // 20
     pc = dataclasses.replace(p, fixed_steps=chunk)
@@ -122,10 +123,14 @@ def _run_variant(st0, viscous, ks_kn, dt_safety, total):
             e.append(energy(s, p)["total"])
     e = np.array(e)
     ratios = np.array(ratios)
-    return {"finite": all_finite([e, s.u, s.s, s.omega, r.sigma]), "E_max_over_E0": float(np.max(e) / e[0]),
-            "E_end_over_E0": float(e[-1] / e[0]), "steps": int(s.step),
-            "dt_over_dt_crit": float(ratios[np.argmax(np.abs(ratios - dt_safety))]),
-            "dt_crit_range_s": [float(min(dtcs)), float(max(dtcs))]}
+    return {
+        "finite": all_finite([e, s.u, s.s, s.omega, r.sigma]),
+        "E_max_over_E0": float(np.max(e) / e[0]),
+        "E_end_over_E0": float(e[-1] / e[0]),
+        "steps": int(s.step),
+        "dt_over_dt_crit": float(ratios[np.argmax(np.abs(ratios - dt_safety))]),
+        "dt_crit_range_s": [float(min(dtcs)), float(max(dtcs))],
+    }
 
 
 def case_timestep(quick: bool = True) -> dict:

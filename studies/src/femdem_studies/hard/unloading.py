@@ -14,6 +14,7 @@ modulus of q = σ_xx - σ_yy has dropped to about a third: contacts slide), then
   cycles loading resumes past the cycle top with a modulus below the unloading one;
 * everything finite, every relaxation converged.
 """
+
 from __future__ import annotations
 
 import time
@@ -42,8 +43,9 @@ def case_unloading(quick: bool = True) -> dict:
         q = float(r.sigma[0, 0] - r.sigma[1, 1])
         A = r.tangent  # shear modulus of the direction diag(1, -1): d(P_xx - P_yy)/d(gamma)
         a_shear = float(A[0, 0, 0, 0] - A[0, 0, 1, 1] - A[1, 1, 0, 0] + A[1, 1, 1, 1])
-        rows.append(dict(k=k, q=q, sigma=r.sigma, converged=r.converged, modulus=(q - q_prev) / (sgn * de),
-                         A_shear=a_shear))
+        rows.append(
+            dict(k=k, q=q, sigma=r.sigma, converged=r.converged, modulus=(q - q_prev) / (sgn * de), A_shear=a_shear)
+        )
         q_prev = q
     load_last, unload_first = rows[n_load - 1], rows[n_load]
     tops = [rows[n_load - 1 + 8 * c]["q"] for c in range(4)]  # q at the top of each cycle
@@ -53,12 +55,22 @@ def case_unloading(quick: bool = True) -> dict:
     observed = {
         "no_nan_inf": all_finite([[x["sigma"], x["A_shear"]] for x in rows]),
         "all_relaxations_converged": all(x["converged"] for x in rows),
-        "loading resumes above the cycle top, softer than unloading": (resume[-1]["q"] > tops[-1]
-                                                                      and resume[0]["modulus"] < unload_first["modulus"]),
+        "loading resumes above the cycle top, softer than unloading": (
+            resume[-1]["q"] > tops[-1] and resume[0]["modulus"] < unload_first["modulus"]
+        ),
     }
-    margins = {"n_grains": n, "loading_modulus_Pa": load_last["modulus"], "unloading_modulus_Pa": unload_first["modulus"],
-               "ratio": unload_first["modulus"] / load_last["modulus"], "A_shear_loading_Pa": load_last["A_shear"],
-               "A_shear_unloading_Pa": unload_first["A_shear"], "resume_modulus_Pa": resume[0]["modulus"], "top_stresses_Pa": tops, "top_drifts_Pa": d_tops,
-               "cycle_range_Pa": rng, "q_Pa": [x["q"] for x in rows],
-               "wall_s": time.perf_counter() - t0}
+    margins = {
+        "n_grains": n,
+        "loading_modulus_Pa": load_last["modulus"],
+        "unloading_modulus_Pa": unload_first["modulus"],
+        "ratio": unload_first["modulus"] / load_last["modulus"],
+        "A_shear_loading_Pa": load_last["A_shear"],
+        "A_shear_unloading_Pa": unload_first["A_shear"],
+        "resume_modulus_Pa": resume[0]["modulus"],
+        "top_stresses_Pa": tops,
+        "top_drifts_Pa": d_tops,
+        "cycle_range_Pa": rng,
+        "q_Pa": [x["q"] for x in rows],
+        "wall_s": time.perf_counter() - t0,
+    }
     return result("unloading", observed, margins)

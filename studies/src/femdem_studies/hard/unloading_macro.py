@@ -24,6 +24,7 @@ Must hold (criteria in tests/hard/criteria.py; the case only measures):
 Reported: the moduli and their ratio, the first-step unloading modulus, the drift of q, the
 Newton iterations of the steps next to each kink (the last step before it, the first after it).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -31,7 +32,7 @@ import numpy as np
 from femdem_protocol.scene import parse_scene
 
 from .common import result
-from .through_peak import QUICK, run_two_scale_case, scene_dict, SETTINGS, STEP_STRAIN, TOLERANCE
+from .through_peak import QUICK, SETTINGS, STEP_STRAIN, TOLERANCE, run_two_scale_case, scene_dict
 
 __all__ = ["STRAINS", "case_unloading_macro", "program_points", "unloading_scene_dict"]
 
@@ -53,14 +54,17 @@ def unloading_scene_dict(quick: bool = True) -> dict:
     :data:`~.through_peak.STEP_STRAIN` (0.2 % of axial strain, down to 1e-3 %) along the strain path."""
     pts = program_points()
     t_end = pts[-1][0]
-    d = scene_dict(quick, {
-        "macro.program.points": pts,
-        "macro.displacements.2.uy": -max(STRAINS) * 0.1,  # m: the scene's height is 0.1 m
-        # increments relative to t_end (t is the strain path in %): 0.2 % per step, down to 1e-3 %
-        "solver.macro.initial_increment": 100 * STEP_STRAIN[0] / t_end,
-        "solver.macro.max_increment": 100 * STEP_STRAIN[0] / t_end,
-        "solver.macro.min_increment": 100 * STEP_STRAIN[1] / t_end,
-    })
+    d = scene_dict(
+        quick,
+        {
+            "macro.program.points": pts,
+            "macro.displacements.2.uy": -max(STRAINS) * 0.1,  # m: the scene's height is 0.1 m
+            # increments relative to t_end (t is the strain path in %): 0.2 % per step, down to 1e-3 %
+            "solver.macro.initial_increment": 100 * STEP_STRAIN[0] / t_end,
+            "solver.macro.max_increment": 100 * STEP_STRAIN[0] / t_end,
+            "solver.macro.min_increment": 100 * STEP_STRAIN[1] / t_end,
+        },
+    )
     d["name"] = "hard-unloading-macro" + ("-quick" if quick else "")
     if abs(d["macro"]["mesh"]["height"] - 0.1) > 1e-12:
         raise ValueError("macro.mesh.height: the case assumes the scene's 0.1 m")
@@ -77,8 +81,9 @@ def case_unloading_macro(quick: bool = True, out_dir=None) -> dict:
     scene = parse_scene(unloading_scene_dict(quick), source="hard unloading-macro")
     pts = program_points()
     run = run_two_scale_case(scene, out_dir, prefix="femdem-hard-unload-", workers=0)
-    summary, steps, curve, wall, failed, ratio = (run[k] for k in ("summary", "steps", "curve", "wall_s",
-                                                                  "failed", "ratio"))
+    summary, steps, curve, wall, failed, ratio = (
+        run[k] for k in ("summary", "steps", "curve", "wall_s", "failed", "ratio")
+    )
     # the steps' own t, ε1, q, with the state before the first step in front (q from the curve when
     # it holds that point, else NaN: the loading fit skips it)
     qc = np.asarray(curve["deviatoric_stress"], dtype=float)
@@ -106,12 +111,15 @@ def case_unloading_macro(quick: bool = True, out_dir=None) -> dict:
     target = STRAINS[2]
 
     def near(i):  # iterations of the step ending at index i and of the one after it
-        return {"before": steps[i - 1]["newton_iterations"] if 1 <= i <= len(steps) else None,
-                "after": steps[i]["newton_iterations"] if i < len(steps) else None,
-                "after_cut_attempts": len(steps[i].get("failed_attempts") or []) if i < len(steps) else None}
+        return {
+            "before": steps[i - 1]["newton_iterations"] if 1 <= i <= len(steps) else None,
+            "after": steps[i]["newton_iterations"] if i < len(steps) else None,
+            "after_cut_attempts": len(steps[i].get("failed_attempts") or []) if i < len(steps) else None,
+        }
 
     observed = {
-        "completed_program": bool(summary.get("completed")) and abs(float(ts[-1]) - t_end) < tiny
+        "completed_program": bool(summary.get("completed"))
+        and abs(float(ts[-1]) - t_end) < tiny
         and float(e[-1]) >= target * (1 - 1e-6),
         **run["observed"],
         "steps_land_on_program_kinks": all(landed.values()),
@@ -119,25 +127,52 @@ def case_unloading_macro(quick: bool = True, out_dir=None) -> dict:
     margins = {
         "n_grains": scene.material.n_grains,
         "mesh": f"{scene.macro.mesh.nx}x{scene.macro.mesh.ny} {scene.macro.element}",
-        "program_points": pts, "strains": list(STRAINS), "step_strain": STEP_STRAIN[0],
+        "program_points": pts,
+        "strains": list(STRAINS),
+        "step_strain": STEP_STRAIN[0],
         "settings": {k: v for k, v in {**SETTINGS, **(QUICK if quick else {})}.items() if not k.startswith("output")},
-        "residual_tolerance": TOLERANCE, "residual_over_scale_max": float(ratio.max()) if ratio.size else None,
-        "kinks_landed": landed, "strain_at_reversal": e_rev, "q_at_reversal_Pa": q_rev, "q_initial_Pa": q0,
-        "strain_end_of_unloading": float(e[i_unl]), "q_end_of_unloading_Pa": float(q[i_unl]),
-        "loading_modulus_Pa": k_load, "loading_window": LOAD_WINDOW,
-        "unloading_modulus_branch_Pa": k_unload, "unloading_modulus_first_step_Pa": k_unload_first,
+        "residual_tolerance": TOLERANCE,
+        "residual_over_scale_max": float(ratio.max()) if ratio.size else None,
+        "kinks_landed": landed,
+        "strain_at_reversal": e_rev,
+        "q_at_reversal_Pa": q_rev,
+        "q_initial_Pa": q0,
+        "strain_end_of_unloading": float(e[i_unl]),
+        "q_end_of_unloading_Pa": float(q[i_unl]),
+        "loading_modulus_Pa": k_load,
+        "loading_window": LOAD_WINDOW,
+        "unloading_modulus_branch_Pa": k_unload,
+        "unloading_modulus_first_step_Pa": k_unload_first,
         "ratio_branch": k_unload / k_load if k_load else None,
         "ratio_first_step": k_unload_first / k_load if k_load else None,
-        "q_reload_at_reversal_strain_Pa": q_pass, "drift": drift,
-        "final_axial_strain": float(e[-1]), "final_q_Pa": float(q[-1]),
-        "newton_iterations_at_reversal": near(i_rev), "newton_iterations_at_reloading": near(i_unl),
-        "newton_iterations": {"median": float(np.median([s["newton_iterations"] for s in steps])),
-                              "max": int(max(s["newton_iterations"] for s in steps))} if steps else {},
-        "steps": len(steps), "cut_attempts": len(failed),
+        "q_reload_at_reversal_strain_Pa": q_pass,
+        "drift": drift,
+        "final_axial_strain": float(e[-1]),
+        "final_q_Pa": float(q[-1]),
+        "newton_iterations_at_reversal": near(i_rev),
+        "newton_iterations_at_reloading": near(i_unl),
+        "newton_iterations": {
+            "median": float(np.median([s["newton_iterations"] for s in steps])),
+            "max": int(max(s["newton_iterations"] for s in steps)),
+        }
+        if steps
+        else {},
+        "steps": len(steps),
+        "cut_attempts": len(failed),
         "cut_reasons": sorted({a["reason"].split(":")[0] for a in failed}),
-        "stop": summary.get("stop"), "rve_jobs": summary.get("rve_jobs"), "wall_s": wall,
+        "stop": summary.get("stop"),
+        "rve_jobs": summary.get("rve_jobs"),
+        "wall_s": wall,
     }
-    return result("unloading-macro", observed, margins,
-                  per_step={"t": ts[1:], "axial_strain": e[1:], "deviatoric_stress": q[1:],
-                            "newton_iterations": [s["newton_iterations"] for s in steps],
-                            "cuts": [s.get("cuts", 0) for s in steps]})
+    return result(
+        "unloading-macro",
+        observed,
+        margins,
+        per_step={
+            "t": ts[1:],
+            "axial_strain": e[1:],
+            "deviatoric_stress": q[1:],
+            "newton_iterations": [s["newton_iterations"] for s in steps],
+            "cuts": [s.get("cuts", 0) for s in steps],
+        },
+    )

@@ -50,26 +50,34 @@ from typing import Any
 
 import numpy as np
 
-from femdem_protocol import progress
-from femdem_protocol.scene import parse_scene
-from femdem_protocol.scene.dotted import set_dotted
-
 from femdem_macro.run_record import write_study_json
 from femdem_macro.runner import execute
 from femdem_macro.rve_setup import run_id_of
+from femdem_protocol import progress
 from femdem_protocol.keys import snapshot_key
-from femdem_protocol.scene import scene_hash
+from femdem_protocol.scene import parse_scene, scene_hash
+from femdem_protocol.scene.dotted import set_dotted
 from femdem_protocol.store import open_store
 from femdem_rve.from_scene import params_from_scene
 from femdem_rve.job import run_job
 from femdem_rve.snapshot import decode
 
-__all__ = ["reproduce_biaxial", "scene_variant", "compare_curves", "compare_platens", "platen_checks", "continuity",
-           "plot_biaxial"]
+__all__ = [
+    "reproduce_biaxial",
+    "scene_variant",
+    "compare_curves",
+    "compare_platens",
+    "platen_checks",
+    "continuity",
+    "plot_biaxial",
+]
 
 SCENES = Path("scenes")
-CASES = {"pure DEM": "biaxial-dem.toml", "two-scale smooth": "biaxial-two-scale-smooth.toml",
-         "two-scale frictional": "biaxial-two-scale-frictional.toml"}
+CASES = {
+    "pure DEM": "biaxial-dem.toml",
+    "two-scale smooth": "biaxial-two-scale-smooth.toml",
+    "two-scale frictional": "biaxial-two-scale-frictional.toml",
+}
 # The second DEM reference: the pure DEM scene with the shear *strain* held at zero instead of the
 # shear stress (``loading.shear = "strain"``), the boundary conditions the quarter's symmetry
 # imposes on the smooth case (which cannot shear homogeneously).
@@ -84,12 +92,19 @@ DEM_ZERO_SHEAR_STRAIN = "pure DEM, zero shear strain"
 # DEM step, then 500 fixed steps (at 1e-5 per step the smooth curve lay 5.3 % of the peak below the
 # DEM one: docs/validation.md).
 QUICK = {
-    "material.n_grains": 100, "material.d_min": 2.0e-3, "material.d_max": 8.0e-3,
+    "material.n_grains": 100,
+    "material.d_min": 2.0e-3,
+    "material.d_max": 8.0e-3,
     "output.vtk": False,
 }
 QUICK_DEM = {"loading.axial_strain": 0.03, "loading.strain_per_step": 1.0e-7, "loading.record_every": 2.5e-4}
-QUICK_TWO = {"solver.dem.strain_per_step": 1.0e-6, "solver.dem.fixed_steps": 500, "macro.displacements.2.uy": -0.0014,
-             "solver.macro.initial_increment": 1.0 / 7, "solver.macro.max_increment": 1.0 / 7}
+QUICK_TWO = {
+    "solver.dem.strain_per_step": 1.0e-6,
+    "solver.dem.fixed_steps": 500,
+    "macro.displacements.2.uy": -0.0014,
+    "solver.macro.initial_increment": 1.0 / 7,
+    "solver.macro.max_increment": 1.0 / 7,
+}
 QUICK_PEAK_STRAIN = 0.03
 # The quick version's platens pair (the paper's frictional-vs-smooth claim): at 100 or 200 grains of
 # 2-8 mm the frictional peak is neither lower nor earlier (inside the RVE's noise), at the scenes'
@@ -98,8 +113,12 @@ QUICK_PEAK_STRAIN = 0.03
 # tolerance of 1 % (at 0.5 % the frictional run stops at its peak), in 0.2 % steps through each
 # case's peak: the smooth case to 2.8 %, the frictional one to 2.4 %.
 PLATENS = {"smooth, 400 grains": "two-scale smooth", "frictional, 400 grains": "two-scale frictional"}
-QUICK_PLATENS = {"solver.dem.strain_per_step": 3.0e-6, "solver.dem.fixed_steps": 200,
-                 "solver.macro.tolerance": 1.0e-2, "output.vtk": False}
+QUICK_PLATENS = {
+    "solver.dem.strain_per_step": 3.0e-6,
+    "solver.dem.fixed_steps": 200,
+    "solver.macro.tolerance": 1.0e-2,
+    "output.vtk": False,
+}
 QUICK_PLATENS_STRAIN = {"two-scale smooth": 0.028, "two-scale frictional": 0.024}
 # The claim with its margins (``platen_checks``): frictional peak at most 97 % of the smooth one,
 # at least one 0.2 % step earlier, and a dilatancy lag of at least 5 % of the smooth case's maximum
@@ -109,13 +128,21 @@ PLATEN_MARGINS = {"peak_ratio": 0.97, "earlier_by": 2.0e-3, "dilatancy_lag_rel":
 # Guo & Zhao's FEMxDEM settings: 1e-3 axial strain per step, a fixed 100 DEM steps per RVE call
 # (ΔF applied over 100 sub-steps, then 1 more step), the contact-network tangent, Newton tolerance
 # 1e-2 on ‖du‖/‖u‖.
-FEMXDEM = {"solver.dem.relaxation": "fixed", "solver.dem.substeps": 100, "solver.dem.fixed_steps": 1,
-           "solver.macro.tangent": "contact-network",
-           "solver.macro.norm": "displacement", "solver.macro.tolerance": 1e-2,
-           "solver.macro.min_increment": 1e-4,
-           # FEMxDEM's plain Newton, not the scenes' secant updates (issue 21); as the scenes had it before
-           "solver.macro.secant": False, "solver.macro.max_iterations": 10, "solver.macro.easy_iterations": 6,
-           "output.vtk": False, "output.acoustic_tensor": False}
+FEMXDEM = {
+    "solver.dem.relaxation": "fixed",
+    "solver.dem.substeps": 100,
+    "solver.dem.fixed_steps": 1,
+    "solver.macro.tangent": "contact-network",
+    "solver.macro.norm": "displacement",
+    "solver.macro.tolerance": 1e-2,
+    "solver.macro.min_increment": 1e-4,
+    # FEMxDEM's plain Newton, not the scenes' secant updates (issue 21); as the scenes had it before
+    "solver.macro.secant": False,
+    "solver.macro.max_iterations": 10,
+    "solver.macro.easy_iterations": 6,
+    "output.vtk": False,
+    "output.acoustic_tensor": False,
+}
 FEMXDEM_STRAIN_PER_STEP = 1e-3
 # one ingredient of the paper's settings added to FEMxDEM's, for its cost per step (full run only)
 COST_STEPS = 5
@@ -141,8 +168,12 @@ def scene_variant(path: Path, overrides: dict[str, Any], name: str | None = None
 
 def compare_curves(ref: dict[str, list], other: dict[str, list]) -> dict[str, float]:
     """Largest |q − q_ref| and |ε_v − ε_v,ref| over the common strain range, relative to the ref peak."""
-    e_r, q_r, v_r = (np.asarray(ref[k], dtype=float) for k in ("axial_strain", "deviatoric_stress", "volumetric_strain"))
-    e_o, q_o, v_o = (np.asarray(other[k], dtype=float) for k in ("axial_strain", "deviatoric_stress", "volumetric_strain"))
+    e_r, q_r, v_r = (
+        np.asarray(ref[k], dtype=float) for k in ("axial_strain", "deviatoric_stress", "volumetric_strain")
+    )
+    e_o, q_o, v_o = (
+        np.asarray(other[k], dtype=float) for k in ("axial_strain", "deviatoric_stress", "volumetric_strain")
+    )
     order = np.argsort(e_r)
     e_r, q_r, v_r = e_r[order], q_r[order], v_r[order]
     m = (e_o >= e_r[0]) & (e_o <= e_r[-1]) & (e_o > 0)
@@ -151,11 +182,14 @@ def compare_curves(ref: dict[str, list], other: dict[str, list]) -> dict[str, fl
     peak = float(q_r.max())
     i_pk = int(np.argmax(q_r))
     pre = e_o[m] <= e_r[i_pk]
-    return {"max_dq_over_peak": float(dq.max() / peak) if dq.size else float("nan"),
-            "max_dq_over_peak_prepeak": float(dq[pre].max() / peak) if np.any(pre) else float("nan"),
-            "rms_dq_over_peak": float(np.sqrt(np.mean(dq ** 2)) / peak) if dq.size else float("nan"),
-            "max_dev_abs": float(dv.max()) if dv.size else float("nan"), "points": int(m.sum()),
-            "strain_range": [float(e_o[m].min()), float(e_o[m].max())] if m.any() else None}
+    return {
+        "max_dq_over_peak": float(dq.max() / peak) if dq.size else float("nan"),
+        "max_dq_over_peak_prepeak": float(dq[pre].max() / peak) if np.any(pre) else float("nan"),
+        "rms_dq_over_peak": float(np.sqrt(np.mean(dq**2)) / peak) if dq.size else float("nan"),
+        "max_dev_abs": float(dv.max()) if dv.size else float("nan"),
+        "points": int(m.sum()),
+        "strain_range": [float(e_o[m].min()), float(e_o[m].max())] if m.any() else None,
+    }
 
 
 def continuity(curve: dict[str, list], n_initial: int = 3, factor: float = 1.5) -> dict[str, float]:
@@ -171,8 +205,12 @@ def continuity(curve: dict[str, list], n_initial: int = 3, factor: float = 1.5) 
     E0 = float(np.max(np.abs(dq[ok][:n_initial]) / de[ok][:n_initial]))
     ratio = np.abs(dq[ok]) / (E0 * de[ok])
     k = int(np.argmax(ratio))
-    return {"max_jump_ratio": float(ratio[k]), "at_axial_strain": float(e[1:][ok][k]), "E0": E0,
-            "continuous": bool(ratio[k] <= factor)}
+    return {
+        "max_jump_ratio": float(ratio[k]),
+        "at_axial_strain": float(e[1:][ok][k]),
+        "E0": E0,
+        "continuous": bool(ratio[k] <= factor),
+    }
 
 
 def compare_platens(smooth: dict[str, list], frictional: dict[str, list], n: int = 201) -> dict[str, Any]:
@@ -188,13 +226,14 @@ def compare_platens(smooth: dict[str, list], frictional: dict[str, list], n: int
     maximum contraction. Also reported, not used by the checks: the least difference over that
     range, each case's maximum contraction and its strain, and the strain at which ε_v comes back
     to zero (the initial volume; None if it does not within the run)."""
-    (e_s, q_s, v_s), (e_f, q_f, v_f) = ([np.asarray(c[k], dtype=float) for k in
-                                         ("axial_strain", "deviatoric_stress", "volumetric_strain")]
-                                        for c in (smooth, frictional))
+    (e_s, q_s, v_s), (e_f, q_f, v_f) = (
+        [np.asarray(c[k], dtype=float) for k in ("axial_strain", "deviatoric_stress", "volumetric_strain")]
+        for c in (smooth, frictional)
+    )
 
     def back_to_zero(e, v):
         j = int(np.argmax(v))
-        k = np.nonzero((v[j:-1] >= 0.0) & (v[j + 1:] < 0.0))[0]
+        k = np.nonzero((v[j:-1] >= 0.0) & (v[j + 1 :] < 0.0))[0]
         if not k.size:
             return None
         i = j + int(k[0])
@@ -207,15 +246,19 @@ def compare_platens(smooth: dict[str, list], frictional: dict[str, list], n: int
         grid = np.linspace(a, b, n)
         d = np.interp(grid, e_f, v_f) - np.interp(grid, e_s, v_s)
         lag, lag_min = float(np.mean(d)), float(d.min())
-    return {"peak_q": [fs["peak_q"], ff["peak_q"]], "peak_ratio": ff["peak_q"] / fs["peak_q"],
-            "strain_at_peak": [fs["strain_at_peak"], b],
-            "peak_inside_run": [bool(int(np.argmax(q)) < len(q) - 1) for q in (q_s, q_f)],
-            "max_contraction": [fs["max_contraction"], ff["max_contraction"]],
-            "strain_at_max_contraction": [a, ff["strain_at_max_contraction"]],
-            "strain_back_to_initial_volume": [back_to_zero(e_s, v_s), back_to_zero(e_f, v_f)],
-            "dilatancy_window": [a, b], "dilatancy_lag": lag,
-            "dilatancy_lag_rel": lag / fs["max_contraction"] if fs["max_contraction"] > 0 else float("nan"),
-            "dilatancy_lag_min": lag_min}
+    return {
+        "peak_q": [fs["peak_q"], ff["peak_q"]],
+        "peak_ratio": ff["peak_q"] / fs["peak_q"],
+        "strain_at_peak": [fs["strain_at_peak"], b],
+        "peak_inside_run": [bool(int(np.argmax(q)) < len(q) - 1) for q in (q_s, q_f)],
+        "max_contraction": [fs["max_contraction"], ff["max_contraction"]],
+        "strain_at_max_contraction": [a, ff["strain_at_max_contraction"]],
+        "strain_back_to_initial_volume": [back_to_zero(e_s, v_s), back_to_zero(e_f, v_f)],
+        "dilatancy_window": [a, b],
+        "dilatancy_lag": lag,
+        "dilatancy_lag_rel": lag / fs["max_contraction"] if fs["max_contraction"] > 0 else float("nan"),
+        "dilatancy_lag_min": lag_min,
+    }
 
 
 def platen_checks(cmp: dict[str, Any], margins: dict[str, float] = PLATEN_MARGINS) -> dict[str, bool]:
@@ -225,19 +268,26 @@ def platen_checks(cmp: dict[str, Any], margins: dict[str, float] = PLATEN_MARGIN
     rising only puts its peak later), and delayed dilatancy (``dilatancy_lag_rel`` at least
     ``dilatancy_lag_rel``; NaN, an empty window, fails)."""
     e_s, e_f = cmp["strain_at_peak"]
-    return {"frictional_lower_peak": bool(cmp["peak_ratio"] <= margins["peak_ratio"]),
-            "frictional_earlier_peak": bool(cmp["peak_inside_run"][1] and e_f <= e_s - margins["earlier_by"]),
-            "frictional_delayed_dilatancy": bool(cmp["dilatancy_lag_rel"] >= margins["dilatancy_lag_rel"])}
+    return {
+        "frictional_lower_peak": bool(cmp["peak_ratio"] <= margins["peak_ratio"]),
+        "frictional_earlier_peak": bool(cmp["peak_inside_run"][1] and e_f <= e_s - margins["earlier_by"]),
+        "frictional_delayed_dilatancy": bool(cmp["dilatancy_lag_rel"] >= margins["dilatancy_lag_rel"]),
+    }
 
 
 def _features(c: dict[str, list]) -> dict[str, float]:
     e, q, v = (np.asarray(c[k], dtype=float) for k in ("axial_strain", "deviatoric_stress", "volumetric_strain"))
     i = int(np.argmax(q))
     j = int(np.argmax(v))
-    return {"peak_q": float(q[i]), "strain_at_peak": float(e[i]), "max_contraction": float(v[j]),
-            "strain_at_max_contraction": float(e[j]), "final_volumetric_strain": float(v[-1]),
-            "final_axial_strain": float(e[-1]),
-            "softening": float((q[i] - q[-1]) / q[i]) if q[i] > 0 else 0.0}
+    return {
+        "peak_q": float(q[i]),
+        "strain_at_peak": float(e[i]),
+        "max_contraction": float(v[j]),
+        "strain_at_max_contraction": float(e[j]),
+        "final_volumetric_strain": float(v[-1]),
+        "final_axial_strain": float(e[-1]),
+        "softening": float((q[i] - q[-1]) / q[i]) if q[i] > 0 else 0.0,
+    }
 
 
 def _load() -> dict[str, Any]:
@@ -267,15 +317,28 @@ def _run(label: str, scene, out: Path, workers: int, scene_path: Path, reuse: bo
         prog = json.loads((out / "progress.json").read_text())
         steps = prog["steps"]
         first = next((s for s in steps if s.get("loss_of_ellipticity")), None)
-        summary = {"completed": False, "stop": {"completed": False, "reason": "stopped before the end (partial run)",
-                                                "t": steps[-1]["t"] if steps else 0.0},
-                   "core_seconds": None, "workers": 2, "fe_fraction": None,
-                   "loss_of_ellipticity": None if first is None else {
-                       "step": first["step"], "gauss_point": first["acoustic_min_gauss_point"],
-                       "angle_deg": first["acoustic_angle_deg"][first["acoustic_min_gauss_point"]],
-                       "axial_strain": first["axial_strain"], "acoustic_min": first["acoustic_min"],
-                       "message": first.get("message")},
-                   "loss_of_ellipticity_steps": [s["step"] for s in steps if s.get("loss_of_ellipticity")]}
+        summary = {
+            "completed": False,
+            "stop": {
+                "completed": False,
+                "reason": "stopped before the end (partial run)",
+                "t": steps[-1]["t"] if steps else 0.0,
+            },
+            "core_seconds": None,
+            "workers": 2,
+            "fe_fraction": None,
+            "loss_of_ellipticity": None
+            if first is None
+            else {
+                "step": first["step"],
+                "gauss_point": first["acoustic_min_gauss_point"],
+                "angle_deg": first["acoustic_angle_deg"][first["acoustic_min_gauss_point"]],
+                "axial_strain": first["axial_strain"],
+                "acoustic_min": first["acoustic_min"],
+                "message": first.get("message"),
+            },
+            "loss_of_ellipticity_steps": [s["step"] for s in steps if s.get("loss_of_ellipticity")],
+        }
         wall = float(sum(s["wall_time_s"] for s in steps))
         return _record(scene, out, {"curve": prog["curve"], "steps": steps}, summary, wall, {}, {}, [], reused=True)
 
@@ -289,48 +352,63 @@ def _run(label: str, scene, out: Path, workers: int, scene_path: Path, reuse: bo
 
     load0 = _load()
     t0 = time.perf_counter()
-    summary = execute(scene, out, workers=0 if scene.kind == "dem" else workers, scene_path=scene_path,
-                      on_event=on_event)
+    summary = execute(
+        scene, out, workers=0 if scene.kind == "dem" else workers, scene_path=scene_path, on_event=on_event
+    )
     wall = time.perf_counter() - t0
     res = json.loads((out / "results.json").read_text())
     progress.advance(info=label)
     return _record(scene, out, res, summary, wall, load0, _load(), log)
 
 
-def _record(scene, out: Path, res: dict, summary: dict, wall: float, load0: dict, load1: dict, log: list,
-            reused: bool = False) -> tuple[dict, dict]:
+def _record(
+    scene, out: Path, res: dict, summary: dict, wall: float, load0: dict, load1: dict, log: list, reused: bool = False
+) -> tuple[dict, dict]:
     steps = res.get("steps") or []
     if reused:  # the log of a reused run: the messages its steps carry
         log = [s["message"] for s in steps if s.get("message")]
-    rec: dict[str, Any] = {"out": str(out), "wall_time_s": wall, "core_seconds": summary.get("core_seconds"),
-                           "load_before": load0, "load_after": load1, "reused": reused,
-                           "completed": summary.get("completed", True), "stop": summary.get("stop"),
-                           "features": _features(res["curve"]), "continuity": continuity(res["curve"]),
-                           "log": log}
+    rec: dict[str, Any] = {
+        "out": str(out),
+        "wall_time_s": wall,
+        "core_seconds": summary.get("core_seconds"),
+        "load_before": load0,
+        "load_after": load1,
+        "reused": reused,
+        "completed": summary.get("completed", True),
+        "stop": summary.get("stop"),
+        "features": _features(res["curve"]),
+        "continuity": continuity(res["curve"]),
+        "log": log,
+    }
     if scene.kind == "two-scale":
         per_step = [s["wall_time_s"] for s in steps]
-        rec.update({
-            "macro_steps": len(steps), "workers": summary.get("workers"),
-            "newton_iterations": [s["newton_iterations"] for s in steps],
-            "cuts": [s.get("cuts", 0) for s in steps],
-            "failed_attempts": {s["step"]: s["failed_attempts"] for s in steps if s.get("failed_attempts")},
-            "step_size": [s["increment"] for s in steps],
-            "axial_strain": [s["axial_strain"] for s in steps],
-            "wall_time_per_step_s": per_step,
-            "wall_time_per_step_s_median": float(np.median(per_step)) if per_step else None,
-            # of each step's wall, the wait for the durability work of earlier steps (run_two_scale)
-            "write_wait_per_step_s": [s.get("write_wait_s") for s in steps],
-            "rve_jobs_per_step": [s.get("rve_jobs") for s in steps],
-            "acoustic_min": [s.get("acoustic_min") for s in steps],
-            "loss_of_ellipticity": summary.get("loss_of_ellipticity"),
-            "loss_of_ellipticity_steps": summary.get("loss_of_ellipticity_steps"),
-            "cost_per_step": [s.get("cost") for s in steps],
-            "cost_total": {k: float(sum((s.get("cost") or {}).get(k, 0.0) for s in steps))
-                           for k in ("dem_s", "transport_s", "store_s", "fe_s", "idle_s")},
-            "fe_fraction": summary.get("fe_fraction"),
-            "max_newton_iterations": max((s["newton_iterations"] for s in steps), default=0),
-            "total_cuts": int(sum(s.get("cuts", 0) for s in steps)),
-        })
+        rec.update(
+            {
+                "macro_steps": len(steps),
+                "workers": summary.get("workers"),
+                "newton_iterations": [s["newton_iterations"] for s in steps],
+                "cuts": [s.get("cuts", 0) for s in steps],
+                "failed_attempts": {s["step"]: s["failed_attempts"] for s in steps if s.get("failed_attempts")},
+                "step_size": [s["increment"] for s in steps],
+                "axial_strain": [s["axial_strain"] for s in steps],
+                "wall_time_per_step_s": per_step,
+                "wall_time_per_step_s_median": float(np.median(per_step)) if per_step else None,
+                # of each step's wall, the wait for the durability work of earlier steps (run_two_scale)
+                "write_wait_per_step_s": [s.get("write_wait_s") for s in steps],
+                "rve_jobs_per_step": [s.get("rve_jobs") for s in steps],
+                "acoustic_min": [s.get("acoustic_min") for s in steps],
+                "loss_of_ellipticity": summary.get("loss_of_ellipticity"),
+                "loss_of_ellipticity_steps": summary.get("loss_of_ellipticity_steps"),
+                "cost_per_step": [s.get("cost") for s in steps],
+                "cost_total": {
+                    k: float(sum((s.get("cost") or {}).get(k, 0.0) for s in steps))
+                    for k in ("dem_s", "transport_s", "store_s", "fe_s", "idle_s")
+                },
+                "fe_fraction": summary.get("fe_fraction"),
+                "max_newton_iterations": max((s["newton_iterations"] for s in steps), default=0),
+                "total_cuts": int(sum(s.get("cuts", 0) for s in steps)),
+            }
+        )
     else:
         rec["macro_steps"] = 0
     return rec, res["curve"]
@@ -349,11 +427,17 @@ def _cost_model(runs: dict[str, Any], job_ms: dict[str, float] | None) -> dict[s
     relax = n_femx * job_ms["femxdem_relaxed_base"] / 1e3
     n_paper = float(np.median(runs["two-scale smooth"]["rve_jobs_per_step"]))
     paper = (16 * job_ms["paper_base"] + (n_paper - 16) * job_ms["paper_perturbed"]) / 1e3
-    return {"newton_iterations_femxdem_median": its, "jobs_per_step": {"femxdem": n_femx, "paper": n_paper},
-            "cpu_s_per_step": {"FEMxDEM settings": femx, "+ perturbation tangent (once per step)": pert,
-                               "+ relaxation (2000 fixed DEM steps)": relax,
-                               "paper settings (smooth run, per step)": paper},
-            "ideal_wall_s_per_step_2_workers": {"FEMxDEM settings": femx / 2, "paper settings": paper / 2}}
+    return {
+        "newton_iterations_femxdem_median": its,
+        "jobs_per_step": {"femxdem": n_femx, "paper": n_paper},
+        "cpu_s_per_step": {
+            "FEMxDEM settings": femx,
+            "+ perturbation tangent (once per step)": pert,
+            "+ relaxation (2000 fixed DEM steps)": relax,
+            "paper settings (smooth run, per step)": paper,
+        },
+        "ideal_wall_s_per_step_2_workers": {"FEMxDEM settings": femx / 2, "paper settings": paper / 2},
+    }
 
 
 def _femxdem_over(total_strain: float, extra: dict[str, Any] | None = None) -> dict[str, Any]:
@@ -372,7 +456,7 @@ def job_cpu_costs(snapshot: bytes, repeats: int = 5) -> dict[str, float]:
     p_femx = params_from_scene(scene_variant(smooth, dict(FEMXDEM)))
     p_relax = params_from_scene(scene_variant(smooth, dict(FEMXDEM, **COST_VARIANTS["cost: + relaxation"])))
     p_paper = params_from_scene(scene_variant(smooth, {}))
-    d_femx = np.diag([4e-4, -1e-3])   # one FEMxDEM step of 1e-3 axial strain
+    d_femx = np.diag([4e-4, -1e-3])  # one FEMxDEM step of 1e-3 axial strain
     d_paper = np.diag([8e-4, -2e-3])  # one paper step of 2e-3
 
     def med(fn, k):
@@ -386,12 +470,14 @@ def job_cpu_costs(snapshot: bytes, repeats: int = 5) -> dict[str, float]:
 
     return {
         "femxdem_base": med(lambda: run_job(state, d_femx, p_femx, tangent=True), 6 * repeats),
-        "femxdem_perturbed": med(lambda: run_job(state, d_femx, p_femx, substeps_like=d_femx, snapshot_out=False),
-                                 6 * repeats),
+        "femxdem_perturbed": med(
+            lambda: run_job(state, d_femx, p_femx, substeps_like=d_femx, snapshot_out=False), 6 * repeats
+        ),
         "femxdem_relaxed_base": med(lambda: run_job(state, d_femx, p_relax, tangent=True), repeats),
         "paper_base": med(lambda: run_job(state, d_paper, p_paper, tangent=True), repeats),
-        "paper_perturbed": med(lambda: run_job(state, d_paper, p_paper, substeps_like=d_paper, snapshot_out=False),
-                               repeats),
+        "paper_perturbed": med(
+            lambda: run_job(state, d_paper, p_paper, substeps_like=d_paper, snapshot_out=False), repeats
+        ),
     }
 
 
@@ -417,17 +503,25 @@ def plot_biaxial(curves: dict[str, dict], fig_dir: Path, stem: str = "biaxial") 
     import matplotlib.pyplot as plt
 
     fig_dir.mkdir(parents=True, exist_ok=True)
-    style = {"pure DEM": dict(color="k", lw=1.6), DEM_ZERO_SHEAR_STRAIN: dict(color="0.5", lw=1.2, ls="--"),
-             "two-scale smooth": dict(color="tab:blue", marker=".", ms=4),
-             "two-scale frictional": dict(color="tab:red", marker=".", ms=4)}
+    style = {
+        "pure DEM": dict(color="k", lw=1.6),
+        DEM_ZERO_SHEAR_STRAIN: dict(color="0.5", lw=1.2, ls="--"),
+        "two-scale smooth": dict(color="tab:blue", marker=".", ms=4),
+        "two-scale frictional": dict(color="tab:red", marker=".", ms=4),
+    }
     paths = []
     for key, ylabel, scale, name, title in (
-            ("deviatoric_stress", "deviatoric stress σ₁ − σ₃ [kPa]", 1e-3, "q", "(a) stress–strain"),
-            ("volumetric_strain", "volumetric strain ε_v [%] (contraction > 0)", 100.0, "volumetric", "(b) volume change")):
+        ("deviatoric_stress", "deviatoric stress σ₁ − σ₃ [kPa]", 1e-3, "q", "(a) stress–strain"),
+        ("volumetric_strain", "volumetric strain ε_v [%] (contraction > 0)", 100.0, "volumetric", "(b) volume change"),
+    ):
         fig, ax = plt.subplots(figsize=(5.5, 4))
         for label, c in curves.items():
-            ax.plot(100.0 * np.asarray(c["axial_strain"], dtype=float), scale * np.asarray(c[key], dtype=float),
-                    label=label, **style.get(label, {}))
+            ax.plot(
+                100.0 * np.asarray(c["axial_strain"], dtype=float),
+                scale * np.asarray(c[key], dtype=float),
+                label=label,
+                **style.get(label, {}),
+            )
         ax.set_xlabel("axial strain ε₁ [%]")
         ax.set_ylabel(ylabel)
         ax.set_title(title)
@@ -440,10 +534,16 @@ def plot_biaxial(curves: dict[str, dict], fig_dir: Path, stem: str = "biaxial") 
     return paths
 
 
-def reproduce_biaxial(quick: bool = False, out_root: Path | None = None, workers: int = 2,
-                      figures_dir: Path | None = None, results_dir: Path | None = None,
-                      reuse: bool = False, only: tuple[str, ...] | None = None,
-                      cost_variants: bool = True) -> dict[str, Any] | None:
+def reproduce_biaxial(
+    quick: bool = False,
+    out_root: Path | None = None,
+    workers: int = 2,
+    figures_dir: Path | None = None,
+    results_dir: Path | None = None,
+    reuse: bool = False,
+    only: tuple[str, ...] | None = None,
+    cost_variants: bool = True,
+) -> dict[str, Any] | None:
     """Run the three cases, the FEMxDEM-settings runs and (full) the cost variants; returns the
     study (also written as JSON).
 
@@ -463,14 +563,17 @@ def reproduce_biaxial(quick: bool = False, out_root: Path | None = None, workers
         scene = scene_variant(SCENES / fname, over)
         if only is not None and label not in only:
             continue
-        runs[label], curves[label] = _run(label, scene, out_root / fname.removesuffix(".toml"), workers,
-                                          SCENES / fname, reuse)
+        runs[label], curves[label] = _run(
+            label, scene, out_root / fname.removesuffix(".toml"), workers, SCENES / fname, reuse
+        )
     over = dict(QUICK, **QUICK_DEM) if quick else {}
-    scene = scene_variant(SCENES / CASES["pure DEM"], {**over, "loading.shear": "strain"},
-                          name="biaxial-dem-zero-shear-strain")
+    scene = scene_variant(
+        SCENES / CASES["pure DEM"], {**over, "loading.shear": "strain"}, name="biaxial-dem-zero-shear-strain"
+    )
     if only is None or DEM_ZERO_SHEAR_STRAIN in only:
         runs[DEM_ZERO_SHEAR_STRAIN], curves[DEM_ZERO_SHEAR_STRAIN] = _run(
-            DEM_ZERO_SHEAR_STRAIN, scene, out_root / scene.name, workers, SCENES / CASES["pure DEM"], reuse)
+            DEM_ZERO_SHEAR_STRAIN, scene, out_root / scene.name, workers, SCENES / CASES["pure DEM"], reuse
+        )
     # FEMxDEM's settings: the speed figure (and, quick, the pair that goes through the peak)
     femx = [("smooth, FEMxDEM settings", "two-scale smooth")]
     if quick:
@@ -485,9 +588,14 @@ def reproduce_biaxial(quick: bool = False, out_root: Path | None = None, workers
     if quick:  # the platens pair through the peak at the scenes' RVEs (the paper's frictional-vs-smooth claim)
         for label, case in PLATENS.items():
             total = QUICK_PLATENS_STRAIN[case]
-            over = dict(QUICK_PLATENS, **{"macro.displacements.2.uy": -0.1 * total,  # the quarter is 0.1 m high
-                                          "solver.macro.initial_increment": 2e-3 / total,
-                                          "solver.macro.max_increment": 2e-3 / total})
+            over = dict(
+                QUICK_PLATENS,
+                **{
+                    "macro.displacements.2.uy": -0.1 * total,  # the quarter is 0.1 m high
+                    "solver.macro.initial_increment": 2e-3 / total,
+                    "solver.macro.max_increment": 2e-3 / total,
+                },
+            )
             scene = scene_variant(SCENES / CASES[case], over, name=f"biaxial-{label.split(',')[0]}-400-grains")
             if only is not None and label not in only:
                 continue
@@ -499,8 +607,9 @@ def reproduce_biaxial(quick: bool = False, out_root: Path | None = None, workers
             scene = scene_variant(SCENES / CASES["two-scale smooth"], over, name=name)
             if only is not None and label not in only:
                 continue
-            runs[label], curves[label] = _run(label, scene, out_root / name, workers, SCENES / CASES["two-scale smooth"],
-                                              reuse)
+            runs[label], curves[label] = _run(
+                label, scene, out_root / name, workers, SCENES / CASES["two-scale smooth"], reuse
+            )
 
     if only is not None:
         return None
@@ -528,19 +637,35 @@ def reproduce_biaxial(quick: bool = False, out_root: Path | None = None, workers
     if not quick:
         snap = _initial_snapshot(Path(runs["two-scale smooth"]["out"]))
         job_ms = job_cpu_costs(snap) if snap else None
-    cost = {k: {"wall_time_per_step_s_median": runs[k]["wall_time_per_step_s_median"],
-                "newton_iterations": runs[k]["newton_iterations"],
-                "rve_jobs_per_step": runs[k]["rve_jobs_per_step"]}
-            for k in ["smooth, FEMxDEM settings", "two-scale smooth", *COST_VARIANTS] if k in runs}
+    cost = {
+        k: {
+            "wall_time_per_step_s_median": runs[k]["wall_time_per_step_s_median"],
+            "newton_iterations": runs[k]["newton_iterations"],
+            "rve_jobs_per_step": runs[k]["rve_jobs_per_step"],
+        }
+        for k in ["smooth, FEMxDEM settings", "two-scale smooth", *COST_VARIANTS]
+        if k in runs
+    }
     date = _dt.date.today().isoformat()
-    study = {"date": date, "quick": quick, "command": "femdem reproduce biaxial" + (" --quick" if quick else ""),
-             "workers": workers, "wall_time_s": time.perf_counter() - t_study, "load_at_end": _load(),
-             "runs": runs, "curves": curves, "smooth_vs_dem": smooth_vs_dem,
-             "dem_zero_shear_strain_vs_dem": dem_shear_strain_vs_stress,
-             "femxdem_settings_vs_dem": femx_vs_dem, "frictional_vs_smooth": frictional_vs_smooth,
-             "speed_femxdem_settings_s_per_step": speed["wall_time_per_step_s_median"], "cost_per_step": cost,
-             "job_cpu_ms": job_ms, "cost_model": _cost_model(runs, job_ms),
-             "checks": checks}
+    study = {
+        "date": date,
+        "quick": quick,
+        "command": "femdem reproduce biaxial" + (" --quick" if quick else ""),
+        "workers": workers,
+        "wall_time_s": time.perf_counter() - t_study,
+        "load_at_end": _load(),
+        "runs": runs,
+        "curves": curves,
+        "smooth_vs_dem": smooth_vs_dem,
+        "dem_zero_shear_strain_vs_dem": dem_shear_strain_vs_stress,
+        "femxdem_settings_vs_dem": femx_vs_dem,
+        "frictional_vs_smooth": frictional_vs_smooth,
+        "speed_femxdem_settings_s_per_step": speed["wall_time_per_step_s_median"],
+        "cost_per_step": cost,
+        "job_cpu_ms": job_ms,
+        "cost_model": _cost_model(runs, job_ms),
+        "checks": checks,
+    }
     results_dir = Path(results_dir or out_root)
     results_dir.mkdir(parents=True, exist_ok=True)
     path = results_dir / f"biaxial-{date}{'-quick' if quick else ''}.json"

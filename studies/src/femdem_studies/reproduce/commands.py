@@ -33,15 +33,18 @@ def reproduce_cli(name: str, *, quick: bool = False, out: str | os.PathLike | No
     except (ValueError, FileNotFoundError) as exc:
         con.print(f"[red]error:[/] {exc}", highlight=False, soft_wrap=True)
         return 2
-    runs = None if docs else dirs.results   # the runs' folder: out/<tag> or --out
+    runs = None if docs else dirs.results  # the runs' folder: out/<tag> or --out
     title = f"femdem reproduce {name}{' --quick' if quick else ''}"
     # each study is imported by its own command only (numba kernels, the FE driver, matplotlib)
     if name == "biaxial":
         from .biaxial import CASES, reproduce_biaxial
 
-        with command_progress(title, len(CASES) + 2, unit="runs") as bar:  # the cases, the 2nd DEM reference, the speed case
-            res = reproduce_biaxial(quick=quick, out_root=runs, results_dir=dirs.results,
-                                    figures_dir=dirs.figures)  # advances the bar per run (reused runs count too)
+        with command_progress(
+            title, len(CASES) + 2, unit="runs"
+        ) as bar:  # the cases, the 2nd DEM reference, the speed case
+            res = reproduce_biaxial(
+                quick=quick, out_root=runs, results_dir=dirs.results, figures_dir=dirs.figures
+            )  # advances the bar per run (reused runs count too)
             runs_done = res.get("runs") or {}
             if bar.done < len(runs_done):  # runs taken from earlier folders
                 bar.advance(len(runs_done) - bar.done)

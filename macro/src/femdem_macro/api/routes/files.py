@@ -14,8 +14,9 @@ __all__ = ["router"]
 
 router = APIRouter()
 
-FileName = Annotated[str, Path(pattern=NAME_PATTERN, max_length=128,
-                               description="Letters, digits and '._+-', not starting with '.'.")]
+FileName = Annotated[
+    str, Path(pattern=NAME_PATTERN, max_length=128, description="Letters, digits and '._+-', not starting with '.'.")
+]
 
 _FILE_BODY = {
     "description": "The file's bytes (a Gmsh/meshio mesh, or a CSV packing `x,y,r` with a `# cell:` line).",
@@ -24,9 +25,13 @@ _FILE_BODY = {
 }
 
 
-@router.put("/{name}", response_model=FilePublic, dependencies=[TokenGuard],
-            openapi_extra={"requestBody": _FILE_BODY},
-            responses={201: {"model": FilePublic, "description": "A new file."}, **refusals(401, 413, 507)})
+@router.put(
+    "/{name}",
+    response_model=FilePublic,
+    dependencies=[TokenGuard],
+    openapi_extra={"requestBody": _FILE_BODY},
+    responses={201: {"model": FilePublic, "description": "A new file."}, **refusals(401, 413, 507)},
+)
 async def put_file(name: FileName, request: Request, response: Response, uploads: UploadsDep) -> FilePublic:
     """Store (or replace) an input file; a scene then names it, e.g. ``packing_file = "NAME"``.
 
@@ -50,8 +55,13 @@ def get_file(name: FileName, uploads: UploadsDep) -> FilePublic:
     return uploads.get(name)
 
 
-@router.delete("/{name}", status_code=status.HTTP_204_NO_CONTENT, dependencies=[TokenGuard],
-               response_class=Response, responses=refusals(401, 404, _404="No uploaded file of this name."))
+@router.delete(
+    "/{name}",
+    status_code=status.HTTP_204_NO_CONTENT,
+    dependencies=[TokenGuard],
+    response_class=Response,
+    responses=refusals(401, 404, _404="No uploaded file of this name."),
+)
 def delete_file(name: FileName, uploads: UploadsDep) -> Response:
     """Remove an uploaded file (runs that named it keep their copies)."""
     uploads.delete(name)

@@ -23,12 +23,23 @@ router = APIRouter()
 RunId = Annotated[str, Path(min_length=1, max_length=64, description="The run's id (from POST /v1/runs).")]
 
 
-@router.post("", status_code=status.HTTP_202_ACCEPTED, response_model=RunPublic, dependencies=[TokenGuard],
-             openapi_extra={"requestBody": SCENE_BODY},
-             responses=refusals(401, 413, 415, _422="Invalid scene (or file it names); each entry names the field."))
-async def create_run(request: Request, response: Response, store: StoreDep, manager: ManagerDep,
-                     settings: SettingsDep, uploads: UploadsDep,
-                     idempotency_key: Annotated[str | None, Header(max_length=200)] = None) -> RunPublic:
+@router.post(
+    "",
+    status_code=status.HTTP_202_ACCEPTED,
+    response_model=RunPublic,
+    dependencies=[TokenGuard],
+    openapi_extra={"requestBody": SCENE_BODY},
+    responses=refusals(401, 413, 415, _422="Invalid scene (or file it names); each entry names the field."),
+)
+async def create_run(
+    request: Request,
+    response: Response,
+    store: StoreDep,
+    manager: ManagerDep,
+    settings: SettingsDep,
+    uploads: UploadsDep,
+    idempotency_key: Annotated[str | None, Header(max_length=200)] = None,
+) -> RunPublic:
     """Queue a run of the scene in the body; the ``Location`` header names the new run.
 
     With an ``Idempotency-Key`` header, repeating the request returns the same run; the same key
@@ -37,8 +48,9 @@ async def create_run(request: Request, response: Response, store: StoreDep, mana
     configured input folder, read now (a packing that is not one, a mesh without the faces the
     scene names: 422); the run takes its own copy of them.
     """
-    new = run_create_from_body(await request.body(), request.headers.get("content-type", ""), idempotency_key,
-                               limits=settings.limits)
+    new = run_create_from_body(
+        await request.body(), request.headers.get("content-type", ""), idempotency_key, limits=settings.limits
+    )
     files = resolve_scene_files(new.scene, settings.input_roots, uploads.max_file_bytes)
     await run_in_threadpool(check_scene_files, new.scene, files, settings.limits)  # reads a mesh: off the loop
     run, created = store.create(new)
@@ -52,8 +64,12 @@ async def create_run(request: Request, response: Response, store: StoreDep, mana
 
 
 @router.get("", response_model=RunsPublic, responses=refusals())
-def list_runs(store: StoreDep, state: RunState | None = None, limit: Annotated[int, Query(ge=1, le=1000)] = 100,
-              offset: Annotated[int, Query(ge=0, le=MAX_SEQ)] = 0) -> RunsPublic:
+def list_runs(
+    store: StoreDep,
+    state: RunState | None = None,
+    limit: Annotated[int, Query(ge=1, le=1000)] = 100,
+    offset: Annotated[int, Query(ge=0, le=MAX_SEQ)] = 0,
+) -> RunsPublic:
     """Runs, newest first, optionally only those in ``state``."""
     runs, count = store.page(state, limit, offset)
     return RunsPublic(data=[run_public(r) for r in runs], count=count)
@@ -65,31 +81,54 @@ def get_run(run_id: RunId, store: StoreDep) -> RunPublic:
     return run_public(store.get(run_id))
 
 
-@router.post("/{run_id}/cancel", status_code=status.HTTP_202_ACCEPTED, response_model=RunPublic,
-             dependencies=[TokenGuard], responses=refusals(401, 404, 409, _409="The run has already finished."))
+@router.post(
+    "/{run_id}/cancel",
+    status_code=status.HTTP_202_ACCEPTED,
+    response_model=RunPublic,
+    dependencies=[TokenGuard],
+    responses=refusals(401, 404, 409, _409="The run has already finished."),
+)
 def cancel_run(run_id: RunId, manager: ManagerDep) -> RunPublic:
     """Cancel a run: at once if it waits, at the executor's next check if it runs."""
     return run_public(manager.cancel(run_id))
 
 
-@router.post("/{run_id}/resume", status_code=status.HTTP_202_ACCEPTED, response_model=RunPublic,
-             dependencies=[TokenGuard],
-             responses=refusals(401, 404, 409, _409="The run is neither interrupted nor failed for a retryable reason."))
+@router.post(
+    "/{run_id}/resume",
+    status_code=status.HTTP_202_ACCEPTED,
+    response_model=RunPublic,
+    dependencies=[TokenGuard],
+    responses=refusals(401, 404, 409, _409="The run is neither interrupted nor failed for a retryable reason."),
+)
 def resume_run(run_id: RunId, manager: ManagerDep) -> RunPublic:
     """Queue an interrupted run again; the executor continues from what it left in the run's folder."""
     return run_public(manager.resume(run_id))
 
 
-@router.get("/{run_id}/events", response_class=StreamingResponse,
-            responses={200: {"content": SSE_CONTENT, "description": "The run's events (SSE)."}, **refusals(404)})
-def run_events(request: Request, run_id: RunId, store: StoreDep, settings: SettingsDep,
-               last_event_id: Annotated[str, Header(pattern=r"^[0-9]{0,19}$", description=(
-                   "Resume after this event id (an SSE client sends the last id it saw)."))] = "",
-               after: Annotated[int | None, Query(ge=0, le=MAX_SEQ, description="Resume after this event id.")] = None,
-               ) -> StreamingResponse:
+@router.get(
+    "/{run_id}/events",
+    response_class=StreamingResponse,
+    responses={200: {"content": SSE_CONTENT, "description": "The run's events (SSE)."}, **refusals(404)},
+)
+def run_events(
+    request: Request,
+    run_id: RunId,
+    store: StoreDep,
+    settings: SettingsDep,
+    last_event_id: Annotated[
+        str,
+        Header(
+            pattern=r"^[0-9]{0,19}$",
+            description=("Resume after this event id (an SSE client sends the last id it saw)."),
+        ),
+    ] = "",
+    after: Annotated[int | None, Query(ge=0, le=MAX_SEQ, description="Resume after this event id.")] = None,
+) -> StreamingResponse:
     """The run's events as Server-Sent Events, from the first one or after ``Last-Event-ID``."""
     store.get(run_id)
-    stream = event_stream(request, store, run_id, parse_last_event_id(last_event_id, after),
-                          settings.sse_poll_s, settings.sse_heartbeat_s)
-    return StreamingResponse(stream, media_type="text/event-stream",
-                             headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"})
+    stream = event_stream(
+        request, store, run_id, parse_last_event_id(last_event_id, after), settings.sse_poll_s, settings.sse_heartbeat_s
+    )
+    return StreamingResponse(
+        stream, media_type="text/event-stream", headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"}
+    )

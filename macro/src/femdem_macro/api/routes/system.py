@@ -36,8 +36,9 @@ def readyz(store: StoreDep, manager: ManagerDep, workers_source: WorkersSourceDe
     except Exception:
         checks["broker"] = False
     ready = all(checks.values())
-    return JSONResponse({"status": "ready" if ready else "not ready", "checks": checks},
-                        status_code=200 if ready else 503)
+    return JSONResponse(
+        {"status": "ready" if ready else "not ready", "checks": checks}, status_code=200 if ready else 503
+    )
 
 
 def _workers(source: WorkersSourceDep) -> list[dict]:
@@ -55,15 +56,21 @@ def _metrics(source: MetricsSourceDep) -> dict:
 
 
 @probes.get("/metrics", response_class=PlainTextResponse)
-def metrics(store: StoreDep, manager: ManagerDep, counters: CountersDep, workers_source: WorkersSourceDep,
-            metrics_source: MetricsSourceDep) -> PlainTextResponse:
+def metrics(
+    store: StoreDep,
+    manager: ManagerDep,
+    counters: CountersDep,
+    workers_source: WorkersSourceDep,
+    metrics_source: MetricsSourceDep,
+) -> PlainTextResponse:
     """Prometheus text: runs by state, requests, run queue depth, and the broker's jobs, latency and workers."""
     try:
         worker_count: int | None = len(workers_source())
     except Exception:
         worker_count = None
-    text = render_metrics(store.count_by_state(), counters.snapshot(), manager.queue_depth(),
-                          _metrics(metrics_source), worker_count)
+    text = render_metrics(
+        store.count_by_state(), counters.snapshot(), manager.queue_depth(), _metrics(metrics_source), worker_count
+    )
     return PlainTextResponse(text, media_type=CONTENT_TYPE)
 
 
@@ -75,8 +82,9 @@ def list_workers(workers_source: WorkersSourceDep) -> WorkersPublic:
 
 
 @router.get("/stats", response_model=StatsPublic)
-def stats(request: Request, store: StoreDep, workers_source: WorkersSourceDep,
-          metrics_source: MetricsSourceDep) -> StatsPublic:
+def stats(
+    request: Request, store: StoreDep, workers_source: WorkersSourceDep, metrics_source: MetricsSourceDep
+) -> StatsPublic:
     """Dashboard numbers: runs by state, workers, job queue depth and job throughput."""
     source = _metrics(metrics_source)
     jobs = source.get("jobs_total")
@@ -93,6 +101,10 @@ def stats(request: Request, store: StoreDep, workers_source: WorkersSourceDep,
     except Exception:
         worker_count = int(source.get("workers", 0) or 0)
     queue_depth = source.get("queue_depth")
-    return StatsPublic(runs_by_state=store.count_by_state(), workers=worker_count,
-                       queue_depth=float(queue_depth) if queue_depth is not None else None,
-                       jobs_total=jobs_total, jobs_per_s=jobs_per_s)
+    return StatsPublic(
+        runs_by_state=store.count_by_state(),
+        workers=worker_count,
+        queue_depth=float(queue_depth) if queue_depth is not None else None,
+        jobs_total=jobs_total,
+        jobs_per_s=jobs_per_s,
+    )
