@@ -22,6 +22,8 @@ Every part keeps the operation order of the expression it came from (bitwise res
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numba import njit
 
@@ -49,9 +51,9 @@ __all__ = [
     "inactive",
 ]
 
-_JIT = dict(cache=True, nogil=True, error_model="numpy")
+_JIT: dict[str, Any] = dict(cache=True, nogil=True, error_model="numpy")
 #: the scalar parts are inlined in numba IR (no call, no status check in the pair law's hot path)
-_JIT_INLINE = dict(_JIT, inline="always")
+_JIT_INLINE: dict[str, Any] = dict(_JIT, inline="always")
 
 #: njit twins of the plain-float definitions in :mod:`femdem_protocol.contact_scales` (protocol does not
 #: depend on numba; compiling the very same functions keeps one definition and its operation order)

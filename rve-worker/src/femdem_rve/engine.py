@@ -227,8 +227,8 @@ def run_steps(
     state.img = buf.img[:m].copy()
     state.fs = buf.fs[:m].copy()
     state.fn = buf.fn[:m].copy()
-    state.bonded = buf.bonded[:m].copy() if params.bonds else None
-    state.mr = buf.mr[:m].copy() if params.moments else None
+    state.bonded = None if buf.bonded is None else buf.bonded[:m].copy()  # buf.bonded is set iff params.bonds
+    state.mr = None if buf.mr is None else buf.mr[:m].copy()  # buf.mr is set iff params.moments
     state.sigma = stats[SIG : SIG + 4].reshape(2, 2).copy()
     state.step += steps
     state.time += steps * dt
@@ -265,12 +265,14 @@ class _Buffers:
         self.fs[:m] = state.fs
         self.fn = np.zeros(cap)
         self.fn[:m] = state.fn
-        self.bonded = None
-        self.mr = None
+        self.bonded: np.ndarray | None = None
+        self.mr: np.ndarray | None = None
         if params.bonds:
+            assert state.bonded is not None  # set by _ensure_history
             self.bonded = np.zeros(cap, np.uint8)
             self.bonded[:m] = state.bonded
         if params.moments:
+            assert state.mr is not None  # set by _ensure_history
             self.mr = np.zeros(cap)
             self.mr[:m] = state.mr
 

@@ -56,6 +56,8 @@ class DemEngine:
         a ``trial_key``). ``info`` is the base run's diagnostics, ``runs`` the perturbed runs'."""
         params = self._params.get(job.params, params_from_dict)
         store = job.trial_key is not None
+        if job.dF is None:
+            raise ValueError(f"job {job.id}: no dF, nothing to run")
         try:
             out = run_stack(
                 state,
@@ -78,7 +80,10 @@ class DemEngine:
             runs=to_plain(out.runs, unknown="str"),
             attempt=job.attempt,
         )
-        return result, (bytes(out.snapshot) if store else None)
+        if not store:
+            return result, None
+        assert isinstance(out.snapshot, bytes)  # snapshot_out=True: the encoded bytes, not deferred
+        return result, bytes(out.snapshot)
 
     def write_vtk(self, snapshot: bytes, folder: Path, tag: str) -> tuple[Path, Path]:
         """Discs and contacts of ``snapshot`` as ``folder/discs-{tag}.vtu``, ``folder/contacts-{tag}.vtu``."""

@@ -212,7 +212,7 @@ def run_increment(
 
 
 def run_job(
-    snapshot: bytes,
+    snapshot: bytes | RveState,
     dF,
     params,
     *,
@@ -252,10 +252,11 @@ def run_job(
         broken_bonds=int(res.broken_bonds),
         load_steps=int(res.load_steps),
     )
-    if res.bonds_initial is not None:
+    if res.bonds_initial is not None and res.bonds_intact is not None:  # both set when bonds are on
         info.update(bonds_initial=int(res.bonds_initial), bonds_intact=int(res.bonds_intact))
     if res.tangent is not None:
         info["tangent"] = res.tangent.tolist()
+    blob: bytes | Callable[[], bytes]
     if not snapshot_out:
         blob = b""
     elif snapshot_out == "deferred":

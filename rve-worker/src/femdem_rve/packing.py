@@ -47,7 +47,7 @@ def _place(radius, side, seed_u, tries):
     q = 0
     for i in range(n):
         best = 1e300
-        for t in range(tries):
+        for _ in range(tries):
             x = seed_u[q % seed_u.shape[0], 0]
             y = seed_u[q % seed_u.shape[0], 1]
             q += 1
@@ -128,11 +128,13 @@ def build_contacts(state: RveState) -> None:
         fs[: state.m] = state.fs
         fn = np.zeros(cap)
         fn[: state.m] = state.fn
-        bo = None if state.bonded is None else np.zeros(cap, np.uint8)
-        mr = None if state.mr is None else np.zeros(cap)
-        if bo is not None:
+        bo: np.ndarray | None = None
+        mr: np.ndarray | None = None
+        if state.bonded is not None:
+            bo = np.zeros(cap, np.uint8)
             bo[: state.m] = state.bonded
-        if mr is not None:
+        if state.mr is not None:
+            mr = np.zeros(cap)
             mr[: state.m] = state.mr
         m = rebuild(
             state.s, state.h, state.radius, state.r_cut, state.skin, pi, pj, img, state.m, fs, fn, bo, mr, state.s_build

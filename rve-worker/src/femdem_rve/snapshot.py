@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import struct
 import zlib
+from typing import Any
 
 import msgpack
 import numpy as np
@@ -68,7 +69,7 @@ def decode(blob: bytes) -> RveState:
     payload = blob[off + hlen :]
     if flags & 1:
         payload = zlib.decompress(payload)
-    kw = {}
+    kw: dict[str, Any] = {}
     pos = 0
     for name, dtype, shape in header["arrays"]:
         dt = np.dtype(dtype)

@@ -8,6 +8,7 @@ them), contact history and the Verlet-list reference configuration.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
+from typing import Any
 
 import numpy as np
 
@@ -82,7 +83,7 @@ class RveState:
 
     def copy(self) -> RveState:
         """Deep copy (arrays copied)."""
-        kw = {}
+        kw: dict[str, Any] = {}
         for fl in fields(self):
             v = getattr(self, fl.name)
             kw[fl.name] = v.copy() if isinstance(v, (np.ndarray, dict)) else v

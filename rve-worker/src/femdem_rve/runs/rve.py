@@ -25,7 +25,7 @@ from femdem_protocol.paraview import PvdSeries
 from femdem_protocol.run_files import write_json_atomic
 from femdem_protocol.runs import RunCancelled
 from femdem_protocol.scene import DemScene
-from femdem_protocol.scene.loading import BiaxialLoading
+from femdem_protocol.scene.loading import BiaxialLoading, StrainPathLoading
 from femdem_protocol.stress_measures import stress_measures
 
 from ..engine import time_step
@@ -41,9 +41,10 @@ __all__ = ["run_rve_scene", "biaxial_curve", "SERVO_STRAIN_PER_STEP"]
 SERVO_STRAIN_PER_STEP = 2.0e-6
 
 
-def biaxial_curve(rec: dict[str, np.ndarray]) -> dict[str, list[float]]:
-    """Curve of a servo biaxial run (compression positive): ε1 = 1 − F_yy, ε_v = 1 − det F, σ1 − σ3, p, q/p."""
-    out: dict[str, list[float]] = {
+def biaxial_curve(rec: dict[str, np.ndarray]) -> dict[str, list[Any]]:
+    """Curve of a servo biaxial run (compression positive): ε1 = 1 − F_yy, ε_v = 1 − det F, σ1 − σ3, p, q/p
+    (``None`` where p <= 0)."""
+    out: dict[str, list[Any]] = {
         k: []
         for k in (
             "axial_strain",
@@ -94,7 +95,7 @@ def _append_records(merged: dict[str, list], rec: dict[str, Any], first: int) ->
             merged.setdefault(key, []).extend(np.asarray(val)[first:].tolist())
 
 
-def _merged_curve(merged: dict[str, list]) -> dict[str, list[float]]:
+def _merged_curve(merged: dict[str, list]) -> dict[str, list[Any]]:
     """:func:`biaxial_curve` of the records merged so far."""
     return biaxial_curve({key: np.asarray(v) for key, v in merged.items()})
 
@@ -175,20 +176,22 @@ def _biaxial(
     }
 
 
-def _strain_path(scene: DemScene, state, params, out_dir: Path, on_event, cancel, vtk_series) -> dict[str, Any]:
+def _strain_path(
+    scene: DemScene, loading: StrainPathLoading, state, params, out_dir: Path, on_event, cancel, vtk_series
+) -> dict[str, Any]:
     curve: dict[str, list] = {
         k: [] for k in ("axial_strain", "volumetric_strain", "deviatoric_stress", "mean_stress", "stress_ratio")
     }
     F_hist, P_hist, conv = [], [], []
     F_prev = np.eye(2)
     k = 0
-    n_total = len(scene.loading.F) * scene.loading.increments
+    n_total = len(loading.F) * loading.increments
     t0 = t_inc = time.perf_counter()
-    for target in scene.loading.F:
+    for target in loading.F:
         F_t = np.asarray(target, dtype=float).reshape(2, 2)
         start = F_prev.copy()
-        for i in range(1, scene.loading.increments + 1):
-            F_new = start + (F_t - start) * i / scene.loading.increments
+        for i in range(1, loading.increments + 1):
+            F_new = start + (F_t - start) * i / loading.increments
             state, res = run_increment(state, F_new - F_prev, params)
             F_prev = F_new
             k += 1
@@ -233,8 +236,10 @@ def run_rve_scene(
         series[1].add(0.0, c)
     if isinstance(scene.loading, BiaxialLoading):
         out = _biaxial(scene, scene.loading, state, params, out_dir, on_event, cancel, series)
+    elif isinstance(scene.loading, StrainPathLoading):
+        out = _strain_path(scene, scene.loading, state, params, out_dir, on_event, cancel, series)
     else:
-        out = _strain_path(scene, state, params, out_dir, on_event, cancel, series)
+        raise TypeError(f"run_rve_scene runs biaxial and strain-path loadings, not {scene.loading.type!r}")
     wall = time.perf_counter() - t0
     summary = {
         "kind": "dem",
@@ -246,7 +251,7 @@ def run_rve_scene(
         "core_seconds": wall,
         **{k: v for k, v in out.items() if k not in ("curve", "F", "P", "converged")},
     }
-    doc = {
+    doc: dict[str, Any] = {
         "format": "femdem-results/1",
         "kind": "dem",
         "name": scene.name,

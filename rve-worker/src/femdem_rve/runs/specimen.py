@@ -29,6 +29,7 @@ from femdem_protocol.paraview import PvdSeries
 from femdem_protocol.run_files import write_json_atomic
 from femdem_protocol.runs import RunCancelled
 from femdem_protocol.scene import DemScene
+from femdem_protocol.scene.specimen import UniaxialPlatenLoading
 
 from ..from_scene import params_from_scene, sieve_from_scene
 from ..specimen import (
@@ -47,9 +48,16 @@ from .vtk import write_specimen_vtk
 __all__ = ["specimen_from_scene", "run_specimen_scene", "curve_summary"]
 
 
+def _platen_loading(scene: DemScene) -> UniaxialPlatenLoading:
+    """The scene's loading, which must be a uniaxial-platen one (TypeError otherwise)."""
+    if not isinstance(scene.loading, UniaxialPlatenLoading):
+        raise TypeError(f"a specimen scene has a uniaxial-platen loading, not {scene.loading.type!r}")
+    return scene.loading
+
+
 def specimen_from_scene(scene: DemScene, seed_offset: int = 0):
     """Prepared :class:`femdem_rve.specimen.Specimen` of a uniaxial-platen scene."""
-    sp = scene.loading.specimen
+    sp = _platen_loading(scene).specimen
     if sp.shape == "square":
         poly, w = square_polygon(sp.side), sp.side
     elif sp.shape == "dog-bone":
@@ -103,7 +111,7 @@ def _progress(on_event: Callable | None, cancel: threading.Event | None) -> Call
 
 def _run_platens(scene: DemScene, spec, params, progress: Callable[[float, float], None]):
     """:func:`femdem_rve.specimen.run_uniaxial` with the scene's loading."""
-    ld = scene.loading
+    ld = _platen_loading(scene)
     return run_uniaxial(
         spec,
         params,
@@ -205,7 +213,7 @@ def run_specimen_scene(
     """Run a uniaxial-platen scene; returns the summary (also written in ``results.json``)."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    ld = scene.loading
+    ld = _platen_loading(scene)
     params = params_from_scene(scene)
     t0 = time.perf_counter()
     spec = specimen_from_scene(scene)

@@ -5,7 +5,8 @@ A job kind is a function ``fn(job: Job, ctx: JobContext) -> Result`` (raise to f
 return a :class:`Deferred` instead). The production registry holds:
 
 * ``noop``: benchmark / test job. Creates the file ``params["started_file"]`` if given (a test
-  knows the job is running), sleeps ``params["sleep_s"]`` [s] (``time.sleep``, releases the GIL), reads the snapshot at ``snapshot_key`` if given, writes it (or ``job.data``) to the trial key
+  knows the job is running), sleeps ``params["sleep_s"]`` [s] (``time.sleep``, releases the GIL),
+  reads the snapshot at ``snapshot_key`` if given, writes it (or ``job.data``) to the trial key
   if given, and returns ``P = dF`` (echo; zeros without ``dF``), ``info["store_s"]`` (time spent in
   the store [s]) and ``data`` echoed when ``params["echo"]`` is true.
 * ``dem``: the DEM runs of one Gauss point in one Newton iteration
@@ -173,7 +174,7 @@ class SnapshotCache:
 
     def __init__(self, max_bytes: int = 64 * 2**20) -> None:
         self.max_bytes = max_bytes
-        self._data: OrderedDict[str, bytes] = OrderedDict()
+        self._data: OrderedDict[tuple[str, str], bytes] = OrderedDict()
         self._size = 0
         self._lock = threading.Lock()
         self.hits = self.misses = 0
@@ -392,7 +393,7 @@ def _finish_dem(
     t_start = time.perf_counter()
     dem_s, dem_cpu_s, store_s = times
     P = np.asarray(out.P, dtype=np.float64)
-    if P.shape != job.dF.shape or not all(map(math.isfinite, P.ravel().tolist())):
+    if job.dF is None or P.shape != job.dF.shape or not all(map(math.isfinite, P.ravel().tolist())):
         raise ValueError(f"{job.kind} job {job.id}: run_stack returned a non-finite or mis-shaped P {P.tolist()}")
     written = None
     if job.trial_key is not None:  # perturbed (tangent) runs return P only
