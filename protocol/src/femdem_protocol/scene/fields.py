@@ -11,6 +11,7 @@ import math
 from typing import Annotated, Any
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field
+from pydantic.fields import FieldInfo
 
 __all__ = ["SceneModel", "Real", "PositiveInt", "interval"]
 
@@ -36,8 +37,8 @@ def interval(
     lo_open: bool = False,
     hi_open: bool = False,
     description: str = "",
-) -> Any:
-    """A float field restricted to an interval, with a readable error and JSON-Schema bounds.
+) -> FieldInfo:
+    """The field of a float restricted to an interval, with a readable error and JSON-Schema bounds.
 
     Parameters
     ----------
@@ -48,7 +49,12 @@ def interval(
     description : str
         Shown in the JSON Schema; must name the unit.
 
-    Use as ``friction_deg: interval(0, 90, hi_open=True, description="... [deg]") = 30.0``.
+    Returns
+    -------
+    FieldInfo
+        The field of ``Annotated[float, AfterValidator(check), Field(...)]``, to be used as the
+        metadata of an ``Annotated`` float (a type checker accepts a call there, not in the type):
+        ``friction_deg: Annotated[float, interval(0, 90, hi_open=True, description="... [deg]")] = 30.0``.
     """
     text = _bracket(lo, hi, lo_open, hi_open)
 
@@ -67,7 +73,9 @@ def interval(
         extra["exclusiveMinimum" if lo_open else "minimum"] = lo
     if hi is not None:
         extra["exclusiveMaximum" if hi_open else "maximum"] = hi
-    return Annotated[float, AfterValidator(check), Field(description=description, json_schema_extra=extra)]
+    # the form as a runtime value (FieldInfo.from_annotation is typed for classes only)
+    annotated: Any = Annotated[float, AfterValidator(check), Field(description=description, json_schema_extra=extra)]
+    return FieldInfo.from_annotation(annotated)
 
 
 Real = float

@@ -20,6 +20,7 @@ from typing import Annotated, Any
 
 import numpy as np
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationInfo
+from pydantic.fields import FieldInfo
 
 __all__ = [
     "SceneLimits",
@@ -116,9 +117,10 @@ def check_limit(value: float, limit_name: str, info: ValidationInfo | None, what
         raise ValueError(f"{what}must be at most {cap} (the deployment's limit {limit_name}), got {shown}")
 
 
-def bounded_int(limit_name: str, description: str, *, minimum: int = 1) -> Any:
-    """An int field in ``[minimum, limit]``, the limit read at validation time (schema ``maximum``:
-    the default)."""
+def bounded_int(limit_name: str, description: str, *, minimum: int = 1) -> FieldInfo:
+    """The field of an int in ``[minimum, limit]``, the limit read at validation time (schema
+    ``maximum``: the default); the metadata of an ``Annotated`` int, as in
+    ``nx: Annotated[int, bounded_int("max_mesh_divisions", "Elements along x [-].")] = 2``."""
 
     def check(v: int, info: ValidationInfo) -> int:
         if v < minimum:  # the wording of fields.PositiveInt for minimum 1
@@ -129,7 +131,8 @@ def bounded_int(limit_name: str, description: str, *, minimum: int = 1) -> Any:
         return v
 
     default = getattr(DEFAULT_LIMITS, limit_name)
-    return Annotated[
+    # the form as a runtime value (FieldInfo.from_annotation is typed for classes only)
+    annotated: Any = Annotated[
         int,
         AfterValidator(check),
         Field(
@@ -138,6 +141,7 @@ def bounded_int(limit_name: str, description: str, *, minimum: int = 1) -> Any:
             json_schema_extra={"minimum": minimum, "maximum": default},
         ),
     ]
+    return FieldInfo.from_annotation(annotated)
 
 
 # --- the API's admission estimate -------------------------------------------------------------------

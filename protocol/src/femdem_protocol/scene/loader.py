@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from pydantic import ValidationError
+from pydantic_core import ErrorDetails
 
 from .limits import SceneLimits
 from .model import Scene, scene_adapter
@@ -60,7 +61,7 @@ def _path(loc: tuple[Any, ...]) -> list[str]:
     return parts
 
 
-def _message(err: dict[str, Any]) -> tuple[list[str], str]:
+def _message(err: ErrorDetails) -> tuple[list[str], str]:
     kind = err["type"]
     loc = _path(tuple(err["loc"]))
     msg: str = err["msg"]

@@ -27,30 +27,43 @@ class BiaxialLoading(SceneModel):
     """
 
     type: Literal["biaxial"] = "biaxial"
-    axial_strain: interval(0, 0.5, lo_open=True, description="Final axial (vertical) shortening strain [-].") = 0.12
+    axial_strain: Annotated[
+        float, interval(0, 0.5, lo_open=True, description="Final axial (vertical) shortening strain [-].")
+    ] = 0.12
     lateral_stress: (
-        interval(
-            0,
-            None,
-            lo_open=True,
-            description="Confining stress σ0 held on the lateral faces [Pa]; defaults to material.preparation.p0.",
-        )
+        Annotated[
+            float,
+            interval(
+                0,
+                None,
+                lo_open=True,
+                description="Confining stress σ0 held on the lateral faces [Pa]; defaults to material.preparation.p0.",
+            ),
+        ]
         | None
     ) = None
-    strain_per_step: interval(
-        0,
-        1e-3,
-        lo_open=True,
-        description="Axial strain per DEM step [-]; the lateral servo tracks σ0 more tightly the smaller it is.",
-    ) = 1.0e-7
-    servo_tolerance: interval(
-        0,
-        0.5,
-        lo_open=True,
-        description="Stated relative tolerance on the lateral stress; the run reports the "
-        "fraction of points within it and warns when the 95th percentile is outside [-].",
-    ) = 0.01
-    record_every: interval(0, 0.1, lo_open=True, description="Axial strain between recorded points [-].") = 1.0e-3
+    strain_per_step: Annotated[
+        float,
+        interval(
+            0,
+            1e-3,
+            lo_open=True,
+            description="Axial strain per DEM step [-]; the lateral servo tracks σ0 more tightly the smaller it is.",
+        ),
+    ] = 1.0e-7
+    servo_tolerance: Annotated[
+        float,
+        interval(
+            0,
+            0.5,
+            lo_open=True,
+            description="Stated relative tolerance on the lateral stress; the run reports the "
+            "fraction of points within it and warns when the 95th percentile is outside [-].",
+        ),
+    ] = 0.01
+    record_every: Annotated[
+        float, interval(0, 0.1, lo_open=True, description="Axial strain between recorded points [-].")
+    ] = 1.0e-3
     shear: Literal["stress", "strain"] = Field(
         "stress",
         description='Shear held at zero: "stress" (σ_xy = 0 by a servo on the shear rate) or '

@@ -30,13 +30,13 @@ class RectangleMesh(SceneModel):
     """Structured mesh of the rectangle [x0, x0+width] × [y0, y0+height], optionally notched at the bottom."""
 
     type: Literal["rectangle"] = "rectangle"
-    width: interval(0, None, lo_open=True, description="Width [m].") = 0.05
-    height: interval(0, None, lo_open=True, description="Height [m].") = 0.1
+    width: Annotated[float, interval(0, None, lo_open=True, description="Width [m].")] = 0.05
+    height: Annotated[float, interval(0, None, lo_open=True, description="Height [m].")] = 0.1
     origin: tuple[float, float] = Field((0.0, 0.0), description="Lower-left corner (x0, y0) [m].")
-    nx: bounded_int("max_mesh_divisions", "Elements along x [-].") = 2
-    ny: bounded_int("max_mesh_divisions", "Elements along y [-].") = 2
-    notch_depth: interval(0, None, description="Depth of a centred bottom notch [m]; 0 = none.") = 0.0
-    notch_width: interval(0, None, description="Width of the bottom notch [m].") = 0.0
+    nx: Annotated[int, bounded_int("max_mesh_divisions", "Elements along x [-].")] = 2
+    ny: Annotated[int, bounded_int("max_mesh_divisions", "Elements along y [-].")] = 2
+    notch_depth: Annotated[float, interval(0, None, description="Depth of a centred bottom notch [m]; 0 = none.")] = 0.0
+    notch_width: Annotated[float, interval(0, None, description="Width of the bottom notch [m].")] = 0.0
 
     @model_validator(mode="after")
     def _notch(self, info: ValidationInfo) -> RectangleMesh:
@@ -100,8 +100,8 @@ class AnalyticMaterial(SceneModel):
     """An analytic hyperelastic material instead of RVEs (verification of the macro solver without DEM)."""
 
     model: Literal["neo-hookean", "saint-venant-kirchhoff"]
-    E: interval(0, 1e13, lo_open=True, description="Young's modulus [Pa], at most 1e13.") = 1.0e7
-    nu: interval(-1, 0.5, lo_open=True, hi_open=True, description="Poisson's ratio [-].") = 0.3
+    E: Annotated[float, interval(0, 1e13, lo_open=True, description="Young's modulus [Pa], at most 1e13.")] = 1.0e7
+    nu: Annotated[float, interval(-1, 0.5, lo_open=True, hi_open=True, description="Poisson's ratio [-].")] = 0.3
 
     @model_validator(mode="before")
     @classmethod
@@ -133,17 +133,21 @@ class RveRef(SceneModel):
     share_histories: bool = Field(
         False,
         description="Gauss points with the same snapshot (bitwise equal internal variables) and committed and trial "
-        "deformation gradients within share_tolerance of each other share one RVE evaluation (femdem_macro.materials.shared_history): a "
-        "homogeneous problem stays on its homogeneous branch instead of letting the chaotic RVE amplify the FE "
-        "round-off into a localized mode, at one RVE run per group instead of per point; points that differ by "
+        "deformation gradients within share_tolerance of each other share one RVE evaluation "
+        "(femdem_macro.materials.shared_history): a homogeneous problem stays on its homogeneous branch instead "
+        "of letting the chaotic RVE amplify the FE round-off into a localized mode, at one RVE run per group "
+        "instead of per point; points that differ by "
         "more are evaluated one by one. false: every Gauss point is evaluated.",
     )
-    share_tolerance: interval(
-        0,
-        1e-6,
-        description="Largest max-component difference of the committed and of "
-        "the trial F of two Gauss points that share an evaluation (share_histories) [-].",
-    ) = 1e-9
+    share_tolerance: Annotated[
+        float,
+        interval(
+            0,
+            1e-6,
+            description="Largest max-component difference of the committed and of "
+            "the trial F of two Gauss points that share an evaluation (share_histories) [-].",
+        ),
+    ] = 1e-9
 
 
 MacroMaterial = Annotated[RveRef | AnalyticMaterial, Field(discriminator="model")]
@@ -176,7 +180,8 @@ class MacroProblem(SceneModel):
             raise ValueError("quadrature: Q4 uses '2x2'")
         if isinstance(self.mesh, RectangleMesh):
             names = {"left", "right", "bottom", "top"}
-            for i, bc in enumerate([*self.displacements, *self.pressures]):
+            bcs: list[Displacement | Pressure] = [*self.displacements, *self.pressures]
+            for i, bc in enumerate(bcs):
                 if bc.face not in names:
                     kind = "displacements" if i < len(self.displacements) else "pressures"
                     j = i if i < len(self.displacements) else i - len(self.displacements)

@@ -6,7 +6,7 @@ angles in degrees (named ``*_deg``). Forces are per metre of thickness (plane pr
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import Field, ValidationInfo, model_validator
 
@@ -24,7 +24,7 @@ class Sieve(SceneModel):
         description="'fuller': mass passing = (d^a - d_min^a)/(d_max^a - d_min^a), a = exponent; 'uniform': "
         "diameters uniform in [d_min, d_max] by number; 'table': piecewise-linear through 'points'.",
     )
-    exponent: interval(0, 5, lo_open=True, description="Exponent of the Fuller curve [-].") = 0.5
+    exponent: Annotated[float, interval(0, 5, lo_open=True, description="Exponent of the Fuller curve [-].")] = 0.5
     points: list[tuple[float, float]] | None = Field(
         None,
         description="For curve='table': [[d (m), mass fraction passing (0..1)], ...], d increasing from d_min "
@@ -51,21 +51,26 @@ class Preparation(SceneModel):
     """Preparation of the RVE: random placement, then isotropic compaction under kinematic control."""
 
     method: Literal["isotropic-compaction"] = "isotropic-compaction"
-    p0: interval(0, None, lo_open=True, description="Target mean stress of the isotropic compaction [Pa].") = 1.0e5
-    tolerance: interval(0, 0.5, lo_open=True, description="Relative tolerance on p0 [-].") = 0.01
-    solid_fraction_initial: interval(
-        0.05, 0.8, description="Area fraction of discs at random placement, before compaction [-]."
-    ) = 0.6
-    strain_rate: interval(
-        0, 1e-2, lo_open=True, description="Compaction strain per DEM step while the cell shrinks [-]."
-    ) = 1.0e-5
-    friction_deg: interval(
-        0,
-        90,
-        hi_open=True,
-        description="Inter-particle friction angle during compaction [deg]: 0 gives the densest packing, the "
-        "contact's friction angle a loose one (the usual way to control the initial density).",
-    ) = 0.0
+    p0: Annotated[
+        float, interval(0, None, lo_open=True, description="Target mean stress of the isotropic compaction [Pa].")
+    ] = 1.0e5
+    tolerance: Annotated[float, interval(0, 0.5, lo_open=True, description="Relative tolerance on p0 [-].")] = 0.01
+    solid_fraction_initial: Annotated[
+        float, interval(0.05, 0.8, description="Area fraction of discs at random placement, before compaction [-].")
+    ] = 0.6
+    strain_rate: Annotated[
+        float, interval(0, 1e-2, lo_open=True, description="Compaction strain per DEM step while the cell shrinks [-].")
+    ] = 1.0e-5
+    friction_deg: Annotated[
+        float,
+        interval(
+            0,
+            90,
+            hi_open=True,
+            description="Inter-particle friction angle during compaction [deg]: 0 gives the densest packing, the "
+            "contact's friction angle a loose one (the usual way to control the initial density).",
+        ),
+    ] = 0.0
     packing_file: str | None = Field(
         None,
         description="CSV packing (columns x, y, r in m; periodic cell vectors in a header) to start from "
@@ -80,39 +85,54 @@ class Contact(SceneModel):
         "modulus",
         description="'modulus': k_n = E·2R1R2/(R1+R2) (YADE); 'constant': k_n given directly (LAMMPS).",
     )
-    E: interval(
-        0,
-        1e13,
-        lo_open=True,
-        description="Contact modulus E [Pa] (stiffness='modulus'); at most 1e13 (diamond: 1.2e12).",
-    ) = 1.0e9
-    kn: (
-        interval(
-            0, 1e13, lo_open=True, description="Normal stiffness per metre thickness [N/m²] (stiffness='constant')."
-        )
-        | None
-    ) = None
-    ks_kn: interval(0, 10, description="Ratio k_s/k_n of tangential to normal stiffness [-].") = 0.2
-    friction_deg: interval(0, 90, hi_open=True, description="Inter-particle friction angle μ [deg].") = 30.0
-    cohesion: interval(
-        0, None, description="Bond cohesion c [Pa]; bond shear strength F_s,max = c·2·min(R1,R2)·1 m."
-    ) = 0.0
-    tensile_strength: interval(0, None, description="Bond tensile resistance [Pa]; F_n,min = t·2·min(R1,R2)·1 m.") = 0.0
-    softening_ratio: (
+    E: Annotated[
+        float,
         interval(
             0,
-            None,
+            1e13,
             lo_open=True,
-            description="Optional bond softening (default off: brittle bonds, the paper's): past its strength a "
-            "bond's force falls linearly to zero over softening_ratio × its elastic limit displacement "
-            "(w_c = r·F_n,min/k_n in tension, r·F_s,max/k_s in shear), damaged bonds unload elastically at reduced "
-            "stiffness and strength (irreversible), and a fully softened bond is removed; work of separation per "
-            "bond F_n,min²(1 + r)/(2 k_n) [J/m]. Bounded specimens only (loading.type = 'uniaxial-platen') [-].",
-        )
+            description="Contact modulus E [Pa] (stiffness='modulus'); at most 1e13 (diamond: 1.2e12).",
+        ),
+    ] = 1.0e9
+    kn: (
+        Annotated[
+            float,
+            interval(
+                0, 1e13, lo_open=True, description="Normal stiffness per metre thickness [N/m²] (stiffness='constant')."
+            ),
+        ]
         | None
     ) = None
-    rolling_stiffness: interval(0, None, description="Rolling stiffness factor β: k_r = β·k_s·R_eff² [-].") = 0.0
-    rolling_limit: interval(0, None, description="Rolling limit η: |M| ≤ η·R_eff·F_n [-].") = 0.0
+    ks_kn: Annotated[float, interval(0, 10, description="Ratio k_s/k_n of tangential to normal stiffness [-].")] = 0.2
+    friction_deg: Annotated[
+        float, interval(0, 90, hi_open=True, description="Inter-particle friction angle μ [deg].")
+    ] = 30.0
+    cohesion: Annotated[
+        float, interval(0, None, description="Bond cohesion c [Pa]; bond shear strength F_s,max = c·2·min(R1,R2)·1 m.")
+    ] = 0.0
+    tensile_strength: Annotated[
+        float, interval(0, None, description="Bond tensile resistance [Pa]; F_n,min = t·2·min(R1,R2)·1 m.")
+    ] = 0.0
+    softening_ratio: (
+        Annotated[
+            float,
+            interval(
+                0,
+                None,
+                lo_open=True,
+                description="Optional bond softening (default off: brittle bonds, the paper's): past its strength a "
+                "bond's force falls linearly to zero over softening_ratio × its elastic limit displacement "
+                "(w_c = r·F_n,min/k_n in tension, r·F_s,max/k_s in shear), damaged bonds unload elastically at reduced "
+                "stiffness and strength (irreversible), and a fully softened bond is removed; work of separation per "
+                "bond F_n,min²(1 + r)/(2 k_n) [J/m]. Bounded specimens only (loading.type = 'uniaxial-platen') [-].",
+            ),
+        ]
+        | None
+    ) = None
+    rolling_stiffness: Annotated[
+        float, interval(0, None, description="Rolling stiffness factor β: k_r = β·k_s·R_eff² [-].")
+    ] = 0.0
+    rolling_limit: Annotated[float, interval(0, None, description="Rolling limit η: |M| ≤ η·R_eff·F_n [-].")] = 0.0
 
     @model_validator(mode="after")
     def _kn(self) -> Contact:
@@ -126,23 +146,37 @@ class Contact(SceneModel):
 class Damping(SceneModel):
     """Damping for quasi-static equilibrium: normal viscous (fraction of critical) and local non-viscous."""
 
-    viscous_ratio: interval(0, 1, description="Normal viscous damping as a fraction of critical ζ [-].") = 1.0
-    local: interval(0, 1, hi_open=True, description="Local (Cundall) non-viscous damping coefficient α [-].") = 0.0
+    viscous_ratio: Annotated[
+        float, interval(0, 1, description="Normal viscous damping as a fraction of critical ζ [-].")
+    ] = 1.0
+    local: Annotated[
+        float, interval(0, 1, hi_open=True, description="Local (Cundall) non-viscous damping coefficient α [-].")
+    ] = 0.0
 
 
 class RveMaterial(SceneModel):
     """The meso-scale material: a periodic assembly of polydisperse discs."""
 
     n_grains: (
-        bounded_int("max_grains", "Number of discs in the RVE [-]; 400 (the paper's) unless cell_size is given.") | None
+        Annotated[
+            int,
+            bounded_int("max_grains", "Number of discs in the RVE [-]; 400 (the paper's) unless cell_size is given."),
+        ]
+        | None
     ) = None
     cell_size: (
-        interval(0, None, lo_open=True, description="Side of the square RVE cell [m]; alternative to n_grains.") | None
+        Annotated[
+            float,
+            interval(0, None, lo_open=True, description="Side of the square RVE cell [m]; alternative to n_grains."),
+        ]
+        | None
     ) = None
-    d_min: interval(1e-7, 10, description="Smallest disc diameter [m], 0.1 µm to 10 m.") = 0.5e-3
-    d_max: interval(1e-7, 10, description="Largest disc diameter [m], 0.1 µm to 10 m.") = 16.0e-3
+    d_min: Annotated[float, interval(1e-7, 10, description="Smallest disc diameter [m], 0.1 µm to 10 m.")] = 0.5e-3
+    d_max: Annotated[float, interval(1e-7, 10, description="Largest disc diameter [m], 0.1 µm to 10 m.")] = 16.0e-3
     sieve: Sieve = Sieve()
-    density: interval(0, 1e5, lo_open=True, description="Grain density [kg/m³], at most 1e5.") = 2600.0
+    density: Annotated[float, interval(0, 1e5, lo_open=True, description="Grain density [kg/m³], at most 1e5.")] = (
+        2600.0
+    )
     mass_model: Literal["disc", "sphere"] = Field(
         "disc",
         description="'disc': m = ρπr², I = mr²/2 per metre thickness; 'sphere': m = 4/3ρπr³, I = 2/5 mr² "

@@ -6,26 +6,32 @@ A scene is either ``kind = "dem"`` (one RVE driven along a prescribed loading pa
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Final, Literal
 
 from pydantic import Field, TypeAdapter, model_validator
 
 from .fields import SceneModel
 from .loading import DemLoading
 from .macro import MacroProblem
-from .material import RveMaterial
+from .material import Contact, Damping, RveMaterial
 from .output import Output
 from .physics import Physics
 from .solver import Solver
 
 __all__ = ["SCHEMA_VERSION", "DemScene", "TwoScaleScene", "Scene", "scene_adapter"]
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION: Final = 1
 
 
 def _check_physics(material: RveMaterial, physics: Physics) -> None:
     """Refuse parameters of an effect that is switched off, and an effect on without its parameters."""
-    c = material.contact
+    _check_bonds(material.contact, physics)
+    _check_contact_moments(material.contact, physics)
+    _check_damping(material.damping, physics)
+
+
+def _check_bonds(c: Contact, physics: Physics) -> None:
+    """Cohesion or tensile strength when ``physics.bonds`` is on; no bond parameter when it is off."""
     if physics.bonds:
         if c.cohesion == 0.0 and c.tensile_strength == 0.0:
             raise ValueError("material.contact.cohesion: physics.bonds is on, so give cohesion or tensile_strength > 0")
@@ -35,6 +41,10 @@ def _check_physics(material: RveMaterial, physics: Physics) -> None:
         for name in ("cohesion", "tensile_strength"):
             if getattr(c, name) != 0.0:
                 raise ValueError(f"material.contact.{name}: is {getattr(c, name):g} Pa but physics.bonds is off")
+
+
+def _check_contact_moments(c: Contact, physics: Physics) -> None:
+    """A rolling stiffness when ``physics.contact_moments`` is on; no rolling parameter when it is off."""
     if physics.contact_moments:
         if c.rolling_stiffness == 0.0:
             raise ValueError("material.contact.rolling_stiffness: physics.contact_moments is on, so it must be > 0")
@@ -42,7 +52,11 @@ def _check_physics(material: RveMaterial, physics: Physics) -> None:
         for name in ("rolling_stiffness", "rolling_limit"):
             if getattr(c, name) != 0.0:
                 raise ValueError(f"material.contact.{name}: is {getattr(c, name):g} but physics.contact_moments is off")
-    d = material.damping
+
+
+def _check_damping(d: Damping, physics: Physics) -> None:
+    """Local damping > 0 exactly when ``physics.local_damping`` is on; the default viscous ratio unless
+    ``physics.viscous_damping`` is on."""
     if physics.local_damping:
         if d.local == 0.0:
             raise ValueError("material.damping.local: physics.local_damping is on, so it must be > 0")

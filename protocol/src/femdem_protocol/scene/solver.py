@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import Field, model_validator
 
@@ -16,40 +16,61 @@ __all__ = ["DemSolver", "MacroSolver", "Solver"]
 class DemSolver(SceneModel):
     """Explicit DEM integration and the relaxation to quasi-static equilibrium after each increment."""
 
-    dt_safety: interval(0, 1, lo_open=True, description="Time step as a fraction of the critical step [-].") = 0.5
-    strain_per_step: interval(
-        0, 1e-2, lo_open=True, description="Largest strain applied per DEM step while an increment is applied [-]."
-    ) = 1.0e-5
+    dt_safety: Annotated[
+        float, interval(0, 1, lo_open=True, description="Time step as a fraction of the critical step [-].")
+    ] = 0.5
+    strain_per_step: Annotated[
+        float,
+        interval(
+            0, 1e-2, lo_open=True, description="Largest strain applied per DEM step while an increment is applied [-]."
+        ),
+    ] = 1.0e-5
     substeps: (
-        bounded_int(
-            "max_dem_steps", "DEM steps over which an increment ΔF is applied [-]; omitted: from strain_per_step."
-        )
+        Annotated[
+            int,
+            bounded_int(
+                "max_dem_steps", "DEM steps over which an increment ΔF is applied [-]; omitted: from strain_per_step."
+            ),
+        ]
         | None
     ) = None
-    strain_rate: interval(
-        0, None, lo_open=True, description="Physical loading rate in the dynamic mode (physics.dynamic) [1/s]."
-    ) = 1.0
+    strain_rate: Annotated[
+        float,
+        interval(
+            0, None, lo_open=True, description="Physical loading rate in the dynamic mode (physics.dynamic) [1/s]."
+        ),
+    ] = 1.0
     relaxation: Literal["tolerance", "fixed"] = Field(
         "tolerance",
         description="'tolerance': relax until the unbalanced-force ratio and stress change are below tolerance; "
         "'fixed': exactly fixed_steps DEM steps (so perturbed tangent runs stop at the same step).",
     )
-    fixed_steps: bounded_int("max_dem_steps", "DEM steps per increment when relaxation='fixed' [-].") = 100
-    unbalanced_tol: interval(0, 1, lo_open=True, description="Unbalanced-force ratio tolerance [-].") = 1.0e-3
-    stress_tol: interval(0, 1, lo_open=True, description="Relative stress-change tolerance between checks [-].") = (
-        1.0e-3
-    )
-    max_steps: bounded_int("max_dem_steps", "Cap on DEM steps per increment [-].") = 50_000
+    fixed_steps: Annotated[
+        int, bounded_int("max_dem_steps", "DEM steps per increment when relaxation='fixed' [-].")
+    ] = 100
+    unbalanced_tol: Annotated[
+        float, interval(0, 1, lo_open=True, description="Unbalanced-force ratio tolerance [-].")
+    ] = 1.0e-3
+    stress_tol: Annotated[
+        float, interval(0, 1, lo_open=True, description="Relative stress-change tolerance between checks [-].")
+    ] = 1.0e-3
+    max_steps: Annotated[int, bounded_int("max_dem_steps", "Cap on DEM steps per increment [-].")] = 50_000
 
 
 class MacroSolver(SceneModel):
     """Newton-Raphson with adaptive stepping and the choice of material tangent."""
 
-    initial_increment: interval(0, 1, lo_open=True, description="First load-factor increment Δλ [-].") = 0.02
-    min_increment: interval(0, 1, lo_open=True, description="Smallest increment before the run stops [-].") = 1.0e-4
-    max_increment: interval(0, 1, lo_open=True, description="Largest increment [-].") = 0.05
-    growth: interval(1, 4, description="Increment growth factor after an easy step [-].") = 1.5
-    cut: interval(0, 1, lo_open=True, hi_open=True, description="Increment cut factor after a failed step [-].") = 0.5
+    initial_increment: Annotated[
+        float, interval(0, 1, lo_open=True, description="First load-factor increment Δλ [-].")
+    ] = 0.02
+    min_increment: Annotated[
+        float, interval(0, 1, lo_open=True, description="Smallest increment before the run stops [-].")
+    ] = 1.0e-4
+    max_increment: Annotated[float, interval(0, 1, lo_open=True, description="Largest increment [-].")] = 0.05
+    growth: Annotated[float, interval(1, 4, description="Increment growth factor after an easy step [-].")] = 1.5
+    cut: Annotated[
+        float, interval(0, 1, lo_open=True, hi_open=True, description="Increment cut factor after a failed step [-].")
+    ] = 0.5
     easy_iterations: PositiveInt = Field(
         4, description="A step converged in at most this many Newton iterations lets the increment grow [-]."
     )
@@ -58,7 +79,9 @@ class MacroSolver(SceneModel):
         description="Convergence measure: ‖R‖/‖R_ref‖, energy |du·R|/|du0·R0|, ‖du‖/‖u‖ (FEMxDEM's, "
         "u the total displacement), or ‖du‖/‖Δu‖ (Δu the step's displacement increment).",
     )
-    tolerance: interval(0, 1, lo_open=True, description="Newton tolerance on the chosen norm [-].") = 1.0e-6
+    tolerance: Annotated[
+        float, interval(0, 1, lo_open=True, description="Newton tolerance on the chosen norm [-].")
+    ] = 1.0e-6
     max_iterations: PositiveInt = Field(12, description="Newton iterations before the step is cut [-].")
     line_search: bool = Field(False, description="Backtracking line search on the residual.")
     modified_newton: bool = Field(False, description="Reuse the step's first tangent (modified Newton).")
@@ -82,14 +105,17 @@ class MacroSolver(SceneModel):
         "(e.g. the softening mode past the peak).",
     )
     max_trial_strain: (
-        interval(
-            0,
-            None,
-            lo_open=True,
-            description="Largest max |F − F_c| of a Newton iterate at any Gauss "
-            "point, F_c the committed state's [-]: a larger one fails the attempt before the "
-            "material is called (the step is cut); omitted: no limit.",
-        )
+        Annotated[
+            float,
+            interval(
+                0,
+                None,
+                lo_open=True,
+                description="Largest max |F − F_c| of a Newton iterate at any Gauss "
+                "point, F_c the committed state's [-]: a larger one fails the attempt before the "
+                "material is called (the step is cut); omitted: no limit.",
+            ),
+        ]
         | None
     ) = None
     dynamics: Literal["none", "newmark"] = Field(
@@ -98,21 +124,29 @@ class MacroSolver(SceneModel):
         "acceleration) with the lumped mass of `density`: the residual gains M a, the iteration matrix "
         "M / (β Δt²); the kinetic energy is reported per step.",
     )
-    density: interval(
-        0, None, lo_open=True, description="Mass density of the macro continuum for dynamics='newmark' [kg/m³]."
-    ) = 2200.0
-    loading_time: interval(
-        0,
-        None,
-        lo_open=True,
-        description="Physical duration of one unit of the load program's pseudo-time for dynamics='newmark' [s].",
-    ) = 1.0
+    density: Annotated[
+        float,
+        interval(
+            0, None, lo_open=True, description="Mass density of the macro continuum for dynamics='newmark' [kg/m³]."
+        ),
+    ] = 2200.0
+    loading_time: Annotated[
+        float,
+        interval(
+            0,
+            None,
+            lo_open=True,
+            description="Physical duration of one unit of the load program's pseudo-time for dynamics='newmark' [s].",
+        ),
+    ] = 1.0
     tangent: Literal["forward", "central", "contact-network", "exact"] = Field(
         "forward",
         description="'forward': paper eq. 6 (1+4 RVE runs in 2D); 'central': 1+8 runs; 'contact-network': "
         "affine estimate from the RVE contacts (1 run); 'exact': analytic materials only.",
     )
-    epsilon: interval(0, 0.1, lo_open=True, description="Perturbation ε of the numerical tangent [-].") = 2.0e-5
+    epsilon: Annotated[
+        float, interval(0, 0.1, lo_open=True, description="Perturbation ε of the numerical tangent [-].")
+    ] = 2.0e-5
 
     @model_validator(mode="after")
     def _increments(self) -> MacroSolver:

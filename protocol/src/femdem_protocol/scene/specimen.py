@@ -10,7 +10,7 @@ both compression positive.
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
@@ -27,23 +27,32 @@ class Specimen(SceneModel):
         description="'square': side×side; 'dog-bone': straight end parts (width, end_height) joined by straight "
         "tapers (taper_height) to a straight neck of width neck_width; 'polygon': the given 'points'.",
     )
-    side: interval(0, None, lo_open=True, description="Side of the square specimen [m].") = 0.10
-    height: interval(0, None, lo_open=True, description="Height of the dog-bone [m].") = 0.15
-    width: interval(0, None, lo_open=True, description="Width of the dog-bone end parts [m].") = 0.10
-    neck_width: interval(0, None, lo_open=True, description="Width of the dog-bone mid-part [m].") = 0.06
-    end_height: interval(0, None, lo_open=True, description="Height of each straight dog-bone end part [m].") = 0.03
-    taper_height: interval(0, None, lo_open=True, description="Height of each dog-bone taper [m].") = 0.025
+    side: Annotated[float, interval(0, None, lo_open=True, description="Side of the square specimen [m].")] = 0.10
+    height: Annotated[float, interval(0, None, lo_open=True, description="Height of the dog-bone [m].")] = 0.15
+    width: Annotated[float, interval(0, None, lo_open=True, description="Width of the dog-bone end parts [m].")] = 0.10
+    neck_width: Annotated[float, interval(0, None, lo_open=True, description="Width of the dog-bone mid-part [m].")] = (
+        0.06
+    )
+    end_height: Annotated[
+        float, interval(0, None, lo_open=True, description="Height of each straight dog-bone end part [m].")
+    ] = 0.03
+    taper_height: Annotated[
+        float, interval(0, None, lo_open=True, description="Height of each dog-bone taper [m].")
+    ] = 0.025
     points: list[tuple[float, float]] | None = Field(
         None, description="For shape='polygon': counter-clockwise corners [[x (m), y (m)], ...]; loaded in y."
     )
     loaded_width: (
-        interval(
-            0,
-            None,
-            lo_open=True,
-            description="Cross-section width used for the stress [m]; "
-            "default: side (square), neck_width (dog-bone), the narrowest width (polygon).",
-        )
+        Annotated[
+            float,
+            interval(
+                0,
+                None,
+                lo_open=True,
+                description="Cross-section width used for the stress [m]; "
+                "default: side (square), neck_width (dog-bone), the narrowest width (polygon).",
+            ),
+        ]
         | None
     ) = None
     packing: Literal["dense", "rsa"] = Field(
@@ -53,19 +62,25 @@ class Specimen(SceneModel):
         "diameters span about d_min-d_max and the discs touch; 'rsa': random sequential addition only (loose, "
         "no contacts; needs a large interaction_factor).",
     )
-    area_fraction: interval(
-        0.05,
-        0.8,
-        description="Disc area fraction of the random sequential addition [-] "
-        "(the final fraction for packing='rsa'; the starting one for 'dense').",
-    ) = 0.55
-    interaction_factor: interval(
-        1,
-        3,
-        description="Pairs with centre distance < factor·(R1+R2) are bonded at "
-        "preparation, with that distance as the bond's equilibrium length [-] "
-        "(YADE's interactionDetectionFactor).",
-    ) = 1.5
+    area_fraction: Annotated[
+        float,
+        interval(
+            0.05,
+            0.8,
+            description="Disc area fraction of the random sequential addition [-] "
+            "(the final fraction for packing='rsa'; the starting one for 'dense').",
+        ),
+    ] = 0.55
+    interaction_factor: Annotated[
+        float,
+        interval(
+            1,
+            3,
+            description="Pairs with centre distance < factor·(R1+R2) are bonded at "
+            "preparation, with that distance as the bond's equilibrium length [-] "
+            "(YADE's interactionDetectionFactor).",
+        ),
+    ] = 1.5
 
     @model_validator(mode="after")
     def _shape(self) -> Specimen:
@@ -88,43 +103,62 @@ class UniaxialPlatenLoading(SceneModel):
     type: Literal["uniaxial-platen"] = "uniaxial-platen"
     mode: Literal["compression", "tension"] = Field("compression", description="Platens approach or separate.")
     specimen: Specimen = Specimen()
-    velocity: interval(0, 10, lo_open=True, description="Speed of the top platen [m/s] (bottom fixed).") = 0.025
-    final_strain: interval(0, 0.2, lo_open=True, description="Platen displacement / height at the end [-].") = 0.005
+    velocity: Annotated[
+        float, interval(0, 10, lo_open=True, description="Speed of the top platen [m/s] (bottom fixed).")
+    ] = 0.025
+    final_strain: Annotated[
+        float, interval(0, 0.2, lo_open=True, description="Platen displacement / height at the end [-].")
+    ] = 0.005
     grip: Literal["wall", "clamp", "clamp-slide"] | None = Field(
         None,
         description="'wall': frictional rigid platen (contacts only, unbonded); 'clamp': discs within clamp_depth of "
         "an end move with the platen (glued); 'clamp-slide': glued in y, free to slide in x (lubricated platen). "
         "Default: clamp-slide in compression, clamp in tension.",
     )
-    clamp_depth: interval(0, None, lo_open=True, description="Depth of the clamped end layers [m].") = 0.015
+    clamp_depth: Annotated[
+        float, interval(0, None, lo_open=True, description="Depth of the clamped end layers [m].")
+    ] = 0.015
     platen_friction_deg: (
-        interval(
-            0,
-            90,
-            hi_open=True,
-            description="Friction angle of a 'wall' platen [deg]; default: the contact's friction angle.",
-        )
+        Annotated[
+            float,
+            interval(
+                0,
+                90,
+                hi_open=True,
+                description="Friction angle of a 'wall' platen [deg]; default: the contact's friction angle.",
+            ),
+        ]
         | None
     ) = None
-    stress_scale: interval(
-        0,
-        None,
-        lo_open=True,
-        description="Common factor on the contact modulus, the bond "
-        "strengths and the density [-]: the motion is unchanged and every stress is multiplied "
-        "by it (a units convention for the bond forces, see docs/validation.md).",
-    ) = 1.0
-    mass_scale: interval(
-        1,
-        None,
-        description="Factor on all masses [-] (time step × √factor); in the dynamic "
-        "mode equivalent to velocity × √factor with true masses.",
-    ) = 1.0
-    stop_fraction: interval(
-        0,
-        1,
-        description="Stop after the peak once the stress fell below this fraction of it [-]; 0 runs to final_strain.",
-    ) = 0.2
+    stress_scale: Annotated[
+        float,
+        interval(
+            0,
+            None,
+            lo_open=True,
+            description="Common factor on the contact modulus, the bond "
+            "strengths and the density [-]: the motion is unchanged and every stress is multiplied "
+            "by it (a units convention for the bond forces, see docs/validation.md).",
+        ),
+    ] = 1.0
+    mass_scale: Annotated[
+        float,
+        interval(
+            1,
+            None,
+            description="Factor on all masses [-] (time step × √factor); in the dynamic "
+            "mode equivalent to velocity × √factor with true masses.",
+        ),
+    ] = 1.0
+    stop_fraction: Annotated[
+        float,
+        interval(
+            0,
+            1,
+            description="Stop after the peak once the stress fell below this fraction of it [-]; "
+            "0 runs to final_strain.",
+        ),
+    ] = 0.2
     records: int = Field(400, ge=10, description="Points recorded on the curve [-].")
     vtk_frames: int = Field(5, ge=0, description="Intermediate VTK frames written [-].")
     control: Literal["velocity", "lateral"] = Field(
@@ -135,19 +169,34 @@ class UniaxialPlatenLoading(SceneModel):
         "velocity]; the run lasts until the target lateral strain reaches final_strain.",
     )
     lateral_rate: (
-        interval(0, None, lo_open=True, description="Target lateral strain rate of control = 'lateral' [1/s].") | None
+        Annotated[
+            float,
+            interval(0, None, lo_open=True, description="Target lateral strain rate of control = 'lateral' [1/s]."),
+        ]
+        | None
     ) = None
-    lateral_tolerance: interval(
-        0,
-        None,
-        lo_open=True,
-        description="Lateral strain error at which the servo's forward speed saturates at 'velocity' [-].",
-    ) = 1e-4
-    lateral_band: interval(0, None, lo_open=True, description="Depth of the lateral gauge bands [m].") = 0.02
-    retract_velocity: (
+    lateral_tolerance: Annotated[
+        float,
         interval(
-            0, None, lo_open=True, description="Largest backward platen speed of the servo [m/s]; default: velocity."
-        )
+            0,
+            None,
+            lo_open=True,
+            description="Lateral strain error at which the servo's forward speed saturates at 'velocity' [-].",
+        ),
+    ] = 1e-4
+    lateral_band: Annotated[
+        float, interval(0, None, lo_open=True, description="Depth of the lateral gauge bands [m].")
+    ] = 0.02
+    retract_velocity: (
+        Annotated[
+            float,
+            interval(
+                0,
+                None,
+                lo_open=True,
+                description="Largest backward platen speed of the servo [m/s]; default: velocity.",
+            ),
+        ]
         | None
     ) = None
 
