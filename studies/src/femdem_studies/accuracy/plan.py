@@ -139,13 +139,26 @@ def _increment(strain_per_step: float, total: float) -> dict[str, float]:
     return {"solver.macro.initial_increment": f, "solver.macro.max_increment": f}
 
 
-def _smooth_case(size: str) -> Case:
-    full, quick = size == "full", size == "quick"
-    total = TWO_SCALE_STRAIN[size]
-    fixed0 = {"full": 1000, "quick": 500, "tiny": 200}[size]
-    sps0 = 1.0e-5  # the schema default: 200 DEM sub-steps per 0.2 % increment
+#: The schema default of ``solver.dem.strain_per_step``: 200 DEM sub-steps per 0.2 % increment [-]
+_SMOOTH_SPS = 1.0e-5
+#: The smooth case's base ``solver.dem.fixed_steps`` per study size
+_SMOOTH_FIXED_STEPS = {"full": 1000, "quick": 500, "tiny": 200}
+
+
+def _dt_over(v: float, sps: float, fixed: int) -> dict[str, Any]:
+    """Overrides for DEM time-step safety factor ``v`` at the same physical loading rate and
+    relaxation time as ``sps`` [-] per step and ``fixed`` steps at the base factor."""
     dt0 = _dt_base()
-    base = {
+    return {
+        "solver.dem.dt_safety": v,
+        "solver.dem.strain_per_step": sps * v / dt0,
+        "solver.dem.fixed_steps": int(round(fixed * dt0 / v)),
+    }
+
+
+def _smooth_base(size: str, total: float) -> dict[str, Any]:
+    """The smooth case's base scene overrides, to axial strain ``total`` [-]."""
+    return {
         **_NO_FILES,
         **_GRADING,
         "material.n_grains": 100,
@@ -154,50 +167,61 @@ def _smooth_case(size: str) -> Case:
         "macro.displacements.2.uy": -0.1 * total,
         **_increment(STEP_STRAIN, total),
         "solver.dem.relaxation": "fixed",
-        "solver.dem.fixed_steps": fixed0,
-        "solver.dem.strain_per_step": sps0,
+        "solver.dem.fixed_steps": _SMOOTH_FIXED_STEPS[size],
+        "solver.dem.strain_per_step": _SMOOTH_SPS,
         "solver.macro.tangent": "forward",
         "solver.macro.epsilon": 2.0e-5,
         "solver.macro.tolerance": 1.0e-3,
         "solver.macro.max_iterations": 12,
     }
 
-    def dt_over(v: float, sps: float = sps0, fixed: int = fixed0) -> dict[str, Any]:
-        # the same physical loading rate and relaxation time, integrated with another step
-        return {
-            "solver.dem.dt_safety": v,
-            "solver.dem.strain_per_step": sps * v / dt0,
-            "solver.dem.fixed_steps": int(round(fixed * dt0 / v)),
-        }
 
+def _smooth_reference(size: str, total: float) -> dict[str, Any]:
+    """The smooth case's reference overrides (every knob at its most accurate value)."""
     if size == "tiny":
-        ref = {
+        return {
             "solver.macro.tangent": "central",
             "solver.macro.epsilon": 1.0e-5,
             "solver.macro.tolerance": 1.0e-4,
             "solver.dem.fixed_steps": 400,
         }
-    else:
-        ref = {
-            "solver.macro.tangent": "central",
-            "solver.macro.epsilon": 1.0e-5,
-            "solver.macro.tolerance": 1.0e-4,
-            **_increment(STEP_STRAIN / 2, total),
-            **dt_over(0.35, sps=1.0e-6 if full else 2.0e-6, fixed=4000 if full else 1000),
-        }
-    st: list[Setting] = []
+    full = size == "full"
+    return {
+        "solver.macro.tangent": "central",
+        "solver.macro.epsilon": 1.0e-5,
+        "solver.macro.tolerance": 1.0e-4,
+        **_increment(STEP_STRAIN / 2, total),
+        **_dt_over(0.35, sps=1.0e-6 if full else 2.0e-6, fixed=4000 if full else 1000),
+    }
 
-    second: set[int] = set()  # full study: settings run after every knob's first values
 
-    def add(knob, label, value, over, kr=False, later=False):
-        if later and full:
-            second.add(len(st))
-        st.append(Setting(knob, label, value, over, knob_reference=kr))
+class _Sweeps:
+    """The settings of a case in the order added; with ``full``, the settings added with
+    ``later=True`` run after every knob's first values (:meth:`ordered`)."""
 
+    def __init__(self, full: bool) -> None:
+        self.full = full
+        self.settings: list[Setting] = []
+        self.second: set[int] = set()  # indices of the settings run last
+
+    def add(self, knob, label, value, over, kr=False, later=False) -> None:
+        """Append a :class:`Setting` (``kr``: the knob's reference; ``later``: run it last)."""
+        if later and self.full:
+            self.second.add(len(self.settings))
+        self.settings.append(Setting(knob, label, value, over, knob_reference=kr))
+
+    def ordered(self) -> tuple[Setting, ...]:
+        st, second = self.settings, self.second
+        return tuple([s for i, s in enumerate(st) if i not in second] + [s for i, s in enumerate(st) if i in second])
+
+
+def _add_tangents(sw: _Sweeps, size: str) -> None:
+    """Forward and central difference tangents over ε, modified Newton and the contact network."""
+    full, quick = size == "full", size == "quick"
     fwd = (1e-7, 1e-6, 1e-5, 2e-5, 1e-4, 1e-3, 1e-2) if full else ((2e-5, 1e-3) if quick else (2e-5,))
     cen = (1e-7, 1e-5, 1e-3, 1e-2) if full else ((1e-5,) if quick else ())
     for e in fwd:
-        add(
+        sw.add(
             "tangent",
             f"forward, ε = {e:g}",
             e,
@@ -205,7 +229,7 @@ def _smooth_case(size: str) -> Case:
             later=e in (1e-6, 1e-5, 1e-4),
         )
     for e in cen:
-        add(
+        sw.add(
             "tangent",
             f"central, ε = {e:g}",
             e,
@@ -213,15 +237,15 @@ def _smooth_case(size: str) -> Case:
             kr=e == 1e-5,
             later=e != 1e-5,
         )
-    add("tangent", "modified Newton (forward, ε = 2e-05)", 2e-5, {"solver.macro.modified_newton": True})
-    add("tangent", "contact-network", None, {"solver.macro.tangent": "contact-network"})
-    if size == "tiny":
-        return Case(
-            "smooth", "biaxial-two-scale-smooth.toml", "two-scale biaxial, smooth platen (tiny)", base, ref, tuple(st)
-        )
+    sw.add("tangent", "modified Newton (forward, ε = 2e-05)", 2e-5, {"solver.macro.modified_newton": True})
+    sw.add("tangent", "contact-network", None, {"solver.macro.tangent": "contact-network"})
+
+
+def _add_relaxations(sw: _Sweeps, full: bool) -> None:
+    """Fixed DEM relaxation step counts and (full study) relaxation to a tolerance."""
     relax = (250, 500, 1000, 2000, 4000) if full else (250, 500, 1000)
     for n in relax:
-        add(
+        sw.add(
             "relaxation",
             f"fixed {n} DEM steps",
             n,
@@ -230,16 +254,21 @@ def _smooth_case(size: str) -> Case:
             later=n in (500, 2000),
         )
     for tol in (1e-2,) if full else ():
-        add(
+        sw.add(
             "relaxation",
             f"to tolerance {tol:g}",
             tol,
             {"solver.dem.relaxation": "tolerance", "solver.dem.unbalanced_tol": tol, "solver.dem.stress_tol": tol},
             later=True,
         )
+
+
+def _add_dem_steps(sw: _Sweeps, size: str) -> None:
+    """Sub-steps per increment and the DEM time-step safety factor."""
+    full = size == "full"
     subs = (1e-4, 3e-5, 1e-5, 3e-6, 1e-6) if full else (1e-4, 1e-5)
     for v in subs:
-        add(
+        sw.add(
             "sub-steps per increment",
             f"{STEP_STRAIN / v:.0f} per {100 * STEP_STRAIN:g} % step ({v:g} per DEM step)",
             STEP_STRAIN / v,
@@ -249,16 +278,20 @@ def _smooth_case(size: str) -> Case:
         )
     dts = (0.9, 0.7, 0.35, 0.25) if full else (0.9, 0.35)
     for v in dts:
-        add(
+        sw.add(
             "dt safety factor",
             f"{v:g} (same strain rate and relaxation time)",
             v,
-            dt_over(v),
+            _dt_over(v, _SMOOTH_SPS, _SMOOTH_FIXED_STEPS[size]),
             kr=v == min(dts),
             later=v in (0.7, 0.35),
         )
+
+
+def _add_macro_steps(sw: _Sweeps, full: bool, total: float) -> None:
+    """Load increments and the Newton tolerance."""
     for s in (2 * STEP_STRAIN, STEP_STRAIN / 2, STEP_STRAIN / 4) if full else (STEP_STRAIN / 2,):
-        add(
+        sw.add(
             "load increment",
             f"{100 * s:g} % per step",
             s,
@@ -268,9 +301,13 @@ def _smooth_case(size: str) -> Case:
         )
     tols = (1e-1, 1e-2, 1e-4) if full else (1e-2,)
     for tol in tols:
-        add("Newton tolerance", f"{tol:g}", tol, {"solver.macro.tolerance": tol}, kr=tol == 1e-4, later=tol == 1e-2)
+        sw.add("Newton tolerance", f"{tol:g}", tol, {"solver.macro.tolerance": tol}, kr=tol == 1e-4, later=tol == 1e-2)
+
+
+def _add_seeds_and_presets(sw: _Sweeps, full: bool) -> None:
+    """Other seeds (the scatter) and the solver presets (the scene's own solver values removed)."""
     for s in (2, 3) if full else (2,):
-        add("seed (scatter)", f"seed {s}", s, {"material.seed": s})
+        sw.add("seed (scatter)", f"seed {s}", s, {"material.seed": s})
     for p in ("fast", "default", "accurate"):
         over = {
             "solver.dem": DELETE,
@@ -280,15 +317,37 @@ def _smooth_case(size: str) -> Case:
             "solver.macro.max_iterations": DELETE,
             "solver.preset": p,
         }
-        add("preset", p, p, over)
-    st = [s for i, s in enumerate(st) if i not in second] + [s for i, s in enumerate(st) if i in second]
+        sw.add("preset", p, p, over)
+
+
+def _smooth_case(size: str) -> Case:
+    """The two-scale smooth-platen case of :func:`study_plan` for ``size``."""
+    full = size == "full"
+    total = TWO_SCALE_STRAIN[size]
+    base = _smooth_base(size, total)
+    ref = _smooth_reference(size, total)
+    sw = _Sweeps(full)
+    _add_tangents(sw, size)
+    if size == "tiny":
+        return Case(
+            "smooth",
+            "biaxial-two-scale-smooth.toml",
+            "two-scale biaxial, smooth platen (tiny)",
+            base,
+            ref,
+            tuple(sw.settings),
+        )
+    _add_relaxations(sw, full)
+    _add_dem_steps(sw, size)
+    _add_macro_steps(sw, full, total)
+    _add_seeds_and_presets(sw, full)
     return Case(
         "smooth",
         "biaxial-two-scale-smooth.toml",
         f"two-scale biaxial, smooth platen, 1 Q8 element, 100-grain RVEs, to {100 * total:g} % axial strain",
         base,
         ref,
-        tuple(st),
+        sw.ordered(),
     )
 
 

@@ -10,7 +10,8 @@ Usage::
     .venv/bin/python bench/dem_bench.py [--quick] [--out DIR] [--repeats 5]
     femdem bench dem [--quick] [--out DIR | --docs]
 
-writes ``<out>/dem-<YYYY-MM-DD>.json`` (default ``out/bench``; ``--docs``: ``bench/results``): a list of rows with ``N``, ``grading``,
+writes ``<out>/dem-<YYYY-MM-DD>.json`` (default ``out/bench``; ``--docs``: ``bench/results``): a list of
+rows with ``N``, ``grading``,
 ``effects``, ``particle_steps_per_s``, ``contacts_per_particle`` (active contacts / N),
 ``coordination`` (2 x active / N), ``candidates_per_particle``, ``snapshot_bytes``,
 ``steps``, ``runs_s``.

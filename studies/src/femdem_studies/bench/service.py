@@ -473,13 +473,13 @@ def ab_overhead(
             stack.append(clients[n])
         for it in range(rounds + 1):  # round 0 warms caches
             order = names if it % 2 == 0 else names[::-1]
-            for v, n in enumerate(order):
+            for n in order:
                 tag = K.trial_tag(1000 * (names.index(n) + 1) + it)
                 spec = variants[n] if isinstance(variants[n], dict) else {}
                 jobs = _iteration_jobs(
                     params,
                     lambda g: K.snapshot_key("dem", g, 0, "init"),
-                    lambda g: K.snapshot_key("dem", g, 1, tag),
+                    lambda g, tag=tag: K.snapshot_key("dem", g, 1, tag),
                     n_gp,
                     trace=True,
                     n_workers=spec.get("n_workers"),
@@ -566,7 +566,7 @@ def _dem_service(scene, label: str, n_gp: int, repeats: int, ab_rounds: int = 0,
                     jobs = _iteration_jobs(
                         params,
                         lambda g: K.snapshot_key("dem", g, 0, "init"),
-                        lambda g: K.snapshot_key("dem", g, 1, tag),
+                        lambda g, tag=tag: K.snapshot_key("dem", g, 1, tag),
                         n_gp,
                         trace=True,
                         dF=dF,

@@ -114,8 +114,9 @@ def stress_at_strain_multiples(strain: np.ndarray, stress: np.ndarray, multiples
 
 
 def failure_energetics(res, mode: str, lo: float = 0.3) -> dict:
-    """Up to failure = the first record after the (first, :func:`first_peak`) peak where ``|stress|`` fell below ``lo`` times the
-    peak (the last record when never): ``kinetic_fail`` = the largest kinetic energy [J/m] up to it,
+    """Up to failure = the first record after the (first, :func:`first_peak`) peak where ``|stress|``
+    fell below ``lo`` times the peak (the last record when never): ``kinetic_fail`` = the largest
+    kinetic energy [J/m] up to it,
     ``work_fail`` = width·height·|∫σ dε| up to it [J/m] (:data:`femdem_studies.concrete.cases.SIZE`),
     their ratio ``ke_over_work`` [-], ``fail_index`` and ``strain_fail`` (magnitude) [-]."""
     w, h = SIZE[mode]
@@ -202,7 +203,8 @@ def damping_case(
     transits).  Returns ``peak_stress`` [Pa], ``strain_at_peak`` [-], ``crack`` (orientation of the bonds
     broken at failure), ``alpha``, ``steps``, ``cpu_s`` [s] (process time of the run, the specimen's
     preparation excluded), the measures of :func:`femdem_studies.concrete.softening.curve_energetics`,
-    :func:`femdem_studies.concrete.cases.after_peak`, :func:`failure_energetics`, :func:`first_drop` and ``at_peak_strain``
+    :func:`femdem_studies.concrete.cases.after_peak`, :func:`failure_energetics`, :func:`first_drop` and
+    ``at_peak_strain``
     (:func:`stress_at_strain_multiples`); ``"_res"`` holds the result."""
     if not (np.isfinite(alpha) and 0.0 <= alpha < 1.0):
         raise ValueError(f"alpha: local damping coefficient must be in [0, 1), got {alpha!r}")
@@ -351,9 +353,11 @@ def _row(c: dict) -> str:
     cr = c.get("crack") or {}
     return (
         f"| {c['mode']} | {c['alpha']:g} | {c['velocity'] * 1e3:g} | {c['peak_stress'] / 1e6:.2f} | "
-        f"{c['strain_at_peak'] * 1e3:.3f} | {c.get('first_peak_stress', float('nan')) / 1e6:.2f} | {b['records']} | {b['strain_span'] * 1e3:.3f} | "
+        f"{c['strain_at_peak'] * 1e3:.3f} | {c.get('first_peak_stress', float('nan')) / 1e6:.2f} | "
+        f"{b['records']} | {b['strain_span'] * 1e3:.3f} | "
         f"{a['1.5']:.2f} | {a['2']:.2f} | {c.get('dip', float('nan')):.2f} | "
-        f"{c.get('drop_transits', float('nan')):.1f} | {c['ke_over_work']:.3f} | {cr.get('nx2_broken', float('nan')):.2f} | "
+        f"{c.get('drop_transits', float('nan')):.1f} | {c['ke_over_work']:.3f} | "
+        f"{cr.get('nx2_broken', float('nan')):.2f} | "
         f"{c['steps']} | {c['cpu_s']:.1f} |"
     )
 

@@ -51,7 +51,8 @@ def run_rve_square(
     """Stretch a unit square (rollers left/bottom, displaced right/top) made of RVE material.
 
     ``rtol`` is the Newton residual tolerance: the RVE stress carries relaxation noise of the order
-    of ``tol_stress``, so it cannot be much smaller than that.  Returns ``(results, material)`` of :func:`femdem_macro.fe.run`; exceptions propagate.
+    of ``tol_stress``, so it cannot be much smaller than that.  Returns ``(results, material)`` of
+    :func:`femdem_macro.fe.run`; exceptions propagate.
     """
 
     mesh = rectangle(1.0, 1.0, 2, 1, "quad4")

@@ -45,7 +45,7 @@ def _program(U):
 def _bcs(mesh, H):
     tol = 1e-9
     mesh.add_set("boundary", lambda X: (X[:, 0] < tol) | (X[:, 0] > 1 - tol) | (X[:, 1] < tol) | (X[:, 1] > 1 - tol))
-    return [DisplacementBC("boundary", i, (lambda i: lambda t, X: X @ H(t)[i])(i)) for i in range(2)]
+    return [DisplacementBC("boundary", i, (lambda j: lambda t, X: X @ H(t)[j])(i)) for i in range(2)]
 
 
 def _work(steps, t_from, t_to):

@@ -82,8 +82,9 @@ def case_tension_rve(quick: bool = True) -> dict:
 
 def case_tension_macro(quick: bool = True) -> dict:
     """Case 4, two-scale: (a) RveMaterial + InProcessBackend evaluated directly on the dispersed
-    RVE of :func:`case_tension_rve` (no contacts, at rest) at F = 1.002 I: P = 0 and A = 0 exactly, every point reported unconverged, and the Newton
-    check names the lost contacts; (b) a square of RVE material stretched to 2.4 % biaxially
+    RVE of :func:`case_tension_rve` (no contacts, at rest) at F = 1.002 I: P = 0 and A = 0 exactly,
+    every point reported unconverged, and the Newton check names the lost contacts; (b) a square of
+    RVE material stretched to 2.4 % biaxially
     (0.2 % a step): steps are cut and the run stops with a reason, never NaN."""
 
     n = 40 if quick else 120
@@ -142,7 +143,7 @@ def case_avalanche_rve(quick: bool = True) -> dict:
     st = bonded_lattice(p, nx=6 if quick else 12, ny=4 if quick else 8)
     n_bonds = int(st.bonded.sum())
     rows, s = [], st
-    for k in range(16):
+    for _ in range(16):
         s, r = run_increment(s, np.diag([1e-3, 0.0]), p)
         rows.append(
             dict(
@@ -187,7 +188,8 @@ def case_avalanche_macro(quick: bool = True) -> dict:
     peak is cut; a smaller step short of the peak converges and the run continues, and once no
     step short of the peak is left the cuts reach dt_min and the run stops with the reason) and
     20 000 steps (the avalanche settles: the run goes through the snap-back, the stress drops by
-    more than half of its peak; a step may still be cut on the way).  Some step must have been cut and the run continued.
+    more than half of its peak; a step may still be cut on the way).  Some step must have been cut and
+    the run continued.
     """
 
     t0 = time.perf_counter()

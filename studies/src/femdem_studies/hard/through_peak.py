@@ -241,8 +241,8 @@ def case_through_peak(
         "n_grains": scene.material.n_grains,
         "mesh": f"{scene.macro.mesh.nx}x{scene.macro.mesh.ny} {scene.macro.element}",
         "gauss_points": len(steps[0]["gauss"]["P"]) if steps else 0,
-        "tangent": "forward difference (paper eq. 6, eps %g), once per step attempt; Broyden secant updates of the "
-        "iteration matrix within the attempt" % scene.solver.macro.epsilon
+        "tangent": f"forward difference (paper eq. 6, eps {scene.solver.macro.epsilon:g}), once per step attempt; "
+        "Broyden secant updates of the iteration matrix within the attempt"
         if scene.solver.macro.secant
         else f"{scene.solver.macro.tangent}",
         "fallback_tangent": scene.solver.macro.fallback_tangent,

@@ -3,7 +3,8 @@
 A dense packing (compacted frictionless to p0, then friction 30°) is sheared isochorically,
 ΔF = diag(+1, -1) x 5e-4 per increment (tolerance relaxation), for 24 increments (the secant
 modulus of q = σ_xx - σ_yy has dropped to about a third: contacts slide), then cycled three times
-(unload 4, reload 4 increments), then loaded on for 4 increments.  Must hold (criteria in tests/hard/criteria.py; the case only measures):
+(unload 4, reload 4 increments), then loaded on for 4 increments.  Must hold (criteria in
+tests/hard/criteria.py; the case only measures):
 
 * unloading is stiffer than loading: the first unloading increment's modulus dq/dγ exceeds the
   last loading increment's by a factor > 1.5 (sliding contacts stick on reversal).  The

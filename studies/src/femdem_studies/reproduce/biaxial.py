@@ -4,8 +4,9 @@ frictional platen, plus the runs at the settings common in the field (Guo & Zhao
 ``reproduce_biaxial(quick)`` runs the scenes in ``scenes/`` (``--quick``: reduced RVEs and strain,
 what the test suite runs), compares the curves and writes
 
-* ``<results_dir>/biaxial-<date>[-quick].json`` (default the output folder ``out_root``): curves, measured differences, per step Newton
-  iterations, step size, cut attempts with their reasons, acoustic minimum, time breakdown;
+* ``<results_dir>/biaxial-<date>[-quick].json`` (default the output folder ``out_root``): curves,
+  measured differences, per step Newton iterations, step size, cut attempts with their reasons,
+  acoustic minimum, time breakdown;
 * ``<figures_dir>/biaxial-q.png`` (σ1 − σ3 against ε1, paper Fig. 2a) and
   ``<figures_dir>/biaxial-volumetric.png`` (ε_v against ε1, Fig. 2b), three curves each (default
   ``out_root/figures``; ``femdem reproduce biaxial --docs``: ``docs/figures``; quick runs also
@@ -45,6 +46,7 @@ import json
 import os
 import time
 import tomllib
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -55,7 +57,7 @@ from femdem_macro.runner import execute
 from femdem_macro.rve_setup import run_id_of
 from femdem_protocol import progress
 from femdem_protocol.keys import snapshot_key
-from femdem_protocol.scene import parse_scene, scene_hash
+from femdem_protocol.scene import Scene, parse_scene, scene_hash
 from femdem_protocol.scene.dotted import set_dotted
 from femdem_protocol.store import open_store
 from femdem_rve.from_scene import params_from_scene
@@ -534,6 +536,107 @@ def plot_biaxial(curves: dict[str, dict], fig_dir: Path, stem: str = "biaxial") 
     return paths
 
 
+def _femxdem_runs(quick: bool) -> Iterator[tuple[str, Scene, str, Path]]:
+    """FEMxDEM's settings: the speed figure (and, quick, the pair that goes through the peak)."""
+    femx = [("smooth, FEMxDEM settings", "two-scale smooth")]
+    if quick:
+        femx.append(("frictional, FEMxDEM settings", "two-scale frictional"))
+    total = QUICK_PEAK_STRAIN if quick else 0.12
+    for label, case in femx:
+        over = _femxdem_over(total, QUICK if quick else None)
+        scene = scene_variant(SCENES / CASES[case], over, name=f"biaxial-{label.split(',')[0]}-femxdem-settings")
+        yield label, scene, scene.name, SCENES / CASES[case]
+
+
+def _platens_runs() -> Iterator[tuple[str, Scene, str, Path]]:
+    """Quick only: the platens pair through the peak at the scenes' RVEs (the paper's
+    frictional-vs-smooth claim)."""
+    for label, case in PLATENS.items():
+        total = QUICK_PLATENS_STRAIN[case]
+        over = dict(
+            QUICK_PLATENS,
+            **{
+                "macro.displacements.2.uy": -0.1 * total,  # the quarter is 0.1 m high
+                "solver.macro.initial_increment": 2e-3 / total,
+                "solver.macro.max_increment": 2e-3 / total,
+            },
+        )
+        scene = scene_variant(SCENES / CASES[case], over, name=f"biaxial-{label.split(',')[0]}-400-grains")
+        yield label, scene, scene.name, SCENES / CASES[case]
+
+
+def _cost_runs() -> Iterator[tuple[str, Scene, str, Path]]:
+    """Full only: the cost variants (a few steps at FEMxDEM's settings plus one ingredient)."""
+    for label, extra in COST_VARIANTS.items():
+        over = _femxdem_over(COST_STEPS * FEMXDEM_STRAIN_PER_STEP, extra)
+        name = "biaxial-cost-" + label.split("+ ")[1].replace(" ", "-")
+        scene = scene_variant(SCENES / CASES["two-scale smooth"], over, name=name)
+        yield label, scene, name, SCENES / CASES["two-scale smooth"]
+
+
+def _planned_runs(quick: bool, cost_variants: bool) -> Iterator[tuple[str, Scene, str, Path]]:
+    """The study's runs in order, as ``(label, scene, folder under out_root, source scene path)``;
+    each scene is built when its turn comes (also for the runs that ``only`` skips)."""
+    for label, fname in CASES.items():
+        over = dict(QUICK, **QUICK_DEM, **QUICK_TWO) if quick else {}
+        scene = scene_variant(SCENES / fname, over)
+        yield label, scene, fname.removesuffix(".toml"), SCENES / fname
+    over = dict(QUICK, **QUICK_DEM) if quick else {}
+    scene = scene_variant(
+        SCENES / CASES["pure DEM"], {**over, "loading.shear": "strain"}, name="biaxial-dem-zero-shear-strain"
+    )
+    yield DEM_ZERO_SHEAR_STRAIN, scene, scene.name, SCENES / CASES["pure DEM"]
+    yield from _femxdem_runs(quick)
+    if quick:
+        yield from _platens_runs()
+    if not quick and cost_variants:
+        yield from _cost_runs()
+
+
+def _comparisons(runs: dict[str, Any], curves: dict[str, dict], quick: bool) -> dict[str, Any]:
+    """The study's curve comparisons (``smooth_vs_dem``, ``dem_zero_shear_strain_vs_dem``,
+    ``femxdem_settings_vs_dem``, ``frictional_vs_smooth``) and its ``checks``."""
+    smooth_vs_dem = compare_curves(curves["pure DEM"], curves["two-scale smooth"])
+    smooth_vs_dem["zero_shear_strain"] = compare_curves(curves[DEM_ZERO_SHEAR_STRAIN], curves["two-scale smooth"])
+    dem_shear_strain_vs_stress = compare_curves(curves["pure DEM"], curves[DEM_ZERO_SHEAR_STRAIN])
+    femx_vs_dem = compare_curves(curves["pure DEM"], curves["smooth, FEMxDEM settings"])
+    checks = {
+        "smooth_matches_dem_1pct": smooth_vs_dem["max_dq_over_peak"] < 0.01,
+        "smooth_matches_dem_zero_shear_strain_1pct": smooth_vs_dem["zero_shear_strain"]["max_dq_over_peak"] < 0.01,
+    }
+    pairs = {"two-scale": ("two-scale smooth", "two-scale frictional")}
+    if quick:
+        pairs["FEMxDEM settings"] = ("smooth, FEMxDEM settings", "frictional, FEMxDEM settings")
+        pairs["400 grains"] = tuple(PLATENS)
+    frictional_vs_smooth = {name: compare_platens(curves[a], curves[b]) for name, (a, b) in pairs.items()}
+    # the paper's frictional-vs-smooth claim: on the platens pair (quick), on the two-scale pair (full)
+    checks.update(platen_checks(frictional_vs_smooth["400 grains" if quick else "two-scale"]))
+    two = [k for k, r in runs.items() if r.get("macro_steps")]
+    checks["all_runs_completed"] = all(runs[k]["completed"] for k in runs)
+    checks["newton_iterations_below_10"] = all(runs[k]["max_newton_iterations"] < 10 for k in two)
+    checks["curves_continuous"] = all(runs[k]["continuity"]["continuous"] for k in two if not k.startswith("cost"))
+    return {
+        "smooth_vs_dem": smooth_vs_dem,
+        "dem_zero_shear_strain_vs_dem": dem_shear_strain_vs_stress,
+        "femxdem_settings_vs_dem": femx_vs_dem,
+        "frictional_vs_smooth": frictional_vs_smooth,
+        "checks": checks,
+    }
+
+
+def _cost_per_step(runs: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """Per-step cost of the FEMxDEM-settings run, the two-scale smooth run and the cost variants."""
+    return {
+        k: {
+            "wall_time_per_step_s_median": runs[k]["wall_time_per_step_s_median"],
+            "newton_iterations": runs[k]["newton_iterations"],
+            "rve_jobs_per_step": runs[k]["rve_jobs_per_step"],
+        }
+        for k in ["smooth, FEMxDEM settings", "two-scale smooth", *COST_VARIANTS]
+        if k in runs
+    }
+
+
 def reproduce_biaxial(
     quick: bool = False,
     out_root: Path | None = None,
@@ -558,94 +661,20 @@ def reproduce_biaxial(
     runs: dict[str, Any] = {}
     curves: dict[str, dict] = {}
     t_study = time.perf_counter()
-    for label, fname in CASES.items():
-        over = dict(QUICK, **QUICK_DEM, **QUICK_TWO) if quick else {}
-        scene = scene_variant(SCENES / fname, over)
+    for label, scene, folder, scene_path in _planned_runs(quick, cost_variants):
         if only is not None and label not in only:
             continue
-        runs[label], curves[label] = _run(
-            label, scene, out_root / fname.removesuffix(".toml"), workers, SCENES / fname, reuse
-        )
-    over = dict(QUICK, **QUICK_DEM) if quick else {}
-    scene = scene_variant(
-        SCENES / CASES["pure DEM"], {**over, "loading.shear": "strain"}, name="biaxial-dem-zero-shear-strain"
-    )
-    if only is None or DEM_ZERO_SHEAR_STRAIN in only:
-        runs[DEM_ZERO_SHEAR_STRAIN], curves[DEM_ZERO_SHEAR_STRAIN] = _run(
-            DEM_ZERO_SHEAR_STRAIN, scene, out_root / scene.name, workers, SCENES / CASES["pure DEM"], reuse
-        )
-    # FEMxDEM's settings: the speed figure (and, quick, the pair that goes through the peak)
-    femx = [("smooth, FEMxDEM settings", "two-scale smooth")]
-    if quick:
-        femx.append(("frictional, FEMxDEM settings", "two-scale frictional"))
-    total = QUICK_PEAK_STRAIN if quick else 0.12
-    for label, case in femx:
-        over = _femxdem_over(total, QUICK if quick else None)
-        scene = scene_variant(SCENES / CASES[case], over, name=f"biaxial-{label.split(',')[0]}-femxdem-settings")
-        if only is not None and label not in only:
-            continue
-        runs[label], curves[label] = _run(label, scene, out_root / scene.name, workers, SCENES / CASES[case], reuse)
-    if quick:  # the platens pair through the peak at the scenes' RVEs (the paper's frictional-vs-smooth claim)
-        for label, case in PLATENS.items():
-            total = QUICK_PLATENS_STRAIN[case]
-            over = dict(
-                QUICK_PLATENS,
-                **{
-                    "macro.displacements.2.uy": -0.1 * total,  # the quarter is 0.1 m high
-                    "solver.macro.initial_increment": 2e-3 / total,
-                    "solver.macro.max_increment": 2e-3 / total,
-                },
-            )
-            scene = scene_variant(SCENES / CASES[case], over, name=f"biaxial-{label.split(',')[0]}-400-grains")
-            if only is not None and label not in only:
-                continue
-            runs[label], curves[label] = _run(label, scene, out_root / scene.name, workers, SCENES / CASES[case], reuse)
-    if not quick and cost_variants:
-        for label, extra in COST_VARIANTS.items():
-            over = _femxdem_over(COST_STEPS * FEMXDEM_STRAIN_PER_STEP, extra)
-            name = "biaxial-cost-" + label.split("+ ")[1].replace(" ", "-")
-            scene = scene_variant(SCENES / CASES["two-scale smooth"], over, name=name)
-            if only is not None and label not in only:
-                continue
-            runs[label], curves[label] = _run(
-                label, scene, out_root / name, workers, SCENES / CASES["two-scale smooth"], reuse
-            )
+        runs[label], curves[label] = _run(label, scene, out_root / folder, workers, scene_path, reuse)
 
     if only is not None:
         return None
-    smooth_vs_dem = compare_curves(curves["pure DEM"], curves["two-scale smooth"])
-    smooth_vs_dem["zero_shear_strain"] = compare_curves(curves[DEM_ZERO_SHEAR_STRAIN], curves["two-scale smooth"])
-    dem_shear_strain_vs_stress = compare_curves(curves["pure DEM"], curves[DEM_ZERO_SHEAR_STRAIN])
-    femx_vs_dem = compare_curves(curves["pure DEM"], curves["smooth, FEMxDEM settings"])
-    checks = {
-        "smooth_matches_dem_1pct": smooth_vs_dem["max_dq_over_peak"] < 0.01,
-        "smooth_matches_dem_zero_shear_strain_1pct": smooth_vs_dem["zero_shear_strain"]["max_dq_over_peak"] < 0.01,
-    }
-    pairs = {"two-scale": ("two-scale smooth", "two-scale frictional")}
-    if quick:
-        pairs["FEMxDEM settings"] = ("smooth, FEMxDEM settings", "frictional, FEMxDEM settings")
-        pairs["400 grains"] = tuple(PLATENS)
-    frictional_vs_smooth = {name: compare_platens(curves[a], curves[b]) for name, (a, b) in pairs.items()}
-    # the paper's frictional-vs-smooth claim: on the platens pair (quick), on the two-scale pair (full)
-    checks.update(platen_checks(frictional_vs_smooth["400 grains" if quick else "two-scale"]))
-    two = [k for k, r in runs.items() if r.get("macro_steps")]
-    checks["all_runs_completed"] = all(runs[k]["completed"] for k in runs)
-    checks["newton_iterations_below_10"] = all(runs[k]["max_newton_iterations"] < 10 for k in two)
-    checks["curves_continuous"] = all(runs[k]["continuity"]["continuous"] for k in two if not k.startswith("cost"))
+    compared = _comparisons(runs, curves, quick)
     speed = runs["smooth, FEMxDEM settings"]
     job_ms = None
     if not quick:
         snap = _initial_snapshot(Path(runs["two-scale smooth"]["out"]))
         job_ms = job_cpu_costs(snap) if snap else None
-    cost = {
-        k: {
-            "wall_time_per_step_s_median": runs[k]["wall_time_per_step_s_median"],
-            "newton_iterations": runs[k]["newton_iterations"],
-            "rve_jobs_per_step": runs[k]["rve_jobs_per_step"],
-        }
-        for k in ["smooth, FEMxDEM settings", "two-scale smooth", *COST_VARIANTS]
-        if k in runs
-    }
+    cost = _cost_per_step(runs)
     date = _dt.date.today().isoformat()
     study = {
         "date": date,
@@ -656,15 +685,15 @@ def reproduce_biaxial(
         "load_at_end": _load(),
         "runs": runs,
         "curves": curves,
-        "smooth_vs_dem": smooth_vs_dem,
-        "dem_zero_shear_strain_vs_dem": dem_shear_strain_vs_stress,
-        "femxdem_settings_vs_dem": femx_vs_dem,
-        "frictional_vs_smooth": frictional_vs_smooth,
+        "smooth_vs_dem": compared["smooth_vs_dem"],
+        "dem_zero_shear_strain_vs_dem": compared["dem_zero_shear_strain_vs_dem"],
+        "femxdem_settings_vs_dem": compared["femxdem_settings_vs_dem"],
+        "frictional_vs_smooth": compared["frictional_vs_smooth"],
         "speed_femxdem_settings_s_per_step": speed["wall_time_per_step_s_median"],
         "cost_per_step": cost,
         "job_cpu_ms": job_ms,
         "cost_model": _cost_model(runs, job_ms),
-        "checks": checks,
+        "checks": compared["checks"],
     }
     results_dir = Path(results_dir or out_root)
     results_dir.mkdir(parents=True, exist_ok=True)

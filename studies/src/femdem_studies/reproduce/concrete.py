@@ -243,7 +243,8 @@ def headline(doc: dict) -> str:
     rt = r["ratio_tension_params"]
     return (
         f"baseline (seed 1): compression peak {b['compression']['peak_stress'] / 1e6:.2f} MPa at "
-        f"{b['compression']['strain_at_peak'] * 1e3:.2f} permil, tension peak {b['tension']['peak_stress'] / 1e6:.3f} MPa\n"
+        f"{b['compression']['strain_at_peak'] * 1e3:.2f} permil, "
+        f"tension peak {b['tension']['peak_stress'] / 1e6:.3f} MPa\n"
         f"seed ensemble (d_min = {r['d_min'] * 1e3:g} mm, {len(ens['seeds'])} seeds): compression peak "
         f"{r['compression']['peak']['mean'] / 1e6:.2f} ± {r['compression']['peak']['std'] / 1e6:.2f} MPa, "
         f"f_t/f_c (paper's sets) {rt['value']:.3f} ± {rt['sem']:.3f} (1/{1 / rt['value']:.1f})"
@@ -257,11 +258,14 @@ def _row(c: dict) -> str:
     )
 
 
-def markdown_tables(doc: dict) -> str:
-    """Markdown tables of a results document (for docs/validation.md)."""
+#: The columns of :func:`_row` (markdown header and separator)
+_ROW_HEAD = "| peak [MPa] | strain at peak [‰] | ⟨n_x²⟩ broken (all) | discs | steps | run [s] |"
+_ROW_SEP = "|---|---|---|---|---|---|"
+
+
+def _baseline_table(doc: dict) -> list[str]:
+    """The baseline tests (compression, the two tensions) and their strength ratios."""
     b = doc["baseline"]
-    head = "| peak [MPa] | strain at peak [‰] | ⟨n_x²⟩ broken (all) | discs | steps | run [s] |"
-    sep = "|---|---|---|---|---|---|"
     lam = doc.get("stress_scale", 1.0)
     sp = b["compression"].get("specimen") or {}
     out = [
@@ -276,8 +280,8 @@ def markdown_tables(doc: dict) -> str:
         )
         + ")",
         "",
-        "| test " + head,
-        "|---" + sep,
+        "| test " + _ROW_HEAD,
+        "|---" + _ROW_SEP,
     ]
     for name, key in (
         ("compression c=2.5, t=1.25 MPa", "compression"),
@@ -291,25 +295,35 @@ def markdown_tables(doc: dict) -> str:
         f"{b['ratio_tension_params']:.3f} (the paper's two parameter sets)",
         "",
     ]
-    out += [
+    return out
+
+
+def _grading_table(doc: dict) -> list[str]:
+    """The grading sweep (d_min at d_max = 16 mm)."""
+    out = [
         "**Grading** (d_max = 16 mm, 25 mm/s)",
         "",
-        "| test | d_min [mm] | d50 by mass [mm] | d50 by number [mm] " + head,
-        "|---|---|---|---" + sep,
+        "| test | d_min [mm] | d50 by mass [mm] | d50 by number [mm] " + _ROW_HEAD,
+        "|---|---|---|---" + _ROW_SEP,
     ]
     for mode in ("compression", "tension"):
         for c in doc["grading"][mode]:
             out.append(
                 f"| {mode} | {c['d_min'] * 1e3:g} | {c['d50_mass'] * 1e3:.2f} | {c['d50_number'] * 1e3:.2f} " + _row(c)
             )
-    out += [
+    return out
+
+
+def _velocity_table(doc: dict) -> list[str]:
+    """The loading velocity sweep with inertial numbers and wave transits."""
+    out = [
         "",
         f"**Velocity** (d_min = {doc['velocity']['d_min'] * 1e3:g} mm, dynamic mode; I = inertial "
         "number (v/H)·d50·√(ρ/peak), transits = strain at peak·√(E_sec/ρ)/v: elastic-wave transits of the "
         "height before the peak)",
         "",
-        "| test | v [mm/s] | I | transits " + head,
-        "|---|---|---|---" + sep,
+        "| test | v [mm/s] | I | transits " + _ROW_HEAD,
+        "|---|---|---|---" + _ROW_SEP,
     ]
     for mode in ("compression", "tension"):
         for c in doc["velocity"][mode]:
@@ -317,8 +331,12 @@ def markdown_tables(doc: dict) -> str:
                 f"| {mode} | {c['velocity'] * 1e3:g} | {c.get('inertial_number', float('nan')):.1e} | "
                 f"{c.get('transits_to_peak', float('nan')):.0f} " + _row(c)
             )
-    sens = doc["sensitivity"]
-    out += [
+    return out
+
+
+def _sensitivity_table(sens: dict) -> list[str]:
+    """The compression peak's sensitivity to each contact parameter changed alone."""
+    out = [
         "",
         f"**Sensitivity of the compression peak** (d_min = {sens['d_min'] * 1e3:g} mm, reference "
         f"{sens['reference']['peak_stress'] / 1e6:.2f} MPa)",
@@ -331,26 +349,33 @@ def markdown_tables(doc: dict) -> str:
             f"| {r['param']} | {r['value']:g} | {r['peak_stress'] / 1e6:.2f} | {r['peak_ratio']:.2f} | "
             f"{r['strain_at_peak'] * 1e3:.3f} |"
         )
-    if "scatter" in doc:
-        out += ["", *ensemble_table(doc["scatter"])]
-    if "gamma_study" in doc:
-        gs = doc["gamma_study"]
-        out += [
-            "",
-            f"**Interaction factor γ** (dense packing, d_min = {gs['d_min'] * 1e3:g} mm, unscaled stresses: "
-            "the paper's E, c, t as they are)",
-            "",
-            "| γ | bond coordination | f_c [MPa] | strain at peak [‰] | f_t c=1.0 [MPa] | f_t c=2.5 [MPa] | "
-            "f_t/f_c paper's sets | f_t/f_c same | ⟨n_x²⟩ comp. / tens. |",
-            "|---|---|---|---|---|---|---|---|---|",
-        ]
-        for r in gs["rows"]:
-            out.append(
-                f"| {r['gamma']:g} | {r['bond_coordination_compression']:.2f} | {r['compression'] / 1e6:.2f} | "
-                f"{r['strain_at_peak'] * 1e3:.2f} | {r['tension'] / 1e6:.3f} | "
-                f"{r['tension_comp_params'] / 1e6:.3f} | {r['ratio_tension_params']:.3f} | "
-                f"{r['ratio_same_params']:.3f} | {r['nx2_compression']:.2f} / {r['nx2_tension']:.2f} |"
-            )
+    return out
+
+
+def _gamma_table(gs: dict) -> list[str]:
+    """The interaction factor γ study."""
+    out = [
+        "",
+        f"**Interaction factor γ** (dense packing, d_min = {gs['d_min'] * 1e3:g} mm, unscaled stresses: "
+        "the paper's E, c, t as they are)",
+        "",
+        "| γ | bond coordination | f_c [MPa] | strain at peak [‰] | f_t c=1.0 [MPa] | f_t c=2.5 [MPa] | "
+        "f_t/f_c paper's sets | f_t/f_c same | ⟨n_x²⟩ comp. / tens. |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in gs["rows"]:
+        out.append(
+            f"| {r['gamma']:g} | {r['bond_coordination_compression']:.2f} | {r['compression'] / 1e6:.2f} | "
+            f"{r['strain_at_peak'] * 1e3:.2f} | {r['tension'] / 1e6:.3f} | "
+            f"{r['tension_comp_params'] / 1e6:.3f} | {r['ratio_tension_params']:.3f} | "
+            f"{r['ratio_same_params']:.3f} | {r['nx2_compression']:.2f} / {r['nx2_tension']:.2f} |"
+        )
+    return out
+
+
+def _bond_law_tables(doc: dict) -> list[str]:
+    """The bond softening and contact moment studies, when the document has them."""
+    out: list[str] = []
     for key, title, bonds in (("softening", "Bond softening", ""), ("moments", "Contact moments", "brittle bonds, ")):
         if key in doc:
             st = doc[key]
@@ -361,5 +386,16 @@ def markdown_tables(doc: dict) -> str:
                 "",
                 markdown_table(st),
             ]
+    return out
+
+
+def markdown_tables(doc: dict) -> str:
+    """Markdown tables of a results document (for docs/validation.md)."""
+    out = _baseline_table(doc) + _grading_table(doc) + _velocity_table(doc) + _sensitivity_table(doc["sensitivity"])
+    if "scatter" in doc:
+        out += ["", *ensemble_table(doc["scatter"])]
+    if "gamma_study" in doc:
+        out += _gamma_table(doc["gamma_study"])
+    out += _bond_law_tables(doc)
     out += ["", f"Total run time {doc['total_s']:.0f} s."]
     return "\n".join(out)
