@@ -2,10 +2,11 @@
 
 A ``put`` of a trial snapshot right after a DEM call costs ~200-400 us as a new file (a fresh
 inode, fresh page-cache pages, a rename) and ~10-30 us as a copy into memory that is already
-faulted in (with the lock, the checks and cold caches ~0.1 ms in all, see ``LocalStore``). Trial snapshots need no durability (only what a commit points to does, and ``commit``
-writes those to files first), so each writing process puts them into its own *arena*: a regular,
-sparse file ``<root>/arenas/<random>.arena`` mapped ``MAP_SHARED``, used as a ring. Any process of
-the store can read every arena; only the process that created one writes new entries into it.
+faulted in (with the lock, the checks and cold caches ~0.1 ms in all, see ``LocalStore``). Trial
+snapshots need no durability (only what a commit points to does, and ``commit`` writes those to
+files first), so each writing process puts them into its own *arena*: a regular, sparse file
+``<root>/arenas/<random>.arena`` mapped ``MAP_SHARED``, used as a ring. Any process of the store can
+read every arena; only the process that created one writes new entries into it.
 
 Layout of an arena file (little endian)::
 
@@ -225,7 +226,7 @@ class Arena:
 
     def _reclaim(self) -> None:
         """Free the slots of own entries that were deleted (by any process)."""
-        keep = deque()
+        keep: deque[tuple[int, int, int, int]] = deque()
         for e in self.entries:
             if self._alive(e):
                 keep.append(e)
@@ -449,7 +450,7 @@ class ArenaSet:
 
     def find(self, key: str, kb: bytes | None = None, hb: bytes | None = None) -> tuple[Arena, int, int, bytes] | None:
         """(arena, slot, gen, data) of a live entry of ``key`` in any arena, or None."""
-        if kb is None:
+        if kb is None or hb is None:  # callers give both or neither
             kb = key.encode()
             hb = key_hash(kb)
         if not self.arena_maybe(hb):
@@ -529,7 +530,7 @@ class ArenaSet:
 
     def keys(self) -> set[str]:
         self.refresh()
-        out = set()
+        out: set[str] = set()
         for a in list(self.known.values()):
             out.update(kb.decode() for kb in a.live_keys())
         return out

@@ -103,7 +103,7 @@ class SnapshotStore(abc.ABC):
     def delete_run(self, run: str) -> int:
         """Remove every snapshot, pointer and the metadata of a finished run; return #snapshots."""
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027  an optional hook: the no-op suits a store without connections
         """Release connections."""
 
     # --- generic helpers built on the primitives --------------------------------------------------

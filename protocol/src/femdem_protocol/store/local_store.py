@@ -10,11 +10,12 @@ A snapshot is written to a temporary file and then moved to its final name by
 lacks it): both fail if the name exists, so two processes racing on one key can never overwrite each
 other and a reader never sees a half-written file (a killed process leaves at most a ``.tmp-*`` file,
 never a partial snapshot under a key). The rename is one metadata operation where link + unlink
-are two (a ``put`` of a 40 kB trial snapshot right after a DEM call: 0.22 ms -> 0.12 ms here). Durability is needed only for what a commit points to, so ``put`` does not
-fsync (an fsync costs ~4 ms on this host, a 400-grain RVE job ~10 ms): ``commit`` fsyncs every
-snapshot it points to (concurrently, from a thread pool) and the objects directory, then runs one SQLite ``BEGIN IMMEDIATE``
-transaction (``synchronous=FULL``). After a power loss (not a process crash), a snapshot that was
-never committed may be torn; such trial snapshots of steps after the committed one are deleted
+are two (a ``put`` of a 40 kB trial snapshot right after a DEM call: 0.22 ms -> 0.12 ms here).
+Durability is needed only for what a commit points to, so ``put`` does not fsync (an fsync costs
+~4 ms on this host, a 400-grain RVE job ~10 ms): ``commit`` fsyncs every snapshot it points to
+(concurrently, from a thread pool) and the objects directory, then runs one SQLite
+``BEGIN IMMEDIATE`` transaction (``synchronous=FULL``). After a power loss (not a process crash), a
+snapshot that was never committed may be torn; such trial snapshots of steps after the committed one are deleted
 when a run resumes (:func:`femdem_macro.rve_setup.rve_material`). ``fsync_puts=True`` restores an
 fsync in every ``put``.
 Expiry (``ttl_s``) is not implemented locally: trial snapshots are removed by

@@ -25,6 +25,7 @@ from __future__ import annotations
 import logging
 import warnings
 from collections.abc import Mapping
+from typing import cast
 
 import redis
 from redis.backoff import ExponentialBackoff
@@ -184,7 +185,7 @@ class RedisStore(SnapshotStore):
         data = self.r.get(key)
         if data is None:
             raise SnapshotNotFound(f"no snapshot under key {key!r} in {self.url}")
-        return data
+        return cast(bytes, data)  # a client without decode_responses returns bytes
 
     def exists(self, key: str) -> bool:
         return bool(self.r.exists(key))
@@ -253,7 +254,7 @@ class RedisStore(SnapshotStore):
         self.r.set(K.meta_key(run), bytes(meta))
 
     def get_meta(self, run: str) -> bytes | None:
-        return self.r.get(K.meta_key(run))
+        return cast("bytes | None", self.r.get(K.meta_key(run)))  # bytes: no decode_responses
 
     def delete_run(self, run: str) -> int:
         all_keys = [k.decode() for k in self.r.scan_iter(match=K.run_prefix(run) + "*", count=1000)]
