@@ -11,9 +11,8 @@ Usage::
     femdem bench dem [--quick] [--out DIR | --docs]
 
 writes ``<out>/dem-<YYYY-MM-DD>.json`` (default ``out/bench``; ``--docs``: ``bench/results``): a list of
-rows with ``N``, ``grading``,
-``effects``, ``particle_steps_per_s``, ``contacts_per_particle`` (active contacts / N),
-``coordination`` (2 x active / N), ``candidates_per_particle``, ``snapshot_bytes``,
+rows with ``N``, ``grading``, ``effects``, ``particle_steps_per_s``, ``contacts_per_particle`` (active
+contacts / N), ``coordination`` (2 x active / N), ``candidates_per_particle``, ``snapshot_bytes``,
 ``steps``, ``runs_s``.
 """
 

@@ -116,9 +116,9 @@ def stress_at_strain_multiples(strain: np.ndarray, stress: np.ndarray, multiples
 def failure_energetics(res, mode: str, lo: float = 0.3) -> dict:
     """Up to failure = the first record after the (first, :func:`first_peak`) peak where ``|stress|``
     fell below ``lo`` times the peak (the last record when never): ``kinetic_fail`` = the largest
-    kinetic energy [J/m] up to it,
-    ``work_fail`` = width·height·|∫σ dε| up to it [J/m] (:data:`femdem_studies.concrete.cases.SIZE`),
-    their ratio ``ke_over_work`` [-], ``fail_index`` and ``strain_fail`` (magnitude) [-]."""
+    kinetic energy [J/m] up to it, ``work_fail`` = width·height·|∫σ dε| up to it [J/m]
+    (:data:`femdem_studies.concrete.cases.SIZE`), their ratio ``ke_over_work`` [-], ``fail_index``
+    and ``strain_fail`` (magnitude) [-]."""
     w, h = SIZE[mode]
     s = np.abs(res.stress)
     i = first_peak(s)
@@ -204,8 +204,7 @@ def damping_case(
     broken at failure), ``alpha``, ``steps``, ``cpu_s`` [s] (process time of the run, the specimen's
     preparation excluded), the measures of :func:`femdem_studies.concrete.softening.curve_energetics`,
     :func:`femdem_studies.concrete.cases.after_peak`, :func:`failure_energetics`, :func:`first_drop` and
-    ``at_peak_strain``
-    (:func:`stress_at_strain_multiples`); ``"_res"`` holds the result."""
+    ``at_peak_strain`` (:func:`stress_at_strain_multiples`); ``"_res"`` holds the result."""
     if not (np.isfinite(alpha) and 0.0 <= alpha < 1.0):
         raise ValueError(f"alpha: local damping coefficient must be in [0, 1), got {alpha!r}")
     if not (np.isfinite(velocity) and velocity > 0):

@@ -65,8 +65,8 @@ def seed_ensemble(d_mins: Sequence[float], seeds: Sequence[int], velocity: float
     it). Returns ``{"velocity", "seeds", "rows": [per d_min: {"d_min", "<label>": {"peaks" [Pa],
     "peak", "strain_at_peak", "nx2_broken", "d50_mass", "bond_coordination", "area_fraction" (the
     specimens' bonds per disc and disc area fraction after preparation; :func:`sample_summary` of
-    each), "final_over_peak"
-    (the last record over the peak: below 0.5 once the run reached its post-peak stop), "finite"},
+    each), "final_over_peak" (the last record over the peak: below 0.5 once the run reached its
+    post-peak stop), "finite"},
     "ratio_tension_params", "ratio_same_params" (:func:`ratio_of_means` of the tension over the
     compression peaks)}]}``."""
     if not d_mins or not seeds:

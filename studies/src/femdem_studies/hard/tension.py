@@ -84,8 +84,8 @@ def case_tension_macro(quick: bool = True) -> dict:
     """Case 4, two-scale: (a) RveMaterial + InProcessBackend evaluated directly on the dispersed
     RVE of :func:`case_tension_rve` (no contacts, at rest) at F = 1.002 I: P = 0 and A = 0 exactly,
     every point reported unconverged, and the Newton check names the lost contacts; (b) a square of
-    RVE material stretched to 2.4 % biaxially
-    (0.2 % a step): steps are cut and the run stops with a reason, never NaN."""
+    RVE material stretched to 2.4 % biaxially (0.2 % a step): steps are cut and the run stops with a
+    reason, never NaN."""
 
     n = 40 if quick else 120
     p = base_params(max_steps=5_000 if quick else 20_000)
