@@ -188,12 +188,13 @@ def ephemeral() -> CurveKeys:
 
 def to_env(keys: CurveKeys) -> dict[str, str]:
     """Environment variables handing the client half of ``keys`` to a child process."""
-    if not keys.can_connect:
+    public, secret = keys.public, keys.secret
+    if public is None or secret is None:  # not keys.can_connect
         raise CurveKeyError("these keys hold no client keypair to hand to a worker")
     return {
         _ENV_Z85["server_public"]: keys.server_public.decode(),
-        _ENV_Z85["public"]: keys.public.decode(),
-        _ENV_Z85["secret"]: keys.secret.decode(),
+        _ENV_Z85["public"]: public.decode(),
+        _ENV_Z85["secret"]: secret.decode(),
     }
 
 
@@ -227,18 +228,19 @@ def resolve(
     values = {k: env.get(v, "") for k, v in _ENV_Z85.items()}
     if not values["server_public"]:
         return None
-    z = {k: (_z85(v, _ENV_Z85[k]) if v else None) for k, v in values.items()}
+    server_public = _z85(values["server_public"], _ENV_Z85["server_public"])
+    z = {k: (_z85(v, _ENV_Z85[k]) if v else None) for k, v in values.items() if k != "server_public"}
     if role == "server":
         if z["server_secret"] is None or not env.get(_ENV_ALLOWED):
             raise CurveKeyError(f"a broker needs {_ENV_Z85['server_secret']} and {_ENV_ALLOWED} (or {ENV_DIR})")
         allowed = frozenset(_z85(k, _ENV_ALLOWED) for k in env[_ENV_ALLOWED].split(",") if k.strip())
-        return CurveKeys(z["server_public"], z["server_secret"], allowed=allowed)
+        return CurveKeys(server_public, z["server_secret"], allowed=allowed)
     if z["public"] is None or z["secret"] is None:
         raise CurveKeyError(
             f"a worker needs {_ENV_Z85['public']} and {_ENV_Z85['secret']} besides "
             f"{_ENV_Z85['server_public']} (or {ENV_DIR})"
         )
-    return CurveKeys(z["server_public"], public=z["public"], secret=z["secret"])
+    return CurveKeys(server_public, public=z["public"], secret=z["secret"])
 
 
 def resolve_broker(

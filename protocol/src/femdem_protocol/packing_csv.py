@@ -38,9 +38,9 @@ def read_packing_csv(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return parse_packing_csv(Path(path).read_bytes())
 
 
-def _numbers(text: str, k: int, count: int, what: str) -> list[float]:
+def _numbers(tokens: list[str], k: int, count: int, what: str) -> list[float]:
     try:
-        v = [float(q) for q in text]
+        v = [float(q) for q in tokens]
     except ValueError:
         raise ValueError(f"line {k}: {what} must be numbers") from None
     if len(v) != count:

@@ -181,7 +181,7 @@ def encode(msg: Message) -> list[Any]:
                 continue
             a = np.ascontiguousarray(value, dtype=_DTYPE)
             arrays[name] = [_DTYPE, list(a.shape), len(extra) + 1]
-            extra.append(memoryview(a).cast("B") if a.size else b"")
+            extra.append(a.data.cast("B") if a.size else b"")
         elif kind == "bytes":
             if value is None:
                 continue
@@ -240,6 +240,22 @@ def _check_size(nbytes: int, max_bytes: int, request_id: str = "") -> None:
 def _envelope(head: Any) -> dict[str, Any]:
     """The header map of header frame ``head`` with its envelope checked (size, msgpack map, id,
     version, op)."""
+    header = _header_map(head)
+    rid = header.setdefault("id", "")  # absent: "" (so header["id"] is always a str after this)
+    if type(rid) is not str:
+        raise ProtocolError(f"header field 'id' must be str, got {type(rid).__name__}", path="id")
+    _check_version(header.get("v"), rid)
+    op = header.get("op")
+    if type(op) is not str:  # checked before the lookup: a list or a map is not hashable
+        raise ProtocolError("header field 'op' missing or not a str", request_id=rid, path="op")
+    if op not in MESSAGE_TYPES:
+        raise ProtocolError(f"unknown op {op!r:.80}", code="unknown_op", request_id=rid, path="op")
+    _check_section_maps(header, op, rid)
+    return header
+
+
+def _header_map(head: Any) -> dict[str, Any]:
+    """The msgpack map of header frame ``head`` (at most ``MAX_HEADER_BYTES``), unchecked inside."""
     if type(head) is not bytes:
         head = _buf(head)
     if len(head) > MAX_HEADER_BYTES:
@@ -250,10 +266,11 @@ def _envelope(head: Any) -> dict[str, Any]:
         raise ProtocolError(f"header frame is not valid msgpack: {exc}") from None
     if type(header) is not dict:
         raise ProtocolError(f"header must be a map, got {type(header).__name__}")
-    rid = header.setdefault("id", "")  # absent: "" (so header["id"] is always a str after this)
-    if type(rid) is not str:
-        raise ProtocolError(f"header field 'id' must be str, got {type(rid).__name__}", path="id")
-    version = header.get("v")
+    return header
+
+
+def _check_version(version: Any, rid: str) -> None:
+    """Raise unless header field ``v`` is ``[major, minor]`` (ints) with this side's major version."""
     if type(version) is not list or len(version) != 2 or type(version[0]) is not int or type(version[1]) is not int:
         raise ProtocolError(f"header field 'v' must be [major, minor], got {version!r:.80}", request_id=rid, path="v")
     if version[0] != _MAJOR:
@@ -262,19 +279,17 @@ def _envelope(head: Any) -> dict[str, Any]:
             f"{PROTOCOL_VERSION[0]}.{PROTOCOL_VERSION[1]})",
             request_id=rid,
         )
-    op = header.get("op")
-    if type(op) is not str:  # checked before the lookup: a list or a map is not hashable
-        raise ProtocolError("header field 'op' missing or not a str", request_id=rid, path="op")
-    if op not in MESSAGE_TYPES:
-        raise ProtocolError(f"unknown op {op!r:.80}", code="unknown_op", request_id=rid, path="op")
-    for what in ("f", "a", "b"):  # absent, or a map (nil is neither)
+
+
+def _check_section_maps(header: dict[str, Any], op: str, rid: str) -> None:
+    """Raise unless the header's sections ``f``, ``a`` and ``b`` are each absent or a map (nil is neither)."""
+    for what in ("f", "a", "b"):
         if what in header and type(header[what]) is not dict:
             raise ProtocolError(
                 f"{op}: header field {what!r} must be a map, got {type(header[what]).__name__}",
                 request_id=rid,
                 path=what,
             )
-    return header
 
 
 def _check_array(op: str, name: str, desc: Any, frames: Sequence[Any]) -> None:
@@ -396,7 +411,7 @@ def decode_many(
     """
     out: list[tuple[Message | ProtocolError, list[Any]]] = []
     for header, part in split_many(frames, max_bytes):
-        if type(header) is dict:
+        if isinstance(header, dict):
             try:
                 out.append((build(header, part), part))
             except ProtocolError as exc:
@@ -558,15 +573,7 @@ def build(header: dict[str, Any], frames: Sequence[Any]) -> Message:
     blobs = header.get("b")
     for name, _kind, _optional, required in array_specs:
         if arrays and name in arrays:
-            _dtype, shape, index = arrays[name]
-            check = _SHAPES[op][name]
-            if check is not None and not check(shape):
-                raise ProtocolError(
-                    f"{op}: array {name!r} of shape {tuple(shape)} must be {_shape_text(op, name)}",
-                    request_id=rid,
-                    path=f"a.{name}",
-                )
-            kwargs[name] = np.frombuffer(_buf(frames[index]), dtype=_DTYPE).reshape(shape)
+            kwargs[name] = _array(op, rid, name, arrays[name], frames)
         elif required:
             raise ProtocolError(f"{op}: missing field {name!r}", request_id=rid)
     for name, _kind, _optional, required in blob_specs:
@@ -576,3 +583,17 @@ def build(header: dict[str, Any], frames: Sequence[Any]) -> Message:
         elif required:
             raise ProtocolError(f"{op}: missing field {name!r}", request_id=rid)
     return MESSAGE_TYPES[op](**kwargs)
+
+
+def _array(op: str, rid: str, name: str, desc: list[Any], frames: Sequence[Any]) -> np.ndarray:
+    """Array field ``name`` of a checked message: a read-only view of its frame, shaped by the
+    ``[dtype, shape, frame]`` descriptor ``desc``, after the field's shape check."""
+    _dtype, shape, index = desc
+    check = _SHAPES[op][name]
+    if check is not None and not check(shape):
+        raise ProtocolError(
+            f"{op}: array {name!r} of shape {tuple(shape)} must be {_shape_text(op, name)}",
+            request_id=rid,
+            path=f"a.{name}",
+        )
+    return np.frombuffer(_buf(frames[index]), dtype=_DTYPE).reshape(shape)
