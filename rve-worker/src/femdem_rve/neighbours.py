@@ -173,14 +173,9 @@ def _check_input(s, h, radius, r_cut, skin):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _candidates(s, h, radius, r_cut, skin, max_keys):
-    """(sorted candidate keys, ``_OK``) or (empty, a ``REBUILD_*`` code) for wrapped reduced
-    positions ``s`` (n, 2); at most ``max_keys`` candidates are collected."""
-    n = s.shape[0]
-    status = _check_input(s, h, radius, r_cut, skin)
-    if status != _OK:
-        return np.empty(0, np.int64), status
-    hh0, hh1 = cell_heights(h)
+def _grid_shape(hh0, hh1, r_cut, skin, n):
+    """Cells per axis ``(n0, n1)`` of the search grid over a cell of heights ``hh0, hh1`` [m]: slabs
+    ``2 r_cut + skin`` wide, widened by 1.25x until ``n0 n1 <= 4 n + 16``."""
     w = 2.0 * r_cut + skin
     top = 4.0 * n + 16.0  # slabs per axis never exceed the cap on n0 n1 (and int() stays in range)
     n0 = max(1, int(min(hh0 / w, top)))
@@ -189,8 +184,14 @@ def _candidates(s, h, radius, r_cut, skin, max_keys):
         w *= 1.25
         n0 = max(1, int(min(hh0 / w, top)))
         n1 = max(1, int(min(hh1 / w, top)))
-    cw0 = hh0 / n0
-    cw1 = hh1 / n1
+    return n0, n1
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _bin_discs(s, radius, r_cut, n0, n1):
+    """The discs with ``R <= r_cut`` binned in the ``n0 x n1`` grid: ``count`` (n0 n1 + 1,) the
+    start of each cell's run in ``order`` (n,), and ``big`` the indices of the larger discs."""
+    n = s.shape[0]
     ncell = n0 * n1
     cell = np.full(n, -1, np.int64)
     count = np.zeros(ncell + 1, np.int64)
@@ -216,52 +217,104 @@ def _candidates(s, h, radius, r_cut, skin, max_keys):
         else:
             big[b] = i
             b += 1
-    buf = np.empty(8 * n + 16, np.int64)
-    cnt = 0
-    for i in range(n):
-        ri = radius[i]
-        c0 = min(int(s[i, 0] * n0), n0 - 1)
-        c1 = min(int(s[i, 1] * n1), n1 - 1)
-        if ri > r_cut:
-            reach0 = int(np.ceil((ri + r_cut + skin) / cw0))
-            reach1 = int(np.ceil((ri + r_cut + skin) / cw1))
-            if (c0 + reach0) // n0 + 1 > _KMAX or (c1 + reach1) // n1 + 1 > _KMAX:
-                return np.empty(0, np.int64), REBUILD_IMAGE_RANGE
-        else:
-            reach0 = 1
-            reach1 = 1
-        for o0 in range(-reach0, reach0 + 1):
-            q0 = c0 + o0
-            k0 = q0 // n0
-            q0 -= k0 * n0
-            for o1 in range(-reach1, reach1 + 1):
-                q1 = c1 + o1
-                k1 = q1 // n1
-                q1 -= k1 * n1
-                q = q0 * n1 + q1
-                for p in range(count[q], count[q + 1]):
-                    j = order[p]
-                    if j == i:
-                        continue
-                    if ri <= r_cut and j < i:
-                        continue
-                    if _close(s, h, radius, skin, i, j, k0, k1):
-                        if cnt >= max_keys:
-                            return np.empty(0, np.int64), REBUILD_TOO_MANY
-                        if i < j:
-                            buf = _push(buf, cnt, _key(i, j, k0, k1, n))
-                        else:
-                            buf = _push(buf, cnt, _key(j, i, -k0, -k1, n))
-                        cnt += 1
+    return count, order, big
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _disc_reach(ri, r_cut, skin, c0, c1, n0, n1, cw0, cw1):
+    """Grid cells ``(reach0, reach1)`` searched on each side of cell ``(c0, c1)`` for a disc of radius
+    ``ri`` (1 for a binned disc), or ``(-1, -1)`` when a big disc's reach needs images beyond the
+    keys' range."""
+    if ri > r_cut:
+        reach0 = int(np.ceil((ri + r_cut + skin) / cw0))
+        reach1 = int(np.ceil((ri + r_cut + skin) / cw1))
+        if (c0 + reach0) // n0 + 1 > _KMAX or (c1 + reach1) // n1 + 1 > _KMAX:
+            return -1, -1
+    else:
+        reach0 = 1
+        reach1 = 1
+    return reach0, reach1
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _disc_pairs(s, h, radius, r_cut, skin, i, grid, reach0, reach1, count, order, max_keys, buf, cnt):
+    """Candidate keys of disc ``i`` against the binned discs within ``reach0, reach1`` cells of its
+    own, appended to ``buf`` after its first ``cnt``; ``grid`` = ``(c0, c1, n0, n1)``, disc i's cell
+    and the cells per axis.  Returns ``(buf, cnt)``, ``cnt = -1`` when more than ``max_keys``."""
+    c0, c1, n0, n1 = grid
+    n = s.shape[0]
+    ri = radius[i]
+    for o0 in range(-reach0, reach0 + 1):
+        q0 = c0 + o0
+        k0 = q0 // n0
+        q0 -= k0 * n0
+        for o1 in range(-reach1, reach1 + 1):
+            q1 = c1 + o1
+            k1 = q1 // n1
+            q1 -= k1 * n1
+            q = q0 * n1 + q1
+            for p in range(count[q], count[q + 1]):
+                j = order[p]
+                if j == i or (ri <= r_cut and j < i):
+                    continue
+                if _close(s, h, radius, skin, i, j, k0, k1):
+                    if cnt >= max_keys:
+                        return buf, -1
+                    if i < j:
+                        buf = _push(buf, cnt, _key(i, j, k0, k1, n))
+                    else:
+                        buf = _push(buf, cnt, _key(j, i, -k0, -k1, n))
+                    cnt += 1
+    return buf, cnt
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _big_disc_pairs(s, h, radius, skin, hh0, hh1, big, max_keys, buf, cnt):
+    """Candidate keys of the pairs of big discs (every image within reach), appended to ``buf``
+    after its first ``cnt``; returns ``(buf, cnt, _OK)`` or ``(buf, 0, a REBUILD_* code)``."""
+    n = s.shape[0]
+    nbig = big.shape[0]
     for a in range(nbig):
         i = big[a]
         for bb in range(a + 1, nbig):
             j = big[bb]
             cnt, buf = _image_pairs(s, h, radius, skin, hh0, hh1, i, j, n, buf, cnt)
             if cnt < 0:
-                return np.empty(0, np.int64), np.int64(cnt)
+                return buf, 0, np.int64(cnt)
             if cnt > max_keys:
-                return np.empty(0, np.int64), REBUILD_TOO_MANY
+                return buf, 0, REBUILD_TOO_MANY
+    return buf, cnt, _OK
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _candidates(s, h, radius, r_cut, skin, max_keys):
+    """(sorted candidate keys, ``_OK``) or (empty, a ``REBUILD_*`` code) for wrapped reduced
+    positions ``s`` (n, 2); at most ``max_keys`` candidates are collected."""
+    n = s.shape[0]
+    status = _check_input(s, h, radius, r_cut, skin)
+    if status != _OK:
+        return np.empty(0, np.int64), status
+    hh0, hh1 = cell_heights(h)
+    n0, n1 = _grid_shape(hh0, hh1, r_cut, skin, n)
+    cw0 = hh0 / n0
+    cw1 = hh1 / n1
+    count, order, big = _bin_discs(s, radius, r_cut, n0, n1)
+    buf = np.empty(8 * n + 16, np.int64)
+    cnt = 0
+    for i in range(n):
+        c0 = min(int(s[i, 0] * n0), n0 - 1)
+        c1 = min(int(s[i, 1] * n1), n1 - 1)
+        reach0, reach1 = _disc_reach(radius[i], r_cut, skin, c0, c1, n0, n1, cw0, cw1)
+        if reach0 < 0:
+            return np.empty(0, np.int64), REBUILD_IMAGE_RANGE
+        buf, cnt = _disc_pairs(
+            s, h, radius, r_cut, skin, i, (c0, c1, n0, n1), reach0, reach1, count, order, max_keys, buf, cnt
+        )
+        if cnt < 0:
+            return np.empty(0, np.int64), REBUILD_TOO_MANY
+    buf, cnt, status = _big_disc_pairs(s, h, radius, skin, hh0, hh1, big, max_keys, buf, cnt)
+    if status != _OK:
+        return np.empty(0, np.int64), status
     keys = np.sort(buf[:cnt])
     return keys, _OK
 
@@ -310,64 +363,68 @@ def brute_force_keys(s, h, radius, skin):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def rebuild(s, h, radius, r_cut, skin, pi, pj, img, m, fs, fn, bonded, mr, s_build):
-    """Rebuild the Verlet list in place, carrying contact history over by key.
-
-    Wraps ``s`` into [0, 1) (shifting the images of the stored contacts accordingly)
-    and copies it to ``s_build``.  Returns the new contact count, ``-needed`` when
-    the capacity ``pi.shape[0]`` is too small, or a ``REBUILD_*`` code (``<= REBUILD_ERROR``)
-    for input the search cannot represent; in both cases nothing is modified.
-    """
-    n = s.shape[0]
-    cap = pi.shape[0]
-    sw = np.empty_like(s)
-    wrap = np.empty((n, 2), np.int64)
-    for i in range(n):
+def _wrap_positions(s, sw, wrap):
+    """Wrap ``s`` (n, 2) into [0, 1) as ``sw``, the whole cells taken off in ``wrap`` (n, 2) int64;
+    False when a position is non-finite or too large for int64 (``sw``, ``wrap`` then unusable)."""
+    for i in range(s.shape[0]):
         for a in range(2):
             if not np.isfinite(s[i, a]) or abs(s[i, a]) > 1e15:  # int64 of NaN/inf is undefined
-                return REBUILD_NONFINITE
+                return False
             w = np.floor(s[i, a])
             wrap[i, a] = np.int64(w)
             sw[i, a] = s[i, a] - w
             if sw[i, a] >= 1.0:
                 sw[i, a] -= 1.0
                 wrap[i, a] += 1
-    old = np.empty(m, np.int64)
-    for c in range(m):
+    return True
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _stored_keys(pi, pj, img, wrap, bonded, n, old):
+    """Keys of the stored contacts ``pi, pj, img`` (m,) with their images shifted by the wrap, into
+    ``old`` (m,); False when a bonded pair's image is beyond the keys' range."""
+    for c in range(old.shape[0]):
         i = pi[c]
         j = pj[c]
         k0 = img[c, 0] + wrap[j, 0] - wrap[i, 0]
         k1 = img[c, 1] + wrap[j, 1] - wrap[i, 1]
         if bonded is not None and bonded[c] != 0 and (abs(k0) > _KMAX or abs(k1) > _KMAX):
-            return REBUILD_IMAGE_RANGE  # a bonded pair is kept by its key: it must decode
+            return False  # a bonded pair is kept by its key: it must decode
         old[c] = _key(i, j, k0, k1, n)
-    perm = np.argsort(old, kind="mergesort")
-    keys, status = _candidates(sw, h, radius, r_cut, skin, max_candidates(n))
-    if status != _OK:
-        return status
-    if bonded is not None:
-        nb = 0
+    return True
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _with_bonded(keys, old, bonded, m):
+    """The sorted candidate ``keys`` with the keys ``old`` of the first ``m`` stored pairs that are
+    bonded added (bonds are kept whatever their distance): sorted, each once."""
+    nb = 0
+    for c in range(m):
+        if bonded[c] != 0:
+            nb += 1
+    if nb > 0:
+        ext = np.empty(keys.shape[0] + nb, np.int64)
+        ext[: keys.shape[0]] = keys
+        p = keys.shape[0]
         for c in range(m):
             if bonded[c] != 0:
-                nb += 1
-        if nb > 0:
-            ext = np.empty(keys.shape[0] + nb, np.int64)
-            ext[: keys.shape[0]] = keys
-            p = keys.shape[0]
-            for c in range(m):
-                if bonded[c] != 0:
-                    ext[p] = old[c]
-                    p += 1
-            ext = np.sort(ext)
-            u = 0
-            for c in range(ext.shape[0]):
-                if c == 0 or ext[c] != ext[c - 1]:
-                    ext[u] = ext[c]
-                    u += 1
-            keys = ext[:u]
+                ext[p] = old[c]
+                p += 1
+        ext = np.sort(ext)
+        u = 0
+        for c in range(ext.shape[0]):
+            if c == 0 or ext[c] != ext[c - 1]:
+                ext[u] = ext[c]
+                u += 1
+        keys = ext[:u]
+    return keys
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _carried_history(keys, old, perm, m, fs, fn, bonded, mr):
+    """Tangential and normal force, bond flag and rolling moment (each (len(keys),)) of the new
+    contacts ``keys``: the stored contact's of the same key (``old[perm]`` sorted), else 0."""
     mn = keys.shape[0]
-    if mn > cap:
-        return -mn
     nfs = np.zeros(mn)
     nfn = np.zeros(mn)
     nbo = np.zeros(mn, np.uint8)
@@ -384,6 +441,37 @@ def rebuild(s, h, radius, r_cut, skin, pi, pj, img, m, fs, fn, bonded, mr, s_bui
                 nbo[c] = bonded[o]
             if mr is not None:
                 nmr[c] = mr[o]
+    return nfs, nfn, nbo, nmr
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def rebuild(s, h, radius, r_cut, skin, pi, pj, img, m, fs, fn, bonded, mr, s_build):
+    """Rebuild the Verlet list in place, carrying contact history over by key.
+
+    Wraps ``s`` into [0, 1) (shifting the images of the stored contacts accordingly)
+    and copies it to ``s_build``.  Returns the new contact count, ``-needed`` when
+    the capacity ``pi.shape[0]`` is too small, or a ``REBUILD_*`` code (``<= REBUILD_ERROR``)
+    for input the search cannot represent; in both cases nothing is modified.
+    """
+    n = s.shape[0]
+    cap = pi.shape[0]
+    sw = np.empty_like(s)
+    wrap = np.empty((n, 2), np.int64)
+    if not _wrap_positions(s, sw, wrap):
+        return REBUILD_NONFINITE
+    old = np.empty(m, np.int64)
+    if not _stored_keys(pi, pj, img, wrap, bonded, n, old):
+        return REBUILD_IMAGE_RANGE
+    perm = np.argsort(old, kind="mergesort")
+    keys, status = _candidates(sw, h, radius, r_cut, skin, max_candidates(n))
+    if status != _OK:
+        return status
+    if bonded is not None:
+        keys = _with_bonded(keys, old, bonded, m)
+    mn = keys.shape[0]
+    if mn > cap:
+        return -mn
+    nfs, nfn, nbo, nmr = _carried_history(keys, old, perm, m, fs, fn, bonded, mr)
     npi, npj, nimg = decode_keys(keys, n)
     pi[:mn] = npi
     pj[:mn] = npj

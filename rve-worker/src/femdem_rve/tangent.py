@@ -32,6 +32,43 @@ __all__ = ["contact_network_tangent"]
 
 
 @njit(cache=True, nogil=True)
+def _pair_stiffness(kn, n, t, fn_el, d, fsc, sliding, tan_mu):
+    """Stiffness ``k[p, q]`` (2, 2) [N/m per m] of one contact with normal ``n`` and tangent ``t``
+    (2,), normal force ``fn_el`` and tangential force ``fsc`` [N/m] at distance ``d`` [m]:
+    ``-k_n n n + (F_n / d) t t - (F_s / d) n t`` and, when sliding, ``-sign(F_s) tan mu k_n t n``."""
+    k = np.empty((2, 2))
+    for p in range(2):
+        for q in range(2):
+            v = -kn * n[p] * n[q] + (fn_el / d) * t[p] * t[q] - (fsc / d) * n[p] * t[q]
+            if sliding:
+                sg = 1.0 if fsc > 0.0 else -1.0
+                v += -sg * tan_mu * kn * t[p] * n[q]
+            k[p, q] = v
+    return k
+
+
+@njit(cache=True, nogil=True)
+def _add_pair(a, k, branch, t, finv, kt, a0):
+    """Add one contact's share to the tangent ``a`` (2, 2, 2, 2) [Pa] in place: its stiffness ``k``
+    (2, 2), current branch ``branch`` and tangent ``t`` (2,) pulled back by ``finv`` = F^-1, the
+    tangential spring ``kt`` [N/m per m] (0 when sliding), over the reference area ``a0`` [m^2]."""
+    # F^-1 l and F^-1 t written out (numba's @ calls BLAS, whose kernels differ per CPU)
+    l0 = np.empty(2)
+    t0 = np.empty(2)
+    for r in range(2):
+        l0[r] = finv[r, 0] * branch[0] + finv[r, 1] * branch[1]
+        t0[r] = finv[r, 0] * t[0] + finv[r, 1] * t[1]
+    for ii in range(2):
+        for jj in range(2):
+            for kk in range(2):
+                for ll in range(2):
+                    a[ii, jj, kk, ll] -= k[ii, kk] * l0[jj] * l0[ll] / a0
+                    # tangential spring sees only the rate of deformation D:
+                    # dF_s = -ks t . sym(dF F^-1) l
+                    a[ii, jj, kk, ll] += 0.5 * kt * t[ii] * l0[jj] * (t[kk] * l0[ll] + branch[kk] * t0[ll]) / a0
+
+
+@njit(cache=True, nogil=True)
 def _tangent(s, h, finv, a0, pi, pj, img, fs, radius, kn_const, e_mod, ks_kn, tan_mu, bonded_mask, slip):
     a = np.zeros((2, 2, 2, 2))
     for c in range(pi.shape[0]):
@@ -39,15 +76,15 @@ def _tangent(s, h, finv, a0, pi, pj, img, fs, radius, kn_const, e_mod, ks_kn, ta
         j = pj[c]
         dx = s[j, 0] - s[i, 0] + img[c, 0]
         dy = s[j, 1] - s[i, 1] + img[c, 1]
-        l = np.empty(2)
-        l[0] = h[0, 0] * dx + h[0, 1] * dy
-        l[1] = h[1, 0] * dx + h[1, 1] * dy
+        branch = np.empty(2)
+        branch[0] = h[0, 0] * dx + h[0, 1] * dy
+        branch[1] = h[1, 0] * dx + h[1, 1] * dy
         ri = radius[i]
         rj = radius[j]
-        d = np.sqrt(l[0] * l[0] + l[1] * l[1])
+        d = np.sqrt(branch[0] * branch[0] + branch[1] * branch[1])
         if d >= ri + rj and bonded_mask[c] == 0:
             continue
-        n = l / d
+        n = branch / d
         t = np.empty(2)
         t[0] = -n[1]
         t[1] = n[0]
@@ -55,33 +92,13 @@ def _tangent(s, h, finv, a0, pi, pj, img, fs, radius, kn_const, e_mod, ks_kn, ta
         ks = ks_kn * kn
         fn_el = kn * (ri + rj - d)
         fsc = fs[c]
-        k = np.empty((2, 2))
         sliding = False
         if slip and bonded_mask[c] == 0:
             lim = max(fn_el * tan_mu, 0.0)
             sliding = lim > 0.0 and abs(fsc) >= lim * (1.0 - 1e-9)
-        for p in range(2):
-            for q in range(2):
-                v = -kn * n[p] * n[q] + (fn_el / d) * t[p] * t[q] - (fsc / d) * n[p] * t[q]
-                if sliding:
-                    sg = 1.0 if fsc > 0.0 else -1.0
-                    v += -sg * tan_mu * kn * t[p] * n[q]
-                k[p, q] = v
-        # F^-1 l and F^-1 t written out (numba's @ calls BLAS, whose kernels differ per CPU)
-        l0 = np.empty(2)
-        t0 = np.empty(2)
-        for r in range(2):
-            l0[r] = finv[r, 0] * l[0] + finv[r, 1] * l[1]
-            t0[r] = finv[r, 0] * t[0] + finv[r, 1] * t[1]
+        k = _pair_stiffness(kn, n, t, fn_el, d, fsc, sliding, tan_mu)
         kt = 0.0 if sliding else ks
-        for ii in range(2):
-            for jj in range(2):
-                for kk in range(2):
-                    for ll in range(2):
-                        a[ii, jj, kk, ll] -= k[ii, kk] * l0[jj] * l0[ll] / a0
-                        # tangential spring sees only the rate of deformation D:
-                        # dF_s = -ks t . sym(dF F^-1) l
-                        a[ii, jj, kk, ll] += 0.5 * kt * t[ii] * l0[jj] * (t[kk] * l0[ll] + l[kk] * t0[ll]) / a0
+        _add_pair(a, k, branch, t, finv, kt, a0)
     return a
 
 

@@ -76,20 +76,14 @@ def _find(keys, key):
 
 
 @njit(cache=True, nogil=True)
-def _rebuild(x, radius, skin, bkey, balive, ci, cj, cfs, cmr, m, x_build):
-    """New frictional-contact list (pairs within ``Ri + Rj + skin``, alive bonds excluded),
-    tangential force and rolling moment history carried over by key; returns the new count or
-    ``-needed``."""
+def _candidate_keys(x, radius, skin, bkey, balive, keys):
+    """Keys ``i n + j`` (i < j) of the disc pairs within ``Ri + Rj + skin`` that no alive bond holds,
+    written to ``keys`` while they fit (in sweep order, unsorted); returns their count (larger than
+    ``keys``' size when they do not fit)."""
     n = x.shape[0]
-    cap = ci.shape[0]
-    old_key = np.empty(m, np.int64)
-    for c in range(m):
-        old_key[c] = np.int64(ci[c]) * n + cj[c]
-    old_fs = cfs[:m].copy()
-    old_mr = cmr[:m].copy()
+    cap = keys.shape[0]
     order = np.argsort(x[:, 0] - radius)
     nk = 0
-    keys = np.empty(cap, np.int64)
     for a in range(n):
         i = order[a]
         hi = x[i, 0] + radius[i] + skin
@@ -110,11 +104,17 @@ def _rebuild(x, radius, skin, bkey, balive, ci, cj, cfs, cmr, m, x_build):
                 if nk < cap:
                     keys[nk] = k
                 nk += 1
-    if nk > cap:
-        return -nk
-    keys = np.sort(keys[:nk])
+    return nk
+
+
+@njit(cache=True, nogil=True)
+def _carry_history(keys, n, old_key, old_fs, old_mr, ci, cj, cfs, cmr):
+    """Write the sorted ``keys`` as the pairs ``ci, cj`` and carry the tangential force and rolling
+    moment of the pairs also in the old sorted list ``old_key`` (``old_fs``, ``old_mr``; 0 for a new
+    pair) into ``cfs``, ``cmr``."""
+    m = old_key.shape[0]
     o = 0
-    for c in range(nk):
+    for c in range(keys.shape[0]):
         k = keys[c]
         ci[c] = k // n
         cj[c] = k % n
@@ -123,6 +123,26 @@ def _rebuild(x, radius, skin, bkey, balive, ci, cj, cfs, cmr, m, x_build):
         same = o < m and old_key[o] == k
         cfs[c] = old_fs[o] if same else 0.0
         cmr[c] = old_mr[o] if same else 0.0
+
+
+@njit(cache=True, nogil=True)
+def _rebuild(x, radius, skin, bkey, balive, ci, cj, cfs, cmr, m, x_build):
+    """New frictional-contact list (pairs within ``Ri + Rj + skin``, alive bonds excluded),
+    tangential force and rolling moment history carried over by key; returns the new count or
+    ``-needed``."""
+    n = x.shape[0]
+    cap = ci.shape[0]
+    old_key = np.empty(m, np.int64)
+    for c in range(m):
+        old_key[c] = np.int64(ci[c]) * n + cj[c]
+    old_fs = cfs[:m].copy()
+    old_mr = cmr[:m].copy()
+    keys = np.empty(cap, np.int64)
+    nk = _candidate_keys(x, radius, skin, bkey, balive, keys)
+    if nk > cap:
+        return -nk
+    keys = np.sort(keys[:nk])
+    _carry_history(keys, n, old_key, old_fs, old_mr, ci, cj, cfs, cmr)
     for i in range(n):
         x_build[i, 0] = x[i, 0]
         x_build[i, 1] = x[i, 1]
@@ -262,6 +282,180 @@ def _set_moment(roll, mr, c, value):
 
 
 @njit(cache=True, nogil=True)
+def _bond_forces(discs, bonds, law, dt, step, f, torque, counters):
+    """Forces of the alive bonds added to ``f`` and ``torque``; a bond that breaks is marked (``alive``,
+    ``break_step``, forces and moment zeroed, ``counters[SPEC_BROKEN]``).  Returns True when one broke
+    (the contact list needs a rebuild)."""
+    bi = bonds.bi
+    bj = bonds.bj
+    bfs = bonds.fs
+    bfn = bonds.fn
+    balive = bonds.alive
+    bd0 = bonds.d0
+    bkn = bonds.kn
+    bfnmin = bonds.fn_min
+    bfsmax = bonds.fs_max
+    bbreak = bonds.break_step
+    bkappa = bonds.kappa
+    bmr = bonds.mr
+    ks_kn = law.ks_kn
+    tan_mu = law.tan_mu
+    zeta = law.zeta
+    soft = law.soft
+    roll = law.roll
+    broke = False
+    for b in range(bi.shape[0]):
+        if balive[b] == 0:
+            continue
+        bond = Bond(True, bfnmin[b], bfsmax[b], _bond_kappa(soft, bkappa, b))
+        fsn, fnn, st, kap, mc = _pair(
+            bi[b],
+            bj[b],
+            discs,
+            f,
+            torque,
+            bd0[b],
+            PairLaw(bkn[b], ks_kn, tan_mu),
+            bond,
+            bfs[b],
+            bmr[b],
+            dt,
+            zeta,
+            soft,
+            roll,
+        )
+        _set_kappa(soft, bkappa, b, kap)
+        if st >= 2:
+            balive[b] = 0
+            bbreak[b] = step if st == 2 else -(step + 2)
+            bfs[b] = 0.0
+            bfn[b] = 0.0
+            _set_moment(roll, bmr, b, 0.0)
+            counters[SPEC_BROKEN] += 1
+            broke = True
+        else:
+            bfs[b] = fsn
+            bfn[b] = fnn
+            _set_moment(roll, bmr, b, mc)
+    return broke
+
+
+@njit(cache=True, nogil=True)
+def _contact_forces(discs, contacts, m, law, dt, f, torque):
+    """Forces of the first ``m`` frictional contacts added to ``f`` and ``torque``; their tangential
+    force, normal force and rolling moment updated."""
+    radius = discs.radius
+    ci = contacts.ci
+    cj = contacts.cj
+    cfs = contacts.fs
+    cfn = contacts.fn
+    cmr = contacts.mr
+    e_mod = law.e_mod
+    ks_kn = law.ks_kn
+    tan_mu = law.tan_mu
+    zeta = law.zeta
+    roll = law.roll
+    for c in range(m):
+        i = ci[c]
+        j = cj[c]
+        kn = normal_stiffness(e_mod, radius[i], radius[j])
+        fsn, fnn, st, _, mc = _pair(
+            i,
+            j,
+            discs,
+            f,
+            torque,
+            0.0,
+            PairLaw(kn, ks_kn, tan_mu),
+            Bond(False, 0.0, 0.0, 0.0),
+            cfs[c],
+            cmr[c],
+            dt,
+            zeta,
+            None,
+            roll,
+        )
+        cfs[c] = fsn
+        cfn[c] = fnn
+        _set_moment(roll, cmr, c, mc)
+
+
+@njit(cache=True, nogil=True)
+def _move_discs(discs, walls, alpha, dt, f, torque, wforce):
+    """One explicit step of the discs: clamped discs follow their wall (the clamp forces added to the
+    wall reaction ``wforce``; with ``walls.slide`` free in x), free discs under ``f``, ``torque`` with
+    local damping ``alpha``.  Returns the kinetic energy [J/m] and the largest squared displacement
+    since the last rebuild [m^2]."""
+    x = discs.x
+    v = discs.v
+    omega = discs.omega
+    mass = discs.mass
+    inertia = discs.inertia
+    x_build = discs.x_build
+    wvel = walls.vel
+    clamp = walls.clamp
+    slide = walls.slide
+    ke = 0.0
+    dmax = 0.0
+    for i in range(x.shape[0]):
+        w = clamp[i]
+        if w >= 0:
+            wforce[w, 0] += f[i, 0]
+            wforce[w, 1] += f[i, 1]
+            if slide:
+                # lubricated platen: glued in y, free to slide in x (no rotation)
+                wforce[w, 0] -= f[i, 0]
+                v[i, 0] += f[i, 0] / mass[i] * dt
+            else:
+                v[i, 0] = wvel[w, 0]
+            v[i, 1] = wvel[w, 1]
+            omega[i] = 0.0
+        else:
+            fx = f[i, 0]
+            fy = f[i, 1]
+            tq = torque[i]
+            if alpha > 0.0:
+                fx -= alpha * abs(fx) * np.sign(v[i, 0])
+                fy -= alpha * abs(fy) * np.sign(v[i, 1])
+                tq -= alpha * abs(tq) * np.sign(omega[i])
+            v[i, 0] += fx / mass[i] * dt
+            v[i, 1] += fy / mass[i] * dt
+            omega[i] += tq / inertia[i] * dt
+        x[i, 0] += v[i, 0] * dt
+        x[i, 1] += v[i, 1] * dt
+        ke += 0.5 * mass[i] * (v[i, 0] ** 2 + v[i, 1] ** 2) + 0.5 * inertia[i] * omega[i] ** 2
+        dx = x[i, 0] - x_build[i, 0]
+        dy = x[i, 1] - x_build[i, 1]
+        dmax = max(dmax, dx * dx + dy * dy)
+    return ke, dmax
+
+
+@njit(cache=True, nogil=True)
+def _move_walls(wseg, wvel, dt):
+    """Move the wall segments ``wseg`` (nw, 4) [m] by their velocity ``wvel`` (nw, 2) [m/s] over ``dt``."""
+    for w in range(wseg.shape[0]):
+        wseg[w, 0] += wvel[w, 0] * dt
+        wseg[w, 2] += wvel[w, 0] * dt
+        wseg[w, 1] += wvel[w, 1] * dt
+        wseg[w, 3] += wvel[w, 1] * dt
+
+
+@njit(cache=True, nogil=True)
+def _record(rec, nrow, step, dt, wseg, wforce, ke, broken):
+    """Row ``nrow`` of ``rec`` (``REC_COLS``) after ``step`` steps: time, the walls' y and their
+    reactions' y component (bottom, top; 0 without that wall), kinetic energy, broken bonds."""
+    nw = wseg.shape[0]
+    rec[nrow, 0] = step
+    rec[nrow, 1] = step * dt
+    rec[nrow, 2] = wseg[0, 1] if nw > 0 else 0.0
+    rec[nrow, 3] = wseg[1, 1] if nw > 1 else 0.0
+    rec[nrow, 4] = wforce[0, 1] if nw > 0 else 0.0
+    rec[nrow, 5] = wforce[1, 1] if nw > 1 else 0.0
+    rec[nrow, 6] = ke
+    rec[nrow, 7] = broken
+
+
+@njit(cache=True, nogil=True)
 def run_specimen_loop(discs, bonds, contacts, walls, law, run, counters):
     """Run ``run.n_steps`` explicit steps; everything updated in place.
 
@@ -296,57 +490,26 @@ def run_specimen_loop(discs, bonds, contacts, walls, law, run, counters):
     the size needed; grow and call again).
     """
     x = discs.x
-    v = discs.v
-    omega = discs.omega
     radius = discs.radius
-    mass = discs.mass
-    inertia = discs.inertia
     x_build = discs.x_build
-    bi = bonds.bi
-    bj = bonds.bj
-    bfs = bonds.fs
-    bfn = bonds.fn
-    balive = bonds.alive
-    bkey = bonds.key
-    bd0 = bonds.d0
-    bkn = bonds.kn
-    bfnmin = bonds.fn_min
-    bfsmax = bonds.fs_max
-    bbreak = bonds.break_step
-    bkappa = bonds.kappa
-    bmr = bonds.mr
-    cmr = contacts.mr
-    ci = contacts.ci
-    cj = contacts.cj
-    cfs = contacts.fs
-    cfn = contacts.fn
     wseg = walls.seg
-    wvel = walls.vel
-    clamp = walls.clamp
-    slide = walls.slide
-    e_mod = law.e_mod
-    ks_kn = law.ks_kn
-    tan_mu = law.tan_mu
-    alpha = law.alpha
-    zeta = law.zeta
-    soft = law.soft
-    roll = law.roll
     dt = run.dt
     skin = run.skin
     record_every = run.record_every
     rec = run.rec
     n = x.shape[0]
     nw = wseg.shape[0]
-    nb = bi.shape[0]
     f = np.zeros((n, 2))
     torque = np.zeros(n)
     wforce = np.zeros((nw, 2))
     nrow = 0
     m = counters[SPEC_M]
     need = run.force_rebuild
-    for it in range(run.n_steps):
+    for _ in range(run.n_steps):
         if need:
-            mn = _rebuild(x, radius, skin, bkey, balive, ci, cj, cfs, cmr, m, x_build)
+            mn = _rebuild(
+                x, radius, skin, bonds.key, bonds.alive, contacts.ci, contacts.cj, contacts.fs, contacts.mr, m, x_build
+            )
             if mn < 0:
                 counters[SPEC_NEEDED] = -mn
                 counters[SPEC_M] = m
@@ -357,113 +520,17 @@ def run_specimen_loop(discs, bonds, contacts, walls, law, run, counters):
         f[:, :] = 0.0
         torque[:] = 0.0
         wforce[:, :] = 0.0
-        step = counters[SPEC_STEP]
-        for b in range(nb):
-            if balive[b] == 0:
-                continue
-            bond = Bond(True, bfnmin[b], bfsmax[b], _bond_kappa(soft, bkappa, b))
-            fsn, fnn, st, kap, mc = _pair(
-                bi[b],
-                bj[b],
-                discs,
-                f,
-                torque,
-                bd0[b],
-                PairLaw(bkn[b], ks_kn, tan_mu),
-                bond,
-                bfs[b],
-                bmr[b],
-                dt,
-                zeta,
-                soft,
-                roll,
-            )
-            _set_kappa(soft, bkappa, b, kap)
-            if st >= 2:
-                balive[b] = 0
-                bbreak[b] = step if st == 2 else -(step + 2)
-                bfs[b] = 0.0
-                bfn[b] = 0.0
-                _set_moment(roll, bmr, b, 0.0)
-                counters[SPEC_BROKEN] += 1
-                need = True
-            else:
-                bfs[b] = fsn
-                bfn[b] = fnn
-                _set_moment(roll, bmr, b, mc)
-        for c in range(m):
-            i = ci[c]
-            j = cj[c]
-            kn = normal_stiffness(e_mod, radius[i], radius[j])
-            fsn, fnn, st, _, mc = _pair(
-                i,
-                j,
-                discs,
-                f,
-                torque,
-                0.0,
-                PairLaw(kn, ks_kn, tan_mu),
-                Bond(False, 0.0, 0.0, 0.0),
-                cfs[c],
-                cmr[c],
-                dt,
-                zeta,
-                None,
-                roll,
-            )
-            cfs[c] = fsn
-            cfn[c] = fnn
-            _set_moment(roll, cmr, c, mc)
+        if _bond_forces(discs, bonds, law, dt, counters[SPEC_STEP], f, torque, counters):
+            need = True
+        _contact_forces(discs, contacts, m, law, dt, f, torque)
         _walls(discs, walls, law, dt, f, torque, wforce)
-        ke = 0.0
-        dmax = 0.0
-        for i in range(n):
-            w = clamp[i]
-            if w >= 0:
-                wforce[w, 0] += f[i, 0]
-                wforce[w, 1] += f[i, 1]
-                if slide:
-                    # lubricated platen: glued in y, free to slide in x (no rotation)
-                    wforce[w, 0] -= f[i, 0]
-                    v[i, 0] += f[i, 0] / mass[i] * dt
-                else:
-                    v[i, 0] = wvel[w, 0]
-                v[i, 1] = wvel[w, 1]
-                omega[i] = 0.0
-            else:
-                fx = f[i, 0]
-                fy = f[i, 1]
-                tq = torque[i]
-                if alpha > 0.0:
-                    fx -= alpha * abs(fx) * np.sign(v[i, 0])
-                    fy -= alpha * abs(fy) * np.sign(v[i, 1])
-                    tq -= alpha * abs(tq) * np.sign(omega[i])
-                v[i, 0] += fx / mass[i] * dt
-                v[i, 1] += fy / mass[i] * dt
-                omega[i] += tq / inertia[i] * dt
-            x[i, 0] += v[i, 0] * dt
-            x[i, 1] += v[i, 1] * dt
-            ke += 0.5 * mass[i] * (v[i, 0] ** 2 + v[i, 1] ** 2) + 0.5 * inertia[i] * omega[i] ** 2
-            dx = x[i, 0] - x_build[i, 0]
-            dy = x[i, 1] - x_build[i, 1]
-            dmax = max(dmax, dx * dx + dy * dy)
-        for w in range(nw):
-            wseg[w, 0] += wvel[w, 0] * dt
-            wseg[w, 2] += wvel[w, 0] * dt
-            wseg[w, 1] += wvel[w, 1] * dt
-            wseg[w, 3] += wvel[w, 1] * dt
+        ke, dmax = _move_discs(discs, walls, law.alpha, dt, f, torque, wforce)
+        _move_walls(wseg, walls.vel, dt)
         if 2.0 * np.sqrt(dmax) > skin:
             need = True
         counters[SPEC_STEP] += 1
         if record_every > 0 and counters[SPEC_STEP] % record_every == 0 and nrow < rec.shape[0]:
-            rec[nrow, 0] = counters[SPEC_STEP]
-            rec[nrow, 1] = counters[SPEC_STEP] * dt
-            rec[nrow, 2] = wseg[0, 1] if nw > 0 else 0.0
-            rec[nrow, 3] = wseg[1, 1] if nw > 1 else 0.0
-            rec[nrow, 4] = wforce[0, 1] if nw > 0 else 0.0
-            rec[nrow, 5] = wforce[1, 1] if nw > 1 else 0.0
-            rec[nrow, 6] = ke
-            rec[nrow, 7] = counters[SPEC_BROKEN]
+            _record(rec, nrow, counters[SPEC_STEP], dt, wseg, wforce, ke, counters[SPEC_BROKEN])
             nrow += 1
     counters[SPEC_M] = m
     return nrow
