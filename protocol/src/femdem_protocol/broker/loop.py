@@ -46,13 +46,14 @@ import threading
 import time
 import uuid
 from collections import deque
-from typing import Any
+from collections.abc import Callable
+from typing import Any, cast
 
 import msgpack
 import zmq
 
 from femdem_protocol import curve as zcurve
-from femdem_protocol.messages import Cancel, Disconnect, Error, Heartbeat, Ready
+from femdem_protocol.messages import Cancel, Disconnect, Error, Heartbeat, Message, Ready
 from femdem_protocol.peer_log import PeerLog
 from femdem_protocol.wire import MAX_HEADER_BYTES, MAX_MESSAGE_BYTES, ProtocolError, build, encode, field, split_many
 
@@ -353,7 +354,8 @@ class Broker:
         try:
             while not self._stop.is_set():
                 timeout_ms = max(0.0, (next_tick - time.monotonic()) * 1000)
-                ready = dict(poller.poll(timeout_ms if not self._deferred else min(timeout_ms, 5)))
+                # int: what Poller.poll makes of a float (it is typed for ints)
+                ready = dict(poller.poll(int(timeout_ms if not self._deferred else min(timeout_ms, 5))))
                 if self.backend in ready:
                     self._drain(self.backend, self._on_worker_message)
                 if self.frontend in ready:
@@ -369,7 +371,9 @@ class Broker:
             poller.unregister(self.frontend)
             poller.unregister(self.backend)
 
-    def _drain(self, sock: zmq.Socket, on_message, flush_each: bool = False) -> None:
+    def _drain(
+        self, sock: zmq.Socket, on_message: Callable[[bytes, dict[str, Any], list[Any]], None], flush_each: bool = False
+    ) -> None:
         """Handle up to ``_BATCH`` waiting messages of ``sock``, then send what they produced.
 
         ``flush_each``: send after every message (the frontend: a client's batch of jobs is
@@ -399,27 +403,38 @@ class Broker:
                     self.state.stats["handler_errors"] += 1
                 log.exception("broker: error splitting a message from %r (dropped)", peer)
                 continue
-            for header, frames in parts:
-                if type(header) is dict:
-                    try:
-                        on_message(peer, header, frames)
-                    except ProtocolError as exc:
-                        self._reply_error(sock, peer, exc)
-                    except Exception:  # a bug, not the peer's input: drop this message, keep serving
-                        with self._lock:
-                            self.state.stats["handler_errors"] += 1
-                        log.exception("broker: error handling %r from %r (message dropped)", header.get("op"), peer)
-                else:
-                    self._reply_error(sock, peer, header)
+            self._handle_parts(sock, peer, parts, on_message)
             if flush_each:
                 self._flush()
         self._flush()
+
+    def _handle_parts(
+        self,
+        sock: zmq.Socket,
+        peer: bytes,
+        parts: list[tuple[dict[str, Any] | ProtocolError, list[Any]]],
+        on_message: Callable[[bytes, dict[str, Any], list[Any]], None],
+    ) -> None:
+        """Hand each message of a split multipart message to ``on_message``; answer a message that
+        failed to split, or that ``on_message`` refused, with an error."""
+        for header, frames in parts:
+            if isinstance(header, dict):
+                try:
+                    on_message(peer, header, frames)
+                except ProtocolError as exc:
+                    self._reply_error(sock, peer, exc)
+                except Exception:  # a bug, not the peer's input: drop this message, keep serving
+                    with self._lock:
+                        self.state.stats["handler_errors"] += 1
+                    log.exception("broker: error handling %r from %r (message dropped)", header.get("op"), peer)
+            else:
+                self._reply_error(sock, peer, header)
 
     def _recv(self, sock: zmq.Socket) -> list[Any]:
         """One multipart message (identity first), frame by frame: once the frames after the
         identity add up to more than ``max_message_bytes`` the rest is received and discarded,
         and ``[identity, None]`` is returned (memory holds one frame of it at a time)."""
-        frames = [sock.recv(zmq.NOBLOCK)]
+        frames: list[Any] = [sock.recv(zmq.NOBLOCK)]
         total = 0
         over = False
         while sock.getsockopt(zmq.RCVMORE):
@@ -575,7 +590,8 @@ class Broker:
                 self.backend, action.wid, encode(action.message), critical=not isinstance(action.message, Disconnect)
             )
         elif isinstance(action, SendToClient):
-            frames = action.frames if action.frames is not None else encode(action.message)
+            # a SendToClient without frames holds a message
+            frames = action.frames if action.frames is not None else encode(cast(Message, action.message))
             self._queue(self.frontend, action.client, frames)
 
     def _flush_deferred(self) -> None:

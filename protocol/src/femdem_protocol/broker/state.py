@@ -45,8 +45,9 @@ Reliability rules (after the ZeroMQ guide's Paranoid Pirate / Majordomo patterns
 from __future__ import annotations
 
 from collections import Counter, OrderedDict, deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Union
+from typing import Any
 
 from femdem_protocol.messages import Cancel, Disconnect, Failure, Heartbeat, Message
 from femdem_protocol.status import JobStatus
@@ -270,18 +271,18 @@ class Tick:
     now: float
 
 
-Event = Union[
-    ClientSubmit,
-    ClientCancel,
-    ClientSeen,
-    WorkerReady,
-    WorkerSeen,
-    WorkerResult,
-    WorkerRejected,
-    WorkerDisconnect,
-    PeerUnreachable,
-    Tick,
-]
+Event = (
+    ClientSubmit
+    | ClientCancel
+    | ClientSeen
+    | WorkerReady
+    | WorkerSeen
+    | WorkerResult
+    | WorkerRejected
+    | WorkerDisconnect
+    | PeerUnreachable
+    | Tick
+)
 
 
 # --- actions --------------------------------------------------------------------------------------
@@ -312,7 +313,7 @@ class SendToWorker:
     message: Message
 
 
-Action = Union[SendJob, SendToClient, SendToWorker]
+Action = SendJob | SendToClient | SendToWorker
 
 
 # --- transitions ----------------------------------------------------------------------------------
@@ -736,7 +737,8 @@ def _on_tick(state: BrokerState, ev: Tick, actions: list[Action]) -> None:
             actions.append(SendToWorker(w.wid, Heartbeat()))
 
 
-_HANDLERS = {
+#: the transition of each event type (its event parameter typed per handler)
+_HANDLERS: dict[type, Callable[[BrokerState, Any, list[Action]], None]] = {
     ClientSubmit: _on_submit,
     ClientCancel: _on_cancel,
     ClientSeen: _on_client_seen,
