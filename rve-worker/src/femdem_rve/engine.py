@@ -88,6 +88,24 @@ def _ensure_history(state: RveState, params) -> None:
         state.mr = np.zeros(m)
 
 
+def _servo_arrays(
+    servo: dict | None,
+) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, float, float, float]:
+    """:func:`run_steps`' ``servo`` dict as the kernel's values: ``(on, l_presc, mask, target, scale,
+    rate_max, tol)`` (``on`` 0 and neutral values without a servo)."""
+    if servo is None:
+        return 0, np.zeros((2, 2)), np.zeros((2, 2)), np.zeros((2, 2)), 1.0, 0.0, 0.0
+    return (
+        1,
+        np.asarray(servo["l_presc"], float),
+        np.asarray(servo["mask"], float),
+        np.asarray(servo["target"], float),
+        float(servo["scale"]),
+        float(servo["rate_max"]),
+        float(servo.get("tol", 0.0)),
+    )
+
+
 def run_steps(
     state: RveState,
     params,
@@ -136,22 +154,7 @@ def run_steps(
     if h_path is None:
         h_path = np.empty((0, 2, 2))
     h_path = np.ascontiguousarray(h_path, dtype=np.float64)
-    if servo is None:
-        sv = 0
-        l_presc = np.zeros((2, 2))
-        mask = np.zeros((2, 2))
-        target = np.zeros((2, 2))
-        scale = 1.0
-        rate_max = 0.0
-        tol_servo = 0.0
-    else:
-        sv = 1
-        l_presc = np.asarray(servo["l_presc"], float)
-        mask = np.asarray(servo["mask"], float)
-        target = np.asarray(servo["target"], float)
-        scale = float(servo["scale"])
-        rate_max = float(servo["rate_max"])
-        tol_servo = float(servo.get("tol", 0.0))
+    sv, l_presc, mask, target, scale, rate_max, tol_servo = _servo_arrays(servo)
     rec = np.zeros((n_records, 9)) if record_every > 0 and n_records > 0 else None
     rec_every = max(int(record_every), 1)
 

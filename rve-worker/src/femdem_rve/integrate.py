@@ -40,9 +40,9 @@ damping) the assembly is conservative and a second limit applies: a binary colli
 span ``COLLISION_STEPS`` = 10 steps, ``dt <= pi sqrt(m_eff / k_n) / 10`` for the stiffest pair
 (each disc against the largest and against its equal), because the leapfrog energy error at
 each contact onset accumulates in an agitated undamped assembly (measured: a kicked
-frictionless packing blows up at 0.5-0.9 of the linear bound, standard MD practice).  Contacts that form during a run are not in the
-bound: ``dt_safety`` < 1 covers them.  ``dt = dt_safety dt_crit``; a larger ``dt`` is
-refused.
+frictionless packing blows up at 0.5-0.9 of the linear bound, standard MD practice).
+Contacts that form during a run are not in the bound: ``dt_safety`` < 1 covers them.
+``dt = dt_safety dt_crit``; a larger ``dt`` is refused.
 
 Kernel interface: :func:`run_loop` takes eight named bundles (:mod:`femdem_rve.kernel_bundles`:
 ``CellState``, ``Contacts``, ``CellLaw``, ``Verlet``, ``Loading``, ``Schedule``; ``counters`` and

@@ -244,6 +244,247 @@ def lateral_gauge(x0: np.ndarray, clamp: np.ndarray, band: float) -> tuple[np.nd
     return left, right, gauge
 
 
+def _lateral_positive(name: str, val: float | None) -> float:
+    """``val``, which ``control = "lateral"`` needs finite and > 0 (ValueError otherwise)."""
+    if val is None or not (math.isfinite(val) and val > 0.0):
+        raise ValueError(f"{name}: must be a finite number > 0 with control='lateral', got {val!r}")
+    return val
+
+
+def _checked_options(
+    mode: str,
+    softening: float | None,
+    control: str,
+    velocity: float,
+    lateral_rate: float | None,
+    lateral_band: float,
+    lateral_tolerance: float,
+    retract_velocity: float | None,
+    servo_every: int,
+) -> tuple[float, float] | None:
+    """Check :func:`run_uniaxial`'s options (ValueError); returns with ``control = "lateral"`` the
+    target lateral rate [1/s] and the largest backward platen speed [m/s] (default ``velocity``),
+    else None."""
+    if mode not in ("compression", "tension"):
+        raise ValueError("mode must be 'compression' or 'tension'")
+    if softening is not None and not (math.isfinite(softening) and softening > 0.0):
+        raise ValueError(f"softening: must be a finite ratio > 0 (or None for brittle bonds), got {softening!r}")
+    if control not in ("velocity", "lateral"):
+        raise ValueError(f"control: must be 'velocity' or 'lateral', got {control!r}")
+    if control != "lateral":
+        return None
+    if mode != "compression":
+        raise ValueError("control: 'lateral' is implemented for mode='compression' only")
+    rate = _lateral_positive("lateral_rate", lateral_rate)
+    _lateral_positive("lateral_band", lateral_band)
+    _lateral_positive("lateral_tolerance", lateral_tolerance)
+    retract = _lateral_positive("retract_velocity", velocity if retract_velocity is None else retract_velocity)
+    if int(servo_every) < 1:
+        raise ValueError(f"servo_every: must be >= 1, got {servo_every!r}")
+    return rate, retract
+
+
+def _specimen_bonds(spec: Specimen, params: DemParams, r: np.ndarray) -> Bonds:
+    """The kernel's :data:`~femdem_rve.kernel_bundles.Bonds` of ``spec`` (all intact; strengths 0
+    when ``params.bonds`` is off, and then none alive)."""
+    n = len(r)
+    bi = spec.bonds[:, 0].copy()
+    bj = spec.bonds[:, 1].copy()
+    bkey = bi.astype(np.int64) * n + bj
+    rmin = np.minimum(r[bi], r[bj])
+    bkn = normal_stiffness(params.E, r[bi], r[bj])
+    on = params.bonds
+    bfnmin = params.tensile_Pa * 2.0 * rmin if on else np.zeros(len(bi))
+    bfsmax = params.cohesion_Pa * 2.0 * rmin if on else np.zeros(len(bi))
+    nb = len(bi)
+    bfs = np.zeros(nb)
+    bfn = np.zeros(nb)
+    balive = np.ones(nb, np.uint8) if on else np.zeros(nb, np.uint8)
+    bbreak = -np.ones(nb, np.int64)
+    bkappa = np.zeros(nb)
+    bmr = np.zeros(nb)
+    return Bonds(bi, bj, bkey, spec.d0, bkn, bfnmin, bfsmax, bfs, bfn, balive, bbreak, bkappa, bmr)
+
+
+def _rolling_law(params: DemParams) -> RollingLaw | None:
+    """The contact moments' :data:`~femdem_rve.kernel_bundles.RollingLaw` (None when
+    ``params.moments`` is off); ValueError for a negative or non-finite coefficient."""
+    if not params.moments:
+        return None
+    kr = 0.0 if params.kr is None else float(params.kr)
+    for name, val in (("rolling_beta", params.rolling_beta), ("kr", kr), ("rolling_eta", params.rolling_eta)):
+        if not (math.isfinite(val) and val >= 0.0):
+            raise ValueError(f"{name}: must be finite and >= 0 with contact moments, got {val!r}")
+    return RollingLaw(float(params.rolling_beta), kr, float(params.rolling_eta))
+
+
+def _platens(
+    spec: Specimen, x: np.ndarray, r: np.ndarray, grip: str, clamp_depth: float, sgn: float, velocity: float
+) -> tuple[Walls, float, float]:
+    """The two platens as the kernel's :data:`~femdem_rve.kernel_bundles.Walls` (bottom fixed, top at
+    ``sgn velocity`` [m/s]; with a clamp grip far away, the end layers ``clamp_depth`` [m] deep glued
+    to them), the specimen height [m] and the initial platen gap [m]."""
+    n = len(r)
+    ylo = float((x[:, 1] - r).min())
+    yhi = float((x[:, 1] + r).max())
+    height = yhi - ylo
+    xl = float(spec.poly[:, 0].min()) - 0.5 * height
+    xr = float(spec.poly[:, 0].max()) + 0.5 * height
+    clamp = -np.ones(n, np.int64)
+    if grip == "wall":
+        wseg = np.array([[xr, ylo, xl, ylo], [xl, yhi, xr, yhi]], float)
+    elif grip in ("clamp", "clamp-slide"):
+        far = 10.0 * height
+        wseg = np.array([[xr, ylo - far, xl, ylo - far], [xl, yhi + far, xr, yhi + far]], float)
+        clamp[x[:, 1] < ylo + clamp_depth] = 0
+        clamp[x[:, 1] > yhi - clamp_depth] = 1
+    else:
+        raise ValueError("grip must be 'wall', 'clamp' or 'clamp-slide'")
+    gap0 = float(wseg[1, 1] - wseg[0, 1])
+    wvel = np.array([[0.0, 0.0], [0.0, sgn * velocity]])
+    wfs = np.zeros((n, 2))
+    return Walls(wseg, wvel, wfs, clamp, grip == "clamp-slide"), height, gap0
+
+
+@dataclass
+class _LateralServo:
+    """The platen servo on the lateral strain of :func:`run_uniaxial` (``control = "lateral"``):
+    gauge bands ``left``, ``right`` (:func:`lateral_gauge`), target ``rate`` [1/s], saturation
+    ``tolerance`` [-], platen speeds ``velocity`` and ``retract`` [m/s], direction ``sgn``; ``log``
+    step -> (lateral strain [-], platen speed [m/s]) at the record steps."""
+
+    left: np.ndarray
+    right: np.ndarray
+    gauge: float
+    rate: float
+    tolerance: float
+    velocity: float
+    retract: float
+    sgn: float
+    log: dict = field(default_factory=dict)
+
+    def update(self, x: np.ndarray, wvel: np.ndarray, done: int, rec_every: int, dt: float) -> None:
+        """Log the lateral strain after ``done`` steps (on record steps) and set the top platen's speed
+        ``clip(velocity (rate t - eps_l) / tolerance, -retract, velocity)`` in ``wvel``."""
+        eps_l = float(x[self.right, 0].mean() - x[self.left, 0].mean()) / self.gauge - 1.0
+        if done % rec_every == 0:
+            self.log[done] = (eps_l, self.sgn * float(wvel[1, 1]))
+        err = (self.rate * done * dt - eps_l) / self.tolerance
+        wvel[1, 1] = self.sgn * min(self.velocity, max(-self.retract, self.velocity * err))
+
+
+class _ContactBuffers:
+    """The frictional contacts' buffers (grown on overflow, the first ``m`` entries kept)."""
+
+    def __init__(self, cap: int) -> None:
+        self.arrays: list[np.ndarray] = [
+            np.zeros(cap, np.int32),
+            np.zeros(cap, np.int32),
+            np.zeros(cap),
+            np.zeros(cap),
+            np.zeros(cap),
+        ]
+
+    def bundle(self) -> FrictionalContacts:
+        """The buffers as the kernel's :data:`~femdem_rve.kernel_bundles.FrictionalContacts`."""
+        return FrictionalContacts(*self.arrays)
+
+    def grow(self, cap: int, m: int) -> None:
+        """New buffers of ``cap`` entries holding the first ``m`` of the old."""
+        grow = [np.zeros(cap, a.dtype) for a in self.arrays]
+        for g, a in zip(grow, self.arrays):
+            g[:m] = a[:m]
+        self.arrays = grow
+
+
+@dataclass
+class _PlatenRun:
+    """The state of one :func:`run_uniaxial` between kernel calls (see there)."""
+
+    discs: SpecimenDiscs
+    bonds: Bonds
+    contacts: _ContactBuffers
+    walls: Walls
+    law: SpecimenLaw
+    dt: float
+    skin: float
+    width: float
+    n_total: int
+    rec_every: int
+    chunk: int
+    snap_every: int
+    servo: _LateralServo | None
+    counters: np.ndarray = field(default_factory=lambda: np.zeros(SPEC_N_COUNTERS, np.int64))
+    rows: list[np.ndarray] = field(default_factory=list)
+    snaps: list[dict] = field(default_factory=list)
+
+    def run_chunk(self, k: int, done: int, first: bool) -> tuple[int, np.ndarray]:
+        """``k`` steps from step ``done`` in one kernel call (more when the contact buffers overflow:
+        they are grown, keeping the current list and its history, and the loop resumes at the same
+        step with a forced rebuild; the records of that partial call are dropped).  Returns the
+        records written and the record array."""
+        rec = np.zeros((k // self.rec_every + 1, len(REC_COLS)))
+        counters = self.counters
+        while True:
+            run = SpecimenRun(self.dt, self.skin, k, self.rec_every, rec, first)
+            got = run_specimen_loop(self.discs, self.bonds, self.contacts.bundle(), self.walls, self.law, run, counters)
+            if got >= 0:
+                return got, rec
+            self.contacts.grow(int(counters[SPEC_NEEDED] * 1.5) + 64, int(counters[SPEC_M]))
+            k -= int(counters[SPEC_STEP]) - done
+            done = int(counters[SPEC_STEP])
+            first = True
+
+    def past_peak(self, peak: float, stop_fraction: float | None, progress, done: int) -> tuple[float, bool]:
+        """The peak |stress| [Pa] so far (``progress`` told the fraction done and the current stress)
+        and whether the stress fell below ``stop_fraction`` of it after the peak."""
+        allrec = np.concatenate(self.rows)
+        s_all = 0.5 * (allrec[:, 5] - allrec[:, 4]) / self.width  # compression positive
+        s_now = float(s_all[-1])
+        peak = max(peak, float(np.max(np.abs(s_all))))
+        if progress is not None:
+            progress(done / self.n_total, s_now)
+        stop = (
+            stop_fraction is not None
+            and peak > 0
+            and abs(s_all[-1]) < stop_fraction * peak
+            and np.argmax(np.abs(s_all)) < len(s_all) - 5
+        )
+        return peak, bool(stop)
+
+    def snapshot(self, done: int) -> dict:
+        """Positions and alive bonds (and the softening and moment histories when on) after ``done`` steps."""
+        b = self.bonds
+        return {
+            "x": self.discs.x.copy(),
+            "alive": b.alive.astype(bool).copy(),
+            "step": done,
+            **({"kappa": b.kappa.copy()} if self.law.soft is not None else {}),
+            **({"moment": b.mr.copy()} if self.law.roll is not None else {}),
+        }
+
+    def drive(self, stop_fraction: float | None, progress) -> None:
+        """Run the chunks to ``n_total`` steps (or the stop after the peak), collecting the records,
+        the snapshots and, with the servo, its platen speed updates."""
+        first = True
+        peak = 0.0
+        done = 0
+        while done < self.n_total:
+            got, rec = self.run_chunk(min(self.chunk, self.n_total - done), done, first)
+            first = False
+            done = int(self.counters[SPEC_STEP])
+            if got:
+                self.rows.append(rec[:got])
+            if self.servo is not None:
+                self.servo.update(self.discs.x, self.walls.vel, done, self.rec_every, self.dt)
+            if got:
+                peak, stop = self.past_peak(peak, stop_fraction, progress, done)
+                if stop:
+                    break
+            if self.snap_every and done // self.snap_every > len(self.snaps):
+                self.snaps.append(self.snapshot(done))
+
+
 def run_uniaxial(
     spec: Specimen,
     params: DemParams,
@@ -307,27 +548,9 @@ def run_uniaxial(
     (the default) compiles the moment-free kernel.
     """
     params = scale_stresses(params, stress_scale)
-    if mode not in ("compression", "tension"):
-        raise ValueError("mode must be 'compression' or 'tension'")
-    if softening is not None and not (math.isfinite(softening) and softening > 0.0):
-        raise ValueError(f"softening: must be a finite ratio > 0 (or None for brittle bonds), got {softening!r}")
-    if control not in ("velocity", "lateral"):
-        raise ValueError(f"control: must be 'velocity' or 'lateral', got {control!r}")
-    lateral = control == "lateral"
-    if lateral:
-        if mode != "compression":
-            raise ValueError("control: 'lateral' is implemented for mode='compression' only")
-        retract_velocity = velocity if retract_velocity is None else retract_velocity
-        for name, val in (
-            ("lateral_rate", lateral_rate),
-            ("lateral_band", lateral_band),
-            ("lateral_tolerance", lateral_tolerance),
-            ("retract_velocity", retract_velocity),
-        ):
-            if val is None or not (math.isfinite(val) and val > 0.0):
-                raise ValueError(f"{name}: must be a finite number > 0 with control='lateral', got {val!r}")
-        if int(servo_every) < 1:
-            raise ValueError(f"servo_every: must be >= 1, got {servo_every!r}")
+    lateral = _checked_options(
+        mode, softening, control, velocity, lateral_rate, lateral_band, lateral_tolerance, retract_velocity, servo_every
+    )
     grip = grip or ("clamp-slide" if mode == "compression" else "clamp")
     x = spec.x.copy()
     r = spec.radius.copy()
@@ -338,177 +561,90 @@ def run_uniaxial(
     dt = specimen_dt(r, mass, params)
     v = np.zeros((n, 2))
     omega = np.zeros(n)
-    bi = spec.bonds[:, 0].copy()
-    bj = spec.bonds[:, 1].copy()
-    bkey = bi.astype(np.int64) * n + bj
-    rmin = np.minimum(r[bi], r[bj])
-    bkn = normal_stiffness(params.E, r[bi], r[bj])
-    on = params.bonds
-    bfnmin = params.tensile_Pa * 2.0 * rmin if on else np.zeros(len(bi))
-    bfsmax = params.cohesion_Pa * 2.0 * rmin if on else np.zeros(len(bi))
-    nb = len(bi)
-    bfs = np.zeros(nb)
-    bfn = np.zeros(nb)
-    balive = np.ones(nb, np.uint8) if on else np.zeros(nb, np.uint8)
-    bbreak = -np.ones(nb, np.int64)
-    bkappa = np.zeros(nb)
+    bonds = _specimen_bonds(spec, params, r)
     soft = None if softening is None else float(softening)
-    roll = None
-    if params.moments:
-        kr = 0.0 if params.kr is None else float(params.kr)
-        for name, val in (("rolling_beta", params.rolling_beta), ("kr", kr), ("rolling_eta", params.rolling_eta)):
-            if not (math.isfinite(val) and val >= 0.0):
-                raise ValueError(f"{name}: must be finite and >= 0 with contact moments, got {val!r}")
-        roll = RollingLaw(float(params.rolling_beta), kr, float(params.rolling_eta))
-    bmr = np.zeros(nb)
-    cap = 8 * n + 64
-    ci = np.zeros(cap, np.int32)
-    cj = np.zeros(cap, np.int32)
-    cfs = np.zeros(cap)
-    cfn = np.zeros(cap)
-    cmr = np.zeros(cap)
-    counters = np.zeros(SPEC_N_COUNTERS, np.int64)
+    roll = _rolling_law(params)
+    contacts = _ContactBuffers(8 * n + 64)
     x_build = x.copy()
-    ylo = float((x[:, 1] - r).min())
-    yhi = float((x[:, 1] + r).max())
-    height = yhi - ylo
-    xl = float(spec.poly[:, 0].min()) - 0.5 * height
-    xr = float(spec.poly[:, 0].max()) + 0.5 * height
     sgn = -1.0 if mode == "compression" else 1.0
-    clamp = -np.ones(n, np.int64)
-    if grip == "wall":
-        wseg = np.array([[xr, ylo, xl, ylo], [xl, yhi, xr, yhi]], float)
-    elif grip in ("clamp", "clamp-slide"):
-        far = 10.0 * height
-        wseg = np.array([[xr, ylo - far, xl, ylo - far], [xl, yhi + far, xr, yhi + far]], float)
-        clamp[x[:, 1] < ylo + clamp_depth] = 0
-        clamp[x[:, 1] > yhi - clamp_depth] = 1
-    else:
-        raise ValueError("grip must be 'wall', 'clamp' or 'clamp-slide'")
-    slide = grip == "clamp-slide"
-    gap0 = float(wseg[1, 1] - wseg[0, 1])
-    wvel = np.array([[0.0, 0.0], [0.0, sgn * velocity]])
-    wfs = np.zeros((n, 2))
+    walls, height, gap0 = _platens(spec, x, r, grip, clamp_depth, sgn, velocity)
     tan_mu = detmath.tan(detmath.radians(params.friction_deg))
     tan_w = detmath.tan(detmath.radians(params.friction_deg if wall_friction_deg is None else wall_friction_deg))
     zeta = params.viscous_zeta if params.viscous else 0.0
     alpha = params.local_alpha if params.local_damping else 0.0
     skin = params.skin_factor * float(r.min())
-    if lateral:
+    servo = None
+    if lateral is not None:
         # servo update between kernel calls of servo_every steps; records on servo steps
-        gl, gr, gauge = lateral_gauge(x, clamp, lateral_band)
+        rate, retract = lateral
+        gl, gr, gauge = lateral_gauge(x, walls.clamp, lateral_band)
         ke_ = int(servo_every)
-        n_total = int(math.ceil(final_strain / (lateral_rate * dt)))
+        n_total = int(math.ceil(final_strain / (rate * dt)))
         rec_every = ke_ * max(1, n_total // n_records // ke_)
         chunk = ke_
-        wvel[1, 1] = 0.0
-        servo_log = {}  # step -> (lateral strain, platen speed)
+        walls.vel[1, 1] = 0.0
+        servo = _LateralServo(gl, gr, gauge, rate, lateral_tolerance, velocity, retract, sgn)
     else:
         n_total = int(math.ceil(final_strain * height / (velocity * dt)))
         rec_every = max(1, n_total // n_records)
         chunk = rec_every * 10
-    rows = []
-    snaps = []
     snap_every = n_total // snapshots if snapshots else 0
     t0 = time.perf_counter()
-    discs = SpecimenDiscs(x, v, omega, r, mass, inertia, x_build)
-    bonds = Bonds(bi, bj, bkey, spec.d0, bkn, bfnmin, bfsmax, bfs, bfn, balive, bbreak, bkappa, bmr)
-    walls = Walls(wseg, wvel, wfs, clamp, slide)
-    law = SpecimenLaw(params.E, params.ks_kn, tan_mu, tan_w, zeta, alpha, soft, roll)
-    first = True
-    peak = 0.0
-    done = 0
-    while done < n_total:
-        k = min(chunk, n_total - done)
-        rec = np.zeros((k // rec_every + 1, len(REC_COLS)))
-        while True:
-            got = run_specimen_loop(
-                discs,
-                bonds,
-                FrictionalContacts(ci, cj, cfs, cfn, cmr),
-                walls,
-                law,
-                SpecimenRun(dt, skin, k, rec_every, rec, first),
-                counters,
-            )
-            if got >= 0:
-                break
-            # contact buffer full at a rebuild (before that step ran): grow the buffers,
-            # keeping the current list and its history, and resume with a forced rebuild;
-            # the records of this partial chunk are dropped
-            cap = int(counters[SPEC_NEEDED] * 1.5) + 64
-            mm = int(counters[SPEC_M])
-            grow = [np.zeros(cap, a.dtype) for a in (ci, cj, cfs, cfn, cmr)]
-            for g, a in zip(grow, (ci, cj, cfs, cfn, cmr)):
-                g[:mm] = a[:mm]
-            ci, cj, cfs, cfn, cmr = grow
-            k -= int(counters[SPEC_STEP]) - done
-            done = int(counters[SPEC_STEP])
-            first = True
-        first = False
-        done = int(counters[SPEC_STEP])
-        if got:
-            rows.append(rec[:got])
-        if lateral:
-            eps_l = float(x[gr, 0].mean() - x[gl, 0].mean()) / gauge - 1.0
-            if done % rec_every == 0:
-                servo_log[done] = (eps_l, sgn * float(wvel[1, 1]))
-            err = (lateral_rate * done * dt - eps_l) / lateral_tolerance
-            wvel[1, 1] = sgn * min(velocity, max(-retract_velocity, velocity * err))
-        if got:
-            allrec = np.concatenate(rows)
-            s_all = 0.5 * (allrec[:, 5] - allrec[:, 4]) / spec.width  # compression positive
-            s_now = float(s_all[-1])
-            peak = max(peak, float(np.max(np.abs(s_all))))
-            if progress is not None:
-                progress(done / n_total, s_now)
-            if (
-                stop_fraction is not None
-                and peak > 0
-                and abs(s_all[-1]) < stop_fraction * peak
-                and np.argmax(np.abs(s_all)) < len(s_all) - 5
-            ):
-                break
-        if snap_every and done // snap_every > len(snaps):
-            snaps.append(
-                {
-                    "x": x.copy(),
-                    "alive": balive.astype(bool).copy(),
-                    "step": done,
-                    **({"kappa": bkappa.copy()} if soft is not None else {}),
-                    **({"moment": bmr.copy()} if roll is not None else {}),
-                }
-            )
-    wall = time.perf_counter() - t0
-    recs = np.concatenate(rows) if rows else np.zeros((0, len(REC_COLS)))
+    run = _PlatenRun(
+        SpecimenDiscs(x, v, omega, r, mass, inertia, x_build),
+        bonds,
+        contacts,
+        walls,
+        SpecimenLaw(params.E, params.ks_kn, tan_mu, tan_w, zeta, alpha, soft, roll),
+        dt,
+        skin,
+        spec.width,
+        n_total,
+        rec_every,
+        chunk,
+        snap_every,
+        servo,
+    )
+    run.drive(stop_fraction, progress)
+    return _uniaxial_result(run, spec, height, gap0, time.perf_counter() - t0)
+
+
+def _uniaxial_result(run: _PlatenRun, spec: Specimen, height: float, gap0: float, wall_s: float) -> UniaxialResult:
+    """The :class:`UniaxialResult` of a finished run (``height`` [m] and ``gap0`` [m] the specimen
+    height and the initial platen gap, ``wall_s`` the run's wall time [s])."""
+    recs = np.concatenate(run.rows) if run.rows else np.zeros((0, len(REC_COLS)))
     disp = (recs[:, 3] - recs[:, 2]) - gap0  # > 0 when the platens separate
     strain = -disp / height
     stress = 0.5 * (recs[:, 5] - recs[:, 4]) / spec.width
+    b = run.bonds
+    bbreak = b.break_step
     mode_arr = np.where(bbreak == -1, 0, np.where(bbreak >= 0, 1, 2)).astype(np.int8)
-    m = int(counters[SPEC_M])
+    m = int(run.counters[SPEC_M])
+    ci, cj, _, cfn, cmr = run.contacts.arrays
+    moments = run.law.roll is not None
     return UniaxialResult(
         strain=strain,
         stress=stress,
         step=recs[:, 0].astype(np.int64),
         kinetic=recs[:, 6],
         broken=recs[:, 7],
-        x=x,
-        radius=r,
+        x=run.discs.x,
+        radius=run.discs.radius,
         bonds=spec.bonds,
-        alive=balive.astype(bool),
+        alive=b.alive.astype(bool),
         break_step=np.where(bbreak >= 0, bbreak, np.where(bbreak == -1, -1, -bbreak - 2)),
         break_mode=mode_arr,
         contacts=np.column_stack([ci[:m], cj[:m]]),
         contact_fn=cfn[:m].copy(),
-        bond_fn=bfn.copy(),
-        dt=dt,
-        steps=int(counters[SPEC_STEP]),
-        wall_s=wall,
-        snapshots=snaps,
-        bond_kappa=bkappa if soft is not None else None,
-        bond_moment=bmr if roll is not None else None,
-        contact_moment=cmr[:m].copy() if roll is not None else None,
-        **(_servo_columns(servo_log, recs[:, 0]) if lateral else {}),
+        bond_fn=b.fn.copy(),
+        dt=run.dt,
+        steps=int(run.counters[SPEC_STEP]),
+        wall_s=wall_s,
+        snapshots=run.snaps,
+        bond_kappa=b.kappa if run.law.soft is not None else None,
+        bond_moment=b.mr if moments else None,
+        contact_moment=cmr[:m].copy() if moments else None,
+        **(_servo_columns(run.servo.log, recs[:, 0]) if run.servo is not None else {}),
     )
 
 

@@ -35,6 +35,41 @@ __all__ = ["fill_polygon", "compact_in_polygon", "bond_pairs", "remove_unbonded"
 
 
 @njit(cache=True, nogil=True)
+def _overlaps(pos, radius, who, nxt, head, nx, cells, x, y, r):
+    """True when a disc at ``(x, y)`` [m] of radius ``r`` [m] overlaps a placed disc listed in the grid
+    cells ``cells = (ca, cb, cc, cd)`` (columns ca..cb, rows cc..cd; linked lists ``head``, ``nxt``,
+    ``who`` of the placed discs' indices into ``pos``, ``radius``)."""
+    ca, cb, cc, cd = cells
+    for gx in range(ca, cb + 1):
+        for gy in range(cc, cd + 1):
+            e = head[gy * nx + gx]
+            while e >= 0:
+                j = who[e]
+                dx = pos[j, 0] - x
+                dy = pos[j, 1] - y
+                rr = radius[j] + r
+                if dx * dx + dy * dy < rr * rr:
+                    return True
+                e = nxt[e]
+    return False
+
+
+@njit(cache=True, nogil=True)
+def _insert(i, who, nxt, head, used, nx, cells):
+    """List disc ``i`` in the grid cells ``cells = (ca, cb, cc, cd)`` (entries from ``used`` on);
+    returns the new number of entries used."""
+    ca, cb, cc, cd = cells
+    for gx in range(ca, cb + 1):
+        for gy in range(cc, cd + 1):
+            c = gy * nx + gx
+            who[used] = i
+            nxt[used] = head[c]
+            head[c] = used
+            used += 1
+    return used
+
+
+@njit(cache=True, nogil=True)
 def _rsa(poly, radius, x0, y0, cs, nx, ny, seed, max_tries, pos, placed):
     """Random sequential addition in numba; ``pos`` (n, 2) and ``placed`` (n,) filled."""
     np.random.seed(seed)
@@ -62,37 +97,14 @@ def _rsa(poly, radius, x0, y0, cs, nx, ny, seed, max_tries, pos, placed):
             cb = min(int((x + r - x0) / cs), nx - 1)
             cc = max(int((y - r - y0) / cs), 0)
             cd = min(int((y + r - y0) / cs), ny - 1)
-            ok = True
-            for gx in range(ca, cb + 1):
-                for gy in range(cc, cd + 1):
-                    e = head[gy * nx + gx]
-                    while e >= 0:
-                        j = who[e]
-                        dx = pos[j, 0] - x
-                        dy = pos[j, 1] - y
-                        rr = radius[j] + r
-                        if dx * dx + dy * dy < rr * rr:
-                            ok = False
-                            break
-                        e = nxt[e]
-                    if not ok:
-                        break
-                if not ok:
-                    break
-            if not ok:
+            if _overlaps(pos, radius, who, nxt, head, nx, (ca, cb, cc, cd), x, y, r):
                 continue
             if used + (cb - ca + 1) * (cd - cc + 1) > cap:
                 return -1
             pos[i, 0] = x
             pos[i, 1] = y
             placed[i] = 1
-            for gx in range(ca, cb + 1):
-                for gy in range(cc, cd + 1):
-                    c = gy * nx + gx
-                    who[used] = i
-                    nxt[used] = head[c]
-                    head[c] = used
-                    used += 1
+            used = _insert(i, who, nxt, head, used, nx, (ca, cb, cc, cd))
             break
     return 0
 
