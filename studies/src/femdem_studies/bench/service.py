@@ -426,8 +426,8 @@ def _dem_jobs_one_at_a_time(params: dict, snapshot: bytes, n_jobs: int, dF: np.n
     }
 
 
-#: variants of :func:`ab_overhead` in the benchmark: a Gauss point's 5 runs as one ``dem-gp`` job
-#: (the default) against 5 separate ``dem`` jobs (``n_workers`` 0: never grouped), same worker
+#: variants of :func:`ab_overhead` in the benchmark: a Gauss point's 5 runs as one stacked ``dem``
+#: job (``dF`` (5, 2, 2), the default) against 5 separate ``dem`` jobs (``n_workers`` 0: never grouped), same worker
 AB_VARIANTS = {
     "gp_jobs": {"worker_args": ["--prefetch", "1"]},
     "separate_jobs": {"worker_args": ["--prefetch", "1"], "n_workers": 0},
@@ -440,7 +440,7 @@ def ab_overhead(
     """overhead_fraction of variants (name -> worker command-line arguments, or a map with
     ``worker_args``, ``client`` (:class:`BrokerClient` keyword arguments), ``env`` (the workers'
     extra environment), ``client_cls`` (instead of :class:`BrokerClient`) and ``n_workers`` (how
-    :func:`_iteration_jobs` groups the runs; default None: ``dem-gp`` jobs)) measured in
+    :func:`_iteration_jobs` groups the runs; default None: one stacked job per Gauss point)) measured in
     one run: one broker and ONE worker per variant, all started at once; per round each variant
     maps one traced Newton iteration (:func:`_iteration_jobs`, ``n_gp`` Gauss points), the order
     alternating between rounds, so both see the same machine load. Returns per variant the median
@@ -532,7 +532,7 @@ def _dem_service(scene, label: str, n_gp: int, repeats: int, ab_rounds: int = 0,
     :func:`_iteration_jobs` groups them for the number of workers) through the
     service with 1 and 2 workers: wall time, DEM time, overhead fraction, its stage ledger and the
     speed-up (see ``dem_setup`` in :func:`run_service_bench`); ``ab_rounds`` > 0: also
-    :func:`ab_overhead` of ``dem-gp`` jobs against 5 separate ``dem`` jobs per Gauss point."""
+    :func:`ab_overhead` of stacked jobs against 5 separate ``dem`` jobs per Gauss point."""
     params, snapshot = _dem_rve(scene)
     n_grains = scene.material.n_grains
     tmp = tempfile.mkdtemp(prefix="femdem-bench-dem-")
@@ -728,21 +728,21 @@ def run_service_bench(quick: bool = False, out_dir: str | os.PathLike | None = N
         "dem_setup": (
             "one Newton iteration as the service backend sends it: per Gauss point 1 base "
             "run (stores its trial) + 4 perturbed runs (loaded in the base run's sub-steps), "
-            "grouped into one dem-gp job per Gauss point (group_requests: at least 2 Gauss "
+            "stacked into one dem job per Gauss point (dF (5, 2, 2); split_jobs: at least 2 Gauss "
             "points per worker; messages_per_iteration), one map() call, local store, "
             "worker --prefetch 1; iteration 0 warms caches, then `repeats` iterations. "
-            "DEM time = run_increment alone (info time_s, summed over a dem-gp job's runs): "
+            "DEM time = run_increment alone (info time_s, summed over a stacked job's runs): "
             "snapshot decode/encode, store I/O, parameters, messages and hand-offs are "
             "overhead. overhead_fraction = median over the iterations of (wall - sum of DEM "
             "time) / (sum of DEM time) with 1 worker (= per-run overhead / DEM time per RVE "
             "run); jobs_per_iteration and 'per job' count RVE runs (5 per Gauss point); "
             "per_job_overhead_s = (wall - sum DEM) / runs; stages_s_per_job_1_worker splits "
             "that wall time exactly "
-            "(bench_service.stage_ledger: head = map() call to first job started, gap = job "
+            "(femdem_studies.bench.service.stage_ledger: head = map() call to first job started, gap = job "
             "done to next dequeued, pre = dequeued to DEM start, encode = snapshot encoding "
-            "and, in a dem-gp job, the handling between its runs, "
+            "and, in a stacked job, the handling between its runs, "
             "store = put, post = Result built, tail = last job done to map() return), from "
-            "perf_counter stamps of _trace jobs (one clock for the processes of this host), "
+            "perf_counter stamps of traced jobs (Job.trace) (one clock for the processes of this host), "
             "medians over the iterations per run; speedup_2_workers = median wall(1) / "
             "median wall(2) (best: min / min); the headline values are those of the "
             "scene-defaults RVE (400 grains, relaxation to tolerance); scene_rve_*: the "
@@ -754,7 +754,7 @@ def run_service_bench(quick: bool = False, out_dir: str | os.PathLike | None = N
             "over one iteration with 1 worker, median of the repeats (/proc tick resolution "
             "10 ms); other jobs on this shared host make the wall-clock values vary between "
             "runs: free_cores_before says how many cores two busy processes got just before; "
-            "ab_gp_jobs (ab_overhead): the same iteration alternately as dem-gp jobs and as "
+            "ab_gp_jobs (ab_overhead): the same iteration alternately as stacked jobs and as "
             "5 separate dem jobs per Gauss point, one broker + 1 worker "
             "each, ratio / wall_ratio / dem_ratio = medians over the rounds of the two "
             "overhead fractions / walls / DEM times"

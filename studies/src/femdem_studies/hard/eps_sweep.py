@@ -19,7 +19,7 @@ smooth down to ε = 1e-9 for both schedules (the stopping step of the tolerance 
 for a tiny ε), so the noise floor is round-off; a loose frictional packing is only piecewise
 smooth (contacts at the Coulomb limit or just touching switch at ε ~ 1e-7), a floor of ~0.5 %;
 with ``substeps=None`` the ε on F_xx adds a loading sub-step (known weak spot (a), now avoided by
-``RveRequest.substeps_like``) and the forward difference carries a jump / ε.
+the job field ``Job.substeps_like``) and the forward difference carries a jump / ε.
 """
 
 from __future__ import annotations
