@@ -75,7 +75,8 @@ def serve(
     keys: Annotated[
         str | None,
         typer.Option(
-            help="CURVE key directory of the worker port (default: $FEMDEM_KEYS_DIR; none: ephemeral keys for the local workers)."
+            help="CURVE key directory of the worker port "
+            "(default: $FEMDEM_KEYS_DIR; none: ephemeral keys for the local workers)."
         ),
     ] = None,
     insecure: Annotated[

@@ -73,7 +73,7 @@ _FP_ENV = (
 
 def _cpu() -> tuple[str, set[str]]:
     """CPU model name and feature flags (Linux ``/proc/cpuinfo``; elsewhere the platform's name, no flags)."""
-    model, flags = "", set()
+    model, flags = "", set[str]()
     try:
         with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as fh:
             for line in fh:
@@ -139,7 +139,11 @@ def floating_point() -> dict[str, Any]:
     model, flags = _cpu()
     libc = " ".join(x for x in platform.libc_ver() if x) or None
     try:
-        from numpy._core._multiarray_umath import __cpu_baseline__, __cpu_dispatch__, __cpu_features__
+        from numpy._core._multiarray_umath import (  # type: ignore[import-not-found]  # private: no stubs
+            __cpu_baseline__,
+            __cpu_dispatch__,
+            __cpu_features__,
+        )
 
         simd = list(__cpu_baseline__) + [k for k in __cpu_dispatch__ if __cpu_features__.get(k)]
     except ImportError:  # numpy < 2

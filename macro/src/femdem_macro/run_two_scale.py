@@ -27,7 +27,7 @@ from femdem_protocol.scene import TwoScaleScene
 from femdem_protocol.stress_measures import stress_measures
 
 from .fe import Checkpoint, Problem, run
-from .fe.results import FE_KEYS
+from .fe.results import FE_KEYS, Results, StepRecord
 from .output import write_gauss_vtu, write_macro_vtu
 from .rve_setup import rve_material
 from .scene_problem import analytic_material, build_conditions, build_mesh, newton_settings, stepping_settings
@@ -36,8 +36,9 @@ from .write_behind import WriteBehind
 __all__ = ["run_two_scale_scene", "curve_point"]
 
 
-def curve_point(sigma: np.ndarray, F_bar: np.ndarray) -> dict[str, float]:
-    """One point of the macro curve (compression positive) from σ̄ and F̄."""
+def curve_point(sigma: np.ndarray, F_bar: np.ndarray) -> dict[str, float | None]:
+    """One point of the macro curve (compression positive) from σ̄ and F̄ (stress ratio q/p: None
+    for p <= 0)."""
     q, p = stress_measures(sigma)
     return {
         "axial_strain": float(-(F_bar[1, 1] - 1.0)),
@@ -91,7 +92,7 @@ class _RveWriter:
         self.store = getattr(service, "store", None)
         self.engine = load_engine("dem") if self.points else None
         self.folder = out_dir / "paraview"
-        self.series = {}
+        self.series: dict[int, tuple[PvdSeries, PvdSeries]] = {}
         for g in self.points:
             self.series[g] = (
                 PvdSeries(self.folder / f"rve-gp{g}-discs.pvd", resume=resume),
@@ -99,11 +100,12 @@ class _RveWriter:
             )
 
     def write(self, ckpt: Checkpoint) -> None:
-        if not self.points or self.store is None or ckpt.step % self.every:
+        engine = self.engine  # None when there are no points
+        if engine is None or self.store is None or ckpt.step % self.every:
             return
         keys = ckpt.state.fields["key"]
         for g in self.points:
-            d, c = self.engine.write_vtk(self.store.get(str(keys[g])), self.folder / f"rve-gp{g}", f"{ckpt.step:05d}")
+            d, c = engine.write_vtk(self.store.get(str(keys[g])), self.folder / f"rve-gp{g}", f"{ckpt.step:05d}")
             self.series[g][0].add(ckpt.t, d)
             self.series[g][1].add(ckpt.t, c)
 
@@ -191,6 +193,191 @@ def _write_records(
         raise RunCancelled(f"cancelled after step {step}")
 
 
+class _Records:
+    """The records of a run's converged steps: the JSON step records and the macro curve (for
+    ``progress.json`` and ``results.json``), the VTU output, and the step events; ``on_step`` and
+    ``on_checkpoint`` are the driver's callbacks (:func:`~femdem_macro.fe.run`)."""
+
+    def __init__(
+        self,
+        scene: TwoScaleScene,
+        out_dir: Path,
+        material: Any,
+        service: Any,
+        durable: WriteBehind,
+        writer: _StepWriter,
+        on_event: Callable | None,
+        cancel: threading.Event,
+        t_end: float,
+        restart: Checkpoint | None,
+        progress: dict[str, Any],
+    ) -> None:
+        self.out_dir, self.material, self.service = out_dir, material, service
+        self.durable, self.writer, self.on_event, self.cancel = durable, writer, on_event, cancel
+        self.t_end = t_end
+        self.steps: list[dict[str, Any]] = []
+        self.curve: dict[str, list[float | None]] = {
+            k: []
+            for k in (
+                "load_factor",
+                "axial_strain",
+                "volumetric_strain",
+                "deviatoric_stress",
+                "mean_stress",
+                "stress_ratio",
+            )
+        }
+        if restart is not None:
+            self.steps = [s for s in progress["steps"] if s["step"] <= restart.step]
+            self.curve = {k: v[: restart.step + 1] for k, v in progress["curve"].items()}
+        self.steps_json = [_json(s) for s in self.steps]  # each step's record encoded once, for progress.json
+        self.t_start = time.perf_counter()
+        # the last step's pseudo-time, wall clock [s], WriteBehind wait [s] and material counters
+        self.t_last = restart.t if restart else 0.0
+        self.wall_last = self.t_start
+        self.write_wait_last = 0.0
+        self.counters_last = dict(getattr(material, "counters", {}) or {})
+        self.rve_writer = _RveWriter(out_dir, scene, service, resume=restart is not None)
+        self.step_events: list[dict[str, Any]] = []
+
+    def add_point(self, t: float, sigma: np.ndarray, F_bar: np.ndarray) -> dict[str, float | None]:
+        """Append the curve point of σ̄ and F̄ at pseudo-time ``t``; returns it."""
+        pt = curve_point(sigma, F_bar)
+        self.curve["load_factor"].append(float(t))
+        for k, v in pt.items():
+            self.curve[k].append(v)
+        return pt
+
+    def on_step(self, rec: StepRecord) -> None:
+        """A converged step: its JSON record, curve point, VTU files and (queued) step event."""
+        now = time.perf_counter()
+        counters = dict(getattr(self.material, "counters", {}) or {})
+        entry = self._entry(rec, now, counters)
+        if "indicator" in rec.gauss:
+            self._acoustic(entry, rec)
+        self.steps.append(entry)
+        self.writer.write(rec.step, rec.t, rec.u, rec.gauss)
+        self.t_last, self.wall_last, self.counters_last = rec.t, now, counters
+        self.write_wait_last = self.durable.wait_s
+        if self.on_event:  # sent once the step is durable (on_checkpoint): a step event names a committed step
+            self.step_events.append(
+                {
+                    "type": "step",
+                    "step": rec.step,
+                    "load_factor": rec.t / self.t_end,
+                    "t": rec.t,
+                    "axial_strain": entry["axial_strain"],
+                    "deviatoric_stress": entry["deviatoric_stress"],
+                    "volumetric_strain": entry["volumetric_strain"],
+                    "newton_iterations": rec.newton["iterations"],
+                    "dt": entry["increment"],
+                    "wall_time_s": now - self.t_start,
+                    "cost": entry["cost"],
+                }
+            )
+
+    def _entry(self, rec: StepRecord, now: float, counters: dict[str, Any]) -> dict[str, Any]:
+        """The JSON record of converged step ``rec`` (its curve point added to the curve), with the
+        step's wall time split into DEM, transport, store, FE and idle time [s]."""
+        prev = self.counters_last
+        delta = {k: counters.get(k, 0) - prev.get(k, 0) for k in counters}
+        fe_s = float(sum(rec.timings.get(k, 0.0) for k in FE_KEYS))
+        wall = now - self.wall_last
+        n_w = max(1, getattr(self.service, "n_workers", 1) or 1)
+        dem_s = float(delta.get("dem_s", 0.0)) / n_w
+        store_s = float(delta.get("store_s", 0.0)) / n_w
+        transport_s = float(delta.get("transport_s", 0.0))
+        idle_s = max(0.0, wall - fe_s - dem_s - store_s - transport_s)
+        pt = self.add_point(rec.t, rec.sigma_avg, rec.F_bar)
+        g = rec.gauss
+        entry: dict[str, Any] = {
+            "step": rec.step,
+            "t": rec.t,
+            "increment": rec.t - self.t_last,
+            "newton_iterations": rec.newton["iterations"],
+            "residuals": rec.newton["residuals"],
+            "du_norms": rec.newton.get("du_norms", []),
+            "material_calls": rec.newton.get("material_calls"),
+            "fallback_at": rec.newton.get("fallback_at"),
+            "cuts": rec.newton.get("cuts", 0),
+            "failed_attempts": rec.newton.get("failed_attempts", []),
+            **(
+                {k: rec.newton[k] for k in ("kinetic_energy", "internal_work", "kinetic_energy_over_work")}
+                if "kinetic_energy" in rec.newton
+                else {}
+            ),
+            "wall_time_s": wall,
+            # of which waiting for the durability work of earlier steps (WriteBehind's bound) [s]
+            "write_wait_s": self.durable.wait_s - self.write_wait_last,
+            "cost": {"dem_s": dem_s, "transport_s": transport_s, "store_s": store_s, "fe_s": fe_s, "idle_s": idle_s},
+            "rve_jobs": int(delta.get("rve_jobs", 0)),
+            "dem_steps": int(delta.get("dem_steps", 0)),
+            "dem_cpu_s": float(delta.get("dem_cpu_s", 0.0)),  # summed over the workers
+            **pt,
+            "loss_of_ellipticity": bool(rec.loss_of_ellipticity),
+            "gauss": {k: np.asarray(g[k]).tolist() for k in ("P", "sigma", "F") if k in g},
+        }
+        if "broken_bond_fraction" in g:
+            entry.update(
+                broken_bond_fraction=np.asarray(g["broken_bond_fraction"], dtype=float).tolist(),
+                bonds_initial=np.asarray(g["bonds_initial"]).tolist(),
+                bonds_intact=np.asarray(g["bonds_intact"]).tolist(),
+            )
+        return entry
+
+    def _acoustic(self, entry: dict[str, Any], rec: StepRecord) -> None:
+        """The acoustic-tensor fields of ``rec`` into its JSON record (and the message of a loss of
+        ellipticity, logged)."""
+        g = rec.gauss
+        ind = np.asarray(g["indicator"], dtype=float)
+        k_min = int(np.argmin(ind))
+        entry.update(
+            acoustic_indicator=ind.tolist(),
+            acoustic_angle_deg=np.degrees(g["theta"]).tolist(),
+            acoustic_min=float(ind[k_min]),
+            acoustic_min_gauss_point=k_min,
+        )
+        if rec.loss_of_ellipticity:
+            msg = (
+                f"loss of ellipticity at step {rec.step}, Gauss point {k_min}, "
+                f"angle {np.degrees(g['theta'][k_min]):.1f}°"
+            )
+            entry["message"] = msg
+            if self.on_event:
+                self.on_event({"type": "log", "message": msg})
+
+    def on_checkpoint(self, ckpt: Checkpoint) -> None:
+        """A converged step's checkpoint: its records queued behind its commit (written in the
+        background), the RVE output; a set cancel stops the run here."""
+        # encoded here (the lists grow on this thread), written in the background after the commit
+        self.steps_json.extend(_json(s) for s in self.steps[len(self.steps_json) :])
+        events = tuple(self.step_events)
+        self.step_events.clear()
+        self.durable.submit(
+            _write_records,
+            self.out_dir,
+            ckpt.step,
+            tuple(self.steps_json),
+            _json(self.curve),
+            ckpt.to_bytes(),
+            events,
+            self.on_event,
+            self.cancel,
+        )
+        self.rve_writer.write(ckpt)
+        if self.cancel.is_set():  # stop once the step is committed and checkpointed, so a resume continues after it
+            self.durable.flush()  # raises the RunCancelled of _write_records if it saw the cancel first
+            raise RunCancelled(f"cancelled after step {ckpt.step}")
+
+
+def _restart_of(out_dir: Path, resume: bool) -> tuple[Checkpoint | None, dict[str, Any]]:
+    """The checkpoint and ``progress.json`` of the run to resume in ``out_dir`` (None and {} for a
+    fresh run)."""
+    if resume and (out_dir / CHECKPOINT).exists():
+        return Checkpoint.load(out_dir / CHECKPOINT), json.loads((out_dir / PROGRESS).read_text())
+    return None, {}
+
+
 def run_two_scale_scene(
     scene: TwoScaleScene,
     out_dir: Path,
@@ -213,10 +400,7 @@ def run_two_scale_scene(
     bad = [g for g in scene.output.rve_gauss_points if not 0 <= g < n_gp]
     if bad:
         raise ValueError(f"output.rve_gauss_points: {bad} do not exist (the mesh has Gauss points 0..{n_gp - 1})")
-    restart = None
-    if resume and (out_dir / CHECKPOINT).exists():
-        restart = Checkpoint.load(out_dir / CHECKPOINT)
-        progress = json.loads((out_dir / PROGRESS).read_text())
+    restart, progress = _restart_of(out_dir, resume)
     # the steps' commits, progress.json and checkpoint.npz, in order, beside the next step's jobs
     durable = WriteBehind(max_pending=6)  # up to 3 steps' commits and records in flight
     try:
@@ -248,158 +432,55 @@ def run_two_scale_scene(
         axial_direction=1,
     )
     writer = _StepWriter(out_dir, mesh, system, scene.output.every, scene.output.vtk, resume=restart is not None)
-    steps: list[dict[str, Any]] = []
-    sigma0 = np.zeros((2, 2))
-    curve: dict[str, list[float]] = {
-        k: []
-        for k in (
-            "load_factor",
-            "axial_strain",
-            "volumetric_strain",
-            "deviatoric_stress",
-            "mean_stress",
-            "stress_ratio",
-        )
-    }
-    if restart is not None:
-        steps = [s for s in progress["steps"] if s["step"] <= restart.step]
-        curve = {k: v[: restart.step + 1] for k, v in progress["curve"].items()}
-    steps_json = [_json(s) for s in steps]  # each step's record encoded once, for progress.json
-    t_start = time.perf_counter()
-    state = {
-        "t": restart.t if restart else 0.0,
-        "wall": t_start,
-        "write_wait": 0.0,
-        "counters": dict(getattr(material, "counters", {}) or {}),
-    }
-    t_end = problem.stepping.t_end
-
-    def add_point(t: float, sigma: np.ndarray, F_bar: np.ndarray) -> dict[str, float]:
-        pt = curve_point(sigma, F_bar)
-        curve["load_factor"].append(float(t))
-        for k, v in pt.items():
-            curve[k].append(v)
-        return pt
-
-    def on_step(rec) -> None:
-        now = time.perf_counter()
-        counters = dict(getattr(material, "counters", {}) or {})
-        prev = state["counters"]
-        delta = {k: counters.get(k, 0) - prev.get(k, 0) for k in counters}
-        fe_s = float(sum(rec.timings.get(k, 0.0) for k in FE_KEYS))
-        wall = now - state["wall"]
-        n_w = max(1, getattr(service, "n_workers", 1) or 1)
-        dem_s = float(delta.get("dem_s", 0.0)) / n_w
-        store_s = float(delta.get("store_s", 0.0)) / n_w
-        transport_s = float(delta.get("transport_s", 0.0))
-        idle_s = max(0.0, wall - fe_s - dem_s - store_s - transport_s)
-        pt = add_point(rec.t, rec.sigma_avg, rec.F_bar)
-        g = rec.gauss
-        entry: dict[str, Any] = {
-            "step": rec.step,
-            "t": rec.t,
-            "increment": rec.t - state["t"],
-            "newton_iterations": rec.newton["iterations"],
-            "residuals": rec.newton["residuals"],
-            "du_norms": rec.newton.get("du_norms", []),
-            "material_calls": rec.newton.get("material_calls"),
-            "fallback_at": rec.newton.get("fallback_at"),
-            "cuts": rec.newton.get("cuts", 0),
-            "failed_attempts": rec.newton.get("failed_attempts", []),
-            **(
-                {k: rec.newton[k] for k in ("kinetic_energy", "internal_work", "kinetic_energy_over_work")}
-                if "kinetic_energy" in rec.newton
-                else {}
-            ),
-            "wall_time_s": wall,
-            # of which waiting for the durability work of earlier steps (WriteBehind's bound) [s]
-            "write_wait_s": durable.wait_s - state["write_wait"],
-            "cost": {"dem_s": dem_s, "transport_s": transport_s, "store_s": store_s, "fe_s": fe_s, "idle_s": idle_s},
-            "rve_jobs": int(delta.get("rve_jobs", 0)),
-            "dem_steps": int(delta.get("dem_steps", 0)),
-            "dem_cpu_s": float(delta.get("dem_cpu_s", 0.0)),  # summed over the workers
-            **pt,
-            "loss_of_ellipticity": bool(rec.loss_of_ellipticity),
-            "gauss": {k: np.asarray(g[k]).tolist() for k in ("P", "sigma", "F") if k in g},
-        }
-        if "broken_bond_fraction" in g:
-            entry.update(
-                broken_bond_fraction=np.asarray(g["broken_bond_fraction"], dtype=float).tolist(),
-                bonds_initial=np.asarray(g["bonds_initial"]).tolist(),
-                bonds_intact=np.asarray(g["bonds_intact"]).tolist(),
-            )
-        if "indicator" in g:
-            ind = np.asarray(g["indicator"], dtype=float)
-            k_min = int(np.argmin(ind))
-            entry.update(
-                acoustic_indicator=ind.tolist(),
-                acoustic_angle_deg=np.degrees(g["theta"]).tolist(),
-                acoustic_min=float(ind[k_min]),
-                acoustic_min_gauss_point=k_min,
-            )
-            if rec.loss_of_ellipticity:
-                msg = (
-                    f"loss of ellipticity at step {rec.step}, Gauss point {k_min}, "
-                    f"angle {np.degrees(g['theta'][k_min]):.1f}°"
-                )
-                entry["message"] = msg
-                if on_event:
-                    on_event({"type": "log", "message": msg})
-        steps.append(entry)
-        writer.write(rec.step, rec.t, rec.u, g)
-        state.update(t=rec.t, wall=now, counters=counters, write_wait=durable.wait_s)
-        if on_event:  # sent once the step is durable (on_checkpoint): a step event names a committed step
-            step_events.append(
-                {
-                    "type": "step",
-                    "step": rec.step,
-                    "load_factor": rec.t / t_end,
-                    "t": rec.t,
-                    "axial_strain": pt["axial_strain"],
-                    "deviatoric_stress": pt["deviatoric_stress"],
-                    "volumetric_strain": pt["volumetric_strain"],
-                    "newton_iterations": rec.newton["iterations"],
-                    "dt": entry["increment"],
-                    "wall_time_s": now - t_start,
-                    "cost": entry["cost"],
-                }
-            )
-
-    rve_writer = _RveWriter(out_dir, scene, service, resume=restart is not None)
-    step_events: list[dict[str, Any]] = []
-
-    def on_checkpoint(ckpt: Checkpoint) -> None:
-        # encoded here (the lists grow on this thread), written in the background after the commit
-        steps_json.extend(_json(s) for s in steps[len(steps_json) :])
-        events = tuple(step_events)
-        step_events.clear()
-        durable.submit(
-            _write_records,
-            out_dir,
-            ckpt.step,
-            tuple(steps_json),
-            _json(curve),
-            ckpt.to_bytes(),
-            events,
-            on_event,
-            cancel,
-        )
-        rve_writer.write(ckpt)
-        if cancel.is_set():  # stop once the step is committed and checkpointed, so a resume continues after it
-            durable.flush()  # raises the RunCancelled of _write_records if it saw the cancel first
-            raise RunCancelled(f"cancelled after step {ckpt.step}")
-
+    records = _Records(
+        scene, out_dir, material, service, durable, writer, on_event, cancel, problem.stepping.t_end, restart, progress
+    )
     try:
         if restart is None:
-            sigma0 = np.asarray(getattr(material, "initial_sigma", sigma0), dtype=float)
-            add_point(0.0, sigma0, np.eye(2))
-        results = run(problem, system=system, on_step=on_step, restart=restart, on_checkpoint=on_checkpoint)
+            sigma0 = np.asarray(getattr(material, "initial_sigma", np.zeros((2, 2))), dtype=float)
+            records.add_point(0.0, sigma0, np.eye(2))
+        results = run(
+            problem, system=system, on_step=records.on_step, restart=restart, on_checkpoint=records.on_checkpoint
+        )
         durable.flush()  # the last step committed and checkpointed (raises a failed write)
     finally:
         durable.close()  # after an error too: the queued writes of the converged steps finish
         if service is not None:
             service.close()
-    summary = {
+    summary = _summary(scene, records, results, restart, material, service, durable)
+    results_doc = {
+        "format": "femdem-results/1",
+        "kind": "two-scale",
+        "name": scene.name,
+        "curve": records.curve,
+        "steps": records.steps,
+        "mesh": {
+            "nodes": mesh.points.tolist(),
+            "cells": mesh.cells.tolist(),
+            "element": scene.macro.element,
+            "gauss_points": system.geometry.X.reshape(-1, 2).tolist(),
+        },
+        "stop": results.stop,
+        "timings": results.timings,
+        "summary": summary,
+    }
+    write_json_atomic(out_dir / "results.json", results_doc)
+    _add_output_paths(summary, scene, out_dir, results_doc, records.rve_writer)
+    return summary
+
+
+def _summary(
+    scene: TwoScaleScene,
+    records: _Records,
+    results: Results,
+    restart: Checkpoint | None,
+    material: Any,
+    service: Any,
+    durable: WriteBehind,
+) -> dict[str, Any]:
+    """The run's summary (the ``summary`` of ``results.json``, and what the run returns)."""
+    steps = records.steps
+    return {
         "kind": "two-scale",
         "name": scene.name,
         "completed": bool(results.stop.get("completed", False)),
@@ -409,7 +490,7 @@ def run_two_scale_scene(
         "newton_iterations": int(sum(s["newton_iterations"] for s in steps)),
         "fe_s": results.fe_seconds(),
         "material_s": results.material_seconds(),
-        "fe_fraction": results.fe_seconds() / max(1e-12, time.perf_counter() - t_start),
+        "fe_fraction": results.fe_seconds() / max(1e-12, time.perf_counter() - records.t_start),
         "rve_jobs": int(getattr(material, "counters", {}).get("rve_jobs", 0)),
         "dem_steps": int(getattr(material, "counters", {}).get("dem_steps", 0)),
         "core_seconds": float(getattr(material, "counters", {}).get("dem_s", 0.0)),
@@ -430,29 +511,16 @@ def run_two_scale_scene(
         "loss_of_ellipticity": _first_loss(steps),
         "loss_of_ellipticity_steps": [s["step"] for s in steps if s.get("loss_of_ellipticity")],
     }
-    gp = system.geometry.X.reshape(-1, 2)
-    results_doc = {
-        "format": "femdem-results/1",
-        "kind": "two-scale",
-        "name": scene.name,
-        "curve": curve,
-        "steps": steps,
-        "mesh": {
-            "nodes": mesh.points.tolist(),
-            "cells": mesh.cells.tolist(),
-            "element": scene.macro.element,
-            "gauss_points": gp.tolist(),
-        },
-        "stop": results.stop,
-        "timings": results.timings,
-        "summary": summary,
-    }
-    write_json_atomic(out_dir / "results.json", results_doc)
+
+
+def _add_output_paths(
+    summary: dict[str, Any], scene: TwoScaleScene, out_dir: Path, results_doc: dict[str, Any], rve_writer: _RveWriter
+) -> None:
+    """The figures (drawn here, with ``output.figures``) and the ParaView files into ``summary``."""
     if scene.output.figures:
-        from .plots import plot_results
+        from .plots import plot_results  # matplotlib is heavy: loaded only when figures are asked for
 
         summary["figures"] = [str(p) for p in plot_results(results_doc, out_dir / "figures")]
     if scene.output.vtk:
         summary["paraview"] = [str(out_dir / "paraview" / "macro.pvd"), str(out_dir / "paraview" / "gauss.pvd")]
         summary["paraview"] += [str(p.path) for pair in rve_writer.series.values() for p in pair]
-    return summary

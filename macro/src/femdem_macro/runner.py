@@ -172,5 +172,7 @@ def _finish(record: RunRecord, summary: dict[str, Any], out_dir: Path, on_event:
     if finished:
         _emit(on_event, {"type": "state", "state": "completed", "summary": summary})
     else:
-        stop = summary.get("stop") if isinstance(summary.get("stop"), dict) else {}
+        stop = summary.get("stop")
+        if not isinstance(stop, dict):
+            stop = {}
         _emit(on_event, {"type": "state", "state": "stopped", "reason": stop.get("reason"), "summary": summary})

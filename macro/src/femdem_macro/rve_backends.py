@@ -45,9 +45,10 @@ class InProcessBackend:
         loaded: dict[str, object] = {}
         for job in jobs:
             t0 = time.perf_counter()
-            state = loaded.get(job.snapshot_key)
+            key = _key(job, job.snapshot_key, "snapshot_key")
+            state = loaded.get(key)
             if state is None:  # decoded once per batch: the iteration's jobs of a point share it
-                state = loaded[job.snapshot_key] = self.engine.load(self.store.get(job.snapshot_key))
+                state = loaded[key] = self.engine.load(self.store.get(key))
             t1 = time.perf_counter()
             try:
                 result, snapshot = self.engine.run(job, state, should_stop=self._should_stop)
@@ -55,7 +56,7 @@ class InProcessBackend:
                 raise RunCancelled(f"cancelled during an RVE run: {exc}") from None
             t2 = time.perf_counter()
             if snapshot is not None:
-                self.store.put(job.trial_key, snapshot)
+                self.store.put(_key(job, job.trial_key, "trial_key"), snapshot)
             result.info["store_s"] = (t1 - t0) + (time.perf_counter() - t2)
             out.append(result)
         return out
@@ -67,3 +68,11 @@ class InProcessBackend:
 
     def close(self) -> None:
         self.store.close()
+
+
+def _key(job: Job, key: str | None, name: str) -> str:
+    """The store key ``job.<name>`` (ValueError if it is None: an in-process job reads its input
+    snapshot from the store and writes its trial snapshot there)."""
+    if key is None:
+        raise ValueError(f"job {job.id!r} has no {name}")
+    return key

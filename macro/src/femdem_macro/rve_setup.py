@@ -7,21 +7,26 @@ point group ``femdem.rve_engines``, installed by femdem-rve): this package never
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from femdem_protocol.keys import init_key, parse_snapshot_key, run_prefix
 from femdem_protocol.rve_engine import RveEngine, load_engine
 from femdem_protocol.scene import TwoScaleScene
-from femdem_protocol.store import open_store
+from femdem_protocol.scene.macro import RveRef
+from femdem_protocol.store import SnapshotStore, open_store
 
+from .fe.checkpoint import Checkpoint
 from .materials.mirror_pair import MIRROR_PREFIX, MirrorPair, mirror_F
 from .materials.rve import RveMaterial
 from .materials.shared_history import SharedHistory
 from .rve_backends import InProcessBackend
 from .service.rve_backend import ServiceBackend
 from .service.shared import shared_broker
+from .write_behind import WriteBehind
 
 __all__ = ["rve_material", "run_id_of"]
 
@@ -31,8 +36,16 @@ def run_id_of(out_dir: Path) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]", "_", Path(out_dir).resolve().name)[:128] or "run"
 
 
+def _rve_ref(scene: TwoScaleScene) -> RveRef:
+    """The scene's macro material, an RVE reference (TypeError for an analytic material)."""
+    material = scene.macro.material
+    if not isinstance(material, RveRef):
+        raise TypeError(f"macro.material.model is {material.model!r}: the RVE material needs 'rve'")
+    return material
+
+
 def _prepare(scene: TwoScaleScene, engine: RveEngine, store, run: str, n_gp: int, base_dir: Path, on_event):
-    same = scene.macro.material.seeds == "same"
+    same = _rve_ref(scene).seeds == "same"
     n_rve = 1 if same else n_gp
     keys, sigmas, provenance = [], [], []
     for g in range(n_rve):
@@ -103,11 +116,11 @@ def rve_material(
     store_url: str,
     broker_url: str,
     base_dir: Path,
-    restart=None,
-    on_event=None,
-    writer=None,
-    cancel=None,
-):
+    restart: Checkpoint | None = None,
+    on_event: Callable[[dict[str, Any]], Any] | None = None,
+    writer: WriteBehind | None = None,
+    cancel: Any = None,
+) -> tuple[RveMaterial | SharedHistory | MirrorPair, ServiceBackend | InProcessBackend]:
     """(RveMaterial, backend) for the scene; the backend is closed by the caller.
 
     The backend: the broker already running in this process if ``broker_url`` is its frontend
@@ -140,23 +153,7 @@ def rve_material(
     params = engine.params(scene)
     first_step = 1
     if restart is not None:
-        keys = [str(k) for k in restart.state.fields["key"]]
-        if mirror:
-            if MIRROR_PREFIX + "key" not in restart.state.fields:
-                raise RuntimeError(
-                    "cannot resume: macro.material.mirror_pair is on but the checkpoint has no "
-                    "mirror copies' snapshot keys (it was written with mirror_pair off)"
-                )
-            keys += [str(k) for k in restart.state.fields[MIRROR_PREFIX + "key"]]
-        elif MIRROR_PREFIX + "key" in restart.state.fields:
-            raise RuntimeError(
-                "cannot resume: the checkpoint was written with macro.material.mirror_pair on but the scene has it off"
-            )
-        missing = [k for k in keys if not store.exists(k)]
-        if missing:
-            raise RuntimeError(
-                f"cannot resume: {len(missing)} committed snapshots are missing from {url}, e.g. {missing[0]}"
-            )
+        keys = _resumed_keys(restart, store, url, mirror)
         first_step = restart.step + 1
         _drop_uncommitted(store, run, restart.step)
         sigma0 = np.zeros((2, 2))
@@ -167,6 +164,69 @@ def rve_material(
         if mirror:  # the mirror copies start from the originals' snapshots; σ0 of the pair: M σ0 M averaged in
             keys = list(keys) + list(keys)
             sigma0 = 0.5 * (sigma0 + mirror_F(sigma0))
+    backend = _backend(
+        store, url, run, engine, workers=workers, broker_url=broker_url, on_event=on_event, cancel=cancel
+    )
+    s = scene.solver.macro
+    tangent = s.tangent if s.tangent in ("forward", "central", "contact-network") else "forward"
+    rve = RveMaterial(
+        backend,  # type: ignore[arg-type]  # ServiceBackend.n_workers: int | None (None: never split)
+        keys,
+        tangent=tangent,
+        epsilon=s.epsilon,
+        run=run,
+        params=params,
+        first_step=first_step,
+        writer=writer,
+        network_tangent=s.fallback_tangent and tangent in ("forward", "central"),
+    )
+    material: RveMaterial | SharedHistory | MirrorPair = rve
+    if getattr(scene.macro.material, "share_histories", False):
+        # inside the pair: a Gauss point and its mirror copy share too while F is diagonal to within
+        # the tolerance (M F M = F), which keeps the pair's odd components (P_xy, ...) exactly zero
+        material = SharedHistory(material, _rve_ref(scene).share_tolerance)
+    if mirror:
+        material = MirrorPair(material)
+    material.initial_sigma = sigma0
+    material.provenance = provenance
+    return material, backend
+
+
+def _resumed_keys(restart: Checkpoint, store: SnapshotStore, url: str, mirror: bool) -> list[str]:
+    """The committed snapshot keys of a resumed run's Gauss points (the mirror copies' after the
+    originals' with ``mirror``), all checked to be in the store."""
+    keys = [str(k) for k in restart.state.fields["key"]]
+    if mirror:
+        if MIRROR_PREFIX + "key" not in restart.state.fields:
+            raise RuntimeError(
+                "cannot resume: macro.material.mirror_pair is on but the checkpoint has no "
+                "mirror copies' snapshot keys (it was written with mirror_pair off)"
+            )
+        keys += [str(k) for k in restart.state.fields[MIRROR_PREFIX + "key"]]
+    elif MIRROR_PREFIX + "key" in restart.state.fields:
+        raise RuntimeError(
+            "cannot resume: the checkpoint was written with macro.material.mirror_pair on but the scene has it off"
+        )
+    missing = [k for k in keys if not store.exists(k)]
+    if missing:
+        raise RuntimeError(
+            f"cannot resume: {len(missing)} committed snapshots are missing from {url}, e.g. {missing[0]}"
+        )
+    return keys
+
+
+def _backend(
+    store: SnapshotStore,
+    url: str,
+    run: str,
+    engine: RveEngine,
+    *,
+    workers: int,
+    broker_url: str,
+    on_event: Callable[[dict[str, Any]], Any] | None,
+    cancel: Any,
+) -> ServiceBackend | InProcessBackend:
+    """The run's RVE backend (see :func:`rve_material`)."""
     shared = shared_broker(broker_url)
     if shared is not None:  # a run under `femdem serve`: its broker and whichever workers joined it
         backend = ServiceBackend.on_broker(store, run, shared, cancel=cancel)
@@ -180,29 +240,7 @@ def rve_material(
                     f"{'; jobs wait until one connects' if n == 0 else ''})",
                 }
             )
-    elif workers == 0:
-        backend = InProcessBackend(store, run, engine, cancel=cancel)
-    else:
-        backend = ServiceBackend.embedded(store, url, run, workers=workers, broker_url=broker_url, cancel=cancel)
-    s = scene.solver.macro
-    tangent = s.tangent if s.tangent in ("forward", "central", "contact-network") else "forward"
-    material = RveMaterial(
-        backend,
-        keys,
-        tangent=tangent,
-        epsilon=s.epsilon,
-        run=run,
-        params=params,
-        first_step=first_step,
-        writer=writer,
-        network_tangent=s.fallback_tangent and tangent in ("forward", "central"),
-    )
-    if getattr(scene.macro.material, "share_histories", False):
-        # inside the pair: a Gauss point and its mirror copy share too while F is diagonal to within
-        # the tolerance (M F M = F), which keeps the pair's odd components (P_xy, ...) exactly zero
-        material = SharedHistory(material, scene.macro.material.share_tolerance)
-    if mirror:
-        material = MirrorPair(material)
-    material.initial_sigma = sigma0
-    material.provenance = provenance
-    return material, backend
+        return backend
+    if workers == 0:
+        return InProcessBackend(store, run, engine, cancel=cancel)
+    return ServiceBackend.embedded(store, url, run, workers=workers, broker_url=broker_url, cancel=cancel)

@@ -8,6 +8,7 @@ pseudo-time runs from 0 to its last point.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 from femdem_protocol.input_files import resolve_local
 from femdem_protocol.scene import FieldError, SceneError, TwoScaleScene
@@ -80,7 +81,7 @@ def build_conditions(scene: TwoScaleScene, mesh: Mesh) -> tuple[list[Displacemen
 def newton_settings(scene: TwoScaleScene) -> NewtonSettings:
     """Newton settings: the scene's norm and tolerance, iterations, line search, modified Newton."""
     s = scene.solver.macro
-    kw = {
+    kw: dict[str, Any] = {
         "residual": {"criteria": ("residual",), "rtol": s.tolerance},
         "energy": {"criteria": ("energy",), "etol": s.tolerance},
         "displacement": {"criteria": ("displacement",), "utol": s.tolerance},

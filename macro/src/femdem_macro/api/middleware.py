@@ -98,7 +98,7 @@ class RequestCountMiddleware:
     def _template(self, scope: Scope) -> str:
         if self._templates is None:
             app = scope.get("app")
-            paths = list(app.openapi()["paths"]) if hasattr(app, "openapi") else []
+            paths = list(app.openapi()["paths"]) if app is not None and hasattr(app, "openapi") else []
             self._templates = [
                 (re.compile("^" + re.sub(r"\\{[^/]+?\\}", "[^/]+", re.escape(p)) + "$"), p) for p in paths
             ]

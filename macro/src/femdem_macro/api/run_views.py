@@ -42,6 +42,8 @@ def _progress(run: RunRecord) -> float:
         return 1.0
     step = run.last_step or {}
     value = step.get("progress", step.get("load_factor"))
+    if value is None:
+        return 0.0
     try:
         return min(max(float(value), 0.0), 1.0)
     except (TypeError, ValueError):

@@ -21,6 +21,7 @@ import signal
 import threading
 import uuid
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import uvicorn
 
@@ -28,6 +29,9 @@ from .config import Settings
 from .deps import MetricsSource, WorkersSource
 from .executor import Executor
 from .main import create_app
+
+if TYPE_CHECKING:
+    from femdem_macro.service.local_pool import LocalPool
 
 __all__ = ["serve", "run_uvicorn", "BrokerHost"]
 
@@ -82,7 +86,7 @@ class BrokerHost:
                 "%s=DIR) here and to every worker; --insecure turns authentication off",
                 zcurve.ENV_DIR,
             )
-        limits = limits_from_env()
+        limits: dict[str, Any] = limits_from_env()
         self.broker = Broker(
             f"inproc://femdem-serve-{uuid.uuid4().hex}",
             backend,
@@ -91,7 +95,7 @@ class BrokerHost:
             **limits,
         )
         self.store_url = store_url
-        self.pool = None
+        self.pool: LocalPool | None = None
 
     def __enter__(self) -> BrokerHost:
         from femdem_macro.service.local_pool import LocalPool

@@ -6,7 +6,7 @@ Degrees of freedom: dof = 2·node + component.
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
+import scipy.sparse as sp  # type: ignore[import-untyped]  # scipy ships no type information
 
 from .kinematics import GaussGeometry
 

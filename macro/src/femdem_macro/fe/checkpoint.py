@@ -12,6 +12,7 @@ import io
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -41,14 +42,14 @@ class Checkpoint:
 
     def to_bytes(self) -> bytes:
         """The ``.npz`` file's bytes (what :meth:`save` writes, :meth:`load` reads)."""
-        arrays = {
+        arrays: dict[str, Any] = {
             "u": self.u,
             "P": self.P,
             "A": self.A,
             "F": self.state.F,
             "scalars": np.array([self.step, self.t, self.dt], dtype=float),
         }
-        meta = {"fields": {}, "reference": {}}
+        meta: dict[str, dict[str, list[str]]] = {"fields": {}, "reference": {}}
         for k, v in self.state.fields.items():
             a = np.asarray(v)
             if a.dtype == object or a.dtype.kind in "US":

@@ -19,9 +19,9 @@ it: measured on this host, each of them returns other last bits under another co
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
+import scipy.sparse as sp  # type: ignore[import-untyped]  # scipy ships no type information
 from numba import njit
-from scipy.sparse.csgraph import reverse_cuthill_mckee
+from scipy.sparse.csgraph import reverse_cuthill_mckee  # type: ignore[import-untyped]  # as scipy.sparse
 
 __all__ = ["BandLU", "dot", "norm", "dense_solve"]
 
@@ -44,7 +44,6 @@ def _band_factor(ab, kl, ku):
     interchanges). Returns ``(piv, mult, ok)``: ``piv[k]`` the row swapped with row k at step k,
     ``mult[k, r]`` the multiplier of row ``k + 1 + r``; ok is False for a zero pivot."""
     n = ab.shape[0]
-    w = ab.shape[1]
     piv = np.zeros(n, np.int64)
     mult = np.zeros((n, max(kl, 1)))
     ok = True

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from ..materials.base import Material, MaterialResponse, MaterialState
-from .linsolve import dense_solve, dot, norm
+from .linsolve import BandLU, dense_solve, dot, norm
 from .system import DiscreteSystem
 
 __all__ = ["NewtonSettings", "StepOutcome", "newton_step", "evaluate_material"]
@@ -227,6 +228,37 @@ def _check_response(system, resp, F):
     return None
 
 
+@dataclass
+class _StepContext:
+    """What one step attempt's helpers share and do not change."""
+
+    system: DiscreteSystem
+    material: Material
+    state_c: MaterialState
+    t_new: float
+    settings: NewtonSettings
+    dynamics: Any  # a Newmark of the step, or None
+    out: StepOutcome
+
+
+@dataclass
+class _Iterate:
+    """The state of a step attempt carried from one Newton iteration to the next."""
+
+    u: np.ndarray  # (n_dof,) the current iterate
+    du: np.ndarray  # (n_free,) the last correction
+    rhs: np.ndarray  # (n_free,) the right-hand side that gave it
+    lu: BandLU  # the factorised iteration matrix K_ff
+    A_use: np.ndarray  # the material's last tangent (kept for the record and the next predictor)
+    broyden: _Broyden | None = None  # the secant iteration matrix (secant on)
+    r_min: float = np.inf  # the smallest residual norm of the attempt
+    r_prev: float = np.inf  # the residual norm of the previous iteration
+    on_fallback: bool = False  # iterating on the contact-network matrix
+    omega: float = 1.0  # Aitken relaxation on the fallback matrix
+    d_prev: np.ndarray | None = None  # the previous unrelaxed correction on the fallback matrix
+    secant_pair: tuple[np.ndarray, np.ndarray] | None = None  # the last (residual R_f, correction)
+
+
 def newton_step(
     system: DiscreteSystem,
     material: Material,
@@ -238,7 +270,7 @@ def newton_step(
     settings: NewtonSettings,
     start_on_fallback: bool = False,
     A_predictor: np.ndarray | None = None,
-    dynamics=None,
+    dynamics: Any = None,
 ) -> StepOutcome:
     """Solve the step to pseudo-time ``t_new`` from the committed (u_c, state_c).
 
@@ -250,18 +282,70 @@ def newton_step(
     ``dynamics`` (a :class:`~femdem_macro.fe.dynamics.Newmark` of the step, or None): the inertia
     force M a(u) joins the residual and M / (β Δt²) the iteration matrix.
     """
+    f = system.partition.free
+    out = StepOutcome(False, "", 0)
+    ctx = _StepContext(system, material, state_c, t_new, settings, dynamics, out)
+    it, why = _predictor(ctx, u_c, A_c, P_c, A_predictor)
+    if it is None:
+        out.reason = why
+        return out
+    e_ref = abs(dot(it.du, it.rhs))
+    for k in range(1, settings.max_iter + 1):
+        out.iterations = k
+        need_tangent = _needs_tangent(settings, k)
+        F = system.F(it.u)
+        resp, msg = _safe_evaluate(system, material, F, state_c, need_tangent)
+        _accumulate(out, resp)
+        if msg:
+            out.reason = msg
+            return out
+        R, ref = _residual(system, resp, it.u, t_new, dynamics)
+        rn = norm(R[f])
+        energy = abs(dot(it.du, it.rhs))
+        dun = norm(it.du)
+        out.residuals.append(rn)
+        out.energies.append(energy)
+        out.du_norms.append(dun)
+        if _criteria_met(settings, rn, ref, energy, e_ref, dun, it.u, u_c):
+            out.converged, out.reason, out.u, out.response = True, "converged", it.u, resp
+            out.A_last = resp.A if resp.A is not None else it.A_use
+            return out
+        if not np.isfinite(rn) or rn > settings.divergence_factor * max(it.r_min, settings.atol):
+            out.reason = f"diverged: residual {rn:.3e} > {settings.divergence_factor:g} x {it.r_min:.3e}"
+            return out
+        it.r_min = min(it.r_min, rn)
+        stalled = (k >= 2 and rn > settings.stagnation * it.r_prev) or (k == 1 and start_on_fallback)
+        it.r_prev = rn
+        A_net = resp.diagnostics.get("A_network") if settings.fallback else None
+        if resp.A is not None:
+            it.A_use = resp.A  # the material's own tangent: kept for the record and the next predictor
+        if it.broyden is not None:
+            msg = _secant_iteration(ctx, it, it.broyden, k, resp, R, rn, A_net, stalled)
+        else:
+            msg = _newton_iteration(ctx, it, k, resp, R, rn, A_net, stalled, need_tangent)
+        if msg:
+            out.reason = msg
+            return out
+    out.reason = f"no convergence in {settings.max_iter} iterations"
+    return out
+
+
+def _predictor(
+    ctx: _StepContext, u_c: np.ndarray, A_c: np.ndarray, P_c: np.ndarray, A_predictor: np.ndarray | None
+) -> tuple[_Iterate | None, str]:
+    """The first iterate: the tangent A_c (or ``A_predictor``) of the committed state and the
+    prescribed-displacement increment, K_ff du_f = −R_f − K_fp Δu_p. Returns (iterate, "") or
+    (None, reason)."""
+    system, t_new, dynamics = ctx.system, ctx.t_new, ctx.dynamics
     part = system.partition
     f, p = part.free, part.prescribed
-    out = StepOutcome(False, "", 0)
     u = u_c.copy()
     up = part.values(t_new)[p]
-    # --- predictor ---
     try:
         data = _stiffness(system, A_c if A_predictor is None else A_predictor, t_new, dynamics)
         lu, Kfp = system.factorize(data)
     except (RuntimeError, ValueError) as exc:
-        out.reason = f"singular tangent at step start: {exc}"
-        return out
+        return None, f"singular tangent at step start: {exc}"
     fi = system.internal_force(P_c)
     R = fi - system.external_force(u, t_new)
     if dynamics is not None:
@@ -269,126 +353,169 @@ def newton_step(
     rhs = -R[f] - Kfp @ (up - u[p])
     du = system.solve(lu, rhs)
     u[p] = up
-    if settings.max_dF is not None:
-        du, msg = _trust(system, u, du, state_c.F, settings.max_dF, out)
+    if ctx.settings.max_dF is not None:
+        du, msg = _trust(system, u, du, ctx.state_c.F, ctx.settings.max_dF, ctx.out)
         if msg:
-            out.reason = msg
-            return out
+            return None, msg
     u[f] += du
-    e_ref = abs(dot(du, rhs))
-    A_use = A_c
-    r_min = np.inf
-    r_prev = np.inf
-    on_fallback = False
-    omega, d_prev = 1.0, None  # Aitken relaxation on the fallback matrix
-    broyden = _Broyden(system, lu) if settings.secant else None
-    R_prev_f = s_prev = None  # the last secant pair (residual, correction)
-    for k in range(1, settings.max_iter + 1):
-        out.iterations = k
-        if settings.modified:
-            need_tangent = settings.refresh > 0 and k % settings.refresh == 0
-        else:
-            need_tangent = k == 1 or settings.tangent_update == "iteration"
-        F = system.F(u)
-        resp, msg = _safe_evaluate(system, material, F, state_c, need_tangent)
-        _accumulate(out, resp)
-        if msg:
-            out.reason = msg
-            return out
-        R, ref = _residual(system, resp, u, t_new, dynamics)
-        rn = norm(R[f])
-        energy = abs(dot(du, rhs))
-        dun = norm(du)
-        out.residuals.append(rn)
-        out.energies.append(energy)
-        out.du_norms.append(dun)
-        ok = {
-            "residual": rn <= max(settings.rtol * ref, settings.atol),
-            "energy": energy <= settings.etol * max(e_ref, 1e-300) or energy == 0.0,
-            "displacement": dun <= settings.utol * max(norm(u), 1e-300),
-            "increment": dun <= settings.itol * max(norm(u - u_c), 1e-300),
-        }
-        if all(ok[c] for c in settings.criteria):
-            out.converged, out.reason, out.u, out.response = True, "converged", u, resp
-            out.A_last = resp.A if resp.A is not None else A_use
-            return out
-        if not np.isfinite(rn) or rn > settings.divergence_factor * max(r_min, settings.atol):
-            out.reason = f"diverged: residual {rn:.3e} > {settings.divergence_factor:g} x {r_min:.3e}"
-            return out
-        r_min = min(r_min, rn)
-        stalled = (k >= 2 and rn > settings.stagnation * r_prev) or (k == 1 and start_on_fallback)
-        r_prev = rn
-        A_net = resp.diagnostics.get("A_network") if settings.fallback else None
-        if resp.A is not None:
-            A_use = resp.A  # the material's own tangent: kept for the record and the next predictor
-        if broyden is not None:
-            switch = A_net is not None and stalled and not on_fallback
-            if switch:
-                out.fallback_at, on_fallback = k, True
-                try:
-                    lu, _ = system.factorize(_stiffness(system, np.asarray(A_net), t_new, dynamics))
-                except RuntimeError as exc:
-                    out.reason = f"singular fallback tangent: {exc}"
-                    return out
-                broyden = _Broyden(system, lu)
-            elif resp.A is not None and not on_fallback:
-                try:
-                    lu, _ = system.factorize(_stiffness(system, A_use, t_new, dynamics))
-                except RuntimeError as exc:
-                    out.reason = f"singular tangent: {exc}"
-                    return out
-                broyden = _Broyden(system, lu)
-            elif R_prev_f is not None:
-                broyden.update(s_prev, R[f] - R_prev_f)
-            rhs = -R[f]
-            du = broyden.solve(rhs)
-            du, msg = _limit(system, material, u, du, state_c, t_new, rn, settings, out, dynamics)
-            if msg:
-                out.reason = msg
-                return out
-            if len(broyden.z) >= settings.secant_max:
-                broyden = _Broyden(system, broyden.lu)
-                R_prev_f = None
-            else:
-                R_prev_f, s_prev = R[f].copy(), du.copy()
-            u = u.copy()
-            u[f] += du
-            continue
-        if A_net is not None and (on_fallback or stalled):
-            if not on_fallback:
-                out.fallback_at = k
-            on_fallback = True
-            try:
-                lu, _ = system.factorize(_stiffness(system, np.asarray(A_net), t_new, dynamics))
-            except RuntimeError as exc:
-                out.reason = f"singular fallback tangent: {exc}"
-                return out
-        elif resp.A is not None:
-            try:
-                lu, _ = system.factorize(_stiffness(system, A_use, t_new, dynamics))
-            except RuntimeError as exc:
-                out.reason = f"singular tangent: {exc}"
-                return out
-        elif need_tangent:
-            raise ValueError("material returned A=None although the tangent was requested")
-        rhs = -R[f]
-        du = system.solve(lu, rhs)
-        if on_fallback:
-            if d_prev is not None:
-                dd = du - d_prev
-                den = dot(dd, dd)
-                if den > 0.0:
-                    omega = float(np.clip(-omega * dot(d_prev, dd) / den, 0.5, 4.0))
-            d_prev = du.copy()
-            du = omega * du
-        du, msg = _limit(system, material, u, du, state_c, t_new, rn, settings, out, dynamics)
-        if msg:
-            out.reason = msg
-            return out
-        u = u.copy()
-        u[f] += du
-    out.reason = f"no convergence in {settings.max_iter} iterations"
-    return out
+    broyden = _Broyden(system, lu) if ctx.settings.secant else None
+    return _Iterate(u=u, du=du, rhs=rhs, lu=lu, A_use=A_c, broyden=broyden), ""
+
+
+def _needs_tangent(settings: NewtonSettings, k: int) -> bool:
+    """Whether the material is asked for its tangent at iteration ``k`` (1-based)."""
+    if settings.modified:
+        return settings.refresh > 0 and k % settings.refresh == 0
+    return k == 1 or settings.tangent_update == "iteration"
+
+
+def _criteria_met(
+    settings: NewtonSettings,
+    rn: float,
+    ref: float,
+    energy: float,
+    e_ref: float,
+    dun: float,
+    u: np.ndarray,
+    u_c: np.ndarray,
+) -> bool:
+    """Whether all of ``settings.criteria`` hold (see :class:`NewtonSettings`)."""
+    ok = {
+        "residual": rn <= max(settings.rtol * ref, settings.atol),
+        "energy": energy <= settings.etol * max(e_ref, 1e-300) or energy == 0.0,
+        "displacement": dun <= settings.utol * max(norm(u), 1e-300),
+        "increment": dun <= settings.itol * max(norm(u - u_c), 1e-300),
+    }
+    return all(ok[c] for c in settings.criteria)
+
+
+def _factorize_at(ctx: _StepContext, A: np.ndarray) -> BandLU:
+    """The LU of the iteration matrix K_ff of the tangent A (+ the Newmark term with dynamics)."""
+    lu, _ = ctx.system.factorize(_stiffness(ctx.system, A, ctx.t_new, ctx.dynamics))
+    return lu
+
+
+def _secant_iteration(
+    ctx: _StepContext,
+    it: _Iterate,
+    broyden: _Broyden,
+    k: int,
+    resp: MaterialResponse,
+    R: np.ndarray,
+    rn: float,
+    A_net: Any,
+    stalled: bool,
+) -> str | None:
+    """One correction on Broyden's secant matrix (``settings.secant``); None, or why the attempt
+    failed. A new base matrix (the fallback where the iteration stalls, else the material's tangent
+    when it returns one) restarts the update history; otherwise the last pair updates the matrix."""
+    f = ctx.system.partition.free
+    if A_net is not None and stalled and not it.on_fallback:
+        ctx.out.fallback_at, it.on_fallback = k, True
+        try:
+            it.lu = _factorize_at(ctx, np.asarray(A_net))
+        except RuntimeError as exc:
+            return f"singular fallback tangent: {exc}"
+        broyden = _Broyden(ctx.system, it.lu)
+    elif resp.A is not None and not it.on_fallback:
+        try:
+            it.lu = _factorize_at(ctx, it.A_use)
+        except RuntimeError as exc:
+            return f"singular tangent: {exc}"
+        broyden = _Broyden(ctx.system, it.lu)
+    elif it.secant_pair is not None:
+        R_prev_f, s_prev = it.secant_pair
+        broyden.update(s_prev, R[f] - R_prev_f)
+    it.broyden = broyden
+    it.rhs = -R[f]
+    du = broyden.solve(it.rhs)
+    return _secant_advance(ctx, it, broyden, R, rn, du)
+
+
+def _secant_advance(
+    ctx: _StepContext, it: _Iterate, broyden: _Broyden, R: np.ndarray, rn: float, du: np.ndarray
+) -> str | None:
+    """Limit the secant correction ``du``, keep the secant pair (or restart the history after
+    ``secant_max`` updates) and move the iterate; None, or why the attempt failed."""
+    settings, f = ctx.settings, ctx.system.partition.free
+    du, msg = _limit(ctx.system, ctx.material, it.u, du, ctx.state_c, ctx.t_new, rn, settings, ctx.out, ctx.dynamics)
+    if msg:
+        return msg
+    if len(broyden.z) >= settings.secant_max:
+        it.broyden = _Broyden(ctx.system, broyden.lu)
+        it.secant_pair = None
+    else:
+        it.secant_pair = (R[f].copy(), du.copy())
+    it.du = du
+    it.u = it.u.copy()
+    it.u[f] += du
+    return None
+
+
+def _newton_iteration(
+    ctx: _StepContext,
+    it: _Iterate,
+    k: int,
+    resp: MaterialResponse,
+    R: np.ndarray,
+    rn: float,
+    A_net: Any,
+    stalled: bool,
+    need_tangent: bool,
+) -> str | None:
+    """One Newton correction: on the fallback matrix once the iteration stalls (relaxed by Aitken's
+    factor), else on the material's tangent when it returns one, else on the last factorised matrix;
+    None, or why the attempt failed."""
+    msg = _newton_matrix(ctx, it, k, resp, A_net, stalled, need_tangent)
+    if msg:
+        return msg
+    f = ctx.system.partition.free
+    it.rhs = -R[f]
+    du = ctx.system.solve(it.lu, it.rhs)
+    if it.on_fallback:
+        du = _aitken(it, du)
+    settings = ctx.settings
+    du, msg = _limit(ctx.system, ctx.material, it.u, du, ctx.state_c, ctx.t_new, rn, settings, ctx.out, ctx.dynamics)
+    if msg:
+        return msg
+    it.du = du
+    it.u = it.u.copy()
+    it.u[f] += du
+    return None
+
+
+def _newton_matrix(
+    ctx: _StepContext, it: _Iterate, k: int, resp: MaterialResponse, A_net: Any, stalled: bool, need_tangent: bool
+) -> str | None:
+    """Refactorise the iteration matrix of a Newton correction where needed (``it.lu``); None, or why
+    the attempt failed."""
+    if A_net is not None and (it.on_fallback or stalled):
+        if not it.on_fallback:
+            ctx.out.fallback_at = k
+        it.on_fallback = True
+        try:
+            it.lu = _factorize_at(ctx, np.asarray(A_net))
+        except RuntimeError as exc:
+            return f"singular fallback tangent: {exc}"
+    elif resp.A is not None:
+        try:
+            it.lu = _factorize_at(ctx, it.A_use)
+        except RuntimeError as exc:
+            return f"singular tangent: {exc}"
+    elif need_tangent:
+        raise ValueError("material returned A=None although the tangent was requested")
+    return None
+
+
+def _aitken(it: _Iterate, du: np.ndarray) -> np.ndarray:
+    """The correction ``du`` relaxed by Aitken's factor ω (updated from the previous correction)."""
+    if it.d_prev is not None:
+        dd = du - it.d_prev
+        den = dot(dd, dd)
+        if den > 0.0:
+            it.omega = float(np.clip(-it.omega * dot(it.d_prev, dd) / den, 0.5, 4.0))
+    it.d_prev = du.copy()
+    return it.omega * du
 
 
 def _limit(system, material, u, du, state_c, t_new, rn, settings, out, dyn=None):
@@ -426,11 +553,11 @@ def _trust(system, u, du, F_c, max_dF, out):
 class _Broyden:
     """J = K₀ + Σ uᵢ sᵢᵀ (good Broyden) on the factorised K₀; solves by the Woodbury identity."""
 
-    def __init__(self, system, lu):
+    def __init__(self, system: DiscreteSystem, lu: BandLU):
         self.system, self.lu = system, lu
         self.z: list[np.ndarray] = []  # K₀⁻¹ uᵢ
         self.v: list[np.ndarray] = []  # sᵢ
-        self.last = None  # (rhs, d) of the last solve: J d = rhs
+        self.last: tuple[np.ndarray, np.ndarray] | None = None  # (rhs, d) of the last solve: J d = rhs
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         x = self.system.solve(self.lu, rhs)
@@ -444,6 +571,7 @@ class _Broyden:
 
     def update(self, s: np.ndarray, y: np.ndarray) -> None:
         """Secant condition J₊ s = y for the correction s = α d of the last solve (so J s = α rhs)."""
+        assert self.last is not None, "update() follows a solve()"
         rhs, d = self.last
         dd, ss = dot(d, d), dot(s, s)
         if dd <= 0.0 or ss <= 0.0:

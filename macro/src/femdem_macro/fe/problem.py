@@ -2,18 +2,20 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from femdem_protocol import detmath
 
-from ..materials.base import Material
+from ..materials.base import Material, MaterialState
 from .acoustic import acoustic_minimum
 from .checkpoint import Checkpoint
 from .dynamics import Newmark, lumped_mass
 from .mesh import Mesh
-from .newton import NewtonSettings, evaluate_material, newton_step
+from .newton import NewtonSettings, StepOutcome, evaluate_material, newton_step
 from .results import FE_KEYS, Results, StepRecord
 from .stepping import SteppingSettings, load_steps
 from .system import DiscreteSystem
@@ -67,13 +69,62 @@ def _cauchy(P, F):
     return detmath.mm2(P, np.swapaxes(F, 1, 2)) / J[:, None, None], J
 
 
+@dataclass
+class _Progress:
+    """The committed state of a run and the bookkeeping carried from one step attempt to the next."""
+
+    state: MaterialState
+    u: np.ndarray  # (n_dof,) committed displacements, m
+    P_c: np.ndarray  # (n_gp, 2, 2) committed first Piola-Kirchhoff stress, Pa
+    A_c: np.ndarray  # (n_gp, 2, 2, 2, 2) committed tangent, Pa
+    last_times: dict[str, float]  # the timer's snapshot at the last converged step
+    cuts: int = 0  # attempts cut since the last converged step
+    failed: list[dict] = field(default_factory=list)  # ... with their reasons
+    sticky: bool = False  # the last converged step needed the fallback matrix: start the next one on it
+    A_fb: np.ndarray | None = None  # ... and its fallback matrix, for the predictor
+
+
+class _Inertia:
+    """Implicit dynamics of a run: lumped mass, velocity and acceleration from rest (not in a
+    Checkpoint) and the work of the internal forces, ∫ f_int · du (trapezoidal), J."""
+
+    _step: Newmark  # the Newmark scheme of the step being attempted
+
+    def __init__(self, problem: Problem, sys_: DiscreteSystem, u: np.ndarray, P_c: np.ndarray):
+        geo = sys_.geometry
+        self.m_dof = lumped_mass(geo.N, geo.dV, problem.mesh.cells, problem.mesh.n_nodes, problem.newton.density)
+        self.v_c, self.a_c, self.work = np.zeros_like(u), np.zeros_like(u), 0.0
+        self.fi_c = sys_.internal_force(P_c)
+        self.loading_time = problem.newton.loading_time
+
+    def newmark(self, u: np.ndarray, dt: float) -> Newmark:
+        """The scheme of a step of ``dt`` in pseudo-time from the committed ``u``."""
+        self._step = Newmark(self.m_dof, u, self.v_c, self.a_c, dt * self.loading_time)
+        return self._step
+
+    def advance(self, sys_: DiscreteSystem, u_old: np.ndarray, u_new: np.ndarray, P_new: np.ndarray) -> None:
+        """Commit the converged step: velocity, acceleration and the work increment."""
+        self.v_c, self.a_c = self._step.advance(u_new)
+        fi_new = sys_.internal_force(P_new)
+        self.work += 0.5 * float(np.dot(self.fi_c + fi_new, u_new - u_old))  # ∫ f_int · du (trapezoidal) [J]
+        self.fi_c = fi_new
+
+    def record(self, rec: StepRecord) -> None:
+        """Kinetic energy and work of the committed step into ``rec.newton``."""
+        ke = self._step.kinetic_energy(self.v_c)
+        work = self.work
+        rec.newton.update(
+            kinetic_energy=ke, internal_work=work, kinetic_energy_over_work=ke / work if work > 0 else None
+        )
+
+
 def run(
     problem: Problem,
     system: DiscreteSystem | None = None,
-    on_step=None,
+    on_step: Callable[[StepRecord], Any] | None = None,
     *,
     restart: Checkpoint | None = None,
-    on_checkpoint=None,
+    on_checkpoint: Callable[[Checkpoint], Any] | None = None,
 ) -> Results:
     """Run the loading program; returns :class:`Results` (also when the run stops early).
 
@@ -84,102 +135,37 @@ def run(
     """
     sys_ = system or problem.system()
     mat = problem.material
-    n_gp = sys_.geometry.n_points
-    dV = sys_.geometry.dV.ravel()
     results = Results()
-    det0 = None
-    if restart is None:
-        state = mat.initial_state(n_gp)
-        u = np.zeros(sys_.assembler.n_dof)
-        F0 = sys_.F(u)
-        r0 = evaluate_material(sys_, mat, F0, state, True)
-        if r0.A is None:
-            raise ValueError("the material must return A at the initial state")
-        if not np.all(r0.converged):
-            raise ValueError(f"material not converged at F = I at {int(np.sum(~r0.converged))} Gauss points")
-        P_c, A_c = r0.P, r0.A
-        if problem.acoustic:
-            with sys_.timer("fe_acoustic"):
-                det0, th0 = acoustic_minimum(A_c)
-            results.reference = {"det_q_min": det0, "theta": th0}
-        start, step0 = None, 0
-    else:
-        state, u, P_c, A_c = restart.state, restart.u.copy(), restart.P, restart.A
-        results.reference = dict(restart.reference)
-        det0 = results.reference.get("det_q_min")
-        start, step0 = (restart.t, restart.dt), restart.step
-    node_sets = {k: np.asarray(v) for k, v in problem.mesh.node_sets.items()}
+    state, u, P_c, A_c, det0, start, step0 = _start(problem, sys_, results, restart)
     monitor: dict = {}
     gen = load_steps(problem.stepping, sys_.partition.breakpoints(), start=start, monitor=monitor)
     t_old, t_new = next(gen)
-    cuts, last_times = 0, sys_.timer.snapshot()
-    failed: list[dict] = []  # the attempts cut before the next converged step, with their reasons
-    sticky = False  # the last converged step needed the fallback matrix: start the next one on it
-    A_fb = None  # ... and its fallback matrix, for the predictor
-    dyn_on = problem.newton.dynamics == "newmark"
-    if dyn_on:  # implicit dynamics: lumped mass, velocity and acceleration from rest (not in a Checkpoint)
-        geo = sys_.geometry
-        m_dof = lumped_mass(geo.N, geo.dV, problem.mesh.cells, problem.mesh.n_nodes, problem.newton.density)
-        v_c, a_c, work = np.zeros_like(u), np.zeros_like(u), 0.0
-        fi_c = sys_.internal_force(P_c)
+    prog = _Progress(state, u, P_c, A_c, sys_.timer.snapshot())
+    inertia = _Inertia(problem, sys_, u, P_c) if problem.newton.dynamics == "newmark" else None
+    records = _RecordContext(problem, sys_, det0, step0)
     while True:
-        dyn = Newmark(m_dof, u, v_c, a_c, (t_new - t_old) * problem.newton.loading_time) if dyn_on else None
+        dyn = inertia.newmark(prog.u, t_new - t_old) if inertia is not None else None
         out = newton_step(
             sys_,
             mat,
-            u,
-            state,
-            A_c,
-            P_c,
+            prog.u,
+            prog.state,
+            prog.A_c,
+            prog.P_c,
             t_new,
             problem.newton,
-            start_on_fallback=sticky,
-            A_predictor=A_fb if sticky else None,
+            start_on_fallback=prog.sticky,
+            A_predictor=prog.A_fb if prog.sticky else None,
             dynamics=dyn,
         )
         if out.converged:
-            if dyn_on:
-                v_c, a_c = dyn.advance(out.u)
-                fi_new = sys_.internal_force(out.response.P)
-                work += 0.5 * float(np.dot(fi_c + fi_new, out.u - u))  # ∫ f_int · du (trapezoidal) [J]
-                fi_c = fi_new
-            resp = out.response
-            state = mat.commit(resp.state)
-            u, P_c, A_c = out.u, resp.P, out.A_last
-            rec = _record(
-                problem, sys_, step0 + len(results.steps) + 1, t_new, u, resp, A_c, det0, dV, node_sets, out, cuts
-            )
-            rec.newton["failed_attempts"] = failed
-            if dyn_on:
-                ke = dyn.kinetic_energy(v_c)
-                rec.newton.update(
-                    kinetic_energy=ke, internal_work=work, kinetic_energy_over_work=ke / work if work > 0 else None
-                )
-            failed = []
-            # a step that needed the fallback, or whose tangent lost ellipticity (its corrections are
-            # then unreliable: the linearised problem is not elliptic), hands the fallback on
-            sticky = out.fallback_at is not None or (problem.newton.fallback and rec.loss_of_ellipticity)
-            A_fb = resp.diagnostics.get("A_network") if sticky else None
-            sticky = sticky and A_fb is not None
-            now = sys_.timer.snapshot()
-            rec.timings = {k: now.get(k, 0.0) - last_times.get(k, 0.0) for k in now}
-            last_times = now
+            rec = _accept(records, prog, out, t_new, len(results.steps), inertia)
             results.steps.append(rec)
-            cuts = 0
             if on_step is not None:
                 on_step(rec)
         else:
-            cuts += 1
-            failed.append(
-                {
-                    "t_old": float(t_old),
-                    "t_new": float(t_new),
-                    "reason": out.reason,
-                    "iterations": out.iterations,
-                    "residuals": [float(r) for r in out.residuals],
-                    "fallback_at": out.fallback_at,
-                }
-            )
+            prog.cuts += 1
+            prog.failed.append(_failed_attempt(t_old, t_new, out))
         try:
             t_old, t_new = gen.send(out)
         except StopIteration as stop:
@@ -190,7 +176,14 @@ def run(
         if out.converged and on_checkpoint is not None:
             on_checkpoint(
                 Checkpoint(
-                    step0 + len(results.steps), monitor["t"], monitor["dt"], u, P_c, A_c, state, results.reference
+                    step0 + len(results.steps),
+                    monitor["t"],
+                    monitor["dt"],
+                    prog.u,
+                    prog.P_c,
+                    prog.A_c,
+                    prog.state,
+                    results.reference,
                 )
             )
         if stopped:
@@ -198,6 +191,92 @@ def run(
     results.timings = sys_.timer.snapshot()
     results.timings["fe_total"] = float(sum(results.timings.get(k, 0.0) for k in FE_KEYS))
     return results
+
+
+def _start(
+    problem: Problem, sys_: DiscreteSystem, results: Results, restart: Checkpoint | None
+) -> tuple[MaterialState, np.ndarray, np.ndarray, np.ndarray, Any, tuple[float, float] | None, int]:
+    """The state a run starts from: (state, u, P_c, A_c, det0, start, step0), from rest (the material
+    evaluated at F = I, with its acoustic reference) or from ``restart``; sets ``results.reference``."""
+    mat = problem.material
+    if restart is not None:
+        results.reference = dict(restart.reference)
+        det0 = results.reference.get("det_q_min")
+        return restart.state, restart.u.copy(), restart.P, restart.A, det0, (restart.t, restart.dt), restart.step
+    state = mat.initial_state(sys_.geometry.n_points)
+    u = np.zeros(sys_.assembler.n_dof)
+    F0 = sys_.F(u)
+    r0 = evaluate_material(sys_, mat, F0, state, True)
+    if r0.A is None:
+        raise ValueError("the material must return A at the initial state")
+    if not np.all(r0.converged):
+        raise ValueError(f"material not converged at F = I at {int(np.sum(~r0.converged))} Gauss points")
+    det0 = None
+    if problem.acoustic:
+        with sys_.timer("fe_acoustic"):
+            det0, th0 = acoustic_minimum(r0.A)
+        results.reference = {"det_q_min": det0, "theta": th0}
+    return state, u, r0.P, r0.A, det0, None, 0
+
+
+@dataclass
+class _RecordContext:
+    """What the records of a run's converged steps are made from."""
+
+    problem: Problem
+    sys_: DiscreteSystem
+    det0: Any  # (n_gp,) the acoustic minimum at the start (or None without ``problem.acoustic``)
+    step0: int  # the number of the last step before this run (a restart's)
+    dV: np.ndarray = field(init=False)  # (n_gp,) Gauss weights × Jacobians, m³
+    node_sets: dict[str, np.ndarray] = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.dV = self.sys_.geometry.dV.ravel()
+        self.node_sets = {k: np.asarray(v) for k, v in self.problem.mesh.node_sets.items()}
+
+
+def _accept(
+    records: _RecordContext, prog: _Progress, out: StepOutcome, t_new: float, n_steps: int, inertia: _Inertia | None
+) -> StepRecord:
+    """Commit the converged attempt ``out`` into ``prog`` and return its step record (``n_steps``:
+    the steps recorded so far by this run)."""
+    problem, sys_ = records.problem, records.sys_
+    resp, u_new, A_new = out.response, out.u, out.A_last
+    assert resp is not None and u_new is not None and A_new is not None  # a converged outcome has them
+    if inertia is not None:
+        inertia.advance(sys_, prog.u, u_new, resp.P)
+    prog.state = problem.material.commit(resp.state)
+    prog.u, prog.P_c, prog.A_c = u_new, resp.P, A_new
+    step = records.step0 + n_steps + 1
+    rec = _record(
+        problem, sys_, step, t_new, prog.u, resp, prog.A_c, records.det0, records.dV, records.node_sets, out, prog.cuts
+    )
+    rec.newton["failed_attempts"] = prog.failed
+    if inertia is not None:
+        inertia.record(rec)
+    prog.failed = []
+    # a step that needed the fallback, or whose tangent lost ellipticity (its corrections are
+    # then unreliable: the linearised problem is not elliptic), hands the fallback on
+    sticky = out.fallback_at is not None or (problem.newton.fallback and rec.loss_of_ellipticity)
+    prog.A_fb = resp.diagnostics.get("A_network") if sticky else None
+    prog.sticky = sticky and prog.A_fb is not None
+    now = sys_.timer.snapshot()
+    rec.timings = {k: now.get(k, 0.0) - prog.last_times.get(k, 0.0) for k in now}
+    prog.last_times = now
+    prog.cuts = 0
+    return rec
+
+
+def _failed_attempt(t_old: float, t_new: float, out: StepOutcome) -> dict:
+    """The record of an attempt that was cut (kept in the next converged step's record)."""
+    return {
+        "t_old": float(t_old),
+        "t_new": float(t_new),
+        "reason": out.reason,
+        "iterations": out.iterations,
+        "residuals": [float(r) for r in out.residuals],
+        "fallback_at": out.fallback_at,
+    }
 
 
 def _record(problem, sys_, step, t, u, resp, A, det0, dV, node_sets, out, cuts) -> StepRecord:
@@ -210,7 +289,7 @@ def _record(problem, sys_, step, t, u, resp, A, det0, dV, node_sets, out, cuts) 
     disp = {k: u2[v].mean(axis=0) if v.size else np.zeros(2) for k, v in node_sets.items()}
     Fb = sys_.boundary_average_F(u)
     a = problem.axial_direction
-    gauss = {}
+    gauss: dict[str, Any] = {}
     if problem.store_gauss:
         gauss.update(P=P, sigma=sigma, F=F)
         gauss.update(resp.diagnostics.get("gauss_fields") or {})  # per-point material fields (bonds)

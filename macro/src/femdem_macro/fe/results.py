@@ -57,7 +57,7 @@ class StepRecord:
     gauss: dict
     newton: dict
     timings: dict
-    u: np.ndarray | None = None
+    u: np.ndarray
     loss_of_ellipticity: bool = False
 
     def to_dict(self) -> dict:

@@ -80,7 +80,7 @@ def load_steps(
     t, dt, n_ok, attempts = 0.0, min(s.dt, s.dt_max), 0, 0
     if start is not None:
         t, dt = float(start[0]), float(start[1])
-    failures = []
+    failures: list[tuple[float, float, str, list[float]]] = []
     tiny = 1e-12 * max(s.t_end, 1.0)
     while t < s.t_end - tiny:
         nxt = marks[marks > t + tiny][0]

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import time
 from collections import defaultdict
+from collections.abc import Sequence
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.csgraph import reverse_cuthill_mckee
+import scipy.sparse as sp  # type: ignore[import-untyped]  # scipy ships no type information
+from scipy.sparse.csgraph import reverse_cuthill_mckee  # type: ignore[import-untyped]  # as scipy.sparse
 
 from .assembly import Assembler
 from .boundary import DirichletPartition, DisplacementBC, Pressure
@@ -69,7 +70,7 @@ class DiscreteSystem:
         self,
         mesh: Mesh,
         bcs: list[DisplacementBC],
-        pressures: list[Pressure] = (),
+        pressures: Sequence[Pressure] = (),
         quadrature_order: int | None = None,
         thickness: float = 1.0,
     ):
@@ -83,7 +84,7 @@ class DiscreteSystem:
         self.thickness = thickness
         self.timer = Timer()
         self.dense_limit = 150  # free dofs up to which the LU keeps the natural order (no reordering)
-        self._perm = None  # reverse Cuthill-McKee order of K_ff (its pattern is fixed)
+        self._perm: np.ndarray | None = None  # reverse Cuthill-McKee order of K_ff (its pattern is fixed)
         self._block_maps()
         self._boundary_operator()
 
@@ -144,7 +145,7 @@ class DiscreteSystem:
                 data += np.bincount(asm.positions(r, c), weights=v, minlength=data.size)
             return data
 
-    def factorize(self, data: np.ndarray):
+    def factorize(self, data: np.ndarray) -> tuple[BandLU, sp.csr_matrix]:
         """LU of K_ff and the K_fp block; returns (factor, Kfp).
 
         :class:`~femdem_macro.fe.linsolve.BandLU` (band LU with partial pivoting in a numba kernel,
@@ -169,7 +170,7 @@ class DiscreteSystem:
             _check_pivots(lu.diag_u)
             return lu, Kfp
 
-    def solve(self, lu, rhs: np.ndarray) -> np.ndarray:
+    def solve(self, lu: BandLU, rhs: np.ndarray) -> np.ndarray:
         """du_f = K_ff⁻¹ rhs."""
         with self.timer("fe_solve"):
             return lu.solve(rhs)

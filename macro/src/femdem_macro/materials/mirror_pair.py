@@ -24,6 +24,8 @@ once and run in parallel). Units: P and 𝔸 in Pa, as the inner material's.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from .base import MaterialResponse, MaterialState
@@ -100,7 +102,7 @@ def _merge_diagnostics(d: dict, n: int) -> dict:
     2n-point array: the originals' under its name and the mirror copies' under ``mirror_<name>``;
     scalars (counts and times of the one batch, e.g. ``rve_jobs``, ``wall_time``) unchanged.
     """
-    out = {}
+    out: dict[str, Any] = {}
     for k, v in d.items():
         if k == "gauss_fields":
             out[k] = _merge_gauss_fields(v, n)
@@ -136,6 +138,11 @@ class MirrorPair:
     The pair's state has n points: F, the originals' fields under their names and the mirror copies'
     under ``mirror_<name>`` (the copies' F is M F M, exactly, so it is not stored).
     """
+
+    #: set by :func:`~femdem_macro.rve_setup.rve_material`: the prepared RVEs' mean stress σ0, (2, 2)
+    #: Pa, and where they came from (one dict per prepared RVE)
+    initial_sigma: np.ndarray
+    provenance: list[dict[str, Any]]
 
     def __init__(self, inner):
         self.inner = inner

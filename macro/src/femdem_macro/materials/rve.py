@@ -112,6 +112,11 @@ class RveMaterial:
     mode : job mode (``"relax"``, ``"fixed"``; None: the parameters decide).
     """
 
+    #: set by :func:`~femdem_macro.rve_setup.rve_material`: the prepared RVEs' mean stress σ0, (2, 2)
+    #: Pa, and where they came from (one dict per prepared RVE)
+    initial_sigma: np.ndarray
+    provenance: list[dict[str, Any]]
+
     def __init__(
         self,
         backend: RveBackend,

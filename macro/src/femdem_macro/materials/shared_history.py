@@ -26,6 +26,8 @@ Units: P and 𝔸 in Pa, as the inner material's; ``tol`` dimensionless.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from .base import MaterialResponse, MaterialState
@@ -35,7 +37,7 @@ __all__ = ["SharedHistory", "history_groups"]
 
 def _signature(state: MaterialState, i: int) -> tuple:
     """Bitwise identity of point ``i``'s internal variables (every state field; −0.0 counts as 0.0)."""
-    sig = []
+    sig: list[tuple[str, str | bytes]] = []
     for k in sorted(state.fields):
         a = np.asarray(state.fields[k])
         if a.dtype == object:
@@ -94,6 +96,11 @@ class SharedHistory:
 
     ``diagnostics["shared_groups"]`` of an evaluation is the number of inner evaluations (groups).
     """
+
+    #: set by :func:`~femdem_macro.rve_setup.rve_material`: the prepared RVEs' mean stress σ0, (2, 2)
+    #: Pa, and where they came from (one dict per prepared RVE)
+    initial_sigma: np.ndarray
+    provenance: list[dict[str, Any]]
 
     def __init__(self, inner, tol: float = 1e-9):
         if not (tol >= 0.0 and np.isfinite(tol)):

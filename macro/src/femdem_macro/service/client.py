@@ -25,7 +25,7 @@ import logging
 import time
 import uuid
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, Literal, cast, overload
 
 import zmq
 
@@ -90,6 +90,21 @@ class JobsFailed(RuntimeError):
         lines = [f"  job {i} ({f.id}): {f.code}: {f.error}" for i, f in sorted(failures.items())[:20]]
         more = f"\n  ... and {len(failures) - 20} more" if len(failures) > 20 else ""
         super().__init__(f"{len(failures)} of {len(results)} jobs failed:\n" + "\n".join(lines) + more)
+
+
+class _MapCall:
+    """The bookkeeping of one :meth:`BrokerClient.map` call."""
+
+    __slots__ = ("jobs", "ids", "index", "out", "failures", "remaining", "next_send")
+
+    def __init__(self, jobs: Sequence[Job], ids: list[str], index: dict[str, int]) -> None:
+        self.jobs = jobs
+        self.ids = ids  # the job ids, in job order
+        self.index = index  # job id -> job index
+        self.out: list[Result | Failure | None] = [None] * len(jobs)  # the answers, in job order
+        self.failures: dict[int, Failure] = {}  # job index -> its Failure
+        self.remaining = len(jobs)  # jobs unanswered
+        self.next_send = 0  # index of the next job to send
 
 
 class BrokerClient:
@@ -186,9 +201,24 @@ class BrokerClient:
                     return True
         return False
 
+    @overload
+    def map(
+        self,
+        jobs: Sequence[Job],
+        *,
+        timeout_s: float | None = ...,
+        raise_on_failure: Literal[True] = ...,
+        cancel: Any = ...,
+    ) -> list[Result]: ...
+
+    @overload
+    def map(
+        self, jobs: Sequence[Job], *, timeout_s: float | None = ..., raise_on_failure: bool, cancel: Any = ...
+    ) -> list[Result | Failure]: ...
+
     def map(
         self, jobs: Sequence[Job], *, timeout_s: float | None = None, raise_on_failure: bool = True, cancel: Any = None
-    ) -> list[Result | Failure]:
+    ) -> list[Result] | list[Result | Failure]:
         """Run ``jobs`` through the broker and return their results in job order.
 
         Jobs without an ``id`` get one. ``timeout_s`` bounds the whole call (default: no bound
@@ -203,83 +233,107 @@ class BrokerClient:
         index = {job_id: i for i, job_id in enumerate(ids)}
         if len(index) != len(jobs):
             raise ValueError("job ids in one map() call must be unique")
-        out: list[Result | Failure | None] = [None] * len(jobs)
-        failures: dict[int, Failure] = {}
-        remaining = len(jobs)
-        next_send = 0
+        call = _MapCall(jobs, ids, index)
         start = last_heard = last_ping = time.monotonic()
         deadline = start + timeout_s if timeout_s is not None else float("inf")
-        while remaining:
-            room = min(len(jobs) - next_send, self.window - (next_send - (len(jobs) - remaining)))
-            while room > 0:  # batches of up to `batch` jobs per multipart message; the first is
-                # small, so that the broker dispatches the first jobs while the rest are encoded
-                k = min(room, self.batch if next_send else min(self.batch, self.first_batch))
-                try:
-                    self.sock.send_multipart(
-                        encode_many(
-                            [
-                                j if j.id else _with_id(j, ids[i])
-                                for i, j in enumerate(jobs[next_send : next_send + k], next_send)
-                            ]
-                        ),
-                        zmq.NOBLOCK,
-                    )
-                except zmq.Again:  # no connection to queue on (libzmq dropped it for good: a refused
-                    break  # CURVE handshake, an oversized frame): retried next turn; a silent
-                    # broker raises BrokerUnavailable below instead of a send blocking forever
-                if next_send == 0 and k < room and self.first_yield_s > 0:
-                    time.sleep(self.first_yield_s)
-                next_send += k
-                room -= k
+        while call.remaining:
+            self._send_window(call)
             now = time.monotonic()
-            if cancel is not None and cancel.is_set():
-                open_ids = [ids[i] for i in range(next_send) if out[i] is None]
-                if open_ids:
-                    self.cancel(jobs=open_ids)
-                raise MapCancelled(f"map cancelled: {remaining} of {len(jobs)} jobs unanswered")
-            if now > deadline:
-                raise TimeoutError(f"map: {remaining} of {len(jobs)} jobs unanswered after {timeout_s} s")
-            if now - last_heard > self.broker_timeout_s:
-                raise BrokerUnavailable(
-                    f"broker at {self.url} silent for {self.broker_timeout_s} s "
-                    f"({remaining} of {len(jobs)} jobs unanswered)"
-                )
+            self._check_open(call, cancel, now, deadline, last_heard, timeout_s)
             if now - last_ping > self.heartbeat_s:
-                try:
-                    self.sock.send_multipart(encode(Heartbeat(id=f"{self.name}:ping")), zmq.NOBLOCK)
-                except zmq.Again:
-                    pass
+                self._send_ping()
                 last_ping = now
             if not self.sock.poll(min(self.heartbeat_s, max(deadline - now, 0.0)) * 1000):
                 continue
-            for _ in range(1024):
-                try:
-                    frames = self.sock.recv_multipart(zmq.NOBLOCK)
-                except zmq.Again:
-                    break
-                last_heard = time.monotonic()
-                for msg, _ in decode_many(frames, self.max_message_bytes):
-                    if isinstance(msg, ProtocolError):  # the broker checked only the envelope:
-                        i = index.get(msg.request_id)  # a malformed result fails its job
-                        if i is None:  # about no job of this call: count, log, drop
-                            self._rejected(msg)
-                            continue
-                        msg = Error(id=msg.request_id, code=msg.code, message=f"malformed answer: {msg}")
-                    i = index.get(msg.id)
-                    if isinstance(msg, Heartbeat) or i is None or out[i] is not None:
-                        continue  # ping answers, and late answers of an earlier call
-                    if isinstance(msg, Result):
-                        out[i] = msg
-                    elif isinstance(msg, Failure):
-                        out[i] = failures[i] = msg
-                    elif isinstance(msg, Error):
-                        out[i] = failures[i] = Failure(id=msg.id, code=msg.code, error=msg.message)
-                    else:
-                        continue
-                    remaining -= 1
-        if failures and raise_on_failure:
-            raise JobsFailed(failures, [None if i in failures else r for i, r in enumerate(out)])
-        return out  # type: ignore[return-value]
+            last_heard = self._receive(call, last_heard)
+        if call.failures and raise_on_failure:
+            raise JobsFailed(call.failures, [r if isinstance(r, Result) else None for r in call.out])
+        return cast(list[Result | Failure], call.out)  # all answered: no None left
+
+    def _send_window(self, call: _MapCall) -> None:
+        """Send the call's next jobs, at most ``window`` unanswered, in batches of up to ``batch`` jobs
+        per multipart message; the first is small, so that the broker dispatches the first jobs while
+        the rest are encoded."""
+        jobs, ids = call.jobs, call.ids
+        room = min(len(jobs) - call.next_send, self.window - (call.next_send - (len(jobs) - call.remaining)))
+        while room > 0:
+            k = min(room, self.batch if call.next_send else min(self.batch, self.first_batch))
+            try:
+                self.sock.send_multipart(
+                    encode_many(
+                        [
+                            j if j.id else _with_id(j, ids[i])
+                            for i, j in enumerate(jobs[call.next_send : call.next_send + k], call.next_send)
+                        ]
+                    ),
+                    zmq.NOBLOCK,
+                )
+            except zmq.Again:  # no connection to queue on (libzmq dropped it for good: a refused
+                break  # CURVE handshake, an oversized frame): retried next turn; a silent
+                # broker raises BrokerUnavailable in _check_open instead of a send blocking forever
+            if call.next_send == 0 and k < room and self.first_yield_s > 0:
+                time.sleep(self.first_yield_s)
+            call.next_send += k
+            room -= k
+
+    def _check_open(
+        self, call: _MapCall, cancel: Any, now: float, deadline: float, last_heard: float, timeout_s: float | None
+    ) -> None:
+        """Raise MapCancelled (after cancelling the open jobs at the broker) once ``cancel`` is set,
+        TimeoutError past ``deadline``, BrokerUnavailable when the broker has been silent too long."""
+        n, remaining = len(call.jobs), call.remaining
+        if cancel is not None and cancel.is_set():
+            open_ids = [call.ids[i] for i in range(call.next_send) if call.out[i] is None]
+            if open_ids:
+                self.cancel(jobs=open_ids)
+            raise MapCancelled(f"map cancelled: {remaining} of {n} jobs unanswered")
+        if now > deadline:
+            raise TimeoutError(f"map: {remaining} of {n} jobs unanswered after {timeout_s} s")
+        if now - last_heard > self.broker_timeout_s:
+            raise BrokerUnavailable(
+                f"broker at {self.url} silent for {self.broker_timeout_s} s ({remaining} of {n} jobs unanswered)"
+            )
+
+    def _send_ping(self) -> None:
+        """Ping the broker (dropped if there is no connection to queue on)."""
+        try:
+            self.sock.send_multipart(encode(Heartbeat(id=f"{self.name}:ping")), zmq.NOBLOCK)
+        except zmq.Again:
+            pass
+
+    def _receive(self, call: _MapCall, last_heard: float) -> float:
+        """Take up to 1024 waiting messages into ``call``; returns when the broker was last heard
+        (``time.monotonic()``, s)."""
+        for _ in range(1024):
+            try:
+                frames = self.sock.recv_multipart(zmq.NOBLOCK)
+            except zmq.Again:
+                break
+            last_heard = time.monotonic()
+            for msg, _ in decode_many(frames, self.max_message_bytes):
+                self._take(call, msg)
+        return last_heard
+
+    def _take(self, call: _MapCall, msg: Any) -> None:
+        """Record one decoded answer (or ProtocolError) in ``call``."""
+        if isinstance(msg, ProtocolError):  # the broker checked only the envelope:
+            i = call.index.get(msg.request_id)  # a malformed result fails its job
+            if i is None:  # about no job of this call: count, log, drop
+                self._rejected(msg)
+                return
+            msg = Error(id=msg.request_id, code=msg.code, message=f"malformed answer: {msg}")
+        i = call.index.get(msg.id)
+        if isinstance(msg, Heartbeat) or i is None or call.out[i] is not None:
+            return  # ping answers, and late answers of an earlier call
+        if isinstance(msg, Result):
+            call.out[i] = msg
+        elif isinstance(msg, Failure):
+            call.out[i] = call.failures[i] = msg
+        elif isinstance(msg, Error):
+            call.out[i] = call.failures[i] = Failure(id=msg.id, code=msg.code, error=msg.message)
+        else:
+            return
+        call.remaining -= 1
 
     def _rejected(self, exc: ProtocolError) -> None:
         self.stats["rejected_messages"] += 1

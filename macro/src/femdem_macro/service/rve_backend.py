@@ -59,18 +59,26 @@ def split_jobs(
     groups: list[list[int]] = [[] for _ in jobs]
     for j, job in enumerate(jobs):
         groups[j].append(len(sent))
-        sent.append(dataclasses.replace(job, dF=job.dF[:1]))
+        sent.append(dataclasses.replace(job, dF=_increments(job)[:1]))
     for i in range(1, max((job.n_runs for job in jobs), default=1)):
         for j, job in enumerate(jobs):
             if i < job.n_runs:
-                like = job.substeps_like if job.substeps_like is not None else job.dF[0]
+                dF = _increments(job)
+                like = job.substeps_like if job.substeps_like is not None else dF[0]
                 groups[j].append(len(sent))
                 sent.append(
                     dataclasses.replace(
-                        job, dF=job.dF[i : i + 1], trial_key=None, tangent=False, substeps_like=np.array(like)
+                        job, dF=dF[i : i + 1], trial_key=None, tangent=False, substeps_like=np.array(like)
                     )
                 )
     return sent, groups
+
+
+def _increments(job: Job) -> np.ndarray:
+    """``job.dF``, (k, 2, 2), of a job split into its runs (TypeError for a job without dF)."""
+    if job.dF is None:
+        raise TypeError(f"job {job.id!r} has no dF to split into runs")
+    return job.dF
 
 
 def join_results(job: Job, parts: Sequence[Result]) -> Result:
@@ -141,6 +149,7 @@ class ServiceBackend:
             worker_args=worker_args,
             ready_timeout_s=ready_timeout_s,
         ).__enter__()
+        assert service.client is not None  # __enter__ connects it
         return cls(service.client, store, run, n_workers=n, cancel=cancel, service=service)
 
     @classmethod
