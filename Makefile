@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-all test-docker venv clean bench warmup lint-imports
+.PHONY: demo test test-all test-docker venv clean bench warmup lint lint-imports
 
 $(STAMP): protocol/pyproject.toml rve-worker/pyproject.toml macro/pyproject.toml studies/pyproject.toml requirements-dev.txt
 	$(PY) -m venv $(VENV)
@@ -28,10 +28,18 @@ warmup: $(STAMP)
 lint-imports: $(STAMP)
 	$(BIN)/lint-imports --no-cache
 
-test: $(STAMP) lint-imports warmup
+# Habits (settings in the root pyproject.toml): ruff lint and format check, and mypy, on the
+# packages; then the dependency rule. `make test` runs all of it before pytest.
+PACKAGES := protocol/src rve-worker/src macro/src studies/src
+lint: $(STAMP) lint-imports
+	$(BIN)/ruff check $(PACKAGES)
+	$(BIN)/ruff format --check $(PACKAGES)
+	$(BIN)/mypy
+
+test: $(STAMP) lint warmup
 	$(BIN)/python -m pytest -q tests
 
-test-all: $(STAMP) lint-imports warmup
+test-all: $(STAMP) lint warmup
 	$(BIN)/python -m pytest -q tests -m "slow or not slow"
 
 # Real containers (tests/docker, marked docker; never part of `make test`): stand-in base images
