@@ -24,7 +24,7 @@ from hypothesis import strategies as st
 
 from femdem_macro.service import BrokerClient, LocalPool
 from femdem_protocol.broker import Broker, BrokerConfig
-from femdem_protocol.messages import Error, Job, Ready, Result
+from femdem_protocol.messages import Error, Heartbeat, Job, Ready, Result
 from femdem_protocol.wire import decode_many, encode
 from femdem_rve.worker import Worker, WorkerConfig
 
@@ -165,6 +165,7 @@ class _FakeBroker:
         port = self.sock.bind_to_random_port("tcp://127.0.0.1")
         self.url = f"tcp://127.0.0.1:{port}"
         self.wid: bytes | None = None
+        self.ready_wid: bytes | None = None  # the identity of the newest Ready
         self.replies: list = []
 
     def drain(self, wait_s: float = 0.0) -> None:
@@ -172,7 +173,28 @@ class _FakeBroker:
             wait_s = 0.0
             msg = self.sock.recv_multipart()
             self.wid = msg[0]
-            self.replies += [m for m, _ in decode_many(msg[1:])]
+            for m, _ in decode_many(msg[1:]):
+                self.replies.append(m)
+                if isinstance(m, Ready):
+                    self.ready_wid = msg[0]
+
+    def serve_until(self, frames: list[bytes], predicate, timeout_s: float, what: str):
+        """Send ``frames`` to the worker of the newest Ready and heartbeat it, as a broker does, until
+        ``predicate`` holds for a reply; send again if the worker registers anew meanwhile (after a
+        reconnection it has a new identity, and a job sent to the old one is dropped by ROUTER)."""
+        deadline = time.monotonic() + timeout_s
+        sent_to = None
+        while time.monotonic() < deadline:
+            if self.ready_wid is not None and self.ready_wid != sent_to:
+                sent_to = self.ready_wid
+                self.sock.send_multipart([sent_to, *frames])
+            if sent_to is not None:
+                self.sock.send_multipart([sent_to, *encode(Heartbeat())])
+            self.drain(0.1)
+            found = [m for m in self.replies if predicate(m)]
+            if found:
+                return found[0]
+        raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
 
     def wait_for(self, predicate, timeout_s: float, what: str):
         deadline = time.monotonic() + timeout_s
@@ -214,8 +236,8 @@ def test_worker_survives_fuzzing_then_serves_a_job():
         # the one of the reconnection)
         fake.wait_for(lambda m: isinstance(m, Ready) and worker.stats["reconnects"] > reconnects, 30,
                       "the worker's Ready after reconnecting")
-        fake.send(encode(Job(id="good", kind="noop", dF=np.full((1, 2, 2), 7.0))))
-        result = fake.wait_for(lambda m: isinstance(m, Result) and m.id == "good", 30, "the good job's result")
+        good = encode(Job(id="good", kind="noop", dF=np.full((1, 2, 2), 7.0)))
+        result = fake.serve_until(good, lambda m: isinstance(m, Result) and m.id == "good", 30, "the good job's result")
         print(f"worker fuzz: {N_WORKER} examples in {time.perf_counter() - t0:.1f} s; stats {worker.stats}")
         assert result.P.tolist() == [[[7.0, 7.0], [7.0, 7.0]]]
         assert t.is_alive() and worker.stats["handler_errors"] == 0
