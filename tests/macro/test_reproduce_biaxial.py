@@ -24,8 +24,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from femdem_studies.reproduce.biaxial import (PLATEN_MARGINS, PLATENS, compare_curves, compare_platens, continuity,
-                                            platen_checks, reproduce_biaxial)
+from femdem_studies.reproduce.biaxial import PLATENS, compare_curves, compare_platens, continuity, reproduce_biaxial
+
+from biaxial_criteria import PLATEN_MARGINS, checks, platen_checks
 
 ROOT = Path(__file__).resolve().parents[2]
 TWO_SCALE = ("two-scale smooth", "two-scale frictional", "smooth, FEMxDEM settings", "frictional, FEMxDEM settings",
@@ -157,7 +158,8 @@ def test_frictional_platen_gives_a_lower_earlier_peak_and_delayed_dilatancy(stud
     assert d["peak_ratio"] <= PLATEN_MARGINS["peak_ratio"], d
     assert d["strain_at_peak"][1] < d["strain_at_peak"][0], d
     assert d["dilatancy_lag_rel"] >= PLATEN_MARGINS["dilatancy_lag_rel"], d
-    assert all(study["checks"][k] for k in ("frictional_lower_peak", "frictional_delayed_dilatancy")), study["checks"]
+    c = checks(study)
+    assert all(c[k] for k in ("frictional_lower_peak", "frictional_delayed_dilatancy")), c
 
 
 def test_newton_iterations_bounded_and_curves_continuous(study):
@@ -263,3 +265,11 @@ def test_compare_platens_on_synthetic_curves():
     # a frictional run stopped while q still rises has no peak: not "earlier"
     rising = {k: np.asarray(v)[:150] for k, v in late.items()}
     assert not platen_checks(compare_platens(smooth, rising))["frictional_earlier_peak"]
+
+
+def test_criteria_reproduce_the_checks_an_older_study_record_carries():
+    # records written before 2026-12-24 carry the study's own ``checks``; the tests' criteria give
+    # the same verdicts on their measured fields (a full-size run, judged on its two-scale pair)
+    rec = json.loads((ROOT / "bench" / "results" / "biaxial-2026-12-16.json").read_text())
+    assert not rec["quick"]
+    assert checks(rec) == rec["checks"]

@@ -34,9 +34,12 @@ against the zero-shear-strain DEM curve in its ``zero_shear_strain`` entry); "fr
 is compared to "smooth" (``compare_platens``) by peak value, strain at peak and the delayed
 dilatancy: the mean of ε_v,frictional − ε_v,smooth from the smooth case's maximum contraction to
 the frictional peak (> 0: the frictional specimen is less dilated), over the smooth case's maximum
-contraction; ``platen_checks`` applies the paper's claim with ``PLATEN_MARGINS``. "Continuous"
-means no step whose |Δq| exceeds 1.5 × the initial loading modulus × Δε1 (the steepest slope a
-curve without a jump can have: the response only softens).
+contraction. "Continuous" means no step whose |Δq| exceeds 1.5 × the initial loading modulus × Δε1
+(the steepest slope a curve without a jump can have: the response only softens).
+
+The study measures and records; it judges nothing: what must hold, with its thresholds (smooth ≡
+DEM within 1 %, the platens claim's margins, Newton iterations, continuous curves), is in the
+tests (``tests/macro/biaxial_criteria.py``).
 """
 
 from __future__ import annotations
@@ -69,7 +72,6 @@ __all__ = [
     "scene_variant",
     "compare_curves",
     "compare_platens",
-    "platen_checks",
     "continuity",
     "plot_biaxial",
 ]
@@ -122,10 +124,6 @@ QUICK_PLATENS = {
     "output.vtk": False,
 }
 QUICK_PLATENS_STRAIN = {"two-scale smooth": 0.028, "two-scale frictional": 0.024}
-# The claim with its margins (``platen_checks``): frictional peak at most 97 % of the smooth one,
-# at least one 0.2 % step earlier, and a dilatancy lag of at least 5 % of the smooth case's maximum
-# contraction (``compare_platens``).
-PLATEN_MARGINS = {"peak_ratio": 0.97, "earlier_by": 2.0e-3, "dilatancy_lag_rel": 0.05}
 
 # Guo & Zhao's FEMxDEM settings: 1e-3 axial strain per step, a fixed 100 DEM steps per RVE call
 # (ΔF applied over 100 sub-steps, then 1 more step), the contact-network tangent, Newton tolerance
@@ -225,7 +223,7 @@ def compare_platens(smooth: dict[str, list], frictional: dict[str, list], n: int
     positive: > 0 means the frictional specimen is less dilated) over the axial strains from the
     smooth case's maximum contraction (where it starts to dilate) to the frictional peak, on ``n``
     equally spaced strains (linear interpolation); ``dilatancy_lag_rel`` is it over the smooth case's
-    maximum contraction. Also reported, not used by the checks: the least difference over that
+    maximum contraction. Also reported, not used by the tests' criteria: the least difference over that
     range, each case's maximum contraction and its strain, and the strain at which ε_v comes back
     to zero (the initial volume; None if it does not within the run)."""
     (e_s, q_s, v_s), (e_f, q_f, v_f) = (
@@ -260,20 +258,6 @@ def compare_platens(smooth: dict[str, list], frictional: dict[str, list], n: int
         "dilatancy_lag": lag,
         "dilatancy_lag_rel": lag / fs["max_contraction"] if fs["max_contraction"] > 0 else float("nan"),
         "dilatancy_lag_min": lag_min,
-    }
-
-
-def platen_checks(cmp: dict[str, Any], margins: dict[str, float] = PLATEN_MARGINS) -> dict[str, bool]:
-    """The paper's claim on :func:`compare_platens`'s result, with ``margins``: a lower peak
-    (ratio ≤ ``peak_ratio``), earlier (the frictional run went through its peak, at least
-    ``earlier_by`` of axial strain before the smooth maximum: a smooth run stopped while still
-    rising only puts its peak later), and delayed dilatancy (``dilatancy_lag_rel`` at least
-    ``dilatancy_lag_rel``; NaN, an empty window, fails)."""
-    e_s, e_f = cmp["strain_at_peak"]
-    return {
-        "frictional_lower_peak": bool(cmp["peak_ratio"] <= margins["peak_ratio"]),
-        "frictional_earlier_peak": bool(cmp["peak_inside_run"][1] and e_f <= e_s - margins["earlier_by"]),
-        "frictional_delayed_dilatancy": bool(cmp["dilatancy_lag_rel"] >= margins["dilatancy_lag_rel"]),
     }
 
 
@@ -593,34 +577,23 @@ def _planned_runs(quick: bool, cost_variants: bool) -> Iterator[tuple[str, Scene
         yield from _cost_runs()
 
 
-def _comparisons(runs: dict[str, Any], curves: dict[str, dict], quick: bool) -> dict[str, Any]:
+def _comparisons(curves: dict[str, dict], quick: bool) -> dict[str, Any]:
     """The study's curve comparisons (``smooth_vs_dem``, ``dem_zero_shear_strain_vs_dem``,
-    ``femxdem_settings_vs_dem``, ``frictional_vs_smooth``) and its ``checks``."""
+    ``femxdem_settings_vs_dem``, ``frictional_vs_smooth``)."""
     smooth_vs_dem = compare_curves(curves["pure DEM"], curves["two-scale smooth"])
     smooth_vs_dem["zero_shear_strain"] = compare_curves(curves[DEM_ZERO_SHEAR_STRAIN], curves["two-scale smooth"])
     dem_shear_strain_vs_stress = compare_curves(curves["pure DEM"], curves[DEM_ZERO_SHEAR_STRAIN])
     femx_vs_dem = compare_curves(curves["pure DEM"], curves["smooth, FEMxDEM settings"])
-    checks = {
-        "smooth_matches_dem_1pct": smooth_vs_dem["max_dq_over_peak"] < 0.01,
-        "smooth_matches_dem_zero_shear_strain_1pct": smooth_vs_dem["zero_shear_strain"]["max_dq_over_peak"] < 0.01,
-    }
     pairs = {"two-scale": ("two-scale smooth", "two-scale frictional")}
     if quick:
         pairs["FEMxDEM settings"] = ("smooth, FEMxDEM settings", "frictional, FEMxDEM settings")
         pairs["400 grains"] = tuple(PLATENS)
     frictional_vs_smooth = {name: compare_platens(curves[a], curves[b]) for name, (a, b) in pairs.items()}
-    # the paper's frictional-vs-smooth claim: on the platens pair (quick), on the two-scale pair (full)
-    checks.update(platen_checks(frictional_vs_smooth["400 grains" if quick else "two-scale"]))
-    two = [k for k, r in runs.items() if r.get("macro_steps")]
-    checks["all_runs_completed"] = all(runs[k]["completed"] for k in runs)
-    checks["newton_iterations_below_10"] = all(runs[k]["max_newton_iterations"] < 10 for k in two)
-    checks["curves_continuous"] = all(runs[k]["continuity"]["continuous"] for k in two if not k.startswith("cost"))
     return {
         "smooth_vs_dem": smooth_vs_dem,
         "dem_zero_shear_strain_vs_dem": dem_shear_strain_vs_stress,
         "femxdem_settings_vs_dem": femx_vs_dem,
         "frictional_vs_smooth": frictional_vs_smooth,
-        "checks": checks,
     }
 
 
@@ -668,7 +641,7 @@ def reproduce_biaxial(
 
     if only is not None:
         return None
-    compared = _comparisons(runs, curves, quick)
+    compared = _comparisons(curves, quick)
     speed = runs["smooth, FEMxDEM settings"]
     job_ms = None
     if not quick:
@@ -693,7 +666,6 @@ def reproduce_biaxial(
         "cost_per_step": cost,
         "job_cpu_ms": job_ms,
         "cost_model": _cost_model(runs, job_ms),
-        "checks": compared["checks"],
     }
     results_dir = Path(results_dir or out_root)
     results_dir.mkdir(parents=True, exist_ok=True)
