@@ -45,7 +45,7 @@ from ..specimen.geometry import width_at
 from .figures import plot_curves, plot_fracture
 from .vtk import write_specimen_vtk
 
-__all__ = ["specimen_from_scene", "run_specimen_scene", "curve_summary"]
+__all__ = ["specimen_from_scene", "run_specimen_scene", "curve_summary", "crack_at_failure"]
 
 
 def _platen_loading(scene: DemScene) -> UniaxialPlatenLoading:
@@ -94,6 +94,16 @@ def curve_summary(strain: np.ndarray, stress: np.ndarray, kinetic: np.ndarray, t
         "finite": bool(np.all(np.isfinite(stress))),
         "kinetic_max": float(np.max(kinetic)) if len(kinetic) else 0.0,
     }
+
+
+def crack_at_failure(spec, res) -> tuple[int, np.ndarray, dict]:
+    """The failure of a uniaxial run ``res`` on the specimen ``spec``: the DEM step at failure
+    (:func:`femdem_rve.specimen.failure_step`: the stress fell below 0.8 of the peak after it), the
+    (nb,) bool mask of the bonds broken by then, and their orientation
+    (:func:`femdem_rve.specimen.broken_bond_orientation`: mean n_x² [-], count)."""
+    k_fail = failure_step(res)
+    at_fail = broken_by(res, k_fail)
+    return k_fail, at_fail, broken_bond_orientation(spec.x, res.bonds, at_fail)
 
 
 def _progress(on_event: Callable | None, cancel: threading.Event | None) -> Callable[[float, float], None]:
@@ -222,9 +232,7 @@ def run_specimen_scene(
     res = _run_platens(scene, spec, params, _progress(on_event, cancel))
     tension = ld.mode == "tension"
     summ = curve_summary(res.strain, res.stress, res.kinetic, tension)
-    k_fail = failure_step(res)
-    at_fail = broken_by(res, k_fail)
-    orient = broken_bond_orientation(spec.x, res.bonds, at_fail)
+    k_fail, at_fail, orient = crack_at_failure(spec, res)
     orient["at_step"] = k_fail
     summary = {
         "kind": "dem",

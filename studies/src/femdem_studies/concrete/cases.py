@@ -17,16 +17,8 @@ import numpy as np
 
 from femdem_protocol import progress
 from femdem_rve.params import DemParams
-from femdem_rve.runs.specimen import curve_summary
-from femdem_rve.specimen import (
-    broken_bond_orientation,
-    broken_by,
-    dog_bone_polygon,
-    failure_step,
-    prepare_specimen,
-    run_uniaxial,
-    square_polygon,
-)
+from femdem_rve.runs.specimen import crack_at_failure, curve_summary
+from femdem_rve.specimen import dog_bone_polygon, prepare_specimen, run_uniaxial, square_polygon
 
 __all__ = [
     "BASE",
@@ -111,7 +103,7 @@ def uniaxial_case(
         **({} if n_records is None else {"n_records": n_records}),
     )
     out = curve_summary(res.strain, res.stress, res.kinetic, not comp)
-    k = failure_step(res)
+    _, at_fail, crack = crack_at_failure(spec, res)
     height = 0.10 if comp else 0.15
     rho = params.density * stress_scale
     pk, ep = max(out["peak_stress"], 1e-30), max(out["strain_at_peak"], 1e-30)
@@ -147,7 +139,7 @@ def uniaxial_case(
         steps=res.steps,
         dt=res.dt,
         run_s=time.perf_counter() - t0,
-        crack=broken_bond_orientation(spec.x, spec.bonds, broken_by(res, k)),
+        crack=crack,
         params={
             k2: v
             for k2, v in dataclasses.asdict(params).items()
@@ -155,7 +147,7 @@ def uniaxial_case(
         },
     )
     if keep:
-        out["_res"], out["_spec"], out["_at_fail"] = res, spec, broken_by(res, k)
+        out["_res"], out["_spec"], out["_at_fail"] = res, spec, at_fail
     progress.advance(info=f"{mode}, d_min = {d_min * 1e3:g} mm, v = {velocity:g} m/s, seed {seed}", steps=res.steps)
     return out
 
