@@ -3,7 +3,6 @@ and the figures, checked against an independent count of the bonds in the stored
 from __future__ import annotations
 
 import json
-import tomllib
 from pathlib import Path
 
 import meshio
@@ -16,24 +15,16 @@ from femdem_protocol.store import open_store
 from femdem_macro.runner import execute
 from femdem_macro.rve_setup import run_id_of
 
+from reduced_scenes import one_element_demo
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
 def cohesive_scene():
     """The demo reduced to one Q4 element (4 Gauss points, 100-disc RVEs of their own seeds) with bonds
     (c = t = 100 kPa, at p0 = 100 kPa) compressed to 1.5 % in 3 steps: the bonds start breaking in step 2."""
-    d = tomllib.loads((ROOT / "scenes" / "demo-two-scale.toml").read_text(encoding="utf-8"))
-    d["name"] = "cohesive-small"
-    d["physics"] = {"bonds": True}
-    d["material"]["contact"].update(cohesion=1.0e5, tensile_strength=1.0e5)
-    d["macro"]["element"] = "Q4"
-    d["macro"]["mesh"].update(nx=1, ny=1)
-    d["macro"]["material"] = {"model": "rve", "seeds": "per-gauss-point"}
-    for bc in d["macro"]["displacements"]:
-        if bc["face"] == "top":
-            bc["uy"] = -0.0015
-    d["solver"]["macro"].update(initial_increment=1 / 3, max_increment=1 / 3)
-    d["output"] = {"figures": True, "vtk": True, "acoustic_tensor": False}
+    d = one_element_demo("cohesive-small", uy=-0.0015, increment=1 / 3, bond_strength=1.0e5,
+                         output={"figures": True, "vtk": True, "acoustic_tensor": False})
     return parse_scene(d, "cohesive test scene")
 
 

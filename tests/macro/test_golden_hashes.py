@@ -35,13 +35,12 @@ import os
 import subprocess
 import sys
 import tempfile
-import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
+from reduced_scenes import one_element_demo
 
 GOLDEN = {
     "rve": "bd72b5acc6a745f0cad5c7098edc4e227968244f9c5f5b9553e9ecb5d26d0ebd",
@@ -109,20 +108,9 @@ def case_two_scale() -> str:
     from femdem_macro.runner import execute
     from femdem_macro.rve_setup import run_id_of
 
-    d = tomllib.loads((ROOT / "scenes" / "demo-two-scale.toml").read_text(encoding="utf-8"))
-    d["name"] = "golden-two-scale"
-    d["physics"] = {"bonds": True}
-    d["material"].update(n_grains=40)
-    d["material"]["contact"].update(cohesion=1.0e5, tensile_strength=1.0e5)
-    d["macro"]["element"] = "Q4"
-    d["macro"]["mesh"].update(nx=1, ny=1)
-    d["macro"]["material"] = {"model": "rve", "seeds": "per-gauss-point"}
-    for bc in d["macro"]["displacements"]:
-        if bc["face"] == "top":
-            bc["uy"] = -0.001
+    d = one_element_demo("golden-two-scale", uy=-0.001, increment=0.5, bond_strength=1.0e5, n_grains=40,
+                         output={"figures": False, "vtk": False, "acoustic_tensor": False})
     d["solver"]["dem"]["fixed_steps"] = 100
-    d["solver"]["macro"].update(initial_increment=0.5, max_increment=0.5)
-    d["output"] = {"figures": False, "vtk": False, "acoustic_tensor": False}
     scene = parse_scene(d, "golden two-scale scene")
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "run"
