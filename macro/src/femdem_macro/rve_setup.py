@@ -170,7 +170,7 @@ def rve_material(
     s = scene.solver.macro
     tangent = s.tangent if s.tangent in ("forward", "central", "contact-network") else "forward"
     rve = RveMaterial(
-        backend,  # type: ignore[arg-type]  # ServiceBackend.n_workers: int | None (None: never split)
+        backend,
         keys,
         tangent=tangent,
         epsilon=s.epsilon,

@@ -84,12 +84,15 @@ class RveBackend(Protocol):
 
     ``run(jobs)`` returns one :class:`Result` per job, in order; ``commit(step, keys)`` makes
     ``keys`` (Gauss point -> trial snapshot key) the committed snapshots of ``step`` atomically;
-    ``close()`` releases the backend (and its store). ``n_workers``: processes the jobs run on;
-    ``store``: the run's snapshot store.
+    ``close()`` releases the backend (and its store). ``n_workers`` (read only): processes the jobs
+    run on, None when the backend was given no count (a service backend then never splits a Gauss
+    point's runs over workers); ``store``: the run's snapshot store.
     """
 
-    n_workers: int
     store: Any
+
+    @property
+    def n_workers(self) -> int | None: ...
 
     def run(self, jobs: list[Job]) -> list[Result]: ...
 
