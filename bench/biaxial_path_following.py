@@ -51,6 +51,10 @@ METHODS: dict[str, dict] = {
     "secant-trust": {"solver.macro.secant": True, "solver.macro.fallback_tangent": False,
                      "solver.macro.max_iterations": 15, "solver.macro.easy_iterations": 8,
                      "solver.macro.max_trial_strain": 0.02},
+    # (a) secant-trust, and a fresh tangent at the iterate after a stall (heterogeneous problems)
+    "secant-trust-refresh": {"solver.macro.secant": True, "solver.macro.fallback_tangent": False,
+                             "solver.macro.max_iterations": 15, "solver.macro.easy_iterations": 8,
+                             "solver.macro.max_trial_strain": 0.02, "solver.macro.refresh_tangent_on_stall": True},
     # (a) the same with the line search
     "secant-trust-ls": {"solver.macro.secant": True, "solver.macro.fallback_tangent": False,
                         "solver.macro.max_iterations": 15, "solver.macro.easy_iterations": 8,

@@ -94,6 +94,7 @@ def newton_settings(scene: TwoScaleScene) -> NewtonSettings:
         tangent_update=s.tangent_update,
         fallback=s.fallback_tangent,
         secant=s.secant,
+        refresh_on_stall=s.refresh_tangent_on_stall,
         max_dF=s.max_trial_strain,
         dynamics=s.dynamics,
         density=s.density,

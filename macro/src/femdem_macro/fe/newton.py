@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from ..materials.base import Material, MaterialResponse, MaterialState
+from .group_constraint import GroupConstraint
 from .linsolve import BandLU, dense_solve, dot, norm
 from .system import DiscreteSystem
 
@@ -73,6 +74,13 @@ class NewtonSettings:
         updates correct the matrix in the directions the iteration has explored.
     secant_max : int
         Updates kept before the history restarts.
+    refresh_on_stall : bool
+        With ``tangent_update = "step"``: where an iteration reduces ‖R_f‖ by less than the factor
+        ``stagnation``, the material is asked for its tangent at the next iterate, and the iteration
+        matrix (with ``secant``: the base of the updates, whose history restarts) is rebuilt from it.
+        Past the peak of a heterogeneous problem the step's first tangent goes stale within the step
+        (contacts slide at some Gauss points and not at others); rank-one updates learn a few of the
+        changed directions per iteration, a fresh tangent all of them.
     max_dF : float or None
         Trust region on the deformation: a correction (predictor included) that would move the
         deformation gradient of any Gauss point further than this from the committed state's
@@ -108,6 +116,7 @@ class NewtonSettings:
     stagnation: float = 0.5
     secant: bool = False
     secant_max: int = 20
+    refresh_on_stall: bool = False
     max_dF: float | None = None
     dynamics: str = "none"
     density: float = 2200.0
@@ -239,6 +248,7 @@ class _StepContext:
     settings: NewtonSettings
     dynamics: Any  # a Newmark of the step, or None
     out: StepOutcome
+    constraint: GroupConstraint | None = None  # the shared-history penalty (group_constraint), if any
 
 
 @dataclass
@@ -257,6 +267,7 @@ class _Iterate:
     omega: float = 1.0  # Aitken relaxation on the fallback matrix
     d_prev: np.ndarray | None = None  # the previous unrelaxed correction on the fallback matrix
     secant_pair: tuple[np.ndarray, np.ndarray] | None = None  # the last (residual R_f, correction)
+    want_tangent: bool = False  # ask the material for its tangent at the next iterate (refresh_on_stall)
 
 
 def newton_step(
@@ -284,7 +295,9 @@ def newton_step(
     """
     f = system.partition.free
     out = StepOutcome(False, "", 0)
-    ctx = _StepContext(system, material, state_c, t_new, settings, dynamics, out)
+    ctx = _StepContext(
+        system, material, state_c, t_new, settings, dynamics, out, _constraint(system, material, state_c)
+    )
     it, why = _predictor(ctx, u_c, A_c, P_c, A_predictor)
     if it is None:
         out.reason = why
@@ -292,7 +305,8 @@ def newton_step(
     e_ref = abs(dot(it.du, it.rhs))
     for k in range(1, settings.max_iter + 1):
         out.iterations = k
-        need_tangent = _needs_tangent(settings, k)
+        need_tangent = _needs_tangent(settings, k) or it.want_tangent
+        it.want_tangent = False
         F = system.F(it.u)
         resp, msg = _safe_evaluate(system, material, F, state_c, need_tangent)
         _accumulate(out, resp)
@@ -319,6 +333,7 @@ def newton_step(
         A_net = resp.diagnostics.get("A_network") if settings.fallback else None
         if resp.A is not None:
             it.A_use = resp.A  # the material's own tangent: kept for the record and the next predictor
+        R = _iteration_residual(ctx, it, R, k, stalled, need_tangent)
         if it.broyden is not None:
             msg = _secant_iteration(ctx, it, it.broyden, k, resp, R, rn, A_net, stalled)
         else:
@@ -328,6 +343,21 @@ def newton_step(
             return out
     out.reason = f"no convergence in {settings.max_iter} iterations"
     return out
+
+
+def _iteration_residual(
+    ctx: _StepContext, it: _Iterate, R: np.ndarray, k: int, stalled: bool, need_tangent: bool
+) -> np.ndarray:
+    """The residual the correction works on: R, or with a shared-history constraint R_f + s GᵀG u
+    (the convergence test stays on R_f); also asks for a fresh tangent at the next iterate after a
+    stall (``refresh_on_stall``)."""
+    if ctx.settings.refresh_on_stall and stalled and k >= 2 and not need_tangent:
+        it.want_tangent = True
+    if ctx.constraint is None:
+        return R
+    R = R.copy()
+    R[ctx.system.partition.free] += ctx.constraint.force(it.u)
+    return R
 
 
 def _predictor(
@@ -343,7 +373,7 @@ def _predictor(
     up = part.values(t_new)[p]
     try:
         data = _stiffness(system, A_c if A_predictor is None else A_predictor, t_new, dynamics)
-        lu, Kfp = system.factorize(data)
+        lu, Kfp = _factorize(ctx, data)
     except (RuntimeError, ValueError) as exc:
         return None, f"singular tangent at step start: {exc}"
     fi = system.internal_force(P_c)
@@ -351,10 +381,14 @@ def _predictor(
     if dynamics is not None:
         R = R + dynamics.force(u)
     rhs = -R[f] - Kfp @ (up - u[p])
+    if ctx.constraint is not None:  # K_fp's share of the penalty: s G_fᵀ G_p Δu_p (+ any parting of u_c)
+        v = u.copy()
+        v[p] = up
+        rhs = rhs - ctx.constraint.force(v)
     du = system.solve(lu, rhs)
     u[p] = up
     if ctx.settings.max_dF is not None:
-        du, msg = _trust(system, u, du, ctx.state_c.F, ctx.settings.max_dF, ctx.out)
+        du, msg = _trust(system, u, du, ctx.state_c.F, ctx.settings.max_dF, ctx.out, ctx.constraint)
         if msg:
             return None, msg
     u[f] += du
@@ -389,9 +423,28 @@ def _criteria_met(
     return all(ok[c] for c in settings.criteria)
 
 
+def _constraint(system: DiscreteSystem, material: Material, state_c: MaterialState) -> GroupConstraint | None:
+    """The shared-history penalty of the step (:mod:`.group_constraint`) when the material groups
+    Gauss points (``committed_groups``) and some point shares its history; else None."""
+    groups = getattr(material, "committed_groups", None)
+    if groups is None:
+        return None
+    c = GroupConstraint(system, system.gradient_operator(), groups(state_c))
+    return c if c.active else None
+
+
+def _factorize(ctx: _StepContext, data: np.ndarray):
+    """(LU of K_ff [+ s G_fᵀG_f], K_fp) of the CSR data of K."""
+    if ctx.constraint is None:
+        return ctx.system.factorize(data)
+    Kff, _ = ctx.system.blocks(data)
+    return ctx.system.factorize(data, extra_ff=ctx.constraint.matrix_ff(Kff))
+
+
 def _factorize_at(ctx: _StepContext, A: np.ndarray) -> BandLU:
-    """The LU of the iteration matrix K_ff of the tangent A (+ the Newmark term with dynamics)."""
-    lu, _ = ctx.system.factorize(_stiffness(ctx.system, A, ctx.t_new, ctx.dynamics))
+    """The LU of the iteration matrix K_ff of the tangent A (+ the Newmark term with dynamics, + the
+    shared-history penalty)."""
+    lu, _ = _factorize(ctx, _stiffness(ctx.system, A, ctx.t_new, ctx.dynamics))
     return lu
 
 
@@ -438,7 +491,7 @@ def _secant_advance(
     """Limit the secant correction ``du``, keep the secant pair (or restart the history after
     ``secant_max`` updates) and move the iterate; None, or why the attempt failed."""
     settings, f = ctx.settings, ctx.system.partition.free
-    du, msg = _limit(ctx.system, ctx.material, it.u, du, ctx.state_c, ctx.t_new, rn, settings, ctx.out, ctx.dynamics)
+    du, msg = _limit(ctx, it.u, du, rn)
     if msg:
         return msg
     if len(broyden.z) >= settings.secant_max:
@@ -474,8 +527,7 @@ def _newton_iteration(
     du = ctx.system.solve(it.lu, it.rhs)
     if it.on_fallback:
         du = _aitken(it, du)
-    settings = ctx.settings
-    du, msg = _limit(ctx.system, ctx.material, it.u, du, ctx.state_c, ctx.t_new, rn, settings, ctx.out, ctx.dynamics)
+    du, msg = _limit(ctx, it.u, du, rn)
     if msg:
         return msg
     it.du = du
@@ -518,23 +570,28 @@ def _aitken(it: _Iterate, du: np.ndarray) -> np.ndarray:
     return it.omega * du
 
 
-def _limit(system, material, u, du, state_c, t_new, rn, settings, out, dyn=None):
+def _limit(ctx: _StepContext, u, du, rn):
     """The correction ``du`` after the optional line search and trust region: (du, None), or
     (None, reason) when either fails."""
+    system, settings = ctx.system, ctx.settings
     if settings.line_search:
-        du = _line_search(system, material, u, du, state_c, t_new, rn, settings, out, dyn)
+        du = _line_search(system, ctx.material, u, du, ctx.state_c, ctx.t_new, rn, settings, ctx.out, ctx.dynamics)
         if du is None:
             return None, "line search failed"
     if settings.max_dF is not None:
-        return _trust(system, u, du, state_c.F, settings.max_dF, out)
+        return _trust(system, u, du, ctx.state_c.F, settings.max_dF, ctx.out, ctx.constraint)
     return du, None
 
 
-def _trust(system, u, du, F_c, max_dF, out):
+def _trust(system, u, du, F_c, max_dF, out, constraint: GroupConstraint | None = None):
     """Halve the free correction ``du`` until max |F(u + du) − F_c| ≤ max_dF (a trust region on
-    the deformation handed to the material; no material call). Returns (du, None) or (None, reason)."""
+    the deformation handed to the material; no material call): towards zero, or with a
+    shared-history ``constraint`` towards its :meth:`~.GroupConstraint.consistent_move` (so the
+    shortened correction keeps the groups on one F). Returns (du, None) or (None, reason)."""
     f = system.partition.free
     v = u.copy()
+    d0 = constraint.consistent_move(u) if constraint is not None else np.zeros_like(du)
+    v[f] = u[f] + d0
     base = float(np.abs(system.F(v) - F_c).max())
     if base > max_dF:
         return (
@@ -546,7 +603,7 @@ def _trust(system, u, du, F_c, max_dF, out):
         if float(np.abs(system.F(v) - F_c).max()) <= max_dF:
             out.trust_cuts += bool(k)
             return du, None
-        du = 0.5 * du
+        du = d0 + 0.5 * (du - d0)
     return None, f"trial ΔF too large: no correction fits max_dF = {max_dF:g} (iterate on the trust-region boundary)"
 
 

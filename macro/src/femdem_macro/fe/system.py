@@ -85,6 +85,7 @@ class DiscreteSystem:
         self.timer = Timer()
         self.dense_limit = 150  # free dofs up to which the LU keeps the natural order (no reordering)
         self._perm: np.ndarray | None = None  # reverse Cuthill-McKee order of K_ff (its pattern is fixed)
+        self._B: np.ndarray | None = None  # the gradient operator (gradient_operator), built on first use
         self._block_maps()
         self._boundary_operator()
 
@@ -145,8 +146,9 @@ class DiscreteSystem:
                 data += np.bincount(asm.positions(r, c), weights=v, minlength=data.size)
             return data
 
-    def factorize(self, data: np.ndarray) -> tuple[BandLU, sp.csr_matrix]:
-        """LU of K_ff and the K_fp block; returns (factor, Kfp).
+    def factorize(self, data: np.ndarray, extra_ff: np.ndarray | None = None) -> tuple[BandLU, sp.csr_matrix]:
+        """LU of K_ff (+ ``extra_ff``, a dense (n_free, n_free) term such as the shared-history
+        penalty of :mod:`~femdem_macro.fe.group_constraint`) and the K_fp block; returns (factor, Kfp).
 
         :class:`~femdem_macro.fe.linsolve.BandLU` (band LU with partial pivoting in a numba kernel,
         the same bits on every CPU; LAPACK's and SuperLU's results depend on the OpenBLAS kernel the
@@ -156,7 +158,10 @@ class DiscreteSystem:
         with self.timer("fe_solve"):
             Kff, Kfp = self.blocks(data)
             n = Kff.shape[0]
-            if n <= self.dense_limit:
+            if extra_ff is not None:
+                Kff = sp.csr_matrix(Kff.toarray() + extra_ff)
+                perm = np.arange(n, dtype=np.int64) if n <= self.dense_limit else None  # its own pattern
+            elif n <= self.dense_limit:
                 perm = np.arange(n, dtype=np.int64)
             else:
                 if self._perm is None or self._perm.size != n:
@@ -169,6 +174,14 @@ class DiscreteSystem:
             lu = BandLU(Kff, perm=perm)
             _check_pivots(lu.diag_u)
             return lu, Kfp
+
+    def gradient_operator(self) -> np.ndarray:
+        """B (n_gp·4, n_dof) with F(u) − I = B u (1/m), built on first use and kept."""
+        if self._B is None:
+            from .group_constraint import gradient_operator
+
+            self._B = gradient_operator(self)
+        return self._B
 
     def solve(self, lu: BandLU, rhs: np.ndarray) -> np.ndarray:
         """du_f = K_ff⁻¹ rhs."""

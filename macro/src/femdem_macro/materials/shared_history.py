@@ -118,6 +118,11 @@ class SharedHistory:
     def commit(self, trial_state: MaterialState) -> MaterialState:
         return self.inner.commit(trial_state)
 
+    def committed_groups(self, state: MaterialState) -> np.ndarray:
+        """Each point's representative (n,) in the committed ``state``: the points that share one
+        history now (the macro solver keeps them on one F: :mod:`femdem_macro.fe.group_constraint`)."""
+        return history_groups(np.asarray(state.F, dtype=float), state, self.tol)
+
     def evaluate(self, F: np.ndarray, state: MaterialState, *, tangent: bool = True) -> MaterialResponse:
         F = np.asarray(F, dtype=float)
         n = F.shape[0]

@@ -97,6 +97,14 @@ class MacroSolver(SceneModel):
         "less than half, iterate on with the RVEs' contact-network tangent (stiffer; returned by the base runs "
         "at no extra RVE run) for the rest of the step attempt.",
     )
+    refresh_tangent_on_stall: bool = Field(
+        False,
+        description="With tangent_update = 'step': where a Newton iteration reduces the residual by less than "
+        "half, ask the material for its tangent at the next iterate (with a perturbation tangent 1 + 4 RVE runs "
+        "per point instead of 1) and rebuild the iteration matrix from it (with `secant`: restart the updates "
+        "on it). Heterogeneous problems past the peak, where the step's first tangent goes stale within the "
+        "step.",
+    )
     secant: bool = Field(
         False,
         description="Broyden secant (rank-one) updates of the Newton iteration matrix within a step attempt, "
