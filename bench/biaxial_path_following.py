@@ -55,6 +55,10 @@ METHODS: dict[str, dict] = {
     "secant-trust-refresh": {"solver.macro.secant": True, "solver.macro.fallback_tangent": False,
                              "solver.macro.max_iterations": 15, "solver.macro.easy_iterations": 8,
                              "solver.macro.max_trial_strain": 0.02, "solver.macro.refresh_tangent_on_stall": True},
+    # (a) Powell's dogleg trust region on the Broyden model (MINPACK's hybrid method), ΔF capped as above
+    "dogleg": {"solver.macro.dogleg": True, "solver.macro.fallback_tangent": False,
+               "solver.macro.max_iterations": 15, "solver.macro.easy_iterations": 8,
+               "solver.macro.max_trial_strain": 0.02},
     # (a) the same with the line search
     "secant-trust-ls": {"solver.macro.secant": True, "solver.macro.fallback_tangent": False,
                         "solver.macro.max_iterations": 15, "solver.macro.easy_iterations": 8,

@@ -2,6 +2,7 @@
 gradient operator against the FE kinematics, the penalty inactive without sharing, and a homogeneous
 softening test (analytic damage material, closed-form answer) on the fundamental path."""
 import numpy as np
+import pytest
 
 from femdem_macro.fe import DisplacementBC, NewtonSettings, Problem, SteppingSettings, rectangle, roller, run
 from femdem_macro.fe.group_constraint import GroupConstraint, gradient_operator
@@ -43,15 +44,17 @@ def closed_form(eps_yy):
     return np.sqrt(1 + 2 * Exx), (1 - d) * (1 + eps_yy) * S0yy
 
 
-def test_homogeneous_softening_stays_on_the_fundamental_path():
+@pytest.mark.parametrize("use_dogleg", [False, True])
+def test_homogeneous_softening_stays_on_the_fundamental_path(use_dogleg):
     """Uniaxial tension of a 2 x 2 Q8 square to 20 x the peak strain (damage d ≈ 0.98): every
     Gauss point shares one history at every step (their F within 1e-12), and F_xx, P_yy follow the
-    closed form to 1e-8 of the peak stress, through the peak and the softening branch."""
+    closed form to 1e-8 of the peak stress, through the peak and the softening branch (Newton, and
+    the dogleg trust region)."""
     mesh = rectangle(1.0, 1.0, 2, 2, "quad8")
     top = 20 * KAPPA0
     bcs = roller("left", 0) + roller("bottom", 1) + [DisplacementBC("top", 1, top)]
     mat = SharedHistory(DamageStVenantKirchhoff(LAMBDA, MU, kappa0=KAPPA0, kappa_f=KAPPA_F))
-    res = run(Problem(mesh, mat, bcs, newton=NewtonSettings(rtol=1e-12, atol=1e-12), axial_direction=1,
+    res = run(Problem(mesh, mat, bcs, newton=NewtonSettings(rtol=1e-12, atol=1e-12, dogleg=use_dogleg), axial_direction=1,
                       stepping=SteppingSettings(dt=0.025)))
     assert res.completed
     _, P_peak = closed_form(np.linspace(0, top, 2001))

@@ -95,6 +95,7 @@ def newton_settings(scene: TwoScaleScene) -> NewtonSettings:
         fallback=s.fallback_tangent,
         secant=s.secant,
         refresh_on_stall=s.refresh_tangent_on_stall,
+        dogleg=s.dogleg,
         max_dF=s.max_trial_strain,
         dynamics=s.dynamics,
         density=s.density,

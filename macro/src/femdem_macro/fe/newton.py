@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from ..materials.base import Material, MaterialResponse, MaterialState
+from .dogleg import SecantModel, dogleg, ratio_and_radius
 from .group_constraint import GroupConstraint
 from .linsolve import BandLU, dense_solve, dot, norm
 from .system import DiscreteSystem
@@ -74,6 +75,13 @@ class NewtonSettings:
         updates correct the matrix in the directions the iteration has explored.
     secant_max : int
         Updates kept before the history restarts.
+    dogleg : bool
+        Powell's dogleg trust region (:mod:`~femdem_macro.fe.dogleg`) instead of full corrections:
+        the step attempt's tangent (asked for at the predicted iterate) with good-Broyden updates
+        from every trial, a trial accepted only where it lowers ‖R_f‖ as the model predicted, the
+        radius adapted from that ratio (first radius: the larger of the predictor's free
+        correction and the step's prescribed increment, m). ``secant``, ``line_search``, the
+        fallback and ``refresh_on_stall`` do not apply; ``max_dF`` still caps every trial.
     refresh_on_stall : bool
         With ``tangent_update = "step"``: where an iteration reduces ‖R_f‖ by less than the factor
         ``stagnation``, the material is asked for its tangent at the next iterate, and the iteration
@@ -117,6 +125,7 @@ class NewtonSettings:
     secant: bool = False
     secant_max: int = 20
     refresh_on_stall: bool = False
+    dogleg: bool = False
     max_dF: float | None = None
     dynamics: str = "none"
     density: float = 2200.0
@@ -302,6 +311,8 @@ def newton_step(
     if it is None:
         out.reason = why
         return out
+    if settings.dogleg:
+        return _dogleg_iterations(ctx, it, u_c)
     e_ref = abs(dot(it.du, it.rhs))
     for k in range(1, settings.max_iter + 1):
         out.iterations = k
@@ -637,6 +648,99 @@ class _Broyden:
         if np.all(np.isfinite(u)):
             self.z.append(self.system.solve(self.lu, u))
             self.v.append(s.copy())
+
+
+def _secant_model(ctx: _StepContext, A: np.ndarray) -> SecantModel:
+    """The Broyden model on the iteration matrix K_ff (+ the Newmark term, + the shared-history
+    penalty) of the tangent A."""
+    data = _stiffness(ctx.system, A, ctx.t_new, ctx.dynamics)
+    Kff, _ = ctx.system.blocks(data)
+    extra = ctx.constraint.matrix_ff(Kff) if ctx.constraint is not None else None
+    lu, _ = ctx.system.factorize(data, extra_ff=extra)
+    return SecantModel(Kff if extra is None else Kff + extra, lu)
+
+
+def _refused_trial(out: StepOutcome, d: np.ndarray) -> float:
+    """Record a trial the material refused (its residual entry repeats the last one); the next
+    radius, a quarter of its length (m)."""
+    out.residuals.append(out.residuals[-1] if out.residuals else np.inf)
+    out.energies.append(0.0)
+    out.du_norms.append(norm(d))
+    return 0.25 * norm(d)
+
+
+def _dogleg_trial(
+    ctx: _StepContext, model: SecantModel, u_acc: np.ndarray, R_acc: np.ndarray, radius: float
+) -> tuple[np.ndarray, float, str]:
+    """The next dogleg correction from the accepted iterate, capped by ``max_dF``: (d, the model's
+    ‖R + J d‖², "") or (d, 0, why the attempt fails)."""
+    d, r2_model = dogleg(model, R_acc, radius)
+    if ctx.settings.max_dF is None:
+        return d, r2_model, ""
+    capped, why = _trust(ctx.system, u_acc, d, ctx.state_c.F, ctx.settings.max_dF, ctx.out, ctx.constraint)
+    if why or capped is None:
+        return d, 0.0, why or "trust region"
+    m = R_acc + model.matvec(capped)
+    return capped, dot(m, m), ""
+
+
+def _dogleg_iterations(ctx: _StepContext, it: _Iterate, u_c: np.ndarray) -> StepOutcome:
+    """The step attempt by Powell's dogleg (``settings.dogleg``) from the predicted iterate
+    ``it.u``: each iteration evaluates one trial (the tangent at the first), tests convergence on
+    ‖R_f‖, updates the model with the trial's secant pair, accepts or rejects it, and sets the next
+    trial from the accepted iterate. A trial the material refuses counts as rejected (radius / 4);
+    its residual entry repeats the accepted iterate's."""
+    system, settings, out = ctx.system, ctx.settings, ctx.out
+    f, p = system.partition.free, system.partition.prescribed
+    model: SecantModel | None = None
+    u_acc, R_acc = it.u, np.zeros(f.size)
+    radius = max(norm(it.du), norm(it.u[p] - u_c[p]), 1e-300)
+    trial, d, r2_model = it.u, it.du, 0.0
+    e_ref = abs(dot(it.du, it.rhs))
+    for k in range(1, settings.max_iter + 1):
+        out.iterations = k
+        resp, msg = _safe_evaluate(system, ctx.material, system.F(trial), ctx.state_c, model is None)
+        _accumulate(out, resp)
+        if msg and model is None:
+            out.reason = msg
+            return out
+        if model is None:
+            assert resp is not None and resp.A is not None
+            it.A_use = resp.A
+            try:
+                model = _secant_model(ctx, it.A_use)
+            except RuntimeError as exc:
+                out.reason = f"singular tangent: {exc}"
+                return out
+        if msg is None:
+            assert resp is not None
+            R, ref = _residual(system, resp, trial, ctx.t_new, ctx.dynamics)
+            rn, dun = norm(R[f]), norm(d)
+            out.residuals.append(rn)
+            out.energies.append(abs(dot(d, R[f])))
+            out.du_norms.append(dun)
+            if _criteria_met(settings, rn, ref, abs(dot(d, R[f])), e_ref, dun, trial, u_c):
+                out.converged, out.reason, out.u, out.response = True, "converged", trial, resp
+                out.A_last = it.A_use
+                return out
+            Rf = R[f] + (ctx.constraint.force(trial) if ctx.constraint is not None else 0.0)
+            if k == 1:
+                u_acc, R_acc = trial, Rf
+            else:
+                model.update(d, Rf - R_acc)
+                ok, radius = ratio_and_radius(dot(R_acc, R_acc), dot(Rf, Rf), r2_model, norm(d), radius)
+                if ok:
+                    u_acc, R_acc = trial, Rf
+        else:
+            radius = _refused_trial(out, d)
+        d, r2_model, why = _dogleg_trial(ctx, model, u_acc, R_acc, radius)
+        if why:
+            out.reason = why
+            return out
+        trial = u_acc.copy()
+        trial[f] += d
+    out.reason = f"no convergence in {settings.max_iter} iterations (dogleg)"
+    return out
 
 
 def _accumulate(out: StepOutcome, resp) -> None:

@@ -97,6 +97,14 @@ class MacroSolver(SceneModel):
         "less than half, iterate on with the RVEs' contact-network tangent (stiffer; returned by the base runs "
         "at no extra RVE run) for the rest of the step attempt.",
     )
+    dogleg: bool = Field(
+        False,
+        description="Powell's dogleg trust region: the step attempt's tangent with Broyden updates from every "
+        "trial as a model of the residual, a trial accepted only where it lowers the residual as the model "
+        "predicted, the region's radius adapted from that ratio (MINPACK's hybrid method). Replaces full "
+        "Newton corrections (secant, line_search, fallback_tangent, refresh_tangent_on_stall do not apply); "
+        "max_trial_strain still caps every trial.",
+    )
     refresh_tangent_on_stall: bool = Field(
         False,
         description="With tangent_update = 'step': where a Newton iteration reduces the residual by less than "
