@@ -59,6 +59,10 @@ METHODS: dict[str, dict] = {
     "dogleg": {"solver.macro.dogleg": True, "solver.macro.fallback_tangent": False,
                "solver.macro.max_iterations": 15, "solver.macro.easy_iterations": 8,
                "solver.macro.max_trial_strain": 0.02},
+    # (b) arc length along the last increment (a local control after localization), ΔF capped as above
+    "arc-length": {"solver.macro.path_following": "arc-length", "solver.macro.fallback_tangent": False,
+                   "solver.macro.max_iterations": 15, "solver.macro.easy_iterations": 8,
+                   "solver.macro.max_trial_strain": 0.02},
     # (a) the same with the line search
     "secant-trust-ls": {"solver.macro.secant": True, "solver.macro.fallback_tangent": False,
                         "solver.macro.max_iterations": 15, "solver.macro.easy_iterations": 8,

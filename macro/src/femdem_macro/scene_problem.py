@@ -96,6 +96,7 @@ def newton_settings(scene: TwoScaleScene) -> NewtonSettings:
         secant=s.secant,
         refresh_on_stall=s.refresh_tangent_on_stall,
         dogleg=s.dogleg,
+        arc_length=s.path_following == "arc-length",
         max_dF=s.max_trial_strain,
         dynamics=s.dynamics,
         density=s.density,

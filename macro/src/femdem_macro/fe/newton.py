@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from ..materials.base import Material, MaterialResponse, MaterialState
+from .arc_length import ArcLength
 from .dogleg import SecantModel, dogleg, ratio_and_radius
 from .group_constraint import GroupConstraint
 from .linsolve import BandLU, dense_solve, dot, norm
@@ -75,6 +76,15 @@ class NewtonSettings:
         updates correct the matrix in the directions the iteration has explored.
     secant_max : int
         Updates kept before the history restarts.
+    arc_length : bool
+        Path following (:mod:`~femdem_macro.fe.arc_length`): the pseudo-time t of the step is an
+        unknown, fixed by a linear constraint on the deformation of the Gauss point that deformed
+        fastest in the last converged step (indirect displacement control), so
+        the prescribed displacements may go back where the structure snaps back. Needs the last
+        increment (``newton_step(..., arc=...)``; the driver passes it from the second step on,
+        except for steps that end on a breakpoint of the program); Broyden updates of the
+        step's tangent; ``StepOutcome.t_reached`` is the converged t. ``secant``, ``dogleg``,
+        the line search and the fallback do not apply; ``max_dF`` caps every iterate.
     dogleg : bool
         Powell's dogleg trust region (:mod:`~femdem_macro.fe.dogleg`) instead of full corrections:
         the step attempt's tangent (asked for at the predicted iterate) with good-Broyden updates
@@ -126,6 +136,7 @@ class NewtonSettings:
     secant_max: int = 20
     refresh_on_stall: bool = False
     dogleg: bool = False
+    arc_length: bool = False
     max_dF: float | None = None
     dynamics: str = "none"
     density: float = 2200.0
@@ -155,6 +166,7 @@ class StepOutcome:
     material_diagnostics: dict = field(default_factory=dict)
     fallback_at: int | None = None  # iteration after which the fallback matrix was used
     trust_cuts: int = 0  # corrections shortened to fit max_dF
+    t_reached: float | None = None  # the converged pseudo-time of an arc-length step (else the step's t_new)
 
 
 def evaluate_material(system: DiscreteSystem, material: Material, F, state: MaterialState, tangent: bool):
@@ -291,6 +303,7 @@ def newton_step(
     start_on_fallback: bool = False,
     A_predictor: np.ndarray | None = None,
     dynamics: Any = None,
+    arc: tuple[float, np.ndarray] | None = None,
 ) -> StepOutcome:
     """Solve the step to pseudo-time ``t_new`` from the committed (u_c, state_c).
 
@@ -300,19 +313,38 @@ def newton_step(
     given, replaces A_c in the predictor only (the driver passes the committed state's fallback
     matrix when the step starts on the fallback: an indefinite A_c gives a wild predictor).
     ``dynamics`` (a :class:`~femdem_macro.fe.dynamics.Newmark` of the step, or None): the inertia
-    force M a(u) joins the residual and M / (β Δt²) the iteration matrix.
+    force M a(u) joins the residual and M / (β Δt²) the iteration matrix. ``arc = (t_c, d)``
+    with ``settings.arc_length``: the step's committed pseudo-time and the last increment per unit
+    of pseudo-time (n_dof,), m: the step follows the path by arc length (``t_new`` is then the
+    nominal end, the reached one ``StepOutcome.t_reached``).
     """
-    f = system.partition.free
     out = StepOutcome(False, "", 0)
     ctx = _StepContext(
         system, material, state_c, t_new, settings, dynamics, out, _constraint(system, material, state_c)
     )
+    if settings.arc_length and arc is not None:
+        return _arc_length_iterations(ctx, u_c, A_c, P_c, arc)
     it, why = _predictor(ctx, u_c, A_c, P_c, A_predictor)
     if it is None:
         out.reason = why
         return out
     if settings.dogleg:
         return _dogleg_iterations(ctx, it, u_c)
+    return _newton_iterations(ctx, it, u_c, start_on_fallback)
+
+
+def _newton_iterations(ctx: _StepContext, it: _Iterate, u_c: np.ndarray, start_on_fallback: bool) -> StepOutcome:
+    """Newton's iterations of the step attempt from the predicted iterate ``it.u``."""
+    system, material, state_c, t_new, settings, dynamics, out = (
+        ctx.system,
+        ctx.material,
+        ctx.state_c,
+        ctx.t_new,
+        ctx.settings,
+        ctx.dynamics,
+        ctx.out,
+    )
+    f = system.partition.free
     e_ref = abs(dot(it.du, it.rhs))
     for k in range(1, settings.max_iter + 1):
         out.iterations = k
@@ -740,6 +772,111 @@ def _dogleg_iterations(ctx: _StepContext, it: _Iterate, u_c: np.ndarray) -> Step
         trial = u_acc.copy()
         trial[f] += d
     out.reason = f"no convergence in {settings.max_iter} iterations (dogleg)"
+    return out
+
+
+def _arc_model(ctx: _StepContext, A: np.ndarray, uhat: np.ndarray) -> tuple[SecantModel, np.ndarray]:
+    """The Broyden model on K_ff of the tangent A and j_t = K_fp û (N per unit pseudo-time)."""
+    data = _stiffness(ctx.system, A, ctx.t_new, ctx.dynamics)
+    Kff, Kfp = ctx.system.blocks(data)
+    lu, _ = ctx.system.factorize(data)
+    return SecantModel(Kff, lu), Kfp @ uhat
+
+
+def _arc_advance(
+    ctx: _StepContext, u: np.ndarray, t: float, corr: tuple[np.ndarray, float] | None
+) -> tuple[np.ndarray, float, np.ndarray, float, str]:
+    """The next iterate (u, t) after the bordered correction ``corr`` = (Δu_f, Δt), halved (both
+    parts) until max |F − F_c| ≤ max_dF: (u, t, Δu_f, Δt, "") or (.., why the attempt fails)."""
+    system, part = ctx.system, ctx.system.partition
+    f, p = part.free, part.prescribed
+    if corr is None:
+        return u, t, np.zeros(f.size), 0.0, "arc length: the constraint is tangent to the path"
+    du, dt = corr
+    for k in range(40):
+        v = u.copy()
+        v[f] += du
+        v[p] = part.values(t + dt)[p]
+        if ctx.settings.max_dF is None or float(np.abs(system.F(v) - ctx.state_c.F).max()) <= ctx.settings.max_dF:
+            ctx.out.trust_cuts += bool(k)
+            return v, t + dt, du, dt, ""
+        du, dt = 0.5 * du, 0.5 * dt
+    return u, t, du, dt, f"trial ΔF too large: no arc-length correction fits max_dF = {ctx.settings.max_dF:g}"
+
+
+def _arc_setup(
+    ctx: _StepContext, u_c: np.ndarray, A_c: np.ndarray, arc: tuple[float, np.ndarray]
+) -> tuple[ArcLength, SecantModel, np.ndarray, np.ndarray] | str:
+    """(constraint, model on the committed tangent, j_t, û) of an arc-length attempt, or why not."""
+    part = ctx.system.partition
+    f, p = part.free, part.prescribed
+    t_c, d_prev = arc
+    uhat = (part.values(ctx.t_new)[p] - part.values(t_c)[p]) / (ctx.t_new - t_c)
+    try:
+        con = ArcLength.local_strain(ctx.system.gradient_operator(), d_prev, u_c, ctx.t_new - t_c, uhat, f, p)
+        model, jt = _arc_model(ctx, A_c, uhat)
+    except ValueError as exc:
+        return str(exc)
+    except RuntimeError as exc:
+        return f"singular tangent at step start: {exc}"
+    return con, model, jt, uhat
+
+
+def _arc_length_iterations(
+    ctx: _StepContext, u_c: np.ndarray, A_c: np.ndarray, P_c: np.ndarray, arc: tuple[float, np.ndarray]
+) -> StepOutcome:
+    """The step attempt by arc length (``settings.arc_length``; :mod:`.arc_length`): a bordered
+    predictor on the committed tangent from the committed state, then bordered iterations on the
+    tangent of the first iterate with Broyden updates; converged on ‖R_f‖ (the constraint, linear,
+    holds after every iteration)."""
+    system, settings, out = ctx.system, ctx.settings, ctx.out
+    f = system.partition.free
+    t_c, d_prev = arc
+    setup = _arc_setup(ctx, u_c, A_c, arc)
+    if isinstance(setup, str):
+        out.reason = setup
+        return out
+    con, model, jt, uhat = setup
+    R_prev = (system.internal_force(P_c) - system.external_force(u_c, t_c))[f]
+    u, t, du, dt, why = _arc_advance(ctx, u_c.copy(), t_c, con.correction(model, jt, R_prev, u_c))
+    r_min = np.inf
+    for k in range(1, settings.max_iter + 1):
+        if why:
+            out.reason = why
+            return out
+        out.iterations = k
+        resp, msg = _safe_evaluate(system, ctx.material, system.F(u), ctx.state_c, k == 1)
+        _accumulate(out, resp)
+        if msg:
+            out.reason = msg
+            return out
+        assert resp is not None
+        if k == 1:
+            out.A_last = resp.A  # the tangent of the first iterate: the step's, kept for the next predictor
+        R, ref = _residual(system, resp, u, t, ctx.dynamics)
+        rn = norm(R[f])
+        out.residuals.append(rn)
+        out.energies.append(abs(dot(du, R[f])))
+        out.du_norms.append(norm(du))
+        if rn <= max(settings.rtol * ref, settings.atol):
+            out.converged, out.reason, out.u, out.response, out.t_reached = True, "converged", u, resp, t
+            return out
+        if not np.isfinite(rn) or rn > settings.divergence_factor * max(r_min, settings.atol):
+            out.reason = f"diverged: residual {rn:.3e} > {settings.divergence_factor:g} x {r_min:.3e}"
+            return out
+        r_min = min(r_min, rn)
+        if k == 1:
+            assert resp.A is not None
+            try:
+                model, jt = _arc_model(ctx, resp.A, uhat)
+            except (RuntimeError, ValueError) as exc:
+                out.reason = f"singular tangent: {exc}"
+                return out
+        else:
+            model.update(du, R[f] - R_prev - jt * dt)
+        R_prev = R[f].copy()
+        u, t, du, dt, why = _arc_advance(ctx, u, t, con.correction(model, jt, R[f], u))
+    out.reason = f"no convergence in {settings.max_iter} iterations (arc length)"
     return out
 
 

@@ -82,6 +82,7 @@ class _Progress:
     failed: list[dict] = field(default_factory=list)  # ... with their reasons
     sticky: bool = False  # the last converged step needed the fallback matrix: start the next one on it
     A_fb: np.ndarray | None = None  # ... and its fallback matrix, for the predictor
+    d_prev: np.ndarray | None = None  # the last converged Δu per unit of nominal pseudo-time (arc length), m
 
 
 class _Inertia:
@@ -143,8 +144,10 @@ def run(
     prog = _Progress(state, u, P_c, A_c, sys_.timer.snapshot())
     inertia = _Inertia(problem, sys_, u, P_c) if problem.newton.dynamics == "newmark" else None
     records = _RecordContext(problem, sys_, det0, step0)
+    marks = np.append(sys_.partition.breakpoints(), problem.stepping.t_end)
     while True:
         dyn = inertia.newmark(prog.u, t_new - t_old) if inertia is not None else None
+        arc = _arc_of(problem, prog, t_old, t_new, marks)
         out = newton_step(
             sys_,
             mat,
@@ -157,9 +160,15 @@ def run(
             start_on_fallback=prog.sticky,
             A_predictor=prog.A_fb if prog.sticky else None,
             dynamics=dyn,
+            arc=arc,
         )
+        _check_arc(out, t_old, marks)
         if out.converged:
-            rec = _accept(records, prog, out, t_new, len(results.steps), inertia)
+            if problem.newton.arc_length:
+                prog.d_prev = (out.u - prog.u) / (t_new - t_old)
+            rec = _accept(
+                records, prog, out, t_new if out.t_reached is None else out.t_reached, len(results.steps), inertia
+            )
             results.steps.append(rec)
             if on_step is not None:
                 on_step(rec)
@@ -191,6 +200,29 @@ def run(
     results.timings = sys_.timer.snapshot()
     results.timings["fe_total"] = float(sum(results.timings.get(k, 0.0) for k in FE_KEYS))
     return results
+
+
+def _arc_of(
+    problem: Problem, prog: _Progress, t_old: float, t_new: float, marks: np.ndarray
+) -> tuple[float, np.ndarray] | None:
+    """The arc-length input of the step (t_c, last increment direction), or None for displacement
+    control: arc length off, no converged step yet in this run, or a step that ends on a breakpoint
+    of the program or at t_end (those end there exactly)."""
+    if not problem.newton.arc_length or prog.d_prev is None:
+        return None
+    if np.any(np.abs(marks - t_new) <= 1e-12 * max(1.0, abs(t_new))):
+        return None
+    return t_old, prog.d_prev
+
+
+def _check_arc(out: StepOutcome, t_old: float, marks: np.ndarray) -> None:
+    """An arc-length step that went past the next breakpoint (or t_end) of the program is refused
+    (the program is linear only between them): the step is cut."""
+    if out.converged and out.t_reached is not None:
+        nxt = marks[marks > t_old + 1e-12]
+        if nxt.size and out.t_reached > float(nxt.min()) + 1e-12:
+            out.converged = False
+            out.reason = f"arc length passed the breakpoint t = {float(nxt.min()):.6g} (reached {out.t_reached:.6g})"
 
 
 def _start(

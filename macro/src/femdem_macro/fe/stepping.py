@@ -90,7 +90,9 @@ def load_steps(
         outcome = yield (t, t_new)
         attempts += 1
         if outcome.converged:
-            t = t_new
+            # an arc-length step reaches its own t (StepOutcome.t_reached), below t_new where it snaps back
+            reached = getattr(outcome, "t_reached", None)
+            t = t_new if reached is None else float(reached)
             n_ok += 1
             failures = []
             if outcome.iterations <= s.easy_iterations:
