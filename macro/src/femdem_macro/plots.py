@@ -74,14 +74,25 @@ def _steps_figures(steps: list[dict[str, Any]], out_dir: Path) -> list[Path]:
     if not steps:
         return paths
     k = np.array([s["step"] for s in steps])
-    fig, ax = plt.subplots(figsize=(5.5, 4))
-    ax.bar(k, [s.get("newton_iterations", 0) for s in steps], color="tab:blue", alpha=0.7, label="Newton iterations")
+    fig, (ax, axr) = plt.subplots(1, 2, figsize=(11, 4))
+    its = [s.get("newton_iterations", 0) for s in steps]
+    ax.bar(k, its, color="tab:blue", alpha=0.7, label="Newton iterations")
     ax.set_xlabel("macro step")
     ax.set_ylabel("Newton iterations", color="tab:blue")
     ax2 = ax.twinx()
     ax2.plot(k, [s.get("increment", np.nan) for s in steps], color="tab:red", marker=".", label="Δλ")
     ax2.set_ylabel("load increment Δλ [-]", color="tab:red")
-    ax.set_title("Newton iterations and step size")
+    ax.set_title(f"Newton iterations (median {np.median(its):g}, max {max(its)}) and step size")
+    # the residual decay of every converged step, coloured by step
+    cmap = plt.get_cmap("viridis")
+    for i, s in enumerate(steps):
+        r = np.asarray(s.get("residuals") or [], dtype=float)
+        if r.size:
+            axr.semilogy(np.arange(1, r.size + 1), r, color=cmap(i / max(len(steps) - 1, 1)), lw=0.8, marker=".", ms=3)
+    axr.set_xlabel("iteration")
+    axr.set_ylabel("‖R_f‖ [N]")
+    axr.set_title("residual decay (colour: step, early → late)")
+    fig.tight_layout()
     paths += _save(fig, out_dir, "newton")
 
     costs = [s.get("cost") or {} for s in steps]
