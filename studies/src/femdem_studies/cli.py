@@ -61,10 +61,30 @@ def bench_hard(quick: Quick = False, out: Out = None, docs: Docs = False) -> Non
     raise typer.Exit(bench_cli("hard", quick=quick, out=out, docs=docs))
 
 
+Ensemble = Annotated[
+    bool | None,
+    typer.Option(
+        "--ensemble/--no-ensemble",
+        help="Also run the packing-seed ensemble (pure DEM and smooth two-scale per seed); default: on unless --quick.",
+    ),
+]
+Seeds = Annotated[str | None, typer.Option("--seeds", help="The ensemble's packing seeds, e.g. 1-8 or 1,3,5.")]
+
+
 @reproduce_app.command("biaxial")
-def reproduce_biaxial(quick: QuickTest = False, out: Out = None, docs: Docs = False) -> None:
-    """The paper's biaxial test: two-scale (smooth, frictional) against pure DEM (Fig. 2)."""
-    raise typer.Exit(reproduce_cli("biaxial", quick=quick, out=out, docs=docs))
+def reproduce_biaxial(
+    quick: QuickTest = False, out: Out = None, docs: Docs = False, ensemble: Ensemble = None, seeds: Seeds = None
+) -> None:
+    """The paper's biaxial test: two-scale (smooth, frictional) against pure DEM (Fig. 2), and the seed ensemble."""
+    raise typer.Exit(reproduce_cli("biaxial", quick=quick, out=out, docs=docs, ensemble=ensemble, seeds=seeds))
+
+
+@reproduce_app.command("biaxial-ensemble")
+def reproduce_biaxial_ensemble(
+    quick: QuickTest = False, out: Out = None, docs: Docs = False, seeds: Seeds = None
+) -> None:
+    """The biaxial test on packing-seed ensembles: pure DEM (F_xy = 0) against smooth two-scale, mean ± s.d. bands."""
+    raise typer.Exit(reproduce_cli("biaxial-ensemble", quick=quick, out=out, docs=docs, seeds=seeds))
 
 
 @reproduce_app.command("concrete")
