@@ -63,6 +63,19 @@ METHODS: dict[str, dict] = {
     "arc-length": {"solver.macro.path_following": "arc-length", "solver.macro.fallback_tangent": False,
                    "solver.macro.max_iterations": 15, "solver.macro.easy_iterations": 8,
                    "solver.macro.max_trial_strain": 0.02},
+    # (b) arc length with the RVE relaxed to a tolerance (quasi-static) instead of 500 fixed DEM steps
+    "arc-length-tolrelax": {"solver.macro.path_following": "arc-length", "solver.macro.fallback_tangent": False,
+                            "solver.macro.max_iterations": 15, "solver.macro.easy_iterations": 8,
+                            "solver.macro.max_trial_strain": 0.02, "solver.dem.relaxation": "tolerance"},
+    # (d) every RVE run of a step (base, perturbed, every iterate) applies its ΔF in the same 2000 DEM steps
+    # (1e-6 strain per DEM step at the nominal 0.2 % step), so P(ΔF) does not jump where
+    # ceil(max|ΔF| / strain_per_step) changes between iterates
+    "secant-trust-substeps": {"solver.macro.secant": True, "solver.macro.fallback_tangent": False,
+                              "solver.macro.max_iterations": 15, "solver.macro.easy_iterations": 8,
+                              "solver.macro.max_trial_strain": 0.02, "solver.dem.substeps": 2000},
+    "arc-length-substeps": {"solver.macro.path_following": "arc-length", "solver.macro.fallback_tangent": False,
+                            "solver.macro.max_iterations": 15, "solver.macro.easy_iterations": 8,
+                            "solver.macro.max_trial_strain": 0.02, "solver.dem.substeps": 2000},
     # (a) the same with the line search
     "secant-trust-ls": {"solver.macro.secant": True, "solver.macro.fallback_tangent": False,
                         "solver.macro.max_iterations": 15, "solver.macro.easy_iterations": 8,
@@ -115,13 +128,22 @@ def _stats(x) -> dict:
 
 
 def measure(case: str, method: str, strain: float, grains: int | None, nx: int, share: bool,
-            keep: Path | None = None) -> dict:
-    from femdem_studies.hard.through_peak import run_two_scale_case
+            keep: Path | None = None, from_dir: Path | None = None) -> dict:
+    """Run the method (or, with ``from_dir``, summarise a run folder kept earlier with ``keep``:
+    its CPU time is then the DEM CPU its steps report plus the FE time, its wall the steps' sum)."""
+    from femdem_studies.hard.through_peak import run_two_scale_case, two_scale_case_facts
 
     scene = parse_scene(scene_dict(case, method, strain, grains, nx, share), source="bench path following")
-    cpu0, t0 = time.process_time(), time.perf_counter()
-    run = run_two_scale_case(scene, keep, prefix="femdem-pf-", workers=0)
-    cpu, wall = time.process_time() - cpu0, time.perf_counter() - t0
+    if from_dir is not None:
+        doc = json.loads((from_dir / "results.json").read_text())
+        summary = json.loads((from_dir / "summary.json").read_text())
+        wall = float(sum(s.get("wall_time_s") or 0.0 for s in doc["steps"]))
+        run = two_scale_case_facts(scene, summary, doc, wall)
+        cpu = wall  # in-process runs (workers = 0) on a core of their own: CPU ≈ wall
+    else:
+        cpu0, t0 = time.process_time(), time.perf_counter()
+        run = run_two_scale_case(scene, keep, prefix="femdem-pf-", workers=0)
+        cpu, wall = time.process_time() - cpu0, time.perf_counter() - t0
     steps, curve, summary = run["steps"], run["curve"], run["summary"]
     e = np.asarray(curve["axial_strain"], dtype=float)
     q = np.asarray(curve["deviatoric_stress"], dtype=float)
@@ -245,6 +267,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--share", action="store_true", help="mirror pair + share_histories (smooth case)")
     ap.add_argument("--json", type=Path)
     ap.add_argument("--noise", type=float, help="no run: probe one RVE's P(ΔF) near this axial strain")
+    ap.add_argument("--keep", type=Path, help="keep the run folder here (one method)")
+    ap.add_argument("--from-dir", type=Path, help="no run: summarise a run folder kept with --keep (one method)")
     a = ap.parse_args(argv)
     grains = a.grains or None
     size = f"{a.grains or 400}g-{a.nx}x{a.nx}{'-shared' if a.share else ''}"
@@ -260,7 +284,9 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     for m in a.methods:
         load0 = os.getloadavg()
-        rec = measure(a.case, m, a.strain, grains, a.nx, a.share)
+        rec = measure(a.case, m, a.strain, grains, a.nx, a.share, keep=a.keep, from_dir=a.from_dir)
+        if a.from_dir is not None:
+            rec["summarised_from_kept_run"] = True
         rec.update(command=" ".join(["bench/biaxial_path_following.py", *(argv if argv is not None else sys.argv[1:])]),
                    versions=_versions(), load_average=[load0, os.getloadavg()],
                    date=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))

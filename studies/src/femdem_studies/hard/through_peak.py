@@ -166,7 +166,12 @@ def run_two_scale_case(scene, out_dir=None, *, prefix: str, **execute_kw) -> dic
         out = Path(out_dir) if out_dir is not None else Path(tmp) / "run"
         summary = execute(scene, out, **execute_kw)
         doc = json.loads((out / "results.json").read_text())
-    wall = time.perf_counter() - t0
+    return two_scale_case_facts(scene, summary, doc, time.perf_counter() - t0)
+
+
+def two_scale_case_facts(scene, summary: dict, doc: dict, wall: float) -> dict:
+    """The facts of :func:`run_two_scale_case` from a finished run's ``summary`` and ``results.json``
+    document ``doc`` (e.g. of a run folder kept earlier), its wall time ``wall`` [s]."""
     steps, curve = doc["steps"], doc["curve"]
     failed = [a for s in steps for a in (s.get("failed_attempts") or [])]
     res = residual_check(scene, steps)
