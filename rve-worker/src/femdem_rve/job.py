@@ -31,6 +31,7 @@ __all__ = [
     "run_increment",
     "run_job",
     "run_stack",
+    "increment_info",
     "load_substeps",
     "check_increment",
     "MAX_LOAD_SUBSTEPS",
@@ -241,6 +242,15 @@ def run_job(
     new, res = run_increment(
         state, dF, params, mode=mode, tangent=tangent, substeps_like=substeps_like, should_stop=should_stop
     )
+    blob = _snapshot_blob(new, snapshot_out, compress_level)
+    return res.P, blob, increment_info(res)
+
+
+def increment_info(res: IncrementResult, *, with_tangent: bool = True) -> dict:
+    """The diagnostics of one increment as plain Python values: every :class:`IncrementResult`
+    field but ``P`` (``sigma``, ``sigma_skew`` [Pa] as nested lists; ``bonds_initial`` and
+    ``bonds_intact`` only when bonds are on; ``tangent`` [Pa] as a nested list only when the run
+    computed it and ``with_tangent``). The ``info`` of :func:`run_job` and of :func:`run_stack`."""
     info = dict(
         sigma=res.sigma.tolist(),
         sigma_skew=res.sigma_skew.tolist(),
@@ -254,25 +264,28 @@ def run_job(
     )
     if res.bonds_initial is not None and res.bonds_intact is not None:  # both set when bonds are on
         info.update(bonds_initial=int(res.bonds_initial), bonds_intact=int(res.bonds_intact))
-    if res.tangent is not None:
+    if with_tangent and res.tangent is not None:
         info["tangent"] = res.tangent.tolist()
-    blob: bytes | Callable[[], bytes]
+    return info
+
+
+def _snapshot_blob(new: RveState, snapshot_out: bool | str, compress_level: int = 0) -> bytes | Callable[[], bytes]:
+    """The new state per ``snapshot_out`` (:func:`run_job`): ``b""`` (False), the encoded bytes
+    (True) or a function of no arguments returning them ("deferred")."""
     if not snapshot_out:
-        blob = b""
-    elif snapshot_out == "deferred":
-        blob = partial(encode, new, compress=compress_level > 0, level=compress_level)
-    elif snapshot_out is True:
-        blob = encode(new, compress=compress_level > 0, level=compress_level)
-    else:
-        raise ValueError(f"run_job: snapshot_out must be True, False or 'deferred', got {snapshot_out!r}")
-    return res.P, blob, info
+        return b""
+    if snapshot_out == "deferred":
+        return partial(encode, new, compress=compress_level > 0, level=compress_level)
+    if snapshot_out is True:
+        return encode(new, compress=compress_level > 0, level=compress_level)
+    raise ValueError(f"run_job: snapshot_out must be True, False or 'deferred', got {snapshot_out!r}")
 
 
 @dataclass
 class StackRun:
     """Outcome of :func:`run_stack`: ``P`` (k, 2, 2) [Pa] in the order of the stack; ``snapshot``
     the base run's new snapshot (bytes, ``b""`` when not asked, or a function returning them:
-    ``snapshot_out="deferred"``); ``info`` the base run's diagnostics (:func:`run_job`, without the
+    ``snapshot_out="deferred"``); ``info`` the base run's diagnostics (:func:`increment_info`, without the
     tangent); ``runs`` the perturbed runs' diagnostics (k - 1); ``tangent`` the base run's
     contact-network tangent (2, 2, 2, 2) [Pa] or None; ``dem_s`` the runs' DEM time summed [s]."""
 
@@ -308,37 +321,26 @@ def run_stack(
     state = snapshot if isinstance(snapshot, RveState) else decode(snapshot)
     base = dF[0]
     like = None if substeps_like is None else np.asarray(substeps_like, dtype=np.float64).reshape(2, 2)
-    P, new_snapshot, info = run_job(
-        state,
-        base,
-        params,
-        mode=mode,
-        tangent=tangent,
-        substeps_like=like,
-        snapshot_out=snapshot_out,
-        should_stop=should_stop,
+    new, res = run_increment(
+        state, base, params, mode=mode, tangent=tangent, substeps_like=like, should_stop=should_stop
     )
-    A = info.pop("tangent", None)
-    dem_s = float(info["time_s"])
-    Ps, runs = [P], []
+    new_snapshot = _snapshot_blob(new, snapshot_out)
+    info = increment_info(res, with_tangent=False)
+    A = res.tangent
+    dem_s = float(res.time_s)
+    Ps, runs = [res.P], []
     for d in dF[1:]:
-        Pk, _, run_info = run_job(
-            state,
-            d,
-            params,
-            mode=mode,
-            substeps_like=base if like is None else like,
-            snapshot_out=False,
-            should_stop=should_stop,
+        _, res_k = run_increment(
+            state, d, params, mode=mode, substeps_like=base if like is None else like, should_stop=should_stop
         )
-        Ps.append(Pk)
-        runs.append(run_info)
-        dem_s += float(run_info["time_s"])
+        Ps.append(res_k.P)
+        runs.append(increment_info(res_k))
+        dem_s += float(res_k.time_s)
     return StackRun(
         P=np.array(Ps),
         snapshot=new_snapshot,
         info=info,
         runs=runs,
-        tangent=None if A is None else np.asarray(A, dtype=np.float64),
+        tangent=None if A is None else np.ascontiguousarray(A, dtype=np.float64),
         dem_s=dem_s,
     )
