@@ -173,6 +173,9 @@ def _smooth_base(size: str, total: float) -> dict[str, Any]:
         "solver.macro.epsilon": 2.0e-5,
         "solver.macro.tolerance": 1.0e-3,
         "solver.macro.max_iterations": 12,
+        # 4 RVEs of their own, as the study was measured (the scene shares one mirror-pair history)
+        "macro.material.mirror_pair": False,
+        "macro.material.share_histories": False,
     }
 
 

@@ -59,6 +59,9 @@ TOLERANCE = 5.0e-3  # ‖R_f‖ / max(‖f_int‖, ‖f_ext‖): the biaxial sce
 # once per step attempt, Broyden secant updates of the iteration matrix within the attempt, no
 # contact-network fallback (see docs/stability.md, "Cases 1–2", for the measurements behind them).
 SETTINGS = {
+    # 4 RVEs of their own (the case tests Newton on them; the scene shares one mirror-pair history)
+    "macro.material.mirror_pair": False,
+    "macro.material.share_histories": False,
     "solver.macro.tangent": "forward",
     "solver.macro.epsilon": 2.0e-5,
     "solver.macro.tangent_update": "step",

@@ -142,6 +142,9 @@ FEMXDEM = {
     "solver.macro.easy_iterations": 6,
     "output.vtk": False,
     "output.acoustic_tensor": False,
+    # 16 RVEs of their own, as FEMxDEM runs them (the smooth scene shares one mirror-pair history)
+    "macro.material.mirror_pair": False,
+    "macro.material.share_histories": False,
 }
 FEMXDEM_STRAIN_PER_STEP = 1e-3
 # one ingredient of the paper's settings added to FEMxDEM's, for its cost per step (full run only)
