@@ -63,7 +63,15 @@ class ArcLength:
     free, prescribed : dof indices
     """
 
-    def __init__(self, w, ds, u_c, uhat_p, free, prescribed):
+    def __init__(
+        self,
+        w: np.ndarray,
+        ds: float,
+        u_c: np.ndarray,
+        uhat_p: np.ndarray,
+        free: np.ndarray,
+        prescribed: np.ndarray,
+    ) -> None:
         self.w, self.ds = np.asarray(w, dtype=float), float(ds)
         self.u_c = u_c
         self.uhat_p = np.asarray(uhat_p, dtype=float)
