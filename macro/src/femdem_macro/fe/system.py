@@ -13,6 +13,7 @@ from scipy.sparse.csgraph import reverse_cuthill_mckee  # type: ignore[import-un
 from .assembly import Assembler
 from .boundary import DirichletPartition, DisplacementBC, Pressure
 from .element_quad import element_by_name
+from .group_constraint import gradient_operator
 from .kinematics import GaussGeometry, deformation_gradient
 from .linsolve import BandLU
 from .loads import _R, PressureLoads
@@ -178,8 +179,6 @@ class DiscreteSystem:
     def gradient_operator(self) -> np.ndarray:
         """B (n_gp·4, n_dof) with F(u) − I = B u (1/m), built on first use and kept."""
         if self._B is None:
-            from .group_constraint import gradient_operator
-
             self._B = gradient_operator(self)
         return self._B
 
