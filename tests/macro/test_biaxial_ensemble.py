@@ -127,6 +127,35 @@ def test_recorded_worst_ratios_are_the_criteria_recomputed(record):
         assert np.nanmax(r) == pytest.approx(ratio)
 
 
+def test_twin_calibration_recomputed(record):
+    # the σ0·(1 + 1e-9) DEM twins: per seed the largest |Δq| before the DEM peak, recomputed from the
+    # recorded curves, and the mean-curve criterion of the twin ensemble against the DEM ensemble
+    study = record
+    if "twin_mean_curves" not in study:
+        pytest.skip("a record without DEM twins")
+    twin = "pure DEM twin"
+    for p in study["per_seed"]:
+        c = study["curves"][str(p["seed"])]
+        e_d, q_d = (np.asarray(c["pure DEM"][k], dtype=float) for k in ("axial_strain", "deviatoric_stress"))
+        e_t, q_t = (np.asarray(c[twin][k], dtype=float) for k in ("axial_strain", "deviatoric_stress"))
+        o = np.argsort(e_d, kind="stable")
+        e_pk = e_d[np.argmax(q_d)]
+        m = (e_t > 0) & (e_t <= e_pk) & (e_t >= e_d[o][0])
+        dq = np.abs(q_t[m] - np.interp(e_t[m], e_d[o], q_d[o])) / q_d.max()
+        assert p["twin_prepeak_dq_over_dem_peak"] == pytest.approx(dq.max())
+        assert p["twin_peak"]["value"] == pytest.approx(q_t.max())
+    assert study["twin_prepeak_dq_over_dem_peak_max"] == pytest.approx(
+        max(p["twin_prepeak_dq_over_dem_peak"] for p in study["per_seed"])
+    )
+    ens = study["ensembles"]
+    for name in KEYS:
+        rec = study["twin_mean_curves"][name]
+        ms, md = (np.asarray(ens[k][name]["mean"], dtype=float) for k in (twin, "pure DEM"))
+        ss, sd = (np.nan_to_num(np.asarray(ens[k][name]["se"], dtype=float)) for k in (twin, "pure DEM"))
+        ratio = np.abs(ms - md) / np.maximum(2.0 * np.sqrt(ss**2 + sd**2), rec["floor"])
+        assert rec["worst_ratio"] == pytest.approx(np.nanmax(ratio))
+
+
 def test_quick_criteria(study):
     # regression bounds (biaxial_criteria.ENSEMBLE_BOUNDS["quick"]); per seed peaks and before-peak
     # |Δq| printed by the fixture
@@ -140,7 +169,7 @@ def test_quick_criteria(study):
 
 
 def test_full_record_covers_eight_seeds_to_12_percent(full_record):
-    assert full_record["quick"] is False and full_record["seeds"] == list(range(1, 9))
+    assert full_record["quick"] is False and set(range(1, 9)) <= set(full_record["seeds"])
     for p in full_record["per_seed"]:
         for r in p["runs"].values():
             assert r["completed"] and r["reached_strain"] > 0.119, (p["seed"], r)

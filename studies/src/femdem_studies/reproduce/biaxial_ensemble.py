@@ -18,6 +18,13 @@ run reached it (NaN beyond its last point). It records
   max(2 √(se_s² + se_d²), floor), their ratio, and the worst ratio with its strain. The floor is
   3 % of the mean DEM peak for σ1 − σ3 and 3 % of the range (max − min) of the mean DEM ε_v curve
   for ε_v (``FLOOR_REL``).
+* with ``twins`` (default): the same pure DEM test once more per seed with the lateral stress
+  σ0·(1 + 10⁻⁹) (``TWIN_PERTURBATION``, 10⁻⁴ Pa of 10⁵ Pa), the ``pure DEM twin`` ensemble. It
+  calibrates both criteria on the DEM itself: per seed the twin's largest |Δq| before its DEM run's
+  peak (``twin_prepeak_dq_over_dem_peak``: what a 10⁻⁹ perturbation does to one realization, the
+  floor a before-peak bound can have), and ``twin_mean_curves``: the mean-curve criterion applied
+  to the twin ensemble against the DEM ensemble, two ensembles of the same process on the same
+  packings (as the smooth and DEM ensembles are).
 
 It measures and records; the thresholds (ratio ≤ 1, before-peak within 1 %) are in the tests
 (``tests/macro/biaxial_criteria.py``). Results ``biaxial-ensemble-<date>[-quick].json``, figures
@@ -44,7 +51,9 @@ __all__ = ["biaxial_ensemble", "ensemble_stats", "mean_curve_criterion", "plot_e
 
 DEM = "pure DEM"
 SMOOTH = "two-scale smooth"
+TWIN = "pure DEM twin"
 LABELS = (DEM, SMOOTH)
+TWIN_PERTURBATION = 1.0e-9  # relative change of the twin's lateral stress σ0 [-]
 GRID_STEP = 2.5e-4  # the grid's spacing in axial strain (0.025 %)
 FULL_STRAIN = 0.12
 QUICK_STRAIN = 0.03
@@ -58,8 +67,9 @@ KEYS = {"q": "deviatoric_stress", "ev": "volumetric_strain"}
 QUICK_SMOOTH_STEPS = 15
 
 
-def _variants(seed: int, quick: bool) -> Iterator[tuple[str, Scene, str, Path]]:
-    """The two runs of one packing realization: ``(label, scene, folder, source scene path)``."""
+def _variants(seed: int, quick: bool, twins: bool = False) -> Iterator[tuple[str, Scene, str, Path]]:
+    """The runs of one packing realization: ``(label, scene, folder, source scene path)``: the pure
+    DEM test, with ``twins`` its σ0·(1 + 10⁻⁹) twin, and the smooth two-scale quarter."""
     dem_path, smooth_path = SCENES / CASES[DEM], SCENES / CASES[SMOOTH]
     over: dict[str, Any] = {"material.seed": seed}
     if quick:
@@ -67,6 +77,14 @@ def _variants(seed: int, quick: bool) -> Iterator[tuple[str, Scene, str, Path]]:
     dem_over = {**over, **(QUICK_DEM if quick else {}), "loading.shear": "strain"}
     dem = scene_variant(dem_path, dem_over, name=f"biaxial-dem-zero-shear-strain-seed-{seed}")
     yield DEM, dem, "dem-zero-shear-strain", dem_path
+    if twins:
+        sigma0 = float(dem.loading.lateral_stress) * (1.0 + TWIN_PERTURBATION)
+        twin = scene_variant(
+            dem_path,
+            {**dem_over, "loading.lateral_stress": sigma0},
+            name=f"biaxial-dem-zero-shear-strain-twin-seed-{seed}",
+        )
+        yield TWIN, twin, "dem-zero-shear-strain-twin", dem_path
     two_over = dict(over)
     if quick:
         two_over.update(
@@ -179,6 +197,14 @@ def _per_seed(seed: int, runs: dict[str, dict], curves: dict[str, dict]) -> dict
     e_dem, e_smooth = runs[DEM]["strain_at_peak"], runs[SMOOTH]["strain_at_peak"]
     _, at = _prepeak(curves[DEM], curves[SMOOTH], e_dem)
     first, at_first = _prepeak(curves[DEM], curves[SMOOTH], min(e_dem, e_smooth))
+    twin: dict[str, Any] = {}
+    if TWIN in curves:
+        t_pre, t_at = _prepeak(curves[DEM], curves[TWIN], e_dem)
+        twin = {
+            "twin_prepeak_dq_over_dem_peak": t_pre,
+            "twin_prepeak_dq_strain": t_at,
+            "twin_peak": {"value": runs[TWIN]["peak_q"], "strain": runs[TWIN]["strain_at_peak"]},
+        }
     return {
         "seed": seed,
         "peak": {k: {"value": runs[k]["peak_q"], "strain": runs[k]["strain_at_peak"]} for k in LABELS},
@@ -189,13 +215,15 @@ def _per_seed(seed: int, runs: dict[str, dict], curves: dict[str, dict]) -> dict
         "before_first_peak_dq_over_dem_peak": first,
         "before_first_peak_dq_strain": at_first,
         "whole_curve_dq_over_dem_peak": pre["max_dq_over_peak"],
+        **twin,
         "runs": runs,
     }
 
 
 def _ensembles(grid: np.ndarray, curves: dict[int, dict[str, dict]]) -> dict[str, Any]:
     out: dict[str, Any] = {}
-    for label in LABELS:
+    labels = LABELS + ((TWIN,) if all(TWIN in c for c in curves.values()) else ())
+    for label in labels:
         on = [_on_grid(curves[s][label], grid) for s in curves]
         out[label] = {
             name: {"per_seed": [o[name].tolist() for o in on], **ensemble_stats([o[name] for o in on])} for name in KEYS
@@ -218,18 +246,20 @@ def _peak_stats(per_seed: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
-def _criteria(grid: np.ndarray, ens: dict[str, Any], peaks: dict[str, Any]) -> dict[str, Any]:
+def _criteria(grid: np.ndarray, ens: dict[str, Any], peaks: dict[str, Any], other: str = SMOOTH) -> dict[str, Any]:
+    """The mean-curve criterion of the ``other`` ensemble (the smooth two-scale one, or the DEM
+    twins) against the pure DEM ensemble."""
     q_floor = FLOOR_REL * peaks[DEM]["value_mean"]
     ev_mean = np.asarray(ens[DEM]["ev"]["mean"], dtype=float)
     ev_floor = FLOOR_REL * float(np.nanmax(ev_mean) - np.nanmin(ev_mean))
     return {
         "floor_rel": FLOOR_REL,
         "q": {
-            **mean_curve_criterion(grid, ens[SMOOTH]["q"], ens[DEM]["q"], q_floor),
+            **mean_curve_criterion(grid, ens[other]["q"], ens[DEM]["q"], q_floor),
             "floor_of": "0.03 x mean DEM peak (mean of the per-seed peaks)",
         },
         "ev": {
-            **mean_curve_criterion(grid, ens[SMOOTH]["ev"], ens[DEM]["ev"], ev_floor),
+            **mean_curve_criterion(grid, ens[other]["ev"], ens[DEM]["ev"], ev_floor),
             "floor_of": "0.03 x (max - min) of the mean DEM ev curve",
         },
     }
@@ -243,13 +273,15 @@ def biaxial_ensemble(
     figures_dir: Path | None = None,
     results_dir: Path | None = None,
     reuse: bool = False,
+    twins: bool = True,
 ) -> dict[str, Any]:
     """Run the pure DEM (F_xy = 0) and smooth two-scale test on each packing seed, compare the
     ensembles on the common strain grid; returns the study (also written as JSON, with figures).
 
     ``out``: the runs' folder (``<out>/seed-<s>/{dem-zero-shear-strain,two-scale-smooth}``, default
     ``out/reproduce-biaxial-ensemble-{full,quick}``); ``results_dir`` / ``figures_dir`` default to
-    ``out`` / ``out/figures``; ``reuse``: take a completed earlier run of the same scene.
+    ``out`` / ``out/figures``; ``reuse``: take a completed earlier run of the same scene;
+    ``twins``: also run each seed's σ0·(1 + 10⁻⁹) DEM twin (module docstring).
     """
     seeds = tuple(int(s) for s in seeds)
     tag = "quick" if quick else "full"
@@ -260,7 +292,7 @@ def biaxial_ensemble(
     per_seed = []
     for s in seeds:
         runs, curves[s] = {}, {}
-        for label, scene, folder, path in _variants(s, quick):
+        for label, scene, folder, path in _variants(s, quick, twins):
             rec, curves[s][label] = _run(f"{label}, seed {s}", scene, out / f"seed-{s}" / folder, workers, path, reuse)
             runs[label] = _run_summary(rec, scene)
         per_seed.append(_per_seed(s, runs, curves[s]))
@@ -286,6 +318,15 @@ def biaxial_ensemble(
         "prepeak_dq_over_dem_peak_max": float(max(p["prepeak_dq_over_dem_peak"] for p in per_seed)),
         "ensembles": ens,
         "mean_curves": _criteria(grid, ens, peaks),
+        **(
+            {
+                "twin_perturbation": {"loading.lateral_stress": f"x (1 + {TWIN_PERTURBATION:g})"},
+                "twin_prepeak_dq_over_dem_peak_max": float(max(p["twin_prepeak_dq_over_dem_peak"] for p in per_seed)),
+                "twin_mean_curves": _criteria(grid, ens, peaks, other=TWIN),
+            }
+            if TWIN in ens
+            else {}
+        ),
         "curves": {str(s): curves[s] for s in seeds},
     }
     results_dir = Path(results_dir or out)
@@ -323,6 +364,9 @@ def plot_ensemble(study: dict[str, Any], fig_dir: Path, stem: str = "biaxial-ens
                 ax.plot(g, scale * np.asarray(row, dtype=float), color=colour[label], lw=0.4, alpha=0.45)
             ax.fill_between(g, m - sd, m + sd, color=colour[label], alpha=0.18, lw=0)
             ax.plot(g, m, color=colour[label], lw=1.8, label=f"{names[label]}: mean ± 1 s.d. of {n}")
+        if TWIN in study["ensembles"]:
+            m = scale * np.asarray(study["ensembles"][TWIN][name]["mean"], dtype=float)
+            ax.plot(g, m, color="tab:orange", lw=1.0, ls="--", label=f"pure DEM, σ0·(1 + 1e-9): mean of {n}")
         crit = study["mean_curves"][name]
         ax.set_xlabel("axial strain ε₁ [%]")
         ax.set_ylabel(ylabel)

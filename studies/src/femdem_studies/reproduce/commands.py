@@ -91,7 +91,7 @@ def reproduce_cli(
             ens = _ensemble(title + " (ensemble)", quick, None if runs is None else runs / "ensemble", dirs, seed_list)
             res["ok"] = res.get("ok", True) and ens.get("ok", True)
     elif name == "biaxial-ensemble":
-        res = _ensemble(title, quick, runs, dirs, seed_list)
+        res = _ensemble(title, quick, runs, dirs, seed_list, twins=True)
     else:
         from .concrete import case_count, headline, reproduce_concrete
 
@@ -102,15 +102,20 @@ def reproduce_cli(
     return 0 if res.get("ok", True) else 1
 
 
-def _ensemble(title: str, quick: bool, runs, dirs, seeds: tuple[int, ...] | None) -> dict:
-    """The biaxial seed ensemble under its own progress bar (2 runs per seed); prints its paths."""
+def _ensemble(title: str, quick: bool, runs, dirs, seeds: tuple[int, ...] | None, twins: bool = False) -> dict:
+    """The biaxial seed ensemble under its own progress bar (2 runs per seed, 3 with the DEM twins
+    that calibrate the criteria: ``femdem reproduce biaxial-ensemble`` runs them, the ensemble inside
+    ``femdem reproduce biaxial`` does not); prints its paths."""
     from .biaxial_ensemble import QUICK_SEEDS, biaxial_ensemble
 
     seeds = seeds or (QUICK_SEEDS if quick else tuple(range(1, 9)))
-    with command_progress(title, 2 * len(seeds), unit="runs") as bar:
-        res = biaxial_ensemble(seeds=seeds, quick=quick, out=runs, results_dir=dirs.results, figures_dir=dirs.figures)
-        if bar.done < 2 * len(seeds):  # runs taken from earlier folders
-            bar.advance(2 * len(seeds) - bar.done)
+    n_runs = (3 if twins else 2) * len(seeds)
+    with command_progress(title, n_runs, unit="runs") as bar:
+        res = biaxial_ensemble(
+            seeds=seeds, quick=quick, out=runs, results_dir=dirs.results, figures_dir=dirs.figures, twins=twins
+        )
+        if bar.done < n_runs:  # runs taken from earlier folders
+            bar.advance(n_runs - bar.done)
         _print_paths(res)
     return res
 
