@@ -143,8 +143,8 @@ def _acoustic_figure(results: dict[str, Any], out_dir: Path) -> list[Path]:
     ax.plot(ks, mins, marker=".")
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_xlabel("macro step")
-    ax.set_ylabel("min over Gauss points")
-    ax.set_title("loss of ellipticity where < 0")
+    ax.set_ylabel("min det Q / det Q₀ at the lowest Gauss point [-]")
+    ax.set_title("acoustic indicator: loss of ellipticity where < 0")
     fig.tight_layout()
     return _save(fig, out_dir, "acoustic")
 

@@ -11,12 +11,23 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter  # noqa: E402
 
 from .analysis import PRIMARY  # noqa: E402
 
 __all__ = ["plot_pareto"]
 
 _COST_LABEL = {"wall_s": "wall time [s]", "core_s": "core-seconds [s]"}
+
+
+def _log_ticks(axis) -> None:
+    """Labels at 1, 2 and 5 times the powers of ten, written as plain numbers (0.05, 20), and no
+    labels on the other minor ticks: matplotlib labels the minor ticks of a log axis spanning less
+    than a decade or so, and their ``2×10⁰``-style labels overlap."""
+    axis.set_major_locator(LogLocator(base=10.0, subs=(1.0, 2.0, 5.0)))
+    axis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:g}"))
+    axis.set_minor_locator(LogLocator(base=10.0, subs=(3.0, 4.0, 6.0, 7.0, 8.0, 9.0)))
+    axis.set_minor_formatter(NullFormatter())
 
 
 def plot_pareto(study: dict[str, Any], path: Path) -> Path:
@@ -66,6 +77,8 @@ def plot_pareto(study: dict[str, Any], path: Path) -> Path:
                 ax.axhline(floor, color="grey", ls="--", lw=1, label="scatter between seeds")
             ax.set_xscale("log")
             ax.set_yscale("log")
+            _log_ticks(ax.xaxis)
+            _log_ticks(ax.yaxis)
             ax.set_xlabel(_COST_LABEL[cost])
             ax.set_ylabel("relative L2 error of q(ε1)")
             ax.set_title(f"{name}: {case['description']}"[:80], fontsize=8)
@@ -78,3 +91,25 @@ def plot_pareto(study: dict[str, Any], path: Path) -> Path:
     fig.savefig(path, dpi=130)
     plt.close(fig)
     return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m femdem_studies.accuracy.figure STUDY.json OUT.png``: redraw the figure of a
+    stored study (``bench/results/accuracy-<date>.json``) without running it."""
+    import argparse
+    import json
+
+    parser = argparse.ArgumentParser(prog="python -m femdem_studies.accuracy.figure", description=main.__doc__)
+    parser.add_argument("study", type=Path, help="the study's JSON (femdem bench accuracy writes it)")
+    parser.add_argument("out", type=Path, help="the PNG to write")
+    args = parser.parse_args(argv)
+    try:
+        study = json.loads(args.study.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        parser.error(f"cannot read {args.study}: {exc}")
+    print(plot_pareto(study, args.out))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
