@@ -2,15 +2,27 @@
 
 from .acoustic import acoustic_minimum, acoustic_tensor, det_acoustic, det_q_coefficients
 from .assembly import Assembler
-from .boundary import DirichletPartition, DisplacementBC, Pressure, Program, fixed, roller
+from .boundary import (
+    BodyForce,
+    DirichletPartition,
+    DisplacementBC,
+    PointLoad,
+    Pressure,
+    Program,
+    Traction,
+    fixed,
+    roller,
+)
 from .checkpoint import Checkpoint
+from .dead_loads import DeadLoads
 from .element_quad import ElementLine2, ElementLine3, ElementQuad4, ElementQuad8, element_by_name
+from .element_triangle import ElementTriangle3, ElementTriangle6
 from .kinematics import GaussGeometry, deformation_gradient
 from .loads import PressureLoads
-from .mesh import Mesh, quad4_to_quad8, quarter_annulus, read_mesh, rectangle
+from .mesh import Mesh, quad4_to_quad8, quarter_annulus, read_mesh, rectangle, split_quads, triangle3_to_triangle6
 from .newton import NewtonSettings, StepOutcome, newton_step
 from .problem import Problem, run
-from .quadrature import Quadrature, gauss_line, gauss_square
+from .quadrature import Quadrature, gauss_line, gauss_square, gauss_triangle
 from .results import Results, StepRecord
 from .specimens import biaxial_quarter, three_point_bending
 from .stepping import SteppingSettings, StopReport, load_steps
@@ -25,6 +37,10 @@ __all__ = [
     "DirichletPartition",
     "DisplacementBC",
     "Pressure",
+    "Traction",
+    "PointLoad",
+    "BodyForce",
+    "DeadLoads",
     "Program",
     "fixed",
     "roller",
@@ -32,6 +48,8 @@ __all__ = [
     "ElementLine3",
     "ElementQuad4",
     "ElementQuad8",
+    "ElementTriangle3",
+    "ElementTriangle6",
     "element_by_name",
     "GaussGeometry",
     "deformation_gradient",
@@ -41,6 +59,8 @@ __all__ = [
     "quarter_annulus",
     "read_mesh",
     "rectangle",
+    "split_quads",
+    "triangle3_to_triangle6",
     "NewtonSettings",
     "StepOutcome",
     "newton_step",
@@ -50,6 +70,7 @@ __all__ = [
     "Quadrature",
     "gauss_line",
     "gauss_square",
+    "gauss_triangle",
     "Results",
     "StepRecord",
     "biaxial_quarter",

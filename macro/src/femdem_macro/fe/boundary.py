@@ -1,4 +1,5 @@
-"""Boundary conditions: prescribed displacement programs, rollers, fixed faces, pressure on faces.
+"""Boundary conditions and loads: prescribed displacement programs, rollers, fixed faces, pressure and
+traction on faces, point loads on nodes, a body force.
 
 Pseudo-time t is dimensionless; a :class:`Program` maps t to a load factor, piecewise linear.
 """
@@ -16,6 +17,9 @@ __all__ = [
     "Program",
     "DisplacementBC",
     "Pressure",
+    "Traction",
+    "PointLoad",
+    "BodyForce",
     "fixed",
     "roller",
     "DirichletPartition",
@@ -91,6 +95,54 @@ class Pressure:
     p: float
     program: Program = field(default_factory=Program)
     follower: bool = False
+
+
+@dataclass
+class Traction:
+    """Dead traction t·program(t) on boundary edges: a force per unit reference area, Pa.
+
+    f_a = ∫ N_a t₀ dS₀ on the reference faces (a nominal traction: its direction and its magnitude per
+    reference area stay fixed while the body deforms).
+
+    Parameters
+    ----------
+    edges : str or array of int, shape (n_edges, 2 or 3)
+        Edge-set name or edges in element edge order.
+    t : (float, float) or callable
+        (t_x, t_y), Pa; or ``t(X) -> (n, 2)`` tractions in Pa at reference points X (n, 2), m.
+    """
+
+    edges: str | np.ndarray
+    t: tuple[float, float] | Callable[[np.ndarray], np.ndarray]
+    program: Program = field(default_factory=Program)
+
+
+@dataclass
+class PointLoad:
+    """Dead point force F·program(t) shared equally by the nodes of a node set.
+
+    Parameters
+    ----------
+    nodes : str or array of int
+        Node-set name or node indices (one node: all of F on it).
+    force : (float, float)
+        (F_x, F_y), the total force in N per metre of thickness (the system multiplies by its thickness).
+    """
+
+    nodes: str | np.ndarray
+    force: tuple[float, float]
+    program: Program = field(default_factory=Program)
+
+
+@dataclass
+class BodyForce:
+    """Dead body force b·program(t) per unit reference volume, N/m³ (gravity: b = ρ g).
+
+    f_a = ∫ N_a b₀ dV₀ over the reference body.
+    """
+
+    b: tuple[float, float]
+    program: Program = field(default_factory=Program)
 
 
 def fixed(nodes: str | np.ndarray) -> list[DisplacementBC]:

@@ -1,8 +1,11 @@
-"""Isoparametric quadrilateral elements (Q4 bilinear, Q8 serendipity) and their edges."""
+"""Isoparametric quadrilateral elements (Q4 bilinear, Q8 serendipity), their edges, and the element lookup."""
 
 from __future__ import annotations
 
 import numpy as np
+
+from .element_triangle import ElementTriangle3, ElementTriangle6
+from .quadrature import Quadrature, gauss_square
 
 __all__ = ["ElementQuad4", "ElementQuad8", "ElementLine2", "ElementLine3", "element_by_name"]
 
@@ -31,6 +34,10 @@ class ElementQuad4:
         s, t = xi[:, :1], xi[:, 1:2]
         xa, ya = self.nodes[:, 0], self.nodes[:, 1]
         return np.stack([0.25 * xa * (1 + t * ya), 0.25 * ya * (1 + s * xa)], axis=-1)
+
+    def quadrature(self, order: int) -> Quadrature:
+        """The ``order`` × ``order`` Gauss rule."""
+        return gauss_square(order)
 
 
 class ElementQuad8:
@@ -71,9 +78,13 @@ class ElementQuad8:
         d_t = np.where(xa == 0, ms_t, np.where(ya == 0, mt_t, c_t))
         return np.stack([d_s, d_t], axis=-1)
 
+    def quadrature(self, order: int) -> Quadrature:
+        """The ``order`` × ``order`` Gauss rule."""
+        return gauss_square(order)
+
 
 class ElementLine2:
-    """2-node line (edge of Q4), nodes at ξ = -1, 1."""
+    """2-node line (edge of Q4 and T3), nodes at ξ = -1, 1."""
 
     n_nodes = 2
 
@@ -86,7 +97,7 @@ class ElementLine2:
 
 
 class ElementLine3:
-    """3-node line (edge of Q8), nodes at ξ = -1, 1, 0 (end, end, middle)."""
+    """3-node line (edge of Q8 and T6), nodes at ξ = -1, 1, 0 (end, end, middle)."""
 
     n_nodes = 3
 
@@ -100,9 +111,14 @@ class ElementLine3:
 
 
 def element_by_name(name: str):
-    """Return the element object for ``"quad4"`` or ``"quad8"`` and its edge element."""
+    """Return the element object for ``"quad4"``, ``"quad8"``, ``"triangle3"`` or ``"triangle6"`` and its
+    edge element."""
     if name == "quad4":
         return ElementQuad4(), ElementLine2()
     if name == "quad8":
         return ElementQuad8(), ElementLine3()
-    raise ValueError(f"unknown element {name!r}; expected 'quad4' or 'quad8'")
+    if name == "triangle3":
+        return ElementTriangle3(), ElementLine2()
+    if name == "triangle6":
+        return ElementTriangle6(), ElementLine3()
+    raise ValueError(f"unknown element {name!r}; expected 'quad4', 'quad8', 'triangle3' or 'triangle6'")

@@ -10,7 +10,7 @@ from femdem_protocol import detmath
 
 from .element_quad import element_by_name
 from .mesh import Mesh
-from .quadrature import Quadrature, gauss_square
+from .quadrature import Quadrature
 
 __all__ = ["GaussGeometry", "deformation_gradient"]
 
@@ -39,7 +39,7 @@ class GaussGeometry:
     @classmethod
     def build(cls, mesh: Mesh, quadrature: Quadrature | None = None, thickness: float = 1.0) -> GaussGeometry:
         element, _ = element_by_name(mesh.cell_type)
-        q = quadrature or gauss_square(element.default_order)
+        q = quadrature or element.quadrature(element.default_order)
         dNdxi = element.gradient(q.points)  # (q, a, j)
         Xe = mesh.points[mesh.cells]  # (e, a, I)
         Jac = np.einsum("eaI,qaj->eqIj", Xe, dNdxi)  # ∂X_I/∂ξ_j

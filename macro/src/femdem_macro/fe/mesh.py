@@ -1,7 +1,9 @@
-"""Quadrilateral meshes: structured rectangles (optionally notched), quarter annuli, meshio import.
+"""Quadrilateral and triangle meshes: structured rectangles (optionally notched), quarter annuli, meshio import.
 
 Lengths in metres. A mesh stores named node sets and edge sets (boundary edges, nodes in the
 element's local edge order, so the reference outward normal is (dY, −dX)/dξ along the edge).
+Triangle meshes of the structured builders split every quadrilateral along its diagonal from its
+first to its third corner.
 """
 
 from __future__ import annotations
@@ -18,22 +20,25 @@ __all__ = [
     "rectangle",
     "quarter_annulus",
     "quad4_to_quad8",
+    "split_quads",
+    "triangle3_to_triangle6",
     "read_mesh",
 ]
 
 
 @dataclass
 class Mesh:
-    """Quadrilateral mesh.
+    """Quadrilateral or triangle mesh.
 
     Attributes
     ----------
     points : ndarray, shape (n_nodes, 2)
         Reference coordinates X, m.
-    cells : ndarray of int, shape (n_elements, 4 or 8)
-        Connectivity, counter-clockwise corners first (meshio ``quad`` / ``quad8`` ordering).
+    cells : ndarray of int, shape (n_elements, 4, 8, 3 or 6)
+        Connectivity, counter-clockwise corners first (meshio ``quad`` / ``quad8`` / ``triangle`` /
+        ``triangle6`` ordering).
     cell_type : str
-        ``"quad4"`` or ``"quad8"``.
+        ``"quad4"``, ``"quad8"``, ``"triangle3"`` or ``"triangle6"``.
     node_sets : dict[str, ndarray of int]
         Named node sets.
     edge_sets : dict[str, ndarray of int, shape (n_edges, 2 or 3)]
@@ -49,7 +54,7 @@ class Mesh:
     def __post_init__(self):
         self.points = np.ascontiguousarray(self.points[:, :2], dtype=float)
         self.cells = np.ascontiguousarray(self.cells, dtype=np.int64)
-        expected = {"quad4": 4, "quad8": 8}[self.cell_type]
+        expected = _NODES[self.cell_type]
         if self.cells.shape[1] != expected:
             raise ValueError(f"{self.cell_type} cells need {expected} nodes, got {self.cells.shape[1]}")
         self._orient_ccw()
@@ -63,12 +68,12 @@ class Mesh:
         return int(self.cells.shape[0])
 
     def _orient_ccw(self) -> None:
-        x = self.points[self.cells[:, :4]]
+        corners, flip = _ORIENT[self.cell_type]
+        x = self.points[self.cells[:, :corners]]
         area2 = np.sum(x[:, :, 0] * np.roll(x[:, :, 1], -1, 1) - np.roll(x[:, :, 0], -1, 1) * x[:, :, 1], 1)
         bad = area2 < 0
         if np.any(bad):
             c = self.cells[bad]
-            flip = [0, 3, 2, 1, 7, 6, 5, 4][: c.shape[1]] if c.shape[1] == 8 else [0, 3, 2, 1]
             self.cells[bad] = c[:, flip]
 
     def boundary_edges(self) -> np.ndarray:
@@ -95,10 +100,24 @@ class Mesh:
         self.edge_sets[name] = self.edges_where(predicate)
 
 
+_NODES = {"quad4": 4, "quad8": 8, "triangle3": 3, "triangle6": 6}
+#: corners of each cell type, and the node permutation that reverses a cell's orientation
+_ORIENT = {
+    "quad4": (4, [0, 3, 2, 1]),
+    "quad8": (4, [0, 3, 2, 1, 7, 6, 5, 4]),
+    "triangle3": (3, [0, 2, 1]),
+    "triangle6": (3, [0, 2, 1, 5, 4, 3]),
+}
+
+
 def _local_edges(cell_type: str) -> np.ndarray:
     if cell_type == "quad4":
         return np.array([[0, 1], [1, 2], [2, 3], [3, 0]])
-    return np.array([[0, 1, 4], [1, 2, 5], [2, 3, 6], [3, 0, 7]])
+    if cell_type == "quad8":
+        return np.array([[0, 1, 4], [1, 2, 5], [2, 3, 6], [3, 0, 7]])
+    if cell_type == "triangle3":
+        return np.array([[0, 1], [1, 2], [2, 0]])
+    return np.array([[0, 1, 3], [1, 2, 4], [2, 0, 5]])
 
 
 def quad4_to_quad8(points: np.ndarray, cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -109,6 +128,34 @@ def quad4_to_quad8(points: np.ndarray, cells: np.ndarray) -> tuple[np.ndarray, n
     mid = 0.5 * (points[uniq[:, 0]] + points[uniq[:, 1]])
     mid_ids = points.shape[0] + inv.reshape(-1, 4)
     return np.vstack([points, mid]), np.hstack([cells, mid_ids])
+
+
+def split_quads(cells: np.ndarray) -> np.ndarray:
+    """Split each quadrilateral (a, b, c, d) into the triangles (a, b, c) and (a, c, d); (2 n_el, 3)."""
+    return np.stack([cells[:, [0, 1, 2]], cells[:, [0, 2, 3]]], axis=1).reshape(-1, 3)
+
+
+def triangle3_to_triangle6(points: np.ndarray, cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Add a node at the middle of each (straight) edge of a T3 mesh; return (points, cells6)."""
+    local = _local_edges("triangle3")
+    edges = np.sort(cells[:, local].reshape(-1, 2), axis=1)
+    uniq, inv = np.unique(edges, axis=0, return_inverse=True)
+    mid = 0.5 * (points[uniq[:, 0]] + points[uniq[:, 1]])
+    mid_ids = points.shape[0] + inv.reshape(-1, 3)
+    return np.vstack([points, mid]), np.hstack([cells, mid_ids])
+
+
+def _refine(points: np.ndarray, cells: np.ndarray, element: str) -> tuple[np.ndarray, np.ndarray]:
+    """A Q4 mesh as ``element``: Q4 unchanged, Q8 with midside nodes, T3/T6 split along diagonals."""
+    if element == "quad4":
+        return points, cells
+    if element == "quad8":
+        return quad4_to_quad8(points, cells)
+    if element == "triangle3":
+        return points, split_quads(cells)
+    if element == "triangle6":
+        return triangle3_to_triangle6(points, split_quads(cells))
+    raise ValueError(f"unknown element {element!r}")
 
 
 def _grid(nx: int, ny: int, x0, x1, y0, y1):
@@ -146,7 +193,8 @@ def rectangle(
         Side lengths, m.
     nx, ny : int
         Elements along x and y.
-    element : {"quad4", "quad8"}
+    element : {"quad4", "quad8", "triangle3", "triangle6"}
+        Triangles: each grid cell split into two along its diagonal from (x, y) to (x + dx, y + dy).
     notch : (width, depth), optional
         Remove the elements whose centroid lies in a bottom notch centred at x0 + lx/2,
         |x − x0 − lx/2| < width/2, y < y0 + depth (three-point-bending beam). Choose ``nx`` so that
@@ -169,7 +217,7 @@ def rectangle(
     if element == "quad8":
         pts, cells = quad4_to_quad8(pts, cells)
     elif element != "quad4":
-        raise ValueError(f"unknown element {element!r}")
+        pts, cells = _refine(pts, cells, element)
     mesh = Mesh(pts, cells, element)
     tol = 1e-9 * max(lx, ly)
     mesh.add_set("left", lambda X: np.abs(X[:, 0] - x0) < tol)
@@ -201,6 +249,8 @@ def quarter_annulus(a: float, b: float, nr: int, nt: int, element: str = "quad4"
     pts, cells = _grid(nr, nt, a, b, 0.0, 0.5 * np.pi)
     if element == "quad8":
         pts, cells = quad4_to_quad8(pts, cells)
+    elif element != "quad4":
+        pts, cells = _refine(pts, cells, element)
     r, t = pts[:, 0], pts[:, 1]
     st, ct = detmath.sin_cos_array(np.ascontiguousarray(t, dtype=np.float64))
     xy = np.column_stack([r * ct, r * st])
@@ -214,24 +264,26 @@ def quarter_annulus(a: float, b: float, nr: int, nt: int, element: str = "quad4"
     return mesh
 
 
-_MESHIO_TYPES = {"quad": "quad4", "quad8": "quad8"}
+_MESHIO_TYPES = {"quad": "quad4", "quad8": "quad8", "triangle": "triangle3", "triangle6": "triangle6"}
 
 
 def read_mesh(path: str) -> Mesh:
-    """Read a quadrilateral mesh with meshio (e.g. Gmsh ``.msh``; ``quad`` or ``quad8`` cells).
+    """Read a mesh with meshio (e.g. Gmsh ``.msh``; ``quad``, ``quad8``, ``triangle`` or ``triangle6`` cells,
+    one type per mesh).
 
     Line (``line``/``line3``) cells of named physical groups become edge sets and node sets of the
-    same name (their orientation is taken from the elements, not from the file).
+    same name (their orientation is taken from the elements, not from the file); named physical
+    points (``vertex`` cells) become node sets.
     """
     import meshio
 
     m = meshio.read(path)
     blocks = [(i, b) for i, b in enumerate(m.cells) if b.type in _MESHIO_TYPES]
     if not blocks:
-        raise ValueError(f"{path}: no quad or quad8 cells (found {[b.type for b in m.cells]})")
+        raise ValueError(f"{path}: no quad, quad8, triangle or triangle6 cells (found {[b.type for b in m.cells]})")
     types = {b.type for _, b in blocks}
     if len(types) > 1:
-        raise ValueError(f"{path}: mixed quad and quad8 cells are not supported")
+        raise ValueError(f"{path}: mixed cell types {sorted(types)} are not supported (one of them per mesh)")
     cells = np.vstack([b.data for _, b in blocks])
     pts, cells = _drop_unused(np.asarray(m.points, dtype=float), cells)
     used = np.unique(np.vstack([b.data for _, b in blocks]))
@@ -240,34 +292,38 @@ def read_mesh(path: str) -> Mesh:
     mesh = Mesh(pts, cells, _MESHIO_TYPES[types.pop()])
     boundary = mesh.boundary_edges()
     bkey = {tuple(sorted(e[:2])): e for e in boundary}
-    for name, lines in _named_line_cells(m).items():
+    for name, lines in _named_cells(m, 1, ("line", "line3")).items():
         lines = old_to_new[lines]
         if np.any(lines < 0):
-            continue  # a line group on nodes not used by the quads
+            continue  # a line group on nodes not used by the elements
         edges = [bkey[k] for k in (tuple(sorted(ln[:2])) for ln in lines) if k in bkey]
         mesh.node_sets[name] = np.unique(lines)
         mesh.edge_sets[name] = np.array(edges, dtype=np.int64).reshape(-1, boundary.shape[1])
+    for name, verts in _named_cells(m, 0, ("vertex",)).items():
+        verts = old_to_new[verts]
+        if name not in mesh.node_sets and not np.any(verts < 0):
+            mesh.node_sets[name] = np.unique(verts)
     return mesh
 
 
-def _named_line_cells(m) -> dict:
-    """Named groups of line/line3 cells: Gmsh physical groups (field_data + gmsh:physical), or
-    meshio cell sets."""
+def _named_cells(m, dim: int, kinds: tuple[str, ...]) -> dict:
+    """Named groups of cells of the types ``kinds`` (of dimension ``dim``): Gmsh physical groups
+    (field_data + gmsh:physical), or meshio cell sets."""
     out: dict = {}
     phys = m.cell_data.get("gmsh:physical")
     if phys is not None:
-        for name, (tag, dim) in ((k, v[:2]) for k, v in m.field_data.items()):
-            if int(dim) != 1:
+        for name, (tag, d) in ((k, v[:2]) for k, v in m.field_data.items()):
+            if int(d) != dim:
                 continue
-            parts = [b.data[np.asarray(t) == tag] for b, t in zip(m.cells, phys) if b.type in ("line", "line3")]
-            parts = [p for p in parts if p.size]
+            parts = [b.data[np.asarray(t) == tag] for b, t in zip(m.cells, phys) if b.type in kinds]
+            parts = [p.reshape(p.shape[0], -1) for p in parts if p.size]
             if parts:
                 out[name] = np.vstack(parts)
     for name, per_type in getattr(m, "cell_sets_dict", {}).items():
         parts = [
-            np.vstack([b.data for b in m.cells if b.type == ct])[idx]
+            np.vstack([b.data.reshape(b.data.shape[0], -1) for b in m.cells if b.type == ct])[idx]
             for ct, idx in per_type.items()
-            if ct in ("line", "line3") and len(idx)
+            if ct in kinds and len(idx)
         ]
         if parts and name not in out:
             out[name] = np.vstack(parts)

@@ -33,9 +33,11 @@ class Problem:
     material : Material
         Evaluated once per Newton iteration for all Gauss points.
     bcs : list of DisplacementBC
-    pressures : list of Pressure
+    pressures : list of Pressure, Traction, PointLoad, BodyForce
+        The external loads.
     quadrature_order : int, optional
-        2 (2×2, default) or 3 (3×3).
+        Quadrilaterals: 2 (2×2, default) or 3 (3×3); triangles: 1, 3 or 6 points (default 1 for T3,
+        3 for T6).
     thickness : float
         m.
     newton : NewtonSettings
@@ -139,12 +141,12 @@ def run(
     results = Results()
     state, u, P_c, A_c, det0, start, step0 = _start(problem, sys_, results, restart)
     monitor: dict = {}
-    gen = load_steps(problem.stepping, sys_.partition.breakpoints(), start=start, monitor=monitor)
+    gen = load_steps(problem.stepping, sys_.breakpoints(), start=start, monitor=monitor)
     t_old, t_new = next(gen)
     prog = _Progress(state, u, P_c, A_c, sys_.timer.snapshot())
     inertia = _Inertia(problem, sys_, u, P_c) if problem.newton.dynamics == "newmark" else None
     records = _RecordContext(problem, sys_, det0, step0)
-    marks = np.append(sys_.partition.breakpoints(), problem.stepping.t_end)
+    marks = np.append(sys_.breakpoints(), problem.stepping.t_end)
     while True:
         dyn = inertia.newmark(prog.u, t_new - t_old) if inertia is not None else None
         arc = _arc_of(problem, prog, t_old, t_new, marks)

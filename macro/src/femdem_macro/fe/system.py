@@ -12,13 +12,14 @@ from scipy.sparse.csgraph import reverse_cuthill_mckee  # type: ignore[import-un
 
 from .assembly import Assembler
 from .boundary import DirichletPartition, DisplacementBC, Pressure
+from .dead_loads import DEAD_LOADS, DeadLoads
 from .element_quad import element_by_name
 from .group_constraint import gradient_operator
 from .kinematics import GaussGeometry, deformation_gradient
 from .linsolve import BandLU
 from .loads import _R, PressureLoads
 from .mesh import Mesh
-from .quadrature import gauss_line, gauss_square
+from .quadrature import gauss_line
 
 __all__ = ["DiscreteSystem", "Timer"]
 
@@ -60,9 +61,11 @@ class DiscreteSystem:
     ----------
     mesh : Mesh
     bcs : list of DisplacementBC
-    pressures : list of Pressure
+    pressures : list of Pressure, Traction, PointLoad, BodyForce
+        The external loads (pressures, and the dead loads of :mod:`~femdem_macro.fe.dead_loads`).
     quadrature_order : int, optional
-        Gauss points per direction (2 → 2×2, 3 → 3×3); default 2.
+        Quadrilaterals: Gauss points per direction (2 → 2×2, 3 → 3×3), default 2. Triangles: points of
+        the triangle rule (1, 3 or 6), default 1 for T3 and 3 for T6.
     thickness : float
         Out-of-plane thickness, m (plane strain: forces in N per ``thickness``).
     """
@@ -77,11 +80,15 @@ class DiscreteSystem:
     ):
         self.mesh = mesh
         element, _ = element_by_name(mesh.cell_type)
-        self.quadrature = gauss_square(quadrature_order or element.default_order)
+        self.quadrature = element.quadrature(quadrature_order or element.default_order)
         self.geometry = GaussGeometry.build(mesh, self.quadrature, thickness)
         self.assembler = Assembler(mesh.cells, mesh.n_nodes, self.geometry)
         self.partition = DirichletPartition(mesh, bcs)
-        self.loads = PressureLoads(mesh, list(pressures), thickness)
+        self.loads = PressureLoads(mesh, [p for p in pressures if isinstance(p, Pressure)], thickness)
+        self.dead_loads = DeadLoads(mesh, self.geometry, [p for p in pressures if isinstance(p, DEAD_LOADS)], thickness)
+        unknown = [type(p).__name__ for p in pressures if not isinstance(p, (Pressure, *DEAD_LOADS))]
+        if unknown:
+            raise TypeError(f"not a load: {unknown}")
         self.thickness = thickness
         self.timer = Timer()
         self.dense_limit = 150  # free dofs up to which the LU keeps the natural order (no reordering)
@@ -134,7 +141,17 @@ class DiscreteSystem:
 
     def external_force(self, u: np.ndarray, t: float) -> np.ndarray:
         with self.timer("fe_assembly"):
-            return self.loads.force(u, t)
+            f = self.loads.force(u, t)
+            if self.dead_loads:
+                f = f + self.dead_loads.force(t)
+            return f
+
+    def breakpoints(self) -> np.ndarray:
+        """The kinks of the displacement programs and of the dead loads' programs (the steps end on them)."""
+        bp = self.partition.breakpoints()
+        if self.dead_loads:
+            bp = np.unique(np.concatenate([bp, self.dead_loads.breakpoints()]))
+        return bp
 
     def stiffness_data(self, A_flat: np.ndarray, t: float) -> np.ndarray:
         """CSR data of K = K_material+geometric (+ follower load stiffness) at t."""
