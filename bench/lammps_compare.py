@@ -1,7 +1,8 @@
 """Side-by-side LAMMPS run on the packing of the DEM benchmark (400 discs, 1:4 grading).
 
-Exports the femdem packing (positions in the upper-triangular LAMMPS frame, radii,
-per-atom density giving femdem's disc masses), runs ``pair_style gran/hooke/history`` (constant kn = femdem's kn of two
+Exports the femdem packing with the library's writer (as ``femdem export --format lammps
+--rotate``: positions in the upper-triangular LAMMPS frame, radii, per-atom density giving
+femdem's disc masses), runs ``pair_style gran/hooke/history`` (constant kn = femdem's kn of two
 mean discs, kt = ks/kn kn, no damping, friction tan 18 deg), ``dimension 2``,
 ``fix enforce2d``, ``fix deform xy erate`` (slow simple shear), one thread, the same
 time step, and parses LAMMPS' ``Loop time``.  Appends a row with ``engine: lammps`` to
@@ -26,26 +27,17 @@ sys.path.insert(0, str(Path(__file__).parent))
 from dem_bench import BASE, _packing, bench_row  # noqa: E402
 from femdem_studies.bench.dem import SHEAR_PER_STEP  # noqa: E402
 
+from femdem_protocol.packing_lammps import format_lammps_data, restricted_frame  # noqa: E402
 from femdem_rve.engine import time_step  # noqa: E402
+from femdem_rve.export import packing_of_state  # noqa: E402
 
 
 def _write_data(path: Path, state) -> tuple[float, float, float]:
-    q, r = np.linalg.qr(state.h)
-    sg = np.sign(np.diag(r))
-    r = sg[:, None] * r            # positive diagonal, h = (q sg) r
-    x = (state.s % 1.0) @ r.T
-    lx, xy, ly = r[0, 0], r[0, 1], r[1, 1]
-    lines = ["femdem export", "", f"{state.n} atoms", "1 atom types", "",
-             f"0 {lx:.17g} xlo xhi", f"0 {ly:.17g} ylo yhi", "-0.05 0.05 zlo zhi",
-             f"{xy:.17g} 0 0 xy xz yz", "", "Atoms # sphere", ""]
-    # LAMMPS' sphere style derives mass = density 4/3 pi r^3 (also in 2d): give each disc
-    # the density that reproduces femdem's mass per metre
-    rho = state.mass / (4.0 / 3.0 * np.pi * state.radius ** 3)
-    for i in range(state.n):
-        lines.append(f"{i + 1} 1 {2 * state.radius[i]:.17g} {rho[i]:.17g} "
-                     f"{x[i, 0]:.17g} {x[i, 1]:.17g} 0")
-    path.write_text("\n".join(lines) + "\n")
-    return lx, ly, xy
+    """The packing as a LAMMPS data file in the restricted frame (femdem_protocol.packing_lammps)."""
+    packing = restricted_frame(packing_of_state(state))
+    path.write_text(format_lammps_data(packing, title="femdem export"))
+    h = packing.h
+    return h[0, 0], h[1, 1], h[0, 1]
 
 
 def run_lammps(state, steps: int, dt: float, kn: float, repeats: int = 3) -> dict:

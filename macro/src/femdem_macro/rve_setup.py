@@ -17,6 +17,7 @@ from femdem_protocol.keys import init_key, parse_snapshot_key, run_prefix
 from femdem_protocol.rve_engine import RveEngine, load_engine
 from femdem_protocol.scene import TwoScaleScene
 from femdem_protocol.scene.macro import RveRef
+from femdem_protocol.scene_checks import grains_label
 from femdem_protocol.store import SnapshotStore, open_store
 
 from .fe.checkpoint import Checkpoint
@@ -54,7 +55,7 @@ def _prepare(scene: TwoScaleScene, engine: RveEngine, store, run: str, n_gp: int
                 {
                     "type": "log",
                     "message": f"preparing RVE {g + 1}/{n_rve} "
-                    f"({scene.material.n_grains} grains, p0 = {scene.material.preparation.p0:g} Pa)",
+                    f"({grains_label(scene)}, p0 = {scene.material.preparation.p0:g} Pa)",
                 }
             )
         rve = engine.prepare(scene, seed_offset=0 if same else g, base_dir=base_dir)

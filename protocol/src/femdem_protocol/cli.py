@@ -31,6 +31,7 @@ from typer.main import get_group
 from . import broker as broker_service
 from .curve import ENV_DIR, CurveKeyError, generate
 from .scene import SceneError, json_schema, load_scene
+from .scene_checks import scene_checks
 
 __all__ = ["COMMANDS_GROUP", "PLUGIN_PROVIDERS", "app", "main"]
 
@@ -42,6 +43,7 @@ PLUGIN_PROVIDERS: dict[str, tuple[str, str]] = {
     "serve": ("femdem-macro", "./macro"),
     "plot": ("femdem-macro", "./macro"),
     "worker": ("femdem-rve", "./rve-worker"),
+    "export": ("femdem-rve", "./rve-worker"),
     "bench": ("femdem-studies", "./studies"),
     "reproduce": ("femdem-studies", "./studies"),
 }
@@ -171,11 +173,18 @@ app = typer.Typer(
 
 @app.command()
 def validate(scenes: Annotated[list[Path], typer.Argument(help="Scene files (TOML).")]) -> None:
-    """Validate scene files; exit 2 if any is invalid, naming each failing field."""
+    """Validate scene files and the files they name (packing, mesh: read, element type, faces);
+    exit 2 if any is invalid, naming each failing field. Scene fields a packing file overrides are
+    noted on stderr."""
     bad = 0
     for path in scenes:
         try:
             s = load_scene(path)
+            problems, notes = scene_checks(s, path.parent)
+            if problems:
+                raise SceneError(problems, source=str(path))
+            for e in notes:
+                err.print(f"[yellow]note[/] {path}: {e}", highlight=False, soft_wrap=True)
             out.print(f"[green]ok[/] {path} ({s.kind}, '{s.name}')", highlight=False, soft_wrap=True)
         except SceneError as exc:
             bad += 1

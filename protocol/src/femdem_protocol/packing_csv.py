@@ -1,15 +1,20 @@
-"""CSV packing files: discs ``x, y, r`` [m] with the periodic cell in a header.
+"""CSV packing files: one disc per row, the periodic cell in a ``# cell:`` comment.
 
-Format (written by :func:`write_packing_csv`, read by :func:`read_packing_csv`)::
+Format (written by :func:`format_packing_csv`, read by :func:`parse_csv`)::
 
     # femdem packing v1
     # cell: a_x a_y b_x b_y          (the two cell vectors [m], columns of h)
-    x,y,r
-    0.0123,0.0456,0.0011
+    id,x,y,z,r
+    1,0.0123,0.0456,0,0.0011
     ...
 
-Lines starting with ``#`` other than ``# cell:`` are comments; the ``x,y,r`` header
-row is optional.  Positions may lie outside the cell (they are wrapped).
+The header row names the columns, in any order: ``x``, ``y`` and ``r`` (or ``radius``, or
+``d`` / ``diameter``) are needed, ``id`` and ``z`` are optional (``z`` is not used: the discs lie
+in the plane), other columns are ignored. Without a header row the columns are ``x, y, r``.
+Lines starting with ``#`` other than ``# cell:`` are comments. Positions may lie outside the
+cell (they are wrapped); with an ``id`` column the discs are taken in id order. Lengths in m.
+Numbers are written with ``repr`` (at most 17 significant digits): a file read back gives the
+same floats bit for bit.
 """
 
 from __future__ import annotations
@@ -18,18 +23,87 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["read_packing_csv", "parse_packing_csv", "write_packing_csv"]
+from .packing_model import Packing, cell_comment, cell_from_comment, checked, num, numbers
+
+__all__ = ["read_packing_csv", "parse_packing_csv", "write_packing_csv", "parse_csv", "format_packing_csv"]
+
+_ALIASES = {"x": "x", "y": "y", "z": "z", "r": "r", "radius": "r", "d": "d", "diameter": "d", "id": "id"}
+
+
+def _is_number(token: str) -> bool:
+    try:
+        float(token)
+    except ValueError:
+        return False
+    return True
+
+
+def _columns(names: list[str], k: int) -> dict[str, int]:
+    """``{x|y|z|r|d|id: column}`` of a header row (line ``k``); ValueError if x, y or a size is missing."""
+    cols: dict[str, int] = {}
+    for j, name in enumerate(names):
+        key = _ALIASES.get(name.lower())
+        if key is None:
+            continue
+        if key in cols or (key in "rd" and ("r" in cols or "d" in cols)):
+            raise ValueError(f"line {k}: column {name!r} given twice (or both a radius and a diameter)")
+        cols[key] = j
+    missing = [c for c in ("x", "y") if c not in cols] + ([] if "r" in cols or "d" in cols else ["r (or d)"])
+    if missing:
+        raise ValueError(f"line {k}: the header row has no column {', '.join(missing)} (got {','.join(names)})")
+    return cols
+
+
+def parse_csv(text: str) -> Packing:
+    """The packing of a CSV file's text (unchecked: see :func:`femdem_protocol.packing_model.checked`)."""
+    h = None
+    cols: dict[str, int] | None = None
+    what = "a row x,y,r"
+    width = 3
+    rows: list[list[float]] = []
+    for k, line in enumerate(text.splitlines(), start=1):
+        t = line.strip()
+        if not t:
+            continue
+        if t.startswith("#"):
+            cell = cell_from_comment(t[1:].strip(), k)
+            h = cell if cell is not None else h
+            continue
+        parts = [q.strip() for q in t.split(",")]
+        if cols is None and not rows and not _is_number(parts[0]):
+            cols = _columns(parts, k)
+            width = len(parts)
+            what = f"a row {','.join(parts)}"
+            continue
+        rows.append(numbers(parts, k, width, what, at_least=cols is None))
+    c = cols or {"x": 0, "y": 1, "r": 2}
+    data = np.asarray(rows, dtype=float).reshape(len(rows), max(c.values()) + 1 if not rows else -1)
+    radius = data[:, c["r"]].copy() if "r" in c else data[:, c["d"]] / 2.0
+    ids = None
+    if "id" in c:
+        raw = data[:, c["id"]]
+        if np.any(raw != np.round(raw)):
+            raise ValueError("the id column must hold integers")
+        ids = raw.astype(np.int64)
+    return Packing(data[:, [c["x"], c["y"]]].copy(), radius, h, ids=ids)
+
+
+def format_packing_csv(p: Packing) -> str:
+    """The CSV text of ``p`` (header ``id,x,y,r``; ids 1..n unless ``p`` has its own)."""
+    ids = np.arange(1, p.n + 1) if p.ids is None else p.ids
+    lines = ["# femdem packing v1"]
+    if p.h is not None:
+        lines.append(cell_comment(p.h))
+    if p.origin is not None and np.any(p.corner() != 0.0):
+        lines.append(f"# origin of the cell: {num(p.corner()[0])} {num(p.corner()[1])} (not read back)")
+    lines.append("id,x,y,r")
+    lines += [f"{int(i)},{num(a)},{num(b)},{num(c)}" for i, (a, b), c in zip(ids, p.x, p.radius)]
+    return "\n".join(lines) + "\n"
 
 
 def write_packing_csv(path, h: np.ndarray, x: np.ndarray, radius: np.ndarray) -> None:
-    """Write cell ``h`` (2, 2), positions ``x`` (n, 2) and radii (n,) [m] (17 digits)."""
-    lines = [
-        "# femdem packing v1",
-        "# cell: " + " ".join(f"{v:.17g}" for v in (h[0, 0], h[1, 0], h[0, 1], h[1, 1])),
-        "x,y,r",
-    ]
-    lines += [f"{a:.17g},{b:.17g},{c:.17g}" for (a, b), c in zip(x, radius)]
-    Path(path).write_text("\n".join(lines) + "\n")
+    """Write cell ``h`` (2, 2), positions ``x`` (n, 2) and radii (n,) [m]."""
+    Path(path).write_text(format_packing_csv(Packing(np.asarray(x, float), np.asarray(radius, float), h)))
 
 
 def read_packing_csv(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -38,54 +112,10 @@ def read_packing_csv(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return parse_packing_csv(Path(path).read_bytes())
 
 
-def _numbers(tokens: list[str], k: int, count: int, what: str) -> list[float]:
-    try:
-        v = [float(q) for q in tokens]
-    except ValueError:
-        raise ValueError(f"line {k}: {what} must be numbers") from None
-    if len(v) != count:
-        raise ValueError(f"line {k}: {what} needs {count} numbers, got {len(v)}")
-    if not all(np.isfinite(v)):
-        raise ValueError(f"line {k}: {what} must be finite numbers")
-    return v
-
-
-def _cell_and_rows(text: str) -> tuple[np.ndarray | None, list[list[float]]]:
-    """The ``# cell:`` matrix h (2, 2) [m] (None if the line is missing) and the rows ``x, y, r`` [m]."""
-    h = None
-    rows = []
-    for k, line in enumerate(text.splitlines(), start=1):
-        t = line.strip()
-        if not t:
-            continue
-        if t.startswith("#"):
-            body = t[1:].strip()
-            if body.lower().startswith("cell:"):
-                v = _numbers(body[5:].replace(",", " ").split(), k, 4, "'# cell: a_x a_y b_x b_y'")
-                h = np.array([[v[0], v[2]], [v[1], v[3]]])
-            continue
-        parts = [q.strip() for q in t.split(",")]
-        if parts[:3] == ["x", "y", "r"]:
-            continue
-        rows.append(_numbers(parts[:3], k, 3, "a row x,y,r"))
-    return h, rows
-
-
 def parse_packing_csv(blob: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`read_packing_csv` of the file's bytes (UTF-8 text)."""
     try:
         text = blob.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise ValueError(f"not UTF-8 text (byte {exc.start})") from None
-    h, rows = _cell_and_rows(text)
-    if h is None:
-        raise ValueError("missing '# cell: a_x a_y b_x b_y' header line")
-    if abs(np.linalg.det(h)) <= 0.0:
-        raise ValueError("degenerate cell")
-    data = np.asarray(rows, dtype=float).reshape(-1, 3)
-    if data.shape[0] == 0:
-        raise ValueError("no discs (rows x,y,r)")
-    if np.any(data[:, 2] <= 0.0):
-        raise ValueError("radii must be > 0")
-    s = np.linalg.solve(h, data[:, :2].T).T % 1.0
-    return h, s, data[:, 2].copy()
+    return checked(parse_csv(text)).initial()

@@ -50,11 +50,38 @@ class PvdSeries:
         os.replace(tmp, self.path)
 
 
-def write_vtu_atomic(mesh: Any, path: Path) -> Path:
+def _field_data_xml(field_data: dict[str, Any]) -> bytes:
+    """A VTK ``<FieldData>`` element of float arrays (each (tuples, components) or (tuples,)), ASCII ``repr``."""
+    import numpy as np
+
+    arrays = []
+    for name, value in field_data.items():
+        a = np.atleast_1d(np.asarray(value, dtype=np.float64))
+        a2 = a.reshape(a.shape[0], -1)
+        text = " ".join(repr(float(v)) for v in a2.ravel())
+        arrays.append(
+            f'<DataArray type="Float64" Name={quoteattr(name)} NumberOfTuples="{a2.shape[0]}" '
+            f'NumberOfComponents="{a2.shape[1]}" format="ascii">{text}</DataArray>'
+        )
+    return ("<FieldData>" + "".join(arrays) + "</FieldData>").encode()
+
+
+def write_vtu_atomic(mesh: Any, path: Path, field_data: dict[str, Any] | None = None) -> Path:
     """Write ``mesh`` (a ``meshio.Mesh``) as binary VTU to ``path`` via a temporary file in the same
-    folder and an atomic rename; returns ``path``."""
+    folder and an atomic rename; returns ``path``.
+
+    ``field_data``: arrays of the whole data set (``{name: (tuples, components) floats}``), written
+    as the VTK ``<FieldData>`` of the ``UnstructuredGrid`` (meshio's VTU writer has none). ParaView
+    lists them under *Field Data* in the Information panel and in the spreadsheet view
+    (*Attribute: Field Data*); a Python filter reads them as ``inputs[0].FieldData[name]``.
+    """
     path = Path(path)
     tmp = path.with_name(f".{path.stem}.tmp.vtu")
     mesh.write(tmp, file_format="vtu", binary=True)
+    if field_data:
+        blob = tmp.read_bytes()
+        tag = b"<UnstructuredGrid>"
+        at = blob.index(tag) + len(tag)
+        tmp.write_bytes(blob[:at] + _field_data_xml(field_data) + blob[at:])
     os.replace(tmp, path)
     return path

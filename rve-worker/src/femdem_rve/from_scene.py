@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from femdem_protocol.input_files import resolve_local
-from femdem_protocol.packing_csv import parse_packing_csv
+from femdem_protocol.packing_files import read_packing
 from femdem_protocol.scene import FieldError, SceneError
 
 from .packing import prepare_rve
@@ -102,7 +102,7 @@ def prepare_from_scene(scene, seed_offset: int = 0, base_dir: Path | None = None
     Returns the state and a provenance dict (seed, grains, p0 reached, steps, wall time).
     ``material.cell_size`` is honoured approximately: the disc count is chosen so that the
     discs fill the cell at a solid fraction of 0.82.  ``preparation.packing_file`` (CSV,
-    see :mod:`femdem_protocol.packing_csv`; relative to ``base_dir``) replaces the random
+    LAMMPS data or YADE text, see :mod:`femdem_protocol.packing_files`; relative to ``base_dir``) replaces the random
     placement; the file's packing is then compacted to p0 as usual.
     """
     mat = scene.material
@@ -118,7 +118,7 @@ def prepare_from_scene(scene, seed_offset: int = 0, base_dir: Path | None = None
         path = resolve_local(prep.packing_file, field, Path(base_dir) if base_dir is not None else Path("."))
         blob = path.read_bytes()
         try:
-            initial = parse_packing_csv(blob)
+            initial = read_packing(blob).initial()
         except ValueError as exc:
             raise SceneError([FieldError(field, str(exc))]) from None
         n = int(initial[2].shape[0])

@@ -26,6 +26,7 @@ from femdem_protocol.run_files import write_json_atomic
 from femdem_protocol.runs import RunCancelled
 from femdem_protocol.scene import DemScene
 from femdem_protocol.scene.loading import BiaxialLoading, StrainPathLoading
+from femdem_protocol.scene_checks import grains_label
 from femdem_protocol.stress_measures import stress_measures
 
 from ..engine import time_step
@@ -223,7 +224,7 @@ def run_rve_scene(
     returns the summary (also in ``results.json``)."""
     params = params_from_scene(scene)
     if on_event:
-        on_event({"type": "log", "message": f"preparing the RVE ({scene.material.n_grains} grains)"})
+        on_event({"type": "log", "message": f"preparing the RVE ({grains_label(scene)})"})
     t0 = time.perf_counter()
     state, provenance = prepare_from_scene(scene, base_dir=base_dir)
     t_prep = time.perf_counter() - t0

@@ -32,9 +32,13 @@ def write_discs_vtu(
     v: np.ndarray | None = None,
     theta: np.ndarray | None = None,
     omega: np.ndarray | None = None,
+    cell: np.ndarray | None = None,
 ) -> Path:
     """Discs as vertices. x (n, 2) [m], r (n,) [m], v (n, 2) [m/s], theta (n,) [rad], omega (n,) [rad/s].
 
+    ``cell`` (2, 2): the periodic cell h, columns a and b [m], written as the field data
+    ``cell_vectors`` (2 tuples a, b of 3 components, z = 0) and ``cell_origin`` (0, 0, 0): ParaView
+    shows them under *Field Data* (Information panel; spreadsheet view, *Attribute: Field Data*).
     In ParaView, a Glyph filter with a 2D circle source scaled by ``radius`` draws the discs.
     """
     n = len(r)
@@ -46,7 +50,11 @@ def write_discs_vtu(
     if omega is not None:
         data["angular_velocity"] = np.asarray(omega, dtype=float)
     mesh = meshio.Mesh(_xyz(x), [("vertex", np.arange(n).reshape(-1, 1))], point_data=data)
-    return write_vtu_atomic(mesh, path)
+    field = None
+    if cell is not None:
+        h = np.asarray(cell, dtype=float)
+        field = {"cell_vectors": [[h[0, 0], h[1, 0], 0.0], [h[0, 1], h[1, 1], 0.0]], "cell_origin": [[0.0, 0.0, 0.0]]}
+    return write_vtu_atomic(mesh, path, field_data=field)
 
 
 def write_contacts_vtu(
@@ -94,7 +102,7 @@ def write_rve_vtk(state: RveState, folder: Path, tag: str) -> tuple[Path, Path]:
     folder.mkdir(parents=True, exist_ok=True)
     x = (state.h @ state.s.T).T
     v = state.u
-    discs = write_discs_vtu(folder / f"discs-{tag}.vtu", x, state.radius, v, state.theta, state.omega)
+    discs = write_discs_vtu(folder / f"discs-{tag}.vtu", x, state.radius, v, state.theta, state.omega, cell=state.h)
     pi, pj = np.asarray(state.pi), np.asarray(state.pj)
     d = state.s[pj] + np.asarray(state.img, dtype=float) - state.s[pi]
     branch = (state.h @ d.T).T
