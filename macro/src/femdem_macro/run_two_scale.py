@@ -30,7 +30,14 @@ from .fe import Checkpoint, Problem, run
 from .fe.results import FE_KEYS, Results, StepRecord
 from .output import write_gauss_vtu, write_macro_vtu
 from .rve_setup import rve_material
-from .scene_problem import analytic_material, build_conditions, build_mesh, newton_settings, stepping_settings
+from .scene_problem import (
+    analytic_material,
+    build_conditions,
+    build_mesh,
+    newton_settings,
+    quadrature_order,
+    stepping_settings,
+)
 from .write_behind import WriteBehind
 
 __all__ = ["run_two_scale_scene", "curve_point"]
@@ -393,7 +400,7 @@ def run_two_scale_scene(
     """Run a two-scale (or analytic-material verification) scene; returns the summary."""
     mesh = build_mesh(scene, base_dir)
     bcs, loads = build_conditions(scene, mesh)
-    order = 3 if scene.macro.quadrature == "3x3" else 2
+    order = quadrature_order(scene)  # None for a triangle: its element's rule
     probe = Problem(mesh, None, bcs, loads, quadrature_order=order)  # type: ignore[arg-type]
     system = probe.system()
     n_gp = system.geometry.n_points

@@ -1,7 +1,8 @@
 """From a validated two-scale scene to the FE objects: mesh, boundary conditions, settings.
 
 Conventions: scene pressures are positive compressive, like :class:`femdem_macro.fe.Pressure`;
-a displacement with ``ramp = false`` is held at its value from t = 0; the load program's
+tractions, point loads and the body force are dead loads (:mod:`femdem_macro.fe.dead_loads`);
+a displacement or load with ``ramp = false`` is held at its value from t = 0; the load program's
 pseudo-time runs from 0 to its last point.
 """
 
@@ -10,17 +11,41 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from femdem_protocol.input_files import resolve_local
 from femdem_protocol.scene import FieldError, SceneError, TwoScaleScene
 from femdem_protocol.scene.macro import AnalyticMaterial, FileMesh
 
-from .fe import DisplacementBC, Mesh, NewtonSettings, Pressure, Program, SteppingSettings, read_mesh, rectangle
+from .fe import (
+    BodyForce,
+    DisplacementBC,
+    Mesh,
+    NewtonSettings,
+    PointLoad,
+    Pressure,
+    Program,
+    SteppingSettings,
+    Traction,
+    read_mesh,
+    rectangle,
+)
 from .materials import NeoHookeCompressible, NumericalTangent, StVenantKirchhoff, lame
 
-__all__ = ["build_mesh", "build_conditions", "newton_settings", "stepping_settings", "analytic_material", "CONSTANT"]
+__all__ = [
+    "build_mesh",
+    "build_conditions",
+    "quadrature_order",
+    "newton_settings",
+    "stepping_settings",
+    "analytic_material",
+    "CONSTANT",
+]
 
 CONSTANT = Program((0.0, 1.0), (1.0, 1.0))
-_ELEMENT = {"Q4": "quad4", "Q8": "quad8"}
+_ELEMENT = {"Q4": "quad4", "Q8": "quad8", "T3": "triangle3", "T6": "triangle6"}
+#: a point load's ``at`` must lie within this fraction of the mesh's bounding-box diagonal of a node
+AT_TOLERANCE = 1e-6
 
 
 def build_mesh(scene: TwoScaleScene, base_dir: Path = Path(".")) -> Mesh:
@@ -34,7 +59,9 @@ def build_mesh(scene: TwoScaleScene, base_dir: Path = Path(".")) -> Mesh:
             raise SceneError(
                 [
                     FieldError(
-                        "macro.mesh.path", "not a mesh file meshio can read (e.g. Gmsh .msh with quad or quad8 cells)"
+                        "macro.mesh.path",
+                        "not a mesh file meshio can read (e.g. Gmsh .msh with quad, quad8, triangle or triangle6 "
+                        "cells)",
                     )
                 ]
             ) from None
@@ -53,13 +80,22 @@ def build_mesh(scene: TwoScaleScene, base_dir: Path = Path(".")) -> Mesh:
     return rectangle(m.width, m.height, m.nx, m.ny, _ELEMENT[scene.macro.element], origin=m.origin, notch=notch)
 
 
+def quadrature_order(scene: TwoScaleScene) -> int | None:
+    """The ``quadrature_order`` of the scene's element: 2 or 3 (2x2, 3x3) for a quadrilateral, None
+    (the element's own rule: 1 point for T3, 3 for T6) for a triangle."""
+    if scene.macro.element in ("T3", "T6"):
+        return None
+    return 3 if scene.macro.quadrature == "3x3" else 2
+
+
 def _program(scene: TwoScaleScene) -> Program:
     pts = scene.macro.program.points
     return Program(tuple(p[0] for p in pts), tuple(p[1] for p in pts))
 
 
-def build_conditions(scene: TwoScaleScene, mesh: Mesh) -> tuple[list[DisplacementBC], list[Pressure]]:
-    """Dirichlet conditions and pressure loads of the scene, checked against the mesh's face names."""
+def build_conditions(scene: TwoScaleScene, mesh: Mesh) -> tuple[list[DisplacementBC], list]:
+    """Dirichlet conditions and loads (Pressure, Traction, PointLoad, BodyForce) of the scene, checked
+    against the mesh's face and node names."""
     prog = _program(scene)
     bcs: list[DisplacementBC] = []
     for i, d in enumerate(scene.macro.displacements):
@@ -75,7 +111,52 @@ def build_conditions(scene: TwoScaleScene, mesh: Mesh) -> tuple[list[Displacemen
         if p.face not in mesh.edge_sets:
             raise ValueError(f"macro.pressures.{i}.face: mesh has no face '{p.face}' (faces: {sorted(mesh.edge_sets)})")
         loads.append(Pressure(p.face, float(p.pressure), program=prog if p.ramp else CONSTANT, follower=p.follower))
+    loads += _dead_loads(scene, mesh, prog)
     return bcs, loads
+
+
+def _dead_loads(scene: TwoScaleScene, mesh: Mesh, prog: Program) -> list:
+    """The scene's tractions, point loads and body force, checked against the mesh."""
+    macro = scene.macro
+    out: list = []
+    for i, tr in enumerate(macro.tractions):
+        if tr.face not in mesh.edge_sets:
+            raise ValueError(
+                f"macro.tractions.{i}.face: mesh has no face '{tr.face}' (faces: {sorted(mesh.edge_sets)})"
+            )
+        out.append(Traction(tr.face, (float(tr.tx), float(tr.ty)), program=prog if tr.ramp else CONSTANT))
+    for i, pl in enumerate(macro.point_loads):
+        force = (float(pl.fx), float(pl.fy))
+        program = prog if pl.ramp else CONSTANT
+        if pl.node is not None:
+            if pl.node not in mesh.node_sets or np.asarray(mesh.node_sets[pl.node]).size == 0:
+                raise ValueError(
+                    f"macro.point_loads.{i}.node: mesh has no node set '{pl.node}' "
+                    f"(node sets: {sorted(mesh.node_sets)})"
+                )
+            out.append(PointLoad(pl.node, force, program=program))
+            continue
+        assert pl.at is not None  # the scene model requires node or at
+        node = _node_at(mesh, pl.at, f"macro.point_loads.{i}.at")
+        out.append(PointLoad(np.array([node]), force, program=program))
+    if macro.body_force is not None:
+        b = macro.body_force
+        out.append(BodyForce((float(b.bx), float(b.by)), program=prog if b.ramp else CONSTANT))
+    return out
+
+
+def _node_at(mesh: Mesh, at: tuple[float, float], field: str) -> int:
+    """The mesh node at ``at`` (m), within AT_TOLERANCE of the mesh's size; ValueError naming ``field``."""
+    X = mesh.points
+    size = float(np.hypot(*(X.max(axis=0) - X.min(axis=0))))
+    d = np.hypot(X[:, 0] - at[0], X[:, 1] - at[1])
+    k = int(np.argmin(d))
+    if d[k] > AT_TOLERANCE * size:
+        raise ValueError(
+            f"{field}: no mesh node at ({at[0]:g}, {at[1]:g}) m; the nearest is at "
+            f"({X[k, 0]:g}, {X[k, 1]:g}), {d[k]:.3g} m away"
+        )
+    return k
 
 
 def newton_settings(scene: TwoScaleScene) -> NewtonSettings:

@@ -157,6 +157,8 @@ BYTES_PER_GAUSS_POINT = 4096
 BYTES_PER_GRAIN = 700
 RVE_COPIES = 4
 GAUSS_PER_ELEMENT = {"2x2": 4, "3x3": 9}
+#: Gauss points of a triangle (its own rule, whatever ``quadrature`` says)
+GAUSS_PER_TRIANGLE = {"T3": 1, "T6": 3}
 
 
 class MemoryEstimate(BaseModel):
@@ -180,7 +182,9 @@ def estimate_memory(scene: Any) -> MemoryEstimate:
         return MemoryEstimate(bytes=rve, field="material.n_grains", detail=f"one RVE of {n_grains} grains")
     mesh = scene.macro.mesh
     n_el = element_count(mesh)
-    g = GAUSS_PER_ELEMENT.get(scene.macro.quadrature, 9)
+    g = GAUSS_PER_TRIANGLE.get(scene.macro.element) or GAUSS_PER_ELEMENT.get(scene.macro.quadrature, 9)
+    if scene.macro.element in GAUSS_PER_TRIANGLE:
+        n_el *= 2  # a rectangle's cells are split into two triangles
     fe = n_el * (BYTES_PER_ELEMENT + g * BYTES_PER_GAUSS_POINT)
     rves = n_el * g * rve if scene.macro.material.model == "rve" else 0
     mesh_field = "macro.mesh.nx" if mesh.type == "rectangle" else "macro.mesh.path"
@@ -190,7 +194,7 @@ def estimate_memory(scene: Any) -> MemoryEstimate:
 
 
 def element_count(mesh: Any) -> int:
-    """Elements of a rectangle mesh (a mesh file counts 0 here: its cells are checked on reading)."""
+    """Quadrilateral cells of a rectangle mesh (a mesh file counts 0 here: its cells are checked on reading)."""
     return int(mesh.nx) * int(mesh.ny) if mesh.type == "rectangle" else 0
 
 

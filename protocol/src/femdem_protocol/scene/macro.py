@@ -1,8 +1,9 @@
 """Macro problem of a two-scale scene: mesh, element, boundary conditions, loads, load program.
 
-Lengths in m, pressures in Pa (positive = compressive, acting against the outward normal).
-Faces of a structured rectangle are named ``left``, ``right``, ``bottom``, ``top``; a mesh file's
-faces are its physical-group names.
+Lengths in m, pressures in Pa (positive = compressive, acting against the outward normal),
+tractions in Pa, point loads in N per metre of thickness, body forces in N/m³ (plane strain, 1 m
+thick). Faces of a structured rectangle are named ``left``, ``right``, ``bottom``, ``top`` (and its
+node ``corner_origin``); a mesh file's faces and nodes are its physical-group names.
 """
 
 from __future__ import annotations
@@ -19,6 +20,9 @@ __all__ = [
     "FileMesh",
     "Displacement",
     "Pressure",
+    "Traction",
+    "PointLoad",
+    "BodyForce",
     "Program",
     "AnalyticMaterial",
     "RveRef",
@@ -49,7 +53,7 @@ class RectangleMesh(SceneModel):
 
 
 class FileMesh(SceneModel):
-    """Mesh read through meshio (e.g. Gmsh .msh) with quad or quad8 cells."""
+    """Mesh read through meshio (e.g. Gmsh .msh) with quad, quad8, triangle or triangle6 cells."""
 
     type: Literal["file"] = "file"
     path: str = Field(..., description="Mesh file; relative paths are relative to the scene file.")
@@ -79,6 +83,43 @@ class Pressure(SceneModel):
     follower: bool = Field(
         False, description="Follow the deformed face (true) or act on the reference face (dead load)."
     )
+
+
+class Traction(SceneModel):
+    """A traction vector on a face: a dead load, force per unit reference area, fixed in direction."""
+
+    face: str = Field(..., description="Face name (left, right, bottom, top, or a physical group).")
+    tx: float = Field(0.0, description="x component [Pa] (N per m² of reference face, 1 m thick).")
+    ty: float = Field(0.0, description="y component [Pa] (N per m² of reference face, 1 m thick).")
+    ramp: bool = Field(True, description="Scale by the load program (false: held constant from the start).")
+
+
+class PointLoad(SceneModel):
+    """A dead point force on a named node set (shared equally by its nodes) or on the mesh node at ``at``."""
+
+    node: str | None = Field(
+        None, description="Node-set name (corner_origin, a face name, or a physical point/group); or give at."
+    )
+    at: tuple[float, float] | None = Field(
+        None, description="(x, y) of a mesh node [m] (within 1e-6 of the mesh's size); or give node."
+    )
+    fx: float = Field(0.0, description="x component, the total force [N per m of thickness].")
+    fy: float = Field(0.0, description="y component, the total force [N per m of thickness].")
+    ramp: bool = Field(True, description="Scale by the load program (false: held constant from the start).")
+
+    @model_validator(mode="after")
+    def _where(self) -> PointLoad:
+        if (self.node is None) == (self.at is None):
+            raise ValueError("node: give either node (a node-set name) or at (coordinates), not both or neither")
+        return self
+
+
+class BodyForce(SceneModel):
+    """A dead body force per unit reference volume (gravity: [0, −ρ g])."""
+
+    bx: float = Field(0.0, description="x component [N/m³].")
+    by: float = Field(0.0, description="y component [N/m³].")
+    ramp: bool = Field(True, description="Scale by the load program (false: held constant from the start).")
 
 
 class Program(SceneModel):
@@ -157,11 +198,20 @@ class MacroProblem(SceneModel):
     """The macroscopic boundary-value problem (plane strain, total Lagrangian)."""
 
     mesh: Annotated[RectangleMesh | FileMesh, Field(discriminator="type")] = RectangleMesh()
-    element: Literal["Q4", "Q8"] = Field("Q8", description="Q4 bilinear or Q8 serendipity quadrilateral.")
-    quadrature: Literal["2x2", "3x3"] = Field("2x2", description="Gauss rule per element.")
+    element: Literal["Q4", "Q8", "T3", "T6"] = Field(
+        "Q8",
+        description="Q4 bilinear or Q8 serendipity quadrilateral, T3 linear or T6 quadratic triangle (a rectangle "
+        "mesh splits each cell into two triangles).",
+    )
+    quadrature: Literal["2x2", "3x3"] = Field(
+        "2x2", description="Gauss rule of a quadrilateral; triangles use their own (T3: 1 point, T6: 3 points)."
+    )
     material: MacroMaterial = RveRef()
     displacements: list[Displacement] = Field(default_factory=list, description="Dirichlet conditions.")
     pressures: list[Pressure] = Field(default_factory=list, description="Pressure loads.")
+    tractions: list[Traction] = Field(default_factory=list, description="Traction vectors on faces (dead loads).")
+    point_loads: list[PointLoad] = Field(default_factory=list, description="Point forces on nodes (dead loads).")
+    body_force: BodyForce | None = Field(None, description="Body force per unit reference volume (dead load).")
 
     @field_validator("material", mode="before")
     @classmethod
@@ -178,12 +228,21 @@ class MacroProblem(SceneModel):
             raise ValueError("displacements: at least one face must be supported")
         if self.element == "Q4" and self.quadrature == "3x3":
             raise ValueError("quadrature: Q4 uses '2x2'")
+        if self.element in ("T3", "T6") and self.quadrature == "3x3":
+            raise ValueError(f"quadrature: {self.element} uses its own triangle rule; leave quadrature at '2x2'")
         if isinstance(self.mesh, RectangleMesh):
             names = {"left", "right", "bottom", "top"}
-            bcs: list[Displacement | Pressure] = [*self.displacements, *self.pressures]
-            for i, bc in enumerate(bcs):
-                if bc.face not in names:
-                    kind = "displacements" if i < len(self.displacements) else "pressures"
-                    j = i if i < len(self.displacements) else i - len(self.displacements)
-                    raise ValueError(f"{kind}.{j}.face: must be one of {sorted(names)}, got '{bc.face}'")
+            faces = {
+                "displacements": [d.face for d in self.displacements],
+                "pressures": [p.face for p in self.pressures],
+                "tractions": [t.face for t in self.tractions],
+            }
+            for kind, names_given in faces.items():
+                for j, face in enumerate(names_given):
+                    if face not in names:
+                        raise ValueError(f"{kind}.{j}.face: must be one of {sorted(names)}, got '{face}'")
+            nodes = names | {"corner_origin"}
+            for j, pl in enumerate(self.point_loads):
+                if pl.node is not None and pl.node not in nodes:
+                    raise ValueError(f"point_loads.{j}.node: must be one of {sorted(nodes)}, got '{pl.node}'")
         return self
