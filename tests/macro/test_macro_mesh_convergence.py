@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from femdem_macro.fe import GaussGeometry, Pressure, Problem, SteppingSettings, gauss_square, quarter_annulus, roller, run
+from femdem_macro.fe import (GaussGeometry, Pressure, Problem, SteppingSettings, gauss_square, gauss_triangle,
+                             quarter_annulus, roller, run)
 from femdem_macro.materials import LinearElasticSmallStrain, lame
 
 E, NU, A_IN, B_OUT, P_IN = 2.0e9, 0.3, 1.0, 2.0, 1.0e6
@@ -22,7 +23,7 @@ def l2_error(n, element, order):
     res = run(Problem(mesh, LinearElasticSmallStrain(LAM, MU), bcs, [Pressure("inner", P_IN)],
                       quadrature_order=order, stepping=SteppingSettings(dt=1.0, dt_max=1.0)))
     assert res.completed and res.steps[0].newton["iterations"] == 1
-    g = GaussGeometry.build(mesh, gauss_square(4))
+    g = GaussGeometry.build(mesh, gauss_triangle(6) if element.startswith("triangle") else gauss_square(4))
     uh = np.einsum("qa,eai->eqi", g.N, res.steps[0].u[mesh.cells])
     X = g.X
     r = np.hypot(X[..., 0], X[..., 1])
@@ -41,3 +42,17 @@ def test_lame_l2_rate(element, order, ns, expected):
     rate = np.polyfit(np.log(h), np.log(err), 1)[0]
     assert abs(rate - expected) < 0.25, (err, rate)
     assert err[-1] < (3e-3 if element == "quad4" else 5e-5)
+
+
+@pytest.mark.parametrize("element,ns,order,bound", [
+    ("triangle3", (4, 8, 16, 32), 2.0, 2e-3),
+    ("triangle6", (2, 4, 8), 3.0, 1e-4),
+])
+def test_lame_l2_rate_triangles(element, ns, order, bound):
+    """T3 (1 point) and T6 (3 points) on the quarter annulus split into triangles: at least the
+    element's order (measured 1.85-1.99 for T3 past its coarse meshes, 3.2-3.5 for T6)."""
+    h = 1.0 / np.array(ns, dtype=float)
+    err = np.array([l2_error(n, element, None) for n in ns])
+    rate = np.polyfit(np.log(h), np.log(err), 1)[0]
+    assert rate > order - 0.15, (err, rate)
+    assert err[-1] < bound, err
