@@ -116,7 +116,7 @@ def _mesh_scatter(fig, ax, mesh: dict[str, Any], values: np.ndarray, label: str,
     gp = np.asarray(mesh["gauss_points"], dtype=float)
     nodes = np.asarray(mesh["nodes"], dtype=float)
     for c in np.asarray(mesh["cells"], dtype=int):
-        corner = nodes[c[:4]]
+        corner = nodes[c[: 3 if len(c) in (3, 6) else 4]]  # triangles (T3, T6) or quadrilaterals (Q4, Q8)
         ax.fill(corner[:, 0], corner[:, 1], fill=False, edgecolor="0.6", lw=0.8)
     sc = ax.scatter(gp[:, 0], gp[:, 1], c=values, s=max(8.0, min(60.0, 1500.0 / len(gp))), edgecolor="k", **kw)
     fig.colorbar(sc, ax=ax, label=label)
