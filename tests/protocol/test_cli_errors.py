@@ -70,8 +70,7 @@ def test_bad_scene_exits_2_naming_the_field(tmp_path: Path, case: str) -> None:
     for junk in ("junk.txt", "junk.msh"):
         (tmp_path / junk).write_text("root:x:0:0:root:/root:/bin/bash\n")
     assert_refused(femdem(tmp_path, "run", "scene.toml", "--out", "o", "--workers", "0"), tmp_path, *names)
-    if not case.startswith(("mesh-", "packing-")):  # files are read by run, not by validate
-        assert_refused(femdem(tmp_path, "validate", "scene.toml"), tmp_path, *names)
+    assert_refused(femdem(tmp_path, "validate", "scene.toml"), tmp_path, *names)  # validate reads the files too
 
 
 OPTION_CASES = {

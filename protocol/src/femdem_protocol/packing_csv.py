@@ -75,9 +75,13 @@ def parse_csv(text: str) -> Packing:
             width = len(parts)
             what = f"a row {','.join(parts)}"
             continue
-        rows.append(numbers(parts, k, width, what, at_least=cols is None))
-    c = cols or {"x": 0, "y": 1, "r": 2}
-    data = np.asarray(rows, dtype=float).reshape(len(rows), max(c.values()) + 1 if not rows else -1)
+        if cols is not None:  # the named columns only: the others may hold anything
+            if len(parts) != width:
+                raise ValueError(f"line {k}: {what} needs {width} values, got {len(parts)}")
+            parts = [parts[j] for j in sorted(cols.values())]
+        rows.append(numbers(parts, k, len(parts) if cols is not None else 3, what, at_least=cols is None))
+    c = {"x": 0, "y": 1, "r": 2} if cols is None else {key: sorted(cols.values()).index(j) for key, j in cols.items()}
+    data = np.asarray(rows, dtype=float).reshape(len(rows), len(c))
     radius = data[:, c["r"]].copy() if "r" in c else data[:, c["d"]] / 2.0
     ids = None
     if "id" in c:

@@ -1,0 +1,50 @@
+"""Issue 23 point 3 over REST: a submitted scene whose mesh file has the wrong cells, or lacks a face
+its conditions name, is refused with 422 naming the field; nothing is created."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+# two triangles with line groups bottom, top, left (Gmsh 2.2 ASCII, as in tests/macro/test_scene_file_checks.py)
+TRIANGLES = """$MeshFormat
+2.2 0 8
+$EndMeshFormat
+$PhysicalNames
+4
+1 2 "bottom"
+1 3 "top"
+1 4 "left"
+2 1 "plate"
+$EndPhysicalNames
+$Nodes
+4
+1 0 0 0
+2 0.05 0 0
+3 0.05 0.05 0
+4 0 0.05 0
+$EndNodes
+$Elements
+5
+1 1 2 2 2 1 2
+2 1 2 3 3 3 4
+3 1 2 4 4 4 1
+4 2 2 1 1 1 2 3
+5 2 2 1 1 1 3 4
+$EndElements
+"""
+
+
+def test_mesh_cells_and_faces_are_checked_on_submit(client, plate_scene) -> None:
+    assert client.put("/v1/files/tri.msh", content=TRIANGLES.encode()).status_code == 201
+    assert client.put("/v1/files/q8.msh", content=(ROOT / "scenes/data/plate-q8.msh").read_bytes()).status_code == 201
+    mesh = {"type": "file", "path": "tri.msh"}
+    r = client.post("/v1/runs", json={**plate_scene, "macro": {**plate_scene["macro"], "mesh": mesh}})
+    assert r.status_code == 422, r.text
+    assert any(e["loc"] == "macro.element" and "triangle" in e["msg"] for e in r.json()["detail"]), r.text
+    bcs = [{**bc, "face": "sidee"} if bc["face"] == "right" else bc for bc in plate_scene["macro"]["displacements"]]
+    macro = {**plate_scene["macro"], "mesh": {"type": "file", "path": "q8.msh"}, "displacements": bcs}
+    r = client.post("/v1/runs", json={**plate_scene, "macro": macro})
+    assert r.status_code == 422, r.text
+    assert any(e["loc"].startswith("macro.displacements.") and "sidee" in e["msg"] for e in r.json()["detail"]), r.text
+    assert client.get("/v1/runs").json()["count"] == 0
