@@ -17,6 +17,7 @@ from femdem_protocol.cli_checks import (
     OptionError,
     check_broker_url,
     check_out_dir,
+    check_out_empty,
     check_store_url,
     check_workers,
     load_scene_or_exit,
@@ -34,10 +35,23 @@ err = Console(stderr=True)
 
 
 def run(
-    scene: Annotated[Path, typer.Argument(help="Scene file (TOML).")],
+    scene: Annotated[
+        Path | None,
+        typer.Argument(help="Scene file (TOML); with --resume optional (default: the run's own scene)."),
+    ] = None,
     out_dir: Annotated[
         Path | None, typer.Option("--out", help="Results folder (default: a new folder under out/).")
     ] = None,
+    resume: Annotated[
+        Path | None,
+        typer.Option(
+            "--resume",
+            help="Continue the interrupted run in this results folder from its last committed step.",
+        ),
+    ] = None,
+    force: Annotated[
+        bool, typer.Option("--force", help="Run into a non-empty --out folder, replacing an earlier run's files.")
+    ] = False,
     workers: Annotated[int, typer.Option(help="Local worker processes (0 = in-process; default = cores).")] = -1,
     store: Annotated[str, typer.Option(help="Snapshot store URL: local:PATH or redis://HOST:PORT/DB.")] = "",
     broker: Annotated[str, typer.Option(help="Broker URL to bind (default: a free loopback port).")] = "",
@@ -45,18 +59,36 @@ def run(
     """Run a scene on the embedded default (local worker processes and a local snapshot store).
 
     Every option and the scene (with the files it names) are checked before the results folder
-    is created: bad input exits 2 naming the option or field, with nothing written.
+    is created: bad input exits 2 naming the option or field, with nothing written. A non-empty
+    --out folder is refused unless --force; ``femdem run --resume DIR`` continues an interrupted
+    (Ctrl-C, killed, failed) two-scale run from its last committed step, as the REST API's resume.
     """
+
+    def _modes() -> None:
+        if resume is None and scene is None:
+            raise OptionError("SCENE", "missing: give a scene file, or --resume DIR to continue a run")
+        if resume is not None and out_dir is not None:
+            raise OptionError("--out", "not with --resume: the run continues in its own folder")
+        if resume is not None and force:
+            raise OptionError("--force", "not with --resume: a resume keeps the run's files")
+        if resume is not None and not (resume / "manifest.json").is_file():
+            raise OptionError("--resume", f"{str(resume)!r} holds no run (no manifest.json)")
+
     require_options(
+        _modes,
         lambda: check_workers(workers),
         lambda: check_store_url(store),
         lambda: check_broker_url(broker),
         lambda: check_out_dir(out_dir),
+        lambda: check_out_empty(out_dir, force, resume_hint=f"femdem run --resume {out_dir}"),
     )
-    s = load_scene_or_exit(scene)
-    from femdem_macro.run import run_cli  # see the comment above run
+    s = load_scene_or_exit(scene) if scene is not None else None
+    from femdem_macro.run import resume_cli, run_cli  # see the comment above run
 
-    raise typer.Exit(run_cli(s, scene, out_dir=out_dir, workers=workers, store=store, broker=broker))
+    if resume is not None:
+        raise typer.Exit(resume_cli(resume, s, scene, workers=workers, store=store, broker=broker))
+    assert s is not None and scene is not None  # _modes
+    raise typer.Exit(run_cli(s, scene, out_dir=out_dir, workers=workers, store=store, broker=broker, force=force))
 
 
 def serve(

@@ -111,7 +111,8 @@ def execute(
     store_url : str
         Snapshot store (``local:PATH`` or ``redis://HOST:PORT/DB``); default ``local:out_dir/store``.
     resume : bool
-        Continue a run from its last committed step (same out_dir and store).
+        Continue a run from its last committed step (same out_dir and store): the REST API's
+        resume and ``femdem run --resume DIR`` both call this.
 
     Raises
     ------
@@ -122,9 +123,15 @@ def execute(
     out_dir.mkdir(parents=True, exist_ok=True)
     cancel = cancel or threading.Event()
     text = scene_path.read_text(encoding="utf-8") if scene_path is not None else None
-    record = RunRecord(
-        out_dir, scene_to_dict(scene), scene_hash(scene), text, extra={"resumed": bool(resume), "workers": workers}
-    )
+    extra = {
+        "resumed": bool(resume),
+        "workers": workers,
+        # what `femdem run --resume DIR` needs besides the scene: its file (relative paths in it
+        # resolve against its folder) and the snapshot store ('' = the folder's own)
+        "scene_path": str(scene_path.resolve()) if scene_path is not None else None,
+        "store_url": store_url,
+    }
+    record = RunRecord(out_dir, scene_to_dict(scene), scene_hash(scene), text, extra=extra)
     base_dir = scene_path.parent if scene_path is not None else Path(".")
     t0 = time.perf_counter()
     cpu0 = time.process_time()
@@ -151,6 +158,10 @@ def execute(
     except RunCancelled:
         record.finish("cancelled", wall_time_s=time.perf_counter() - t0)
         _emit(on_event, {"type": "state", "state": "cancelled"})
+        raise
+    except KeyboardInterrupt:  # Ctrl-C: the steps committed so far stay resumable
+        record.finish("interrupted", wall_time_s=time.perf_counter() - t0)
+        _emit(on_event, {"type": "state", "state": "interrupted"})
         raise
     except BaseException as exc:
         record.finish("failed", error=f"{type(exc).__name__}: {exc}", wall_time_s=time.perf_counter() - t0)

@@ -19,7 +19,8 @@ from __future__ import annotations
 import json
 import sys
 from difflib import get_close_matches
-from importlib.metadata import EntryPoint, entry_points
+from importlib.metadata import EntryPoint, PackageNotFoundError, entry_points
+from importlib.metadata import version as package_version
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -28,12 +29,13 @@ from rich.console import Console
 from typer.core import TyperGroup
 from typer.main import get_group
 
+from . import __version__
 from . import broker as broker_service
 from .curve import ENV_DIR, CurveKeyError, generate
 from .scene import SceneError, json_schema, load_scene
 from .scene_checks import scene_checks
 
-__all__ = ["COMMANDS_GROUP", "PLUGIN_PROVIDERS", "app", "main"]
+__all__ = ["COMMANDS_GROUP", "PLUGIN_PROVIDERS", "app", "main", "version_text"]
 
 COMMANDS_GROUP = "femdem.commands"
 """Entry-point group of the sub-commands that other packages add to ``femdem``."""
@@ -169,6 +171,37 @@ app = typer.Typer(
     no_args_is_help=True,
     help="femdem: two-scale FEM×DEM for concrete and granular materials.",
 )
+
+DISTRIBUTIONS = ("femdem-protocol", "femdem-rve", "femdem-macro", "femdem-studies")
+"""The femdem distributions ``femdem --version`` reports (those installed)."""
+
+
+def version_text() -> str:
+    """``femdem X.Y.Z`` (this package's version, the repository's VERSION file) and, in brackets,
+    every installed femdem distribution with its version."""
+    installed = []
+    for name in DISTRIBUTIONS:
+        try:
+            installed.append(f"{name} {package_version(name)}")
+        except PackageNotFoundError:
+            continue
+    return f"femdem {__version__} ({', '.join(installed)})"
+
+
+def _print_version(value: bool) -> None:
+    if value:
+        out.print(version_text(), highlight=False, soft_wrap=True)
+        raise typer.Exit(0)
+
+
+@app.callback()
+def _options(
+    version: Annotated[
+        bool,
+        typer.Option("--version", callback=_print_version, is_eager=True, help="Print the version of femdem and exit."),
+    ] = False,
+) -> None:
+    """femdem: two-scale FEM×DEM for concrete and granular materials."""
 
 
 @app.command()

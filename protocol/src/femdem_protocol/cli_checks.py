@@ -25,6 +25,7 @@ __all__ = [
     "check_store_url",
     "check_broker_url",
     "check_out_dir",
+    "check_out_empty",
     "require_options",
     "load_scene_or_exit",
 ]
@@ -105,6 +106,23 @@ def check_out_dir(out_dir: Path | None) -> None:
             if not os.access(parent, os.W_OK | os.X_OK):
                 raise OptionError("--out", f"cannot create a folder in {str(parent)!r} (not writable)")
             return
+
+
+def check_out_empty(out_dir: Path | None, force: bool, *, resume_hint: str = "") -> None:
+    """``--out`` must not hold anything yet unless ``force`` (a run writes its files there and would
+    mix them with, or replace, what is there). ``resume_hint``: the command that continues the run
+    the folder may hold, named in the error."""
+    if out_dir is None or force:
+        return
+    path = Path(out_dir)
+    try:
+        entries = sorted(p.name for p in path.iterdir()) if path.is_dir() else []
+    except OSError as exc:
+        raise OptionError("--out", f"cannot list {str(path)!r}: {exc.strerror}") from None
+    if entries:
+        shown = ", ".join(entries[:4]) + (", ..." if len(entries) > 4 else "")
+        hint = f"{resume_hint} continues an interrupted run there; " if resume_hint else ""
+        raise OptionError("--out", f"{str(path)!r} is not empty ({shown}): {hint}--force replaces its run files")
 
 
 def require_options(*checks: Callable[[], None]) -> None:
