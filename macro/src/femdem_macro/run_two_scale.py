@@ -285,7 +285,10 @@ class _Records:
 
     def _entry(self, rec: StepRecord, now: float, counters: dict[str, Any]) -> dict[str, Any]:
         """The JSON record of converged step ``rec`` (its curve point added to the curve), with the
-        step's wall time split into DEM, transport, store, FE and idle time [s]."""
+        step's wall time split into DEM, transport, store, FE and idle time [s]: DEM and store the
+        workers' times spread over the workers, transport the RVE backend calls' wall time no
+        worker spent computing (:func:`~femdem_macro.materials.rve.transport_seconds`), idle the
+        rest (the driver's work outside FE and the material, waits for the durable writes)."""
         prev = self.counters_last
         delta = {k: counters.get(k, 0) - prev.get(k, 0) for k in counters}
         fe_s = float(sum(rec.timings.get(k, 0.0) for k in FE_KEYS))

@@ -34,7 +34,7 @@ from femdem_protocol.rve_engine import RveBackend
 from .base import MaterialResponse, MaterialState
 from .numerical_tangent import perturbed_stack, tangent_from_stack
 
-__all__ = ["RveMaterial", "gauss_point_jobs", "broken_bond_fraction", "JOB_TIMEOUT_S"]
+__all__ = ["RveMaterial", "gauss_point_jobs", "broken_bond_fraction", "transport_seconds", "JOB_TIMEOUT_S"]
 
 #: per-attempt limit of one Gauss point's job on a worker [s]
 JOB_TIMEOUT_S = 600.0
@@ -186,7 +186,9 @@ class RveMaterial:
             mode=self.mode,
             timeout_s=self.timeout_s,
         )
+        t_run = time.perf_counter()
         results = self.backend.run(jobs)
+        run_wall = time.perf_counter() - t_run
         P_stack = np.array([r.P for r in results])  # (n, k, 2, 2)
         P = P_stack[:, 0]
         runs = [_runs_info(r) for r in results]
@@ -208,6 +210,7 @@ class RveMaterial:
         c["store_s"] += float(sum(d.get("store_s", 0.0) for d in every))
         # CPU time of the DEM calls (the workers report it; not inflated by a busy machine)
         c["dem_cpu_s"] += float(sum(d.get("dem_cpu_s", 0.0) for d in every))
+        c["transport_s"] += transport_seconds(run_wall, runs, getattr(self.backend, "n_workers", 1))
         c["material_wall_s"] += wall
         base = [r.info for r in results]
         diag = {
@@ -224,6 +227,20 @@ class RveMaterial:
         if bonds:
             diag["gauss_fields"] = bonds
         return MaterialResponse(P, A, trial, diag)
+
+
+def transport_seconds(run_wall: float, runs: list[list[dict[str, Any]]], n_workers: int | None) -> float:
+    """The part of one ``RveBackend.run`` call's wall time ``run_wall`` [s] that no worker spent
+    computing: ``run_wall − max(Σ_j c_j / n_workers, max_j c_j)``, at least 0, where c_j is job j's
+    DEM and store time (its runs' ``time_s`` and ``store_s``, as the workers report them) and
+    ``runs[j]`` those runs' diagnostics. With workers it is the round trip's encoding, the wire, the
+    broker and the wait for the last worker of an uneven share; in process, the engine's work
+    around the DEM calls. The step records' ``cost.transport_s`` are its sums."""
+    per_job = [sum(float(d.get("time_s", 0.0)) + float(d.get("store_s", 0.0)) for d in rs) for rs in runs]
+    if not per_job:
+        return 0.0
+    busy = max(sum(per_job) / max(1, n_workers or 1), max(per_job))
+    return max(0.0, float(run_wall) - busy)
 
 
 def _bond_fields(base: list[dict[str, Any]]) -> dict[str, np.ndarray]:
