@@ -94,3 +94,19 @@ def test_state_events_from_the_executor_become_log_lines(make_client, plate_scen
     assert [e["data"].get("state") for e in events if e["event"] == "state"] == ["queued", "running", "completed"]
     assert [e["data"]["message"] for e in events if e["event"] == "log"] == [
         "executor reports state 'running'", "executor reports state 'completed'"]
+
+
+def test_silent_stream_sends_keep_alive_comments(make_client, plate_scene) -> None:
+    """While a run stores no events the stream sends a ``: keep-alive`` comment every
+    ``sse_heartbeat_s`` (sse-starlette's ping); frames are LF-separated and start with ``retry``."""
+    client = make_client(SlowExecutor(steps=2, delay_s=0.6), sse_heartbeat_s=0.1)
+    run_id = client.post("/v1/runs", json=plate_scene).json()["id"]
+    lines = []
+    with client.stream("GET", f"/v1/runs/{run_id}/events") as r:
+        assert r.headers["cache-control"] == "no-store" and r.headers["x-accel-buffering"] == "no"
+        raw = b"".join(r.iter_bytes())
+    assert b"\r" not in raw
+    lines = raw.decode().split("\n")
+    assert lines[0] == "retry: 2000"
+    assert lines.count(": keep-alive") >= 3, lines  # 1.2 s of steps, a comment every 0.1 s
+    assert lines[-3].startswith("data: ") and '"completed"' in lines[-3]

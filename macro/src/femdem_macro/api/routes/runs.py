@@ -13,7 +13,7 @@ from ..responses import MAX_SEQ, SCENE_BODY, SSE_CONTENT, refusals
 from ..run_views import run_public
 from ..scene_input import run_create_from_body
 from ..schemas import RunPublic, RunsPublic, RunState
-from ..sse import event_stream, parse_last_event_id
+from ..sse import event_response, parse_last_event_id
 from ..uploads import check_scene_files, copy_run_inputs, resolve_scene_files
 
 __all__ = ["router"]
@@ -111,7 +111,6 @@ def resume_run(run_id: RunId, manager: ManagerDep) -> RunPublic:
     responses={200: {"content": SSE_CONTENT, "description": "The run's events (SSE)."}, **refusals(404)},
 )
 def run_events(
-    request: Request,
     run_id: RunId,
     store: StoreDep,
     settings: SettingsDep,
@@ -123,12 +122,8 @@ def run_events(
         ),
     ] = "",
     after: Annotated[int | None, Query(ge=0, le=MAX_SEQ, description="Resume after this event id.")] = None,
-) -> StreamingResponse:
+) -> Response:
     """The run's events as Server-Sent Events, from the first one or after ``Last-Event-ID``."""
     store.get(run_id)
-    stream = event_stream(
-        request, store, run_id, parse_last_event_id(last_event_id, after), settings.sse_poll_s, settings.sse_heartbeat_s
-    )
-    return StreamingResponse(
-        stream, media_type="text/event-stream", headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"}
-    )
+    after_seq = parse_last_event_id(last_event_id, after)
+    return event_response(store, run_id, after_seq, settings.sse_poll_s, settings.sse_heartbeat_s)
