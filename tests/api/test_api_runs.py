@@ -52,7 +52,7 @@ def test_gauss_point_fields_are_read_from_results_json(client, plate_scene) -> N
     step3 = client.get(f"/v1/runs/{run_id}/fields/3").json()["fields"]
     assert len(step3["P"]) == 4 and step3["P"][0][0][0] == deviatoric_stress(3)
     csv = client.get(f"/v1/runs/{run_id}/fields/3", params={"format": "csv"}).text.splitlines()
-    assert csv[0] == "gauss_point,P_0_0,P_0_1,P_1_0,P_1_1,det_q_min" and len(csv) == 5
+    assert csv[0] == "gauss_point,x_m,y_m,P_0_0,P_0_1,P_1_0,P_1_1,det_q_min" and len(csv) == 5
     assert client.get(f"/v1/runs/{run_id}/fields/99").status_code == 404
 
 

@@ -11,6 +11,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from femdem_protocol.scene import SceneError
 
 from .responses import documented_methods
+from .run_files import BadRunPath, NoRunFile
 from .run_manager import StateConflict
 from .run_store import IdempotencyConflict, RunNotFound
 from .scene_input import UnsupportedMediaType
@@ -67,6 +68,14 @@ async def _area_full(_: Request, exc: Exception) -> JSONResponse:
     return JSONResponse({"detail": str(exc)}, status_code=507)
 
 
+async def _bad_run_path(_: Request, exc: Exception) -> JSONResponse:
+    return JSONResponse({"detail": [{"loc": "path.path", "msg": str(exc)}]}, status_code=422)
+
+
+async def _no_run_file(_: Request, exc: Exception) -> JSONResponse:
+    return JSONResponse({"detail": f"the run has no downloadable file {exc.args[0]!r}"}, status_code=404)
+
+
 async def _http_error(request: Request, exc: Exception) -> Response:
     """FastAPI's handler, except that a 405 lists every method of the path in ``Allow``.
 
@@ -94,3 +103,5 @@ def install_error_handlers(app: FastAPI) -> None:
     app.add_exception_handler(NoSuchFile, _no_file)
     app.add_exception_handler(FileTooLarge, _file_too_large)
     app.add_exception_handler(UploadAreaFull, _area_full)
+    app.add_exception_handler(BadRunPath, _bad_run_path)
+    app.add_exception_handler(NoRunFile, _no_run_file)

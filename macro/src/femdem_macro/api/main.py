@@ -16,7 +16,7 @@ from .executor import Executor, default_executor
 from .metrics import RequestCounters
 from .middleware import BodyLimitMiddleware, RequestCountMiddleware
 from .responses import install_openapi
-from .routes import files, results, runs, scenes, system, ui
+from .routes import files, results, run_files, runs, scenes, system, ui
 from .run_manager import RunManager
 from .run_store import RunStore
 from .uploads import UploadArea
@@ -79,6 +79,7 @@ def create_app(
     install_error_handlers(app)
     app.include_router(runs.router, prefix=f"{API_PREFIX}/runs", tags=["runs"])
     app.include_router(results.router, prefix=f"{API_PREFIX}/runs", tags=["results"])
+    app.include_router(run_files.router, prefix=f"{API_PREFIX}/runs", tags=["results"])
     app.include_router(scenes.router, prefix=f"{API_PREFIX}/scenes", tags=["scenes"])
     app.include_router(files.router, prefix=f"{API_PREFIX}/files", tags=["files"])
     app.include_router(system.router, prefix=API_PREFIX, tags=["service"])

@@ -5,10 +5,12 @@ from __future__ import annotations
 import csv
 import io
 import json
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from .run_files import summary_with_urls
 from .run_store import COST_KEYS, RunRecord
 from .schemas import CostBreakdown, CurvePoint, RunPublic, RunState
 
@@ -21,9 +23,15 @@ __all__ = [
     "curve_csv",
     "read_results",
     "ResultsUnavailable",
+    "StepRecords",
+    "read_steps",
     "gauss_fields",
     "gauss_fields_csv",
 ]
+
+PROGRESS = "progress.json"
+"""The step records a running run has written (``femdem_macro.run_two_scale.PROGRESS``; not
+imported, so the API starts without the driver)."""
 
 CURVE_COLUMNS = (
     "step",
@@ -73,7 +81,7 @@ def run_public(run: RunRecord) -> RunPublic:
         attempts=run.attempts,
         error=run.error,
         stop_reason=stop_reason(run),
-        summary=run.summary,
+        summary=summary_with_urls(run.summary, run.out_dir, f"/v1/runs/{run.id}/files"),
     )
 
 
@@ -135,15 +143,51 @@ def read_results(out_dir: Path) -> dict[str, Any]:
     return data
 
 
-def gauss_fields(out_dir: Path, step: int) -> dict[str, Any]:
+@dataclass(frozen=True)
+class StepRecords:
+    """The converged steps' records a run has written so far.
+
+    ``source`` is ``results.json`` (written when the run ends) or, before that, ``progress.json``
+    (rewritten after every converged step); ``gauss_points`` are the ``(n_gp, 2)`` reference
+    coordinates results.json gives (``mesh.gauss_points``, m), None from progress.json.
+    """
+
+    steps: list[dict[str, Any]]
+    source: str
+    gauss_points: list[list[float]] | None
+
+
+def read_steps(out_dir: Path) -> StepRecords:
+    """The step records of ``results.json``, or of ``progress.json`` while the run goes on."""
+    try:
+        data = read_results(out_dir)
+    except ResultsUnavailable as exc:
+        if (out_dir / "results.json").exists():
+            raise
+        try:
+            with open(out_dir / PROGRESS, encoding="utf-8") as fh:
+                progress = json.load(fh)
+        except FileNotFoundError:
+            raise exc from None  # neither file: "no results.json (yet)"
+        except (OSError, json.JSONDecodeError) as err:
+            raise ResultsUnavailable(f"{PROGRESS} cannot be read now: {err}") from None
+        if not isinstance(progress, dict) or not isinstance(progress.get("steps"), list):
+            raise ResultsUnavailable(f"{PROGRESS} has no 'steps' list") from None
+        return StepRecords(progress["steps"], PROGRESS, None)
+    mesh = data.get("mesh")
+    points = mesh.get("gauss_points") if isinstance(mesh, dict) else None
+    return StepRecords(data["steps"], "results.json", points if isinstance(points, list) else None)
+
+
+def gauss_fields(records: StepRecords, step: int) -> dict[str, Any]:
     """The Gauss-point fields of converged step ``step``: ``{name: nested list (n_gp, ...)}``."""
-    for record in read_results(out_dir)["steps"]:
+    for record in records.steps:
         if isinstance(record, dict) and record.get("step") == step:
             fields = record.get("gauss")
             if not isinstance(fields, dict):
                 raise ResultsUnavailable(f"step {step} has no Gauss-point fields")
             return fields
-    raise ResultsUnavailable(f"results.json has no step {step}")
+    raise ResultsUnavailable(f"{records.source} has no step {step}")
 
 
 def _flatten(value: Any, prefix: str) -> dict[str, Any]:
@@ -155,17 +199,19 @@ def _flatten(value: Any, prefix: str) -> dict[str, Any]:
     return {prefix: value}
 
 
-def gauss_fields_csv(fields: dict[str, Any]) -> Iterator[str]:
-    """One CSV row per Gauss point; tensor components become columns ``P_0_1`` etc."""
+def gauss_fields_csv(fields: dict[str, Any], points: Sequence[Sequence[float]] | None = None) -> Iterator[str]:
+    """One CSV row per Gauss point: ``gauss_point``, ``x_m``, ``y_m`` (reference coordinates, m;
+    empty when ``points`` are unknown), then the fields; tensor components become columns ``P_0_1`` etc."""
     names = [k for k, v in fields.items() if isinstance(v, list)]
     n_gp = min((len(fields[k]) for k in names), default=0)
     rows = []
     for g in range(n_gp):
-        row: dict[str, Any] = {"gauss_point": g}
+        x, y = points[g] if points is not None and g < len(points) else ("", "")
+        row: dict[str, Any] = {"gauss_point": g, "x_m": x, "y_m": y}
         for name in names:
             row.update(_flatten(fields[name][g], name))
         rows.append(row)
-    columns = list(rows[0]) if rows else ["gauss_point"]
+    columns = list(rows[0]) if rows else ["gauss_point", "x_m", "y_m"]
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=columns, lineterminator="\n", extrasaction="ignore")
     writer.writeheader()

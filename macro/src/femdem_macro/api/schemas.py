@@ -17,6 +17,8 @@ __all__ = [
     "RunsPublic",
     "CurvePoint",
     "CurvePublic",
+    "RunFilePublic",
+    "RunFilesPublic",
     "FieldErrorPublic",
     "WorkerPublic",
     "WorkersPublic",
@@ -103,7 +105,26 @@ class CurvePublic(BaseModel):
     """The stress–strain history of a run."""
 
     run_id: str
+    state: RunState | None = Field(None, description="The run's state: 'running' means more steps are coming.")
     points: list[CurvePoint]
+
+
+class RunFilePublic(BaseModel):
+    """One file of a run's folder that a client may download."""
+
+    path: str = Field(description="Path in the run's folder, '/'-separated, e.g. 'paraview/macro.pvd'.")
+    size: int = Field(description="Bytes (at the time of listing: a running run's files grow).")
+    content_type: str = Field(description="The Content-Type its download answers with.")
+    url: str = Field(description="Its download: GET /v1/runs/{id}/files/{path}.")
+
+
+class RunFilesPublic(BaseModel):
+    """The downloadable files of a run (the snapshot store, hidden files and links are not listed)."""
+
+    run_id: str
+    data: list[RunFilePublic]
+    count: int
+    archive_url: str = Field(description="All of them as one zip: GET /v1/runs/{id}/archive.zip.")
 
 
 class FieldErrorPublic(BaseModel):

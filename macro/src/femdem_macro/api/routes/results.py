@@ -1,4 +1,5 @@
-"""``/v1/runs/{id}/curve`` and ``/fields``: results as JSON or CSV, read from storage per request."""
+"""``/v1/runs/{id}/curve`` and ``/fields``: results as JSON or CSV, read from storage per request
+(so of a running run, the steps done so far)."""
 
 from __future__ import annotations
 
@@ -7,9 +8,10 @@ from typing import Annotated, Literal
 from fastapi import APIRouter, HTTPException, Path, Query
 from fastapi.responses import StreamingResponse
 
-from ..deps import StoreDep
+from ..deps import SettingsDep, StoreDep
+from ..gauss_points import scene_gauss_points
 from ..responses import MAX_SEQ, refusals
-from ..run_views import ResultsUnavailable, curve_csv, curve_points, gauss_fields, gauss_fields_csv, read_results
+from ..run_views import ResultsUnavailable, curve_csv, curve_points, gauss_fields, gauss_fields_csv, read_steps
 from ..schemas import CurvePublic
 
 __all__ = ["router"]
@@ -29,7 +31,8 @@ Format = Annotated[Literal["json", "csv"], Query(description="json (default) or 
     },
 )
 def get_curve(run_id: RunId, store: StoreDep, format: Format = "json") -> CurvePublic | StreamingResponse:
-    """Deviatoric stress (Pa), axial and volumetric strain, load factor and iterations of every converged step."""
+    """Deviatoric stress (Pa), axial and volumetric strain, load factor and iterations of every converged
+    step (of a running run, the steps done so far: ``state`` says whether more are coming)."""
     run = store.get(run_id)
     points = curve_points(store.step_events(run.id))
     if format == "csv":
@@ -38,19 +41,35 @@ def get_curve(run_id: RunId, store: StoreDep, format: Format = "json") -> CurveP
             media_type="text/csv; charset=utf-8",
             headers={"Content-Disposition": f'attachment; filename="{run.id}-curve.csv"'},
         )
-    return CurvePublic(run_id=run.id, points=points)
+    return CurvePublic(run_id=run.id, state=run.state, points=points)
 
 
-@router.get("/{run_id}/fields", responses=refusals(404))
+_NOT_YET = "No such run, or it has written no step records (yet), or not this step."
+
+
+@router.get("/{run_id}/fields", responses=refusals(404, _404=_NOT_YET))
 def list_fields(run_id: RunId, store: StoreDep) -> dict:
-    """Steps with Gauss-point fields in the run's ``results.json`` and the field names."""
+    """Steps with Gauss-point fields and the field names, so far.
+
+    Read from the run's ``results.json`` once it has ended, from ``progress.json`` (rewritten after
+    each converged step) while it runs: ``source`` says which, ``steps_done`` counts the
+    converged steps recorded, ``state`` is the run's.
+    """
+    run = store.get(run_id)
     try:
-        steps = read_results(store.get(run_id).out_dir)["steps"]
+        records = read_steps(run.out_dir)
     except ResultsUnavailable as exc:
         raise HTTPException(404, str(exc)) from None
-    with_fields = [s for s in steps if isinstance(s, dict) and isinstance(s.get("gauss"), dict)]
+    with_fields = [s for s in records.steps if isinstance(s, dict) and isinstance(s.get("gauss"), dict)]
     names = sorted({name for s in with_fields for name in s["gauss"]})
-    return {"run_id": run_id, "steps": [s.get("step") for s in with_fields], "fields": names}
+    return {
+        "run_id": run_id,
+        "state": run.state.value,
+        "source": records.source,
+        "steps_done": len(records.steps),
+        "steps": [s.get("step") for s in with_fields],
+        "fields": names,
+    }
 
 
 @router.get(
@@ -61,17 +80,50 @@ def list_fields(run_id: RunId, store: StoreDep) -> dict:
             "content": {"application/json": {"schema": {"type": "object"}}, "text/csv": {"schema": {"type": "string"}}},
             "description": "The step's fields (JSON, or CSV).",
         },
-        **refusals(404),
+        **refusals(404, _404=_NOT_YET),
     },
 )
 def get_fields(
-    run_id: RunId, step: Annotated[int, Path(ge=0, le=MAX_SEQ)], store: StoreDep, format: Format = "json"
+    run_id: RunId,
+    step: Annotated[int, Path(ge=0, le=MAX_SEQ)],
+    store: StoreDep,
+    settings: SettingsDep,
+    format: Format = "json",
 ) -> dict | StreamingResponse:
-    """The Gauss-point fields (``P``, ``sigma``, ``F``, ... per Gauss point) of one converged step."""
+    """The Gauss-point fields (``P``, ``sigma``, ``F``, ... per Gauss point) of one converged step,
+    and the Gauss points' reference coordinates ``gauss_points`` ``[[x, y], ...]`` (m).
+
+    While the run goes on, any step done so far (from ``progress.json``; ``source`` says which
+    file). As CSV: one row per Gauss point, columns ``gauss_point, x_m, y_m``, then the fields'
+    components (``P_0_1``: P_xy, Pa).
+    """
+    run = store.get(run_id)
     try:
-        fields = gauss_fields(store.get(run_id).out_dir, step)
+        records = read_steps(run.out_dir)
+        fields = gauss_fields(records, step)
     except ResultsUnavailable as exc:
         raise HTTPException(404, str(exc)) from None
+    points = records.gauss_points
+    if points is None:
+        X = scene_gauss_points(
+            run.id, run.scene_hash, run.scene, run.out_dir / "inputs", settings.max_input_file_bytes, settings.limits
+        )
+        points = X.tolist() if X is not None else None
+    n_gp = min((len(v) for v in fields.values() if isinstance(v, list)), default=0)
+    if points is not None and len(points) != n_gp:
+        points = None  # not this run's Gauss points (an executor that writes other fields)
     if format == "csv":
-        return StreamingResponse(gauss_fields_csv(fields), media_type="text/csv; charset=utf-8")
-    return {"run_id": run_id, "step": step, "fields": fields}
+        return StreamingResponse(
+            gauss_fields_csv(fields, points),
+            media_type="text/csv; charset=utf-8",
+            headers={"Content-Disposition": f'attachment; filename="{run.id}-fields-{step}.csv"'},
+        )
+    return {
+        "run_id": run_id,
+        "step": step,
+        "state": run.state.value,
+        "source": records.source,
+        "steps_done": len(records.steps),
+        "gauss_points": points,
+        "fields": fields,
+    }
