@@ -33,7 +33,7 @@ def test_run_writes_results_manifest_paraview_and_figures(tmp_path):
     pvd = (tmp_path / "paraview" / "macro.pvd").read_text()
     assert pvd.count("<DataSet") == len(results["steps"])
     m = meshio.read(tmp_path / "paraview" / f"macro-{len(results['steps']):05d}.vtu")
-    assert {"F", "P", "sigma", "volumetric_strain", "acoustic_indicator"} <= set(m.cell_data)
+    assert {"F", "P", "sigma", "volumetric_strain_contraction_positive", "acoustic_indicator"} <= set(m.cell_data)
     assert "displacement" in m.point_data
     assert (tmp_path / "figures" / "curve-stress-strain.png").stat().st_size > 1000
     assert [e["step"] for e in events if e["type"] == "step"] == [s["step"] for s in results["steps"]]

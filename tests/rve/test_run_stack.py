@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from femdem_rve.job import increment_info, run_increment, run_job, run_stack
-from femdem_rve.snapshot import encode
+from femdem_rve.micro import micro_descriptors
+from femdem_rve.snapshot import decode, encode
 
 
 def _no_time(info: dict) -> dict:
@@ -51,7 +52,10 @@ def test_run_stack_equals_run_job_per_row(packed, params_elastic, mode, tangent,
         assert callable(out.snapshot) and out.snapshot() == ref_snap()
     else:
         assert out.snapshot == ref_snap
+    micro = out.info.pop("micro")  # the base run's micro descriptors: run_stack's only addition
     assert _no_time(out.info) == _no_time(ref_info) and list(out.info) == list(ref_info)
+    if snapshot_out is True:
+        assert micro == micro_descriptors(decode(out.snapshot), params)
     assert "tangent" not in out.info
     assert [_no_time(r) for r in out.runs] == [_no_time(r) for r in ref_runs]
     assert [list(r) for r in out.runs] == [list(r) for r in ref_runs]

@@ -18,6 +18,8 @@ from typing import Any
 import numpy as np
 
 from femdem_protocol import detmath
+from femdem_protocol.conventions import RESULT_CONVENTIONS
+from femdem_protocol.micro import MICRO_PREFIX
 from femdem_protocol.paraview import PvdSeries
 from femdem_protocol.plain import json_default
 from femdem_protocol.run_files import write_bytes_atomic, write_json_atomic
@@ -74,13 +76,15 @@ class _StepWriter:
             return
         F = gauss["F"]
         J = detmath.det2(F)
-        fields = {"F": F, "P": gauss["P"], "sigma": gauss["sigma"], "volumetric_strain": J - 1.0}
+        # one sign per quantity, in its name: ε_v = 1 − det F, as the curves' volumetric_strain
+        fields = {"F": F, "P": gauss["P"], "sigma": gauss["sigma"], "volumetric_strain_contraction_positive": 1.0 - J}
         if "indicator" in gauss:
             fields["acoustic_indicator"] = gauss["indicator"]
             fields["acoustic_angle_deg"] = np.degrees(gauss["theta"])
         if "broken_bond_fraction" in gauss:
             fields["broken_bond_fraction"] = gauss["broken_bond_fraction"]
             fields["bonds_intact"] = gauss["bonds_intact"]
+        fields.update({k: v for k, v in gauss.items() if k.startswith(MICRO_PREFIX)})
         m = write_macro_vtu(
             self.vtk_dir / f"macro-{step:05d}.vtu", self.mesh.points, self.mesh.cells, u, fields, self.gp_per_cell
         )
@@ -325,7 +329,8 @@ class _Records:
             "dem_cpu_s": float(delta.get("dem_cpu_s", 0.0)),  # summed over the workers
             **pt,
             "loss_of_ellipticity": bool(rec.loss_of_ellipticity),
-            "gauss": {k: np.asarray(g[k]).tolist() for k in ("P", "sigma", "F") if k in g},
+            "gauss": {k: np.asarray(g[k]).tolist() for k in ("P", "sigma", "F") if k in g}
+            | {k: np.asarray(v).tolist() for k, v in g.items() if k.startswith(MICRO_PREFIX)},
         }
         if "broken_bond_fraction" in g:
             entry.update(
@@ -462,6 +467,7 @@ def run_two_scale_scene(
         "format": "femdem-results/1",
         "kind": "two-scale",
         "name": scene.name,
+        "conventions": RESULT_CONVENTIONS,
         "curve": records.curve,
         "steps": records.steps,
         "mesh": {

@@ -20,6 +20,7 @@ import numpy as np
 from .cell import cell_heights, polar_path
 from .engine import run_steps, time_step
 from .integrate import STOP_FIXED, STOP_RELAX
+from .micro import micro_descriptors
 from .snapshot import decode, encode
 from .state import RveState
 from .stress import piola, skew
@@ -286,8 +287,9 @@ class StackRun:
     """Outcome of :func:`run_stack`: ``P`` (k, 2, 2) [Pa] in the order of the stack; ``snapshot``
     the base run's new snapshot (bytes, ``b""`` when not asked, or a function returning them:
     ``snapshot_out="deferred"``); ``info`` the base run's diagnostics (:func:`increment_info`, without the
-    tangent); ``runs`` the perturbed runs' diagnostics (k - 1); ``tangent`` the base run's
-    contact-network tangent (2, 2, 2, 2) [Pa] or None; ``dem_s`` the runs' DEM time summed [s]."""
+    tangent, and ``micro``: :func:`~femdem_rve.micro.micro_descriptors` of its final state); ``runs``
+    the perturbed runs' diagnostics (k - 1); ``tangent`` the base run's contact-network tangent
+    (2, 2, 2, 2) [Pa] or None; ``dem_s`` the runs' DEM time summed [s]."""
 
     P: np.ndarray
     snapshot: bytes | Callable[[], bytes]
@@ -326,6 +328,7 @@ def run_stack(
     )
     new_snapshot = _snapshot_blob(new, snapshot_out)
     info = increment_info(res, with_tangent=False)
+    info["micro"] = micro_descriptors(new, params)  # after the run: reads the state, never feeds back
     A = res.tangent
     dem_s = float(res.time_s)
     Ps, runs = [res.P], []

@@ -28,6 +28,8 @@ from typing import Any
 
 import numpy as np
 
+from femdem_protocol.micro import fabric_anisotropy
+
 from .base import MaterialResponse, MaterialState
 from .rve import broken_bond_fraction
 
@@ -81,15 +83,27 @@ def _inner_fields(fields: dict) -> dict:
     return {k: np.concatenate([np.asarray(fields[k]), np.asarray(fields[MIRROR_PREFIX + k])]) for k in base}
 
 
+#: per-point counts the pair sums over its two RVEs
+_SUMMED_FIELDS = ("bonds_initial", "bonds_intact", "micro_broken_bonds", "micro_n_contacts", "micro_n_rattlers")
+
+
 def _merge_gauss_fields(g: dict, n: int) -> dict:
-    """Per-point output fields of the pair: bond counts summed over both members (the pair holds both
-    RVEs' bonds), the broken fraction from the sums; any other field averaged."""
+    """Per-point output fields of the pair: counts summed over both members (the pair holds both
+    RVEs' bonds and contacts), the broken fraction from the sums; the mirror copy's fabric tensor
+    reflected back (M Φ M) and averaged, its anisotropy that of the average; any other field averaged."""
     out = {}
     for k, v in g.items():
         a = np.asarray(v)
-        out[k] = a[:n] + a[n:] if k in ("bonds_initial", "bonds_intact") else 0.5 * (a[:n] + a[n:])
+        if k in _SUMMED_FIELDS:
+            out[k] = a[:n] + a[n:]
+        elif k == "micro_fabric":
+            out[k] = 0.5 * (a[:n] + mirror_F(a[n:]))
+        else:
+            out[k] = 0.5 * (a[:n] + a[n:])
     if "bonds_initial" in out and "bonds_intact" in out:
         out["broken_bond_fraction"] = broken_bond_fraction(out["bonds_initial"], out["bonds_intact"])
+    if "micro_fabric" in out:
+        out["micro_fabric_anisotropy"] = fabric_anisotropy(out["micro_fabric"])
     return out
 
 

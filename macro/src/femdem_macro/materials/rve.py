@@ -29,6 +29,7 @@ import numpy as np
 
 from femdem_protocol import keys as K
 from femdem_protocol.messages import Job, Result
+from femdem_protocol.micro import gauss_micro_fields
 from femdem_protocol.rve_engine import RveBackend
 
 from .base import MaterialResponse, MaterialState
@@ -223,9 +224,9 @@ class RveMaterial:
         }
         if self.network_tangent and all(r.tangent is not None for r in results):
             diag["A_network"] = np.array([r.tangent for r in results])
-        bonds = _bond_fields(base)
-        if bonds:
-            diag["gauss_fields"] = bonds
+        fields = {**_bond_fields(base), **gauss_micro_fields(base)}  # micro_* checked at the edge
+        if fields:
+            diag["gauss_fields"] = fields
         return MaterialResponse(P, A, trial, diag)
 
 
