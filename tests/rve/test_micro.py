@@ -10,10 +10,17 @@ from femdem_rve.engine import run_steps
 from femdem_rve.packing import make_state
 from femdem_rve.params import DemParams
 
-from conftest import two_disc_state
 
 R = 1e-3
 P0 = DemParams(kn=1e6, ks_kn=0.5, friction_deg=30.0, dt_safety=0.05)
+
+
+def two_disc_state(params, r=(1e-3, 1e-3), gap=1e-4, side=0.1):
+    """Two discs on the x axis in a square periodic cell with a given gap [m] (as tests/rve/conftest.py)."""
+    r = np.asarray(r, float)
+    d = r.sum() + gap
+    s = np.array([[0.5 - 0.5 * d / side, 0.5], [0.5 + 0.5 * d / side, 0.5]])
+    return make_state(r, s, np.eye(2) * side, params)
 
 
 def _micro(state, params=P0):

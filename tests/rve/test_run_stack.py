@@ -52,10 +52,13 @@ def test_run_stack_equals_run_job_per_row(packed, params_elastic, mode, tangent,
         assert callable(out.snapshot) and out.snapshot() == ref_snap()
     else:
         assert out.snapshot == ref_snap
-    micro = out.info.pop("micro")  # the base run's micro descriptors: run_stack's only addition
+    # the kept base run's micro descriptors: run_stack's only addition
+    micro = out.info.pop("micro", None)
     assert _no_time(out.info) == _no_time(ref_info) and list(out.info) == list(ref_info)
-    if snapshot_out is True:
-        assert micro == micro_descriptors(decode(out.snapshot), params)
+    assert (micro is None) == (not snapshot_out)
+    if snapshot_out:
+        snap = out.snapshot() if callable(out.snapshot) else out.snapshot
+        assert micro == micro_descriptors(decode(snap), params)
     assert "tangent" not in out.info
     assert [_no_time(r) for r in out.runs] == [_no_time(r) for r in ref_runs]
     assert [list(r) for r in out.runs] == [list(r) for r in ref_runs]

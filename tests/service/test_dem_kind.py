@@ -12,6 +12,7 @@ from femdem_macro.service.rve_backend import join_results, split_jobs
 from femdem_protocol.broker import Broker, BrokerConfig
 from femdem_protocol import keys as K
 from femdem_protocol.messages import Job
+from femdem_protocol.micro import micro_from_info
 from femdem_protocol.store import open_store
 from femdem_rve.worker import kinds
 
@@ -110,6 +111,7 @@ def test_service_backend_reproduces_the_in_process_backend_bit_for_bit(tmp_path)
         assert np.array_equal(a.tangent, b.tangent)
         assert [d["steps"] for d in (a.info, *a.runs)] == [d["steps"] for d in (b.info, *b.runs)]
         assert [d["converged"] for d in (a.info, *a.runs)] == [d["converged"] for d in (b.info, *b.runs)]
+        assert a.info["micro"] == b.info["micro"] and 0.0 < a.info["micro"]["solid_fraction"] < 1.0
     assert results["local_snap"] == results["service_snap"]
 
 
@@ -134,6 +136,10 @@ def test_dem_kind_result_carries_bond_counts_over_the_wire(tmp_path):
               params=dataclasses.asdict(p), mode="fixed")
     res = decode(encode(kinds.run_dem(job, kinds.JobContext(store=store, worker="t"))))
     assert (res.info["bonds_initial"], res.info["bonds_intact"], res.info["broken_bonds"]) == (2, 0, 2)
+    assert "micro" not in res.info  # no trial key: no state kept, none described
+    kept = dataclasses.replace(job, id="t", trial_key=K.snapshot_key("r", 0, 1, "it0.base"))
+    micro = micro_from_info(decode(encode(kinds.run_dem(kept, kinds.JobContext(store=store, worker="t")))).info)
+    assert micro["broken_bonds"] == 2 and micro["n_contacts"] == 0  # the micro map survives the wire
     store.put(K.snapshot_key("r", 1, 0, "init"), _tiny_rve()[1])
     plain_job = dataclasses.replace(job, id="n", snapshot_key=K.snapshot_key("r", 1, 0, "init"),
                                     params=dataclasses.asdict(_tiny_rve()[0]))

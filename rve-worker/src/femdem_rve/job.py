@@ -287,7 +287,8 @@ class StackRun:
     """Outcome of :func:`run_stack`: ``P`` (k, 2, 2) [Pa] in the order of the stack; ``snapshot``
     the base run's new snapshot (bytes, ``b""`` when not asked, or a function returning them:
     ``snapshot_out="deferred"``); ``info`` the base run's diagnostics (:func:`increment_info`, without the
-    tangent, and ``micro``: :func:`~femdem_rve.micro.micro_descriptors` of its final state); ``runs``
+    tangent; with ``micro``, :func:`~femdem_rve.micro.micro_descriptors` of its final state, when its
+    snapshot is asked for); ``runs``
     the perturbed runs' diagnostics (k - 1); ``tangent`` the base run's contact-network tangent
     (2, 2, 2, 2) [Pa] or None; ``dem_s`` the runs' DEM time summed [s]."""
 
@@ -328,7 +329,8 @@ def run_stack(
     )
     new_snapshot = _snapshot_blob(new, snapshot_out)
     info = increment_info(res, with_tangent=False)
-    info["micro"] = micro_descriptors(new, params)  # after the run: reads the state, never feeds back
+    if snapshot_out:  # the run whose state is kept (a trial): describe it, after the run (never feeds back)
+        info["micro"] = micro_descriptors(new, params)
     A = res.tangent
     dem_s = float(res.time_s)
     Ps, runs = [res.P], []
