@@ -30,6 +30,7 @@ from femdem_protocol.stress_measures import stress_measures
 
 from .fe import Checkpoint, Problem, run
 from .fe.results import FE_KEYS, Results, StepRecord
+from .materials.mirror_pair import MIRROR_PREFIX
 from .output import write_gauss_vtu, write_macro_vtu
 from .rve_setup import rve_material
 from .scene_problem import (
@@ -364,6 +365,7 @@ class _Records:
     def on_checkpoint(self, ckpt: Checkpoint) -> None:
         """A converged step's checkpoint: its records queued behind its commit (written in the
         background), the RVE output; a set cancel stops the run here."""
+        _record_rve_keys(self.steps, ckpt)
         # encoded here (the lists grow on this thread), written in the background after the commit
         self.steps_json.extend(_json(s) for s in self.steps[len(self.steps_json) :])
         events = tuple(self.step_events)
@@ -383,6 +385,19 @@ class _Records:
         if self.cancel.is_set():  # stop once the step is committed and checkpointed, so a resume continues after it
             self.durable.flush()  # raises the RunCancelled of _write_records if it saw the cancel first
             raise RunCancelled(f"cancelled after step {ckpt.step}")
+
+
+def _record_rve_keys(steps: list[dict[str, Any]], ckpt: Checkpoint) -> None:
+    """The committed snapshot key of every Gauss point (``rve_keys``, n_gp; with a mirror pair also
+    ``rve_mirror_keys``) into the record of step ``ckpt.step``: what
+    :meth:`femdem_macro.run_results.Results.snapshot` reads a step's RVEs by. Analytic materials
+    have no keys."""
+    fields = ckpt.state.fields
+    if not steps or steps[-1]["step"] != ckpt.step or "key" not in fields:
+        return
+    steps[-1]["rve_keys"] = [str(k) for k in fields["key"]]
+    if MIRROR_PREFIX + "key" in fields:
+        steps[-1]["rve_mirror_keys"] = [str(k) for k in fields[MIRROR_PREFIX + "key"]]
 
 
 def _restart_of(out_dir: Path, resume: bool) -> tuple[Checkpoint | None, dict[str, Any]]:
