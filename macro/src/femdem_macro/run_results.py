@@ -319,7 +319,7 @@ class Results:
                 {
                     "step": int(s["step"]),
                     "t": float(s.get("t", np.nan)),
-                    "dt": float(s.get("increment", s.get("dt", np.nan)) or np.nan),
+                    "dt": float(s["increment"]) if s.get("increment") is not None else np.nan,
                     "newton_iterations": s.get("newton_iterations"),
                     "residual_final_N_per_m": float(res[-1]) if res.size else np.nan,
                     "residuals_N_per_m": res,
