@@ -18,6 +18,10 @@ Force exerted by ``i`` on ``j`` (per metre thickness) is ``f = F_n n + F_s t`` w
   (history reset) when ``delta <= 0``,
 * rolling: ``M <- M - kr (omega_j - omega_i) dt``, ``|M| <= eta R_eff kn delta``.
 
+YADE-compatible options (``CellLaw.yade_bond``, ``CellLaw.yade_roll``, run-time switches of the same
+compiled kernel; :mod:`femdem_rve.params`): bond strengths ``C min(R_i, R_j)^2`` and rolling moments
+on intact bonds only (:func:`~femdem_rve.contact_parts.rolling_moment_yade`).
+
 Disc ``j`` receives ``+f`` and torque ``-a_j F_s + M``, disc ``i`` ``-f`` and
 ``-a_i F_s - M``.  Spin ``omega`` is relative to the rotation of the cell; the
 cell passes a rotation-free ``L dt`` and ``W dt = 0`` (a field of
@@ -52,6 +56,7 @@ from numba import njit
 from .contact_parts import (
     bond_fails_in_tension,
     bond_integrity,
+    bond_strength_yade,
     contact_frame,
     coulomb_limit,
     coulomb_slider,
@@ -62,6 +67,7 @@ from .contact_parts import (
     pair_strain,
     reduced_mass,
     rolling_moment,
+    rolling_moment_yade,
     softening_bond,
     tangential_spring,
     tangential_stiffness,
@@ -165,10 +171,18 @@ def _record_break(bonded, c, brk):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _add_rolling(mr, c, bodies, kin, law, roll, dt, fn_el, ti, tj):
-    """Torques ``(ti, tj)`` with contact ``c``'s rolling moment added (``mr`` None: unchanged)."""
+def _add_rolling(mr, bonded, c, bodies, kin, law, roll, yade_roll, dt, fn_el, ti, tj):
+    """Torques ``(ti, tj)`` with contact ``c``'s rolling moment added (``mr`` None: unchanged).
+    ``yade_roll``: YADE's rule, :func:`~femdem_rve.contact_parts.rolling_moment_yade` on an intact
+    bond (``bonded[c]`` after this step's failure test), none (history reset) on any other contact."""
     if mr is not None:
-        mc = rolling_moment(mr[c], bodies, kin, law, roll, dt, fn_el)
+        if yade_roll:
+            if not _bond_intact(bonded, c):
+                mr[c] = 0.0
+                return ti, tj
+            mc = rolling_moment_yade(mr[c], bodies, kin, law, roll, dt, fn_el)
+        else:
+            mc = rolling_moment(mr[c], bodies, kin, law, roll, dt, fn_el)
         mr[c] = mc
         tj += mc
         ti -= mc
@@ -211,6 +225,8 @@ def contact_forces(cell, contacts, m, law, ldt, dt, out, want_fsum):
     e_mod = law.e_mod
     kn_const = law.kn_const
     roll = RollingLaw(law.kr_beta, law.kr_const, law.eta)
+    yade_bond = law.yade_bond
+    yade_roll = law.yade_roll
     h00 = h[0, 0]
     h01 = h[0, 1]
     h10 = h[1, 0]
@@ -250,8 +266,12 @@ def contact_forces(cell, contacts, m, law, ldt, dt, out, want_fsum):
         fn_min = 0.0
         fs_max = 0.0
         if is_bonded:
-            fn_min = law.ten_pa * 2.0 * min(ri, rj)
-            fs_max = law.coh_pa * 2.0 * min(ri, rj)
+            if yade_bond:
+                fn_min = bond_strength_yade(law.ten_pa, ri, rj)
+                fs_max = bond_strength_yade(law.coh_pa, ri, rj)
+            else:
+                fn_min = law.ten_pa * 2.0 * min(ri, rj)
+                fs_max = law.coh_pa * 2.0 * min(ri, rj)
         dux = (u[j, 0] - u[i, 0]) * dt + l00 * lx + l01 * ly
         duy = (u[j, 1] - u[i, 1]) * dt + l10 * lx + l11 * ly
         kin = PairKinematics(lx, ly, dux, duy, 0.0, omega[i], omega[j])
@@ -273,7 +293,7 @@ def contact_forces(cell, contacts, m, law, ldt, dt, out, want_fsum):
         f[j, 1] += fy
         f[i, 0] -= fx
         f[i, 1] -= fy
-        ti, tj = _add_rolling(mr, c, bodies, kin, pl, roll, dt, r.fn_el, -r.ai * fsc, -r.aj * fsc)
+        ti, tj = _add_rolling(mr, bonded, c, bodies, kin, pl, roll, yade_roll, dt, r.fn_el, -r.ai * fsc, -r.aj * fsc)
         torque[i] += ti
         torque[j] += tj
         sxx += fx * lx

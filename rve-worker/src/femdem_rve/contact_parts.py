@@ -12,7 +12,9 @@ Each part is one physical element (per metre thickness, compression positive):
 * :func:`coulomb_limit`, :func:`coulomb_slider`: ``|F_s| <= max(0, F_s,coh + F_n tan mu)``;
 * :func:`bond_fails_in_tension`: ``F_n < -F_n,min`` breaks a brittle bond;
 * :func:`bond_integrity`, :func:`softening_bond`: a bond with linear softening;
-* :func:`rolling_moment`: ``M <- M - k_r (omega_j - omega_i) dt``, ``|M| <= eta R_eff F_n``.
+* :func:`rolling_moment`: ``M <- M - k_r (omega_j - omega_i) dt``, ``|M| <= eta R_eff F_n``;
+  :func:`rolling_moment_yade`: YADE's ``k_r = alpha_r k_s R_i R_j``, ``|M| <= eta min(R_i, R_j) |F_n|``;
+* :func:`bond_strength_yade`: YADE's ``a = C min(R_i, R_j)^2``.
 
 :func:`femdem_rve.contact_law.pair_force` composes them into the pair law that the periodic cell
 (:func:`femdem_rve.contact_law.contact_forces`) and the bounded specimens
@@ -48,6 +50,8 @@ __all__ = [
     "bond_integrity",
     "softening_bond",
     "rolling_moment",
+    "rolling_moment_yade",
+    "bond_strength_yade",
     "inactive",
 ]
 
@@ -259,3 +263,37 @@ def rolling_moment(m_old, bodies, kin, law, roll, dt, fn_el):
         kr = roll.beta * tangential_stiffness(law.kn, law.ks_kn) * reff * reff
     mc = m_old - kr * (kin.omega_j - kin.omega_i) * dt
     return coulomb_slider(mc, roll.eta * reff * max(fn_el, 0.0))
+
+
+@njit(**_JIT_INLINE)
+def bond_strength_yade(strength_pa, ri, rj):
+    """YADE's bond strength ``a = C min(R_i, R_j)^2`` (``Ip2_CohFrictMat_CohFrictMat_CohFrictPhys``:
+    "the adhesion will be a_i = C_i min(R_1, R_2)^2", https://yade-dem.org/doc/yade.wrapper.html
+    #yade.wrapper.Ip2_CohFrictMat_CohFrictMat_CohFrictPhys) of a stress ``strength_pa`` [Pa] and radii
+    [m]: YADE's force [N] taken as femdem's force per metre of thickness [N/m] (module
+    :mod:`femdem_rve.params`)."""
+    rmin = min(ri, rj)
+    return strength_pa * (rmin * rmin)
+
+
+@njit(**_JIT_INLINE)
+def rolling_moment_yade(m_old, bodies, kin, law, roll, dt, fn_el):
+    """Rolling moment of an intact bond as YADE's ``Law2_ScGeom6D_CohFrictPhys_CohesionMoment``
+    (incremental form, ``useIncrementalForm = True``; in 2D the total form gives the same elastic
+    moment): ``M <- m_old - k_r (omega_j - omega_i) dt`` [N m/m], then ``|M| <= eta min(R_i, R_j) |F_n|``.
+
+    ``k_r = roll.kr`` [N m/rad/m] when > 0, else ``k_r = alpha_r k_s R_i R_j`` with ``alpha_r =
+    roll.beta`` (YADE's ``alphaKr``: "the rotational stiffnesses are defined by k_s alpha_i R_1 R_2",
+    https://yade-dem.org/doc/yade.wrapper.html#yade.wrapper.Ip2_CohFrictMat_CohFrictMat_CohFrictPhys);
+    ``eta = roll.eta`` (``etaRoll``; YADE's ``maxRollPl = min(etaRoll_1 R_1, etaRoll_2 R_2)`` and
+    ``|M| <= maxRollPl |F_n|``, ``pkg/dem/CohesiveFrictionalContactLaw.cpp``); ``fn_el = kn delta``
+    [N/m], its magnitude (tension included, as YADE's ``normalForce.norm()``). Arguments as
+    :func:`rolling_moment`; the caller applies it on intact bonds only."""
+    ri = bodies.ri
+    rj = bodies.rj
+    if roll.kr > 0.0:
+        kr = roll.kr
+    else:
+        kr = roll.beta * tangential_stiffness(law.kn, law.ks_kn) * (ri * rj)
+    mc = m_old - kr * (kin.omega_j - kin.omega_i) * dt
+    return coulomb_slider(mc, roll.eta * min(ri, rj) * abs(fn_el))

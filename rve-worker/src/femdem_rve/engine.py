@@ -76,7 +76,7 @@ def check_dt(dt: float, dt_crit: float) -> None:
         raise ValueError(
             f"time step dt={dt:.6g} s exceeds the critical step dt_crit="
             f"{dt_crit:.6g} s (Gershgorin bound of the contact network); reduce params.dt "
-            "or params.dt_safety"
+            "(the scene's solver.dem.dt) or params.dt_safety"
         )
 
 
@@ -192,6 +192,8 @@ def run_steps(
         float(params.rolling_eta),
         float(params.viscous_zeta) if params.viscous else None,
         float(params.local_alpha) if params.local_damping else None,
+        params.bond_strength_rule == "yade-CohFrictPhys",
+        params.rolling_rule == "yade-CohesionMoment",
     )
     verlet = Verlet(float(state.r_cut), float(state.skin), float(state.radius.max()))
     loading = Loading(h_path, sv, l_presc, mask, target, scale, rate_max)

@@ -112,8 +112,13 @@ def _pair_rows(i, j, radius, mass, inertia, law):
     ks = tangential_stiffness(kn, law.ks_kn)
     kr = 0.0
     if law.moments:
-        reff = ri * rj / (ri + rj)
-        kr = law.kr_const if law.kr_const > 0.0 else law.kr_beta * ks * reff * reff
+        if law.kr_const > 0.0:
+            kr = law.kr_const
+        elif law.kr_yade:  # YADE's alpha_r ks Ri Rj, counted on every contact (an upper bound)
+            kr = law.kr_beta * ks * (ri * rj)
+        else:
+            reff = ri * rj / (ri + rj)
+            kr = law.kr_beta * ks * reff * reff
     ai = 1.0 / mass[i]
     aj = 1.0 / mass[j]
     bi = ai + ri * ri / inertia[i]
@@ -202,6 +207,7 @@ def _stiffness_law(params) -> StiffnessLaw:
         bool(params.moments),
         zeta,
         conservative,
+        params.rolling_rule == "yade-CohesionMoment",
     )
 
 

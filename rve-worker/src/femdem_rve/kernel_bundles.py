@@ -60,8 +60,15 @@ Contacts = namedtuple("Contacts", "pi pj img fs fn bonded mr")
 #: The periodic cell's contact law (floats): ``kn_const`` > 0 a constant kn [N/m/m], else
 #: ``kn = 2 E Ri Rj / (Ri + Rj)`` from ``e_mod`` [Pa]; ``ks_kn``, ``tan_mu`` [-]; bond strengths
 #: ``coh_pa``, ``ten_pa`` [Pa]; rolling ``kr_beta`` [-], ``kr_const`` [N m/rad/m] (0: from beta),
-#: ``eta`` [-]; ``zeta`` dashpot ratio or None; ``alpha`` local damping or None.
-CellLaw = namedtuple("CellLaw", "kn_const e_mod ks_kn tan_mu coh_pa ten_pa kr_beta kr_const eta zeta alpha")
+#: ``eta`` [-]; ``zeta`` dashpot ratio or None; ``alpha`` local damping or None; ``yade_bond`` True for
+#: YADE's bond strengths ``coh_pa min(Ri, Rj)^2`` (else ``coh_pa 2 min(Ri, Rj)``), ``yade_roll`` True for
+#: YADE's rolling law (intact bonds only, ``kr = kr_beta ks Ri Rj``, ``|M| <= eta min(Ri, Rj) |F_n|``): run-time
+#: switches of one compiled kernel (:mod:`femdem_rve.params`, "YADE-compatible options"), False by default.
+CellLaw = namedtuple(
+    "CellLaw",
+    "kn_const e_mod ks_kn tan_mu coh_pa ten_pa kr_beta kr_const eta zeta alpha yade_bond yade_roll",
+    defaults=(False, False),
+)
 
 #: Verlet list: ``r_cut`` [m] search radius, ``skin`` [m], ``r_max`` [m] largest radius.
 Verlet = namedtuple("Verlet", "r_cut skin r_max")
@@ -78,8 +85,9 @@ Schedule = namedtuple("Schedule", "dt n_total stop_mode check_every tol_unb tol_
 
 #: Stiffness terms of the critical time step (femdem_rve.integrate): ``kn_const``, ``e_mod``, ``ks_kn``,
 #: ``kr_beta``, ``kr_const`` as in :data:`CellLaw`, ``moments`` bool, ``zeta`` float (0: no dashpot),
-#: ``conservative`` bool (no damping at all: the collision limit applies).
-StiffnessLaw = namedtuple("StiffnessLaw", "kn_const e_mod ks_kn kr_beta kr_const moments zeta conservative")
+#: ``conservative`` bool (no damping at all: the collision limit applies), ``kr_yade`` bool (YADE's
+#: ``kr = kr_beta ks Ri Rj``, counted on every contact: an upper bound).
+StiffnessLaw = namedtuple("StiffnessLaw", "kn_const e_mod ks_kn kr_beta kr_const moments zeta conservative kr_yade")
 
 #: Contact network the critical time step counts: ``s`` (n, 2), ``h`` (2, 2), ``pi, pj, img`` as in
 #: :data:`Contacts`, ``m`` contacts in use, ``bonded`` (m,) uint8 (length 0: no bonds).

@@ -7,9 +7,11 @@ default), or the shear strain at zero (``shear = "strain"``: ``L_xy = L_yx = 0``
 ``L_xx`` only: ``F_new = (I + L dt) F`` with a diagonal ``L``, so a diagonal ``F`` stays
 exactly diagonal)::
 
-    L_ab = rate_max clip((sigma_target_ab - sigma_ab) / (servo_frac sigma_lateral), -1, 1)
+    L_ab = rate_max clip((sigma_target_ab - sigma_ab) / (servo_frac sigma_ref), -1, 1)
 
-with ``rate_max = servo_rate_factor |axial_strain_rate|``.  The servo gain is set from
+with ``rate_max = servo_rate_factor |axial_strain_rate|`` and the reference stress ``sigma_ref =
+sigma_lateral`` for a confining pressure, ``stress_scale`` for any ``sigma_lateral <= 0`` (a free
+lateral face, or a lateral tension of a bonded packing).  The servo gain is set from
 the physics when ``kappa`` is given (default None: the plain scale
 ``servo_frac sigma_lateral``): it is replaced by ``rate_max M tau / kappa``, with ``M`` the largest
 isotropic modulus of the contact-network tangent of the initial state, ``tau =
@@ -63,30 +65,43 @@ def run_mixed(
     servo_rate_factor: float = 4.0,
     kappa: float | None = None,
     shear: str = "stress",
+    stress_scale: float | None = None,
 ) -> dict:
     """Run a servo-controlled biaxial test in place on ``state`` up to ``final_strain``.
 
     Parameters
     ----------
     axial_strain_rate : signed [1/s] (negative = axial compression).
-    sigma_lateral : confining pressure [Pa] > 0 (target ``sigma_xx = -sigma_lateral``).
+    sigma_lateral : lateral stress [Pa], compression positive (target ``sigma_xx = -sigma_lateral``): a
+        confining pressure > 0, or 0 or a tension < 0 (then ``stress_scale`` is needed).
     final_strain : signed axial log strain, same sign as the rate.
     record_every : DEM steps between two recorded points.
     kappa : servo gain factor (see module docstring); None uses the plain scale
         ``servo_frac sigma_lateral``.  servo_rate_factor : ``rate_max / |rate|``.
     shear : ``"stress"`` (servo holds ``sigma_xy = 0``) or ``"strain"`` (``L_xy = L_yx = 0``).
+    stress_scale : reference stress ``sigma_ref`` [Pa] > 0 of the servo and of ``lateral_error_max`` when
+        ``sigma_lateral <= 0`` (e.g. the preparation's p0); unused for a confining pressure.
 
     Returns
     -------
     dict of (R,) arrays ``step, strain_axial, sigma_axial (sigma_yy), sigma_lateral
     (sigma_xx), sigma_shear`` [Pa], ``volumetric_strain, shear_strain`` (``(F_xy + F_yx) / 2``)
-    [-] and ``lateral_error_max``: the largest ``|sigma_xx + sigma_lateral| / sigma_lateral``
+    [-] and ``lateral_error_max``: the largest ``|sigma_xx + sigma_lateral| / sigma_ref``
     after the first 5 % of the curve.
     """
     if axial_strain_rate == 0.0 or final_strain / axial_strain_rate <= 0.0:
         raise ValueError("final_strain and axial_strain_rate must be nonzero, same sign")
     if shear not in ("stress", "strain"):
         raise ValueError(f"shear must be 'stress' or 'strain', got {shear!r}")
+    if sigma_lateral > 0.0:
+        sigma_ref = sigma_lateral
+    elif stress_scale is not None and stress_scale > 0.0:
+        sigma_ref = float(stress_scale)
+    else:
+        raise ValueError(
+            f"stress_scale: a lateral stress {sigma_lateral:g} Pa <= 0 needs a reference stress > 0, "
+            f"got {stress_scale!r}"
+        )
     dt = time_step(state, params)
     eps0 = detmath.log(float(state.F[1, 1]))
     n = int(math.ceil((final_strain - eps0) / (axial_strain_rate * dt)))
@@ -96,7 +111,7 @@ def run_mixed(
     mask = np.array([[1.0, 1.0], [1.0, 0.0]]) if shear == "stress" else np.array([[1.0, 0.0], [0.0, 0.0]])
     target = np.array([[-sigma_lateral, 0.0], [0.0, 0.0]])
     rate_max = servo_rate_factor * abs(axial_strain_rate)
-    scale = servo_frac * sigma_lateral
+    scale = servo_frac * sigma_ref
     if kappa is not None:
         scale = rate_max * servo_modulus_time(state, params) / kappa
     servo = dict(l_presc=l_presc, mask=mask, target=target, scale=scale, rate_max=rate_max, tol=0.0)
@@ -111,7 +126,7 @@ def run_mixed(
     eps_v = np.array([detmath.log(abs(float(v))) for v in detmath.det2(F)])
     sxx = rec[:, 5]
     k0 = max(1, len(sxx) // 20)
-    err = float(np.max(np.abs(sxx[k0:] + sigma_lateral)) / sigma_lateral) if len(sxx) > k0 else float("nan")
+    err = float(np.max(np.abs(sxx[k0:] + sigma_lateral)) / sigma_ref) if len(sxx) > k0 else float("nan")
     return dict(
         step=rec[:, 0].astype(np.int64),
         strain_axial=eps_a,

@@ -205,7 +205,9 @@ def prepare_rve(
         h, s, radius = (np.asarray(a, dtype=np.float64) for a in initial)
         order = spatial_order(s, radius, float(np.sqrt(abs(detmath.det2(h)))))
         radius, s = radius[order].copy(), s[order].copy()
-    prep = dataclasses.replace(params, viscous=True, bonds=False, dynamic=False)
+    # the compaction is femdem's own procedure: its step follows the network rule even when the
+    # loading has a fixed params.dt (a YADE run's O.dt), which the cell reaches only once dense
+    prep = dataclasses.replace(params, viscous=True, bonds=False, dynamic=False, dt=None)
     if friction_deg is not None:  # compaction friction (0: dense), the loading friction comes back after
         prep = dataclasses.replace(prep, friction_deg=float(friction_deg))
     state = make_state(radius, s, h, prep)

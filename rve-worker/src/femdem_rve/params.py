@@ -17,6 +17,17 @@ Stiffness conventions
   ``|M| <= rolling_eta * R_eff * F_n``.
 * normal viscous damping ``c_n = 2 zeta sqrt(m_eff kn)``, ``m_eff = m1 m2 / (m1 + m2)``;
 * local (Cundall) damping ``f_i <- f_i - alpha |f_i| sign(u_i)`` per component.
+
+YADE-compatible options (off by default; see docs/contact-law.md, "YADE-compatible options")
+-------------------------------------------------------------------------------------------
+* ``bond_strength_rule = "yade-CohFrictPhys"``: ``F_n,min = tensile_Pa min(R1, R2)^2``,
+  ``F_s,max = cohesion_Pa min(R1, R2)^2`` (YADE's ``Ip2_CohFrictMat_CohFrictMat_CohFrictPhys``:
+  ``a_i = C_i min(R1, R2)^2``), the YADE force [N] taken as femdem's force per metre [N/m];
+* ``rolling_rule = "yade-CohesionMoment"``: rolling moments on intact bonds only, with
+  ``kr = rolling_beta ks R1 R2`` (``alphaKr``) and ``|M| <= rolling_eta min(R1, R2) |F_n|``
+  (``etaRoll``), YADE's ``Law2_ScGeom6D_CohFrictPhys_CohesionMoment`` (``always_use_moment_law =
+  False``, ``useIncrementalForm = True``);
+* a fixed time step: ``dt`` [s] (refused above ``dt_crit``).
 """
 
 from __future__ import annotations
@@ -26,9 +37,17 @@ import hashlib
 import json
 from dataclasses import dataclass
 
-__all__ = ["DemParams", "EFFECTS"]
+__all__ = ["DemParams", "EFFECTS", "BOND_STRENGTH_RULES", "ROLLING_RULES"]
 
 EFFECTS = ("bonds", "moments", "viscous", "local_damping", "dynamic")
+#: how a bond's strengths [Pa] become forces [N/m]: femdem's ``2 min(R1, R2) 1 m`` or YADE's ``min(R1, R2)^2``
+BOND_STRENGTH_RULES = ("width", "yade-CohFrictPhys")
+#: which contacts carry rolling moments and how: every contact with ``kr = beta ks R_eff^2``, ``eta R_eff F_n``;
+#: or intact bonds only with YADE's ``kr = alpha ks R1 R2``, ``eta min(R1, R2) |F_n|``
+ROLLING_RULES = ("all-contacts", "yade-CohesionMoment")
+#: fields left out of :meth:`DemParams.digest` while at their defaults (added after snapshots were written:
+#: a default run keeps its digest)
+_DIGEST_OPTIONAL = {"bond_strength_rule": "width", "rolling_rule": "all-contacts"}
 
 
 @dataclass(frozen=True)
@@ -44,6 +63,9 @@ class DemParams:
     cohesion_Pa, tensile_Pa : bond strengths [Pa] (see module docstring).
     rolling_beta : ``kr = beta ks R_eff^2`` [-]; kr : constant rolling stiffness or None.
     rolling_eta : rolling limit factor [-].
+    bond_strength_rule : one of :data:`BOND_STRENGTH_RULES` (module docstring).
+    rolling_rule : one of :data:`ROLLING_RULES` (module docstring); with ``"yade-CohesionMoment"``
+        ``rolling_beta`` is YADE's ``alphaKr`` and ``rolling_eta`` its ``etaRoll``.
     density : grain density [kg/m^3]; mass_model : 'disc' (m = rho pi r^2, I = m r^2/2,
         per metre) or 'sphere' (m = rho 4/3 pi r^3, I = 2/5 m r^2).
     viscous_zeta : fraction of critical normal damping [-] (1.0 = critical, as the paper).
@@ -90,6 +112,8 @@ class DemParams:
     strain_rate: float = 1.0
     check_every: int = 100
     skin_factor: float = 0.3
+    bond_strength_rule: str = "width"
+    rolling_rule: str = "all-contacts"
 
     def __post_init__(self) -> None:
         if self.mass_model not in ("disc", "sphere"):
@@ -98,6 +122,12 @@ class DemParams:
             raise ValueError(
                 f"dt_safety={self.dt_safety} must lie in (0, 1]: a step over the stability limit dt_crit is refused"
             )
+        if self.bond_strength_rule not in BOND_STRENGTH_RULES:
+            raise ValueError(
+                f"bond_strength_rule must be one of {BOND_STRENGTH_RULES}, got {self.bond_strength_rule!r}"
+            )
+        if self.rolling_rule not in ROLLING_RULES:
+            raise ValueError(f"rolling_rule must be one of {ROLLING_RULES}, got {self.rolling_rule!r}")
         if self.kn is None and not self.E > 0.0:
             raise ValueError("E must be > 0 when kn is None")
 
@@ -110,7 +140,11 @@ class DemParams:
         """SHA-256 (hex, 16 chars) of the parameters, stored in snapshots (computed once: frozen)."""
         cached = self.__dict__.get("_digest")
         if cached is None:
-            blob = json.dumps(dataclasses.asdict(self), sort_keys=True).encode()
+            d = dataclasses.asdict(self)
+            for name, default in _DIGEST_OPTIONAL.items():
+                if d[name] == default:
+                    del d[name]
+            blob = json.dumps(d, sort_keys=True).encode()
             cached = hashlib.sha256(blob).hexdigest()[:16]
             object.__setattr__(self, "_digest", cached)
         return cached

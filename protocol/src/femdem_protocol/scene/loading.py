@@ -34,10 +34,12 @@ class BiaxialLoading(SceneModel):
         Annotated[
             float,
             interval(
-                0,
                 None,
-                lo_open=True,
-                description="Confining stress σ0 held on the lateral faces [Pa]; defaults to material.preparation.p0.",
+                None,
+                description="Lateral stress σ0 held on the lateral faces [Pa], compression positive: > 0 a "
+                "confining pressure, 0 a free lateral face, < 0 a lateral tension (a bonded packing); "
+                "defaults to material.preparation.p0. With σ0 <= 0 the servo's scale and the reported "
+                "error are relative to material.preparation.p0.",
             ),
         ]
         | None

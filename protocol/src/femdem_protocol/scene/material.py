@@ -130,9 +130,48 @@ class Contact(SceneModel):
         | None
     ) = None
     rolling_stiffness: Annotated[
-        float, interval(0, None, description="Rolling stiffness factor β: k_r = β·k_s·R_eff² [-].")
+        float,
+        interval(
+            0,
+            None,
+            description="Rolling stiffness factor β: k_r = β·k_s·R_eff², R_eff = R1R2/(R1+R2) [-]; with "
+            "rolling_rule='yade-CohesionMoment' YADE's alphaKr: k_r = α_r·k_s·R1R2.",
+        ),
     ] = 0.0
-    rolling_limit: Annotated[float, interval(0, None, description="Rolling limit η: |M| ≤ η·R_eff·F_n [-].")] = 0.0
+    rolling_limit: Annotated[
+        float,
+        interval(
+            0,
+            None,
+            description="Rolling limit η: |M| ≤ η·R_eff·F_n [-]; with rolling_rule='yade-CohesionMoment' "
+            "YADE's etaRoll: |M| ≤ η·min(R1,R2)·|F_n|.",
+        ),
+    ] = 0.0
+    kr: (
+        Annotated[
+            float,
+            interval(
+                0,
+                None,
+                lo_open=True,
+                description="Constant rolling stiffness k_r per metre thickness [N·m/rad/m]; replaces the "
+                "rolling_stiffness formula when given.",
+            ),
+        ]
+        | None
+    ) = None
+    bond_strength_rule: Literal["width", "yade-CohFrictPhys"] = Field(
+        "width",
+        description="How the bond strengths [Pa] become forces: 'width' F = stress·2·min(R1,R2)·1 m [N/m] "
+        "(femdem); 'yade-CohFrictPhys' F = stress·min(R1,R2)² as YADE's Ip2_CohFrictMat_CohFrictMat_CohFrictPhys "
+        "(normalCohesion, shearCohesion), YADE's force in N taken as the force per metre thickness.",
+    )
+    rolling_rule: Literal["all-contacts", "yade-CohesionMoment"] = Field(
+        "all-contacts",
+        description="'all-contacts': rolling moments on every contact (k_r = β·k_s·R_eff², |M| ≤ η·R_eff·F_n); "
+        "'yade-CohesionMoment': on intact bonds only, as YADE's Law2_ScGeom6D_CohFrictPhys_CohesionMoment "
+        "(k_r = α_r·k_s·R1R2, |M| ≤ η·min(R1,R2)·|F_n|; periodic RVEs, needs physics.bonds).",
+    )
 
     @model_validator(mode="after")
     def _kn(self) -> Contact:

@@ -41,17 +41,31 @@ def _check_bonds(c: Contact, physics: Physics) -> None:
         for name in ("cohesion", "tensile_strength"):
             if getattr(c, name) != 0.0:
                 raise ValueError(f"material.contact.{name}: is {getattr(c, name):g} Pa but physics.bonds is off")
+        if c.bond_strength_rule != "width":
+            raise ValueError(
+                f"material.contact.bond_strength_rule: is {c.bond_strength_rule!r} but physics.bonds is off"
+            )
 
 
 def _check_contact_moments(c: Contact, physics: Physics) -> None:
     """A rolling stiffness when ``physics.contact_moments`` is on; no rolling parameter when it is off."""
     if physics.contact_moments:
-        if c.rolling_stiffness == 0.0:
-            raise ValueError("material.contact.rolling_stiffness: physics.contact_moments is on, so it must be > 0")
+        if c.rolling_stiffness == 0.0 and c.kr is None:
+            raise ValueError(
+                "material.contact.rolling_stiffness: physics.contact_moments is on, so it (or kr) must be > 0"
+            )
+        if c.rolling_rule == "yade-CohesionMoment" and not physics.bonds:
+            raise ValueError(
+                "material.contact.rolling_rule: 'yade-CohesionMoment' acts on bonds only, but physics.bonds is off"
+            )
     else:
         for name in ("rolling_stiffness", "rolling_limit"):
             if getattr(c, name) != 0.0:
                 raise ValueError(f"material.contact.{name}: is {getattr(c, name):g} but physics.contact_moments is off")
+        if c.kr is not None:
+            raise ValueError(f"material.contact.kr: is {c.kr:g} N·m/rad/m but physics.contact_moments is off")
+        if c.rolling_rule != "all-contacts":
+            raise ValueError(f"material.contact.rolling_rule: is {c.rolling_rule!r} but physics.contact_moments is off")
 
 
 def _check_damping(d: Damping, physics: Physics) -> None:
@@ -90,6 +104,11 @@ class DemScene(_SceneBase):
             raise ValueError(
                 "material.contact.softening_ratio: bond softening is implemented for bounded specimens "
                 "(loading.type = 'uniaxial-platen') only, not for the periodic RVE"
+            )
+        if self.material.contact.rolling_rule != "all-contacts" and self.loading.type == "uniaxial-platen":
+            raise ValueError(
+                "material.contact.rolling_rule: 'yade-CohesionMoment' is implemented for the periodic RVE, "
+                "not for bounded specimens (loading.type = 'uniaxial-platen')"
             )
         return self
 

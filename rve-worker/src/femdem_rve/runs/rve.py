@@ -101,10 +101,14 @@ def _merged_curve(merged: dict[str, list]) -> dict[str, list[Any]]:
     return biaxial_curve({key: np.asarray(v) for key, v in merged.items()})
 
 
-def _lateral_stress_error(curve: dict[str, list], sigma0: float, tolerance: float) -> dict[str, float]:
-    """|σ_lateral − σ0| / σ0 [-] of a servo biaxial curve after its first 5 % (while the servo takes
-    hold): mean, 95th percentile, max, the stated ``tolerance`` and the fraction of points within it."""
-    err = np.abs(np.asarray(curve["lateral_stress"]) - sigma0) / sigma0
+def _lateral_stress_error(
+    curve: dict[str, list], sigma0: float, tolerance: float, sigma_ref: float | None = None
+) -> dict[str, float]:
+    """|σ_lateral − σ0| / σ_ref [-] of a servo biaxial curve after its first 5 % (while the servo takes
+    hold): mean, 95th percentile, max, the stated ``tolerance`` and the fraction of points within it;
+    ``sigma_ref`` [Pa] defaults to σ0 (a confining pressure; give it when σ0 <= 0)."""
+    ref = sigma0 if sigma_ref is None else sigma_ref
+    err = np.abs(np.asarray(curve["lateral_stress"]) - sigma0) / ref
     err = err[len(err) // 20 :]
     return {
         "mean": float(err.mean()),
@@ -118,7 +122,10 @@ def _lateral_stress_error(curve: dict[str, list], sigma0: float, tolerance: floa
 def _biaxial(
     scene: DemScene, loading: BiaxialLoading, state, params, out_dir: Path, on_event, cancel, vtk_series
 ) -> dict[str, Any]:
-    sigma0 = loading.lateral_stress or scene.material.preparation.p0
+    p0 = scene.material.preparation.p0
+    sigma0 = p0 if loading.lateral_stress is None else loading.lateral_stress
+    # the stress the servo's scale and the errors are relative to: σ0, or p0 for a free or tensile face
+    sigma_ref = sigma0 if sigma0 > 0.0 else p0
     dt = time_step(state, params)
     rate = -loading.strain_per_step / dt
     record_every = max(1, int(round(loading.record_every / loading.strain_per_step)))
@@ -133,7 +140,15 @@ def _biaxial(
     for k in range(1, segments + 1):
         target = detmath.log(1.0 - loading.axial_strain * k / segments)  # log strain, compression < 0
         rec = run_mixed(
-            state, params, rate, sigma0, target, record_every, servo_rate_factor=servo_factor, shear=loading.shear
+            state,
+            params,
+            rate,
+            sigma0,
+            target,
+            record_every,
+            servo_rate_factor=servo_factor,
+            shear=loading.shear,
+            stress_scale=sigma_ref,
         )
         _append_records(merged, rec, first=0 if k == 1 else 1)
         dem_steps = int(state.step)
@@ -149,7 +164,7 @@ def _biaxial(
             raise RunCancelled(f"cancelled at axial strain {curve['axial_strain'][-1]:.4f}")
     curve = _merged_curve(merged)
     i_peak = int(np.argmax(curve["deviatoric_stress"]))
-    lateral = _lateral_stress_error(curve, sigma0, loading.servo_tolerance)
+    lateral = _lateral_stress_error(curve, sigma0, loading.servo_tolerance, sigma_ref)
     if on_event and lateral["p95"] > loading.servo_tolerance:
         on_event(
             {
@@ -159,10 +174,10 @@ def _biaxial(
                 f"points (max {lateral['max']:.3g}); use a smaller loading.strain_per_step",
             }
         )
-    # what the shear control held at zero, and what it left free: |σ_xy| / σ0 and |F_xy + F_yx| / 2 [-]
+    # what the shear control held at zero, and what it left free: |σ_xy| / σ_ref and |F_xy + F_yx| / 2 [-]
     shear = {
         "control": loading.shear,
-        "stress_max_over_sigma0": float(np.max(np.abs(merged["sigma_shear"]))) / sigma0,
+        "stress_max_over_sigma0": float(np.max(np.abs(merged["sigma_shear"]))) / sigma_ref,
         "strain_max": float(np.max(np.abs(merged["shear_strain"]))),
     }
     return {
@@ -174,6 +189,7 @@ def _biaxial(
         "peak_deviatoric_stress": curve["deviatoric_stress"][i_peak],
         "axial_strain_at_peak": curve["axial_strain"][i_peak],
         "sigma0": sigma0,
+        "sigma_ref": sigma_ref,
     }
 
 

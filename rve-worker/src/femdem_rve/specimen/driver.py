@@ -177,11 +177,18 @@ def scale_stresses(params: DemParams, factor: float) -> DemParams:
 
 
 def specimen_dt(radius: np.ndarray, mass: np.ndarray, params: DemParams) -> float:
-    """Explicit step [s] (see module docstring)."""
+    """Explicit step [s] (see module docstring): ``dt_safety`` times the bound, or the fixed
+    ``params.dt`` as given (ValueError where it exceeds the bound)."""
     dtc = wall_spring_dt(radius, mass, params.E)
     if params.viscous and params.viscous_zeta > 0:
         z = params.viscous_zeta
         dtc *= math.sqrt(1 + z * z) - z
+    if params.dt is not None:
+        if not (0.0 < params.dt <= dtc):
+            raise ValueError(
+                f"solver.dem.dt: the fixed time step {params.dt:.6g} s exceeds the specimen's critical step {dtc:.6g} s"
+            )
+        return float(params.dt)
     return params.dt_safety * dtc
 
 
@@ -294,8 +301,12 @@ def _specimen_bonds(spec: Specimen, params: DemParams, r: np.ndarray) -> Bonds:
     rmin = np.minimum(r[bi], r[bj])
     bkn = normal_stiffness(params.E, r[bi], r[bj])
     on = params.bonds
-    bfnmin = params.tensile_Pa * 2.0 * rmin if on else np.zeros(len(bi))
-    bfsmax = params.cohesion_Pa * 2.0 * rmin if on else np.zeros(len(bi))
+    if params.bond_strength_rule == "yade-CohFrictPhys":  # YADE's C min(Ri, Rj)^2 (femdem_rve.params)
+        bfnmin = params.tensile_Pa * (rmin * rmin) if on else np.zeros(len(bi))
+        bfsmax = params.cohesion_Pa * (rmin * rmin) if on else np.zeros(len(bi))
+    else:
+        bfnmin = params.tensile_Pa * 2.0 * rmin if on else np.zeros(len(bi))
+        bfsmax = params.cohesion_Pa * 2.0 * rmin if on else np.zeros(len(bi))
     nb = len(bi)
     bfs = np.zeros(nb)
     bfn = np.zeros(nb)
@@ -311,6 +322,11 @@ def _rolling_law(params: DemParams) -> RollingLaw | None:
     ``params.moments`` is off); ValueError for a negative or non-finite coefficient."""
     if not params.moments:
         return None
+    if params.rolling_rule != "all-contacts":
+        raise ValueError(
+            f"rolling_rule: {params.rolling_rule!r} is an option of the periodic cell; bounded specimens "
+            "use 'all-contacts'"
+        )
     kr = 0.0 if params.kr is None else float(params.kr)
     for name, val in (("rolling_beta", params.rolling_beta), ("kr", kr), ("rolling_eta", params.rolling_eta)):
         if not (math.isfinite(val) and val >= 0.0):
