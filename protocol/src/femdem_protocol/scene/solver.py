@@ -19,6 +19,20 @@ class DemSolver(SceneModel):
     dt_safety: Annotated[
         float, interval(0, 1, lo_open=True, description="Time step as a fraction of the critical step [-].")
     ] = 0.5
+    dt: (
+        Annotated[
+            float,
+            interval(
+                0,
+                None,
+                lo_open=True,
+                description="Fixed DEM time step [s], as YADE's O.dt, used as given for the whole run instead of "
+                "dt_safety·dt_crit recomputed from the contact network; refused (the run stops naming it) "
+                "where it exceeds dt_crit.",
+            ),
+        ]
+        | None
+    ) = None
     strain_per_step: Annotated[
         float,
         interval(
