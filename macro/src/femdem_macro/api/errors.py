@@ -11,7 +11,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from femdem_protocol.scene import SceneError
 
 from .responses import documented_methods
-from .run_files import BadRunPath, NoRunFile
+from .run_files import PATH_RULE, BadRunPath, NoRunFile
 from .run_manager import StateConflict
 from .run_store import IdempotencyConflict, RunNotFound
 from .scene_input import UnsupportedMediaType
@@ -36,8 +36,15 @@ async def _scene_error(_: Request, exc: Exception) -> JSONResponse:
 
 async def _validation_error(_: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, RequestValidationError)
-    detail = [{"loc": _loc(e.get("loc", ())), "msg": e.get("msg", "")} for e in exc.errors()]
+    detail = [{"loc": _loc(e.get("loc", ())), "msg": _msg(e)} for e in exc.errors()]
     return JSONResponse({"detail": detail}, status_code=422)
+
+
+def _msg(error: dict) -> str:
+    """The error's message; a run file's path that fails its pattern is told the rule instead."""
+    if error.get("type") == "string_pattern_mismatch" and tuple(error.get("loc", ())) == ("path", "path"):
+        return f"must be {PATH_RULE}"
+    return str(error.get("msg", ""))
 
 
 async def _not_found(_: Request, exc: Exception) -> JSONResponse:

@@ -10,7 +10,8 @@ What a client sees of ``runs/<id>/`` is every regular file under it except
 * symbolic links (a link could name a file outside the run's folder).
 
 A requested path is relative, ``/``-separated, without ``.``, ``..``, empty or hidden parts;
-anything else is refused (:class:`BadRunPath`) before the file system is looked at.
+anything else is refused (:class:`BadRunPath`, :data:`PATH_PATTERN`) before the file system is
+looked at; a path under ``store/``, to a link or to no regular file is :class:`NoRunFile`.
 """
 
 from __future__ import annotations
@@ -24,6 +25,8 @@ from typing import Any
 
 __all__ = [
     "HIDDEN_DIRS",
+    "PATH_PATTERN",
+    "PATH_RULE",
     "MEDIA_TYPES",
     "BadRunPath",
     "NoRunFile",
@@ -57,6 +60,16 @@ MEDIA_TYPES = {
     ".npz": "application/octet-stream",
 }
 """Media type by file suffix; anything else is ``application/octet-stream``."""
+
+_PART = r"[^/.\\\x00][^/\\\x00]{0,254}"
+PATH_PATTERN = rf"^{_PART}(/{_PART})*$"
+"""What a requested path must look like (the OpenAPI document says it): relative, ``/``-separated
+parts of 1 to 255 characters, none starting with ``.``, no backslash or NUL."""
+PATH_RULE = (
+    "a path in the run's folder: relative, '/'-separated parts of 1 to 255 characters, none starting with '.' "
+    "(no '.', '..' or hidden files), no backslash"
+)
+"""The rule of :data:`PATH_PATTERN` in words (the message of a 422)."""
 
 _INLINE = ("image/", "application/pdf", "application/json", "text/")
 _STORED = frozenset({".png", ".pdf", ".npz", ".zip"})  # already compressed: stored in the zip as they are
@@ -93,8 +106,6 @@ def check_run_path(path: str) -> PurePosixPath:
         raise BadRunPath("must not contain '.', '..' or empty parts")
     if any(p.startswith(".") for p in parts):
         raise BadRunPath("must not name hidden files or folders")
-    if parts[0] in HIDDEN_DIRS:
-        raise BadRunPath(f"'{parts[0]}/' (the snapshot store) is not served")
     return PurePosixPath(path)
 
 
@@ -109,13 +120,15 @@ def resolve_run_file(run_dir: Path, path: str) -> Path:
         No such regular file, or a symbolic link on the way to it.
     """
     rel = check_run_path(path)
+    if rel.parts[0] in HIDDEN_DIRS:  # not listed: the same answer as for a file that does not exist
+        raise NoRunFile(path)
     root = Path(run_dir)
     current = root
     for part in rel.parts:  # no component may be a link (not even one that stays inside)
         current = current / part
         try:
             st = os.lstat(current)
-        except (FileNotFoundError, NotADirectoryError):
+        except OSError:  # missing, a file on the way, too long a path, unreadable folder, ...
             raise NoRunFile(path) from None
         if stat.S_ISLNK(st.st_mode):
             raise NoRunFile(path)

@@ -13,7 +13,7 @@ from fastapi.responses import FileResponse, StreamingResponse
 
 from ..deps import StoreDep
 from ..responses import refusals
-from ..run_files import is_inline, list_run_files, media_type, resolve_run_file, zip_run_files
+from ..run_files import PATH_PATTERN, PATH_RULE, is_inline, list_run_files, media_type, resolve_run_file, zip_run_files
 from ..schemas import RunFilePublic, RunFilesPublic
 
 __all__ = ["router"]
@@ -25,7 +25,8 @@ FilePath = Annotated[
     str,
     Path(
         max_length=1024,
-        description="A path from the run's file list, e.g. 'figures/newton.png' or 'paraview/macro.pvd'.",
+        pattern=PATH_PATTERN,
+        description=f"A path from the run's file list, e.g. 'figures/newton.png' or 'paraview/macro.pvd': {PATH_RULE}.",
     ),
 ]
 
@@ -33,8 +34,11 @@ _ANY_FILE = {
     "description": "The file's bytes, with its Content-Type (image/png, application/json, application/xml "
     "for ParaView's .vtu/.pvd, application/octet-stream for the rest).",
     "content": {
-        t: {"schema": {"type": "string", "format": "binary"}}
-        for t in ("application/octet-stream", "application/json", "application/xml", "image/png")
+        "application/json": {"schema": {}},  # a JSON file: any JSON value
+        **{
+            t: {"schema": {"type": "string", "format": "binary"}}
+            for t in ("application/octet-stream", "application/xml", "image/png")
+        },
     },
 }
 
@@ -63,8 +67,8 @@ def list_run_files_route(run_id: RunId, request: Request, store: StoreDep) -> Ru
         200: _ANY_FILE,
         **refusals(
             404,
-            _404="No such run, or no such file in its list.",
-            _422="The path is absolute, has '.', '..', empty or hidden parts, or is under 'store/'.",
+            _404="No such run, or no such file in its list (a link, a folder, the snapshot store 'store/').",
+            _422="The path is absolute, has '.', '..', empty or hidden parts, or a backslash.",
         ),
     },
 )
