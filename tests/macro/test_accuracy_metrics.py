@@ -82,3 +82,19 @@ def test_pareto_front_is_the_non_dominated_set(seed: int) -> None:
 def test_pareto_front_refuses_unequal_lengths() -> None:
     with pytest.raises(ValueError, match="length"):
         pareto_front([1.0, 2.0], [1.0])
+
+
+def test_prepeak_l2_sees_only_the_branch_before_the_reference_peak() -> None:
+    # q = e up to the peak at 2 %, then falling; the other curve equals it before the peak and is
+    # 1.5 x the reference after: the whole-curve error is positive, the before-peak error zero;
+    # scaled by 1.05 everywhere, the before-peak error is 5 % (closed form of a scaled curve)
+    e = np.linspace(0.0, 0.05, 501)
+    q = np.where(e <= 0.02, e, 0.02 - 0.5 * (e - 0.02))
+    ref = {"axial_strain": e.tolist(), "deviatoric_stress": q.tolist(), "volumetric_strain": (0 * e).tolist()}
+    after = np.where(e <= 0.02, q, 1.5 * q)
+    other = dict(ref, deviatoric_stress=after.tolist())
+    err = curve_errors(ref, other)
+    assert err["l2_rel"] > 0.1
+    assert err["l2_rel_prepeak"] == pytest.approx(0.0, abs=1e-12)
+    scaled = dict(ref, deviatoric_stress=(1.05 * q).tolist())
+    assert curve_errors(ref, scaled)["l2_rel_prepeak"] == pytest.approx(0.05, rel=1e-9)

@@ -89,11 +89,15 @@ def curve_errors(ref: dict[str, Any], other: dict[str, Any]) -> dict[str, float 
         ``peak_q_rel`` |q_peak − q_peak,ref| / q_peak,ref [-]; ``strain_at_peak_abs`` [-];
         ``final_q_rel`` relative error of q at the common final strain [-]; ``dilatancy_abs_deg``
         |ψ − ψ_ref| [deg] (None when either has no post-peak range); ``l2_rel`` whole-curve relative
-        L2 error [-]; ``common_strain`` the upper end of the compared range [-].
+        L2 error [-]; ``l2_rel_prepeak`` the same over ε1 ≤ the reference's strain at peak (before
+        the peak, where one realization reproduces itself; after it the scatter of realizations
+        dominates) [-]; ``common_strain`` the upper end of the compared range [-].
     """
     fr, fo = curve_features(ref), curve_features(other)
     e_r, q_r, _ = _arrays(ref)
     e_o, q_o, _ = _arrays(other)
+    pre_r = e_r <= fr["strain_at_peak"]
+    pre_o = e_o <= fr["strain_at_peak"]
     common = min(e_r[-1], e_o[-1])
     q_end_r, q_end_o = float(np.interp(common, e_r, q_r)), float(np.interp(common, e_o, q_o))
     dil = None
@@ -105,5 +109,8 @@ def curve_errors(ref: dict[str, Any], other: dict[str, Any]) -> dict[str, float 
         "final_q_rel": abs(q_end_o - q_end_r) / abs(q_end_r) if q_end_r else float("nan"),
         "dilatancy_abs_deg": dil,
         "l2_rel": l2_relative(e_r, q_r, e_o, q_o),
+        "l2_rel_prepeak": l2_relative(e_r[pre_r], q_r[pre_r], e_o[pre_o], q_o[pre_o])
+        if pre_r.sum() > 1 and pre_o.sum() > 1
+        else float("nan"),
         "common_strain": float(common),
     }

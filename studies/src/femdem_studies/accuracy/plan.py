@@ -9,11 +9,12 @@ Cases (scenes in ``scenes/``, reduced so that the full study takes tens of minut
   peak; knobs: RVE size with several seeds, axial strain per DEM step (the inertial number), time
   step safety factor.
 * ``smooth`` — the two-scale biaxial test, smooth platen (``biaxial-two-scale-smooth.toml``): one Q8
-  element (the deformation is homogeneous, 4 identical RVEs of 100 grains), to 1.2 % axial strain
-  (before the peak, where Newton needs many cut steps); knobs: tangent, relaxation, sub-steps per
-  increment, dt safety factor, load increments, Newton tolerance, seeds, presets.
-* ``frictional`` — the heterogeneous two-scale test with a frictional platen; knob: the mesh. Its
-  reference is the finest mesh of the sweep.
+  element (the deformation is homogeneous: its 4 Gauss points share one mirror-pair RVE history of
+  100 grains, as the scene does), through the peak to 5 % axial strain with the scene's Newton
+  (Broyden-corrected forward tangent, trust region, ‖R‖ ≤ 0.5 %); knobs: tangent, relaxation,
+  sub-steps per increment, dt safety factor, load increments, Newton tolerance, seeds, presets.
+* ``frictional`` — the heterogeneous two-scale test with a frictional platen, to 5 %; knob: the mesh
+  (1, 4, 16 elements, every Gauss point its own RVE). Its reference is the finest mesh of the sweep.
 
 Overrides are dotted keys into the scene's TOML table (``macro.displacements.2.uy``); the value
 :data:`DELETE` removes a key (the presets need the scene's own solver values removed).
@@ -30,8 +31,9 @@ __all__ = ["Setting", "Case", "study_plan", "DELETE", "TWO_SCALE_STRAIN"]
 
 DELETE = object()
 
-#: Axial strain of the two-scale cases (full, quick) [-]; the quarter specimen is 0.1 m high.
-TWO_SCALE_STRAIN = {"full": 0.012, "quick": 0.006, "tiny": 0.002}
+#: Axial strain of the two-scale cases (full, quick) [-]; the quarter specimen is 0.1 m high. The
+#: full and quick studies go through the peak (100-grain RVEs of 2-8 mm peak at 2-3 %).
+TWO_SCALE_STRAIN = {"full": 0.05, "quick": 0.03, "tiny": 0.002}
 STEP_STRAIN = 0.002  # axial strain per macro step at the base setting [-]
 
 
@@ -171,11 +173,11 @@ def _smooth_base(size: str, total: float) -> dict[str, Any]:
         "solver.dem.strain_per_step": _SMOOTH_SPS,
         "solver.macro.tangent": "forward",
         "solver.macro.epsilon": 2.0e-5,
-        "solver.macro.tolerance": 1.0e-3,
-        "solver.macro.max_iterations": 12,
-        # 4 RVEs of their own, as the study was measured (the scene shares one mirror-pair history)
-        "macro.material.mirror_pair": False,
-        "macro.material.share_histories": False,
+        # the scene's Newton through the peak: ‖R‖ ≤ 0.5 % of the force scale, 15 iterations, Broyden
+        # updates and the trust region; the scene's shared mirror-pair history (one RVE evaluation
+        # for the element's 4 identical Gauss points)
+        "solver.macro.tolerance": 5.0e-3,
+        "solver.macro.max_iterations": 15,
     }
 
 
@@ -189,10 +191,12 @@ def _smooth_reference(size: str, total: float) -> dict[str, Any]:
             "solver.dem.fixed_steps": 400,
         }
     full = size == "full"
+    # Newton tolerance 1e-3, not tighter: 1e-4 is below the RVEs' noise floor from about 1 % axial
+    # strain on (measured before the peak: the steps are cut to 0.01 % and the run crawls)
     return {
         "solver.macro.tangent": "central",
         "solver.macro.epsilon": 1.0e-5,
-        "solver.macro.tolerance": 1.0e-4,
+        "solver.macro.tolerance": 1.0e-3,
         **_increment(STEP_STRAIN / 2, total),
         **_dt_over(0.35, sps=1.0e-6 if full else 2.0e-6, fixed=4000 if full else 1000),
     }
@@ -302,9 +306,9 @@ def _add_macro_steps(sw: _Sweeps, full: bool, total: float) -> None:
             kr=s == (STEP_STRAIN / 4 if full else STEP_STRAIN / 2),
             later=s == STEP_STRAIN / 2,
         )
-    tols = (1e-1, 1e-2, 1e-4) if full else (1e-2,)
+    tols = (2e-2, 1e-2, 2e-3, 1e-3) if full else (1e-2,)
     for tol in tols:
-        sw.add("Newton tolerance", f"{tol:g}", tol, {"solver.macro.tolerance": tol}, kr=tol == 1e-4, later=tol == 1e-2)
+        sw.add("Newton tolerance", f"{tol:g}", tol, {"solver.macro.tolerance": tol}, kr=tol == 1e-3, later=tol == 2e-3)
 
 
 def _add_seeds_and_presets(sw: _Sweeps, full: bool) -> None:
@@ -355,12 +359,13 @@ def _smooth_case(size: str) -> Case:
 
 
 def _frictional_case(size: str) -> Case:
-    total = TWO_SCALE_STRAIN[size] * 2.0 / 3.0
+    total = TWO_SCALE_STRAIN[size]
     smooth = _smooth_case(size)
     base = dict(smooth.base, **{"macro.displacements.2.uy": -0.1 * total, **_increment(STEP_STRAIN, total)})
     base.pop("macro.mesh.nx")
     base.pop("macro.mesh.ny")
-    meshes = (1, 2, 4, 8) if size == "full" else (1, 2)
+    # 8 x 8 (256 RVEs of their own) through the peak to 5 % would take about an hour alone
+    meshes = (1, 2, 4) if size == "full" else (1, 2)
     st = tuple(
         Setting(
             "mesh",

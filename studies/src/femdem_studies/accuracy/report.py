@@ -44,9 +44,9 @@ def tables(study: dict[str, Any]) -> str:
             "",
             f"Reference: `{ref}`" + ("" if ref else " (did not run)") + ".",
             "",
-            "| knob | setting | L2 error | peak q | strain at peak | ψ | L2 vs knob's best | wall [s] "
-            "| core-s | DEM steps | RVE jobs | P |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|",
+            "| knob | setting | L2 error | L2 before peak | peak q | strain at peak | ψ | L2 vs knob's best "
+            "| wall [s] | core-s | DEM steps | RVE jobs | P |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
         ]
         front = set(case.get("pareto", {}).get("core_s", []))
         for r in case["runs"]:
@@ -59,7 +59,8 @@ def tables(study: dict[str, Any]) -> str:
             same = f" (= {r['same_as']})" if r.get("same_as") else ""
             lines.append(
                 f"| {r['knob']} | {r['label']}{same}{note} | {_f(e.get('l2_rel'), '.2f', True)} | "
-                f"{_f(e.get('peak_q_rel'), '.2f', True)} | {_f(e.get('strain_at_peak_abs'), '.2g')} | "
+                f"{_f(e.get('l2_rel_prepeak'), '.2f', True)} | {_f(e.get('peak_q_rel'), '.2f', True)} | "
+                f"{_f(e.get('strain_at_peak_abs'), '.2g')} | "
                 f"{_f(e.get('dilatancy_abs_deg'), '.2g')}° | {_f(ke.get('l2_rel'), '.2f', True)} | "
                 f"{_f(c.get('wall_s'), '.3g')} | {_f(c.get('core_s'), '.3g')} | {c.get('dem_steps', '–')} | "
                 f"{c.get('rve_jobs', '–')} | {'**P**' if r['id'] in front else ''} |"
