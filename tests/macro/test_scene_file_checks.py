@@ -86,18 +86,27 @@ def packed(cwd: Path, packing: str, **subs: str) -> str:
 CASES = {
     "mesh-missing": (lambda d: plate(d, **{"data/plate-q8.msh": "nope.msh"}), ["macro.mesh.path", "no such file"]),
     "triangles-for-Q8": (lambda d: plate(d, **{"data/plate-q8.msh": "data/tri.msh"}), ["macro.element", "triangle"]),
-    "quad8-for-Q4": (lambda d: plate(d, **{'element = "Q8"': 'element = "Q4"', '"3x3"': '"2x2"'}),
-                     ["macro.element", "'Q4' (quad cells)", "quad8 cells", "macro.element = 'Q8'"]),
-    "face-sidee": (lambda d: plate(d, **{'face = "right"': 'face = "sidee"'}),
-                   ["macro.displacements.0.face", "sidee", "left"]),
+    "quad8-for-Q4": (
+        lambda d: plate(d, **{'element = "Q8"': 'element = "Q4"', '"3x3"': '"2x2"'}),
+        ["macro.element", "'Q4' (quad cells)", "quad8 cells", "macro.element = 'Q8'"],
+    ),
+    "face-sidee": (
+        lambda d: plate(d, **{'face = "right"': 'face = "sidee"'}),
+        ["macro.displacements.0.face", "sidee", "left"],
+    ),
     "pressure-face": (lambda d: plate(d, **{'face = "left"': 'face = "west"'}), ["macro.pressures.0.face", "west"]),
-    "packing-missing": (lambda d: PACKED.replace("rve-100-discs.csv", "nope.csv"),
-                        ["material.preparation.packing_file", "no such file", "nope.csv"]),
-    "packing-yade-without-cell": (lambda d: packed(d, "0.001 0.002 0 0.0005\n0.004 0.003 0 0.0005\n"),
-                                  ["material.preparation.packing_file", "# cell:", "read as YADE text"]),
+    "packing-missing": (
+        lambda d: PACKED.replace("rve-100-discs.csv", "nope.csv"),
+        ["material.preparation.packing_file", "no such file", "nope.csv"],
+    ),
+    "packing-yade-without-cell": (
+        lambda d: packed(d, "0.001 0.002 0 0.0005\n0.004 0.003 0 0.0005\n"),
+        ["material.preparation.packing_file", "# cell:", "read as YADE text"],
+    ),
     "packing-lammps-atomic": (
         lambda d: packed(d, "t\n\n1 atoms\n0 1 xlo xhi\n0 1 ylo yhi\n\nAtoms # atomic\n\n1 1 0.5 0.5 0\n"),
-        ["material.preparation.packing_file", "atom_style 'atomic'", "line 7"]),
+        ["material.preparation.packing_file", "atom_style 'atomic'", "line 7"],
+    ),
 }
 
 
@@ -132,3 +141,19 @@ def test_disc_count_other_than_n_grains_is_noted(tmp_path: Path) -> None:
     assert done.returncode == 0, err
     assert "material.n_grains: overridden: the packing file holds 100 discs (the scene says 400)" in err
     assert "material.d_min: overridden" in err and "material.d_max: overridden" in err
+
+
+def test_run_notes_the_overridden_fields_too(tmp_path: Path) -> None:
+    """``femdem run`` prints the notes ``femdem validate`` prints, before it runs (a short run)."""
+    (tmp_path / "data").mkdir()
+    (tmp_path / "data" / "rve-100-discs.csv").write_bytes((ROOT / "scenes/data/rve-100-discs.csv").read_bytes())
+    text = re.sub(r"n_grains = 100[^\n]*", "n_grains = 400", PACKED)
+    text = re.sub(r"\naxial_strain = [^\n]*", "\naxial_strain = 0.002", text)
+    (tmp_path / "scene.toml").write_text(text)
+    done = femdem(tmp_path, "run", "scene.toml", "--out", "run")
+    err = done.stderr.decode()
+    assert done.returncode == 0, err
+    assert (
+        "note scene.toml: material.n_grains: overridden: the packing file holds 100 discs (the scene says 400)" in err
+    )
+    assert (tmp_path / "run" / "results.json").exists()

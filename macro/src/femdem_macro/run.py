@@ -225,9 +225,15 @@ def _refuse(con: Console, where: str, message: str) -> int:
 
 
 def _preflight_ok(con: Console, scene: Scene, source: Path | str, base_dir: Path) -> bool:
-    problems = preflight(scene, base_dir)
+    """The checks before a run: problems printed as errors (False: do not run), the scene fields
+    a packing file overrides printed as notes, as ``femdem validate`` prints them."""
+    notes: list = []
+    problems = preflight(scene, base_dir, notes)
     for e in problems:
         con.print(f"[red]invalid scene[/] {source}: {e}", highlight=False, soft_wrap=True)
+    if not problems:
+        for e in notes:
+            con.print(f"[yellow]note[/] {source}: {e}", highlight=False, soft_wrap=True)
     return not problems
 
 

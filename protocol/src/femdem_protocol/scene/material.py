@@ -73,8 +73,10 @@ class Preparation(SceneModel):
     ] = 0.0
     packing_file: str | None = Field(
         None,
-        description="CSV packing (columns x, y, r in m; periodic cell vectors in a header) to start from "
-        "instead of generating one; relative paths are relative to the scene file.",
+        description="Packing file to start from instead of generating one: CSV with named columns (x, y, r "
+        "in m, any order, optional id/z), a LAMMPS data file (atom_style sphere) or YADE's text export "
+        "(x y z r), with the periodic cell (docs/input-files.md); the fields it overrides (n_grains, d_min, "
+        "d_max, cell size, sieve) are reported before the run. Relative paths are relative to the scene file.",
     )
 
 
