@@ -66,7 +66,8 @@ def test_live_fields_files_and_archive_of_a_real_run(make_client) -> None:
         index = client.get(f"/v1/runs/{run_id}/fields").json()
         assert index["state"] == "running" and index["source"] == "progress.json"
         assert index["steps"] == list(range(1, HOLD_AT + 1)) and index["steps_done"] == HOLD_AT
-        assert index["fields"] == ["F", "P", "sigma"]
+        # the acoustic-tensor lists of the step records are fields too
+        assert index["fields"] == ["F", "P", "acoustic_angle_deg", "acoustic_indicator", "sigma"]
         live = client.get(f"/v1/runs/{run_id}/fields/{HOLD_AT}").json()
         assert live["source"] == "progress.json" and len(live["fields"]["P"]) == 288
         assert client.get(f"/v1/runs/{run_id}/fields/{HOLD_AT + 1}").status_code == 404
@@ -81,6 +82,16 @@ def test_live_fields_files_and_archive_of_a_real_run(make_client) -> None:
         assert curve["state"] == "running" and [p["step"] for p in curve["points"]] == list(range(1, HOLD_AT + 1))
         listed = {f["path"] for f in client.get(f"/v1/runs/{run_id}/files").json()["data"]}
         assert {"progress.json", "paraview/macro-00001.vtu"} <= listed and "results.json" not in listed
+        # the mesh built from the scene, the Newton history from progress.json
+        mesh_live = client.get(f"/v1/runs/{run_id}/mesh").json()
+        assert mesh_live["source"] == "scene" and mesh_live["element"] == "Q8"
+        assert len(mesh_live["cells"]) == 32 and len(mesh_live["nodes"]) == 9 * 5 + 4 * 9 + 5 * 8
+        assert mesh_live["gauss_points"] == live["gauss_points"]
+        newton_live = client.get(f"/v1/runs/{run_id}/newton").json()
+        assert newton_live["source"] == "progress.json" and newton_live["state"] == "running"
+        assert [s["step"] for s in newton_live["steps"]] == list(range(1, HOLD_AT + 1))
+        assert [s["newton_iterations"] for s in newton_live["steps"]] == [p["newton_iterations"] for p in curve["points"]]
+        assert all(len(s["residuals"]) == len(s["du_norms"]) == s["newton_iterations"] for s in newton_live["steps"])
     finally:
         executor.release.set()
     run = wait_for_state(client, run_id, {"completed", "failed", "stopped"}, timeout_s=240)
@@ -93,6 +104,14 @@ def test_live_fields_files_and_archive_of_a_real_run(make_client) -> None:
     results = client.get(f"/v1/runs/{run_id}/files/results.json")
     assert results.headers["content-type"] == "application/json"
     assert results.json()["mesh"]["gauss_points"] == live["gauss_points"]
+    mesh_done = client.get(f"/v1/runs/{run_id}/mesh").json()
+    assert mesh_done["source"] == "results.json"
+    assert {k: mesh_done[k] for k in ("nodes", "cells", "gauss_points", "element")} == {
+        k: mesh_live[k] for k in ("nodes", "cells", "gauss_points", "element")}
+    records = results.json()["steps"]
+    newton_done = client.get(f"/v1/runs/{run_id}/newton").json()
+    assert newton_done["steps"][:HOLD_AT] == newton_live["steps"]
+    assert [s["residuals"] for s in newton_done["steps"]] == [r["residuals"] for r in records]
 
     # --- the file list, downloads and the summary's URLs ---
     files = client.get(f"/v1/runs/{run_id}/files").json()

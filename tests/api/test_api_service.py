@@ -102,8 +102,10 @@ def test_dashboard_is_served(client) -> None:
     page = client.get("/ui")
     assert page.status_code == 200 and "femdem" in page.text
     assert client.get("/ui/static/dashboard.js").status_code == 200
-    assert client.get("/ui/static/plot.js").status_code == 200
-    assert client.get("/ui/static/dashboard.css").status_code == 200
+    for asset in ("charts.js", "meshmap.js", "dashboard.css", "vendor/chart.min.js"):
+        assert client.get(f"/ui/static/{asset}").status_code == 200, asset
+        assert f"/ui/static/{asset}" in page.text, asset
+    assert client.get("/ui/static/vendor/chart.min.js").text.startswith("/*!\n * Chart.js v3.9.1")
 
 
 def test_openapi_lists_the_endpoints(client) -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,6 +28,9 @@ __all__ = [
     "read_steps",
     "gauss_fields",
     "gauss_fields_csv",
+    "step_gauss",
+    "STEP_GAUSS_FIELDS",
+    "newton_steps",
 ]
 
 PROGRESS = "progress.json"
@@ -179,15 +183,51 @@ def read_steps(out_dir: Path) -> StepRecords:
     return StepRecords(data["steps"], "results.json", points if isinstance(points, list) else None)
 
 
+STEP_GAUSS_FIELDS = ("acoustic_indicator", "acoustic_angle_deg")
+"""Per-Gauss-point lists a step record keeps beside its ``gauss`` map (the acoustic-tensor
+analysis: min det Q / min det Q at the reference, and the angle of the minimum, degrees); the
+field views add them to the map under the same names."""
+
+
+def step_gauss(record: dict[str, Any]) -> dict[str, Any] | None:
+    """A step record's Gauss-point fields: its ``gauss`` map and the :data:`STEP_GAUSS_FIELDS` it
+    has; None when it has no ``gauss`` map."""
+    fields = record.get("gauss")
+    if not isinstance(fields, dict):
+        return None
+    extra = {k: record[k] for k in STEP_GAUSS_FIELDS if isinstance(record.get(k), list) and k not in fields}
+    return {**fields, **extra} if extra else fields
+
+
 def gauss_fields(records: StepRecords, step: int) -> dict[str, Any]:
-    """The Gauss-point fields of converged step ``step``: ``{name: nested list (n_gp, ...)}``."""
+    """The Gauss-point fields of converged step ``step``: ``{name: nested list (n_gp, ...)}``
+    (:func:`step_gauss`)."""
     for record in records.steps:
         if isinstance(record, dict) and record.get("step") == step:
-            fields = record.get("gauss")
-            if not isinstance(fields, dict):
+            fields = step_gauss(record)
+            if fields is None:
                 raise ResultsUnavailable(f"step {step} has no Gauss-point fields")
             return fields
     raise ResultsUnavailable(f"{records.source} has no step {step}")
+
+
+_NEWTON_KEYS = ("step", "t", "newton_iterations", "residuals", "du_norms", "cuts", "wall_time_s")
+
+
+def newton_steps(records: StepRecords) -> list[dict[str, Any]]:
+    """Each converged step's Newton history: step, t, iterations, residual and correction norms
+    per iteration, cuts, wall time (missing keys left out; non-finite norms become None)."""
+    out = []
+    for record in records.steps:
+        if not isinstance(record, dict) or not isinstance(record.get("step"), int):
+            continue
+        entry = {k: record[k] for k in _NEWTON_KEYS if k in record}
+        for k in ("residuals", "du_norms"):
+            values = entry.get(k)
+            values = values if isinstance(values, list) else []
+            entry[k] = [v if isinstance(v, (int, float)) and math.isfinite(v) else None for v in values]
+        out.append(entry)
+    return out
 
 
 def _flatten(value: Any, prefix: str) -> dict[str, Any]:

@@ -20,8 +20,12 @@ __all__ = [
     "RunFilePublic",
     "RunFilesPublic",
     "FieldErrorPublic",
+    "WorkerJobPublic",
     "WorkerPublic",
     "WorkersPublic",
+    "MeshPublic",
+    "NewtonStepPublic",
+    "NewtonPublic",
     "ExampleScene",
     "ExampleScenesPublic",
     "StatsPublic",
@@ -101,6 +105,49 @@ class CurvePoint(BaseModel):
     wall_time_s: float | None = None
 
 
+class MeshPublic(BaseModel):
+    """A run's macro mesh in its reference configuration, for drawing its Gauss-point fields."""
+
+    run_id: str
+    element: str | None = Field(None, description="'Q4', 'Q8', 'T3' or 'T6' (the scene's macro.element).")
+    nodes: list[list[float]] = Field(description="Node coordinates [[x, y], ...], m.")
+    cells: list[list[int]] = Field(
+        description="Node indices per cell: corners counter-clockwise, then the midside nodes of a "
+        "quadratic element (edge k: corner k to corner k+1)."
+    )
+    gauss_points: list[list[float]] = Field(
+        description="Gauss points' reference coordinates [[x, y], ...], m: cell by cell, in the order of the fields."
+    )
+    source: str = Field(description="'results.json' (the run has ended) or 'scene' (built from the run's scene).")
+
+
+class NewtonStepPublic(BaseModel):
+    """The Newton iterations of one converged step."""
+
+    step: int
+    t: float | None = Field(None, description="Load factor reached (pseudo-time of the loading program).")
+    newton_iterations: int | None = None
+    residuals: list[float | None] = Field(
+        default_factory=list,
+        description="Per iteration: Euclidean norm of the free degrees of freedom's out-of-balance nodal forces "
+        "(per unit thickness), N/m; null where it was not finite.",
+    )
+    du_norms: list[float | None] = Field(
+        default_factory=list, description="Per iteration: Euclidean norm of the displacement correction, m."
+    )
+    cuts: int | None = Field(None, description="Step cuts before this increment converged.")
+    wall_time_s: float | None = Field(None, description="Wall time of the step, s.")
+
+
+class NewtonPublic(BaseModel):
+    """The Newton history of a run's converged steps so far."""
+
+    run_id: str
+    state: RunState
+    source: str = Field(description="'results.json' (the run has ended) or 'progress.json' (while it runs).")
+    steps: list[NewtonStepPublic]
+
+
 class CurvePublic(BaseModel):
     """The stress–strain history of a run."""
 
@@ -134,12 +181,25 @@ class FieldErrorPublic(BaseModel):
     msg: str
 
 
+class WorkerJobPublic(BaseModel):
+    """A job in flight on a worker: the broker's job id and the run label the driver gave it."""
+
+    id: str
+    run: str = ""
+
+
 class WorkerPublic(BaseModel):
     """One RVE worker known to the broker (extra keys the registry gives are passed through)."""
 
     model_config = ConfigDict(extra="allow")
 
     name: str
+    state: str | None = Field(None, description="'busy' (jobs in flight), 'idle' or 'draining'.")
+    capacity: int | None = Field(None, description="Jobs it takes at once.")
+    threads: int | None = None
+    in_flight: int | None = Field(None, description="Jobs dispatched to it and not yet answered.")
+    draining: bool | None = None
+    jobs: list[WorkerJobPublic] | None = Field(None, description="Its jobs in flight, oldest first.")
 
 
 class WorkersPublic(BaseModel):

@@ -259,10 +259,13 @@ class Broker:
             return len(self.state.workers)
 
     def workers(self) -> list[dict]:
-        """The registered workers: name, capacity, threads, jobs in flight, draining (raises
-        :class:`BrokerStopped` if the loop is dead: a dead broker serves nobody)."""
+        """The registered workers: name, capacity, threads, jobs in flight, draining, ``state``
+        (``draining``, ``busy`` with jobs in flight, else ``idle``) and ``jobs``, the jobs in flight
+        oldest first as ``{"id", "run"}`` (raises :class:`BrokerStopped` if the loop is dead: a dead
+        broker serves nobody)."""
         self._check_alive()
         with self._lock:
+            jobs = self.state.jobs
             return [
                 {
                     "name": w.name,
@@ -270,6 +273,8 @@ class Broker:
                     "threads": w.threads,
                     "in_flight": len(w.inflight),
                     "draining": w.draining,
+                    "state": "draining" if w.draining else ("busy" if w.inflight else "idle"),
+                    "jobs": [{"id": j, "run": jobs[j].run if j in jobs else ""} for j in w.inflight],
                 }
                 for w in self.state.workers.values()
             ]

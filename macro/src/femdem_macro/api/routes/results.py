@@ -1,5 +1,5 @@
-"""``/v1/runs/{id}/curve`` and ``/fields``: results as JSON or CSV, read from storage per request
-(so of a running run, the steps done so far)."""
+"""``/v1/runs/{id}/curve``, ``/fields``, ``/newton`` and ``/mesh``: results as JSON (curve and
+fields also CSV), read from storage per request (so of a running run, the steps done so far)."""
 
 from __future__ import annotations
 
@@ -9,10 +9,20 @@ from fastapi import APIRouter, HTTPException, Path, Query
 from fastapi.responses import StreamingResponse
 
 from ..deps import SettingsDep, StoreDep
-from ..gauss_points import scene_gauss_points
+from ..gauss_points import scene_gauss_points, scene_mesh
 from ..responses import MAX_SEQ, refusals
-from ..run_views import ResultsUnavailable, curve_csv, curve_points, gauss_fields, gauss_fields_csv, read_steps
-from ..schemas import CurvePublic
+from ..run_views import (
+    ResultsUnavailable,
+    curve_csv,
+    curve_points,
+    gauss_fields,
+    gauss_fields_csv,
+    newton_steps,
+    read_results,
+    read_steps,
+    step_gauss,
+)
+from ..schemas import CurvePublic, MeshPublic, NewtonPublic, NewtonStepPublic
 
 __all__ = ["router"]
 
@@ -60,14 +70,14 @@ def list_fields(run_id: RunId, store: StoreDep) -> dict:
         records = read_steps(run.out_dir)
     except ResultsUnavailable as exc:
         raise HTTPException(404, str(exc)) from None
-    with_fields = [s for s in records.steps if isinstance(s, dict) and isinstance(s.get("gauss"), dict)]
-    names = sorted({name for s in with_fields for name in s["gauss"]})
+    with_fields = [(s, g) for s in records.steps if isinstance(s, dict) and (g := step_gauss(s)) is not None]
+    names = sorted({name for _, g in with_fields for name in g})
     return {
         "run_id": run_id,
         "state": run.state.value,
         "source": records.source,
         "steps_done": len(records.steps),
-        "steps": [s.get("step") for s in with_fields],
+        "steps": [s.get("step") for s, _ in with_fields],
         "fields": names,
     }
 
@@ -90,8 +100,9 @@ def get_fields(
     settings: SettingsDep,
     format: Format = "json",
 ) -> dict | StreamingResponse:
-    """The Gauss-point fields (``P``, ``sigma``, ``F``, ... per Gauss point) of one converged step,
-    and the Gauss points' reference coordinates ``gauss_points`` ``[[x, y], ...]`` (m).
+    """The Gauss-point fields (``P``, ``sigma``, ``F``, ... per Gauss point; with the acoustic
+    analysis ``acoustic_indicator`` and ``acoustic_angle_deg``) of one converged step, and the Gauss
+    points' reference coordinates ``gauss_points`` ``[[x, y], ...]`` (m).
 
     While the run goes on, any step done so far (from ``progress.json``; ``source`` says which
     file). As CSV: one row per Gauss point, columns ``gauss_point, x_m, y_m``, then the fields'
@@ -127,3 +138,55 @@ def get_fields(
         "gauss_points": points,
         "fields": fields,
     }
+
+
+@router.get("/{run_id}/newton", response_model=NewtonPublic, responses=refusals(404, _404=_NOT_YET))
+def get_newton(run_id: RunId, store: StoreDep) -> NewtonPublic:
+    """The Newton history of every converged step so far: iterations, the residual and correction
+    norms per iteration, step cuts (from ``results.json`` once the run has ended, ``progress.json``
+    while it runs: ``source`` says which)."""
+    run = store.get(run_id)
+    try:
+        records = read_steps(run.out_dir)
+    except ResultsUnavailable as exc:
+        raise HTTPException(404, str(exc)) from None
+    steps = [NewtonStepPublic(**s) for s in newton_steps(records)]
+    return NewtonPublic(run_id=run.id, state=run.state, source=records.source, steps=steps)
+
+
+_NO_MESH = "No such run, or it has no mesh."
+
+
+@router.get("/{run_id}/mesh", response_model=MeshPublic, responses=refusals(404, _404=_NO_MESH))
+def get_mesh(run_id: RunId, store: StoreDep, settings: SettingsDep) -> MeshPublic:
+    """The run's macro mesh in the reference configuration: nodes (m), cells, and the Gauss points
+    in the order of the fields' lists, so that ``/fields/{step}`` can be drawn on it. From
+    ``results.json`` once the run has ended, else built from the run's scene (also before its first
+    step); 404 for a scene without a mesh (pure DEM)."""
+    run = store.get(run_id)
+    try:
+        mesh = read_results(run.out_dir).get("mesh")
+    except ResultsUnavailable:
+        mesh = None
+    if isinstance(mesh, dict) and all(isinstance(mesh.get(k), list) for k in ("nodes", "cells", "gauss_points")):
+        return MeshPublic(
+            run_id=run.id,
+            element=mesh.get("element"),
+            nodes=mesh["nodes"],
+            cells=mesh["cells"],
+            gauss_points=mesh["gauss_points"],
+            source="results.json",
+        )
+    built = scene_mesh(
+        run.id, run.scene_hash, run.scene, run.out_dir / "inputs", settings.max_input_file_bytes, settings.limits
+    )
+    if built is None:
+        raise HTTPException(404, "the run's scene has no macro mesh (a pure-DEM scene), or it cannot be built")
+    return MeshPublic(
+        run_id=run.id,
+        element=built.element,
+        nodes=built.nodes.tolist(),
+        cells=built.cells.tolist(),
+        gauss_points=built.X.tolist(),
+        source="scene",
+    )

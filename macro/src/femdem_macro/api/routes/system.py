@@ -74,9 +74,10 @@ def metrics(
     return PlainTextResponse(text, media_type=CONTENT_TYPE)
 
 
-@router.get("/workers", response_model=WorkersPublic)
+@router.get("/workers", response_model=WorkersPublic, response_model_exclude_unset=True)
 def list_workers(workers_source: WorkersSourceDep) -> WorkersPublic:
-    """The RVE workers registered with the broker."""
+    """The RVE workers registered with the broker: name, ``state`` (busy, idle, draining),
+    capacity, jobs in flight and which (the keys the broker gives)."""
     workers = [WorkerPublic(**w) for w in _workers(workers_source)]
     return WorkersPublic(data=workers, count=len(workers))
 
