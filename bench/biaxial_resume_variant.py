@@ -18,12 +18,13 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
+import threading
 import time
 import tomllib
 from pathlib import Path
 
 from femdem_macro.run_record import software_versions
-from femdem_macro.runner import execute
+from femdem_macro.runner import RunCancelled, execute
 from femdem_protocol.scene import parse_scene
 from femdem_protocol.scene.dotted import set_dotted
 
@@ -36,6 +37,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--work", type=Path, required=True)
     ap.add_argument("--label", required=True)
     ap.add_argument("--results", type=Path, required=True)
+    ap.add_argument("--until", type=float, default=None, help="stop once a step reaches this axial strain [-]")
     a = ap.parse_args(argv)
     over = {}
     for item in a.set:
@@ -50,7 +52,16 @@ def main(argv: list[str] | None = None) -> int:
         shutil.rmtree(a.work)
     shutil.copytree(a.run_dir, a.work)
     cpu0, t0 = time.process_time(), time.perf_counter()
-    summary = execute(scene, a.work, resume=True, workers=0)
+    cancel = threading.Event()
+
+    def on_event(ev: dict) -> None:
+        if a.until is not None and ev.get("type") == "step" and (ev.get("axial_strain") or 0.0) >= a.until:
+            cancel.set()  # the run stops once this step is committed
+
+    try:
+        summary = execute(scene, a.work, resume=True, workers=0, on_event=on_event, cancel=cancel)
+    except RunCancelled:
+        summary = {"completed": False, "stop": {"reason": f"stopped by --until {a.until:g}"}}
     cpu, wall = time.process_time() - cpu0, time.perf_counter() - t0
     steps = json.loads((a.work / "progress.json").read_text())["steps"]
     stop = summary.get("stop") or {}
