@@ -177,8 +177,9 @@ def test_full_record_covers_eight_seeds_to_12_percent(full_record):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="issue 21 item 3 not met yet: worst mean-curve ratio 1.11 (q) / 1.04 (ev), "
-    "before-peak |dq| up to 13 % of the peak (the 2026-12-24 record)",
+    reason="issue 21 item 3 not met: worst mean-curve ratio 1.11 (q) / 1.04 (ev), before-peak |dq| up to "
+    "13 % of the peak (the 2026-12-24 record); the DEM's own sigma0*(1+1e-9) twins fail the same criteria "
+    "(1.26 / 1.48; before-peak 0.4-5.3 %)",
 )
 def test_full_record_meets_the_issue_criteria(full_record):
     failed = [k for k, ok in ensemble_checks(full_record).items() if not ok]
