@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .packing_model import Packing, cell_comment, cell_from_comment, checked, num, numbers
+from .packing_model import Packing, cell_comment, cell_from_comment, checked, integer_ids, num, numbers
 
 __all__ = ["read_packing_csv", "parse_packing_csv", "write_packing_csv", "parse_csv", "format_packing_csv"]
 
@@ -83,12 +83,7 @@ def parse_csv(text: str) -> Packing:
     c = {"x": 0, "y": 1, "r": 2} if cols is None else {key: sorted(cols.values()).index(j) for key, j in cols.items()}
     data = np.asarray(rows, dtype=float).reshape(len(rows), len(c))
     radius = data[:, c["r"]].copy() if "r" in c else data[:, c["d"]] / 2.0
-    ids = None
-    if "id" in c:
-        raw = data[:, c["id"]]
-        if np.any(raw != np.round(raw)):
-            raise ValueError("the id column must hold integers")
-        ids = raw.astype(np.int64)
+    ids = integer_ids(data[:, c["id"]] if "id" in c else None)
     return Packing(data[:, [c["x"], c["y"]]].copy(), radius, h, ids=ids)
 
 

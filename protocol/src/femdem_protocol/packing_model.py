@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Packing", "checked", "numbers", "cell_from_comment", "cell_comment", "num"]
+__all__ = ["Packing", "checked", "numbers", "integer_ids", "cell_from_comment", "cell_comment", "num"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -107,6 +107,15 @@ def numbers(tokens: list[str], k: int, count: int, what: str, at_least: bool = F
     if not all(np.isfinite(v)):
         raise ValueError(f"line {k}: {what} must be finite numbers")
     return v
+
+
+def integer_ids(column: np.ndarray | None) -> np.ndarray | None:
+    """An id column read as floats, as int64 (None for no column); ValueError if one is not an integer."""
+    if column is None:
+        return None
+    if np.any(column != np.round(column)):
+        raise ValueError("the id column must hold integers")
+    return column.astype(np.int64)
 
 
 def cell_from_comment(body: str, k: int) -> np.ndarray | None:

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .packing_model import Packing, cell_comment, cell_from_comment, num, numbers
+from .packing_model import Packing, cell_comment, cell_from_comment, integer_ids, num, numbers
 
 __all__ = ["parse_yade_text", "format_yade_text", "YADE_FORMATS"]
 
@@ -49,12 +49,7 @@ def parse_yade_text(text: str) -> Packing:
         rows.append(numbers(t.split(), k, len(cols), f"a row {' '.join(cols)}", at_least=True))
     data = np.asarray(rows, dtype=float).reshape(len(rows), len(cols))
     j = {c: i for i, c in enumerate(cols)}
-    ids = None
-    if "id" in j:
-        raw = data[:, j["id"]]
-        if np.any(raw != np.round(raw)):
-            raise ValueError("the id column must hold integers")
-        ids = raw.astype(np.int64)
+    ids = integer_ids(data[:, j["id"]] if "id" in j else None)
     return Packing(data[:, [j["x"], j["y"]]].copy(), data[:, j["r"]].copy(), h, ids=ids)
 
 
