@@ -56,6 +56,16 @@ def test_element_count_is_bounded_even_when_each_side_fits() -> None:
     assert errors[0].startswith("macro.mesh.nx: the mesh's nx·ny elements must be at most "), errors
 
 
+def test_a_split_rectangle_counts_two_triangles_per_cell() -> None:
+    # 250 x 250 cells fit the quads' limit (62 500 <= 100 000) but not as T3/T6 (125 000 triangles)
+    scene = _with(_with(DEMO, "macro.mesh.nx", 250), "macro.mesh.ny", 250)
+    parse_scene(scene)
+    for element in ("T3", "T6"):
+        errors = _refusal(_with(scene, "macro.element", element))
+        assert errors[0].startswith(f"macro.mesh.nx: the mesh's 2·nx·ny {element} elements must be at most "), errors
+        assert "got 125000" in errors[0]
+
+
 def test_a_cell_size_implying_too_many_grains_is_refused() -> None:
     scene = copy.deepcopy(DEMO)
     del scene["material"]["n_grains"]

@@ -223,6 +223,14 @@ class MacroProblem(SceneModel):
     program: Program = Program()
 
     @model_validator(mode="after")
+    def _triangle_count(self, info: ValidationInfo) -> MacroProblem:
+        """A rectangle's cells are split in two triangles each: 2·nx·ny elements against max_elements."""
+        if self.element in ("T3", "T6") and isinstance(self.mesh, RectangleMesh):
+            n = 2 * self.mesh.nx * self.mesh.ny
+            check_limit(n, "max_elements", info, what=f"mesh.nx: the mesh's 2·nx·ny {self.element} elements ")
+        return self
+
+    @model_validator(mode="after")
     def _bcs(self) -> MacroProblem:
         if not self.displacements:
             raise ValueError("displacements: at least one face must be supported")
