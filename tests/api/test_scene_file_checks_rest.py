@@ -6,33 +6,8 @@ from __future__ import annotations
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
-# two triangles with line groups bottom, top, left (Gmsh 2.2 ASCII, as in tests/macro/test_scene_file_checks.py)
-TRIANGLES = """$MeshFormat
-2.2 0 8
-$EndMeshFormat
-$PhysicalNames
-4
-1 2 "bottom"
-1 3 "top"
-1 4 "left"
-2 1 "plate"
-$EndPhysicalNames
-$Nodes
-4
-1 0 0 0
-2 0.05 0 0
-3 0.05 0.05 0
-4 0 0.05 0
-$EndNodes
-$Elements
-5
-1 1 2 2 2 1 2
-2 1 2 3 3 3 4
-3 1 2 4 4 4 1
-4 2 2 1 1 1 2 3
-5 2 2 1 1 1 3 4
-$EndElements
-"""
+# two triangles with line groups bottom, top, left (Gmsh 2.2 ASCII, written by hand)
+TRIANGLES = (ROOT / "tests" / "data" / "two-triangles.msh").read_text(encoding="utf-8")
 
 
 def test_mesh_cells_and_faces_are_checked_on_submit(client, plate_scene) -> None:

@@ -21,32 +21,7 @@ GMSH_PLATE = (ROOT / "scenes" / "elastic-plate-gmsh.toml").read_text(encoding="u
 PACKED = (ROOT / "scenes" / "biaxial-dem-packing-file.toml").read_text(encoding="utf-8")
 
 # Gmsh 2.2 ASCII, written by hand: a 0.05 m square of two triangles, line groups bottom, top, left
-TRIANGLES = """$MeshFormat
-2.2 0 8
-$EndMeshFormat
-$PhysicalNames
-4
-1 2 "bottom"
-1 3 "top"
-1 4 "left"
-2 1 "plate"
-$EndPhysicalNames
-$Nodes
-4
-1 0 0 0
-2 0.05 0 0
-3 0.05 0.05 0
-4 0 0.05 0
-$EndNodes
-$Elements
-5
-1 1 2 2 2 1 2
-2 1 2 3 3 3 4
-3 1 2 4 4 4 1
-4 2 2 1 1 1 2 3
-5 2 2 1 1 1 3 4
-$EndElements
-"""
+TRIANGLES = (ROOT / "tests" / "data" / "two-triangles.msh").read_text(encoding="utf-8")
 
 
 def femdem(cwd: Path, *args: str) -> subprocess.CompletedProcess:
