@@ -62,6 +62,37 @@ def test_cancel_then_resume_is_bit_exact(tmp_path):
     assert [s["residuals"] for s in a["steps"]] == [s["residuals"] for s in b["steps"]]
 
 
+def _raise_at_step_3(from_interrupt: bool):
+    def on_event(ev):
+        if ev["type"] == "step" and ev["step"] == 3:
+            if not from_interrupt:
+                raise SystemError("a kernel's own error")
+            try:
+                raise KeyboardInterrupt
+            except KeyboardInterrupt as ki:  # as CPython reports a SIGINT inside a numba dispatcher's call
+                raise SystemError("<numba dispatcher> returned a result with an exception set") from ki
+
+    return on_event
+
+
+def test_a_ctrl_c_inside_a_kernel_reads_interrupted_and_resumes(tmp_path):
+    """A SIGINT that arrives while a numba kernel runs reaches Python as the dispatcher's SystemError
+    caused by the KeyboardInterrupt: the run reads 'interrupted' (not 'failed'), the caller gets the
+    KeyboardInterrupt, and the run resumes from its last committed step; a SystemError of its own is
+    'failed'."""
+    scene = load_scene(SCENE)
+    part = tmp_path / "part"
+    with pytest.raises(KeyboardInterrupt):
+        execute(scene, part, on_event=_raise_at_step_3(True), workers=0)
+    assert json.loads((part / "manifest.json").read_text())["status"] == "interrupted"
+    assert execute(scene, part, workers=0, resume=True)["resumed_from_step"] == 3
+    failed = tmp_path / "failed"
+    with pytest.raises(SystemError):
+        execute(scene, failed, on_event=_raise_at_step_3(False), workers=0)
+    manifest = json.loads((failed / "manifest.json").read_text())
+    assert manifest["status"] == "failed" and "a kernel's own error" in manifest["error"]
+
+
 def test_chosen_gauss_points_rve_written_as_vtk(tmp_path):
     from femdem_studies.reproduce.biaxial import scene_variant
 

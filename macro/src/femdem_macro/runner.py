@@ -164,6 +164,10 @@ def execute(
         _emit(on_event, {"type": "state", "state": "interrupted"})
         raise
     except BaseException as exc:
+        if _from_interrupt(exc):  # a Ctrl-C that landed inside a compiled kernel: interrupted, resumable
+            record.finish("interrupted", wall_time_s=time.perf_counter() - t0)
+            _emit(on_event, {"type": "state", "state": "interrupted"})
+            raise KeyboardInterrupt from exc
         record.finish("failed", error=f"{type(exc).__name__}: {exc}", wall_time_s=time.perf_counter() - t0)
         _emit(on_event, {"type": "state", "state": "failed", "reason": str(exc)})
         raise
@@ -172,6 +176,20 @@ def execute(
     summary.setdefault("core_seconds", summary.get("core_seconds", 0.0) + (time.process_time() - cpu0))
     _finish(record, summary, out_dir, on_event)
     return summary
+
+
+def _from_interrupt(exc: BaseException) -> bool:
+    """Whether ``exc`` was raised from a KeyboardInterrupt (its cause or context chain): a SIGINT that
+    arrives while a numba kernel runs comes back as the dispatcher's SystemError ("returned a result
+    with an exception set") caused by the KeyboardInterrupt."""
+    seen: set[int] = set()
+    e: BaseException | None = exc
+    while e is not None and id(e) not in seen:
+        if isinstance(e, KeyboardInterrupt):
+            return True
+        seen.add(id(e))
+        e = e.__cause__ or e.__context__
+    return False
 
 
 def _finish(record: RunRecord, summary: dict[str, Any], out_dir: Path, on_event: Callable[[Event], None]) -> None:
