@@ -183,3 +183,23 @@ def test_a_material_review_bounds_the_next_increment_and_scales_a_refused_one():
     assert np.allclose(gen.send(SimpleNamespace(**refused, increment_factor=3.0)), (0.1, 0.118))  # at most 0.9
     assert np.allclose(gen.send(SimpleNamespace(**ok, increment_factor=None)), (0.118, 0.154))  # grown x2
     assert np.allclose(gen.send(SimpleNamespace(**ok, increment_factor=10.0)), (0.154, 0.226))
+
+
+def test_program_breakpoints_are_its_kinks():
+    """Steps end on the kinks of a program only: a held (constant) condition adds none, so a CMOD
+    program running past t = 1 is not cut into a sliver step there (the beam's step 43 was, and the
+    lag-bounded increment after it restarted from the sliver)."""
+    assert Program().breakpoints.tolist() == [0.0, 1.0]  # the ramp: constant after t = 1
+    assert Program((0.0, 1.0), (1.0, 1.0)).breakpoints.tolist() == [0.0]  # held
+    assert Program((0.0, 1.0, 3.0), (0.0, 1.0, 3.0)).breakpoints.tolist() == [0.0, 3.0]  # one ramp, held after 3
+    assert Program((0.0, 1.0, 2.0), (0.0, 1.0, 0.4)).breakpoints.tolist() == [0.0, 1.0, 2.0]
+    gen = load_steps(
+        SteppingSettings(t_end=3.0, dt=0.4, dt_max=0.4, grow=1.0), Program((0.0, 1.0), (1.0, 1.0)).breakpoints
+    )
+    steps = [next(gen)]
+    try:
+        while True:
+            steps.append(gen.send(StepOutcome(True, "converged", 2)))
+    except StopIteration:
+        pass
+    assert np.allclose([b for _, b in steps], [0.4 * k for k in range(1, 8)] + [3.0])  # no step ends on 1.0

@@ -45,7 +45,14 @@ class Program:
 
     @property
     def breakpoints(self) -> np.ndarray:
-        return np.asarray(self.times, dtype=float)
+        """The times where λ(t) has a kink (its slope changes, λ constant beyond the last time): a step
+        ends on them. Times on a straight run of the program are not kinks (a constant program has none
+        past its first time)."""
+        t = np.asarray(self.times, dtype=float)
+        if t.size < 2:
+            return t
+        slopes = np.append(np.diff(np.asarray(self.factors, dtype=float)) / np.diff(t), 0.0)
+        return t[np.concatenate([[True], slopes[1:] != slopes[:-1]])]
 
 
 @dataclass
