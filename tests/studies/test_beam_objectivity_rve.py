@@ -133,3 +133,18 @@ def test_the_recorded_ensembles_follow_from_their_members(record):
             v = np.array([r[k] for r in row["per_seed"]])
             assert row["stats"][k]["mean"] == pytest.approx(v.mean(), rel=1e-12)
             assert row["stats"][k]["std"] == pytest.approx(v.std(ddof=1), rel=1e-12)
+
+
+def test_the_recorded_correlations_of_peak_and_cell(record):
+    """The beam's peak against its cell's f_t and E across seeds, recomputed by hand (Pearson)."""
+    if "peak_vs_cell" not in record:
+        pytest.skip("the record has no peak-to-cell correlation")
+    cells = {t["cell_m"]: {r["seed"]: r for r in t["per_seed"]} for t in record["cell_tension_ensemble"]}
+    meshes = {m["h"]: m for m in record["peak_ensemble"]["meshes"]}
+    for c in record["peak_vs_cell"]:
+        peaks = {r["seed"]: r["peak_N"] for r in meshes[c["h"]]["per_seed"]}
+        P = np.array([peaks[s] for s in c["seeds"]])
+        for key, field in (("r_peak_f_t", "f_t_Pa"), ("r_peak_E", "E_Pa")):
+            x = np.array([cells[c["cell_m"]][s][field] for s in c["seeds"]])
+            dx, dP = x - x.mean(), P - P.mean()
+            assert c[key] == pytest.approx(float(dx @ dP / np.sqrt((dx @ dx) * (dP @ dP))), rel=1e-9)

@@ -65,6 +65,7 @@ __all__ = [
     "run_entry",
     "objectivity_rve",
     "peak_ensemble",
+    "peak_vs_cell",
     "cell_tension_ensemble",
     "plot",
     "main",
@@ -306,6 +307,29 @@ def peak_ensemble(
     }
 
 
+def peak_vs_cell(peaks: dict[str, Any], tension: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per mesh, the Pearson correlation across packing seeds of the beam's peak with its cell's f_t
+    and E (the seeds both ensembles hold)."""
+    out = []
+    for m in peaks["meshes"]:
+        cell = next(t for t in tension if abs(t["cell_m"] - m["cell_m"]) < 1e-12)
+        by_seed = {r["seed"]: r for r in cell["per_seed"]}
+        rows = [(r["peak_N"], by_seed[r["seed"]]) for r in m["per_seed"] if r["seed"] in by_seed]
+        P = np.array([p for p, _ in rows])
+        ft = np.array([t["f_t_Pa"] for _, t in rows])
+        E = np.array([t["E_Pa"] for _, t in rows])
+        out.append(
+            {
+                "h": m["h"],
+                "cell_m": m["cell_m"],
+                "seeds": [t["seed"] for _, t in rows],
+                "r_peak_f_t": float(np.corrcoef(P, ft)[0, 1]),
+                "r_peak_E": float(np.corrcoef(P, E)[0, 1]),
+            }
+        )
+    return out
+
+
 def cell_tension_ensemble(cells: tuple[float, ...], seeds: range, out_root: Path, quick: bool = False) -> list[dict]:
     """Uniaxial tension (:func:`~femdem_studies.reproduce.beam.rve_tension`) of the beam's RVE at each cell
     side of ``cells`` (m) for each seed: E, f_t and the strain at it per packing, and per cell their
@@ -420,6 +444,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.peak_seeds:
         seeds = tuple(int(x) for x in a.peak_seeds.split(","))
         record["peak_ensemble"] = peak_ensemble(runs_root, seeds, workers=max(a.workers, 1), main_runs=record["runs"])
+    if a.peak_seeds and a.seeds:
+        record["peak_vs_cell"] = peak_vs_cell(record["peak_ensemble"], record["cell_tension_ensemble"])
     record["command"] = "python -m femdem_studies.beam.objectivity_rve " + " ".join(args)
     name = RESULT.format(date=record["started"][:10]).replace(".json", "-quick.json" if a.quick else ".json")
     path = dirs.results / name
