@@ -148,3 +148,24 @@ def test_the_recorded_correlations_of_peak_and_cell(record):
             x = np.array([cells[c["cell_m"]][s][field] for s in c["seeds"]])
             dx, dP = x - x.mean(), P - P.mean()
             assert c[key] == pytest.approx(float(dx @ dP / np.sqrt((dx @ dx) * (dP @ dP))), rel=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--case", "x"], "--case: H_MM:RULE"),
+        (["--case", "3:crack-band"], "rule: 'coupled-volume' or 'local'"),
+        (["--case", "2:local"], "notch's half-width"),  # 2 mm does not divide the 3 mm half-width
+        (["--case", "1:coupled-volume"], "below 2.2 d_max"),  # a 0.5 mm cell of 0.3 mm grains
+        (["--peak-seeds", "1,x"], "--peak-seeds: comma-separated"),
+        (["--peak-seeds", "0,1"], "seeds >= 1"),
+        (["--seeds", "-1"], "--seeds: a whole number >= 0"),
+    ],
+)
+def test_the_cli_refuses_bad_input_by_name_before_any_run(tmp_path, capsys, args, message):
+    from femdem_studies.beam.objectivity_rve import main
+
+    with pytest.raises(SystemExit) as ex:
+        main([*args, "--runs", str(tmp_path / "runs"), "--out", str(tmp_path / "out")])
+    assert ex.value.code == 2 and message in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists() and not (tmp_path / "out").exists()  # nothing half-written

@@ -41,6 +41,7 @@ from femdem_macro.materials import lame
 from femdem_macro.materials.crack_band import DamagePerPoint, crack_band_kappa_f
 from femdem_macro.run_record import software_versions
 
+from ..figures import save_figure
 from ..paths import output_dirs
 
 __all__ = ["CONCRETE", "RULES", "CRITERIA", "kappa_f_of", "measures", "run_beam", "compare", "plot", "main"]
@@ -245,11 +246,7 @@ def plot(record: dict, path: Path) -> Path:
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("load P [kN]")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def main(argv: list[str] | None = None) -> int:

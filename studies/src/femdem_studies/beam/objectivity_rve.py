@@ -43,8 +43,10 @@ from typing import Any
 import numpy as np
 
 from femdem_macro.run_record import write_study_json
+from femdem_macro.scene_problem import build_mesh, coupled_volume_scene
 from femdem_protocol.scene import parse_scene, scene_hash
 
+from ..figures import save_figure
 from ..paths import output_dirs
 from ..reproduce.beam import (
     QUICK_STOP_FRACTION,
@@ -408,32 +410,71 @@ def plot(record: dict[str, Any], path: Path, reference: dict[str, Any] | None = 
     for ax in (a1, a2):
         ax.grid(alpha=0.3)
     fig.suptitle(f"two-scale beam, notch {record['notch_width_m'] * 1e3:g} mm wide: two meshes", fontsize=9)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
+
+
+def _count(text: str) -> int:
+    """A whole number >= 0 (argparse type)."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a whole number >= 0, got {text!r}") from None
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"a whole number >= 0, got {n}")
+    return n
+
+
+def _seed_list(text: str) -> tuple[int, ...]:
+    """Comma-separated packing seeds >= 1, each once (argparse type)."""
+    try:
+        seeds = tuple(int(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"comma-separated whole numbers, e.g. 1,2,3, got {text!r}") from None
+    if min(seeds) < 1 or len(set(seeds)) != len(seeds):
+        raise argparse.ArgumentTypeError(f"seeds >= 1, each once, got {text!r}")
+    return seeds
+
+
+def _case(text: str) -> tuple[float, str]:
+    """``H_MM:RULE`` as (h in m, rule), checked against the study's scene and its mesh (argparse type)."""
+    h_mm, _, rule = text.partition(":")
+    try:
+        h = float(h_mm) / 1000
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"H_MM:RULE with H_MM the band element in mm, got {text!r}") from None
+    if not np.isfinite(h) or h <= 0:
+        raise argparse.ArgumentTypeError(f"the band element must be > 0 mm, got {text!r}")
+    try:
+        scene = parse_scene(scene_for(h, rule), "beam scene")
+        coupled_volume_scene(scene, build_mesh(scene))  # the mesh, and the coupled cell >= 2.2 d_max
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"{text}: {exc}") from None
+    return h, rule
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="the quick beam's settings (coarse outer mesh, 200 DEM steps)")
     ap.add_argument("--local", action="store_true", help="also the coarse mesh with the fine mesh's cell (no rule)")
-    ap.add_argument("--workers", type=int, default=0, help="DEM worker processes per run (0: in the driver)")
+    ap.add_argument("--workers", type=_count, default=0, help="DEM worker processes per run (0: in the driver)")
     ap.add_argument("--reuse", action="store_true", help="take a run that finished in the run folder")
     ap.add_argument("--partial", action="store_true", help="with --reuse: also runs ended by hand (their steps)")
-    ap.add_argument("--case", action="append", default=[], metavar="H_MM:RULE", help="only these runs (e.g. 3:local)")
+    ap.add_argument(
+        "--case", action="append", type=_case, default=[], metavar="H_MM:RULE", help="only these runs (e.g. 3:local)"
+    )
     ap.add_argument("--runs", type=Path, default=None, help="run folder (default out/beam-objectivity-rve/runs)")
     ap.add_argument("--out", type=Path, default=None, help="results folder (default out/beam-objectivity-rve)")
     ap.add_argument("--docs", action="store_true", help="write bench/results and docs/figures")
-    ap.add_argument("--seeds", type=int, default=0, help="also the cells' tension for seeds 1..N")
-    ap.add_argument("--peak-seeds", default="", metavar="LIST", help="the peak of both meshes per seed, e.g. 1,2,3")
+    ap.add_argument("--seeds", type=_count, default=0, help="also the cells' tension for seeds 1..N")
+    ap.add_argument(
+        "--peak-seeds", type=_seed_list, default=(), metavar="LIST", help="the peak of both meshes per seed, e.g. 1,2,3"
+    )
     ap.add_argument("--reference", type=Path, default=None, help="a beam record (3 mm notch) for the figure")
     a = ap.parse_args(argv)
     dirs = output_dirs("beam-objectivity-rve", a.out, a.docs)
     cases = CASES + (((MESHES[0], "local"),) if a.local else ())
     if a.case:
-        cases = tuple((float(h) / 1000, rule) for h, _, rule in (c.partition(":") for c in a.case))
+        cases = tuple(a.case)
     runs_root = a.runs or Path("out") / "beam-objectivity-rve" / ("runs-quick" if a.quick else "runs")
     reuse: bool | str = "partial" if a.reuse and a.partial else a.reuse
     record = objectivity_rve(runs_root, cases=cases, quick=a.quick, workers=a.workers, reuse=reuse)
@@ -442,8 +483,9 @@ def main(argv: list[str] | None = None) -> int:
         record["cell_tension_ensemble"] = cell_tension_ensemble(cells, range(1, a.seeds + 1), runs_root, a.quick)
     args = argv if argv is not None else sys.argv[1:]
     if a.peak_seeds:
-        seeds = tuple(int(x) for x in a.peak_seeds.split(","))
-        record["peak_ensemble"] = peak_ensemble(runs_root, seeds, workers=max(a.workers, 1), main_runs=record["runs"])
+        record["peak_ensemble"] = peak_ensemble(
+            runs_root, a.peak_seeds, workers=max(a.workers, 1), main_runs=record["runs"]
+        )
     if a.peak_seeds and a.seeds:
         record["peak_vs_cell"] = peak_vs_cell(record["peak_ensemble"], record["cell_tension_ensemble"])
     record["command"] = "python -m femdem_studies.beam.objectivity_rve " + " ".join(args)

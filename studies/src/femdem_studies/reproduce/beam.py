@@ -39,6 +39,7 @@ from femdem_protocol.progress import core_seconds
 from femdem_protocol.scene import parse_scene
 from femdem_protocol.scene.dotted import set_dotted
 
+from ..figures import save_figure
 from .beam_zone import peak_index, post_peak_index, zone_extent
 
 __all__ = [
@@ -307,12 +308,7 @@ def _energy(steps: list[dict], scene_dict: dict[str, Any]) -> dict[str, list[flo
 
 def _save(fig, path: Path) -> str:
     """Lay out, write (120 dpi) and close ``fig``; the path as a string."""
-    import matplotlib.pyplot as plt
-
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return str(path)
+    return str(save_figure(fig, path))
 
 
 def _figures(doc: dict, figs: Path, tag: str) -> list[str]:

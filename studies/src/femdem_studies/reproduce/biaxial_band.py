@@ -23,6 +23,8 @@ from typing import Any
 
 import numpy as np
 
+from ..figures import save_figure
+
 
 def gauss_points(results: dict) -> np.ndarray:
     """Reference coordinates (n_gp, 2) of the run's Gauss points, m, in the solver's order (the
@@ -114,11 +116,7 @@ def plot_band(X: np.ndarray, facts: dict, path: Path) -> Path:
         f"ε₁ = {100 * fle.get('axial_strain', float('nan')):.2f} %, Gauss point {fle.get('gauss_point')}",
         fontsize=9,
     )
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=130)
 
 
 def main(argv: list[str] | None = None) -> int:
